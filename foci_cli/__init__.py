@@ -1,0 +1,1 @@
+"""The `foci` command line: a thin typer app over foci_core."""

@@ -1,0 +1,258 @@
+"""The protocol of each kind of part. A plugin implements one of these and registers it.
+
+Every part is built as `Factory(config)` where `config` is an instance of the part's config class
+(a `foci_core.config.PartConfig` subclass). Parts that hold torch modules keep torch out of
+`foci_core`: their protocol here names the methods, and the implementation imports torch itself.
+"""
+
+from __future__ import annotations
+
+import abc
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .config import (
+    EmbodimentConfig,
+    GoalHeadConfig,
+    PartConfig,
+    PlannerConfig,
+    PointCloudEncoderConfig,
+    PolicyConfig,
+    PoseEstimatorConfig,
+    SegmenterConfig,
+    SimulatorConfig,
+    TextEncoderConfig,
+)
+from .errors import PluginError
+from .se3 import Pose
+from .types import (
+    CollisionObject,
+    Demo,
+    EpisodeResult,
+    InteractionSegment,
+    JointTrajectory,
+    Mesh,
+    Observation,
+    PlanningScene,
+    PlanResult,
+    PoseEstimate,
+    TaskSpec,
+    TrainingSample,
+)
+
+
+class Part(abc.ABC):
+    """Common base: keeps the validated config."""
+
+    config_class: type[PartConfig] = PartConfig
+
+    def __init__(self, config: PartConfig | None = None):
+        self.config = config if config is not None else self.config_class()
+
+
+class Simulator(Part):
+    """A physics simulator with a robot, one fixed camera and privileged state.
+
+    Units: metres, radians; poses in the world frame. `execute` runs a joint trajectory at the
+    controller's rate and returns the per-step states it passed through (so demos and episodes
+    are recorded the same way).
+    """
+
+    config_class = SimulatorConfig
+
+    @abc.abstractmethod
+    def reset(self, task: TaskSpec, seed: int) -> Observation:
+        """Start an episode of `task` with the given seed; return the first observation."""
+
+    @abc.abstractmethod
+    def observe(self, with_rgb: bool = False) -> Observation:
+        """Render the camera and return clouds of each task object plus robot/object state."""
+
+    @abc.abstractmethod
+    def object_poses(self) -> dict[str, Pose]:
+        """Privileged world poses of the task objects."""
+
+    @abc.abstractmethod
+    def object_mesh(self, name: str) -> Mesh:
+        """The mesh of a task object in its own frame (for registration and collision)."""
+
+    @abc.abstractmethod
+    def collision_objects(self) -> list[CollisionObject]:
+        """Everything the robot may hit: table, task objects, fixtures; at current poses."""
+
+    @abc.abstractmethod
+    def qpos(self) -> np.ndarray:
+        """Arm joint positions (without the fingers)."""
+
+    @abc.abstractmethod
+    def tcp_pose(self) -> Pose:
+        """The tool centre point of the gripper in the world frame."""
+
+    @abc.abstractmethod
+    def gripper_closed(self) -> bool:
+        """True after a close command, until the next open command."""
+
+    @abc.abstractmethod
+    def execute(self, trajectory: JointTrajectory) -> dict[str, Any]:
+        """Track `trajectory` step by step; return per-step records (tcp, qpos, gripper, objects)."""
+
+    @abc.abstractmethod
+    def set_gripper(self, closed: bool, steps: int = 20) -> dict[str, Any]:
+        """Close or open the gripper while holding the arm still; return per-step records."""
+
+    @abc.abstractmethod
+    def is_grasping(self, name: str) -> bool:
+        """Whether the gripper holds the named object."""
+
+    @abc.abstractmethod
+    def success(self) -> bool:
+        """The task's own success check."""
+
+    @abc.abstractmethod
+    def expert_demo(self, task: TaskSpec, seed: int) -> Demo:
+        """Run the task's scripted expert from a reset with `seed` and record a demo."""
+
+    def robot_description(self) -> dict[str, Path]:
+        """Paths of the robot's URDF and SRDF, for kinematics and collision models."""
+        raise PluginError(f"simulator {type(self).__name__} gives no robot description")
+
+    def close(self) -> None:
+        """Free the simulator's resources."""
+
+
+class Segmenter(Part):
+    """Cuts a demo into one interaction segment per subtask ([t_start, t_goal])."""
+
+    config_class = SegmenterConfig
+
+    @abc.abstractmethod
+    def segment(self, demo: Demo, task: TaskSpec) -> list[InteractionSegment]:
+        """One segment per subtask of `task`, in order."""
+
+
+class PoseEstimator(Part):
+    """Estimates an object's world pose from an observation (and its mesh, where known)."""
+
+    config_class = PoseEstimatorConfig
+
+    @abc.abstractmethod
+    def estimate(self, observation: Observation, name: str, mesh: Mesh | None = None) -> PoseEstimate:
+        """The pose of object `name` in `observation`."""
+
+
+class PointCloudEncoder(Part):
+    """Builds a torch module mapping (B, N, 3) points to (B, K, D) tokens.
+
+    `build()` returns the module; its `forward(points, mask_ratio=0.0)` drops that fraction of
+    tokens at random (training only) and returns `(tokens, keep_mask)`.
+    """
+
+    config_class = PointCloudEncoderConfig
+
+    @abc.abstractmethod
+    def build(self, width: int) -> Any:
+        """A torch.nn.Module with output width `width`."""
+
+
+class TextEncoder(Part):
+    """Embeds instructions into fixed vectors (frozen)."""
+
+    config_class = TextEncoderConfig
+
+    @property
+    @abc.abstractmethod
+    def dim(self) -> int:
+        """Width of one embedding."""
+
+    @abc.abstractmethod
+    def encode(self, texts: Sequence[str]) -> np.ndarray:
+        """(len(texts), dim) float32 embeddings; deterministic."""
+
+
+class GoalHead(Part):
+    """Builds the torch module that turns the fused context H into n relative poses.
+
+    The module's `loss(h, target)` takes target (B, n, 9) (xyz + 6D) and returns a dict of
+    scalar losses with key "total"; `predict(h, samples=1)` returns (B, samples, n, 9), the most
+    likely mode first.
+    """
+
+    config_class = GoalHeadConfig
+
+    @abc.abstractmethod
+    def build(self, context_dim: int, horizon: int) -> Any:
+        """A torch.nn.Module predicting `horizon` poses from a `context_dim` context."""
+
+
+class MotionPlanner(Part):
+    """Collision-free motion for the arm: to a TCP pose, and along TCP waypoints."""
+
+    config_class = PlannerConfig
+
+    @abc.abstractmethod
+    def setup(self, robot: dict[str, Path], dt: float) -> None:
+        """Load the robot model (URDF/SRDF paths) and the controller's time step."""
+
+    @abc.abstractmethod
+    def inverse_kinematics(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:
+        """Arm joint positions reaching `pose` with the TCP, nearest `seed`; None if none."""
+
+    @abc.abstractmethod
+    def plan_to_pose(self, start: np.ndarray, goal: Pose, scene: PlanningScene,
+                     gripper_closed: bool = False) -> PlanResult:
+        """A collision-free, time-parameterised path from joint state `start` to TCP `goal`."""
+
+    @abc.abstractmethod
+    def track(self, start: np.ndarray, waypoints: Pose, scene: PlanningScene,
+              gripper_closed: bool = False) -> PlanResult:
+        """A joint path through the TCP waypoints (Cartesian tracking), collision checked."""
+
+
+class Embodiment(Part):
+    """A gripper: the offset between the canonical TCP and this gripper's TCP, and its geometry.
+
+    Skills are learned in the canonical TCP frame; `to_robot(T)` maps a canonical TCP pose to the
+    pose the arm's TCP must reach with this gripper mounted, `from_robot` goes back.
+    """
+
+    config_class = EmbodimentConfig
+
+    @property
+    @abc.abstractmethod
+    def tcp_offset(self) -> Pose:
+        """Canonical TCP expressed in this gripper's TCP frame."""
+
+    def to_robot(self, canonical_tcp: Pose) -> Pose:
+        return canonical_tcp @ self.tcp_offset.inv()
+
+    def from_robot(self, robot_tcp: Pose) -> Pose:
+        return robot_tcp @ self.tcp_offset
+
+    def finger_geometry(self) -> list[CollisionObject]:
+        """Collision shapes of the fingers in the TCP frame (empty: the robot model's own)."""
+        return []
+
+
+class Policy(Part):
+    """Learns a task from demos and acts in the simulator, one episode at a time."""
+
+    config_class = PolicyConfig
+
+    @abc.abstractmethod
+    def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
+              progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+        """Fit to `demos`; write a checkpoint under `out_dir`; return its path."""
+
+    @abc.abstractmethod
+    def load(self, checkpoint: Path) -> None:
+        """Restore what `train` wrote."""
+
+    @abc.abstractmethod
+    def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:
+        """Reset the simulator with `seed`, act, and report the outcome."""
+
+
+# Training samples are built by the pipeline from demos, segments, pose estimates and clouds.
+SampleList = list[TrainingSample]

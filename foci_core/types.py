@@ -1,0 +1,257 @@
+"""Data types that flow between the parts: tasks, observations, demos, segments, samples, plans.
+
+Plain dataclasses over numpy arrays and `Pose`; no part's implementation is imported here.
+Conventions: world frame is the simulator's; lengths in metres, angles in radians; time steps are
+control steps of the simulator (its `control_freq`); a pose "of the gripper" is the TCP pose.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .se3 import Pose
+
+GRIPPER = "gripper"  # the source name of a gripper-object interaction
+
+
+class InteractionKind(str, enum.Enum):
+    """GOI: the gripper acts on an object (grasp, push). OOI: a held object acts on another."""
+
+    GOI = "GOI"
+    OOI = "OOI"
+
+
+@dataclass(frozen=True)
+class SubtaskSpec:
+    kind: InteractionKind
+    source: str  # GRIPPER for a GOI, else the held object's name
+    target: str
+    instruction: str
+    # What the gripper does at the subtask's end: "close" (grasp), "open" (release) or "none"
+    # (push, pull, turn: the subtask ends with the demo or the next event).
+    gripper_event: str = "none"
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A task of a suite: which simulator environment it runs and what its subtasks are."""
+
+    name: str
+    suite: str
+    env_id: str
+    description: str
+    subtasks: tuple[SubtaskSpec, ...]
+    objects: tuple[str, ...]  # task objects the camera must see, by the names subtasks use
+    robot: str = "panda"
+    symmetries: dict[str, str] = field(default_factory=dict)  # object -> "cube" | "cylinder-z" ...
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "suite": self.suite,
+            "env_id": self.env_id,
+            "description": self.description,
+            "robot": self.robot,
+            "objects": list(self.objects),
+            "subtasks": [
+                {
+                    "kind": s.kind.value,
+                    "source": s.source,
+                    "target": s.target,
+                    "instruction": s.instruction,
+                    "gripper_event": s.gripper_event,
+                }
+                for s in self.subtasks
+            ],
+        }
+
+
+@dataclass
+class Mesh:
+    vertices: np.ndarray  # (V, 3) in the object's own frame
+    faces: np.ndarray  # (F, 3) int
+
+
+@dataclass
+class CameraInfo:
+    intrinsics: np.ndarray  # (3, 3)
+    extrinsics: Pose  # camera-to-world, OpenCV convention (x right, y down, z forward)
+    width: int
+    height: int
+
+
+@dataclass
+class Observation:
+    """What a policy may see at one time step, plus privileged state kept for ground truth."""
+
+    step: int
+    clouds: dict[str, np.ndarray]  # object name -> (N, 3) world-frame points from the camera
+    camera: CameraInfo | None
+    tcp_pose: Pose
+    gripper_closed: bool
+    qpos: np.ndarray
+    object_poses: dict[str, Pose]  # privileged: used by the `gt` estimator and for scoring
+    rgb: np.ndarray | None = None  # (H, W, 3) uint8, only when asked for
+
+
+@dataclass
+class Demo:
+    """One demonstration: per-step robot and object state, plus observations at key frames."""
+
+    task: str
+    seed: int
+    tcp_poses: Pose  # (T,)
+    gripper_closed: np.ndarray  # (T,) bool
+    qpos: np.ndarray  # (T, dof)
+    object_poses: dict[str, Pose]  # name -> (T,)
+    subtask_ends: list[int]  # t_g of each subtask, from gripper events or the last step
+    observations: dict[int, Observation]  # at the first frame and at each subtask start
+    success: bool
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def length(self) -> int:
+        return len(self.tcp_poses)
+
+    def source_poses(self, name: str) -> Pose:
+        return self.tcp_poses if name == GRIPPER else self.object_poses[name]
+
+
+@dataclass
+class InteractionSegment:
+    """The interval [t_start, t_goal] of one subtask and its relative motion."""
+
+    subtask_index: int
+    kind: InteractionKind
+    source: str
+    target: str
+    instruction: str
+    t_start: int
+    t_goal: int
+    change_points: list[int]
+    segmenter: str
+    rel_poses: Pose | None = None  # (n,) T_rel = T_tgt^-1 T_src at n waypoints, once sampled
+
+    @property
+    def length(self) -> int:
+        return self.t_goal - self.t_start
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "subtask": self.subtask_index,
+            "kind": self.kind.value,
+            "source": self.source,
+            "target": self.target,
+            "instruction": self.instruction,
+            "t_start": int(self.t_start),
+            "t_goal": int(self.t_goal),
+            "length": int(self.length),
+            "change_points": [int(c) for c in self.change_points],
+            "segmenter": self.segmenter,
+        }
+
+
+@dataclass
+class PoseEstimate:
+    pose: Pose
+    confidence: float  # in [0, 1]; 1 for ground truth
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class TrainingSample:
+    """(P_src, P_tgt, instruction, tau_rel): the model's input and target for one subtask."""
+
+    task: str
+    kind: InteractionKind
+    instruction: str
+    source_cloud: np.ndarray  # (N, 3) in the source's canonical frame
+    target_cloud: np.ndarray  # (N, 3) in the target's canonical frame
+    rel_traj: Pose  # (n,) source in the target frame
+    source_in_target: Pose | None = None  # at observation time, for the pose-feature ablation
+    demo_seed: int = 0
+    obs_step: int = 0
+
+
+@dataclass
+class JointTrajectory:
+    """Joint positions at the controller's rate; gripper command per step (True = closed)."""
+
+    positions: np.ndarray  # (K, dof_arm)
+    gripper_closed: np.ndarray  # (K,) bool
+    dt: float
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+class PlanFailure(str, enum.Enum):
+    NO_IK = "no_ik"
+    START_IN_COLLISION = "start_in_collision"
+    GOAL_IN_COLLISION = "goal_in_collision"
+    TIMEOUT = "timeout"
+    TRACKING_DISCONTINUITY = "tracking_discontinuity"
+    PATH_IN_COLLISION = "path_in_collision"
+
+
+@dataclass
+class PlanResult:
+    success: bool
+    trajectory: JointTrajectory | None = None
+    failure: PlanFailure | None = None
+    message: str = ""
+    planning_time: float = 0.0
+
+    @classmethod
+    def fail(cls, failure: PlanFailure, message: str = "", planning_time: float = 0.0) -> "PlanResult":
+        return cls(False, None, failure, message, planning_time)
+
+
+@dataclass
+class CollisionObject:
+    """An obstacle for the planner: a mesh (or a box given by half extents) at a world pose."""
+
+    name: str
+    pose: Pose
+    mesh: Mesh | None = None
+    box_half_extents: np.ndarray | None = None
+
+
+@dataclass
+class PlanningScene:
+    obstacles: list[CollisionObject] = field(default_factory=list)
+    attached: CollisionObject | None = None  # held object; its pose is relative to the TCP
+    allowed_contacts: set[tuple[str, str]] = field(default_factory=set)
+
+
+class EpisodeFailure(str, enum.Enum):
+    POSE_ESTIMATE = "pose_estimate"
+    PLANNING = "planning"
+    GRASP = "grasp"
+    EXECUTION = "execution"
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    seed: int
+    success: bool
+    failure: EpisodeFailure | None = None
+    reason: str = ""
+    seconds: float = 0.0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "seed": int(self.seed),
+            "success": bool(self.success),
+            "failure": self.failure.value if self.failure else None,
+            "reason": self.reason,
+            "seconds": round(float(self.seconds), 3),
+            **({"info": self.info} if self.info else {}),
+        }

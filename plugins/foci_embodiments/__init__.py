@@ -1,0 +1,1 @@
+"""Gripper adapters (embodiments): the TCP offset and finger geometry of each gripper."""

@@ -1,0 +1,1 @@
+"""ManiSkill3 / SAPIEN simulator backend with the Franka Panda, and the `relational` task suite."""

@@ -1,0 +1,1 @@
+"""Object pose estimators: ground truth, model-based registration, and noise injection."""

@@ -1,0 +1,1 @@
+"""Motion planners: Pinocchio kinematics + FCL collision RRT-Connect, and straight joint moves."""

@@ -1,0 +1,1 @@
+"""Policies: Foci and the baselines (replay, keyframe-bc, goal-only)."""

@@ -1,0 +1,1 @@
+"""Interaction-segment finders: PELT change points, fixed-length windows, whole subtasks."""
