@@ -239,6 +239,11 @@ class Policy(Part):
     """Learns a task from demos and acts in the simulator, one episode at a time."""
 
     config_class = PolicyConfig
+    parts: Any = None
+
+    def bind(self, parts: Any) -> None:
+        """Receive the recipe's other parts (`foci_core.pipeline.Parts`: `parts.segmenter`, ...)."""
+        self.parts = parts
 
     @abc.abstractmethod
     def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,

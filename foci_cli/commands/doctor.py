@@ -1,0 +1,29 @@
+"""`foci doctor`: is this machine ready to run Foci?"""
+
+from __future__ import annotations
+
+import typer
+
+from ..console import console, print_json, print_table
+
+
+def attach(app: typer.Typer) -> None:
+    @app.command("doctor")
+    def doctor(
+        as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+        no_render: bool = typer.Option(False, "--no-render", help="Skip the render-device probe."),
+    ) -> None:
+        """Report Python, torch, SAPIEN and its render device, ManiSkill, open3d, Pinocchio, FCL."""
+        from foci_core.doctor import run_checks
+
+        checks = run_checks(render=not no_render)
+        ok = all(c.ok for c in checks)
+        if as_json:
+            print_json({"ok": ok, "checks": [c.to_dict() for c in checks]})
+        else:
+            print_table("foci doctor", ["check", "status", "detail", "fix"],
+                        [[c.name, "[green]ok[/green]" if c.ok else "[red]missing[/red]", c.detail, "" if c.ok else c.fix]
+                         for c in checks])
+            console.print("[green]all good[/green]" if ok else "[red]some checks failed: see 'fix'[/red]")
+        if not ok:
+            raise typer.Exit(1)

@@ -1,0 +1,298 @@
+"""The pipeline that joins the parts: collect demos, segment, train, evaluate, report.
+
+Each stage writes its outputs into the run folder as it produces them; a stage whose outputs are
+there already is reused (unless `fresh`), so an interrupted run resumes where it stopped.
+
+    <run>/recipe.yaml, versions.json
+    <run>/demos/<task>.h5                       (shared between ablation variants)
+    <run>/segments/<task>.json
+    <run>/checkpoints/<task>/                   (whatever the policy writes)
+    <run>/results.jsonl                          (one line per episode, appended as it ends)
+    <run>/results.json, report.md, success.png
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from .errors import FociError, MissingStageError
+from .recipe import Recipe
+from .registry import PART_KINDS, Registry, get_registry
+from .runfolder import prepare_run_dir, write_json
+from .types import Demo, EpisodeResult, TaskSpec
+
+STAGES = ("demos", "segments", "train", "evaluate", "report")
+
+
+class Parts:
+    """The recipe's parts, each built once on first use."""
+
+    def __init__(self, recipe: Recipe, registry: Registry | None = None):
+        self.recipe = recipe
+        self.registry = registry or get_registry()
+        self._built: dict[str, Any] = {}
+
+    def get(self, kind: str) -> Any:
+        if kind not in PART_KINDS:
+            raise KeyError(kind)
+        if kind not in self._built:
+            choice = self.recipe.parts[kind]
+            part = self.registry.build(kind, choice.canonical, choice.config)
+            if hasattr(part, "bind"):
+                part.bind(self)
+            self._built[kind] = part
+        return self._built[kind]
+
+    def __getattr__(self, kind: str) -> Any:
+        if kind.startswith("_"):
+            raise AttributeError(kind)
+        try:
+            return self.get(kind)
+        except KeyError:
+            raise AttributeError(kind) from None
+
+    def close(self) -> None:
+        sim = self._built.get("simulator")
+        if sim is not None and hasattr(sim, "close"):
+            sim.close()
+
+
+def _progress(console: Console) -> Progress:
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), TextColumn("{task.fields[status]}"), console=console,
+                    transient=False)
+
+
+def episode_seeds(recipe: Recipe, run: int) -> list[int]:
+    ev = recipe.model.evaluation
+    return [ev.seed + run * ev.episodes + i for i in range(ev.episodes)]
+
+
+def check_seeds(recipe: Recipe) -> None:
+    demos, ev = recipe.model.demos, recipe.model.evaluation
+    last_demo_seed = demos.seed + demos.count * demos.max_attempts
+    if ev.seed < last_demo_seed:
+        raise FociError(f"{recipe.source}: evaluation.seed {ev.seed} overlaps the demo seeds "
+                        f"{demos.seed}..{last_demo_seed - 1}; use a seed of at least {last_demo_seed}")
+
+
+@dataclass
+class Pipeline:
+    recipe: Recipe
+    run_dir: Path
+    fresh: bool = False
+    demos_dir: Path | None = None  # shared demos (ablation); default <run>/demos
+    console: Console = field(default_factory=Console)
+    registry: Registry | None = None
+
+    def __post_init__(self) -> None:
+        self.registry = self.registry or get_registry()
+        self.parts = Parts(self.recipe, self.registry)
+        self.demos_dir = self.demos_dir or self.run_dir / "demos"
+        check_seeds(self.recipe)
+
+    # ------------------------------------------------------------------ helpers
+    def tasks(self) -> list[TaskSpec]:
+        return [self.registry.task(name).spec for name in self.recipe.model.tasks]
+
+    def demo_file(self, task: TaskSpec) -> Path:
+        return self.demos_dir / f"{task.name}.h5"
+
+    def load_demos(self, task: TaskSpec) -> list[Demo]:
+        path = self.demo_file(task)
+        if not path.exists():
+            raise MissingStageError(f"no demos for task '{task.name}' at {path}: run the 'demos' stage first")
+        from .demofile import read_demos
+
+        return read_demos(path)
+
+    def _say(self, text: str) -> None:
+        self.console.print(text, highlight=False)
+
+    # ------------------------------------------------------------------ stages
+    def run(self, stages: Iterable[str] = STAGES) -> dict[str, Any]:
+        stages = list(stages)
+        unknown = [s for s in stages if s not in STAGES]
+        if unknown:
+            raise FociError(f"unknown stage(s) {unknown}; stages: {', '.join(STAGES)}")
+        prepare_run_dir(self.recipe, self.run_dir)
+        self._say(f"run folder: {self.run_dir}")
+        results: dict[str, Any] = {}
+        try:
+            for stage in STAGES:
+                if stage in stages:
+                    started = time.perf_counter()
+                    results[stage] = getattr(self, f"stage_{stage}")()
+                    self._say(f"[green]stage {stage} done[/green] in {time.perf_counter() - started:.1f} s")
+        finally:
+            self.parts.close()
+        return results
+
+    def stage_demos(self) -> dict[str, str]:
+        from .demofile import write_demos
+
+        self.demos_dir.mkdir(parents=True, exist_ok=True)
+        cfg = self.recipe.model.demos
+        out: dict[str, str] = {}
+        for task in self.tasks():
+            path = self.demo_file(task)
+            out[task.name] = str(path)
+            if path.exists() and not self.fresh:
+                self._say(f"demos for {task.name}: reusing {path}")
+                continue
+            sim = self.parts.simulator
+            kept: list[Demo] = []
+            with _progress(self.console) as progress:
+                bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
+                for attempt in range(cfg.count * cfg.max_attempts):
+                    if len(kept) == cfg.count:
+                        break
+                    demo = sim.expert_demo(task, cfg.seed + attempt)
+                    if demo.success or cfg.keep_failures:
+                        kept.append(demo)
+                        progress.advance(bar)
+                    progress.update(bar, status=f"attempt {attempt + 1}, kept {len(kept)}")
+            if len(kept) < cfg.count:
+                raise FociError(f"the expert of task '{task.name}' succeeded on only {len(kept)} of "
+                                f"{cfg.count * cfg.max_attempts} seeds; raise demos.max_attempts")
+            write_demos(path, kept, simulator=sim)
+        return out
+
+    def stage_segments(self) -> dict[str, Any]:
+        out_dir = self.run_dir / "segments"
+        out_dir.mkdir(parents=True, exist_ok=True)
+        segmenter = self.parts.segmenter
+        summary: dict[str, Any] = {}
+        for task in self.tasks():
+            path = out_dir / f"{task.name}.json"
+            if path.exists() and not self.fresh:
+                summary[task.name] = json.loads(path.read_text())
+                continue
+            demos = self.load_demos(task)
+            record = {"segmenter": self.recipe.parts["segmenter"].to_dict(),
+                      "demos": [{"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]}
+                                for d in demos]}
+            write_json(path, record)
+            summary[task.name] = record
+        return summary
+
+    def checkpoint_dir(self, task: TaskSpec) -> Path:
+        return self.run_dir / "checkpoints" / task.name
+
+    def stage_train(self) -> dict[str, str]:
+        policy = self.parts.policy
+        out: dict[str, str] = {}
+        for task in self.tasks():
+            ckpt_dir = self.checkpoint_dir(task)
+            done = ckpt_dir / "DONE"
+            if done.exists() and not self.fresh:
+                out[task.name] = done.read_text().strip()
+                self._say(f"training {task.name}: reusing {out[task.name]}")
+                continue
+            ckpt_dir.mkdir(parents=True, exist_ok=True)
+            path = policy.train(self.load_demos(task), task, ckpt_dir)
+            done.write_text(str(path) + "\n")
+            out[task.name] = str(path)
+        return out
+
+    def results_path(self) -> Path:
+        return self.run_dir / "results.jsonl"
+
+    def read_results(self) -> list[dict[str, Any]]:
+        path = self.results_path()
+        if not path.exists():
+            return []
+        rows = []
+        for line in path.read_text().splitlines():
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line cut short by a kill: that episode runs again
+        return rows
+
+    def stage_evaluate(self, checkpoints: dict[str, Path] | None = None) -> list[dict[str, Any]]:
+        ev = self.recipe.model.evaluation
+        path = self.results_path()
+        if self.fresh and path.exists():
+            path.unlink()
+        done = {(r["task"], r["run"], r["seed"]) for r in self.read_results()}
+        policy = self.parts.policy
+        sim = self.parts.simulator
+        with _progress(self.console) as progress, path.open("a") as sink:
+            for task in self.tasks():
+                ckpt = (checkpoints or {}).get(task.name)
+                if ckpt is None:
+                    marker = self.checkpoint_dir(task) / "DONE"
+                    if not marker.exists():
+                        raise MissingStageError(f"no trained checkpoint for task '{task.name}' in "
+                                                f"{self.checkpoint_dir(task)}: run the 'train' stage first")
+                    ckpt = Path(marker.read_text().strip())
+                policy.load(Path(ckpt))
+                total = ev.runs * ev.episodes
+                bar = progress.add_task(f"eval {task.name}", total=total, status="")
+                successes = 0
+                for run in range(ev.runs):
+                    for index, seed in enumerate(episode_seeds(self.recipe, run)):
+                        if (task.name, run, seed) in done:
+                            progress.advance(bar)
+                            continue
+                        started = time.perf_counter()
+                        result: EpisodeResult = policy.run_episode(sim, task, seed)
+                        result.seconds = result.seconds or (time.perf_counter() - started)
+                        row = {"run": run, "episode": index, **result.to_dict()}
+                        sink.write(json.dumps(row) + "\n")
+                        sink.flush()
+                        successes += int(result.success)
+                        progress.advance(bar)
+                        progress.update(bar, status=f"{successes} new successes")
+        return self.read_results()
+
+    def stage_report(self) -> dict[str, Any]:
+        from .report import write_report
+
+        rows = self.read_results()
+        summary = summarise(rows, self.recipe)
+        write_json(self.run_dir / "results.json", summary)
+        write_report(self.run_dir, self.recipe, summary)
+        return summary
+
+
+def summarise(rows: list[dict[str, Any]], recipe: Recipe) -> dict[str, Any]:
+    """Success mean and std over runs, per task, and failure counts by category."""
+    tasks: dict[str, Any] = {}
+    for name in recipe.model.tasks:
+        mine = [r for r in rows if r["task"] == name]
+        per_run = []
+        for run in sorted({r["run"] for r in mine}):
+            episodes = [r for r in mine if r["run"] == run]
+            per_run.append(sum(r["success"] for r in episodes) / len(episodes))
+        mean = sum(per_run) / len(per_run) if per_run else float("nan")
+        std = math.sqrt(sum((x - mean) ** 2 for x in per_run) / len(per_run)) if per_run else float("nan")
+        failures: dict[str, int] = {}
+        for r in mine:
+            if not r["success"]:
+                key = r.get("failure") or "unknown"
+                failures[key] = failures.get(key, 0) + 1
+        tasks[name] = {"episodes": len(mine), "runs": len(per_run), "success_per_run": per_run,
+                       "success_mean": mean, "success_std": std, "failures": failures}
+    return {"recipe": recipe.name, "tasks": tasks}
+
+
+def run_recipe(recipe: Recipe, out: Path, fresh: bool = False, stages: Iterable[str] = STAGES,
+               console: Console | None = None, demos_dir: Path | None = None) -> dict[str, Any]:
+    pipeline = Pipeline(recipe, out, fresh=fresh, demos_dir=demos_dir, console=console or Console())
+    return pipeline.run(stages)
+
+
+ProgressCallback = Callable[[dict[str, float]], None]

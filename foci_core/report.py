@@ -1,0 +1,54 @@
+"""report.md and its plots, from the summary of a run's results."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .recipe import Recipe
+
+
+def _fmt(mean: float, std: float) -> str:
+    if mean != mean:  # NaN: no episodes
+        return "-"
+    return f"{100 * mean:.1f} ± {100 * std:.1f}"
+
+
+def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(summary["tasks"])
+    means = [100 * summary["tasks"][n]["success_mean"] for n in names]
+    stds = [100 * summary["tasks"][n]["success_std"] for n in names]
+    fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(names) + 2), 3.2))
+    ax.bar(names, means, yerr=stds, capsize=4, color="#4c72b0")
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("success (%)")
+    ax.set_title(title)
+    ax.tick_params(axis="x", rotation=20)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path:
+    lines = [f"# Foci run: {recipe.name}", ""]
+    lines.append("| task | success % (mean ± std over runs) | episodes | failures |")
+    lines.append("|---|---|---|---|")
+    for name, t in summary["tasks"].items():
+        failures = ", ".join(f"{k}: {v}" for k, v in sorted(t["failures"].items())) or "none"
+        lines.append(f"| {name} | {_fmt(t['success_mean'], t['success_std'])} | {t['episodes']} | {failures} |")
+    lines += ["", "## Parts", "", "| part | plugin | distribution | version |", "|---|---|---|---|"]
+    for kind, p in recipe.parts.items():
+        lines.append(f"| {kind} | {p.name} | {p.distribution} | {p.version} |")
+    if any(t["episodes"] for t in summary["tasks"].values()):
+        success_plot(run_dir / "success.png", summary, recipe.name)
+        lines += ["", "![success](success.png)"]
+    lines += ["", "The resolved recipe is in `recipe.yaml`, versions in `versions.json`, one line per "
+              "episode in `results.jsonl`."]
+    path = run_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,125 @@
+import textwrap
+
+import pytest
+import yaml
+
+from foci_core.errors import RecipeError
+from foci_core.recipe import build_recipe, load_recipe, parse_override, template
+from tests.toy_plugins import TOY_RECIPE
+
+
+def write(tmp_path, data, name="r.yaml"):
+    """Write a recipe; text is completed with the toy parts it leaves out (appended, so the
+    line numbers of the given text stay as written)."""
+    path = tmp_path / name
+    if isinstance(data, str):
+        given = yaml.safe_load(data) if data.strip() else {}
+        rest = {k: v for k, v in TOY_RECIPE.items()
+                if isinstance(given, dict) and k not in given and k not in ("name", "tasks")}
+        text = data + (yaml.safe_dump(rest, sort_keys=False) if rest else "")
+    else:
+        text = yaml.safe_dump(data, sort_keys=False)
+    path.write_text(text)
+    return path
+
+
+def error_of(path, registry, **kwargs):
+    with pytest.raises(RecipeError) as info:
+        load_recipe(path, registry=registry, **kwargs)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+def test_valid_recipe_resolves_defaults_and_aliases(tmp_path, toy_registry):
+    data = dict(TOY_RECIPE, segmenter="window5")
+    recipe = load_recipe(write(tmp_path, data), registry=toy_registry)
+    assert recipe.parts["segmenter"].config.frames == 5
+    assert recipe.parts["segmenter"].canonical == "window"
+    resolved = recipe.resolved()
+    assert resolved["segmenter"] == {"type": "window5", "frames": 5}
+    assert resolved["demos"]["count"] == 1 and resolved["evaluation"]["episodes"] == 25
+    assert resolved["text_encoder"] == {"type": "toy-text", "dim": 8}
+
+
+def test_misspelt_plugin_names_file_key_line_and_choices(tmp_path, toy_registry):
+    text = textwrap.dedent("""\
+        name: toy
+        tasks: [toy-stack]
+        segmenter:
+          type: windw
+        """)
+    path = write(tmp_path, text)
+    message = error_of(path, toy_registry)
+    assert message == (f"{path}:4: segmenter.type: unknown segmenter 'windw'; "
+                       "available: w, window, window5")
+
+
+def test_unknown_parameter_names_the_accepted_keys(tmp_path, toy_registry):
+    text = "tasks: [toy-stack]\nsegmenter:\n  type: window\n  frame: 3\n"
+    path = write(tmp_path, text)
+    message = error_of(path, toy_registry)
+    assert message == f"{path}:4: segmenter.frame: unknown key for segmenter 'window'; accepted: frames"
+
+
+def test_bad_value_names_the_value(tmp_path, toy_registry):
+    path = write(tmp_path, "tasks: [toy-stack]\nsegmenter: {type: window, frames: -3}\n")
+    message = error_of(path, toy_registry)
+    assert message.startswith(f"{path}:2: segmenter.frames: ") and "-3" in message
+
+
+def test_unknown_section_and_section_key(tmp_path, toy_registry):
+    path = write(tmp_path, "tasks: [toy-stack]\nsegmentor: window\n")
+    assert error_of(path, toy_registry).startswith(f"{path}:2: segmentor: unknown section; accepted: ")
+    path = write(tmp_path, "tasks: [toy-stack]\ndemos:\n  count: 1\n  cuont: 2\n")
+    assert error_of(path, toy_registry) == f"{path}:4: demos.cuont: unknown key"
+
+
+def test_unknown_task_lists_tasks(tmp_path, toy_registry):
+    path = write(tmp_path, "tasks:\n  - toy-stack\n  - toy-stak\n")
+    assert error_of(path, toy_registry) == f"{path}:3: tasks[1]: unknown task 'toy-stak'; available: toy-stack"
+
+
+def test_not_yaml_and_not_a_mapping_and_missing(tmp_path, toy_registry):
+    path = tmp_path / "broken.yaml"
+    path.write_text("tasks: [toy-stack\n")
+    assert error_of(path, toy_registry).startswith(f"{path}:")
+    path.write_text("- a\n- b\n")
+    assert "must be a mapping" in error_of(path, toy_registry)
+    assert "no such recipe file" in error_of(tmp_path / "nope.yaml", toy_registry)
+
+
+def test_overrides(tmp_path, toy_registry):
+    path = write(tmp_path, TOY_RECIPE)
+    recipe = load_recipe(path, ["segmenter.frames=12", "demos.count=3", "name=other"], registry=toy_registry)
+    assert recipe.parts["segmenter"].config.frames == 12
+    assert recipe.model.demos.count == 3 and recipe.name == "other"
+    # a short-form part can take parameters through --set
+    path = write(tmp_path, dict(TOY_RECIPE, segmenter="window"), "short.yaml")
+    assert load_recipe(path, ["segmenter.frames=4"], registry=toy_registry).parts["segmenter"].config.frames == 4
+    message = error_of(path, toy_registry, overrides=["segmenter.frames=zero"])
+    assert message.startswith(f"{path} (--set): segmenter.frames: ")
+    with pytest.raises(RecipeError, match="expected KEY.PATH=VALUE"):
+        parse_override("segmenter.frames")
+
+
+def test_replace_parts_drops_old_parameters(tmp_path, toy_registry):
+    path = write(tmp_path, TOY_RECIPE)
+    recipe = load_recipe(path, registry=toy_registry, replace_parts={"segmenter": "window5"})
+    assert recipe.parts["segmenter"].config.frames == 5
+
+
+def test_template_comes_from_the_registry_and_validates(toy_registry):
+    data = template(toy_registry)
+    assert data["tasks"] == ["toy-stack"]
+    assert data["segmenter"] == {"type": "window", "frames": 15}
+    recipe = build_recipe(data, "<template>", registry=toy_registry)
+    assert recipe.resolved() == data
+
+
+def test_missing_default_part_is_explained(tmp_path, toy_registry):
+    data = dict(TOY_RECIPE)
+    del data["planner"]
+    message = error_of(write(tmp_path, data), toy_registry)
+    assert message.endswith("planner: not given, and the default planner 'fcl-rrt' is not installed; "
+                            "available: toy-planner")

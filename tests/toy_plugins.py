@@ -1,0 +1,160 @@
+"""A local plugin with one small, real part of every kind, for registry and recipe tests.
+
+It is registered through `load_registry(extra_plugins=[toy_plugins])`, the same hook calls an
+installed plugin's module gets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+from foci_core import hookimpl
+from foci_core.config import (EmbodimentConfig, GoalHeadConfig, PlannerConfig, PointCloudEncoderConfig,
+                              PolicyConfig, PoseEstimatorConfig, SegmenterConfig, SimulatorConfig,
+                              TextEncoderConfig)
+from foci_core.se3 import Pose
+from foci_core.types import GRIPPER, InteractionKind, InteractionSegment, PoseEstimate, SubtaskSpec, TaskSpec
+
+
+class WindowConfig(SegmenterConfig):
+    frames: int = Field(15, ge=1)
+
+
+class WindowSegmenter:
+    """Last N frames before each subtask end (toy)."""
+
+    def __init__(self, config: WindowConfig):
+        self.config = config
+
+    def segment(self, demo, task):
+        out, prev = [], 0
+        for i, (spec, t_g) in enumerate(zip(task.subtasks, demo.subtask_ends)):
+            out.append(InteractionSegment(i, spec.kind, spec.source, spec.target, spec.instruction,
+                                          max(prev, t_g - self.config.frames), t_g, [], "window"))
+            prev = t_g
+        return out
+
+
+class ToyEstimatorConfig(PoseEstimatorConfig):
+    pass
+
+
+class ToyEstimator:
+    """Privileged pose (toy)."""
+
+    def __init__(self, config):
+        self.config = config
+
+    def estimate(self, observation, name, mesh=None):
+        return PoseEstimate(observation.object_poses[name], 1.0)
+
+
+class ToySimConfig(SimulatorConfig):
+    camera_width: int = 64
+
+
+class ToyTextConfig(TextEncoderConfig):
+    dim: int = 8
+
+
+class ToyText:
+    """Bag of character codes (toy)."""
+
+    def __init__(self, config):
+        self.config = config
+
+    def encode(self, texts):
+        out = np.zeros((len(texts), self.config.dim), np.float32)
+        for i, t in enumerate(texts):
+            for j, c in enumerate(t):
+                out[i, j % self.config.dim] += ord(c) / 1000
+        return out
+
+
+class ToyEmbodiment:
+    """Identity gripper (toy)."""
+
+    def __init__(self, config):
+        self.config = config
+        self.tcp_offset = Pose()
+
+
+TOY_TASK = TaskSpec(
+    name="toy-stack", suite="toy", env_id="Toy-v0", description="stack a toy cube",
+    subtasks=(SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "grasp the cube", "close"),
+              SubtaskSpec(InteractionKind.OOI, "cube", "base", "put the cube on the base", "open")),
+    objects=("cube", "base"))
+
+
+class _Unbuildable:
+    """Registered only for listing tests."""
+
+    def __init__(self, config):
+        self.config = config
+
+
+@hookimpl
+def foci_register_simulator(register):
+    register("toy-sim", _Unbuildable, config=ToySimConfig, summary="toy simulator")
+
+
+@hookimpl
+def foci_register_task(register):
+    register(TOY_TASK, simulator="toy-sim")
+
+
+@hookimpl
+def foci_register_segmenter(register):
+    register("window", WindowSegmenter, config=WindowConfig,
+             aliases={"window5": {"frames": 5}, "w": {}})
+
+
+@hookimpl
+def foci_register_pose_estimator(register):
+    register("toy-gt", ToyEstimator, config=ToyEstimatorConfig)
+
+
+@hookimpl
+def foci_register_pointcloud_encoder(register):
+    register("toy-points", _Unbuildable, config=PointCloudEncoderConfig)
+
+
+@hookimpl
+def foci_register_text_encoder(register):
+    register("toy-text", ToyText, config=ToyTextConfig)
+
+
+@hookimpl
+def foci_register_goal_head(register):
+    register("toy-head", _Unbuildable, config=GoalHeadConfig)
+
+
+@hookimpl
+def foci_register_planner(register):
+    register("toy-planner", _Unbuildable, config=PlannerConfig)
+
+
+@hookimpl
+def foci_register_embodiment(register):
+    register("toy-gripper", ToyEmbodiment, config=EmbodimentConfig)
+
+
+@hookimpl
+def foci_register_policy(register):
+    register("toy-policy", "tests.toy_plugins:_Unbuildable", config=PolicyConfig)
+
+
+TOY_RECIPE = {
+    "name": "toy",
+    "tasks": ["toy-stack"],
+    "simulator": {"type": "toy-sim"},
+    "segmenter": {"type": "window", "frames": 10},
+    "pose_estimator": "toy-gt",
+    "pointcloud_encoder": "toy-points",
+    "text_encoder": {"type": "toy-text"},
+    "goal_head": "toy-head",
+    "planner": "toy-planner",
+    "embodiment": "toy-gripper",
+    "policy": "toy-policy",
+}
