@@ -20,8 +20,9 @@ def print_json(data: Any) -> None:
 
 def print_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
     table = Table(title=title, title_justify="left")
-    for c in columns:
-        table.add_column(c)
+    for i, c in enumerate(columns):
+        # the first columns (names) stay whole; the others wrap in what is left
+        table.add_column(c, no_wrap=i < 2, ratio=2 if i == len(columns) - 1 else None)
     for r in rows:
         table.add_row(*["" if v is None else str(v) for v in r])
     console.print(table)

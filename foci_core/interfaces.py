@@ -118,6 +118,10 @@ class Simulator(Part):
         """Paths of the robot's URDF and SRDF, for kinematics and collision models."""
         raise PluginError(f"simulator {type(self).__name__} gives no robot description")
 
+    def robot_base_pose(self) -> Pose:
+        """World pose of the robot's base link (for the planner's `setup(..., base_pose=)`)."""
+        return Pose()
+
     def close(self) -> None:
         """Free the simulator's resources."""
 
@@ -192,8 +196,12 @@ class MotionPlanner(Part):
     config_class = PlannerConfig
 
     @abc.abstractmethod
-    def setup(self, robot: dict[str, Path], dt: float) -> None:
-        """Load the robot model (URDF/SRDF paths) and the controller's time step."""
+    def setup(self, robot: dict[str, Path], dt: float, base_pose: Pose | None = None) -> None:
+        """Load the robot model (URDF/SRDF paths) and the controller's time step.
+
+        `base_pose` is the robot base's world pose (None: the world origin); every pose the
+        planner takes or returns is in the world frame.
+        """
 
     @abc.abstractmethod
     def inverse_kinematics(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:

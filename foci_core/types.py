@@ -196,6 +196,7 @@ class PlanFailure(str, enum.Enum):
     TIMEOUT = "timeout"
     TRACKING_DISCONTINUITY = "tracking_discontinuity"
     PATH_IN_COLLISION = "path_in_collision"
+    INVALID_INPUT = "invalid_input"  # e.g. a start outside the joint limits
 
 
 @dataclass

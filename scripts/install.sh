@@ -9,6 +9,8 @@ VENV=${FOCI_VENV:-.venv}
 PY=${PYTHON:-python3}
 
 log() { printf '\033[1m[foci install]\033[0m %s\n' "$*"; }
+# pip here warns about every local index folder it cannot read; keep the log to what matters.
+pip_quiet() { "$VENV/bin/python" -m pip "$@" 2>&1 | { grep -v -e "^WARNING: Location" -e "BuildBackendWarning" || true; }; }
 
 if [ ! -x "$VENV/bin/python" ]; then
   log "creating virtual environment $VENV"
@@ -26,10 +28,10 @@ fi
 stamp="$VENV/.foci-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   log "installing Python packages (first time: a few minutes)"
-  "$VENV/bin/python" -m pip install -q --upgrade pip
+  pip_quiet install -q --upgrade pip
   # torch first, pinned: an unpinned torch would pull a multi-GB CUDA build.
-  "$VENV/bin/python" -m pip install -q "torch==2.13.0"
-  "$VENV/bin/python" -m pip install -q -e ".[all,test]"
+  pip_quiet install -q "torch==2.13.0"
+  pip_quiet install -q -e ".[all,test]"
   touch "$stamp"
 fi
 

@@ -3,4 +3,15 @@
 Only light modules (configs) are imported here; implementations load when a part is built.
 """
 
-from foci_core import hookimpl  # noqa: F401
+from foci_core import hookimpl
+
+from .config import PandaGripperConfig, RobotiqGripperConfig
+
+
+@hookimpl
+def foci_register_embodiment(register):
+    register("panda", "foci_embodiments.grippers:PandaGripper", config=PandaGripperConfig,
+             aliases=["franka"], summary="the Franka Panda hand (canonical TCP, identity offset)")
+    register("robotiq", "foci_embodiments.grippers:RobotiqGripper", config=RobotiqGripperConfig,
+             aliases=["robotiq-2f85"],
+             summary="Robotiq 2F-85-like gripper: fixed TCP offset and its own finger geometry")

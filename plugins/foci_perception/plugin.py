@@ -3,4 +3,19 @@
 Only light modules (configs) are imported here; implementations load when a part is built.
 """
 
-from foci_core import hookimpl  # noqa: F401
+from foci_core import hookimpl
+
+from .config import NOISE_LEVELS, GroundTruthConfig, NoisyConfig, RegistrationConfig
+
+
+@hookimpl
+def foci_register_pose_estimator(register):
+    register("gt", "foci_perception.groundtruth:GroundTruthEstimator", config=GroundTruthConfig,
+             aliases={"ground-truth": {}},
+             summary="The simulator's privileged object poses (the 'w/ GT Pose' upper bound)")
+    register("registration", "foci_perception.registration:RegistrationEstimator", config=RegistrationConfig,
+             summary="Mesh to single-view cloud: FPFH + RANSAC hypotheses, ICP, fitness x coverage score")
+    register("noisy", "foci_perception.noisy:NoisyEstimator", config=NoisyConfig,
+             aliases={f"noisy-{level}": {"translation": t, "rotation_deg": r}
+                      for level, (t, r) in NOISE_LEVELS.items()},
+             summary="Another estimator's poses plus seeded uniform noise per axis (mild/medium/hard)")

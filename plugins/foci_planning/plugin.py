@@ -3,4 +3,15 @@
 Only light modules (configs) are imported here; implementations load when a part is built.
 """
 
-from foci_core import hookimpl  # noqa: F401
+from foci_core import hookimpl
+
+from .config import FclRrtConfig, StraightConfig
+
+
+@hookimpl
+def foci_register_planner(register):
+    register("fcl-rrt", "foci_planning.planners:FclRrtPlanner", config=FclRrtConfig,
+             aliases=["rrt-connect"],
+             summary="RRT-Connect with python-fcl collision checks, shortcuts, TOPP-RA timing")
+    register("straight", "foci_planning.planners:StraightPlanner", config=StraightConfig,
+             summary="joint-space line to an IK solution, no collision checking (baseline)")

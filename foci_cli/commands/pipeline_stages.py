@@ -1,0 +1,117 @@
+"""`foci train`, `foci eval` and `foci report`: the pipeline's stages one at a time."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from foci_core.errors import DataFileError, FociError
+from foci_core.pipeline import Pipeline, summarise
+from foci_core.recipe import load_recipe
+from foci_core.runfolder import default_run_dir
+
+from ..console import console, print_json, print_table
+from .recipe import SET_HELP
+
+
+def _summary_table(title: str, summary: dict) -> None:
+    rows = []
+    for task, s in summary["tasks"].items():
+        failures = ", ".join(f"{k}: {v}" for k, v in sorted(s["failures"].items())) or "-"
+        mean = "-" if not s["episodes"] else f"{100 * s['success_mean']:.1f} ± {100 * s['success_std']:.1f}"
+        rows.append([task, mean, s["episodes"], s["runs"], failures])
+    print_table(title, ["task", "success %", "episodes", "runs", "failures"], rows)
+
+
+def _checkpoints(root: Path, tasks: list[str]) -> dict[str, Path]:
+    """Per-task checkpoints from a run folder, its checkpoints/ folder, or one task's folder."""
+    out: dict[str, Path] = {}
+    for task in tasks:
+        for base in (root / "checkpoints" / task, root / task):
+            marker = base / "DONE"
+            if marker.is_file():
+                out[task] = Path(marker.read_text().strip())
+                break
+        else:
+            if len(tasks) == 1 and (root / "policy.json").is_file():
+                out[task] = root
+            else:
+                raise DataFileError(f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
+                                    f"{task}/DONE, {root}/{task}/DONE, or a policy folder with policy.json)")
+    return out
+
+
+def attach(app: typer.Typer) -> None:
+    @app.command("train")
+    def train(
+        recipe_file: Path = typer.Argument(..., help="Recipe YAML file."),
+        out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder (default runs/<recipe name>)."),
+        set_: List[str] = typer.Option([], "--set", help=SET_HELP),
+        fresh: bool = typer.Option(False, "--fresh", help="Collect, segment and train again."),
+    ) -> None:
+        """Collect demos (if missing), segment them and train the policy; resumable."""
+        recipe = load_recipe(recipe_file, set_)
+        out = out or default_run_dir(recipe)
+        results = Pipeline(recipe, out, fresh=fresh, console=console).run(["demos", "segments", "train"])
+        for task, path in results["train"].items():
+            console.print(f"{task}: checkpoint {path}")
+
+    @app.command("eval")
+    def evaluate(
+        recipe_file: Path = typer.Argument(..., help="Recipe YAML file."),
+        checkpoint: Path = typer.Option(..., "--checkpoint", "-c", help="Run folder or checkpoint folder."),
+        episodes: Optional[int] = typer.Option(None, "--episodes", help="Episodes per run (default: the recipe's)."),
+        runs: Optional[int] = typer.Option(None, "--runs", help="Runs (default: the recipe's)."),
+        out: Optional[Path] = typer.Option(None, "--out", "-o", help="Where results go (default: <checkpoint>/eval)."),
+        set_: List[str] = typer.Option([], "--set", help=SET_HELP),
+        fresh: bool = typer.Option(False, "--fresh", help="Discard earlier results instead of resuming."),
+        as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    ) -> None:
+        """Evaluate a trained policy on unseen episodes; one JSONL line per episode, resumable."""
+        overrides = list(set_)
+        if episodes is not None:
+            overrides.append(f"evaluation.episodes={episodes}")
+        if runs is not None:
+            overrides.append(f"evaluation.runs={runs}")
+        recipe = load_recipe(recipe_file, overrides)
+        if not checkpoint.exists():
+            raise DataFileError(f"--checkpoint {checkpoint}: no such folder")
+        out = out or checkpoint / "eval"
+        pipeline = Pipeline(recipe, out, fresh=fresh, console=console)
+        ckpts = _checkpoints(checkpoint, recipe.model.tasks)
+        from foci_core.runfolder import prepare_run_dir
+
+        prepare_run_dir(recipe, out)
+        try:
+            pipeline.stage_evaluate(ckpts)
+        finally:
+            pipeline.parts.close()
+        summary = pipeline.stage_report()
+        if as_json:
+            print_json(summary)
+        else:
+            _summary_table(f"{recipe.name}: evaluation", summary)
+            console.print(f"results: {pipeline.results_path()}")
+
+    @app.command("report")
+    def report(
+        run_dir: Path = typer.Argument(..., help="A run folder (with recipe.yaml and results.jsonl)."),
+        as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    ) -> None:
+        """Rebuild results.json and report.md of a run folder from its results.jsonl."""
+        recipe_path = run_dir / "recipe.yaml"
+        if not recipe_path.is_file():
+            raise DataFileError(f"{run_dir}: not a run folder (no recipe.yaml)")
+        recipe = load_recipe(recipe_path)
+        pipeline = Pipeline(recipe, run_dir, console=console)
+        if not pipeline.results_path().is_file():
+            raise FociError(f"{run_dir}: no results.jsonl yet: run `foci eval` or `foci run` first")
+        summary = pipeline.stage_report()
+        if as_json:
+            print_json(summary)
+        else:
+            _summary_table(f"{recipe.name}: results", summary)
+            console.print(f"report: {run_dir / 'report.md'}")

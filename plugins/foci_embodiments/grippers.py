@@ -1,0 +1,65 @@
+"""Gripper adapters: where each gripper's TCP sits relative to the arm's TCP frame, and its shape.
+
+The arm's TCP frame is the Panda model's `panda_hand_tcp`, fixed to the flange 0.1034 m out along
+z. A skill is learned for the canonical TCP (the Panda hand's grasp point, y = closing direction,
+z = approach). With another gripper mounted, its own grasp point X = `tcp_offset` (in the arm's
+TCP frame) must reach a canonical goal T, so the arm's TCP goes to T @ X^-1 (`to_robot`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from foci_core.interfaces import Embodiment
+from foci_core.se3 import Pose
+from foci_core.types import CollisionObject
+
+from .config import PandaGripperConfig, RobotiqGripperConfig
+
+PANDA_HAND_TCP_LENGTH = 0.1034  # panda_hand -> panda_hand_tcp in panda_v2.urdf
+
+
+class PandaGripper(Embodiment):
+    """The Franka hand: the canonical gripper, so the offset is the identity."""
+
+    config_class = PandaGripperConfig
+
+    @property
+    def tcp_offset(self) -> Pose:
+        return Pose()
+
+
+class RobotiqGripper(Embodiment):
+    """A Robotiq 2F-85-like gripper: longer TCP, optional mount yaw, boxy fingers and housing."""
+
+    config_class = RobotiqGripperConfig
+
+    @property
+    def tcp_offset(self) -> Pose:
+        c = self.config
+        yaw = np.deg2rad(c.mount_yaw_deg)
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0],
+                        [0.0, 0.0, 1.0]])
+        return Pose.from_rt(rot, [0.0, 0.0, c.tcp_length - PANDA_HAND_TCP_LENGTH])
+
+    def finger_geometry(self) -> list[CollisionObject]:
+        """Housing, two finger links with pads and two knuckles, as boxes in this gripper's TCP
+        frame (z towards the fingertips, y the closing direction); sizes follow the 2F-85's
+        published outline (85 mm stroke, ~75 mm deep housing)."""
+        c = self.config
+        flange_z = -c.tcp_length
+        half_gap = 0.5 * c.opening
+
+        def box(name, centre, half):
+            return CollisionObject(name, Pose.from_rt(None, centre), box_half_extents=np.array(half))
+
+        shapes = [
+            # coupling + housing: from the flange to 0.09 m below it
+            box("robotiq_housing", [0.0, 0.0, flange_z + 0.045], [0.0325, 0.0425, 0.045]),
+        ]
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            shapes.append(box(f"robotiq_{side}_knuckle",
+                              [0.0, sign * (half_gap + 0.018), -0.058], [0.011, 0.018, 0.014]))
+            shapes.append(box(f"robotiq_{side}_finger",
+                              [0.0, sign * (half_gap + 0.006), -0.0215], [0.011, 0.006, 0.0325]))
+        return shapes

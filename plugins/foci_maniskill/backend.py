@@ -1,0 +1,76 @@
+"""Start SAPIEN/ManiSkill on whatever Vulkan device this machine has.
+
+ManiSkill parses a render backend string by splitting on ':', so the SwiftShader device
+(`pci:0000:00:00.0`) cannot be named through `render_backend`; `open_env` passes it straight to
+SAPIEN instead. Importing this module configures Vulkan before SAPIEN is loaded.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from typing import Any
+
+from foci_core.errors import EnvironmentProblem
+from foci_core.vulkan import configure_vulkan
+
+DRIVER = configure_vulkan()
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")  # SAPIEN warns when it falls back to its own Vulkan loader
+    import sapien  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import mani_skill.envs  # noqa: E402,F401  (registers ManiSkill's environments)
+import mani_skill.envs.sapien_env as _sapien_env  # noqa: E402
+from mani_skill.envs.utils.system.backend import parse_sim_and_render_backend as _ms_parse  # noqa: E402
+
+NO_DEVICE_HINT = ("no Vulkan rendering device found (SAPIEN needs one even for physics); "
+                  "run `foci doctor` to install the SwiftShader driver")
+
+
+def _parse_with_pci(sim_backend: str, render_backend: str):
+    if isinstance(render_backend, str) and render_backend.startswith("pci:"):
+        info = _ms_parse(sim_backend, "none")
+        info.render_device = sapien.Device(render_backend)
+        info.render_backend = render_backend
+        return info
+    return _ms_parse(sim_backend, render_backend)
+
+
+_sapien_env.parse_sim_and_render_backend = _parse_with_pci
+
+
+@functools.lru_cache(maxsize=None)
+def pick_render_device(preference: str = "auto") -> str:
+    """A render backend string ManiSkill accepts: a CUDA GPU first, else a PCI Vulkan device."""
+    candidates = ["cuda", "pci:0"] if preference == "auto" else [preference]
+    for name in candidates:
+        try:
+            device = sapien.Device(name)
+        except RuntimeError:
+            continue
+        if device.can_render():
+            return "sapien_cuda" if name == "cuda" else f"pci:{device.pci_string}"
+    if preference != "auto":
+        raise EnvironmentProblem(f"render device '{preference}' is not available; use 'auto'. "
+                                 + NO_DEVICE_HINT)
+    raise EnvironmentProblem(NO_DEVICE_HINT)
+
+
+def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
+    """gym.make on the CPU physics backend with a render device picked for this machine."""
+    backend = pick_render_device(render_device)
+    try:
+        return gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos",
+                        sim_backend="physx_cpu", render_backend=backend, **kwargs)
+    except RuntimeError as exc:
+        if "rendering device" in str(exc):
+            raise EnvironmentProblem(NO_DEVICE_HINT) from exc
+        raise
+
+
+def versions() -> dict[str, str]:
+    import mani_skill
+
+    return {"sapien": sapien.__version__, "mani_skill": mani_skill.__version__, "vulkan": DRIVER}

@@ -1,0 +1,49 @@
+"""Parameters of the `maniskill` simulator (light imports only)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, field_validator
+
+from foci_core.config import SimulatorConfig
+
+Vec3 = tuple[float, float, float]
+
+
+class CameraConfig(SimulatorConfig):
+    """The fixed front RGB-D camera (looks at the workspace from the side facing the robot)."""
+
+    width: int = Field(160, ge=16, le=2048)
+    height: int = Field(120, ge=16, le=2048)
+    fov_deg: float = Field(55.0, gt=5.0, lt=170.0)  # vertical field of view
+    eye: Vec3 = (0.55, 0.0, 0.5)
+    target: Vec3 = (-0.05, 0.0, 0.05)
+    near: float = Field(0.01, gt=0.0)
+    far: float = Field(3.0, gt=0.0)
+    depth_noise_std: float = Field(0.0, ge=0.0)  # metres, Gaussian along each ray
+    min_points: int = Field(20, ge=0)  # a cloud with fewer points is reported empty
+
+
+class PerturbationConfig(SimulatorConfig):
+    """Scene changes for robustness studies; all zero = the benchmark's own scenes."""
+
+    camera_position_offset: Vec3 = (0.0, 0.0, 0.0)  # metres, world frame
+    camera_rotation_offset_deg: Vec3 = (0.0, 0.0, 0.0)  # roll, pitch, yaw of the camera
+
+
+class ManiSkillConfig(SimulatorConfig):
+    render_device: str = "auto"  # "auto", "cuda", or a SAPIEN device such as "pci:0"
+    camera: CameraConfig = Field(default_factory=CameraConfig)
+    perturbations: PerturbationConfig = Field(default_factory=PerturbationConfig)
+    record_every_step: bool = True
+    gripper_steps: int = Field(12, ge=1)  # control steps to close or open the gripper
+    max_joint_speed: float = Field(1.2, gt=0.0)  # rad/s for the experts' joint interpolation
+    quality: Literal["minimal"] = "minimal"  # SAPIEN shader pack for the camera
+
+    @field_validator("render_device")
+    @classmethod
+    def _device(cls, v: str) -> str:
+        if v not in ("auto", "cuda") and not v.startswith(("pci:", "cuda:")):
+            raise ValueError("render_device must be 'auto', 'cuda', 'cuda:N' or 'pci:...'")
+        return v

@@ -1,0 +1,166 @@
+"""Scripted experts, one per task, driven by privileged object state.
+
+Each expert runs on a freshly reset `ManiSkillSimulator`, moves with `motion.Mover` and marks the
+start of each subtask after a gripper event (the demo keeps an observation there). A failed
+expert raises `ExpertFailure`; the demo then records `success=False`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from foci_core.se3 import Pose
+
+from .motion import ExpertFailure, Mover, best_box_axis, top_down_grasp, translated
+
+CUBE = 0.04  # edge of the ManiSkill cubes
+
+
+def _m(pose: Pose) -> np.ndarray:
+    return np.asarray(pose.matrix, float)
+
+
+def _grasp_and_lift(mv: Mover, grasp: np.ndarray, approach_height: float = 0.08,
+                    lift: float = 0.1) -> None:
+    mv.move(translated(grasp, [0, 0, approach_height]))
+    mv.move(grasp, speed=0.12, settle=3)
+    mv.gripper(True)
+    mv.sim.mark_subtask_start()
+    mv.move(translated(grasp, [0, 0, lift]), speed=0.15)
+
+
+def _tcp_for_object(mv: Mover, obj_name: str, object_goal: np.ndarray) -> np.ndarray:
+    """TCP pose that puts the held object at `object_goal`, given how it sits in the hand now."""
+    t_src = _m(mv.sim.object_poses()[obj_name])
+    t_ofs = np.linalg.inv(t_src) @ _m(mv.sim.tcp_pose())  # T_ofs = T_src^-1 T_tcp
+    return object_goal @ t_ofs
+
+
+def _cube_grasp(mv: Mover, name: str) -> np.ndarray:
+    pose = _m(mv.sim.object_poses()[name])
+    x_ref = mv.commanded_tcp()[:3, 0]
+    closing = best_box_axis(pose[:3, :3], np.cross(np.array([0.0, 0, -1]), x_ref))
+    return top_down_grasp(pose[:3, 3], closing, x_ref)
+
+
+def _yaw_aligned(held: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """`held`'s rotation turned about z so that its faces are parallel to `reference`'s."""
+    def yaw(r):
+        return np.arctan2(r[1, 0], r[0, 0])
+    d = (yaw(reference) - yaw(held) + np.pi / 4) % (np.pi / 2) - np.pi / 4
+    c, s = np.cos(d), np.sin(d)
+    rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    return rz @ held[:3, :3]
+
+
+def _place(mv: Mover, obj: str, goal_pos: np.ndarray, align_to: np.ndarray | None = None,
+           drop: float = 0.003, hover: float = 0.06) -> None:
+    def tcp_goal() -> np.ndarray:
+        # From the object's pose in the hand now: it may have slipped or rolled since the grasp.
+        held = _m(mv.sim.object_poses()[obj])
+        goal = np.eye(4)
+        goal[:3, :3] = held[:3, :3] if align_to is None else _yaw_aligned(held, align_to)
+        goal[:3, 3] = goal_pos + [0, 0, drop]
+        return _tcp_for_object(mv, obj, goal)
+
+    mv.move(translated(tcp_goal(), [0, 0, hover]))
+    mv.move(tcp_goal(), speed=0.08, settle=4)
+    mv.gripper(False)
+    mv.move(translated(mv.commanded_tcp(), [0, 0, 0.06]), speed=0.15)
+
+
+def stack_cube(mv: Mover) -> None:
+    _grasp_and_lift(mv, _cube_grasp(mv, "cube_a"))
+    b = _m(mv.sim.object_poses()["cube_b"])
+    _place(mv, "cube_a", b[:3, 3] + [0, 0, CUBE], align_to=b)
+
+
+def place_sphere(mv: Mover) -> None:
+    sphere = _m(mv.sim.object_poses()["sphere"])
+    x_ref = mv.commanded_tcp()[:3, 0]
+    grasp = top_down_grasp(sphere[:3, 3], np.cross([0.0, 0, -1], x_ref), x_ref)
+    _grasp_and_lift(mv, grasp)
+    env = mv.sim.env
+    bin_pos = _m(mv.sim.object_poses()["bin"])[:3, 3]
+    # Sphere centre resting on the bin floor: the floor's top plus the radius.
+    rest = bin_pos + [0, 0, float(env.radius) + float(env.block_half_size[0])]
+    _place(mv, "sphere", rest, drop=0.002)
+
+
+def stack_pyramid(mv: Mover) -> None:
+    _grasp_and_lift(mv, _cube_grasp(mv, "cube_a"))
+    poses = mv.sim.object_poses()
+    a, b = _m(poses["cube_a"]), _m(poses["cube_b"])
+    # B's face towards A, of those across the fingers' closing axis: opening the gripper then
+    # cannot knock B away.
+    closing = mv.commanded_tcp()[:3, 1]
+    faces = [f for f in (b[:3, 0], b[:3, 1], -b[:3, 0], -b[:3, 1]) if abs(f @ closing) < 0.75]
+    side = max(faces, key=lambda f: float(f @ (a[:3, 3] - b[:3, 3])))
+    a_goal = b[:3, 3] + side * (CUBE + 0.002)
+    a_goal[2] = b[2, 3]
+    _place(mv, "cube_a", a_goal, align_to=b)
+    mv.sim.mark_subtask_start()
+    _grasp_and_lift(mv, _cube_grasp(mv, "cube_c"), lift=0.12)
+    poses = mv.sim.object_poses()
+    a, b = _m(poses["cube_a"]), _m(poses["cube_b"])
+    top = 0.5 * (a[:3, 3] + b[:3, 3]) + [0, 0, CUBE]
+    _place(mv, "cube_c", top, align_to=b, hover=0.05)
+
+
+def peg_insertion(mv: Mover) -> None:
+    env = mv.sim.env
+    half_len = float(env.peg_half_sizes[0, 0])
+    peg = _m(mv.sim.object_poses()["peg"])
+    x_ref = mv.commanded_tcp()[:3, 0]
+    # Grasp 5 cm behind the middle: near the centre of mass, yet the fingers stay clear of the
+    # box when the head reaches the hole's centre (the box face is at the peg's middle then).
+    center = peg[:3, 3] - peg[:3, 0] * 0.05
+    _grasp_and_lift(mv, top_down_grasp(center, peg[:3, 1], x_ref), lift=0.1)
+    goal = _m(Pose.from_pos_quat(env.goal_pose.p[0].numpy(), env.goal_pose.q[0].numpy(), "wxyz"))
+    back = np.eye(4)
+    back[0, 3] = -(half_len + 0.015)  # peg head 1.5 cm in front of the hole's entry
+    pre = goal @ back
+    mv.move(_tcp_for_object(mv, "peg", pre))
+    _servo(mv, "peg", pre, iterations=3)
+    push = np.eye(4)
+    push[0, 3] = 0.02  # head 2 cm past the hole's centre; the check needs >= -1.5 cm
+    _shift_with_object(mv, "peg", pre, goal @ push, speed=0.04)
+    _servo(mv, "peg", goal @ push, iterations=2)  # friction in the hole holds the peg back
+
+
+def _servo(mv: Mover, obj: str, desired: np.ndarray, iterations: int = 3) -> None:
+    """Correct the commanded TCP by the held object's pose error (absorbs slip and arm sag)."""
+    for _ in range(iterations):
+        actual = _m(mv.sim.object_poses()[obj])
+        delta = desired @ np.linalg.inv(actual)
+        mv.move(delta @ mv.commanded_tcp(), speed=0.04, settle=3)
+
+
+def _shift_with_object(mv: Mover, obj: str, current: np.ndarray, desired: np.ndarray,
+                       speed: float) -> None:
+    """Move the commanded TCP by the motion that takes the held object from `current` to `desired`."""
+    mv.move(desired @ np.linalg.inv(current) @ mv.commanded_tcp(), speed=speed, settle=5)
+
+EXPERTS: dict[str, Callable[[Mover], None]] = {
+    "stack-cube": stack_cube,
+    "place-sphere": place_sphere,
+    "stack-pyramid": stack_pyramid,
+    "peg-insertion": peg_insertion,
+}
+
+
+def run_expert(sim, task_name: str) -> bool:
+    """Run the expert of `task_name` on `sim` (already reset); False if it could not move."""
+    expert = EXPERTS.get(task_name)
+    if expert is None:
+        from foci_core.errors import PluginError
+
+        raise PluginError(f"no scripted expert for task '{task_name}'; experts: {', '.join(sorted(EXPERTS))}")
+    try:
+        expert(Mover(sim))
+    except ExpertFailure as exc:
+        sim.expert_failure = str(exc)
+        return False
+    return True

@@ -1,0 +1,280 @@
+"""The `maniskill` simulator: ManiSkill3 tasks on CPU physics with the Panda and a front camera."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from foci_core.errors import PluginError
+from foci_core.interfaces import Simulator
+from foci_core.se3 import Pose
+from foci_core.types import (
+    CollisionObject,
+    Demo,
+    JointTrajectory,
+    Mesh,
+    Observation,
+    TaskSpec,
+)
+
+from . import backend
+from .camera import FrontCamera
+from .config import ManiSkillConfig
+from .kinematics import ARM_DOF, PandaKinematics
+from .tasks import RUNTIMES, TaskRuntime
+
+OPEN, CLOSED = 1.0, -1.0  # pd_joint_pos gripper action
+_NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
+
+
+def _pose_of(raw: Any) -> Pose:
+    raw = np.asarray(raw.cpu().numpy() if hasattr(raw, "cpu") else raw, dtype=float).reshape(-1, 7)[0]
+    return Pose.from_pos_quat(raw[:3], raw[3:], order="wxyz")
+
+
+def _entity_ids(obj: Any) -> list[int]:
+    """Per-scene render ids of a ManiSkill Actor or Link (segmentation labels)."""
+    ids = []
+    for o in obj._objs:
+        entity = getattr(o, "entity", o)
+        ids.append(int(entity.per_scene_id))
+    return ids
+
+
+def _physx_component(obj: Any):
+    o = obj._objs[0]
+    if hasattr(o, "get_collision_shapes"):
+        return o  # an articulation link component
+    import sapien
+
+    return o.find_component_by_type(sapien.physx.PhysxRigidBaseComponent)
+
+
+class ManiSkillSimulator(Simulator):
+    """ManiSkill3 (SAPIEN) on the CPU physics backend: Panda, pd_joint_pos, one front RGB-D camera."""
+
+    config_class = ManiSkillConfig
+
+    def __init__(self, config: ManiSkillConfig | None = None):
+        super().__init__(config)
+        self._env = None
+        self._runtime: TaskRuntime | None = None
+        self._camera: FrontCamera | None = None
+        self._camera_scene = None
+        self._kin: PandaKinematics | None = None
+        self._closed = False
+        self._rng = np.random.default_rng(0)
+        self._log: list[dict[str, Any]] = []
+        self._events: list[tuple[int, str]] = []
+        self._observations: dict[int, Observation] = {}
+
+    # ------------------------------------------------------------------ set-up
+    def _runtime_for(self, task: TaskSpec) -> TaskRuntime:
+        runtime = RUNTIMES.get(task.name)
+        if runtime is None:
+            raise PluginError(f"the maniskill simulator does not run task '{task.name}'; "
+                              f"it runs: {', '.join(sorted(RUNTIMES))}")
+        return runtime
+
+    def _open(self, runtime: TaskRuntime) -> None:
+        if self._runtime is not None and self._runtime.spec.env_id == runtime.spec.env_id:
+            return
+        self.close()
+        if runtime.spec.env_id.startswith("Foci"):
+            from . import envs  # noqa: F401  (registers the procedural environments)
+        self._env = backend.open_env(runtime.spec.env_id, render_device=self.config.render_device,
+                                     robot_uids=runtime.robot_uid, max_episode_steps=100_000)
+        self._runtime = runtime
+
+    @property
+    def env(self):
+        if self._env is None:
+            raise PluginError("the simulator has no episode yet: call reset(task, seed) first")
+        return self._env.unwrapped
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.env.control_freq
+
+    def _actor(self, name: str):
+        try:
+            return getattr(self.env, self._runtime.actors[name])
+        except KeyError:
+            raise PluginError(f"task '{self._runtime.spec.name}' has no object '{name}'; "
+                              f"objects: {', '.join(self._runtime.actors)}") from None
+
+    def _ensure_camera(self) -> FrontCamera:
+        scene = self.env.scene.sub_scenes[0]
+        if self._camera is None or self._camera_scene is not scene:  # rebuilt by a reconfigure
+            self._camera = FrontCamera(scene, self.config.camera, self.config.perturbations)
+            self._camera_scene = scene
+        return self._camera
+
+    def kinematics(self) -> PandaKinematics:
+        if self._kin is None:
+            self._kin = PandaKinematics(Path(self.env.agent.urdf_path), _pose_of(self.env.agent.robot.pose.raw_pose))
+        return self._kin
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, task: TaskSpec, seed: int) -> Observation:
+        runtime = self._runtime_for(task)
+        self._open(runtime)
+        self._env.reset(seed=int(seed))
+        self._kin = None
+        self._closed = False
+        self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
+        self._log = [self._record()]
+        self._events = []
+        obs = self.observe()
+        self._observations = {0: obs}
+        return obs
+
+    def _record(self) -> dict[str, Any]:
+        return {"tcp": self.tcp_pose().matrix, "qpos": self.qpos(), "gripper": self._closed,
+                "objects": {n: p.matrix for n, p in self.object_poses().items()}}
+
+    def observe(self, with_rgb: bool = False) -> Observation:
+        camera = self._ensure_camera()
+        ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.actors}
+        clouds, rgb = camera.capture(ids, self._rng, with_rgb=with_rgb)
+        return Observation(step=len(self._log) - 1, clouds=clouds, camera=camera.info(),
+                           tcp_pose=self.tcp_pose(), gripper_closed=self._closed, qpos=self.qpos(),
+                           object_poses=self.object_poses(), rgb=rgb)
+
+    def object_poses(self) -> dict[str, Pose]:
+        return {n: _pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.actors}
+
+    def object_mesh(self, name: str) -> Mesh:
+        from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
+
+        mesh = get_component_mesh(_physx_component(self._actor(name)), to_world_frame=False)
+        if mesh is None:
+            raise PluginError(f"object '{name}' has no collision geometry")
+        return Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))
+
+    def collision_objects(self) -> list[CollisionObject]:
+        from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
+
+        out = []
+        task_actor_attrs = set(self._runtime.actors.values())
+        for name, actor in self.env.scene.actors.items():
+            if name == "ground":
+                continue  # an infinite plane; the table is the robot's floor
+            mesh = get_component_mesh(_physx_component(actor), to_world_frame=False)
+            if mesh is None:
+                continue
+            out.append(CollisionObject(name, _pose_of(actor.pose.raw_pose),
+                                       Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))))
+        known = {o.name for o in out}
+        for name in self._runtime.actors:  # articulation links are not in scene.actors
+            if self._runtime.actors[name] in task_actor_attrs and self._actor(name).name not in known:
+                out.append(CollisionObject(name, self.object_poses()[name], self.object_mesh(name)))
+        return out
+
+    def qpos(self) -> np.ndarray:
+        return self.env.agent.robot.get_qpos()[0, :ARM_DOF].cpu().numpy().astype(float)
+
+    def tcp_pose(self) -> Pose:
+        return _pose_of(self.env.agent.tcp.pose.raw_pose)
+
+    def gripper_closed(self) -> bool:
+        return self._closed
+
+    def is_grasping(self, name: str) -> bool:
+        return bool(self.env.agent.is_grasping(self._actor(name))[0])
+
+    def success(self) -> bool:
+        return bool(self.env.evaluate()["success"][0])
+
+    def robot_description(self) -> dict[str, Path]:
+        urdf = Path(self.env.agent.urdf_path)
+        return {"urdf": urdf, "srdf": urdf.with_suffix(".srdf")}
+
+    # ------------------------------------------------------------------ acting
+    def _step(self, q_arm: np.ndarray, closed: bool) -> None:
+        action = np.concatenate([np.asarray(q_arm, float), [CLOSED if closed else OPEN]])
+        self._env.step(action.astype(np.float32))
+        self._closed = bool(closed)
+        self._log.append(self._record())
+
+    def _records(self, start: int) -> dict[str, Any]:
+        part = self._log[start:]
+        names = list(self._runtime.actors)
+        return {"tcp": Pose(np.stack([r["tcp"] for r in part])) if part else Pose.identity((0,)),
+                "qpos": np.array([r["qpos"] for r in part]).reshape(len(part), ARM_DOF),
+                "gripper_closed": np.array([r["gripper"] for r in part], bool),
+                "objects": {n: Pose(np.stack([r["objects"][n] for r in part])) for n in names} if part else {}}
+
+    def execute(self, trajectory: JointTrajectory) -> dict[str, Any]:
+        positions = np.asarray(trajectory.positions, float)
+        if positions.ndim != 2 or positions.shape[1] != ARM_DOF:
+            raise PluginError(f"joint trajectory must be (K, {ARM_DOF}); got {positions.shape}")
+        start = len(self._log)
+        for q, closed in zip(positions, np.asarray(trajectory.gripper_closed, bool)):
+            if closed != self._closed:
+                self._events.append((len(self._log) - 1, "close" if closed else "open"))
+            self._step(q, closed)
+        return self._records(start)
+
+    def set_gripper(self, closed: bool, steps: int | None = None) -> dict[str, Any]:
+        steps = self.config.gripper_steps if steps is None else steps
+        hold = self._held_target()
+        return self.execute(JointTrajectory(np.repeat(hold[None], steps, 0), np.full(steps, closed), self.dt))
+
+    def _held_target(self) -> np.ndarray:
+        """The arm's current joint target (not its sagging measured state) to hold still."""
+        target = self.env.agent.controller.controllers["arm"]._target_qpos
+        return target[0].cpu().numpy().astype(float)
+
+    def mark_subtask_start(self) -> None:
+        """Render the observation at which the next subtask starts (kept in the demo)."""
+        self._observations[len(self._log) - 1] = self.observe()
+
+    # ------------------------------------------------------------------ demos
+    def expert_demo(self, task: TaskSpec, seed: int) -> Demo:
+        from .experts import run_expert
+
+        started = time.perf_counter()
+        self.reset(task, seed)
+        run_expert(self, task.name)
+        # let things come to rest so the env's static checks apply
+        self.execute(JointTrajectory(np.repeat(self._held_target()[None], 5, 0), np.full(5, self._closed), self.dt))
+        return self.current_demo(task, seed, seconds=time.perf_counter() - started)
+
+    def current_demo(self, task: TaskSpec, seed: int, seconds: float = 0.0) -> Demo:
+        """The episode recorded since the last reset, as a demo."""
+        rec = self._records(0)
+        ends = subtask_ends(task, self._events, len(self._log))
+        return Demo(task=task.name, seed=int(seed), tcp_poses=rec["tcp"], gripper_closed=rec["gripper_closed"],
+                    qpos=rec["qpos"], object_poses=rec["objects"], subtask_ends=ends,
+                    observations=dict(self._observations), success=self.success(),
+                    meta={"env_id": task.env_id, "robot_uid": self._runtime.robot_uid,
+                          "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
+                          "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),
+                          "events": [[int(i), e] for i, e in self._events], **backend.versions()})
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+        self._env = None
+        self._runtime = None
+        self._camera = None
+        self._camera_scene = None
+        self._kin = None
+
+
+def subtask_ends(task: TaskSpec, events: list[tuple[int, str]], length: int) -> list[int]:
+    """t_g of each subtask: the step before its gripper event fired, else the demo's last step."""
+    ends, cursor = [], 0
+    for sub in task.subtasks:
+        t = length - 1
+        if sub.gripper_event in ("close", "open"):
+            for k in range(cursor, len(events)):
+                if events[k][1] == sub.gripper_event:
+                    t, cursor = events[k][0], k + 1
+                    break
+        ends.append(int(t))
+    return ends

@@ -1,0 +1,79 @@
+"""The `relational` task suite: which ManiSkill environment each task runs and its subtasks.
+
+Pure data (no SAPIEN import), so `foci tasks` stays fast. `TaskRuntime` adds what the simulator
+needs to find each task object in the environment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from foci_core.types import GRIPPER, InteractionKind, SubtaskSpec, TaskSpec
+
+SUITE = "relational"
+GOI, OOI = InteractionKind.GOI, InteractionKind.OOI
+
+
+def _grasp(target: str, what: str) -> SubtaskSpec:
+    return SubtaskSpec(GOI, GRIPPER, target, f"pick up the {what}", "close")
+
+
+@dataclass(frozen=True)
+class TaskRuntime:
+    spec: TaskSpec
+    robot_uid: str  # ManiSkill robot: PegInsertionSide/PlugCharger accept only panda_wristcam
+    actors: dict[str, str]  # foci object name -> attribute of the ManiSkill env (actor or link)
+
+
+def _task(name, env_id, description, subtasks, actors, robot_uid="panda", symmetries=None):
+    spec = TaskSpec(name=name, suite=SUITE, env_id=env_id, description=description,
+                    subtasks=tuple(subtasks), objects=tuple(actors), robot="panda",
+                    symmetries=dict(symmetries or {}))
+    return TaskRuntime(spec, robot_uid, dict(actors))
+
+
+RUNTIMES: dict[str, TaskRuntime] = {r.spec.name: r for r in [
+    _task("stack-cube", "StackCube-v1", "Stack the red cube on the green cube.",
+          [_grasp("cube_a", "red cube"),
+           SubtaskSpec(OOI, "cube_a", "cube_b", "stack the red cube on the green cube", "open")],
+          {"cube_a": "cubeA", "cube_b": "cubeB"}, symmetries={"cube_a": "cube", "cube_b": "cube"}),
+    _task("place-sphere", "PlaceSphere-v1", "Place the blue sphere into the shallow bin.",
+          [_grasp("sphere", "blue sphere"),
+           SubtaskSpec(OOI, "sphere", "bin", "place the sphere in the bin", "open")],
+          {"sphere": "obj", "bin": "bin"}, symmetries={"sphere": "sphere"}),
+    _task("stack-pyramid", "StackPyramid-v1",
+          "Put the red cube next to the green cube, then the blue cube on top of both.",
+          [_grasp("cube_a", "red cube"),
+           SubtaskSpec(OOI, "cube_a", "cube_b", "place the red cube next to the green cube", "open"),
+           _grasp("cube_c", "blue cube"),
+           SubtaskSpec(OOI, "cube_c", "cube_b", "stack the blue cube on the red and green cubes",
+                       "open")],
+          {"cube_a": "cubeA", "cube_b": "cubeB", "cube_c": "cubeC"},
+          symmetries={"cube_a": "cube", "cube_b": "cube", "cube_c": "cube"}),
+    _task("peg-insertion", "PegInsertionSide-v1", "Insert the peg sideways into the hole of the box.",
+          [_grasp("peg", "peg"),
+           SubtaskSpec(OOI, "peg", "box", "insert the peg into the hole", "none")],
+          {"peg": "peg", "box": "box"}, robot_uid="panda_wristcam"),
+    _task("plug-charger", "PlugCharger-v1", "Plug the charger into the wall receptacle.",
+          [_grasp("charger", "charger"),
+           SubtaskSpec(OOI, "charger", "receptacle", "plug the charger into the receptacle", "none")],
+          {"charger": "charger", "receptacle": "receptacle"}, robot_uid="panda_wristcam"),
+    _task("pull-cube-tool", "PullCubeTool-v1", "Use the L-shaped tool to pull the cube closer.",
+          [_grasp("tool", "L-shaped tool"),
+           SubtaskSpec(OOI, "tool", "cube", "pull the cube towards the robot with the tool", "none")],
+          {"tool": "l_shape_tool", "cube": "cube"}, symmetries={"cube": "cube"}),
+    _task("poke-cube", "PokeCube-v1", "Grasp the peg and poke the cube into the goal region.",
+          [_grasp("peg", "peg"),
+           SubtaskSpec(OOI, "peg", "cube", "push the cube to the goal with the peg", "none")],
+          {"peg": "peg", "cube": "cube"}, symmetries={"cube": "cube"}),
+    _task("open-drawer", "FociOpenDrawer-v1", "Pull the cabinet's drawer open by its handle.",
+          [SubtaskSpec(GOI, GRIPPER, "handle", "grasp the drawer handle", "close"),
+           SubtaskSpec(OOI, "handle", "cabinet", "pull the drawer open", "open")],
+          {"handle": "handle_link", "cabinet": "cabinet_link"}),
+    _task("turn-tap", "FociTurnTap-v1", "Turn the tap's lever handle past the target angle.",
+          [SubtaskSpec(GOI, GRIPPER, "handle", "grasp the tap handle", "close"),
+           SubtaskSpec(OOI, "handle", "tap", "turn the tap handle", "open")],
+          {"handle": "handle_link", "tap": "base_link"}),
+]}
+
+TASKS: list[TaskSpec] = [r.spec for r in RUNTIMES.values()]

@@ -1,0 +1,55 @@
+"""Parameters of the pose estimators (recipe keys). Light imports only."""
+
+from __future__ import annotations
+
+from typing import Any, Literal, Optional
+
+from pydantic import Field
+
+from foci_core.config import PoseEstimatorConfig
+
+# Bounds of the uniform per-axis noise of the paper's robustness study: (metres, degrees).
+NOISE_LEVELS: dict[str, tuple[float, float]] = {
+    "mild": (0.005, 2.0),
+    "medium": (0.01, 5.0),
+    "hard": (0.02, 10.0),
+}
+
+
+class GroundTruthConfig(PoseEstimatorConfig):
+    """The simulator's privileged poses; nothing to set."""
+
+
+class RegistrationConfig(PoseEstimatorConfig):
+    voxel_size: Optional[float] = Field(
+        None, gt=0, description="Downsampling voxel (m); None: the mesh's diagonal / 25, within "
+                                "[min_voxel, max_voxel].")
+    min_voxel: float = Field(0.002, gt=0, description="Smallest automatic voxel (m).")
+    max_voxel: float = Field(0.01, gt=0, description="Largest automatic voxel (m).")
+    model_points: int = Field(4000, ge=200, description="Points sampled on the mesh surface.")
+    min_points: int = Field(15, ge=3, description="Fewer observed points than this: no estimate.")
+    global_method: Literal["ransac", "fgr", "both", "none"] = Field(
+        "ransac", description="FPFH-based global registration giving hypotheses besides the grid.")
+    ransac_iterations: int = Field(20000, ge=100, description="RANSAC iterations on FPFH matches.")
+    ransac_hypotheses: int = Field(4, ge=1, description="Best distinct RANSAC poses kept.")
+    rotation_grid: int = Field(48, ge=0, description="Extra hypotheses: rotations spread over SO(3) "
+                                                    "placed at the observed centroid (0: none).")
+    coarse_iterations: int = Field(12, ge=1, description="ICP iterations per hypothesis.")
+    refine_top: int = Field(4, ge=1, description="Hypotheses refined by the fine ICP.")
+    fine_iterations: int = Field(40, ge=1, description="Fine ICP iterations.")
+    refinement: Literal["point-to-plane", "gicp"] = Field(
+        "point-to-plane", description="Fine ICP variant: point-to-plane or Generalized ICP.")
+    inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
+    use_camera: bool = Field(True, description="Score how much of the camera-facing model surface "
+                                               "is observed (needs Observation.camera).")
+    seed: int = Field(0, description="Seed of RANSAC sampling.")
+
+
+class NoisyConfig(PoseEstimatorConfig):
+    base: str = Field("gt", description="The estimator whose poses get noise (any registered name).")
+    base_params: dict[str, Any] = Field(default_factory=dict, description="Parameters of `base`.")
+    translation: float = Field(NOISE_LEVELS["medium"][0], ge=0,
+                               description="Bound of the uniform noise on each world axis (m).")
+    rotation_deg: float = Field(NOISE_LEVELS["medium"][1], ge=0, le=180,
+                                description="Bound of the uniform noise about each world axis (deg).")
+    seed: int = Field(0, description="Seed of the noise; each object name draws its own stream.")

@@ -1,0 +1,26 @@
+"""The simulator's privileged object poses: the paper's "w/ GT Pose" upper bound."""
+
+from __future__ import annotations
+
+from foci_core.errors import FociError
+from foci_core.interfaces import PoseEstimator
+from foci_core.types import GRIPPER, Mesh, Observation, PoseEstimate
+
+from .config import GroundTruthConfig
+
+
+class GroundTruthEstimator(PoseEstimator):
+    """Privileged simulator poses (Observation.object_poses), confidence 1."""
+
+    config_class = GroundTruthConfig
+
+    def estimate(self, observation: Observation, name: str, mesh: Mesh | None = None) -> PoseEstimate:
+        if name == GRIPPER:
+            return PoseEstimate(observation.tcp_pose.copy(), 1.0, {"estimator": "gt", "source": "tcp"})
+        try:
+            pose = observation.object_poses[name]
+        except KeyError:
+            known = ", ".join(sorted(observation.object_poses)) or "none"
+            raise FociError(f"pose estimator 'gt': the observation has no pose of '{name}'; "
+                            f"objects: {known}") from None
+        return PoseEstimate(pose.copy(), 1.0, {"estimator": "gt"})

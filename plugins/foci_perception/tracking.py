@@ -1,0 +1,178 @@
+"""Object poses along a whole demo from the few frames where they were estimated.
+
+A demo stores observations only at some steps (its first frame and each subtask start), and a
+single-view estimate may be missing or noisy. Following the paper's appendix, objects are taken
+to be rigid and the grasp rigid:
+
+- while the gripper holds an object (from the end of the subtask that closes on it to the end of
+  the next subtask that opens), its pose is the TCP pose composed with one fixed grasp offset
+  `T_ofs = T_tcp^-1 T_obj`, averaged over every estimate available during the grasp (or, with
+  none, taken from the last pose before it). This fills the gaps and removes per-frame drift;
+- otherwise the object is at rest: each frame takes the latest known pose (observed, or where the
+  gripper left it), and frames before the first estimate take that first estimate.
+
+For a symmetric object every estimate is first turned into the symmetric equivalent nearest the
+previous known pose, so that the object's frame does not jump between equivalent choices.
+
+    tracks = demo_tracks(demo, task, estimator, meshes)
+    tracks["peg"].poses  # Pose (T,)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from foci_core.errors import FociError
+from foci_core.interfaces import PoseEstimator
+from foci_core.se3 import Pose
+from foci_core.symmetry import equivalent_nearest, get_symmetry
+from foci_core.types import Demo, InteractionKind, Mesh, PoseEstimate, TaskSpec
+
+OBSERVED, CARRIED, AT_REST = "observed", "carried", "at-rest"
+
+
+@dataclass
+class PoseTrack:
+    """One object's pose at every step of a demo, and where each came from."""
+
+    name: str
+    poses: Pose  # (T,)
+    origin: np.ndarray  # (T,) str: "observed", "carried" (with the gripper) or "at-rest" (held over)
+    confidence: np.ndarray  # (T,) the confidence of the estimate(s) each pose rests on
+    grasp_offset: list[Pose]  # T_tcp^-1 T_obj of each grasp, in order
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+
+def grasp_intervals(task: TaskSpec, demo: Demo) -> dict[str, list[tuple[int, int]]]:
+    """Steps [t_close, t_open] during which each object is held, from the task's gripper events:
+    a GOI subtask ending in "close" grasps its target; the next subtask ending in "open" (or the
+    demo's end) releases it."""
+    if len(demo.subtask_ends) != len(task.subtasks):
+        raise FociError(f"demo of '{demo.task}' (seed {demo.seed}) has {len(demo.subtask_ends)} subtask ends "
+                        f"but task '{task.name}' has {len(task.subtasks)} subtasks")
+    out: dict[str, list[tuple[int, int]]] = {}
+    last = demo.length - 1
+    for i, sub in enumerate(task.subtasks):
+        if sub.gripper_event != "close" or sub.kind != InteractionKind.GOI:
+            continue
+        start = int(demo.subtask_ends[i])
+        end = last
+        for j in range(i + 1, len(task.subtasks)):
+            if task.subtasks[j].gripper_event == "open":
+                end = int(demo.subtask_ends[j])
+                break
+        out.setdefault(sub.target, []).append((start, min(end, last)))
+    return out
+
+
+def mean_pose(poses: Sequence[Pose], weights: Sequence[float] | None = None) -> Pose:
+    """Weighted mean: translations averaged, rotations by the chordal L2 mean (projected onto
+    SO(3) by SVD). Meant for poses that are close to each other."""
+    w = np.ones(len(poses)) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    mats = np.stack([p.matrix for p in poses])
+    u, _, vt = np.linalg.svd(np.einsum("k,kij->ij", w, mats[:, :3, :3]))
+    rot = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+    return Pose.from_rt(rot, np.einsum("k,ki->i", w, mats[:, :3, 3]))
+
+
+def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], tcp_poses: Pose | None = None,
+                 grasps: Sequence[tuple[int, int]] = (), symmetry: str | None = None,
+                 min_confidence: float = 0.3) -> PoseTrack:
+    """The pose of `name` at each of `length` steps from `estimates` (step -> estimate), the TCP
+    poses (T,) and the steps [t_close, t_open] it is held (see the module's docstring).
+    Estimates below `min_confidence` are ignored; with none left, a FociError."""
+    sym = get_symmetry(symmetry, where=f"symmetry of '{name}'")
+    usable = {int(t): e for t, e in sorted(estimates.items()) if e.confidence >= min_confidence and 0 <= t < length}
+    if not usable:
+        raise FociError(f"no pose estimate of '{name}' with confidence >= {min_confidence} "
+                        f"(steps tried: {sorted(estimates) or 'none'})")
+    if grasps and tcp_poses is None:
+        raise ValueError("carrying a grasped object needs the TCP poses")
+    held = np.zeros(length, dtype=bool)
+    for start, end in grasps:
+        held[start:end + 1] = True
+
+    poses = np.zeros((length, 4, 4))
+    known = np.zeros(length, dtype=bool)
+    origin = np.full(length, AT_REST, dtype=object)
+    confidence = np.zeros(length)
+    offsets: list[Pose] = []
+
+    def folded(pose: Pose, reference: Pose | None) -> Pose:
+        if reference is None or sym.is_trivial:
+            return pose
+        return Pose.from_rt(equivalent_nearest(pose.rotation, reference.rotation, sym), pose.translation)
+
+    previous: Pose | None = None
+    grasp_iter = iter(sorted(grasps))
+    next_grasp = next(grasp_iter, None)
+    t = 0
+    current_conf = 0.0
+    while t < length:
+        if next_grasp is not None and t >= next_grasp[0]:
+            start, end = next_grasp
+            inside = [(s, e) for s, e in usable.items() if start <= s <= end]
+            reference = None if previous is None else tcp_poses[start].inv() @ previous
+            candidates = [(tcp_poses[s].inv() @ e.pose, e.confidence) for s, e in inside]
+            if reference is None and candidates:
+                reference = candidates[0][0]
+            if candidates:
+                offset = mean_pose([folded(o, reference) for o, _ in candidates], [c for _, c in candidates])
+                conf = float(np.mean([c for _, c in candidates]))
+            elif reference is not None:
+                offset, conf = reference, current_conf
+            else:  # held from the start and never seen: wait for a later estimate
+                offset = None
+            if offset is not None:
+                offsets.append(offset)
+                poses[start:end + 1] = (tcp_poses[start:end + 1] @ offset).matrix
+                known[start:end + 1] = True
+                origin[start:end + 1] = CARRIED
+                confidence[start:end + 1] = conf
+                previous, current_conf = Pose(poses[end]), conf
+            next_grasp = next(grasp_iter, None)
+            t = end + 1
+            continue
+        if t in usable and not held[t]:
+            pose = folded(usable[t].pose, previous)
+            poses[t], known[t], origin[t] = pose.matrix, True, OBSERVED
+            previous, current_conf = pose, usable[t].confidence
+            confidence[t] = current_conf
+        elif previous is not None:
+            poses[t], known[t], confidence[t] = previous.matrix, True, current_conf
+        t += 1
+    if not known.any():
+        raise FociError(f"'{name}' is held for the whole demo and never estimated during the grasp")
+    first = int(np.argmax(known))
+    poses[:first], confidence[:first] = poses[first], confidence[first]  # at rest before the first estimate
+    return PoseTrack(name, Pose(poses), origin.astype(str), confidence, offsets)
+
+
+def demo_estimates(demo: Demo, estimator: PoseEstimator, names: Sequence[str],
+                   meshes: Mapping[str, Mesh] | None = None) -> dict[str, dict[int, PoseEstimate]]:
+    """`estimator` run on every observation stored in the demo: name -> step -> estimate."""
+    meshes = meshes or {}
+    out: dict[str, dict[int, PoseEstimate]] = {name: {} for name in names}
+    for step, obs in sorted(demo.observations.items()):
+        for name in names:
+            if name in obs.clouds or name in obs.object_poses:
+                out[name][int(step)] = estimator.estimate(obs, name, meshes.get(name))
+    return out
+
+
+def demo_tracks(demo: Demo, task: TaskSpec, estimator: PoseEstimator, meshes: Mapping[str, Mesh] | None = None,
+                names: Sequence[str] | None = None, min_confidence: float = 0.3) -> dict[str, PoseTrack]:
+    """Poses of the task's objects (or `names`) at every step of `demo`, estimated by `estimator`
+    on the demo's stored observations and carried with the gripper while grasped."""
+    names = list(task.objects if names is None else names)
+    estimates = demo_estimates(demo, estimator, names, meshes)
+    grasps = grasp_intervals(task, demo)
+    return {name: track_object(name, demo.length, estimates[name], demo.tcp_poses, grasps.get(name, ()),
+                               task.symmetries.get(name), min_confidence)
+            for name in names}

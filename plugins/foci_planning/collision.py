@@ -1,0 +1,306 @@
+"""Collision checking of the Panda against a planning scene with python-fcl.
+
+`RobotCollisionModel` holds the arm's link shapes (URDF collision meshes as convex hulls), the
+self-collision pairs left after the SRDF's disabled pairs, and optionally a gripper's own geometry
+in place of the Panda hand. `CollisionChecker` binds it to one `PlanningScene`: the static
+obstacles, the object held in the hand (attached to the TCP) and the pairs allowed to touch.
+
+Names in `PlanningScene.allowed_contacts` are obstacle names, the attached object's name, robot
+link names, or the groups "gripper" (hand and fingers) and "robot" (every link).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+
+import fcl
+import numpy as np
+
+from foci_core.se3 import Pose
+from foci_core.types import CollisionObject, PlanningScene
+
+from .geometry import Shape, obstacle_shape, srdf_disabled_pairs, urdf_link_shapes
+from .kinematics import PandaKinematics
+
+GRIPPER_GROUP = "gripper"
+ROBOT_GROUP = "robot"
+PANDA_GRIPPER_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+TCP_PARENT = "__tcp__"
+
+
+def _normalise_pairs(pairs) -> set[frozenset[str]]:
+    return {frozenset(p) for p in pairs}
+
+
+class RobotCollisionModel:
+    """The Panda's collision shapes on the kinematic model `kin`."""
+
+    def __init__(self, kin: PandaKinematics, srdf_path: str | Path | None = None,
+                 base_link: str = "panda_link0"):
+        self.kin = kin
+        self.base_link = base_link
+        self.disabled = srdf_disabled_pairs(Path(srdf_path) if srdf_path else None)
+        self._urdf_shapes = urdf_link_shapes(kin.urdf_path)
+        self.gripper_links: tuple[str, ...] = PANDA_GRIPPER_LINKS
+        self.set_gripper_geometry(None)
+
+    def set_gripper_geometry(self, shapes: list[CollisionObject] | None,
+                             tcp_offset: Pose | None = None) -> None:
+        """Mount another gripper: drop the Panda hand and fingers, add `shapes` fixed to the TCP.
+
+        `shapes` are given in the gripper's TCP frame; `tcp_offset` is that frame in the arm's
+        TCP frame. They inherit the hand's SRDF exemptions. None restores the Panda hand.
+        """
+        shapes_out: list[tuple[str, Shape]] = []  # (parent frame, shape)
+        for link, link_shapes in self._urdf_shapes.items():
+            if shapes is not None and link in PANDA_GRIPPER_LINKS:
+                continue
+            shapes_out.extend((link, s) for s in link_shapes)
+        if shapes is not None:
+            offset = np.eye(4) if tcp_offset is None else tcp_offset.matrix
+            for obj in shapes:
+                s = obstacle_shape(obj, "convex")
+                s.local = offset @ s.local
+                s.name = "panda_hand"  # same self-collision rules as the hand it replaces
+                shapes_out.append((TCP_PARENT, s))
+        self.parents = [p for p, _ in shapes_out]
+        self.shapes = [s for _, s in shapes_out]
+        self.objects = [s.make_object() for s in self.shapes]
+        frames = sorted({p for p in self.parents if p != TCP_PARENT})
+        self.frame_names = frames + [TCP_PARENT]
+        self._frame_ids = [self.kin.model.getFrameId(f) for f in frames] + [self.kin.tcp_frame_id]
+        self._shape_frame = np.array([self.frame_names.index(p) for p in self.parents])
+        self._local = np.stack([s.local for s in self.shapes])
+
+    def labels(self, index: int) -> set[str]:
+        link = self.shapes[index].name
+        out = {link, ROBOT_GROUP}
+        if link in self.gripper_links:
+            out.add(GRIPPER_GROUP)
+        return out
+
+    def frame_poses(self, q: np.ndarray) -> np.ndarray:
+        """(F, 4, 4) world poses of the frames shapes hang from; the TCP frame last."""
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(self.kin.model, self.kin.data, np.asarray(q, dtype=np.float64))
+        mats = np.stack([self.kin.data.oMf[i].homogeneous for i in self._frame_ids])
+        return self.kin.base_pose.matrix @ mats
+
+    def shape_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 4, 4) world poses of the robot shapes, and the TCP's world pose."""
+        frames = self.frame_poses(q)
+        return frames[self._shape_frame] @ self._local, frames[-1]
+
+
+class CollisionChecker:
+    """Is a configuration (or a straight joint-space edge) free in one planning scene?"""
+
+    def __init__(self, robot: RobotCollisionModel, scene: PlanningScene, mesh_mode: str = "mesh",
+                 extra_allowed=(), check_self: bool = True):
+        self.robot = robot
+        self.scene = scene
+        allowed = _normalise_pairs(scene.allowed_contacts) | _normalise_pairs(extra_allowed)
+        attached = scene.attached
+        # The held object also appears among the simulator's obstacles: it moves with the hand.
+        self.obstacles = [o for o in scene.obstacles if attached is None or o.name != attached.name]
+        self.static = [obstacle_shape(o, mesh_mode) for o in self.obstacles]
+        self.static_objects = []
+        lo, hi = [], []
+        for s in self.static:
+            obj = s.make_object()
+            obj.setTransform(fcl.Transform(s.local[:3, :3], s.local[:3, 3]))
+            self.static_objects.append(obj)
+            w = s.vertices @ s.local[:3, :3].T + s.local[:3, 3]
+            lo.append(w.min(axis=0))
+            hi.append(w.max(axis=0))
+        self.static_lo = np.array(lo).reshape(-1, 3)
+        self.static_hi = np.array(hi).reshape(-1, 3)
+
+        n_robot = len(robot.shapes)
+        self.attached_shape = obstacle_shape(attached, mesh_mode) if attached is not None else None
+        self.moving_objects = list(robot.objects)
+        moving_labels = [robot.labels(i) for i in range(n_robot)]
+        centers = [s.center for s in robot.shapes]
+        radii = [s.radius for s in robot.shapes]
+        if self.attached_shape is not None:
+            self.moving_objects.append(self.attached_shape.make_object())
+            moving_labels.append({attached.name})
+            centers.append(self.attached_shape.center)
+            radii.append(self.attached_shape.radius)
+        self.moving_labels = moving_labels
+        self._centers = np.array(centers)
+        self._radii = np.array(radii)
+
+        def allowed_pair(a: set[str], b: set[str]) -> bool:
+            return any(frozenset((x, y)) in allowed for x in a for y in b)
+
+        env_pairs = []
+        for i, labels in enumerate(moving_labels):
+            if i < n_robot and robot.shapes[i].name == robot.base_link:
+                continue  # the fixed base stands on the table; no motion can change its contacts
+            for j, o in enumerate(self.obstacles):
+                if not allowed_pair(labels, {o.name}):
+                    env_pairs.append((i, j))
+        self_pairs = []
+        if check_self:
+            for i in range(len(moving_labels)):
+                for k in range(i + 1, len(moving_labels)):
+                    a, b = moving_labels[i], moving_labels[k]
+                    if i < n_robot and k < n_robot:
+                        la, lb = robot.shapes[i].name, robot.shapes[k].name
+                        if la == lb or frozenset((la, lb)) in robot.disabled:
+                            continue
+                    elif k >= n_robot:  # the held object against a robot shape
+                        if robot.shapes[i].name in robot.gripper_links:
+                            continue  # it is held by the gripper: contact is the point
+                    if allowed_pair(a, b):
+                        continue
+                    self_pairs.append((i, k))
+        self.env_pairs = np.array(env_pairs, dtype=np.int64).reshape(-1, 2)
+        self.self_pairs = np.array(self_pairs, dtype=np.int64).reshape(-1, 2)
+        self._request = fcl.CollisionRequest()
+        self.checks = 0  # configurations checked, for statistics
+        self._escape: set[tuple[str, int, int]] = set()  # pairs tolerated near the start
+        self._escape_center = np.zeros(3)
+        self._escape_radius = 0.0
+
+    # ----------------------------------------------------------------- one configuration
+    def _moving_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        poses, tcp = self.robot.shape_poses(q)
+        if self.attached_shape is not None:
+            poses = np.concatenate([poses, (tcp @ self.attached_shape.local)[None]], axis=0)
+        return poses, tcp
+
+    def _candidates(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs whose bounding volumes overlap (sphere vs AABB, sphere vs sphere)."""
+        c = np.einsum("sij,sj->si", poses[:, :3, :3], self._centers) + poses[:, :3, 3]
+        env = self.env_pairs
+        if len(env):
+            ci, j = c[env[:, 0]], env[:, 1]
+            nearest = np.clip(ci, self.static_lo[j], self.static_hi[j])
+            env = env[np.linalg.norm(ci - nearest, axis=1) <= self._radii[env[:, 0]]]
+        sp = self.self_pairs
+        if len(sp):
+            d = np.linalg.norm(c[sp[:, 0]] - c[sp[:, 1]], axis=1)
+            sp = sp[d <= self._radii[sp[:, 0]] + self._radii[sp[:, 1]]]
+        return env, sp
+
+    def _hit(self, a: fcl.CollisionObject, b: fcl.CollisionObject) -> bool:
+        result = fcl.CollisionResult()
+        return fcl.collide(a, b, self._request, result) > 0
+
+    def _in_hand(self, i: int) -> bool:
+        """A shape of the gripper or the held object (not of the arm)."""
+        return i >= len(self.robot.shapes) or self.robot.shapes[i].name in self.robot.gripper_links
+
+    def tolerate_start_contacts(self, q0: np.ndarray, radius: float) -> list[tuple[str, str]]:
+        """Let the gripper and the held object leave contacts they already have at `q0`.
+
+        A grasped object still rests on the table, opened fingers still touch what they placed:
+        those exact pairs are ignored while the TCP stays within `radius` metres of its start.
+        Returns the contacts that remain at `q0` (those involving the arm itself).
+        """
+        hits = self._colliding(q0, first_only=False)
+        self._escape = {h for h in hits if self._in_hand(h[1]) or (h[0] == "self" and self._in_hand(h[2]))}
+        self._escape_center = self.robot.shape_poses(q0)[1][:3, 3].copy()
+        self._escape_radius = float(radius) if self._escape else 0.0
+        return [self._pair_names(h) for h in hits if h not in self._escape]
+
+    def _pair_names(self, hit: tuple[str, int, int]) -> tuple[str, str]:
+        kind, i, j = hit
+        return self._name(i), (self.obstacles[j].name if kind == "env" else self._name(j))
+
+    def contacts(self, q: np.ndarray, first_only: bool = False) -> list[tuple[str, str]]:
+        """The colliding (moving, other) name pairs at `q`."""
+        return [self._pair_names(h) for h in self._colliding(q, first_only)]
+
+    def _colliding(self, q: np.ndarray, first_only: bool) -> list[tuple[str, int, int]]:
+        self.checks += 1
+        poses, tcp = self._moving_poses(q)
+        env, sp = self._candidates(poses)
+        escaping = bool(self._escape) and \
+            float(np.linalg.norm(tcp[:3, 3] - self._escape_center)) < self._escape_radius
+        placed: set[int] = set()
+
+        def place(i: int) -> fcl.CollisionObject:
+            obj = self.moving_objects[i]
+            if i not in placed:
+                obj.setTransform(fcl.Transform(poses[i, :3, :3], poses[i, :3, 3]))
+                placed.add(i)
+            return obj
+
+        found: list[tuple[str, int, int]] = []
+        for i, j in env:
+            if escaping and ("env", i, j) in self._escape:
+                continue
+            if self._hit(place(i), self.static_objects[j]):
+                found.append(("env", int(i), int(j)))
+                if first_only:
+                    return found
+        for i, k in sp:
+            if escaping and ("self", i, k) in self._escape:
+                continue
+            if self._hit(place(i), place(k)):
+                found.append(("self", int(i), int(k)))
+                if first_only:
+                    return found
+        return found
+
+    def _name(self, i: int) -> str:
+        if i < len(self.robot.shapes):
+            return self.robot.shapes[i].name
+        return self.scene.attached.name
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        return bool(self.contacts(q, first_only=True))
+
+    # ----------------------------------------------------------------- motions
+    def edge_free(self, q0: np.ndarray, q1: np.ndarray, resolution: float,
+                  check_ends: bool = False) -> bool:
+        """Straight joint-space motion q0 -> q1 sampled every `resolution` rad (max-norm).
+
+        Samples are visited in bisection order so that a collision in the middle is found early.
+        """
+        steps = int(np.ceil(np.max(np.abs(q1 - q0)) / resolution))
+        if check_ends and (self.in_collision(q0) or self.in_collision(q1)):
+            return False
+        if steps <= 1:
+            return True
+        for k in _bisection_order(steps):
+            if self.in_collision(q0 + (q1 - q0) * (k / steps)):
+                return False
+        return True
+
+    def path_free(self, path: np.ndarray, resolution: float) -> bool:
+        if self.in_collision(path[0]):
+            return False
+        for a, b in zip(path[:-1], path[1:]):
+            if self.in_collision(b) or not self.edge_free(a, b, resolution):
+                return False
+        return True
+
+    def first_collision(self, path: np.ndarray, resolution: float) -> tuple[int, list[tuple[str, str]]] | None:
+        """(segment index, contacts) of the first collision along a path, or None if it is free."""
+        for idx, (a, b) in enumerate(zip(path[:-1], path[1:])):
+            steps = max(1, int(np.ceil(np.max(np.abs(b - a)) / resolution)))
+            for k in range(0 if idx == 0 else 1, steps + 1):
+                hits = self.contacts(a + (b - a) * (k / steps), first_only=True)
+                if hits:
+                    return idx, hits
+        return None
+
+
+def _bisection_order(steps: int) -> list[int]:
+    """Interior sample indices 1..steps-1, coarse to fine (midpoint first), each once."""
+    order, queue = [], deque([(0, steps)])
+    while queue:
+        lo, hi = queue.popleft()
+        if hi - lo < 2:
+            continue
+        mid = (lo + hi) // 2
+        order.append(mid)
+        queue.append((lo, mid))
+        queue.append((mid, hi))
+    return order

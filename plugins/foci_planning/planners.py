@@ -1,0 +1,391 @@
+"""The `fcl-rrt` and `straight` motion planners.
+
+Both solve IK with `PandaKinematics`, track Cartesian waypoints the same way and time-parameterise
+with TOPP-RA; `fcl-rrt` adds python-fcl collision checking and RRT-Connect. Every query ends in a
+`PlanResult`: success with a trajectory at the controller's rate, or a typed `PlanFailure`.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from pathlib import Path
+
+import numpy as np
+
+from foci_core.errors import FociError, PluginError
+from foci_core.interfaces import Embodiment, MotionPlanner
+from foci_core.se3 import Pose
+from foci_core.types import JointTrajectory, PlanFailure, PlanningScene, PlanResult
+
+from .config import FclRrtConfig, KinematicsConfig, StraightConfig
+from .kinematics import PandaKinematics, default_panda_paths
+from .timing import stop_at_corners_retime, toppra_retime
+
+LIMIT_SLACK = 1e-3  # simulators report joints a hair past their limits
+
+
+def typed_outcome(method):
+    """Malformed inputs (a scene object without geometry, a batch where one pose is expected)
+    come back as an INVALID_INPUT failure, so policies count them as planning failures."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs) -> PlanResult:
+        t0 = time.perf_counter()
+        try:
+            return method(self, *args, **kwargs)
+        except (FociError, ValueError) as exc:
+            return PlanResult.fail(PlanFailure.INVALID_INPUT, f"{type(exc).__name__}: {exc}",
+                                   time.perf_counter() - t0)
+
+    return wrapper
+
+
+class _KinematicPlanner(MotionPlanner):
+    config_class = KinematicsConfig
+
+    def __init__(self, config: KinematicsConfig | None = None):
+        super().__init__(config)
+        self.kin: PandaKinematics | None = None
+        self.robot_paths: dict[str, Path] = {}
+        self.dt = 0.05
+        self.rng = np.random.default_rng(self.config.seed)
+
+    # ------------------------------------------------------------------ set-up
+    def setup(self, robot: dict[str, Path] | None = None, dt: float = 0.05,
+              base_pose: Pose | None = None) -> None:
+        """Load the URDF/SRDF (ManiSkill's panda_v2 when `robot` is None or empty)."""
+        paths = dict(default_panda_paths())
+        paths.update({k: Path(v) for k, v in (robot or {}).items()})
+        if dt <= 0:
+            raise PluginError(f"planner time step must be > 0 s, got dt={dt}")
+        self.robot_paths = paths
+        self.dt = float(dt)
+        self.kin = PandaKinematics(paths["urdf"], base_pose=base_pose,
+                                   finger_opening=self.config.finger_opening)
+
+    def _kin(self) -> PandaKinematics:
+        if self.kin is None:
+            self.setup()
+        return self.kin
+
+    def inverse_kinematics(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:
+        c = self.config
+        return self._kin().ik(pose, seed, restarts=c.ik_restarts, pos_tol=c.ik_position_tolerance,
+                              rot_tol=c.ik_rotation_tolerance, rng=self.rng)
+
+    # ------------------------------------------------------------------ helpers
+    def _start(self, start: np.ndarray) -> np.ndarray | str:
+        """The start clipped into the limits, or a message saying why it is unusable."""
+        kin = self._kin()
+        q = np.asarray(start, dtype=np.float64).reshape(-1)
+        if q.shape != (kin.arm_dof,) or not np.all(np.isfinite(q)):
+            return f"start must be {kin.arm_dof} finite joint positions, got {np.asarray(start).shape}"
+        if np.any(q < kin.lower - LIMIT_SLACK) or np.any(q > kin.upper + LIMIT_SLACK):
+            bad = int(np.argmax((q < kin.lower - LIMIT_SLACK) | (q > kin.upper + LIMIT_SLACK)))
+            return (f"start joint {kin.joint_names[bad]}={q[bad]:.4f} is outside "
+                    f"[{kin.lower[bad]:.4f}, {kin.upper[bad]:.4f}]")
+        return np.clip(q, kin.lower, kin.upper)
+
+    def _limits(self, tracking: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        kin, c = self._kin(), self.config
+        v = c.tracking_velocity_scale if tracking else c.velocity_scale
+        return kin.velocity_limits * v, kin.acceleration_limits * c.acceleration_scale
+
+    def _retime(self, path: np.ndarray, path_ok=None, tracking: bool = False) -> np.ndarray:
+        """TOPP-RA samples; the exact stop-at-corners profile where those fail `path_ok`."""
+        vmax, amax = self._limits(tracking)
+        try:
+            samples = toppra_retime(path, vmax, amax, self.dt)
+        except (ValueError, np.linalg.LinAlgError, RuntimeError):
+            samples = None
+        if samples is not None and np.all(np.isfinite(samples)) and (path_ok is None or path_ok(samples)):
+            return samples
+        return stop_at_corners_retime(path, vmax, amax, self.dt)
+
+    def _trajectory(self, samples: np.ndarray, gripper_closed: bool) -> JointTrajectory:
+        return JointTrajectory(np.asarray(samples, dtype=np.float64),
+                               np.full(len(samples), bool(gripper_closed)), self.dt)
+
+    def cartesian_samples(self, start_tcp: Pose, waypoints: Pose) -> Pose:
+        """TCP poses from `start_tcp` through `waypoints`, interpolated in SE(3) (linear
+        translation, slerp rotation) finely enough for the tracking step limits."""
+        c = self.config
+        anchors = [start_tcp] + [waypoints[i] for i in range(len(waypoints))]
+        out = [start_tcp.matrix]
+        for a, b in zip(anchors[:-1], anchors[1:]):
+            dpos, dang = a.distance(b)
+            n = int(max(1, np.ceil(float(dpos) / c.tracking_position_step),
+                        np.ceil(float(dang) / c.tracking_rotation_step)))
+            out.extend(a.interpolate(b, np.array(k / n)).matrix for k in range(1, n + 1))
+        return Pose(np.stack(out))
+
+    def _track_joints(self, start: np.ndarray, waypoints: Pose) -> tuple[np.ndarray | None, PlanResult | None]:
+        """IK along the interpolated waypoints, each seeded by the previous solution."""
+        kin, c = self._kin(), self.config
+        if waypoints.shape == ():
+            waypoints = Pose(waypoints.matrix[None])
+        if len(waypoints.shape) != 1 or len(waypoints) == 0:
+            return None, PlanResult.fail(PlanFailure.INVALID_INPUT,
+                                         f"waypoints must be a 1-D batch of poses, got {waypoints.shape}")
+        poses = self.cartesian_samples(kin.fk(start), waypoints)
+        qs = [start]
+        for k in range(1, len(poses)):
+            q = kin.ik(poses[k], qs[-1], restarts=0, pos_tol=c.ik_position_tolerance,
+                       rot_tol=c.ik_rotation_tolerance)
+            if q is None:
+                q = kin.ik(poses[k], qs[-1], restarts=c.ik_restarts, pos_tol=c.ik_position_tolerance,
+                           rot_tol=c.ik_rotation_tolerance, rng=self.rng)
+                if q is None:
+                    return None, PlanResult.fail(
+                        PlanFailure.NO_IK, f"tracking sample {k}/{len(poses) - 1} has no IK solution")
+            jump = float(np.max(np.abs(q - qs[-1])))
+            if jump > c.max_joint_jump:
+                return None, PlanResult.fail(
+                    PlanFailure.TRACKING_DISCONTINUITY,
+                    f"joint jump of {jump:.3f} rad at tracking sample {k}/{len(poses) - 1} "
+                    f"(limit max_joint_jump={c.max_joint_jump})")
+            qs.append(q)
+        return np.asarray(qs), None
+
+
+class StraightPlanner(_KinematicPlanner):
+    """Joint-space straight line to an IK solution; no collision checking (a baseline)."""
+
+    config_class = StraightConfig
+
+    @typed_outcome
+    def plan_to_joints(self, start: np.ndarray, goal: np.ndarray, scene: PlanningScene | None = None,
+                       gripper_closed: bool = False) -> PlanResult:
+        t0 = time.perf_counter()
+        q0 = self._start(start)
+        if isinstance(q0, str):
+            return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
+        q_goal = np.asarray(goal, dtype=np.float64).reshape(-1)
+        if q_goal.shape != q0.shape or not self._kin().within_limits(q_goal, LIMIT_SLACK):
+            return PlanResult.fail(PlanFailure.INVALID_INPUT,
+                                   f"joint goal {np.round(q_goal, 4).tolist()} is not 7 positions "
+                                   "within the joint limits", time.perf_counter() - t0)
+        samples = self._retime(np.stack([q0, np.clip(q_goal, self.kin.lower, self.kin.upper)]))
+        return PlanResult(True, self._trajectory(samples, gripper_closed), None, "",
+                          time.perf_counter() - t0)
+
+    @typed_outcome
+    def plan_to_pose(self, start: np.ndarray, goal: Pose, scene: PlanningScene | None = None,
+                     gripper_closed: bool = False) -> PlanResult:
+        t0 = time.perf_counter()
+        q0 = self._start(start)
+        if isinstance(q0, str):
+            return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
+        q_goal = self.inverse_kinematics(goal, q0)
+        if q_goal is None:
+            return PlanResult.fail(PlanFailure.NO_IK, f"no IK solution for the goal {goal}",
+                                   time.perf_counter() - t0)
+        result = self.plan_to_joints(q0, q_goal, scene, gripper_closed)
+        result.planning_time = time.perf_counter() - t0
+        return result
+
+    @typed_outcome
+    def track(self, start: np.ndarray, waypoints: Pose, scene: PlanningScene | None = None,
+              gripper_closed: bool = False) -> PlanResult:
+        t0 = time.perf_counter()
+        q0 = self._start(start)
+        if isinstance(q0, str):
+            return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
+        qs, failure = self._track_joints(q0, waypoints)
+        if failure is not None:
+            failure.planning_time = time.perf_counter() - t0
+            return failure
+        return PlanResult(True, self._trajectory(self._retime(qs, tracking=True), gripper_closed),
+                          None, "", time.perf_counter() - t0)
+
+
+class FclRrtPlanner(_KinematicPlanner):
+    """RRT-Connect in joint space with python-fcl collision checks, shortcuts and TOPP-RA."""
+
+    config_class = FclRrtConfig
+
+    def __init__(self, config: FclRrtConfig | None = None):
+        super().__init__(config)
+        self.collision_model = None
+        self._embodiment: Embodiment | None = None
+        self.last_stats: dict[str, float] = {}
+
+    def setup(self, robot: dict[str, Path] | None = None, dt: float = 0.05,
+              base_pose: Pose | None = None) -> None:
+        from .collision import RobotCollisionModel
+
+        super().setup(robot, dt, base_pose)
+        self.collision_model = RobotCollisionModel(self.kin, self.robot_paths.get("srdf"))
+        if self._embodiment is None and self.config.embodiment != "panda":
+            from foci_core.registry import get_registry
+
+            self._embodiment = get_registry().build("embodiment", self.config.embodiment, {})
+        if self._embodiment is not None:
+            self.set_embodiment(self._embodiment)
+
+    def set_embodiment(self, embodiment: Embodiment | None) -> None:
+        """Collision-check this gripper's geometry instead of the Panda hand's (None: Panda)."""
+        self._embodiment = embodiment
+        if self.collision_model is None:
+            return
+        shapes = embodiment.finger_geometry() if embodiment is not None else []
+        if shapes:
+            self.collision_model.set_gripper_geometry(shapes, embodiment.tcp_offset)
+        else:
+            self.collision_model.set_gripper_geometry(None)
+
+    def checker(self, scene: PlanningScene | None):
+        from .collision import CollisionChecker
+
+        self._kin()
+        if self.collision_model is None:
+            self.setup()
+        return CollisionChecker(self.collision_model, scene or PlanningScene(),
+                                mesh_mode=self.config.mesh_mode)
+
+    def _start_contacts(self, checker, q0: np.ndarray) -> list[tuple[str, str]]:
+        """Contacts at the start that make planning impossible (see `start_contact_escape`)."""
+        if self.config.start_contact_escape > 0:
+            return checker.tolerate_start_contacts(q0, self.config.start_contact_escape)
+        return checker.contacts(q0, first_only=True)
+
+    def _finish(self, path: np.ndarray, checker, gripper_closed: bool, t0: float,
+                tracking: bool = False) -> PlanResult:
+        res = self.config.collision_resolution
+        samples = self._retime(path, lambda s: checker.path_free(s, res), tracking)
+        if not checker.path_free(samples, res):  # only the exact profile is left: re-verify
+            hit = checker.first_collision(samples, res)
+            return PlanResult.fail(PlanFailure.PATH_IN_COLLISION,
+                                   f"time-parameterised path collides: {hit[1] if hit else '?'}",
+                                   time.perf_counter() - t0)
+        return PlanResult(True, self._trajectory(samples, gripper_closed), None, "",
+                          time.perf_counter() - t0)
+
+    @typed_outcome
+    def plan_to_joints(self, start: np.ndarray, goal: np.ndarray | list[np.ndarray],
+                       scene: PlanningScene | None = None, gripper_closed: bool = False,
+                       _t0: float | None = None, _checker=None) -> PlanResult:
+        """A collision-free trajectory from `start` to the joint goal (or the nearest reachable
+        one of several goals)."""
+        from .rrt import rrt_connect, shortcut
+
+        t0 = time.perf_counter() if _t0 is None else _t0
+        c = self.config
+        q0 = self._start(start)
+        if isinstance(q0, str):
+            return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
+        checker = _checker if _checker is not None else self.checker(scene)
+        hits = self._start_contacts(checker, q0) if _checker is None else []
+        if hits:
+            return PlanResult.fail(PlanFailure.START_IN_COLLISION, f"start collides: {hits[0]}",
+                                   time.perf_counter() - t0)
+        goals = [np.asarray(g, dtype=np.float64) for g in (goal if isinstance(goal, list) else [goal])]
+        free_goals = []
+        for g in goals:
+            if not self._kin().within_limits(g, LIMIT_SLACK):
+                continue
+            if not checker.in_collision(g):
+                free_goals.append(np.clip(g, self.kin.lower, self.kin.upper))
+        if not free_goals:
+            hits = checker.contacts(goals[0], first_only=True)
+            return PlanResult.fail(PlanFailure.GOAL_IN_COLLISION,
+                                   f"goal configuration collides: {hits[0] if hits else 'outside limits'}",
+                                   time.perf_counter() - t0)
+        kin = self.kin
+
+        def edge_free(a, b):
+            return checker.edge_free(a, b, c.collision_resolution)
+
+        deadline = t0 + c.timeout_s
+        attempts, last = 0, None
+        # A path checked at `collision_resolution` can still graze an obstacle between its
+        # samples; the retimed trajectory is re-checked on other samples, and on a hit the
+        # search runs again (new random samples) while time is left.
+        while time.perf_counter() < deadline:
+            attempts += 1
+            outcome = rrt_connect(q0, free_goals, lambda: self.rng.uniform(kin.lower, kin.upper),
+                                  edge_free, c.step_size, c.max_iterations, deadline,
+                                  try_direct=attempts == 1)
+            self.last_stats = {"rrt_iterations": outcome.iterations, "rrt_nodes": outcome.nodes,
+                               "attempts": attempts}
+            if outcome.path is None:
+                if not outcome.timed_out:
+                    return PlanResult.fail(
+                        PlanFailure.TIMEOUT,
+                        f"RRT-Connect found no path in {outcome.iterations} iterations",
+                        time.perf_counter() - t0)
+                break
+            path = shortcut(outcome.path, edge_free, c.shortcut_iterations, self.rng)
+            last = self._finish(path, checker, gripper_closed, t0)
+            self.last_stats["checks"] = checker.checks
+            if last.success:
+                return last
+        if last is not None:
+            last.message += f" ({attempts} searches)"
+            return last
+        return PlanResult.fail(PlanFailure.TIMEOUT,
+                               f"RRT-Connect found no path in {c.timeout_s} s",
+                               time.perf_counter() - t0)
+
+    @typed_outcome
+    def plan_to_pose(self, start: np.ndarray, goal: Pose, scene: PlanningScene | None = None,
+                     gripper_closed: bool = False) -> PlanResult:
+        t0 = time.perf_counter()
+        c = self.config
+        q0 = self._start(start)
+        if isinstance(q0, str):
+            return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
+        checker = self.checker(scene)
+        hits = self._start_contacts(checker, q0)
+        if hits:
+            return PlanResult.fail(PlanFailure.START_IN_COLLISION, f"start collides: {hits[0]}",
+                                   time.perf_counter() - t0)
+
+        def free_solutions(count: int) -> list[np.ndarray]:
+            return self._kin().ik_solutions(
+                goal, q0, count=count, restarts=c.ik_restarts,
+                accept=lambda q: not checker.in_collision(q), pos_tol=c.ik_position_tolerance,
+                rot_tol=c.ik_rotation_tolerance, rng=self.rng)
+
+        # The nearest free solution first; more goal candidates only when the direct line fails.
+        solutions = free_solutions(1)
+        if solutions and c.goal_candidates > 1 and not checker.edge_free(
+                q0, solutions[0], c.collision_resolution):
+            more = [q for q in free_solutions(c.goal_candidates)
+                    if np.max(np.abs(q - solutions[0])) > 1e-2]
+            solutions += more[: c.goal_candidates - 1]
+        if not solutions:
+            any_ik = self.kin.ik(goal, q0, restarts=c.ik_restarts, rng=self.rng,
+                                 pos_tol=c.ik_position_tolerance, rot_tol=c.ik_rotation_tolerance)
+            if any_ik is None:
+                return PlanResult.fail(PlanFailure.NO_IK, f"no IK solution for the goal {goal}",
+                                       time.perf_counter() - t0)
+            hits = checker.contacts(any_ik, first_only=True)
+            return PlanResult.fail(PlanFailure.GOAL_IN_COLLISION,
+                                   f"every IK solution of the goal collides, e.g. {hits[0]}",
+                                   time.perf_counter() - t0)
+        return self.plan_to_joints(q0, solutions, scene, gripper_closed, _t0=t0, _checker=checker)
+
+    @typed_outcome
+    def track(self, start: np.ndarray, waypoints: Pose, scene: PlanningScene | None = None,
+              gripper_closed: bool = False) -> PlanResult:
+        t0 = time.perf_counter()
+        q0 = self._start(start)
+        if isinstance(q0, str):
+            return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
+        checker = self.checker(scene)
+        hits = self._start_contacts(checker, q0)
+        if hits:
+            return PlanResult.fail(PlanFailure.START_IN_COLLISION, f"start collides: {hits[0]}",
+                                   time.perf_counter() - t0)
+        qs, failure = self._track_joints(q0, waypoints)
+        if failure is not None:
+            failure.planning_time = time.perf_counter() - t0
+            return failure
+        hit = checker.first_collision(qs, self.config.collision_resolution)
+        if hit is not None:
+            return PlanResult.fail(PlanFailure.PATH_IN_COLLISION,
+                                   f"tracking sample {hit[0] + 1}/{len(qs) - 1} collides: {hit[1][0]}",
+                                   time.perf_counter() - t0)
+        return self._finish(qs, checker, gripper_closed, t0, tracking=True)

@@ -1,0 +1,67 @@
+"""Configs of the policies. Light: pydantic and the model's training config only."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from foci_core.config import PolicyConfig
+from foci_model.config import TrainingConfig
+
+
+class ExecutionSettings(PolicyConfig):
+    """How predicted TCP poses become robot motion, shared by every policy."""
+
+    approach_check: bool = Field(True, description="plan collision-free to the first waypoint")
+    retreat_height: float = Field(0.05, ge=0, description="lift after a release (m)")
+    settle_steps: int = Field(10, ge=0, description="steps to hold still at the end of an episode")
+    pose_error_translation: float = Field(0.02, gt=0, description="estimate off from gt beyond this (m): pose failure")
+    pose_error_rotation_deg: float = Field(10.0, gt=0, description="... or beyond this (deg)")
+
+
+class FociPolicyConfig(PolicyConfig):
+    """The Foci Policy: predict the interaction segment in the target's frame, then plan."""
+
+    horizon: int = Field(3, ge=1, description="n: waypoints per interaction segment (1 = goal only)")
+    width: int = Field(128, ge=8, description="token width of the model")
+    heads: int = Field(4, ge=1)
+    fusion_layers: int = Field(1, ge=1)
+    num_points: int = Field(2048, ge=16, description="points per canonical cloud")
+    voxel_size: float = Field(0.004, gt=0, description="canonical clouds are voxelised at this size (m)")
+    sampling: Literal["fps", "random"] = "fps"
+    pose_features: bool = Field(False, description="add the source pose as a token (paper ablation)")
+    samples: int = Field(3, ge=1, description="trajectories drawn per subtask; tried best first until one plans")
+    reobserve: bool = Field(False, description="observe and re-estimate poses before each subtask (closed loop)")
+    gripper_points: int = Field(512, ge=16, description="points of the canonical gripper cloud (GOI source)")
+    training: TrainingConfig = Field(default_factory=TrainingConfig)
+    execution: ExecutionSettings = Field(default_factory=ExecutionSettings)
+
+
+class GoalOnlyConfig(FociPolicyConfig):
+    """Foci with n = 1: only the final relative pose (static-goal paradigm)."""
+
+    horizon: int = Field(1, ge=1, le=1, description="fixed at 1: the static goal")
+
+
+class ReplayConfig(PolicyConfig):
+    """The demo's TCP keyframes, carried to the new scene by Generalized ICP of object clouds."""
+
+    voxel_size: float = Field(0.004, gt=0)
+    max_correspondence: float = Field(0.03, gt=0, description="GICP correspondence distance (m)")
+    iterations: int = Field(60, ge=1)
+    execution: ExecutionSettings = Field(default_factory=ExecutionSettings)
+
+
+class KeyframeBCConfig(PolicyConfig):
+    """Action-centric baseline: scene cloud -> world-frame TCP keyposes, regressed directly."""
+
+    width: int = Field(128, ge=8)
+    num_points: int = Field(2048, ge=16, description="points of the scene cloud")
+    steps: int = Field(600, ge=1, description="optimiser steps")
+    batch_size: int = Field(8, ge=1)
+    lr: float = Field(3e-4, gt=0)
+    weight_decay: float = Field(0.01, ge=0)
+    seed: int = 0
+    augment_translation: float = Field(0.0, ge=0, description="jitter of scene and keyposes together (m)")
+    execution: ExecutionSettings = Field(default_factory=ExecutionSettings)

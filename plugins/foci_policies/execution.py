@@ -1,0 +1,149 @@
+"""Turning TCP waypoints into robot motion, shared by every policy.
+
+Plan a collision-free path to the first waypoint, track the rest (Cartesian), execute both in the
+simulator, then fire the subtask's gripper event. Planning failures come back typed and are
+never raised: a policy reports them as the episode's failure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
+from foci_core.se3 import Pose
+from foci_core.symmetry import pose_error
+from foci_core.types import (GRIPPER, CollisionObject, EpisodeFailure, PlanFailure, PlanningScene,
+                             PlanResult, SubtaskSpec, TaskSpec)
+
+from .config import ExecutionSettings
+
+
+@dataclass
+class StepOutcome:
+    ok: bool
+    failure: EpisodeFailure | None = None
+    reason: str = ""
+    plan_seconds: float = 0.0
+    moved: bool = False  # whether the arm moved before a failure (then no retry from the start)
+
+
+@dataclass
+class PoseCheck:
+    """Estimated against true poses, kept so a failed episode can be blamed on perception."""
+
+    errors: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (m, deg)
+
+    def add(self, name: str, estimate: Pose, truth: Pose, symmetry: str | None) -> None:
+        t, r = pose_error(estimate, truth, symmetry)
+        self.errors[name] = (float(t), float(np.degrees(r)))
+
+    def worst_offender(self, settings: ExecutionSettings) -> str | None:
+        for name, (t, r) in self.errors.items():
+            if t > settings.pose_error_translation or r > settings.pose_error_rotation_deg:
+                return f"{name} off by {100 * t:.1f} cm / {r:.1f} deg"
+        return None
+
+
+class Executor:
+    """Plans and executes TCP waypoint sequences for one simulator, planner and gripper."""
+
+    def __init__(self, simulator: Simulator, planner: MotionPlanner, embodiment: Embodiment,
+                 settings: ExecutionSettings):
+        self.sim = simulator
+        self.planner = planner
+        self.embodiment = embodiment
+        self.settings = settings
+        self._ready_for: tuple | None = None
+
+    def prepare(self) -> None:
+        """(Re)load the robot model into the planner when the simulator's robot changed."""
+        robot = self.sim.robot_description()
+        key = tuple(sorted((k, str(v)) for k, v in robot.items()))
+        if key != self._ready_for:
+            base = self.sim.robot_base_pose() if hasattr(self.sim, "robot_base_pose") else None
+            self.planner.setup(robot, self.sim.dt, base_pose=base)
+            if hasattr(self.planner, "set_embodiment"):
+                self.planner.set_embodiment(self.embodiment)
+            self._ready_for = key
+
+    def scene(self, object_poses: dict[str, Pose], meshes: dict[str, object], held: str | None,
+              allowed: set[tuple[str, str]]) -> PlanningScene:
+        """Obstacles at their estimated poses (the fixtures, e.g. the table, as the simulator has
+        them); the held object attached to the hand at its grasp offset."""
+        obstacles: list[CollisionObject] = []
+        for obj in self.sim.collision_objects():
+            if obj.name in object_poses:
+                obstacles.append(CollisionObject(obj.name, object_poses[obj.name], meshes.get(obj.name, obj.mesh),
+                                                 obj.box_half_extents))
+            else:
+                obstacles.append(obj)
+        attached = None
+        if held is not None:
+            tcp = self.sim.tcp_pose()
+            attached = CollisionObject(held, tcp.inv() @ object_poses[held], meshes.get(held))
+        return PlanningScene(obstacles=obstacles, attached=attached, allowed_contacts=set(allowed))
+
+    def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
+        """Plan to canonical_tcp[0] (collision-free), track canonical_tcp[1:], execute."""
+        robot_tcp = self.embodiment.to_robot(canonical_tcp)
+        if len(robot_tcp.shape) == 0:
+            robot_tcp = Pose(robot_tcp.matrix[None])
+        seconds = 0.0
+        first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], scene, gripper_closed=closed)
+        seconds += first.planning_time
+        if not first.success:
+            return StepOutcome(False, EpisodeFailure.PLANNING, _reason("approach", first), seconds)
+        self.sim.execute(first.trajectory)
+        if len(robot_tcp) > 1:
+            rest = self.planner.track(self.sim.qpos(), robot_tcp[1:], scene, gripper_closed=closed)
+            seconds += rest.planning_time
+            if not rest.success:
+                return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), seconds, moved=True)
+            self.sim.execute(rest.trajectory)
+        return StepOutcome(True, plan_seconds=seconds, moved=True)
+
+    def gripper_event(self, subtask: SubtaskSpec) -> None:
+        if subtask.gripper_event == "close":
+            self.sim.set_gripper(True)
+        elif subtask.gripper_event == "open":
+            self.sim.set_gripper(False)
+
+    def retreat(self, scene: PlanningScene) -> None:
+        """Lift straight up after a release so the hand does not rest on what it placed."""
+        if self.settings.retreat_height <= 0:
+            return
+        tcp = self.sim.tcp_pose()
+        up = Pose.from_rt(None, np.array([0.0, 0.0, self.settings.retreat_height])) @ tcp
+        result = self.planner.track(self.sim.qpos(), Pose(up.matrix[None]), scene, gripper_closed=False)
+        if result.success:
+            self.sim.execute(result.trajectory)
+
+    def settle(self) -> None:
+        if self.settings.settle_steps > 0:
+            self.sim.set_gripper(self.sim.gripper_closed(), steps=self.settings.settle_steps)
+
+
+def _reason(stage: str, result: PlanResult) -> str:
+    failure = result.failure.value if isinstance(result.failure, PlanFailure) else str(result.failure)
+    return f"{stage}: {failure}" + (f" ({result.message})" if result.message else "")
+
+
+def allowed_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
+    """The intended contact of a subtask: the gripper with the object to grasp or push, the held
+    object with its target (and the gripper with the held object)."""
+    if subtask.kind.value == "GOI":
+        return {(GRIPPER, subtask.target)}
+    return {(subtask.source, subtask.target), (GRIPPER, subtask.source), (GRIPPER, subtask.target)}
+
+
+def held_object(task: TaskSpec, index: int) -> str | None:
+    """The object in the hand during subtask `index` (the target of the last grasp before it)."""
+    held = None
+    for spec in task.subtasks[:index]:
+        if spec.gripper_event == "close" and spec.kind.value == "GOI":
+            held = spec.target
+        elif spec.gripper_event == "open":
+            held = None
+    return held

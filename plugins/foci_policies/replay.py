@@ -1,0 +1,140 @@
+"""Replay Policy (the paper's baseline): the demo's TCP keyframes carried to the new scene.
+
+Keyframes per subtask are the TCP poses at the segment's start and end (pre-pick / pick,
+pre-place / place), found by the recipe's segmenter. At test time each subtask's keyframes move
+with the rigid transform that Generalized ICP finds between the demo's and the test scene's
+clouds of the subtask's target object.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from foci_core.errors import DataFileError, FociError
+from foci_core.interfaces import Policy, Simulator
+from foci_core.se3 import Pose
+from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
+
+from .config import ReplayConfig
+from .execution import Executor, allowed_contacts, held_object
+
+KEYFRAMES = "replay.npz"
+
+
+def gicp(source: np.ndarray, target: np.ndarray, voxel: float, max_distance: float, iterations: int) -> tuple[Pose, float]:
+    """Rigid transform taking `source` points onto `target` (Generalized ICP, open3d).
+
+    Started from the centroid offset at four yaw angles (objects rest on a table, so yaw is the
+    large unknown); the fit with the best fitness, then lowest RMSE, wins. Returns (pose, fitness).
+    """
+    import open3d as o3d
+
+    def cloud(points: np.ndarray):
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, float)))
+        pc = pc.voxel_down_sample(voxel)
+        pc.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(20))
+        return pc
+
+    src, dst = cloud(source), cloud(target)
+    c_src, c_dst = np.asarray(source).mean(0), np.asarray(target).mean(0)
+    criteria = o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=iterations)
+    best = None
+    for yaw in (0.0, np.pi / 2, np.pi, 3 * np.pi / 2):
+        rot = Pose.from_axis_angle(np.array([0.0, 0.0, yaw]))
+        init = Pose.from_rt(None, c_dst) @ rot @ Pose.from_rt(None, -c_src)
+        fit = o3d.pipelines.registration.registration_generalized_icp(
+            src, dst, max_distance, init.matrix,
+            o3d.pipelines.registration.TransformationEstimationForGeneralizedICP(), criteria)
+        key = (fit.fitness, -fit.inlier_rmse)
+        if best is None or key > best[0]:
+            best = (key, np.asarray(fit.transformation).copy())
+    return Pose(best[1]), float(best[0][0])
+
+
+class ReplayPolicy(Policy):
+    """Replay: demo TCP keyframes carried to the new scene by Generalized ICP."""
+
+    config_class = ReplayConfig
+
+    def __init__(self, config: ReplayConfig | None = None):
+        super().__init__(config)
+        self.keyframes: Pose | None = None  # (subtasks, 2)
+        self.clouds: list[np.ndarray] = []
+        self._executor: Executor | None = None
+
+    def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
+              progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+        if not demos:
+            raise FociError(f"no demos to replay for task '{task.name}'")
+        demo = demos[0]  # one demonstration: the method's setting
+        segments = self.parts.segmenter.segment(demo, task)
+        keyframes, clouds = [], {}
+        for seg in segments:
+            keyframes.append(np.stack([demo.tcp_poses.matrix[seg.t_start], demo.tcp_poses.matrix[seg.t_goal]]))
+            seen = [s for s in sorted(demo.observations) if s <= seg.t_start
+                    and len(demo.observations[s].clouds.get(seg.target, ())) >= 10]
+            if not seen:
+                raise FociError(f"demo {demo.task} seed {demo.seed}: '{seg.target}' is never seen before "
+                                f"subtask {seg.subtask_index}")
+            clouds[f"cloud{seg.subtask_index}"] = demo.observations[seen[-1]].clouds[seg.target]
+        np.savez(out_dir / KEYFRAMES, keyframes=np.stack(keyframes), **clouds)
+        (out_dir / "policy.json").write_text(json.dumps({"task": task.name, "policy": "replay",
+                                                         "demo_seed": demo.seed}, indent=2) + "\n")
+        return out_dir
+
+    def load(self, checkpoint: Path) -> None:
+        path = Path(checkpoint) / KEYFRAMES
+        if not path.is_file():
+            raise DataFileError(f"{checkpoint}: not a replay checkpoint (no {KEYFRAMES})")
+        data = np.load(path)
+        self.keyframes = Pose(data["keyframes"])
+        self.clouds = [data[f"cloud{i}"] for i in range(len(data["keyframes"]))]
+
+    def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:
+        started = time.perf_counter()
+        if self.keyframes is None:
+            raise FociError("the replay policy has no keyframes: train it or load a checkpoint first")
+        observation = simulator.reset(task, seed)
+        if self._executor is None or self._executor.sim is not simulator:
+            self._executor = Executor(simulator, self.parts.planner, self.parts.embodiment, self.config.execution)
+        executor = self._executor
+        executor.prepare()
+        c = self.config
+        info: dict[str, Any] = {"fitness": []}
+
+        def result(success: bool, failure: EpisodeFailure | None = None, reason: str = "") -> EpisodeResult:
+            return EpisodeResult(task.name, seed, success, failure, reason, time.perf_counter() - started, info)
+
+        poses = simulator.object_poses()  # fixtures for collision only; task objects re-estimated below
+        for index, subtask in enumerate(task.subtasks):
+            test_cloud = observation.clouds.get(subtask.target)
+            if test_cloud is None or len(test_cloud) < 10:
+                return result(False, EpisodeFailure.POSE_ESTIMATE, f"'{subtask.target}' not visible")
+            transfer, fitness = gicp(self.clouds[index], test_cloud, c.voxel_size, c.max_correspondence, c.iterations)
+            info["fitness"].append(round(fitness, 3))
+            tcp = transfer @ self.keyframes[index]
+            held = held_object(task, index)
+            meshes = {n: simulator.object_mesh(n) for n in poses if n in task.objects}
+            live = dict(poses)
+            if held is not None:
+                live[held] = simulator.object_poses()[held]
+            scene = executor.scene({n: p for n, p in live.items() if n in meshes}, meshes, held,
+                                   allowed_contacts(subtask))
+            outcome = executor.move(tcp, scene, closed=simulator.gripper_closed())
+            if not outcome.ok:
+                return result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
+            executor.gripper_event(subtask)
+            if subtask.gripper_event == "close" and not simulator.is_grasping(subtask.target):
+                return result(False, EpisodeFailure.GRASP, f"subtask {index}: '{subtask.target}' not in hand")
+            if subtask.gripper_event == "open":
+                executor.retreat(executor.scene({n: p for n, p in simulator.object_poses().items() if n in meshes},
+                                                meshes, None, allowed_contacts(subtask)))
+        executor.settle()
+        success = simulator.success()
+        return result(success, None if success else EpisodeFailure.EXECUTION,
+                      "" if success else "keyframes executed, success check failed")

@@ -1,0 +1,121 @@
+"""Training samples (P_src, P_tgt, instruction, tau_rel) from demos: segments, poses, clouds.
+
+For every subtask segment of every demo, tau_rel is T_tgt^-1 T_src sampled at n waypoints over
+[t_start, t_goal] (from the demo's recorded poses). Each observation the demo holds from before
+the segment starts gives one sample: the objects' clouds in their own estimated frames. Several
+observation times per demo give several samples with the same target trajectory (the paper's
+data multiplication). A gripper-object interaction's source is the gripper, whose canonical cloud
+is the gripper model's, the same in every sample.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from foci_core.errors import FociError
+from foci_core.interfaces import PoseEstimator, Segmenter
+from foci_core.se3 import Pose
+from foci_core.segments import relative_waypoints
+from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, Observation, TaskSpec, TrainingSample
+
+MeshLookup = Callable[[str], "Mesh | None"]
+
+
+def gripper_cloud(count: int, seed: int = 0) -> np.ndarray:
+    """Points on a two-finger parallel gripper in its TCP frame (z: approach, y: closing).
+
+    Only its shape's consistency matters: it is the same input in training and at test time.
+    Palm 0.2 x 0.06 x 0.04 m behind the TCP, two fingers 0.02 x 0.02 x 0.05 m at +-0.04 m.
+    """
+    rng = np.random.default_rng(seed)
+    boxes = [  # (centre, half extents)
+        (np.array([0.0, 0.0, -0.075]), np.array([0.03, 0.1, 0.02])),
+        (np.array([0.0, 0.04, -0.03]), np.array([0.01, 0.01, 0.025])),
+        (np.array([0.0, -0.04, -0.03]), np.array([0.01, 0.01, 0.025])),
+    ]
+    areas = np.array([2 * (h[0] * h[1] + h[1] * h[2] + h[0] * h[2]) for _, h in boxes])
+    counts = np.floor(count * areas / areas.sum()).astype(int)
+    counts[0] += count - counts.sum()
+    points = []
+    for (centre, half), n in zip(boxes, counts):
+        p = rng.uniform(-1, 1, size=(n, 3))
+        axis = rng.integers(3, size=n)
+        p[np.arange(n), axis] = np.sign(p[np.arange(n), axis] + 1e-9)  # push onto a face
+        points.append(centre + p * half)
+    return np.concatenate(points)
+
+
+def canonical_cloud(points: np.ndarray, pose: Pose, voxel_size: float, count: int, method: str,
+                    rng: np.random.Generator) -> np.ndarray:
+    from foci_perception.canonical import canonicalise
+
+    return canonicalise(points, pose, voxel_size=voxel_size, count=count, method=method, rng=rng)
+
+
+class SampleBuilder:
+    """Builds samples for one task with the recipe's segmenter and pose estimator."""
+
+    def __init__(self, segmenter: Segmenter, estimator: PoseEstimator, meshes: MeshLookup, horizon: int,
+                 num_points: int, voxel_size: float, sampling: str, gripper_points: int, seed: int = 0):
+        self.segmenter = segmenter
+        self.estimator = estimator
+        self.meshes = meshes
+        self.horizon = horizon
+        self.num_points = num_points
+        self.voxel_size = voxel_size
+        self.sampling = sampling
+        self.gripper = gripper_cloud(gripper_points)
+        self.rng = np.random.default_rng(seed)
+
+    def object_cloud(self, observation: Observation, name: str) -> tuple[np.ndarray, Pose] | None:
+        """(canonical cloud, estimated pose) of `name`, or None when the camera did not see it."""
+        points = observation.clouds.get(name)
+        if points is None or len(points) < 10:
+            return None
+        estimate = self.estimator.estimate(observation, name, self.meshes(name))
+        cloud = canonical_cloud(points, estimate.pose, self.voxel_size, self.num_points, self.sampling, self.rng)
+        return cloud, estimate.pose
+
+    def for_demo(self, demo: Demo, task: TaskSpec) -> list[TrainingSample]:
+        if len(demo.subtask_ends) != len(task.subtasks):
+            raise FociError(f"demo {demo.task} seed {demo.seed} has {len(demo.subtask_ends)} subtask ends; "
+                            f"task '{task.name}' has {len(task.subtasks)} subtasks")
+        samples = []
+        for segment in self.segmenter.segment(demo, task):
+            rel = relative_waypoints(demo, segment, self.horizon)
+            for step in sorted(demo.observations):
+                if step > segment.t_start:
+                    continue  # only what the policy could see before the interaction starts
+                obs = demo.observations[step]
+                target = self.object_cloud(obs, segment.target)
+                if target is None:
+                    continue
+                target_cloud, target_pose = target
+                if segment.kind == InteractionKind.GOI:
+                    source_cloud, source_pose = self.gripper, obs.tcp_pose
+                else:
+                    source = self.object_cloud(obs, segment.source)
+                    if source is None:
+                        continue
+                    source_cloud, source_pose = source
+                samples.append(TrainingSample(
+                    task=task.name, kind=segment.kind, instruction=segment.instruction,
+                    source_cloud=source_cloud, target_cloud=target_cloud, rel_traj=rel,
+                    source_in_target=target_pose.inv() @ source_pose, demo_seed=demo.seed, obs_step=step))
+        return samples
+
+    def for_demos(self, demos: list[Demo], task: TaskSpec) -> list[TrainingSample]:
+        samples = [s for d in demos for s in self.for_demo(d, task)]
+        kinds = {s.kind for s in samples}
+        missing = [sub for sub in task.subtasks if sub.kind not in kinds]
+        if missing:
+            raise FociError(f"task '{task.name}': no training sample for the {missing[0].kind.value} subtask "
+                            f"'{missing[0].instruction}' (the demos' observations never show "
+                            f"'{missing[0].target}' before the interaction)")
+        return samples
+
+
+def is_gripper(name: str) -> bool:
+    return name == GRIPPER

@@ -1,0 +1,87 @@
+"""Calibrating the PELT penalty beta once for all tasks (paper appendix, "Choice of Interaction
+Segment Parameter").
+
+For each task and each beta of the sweep, the demos are segmented and three terms measured: the
+segments' cross-demo translation std and rotation std (mean over subtasks, see `spread`) and the
+normalised interval length (t_g - t_s over the subtask's window, mean over demos and subtasks).
+Per task, each term is min-max normalised over the sweep, the terms are summed and the sum is
+min-max normalised again to [0, 1]; the per-task scores are averaged over tasks and the beta
+with the lowest mean score wins (the smaller beta on ties). A term that is undefined for a task
+(rotation under a continuous symmetry) is left out of that task's sum.
+
+The length term: the paper balances "interaction completeness against trajectory compactness".
+Both variance terms fall as beta falls (shorter segments), so a length term that also falls with
+beta ("compactness": + normalised length) makes beta = 0 win whatever the demos, with segments
+of `min_size` frames. The default ("completeness") therefore scores the missing length,
+1 - normalised length, which is the term that opposes the variances; "compactness" keeps the
+literal sum.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from foci_core.types import Demo, TaskSpec
+
+from .analysis import WAYPOINTS, segment_all, segment_spreads
+from .config import PeltConfig
+from .segmenters import PeltSegmenter
+from .subtasks import subtask_windows
+
+DEFAULT_BETAS = tuple(round(0.1 * i, 1) for i in range(11))
+
+
+def _normalise(values: Sequence[float | None]) -> np.ndarray | None:
+    if any(v is None for v in values):
+        return None
+    x = np.asarray(values, dtype=np.float64)
+    span = x.max() - x.min()
+    return np.zeros_like(x) if span < 1e-12 else (x - x.min()) / span
+
+
+LENGTH_TERMS = ("completeness", "compactness")
+
+
+def sweep_task(demos: Sequence[Demo], task: TaskSpec, betas: Sequence[float], base: PeltConfig,
+               n: int = WAYPOINTS, length_term: str = "completeness",
+               progress: Callable[[], None] | None = None) -> dict[str, Any]:
+    windows = [subtask_windows(d, task) for d in demos]
+    rows = []
+    for beta in betas:
+        segmenter = PeltSegmenter(base.model_copy(update={"penalty": float(beta)}))
+        segments = segment_all(demos, task, segmenter)
+        spreads = segment_spreads(demos, task, segments, n)
+        rot = [s.rotation_deg for s in spreads if s.rotation_deg is not None]
+        frac = [seg.length / max(w.goal - w.start, 1)
+                for segs, ws in zip(segments, windows) for seg, w in zip(segs, ws)]
+        rows.append({"beta": float(beta),
+                     "translation_cm": float(np.mean([s.translation_cm for s in spreads])),
+                     "rotation_deg": float(np.mean(rot)) if rot else None,
+                     "interval_fraction": float(np.mean(frac)),
+                     "interval_frames": float(np.mean([seg.length for segs in segments for seg in segs]))})
+        if progress is not None:
+            progress()
+    terms = [t for t in (_normalise([r[k] for r in rows])
+                         for k in ("translation_cm", "rotation_deg")) if t is not None]
+    length = _normalise([r["interval_fraction"] for r in rows])
+    terms.append(1.0 - length if length_term == "completeness" else length)
+    score = _normalise(list(np.sum(terms, axis=0)))
+    for r, s in zip(rows, score):
+        r["score"] = float(s)
+    return {"task": task.name, "demos": len(demos), "sweep": rows}
+
+
+def calibrate(groups: Sequence[tuple[TaskSpec, Sequence[Demo]]], betas: Sequence[float] = DEFAULT_BETAS,
+              base: PeltConfig | None = None, n: int = WAYPOINTS,
+              length_term: str = "completeness",
+              progress: Callable[[], None] | None = None) -> dict[str, Any]:
+    if length_term not in LENGTH_TERMS:
+        raise ValueError(f"length_term must be one of {LENGTH_TERMS}, got {length_term!r}")
+    base = base or PeltConfig()
+    tasks = [sweep_task(demos, task, betas, base, n, length_term, progress) for task, demos in groups]
+    mean = np.mean([[r["score"] for r in t["sweep"]] for t in tasks], axis=0)
+    best = int(np.argmin(mean))  # argmin returns the first (smallest beta) of equal minima
+    return {"betas": [float(b) for b in betas], "length_term": length_term, "mean_score": [round(float(m), 4) for m in mean],
+            "best_beta": float(betas[best]), "tasks": tasks}

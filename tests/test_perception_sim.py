@@ -1,0 +1,76 @@
+"""Registration on scenes rendered by the ManiSkill simulator's front camera recovers the true
+object poses; canonical clouds from rendered views agree with the object's mesh.
+
+Needs the simulator plugin and a Vulkan device; skipped with the reason otherwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from foci_core.symmetry import pose_error
+from foci_perception.canonical import canonicalize
+from foci_perception.pointcloud import sample_surface
+from foci_perception.symmetry_detect import detect_symmetry
+
+pytestmark = [pytest.mark.sim, pytest.mark.slow]
+
+# Objects whose rendered view holds enough geometry to pin the pose down (the task's own
+# symmetry declarations, and the geometric symmetry of the mesh, fold what it cannot).
+CASES = [("pull-cube-tool", "tool"), ("peg-insertion", "box"), ("peg-insertion", "peg")]
+SEEDS = (0, 1)
+
+
+@pytest.fixture(scope="module")
+def simulator():
+    from foci_core.errors import FociError
+    from foci_core.registry import get_registry
+
+    registry = get_registry()
+    missing = [t for t, _ in CASES if t not in registry.tasks]
+    if missing:
+        pytest.skip(f"tasks {missing} are not registered (simulator plugin not available yet)")
+    name = registry.task(CASES[0][0]).simulator
+    if name not in registry.names("simulator"):
+        pytest.skip(f"simulator '{name}' is not registered yet")
+    try:
+        sim = registry.build("simulator", name)
+    except FociError as exc:
+        pytest.skip(f"simulator '{name}' cannot be built here: {exc}")
+    yield sim
+    sim.close()
+
+
+@pytest.mark.parametrize("task_name,obj", CASES)
+def test_registration_recovers_rendered_poses(simulator, task_name, obj):
+    from foci_core.registry import get_registry
+
+    registry = get_registry()
+    task = registry.task(task_name).spec
+    estimator = registry.build("pose_estimator", "registration")
+    for seed in SEEDS:
+        obs = simulator.reset(task, seed)
+        mesh = simulator.object_mesh(obj)
+        assert len(obs.clouds[obj]) >= 20, f"{obj} barely visible in seed {seed}"
+        est = estimator.estimate(obs, obj, mesh)
+        symmetry = task.symmetries.get(obj) or detect_symmetry(mesh)
+        trans, rot = pose_error(est.pose, obs.object_poses[obj], symmetry)
+        assert trans < 0.005, f"{task_name}/{obj} seed {seed}: {trans * 1000:.1f} mm"
+        assert np.degrees(rot) < 3.0, f"{task_name}/{obj} seed {seed}: {np.degrees(rot):.1f} deg ({symmetry})"
+        assert est.confidence > 0.5
+
+
+def test_canonical_rendered_cloud_lies_on_the_mesh(simulator):
+    from foci_core.registry import get_registry
+
+    task = get_registry().task("pull-cube-tool").spec
+    obs = simulator.reset(task, 3)
+    mesh = simulator.object_mesh("tool")
+    canonical = canonicalize(obs.clouds["tool"], obs.object_poses["tool"], num_points=512,
+                             rng=np.random.default_rng(0))
+    surface, _ = sample_surface(mesh, 20000, np.random.default_rng(1))
+    distance, _ = cKDTree(surface).query(canonical)
+    assert canonical.shape == (512, 3)
+    assert np.median(distance) < 0.003  # rendered points sit on the mesh in the object's frame

@@ -1,0 +1,55 @@
+"""The planner's Panda model against ManiSkill's simulated Panda (needs SAPIEN and Vulkan)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.sim
+
+
+@pytest.fixture(scope="module")
+def env():
+    backend = pytest.importorskip("foci_maniskill.backend")
+    e = backend.open_env("PickCube-v1")
+    e.reset(seed=0)
+    yield e
+    e.close()
+
+
+def _pose(raw) -> "Pose":
+    from foci_core.se3 import Pose
+
+    raw = np.asarray(raw, dtype=np.float64).reshape(-1)
+    return Pose.from_pos_quat(raw[:3], raw[3:7], "wxyz")
+
+
+def test_planned_motion_executes_in_maniskill(env):
+    from foci_core.types import PlanningScene
+    from foci_planning.planners import FclRrtPlanner
+    from foci_planning.scenes import box, down_pose, table
+
+    u = env.unwrapped
+    agent = u.agent
+    base = _pose(agent.robot.pose.raw_pose)
+    planner = FclRrtPlanner()
+    planner.setup({"urdf": agent.urdf_path}, 1.0 / u.control_freq, base)
+    q0 = np.asarray(agent.robot.get_qpos()).reshape(-1)[:7]
+    # our kinematics give the simulator's TCP
+    dp, da = planner.kin.fk(q0).distance(_pose(agent.tcp.pose.raw_pose))
+    assert dp < 1e-4 and da < 1e-3
+
+    cube_before = _pose(u.cube.pose.raw_pose)
+    half = float(u.cube_half_size) if np.isscalar(u.cube_half_size) else 0.02
+    scene = PlanningScene([table(), box("cube", cube_before.translation, [half] * 3)])
+    goal = down_pose(cube_before.translation + [0.0, 0.0, 0.12], yaw=0.5)
+    result = planner.plan_to_pose(q0, goal, scene)
+    assert result.success, result.message
+    for q in result.trajectory.positions:
+        env.step(np.append(q, 1.0).astype(np.float32))  # gripper stays open
+    for _ in range(10):  # let the PD controller settle on the last target
+        env.step(np.append(result.trajectory.positions[-1], 1.0).astype(np.float32))
+    dp, da = _pose(agent.tcp.pose.raw_pose).distance(goal)
+    assert dp < 5e-3 and da < 0.05
+    moved, _ = _pose(u.cube.pose.raw_pose).distance(cube_before)
+    assert moved < 1e-3  # nothing was hit on the way
