@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     for name in ("fcl-rrt", "straight"):
         planner = reg.build("planner", name, {"seed": args.seed})
         planner.setup({}, 0.05, ROBOT_BASE)
-        times, ok, colliding, failures, goal_err, searched = [], 0, 0, {}, [], 0
+        times, ok, colliding, failures, goal_err, searched, durations = [], 0, 0, {}, [], 0, []
         for k, (scene, start, goal) in enumerate(queries):
             t0 = time.perf_counter()
             result = planner.plan_to_pose(start, goal, scene)
@@ -112,6 +112,7 @@ def main(argv=None) -> int:
             ok += 1
             searched += int(getattr(planner, "last_stats", {}).get("rrt_iterations", 0) > 0)
             path = result.trajectory.positions
+            durations.append(len(path) * result.trajectory.dt)
             dp, da = kin.fk(path[-1]).distance(goal)
             goal_err.append((float(dp), float(da)))
             if IndependentChecker(kin, srdf, scene).path_contacts(path, 0.005):
@@ -127,6 +128,8 @@ def main(argv=None) -> int:
             "colliding_paths": colliding,
             "failures": failures,
             "needed_rrt_search": searched,
+            "median_trajectory_s": float(np.median(durations)) if durations else 0.0,
+            "max_trajectory_s": float(np.max(durations)) if durations else 0.0,
             "max_goal_error_m": max((e[0] for e in goal_err), default=0.0),
             "max_goal_error_rad": max((e[1] for e in goal_err), default=0.0),
         }
@@ -139,6 +142,7 @@ def main(argv=None) -> int:
             print(f"{name:9s} success {100 * r['success_rate']:.1f}%  median {r['median_s']:.3f} s  "
                   f"p95 {r['p95_s']:.3f} s  colliding paths {r['colliding_paths']}  "
                   f"searched {r['needed_rrt_search']}  "
+                  f"trajectory median {r['median_trajectory_s']:.2f} s  "
                   f"failures {r['failures']}")
         o = report["obstacle_study"]
         print(f"obstacle study ({o['runs']} planner seeds): fcl-rrt success {o['fcl_rrt_success']}, "

@@ -3,7 +3,8 @@
 Per task object: median translation error (mm), median rotation error (deg) folded under the
 task's declared symmetry and, beside it, under the symmetry the mesh actually has (detected from
 its geometry: a peg whose head differs only in colour is symmetric to any geometric method), the
-share of gross failures (> 1 cm or > 10 deg, task symmetry) and the median seconds per estimate.
+share of gross failures (> 1 cm or > 10 deg, task symmetry), the scenes where the object was
+too little seen to estimate (left out of the errors) and the median seconds per estimate.
 Goals: at most 5 mm and 3 deg median on non-symmetric objects; under 0.5 s per object.
 
 Scenes come from the front camera of the `maniskill` simulator (`--source rendered`: one reset
@@ -29,12 +30,12 @@ GOAL_MM, GOAL_DEG, GOAL_S = 5.0, 3.0, 0.5
 DEFAULT_TASKS = "peg-insertion,plug-charger,pull-cube-tool,stack-cube,place-sphere"
 
 
-def _rendered(task_names: list[str], scenes: int) -> Iterator[tuple[str, str, str, object, object, object]]:
+def _rendered(task_names: list[str], scenes: int, camera: dict | None) -> Iterator[tuple[str, str, str, object, object, object]]:
     """(task, object, declared symmetry, observation, mesh, true pose) from simulator resets."""
     from foci_core.registry import get_registry
 
     registry = get_registry()
-    simulator = registry.build("simulator", "maniskill")
+    simulator = registry.build("simulator", "maniskill", {"camera": camera} if camera else None)
     try:
         for task_name in task_names:
             task = registry.task(task_name).spec
@@ -72,6 +73,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--source", choices=["auto", "rendered", "synthetic"], default="auto")
     parser.add_argument("--tasks", default=DEFAULT_TASKS, help="comma-separated tasks (rendered scenes)")
     parser.add_argument("--estimator", default="registration", help="pose estimator to compare with gt")
+    parser.add_argument("--camera", default=None, metavar="WxH",
+                        help="render at this resolution instead of the simulator's default")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
@@ -84,7 +87,11 @@ def main(argv: list[str] | None = None) -> dict:
         source = "rendered" if _simulator_available() else "synthetic"
         if source == "synthetic":
             print("note: the maniskill simulator is not installed; using synthetic views", file=sys.stderr)
-    scenes = _rendered(args.tasks.split(","), args.scenes) if source == "rendered" else _synthetic(args.scenes)
+    camera = None
+    if args.camera:
+        width, height = (int(v) for v in args.camera.lower().split("x"))
+        camera = {"width": width, "height": height}
+    scenes = _rendered(args.tasks.split(","), args.scenes, camera) if source == "rendered" else _synthetic(args.scenes)
     estimator = get_registry().build("pose_estimator", args.estimator)
 
     rows: dict[tuple[str, str], dict] = {}
@@ -96,12 +103,16 @@ def main(argv: list[str] | None = None) -> dict:
         row = rows.setdefault((task, name), {"task": task, "object": name, "symmetry": declared,
                                              "geometric_symmetry": geometric[key], "trans_mm": [],
                                              "rot_deg": [], "rot_geometric_deg": [], "seconds": [],
-                                             "confidence": []})
+                                             "confidence": [], "unseen": 0, "points": []})
         if geometric[key] != row["geometric_symmetry"]:
             row["geometric_symmetry"] += "/" + geometric[key]  # sizes vary between seeds
         start = time.perf_counter()
         est = estimator.estimate(obs, name, mesh)
         row["seconds"].append(time.perf_counter() - start)
+        row["points"].append(len(obs.clouds.get(name, ())))
+        if "failure" in est.info:  # too few points seen: no estimate, counted apart
+            row["unseen"] += 1
+            continue
         t, r = pose_error(est.pose, truth, declared)
         _, rg = pose_error(est.pose, truth, geometric[key].split("/")[-1])
         row["trans_mm"].append(float(t) * 1000)
@@ -112,11 +123,14 @@ def main(argv: list[str] | None = None) -> dict:
     results = []
     for row in rows.values():
         trans, rot = np.array(row["trans_mm"]), np.array(row["rot_deg"])
+        if len(trans) == 0:
+            trans = rot = np.array([np.nan])
         summary = {
             "task": row["task"], "object": row["object"], "symmetry": row["symmetry"],
-            "geometric_symmetry": row["geometric_symmetry"], "scenes": len(trans),
+            "geometric_symmetry": row["geometric_symmetry"], "scenes": len(row["seconds"]),
+            "unseen": row["unseen"], "median_points": float(np.median(row["points"])),
             "median_trans_mm": float(np.median(trans)), "median_rot_deg": float(np.median(rot)),
-            "median_rot_geometric_deg": float(np.median(row["rot_geometric_deg"])),
+            "median_rot_geometric_deg": float(np.median(row["rot_geometric_deg"] or [np.nan])),
             "gross_failures": float(np.mean((trans > 10) | (rot > 10))),
             "median_seconds": statistics.median(row["seconds"]),
             "median_confidence": float(np.median(row["confidence"])),
@@ -135,9 +149,10 @@ def main(argv: list[str] | None = None) -> dict:
         from foci_cli.console import print_table
 
         print_table(f"{args.estimator} vs gt, {source} scenes",
-                    ["task", "object", "sym (task/geom)", "n", "trans mm", "rot deg", "rot deg geom", "gross",
-                     "s/est", "goal"],
-                    [[r["task"], r["object"], f"{r['symmetry']}/{r['geometric_symmetry']}", r["scenes"],
+                    ["task", "object", "sym (task/geom)", "n", "unseen", "pts", "trans mm", "rot deg", "rot deg geom",
+                     "gross", "s/est", "goal"],
+                    [[r["task"], r["object"], f"{r['symmetry']}/{r['geometric_symmetry']}", r["scenes"], r["unseen"],
+                      int(r["median_points"]),
                       f"{r['median_trans_mm']:.2f}", f"{r['median_rot_deg']:.2f}",
                       f"{r['median_rot_geometric_deg']:.2f}", f"{r['gross_failures']:.0%}",
                       f"{r['median_seconds']:.3f}", "yes" if r["goal_met"] else "NO"] for r in results])

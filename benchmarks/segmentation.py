@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
         def total(cps):
             pts = [0, *cps, len(x)]
             return sum(cost.error(s, e) for s, e in zip(pts, pts[1:])) + pen * (len(cps) + 1)
-        return round(total(a) - total(b), 6)
+        return round(float(total(a) - total(b)), 6)
 
     agreement = []
     for label, task, ds in groups:

@@ -120,7 +120,8 @@ class Simulator(Part):
 
     def robot_base_pose(self) -> Pose:
         """World pose of the robot's base link (for the planner's `setup(..., base_pose=)`)."""
-        return Pose()
+        # no silent identity: a wrong base puts every planned pose off by the base's offset
+        raise PluginError(f"simulator {type(self).__name__} does not report its robot base pose")
 
     def close(self) -> None:
         """Free the simulator's resources."""

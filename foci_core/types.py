@@ -112,6 +112,8 @@ class Demo:
     observations: dict[int, Observation]  # at the first frame and at each subtask start
     success: bool
     meta: dict[str, Any] = field(default_factory=dict)
+    meshes: dict[str, Mesh] = field(default_factory=dict)  # task objects, in their own frames
+    actions: np.ndarray | None = None  # (T-1, A) controller actions that produced the steps
 
     @property
     def length(self) -> int:

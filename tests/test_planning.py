@@ -208,6 +208,13 @@ def test_timing_respects_limits_and_endpoints():
         assert np.allclose(samples[0], path[0]) and np.allclose(samples[-1], path[-1])
         vel = np.diff(samples, axis=0) / dt
         assert np.abs(vel).max() <= 1.05 * vmax.max()
+    # near-duplicate vertices (as shortcuts leave them) must not stall TOPP-RA
+    crowded = np.vstack([path, path[-1] + 0.004, path[-1] + 0.008])
+    fast, exact = toppra_retime(crowded, vmax, amax, dt), stop_at_corners_retime(crowded, vmax, amax, dt)
+    assert len(fast) < 1.5 * len(exact) and len(exact) < 200
+    planner = make_rrt(velocity_scale=1.0, acceleration_scale=1.0)
+    assert len(planner._retime(crowded)) <= len(stop_at_corners_retime(
+        crowded, planner.kin.velocity_limits, planner.kin.acceleration_limits, planner.dt))
     exact = stop_at_corners_retime(path, vmax, amax, dt)
     # the exact profile stays on the polyline: every sample lies on one of its segments
     for q in exact:
@@ -233,6 +240,7 @@ def test_obstacle_scene_rrt_avoids_and_straight_collides(kin):
     assert exact.path_contacts(traj.positions, 0.005) == []
     dp, da = kin.fk(traj.positions[-1]).distance(study.goal_tcp)
     assert dp < 1e-3 and da < 1e-2
+    assert np.array_equal(traj.positions[-4:], np.repeat(traj.positions[-1:], 4, axis=0))  # hold
     vel = np.abs(np.diff(traj.positions, axis=0)) / traj.dt
     assert np.all(vel <= 1.05 * 0.5 * kin.velocity_limits)
     tcp_z = kin.fk(traj.positions).translation[:, 2]
@@ -277,9 +285,16 @@ def test_typed_failures(kin):
     far = Pose(np.stack([study.start_tcp.matrix, down_pose([1.6, 0.0, 0.2]).matrix]))
     r = rrt.track(start, far, study.scene)
     assert r.failure == PlanFailure.NO_IK
-    r = make_rrt(max_joint_jump=1e-4).track(start, Pose(study.start_tcp.matrix[None]) @
-                                            Pose.from_rt(None, [0.0, 0.0, 0.03]), study.scene)
-    assert r.failure == PlanFailure.TRACKING_DISCONTINUITY
+    # spinning the TCP about its axis past joint 7's limit (2.90 rad) needs a different arm
+    # configuration half way: a jump, not a motion
+    q_wrist = kin.ik(down_pose([0.0, 0.1, 0.2]), HOME_Q)
+    q_wrist[6] = 2.7
+    tcp = kin.fk(q_wrist)
+    spin = Pose.stack([tcp @ Pose.from_axis_angle(np.array([0.0, 0.0, a])) for a in (0.2, 0.6, 1.2)])
+    r = rrt.track(q_wrist, spin, PlanningScene([table()]))
+    assert r.failure == PlanFailure.TRACKING_DISCONTINUITY and "joint jump" in r.message
+    unspin = Pose.stack([tcp @ Pose.from_axis_angle(np.array([0.0, 0.0, -a])) for a in (0.2, 0.6, 1.2)])
+    assert rrt.track(q_wrist, unspin, PlanningScene([table()])).success  # the other way is fine
 
 
 def test_tracking_follows_waypoints_and_respects_allowed_contacts(kin):
@@ -342,6 +357,10 @@ def test_obstacles_from_meshes_and_point_clouds(kin, model):
     scene = PlanningScene([table(), holder], attached=peg)
     assert CollisionChecker(model, scene, mesh_mode="mesh").contacts(q) == []  # through the hole
     assert ("peg", "holder") in CollisionChecker(model, scene, mesh_mode="convex").contacts(q)
+    # a convex mesh is a solid: a hand wholly inside a big box mesh collides
+    big = trimesh.creation.box([0.5, 0.5, 0.5])
+    engulf = CollisionObject("crate", Pose.from_rt(None, kin.fk(q).translation), mesh=Mesh(big.vertices, big.faces))
+    assert CollisionChecker(model, PlanningScene([engulf])).contacts(q)
     # a cloud sampled on a 6 cm cube reaching up into the palm: its hull and box both block it
     rng = np.random.default_rng(0)
     cloud = rng.uniform(-0.03, 0.03, (300, 3)) + kin.fk(q).translation + [0.0, 0.0, 0.04]
@@ -364,7 +383,7 @@ def test_start_contacts_of_the_hand_can_be_left(kin):
     scene = PlanningScene([table(), box("other", [0.2, -0.2, 0.05], [0.03, 0.03, 0.05])],
                           attached=cube)
     lift = Pose(down_pose([0.0, 0.1, 0.15]).matrix[None])
-    strict = make_rrt(start_contact_escape=0.0).track(q, lift, scene, gripper_closed=True)
+    strict = make_rrt(contact_escape=0.0).track(q, lift, scene, gripper_closed=True)
     assert strict.failure == PlanFailure.START_IN_COLLISION and "table" in strict.message
     lifted = make_rrt().track(q, lift, scene, gripper_closed=True)
     assert lifted.success, lifted.message
@@ -373,3 +392,27 @@ def test_start_contacts_of_the_hand_can_be_left(kin):
     drag = Pose.stack([down_pose([0.0, 0.1, 0.02]), down_pose([0.0, 0.25, 0.02])])
     r = make_rrt().track(q, drag, scene, gripper_closed=True)
     assert r.failure == PlanFailure.PATH_IN_COLLISION and "table" in r.message
+
+
+def test_padding_is_dropped_only_near_the_goal(kin):
+    """A goal whose fingertips hover 3 mm over a box: inside the 5 mm padding, outside the hulls."""
+    rrt = make_rrt()
+    q_goal = kin.ik(down_pose([0.05, 0.15, 0.2]), HOME_Q)
+    # the hand's lowest point (TCP at 0.2 m), by bisection on the height of a box top below it
+    lo, hi = 0.1, 0.2
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        scene = PlanningScene([table(), box("block", [0.05, 0.15, mid - 0.1], [0.1, 0.1, 0.1])])
+        hit = rrt.checker(scene).contacts(q_goal, exact=True)
+        lo, hi = (lo, mid) if hit else (mid, hi)
+    top = lo - 0.003  # 3 mm below the lowest point of the hand
+    scene = PlanningScene([table(), box("block", [0.05, 0.15, top - 0.1], [0.1, 0.1, 0.1])])
+    checker = rrt.checker(scene)
+    assert checker.contacts(q_goal) and not checker.contacts(q_goal, exact=True)
+    start = kin.ik(down_pose([-0.1, -0.2, 0.35]), HOME_Q)
+    goal = kin.fk(q_goal)
+    r = rrt.plan_to_pose(start, goal, scene)
+    assert r.success, r.message
+    assert IndependentChecker(kin, SRDF, scene).path_contacts(r.trajectory.positions, 0.005) == []
+    strict = make_rrt(contact_escape=0.0).plan_to_pose(start, goal, scene)
+    assert strict.failure == PlanFailure.GOAL_IN_COLLISION and "block" in strict.message

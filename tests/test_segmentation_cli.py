@@ -35,7 +35,7 @@ def cli(monkeypatch):
 def demo_file(tmp_path_factory):
     demos, truth = synthetic_demos(8, seed=5)
     path = tmp_path_factory.mktemp("demos") / "synthetic.h5"
-    demofile.write_demos(path, demos)
+    demofile.write_demos(path, demos, env_info={"env_id": TASK.env_id, "task": TASK.name}, versions={})
     return path, truth
 
 

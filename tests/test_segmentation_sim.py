@@ -30,6 +30,9 @@ def expert_demos():
     sim_name = registry.task(TASKS[0]).simulator
     if sim_name not in registry.names("simulator"):
         pytest.skip(f"simulator '{sim_name}' is not registered yet")
+    from foci_core.vulkan import configure_vulkan
+
+    configure_vulkan()  # before SAPIEN loads: point it at a Vulkan driver
     try:
         sim = registry.build("simulator", sim_name)
     except FociError as exc:

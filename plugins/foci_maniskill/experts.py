@@ -24,7 +24,7 @@ def _m(pose: Pose) -> np.ndarray:
 
 def _grasp_and_lift(mv: Mover, grasp: np.ndarray, approach_height: float = 0.08,
                     lift: float = 0.1) -> None:
-    mv.move(translated(grasp, [0, 0, approach_height]))
+    mv.move_free(translated(grasp, [0, 0, approach_height]))
     mv.move(grasp, speed=0.12, settle=3)
     mv.gripper(True)
     mv.sim.mark_subtask_start()
@@ -65,7 +65,7 @@ def _place(mv: Mover, obj: str, goal_pos: np.ndarray, align_to: np.ndarray | Non
         goal[:3, 3] = goal_pos + [0, 0, drop]
         return _tcp_for_object(mv, obj, goal)
 
-    mv.move(translated(tcp_goal(), [0, 0, hover]))
+    mv.move_free(translated(tcp_goal(), [0, 0, hover]))
     mv.move(tcp_goal(), speed=0.08, settle=4)
     mv.gripper(False)
     mv.move(translated(mv.commanded_tcp(), [0, 0, 0.06]), speed=0.15)
@@ -113,16 +113,17 @@ def peg_insertion(mv: Mover) -> None:
     env = mv.sim.env
     half_len = float(env.peg_half_sizes[0, 0])
     peg = _m(mv.sim.object_poses()["peg"])
-    x_ref = mv.commanded_tcp()[:3, 0]
-    # Grasp 5 cm behind the middle: near the centre of mass, yet the fingers stay clear of the
+    # Grasp 4 cm behind the middle: near the centre of mass, yet the fingers stay clear of the
     # box when the head reaches the hole's centre (the box face is at the peg's middle then).
-    center = peg[:3, 3] - peg[:3, 0] * 0.05
-    _grasp_and_lift(mv, top_down_grasp(center, peg[:3, 1], x_ref), lift=0.1)
+    # The TCP's x axis points to the tail, which keeps the wrist camera (on the hand's +x side)
+    # away from the box.
+    center = peg[:3, 3] - peg[:3, 0] * 0.04
+    _grasp_and_lift(mv, top_down_grasp(center, peg[:3, 1], -peg[:3, 0]), lift=0.1)
     goal = _m(Pose.from_pos_quat(env.goal_pose.p[0].numpy(), env.goal_pose.q[0].numpy(), "wxyz"))
     back = np.eye(4)
     back[0, 3] = -(half_len + 0.015)  # peg head 1.5 cm in front of the hole's entry
     pre = goal @ back
-    mv.move(_tcp_for_object(mv, "peg", pre))
+    mv.move_free(_tcp_for_object(mv, "peg", pre))
     _servo(mv, "peg", pre, iterations=3)
     push = np.eye(4)
     push[0, 3] = 0.02  # head 2 cm past the hole's centre; the check needs >= -1.5 cm

@@ -58,6 +58,24 @@ class Mover:
         path.extend([q] * settle)
         self.sim.execute(JointTrajectory(np.array(path), np.full(len(path), closed), dt))
 
+    def move_free(self, goal: np.ndarray, settle: int = 2, closed: bool | None = None) -> None:
+        """Move in joint space (straight in q) to the 4x4 TCP pose `goal`: for moves through free
+        space, where the wrist may have to turn further than a Cartesian path allows."""
+        closed = self.sim.gripper_closed() if closed is None else closed
+        q0 = self.q
+        seeds = [q0]
+        for turn in (np.pi / 2, -np.pi / 2, np.pi, -np.pi):
+            s = q0.copy()
+            s[6] += turn
+            seeds.append(s)
+        solutions = [sol for sol in (self.kin.ik(goal, s, iterations=400) for s in seeds) if sol is not None]
+        if not solutions:
+            raise ExpertFailure(f"no IK solution for {np.round(np.asarray(goal)[:3, 3], 3)}")
+        q1 = min(solutions, key=lambda sol: float(np.max(np.abs(sol - q0))))
+        n = max(2, int(np.ceil(np.max(np.abs(q1 - q0)) / (self.sim.config.max_joint_speed * self.sim.dt))))
+        path = [q0 + (q1 - q0) * t for t in np.linspace(0.0, 1.0, n + 1)[1:]] + [q1] * settle
+        self.sim.execute(JointTrajectory(np.array(path), np.full(len(path), closed), self.sim.dt))
+
     def gripper(self, closed: bool, steps: int | None = None) -> None:
         self.sim.set_gripper(closed, steps)
 

@@ -1,6 +1,21 @@
 """Registers this package's parts with Foci (entry point `foci_maniskill` in the group `foci`).
 
-Only light modules (configs) are imported here; implementations load when a part is built.
+Only light modules (configs, task data) are imported here; the simulator loads SAPIEN when built.
 """
 
-from foci_core import hookimpl  # noqa: F401
+from foci_core import hookimpl
+
+from .config import ManiSkillConfig
+from .tasks import TASKS
+
+
+@hookimpl
+def foci_register_simulator(register):
+    register("maniskill", "foci_maniskill.simulator:ManiSkillSimulator", config=ManiSkillConfig,
+             summary="ManiSkill3/SAPIEN, CPU physics, Panda (pd_joint_pos), one front RGB-D camera")
+
+
+@hookimpl
+def foci_register_task(register):
+    for spec in TASKS:
+        register(spec, simulator="maniskill")

@@ -68,8 +68,10 @@ class ManiSkillSimulator(Simulator):
         self._closed = False
         self._rng = np.random.default_rng(0)
         self._log: list[dict[str, Any]] = []
+        self._actions: list[np.ndarray] = []
         self._events: list[tuple[int, str]] = []
         self._observations: dict[int, Observation] = {}
+        self.expert_failure = ""  # why the last expert stopped early, if it did
 
     # ------------------------------------------------------------------ set-up
     def _runtime_for(self, task: TaskSpec) -> TaskRuntime:
@@ -83,8 +85,6 @@ class ManiSkillSimulator(Simulator):
         if self._runtime is not None and self._runtime.spec.env_id == runtime.spec.env_id:
             return
         self.close()
-        if runtime.spec.env_id.startswith("Foci"):
-            from . import envs  # noqa: F401  (registers the procedural environments)
         self._env = backend.open_env(runtime.spec.env_id, render_device=self.config.render_device,
                                      robot_uids=runtime.robot_uid, max_episode_steps=100_000)
         self._runtime = runtime
@@ -127,6 +127,7 @@ class ManiSkillSimulator(Simulator):
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
         self._log = [self._record()]
+        self._actions: list[np.ndarray] = []
         self._events = []
         obs = self.observe()
         self._observations = {0: obs}
@@ -197,6 +198,7 @@ class ManiSkillSimulator(Simulator):
     def _step(self, q_arm: np.ndarray, closed: bool) -> None:
         action = np.concatenate([np.asarray(q_arm, float), [CLOSED if closed else OPEN]])
         self._env.step(action.astype(np.float32))
+        self._actions.append(action)
         self._closed = bool(closed)
         self._log.append(self._record())
 
@@ -239,6 +241,7 @@ class ManiSkillSimulator(Simulator):
 
         started = time.perf_counter()
         self.reset(task, seed)
+        self.expert_failure = ""
         run_expert(self, task.name)
         # let things come to rest so the env's static checks apply
         self.execute(JointTrajectory(np.repeat(self._held_target()[None], 5, 0), np.full(5, self._closed), self.dt))
@@ -251,10 +254,14 @@ class ManiSkillSimulator(Simulator):
         return Demo(task=task.name, seed=int(seed), tcp_poses=rec["tcp"], gripper_closed=rec["gripper_closed"],
                     qpos=rec["qpos"], object_poses=rec["objects"], subtask_ends=ends,
                     observations=dict(self._observations), success=self.success(),
+                    meshes={n: self.object_mesh(n) for n in self._runtime.actors},
+                    actions=np.array(self._actions, np.float32).reshape(len(self._actions), ARM_DOF + 1),
                     meta={"env_id": task.env_id, "robot_uid": self._runtime.robot_uid,
                           "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
                           "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),
-                          "events": [[int(i), e] for i, e in self._events], **backend.versions()})
+                          "events": [[int(i), e] for i, e in self._events],
+                          **({"expert_failure": self.expert_failure} if self.expert_failure else {}),
+                          **backend.versions()})
 
     def close(self) -> None:
         if self._env is not None:

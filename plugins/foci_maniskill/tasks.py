@@ -66,14 +66,6 @@ RUNTIMES: dict[str, TaskRuntime] = {r.spec.name: r for r in [
           [_grasp("peg", "peg"),
            SubtaskSpec(OOI, "peg", "cube", "push the cube to the goal with the peg", "none")],
           {"peg": "peg", "cube": "cube"}, symmetries={"cube": "cube"}),
-    _task("open-drawer", "FociOpenDrawer-v1", "Pull the cabinet's drawer open by its handle.",
-          [SubtaskSpec(GOI, GRIPPER, "handle", "grasp the drawer handle", "close"),
-           SubtaskSpec(OOI, "handle", "cabinet", "pull the drawer open", "open")],
-          {"handle": "handle_link", "cabinet": "cabinet_link"}),
-    _task("turn-tap", "FociTurnTap-v1", "Turn the tap's lever handle past the target angle.",
-          [SubtaskSpec(GOI, GRIPPER, "handle", "grasp the tap handle", "close"),
-           SubtaskSpec(OOI, "handle", "tap", "turn the tap handle", "open")],
-          {"handle": "handle_link", "tap": "base_link"}),
 ]}
 
 TASKS: list[TaskSpec] = [r.spec for r in RUNTIMES.values()]

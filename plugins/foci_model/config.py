@@ -66,7 +66,9 @@ class GMMHeadConfig(GoalHeadConfig):
     components: int = Field(5, ge=1)
     hidden: int = Field(256, ge=8)
     rotation_weight: float = Field(1.0, ge=0, description="lambda on the 6D rotation L1 term")
-    min_std: float = Field(0.05, gt=0, description="floor of each mixture std, normalised units")
+    min_std: float = Field(
+        0.2, gt=0, description="floor of each mixture std, normalised units; a low floor lets the NLL "
+        "reward fitting the marginal of the goals before the conditional")
 
 
 class OneStageHeadConfig(GoalHeadConfig):

@@ -51,16 +51,34 @@ class GMMHeadModule(nn.Module):
         self.config = config
         self.horizon = horizon
         m = config.components
-        self.goal_net = _mlp(context_dim, config.hidden, m * (1 + 2 * POSE_DIM))
+        # The weights get their own network: sharing hidden features with the means lets the
+        # larger mean gradients shape them, and the weights then stay at the goals' marginal.
+        self.weight_net = _mlp(context_dim, config.hidden, m)
+        self.goal_net = _mlp(context_dim, config.hidden, m * 2 * POSE_DIM)
         self.decoder = _mlp(context_dim + POSE_DIM, config.hidden, (horizon - 1) * POSE_DIM) if horizon > 1 else None
+        self._spread_components()
+
+    @torch.no_grad()
+    def _spread_components(self) -> None:
+        # Components that start alike get the same responsibilities, and one of them wins every
+        # sample (mode collapse). Start the means apart, over the normalised range of goals,
+        # with weights small enough that the context first shifts them only slightly.
+        m = self.config.components
+        last = self.goal_net[-1]
+        last.weight.mul_(0.1)
+        last.bias[:m * POSE_DIM].normal_(0.0, 1.0)
+        # softplus^-1 so every std starts near 0.5 above the floor.
+        last.bias[m * POSE_DIM:].fill_(math.log(math.expm1(0.5)))
+        self.weight_net[-1].weight.mul_(0.1)
+        self.weight_net[-1].bias.zero_()
 
     def mixture(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(log_pi (B, M), mu (B, M, 9), std (B, M, 9))."""
         m = self.config.components
+        logits = self.weight_net(h)
         out = self.goal_net(h)
-        logits = out[:, :m]
-        mu = out[:, m:m + m * POSE_DIM].reshape(-1, m, POSE_DIM)
-        raw_std = out[:, m + m * POSE_DIM:].reshape(-1, m, POSE_DIM)
+        mu = out[:, :m * POSE_DIM].reshape(-1, m, POSE_DIM)
+        raw_std = out[:, m * POSE_DIM:].reshape(-1, m, POSE_DIM)
         std = self.config.min_std + nn.functional.softplus(raw_std)
         return torch.log_softmax(logits, dim=-1), mu, std
 

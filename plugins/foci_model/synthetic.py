@@ -70,9 +70,14 @@ def place_on_top(num_objects: int, observations: int, seed: int, horizon: int = 
     rng = np.random.default_rng(seed)
     block = np.array([0.04, 0.025, 0.03])
     out = []
-    for _ in range(num_objects):
-        size = np.array([rng.uniform(0.04, 0.14), rng.uniform(0.04, 0.14), rng.uniform(0.02, 0.12)])
-        yaw = 0.0 if size[0] >= size[1] else np.pi / 2
+    for i in range(num_objects):
+        # Long side along x for every other box, along y for the rest; at least 1.5 times the
+        # short side, so the yaw label is decided by the shape and not by a few millimetres.
+        long_side, short_side = rng.uniform(0.09, 0.16), rng.uniform(0.03, 0.06)
+        along_x = i % 2 == 0
+        size = np.array([long_side, short_side, rng.uniform(0.02, 0.16)] if along_x
+                        else [short_side, long_side, rng.uniform(0.02, 0.16)])
+        yaw = 0.0 if along_x else np.pi / 2
         goal = Pose.from_rt(_yaw(yaw), [0.0, 0.0, size[2] / 2 + block[2] / 2])
         traj = _approach(goal, horizon, 0.03)
         src_full, tgt_full = box_surface(block, points, rng), box_surface(size, points, rng)

@@ -24,8 +24,8 @@ from scipy.spatial import cKDTree
 
 from foci_core.errors import EnvironmentProblem, FociError, PluginError
 from foci_core.interfaces import PoseEstimator
-from foci_core.se3 import Pose, quat_to_matrix, rotation_angle
-from foci_core.types import GRIPPER, Mesh, Observation, PoseEstimate
+from foci_core.se3 import Pose, axis_angle_to_matrix, quat_to_matrix, rotation_angle
+from foci_core.types import GRIPPER, CameraInfo, Mesh, Observation, PoseEstimate
 
 from .config import RegistrationConfig
 from .pointcloud import sample_surface, voxel_downsample
@@ -85,6 +85,9 @@ class _Model:
     raycaster: object  # open3d RaycastingScene of the mesh, object frame
     features: np.ndarray  # (M, 33) FPFH of the fine level
     diameter: float
+    centre: np.ndarray  # centre of the bounding box, object frame
+    envelope: np.ndarray  # (K, 3, 3) rotations mapping the bounding box onto itself
+    grid: NearestGrid  # nearest coarse-level point, for the many-start coarse ICP
 
     @property
     def voxel(self) -> float:
@@ -118,48 +121,134 @@ class _Hypothesis:
     violation: float = 0.0  # share of observed points behind the posed model's visible surface
 
 
-def _outer_surface(mesh: Mesh, points: np.ndarray, normals: np.ndarray, diameter: float,
-                   views: int = 64) -> tuple[np.ndarray, np.ndarray]:
-    """The surface samples some outside viewpoint sees, with normals turned towards it.
+def _outer_surface(mesh: Mesh, points: np.ndarray, normals: np.ndarray, diameter: float) -> tuple[np.ndarray, np.ndarray]:
+    """The surface samples that lie on the outside of the solid.
 
     Meshes built from several overlapping parts (a simulator's box primitives) have faces inside
     the solid that no camera can see; left in, they would make every pose look partly unobserved.
+    A ray leaving such a face along its outward normal starts inside another part, so the first
+    face it meets is met from behind; from an outer face it escapes or meets a face from the front.
     """
     o3d = _open3d()
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32))
-    i = np.arange(views) + 0.5
-    z = 1 - 2 * i / views
-    azimuth = np.pi * (1 + 5 ** 0.5) * i
-    directions = np.stack([np.sqrt(1 - z * z) * np.cos(azimuth), np.sqrt(1 - z * z) * np.sin(azimuth), z], axis=1)
-    centre = 0.5 * (np.min(mesh.vertices, axis=0) + np.max(mesh.vertices, axis=0))
-    seen = np.zeros(len(points), dtype=bool)
-    facing_sign = np.zeros(len(points))
-    tolerance = 1e-4 + 1e-3 * diameter
-    for direction in directions:
-        eye = centre + 2.0 * diameter * direction
-        rays = points - eye
-        distance = np.linalg.norm(rays, axis=1)
-        rays /= distance[:, None]
-        hit = scene.cast_rays(o3d.core.Tensor(np.hstack([np.broadcast_to(eye, points.shape), rays]).astype(np.float32)))
-        first = hit["t_hit"].numpy()
-        visible = first >= distance - tolerance
-        seen |= visible
-        # The side a viewpoint sees a face from is its outside.
-        facing_sign[visible] += np.sign(np.einsum("ij,ij->i", normals[visible], -rays[visible]))
-    keep = seen if seen.sum() >= 0.05 * len(points) else np.ones(len(points), dtype=bool)
-    normals = np.where((facing_sign < 0)[:, None], -normals, normals)
-    return points[keep], normals[keep]
+    start = points + (1e-5 + 1e-4 * diameter) * normals
+    hit = scene.cast_rays(o3d.core.Tensor(np.hstack([start, normals]).astype(np.float32)))
+    met = np.isfinite(hit["t_hit"].numpy())
+    hit_normals = hit["primitive_normals"].numpy()
+    from_behind = met & (np.einsum("ij,ij->i", hit_normals, normals) > 0)
+    if np.mean(from_behind) > 0.95:  # wound inwards after all: keep everything rather than nothing
+        return points, normals
+    return points[~from_behind], normals[~from_behind]
 
 
-def _first_hits(raycaster, origin: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(distance to each target, distance to the first mesh surface on the way) from `origin`."""
+def _envelope_rotations(extent: np.ndarray, tolerance: float = 0.05) -> np.ndarray:
+    """Rotations mapping a bounding box of these extents onto itself (sides within `tolerance`
+    count as equal). A pose and its turns by these look alike from far; only details (a hole, a
+    prong, a handle) tell them apart, so each is tried before the refinement."""
+    from foci_core.symmetry import SYMMETRIES
+
+    cube = SYMMETRIES["cube"].rotations
+    permuted = np.abs(np.einsum("kij,j->ki", cube, extent))
+    same = np.all(np.abs(permuted - extent) <= tolerance * np.max(extent), axis=1)
+    return cube[same]
+
+
+class NearestGrid:
+    """Nearest-point look-up by a precomputed grid: each cell of a box around the points keeps the
+    index of the point nearest its centre. Approximate (off by up to a cell) but a plain array
+    gather, which is what the many-start coarse ICP needs."""
+
+    def __init__(self, points: np.ndarray, margin: float, cell: float, max_cells: int = 48):
+        lo, hi = points.min(axis=0) - margin, points.max(axis=0) + margin
+        cell = max(cell, float(np.max(hi - lo)) / max_cells)
+        self.origin, self.cell = lo, cell
+        self.shape = np.ceil((hi - lo) / cell).astype(np.int64) + 1
+        axes = [lo[i] + cell * (np.arange(self.shape[i]) + 0.5) for i in range(3)]
+        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        self.index = cKDTree(points).query(centres, k=1)[1].astype(np.int32)
+
+    def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(index of the nearest stored point, True where `points` lie inside the grid)."""
+        ijk = np.floor((points - self.origin) / self.cell).astype(np.int64)
+        inside = np.all((ijk >= 0) & (ijk < self.shape), axis=-1)
+        ijk = np.where(inside[..., None], ijk, 0)
+        flat = (ijk[..., 0] * self.shape[1] + ijk[..., 1]) * self.shape[2] + ijk[..., 2]
+        return self.index[flat], inside
+
+
+def batched_point_to_plane(source: np.ndarray, target: "_Level", grid: NearestGrid, inits: np.ndarray,
+                           max_distance: float, iterations: int) -> np.ndarray:
+    """Point-to-plane ICP of one source cloud from many starts at once: (K, 4, 4) transforms
+    taking `source` (N, 3) onto `target` (points with normals, nearest points looked up in
+    `grid`). Each iteration matches every moved point to its nearest target point within
+    `max_distance` and solves the linearised 6-DoF least-squares step of each start."""
+    transforms = np.array(inits, dtype=np.float64)
+    k = len(transforms)
+    for _ in range(iterations):
+        # matmul rather than einsum: several times faster for these (K, N, 3) stacks
+        moved = source[None] @ np.swapaxes(transforms[:, :3, :3], 1, 2) + transforms[:, None, :3, 3]
+        index, inside = grid.query(moved)
+        q, n = target.points[index], target.normals[index]
+        valid = inside & (np.sum((moved - q) ** 2, axis=2) < max_distance ** 2)
+        rows = np.concatenate([np.cross(moved, n), n], axis=2) * valid[..., None]
+        residual = -np.sum((moved - q) * n, axis=2) * valid
+        lhs = np.swapaxes(rows, 1, 2) @ rows + 1e-9 * np.eye(6)
+        step = np.linalg.solve(lhs, np.swapaxes(rows, 1, 2) @ residual[..., None])[..., 0]
+        update = np.broadcast_to(np.eye(4), (k, 4, 4)).copy()
+        update[:, :3, :3] = axis_angle_to_matrix(step[:, :3])
+        update[:, :3, 3] = step[:, 3:]
+        transforms = np.where((valid.sum(axis=1) >= 6)[:, None, None], update @ transforms, transforms)
+    return transforms
+
+
+class _View:
+    """The camera that took the cloud: where it is and, when its intrinsics are known, which
+    pixels it has and what other observed objects hide in each (so that surface outside the
+    image or behind another object is not expected to be seen)."""
+
+    def __init__(self, position: np.ndarray, camera: CameraInfo | None = None,
+                 occluders: np.ndarray | None = None, tolerance: float = 0.005):
+        self.position = np.asarray(position, dtype=np.float64)
+        self.camera, self.tolerance = camera, tolerance
+        self.occluder_depth = None
+        if camera is not None:
+            self.occluder_depth = np.full(camera.width * camera.height, np.inf)
+            if occluders is not None and len(occluders):
+                inside, index, depth = self.project(occluders)
+                np.minimum.at(self.occluder_depth, index[inside], depth[inside])
+
+    def project(self, world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(inside the image, flat pixel index, depth along the optical axis) of world points."""
+        cam = self.camera
+        local = cam.extrinsics.inv().apply(world)
+        depth = local[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = (local @ cam.intrinsics.T)[:, :2] / depth[:, None]
+        inside = (depth > 0) & np.all(np.isfinite(uv), axis=1)
+        u = np.where(inside, np.floor(uv[:, 0]), -1).astype(np.int64)
+        v = np.where(inside, np.floor(uv[:, 1]), -1).astype(np.int64)
+        inside &= (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+        return inside, np.where(inside, v * cam.width + u, 0), depth
+
+    def can_see(self, world: np.ndarray) -> np.ndarray:
+        """Which world points fall inside the image and are not behind another observed object."""
+        if self.camera is None:
+            return np.ones(len(world), dtype=bool)
+        inside, index, depth = self.project(world)
+        return inside & (self.occluder_depth[index] > depth - self.tolerance)
+
+
+def _first_hits(raycaster, origins: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For (K, 3) origins and (K, M, 3) targets: (distance to each target, distance to the first
+    mesh surface on the way), both (K, M)."""
     o3d = _open3d()
-    rays = targets - origin
-    distance = np.linalg.norm(rays, axis=1)
-    rays /= np.maximum(distance, 1e-12)[:, None]
-    packed = np.hstack([np.broadcast_to(origin, targets.shape), rays]).astype(np.float32)
-    return distance, raycaster.cast_rays(o3d.core.Tensor(packed))["t_hit"].numpy()
+    rays = targets - origins[:, None]
+    distance = np.linalg.norm(rays, axis=2)
+    rays = rays / np.maximum(distance, 1e-12)[..., None]
+    packed = np.concatenate([np.broadcast_to(origins[:, None], rays.shape), rays], axis=2)
+    hits = raycaster.cast_rays(o3d.core.Tensor(packed.reshape(-1, 6).astype(np.float32)))["t_hit"].numpy()
+    return distance, hits.reshape(distance.shape)
 
 
 class RegistrationEstimator(PoseEstimator):
@@ -167,6 +256,7 @@ class RegistrationEstimator(PoseEstimator):
     fitness and camera-facing coverage."""
 
     config_class = RegistrationConfig
+    _SCORE_POINTS = 400  # at most about this many observed / model points per score
 
     def __init__(self, config: RegistrationConfig | None = None):
         super().__init__(config)
@@ -182,15 +272,18 @@ class RegistrationEstimator(PoseEstimator):
         if name not in observation.clouds:
             raise FociError(f"pose estimator 'registration': the observation has no cloud of '{name}'; "
                             f"clouds: {', '.join(sorted(observation.clouds)) or 'none'}")
-        camera = None
-        if self.config.use_camera and observation.camera is not None:
-            camera = observation.camera.extrinsics.translation
-        return self.register(observation.clouds[name], mesh, camera)
+        camera = observation.camera if self.config.use_camera else None
+        others = [c for n, c in observation.clouds.items() if n != name and len(c)]
+        occluders = np.concatenate(others) if others else None
+        return self.register(observation.clouds[name], mesh, camera, occluders)
 
-    def register(self, points: np.ndarray, mesh: Mesh, camera_position: np.ndarray | None = None) -> PoseEstimate:
+    def register(self, points: np.ndarray, mesh: Mesh, camera: CameraInfo | np.ndarray | None = None,
+                 occluders: np.ndarray | None = None) -> PoseEstimate:
         """World pose of `mesh`'s object from its observed world-frame `points`.
 
-        `camera_position` (world) enables the coverage score; without it only fitness counts.
+        `camera` (the CameraInfo, or only the camera's world position) enables the coverage and
+        violation scores; without it only fitness counts. With a CameraInfo, surface outside the
+        image or behind `occluders` (world points of other objects) is not expected to be seen.
         Fewer than `min_points` points give confidence 0 and `info["failure"]`.
         """
         started = time.perf_counter()
@@ -204,16 +297,20 @@ class RegistrationEstimator(PoseEstimator):
             return PoseEstimate(Pose.from_rt(None, centre), 0.0, {
                 "estimator": "registration", "failure": f"{count} observed points (< {cfg.min_points})",
                 "points": int(len(points)), "seconds": time.perf_counter() - started})
-        camera = None if camera_position is None else np.asarray(camera_position, dtype=np.float64)
-        fine = _level(points, model.voxel, camera=camera)
-        coarse = _level(points, model.coarse.voxel, camera=camera)
+        if isinstance(camera, CameraInfo):
+            view = _View(camera.extrinsics.translation, camera, occluders)
+        else:
+            view = None if camera is None else _View(camera)
+        position = None if view is None else view.position
+        fine = _level(points, model.voxel, camera=position)
+        coarse = _level(points, model.coarse.voxel, camera=position)
         rng = np.random.default_rng(cfg.seed)
         # Sparse views (a far or low-resolution camera) leave gaps wider than the voxel between
         # observed points; coverage must not count those gaps as unseen surface.
         spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
         reach = 1.5 * spacing
 
-        hypotheses = self._grid_hypotheses(fine.points, model, camera)
+        hypotheses = self._grid_hypotheses(fine.points, model, position)
         if cfg.global_method != "none":
             scene_features = self._fpfh(fine.cloud, model.voxel)
             if cfg.global_method in ("ransac", "both"):
@@ -221,17 +318,23 @@ class RegistrationEstimator(PoseEstimator):
             if cfg.global_method in ("fgr", "both"):
                 hypotheses.append(self._fgr(fine.cloud, scene_features, model))
 
-        coarse_distance = max(4 * model.voxel, 0.25 * model.diameter)
-        for h in hypotheses:
-            h.transform = self._icp(coarse, model.coarse, h.transform, coarse_distance, cfg.coarse_iterations)
-            self._score(h, coarse, model.coarse, model.raycaster, camera, reach)
+        # A few hundred points steer the coarse stage as well as all of them, at a fraction of the cost.
+        steering = coarse.points[:: max(1, len(coarse.points) // 200)]
+        moved = batched_point_to_plane(steering, model.coarse, model.grid,
+                                       np.stack([h.transform for h in hypotheses]),
+                                       self._coarse_distance(model.diameter, model.voxel), cfg.coarse_iterations)
+        for h, transform in zip(hypotheses, moved):
+            h.transform = transform
+        self._score(hypotheses, coarse, model.coarse, model.raycaster, view, reach)
+        best = self._distinct_best(hypotheses, cfg.refine_top, model.voxel)
+        hypotheses += self._envelope_variants(best[:2], model, coarse, view, reach)
         best = self._distinct_best(hypotheses, cfg.refine_top, model.voxel)
         for h in best:
             half = max(cfg.fine_iterations // 2, 1)
             h.transform = self._icp(fine, model.fine, h.transform, 3 * model.voxel, half)
             h.transform = self._icp(fine, model.fine, h.transform, cfg.inlier_distance * model.voxel,
                                     cfg.fine_iterations - half, fine=True)
-            self._score(h, fine, model.fine, model.raycaster, camera, reach)
+        self._score(best, fine, model.fine, model.raycaster, view, reach, thin=False)
         winner = max(best, key=lambda h: h.score)
         pose = Pose(np.linalg.inv(winner.transform))
         return PoseEstimate(pose, float(np.clip(winner.fitness * winner.coverage * (1 - winner.violation), 0, 1)), {
@@ -241,6 +344,11 @@ class RegistrationEstimator(PoseEstimator):
             "seconds": time.perf_counter() - started})
 
     # ------------------------------------------------------------------ model
+    @staticmethod
+    def _coarse_distance(diameter: float, voxel: float) -> float:
+        """Correspondence reach of the coarse ICP: wide, since the starts are rough."""
+        return max(4 * voxel, 0.25 * diameter)
+
     def _model(self, mesh: Mesh) -> _Model:
         digest = hashlib.sha1(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
                               + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes()).hexdigest()
@@ -256,7 +364,10 @@ class RegistrationEstimator(PoseEstimator):
         fine, coarse = _level(samples, voxel, normals), _level(samples, 2 * voxel, normals)
         raycaster = _open3d().t.geometry.RaycastingScene()
         raycaster.add_triangles(np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32))
-        model = _Model(fine, coarse, raycaster, self._fpfh(fine.cloud, voxel), diameter)
+        lo, hi = np.min(mesh.vertices, axis=0), np.max(mesh.vertices, axis=0)
+        grid = NearestGrid(coarse.points, self._coarse_distance(diameter, voxel), voxel)
+        model = _Model(fine, coarse, raycaster, self._fpfh(fine.cloud, voxel), diameter, 0.5 * (lo + hi),
+                       _envelope_rotations(hi - lo), grid)
         self._models[digest] = model
         return model
 
@@ -264,7 +375,7 @@ class RegistrationEstimator(PoseEstimator):
     def _fpfh(cloud, voxel: float) -> np.ndarray:
         o3d = _open3d()
         feature = o3d.pipelines.registration.compute_fpfh_feature(
-            cloud, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100))
+            cloud, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=40))
         return np.asarray(feature.data).T.copy()
 
     # ------------------------------------------------------------------ hypotheses
@@ -287,6 +398,21 @@ class RegistrationEstimator(PoseEstimator):
             translation = centroid - rot @ visible.mean(axis=0)
             obj = Pose.from_rt(rot, translation)
             out.append(_Hypothesis(obj.inv().matrix, "grid"))
+        return out
+
+    def _envelope_variants(self, seeds: list[_Hypothesis], model: _Model, coarse: _Level,
+                           view: _View | None, gap: float) -> list[_Hypothesis]:
+        """Each seed turned about the model's box centre by every envelope rotation, scored."""
+        out = []
+        for h in seeds:
+            for g in model.envelope:
+                if np.allclose(g, np.eye(3)):
+                    continue
+                turn = np.eye(4)
+                turn[:3, :3], turn[:3, 3] = g, model.centre - g @ model.centre
+                out.append(_Hypothesis(turn @ h.transform, h.origin + "+envelope"))
+        if out:
+            self._score(out, coarse, model.coarse, model.raycaster, view, gap)
         return out
 
     def _ransac(self, scene: np.ndarray, scene_features: np.ndarray, model: _Model,
@@ -354,35 +480,50 @@ class RegistrationEstimator(PoseEstimator):
             return init
         return np.asarray(result.transformation).copy()
 
-    def _score(self, h: _Hypothesis, scene: _Level, model: _Level, raycaster, camera: np.ndarray | None,
-               gap: float) -> None:
-        """Fitness, coverage (model points seen within max(inlier distance, `gap`) of an observed
-        point), violation and RMSE of `h`, and its score."""
+    def _score(self, hypotheses: list[_Hypothesis], scene: _Level, model: _Level, raycaster,
+               view: _View | None, gap: float, thin: bool = True) -> None:
+        """Fitness, coverage (model points the camera would see that have an observed point
+        within max(inlier distance, `gap`)), violation and RMSE of each hypothesis, and its score;
+        all hypotheses in one ray-casting call each."""
+        o3d = _open3d()
         threshold = self.config.inlier_distance * model.voxel
-        rot, trans = h.transform[:3, :3], h.transform[:3, 3]
-        dist, _ = model.tree.query(scene.points @ rot.T + trans, k=1, distance_upper_bound=threshold)
-        inside = np.isfinite(dist)
-        h.fitness = float(inside.mean())
-        h.rmse = float(np.sqrt(np.mean(dist[inside] ** 2))) if inside.any() else np.inf
-        h.coverage, h.violation = 1.0, 0.0
-        if camera is not None:
-            # Ray casting against the mesh in its own frame, from the camera placed by `h`: the
-            # camera must see the model points it would see (coverage), and must not have seen
-            # any observed point through the posed mesh (violation).
-            eye = rot @ camera + trans
-            distance, first = _first_hits(raycaster, eye, model.points)
+        transforms = np.stack([h.transform for h in hypotheses])
+        rot, trans = transforms[:, :3, :3], transforms[:, :3, 3]
+        rot_t = np.swapaxes(rot, 1, 2)
+        k = len(hypotheses)
+        # Evenly thinned samples judge a pose as well as all points and keep many poses cheap.
+        stride = (lambda n: max(1, n // self._SCORE_POINTS)) if thin else (lambda n: 1)
+        observed = scene.points[:: stride(len(scene.points))]
+        surface = model.points[:: stride(len(model.points))]
+
+        local = observed[None] @ rot_t + trans[:, None]
+        dist = raycaster.compute_distance(o3d.core.Tensor(local.reshape(-1, 3).astype(np.float32)))
+        dist = dist.numpy().astype(np.float64).reshape(k, -1)
+        inside = dist < threshold
+        fitness = inside.mean(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rmse = np.sqrt(np.sum(np.where(inside, dist ** 2, 0.0), axis=1) / inside.sum(axis=1))
+        coverage, violation = np.ones(k), np.zeros(k)
+        if view is not None:
+            # Ray casting against the mesh in its own frame, from the camera placed by each
+            # hypothesis: the camera must see the model points it would see (coverage), and must
+            # not have seen any observed point through the posed mesh (violation).
+            eyes = (rot @ view.position[:, None])[..., 0] + trans
+            distance, first = _first_hits(raycaster, eyes, np.broadcast_to(surface, (k,) + surface.shape))
             visible = first >= distance - 0.5 * model.voxel
-            if visible.any():
-                world = (model.points[visible] - trans) @ rot  # rot.T applied row-wise
-                d, _ = scene.tree.query(world, k=1, distance_upper_bound=max(threshold, gap))
-                h.coverage = float(np.isfinite(d).mean())
-            else:
-                h.coverage = 0.0
-            probe = scene.points[:: max(1, len(scene.points) // 1500)] @ rot.T + trans
-            distance, first = _first_hits(raycaster, eye, probe)
-            h.violation = float(np.mean(first < distance - max(threshold, 0.003)))
-        rmse_term = h.rmse / threshold if np.isfinite(h.rmse) else 1.0
-        h.score = h.fitness * h.coverage * (1.0 - h.violation) - 0.05 * rmse_term
+            world = (surface[None] - trans[:, None]) @ rot  # R^T (p - t), row-wise
+            expected = visible & view.can_see(world.reshape(-1, 3)).reshape(k, -1)
+            near, _ = scene.tree.query(world.reshape(-1, 3), k=1, distance_upper_bound=max(threshold, gap))
+            covered = expected & np.isfinite(near).reshape(k, -1)
+            coverage = covered.sum(axis=1) / np.maximum(expected.sum(axis=1), 1)
+            coverage[expected.sum(axis=1) == 0] = 0.0
+            distance, first = _first_hits(raycaster, eyes, local)
+            violation = np.mean(first < distance - max(threshold, 0.003), axis=1)
+        for i, h in enumerate(hypotheses):
+            h.fitness, h.coverage, h.violation = float(fitness[i]), float(coverage[i]), float(violation[i])
+            h.rmse = float(rmse[i]) if np.isfinite(rmse[i]) else np.inf
+            rmse_term = h.rmse / threshold if np.isfinite(h.rmse) else 1.0
+            h.score = h.fitness * h.coverage * (1.0 - h.violation) - 0.05 * rmse_term
 
     @staticmethod
     def _same(a: np.ndarray, b: np.ndarray, voxel: float) -> bool:

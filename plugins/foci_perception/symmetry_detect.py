@@ -18,14 +18,14 @@ _CANDIDATES = ("cube", "square-prism-x", "square-prism-y", "square-prism-z", "bo
 
 def detect_symmetry(mesh: Mesh, tolerance: float | None = None, samples: int = 3000, seed: int = 0) -> str:
     """The name of the largest candidate group leaving the mesh's surface in place (within
-    `tolerance`, default 1% of the diagonal or three sample spacings if larger, as the 99.5th
+    `tolerance`, default 2% of the diagonal or three sample spacings if larger, as the 99.5th
     percentile of nearest distances), or "none"."""
     rng = np.random.default_rng(seed)
     points, _ = sample_surface(mesh, samples, rng)
     diameter = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
     reference, _ = sample_surface(mesh, 4 * samples, rng)
     spacing = float(np.median(cKDTree(reference).query(reference, k=2)[0][:, 1]))
-    tol = max(0.01 * diameter, 3 * spacing) if tolerance is None else tolerance
+    tol = max(0.02 * diameter, 3 * spacing) if tolerance is None else tolerance
     tree = cKDTree(reference)
     cache: dict[bytes, bool] = {}
 

@@ -20,7 +20,7 @@ import numpy as np
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
-from .geometry import Shape, obstacle_shape, srdf_disabled_pairs, urdf_link_shapes
+from .geometry import Shape, obstacle_shape, padded_shape, srdf_disabled_pairs, urdf_link_shapes
 from .kinematics import PandaKinematics
 
 GRIPPER_GROUP = "gripper"
@@ -37,9 +37,12 @@ class RobotCollisionModel:
     """The Panda's collision shapes on the kinematic model `kin`."""
 
     def __init__(self, kin: PandaKinematics, srdf_path: str | Path | None = None,
-                 base_link: str = "panda_link0"):
+                 base_link: str = "panda_link0", padding: float = 0.0):
+        """`padding` (m) grows the shapes checked against obstacles (self-collision uses the
+        exact hulls): it covers what a sampled edge check can miss between its samples."""
         self.kin = kin
         self.base_link = base_link
+        self.padding = float(padding)
         self.disabled = srdf_disabled_pairs(Path(srdf_path) if srdf_path else None)
         self._urdf_shapes = urdf_link_shapes(kin.urdf_path)
         self.gripper_links: tuple[str, ...] = PANDA_GRIPPER_LINKS
@@ -67,6 +70,8 @@ class RobotCollisionModel:
         self.parents = [p for p, _ in shapes_out]
         self.shapes = [s for _, s in shapes_out]
         self.objects = [s.make_object() for s in self.shapes]
+        self.padded_shapes = [padded_shape(s, self.padding) for s in self.shapes]
+        self.padded_objects = [s.make_object() for s in self.padded_shapes]
         frames = sorted({p for p in self.parents if p != TCP_PARENT})
         self.frame_names = frames + [TCP_PARENT]
         self._frame_ids = [self.kin.model.getFrameId(f) for f in frames] + [self.kin.tcp_frame_id]
@@ -98,7 +103,9 @@ class CollisionChecker:
     """Is a configuration (or a straight joint-space edge) free in one planning scene?"""
 
     def __init__(self, robot: RobotCollisionModel, scene: PlanningScene, mesh_mode: str = "mesh",
-                 extra_allowed=(), check_self: bool = True):
+                 extra_allowed=(), check_self: bool = True, padded: bool = True):
+        """`padded`: check the robot's grown shapes (`RobotCollisionModel.padding`) against the
+        obstacles; False uses the exact hulls (for dense Cartesian tracking near contact)."""
         self.robot = robot
         self.scene = scene
         allowed = _normalise_pairs(scene.allowed_contacts) | _normalise_pairs(extra_allowed)
@@ -121,11 +128,14 @@ class CollisionChecker:
         n_robot = len(robot.shapes)
         self.attached_shape = obstacle_shape(attached, mesh_mode) if attached is not None else None
         self.moving_objects = list(robot.objects)
+        self.env_objects = list(robot.padded_objects if padded else robot.objects)
         moving_labels = [robot.labels(i) for i in range(n_robot)]
         centers = [s.center for s in robot.shapes]
-        radii = [s.radius for s in robot.shapes]
+        grow = robot.padding if padded else 0.0
+        radii = [s.radius + grow for s in robot.shapes]
         if self.attached_shape is not None:
             self.moving_objects.append(self.attached_shape.make_object())
+            self.env_objects.append(self.moving_objects[-1])
             moving_labels.append({attached.name})
             centers.append(self.attached_shape.center)
             radii.append(self.attached_shape.radius)
@@ -162,9 +172,8 @@ class CollisionChecker:
         self.self_pairs = np.array(self_pairs, dtype=np.int64).reshape(-1, 2)
         self._request = fcl.CollisionRequest()
         self.checks = 0  # configurations checked, for statistics
-        self._escape: set[tuple[str, int, int]] = set()  # pairs tolerated near the start
-        self._escape_center = np.zeros(3)
-        self._escape_radius = 0.0
+        # near a start or goal: pairs skipped, and pairs checked with the exact hulls
+        self._relaxations: list[tuple[np.ndarray, float, set, set]] = []
 
     # ----------------------------------------------------------------- one configuration
     def _moving_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,34 +204,50 @@ class CollisionChecker:
         """A shape of the gripper or the held object (not of the arm)."""
         return i >= len(self.robot.shapes) or self.robot.shapes[i].name in self.robot.gripper_links
 
-    def tolerate_start_contacts(self, q0: np.ndarray, radius: float) -> list[tuple[str, str]]:
-        """Let the gripper and the held object leave contacts they already have at `q0`.
+    def relax_endpoint(self, q: np.ndarray, radius: float,
+                       leave_contacts: bool) -> list[tuple[str, str]]:
+        """Relax the check near an endpoint (start or goal) of a motion; return what still collides.
 
-        A grasped object still rests on the table, opened fingers still touch what they placed:
-        those exact pairs are ignored while the TCP stays within `radius` metres of its start.
-        Returns the contacts that remain at `q0` (those involving the arm itself).
+        The padding can overlap an obstacle that the exact hulls clear (a goal 3 mm above the
+        table): such pairs are checked with the exact hulls while the TCP is within `radius` m
+        of its pose at `q`. With `leave_contacts` (a start), real contacts of the gripper or the
+        held object are ignored there too, so that a grasped object resting on the table, or
+        fingers that just let go, can move away. The returned contacts make `q` unusable.
         """
-        hits = self._colliding(q0, first_only=False)
-        self._escape = {h for h in hits if self._in_hand(h[1]) or (h[0] == "self" and self._in_hand(h[2]))}
-        self._escape_center = self.robot.shape_poses(q0)[1][:3, 3].copy()
-        self._escape_radius = float(radius) if self._escape else 0.0
-        return [self._pair_names(h) for h in hits if h not in self._escape]
+        padded = self._colliding(q, first_only=False)
+        exact = set(self._colliding(q, first_only=False, exact=True))
+        skip = {h for h in exact
+                if leave_contacts and (self._in_hand(h[1]) or (h[0] == "self" and self._in_hand(h[2])))}
+        exact_only = {h for h in padded if h not in exact}
+        if (skip or exact_only) and radius > 0:
+            centre = self.robot.shape_poses(q)[1][:3, 3].copy()
+            self._relaxations.append((centre, float(radius), skip, exact_only))
+        elif radius <= 0:
+            return [self._pair_names(h) for h in padded]
+        return [self._pair_names(h) for h in exact if h not in skip]
 
     def _pair_names(self, hit: tuple[str, int, int]) -> tuple[str, str]:
         kind, i, j = hit
         return self._name(i), (self.obstacles[j].name if kind == "env" else self._name(j))
 
-    def contacts(self, q: np.ndarray, first_only: bool = False) -> list[tuple[str, str]]:
-        """The colliding (moving, other) name pairs at `q`."""
-        return [self._pair_names(h) for h in self._colliding(q, first_only)]
+    def contacts(self, q: np.ndarray, first_only: bool = False,
+                 exact: bool = False) -> list[tuple[str, str]]:
+        """The colliding (moving, other) name pairs at `q` (`exact`: without the padding)."""
+        return [self._pair_names(h) for h in self._colliding(q, first_only, exact)]
 
-    def _colliding(self, q: np.ndarray, first_only: bool) -> list[tuple[str, int, int]]:
+    def _colliding(self, q: np.ndarray, first_only: bool,
+                   exact: bool = False) -> list[tuple[str, int, int]]:
         self.checks += 1
         poses, tcp = self._moving_poses(q)
         env, sp = self._candidates(poses)
-        escaping = bool(self._escape) and \
-            float(np.linalg.norm(tcp[:3, 3] - self._escape_center)) < self._escape_radius
+        skip: set = set()
+        use_exact: set = set()
+        for centre, radius, skipped, exact_pairs in self._relaxations:
+            if float(np.linalg.norm(tcp[:3, 3] - centre)) < radius:
+                skip |= skipped
+                use_exact |= exact_pairs
         placed: set[int] = set()
+        placed_env: set[int] = set()
 
         def place(i: int) -> fcl.CollisionObject:
             obj = self.moving_objects[i]
@@ -231,16 +256,25 @@ class CollisionChecker:
                 placed.add(i)
             return obj
 
+        def place_env(i: int) -> fcl.CollisionObject:
+            obj = self.env_objects[i]
+            if i not in placed_env:
+                obj.setTransform(fcl.Transform(poses[i, :3, :3], poses[i, :3, 3]))
+                placed_env.add(i)
+            return obj
+
         found: list[tuple[str, int, int]] = []
         for i, j in env:
-            if escaping and ("env", i, j) in self._escape:
+            key = ("env", i, j)
+            if key in skip:
                 continue
-            if self._hit(place(i), self.static_objects[j]):
+            robot_obj = place(i) if exact or key in use_exact else place_env(i)
+            if self._hit(robot_obj, self.static_objects[j]):
                 found.append(("env", int(i), int(j)))
                 if first_only:
                     return found
         for i, k in sp:
-            if escaping and ("self", i, k) in self._escape:
+            if ("self", i, k) in skip:
                 continue
             if self._hit(place(i), place(k)):
                 found.append(("self", int(i), int(k)))

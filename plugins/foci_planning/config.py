@@ -24,6 +24,9 @@ class KinematicsConfig(PlannerConfig):
     tracking_velocity_scale: float = Field(0.25, gt=0, le=1,
                                            description="fraction of the velocity limits while tracking "
                                            "interaction waypoints (contact-rich, so slower)")
+    hold_steps: int = Field(3, ge=0, le=100,
+                            description="extra controller steps at the final position, so that a "
+                            "PD-controlled arm (one step behind its target) settles on the goal")
     tracking_position_step: float = Field(0.005, gt=0,
                                           description="max TCP travel between tracking IK samples, m")
     tracking_rotation_step: float = Field(0.05, gt=0,
@@ -44,12 +47,16 @@ class FclRrtConfig(KinematicsConfig):
     step_size: float = Field(0.3, gt=0, description="RRT extension length in joint space, rad")
     collision_resolution: float = Field(0.02, gt=0,
                                         description="joint step between checked samples of an edge, rad")
+    padding: float = Field(0.005, ge=0, le=0.05,
+                           description="robot shapes grow by this much against obstacles while "
+                           "planning free motions, m (tracking uses the exact hulls)")
     shortcut_iterations: int = Field(80, ge=0, description="random shortcut attempts on a found path")
     goal_candidates: int = Field(6, ge=1,
                                  description="collision-free IK solutions tried as the RRT goal")
     mesh_mode: Literal["mesh", "convex"] = Field(
         "mesh", description="obstacle meshes exact ('mesh', keeps holes) or as convex hulls")
     embodiment: str = Field("panda", description="gripper whose geometry is collision checked")
-    start_contact_escape: float = Field(
-        0.03, ge=0, description="contacts of the gripper or held object present at the start are "
-        "ignored until the TCP has moved this far, m (0: a start in contact is a failure)")
+    contact_escape: float = Field(
+        0.03, ge=0, description="near a start or goal (TCP within this distance, m) the padding "
+        "is dropped where it alone collides, and at a start the gripper and held object may "
+        "leave contacts they already have (0: both are failures)")

@@ -6,8 +6,9 @@ are far apart without calling FCL.
 
 from __future__ import annotations
 
+import hashlib
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import fcl
@@ -85,6 +86,22 @@ def hull_shape(name: str, vertices: np.ndarray, local: np.ndarray | None = None)
     return Shape(name, np.eye(4) if local is None else local, geom, c, r, v, f)
 
 
+def _inflation_directions() -> np.ndarray:
+    """26 unit vectors (to the faces, edges and corners of a cube)."""
+    d = np.array([[x, y, z] for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)
+                  if (x, y, z) != (0, 0, 0)], dtype=np.float64)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def padded_shape(shape: Shape, padding: float) -> Shape:
+    """The hull of `shape` grown by about `padding` metres in every direction (a polytope
+    approximation of its Minkowski sum with a sphere; at least 0.89 * padding everywhere)."""
+    if padding <= 0:
+        return shape
+    grown = (shape.vertices[:, None, :] + padding * _inflation_directions()[None]).reshape(-1, 3)
+    return hull_shape(shape.name, grown, shape.local)
+
+
 def trimesh_shape(name: str, mesh: Mesh, local: np.ndarray | None = None) -> Shape:
     v = np.asarray(mesh.vertices, dtype=np.float64)
     f = np.asarray(mesh.faces, dtype=np.int64)
@@ -102,9 +119,29 @@ def obstacle_shape(obj: CollisionObject, mesh_mode: str = "mesh") -> Shape:
         return box_shape(obj.name, obj.box_half_extents, pose)
     if obj.mesh is None or len(obj.mesh.vertices) == 0:
         raise DataFileError(f"collision object {obj.name!r} has neither a mesh nor box extents")
-    if mesh_mode == "convex":
-        return hull_shape(obj.name, obj.mesh.vertices, pose)
-    return trimesh_shape(obj.name, obj.mesh, pose)
+    v = np.ascontiguousarray(obj.mesh.vertices, dtype=np.float64)
+    f = np.ascontiguousarray(obj.mesh.faces, dtype=np.int64)
+    key = (mesh_mode, hashlib.sha1(v.tobytes() + f.tobytes()).hexdigest())
+    cached = _MESH_CACHE.get(key)
+    if cached is None:
+        if mesh_mode == "convex" or _is_convex(obj.mesh):
+            # a convex solid is checked as one (volumetric, and GJK is fast); a triangle BVH is
+            # only a surface, so a shape wholly inside it would not count as colliding
+            cached = hull_shape(obj.name, v)
+        else:
+            cached = trimesh_shape(obj.name, obj.mesh)
+        if len(_MESH_CACHE) >= 128:  # scenes repeat their meshes every query; bound the memory
+            _MESH_CACHE.pop(next(iter(_MESH_CACHE)))
+        _MESH_CACHE[key] = cached
+    return replace(cached, name=obj.name, local=pose)
+
+
+_MESH_CACHE: dict[tuple[str, str], Shape] = {}
+
+
+def _is_convex(mesh: Mesh) -> bool:
+    tm = trimesh.Trimesh(vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces), process=True)
+    return bool(tm.is_watertight and tm.is_convex)
 
 
 def object_from_point_cloud(name: str, points: np.ndarray, mode: str = "convex-hull") -> CollisionObject:

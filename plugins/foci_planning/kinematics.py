@@ -64,6 +64,7 @@ class PandaKinematics:
     """
 
     arm_dof = 7
+    stall_window = 20  # iterations after which a random IK restart that stopped improving ends
 
     def __init__(self, urdf_path: str | Path | None = None, base_pose: Pose | None = None,
                  finger_opening: float = 0.04, tcp_frame: str = TCP_FRAME):
@@ -147,18 +148,29 @@ class PandaKinematics:
 
     # ------------------------------------------------------------------ inverse
     def _solve_from(self, goal_base: np.ndarray, q0: np.ndarray, max_iters: int, pos_tol: float,
-                    rot_tol: float, damping: float, max_step: float) -> np.ndarray | None:
-        """Damped least squares from q0, clamped to the joint limits; None if it stalls."""
+                    rot_tol: float, damping: float, max_step: float,
+                    stall_window: int = 0) -> np.ndarray | None:
+        """Damped least squares from q0, clamped to the joint limits; None if it does not converge.
+
+        With `stall_window` > 0 the attempt is abandoned once the error has shrunk by less than
+        5 % over that many iterations (a random restart stuck against a joint limit rarely
+        recovers; giving up early leaves time for other restarts).
+        """
         q = np.clip(q0, self.lower, self.upper)
         r_goal, p_goal = goal_base[:3, :3], goal_base[:3, 3]
         eye6 = np.eye(6)
-        for _ in range(max_iters):
+        history: list[float] = []
+        for it in range(max_iters):
             pin.computeJointJacobians(self.model, self.data, q)
             pin.updateFramePlacements(self.model, self.data)
             cur = self.data.oMf[self.tcp_frame_id]
             err = np.concatenate([p_goal - cur.translation, _rotation_error(r_goal, cur.rotation)])
             if np.linalg.norm(err[:3]) < pos_tol and np.linalg.norm(err[3:]) < rot_tol:
                 return q
+            if stall_window:
+                history.append(float(np.linalg.norm(err)))
+                if it >= stall_window and history[-1] > 0.95 * history[-1 - stall_window]:
+                    return None
             j = pin.getFrameJacobian(self.model, self.data, self.tcp_frame_id,
                                      pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             dq = j.T @ np.linalg.solve(j @ j.T + (damping ** 2) * eye6, err)
@@ -192,7 +204,8 @@ class PandaKinematics:
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         found: list[np.ndarray] = []
         for _ in range(restarts):
-            q = self._solve_from(goal_base, gen.uniform(self.lower, self.upper), *args)
+            q = self._solve_from(goal_base, gen.uniform(self.lower, self.upper), *args,
+                                 stall_window=self.stall_window)
             if q is not None:
                 found.append(q)
                 if len(found) >= max_solutions:
@@ -223,7 +236,8 @@ class PandaKinematics:
         seeded_first = False
         for attempt in range(restarts + 1):
             q0 = seed if attempt == 0 else gen.uniform(self.lower, self.upper)
-            q = self._solve_from(goal_base, q0, *args)
+            q = self._solve_from(goal_base, q0, *args,
+                                 stall_window=0 if attempt == 0 else self.stall_window)
             if q is None or any(np.max(np.abs(q - k)) < distinct for k in kept):
                 continue
             if accept is not None and not accept(q):

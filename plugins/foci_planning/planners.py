@@ -3,6 +3,12 @@
 Both solve IK with `PandaKinematics`, track Cartesian waypoints the same way and time-parameterise
 with TOPP-RA; `fcl-rrt` adds python-fcl collision checking and RRT-Connect. Every query ends in a
 `PlanResult`: success with a trajectory at the controller's rate, or a typed `PlanFailure`.
+
+Poses are world-frame poses of the arm's TCP frame (`panda_hand_tcp`); with another gripper
+mounted the caller maps canonical TCP goals through `Embodiment.to_robot` first, and
+`set_embodiment` makes `fcl-rrt` check that gripper's geometry. Randomness (IK restarts, RRT
+samples) comes from one Generator seeded by `config.seed`, so a planner built with the same seed
+and asked the same queries in the same order returns the same trajectories.
 """
 
 from __future__ import annotations
@@ -95,17 +101,22 @@ class _KinematicPlanner(MotionPlanner):
     def _retime(self, path: np.ndarray, path_ok=None, tracking: bool = False) -> np.ndarray:
         """TOPP-RA samples; the exact stop-at-corners profile where those fail `path_ok`."""
         vmax, amax = self._limits(tracking)
+        exact = stop_at_corners_retime(path, vmax, amax, self.dt)
         try:
             samples = toppra_retime(path, vmax, amax, self.dt)
         except (ValueError, np.linalg.LinAlgError, RuntimeError):
             samples = None
-        if samples is not None and np.all(np.isfinite(samples)) and (path_ok is None or path_ok(samples)):
+        # the exact profile bounds the duration: a slower TOPP-RA result is a numerical failure
+        if (samples is not None and len(samples) <= len(exact) and np.all(np.isfinite(samples))
+                and (path_ok is None or path_ok(samples))):
             return samples
-        return stop_at_corners_retime(path, vmax, amax, self.dt)
+        return exact
 
     def _trajectory(self, samples: np.ndarray, gripper_closed: bool) -> JointTrajectory:
-        return JointTrajectory(np.asarray(samples, dtype=np.float64),
-                               np.full(len(samples), bool(gripper_closed)), self.dt)
+        samples = np.asarray(samples, dtype=np.float64)
+        hold = np.repeat(samples[-1:], self.config.hold_steps, axis=0)
+        positions = np.concatenate([samples, hold])
+        return JointTrajectory(positions, np.full(len(positions), bool(gripper_closed)), self.dt)
 
     def cartesian_samples(self, start_tcp: Pose, waypoints: Pose) -> Pose:
         """TCP poses from `start_tcp` through `waypoints`, interpolated in SE(3) (linear
@@ -216,7 +227,8 @@ class FclRrtPlanner(_KinematicPlanner):
         from .collision import RobotCollisionModel
 
         super().setup(robot, dt, base_pose)
-        self.collision_model = RobotCollisionModel(self.kin, self.robot_paths.get("srdf"))
+        self.collision_model = RobotCollisionModel(self.kin, self.robot_paths.get("srdf"),
+                                                   padding=self.config.padding)
         if self._embodiment is None and self.config.embodiment != "panda":
             from foci_core.registry import get_registry
 
@@ -235,20 +247,22 @@ class FclRrtPlanner(_KinematicPlanner):
         else:
             self.collision_model.set_gripper_geometry(None)
 
-    def checker(self, scene: PlanningScene | None):
+    def checker(self, scene: PlanningScene | None, padded: bool = True):
+        """A collision checker for `scene`; `padded` grows the robot by `config.padding`."""
         from .collision import CollisionChecker
 
         self._kin()
         if self.collision_model is None:
             self.setup()
         return CollisionChecker(self.collision_model, scene or PlanningScene(),
-                                mesh_mode=self.config.mesh_mode)
+                                mesh_mode=self.config.mesh_mode, padded=padded)
 
     def _start_contacts(self, checker, q0: np.ndarray) -> list[tuple[str, str]]:
-        """Contacts at the start that make planning impossible (see `start_contact_escape`)."""
-        if self.config.start_contact_escape > 0:
-            return checker.tolerate_start_contacts(q0, self.config.start_contact_escape)
-        return checker.contacts(q0, first_only=True)
+        """Contacts at the start that make planning impossible (see `contact_escape`)."""
+        return checker.relax_endpoint(q0, self.config.contact_escape, leave_contacts=True)
+
+    def _goal_contacts(self, checker, q: np.ndarray) -> list[tuple[str, str]]:
+        return checker.relax_endpoint(q, self.config.contact_escape, leave_contacts=False)
 
     def _finish(self, path: np.ndarray, checker, gripper_closed: bool, t0: float,
                 tracking: bool = False) -> PlanResult:
@@ -281,17 +295,21 @@ class FclRrtPlanner(_KinematicPlanner):
             return PlanResult.fail(PlanFailure.START_IN_COLLISION, f"start collides: {hits[0]}",
                                    time.perf_counter() - t0)
         goals = [np.asarray(g, dtype=np.float64) for g in (goal if isinstance(goal, list) else [goal])]
-        free_goals = []
+        free_goals, first_hits = [], None
         for g in goals:
             if not self._kin().within_limits(g, LIMIT_SLACK):
                 continue
-            if not checker.in_collision(g):
-                free_goals.append(np.clip(g, self.kin.lower, self.kin.upper))
+            g = np.clip(g, self.kin.lower, self.kin.upper)
+            # plan_to_pose has relaxed its goals on its own checker already
+            hits = self._goal_contacts(checker, g) if _checker is None else []
+            if hits:
+                first_hits = first_hits or hits
+            else:
+                free_goals.append(g)
         if not free_goals:
-            hits = checker.contacts(goals[0], first_only=True)
+            what = first_hits[0] if first_hits else "outside the joint limits"
             return PlanResult.fail(PlanFailure.GOAL_IN_COLLISION,
-                                   f"goal configuration collides: {hits[0] if hits else 'outside limits'}",
-                                   time.perf_counter() - t0)
+                                   f"goal configuration collides: {what}", time.perf_counter() - t0)
         kin = self.kin
 
         def edge_free(a, b):
@@ -345,23 +363,40 @@ class FclRrtPlanner(_KinematicPlanner):
         def free_solutions(count: int) -> list[np.ndarray]:
             return self._kin().ik_solutions(
                 goal, q0, count=count, restarts=c.ik_restarts,
-                accept=lambda q: not checker.in_collision(q), pos_tol=c.ik_position_tolerance,
+                accept=lambda q: not checker.contacts(q, first_only=True, exact=True),
+                pos_tol=c.ik_position_tolerance,
                 rot_tol=c.ik_rotation_tolerance, rng=self.rng)
 
         # The nearest free solution first; more goal candidates only when the direct line fails.
-        solutions = free_solutions(1)
+        padded_hits: list[tuple[str, str]] = []
+
+        def usable(candidates: list[np.ndarray]) -> list[np.ndarray]:
+            """Those that pass the padded check near the goal (and register its relaxation)."""
+            out = []
+            for q in candidates:
+                hits = self._goal_contacts(checker, q)
+                padded_hits.extend(hits)
+                if not hits:
+                    out.append(q)
+            return out
+
+        solutions = usable(free_solutions(1))
         if solutions and c.goal_candidates > 1 and not checker.edge_free(
                 q0, solutions[0], c.collision_resolution):
             more = [q for q in free_solutions(c.goal_candidates)
                     if np.max(np.abs(q - solutions[0])) > 1e-2]
-            solutions += more[: c.goal_candidates - 1]
+            solutions += usable(more[: c.goal_candidates - 1])
+        if not solutions and padded_hits:
+            return PlanResult.fail(PlanFailure.GOAL_IN_COLLISION,
+                                   f"the goal is within the padding ({c.padding} m) of an obstacle: "
+                                   f"{padded_hits[0]}", time.perf_counter() - t0)
         if not solutions:
             any_ik = self.kin.ik(goal, q0, restarts=c.ik_restarts, rng=self.rng,
                                  pos_tol=c.ik_position_tolerance, rot_tol=c.ik_rotation_tolerance)
             if any_ik is None:
                 return PlanResult.fail(PlanFailure.NO_IK, f"no IK solution for the goal {goal}",
                                        time.perf_counter() - t0)
-            hits = checker.contacts(any_ik, first_only=True)
+            hits = checker.contacts(any_ik, first_only=True, exact=True)
             return PlanResult.fail(PlanFailure.GOAL_IN_COLLISION,
                                    f"every IK solution of the goal collides, e.g. {hits[0]}",
                                    time.perf_counter() - t0)
@@ -374,7 +409,8 @@ class FclRrtPlanner(_KinematicPlanner):
         q0 = self._start(start)
         if isinstance(q0, str):
             return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
-        checker = self.checker(scene)
+        # tracking samples are dense (a few mm of TCP travel), so the exact hulls are used
+        checker = self.checker(scene, padded=False)
         hits = self._start_contacts(checker, q0)
         if hits:
             return PlanResult.fail(PlanFailure.START_IN_COLLISION, f"start collides: {hits[0]}",

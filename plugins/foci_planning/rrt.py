@@ -117,15 +117,34 @@ def path_length(path: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
 
 
-def shortcut(path: list[np.ndarray], edge_free: EdgeCheck, iterations: int,
-             rng: np.random.Generator, deadline: float | None = None) -> np.ndarray:
-    """Random shortcutting: join two random points of the path where the straight edge is free.
-
-    Points are drawn anywhere along the path (not only at vertices), which removes the RRT's
-    zig-zags far better than vertex-only shortcuts. Vertices that become collinear are dropped.
-    """
+def greedy_vertex_shortcut(path: list[np.ndarray], edge_free: EdgeCheck) -> list[np.ndarray]:
+    """From each kept vertex, jump to the farthest later vertex a free straight edge reaches."""
     pts = [np.asarray(p, dtype=np.float64) for p in path]
+    out, i = [pts[0]], 0
+    while i < len(pts) - 1:
+        j = len(pts) - 1
+        while j > i + 1 and not edge_free(pts[i], pts[j]):
+            j -= 1
+        out.append(pts[j])
+        i = j
+    return out
+
+
+def shortcut(path: list[np.ndarray], edge_free: EdgeCheck, iterations: int,
+             rng: np.random.Generator, deadline: float | None = None,
+             patience: int = 20) -> np.ndarray:
+    """Shortcutting: a greedy pass over the vertices, then random shortcuts between two random
+    points of the path where the straight edge is free.
+
+    Random points are drawn anywhere along the path (not only at vertices), which removes the
+    RRT's zig-zags far better than vertex-only shortcuts; the random phase ends after
+    `iterations` tries or `patience` failures in a row. Collinear vertices are dropped.
+    """
+    pts = greedy_vertex_shortcut(path, edge_free) if len(path) > 2 else list(path)
+    failures = 0
     for _ in range(iterations):
+        if failures >= patience:
+            break
         if len(pts) < 3 or (deadline is not None and time.perf_counter() > deadline):
             break
         arr = np.asarray(pts)
@@ -142,6 +161,9 @@ def shortcut(path: list[np.ndarray], edge_free: EdgeCheck, iterations: int,
         q1 = arr[i1] + (arr[i1 + 1] - arr[i1]) * ((s1 - cum[i1]) / max(seg[i1], 1e-12))
         if edge_free(q0, q1):
             pts = pts[: i0 + 1] + [q0, q1] + pts[i1 + 1:]
+            failures = 0
+        else:
+            failures += 1
     return _drop_collinear(np.asarray(pts))
 
 

@@ -40,11 +40,13 @@ def toppra_retime(path: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: floa
     path = _dedupe(np.asarray(path, dtype=np.float64))
     if len(path) == 1:
         return path.copy()
-    dense = densify(path, knot_step)
+    dense = densify(path, knot_step)  # keeps every vertex: tracked waypoints stay knots
     seg = np.linalg.norm(np.diff(dense, axis=0), axis=1)
     ss = np.concatenate([[0.0], np.cumsum(seg)])
     ss /= ss[-1]
-    spline = ta.SplineInterpolator(ss, dense, bc_type="clamped")
+    # "natural" ends: a clamped spline has zero path derivative at the ends, where TOPP-RA's
+    # grid then yields near-zero speeds and durations a hundred times too long
+    spline = ta.SplineInterpolator(ss, dense, bc_type="natural")
     instance = algo.TOPPRA(
         [constraint.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
          constraint.JointAccelerationConstraint(np.stack([-amax, amax], axis=1))],

@@ -49,9 +49,9 @@ def gripper_cloud(count: int, seed: int = 0) -> np.ndarray:
 
 def canonical_cloud(points: np.ndarray, pose: Pose, voxel_size: float, count: int, method: str,
                     rng: np.random.Generator) -> np.ndarray:
-    from foci_perception.canonical import canonicalise
+    from foci_perception.canonical import canonicalize
 
-    return canonicalise(points, pose, voxel_size=voxel_size, count=count, method=method, rng=rng)
+    return canonicalize(points, pose, voxel_size=voxel_size, num_points=count, sampling=method, rng=rng)
 
 
 class SampleBuilder:

@@ -3,7 +3,7 @@
 All backends minimise the same objective, sum of within-piece RBF costs + pen * (#pieces), with
 the kernel bandwidth from the median heuristic of the window's signal:
 - "exact": `exact_cpd` (NumPy dynamic programming on prefix sums), candidates every `jump`
-  frames; finds the same change points as ruptures' Pelt, about 50x faster;
+  frames; finds the same change points as ruptures' Pelt, more than 10x faster;
 - "pelt": `ruptures.Pelt(model="rbf")` in Python, candidates every `jump` frames;
 - "kernelcpd": `ruptures.KernelCPD(kernel="rbf")`, PELT in C, every frame a candidate; fastest,
   but on some windows it returns a segmentation whose objective is slightly above Pelt's optimum

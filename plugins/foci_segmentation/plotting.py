@@ -28,7 +28,7 @@ def plot_segmentation(demo: Demo, task: TaskSpec, segments: Sequence[Interaction
     plt = _pyplot()
     windows = subtask_windows(demo, task)
     kinematics = DemoSignals.of(demo)
-    fig, axes = plt.subplots(len(windows), 1, figsize=(9, 2.8 * len(windows)), squeeze=False)
+    fig, axes = plt.subplots(len(windows), 1, figsize=(11, 2.8 * len(windows)), squeeze=False)
     for ax, window, seg in zip(axes[:, 0], windows, segments):
         sig = subtask_signals(demo, task, window, kinematics)
         t, s = sig.frames, sig.stacked
@@ -45,7 +45,7 @@ def plot_segmentation(demo: Demo, task: TaskSpec, segments: Sequence[Interaction
         ax.set_ylabel("normalised")
         ax.set_title(f"{task.name} seed {demo.seed}, subtask {seg.subtask_index} ({seg.kind.value}: "
                      f"{seg.source} → {seg.target}), segmenter {seg.segmenter}", fontsize=10)
-        ax.legend(loc="upper right", fontsize=7, ncol=3, framealpha=0.8)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     axes[-1, 0].set_xlabel("frame (control step)")
     fig.tight_layout()
     path = Path(path)

@@ -1,0 +1,258 @@
+"""Demo files: one HDF5 file per dataset, laid out like ManiSkill's trajectory files.
+
+Layout (ManiSkill's `traj_N` groups with `actions`, `success`, `terminated`, `truncated` and a
+JSON sidecar `<file>.json` with `env_info` and `episodes`, so its replay tool can re-run the
+actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
+
+    /                       attrs: format="foci-demos", format_version, foci/mani_skill/sapien
+                            versions, env_id, task, robot, control_mode
+    /meshes/<sha1>/{vertices,faces}      object meshes, stored once, referenced by hash
+    /traj_N/actions                      (T-1, A) controller actions
+    /traj_N/success, terminated, truncated   (T-1,) bool
+    /traj_N/foci            attrs: task, seed, success, subtask_ends, meta (JSON), mesh_refs (JSON)
+        tcp_poses (T,4,4), gripper_closed (T,), qpos (T,dof), objects/<name> (T,4,4)
+        observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>,
+                              object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height)
+
+Reading never imports the simulator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from .errors import DataFileError
+from .se3 import Pose
+from .types import CameraInfo, Demo, Mesh, Observation
+
+FORMAT = "foci-demos"
+FORMAT_VERSION = 1
+
+
+def _h5py():
+    import h5py
+
+    return h5py
+
+
+def _mesh_key(mesh: Mesh) -> str:
+    h = hashlib.sha1()
+    h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+    return h.hexdigest()
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        return value.item()
+    return value
+
+
+def _write_observation(group, obs: Observation) -> None:
+    group.attrs["step"] = int(obs.step)
+    group.attrs["gripper_closed"] = bool(obs.gripper_closed)
+    group["tcp_pose"] = obs.tcp_pose.matrix
+    group["qpos"] = np.asarray(obs.qpos, np.float64)
+    clouds = group.create_group("clouds")
+    for name, pts in obs.clouds.items():
+        clouds.create_dataset(name, data=np.asarray(pts, np.float32).reshape(-1, 3), compression="gzip")
+    poses = group.create_group("object_poses")
+    for name, pose in obs.object_poses.items():
+        poses[name] = pose.matrix
+    if obs.camera is not None:
+        cam = group.create_group("camera")
+        cam["intrinsics"] = obs.camera.intrinsics
+        cam["extrinsics"] = obs.camera.extrinsics.matrix
+        cam.attrs["width"] = int(obs.camera.width)
+        cam.attrs["height"] = int(obs.camera.height)
+    if obs.rgb is not None:
+        group.create_dataset("rgb", data=obs.rgb, compression="gzip")
+
+
+def _read_observation(group) -> Observation:
+    camera = None
+    if "camera" in group:
+        c = group["camera"]
+        camera = CameraInfo(np.asarray(c["intrinsics"]), Pose(np.asarray(c["extrinsics"])),
+                            int(c.attrs["width"]), int(c.attrs["height"]))
+    return Observation(
+        step=int(group.attrs["step"]),
+        clouds={n: np.asarray(d, np.float64) for n, d in group["clouds"].items()},
+        camera=camera,
+        tcp_pose=Pose(np.asarray(group["tcp_pose"])),
+        gripper_closed=bool(group.attrs["gripper_closed"]),
+        qpos=np.asarray(group["qpos"]),
+        object_poses={n: Pose(np.asarray(d)) for n, d in group["object_poses"].items()},
+        rgb=np.asarray(group["rgb"]) if "rgb" in group else None,
+    )
+
+
+def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any],
+                versions: dict[str, str]) -> int:
+    """Write `demos` to a new HDF5 file at `path` (and its JSON sidecar); return how many.
+
+    `env_info`: env_id, task, robot, control_mode, and the env kwargs ManiSkill's replay needs.
+    """
+    h5py = _h5py()
+    import foci_core
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    episodes = []
+    count = 0
+    with h5py.File(path, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["foci_version"] = foci_core.__version__
+        for k, v in versions.items():
+            f.attrs[f"{k}_version"] = str(v)
+        for k in ("env_id", "task", "robot", "control_mode"):
+            f.attrs[k] = str(env_info.get(k, ""))
+        meshes = f.create_group("meshes")
+        for i, demo in enumerate(demos):
+            g = f.create_group(f"traj_{i}")
+            actions = demo.actions if demo.actions is not None else np.zeros((max(demo.length - 1, 0), 0))
+            g["actions"] = np.asarray(actions, np.float32)
+            n_act = len(actions)
+            success = np.zeros(n_act, bool)
+            if n_act and demo.success:
+                success[-1] = True
+            g["success"] = success
+            g["terminated"] = success.copy()
+            truncated = np.zeros(n_act, bool)
+            if n_act:
+                truncated[-1] = True
+            g["truncated"] = truncated
+            fg = g.create_group("foci")
+            fg.attrs["task"] = demo.task
+            fg.attrs["seed"] = int(demo.seed)
+            fg.attrs["success"] = bool(demo.success)
+            fg.attrs["subtask_ends"] = np.asarray(demo.subtask_ends, np.int64)
+            fg.attrs["meta"] = json.dumps(_json_safe(demo.meta))
+            refs = {}
+            for name, mesh in demo.meshes.items():
+                key = _mesh_key(mesh)
+                if key not in meshes:
+                    mg = meshes.create_group(key)
+                    mg["vertices"] = np.asarray(mesh.vertices, np.float64)
+                    mg["faces"] = np.asarray(mesh.faces, np.int64)
+                refs[name] = key
+            fg.attrs["mesh_refs"] = json.dumps(refs)
+            fg["tcp_poses"] = demo.tcp_poses.matrix
+            fg["gripper_closed"] = np.asarray(demo.gripper_closed, bool)
+            fg["qpos"] = np.asarray(demo.qpos, np.float64)
+            og = fg.create_group("objects")
+            for name, poses in demo.object_poses.items():
+                og[name] = poses.matrix
+            obs_group = fg.create_group("observations")
+            for step, obs in sorted(demo.observations.items()):
+                _write_observation(obs_group.create_group(str(int(step))), obs)
+            episodes.append({"episode_id": i, "episode_seed": int(demo.seed), "reset_kwargs": {"seed": int(demo.seed)},
+                             "control_mode": env_info.get("control_mode", ""), "elapsed_steps": n_act,
+                             "success": bool(demo.success), "info": {"task": demo.task}})
+            count += 1
+    sidecar = {"env_info": {"env_id": env_info.get("env_id", ""),
+                            "max_episode_steps": int(env_info.get("max_episode_steps", 0)),
+                            "env_kwargs": dict(env_info.get("env_kwargs", {}))},
+               "source_type": "motionplanning", "source_desc": "Foci scripted expert (privileged state)",
+               "episodes": episodes}
+    path.with_suffix(".json").write_text(json.dumps(sidecar, indent=2))
+    return count
+
+
+class DemoFile:
+    """A demo file opened for reading: `len(f)`, `f.load(k)`, `f.info()`, `f.attrs`."""
+
+    def __init__(self, path: str | Path):
+        h5py = _h5py()
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise DataFileError(f"demo file {self.path} does not exist")
+        try:
+            self._file = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise DataFileError(f"{self.path} is not a readable HDF5 file ({exc.__class__.__name__}: "
+                                f"{str(exc).splitlines()[0]}); expected a file written by `foci demos collect`") from None
+        fmt = self._file.attrs.get("format")
+        if isinstance(fmt, bytes):
+            fmt = fmt.decode()
+        if fmt != FORMAT:
+            self._file.close()
+            raise DataFileError(f"{self.path} is an HDF5 file but not a Foci demo file (attribute "
+                                f"'format' is {fmt!r}, expected {FORMAT!r}); write one with `foci demos collect`")
+        version = int(self._file.attrs.get("format_version", 0))
+        if version > FORMAT_VERSION:
+            self._file.close()
+            raise DataFileError(f"{self.path} has demo format version {version}; this Foci reads up to "
+                                f"{FORMAT_VERSION}: upgrade Foci")
+        self.attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in self._file.attrs.items()}
+        self._keys = sorted((k for k in self._file if k.startswith("traj_")), key=lambda k: int(k[5:]))
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def __enter__(self) -> "DemoFile":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._file.close()
+
+    def _group(self, k: int):
+        if not 0 <= k < len(self._keys):
+            raise DataFileError(f"{self.path} has demos 0..{len(self._keys) - 1}; there is no demo {k}")
+        return self._file[self._keys[k]]
+
+    def load(self, k: int) -> Demo:
+        g = self._group(k)
+        try:
+            fg = g["foci"]
+            refs = json.loads(fg.attrs["mesh_refs"])
+            meshes = {n: Mesh(np.asarray(self._file["meshes"][key]["vertices"]),
+                              np.asarray(self._file["meshes"][key]["faces"])) for n, key in refs.items()}
+            observations = {int(s): _read_observation(og) for s, og in fg["observations"].items()}
+            return Demo(
+                task=str(fg.attrs["task"]), seed=int(fg.attrs["seed"]),
+                tcp_poses=Pose(np.asarray(fg["tcp_poses"])),
+                gripper_closed=np.asarray(fg["gripper_closed"], bool),
+                qpos=np.asarray(fg["qpos"]),
+                object_poses={n: Pose(np.asarray(d)) for n, d in fg["objects"].items()},
+                subtask_ends=[int(t) for t in fg.attrs["subtask_ends"]],
+                observations=observations, success=bool(fg.attrs["success"]),
+                meta=json.loads(fg.attrs["meta"]), meshes=meshes,
+                actions=np.asarray(g["actions"]),
+            )
+        except (KeyError, ValueError, OSError) as exc:
+            raise DataFileError(f"{self.path}: demo {k} ({self._keys[k]}) is incomplete or corrupt: {exc}") from None
+
+    def demos(self) -> list[Demo]:
+        return [self.load(k) for k in range(len(self))]
+
+    def info(self) -> dict[str, Any]:
+        rows = []
+        for k, key in enumerate(self._keys):
+            fg = self._file[key]["foci"]
+            rows.append({"demo": k, "seed": int(fg.attrs["seed"]), "success": bool(fg.attrs["success"]),
+                         "steps": int(fg["tcp_poses"].shape[0]),
+                         "subtask_ends": [int(t) for t in fg.attrs["subtask_ends"]],
+                         "observations": sorted(int(s) for s in fg["observations"])})
+        return {"path": str(self.path), **{k: (v.item() if hasattr(v, "item") else v) for k, v in self.attrs.items()},
+                "demos": len(rows), "successes": sum(r["success"] for r in rows), "episodes": rows}
+
+
+def read_demos(path: str | Path) -> list[Demo]:
+    with DemoFile(path) as f:
+        return f.demos()

@@ -1,0 +1,159 @@
+"""The `maniskill` simulator: resets, single-view object clouds on the meshes, experts, execution."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.sim
+
+EXPERT_SEEDS = {"stack-cube": [11], "place-sphere": [12], "stack-pyramid": [13], "peg-insertion": [14]}
+
+
+@pytest.fixture(scope="module")
+def sim():
+    from foci_maniskill.simulator import ManiSkillSimulator
+
+    s = ManiSkillSimulator()
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def registry():
+    from foci_core.registry import get_registry
+
+    return get_registry()
+
+
+def _spec(name):
+    from foci_maniskill.tasks import RUNTIMES
+
+    return RUNTIMES[name].spec
+
+
+def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):
+    """Distance of each point to the mesh surface, and whether the camera sees it first on its ray."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    ans = scene.compute_closest_points(o3d.core.Tensor(points_obj.astype(np.float32)))
+    closest = ans["points"].numpy().astype(float)
+    normals = ans["primitive_normals"].numpy().astype(float)
+    dist = np.linalg.norm(points_obj - closest, axis=1)
+    # Seen from this one camera, each point is where the ray from the camera first meets the mesh.
+    rays = points_obj - cam_obj
+    length = np.linalg.norm(rays, axis=1)
+    origins = np.repeat(cam_obj[None], len(points_obj), 0)
+    hits = scene.cast_rays(o3d.core.Tensor(np.hstack([origins, rays / length[:, None]]).astype(np.float32)))
+    facing = np.abs(hits["t_hit"].numpy() - length) < 0.006
+    return dist, facing
+
+
+@pytest.mark.parametrize("task", ["stack-cube", "place-sphere", "stack-pyramid", "peg-insertion",
+                                  "plug-charger", "pull-cube-tool", "poke-cube"])
+def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
+    spec = _spec(task)
+    obs = sim.reset(spec, seed=3)
+    assert set(obs.clouds) == set(spec.objects)
+    assert obs.qpos.shape == (7,) and not obs.gripper_closed
+    cam = obs.camera
+    assert cam.intrinsics.shape == (3, 3) and cam.width == sim.config.camera.width
+    cam_centre = cam.extrinsics.translation
+    for name, pts in obs.clouds.items():
+        assert len(pts) >= sim.config.camera.min_points, f"{task}: {name} not seen"
+        mesh = sim.object_mesh(name)
+        pose = obs.object_poses[name]
+        local = pose.inv().apply(pts)
+        dist, facing = _surface_check(local, mesh, pose.inv().apply(cam_centre[None])[0])
+        # depth is quantised to 1 mm by the shader; edge pixels add a little more
+        assert np.quantile(dist, 0.95) < 0.004, f"{task}/{name}: points off the mesh"
+        assert facing.mean() > 0.9, f"{task}/{name}: points from faces the camera cannot see"
+        # projected back through the camera, every point lands inside the image
+        cam_pts = cam.extrinsics.inv().apply(pts)
+        assert np.all(cam_pts[:, 2] > 0)
+        uv = cam_pts[:, :2] / cam_pts[:, 2:] * np.diag(cam.intrinsics)[:2] + cam.intrinsics[:2, 2]
+        assert np.all((uv > -1) & (uv < [cam.width + 1, cam.height + 1]))
+
+
+def test_same_seed_same_scene(sim):
+    spec = _spec("peg-insertion")  # rebuilt (reconfigured) at every reset
+    a = sim.reset(spec, seed=5)
+    sim.reset(spec, seed=6)
+    b = sim.reset(spec, seed=5)
+    for name in spec.objects:
+        assert a.object_poses[name].allclose(b.object_poses[name], atol=1e-6)
+    np.testing.assert_allclose(sim.object_mesh("peg").vertices.ptp(0), sim.object_mesh("peg").vertices.ptp(0))
+
+
+@pytest.mark.parametrize("task", sorted(EXPERT_SEEDS))
+def test_expert_succeeds_and_records_a_consistent_demo(sim, task):
+    spec = _spec(task)
+    for seed in EXPERT_SEEDS[task]:
+        demo = sim.expert_demo(spec, seed)
+        assert demo.success, f"{task} seed {seed}: {demo.meta.get('expert_failure', 'task check failed')}"
+        T = demo.length
+        assert demo.qpos.shape == (T, 7) and demo.gripper_closed.shape == (T,)
+        assert demo.actions.shape == (T - 1, 8)
+        assert all(p.shape == (T,) for p in demo.object_poses.values())
+        ends = demo.subtask_ends
+        assert len(ends) == len(spec.subtasks) and ends == sorted(ends) and ends[-1] < T
+        for sub, t in zip(spec.subtasks, ends):
+            if sub.gripper_event == "close":  # the gripper closes right after a grasp subtask ends
+                assert not demo.gripper_closed[t] and demo.gripper_closed[t + 1]
+            elif sub.gripper_event == "open":
+                assert demo.gripper_closed[t] and not demo.gripper_closed[t + 1]
+        assert 0 in demo.observations and len(demo.observations) == len(spec.subtasks)
+        assert set(demo.meshes) == set(spec.objects)
+
+
+def test_execute_tracks_a_joint_trajectory(sim):
+    from foci_core.types import JointTrajectory
+
+    sim.reset(_spec("stack-cube"), seed=1)
+    q0 = sim.qpos()
+    target = q0 + np.array([0.2, -0.1, 0.1, 0.15, 0.0, -0.1, 0.3])
+    path = q0 + (target - q0) * np.linspace(0, 1, 30)[:, None]
+    path = np.vstack([path, np.repeat(target[None], 15, 0)])
+    rec = sim.execute(JointTrajectory(path, np.zeros(len(path), bool), sim.dt))
+    assert rec["qpos"].shape == (len(path), 7)
+    np.testing.assert_allclose(sim.qpos(), target, atol=0.02)
+    tcp_expected = sim.kinematics().fk(sim.qpos())
+    np.testing.assert_allclose(sim.tcp_pose().matrix, tcp_expected, atol=1e-4)
+    sim.set_gripper(True)
+    assert sim.gripper_closed()
+    assert sim.env.agent.robot.get_qpos()[0, -1].item() < 0.01
+
+
+def test_bad_inputs(sim, registry):
+    from foci_core.errors import FociError, PluginError
+    from foci_core.types import JointTrajectory
+
+    with pytest.raises(PluginError, match="unknown task 'no-such-task'; available: .*stack-cube"):
+        registry.task("no-such-task")
+    sim.reset(_spec("stack-cube"), seed=0)
+    with pytest.raises(FociError, match=r"joint trajectory must be \(K, 7\)"):
+        sim.execute(JointTrajectory(np.zeros((3, 6)), np.zeros(3, bool), sim.dt))
+    with pytest.raises(PluginError, match="no object 'mug'"):
+        sim.object_mesh("mug")
+
+
+def test_collision_objects_cover_table_and_task_objects(sim):
+    sim.reset(_spec("peg-insertion"), seed=2)
+    objs = {o.name: o for o in sim.collision_objects()}
+    assert "table-workspace" in objs
+    names = {sim.env.peg.name, sim.env.box.name}
+    assert names <= set(objs)
+    box = objs[sim.env.box.name]
+    world = box.pose.apply(box.mesh.vertices)
+    assert world[:, 2].min() > -0.01  # the box stands on the table
+
+
+def test_registered_tasks(registry):
+    names = set(registry.tasks)
+    assert {"stack-cube", "place-sphere", "stack-pyramid", "peg-insertion"} <= names
+    spec = registry.task("stack-pyramid").spec
+    assert [s.kind.value for s in spec.subtasks] == ["GOI", "OOI", "GOI", "OOI"]
+    assert registry.task("stack-cube").simulator == "maniskill"

@@ -1,0 +1,244 @@
+"""Tests of the interaction model: losses, rotations, encoders, text encoders, training, inference."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from scipy.stats import multivariate_normal
+
+from foci_core.errors import DataFileError, FociError, PluginError
+from foci_core.registry import get_registry
+from foci_core.se3 import Pose, matrix_to_rot6d, rot6d_to_matrix
+from foci_core.se3_torch import rot6d_to_matrix as rot6d_to_matrix_t
+from foci_core.types import InteractionKind, TrainingSample
+from foci_model import synthetic
+from foci_model.config import GMMHeadConfig, MaskedPointNetConfig, PointNet2Config
+from foci_model.heads import GMMHeadModule, gmm_log_prob
+from foci_model.inference import load
+from foci_model.pointcloud import MaskedPointNetModule, PointNet2Module, farthest_point_sample
+from foci_model.training import train, train_interactions
+
+SMALL_MODEL = {
+    "width": 64, "heads": 4, "num_points": 256,
+    "pointcloud_encoder": {"name": "pointnet2", "params": {"group_size": 32}},
+    "text_encoder": {"name": "hash"},
+    "goal_head": {"name": "gmm", "params": {"hidden": 128}},
+}
+FAST = {"lr": 1e-3, "threads": 1, "seed": 0}
+
+
+def random_rotations(count: int, rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=(count, 4))
+    return Pose.from_pos_quat(np.zeros((count, 3)), q, "wxyz").rotation
+
+
+# --------------------------------------------------------------------------- losses and rotations
+
+def test_gmm_nll_equals_closed_form_gaussian_mixture():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4, 9))
+    mu = rng.normal(size=(4, 3, 9))
+    std = rng.uniform(0.2, 1.5, size=(4, 3, 9))
+    pi = rng.dirichlet(np.ones(3), size=4)
+    got = gmm_log_prob(torch.tensor(x), torch.tensor(np.log(pi)), torch.tensor(mu), torch.tensor(std)).numpy()
+    want = [np.log(sum(pi[b, m] * multivariate_normal(mu[b, m], np.diag(std[b, m] ** 2)).pdf(x[b])
+                       for m in range(3))) for b in range(4)]
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+    # The head's goal loss is that NLL of the last pose under its own mixture.
+    torch.manual_seed(0)
+    head = GMMHeadModule(GMMHeadConfig(components=1), context_dim=16, horizon=3).double()
+    h = torch.randn(5, 16, dtype=torch.float64)
+    target = torch.randn(5, 3, 9, dtype=torch.float64)
+    log_pi, mu_t, std_t = head.mixture(h)
+    single = [-multivariate_normal(mu_t[b, 0].detach().numpy(), np.diag(std_t[b, 0].detach().numpy() ** 2)
+                                   ).logpdf(target[b, -1].numpy()) for b in range(5)]
+    assert float(head.loss(h, target)["goal"].detach()) == pytest.approx(np.mean(single), rel=1e-9)
+    assert float(log_pi.detach().exp().sum()) == pytest.approx(5.0)
+
+
+def test_rot6d_round_trip_and_gram_schmidt():
+    rng = np.random.default_rng(1)
+    rot = random_rotations(64, rng)
+    np.testing.assert_allclose(rot6d_to_matrix(matrix_to_rot6d(rot)), rot, atol=1e-12)
+    back = rot6d_to_matrix_t(torch.tensor(matrix_to_rot6d(rot))).numpy()
+    np.testing.assert_allclose(back, rot, atol=1e-12)
+    # A perturbed 6-vector still gives a proper rotation, close to the one it came from.
+    noisy = matrix_to_rot6d(rot) + rng.normal(scale=0.05, size=(64, 6))
+    m = rot6d_to_matrix_t(torch.tensor(noisy)).numpy()
+    np.testing.assert_allclose(m @ np.swapaxes(m, 1, 2), np.broadcast_to(np.eye(3), m.shape), atol=1e-10)
+    np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-10)
+    assert np.abs(m - rot).max() < 0.3
+
+
+# --------------------------------------------------------------------------- encoders
+
+@pytest.mark.parametrize("module", [PointNet2Module(PointNet2Config(group_size=16), 32),
+                                    MaskedPointNetModule(MaskedPointNetConfig(group_size=16, hidden=16), 32)])
+def test_encoders_tokens_masking_and_point_order(module):
+    rng = np.random.default_rng(2)
+    pts = torch.tensor(rng.normal(size=(3, 200, 3)), dtype=torch.float32)
+    module.eval()
+    tokens, keep = module(pts, mask_ratio=0.4)
+    assert tokens.shape == (3, 10, 32) and keep.all()  # no masking outside training
+    perm = torch.randperm(200, generator=torch.Generator().manual_seed(0))
+    torch.testing.assert_close(module(pts[:, perm])[0], tokens, atol=1e-5, rtol=1e-5)
+    module.train()
+    _, keep = module(pts, mask_ratio=0.4, generator=torch.Generator().manual_seed(3))
+    assert (keep.sum(1) == 6).all()  # exactly 40 % of the 10 cluster tokens dropped
+    _, again = module(pts, mask_ratio=0.4, generator=torch.Generator().manual_seed(3))
+    assert torch.equal(keep, again)
+
+
+def test_farthest_point_sampling_spreads_centres():
+    corners = torch.tensor([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=torch.float32)
+    inner = torch.rand(100, 3, generator=torch.Generator().manual_seed(0)) * 0.5 + 0.25
+    pts = torch.cat([inner, corners])[None]
+    idx = farthest_point_sample(pts, 8)[0]
+    assert set(idx.tolist()) == set(range(100, 108))  # the 8 corners are the farthest-spread points
+
+
+# --------------------------------------------------------------------------- text encoders
+
+def test_hash_text_encoder_is_deterministic_and_separates_instructions():
+    enc = get_registry().build("text_encoder", "hash", {"dim": 32})
+    a = enc.encode(["grasp the box", "grasp the box", "insert the peg into the hole"])
+    assert a.shape == (3, 32) and a.dtype == np.float32
+    np.testing.assert_array_equal(a[0], a[1])
+    assert float(a[0] @ a[2]) < 0.9
+
+
+def test_minilm_text_encoder_offline():
+    enc = get_registry().build("text_encoder", "minilm", {})
+    e = enc.encode(["pick up the red cube", "lift the red block", "insert the charger into the socket"])
+    assert e.shape == (3, 384) and enc.dim == 384
+    np.testing.assert_allclose(np.linalg.norm(e, axis=1), 1.0, atol=1e-5)
+    assert float(e[0] @ e[1]) > float(e[0] @ e[2])
+
+
+def test_clip_without_local_weights_is_a_clear_error(tmp_path):
+    with pytest.raises(FociError, match="needs weights"):
+        get_registry().build("text_encoder", "clip", {})
+    with pytest.raises(FociError, match="does not exist"):
+        get_registry().build("text_encoder", "clip", {"weights": str(tmp_path / "missing.bin")})
+
+
+# --------------------------------------------------------------------------- training and inference
+
+def test_model_overfits_geometry_dependent_goals(tmp_path):
+    samples = synthetic.place_on_top(12, 2, seed=0, points=384)
+    calls = []
+    path = train(samples, SMALL_MODEL, {**FAST, "steps": 800}, tmp_path, progress=calls.append,
+                 show_progress=False)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert (tmp_path / "loss_curve.png").stat().st_size > 1000 and len(calls) == 800
+    assert calls[-1]["step"] == 800 and calls[0]["lr"] == pytest.approx(1e-3)
+
+    # A model that ignores the clouds can do no better than the mean goal (or the commoner yaw).
+    goals = np.stack([s.rel_traj[-1].translation for s in samples])
+    mean_error = np.linalg.norm(goals - goals.mean(0), axis=1).mean()
+    assert mean_error > 0.01
+    predictor = load(path)
+    t_err, r_err, mid_err = [], [], []
+    for i, s in enumerate(samples):
+        traj = predictor.predict(s.source_cloud, s.target_cloud, s.instruction, seed=i)[0]
+        assert traj.shape == (3,)
+        t, r = traj[-1].distance(s.rel_traj[-1])
+        t_err.append(t)
+        r_err.append(np.rad2deg(r))
+        mid_err.append(traj[0].distance(s.rel_traj[0])[0])
+    assert np.mean(t_err) < 0.25 * mean_error, (np.mean(t_err), mean_error)
+    assert np.mean(r_err) < 5.0  # the yaw flips by 90 degrees with the box's long side: 45 if ignored
+    assert np.mean(mid_err) < 0.25 * mean_error
+    assert metrics["goal_translation_error_m"] < 0.25 * mean_error
+
+
+def test_gmm_covers_two_goal_modes_where_one_stage_collapses(tmp_path):
+    samples = synthetic.two_goal_modes(16, seed=0, offset=0.06)
+    modes = np.array([[0.06, 0.0, 0.0], [-0.06, 0.0, 0.0]])
+    gmm = load(train(samples, SMALL_MODEL, {**FAST, "steps": 300}, tmp_path / "gmm", show_progress=False))
+    one = load(train(samples, {**SMALL_MODEL, "goal_head": {"name": "one-stage", "params": {"hidden": 128}}},
+                     {**FAST, "steps": 300}, tmp_path / "one", show_progress=False))
+    s = samples[0]
+    draws = gmm.predict(s.source_cloud, s.target_cloud, s.instruction, samples=32, seed=0)
+    goals = draws[:, -1].translation
+    nearest = np.linalg.norm(goals[:, None] - modes[None], axis=-1)  # (32, 2)
+    assert nearest.min(axis=0).max() < 0.015  # each mode has a sample within 1.5 cm
+    share = (nearest.argmin(axis=1) == 0).mean()
+    assert 0.2 < share < 0.8
+    assert nearest[0].min() < 0.015  # the first trajectory is a mode's mean, not between them
+    single = one.predict(s.source_cloud, s.target_cloud, s.instruction, samples=4)[:, -1].translation
+    assert np.allclose(single, single[0])
+    assert np.linalg.norm(single[0] - modes, axis=1).min() > 0.03  # between the two, near neither
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_resume_continues_to_the_same_weights(tmp_path):
+    samples = synthetic.grasp_from_above(4, 2, seed=3, points=256)
+    cfg = {**FAST, "steps": 40, "checkpoint_every": 20}
+    whole = train(samples, SMALL_MODEL, cfg, tmp_path / "whole", show_progress=False, resume=False)
+
+    def stop_after_snapshot(record):
+        if record["step"] == 25:
+            raise _Stop()
+
+    with pytest.raises(_Stop):
+        train(samples, SMALL_MODEL, cfg, tmp_path / "cut", progress=stop_after_snapshot, show_progress=False)
+    assert (tmp_path / "cut" / "last.pt").is_file() and not (tmp_path / "cut" / "model.pt").exists()
+    steps = []
+    resumed = train(samples, SMALL_MODEL, cfg, tmp_path / "cut", progress=lambda r: steps.append(r["step"]),
+                    show_progress=False)
+    assert steps[0] == 21 and steps[-1] == 40
+    a, b = torch.load(whole, weights_only=True), torch.load(resumed, weights_only=True)
+    for key, value in a["state_dict"].items():
+        assert torch.equal(value, b["state_dict"][key]), key
+    assert [h["total"] for h in a["history"]] == [h["total"] for h in b["history"]]
+    with pytest.raises(FociError, match="other configs or data"):
+        train(samples, SMALL_MODEL, {**cfg, "lr": 5e-4}, tmp_path / "cut", show_progress=False)
+
+
+def test_goi_and_ooi_models_with_pose_features(tmp_path):
+    samples = synthetic.grasp_from_above(3, 2, seed=4, points=256) + synthetic.place_on_top(3, 2, seed=5, points=256)
+    model = {**SMALL_MODEL, "pose_features": True, "horizon": 4}
+    paths = train_interactions(samples, model, {**FAST, "steps": 10}, tmp_path, show_progress=False)
+    assert set(paths) == {"GOI", "OOI"} and paths["GOI"].parent.name == "goi"
+    predictor = load(paths["OOI"].parent)  # the folder works as well as the file
+    assert predictor.kind is InteractionKind.OOI and predictor.horizon == 4
+    s = samples[-1]
+    out = predictor.predict(s.source_cloud, s.target_cloud, "an instruction never seen", samples=3,
+                            source_in_target=s.source_in_target)
+    assert out.shape == (3, 4)
+    np.testing.assert_allclose(np.linalg.det(out.rotation), 1.0, atol=1e-5)
+    with pytest.raises(FociError, match="source_in_target"):
+        predictor.predict(s.source_cloud, s.target_cloud, s.instruction)
+
+
+def test_user_mistakes_are_one_line_errors(tmp_path):
+    samples = synthetic.place_on_top(2, 1, seed=0, points=64)
+    with pytest.raises(PluginError, match="unknown goal_head 'gmmm'"):
+        train(samples, {**SMALL_MODEL, "goal_head": {"name": "gmmm"}}, {"steps": 1}, tmp_path, show_progress=False)
+    with pytest.raises(FociError, match="components"):
+        train(samples, {**SMALL_MODEL, "goal_head": {"name": "gmm", "params": {"components": 0}}},
+              {"steps": 1}, tmp_path, show_progress=False)
+    with pytest.raises(FociError, match=r"training\.batch_sise"):
+        train(samples, SMALL_MODEL, {"batch_sise": 4}, tmp_path, show_progress=False)
+    with pytest.raises(FociError, match="empty"):
+        train([], SMALL_MODEL, {"steps": 1}, tmp_path, show_progress=False)
+    mixed = samples + synthetic.grasp_from_above(1, 1, seed=0, points=64)
+    with pytest.raises(FociError, match="mix GOI and OOI"):
+        train(mixed, SMALL_MODEL, {"steps": 1}, tmp_path, show_progress=False)
+    bad = TrainingSample("t", InteractionKind.OOI, "x", np.zeros((5, 2)), np.zeros((5, 3)), Pose.identity((3,)))
+    with pytest.raises(FociError, match="sample 0: source_cloud"):
+        train([bad], SMALL_MODEL, {"steps": 1}, tmp_path, show_progress=False)
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(DataFileError, match="junk.pt") as junk:
+        load(tmp_path / "junk.pt")
+    assert "\n" not in str(junk.value)
+    with pytest.raises(DataFileError, match="does not exist"):
+        load(tmp_path / "nowhere" / "model.pt")
