@@ -101,11 +101,12 @@ def main(argv=None) -> int:
     for name in ("fcl-rrt", "straight"):
         planner = reg.build("planner", name, {"seed": args.seed})
         planner.setup({}, 0.05, ROBOT_BASE)
-        times, ok, colliding, failures, goal_err, searched, durations = [], 0, 0, {}, [], 0, []
+        times, cpu, ok, colliding, failures, goal_err, searched, durations = [], [], 0, 0, {}, [], 0, []
         for k, (scene, start, goal) in enumerate(queries):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = planner.plan_to_pose(start, goal, scene)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)  # this process's CPU: less sensitive to load
             if not result.success:
                 failures[result.failure.value] = failures.get(result.failure.value, 0) + 1
                 continue
@@ -125,6 +126,8 @@ def main(argv=None) -> int:
             "median_s": float(np.median(t)),
             "p95_s": float(np.percentile(t, 95)),
             "max_s": float(np.max(t)),
+            "median_cpu_s": float(np.median(cpu)),
+            "p95_cpu_s": float(np.percentile(cpu, 95)),
             "colliding_paths": colliding,
             "failures": failures,
             "needed_rrt_search": searched,
@@ -140,7 +143,7 @@ def main(argv=None) -> int:
         print(f"{report['queries']} random tabletop queries (seed {args.seed})")
         for name, r in report["planners"].items():
             print(f"{name:9s} success {100 * r['success_rate']:.1f}%  median {r['median_s']:.3f} s  "
-                  f"p95 {r['p95_s']:.3f} s  colliding paths {r['colliding_paths']}  "
+                  f"p95 {r['p95_s']:.3f} s  (CPU median {r['median_cpu_s']:.3f} s)  colliding paths {r['colliding_paths']}  "
                   f"searched {r['needed_rrt_search']}  "
                   f"trajectory median {r['median_trajectory_s']:.2f} s  "
                   f"failures {r['failures']}")

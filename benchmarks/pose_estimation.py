@@ -99,7 +99,9 @@ def main(argv: list[str] | None = None) -> dict:
     for task, name, declared, obs, mesh, truth in scenes:
         key = id(mesh) if source == "synthetic" else hash(np.asarray(mesh.vertices).round(5).tobytes())
         if key not in geometric:
-            geometric[key] = detect_symmetry(mesh)
+            # A declared symmetry (a sphere's, a cylinder's) is never smaller than what the
+            # axis-aligned detection can find.
+            geometric[key] = declared if declared != "none" else detect_symmetry(mesh)
         row = rows.setdefault((task, name), {"task": task, "object": name, "symmetry": declared,
                                              "geometric_symmetry": geometric[key], "trans_mm": [],
                                              "rot_deg": [], "rot_geometric_deg": [], "seconds": [],

@@ -7,7 +7,9 @@ import sys
 from typing import Any, Iterable, Sequence
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
+from rich.text import Text
 
 console = Console()
 err_console = Console(stderr=True)
@@ -24,7 +26,8 @@ def print_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]
         # the first columns (names) stay whole; the others wrap in what is left
         table.add_column(c, no_wrap=i < 2, ratio=2 if i == len(columns) - 1 else None)
     for r in rows:
-        table.add_row(*["" if v is None else str(v) for v in r])
+        # cell text is data, not markup: "[v, w, d]" must print as written; pass a rich Text to style
+        table.add_row(*[v if isinstance(v, Text) else escape("" if v is None else str(v)) for v in r])
     console.print(table)
 
 

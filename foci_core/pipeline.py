@@ -137,7 +137,7 @@ class Pipeline:
         return results
 
     def stage_demos(self) -> dict[str, str]:
-        from .demofile import write_demos
+        from .collect import collect_demos, save_collection
 
         self.demos_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.recipe.model.demos
@@ -148,22 +148,20 @@ class Pipeline:
             if path.exists() and not self.fresh:
                 self._say(f"demos for {task.name}: reusing {path}")
                 continue
-            sim = self.parts.simulator
-            kept: list[Demo] = []
+            attempts = cfg.count * cfg.max_attempts
             with _progress(self.console) as progress:
                 bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
-                for attempt in range(cfg.count * cfg.max_attempts):
-                    if len(kept) == cfg.count:
-                        break
-                    demo = sim.expert_demo(task, cfg.seed + attempt)
-                    if demo.success or cfg.keep_failures:
-                        kept.append(demo)
-                        progress.advance(bar)
-                    progress.update(bar, status=f"attempt {attempt + 1}, kept {len(kept)}")
-            if len(kept) < cfg.count:
-                raise FociError(f"the expert of task '{task.name}' succeeded on only {len(kept)} of "
-                                f"{cfg.count * cfg.max_attempts} seeds; raise demos.max_attempts")
-            write_demos(path, kept, simulator=sim)
+
+                def shown(collection, seed, bar=bar, progress=progress):
+                    progress.update(bar, completed=len(collection.demos),
+                                    status=f"seed {seed}, {len(collection.failed_seeds)} expert failures")
+
+                collection = collect_demos(self.parts.simulator, task, cfg.count, cfg.seed, attempts,
+                                           cfg.keep_failures, shown)
+            if len(collection.demos) < cfg.count:
+                raise FociError(f"the expert of task '{task.name}' succeeded on only {len(collection.demos)} "
+                                f"of {attempts} seeds; raise demos.max_attempts")
+            save_collection(path, task, collection.demos)
         return out
 
     def stage_segments(self) -> dict[str, Any]:
@@ -226,6 +224,7 @@ class Pipeline:
         path = self.results_path()
         if self.fresh and path.exists():
             path.unlink()
+        _drop_partial_line(path)
         done = {(r["task"], r["run"], r["seed"]) for r in self.read_results()}
         policy = self.parts.policy
         sim = self.parts.simulator
@@ -266,6 +265,15 @@ class Pipeline:
         write_json(self.run_dir / "results.json", summary)
         write_report(self.run_dir, self.recipe, summary)
         return summary
+
+
+def _drop_partial_line(path: Path) -> None:
+    """A run killed mid-write can leave half a line; cut it so the next line starts clean."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        path.write_bytes(data[: data.rfind(b"\n") + 1])
 
 
 def summarise(rows: list[dict[str, Any]], recipe: Recipe) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from importlib import metadata
 from typing import Any, Callable, Iterable, Mapping
 
 import pluggy
+from pydantic import ValidationError
 
 from . import hookspecs
 from .config import PartConfig
@@ -197,7 +198,15 @@ class Registry:
 
     def config_for(self, kind: str, name: str, params: Mapping[str, Any] | None = None) -> PartConfig:
         spec, preset = self.resolve(kind, name)
-        return spec.config_class(**{**preset, **dict(params or {})})
+        try:
+            return spec.config_class(**{**preset, **dict(params or {})})
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"]) or "(parameters)"
+            if err.get("type") == "extra_forbidden":
+                accepted = ", ".join(sorted(spec.config_class.model_fields)) or "none"
+                raise PluginError(f"{kind} '{name}': unknown parameter '{where}'; accepted: {accepted}") from None
+            raise PluginError(f"{kind} '{name}': parameter {where}: {err.get('msg', 'invalid value')}") from None
 
     def build(self, kind: str, name: str, params: Mapping[str, Any] | PartConfig | None = None) -> Any:
         spec, _ = self.resolve(kind, name)

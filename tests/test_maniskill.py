@@ -48,7 +48,9 @@ def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):
     length = np.linalg.norm(rays, axis=1)
     origins = np.repeat(cam_obj[None], len(points_obj), 0)
     hits = scene.cast_rays(o3d.core.Tensor(np.hstack([origins, rays / length[:, None]]).astype(np.float32)))
-    facing = np.abs(hits["t_hit"].numpy() - length) < 0.006
+    # A point hidden behind another part of the mesh (first hit well before it) cannot come
+    # from this view; rays just missing a rim are depth quantisation (1 mm) and count as seen.
+    facing = hits["t_hit"].numpy() > length - 0.006
     return dist, facing
 
 
@@ -70,7 +72,7 @@ def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
         dist, facing = _surface_check(local, mesh, pose.inv().apply(cam_centre[None])[0])
         # depth is quantised to 1 mm by the shader; edge pixels add a little more
         assert np.quantile(dist, 0.95) < 0.004, f"{task}/{name}: points off the mesh"
-        assert facing.mean() > 0.9, f"{task}/{name}: points from faces the camera cannot see"
+        assert facing.mean() > 0.97, f"{task}/{name}: points the camera cannot see"
         # projected back through the camera, every point lands inside the image
         cam_pts = cam.extrinsics.inv().apply(pts)
         assert np.all(cam_pts[:, 2] > 0)

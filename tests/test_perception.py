@@ -361,3 +361,71 @@ def test_mean_pose_of_close_poses():
     centre = Pose.from_rt(random_rotation(rng), [0.1, 0.2, 0.3])
     poses = [centre @ Pose.from_axis_angle(s * np.array([0.0, 0.0, 0.05]), [s * 0.01, 0.0, 0.0]) for s in (-1, 1)]
     assert mean_pose(poses).allclose(centre, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------- registration internals
+
+@pytest.mark.parametrize("shape_name", ["cube", "peg", "l-tool", "charger", "holed-box"])
+def test_detected_symmetry_matches_the_shape(shape_name):
+    from foci_perception.symmetry_detect import detect_symmetry
+
+    obj = shape(shape_name)
+    assert detect_symmetry(obj.mesh) == obj.symmetry
+
+
+def test_internal_faces_of_overlapping_parts_are_dropped():
+    from foci_perception.pointcloud import sample_surface
+    from foci_perception.registration import _outer_surface
+    from foci_perception.synthetic import _box, merge_meshes
+
+    # Two boxes overlapping by half: the faces inside the union must go, the outside stays.
+    mesh = merge_meshes([_box((0.02, 0.02, 0.02), (0.0, 0.0, 0.0)), _box((0.02, 0.02, 0.02), (0.02, 0.0, 0.0))])
+    points, normals = sample_surface(mesh, 4000, np.random.default_rng(0))
+    kept, _ = _outer_surface(mesh, points, normals, 0.08)
+    inside = (kept[:, 0] > -0.0199) & (kept[:, 0] < 0.0399) & np.all(np.abs(kept[:, 1:]) < 0.0199, axis=1)
+    assert not inside.any()
+    # 10 of the 12 faces are outside (the coplanar side faces of both boxes count twice).
+    assert len(kept) / len(points) == pytest.approx(10 / 12, abs=0.03)
+
+
+def test_batched_point_to_plane_converges_from_rough_starts():
+    from foci_perception.registration import NearestGrid, _level, batched_point_to_plane
+    from foci_perception.pointcloud import sample_surface
+
+    obj = shape("l-tool")
+    points, normals = sample_surface(obj.mesh, 6000, np.random.default_rng(1))
+    model = _level(points, 0.006, normals)
+    grid = NearestGrid(model.points, 0.05, 0.003)
+    rng = np.random.default_rng(2)
+    observed = points[rng.choice(len(points), 300, replace=False)]
+    starts = np.stack([Pose.from_axis_angle(rng.uniform(-0.25, 0.25, 3), rng.uniform(-0.01, 0.01, 3)).matrix
+                       for _ in range(6)])
+    result = batched_point_to_plane(observed, model, grid, starts, 0.05, 30)
+    t, r = Pose(result).distance(Pose.identity((6,)))
+    assert np.all(t < 0.002) and np.all(np.degrees(r) < 1.0)
+
+
+def test_view_hides_what_is_outside_the_image_or_behind_another_object():
+    from foci_perception.registration import _View
+
+    camera = look_at_camera([0.5, 0.0, 0.0], [0.0, 0.0, 0.0], 64, 64, np.radians(40))
+    occluder = np.array([[0.25, 0.0, 0.0]])  # on the optical axis, halfway
+    view = _View(camera.extrinsics.translation, camera, occluder)
+    seen = view.can_see(np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 0.01]]))
+    assert list(seen) == [False, True, False, True]
+
+
+def test_kabsch_and_rotation_spread():
+    from foci_perception.registration import _kabsch, super_fibonacci_rotations
+
+    rng = np.random.default_rng(40)
+    truth = np.stack([Pose.from_rt(random_rotation(rng), rng.normal(size=3)).matrix for _ in range(4)])
+    src = rng.normal(size=(4, 5, 3))
+    dst = src @ np.swapaxes(truth[:, :3, :3], 1, 2) + truth[:, None, :3, 3]
+    assert np.allclose(_kabsch(src, dst), truth, atol=1e-9)
+    grid = super_fibonacci_rotations(48)
+    assert np.allclose(np.linalg.det(grid), 1.0)
+    # Every rotation lies within about 61 degrees of one of the 48 (measured over 2000 probes).
+    probes = np.stack([random_rotation(rng) for _ in range(200)])
+    nearest = rotation_error(probes[:, None], grid[None], "none").min(axis=1)
+    assert np.degrees(nearest.max()) < 65.0

@@ -416,3 +416,18 @@ def test_padding_is_dropped_only_near_the_goal(kin):
     assert IndependentChecker(kin, SRDF, scene).path_contacts(r.trajectory.positions, 0.005) == []
     strict = make_rrt(contact_escape=0.0).plan_to_pose(start, goal, scene)
     assert strict.failure == PlanFailure.GOAL_IN_COLLISION and "block" in strict.message
+
+
+def test_an_object_listed_twice_is_one_obstacle(kin, model):
+    """ManiSkill-style duplicates ('peg_0' and 'peg' at one pose) follow the name the scene uses."""
+    q = kin.ik(down_pose([0.0, 0.0, 0.05]), HOME_Q)
+    held = box("peg", [0.0, 0.0, 0.0], [0.01, 0.01, 0.03])
+    tcp = kin.fk(q)
+    world_peg = CollisionObject("peg", tcp @ held.pose, box_half_extents=held.box_half_extents)
+    alias = CollisionObject("peg_0", world_peg.pose, box_half_extents=held.box_half_extents)
+    scene = PlanningScene([table(), alias, world_peg], attached=held)
+    checker = CollisionChecker(model, scene)
+    assert [o.name for o in checker.obstacles] == ["table"]
+    assert checker.contacts(q) == []
+    # without the alias handling 'peg_0' would sit on the held peg
+    assert ("peg", "peg_0") in CollisionChecker(model, PlanningScene([table(), alias], attached=held)).contacts(q)

@@ -126,10 +126,10 @@ def test_lazy_factory_string_and_load_error(toy_registry):
 
 
 def test_unknown_parameter_is_an_error(toy_registry):
-    from pydantic import ValidationError
-
-    with pytest.raises(ValidationError, match="Extra inputs are not permitted"):
+    with pytest.raises(PluginError, match=r"segmenter 'window': unknown parameter 'frame'; accepted: frames"):
         toy_registry.build("segmenter", "window", {"frame": 3})
+    with pytest.raises(PluginError, match=r"segmenter 'window5': parameter frames: "):
+        toy_registry.build("segmenter", "window5", {"frames": 0})
 
 
 def test_autoload_switches(monkeypatch):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import typer
 
+from rich.text import Text
+
 from ..console import console, print_json, print_table
 
 
@@ -22,7 +24,8 @@ def attach(app: typer.Typer) -> None:
             print_json({"ok": ok, "checks": [c.to_dict() for c in checks]})
         else:
             print_table("foci doctor", ["check", "status", "detail", "fix"],
-                        [[c.name, "[green]ok[/green]" if c.ok else "[red]missing[/red]", c.detail, "" if c.ok else c.fix]
+                        [[c.name, Text("ok", style="green") if c.ok else Text("missing", style="red"), c.detail,
+                          "" if c.ok else c.fix]
                          for c in checks])
             console.print("[green]all good[/green]" if ok else "[red]some checks failed: see 'fix'[/red]")
         if not ok:

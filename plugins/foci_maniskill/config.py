@@ -14,8 +14,8 @@ Vec3 = tuple[float, float, float]
 class CameraConfig(SimulatorConfig):
     """The fixed front RGB-D camera (looks at the workspace from the side facing the robot)."""
 
-    width: int = Field(160, ge=16, le=2048)
-    height: int = Field(120, ge=16, le=2048)
+    width: int = Field(320, ge=16, le=2048)
+    height: int = Field(240, ge=16, le=2048)
     fov_deg: float = Field(55.0, gt=5.0, lt=170.0)  # vertical field of view
     eye: Vec3 = (0.55, 0.0, 0.5)
     target: Vec3 = (-0.05, 0.0, 0.05)

@@ -144,11 +144,65 @@ def _shift_with_object(mv: Mover, obj: str, current: np.ndarray, desired: np.nda
     """Move the commanded TCP by the motion that takes the held object from `current` to `desired`."""
     mv.move(desired @ np.linalg.inv(current) @ mv.commanded_tcp(), speed=speed, settle=5)
 
+def _world_yaw(pose_m: np.ndarray, yaw: float) -> np.ndarray:
+    """`pose_m`'s position with the rotation `yaw` about world z (objects lying flat)."""
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    out = np.eye(4)
+    out[:3, :3] = [[c, -s_, 0], [s_, c, 0], [0, 0, 1]]
+    out[:3, 3] = pose_m[:3, 3]
+    return out
+
+
+def pull_cube_tool(mv: Mover) -> None:
+    env = mv.sim.env
+    tool = _m(mv.sim.object_poses()["tool"])
+    x_ref = mv.commanded_tcp()[:3, 0]
+    # Grasp the handle 10 cm along it, near the tool's centre of mass but short of the hook.
+    grasp_at = tool @ np.array([0.10, 0.0, 0.0, 1.0])
+    _grasp_and_lift(mv, top_down_grasp(grasp_at[:3], tool[:3, 1], x_ref), lift=0.08)
+    cube = _m(mv.sim.object_poses()["cube"])
+    half_hook, handle = float(env.hook_length) / 2, float(env.handle_length)
+    # Tool frame: handle along +x from the origin, hook at the far end on the +y side.
+    # Put the hook's inner face 1.5 cm beyond the cube, the cube inside the hook's width.
+    hook_inner_x = handle - 2 * half_hook
+    goal = np.eye(4)
+    goal[:3, 3] = [cube[0, 3] + float(env.cube_half_size) + 0.015 - hook_inner_x,
+                   cube[1, 3] - 0.06, float(env.height) / 2 + 0.004]
+    mv.move_free(translated(_tcp_for_object(mv, "tool", goal), [0, 0, 0.08]))
+    mv.move(_tcp_for_object(mv, "tool", goal), speed=0.1, settle=3)
+    # Pull straight towards the robot until the cube is well inside the success radius.
+    pull = cube[0, 3] + 0.12
+    mv.move(translated(mv.commanded_tcp(), [-pull, 0, 0]), speed=0.12, settle=5)
+
+
+def poke_cube(mv: Mover) -> None:
+    env = mv.sim.env
+    peg = _m(mv.sim.object_poses()["peg"])
+    x_ref = mv.commanded_tcp()[:3, 0]
+    half_len, half_width = float(env.peg_half_length), float(env.peg_half_width)
+    # Grasp 6 cm towards the head: the cube's goal can be near the arm's reach, so hold the
+    # peg where the TCP has to travel least far.
+    grasp_at = peg @ np.array([0.06, 0.0, 0.0, 1.0])
+    _grasp_and_lift(mv, top_down_grasp(grasp_at[:3], peg[:3, 1], x_ref), lift=0.06)
+    cube = _m(mv.sim.object_poses()["cube"])
+    goal_xy = _m(mv.sim.object_poses()["cube"])[:2, 3] + [0.05 + float(env.goal_radius), 0.0]
+    # Peg along world x, head 3 cm behind the cube's back face, just above the table.
+    start = _world_yaw(cube, 0.0)
+    start[:3, 3] = [cube[0, 3] - float(env.cube_half_size) - 0.03 - half_len, cube[1, 3], half_width + 0.004]
+    mv.move_free(translated(_tcp_for_object(mv, "peg", start), [0, 0, 0.06]))
+    mv.move(_tcp_for_object(mv, "peg", start), speed=0.1, settle=3)
+    # Push along x: the flat head squares the cube up, then carries it to the goal's centre.
+    travel = goal_xy[0] - cube[0, 3] + 0.03
+    mv.move(translated(mv.commanded_tcp(), [travel, 0, 0]), speed=0.08, settle=8)
+
+
 EXPERTS: dict[str, Callable[[Mover], None]] = {
     "stack-cube": stack_cube,
     "place-sphere": place_sphere,
     "stack-pyramid": stack_pyramid,
     "peg-insertion": peg_insertion,
+    "pull-cube-tool": pull_cube_tool,
+    "poke-cube": poke_cube,
 }
 
 

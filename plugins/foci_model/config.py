@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from foci_core.config import GoalHeadConfig, PointCloudEncoderConfig, TextEncoderConfig
 
@@ -66,9 +66,21 @@ class GMMHeadConfig(GoalHeadConfig):
     components: int = Field(5, ge=1)
     hidden: int = Field(256, ge=8)
     rotation_weight: float = Field(1.0, ge=0, description="lambda on the 6D rotation L1 term")
+    covariance: Literal["tied", "diagonal"] = Field(
+        "tied", description="diagonal std shared by the components (tied) or one per component; "
+        "untied, a broad component can take every sample and starve the others")
     min_std: float = Field(
         0.2, gt=0, description="floor of each mixture std, normalised units; a low floor lets the NLL "
         "reward fitting the marginal of the goals before the conditional")
+    max_std: float = Field(
+        0.5, gt=0, description="ceiling of each std, normalised units (the label spread is 1); a "
+        "component broad enough to cover two modes would keep the others from splitting")
+
+    @model_validator(mode="after")
+    def _std_bounds(self):
+        if self.max_std <= self.min_std:
+            raise ValueError(f"max_std {self.max_std} must exceed min_std {self.min_std}")
+        return self
 
 
 class OneStageHeadConfig(GoalHeadConfig):

@@ -54,21 +54,25 @@ class GMMHeadModule(nn.Module):
         # The weights get their own network: sharing hidden features with the means lets the
         # larger mean gradients shape them, and the weights then stay at the goals' marginal.
         self.weight_net = _mlp(context_dim, config.hidden, m)
-        self.goal_net = _mlp(context_dim, config.hidden, m * 2 * POSE_DIM)
+        # Means are a shared mean plus one offset per component: every component then follows
+        # the shared geometry-dependent part from the start, and none is left far from all data
+        # (such a component would never get responsibility, hence never a gradient).
+        std_outputs = POSE_DIM if config.covariance == "tied" else m * POSE_DIM
+        self.goal_net = _mlp(context_dim, config.hidden, POSE_DIM + m * POSE_DIM + std_outputs)
         self.decoder = _mlp(context_dim + POSE_DIM, config.hidden, (horizon - 1) * POSE_DIM) if horizon > 1 else None
         self._spread_components()
 
     @torch.no_grad()
     def _spread_components(self) -> None:
         # Components that start alike get the same responsibilities, and one of them wins every
-        # sample (mode collapse). Start the means apart, over the normalised range of goals,
-        # with weights small enough that the context first shifts them only slightly.
+        # sample (mode collapse). Start the offsets apart, with weights small enough that the
+        # context first shifts them only slightly.
         m = self.config.components
         last = self.goal_net[-1]
         last.weight.mul_(0.1)
-        last.bias[:m * POSE_DIM].normal_(0.0, 1.0)
-        # softplus^-1 so every std starts near 0.5 above the floor.
-        last.bias[m * POSE_DIM:].fill_(math.log(math.expm1(0.5)))
+        last.bias[:POSE_DIM].zero_()
+        last.bias[POSE_DIM:POSE_DIM + m * POSE_DIM].normal_(0.0, 0.1)
+        last.bias[POSE_DIM + m * POSE_DIM:].zero_()  # std starts half-way between its bounds
         self.weight_net[-1].weight.mul_(0.1)
         self.weight_net[-1].bias.zero_()
 
@@ -77,9 +81,11 @@ class GMMHeadModule(nn.Module):
         m = self.config.components
         logits = self.weight_net(h)
         out = self.goal_net(h)
-        mu = out[:, :m * POSE_DIM].reshape(-1, m, POSE_DIM)
-        raw_std = out[:, m * POSE_DIM:].reshape(-1, m, POSE_DIM)
-        std = self.config.min_std + nn.functional.softplus(raw_std)
+        shared = out[:, None, :POSE_DIM]
+        mu = shared + out[:, POSE_DIM:POSE_DIM + m * POSE_DIM].reshape(-1, m, POSE_DIM)
+        raw_std = out[:, POSE_DIM + m * POSE_DIM:].reshape(out.shape[0], -1, POSE_DIM).expand(-1, m, -1)
+        lo, hi = self.config.min_std, self.config.max_std
+        std = lo + (hi - lo) * torch.sigmoid(raw_std)
         return torch.log_softmax(logits, dim=-1), mu, std
 
     def decode(self, h: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:

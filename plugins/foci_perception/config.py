@@ -22,7 +22,7 @@ class GroundTruthConfig(PoseEstimatorConfig):
 
 class RegistrationConfig(PoseEstimatorConfig):
     voxel_size: Optional[float] = Field(
-        None, gt=0, description="Downsampling voxel (m); None: the mesh's diagonal / 25, within "
+        None, gt=0, description="Downsampling voxel (m); None: the mesh's diagonal / 40, within "
                                 "[min_voxel, max_voxel].")
     min_voxel: float = Field(0.002, gt=0, description="Smallest automatic voxel (m).")
     max_voxel: float = Field(0.01, gt=0, description="Largest automatic voxel (m).")
@@ -34,14 +34,14 @@ class RegistrationConfig(PoseEstimatorConfig):
     ransac_hypotheses: int = Field(4, ge=1, description="Best distinct RANSAC poses kept.")
     rotation_grid: int = Field(48, ge=0, description="Extra hypotheses: rotations spread over SO(3) "
                                                     "placed at the observed centroid (0: none).")
-    coarse_iterations: int = Field(12, ge=1, description="ICP iterations per hypothesis.")
+    coarse_iterations: int = Field(12, ge=1, description="Coarse (batched) ICP iterations per hypothesis.")
     refine_top: int = Field(4, ge=1, description="Hypotheses refined by the fine ICP.")
     fine_iterations: int = Field(40, ge=1, description="Fine ICP iterations.")
     refinement: Literal["point-to-plane", "gicp"] = Field(
         "point-to-plane", description="Fine ICP variant: point-to-plane or Generalized ICP.")
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
-    use_camera: bool = Field(True, description="Score how much of the camera-facing model surface "
-                                               "is observed (needs Observation.camera).")
+    use_camera: bool = Field(True, description="Score coverage and violation from the camera "
+                                               "(needs Observation.camera).")
     seed: int = Field(0, description="Seed of RANSAC sampling.")
 
 

@@ -1,16 +1,19 @@
 """Model-based 6-DoF pose from a single-view partial cloud: the classical stand-in for the paper's
 FoundationPose (which needs network weights that cannot be loaded here).
 
-Pipeline, per object: the mesh surface is sampled once (cached) and both clouds are voxelised at
-the same size; FPFH features on both give RANSAC hypotheses (our own seeded RANSAC over feature
-matches, so results are reproducible), optionally one from Fast Global Registration, and a fixed
-spread of rotations placed at the observed centroid adds hypotheses that do not depend on features
-(small objects give few, weak features). Every hypothesis gets a short point-to-plane ICP, is
-scored, and the best few are refined (point-to-plane ICP or Generalized ICP) and scored again.
+Pipeline, per object: the mesh surface is sampled once (cached; faces hidden inside overlapping
+parts dropped) and both clouds are voxelised at the same size. Hypotheses: our own seeded RANSAC
+over FPFH feature matches (reproducible), optionally Fast Global Registration, and a fixed spread
+of rotations placed at the observed centroid (small objects give few, weak features). All of them
+get a batched point-to-plane ICP on a coarse level and are scored; the best are also tried turned
+by the rotations of their bounding box (a box with a hole looks like a cube but for the hole);
+the best few are refined (open3d point-to-plane ICP or Generalized ICP) and scored again.
 
-The score multiplies *fitness* (share of observed points lying on the model) by *coverage* (share
-of the model's camera-facing surface that was observed): fitness alone cannot tell a small face
-slid over a large one from the right pose, coverage can. `confidence` = fitness x coverage.
+The score multiplies *fitness* (share of observed points on the mesh), *coverage* (share of the
+mesh surface the camera would see, inside the image and not behind other observed objects, that
+was observed) and 1 - *violation* (share of observed points the camera saw through where the pose
+puts solid matter). Fitness alone cannot tell a small face slid over a large one from the right
+pose; coverage and violation can. `confidence` is that product.
 """
 
 from __future__ import annotations
@@ -159,7 +162,7 @@ class NearestGrid:
     index of the point nearest its centre. Approximate (off by up to a cell) but a plain array
     gather, which is what the many-start coarse ICP needs."""
 
-    def __init__(self, points: np.ndarray, margin: float, cell: float, max_cells: int = 48):
+    def __init__(self, points: np.ndarray, margin: float, cell: float, max_cells: int = 32):
         lo, hi = points.min(axis=0) - margin, points.max(axis=0) + margin
         cell = max(cell, float(np.max(hi - lo)) / max_cells)
         self.origin, self.cell = lo, cell

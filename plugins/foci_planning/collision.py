@@ -11,6 +11,7 @@ link names, or the groups "gripper" (hand and fingers) and "robot" (every link).
 
 from __future__ import annotations
 
+import hashlib
 from collections import deque
 from pathlib import Path
 
@@ -110,8 +111,10 @@ class CollisionChecker:
         self.scene = scene
         allowed = _normalise_pairs(scene.allowed_contacts) | _normalise_pairs(extra_allowed)
         attached = scene.attached
+        named = {n for pair in allowed for n in pair} | ({attached.name} if attached else set())
+        obstacles = _drop_duplicates(scene.obstacles, named)
         # The held object also appears among the simulator's obstacles: it moves with the hand.
-        self.obstacles = [o for o in scene.obstacles if attached is None or o.name != attached.name]
+        self.obstacles = [o for o in obstacles if attached is None or o.name != attached.name]
         self.static = [obstacle_shape(o, mesh_mode) for o in self.obstacles]
         self.static_objects = []
         lo, hi = [], []
@@ -324,6 +327,30 @@ class CollisionChecker:
                 if hits:
                     return idx, hits
         return None
+
+
+def _geometry_key(obj: CollisionObject) -> tuple:
+    if obj.box_half_extents is not None:
+        shape = ("box", np.round(np.asarray(obj.box_half_extents, float), 6).tobytes())
+    elif obj.mesh is not None:
+        v = np.round(np.asarray(obj.mesh.vertices, float), 6)
+        shape = ("mesh", hashlib.sha1(v.tobytes() + np.asarray(obj.mesh.faces, np.int64).tobytes()).hexdigest())
+    else:
+        shape = ("none", obj.name)
+    return shape, np.round(obj.pose.matrix, 5).tobytes()
+
+
+def _drop_duplicates(obstacles: list[CollisionObject], named: set[str]) -> list[CollisionObject]:
+    """One object per (geometry, pose): a simulator may list an object under two names (its
+    actor's and the task's); the copy named in allowed contacts or held in the hand is kept."""
+    groups: dict[tuple, list[CollisionObject]] = {}
+    for obj in obstacles:
+        groups.setdefault(_geometry_key(obj), []).append(obj)
+    out = []
+    for group in groups.values():
+        preferred = [o for o in group if o.name in named]
+        out.append(preferred[0] if preferred else group[0])
+    return out
 
 
 def _bisection_order(steps: int) -> list[int]:

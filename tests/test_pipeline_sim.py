@@ -1,0 +1,142 @@
+"""The whole pipeline on the real simulator: `foci run` end to end, the Foci policy's execution
+chain on a demo's own segments, and an eval that is killed and resumes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tests.test_cli import FOCI
+
+pytestmark = [pytest.mark.sim, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SMALL = {
+    "name": "tiny",
+    "tasks": ["stack-cube"],
+    "demos": {"count": 1, "seed": 0},
+    "evaluation": {"episodes": 2, "runs": 1, "seed": 10000},
+    "simulator": {"type": "maniskill"},
+    "segmenter": {"type": "pelt"},
+    "pose_estimator": {"type": "gt"},
+    "pointcloud_encoder": {"type": "pointnet2"},
+    "text_encoder": {"type": "hash"},
+    "goal_head": {"type": "gmm", "components": 2, "hidden": 64},
+    "planner": {"type": "fcl-rrt"},
+    "embodiment": {"type": "panda"},
+    "policy": {"type": "foci", "width": 32, "heads": 2, "num_points": 128, "samples": 2,
+               "training": {"steps": 30, "batch_size": 4, "checkpoint_every": 10}},
+}
+
+
+def _write(tmp_path: Path, data: dict, name: str = "tiny.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("run")
+    recipe = _write(tmp, SMALL)
+    out = tmp / "out"
+    proc = subprocess.run([FOCI, "run", str(recipe), "--out", str(out), "--json"], capture_output=True,
+                          text=True, timeout=1500)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return recipe, out, proc
+
+
+def test_foci_run_end_to_end(tiny_run):
+    recipe, out, proc = tiny_run
+    for name in ("recipe.yaml", "versions.json", "demos/stack-cube.h5", "segments/stack-cube.json",
+                 "checkpoints/stack-cube/DONE", "results.jsonl", "results.json", "report.md"):
+        assert (out / name).exists(), name
+    rows = [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines() if l.strip()]
+    assert [(r["run"], r["episode"]) for r in rows] == [(0, 0), (0, 1)]
+    assert all(r["seed"] >= 10000 for r in rows)
+    assert all(r["success"] or r["failure"] in ("pose_estimate", "planning", "grasp", "execution") for r in rows)
+    summary = json.loads((out / "results.json").read_text())
+    assert summary["tasks"]["stack-cube"]["episodes"] == 2
+    versions = json.loads((out / "versions.json").read_text())
+    assert versions["plugins"]["policy"]["distribution"] == "foci"
+    assert json.loads(proc.stdout)["results"]["tasks"]["stack-cube"]["episodes"] == 2
+    # stages whose outputs exist are reused: a second run trains nothing and adds no episode
+    again = subprocess.run([FOCI, "run", str(recipe), "--out", str(out)], capture_output=True, text=True,
+                           timeout=600)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert "reusing" in again.stdout
+    assert len((out / "results.jsonl").read_text().splitlines()) == 2
+
+
+class DemoSegmentPredictor:
+    """Stands in for the trained model: returns the demo's own relative segment (an oracle).
+
+    The test is of the execution chain (poses -> T_tcp -> planning -> tracking), not of the model.
+    """
+
+    def __init__(self, segments):
+        self.segments = segments
+
+    def predict(self, source_cloud, target_cloud, instruction, samples=1, source_in_target=None, seed=0):
+        from foci_core.se3 import Pose
+
+        rel = self.segments[instruction]
+        return Pose(np.repeat(rel.matrix[None], samples, axis=0))
+
+
+@pytest.mark.parametrize("task_name", ["stack-cube"])
+def test_gt_policy_executes_the_demo_segments_on_the_demo_seed(task_name, tmp_path):
+    from foci_core.pipeline import Parts
+    from foci_core.recipe import build_recipe
+    from foci_core.registry import get_registry
+    from foci_core.segments import relative_waypoints
+
+    recipe = build_recipe(dict(SMALL, tasks=[task_name]), "<test>")
+    parts = Parts(recipe)
+    try:
+        task = get_registry().task(task_name).spec
+        demo = parts.simulator.expert_demo(task, 3)
+        assert demo.success
+        policy = parts.policy
+        segments = parts.segmenter.segment(demo, task)
+        oracle = DemoSegmentPredictor({s.instruction: relative_waypoints(demo, s, 3) for s in segments})
+        policy.predictors = {"GOI": oracle, "OOI": oracle}
+        result = policy.run_episode(parts.simulator, task, 3)
+        assert result.success, result.to_dict()
+    finally:
+        parts.close()
+
+
+def test_killed_eval_resumes_without_losing_or_repeating_episodes(tiny_run, tmp_path):
+    recipe, out, _ = tiny_run
+    eval_dir = tmp_path / "eval"
+    args = [FOCI, "eval", str(recipe), "--checkpoint", str(out), "--episodes", "3", "--out", str(eval_dir)]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    results = eval_dir / "results.jsonl"
+    deadline = time.time() + 900
+    while time.time() < deadline:
+        if results.exists() and results.read_text().count("\n") >= 1:
+            break
+        if proc.poll() is not None:
+            break
+        time.sleep(0.5)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    first = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
+    assert 1 <= len(first) <= 3
+    done = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
+    assert sorted(r["episode"] for r in rows) == [0, 1, 2]
+    assert rows[: len(first)] == first  # what was written before the kill is kept as it was
