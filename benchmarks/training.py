@@ -20,7 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from foci_model import synthetic
@@ -58,10 +57,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=1, help="training runs (median reported)")
     parser.add_argument("--predictions", type=int, default=30, help="timed predictions (median reported)")
     parser.add_argument("--text-encoder", default="minilm")
+    parser.add_argument("--encoder", default="pointnet2", help="point-cloud encoder (pointnet2, masked-pointnet)")
     args = parser.parse_args(argv)
 
     samples = one_demo(args.observations, seed=0)
-    model_cfg = {"text_encoder": {"name": args.text_encoder}}  # everything else: the defaults
+    model_cfg = {"text_encoder": {"name": args.text_encoder},  # everything else: the defaults
+                 "pointcloud_encoder": {"name": args.encoder}}
     train_cfg = {"epochs": args.epochs, "threads": args.threads, "seed": 0}
     runs = []
     with tempfile.TemporaryDirectory(prefix="foci-bench-") as tmp:
@@ -83,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "machine": {"threads": args.threads, "torch": torch.__version__},
         "setup": {"observations_per_subtask": args.observations, "epochs": args.epochs,
-                  "text_encoder": args.text_encoder, "repeats": args.repeats},
+                  "text_encoder": args.text_encoder, "encoder": args.encoder, "repeats": args.repeats},
         "train_seconds_goi_plus_ooi": round(total_s, 1),
         "train_goal_seconds": TRAIN_GOAL_S,
         "per_model": {k: {key: m[key] for key in ("steps", "seconds", "final_loss", "goal_translation_error_m",

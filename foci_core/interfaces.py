@@ -151,7 +151,8 @@ class PointCloudEncoder(Part):
     """Builds a torch module mapping (B, N, 3) points to (B, K, D) tokens.
 
     `build()` returns the module; its `forward(points, mask_ratio=0.0)` drops that fraction of
-    tokens at random (training only) and returns `(tokens, keep_mask)`.
+    tokens at random (training only) and returns `(tokens, keep_mask)`. It also takes an optional
+    `generator=` (a torch.Generator) so that the masking is reproducible.
     """
 
     config_class = PointCloudEncoderConfig
@@ -181,7 +182,7 @@ class GoalHead(Part):
 
     The module's `loss(h, target)` takes target (B, n, 9) (xyz + 6D) and returns a dict of
     scalar losses with key "total"; `predict(h, samples=1)` returns (B, samples, n, 9), the most
-    likely mode first.
+    likely mode first (an optional `generator=` seeds the sampling).
     """
 
     config_class = GoalHeadConfig

@@ -117,3 +117,12 @@ def test_cli_info_and_show(tmp_path):
     bad.write_text("x")
     result = runner.invoke(app, ["demos", "info", str(bad)])
     assert result.exit_code == 2
+
+
+def test_collect_unknown_task_lists_the_tasks(tmp_path):
+    from foci_cli.app import app
+
+    result = CliRunner().invoke(app, ["demos", "collect", "--task", "stack-cubes", "-n", "1",
+                                      "--out", str(tmp_path / "x.h5")])
+    assert result.exit_code == 2
+    assert "unknown task 'stack-cubes'" in result.output and "stack-cube" in result.output

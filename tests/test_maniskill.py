@@ -7,7 +7,8 @@ import pytest
 
 pytestmark = pytest.mark.sim
 
-EXPERT_SEEDS = {"stack-cube": [11], "place-sphere": [12], "stack-pyramid": [13], "peg-insertion": [14]}
+EXPERT_SEEDS = {"stack-cube": [11], "place-sphere": [12], "stack-pyramid": [13], "peg-insertion": [14],
+                "pull-cube-tool": [15], "poke-cube": [16], "plug-charger": [17]}
 
 
 @pytest.fixture(scope="module")
@@ -83,11 +84,16 @@ def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
 def test_same_seed_same_scene(sim):
     spec = _spec("peg-insertion")  # rebuilt (reconfigured) at every reset
     a = sim.reset(spec, seed=5)
+    peg_a = sim.object_mesh("peg").vertices
     sim.reset(spec, seed=6)
+    peg_other = sim.object_mesh("peg").vertices
     b = sim.reset(spec, seed=5)
     for name in spec.objects:
         assert a.object_poses[name].allclose(b.object_poses[name], atol=1e-6)
-    np.testing.assert_allclose(sim.object_mesh("peg").vertices.ptp(0), sim.object_mesh("peg").vertices.ptp(0))
+    np.testing.assert_allclose(sim.object_mesh("peg").vertices, peg_a)  # the peg's size is per seed
+    assert not np.allclose(np.ptp(peg_other, 0), np.ptp(peg_a, 0))
+    for name in spec.objects:
+        np.testing.assert_allclose(a.clouds[name], b.clouds[name])
 
 
 @pytest.mark.parametrize("task", sorted(EXPERT_SEEDS))
@@ -145,10 +151,9 @@ def test_bad_inputs(sim, registry):
 def test_collision_objects_cover_table_and_task_objects(sim):
     sim.reset(_spec("peg-insertion"), seed=2)
     objs = {o.name: o for o in sim.collision_objects()}
-    assert "table-workspace" in objs
-    names = {sim.env.peg.name, sim.env.box.name}
-    assert names <= set(objs)
-    box = objs[sim.env.box.name]
+    assert {"table-workspace", "peg", "box"} <= set(objs)
+    assert len(objs) == len(sim.collision_objects())  # no object listed twice
+    box = objs["box"]
     world = box.pose.apply(box.mesh.vertices)
     assert world[:, 2].min() > -0.01  # the box stands on the table
 
@@ -159,3 +164,17 @@ def test_registered_tasks(registry):
     spec = registry.task("stack-pyramid").spec
     assert [s.kind.value for s in spec.subtasks] == ["GOI", "OOI", "GOI", "OOI"]
     assert registry.task("stack-cube").simulator == "maniskill"
+
+
+def test_no_vulkan_device_names_the_fix(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    code = ("from foci_maniskill.backend import open_env\n"
+            "from foci_core.errors import EnvironmentProblem\n"
+            "try:\n    open_env('StackCube-v1')\n"
+            "except EnvironmentProblem as e:\n    print('MSG', e)\n")
+    env = {**os.environ, "VK_ICD_FILENAMES": str(tmp_path / "none.json"), "VK_DRIVER_FILES": str(tmp_path / "none.json")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert "MSG no Vulkan rendering device" in out.stdout and "foci doctor" in out.stdout

@@ -175,6 +175,24 @@ def test_gmm_covers_two_goal_modes_where_one_stage_collapses(tmp_path):
     assert np.linalg.norm(single[0] - modes, axis=1).min() > 0.03  # between the two, near neither
 
 
+def test_augmentation_keeps_size_and_perturbs_clouds_slightly():
+    from foci_model.config import AugmentationConfig
+    from foci_model.dataset import augment_cloud, sample_points
+
+    rng = np.random.default_rng(0)
+    cloud = synthetic.box_surface(np.array([0.1, 0.06, 0.04]), 300, rng)
+    aug = AugmentationConfig(point_dropout=0.3, jitter_translation=0.005, jitter_rotation_deg=2.0, point_noise=0.0)
+    out = augment_cloud(cloud, 512, aug, rng)
+    assert out.shape == (512, 3)
+    # A rigid jitter of at most 5 mm per axis and 2 degrees moves the centroid by under ~1 cm.
+    assert 0 < np.linalg.norm(out.mean(0) - cloud.mean(0)) < 0.012
+    assert np.allclose(sorted(np.linalg.norm(out - out.mean(0), axis=1))[-1],
+                       np.linalg.norm(cloud - cloud.mean(0), axis=1).max(), atol=0.02)
+    np.testing.assert_array_equal(sample_points(cloud, 100, np.random.default_rng(1)),
+                                  sample_points(cloud, 100, np.random.default_rng(1)))
+    assert len(np.unique(sample_points(cloud, 300, rng), axis=0)) == 300  # no repeats when enough points
+
+
 class _Stop(Exception):
     pass
 
@@ -205,8 +223,13 @@ def test_resume_continues_to_the_same_weights(tmp_path):
 
 def test_goi_and_ooi_models_with_pose_features(tmp_path):
     samples = synthetic.grasp_from_above(3, 2, seed=4, points=256) + synthetic.place_on_top(3, 2, seed=5, points=256)
-    model = {**SMALL_MODEL, "pose_features": True, "horizon": 4}
-    paths = train_interactions(samples, model, {**FAST, "steps": 10}, tmp_path, show_progress=False)
+    model = {**SMALL_MODEL, "pose_features": True, "horizon": 4,
+             "pointcloud_encoder": {"name": "masked-pointnet", "params": {"group_size": 16, "hidden": 16}}}
+    seen = []
+    paths = train_interactions(samples, model, {**FAST, "steps": 10}, tmp_path, progress=seen.append,
+                               show_progress=True)
+    assert [r["kind"] for r in seen] == ["GOI"] * 10 + ["OOI"] * 10
+    assert torch.load(paths["GOI"], weights_only=True)["resolved"]["pointcloud_encoder"]["params"]["num_tokens"] == 10
     assert set(paths) == {"GOI", "OOI"} and paths["GOI"].parent.name == "goi"
     predictor = load(paths["OOI"].parent)  # the folder works as well as the file
     assert predictor.kind is InteractionKind.OOI and predictor.horizon == 4

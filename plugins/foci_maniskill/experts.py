@@ -180,9 +180,9 @@ def poke_cube(mv: Mover) -> None:
     peg = _m(mv.sim.object_poses()["peg"])
     x_ref = mv.commanded_tcp()[:3, 0]
     half_len, half_width = float(env.peg_half_length), float(env.peg_half_width)
-    # Grasp 6 cm towards the head: the cube's goal can be near the arm's reach, so hold the
-    # peg where the TCP has to travel least far.
-    grasp_at = peg @ np.array([0.06, 0.0, 0.0, 1.0])
+    # Grasp 8 cm towards the tail: the cube's goal can be near the arm's reach, and the
+    # further back the hand holds the peg, the less far the TCP has to go.
+    grasp_at = peg @ np.array([-0.08, 0.0, 0.0, 1.0])
     _grasp_and_lift(mv, top_down_grasp(grasp_at[:3], peg[:3, 1], x_ref), lift=0.06)
     cube = _m(mv.sim.object_poses()["cube"])
     goal_xy = _m(mv.sim.object_poses()["cube"])[:2, 3] + [0.05 + float(env.goal_radius), 0.0]
@@ -196,6 +196,28 @@ def poke_cube(mv: Mover) -> None:
     mv.move(translated(mv.commanded_tcp(), [travel, 0, 0]), speed=0.08, settle=8)
 
 
+def plug_charger(mv: Mover) -> None:
+    env = mv.sim.env
+    charger = _m(mv.sim.object_poses()["charger"])
+    base_half = np.asarray(env._base_size, float)
+    # Grasp the base's middle from above, a little high so the fingertips clear the table;
+    # the TCP x axis points back from the plug, keeping the wrist camera away from the wall.
+    centre = (charger @ np.array([-base_half[0], 0.0, 0.0, 1.0]))[:3] + [0, 0, 0.004]
+    _grasp_and_lift(mv, top_down_grasp(centre, charger[:3, 1], -charger[:3, 0]), lift=0.1)
+    goal = _m(Pose.from_pos_quat(env.goal_pose.p[0].numpy(), env.goal_pose.q[0].numpy(), "wxyz"))
+    back = np.eye(4)
+    back[0, 3] = -0.03  # pins 3 cm in front of the receptacle
+    pre = goal @ back
+    mv.move_free(_tcp_for_object(mv, "charger", pre))
+    _servo(mv, "charger", pre, iterations=4)
+    near = np.eye(4)
+    near[0, 3] = -0.008  # pin tips at the slots' mouth
+    _shift_with_object(mv, "charger", pre, goal @ near, speed=0.03)
+    _servo(mv, "charger", goal @ near, iterations=3)
+    _shift_with_object(mv, "charger", goal @ near, goal, speed=0.02)
+    _servo(mv, "charger", goal, iterations=3)
+
+
 EXPERTS: dict[str, Callable[[Mover], None]] = {
     "stack-cube": stack_cube,
     "place-sphere": place_sphere,
@@ -203,6 +225,7 @@ EXPERTS: dict[str, Callable[[Mover], None]] = {
     "peg-insertion": peg_insertion,
     "pull-cube-tool": pull_cube_tool,
     "poke-cube": poke_cube,
+    "plug-charger": plug_charger,
 }
 
 

@@ -157,22 +157,20 @@ class ManiSkillSimulator(Simulator):
         return Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))
 
     def collision_objects(self) -> list[CollisionObject]:
+        """Task objects under their task names, then every other actor (table, fixtures)."""
         from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
 
-        out = []
-        task_actor_attrs = set(self._runtime.actors.values())
+        poses = self.object_poses()
+        out = [CollisionObject(n, poses[n], self.object_mesh(n)) for n in self._runtime.actors]
+        task_ids = {i for n in self._runtime.actors for i in _entity_ids(self._actor(n))}
         for name, actor in self.env.scene.actors.items():
-            if name == "ground":
-                continue  # an infinite plane; the table is the robot's floor
+            if name == "ground" or set(_entity_ids(actor)) & task_ids:
+                continue  # the ground is an infinite plane below the table
             mesh = get_component_mesh(_physx_component(actor), to_world_frame=False)
             if mesh is None:
                 continue
             out.append(CollisionObject(name, _pose_of(actor.pose.raw_pose),
                                        Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))))
-        known = {o.name for o in out}
-        for name in self._runtime.actors:  # articulation links are not in scene.actors
-            if self._runtime.actors[name] in task_actor_attrs and self._actor(name).name not in known:
-                out.append(CollisionObject(name, self.object_poses()[name], self.object_mesh(name)))
         return out
 
     def qpos(self) -> np.ndarray:

@@ -104,7 +104,8 @@ class PartChoice(_Strict):
 
 
 class ModelConfig(_Strict):
-    pointcloud_encoder: PartChoice = Field(default_factory=lambda: PartChoice(name="masked-pointnet"))
+    # The paper's encoder; masked-pointnet (the reference code's) costs ~6x more per step on a CPU.
+    pointcloud_encoder: PartChoice = Field(default_factory=lambda: PartChoice(name="pointnet2"))
     text_encoder: PartChoice = Field(default_factory=lambda: PartChoice(name="minilm"))
     goal_head: PartChoice = Field(default_factory=lambda: PartChoice(name="gmm"))
     width: int = Field(128, ge=8, description="token width D")

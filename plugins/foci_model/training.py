@@ -92,7 +92,7 @@ def goal_errors(model: InteractionModel, dataset: InteractionDataset, num_points
             "goal_rotation_error_deg": float(torch.rad2deg(torch.cat(r_err)).mean())}
 
 
-def plot_loss_curve(history: list[dict[str, float]], path: Path, title: str) -> Path:
+def plot_loss_curve(history: list[dict[str, float]], path: Path, title: str, stage1_end: int = 0) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -108,6 +108,8 @@ def plot_loss_curve(history: list[dict[str, float]], path: Path, title: str) -> 
         if window > 1:
             smooth = np.convolve(values, np.ones(window) / window, mode="valid")
             ax.plot(steps[window - 1:], smooth, lw=1.5)
+        if stage1_end > 0:  # where the goal-only stage ends and joint training begins
+            ax.axvline(stage1_end, color="grey", ls="--", lw=0.8)
         ax.set_title(name)
         ax.set_xlabel("step")
         ax.grid(alpha=0.3)
@@ -277,7 +279,8 @@ def _train(samples, model_cfg: ModelConfig, train_cfg: TrainingConfig, out_dir: 
                **goal_errors(model, dataset, model_cfg.num_points, train_cfg.seed)}
     snapshot()
     checkpoint.save(contents({"metrics": metrics}), final_path)
-    plot_loss_curve(history, out_dir / "loss_curve.png", f"{label} ({len(dataset)} samples)")
+    plot_loss_curve(history, out_dir / "loss_curve.png", f"{label} ({len(dataset)} samples)",
+                    goal_only_steps if any("goal" in h for h in history) else 0)
     (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     return final_path
 
