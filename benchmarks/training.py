@@ -1,7 +1,7 @@
 """Benchmark of the interaction model: train one task from one demo (a GOI and an OOI model) with
 the reference settings, then time single predictions and report peak memory.
 
-    python benchmarks/training.py [--json] [--observations 8] [--threads 2] [--repeats 1]
+    python benchmarks/training.py [--json] [--observations 8] [--threads 1] [--repeats 1] [--encoder pointnet2]
 
 One demo gives one trajectory per subtask and several observations of it (views at different
 time steps), so each model sees `--observations` samples sharing one label; with batch 8 and
@@ -53,7 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--observations", type=int, default=8, help="samples per subtask from the demo")
     parser.add_argument("--epochs", type=int, default=150)
-    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+    # One thread: on a shared 2-core machine two OpenMP threads spin against other processes
+    # (measured here: 29 s with 1 thread, 441 s with 2, under a load average of ~7).
+    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=1, help="training runs (median reported)")
     parser.add_argument("--predictions", type=int, default=30, help="timed predictions (median reported)")
     parser.add_argument("--text-encoder", default="minilm")

@@ -21,4 +21,4 @@ policy:
   heads: 4
   num_points: 512
   samples: 3
-  training: {steps: 400, batch_size: 8, lr: 0.0003}
+  training: {steps: 300, batch_size: 8, lr: 0.0003, threads: 1}

@@ -18,4 +18,4 @@ policy:
   horizon: 3
   width: 128
   num_points: 2048
-  training: {steps: 1500, batch_size: 8}
+  training: {steps: 1500, batch_size: 8, threads: 1}

@@ -175,6 +175,21 @@ def test_gmm_covers_two_goal_modes_where_one_stage_collapses(tmp_path):
     assert np.linalg.norm(single[0] - modes, axis=1).min() > 0.03  # between the two, near neither
 
 
+def test_instruction_selects_the_goal_across_tasks(tmp_path):
+    # Multi-task: the same scene, and the instruction alone says which side the block goes.
+    samples = synthetic.two_goal_modes(16, seed=1, offset=0.06)
+    for i, s in enumerate(samples):
+        s.instruction = "put the block right of the cube" if i % 2 == 0 else "put the block left of the cube"
+        s.task = "right" if i % 2 == 0 else "left"
+    predictor = load(train(samples, SMALL_MODEL, {**FAST, "steps": 300}, tmp_path, show_progress=False))
+    assert predictor.tasks == ["left", "right"]
+    s = samples[0]
+    right = predictor.predict(s.source_cloud, s.target_cloud, "put the block right of the cube")[0, -1]
+    left = predictor.predict(s.source_cloud, s.target_cloud, "put the block left of the cube")[0, -1]
+    assert np.linalg.norm(right.translation - [0.06, 0, 0]) < 0.01
+    assert np.linalg.norm(left.translation - [-0.06, 0, 0]) < 0.01
+
+
 def test_augmentation_keeps_size_and_perturbs_clouds_slightly():
     from foci_model.config import AugmentationConfig
     from foci_model.dataset import augment_cloud, sample_points

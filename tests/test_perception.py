@@ -400,9 +400,16 @@ def test_batched_point_to_plane_converges_from_rough_starts():
     observed = points[rng.choice(len(points), 300, replace=False)]
     starts = np.stack([Pose.from_axis_angle(rng.uniform(-0.25, 0.25, 3), rng.uniform(-0.01, 0.01, 3)).matrix
                        for _ in range(6)])
-    result = batched_point_to_plane(observed, model, grid, starts, 0.05, 30)
-    t, r = Pose(result).distance(Pose.identity((6,)))
-    assert np.all(t < 0.002) and np.all(np.degrees(r) < 1.0)
+
+    def exact(moved):
+        _, index = model.tree.query(moved.reshape(-1, 3))
+        return index.reshape(moved.shape[:-1]), np.ones(moved.shape[:-1], dtype=bool)
+
+    t, r = Pose(batched_point_to_plane(observed, model, exact, starts, 0.05, 30)).distance(Pose.identity((6,)))
+    assert np.all(t < 0.0005) and np.all(np.degrees(r) < 0.3)
+    # The grid look-up (coarse stage) is off by up to a cell: close, not exact.
+    t, r = Pose(batched_point_to_plane(observed, model, grid.query, starts, 0.05, 30)).distance(Pose.identity((6,)))
+    assert np.all(t < 0.003) and np.all(np.degrees(r) < 2.0)
 
 
 def test_view_hides_what_is_outside_the_image_or_behind_another_object():

@@ -39,9 +39,20 @@ def _tcp_for_object(mv: Mover, obj_name: str, object_goal: np.ndarray) -> np.nda
 
 
 def _cube_grasp(mv: Mover, name: str) -> np.ndarray:
-    pose = _m(mv.sim.object_poses()[name])
+    """Top-down grasp of a cube, closing across the pair of faces whose finger spots are clear
+    of the other objects (open fingers reach ~5 cm either side); else the least wrist turn."""
+    poses = mv.sim.object_poses()
+    pose = _m(poses[name])
+    others = [_m(p)[:2, 3] for n, p in poses.items() if n != name]
     x_ref = mv.commanded_tcp()[:3, 0]
-    closing = best_box_axis(pose[:3, :3], np.cross(np.array([0.0, 0, -1]), x_ref))
+    natural = best_box_axis(pose[:3, :3], np.cross(np.array([0.0, 0, -1]), x_ref))
+
+    def clearance(axis: np.ndarray) -> float:
+        spots = [pose[:2, 3] + sgn * 0.05 * axis[:2] for sgn in (1, -1)]
+        return min((float(np.linalg.norm(s - o)) for s in spots for o in others), default=1.0)
+
+    across = np.cross([0.0, 0, 1], natural)
+    closing = natural if clearance(natural) >= 0.045 or clearance(natural) >= clearance(across) else across
     return top_down_grasp(pose[:3, 3], closing, x_ref)
 
 
@@ -97,7 +108,14 @@ def stack_pyramid(mv: Mover) -> None:
     # cannot knock B away.
     closing = mv.commanded_tcp()[:3, 1]
     faces = [f for f in (b[:3, 0], b[:3, 1], -b[:3, 0], -b[:3, 1]) if abs(f @ closing) < 0.75]
-    side = max(faces, key=lambda f: float(f @ (a[:3, 3] - b[:3, 3])))
+    c_xy = _m(poses["cube_c"])[:2, 3]
+
+    def score(f: np.ndarray) -> float:
+        spot = b[:2, 3] + f[:2] * (CUBE + 0.002)
+        blocked = np.linalg.norm(spot - c_xy) < 0.075  # the spot, or the fingers there, hit C
+        return float(f @ (a[:3, 3] - b[:3, 3])) - (10.0 if blocked else 0.0)
+
+    side = max(faces, key=score)
     a_goal = b[:3, 3] + side * (CUBE + 0.002)
     a_goal[2] = b[2, 3]
     _place(mv, "cube_a", a_goal, align_to=b)

@@ -188,6 +188,9 @@ class ManiSkillSimulator(Simulator):
     def success(self) -> bool:
         return bool(self.env.evaluate()["success"][0])
 
+    def robot_base_pose(self) -> Pose:
+        return _pose_of(self.env.agent.robot.pose.raw_pose)
+
     def robot_description(self) -> dict[str, Path]:
         urdf = Path(self.env.agent.urdf_path)
         return {"urdf": urdf, "srdf": urdf.with_suffix(".srdf")}

@@ -11,14 +11,21 @@ from foci_core.types import Mesh
 
 def voxel_downsample(points: np.ndarray, voxel_size: float, normals: np.ndarray | None = None):
     """One point per occupied voxel: the mean of the points inside it (and their mean normal,
-    renormalised, when `normals` is given). Order follows the voxels' sorted grid keys, so the
-    result does not depend on the order of the input points."""
+    renormalised, when `normals` is given). With normals, points facing different ways (by the
+    normal's dominant signed axis) are kept apart, so the two faces of a plate thinner than a
+    voxel do not melt into one layer with no normal. Order follows the sorted keys, so the result
+    does not depend on the order of the input points."""
     points = np.asarray(points, dtype=np.float64)
     if voxel_size <= 0:
         raise ValueError(f"voxel_size must be positive, got {voxel_size}")
     if len(points) == 0:
         return (points.reshape(0, 3), None if normals is None else np.zeros((0, 3)))
     keys = np.floor(points / voxel_size).astype(np.int64)
+    if normals is not None:
+        n = np.asarray(normals, dtype=np.float64)
+        dominant = np.argmax(np.abs(n), axis=1)
+        facing = 2 * dominant + (n[np.arange(len(n)), dominant] > 0)
+        keys = np.concatenate([keys, facing[:, None]], axis=1)
     _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
     inverse = inverse.reshape(-1)
     sums = np.zeros((len(counts), 3))

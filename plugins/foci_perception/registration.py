@@ -7,7 +7,8 @@ over FPFH feature matches (reproducible), optionally Fast Global Registration, a
 of rotations placed at the observed centroid (small objects give few, weak features). All of them
 get a batched point-to-plane ICP on a coarse level and are scored; the best are also tried turned
 by the rotations of their bounding box (a box with a hole looks like a cube but for the hole);
-the best few are refined (open3d point-to-plane ICP or Generalized ICP) and scored again.
+the best few are refined (point-to-plane ICP whose matches must agree in normal direction, or
+open3d's Generalized ICP) and scored again.
 
 The score multiplies *fitness* (share of observed points on the mesh), *coverage* (share of the
 mesh surface the camera would see, inside the image and not behind other observed objects, that
@@ -98,13 +99,14 @@ class _Model:
 
 
 def _level(points: np.ndarray, voxel: float, normals: np.ndarray | None = None,
-           camera: np.ndarray | None = None) -> _Level:
-    """Voxelise; keep the given normals, or estimate them (turned towards `camera` when known)."""
+           camera: np.ndarray | None = None, spacing: float = 0.0) -> _Level:
+    """Voxelise; keep the given normals, or estimate them (turned towards `camera` when known)
+    from neighbours within 3 voxels or 3 point spacings, whichever is wider."""
     o3d = _open3d()
     points, normals = voxel_downsample(points, voxel, normals)
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     if normals is None:
-        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel, max_nn=30))
+        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * max(voxel, spacing), max_nn=30))
         if camera is not None:
             cloud.orient_normals_towards_camera_location(np.asarray(camera, dtype=np.float64))
         normals = np.asarray(cloud.normals).copy()
@@ -180,20 +182,28 @@ class NearestGrid:
         return self.index[flat], inside
 
 
-def batched_point_to_plane(source: np.ndarray, target: "_Level", grid: NearestGrid, inits: np.ndarray,
-                           max_distance: float, iterations: int) -> np.ndarray:
+def batched_point_to_plane(source: np.ndarray, target: "_Level", nearest, inits: np.ndarray,
+                           max_distance: float, iterations: int, source_normals: np.ndarray | None = None,
+                           oriented: bool = True, min_agreement: float = 0.5) -> np.ndarray:
     """Point-to-plane ICP of one source cloud from many starts at once: (K, 4, 4) transforms
-    taking `source` (N, 3) onto `target` (points with normals, nearest points looked up in
-    `grid`). Each iteration matches every moved point to its nearest target point within
-    `max_distance` and solves the linearised 6-DoF least-squares step of each start."""
+    taking `source` (N, 3) onto `target` (points with normals). `nearest((K, N, 3) points)` gives
+    (index of the nearest target point, found). Each iteration matches every moved point to its
+    nearest target point within `max_distance` and solves the linearised 6-DoF least-squares
+    step of each start. With `source_normals`, a match whose normals' cosine is below
+    `min_agreement` (up to sign unless `oriented`) is dropped: the floor of a tray must not slide
+    onto its bottom. Far starts need a low bar (-0.5: only opposite faces), near ones a high one."""
     transforms = np.array(inits, dtype=np.float64)
     k = len(transforms)
     for _ in range(iterations):
         # matmul rather than einsum: several times faster for these (K, N, 3) stacks
-        moved = source[None] @ np.swapaxes(transforms[:, :3, :3], 1, 2) + transforms[:, None, :3, 3]
-        index, inside = grid.query(moved)
+        rot_t = np.swapaxes(transforms[:, :3, :3], 1, 2)
+        moved = source[None] @ rot_t + transforms[:, None, :3, 3]
+        index, inside = nearest(moved)
         q, n = target.points[index], target.normals[index]
         valid = inside & (np.sum((moved - q) ** 2, axis=2) < max_distance ** 2)
+        if source_normals is not None:
+            agree = np.sum((source_normals[None] @ rot_t) * n, axis=2)
+            valid &= (agree if oriented else np.abs(agree)) > min_agreement
         rows = np.concatenate([np.cross(moved, n), n], axis=2) * valid[..., None]
         residual = -np.sum((moved - q) * n, axis=2) * valid
         lhs = np.swapaxes(rows, 1, 2) @ rows + 1e-9 * np.eye(6)
@@ -305,13 +315,14 @@ class RegistrationEstimator(PoseEstimator):
         else:
             view = None if camera is None else _View(camera)
         position = None if view is None else view.position
-        fine = _level(points, model.voxel, camera=position)
-        coarse = _level(points, model.coarse.voxel, camera=position)
-        rng = np.random.default_rng(cfg.seed)
         # Sparse views (a far or low-resolution camera) leave gaps wider than the voxel between
-        # observed points; coverage must not count those gaps as unseen surface.
+        # observed points; normals need wider neighbourhoods there, and coverage must not count
+        # those gaps as unseen surface.
         spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
         reach = 1.5 * spacing
+        fine = _level(points, model.voxel, camera=position, spacing=spacing)
+        coarse = _level(points, model.coarse.voxel, camera=position, spacing=spacing)
+        rng = np.random.default_rng(cfg.seed)
 
         hypotheses = self._grid_hypotheses(fine.points, model, position)
         if cfg.global_method != "none":
@@ -322,21 +333,36 @@ class RegistrationEstimator(PoseEstimator):
                 hypotheses.append(self._fgr(fine.cloud, scene_features, model))
 
         # A few hundred points steer the coarse stage as well as all of them, at a fraction of the cost.
-        steering = coarse.points[:: max(1, len(coarse.points) // 200)]
-        moved = batched_point_to_plane(steering, model.coarse, model.grid,
+        stride = max(1, len(coarse.points) // 200)
+        oriented = view is not None  # scene normals point at the camera only when it is known
+        moved = batched_point_to_plane(coarse.points[::stride], model.coarse, model.grid.query,
                                        np.stack([h.transform for h in hypotheses]),
-                                       self._coarse_distance(model.diameter, model.voxel), cfg.coarse_iterations)
+                                       self._coarse_distance(model.diameter, model.voxel), cfg.coarse_iterations,
+                                       coarse.normals[::stride], oriented, min_agreement=-0.5)
         for h, transform in zip(hypotheses, moved):
             h.transform = transform
         self._score(hypotheses, coarse, model.coarse, model.raycaster, view, reach)
         best = self._distinct_best(hypotheses, cfg.refine_top, model.voxel)
         hypotheses += self._envelope_variants(best[:2], model, coarse, view, reach)
         best = self._distinct_best(hypotheses, cfg.refine_top, model.voxel)
-        for h in best:
-            half = max(cfg.fine_iterations // 2, 1)
-            h.transform = self._icp(fine, model.fine, h.transform, 3 * model.voxel, half)
-            h.transform = self._icp(fine, model.fine, h.transform, cfg.inlier_distance * model.voxel,
-                                    cfg.fine_iterations - half, fine=True)
+        half = max(cfg.fine_iterations // 2, 1)
+        if cfg.refinement == "gicp":
+            for h in best:
+                h.transform = self._icp(fine, model.fine, h.transform, 3 * model.voxel, half)
+                h.transform = self._icp(fine, model.fine, h.transform, cfg.inlier_distance * model.voxel,
+                                        cfg.fine_iterations - half, fine=True)
+        else:
+            def nearest(points):
+                _, index = model.fine.tree.query(points.reshape(-1, 3), k=1)
+                return index.reshape(points.shape[:-1]), np.ones(points.shape[:-1], dtype=bool)
+
+            transforms = np.stack([h.transform for h in best])
+            for distance, iterations in ((3 * model.voxel, half), (cfg.inlier_distance * model.voxel,
+                                                                   cfg.fine_iterations - half)):
+                transforms = batched_point_to_plane(fine.points, model.fine, nearest, transforms, distance,
+                                                    iterations, fine.normals, oriented)
+            for h, transform in zip(best, transforms):
+                h.transform = transform
         self._score(best, fine, model.fine, model.raycaster, view, reach, thin=False)
         winner = max(best, key=lambda h: h.score)
         pose = Pose(np.linalg.inv(winner.transform))
@@ -471,6 +497,7 @@ class RegistrationEstimator(PoseEstimator):
     # ------------------------------------------------------------------ refinement and scores
     def _icp(self, scene: _Level, model: _Level, init: np.ndarray, distance: float, iterations: int,
              fine: bool = False) -> np.ndarray:
+        """open3d ICP (point-to-plane; Generalized ICP when `fine` and so configured)."""
         reg = _open3d().pipelines.registration
         criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=iterations)
         if fine and self.config.refinement == "gicp":

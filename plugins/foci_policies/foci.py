@@ -97,6 +97,10 @@ class FociPolicy(Policy):
         if not manifest_path.is_file():
             raise DataFileError(f"{checkpoint}: not a Foci policy checkpoint (no {MANIFEST})")
         manifest = json.loads(manifest_path.read_text())
+        if self.config.training.threads:
+            import torch
+
+            torch.set_num_threads(self.config.training.threads)  # OpenMP spinning costs more than it gives here
         self.predictors = {kind: load(checkpoint / rel) for kind, rel in manifest["models"].items()}
 
     # ------------------------------------------------------------------ acting
