@@ -249,6 +249,8 @@ class Pipeline:
                         started = time.perf_counter()
                         result: EpisodeResult = policy.run_episode(sim, task, seed)
                         result.seconds = result.seconds or (time.perf_counter() - started)
+                        if index in ev.plot_episodes:
+                            self._plot_episode(sim, task, run, index, seed, result)
                         row = {"run": run, "episode": index, **result.to_dict()}
                         sink.write(json.dumps(row) + "\n")
                         sink.flush()
@@ -256,6 +258,21 @@ class Pipeline:
                         progress.advance(bar)
                         progress.update(bar, status=f"{successes} new successes")
         return self.read_results()
+
+    def _plot_episode(self, sim: Any, task: TaskSpec, run: int, index: int, seed: int,
+                      result: EpisodeResult) -> None:
+        from .report import episode_plot
+
+        record = sim.current_demo(task, seed) if hasattr(sim, "current_demo") else None
+        if record is None:
+            return
+        first = record.observations[min(record.observations)]
+        out = self.run_dir / "episodes"
+        out.mkdir(exist_ok=True)
+        verdict = "success" if result.success else f"failure: {result.failure.value if result.failure else '?'}"
+        episode_plot(out / f"{task.name}-run{run}-episode{index}.png", first.clouds,
+                     record.tcp_poses.translation, result.info.get("predicted_tcp", []),
+                     f"{task.name} seed {seed} ({verdict})")
 
     def stage_report(self) -> dict[str, Any]:
         from .report import write_report

@@ -58,7 +58,8 @@ class EvaluationSection(_Section):
     episodes: int = Field(25, ge=1, description="unseen episodes per run")
     runs: int = Field(3, ge=1, description="independent runs (different seeds) for mean and std")
     seed: int = Field(10_000, ge=0, description="first episode seed; disjoint from the demo seeds")
-    videos: list[int] = Field(default_factory=list, description="episode indices to record as GIF")
+    plot_episodes: list[int] = Field(default_factory=list,
+                                     description="episode indices whose predicted and executed TCP paths are plotted")
 
 
 class RecipeModel(_Section):

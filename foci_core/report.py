@@ -47,8 +47,42 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
     if any(t["episodes"] for t in summary["tasks"].values()):
         success_plot(run_dir / "success.png", summary, recipe.name)
         lines += ["", "![success](success.png)"]
+    plots = sorted((run_dir / "episodes").glob("*.png")) if (run_dir / "episodes").is_dir() else []
+    if plots:
+        lines += ["", "## Episodes: predicted waypoints against the executed TCP path", ""]
+        lines += [f"![{p.stem}](episodes/{p.name})" for p in plots]
     lines += ["", "The resolved recipe is in `recipe.yaml`, versions in `versions.json`, one line per "
               "episode in `results.jsonl`."]
     path = run_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def episode_plot(path: Path, clouds: dict[str, Any], executed: Any, predicted: list, title: str) -> None:
+    """Executed TCP path (line) against the predicted waypoints (dots) over the object clouds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    for name, points in clouds.items():
+        points = np.asarray(points)
+        if len(points):
+            step = max(1, len(points) // 1500)
+            ax.scatter(*points[::step].T, s=1, alpha=0.4, label=name)
+    executed = np.asarray(executed)
+    ax.plot(*executed.T, color="black", lw=1.5, label="executed TCP")
+    for i, segment in enumerate(predicted):
+        seg = np.asarray(segment).reshape(-1, 3)
+        ax.plot(*seg.T, "o--", ms=4, color="tab:red", label="predicted" if i == 0 else None)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(title)
+    ax.legend(loc="upper left", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

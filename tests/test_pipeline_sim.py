@@ -25,7 +25,7 @@ SMALL = {
     "name": "tiny",
     "tasks": ["stack-cube"],
     "demos": {"count": 1, "seed": 0},
-    "evaluation": {"episodes": 2, "runs": 1, "seed": 10000},
+    "evaluation": {"episodes": 2, "runs": 1, "seed": 10000, "plot_episodes": [0]},
     "simulator": {"type": "maniskill"},
     "segmenter": {"type": "pelt"},
     "pose_estimator": {"type": "gt"},
@@ -35,7 +35,7 @@ SMALL = {
     "planner": {"type": "fcl-rrt"},
     "embodiment": {"type": "panda"},
     "policy": {"type": "foci", "width": 32, "heads": 2, "num_points": 128, "samples": 2,
-               "training": {"steps": 30, "batch_size": 4, "checkpoint_every": 10}},
+               "training": {"steps": 30, "batch_size": 4, "checkpoint_every": 10, "threads": 1}},
 }
 
 
@@ -59,7 +59,8 @@ def tiny_run(tmp_path_factory):
 def test_foci_run_end_to_end(tiny_run):
     recipe, out, proc = tiny_run
     for name in ("recipe.yaml", "versions.json", "demos/stack-cube.h5", "segments/stack-cube.json",
-                 "checkpoints/stack-cube/DONE", "results.jsonl", "results.json", "report.md"):
+                 "checkpoints/stack-cube/DONE", "results.jsonl", "results.json", "report.md",
+                 "episodes/stack-cube-run0-episode0.png"):
         assert (out / name).exists(), name
     rows = [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines() if l.strip()]
     assert [(r["run"], r["episode"]) for r in rows] == [(0, 0), (0, 1)]
@@ -140,3 +141,25 @@ def test_killed_eval_resumes_without_losing_or_repeating_episodes(tiny_run, tmp_
     rows = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
     assert sorted(r["episode"] for r in rows) == [0, 1, 2]
     assert rows[: len(first)] == first  # what was written before the kill is kept as it was
+
+
+def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):
+    import shutil
+
+    recipe, out, _ = tiny_run
+    root = tmp_path / "ablate"
+    (root / "demos-maniskill").mkdir(parents=True)
+    shutil.copy(out / "demos" / "stack-cube.h5", root / "demos-maniskill" / "stack-cube.h5")
+    proc = subprocess.run([FOCI, "ablate", str(recipe), "--segmenter", "fixed10", "--head", "one-stage",
+                           "--set", "evaluation.episodes=1", "--set", "evaluation.plot_episodes=[]",
+                           "--out", str(root), "--json"], capture_output=True, text=True, timeout=1500)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    data = json.loads(proc.stdout)
+    labels = [v["variant"] for v in data["variants"]]
+    assert labels == ["segmenter=fixed10", "goal_head=one-stage"]
+    for v in data["variants"]:
+        assert v["results"]["tasks"]["stack-cube"]["episodes"] == 1
+    assert (root / "segmenter-fixed10" / "recipe.yaml").exists()
+    resolved = yaml.safe_load((root / "segmenter-fixed10" / "recipe.yaml").read_text())
+    assert resolved["segmenter"] == {"type": "fixed10", "frames": 10}
+    assert not (root / "segmenter-fixed10" / "demos").exists()  # the shared demos were used

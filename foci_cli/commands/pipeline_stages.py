@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
 from foci_core.errors import DataFileError, FociError
-from foci_core.pipeline import Pipeline, summarise
+from foci_core.pipeline import Pipeline
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir
 
-from ..console import console, print_json, print_table
+from ..console import console, err_console, print_json, print_table
 from .recipe import SET_HELP
 
 
@@ -80,7 +79,7 @@ def attach(app: typer.Typer) -> None:
         if not checkpoint.exists():
             raise DataFileError(f"--checkpoint {checkpoint}: no such folder")
         out = out or checkpoint / "eval"
-        pipeline = Pipeline(recipe, out, fresh=fresh, console=console)
+        pipeline = Pipeline(recipe, out, fresh=fresh, console=err_console if as_json else console)
         ckpts = _checkpoints(checkpoint, recipe.model.tasks)
         from foci_core.runfolder import prepare_run_dir
 

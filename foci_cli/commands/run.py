@@ -11,7 +11,7 @@ from foci_core.pipeline import STAGES, run_recipe
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir, write_json
 
-from ..console import console, print_json, print_table
+from ..console import console, err_console, print_json, print_table
 from .recipe import SET_HELP
 
 STAGE_HELP = f"Run only these stages (repeatable): {', '.join(STAGES)}."
@@ -42,7 +42,9 @@ def attach(app: typer.Typer) -> None:
         """Collect demos, segment, train, evaluate and report, into one run folder."""
         recipe = load_recipe(recipe_file, set_)
         out = out or default_run_dir(recipe)
-        results = run_recipe(recipe, out, fresh=fresh, stages=stage or STAGES, console=console)
+        # with --json, stdout carries only the JSON; progress goes to stderr
+        results = run_recipe(recipe, out, fresh=fresh, stages=stage or STAGES,
+                             console=err_console if as_json else console)
         report = results.get("report")
         if as_json:
             print_json({"run_dir": str(out), "results": report})
@@ -83,12 +85,13 @@ def attach(app: typer.Typer) -> None:
         root = out or Path("runs") / f"{base.name}-ablate"
         # Demos depend only on the simulator and the demo settings: variants that keep the
         # simulator share one demos folder.
+        shown = err_console if as_json else console
         summaries = []
         for label, recipe in recipes:
             sim = recipe.parts["simulator"].name
             demos_dir = root / f"demos-{sim}"
-            console.rule(label)
-            results = run_recipe(recipe, root / label.replace("=", "-"), fresh=fresh, console=console,
+            shown.rule(label)
+            results = run_recipe(recipe, root / label.replace("=", "-"), fresh=fresh, console=shown,
                                  demos_dir=demos_dir)
             summaries.append((label, results["report"]))
             write_json(root / "ablation.json", {"recipe": str(recipe_file), "variants":

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Literal
-
 from pydantic import Field, field_validator
 
 from foci_core.config import SimulatorConfig
@@ -36,10 +34,8 @@ class ManiSkillConfig(SimulatorConfig):
     render_device: str = "auto"  # "auto", "cuda", or a SAPIEN device such as "pci:0"
     camera: CameraConfig = Field(default_factory=CameraConfig)
     perturbations: PerturbationConfig = Field(default_factory=PerturbationConfig)
-    record_every_step: bool = True
     gripper_steps: int = Field(12, ge=1)  # control steps to close or open the gripper
     max_joint_speed: float = Field(1.2, gt=0.0)  # rad/s for the experts' joint interpolation
-    quality: Literal["minimal"] = "minimal"  # SAPIEN shader pack for the camera
 
     @field_validator("render_device")
     @classmethod
