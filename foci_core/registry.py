@@ -205,8 +205,9 @@ class Registry:
             where = ".".join(str(p) for p in err["loc"]) or "(parameters)"
             if err.get("type") == "extra_forbidden":
                 accepted = ", ".join(sorted(spec.config_class.model_fields)) or "none"
-                raise PluginError(f"{kind} '{name}': unknown parameter '{where}'; accepted: {accepted}") from None
-            raise PluginError(f"{kind} '{name}': parameter {where}: {err.get('msg', 'invalid value')}") from None
+                raise PluginError(f"{kind} '{name}': unknown parameter {where}; accepted: {accepted}") from None
+            given = f" (got {err['input']!r})" if "input" in err and err.get("type") != "missing" else ""
+            raise PluginError(f"{kind} '{name}': parameter {where}: {err.get('msg', 'invalid value')}{given}") from None
 
     def build(self, kind: str, name: str, params: Mapping[str, Any] | PartConfig | None = None) -> Any:
         spec, _ = self.resolve(kind, name)

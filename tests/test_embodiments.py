@@ -104,6 +104,8 @@ def test_robotiq_geometry_is_what_gets_collision_checked():
 
 @pytest.mark.parametrize("bad", [{"tcp_length": 2.0}, {"mount_yaw": 3}])
 def test_bad_robotiq_parameters_are_rejected(bad):
-    with pytest.raises(ValueError) as err:  # pydantic ValidationError (or a FociError)
+    from foci_core.errors import PluginError
+
+    with pytest.raises(PluginError) as err:  # one line naming the part and the parameter
         get_registry().build("embodiment", "robotiq", bad)
     assert "tcp_length" in str(err.value) or "mount_yaw" in str(err.value)

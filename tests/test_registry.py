@@ -126,9 +126,9 @@ def test_lazy_factory_string_and_load_error(toy_registry):
 
 
 def test_unknown_parameter_is_an_error(toy_registry):
-    with pytest.raises(PluginError, match=r"segmenter 'window': unknown parameter 'frame'; accepted: frames"):
+    with pytest.raises(PluginError, match=r"segmenter 'window': unknown parameter frame; accepted: frames"):
         toy_registry.build("segmenter", "window", {"frame": 3})
-    with pytest.raises(PluginError, match=r"segmenter 'window5': parameter frames: "):
+    with pytest.raises(PluginError, match=r"segmenter 'window5': parameter frames: .*\(got 0\)"):
         toy_registry.build("segmenter", "window5", {"frames": 0})
 
 

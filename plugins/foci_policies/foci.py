@@ -167,7 +167,7 @@ class FociPolicy(Policy):
                 tcp = target_pose @ rel if subtask.kind == InteractionKind.GOI else target_pose @ rel @ grasp_offset
                 outcome = executor.move(tcp, scene, closed=simulator.gripper_closed())
                 info["plan_seconds"] += outcome.plan_seconds
-                if outcome.ok or outcome.moved:
+                if outcome.ok or outcome.moved or k == len(trajectories) - 1:
                     info["predicted_tcp"].append(tcp.translation.tolist())
                     break
             if not outcome.ok:
