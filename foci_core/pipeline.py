@@ -196,6 +196,9 @@ class Pipeline:
                 self._say(f"training {task.name}: reusing {out[task.name]}")
                 continue
             ckpt_dir.mkdir(parents=True, exist_ok=True)
+            # a checkpoint folder carries what made it, so it can be evaluated on its own
+            for name in ("recipe.yaml", "versions.json"):
+                (ckpt_dir / name).write_text((self.run_dir / name).read_text())
             path = policy.train(self.load_demos(task), task, ckpt_dir)
             done.write_text(str(path) + "\n")
             out[task.name] = str(path)

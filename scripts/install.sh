@@ -25,6 +25,21 @@ if [ ! -x "$VENV/bin/python" ]; then
   fi
 fi
 
+# System libraries the wheels link against (open3d needs libusb, which a bare Debian lacks).
+need=()
+for pair in libusb-1.0.so.0:libusb-1.0-0 libEGL.so.1:libegl1 libGL.so.1:libgl1 libX11.so.6:libx11-6 libgomp.so.1:libgomp1; do
+  ldconfig -p 2>/dev/null | grep -q "${pair%%:*}" || need+=("${pair##*:}")
+done
+if [ ${#need[@]} -gt 0 ]; then
+  if command -v apt-get >/dev/null && [ "$(id -u)" = 0 ]; then
+    log "installing system libraries: ${need[*]}"
+    apt-get update -qq >/dev/null && apt-get install -y -qq "${need[@]}" >/dev/null
+  else
+    echo "error: missing system libraries ${need[*]}; install them (Debian: sudo apt-get install ${need[*]})" >&2
+    exit 1
+  fi
+fi
+
 stamp="$VENV/.foci-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   log "installing Python packages (first time: a few minutes)"

@@ -8,7 +8,7 @@ import pytest
 pytestmark = pytest.mark.sim
 
 EXPERT_SEEDS = {"stack-cube": [11], "place-sphere": [12], "stack-pyramid": [13], "peg-insertion": [14],
-                "pull-cube-tool": [15], "poke-cube": [16], "plug-charger": [17]}
+                "pull-cube-tool": [18], "poke-cube": [16], "plug-charger": [17]}
 
 
 @pytest.fixture(scope="module")

@@ -222,8 +222,8 @@ def test_registration_is_deterministic_and_reports_missing_views(registration):
         registration.estimate(obs, "plug", obj.mesh)
 
 
-def test_registration_gicp_refinement(registration):
-    gicp = get_registry().build("pose_estimator", "registration", {"refinement": "gicp", "global_method": "fgr"})
+def test_registration_point_to_plane_refinement_and_fgr(registration):
+    gicp = get_registry().build("pose_estimator", "registration", {"refinement": "point-to-plane", "global_method": "fgr"})
     obj = shape("peg")
     rng = np.random.default_rng(13)
     truth = random_resting_pose(obj, rng)

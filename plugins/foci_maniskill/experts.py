@@ -175,9 +175,9 @@ def pull_cube_tool(mv: Mover) -> None:
     env = mv.sim.env
     tool = _m(mv.sim.object_poses()["tool"])
     x_ref = mv.commanded_tcp()[:3, 0]
-    # Grasp the handle 3 cm from its end: the cube may lie near the arm's reach, and the
-    # hook is 15 cm further out than the hand.
-    grasp_at = tool @ np.array([0.03, 0.0, 0.0, 1.0])
+    # Grasp the handle 5 cm along it: towards the centre of mass, yet the hand stays near
+    # enough to the robot when the hook must reach a cube at the far end of the table.
+    grasp_at = tool @ np.array([0.05, 0.0, 0.0, 1.0])
     _grasp_and_lift(mv, top_down_grasp(grasp_at[:3], tool[:3, 1], x_ref), lift=0.08)
     cube = _m(mv.sim.object_poses()["cube"])
     half_hook, handle = float(env.hook_length) / 2, float(env.handle_length)
@@ -187,8 +187,10 @@ def pull_cube_tool(mv: Mover) -> None:
     goal = np.eye(4)
     goal[:3, 3] = [cube[0, 3] + float(env.cube_half_size) + 0.015 - hook_inner_x,
                    cube[1, 3] - 0.06, float(env.height) / 2 + 0.004]
-    mv.move_free(translated(_tcp_for_object(mv, "tool", goal), [0, 0, 0.05]))
-    mv.move(_tcp_for_object(mv, "tool", goal), speed=0.1, settle=3)
+    above = translated(goal, [0, 0, 0.045])
+    mv.move_free(_tcp_for_object(mv, "tool", above))
+    _servo(mv, "tool", above, iterations=2)  # the tool turns in the hand under its own weight
+    _shift_with_object(mv, "tool", above, goal, speed=0.1)
     # Pull straight towards the robot until the cube is well inside the success radius.
     pull = cube[0, 3] + 0.12
     mv.move(translated(mv.commanded_tcp(), [-pull, 0, 0]), speed=0.12, settle=5)

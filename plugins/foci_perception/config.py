@@ -38,7 +38,8 @@ class RegistrationConfig(PoseEstimatorConfig):
     refine_top: int = Field(4, ge=1, description="Hypotheses refined by the fine ICP.")
     fine_iterations: int = Field(40, ge=1, description="Fine ICP iterations.")
     refinement: Literal["point-to-plane", "gicp"] = Field(
-        "point-to-plane", description="Fine ICP variant: point-to-plane or Generalized ICP.")
+        "gicp", description="Fine ICP: Generalized ICP (open3d) or point-to-plane with normal-compatible "
+                            "matches.")
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
     use_camera: bool = Field(True, description="Score coverage and violation from the camera "
                                                "(needs Observation.camera).")

@@ -7,7 +7,8 @@ over FPFH feature matches (reproducible), optionally Fast Global Registration, a
 of rotations placed at the observed centroid (small objects give few, weak features). All of them
 get a batched point-to-plane ICP on a coarse level and are scored; the best are also tried turned
 by the rotations of their bounding box (a box with a hole looks like a cube but for the hole);
-the best few are refined (open3d point-to-plane ICP or Generalized ICP) and scored again.
+the best few are refined (point-to-plane ICP whose matches must agree in normal direction, or
+open3d's Generalized ICP) and scored again.
 
 The score multiplies *fitness* (share of observed points on the mesh), *coverage* (share of the
 mesh surface the camera would see, inside the image and not behind other observed objects, that
@@ -345,10 +346,23 @@ class RegistrationEstimator(PoseEstimator):
         hypotheses += self._envelope_variants(best[:2], model, coarse, view, reach)
         best = self._distinct_best(hypotheses, cfg.refine_top, model.voxel)
         half = max(cfg.fine_iterations // 2, 1)
-        for h in best:
-            h.transform = self._icp(fine, model.fine, h.transform, 3 * model.voxel, half)
-            h.transform = self._icp(fine, model.fine, h.transform, cfg.inlier_distance * model.voxel,
-                                    cfg.fine_iterations - half, fine=True)
+        if cfg.refinement == "gicp":
+            for h in best:
+                h.transform = self._icp(fine, model.fine, h.transform, 3 * model.voxel, half)
+                h.transform = self._icp(fine, model.fine, h.transform, cfg.inlier_distance * model.voxel,
+                                        cfg.fine_iterations - half, fine=True)
+        else:
+            def nearest(points):
+                _, index = model.fine.tree.query(points.reshape(-1, 3), k=1)
+                return index.reshape(points.shape[:-1]), np.ones(points.shape[:-1], dtype=bool)
+
+            transforms = np.stack([h.transform for h in best])
+            for distance, iterations in ((3 * model.voxel, half), (cfg.inlier_distance * model.voxel,
+                                                                   cfg.fine_iterations - half)):
+                transforms = batched_point_to_plane(fine.points, model.fine, nearest, transforms, distance,
+                                                    iterations, fine.normals, oriented)
+            for h, transform in zip(best, transforms):
+                h.transform = transform
         self._score(best, fine, model.fine, model.raycaster, view, reach, thin=False)
         winner = max(best, key=lambda h: h.score)
         pose = Pose(np.linalg.inv(winner.transform))
