@@ -57,6 +57,7 @@ class TaskSpec:
             "description": self.description,
             "robot": self.robot,
             "objects": list(self.objects),
+            "symmetries": dict(self.symmetries),
             "subtasks": [
                 {
                     "kind": s.kind.value,

@@ -57,7 +57,8 @@ class FociPolicy(Policy):
             return self._mesh(simulator, task, demo_seed, name)
 
         return SampleBuilder(self.parts.segmenter, self.parts.pose_estimator, mesh, c.horizon, c.num_points,
-                             c.voxel_size, c.sampling, c.gripper_points, seed=c.training.seed)
+                             c.voxel_size, c.sampling, c.gripper_points, seed=c.training.seed,
+                             symmetries=task.symmetries)
 
     def _mesh(self, simulator: Simulator, task: TaskSpec, seed: int, name: str) -> Mesh | None:
         """The object's mesh (known-model assumption, as with FoundationPose in the paper)."""

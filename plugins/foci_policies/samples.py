@@ -54,11 +54,24 @@ def canonical_cloud(points: np.ndarray, pose: Pose, voxel_size: float, count: in
     return canonicalize(points, pose, voxel_size=voxel_size, num_points=count, sampling=method, rng=rng)
 
 
+def symmetric_representative(pose: Pose, symmetry: str | None) -> Pose:
+    """One frame for a symmetric object: of the poses that look the same, the one whose
+    rotation is nearest the world's axes. Ground truth and an estimate that differ by a symmetry
+    then give the same frame, so what was learned in one transfers to the other."""
+    if not symmetry or symmetry == "none":
+        return pose
+    from foci_core.symmetry import fold_pose
+
+    return fold_pose(pose, Pose(), symmetry)
+
+
 class SampleBuilder:
     """Builds samples for one task with the recipe's segmenter and pose estimator."""
 
     def __init__(self, segmenter: Segmenter, estimator: PoseEstimator, meshes: MeshLookup, horizon: int,
-                 num_points: int, voxel_size: float, sampling: str, gripper_points: int, seed: int = 0):
+                 num_points: int, voxel_size: float, sampling: str, gripper_points: int, seed: int = 0,
+                 symmetries: dict[str, str] | None = None):
+        self.symmetries = dict(symmetries or {})
         self.segmenter = segmenter
         self.estimator = estimator
         self.meshes = meshes
@@ -75,8 +88,11 @@ class SampleBuilder:
         if points is None or len(points) < 10:
             return None
         estimate = self.estimator.estimate(observation, name, self.meshes(name))
-        cloud = canonical_cloud(points, estimate.pose, self.voxel_size, self.num_points, self.sampling, self.rng)
-        return cloud, estimate.pose
+        if estimate.confidence <= 0:
+            return None
+        pose = symmetric_representative(estimate.pose, self.symmetries.get(name))
+        cloud = canonical_cloud(points, pose, self.voxel_size, self.num_points, self.sampling, self.rng)
+        return cloud, pose
 
     def for_demo(self, demo: Demo, task: TaskSpec) -> list[TrainingSample]:
         if len(demo.subtask_ends) != len(task.subtasks):
@@ -84,7 +100,7 @@ class SampleBuilder:
                             f"task '{task.name}' has {len(task.subtasks)} subtasks")
         samples = []
         for segment in self.segmenter.segment(demo, task):
-            rel = relative_waypoints(demo, segment, self.horizon)
+            recorded = relative_waypoints(demo, segment, self.horizon)
             for step in sorted(demo.observations):
                 if step > segment.t_start:
                     continue  # only what the policy could see before the interaction starts
@@ -100,11 +116,21 @@ class SampleBuilder:
                     if source is None:
                         continue
                     source_cloud, source_pose = source
+                # tau in the frames the clouds are in: the recorded tracks re-expressed in the
+                # (symmetry-resolved, estimated) frames fixed at this observation
+                rel = self._frame_change(demo, segment.target, step, target_pose).inv() @ recorded
+                if segment.kind != InteractionKind.GOI:
+                    rel = rel @ self._frame_change(demo, segment.source, step, source_pose)
                 samples.append(TrainingSample(
                     task=task.name, kind=segment.kind, instruction=segment.instruction,
                     source_cloud=source_cloud, target_cloud=target_cloud, rel_traj=rel,
                     source_in_target=target_pose.inv() @ source_pose, demo_seed=demo.seed, obs_step=step))
         return samples
+
+    @staticmethod
+    def _frame_change(demo: Demo, name: str, step: int, frame: Pose) -> Pose:
+        """G with recorded_pose(step) @ G = frame: the recorded track's frame to the used one."""
+        return demo.object_poses[name][step].inv() @ frame
 
     def for_demos(self, demos: list[Demo], task: TaskSpec) -> list[TrainingSample]:
         samples = [s for d in demos for s in self.for_demo(d, task)]
