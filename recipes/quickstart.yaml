@@ -5,10 +5,10 @@ name: quickstart
 seed: 0
 tasks: [stack-cube]
 demos: {count: 1, seed: 0}
-evaluation: {episodes: 10, runs: 1, seed: 10000}
+evaluation: {episodes: 25, runs: 3, seed: 10000, plot_episodes: [0]}
 simulator: {type: maniskill}
 segmenter: {type: pelt, penalty: 0.6}
-pose_estimator: {type: gt}
+pose_estimator: {type: registration}  # model-based; `gt` is the paper's w/ GT-pose upper bound
 pointcloud_encoder: {type: pointnet2}
 text_encoder: {type: hash}
 goal_head: {type: gmm, components: 5}
