@@ -29,7 +29,7 @@ def attach(app: typer.Typer) -> None:
         """Run the task's scripted expert from consecutive seeds and write the demos to OUT."""
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        from foci_core.demofile import write_demos
+        from foci_core.collect import collect_demos, save_collection
         from foci_core.errors import FociError
         from foci_core.registry import get_registry
 
@@ -39,29 +39,21 @@ def attach(app: typer.Typer) -> None:
         entry = registry.task(task)
         sim = registry.build("simulator", simulator or entry.simulator)
         attempts = max_attempts or 3 * n
-        kept, tried, failed = [], 0, []
         try:
             with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                           TextColumn("{task.fields[note]}"), TimeElapsedColumn(), console=console,
                           disable=as_json, transient=False) as progress:
                 bar = progress.add_task(f"collect {task}", total=n, note="")
-                while len(kept) < n and tried < attempts:
-                    demo = sim.expert_demo(entry.spec, seed + tried)
-                    tried += 1
-                    if demo.success or keep_failures:
-                        kept.append(demo)
-                    if not demo.success:
-                        failed.append(seed + tried - 1)
-                    progress.update(bar, completed=len(kept), note=f"seed {seed + tried - 1}, {len(failed)} failed")
-            meta = kept[0].meta if kept else {}
-            versions = {k: meta.get(k, "") for k in ("mani_skill", "sapien")}
-            env_info = {"env_id": entry.spec.env_id, "task": task, "robot": entry.spec.robot,
-                        "control_mode": meta.get("control_mode", ""), "max_episode_steps": 100_000,
-                        "env_kwargs": {"obs_mode": "none", "control_mode": meta.get("control_mode", ""),
-                                       "sim_backend": "physx_cpu", "robot_uids": meta.get("robot_uid", "")}}
-            written = write_demos(out, kept, env_info=env_info, versions=versions)
+
+                def shown(collection, seed):
+                    progress.update(bar, completed=len(collection.demos),
+                                    note=f"seed {seed}, {len(collection.failed_seeds)} failed")
+
+                collection = collect_demos(sim, entry.spec, n, seed, attempts, keep_failures, shown)
+            written = save_collection(out, entry.spec, collection.demos)
         finally:
             sim.close()
+        tried, failed = collection.tried, collection.failed_seeds
         summary = {"file": str(out), "task": task, "kept": written, "tried": tried, "failed_seeds": failed}
         if as_json:
             print_json(summary)
