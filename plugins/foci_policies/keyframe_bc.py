@@ -109,11 +109,11 @@ class KeyframeBCPolicy(Policy):
                 torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
                 optimiser.step()
                 if progress is not None:
-                    progress({"step": step + 1, "total_steps": c.steps, "loss": float(loss)})
+                    progress({"step": step + 1, "total_steps": c.steps, "loss": loss.item()})
         torch.save({"state_dict": net.state_dict(), "outputs": outputs, "objects": list(task.objects)},
                    out_dir / WEIGHTS)
         (out_dir / "policy.json").write_text(json.dumps({"task": task.name, "policy": "keyframe-bc",
-                                                         "final_loss": float(loss)}, indent=2) + "\n")
+                                                         "final_loss": loss.item()}, indent=2) + "\n")
         return out_dir
 
     def load(self, checkpoint: Path) -> None:
