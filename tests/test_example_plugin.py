@@ -41,12 +41,10 @@ def test_example_plugin_is_listed_and_selected(installed_example, tmp_path):
     recipe = tmp_path / "uses-example.yaml"
     recipe.write_text("name: example\nsegmenter: last-half\n")
     proc = run_foci("recipe", "validate", str(recipe), "--json", env=env)
-    if proc.returncode == 0:
-        resolved = json.loads(proc.stdout)["recipe"]
-        assert resolved["segmenter"] == {"type": "last-half", "fraction": 0.5}
-        assert json.loads(proc.stdout)["plugins"]["segmenter"]["distribution"] == "foci-plugin-example"
-    else:  # the only acceptable failure: another default part is not installed in this checkout
-        assert "segmenter" not in proc.stderr, proc.stderr
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["recipe"]["segmenter"] == {"type": "last-half", "fraction": 0.5}
+    assert data["plugins"]["segmenter"]["distribution"] == "foci-plugin-example"
 
 
 def test_example_segmenter_segments_a_demo(installed_example, monkeypatch):

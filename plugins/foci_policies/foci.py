@@ -130,11 +130,21 @@ class FociPolicy(Policy):
 
         estimates: dict[str, Pose] = {}
         clouds: dict[str, np.ndarray] = {}
+        for name in task.objects:  # open loop: every object is seen once, before the robot moves
+            seen = builder.object_cloud(observation, name)
+            if seen is not None:
+                clouds[name], estimates[name] = seen
+                check.add(name, estimates[name], observation.object_poses[name], task.symmetries.get(name))
         grasp_offset: Pose | None = None
         for index, subtask in enumerate(task.subtasks):
             if index > 0 and self.config.reobserve:
+                # Re-estimate what the robot has moved (the held object); untouched objects keep
+                # their first estimate: from one fixed camera the arm now hides them in part.
                 observation = simulator.observe()
-                estimates, clouds = {}, {}
+                held_now = held_object(task, index)
+                if held_now is not None:
+                    estimates.pop(held_now, None)
+                    clouds.pop(held_now, None)
             for name in (subtask.target, subtask.source):
                 if name == GRIPPER or name in estimates:
                     continue
@@ -151,7 +161,8 @@ class FociPolicy(Policy):
                 source_cloud, source_pose = builder.gripper, simulator.tcp_pose()
             else:
                 source_cloud, source_pose = clouds[subtask.source], estimates[subtask.source]
-                if grasp_offset is None:  # not grasped by this policy: the hand's pose now
+                if grasp_offset is None or (index > 0 and self.config.reobserve):
+                    # closed loop: the offset as the held object is seen now (catches slip in hand)
                     grasp_offset = source_pose.inv() @ simulator.tcp_pose()
             trajectories = predictor.predict(source_cloud, clouds[subtask.target], subtask.instruction,
                                              samples=self.config.samples,
