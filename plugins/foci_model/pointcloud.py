@@ -7,6 +7,8 @@ layers then ignore them (key-padding), which is how the paper drops cluster toke
 
 from __future__ import annotations
 
+import abc
+
 import torch
 from torch import nn
 
@@ -81,7 +83,7 @@ def mlp(sizes: list[int], last_activation: bool = True) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-class _TokenEncoder(nn.Module):
+class _TokenEncoder(nn.Module, abc.ABC):
     """Shared frame: centres by FPS, grouping (subclass), per-group feature, centre embedding."""
 
     def __init__(self, num_tokens: int, width: int):
@@ -91,11 +93,13 @@ class _TokenEncoder(nn.Module):
         # Groups are expressed relative to their centre, so where the centre lies is added back.
         self.centre_embedding = mlp([3, width, width], last_activation=False)
 
+    @abc.abstractmethod
     def group(self, points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
-        raise NotImplementedError
+        """(B, K, S) indices of the points gathered around each centre."""
 
+    @abc.abstractmethod
     def group_feature(self, local: torch.Tensor) -> torch.Tensor:
-        raise NotImplementedError
+        """(B, K, S, 3) centred groups -> (B, K, width) features."""
 
     def forward(self, points: torch.Tensor, mask_ratio: float = 0.0,
                 generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
