@@ -24,7 +24,7 @@ from foci_core.types import (GRIPPER, Demo, EpisodeFailure, EpisodeResult, Inter
                              Observation, TaskSpec)
 
 from .config import FociPolicyConfig
-from .execution import Executor, PoseCheck, allowed_contacts, held_object
+from .execution import Executor, PoseCheck, allowed_contacts, executor_for, held_object
 from .samples import SampleBuilder
 
 MANIFEST = "policy.json"
@@ -106,9 +106,7 @@ class FociPolicy(Policy):
 
     # ------------------------------------------------------------------ acting
     def executor(self, simulator: Simulator) -> Executor:
-        if self._executor is None or self._executor.sim is not simulator:
-            self._executor = Executor(simulator, self.parts.planner, self.parts.embodiment, self.config.execution)
-        self._executor.prepare()
+        self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
         return self._executor
 
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:

@@ -22,7 +22,7 @@ from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
 from .config import KeyframeBCConfig
-from .execution import Executor, allowed_contacts, held_object
+from .execution import Executor, allowed_contacts, executor_for, held_object
 
 WEIGHTS = "keyframe_bc.pt"
 
@@ -135,10 +135,7 @@ class KeyframeBCPolicy(Policy):
         if self.net is None:
             raise FociError("the keyframe-bc policy has no weights: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
-        if self._executor is None or self._executor.sim is not simulator:
-            self._executor = Executor(simulator, self.parts.planner, self.parts.embodiment, self.config.execution)
-        executor = self._executor
-        executor.prepare()
+        executor = self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
         rng = np.random.default_rng(seed)
         with torch.no_grad():
             p = torch.tensor(scene_cloud(observation.clouds, self.objects, self.config.num_points, rng)[None],

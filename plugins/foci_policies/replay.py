@@ -21,7 +21,7 @@ from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
 from .config import ReplayConfig
-from .execution import Executor, allowed_contacts, held_object
+from .execution import Executor, allowed_contacts, executor_for, held_object
 
 KEYFRAMES = "replay.npz"
 
@@ -100,10 +100,7 @@ class ReplayPolicy(Policy):
         if self.keyframes is None:
             raise FociError("the replay policy has no keyframes: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
-        if self._executor is None or self._executor.sim is not simulator:
-            self._executor = Executor(simulator, self.parts.planner, self.parts.embodiment, self.config.execution)
-        executor = self._executor
-        executor.prepare()
+        executor = self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
         c = self.config
         info: dict[str, Any] = {"fitness": []}
 
