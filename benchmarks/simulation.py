@@ -40,7 +40,7 @@ def main() -> None:
         t = time.perf_counter()
         sim.observe()
         frame_times.append(time.perf_counter() - t)
-    hold = sim._held_target()
+    hold = sim.commanded_qpos()
     from foci_core.types import JointTrajectory
     import numpy as np
 

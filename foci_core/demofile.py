@@ -6,12 +6,12 @@ actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
 
     /                       attrs: format="foci-demos", format_version, foci/mani_skill/sapien
                             versions, env_id, task, robot, control_mode
-    /meshes/<sha1>/{vertices,faces}      object meshes, stored once, referenced by hash
+    /meshes/<sha1>/{vertices,faces[,vertex_colors]}   object meshes, stored once, referenced by hash
     /traj_N/actions                      (T-1, A) controller actions
     /traj_N/success, terminated, truncated   (T-1,) bool
     /traj_N/foci            attrs: task, seed, success, subtask_ends, meta (JSON), mesh_refs (JSON)
         tcp_poses (T,4,4), gripper_closed (T,), qpos (T,dof), objects/<name> (T,4,4)
-        observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>,
+        observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>, [colors/<name>],
                               object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height)
 
 Reading never imports the simulator.
@@ -44,6 +44,8 @@ def _mesh_key(mesh: Mesh) -> str:
     h = hashlib.sha1()
     h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
     h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+    if mesh.vertex_colors is not None:  # same shape, other colours: another mesh
+        h.update(np.ascontiguousarray(mesh.vertex_colors, np.uint8).tobytes())
     return h.hexdigest()
 
 
@@ -67,6 +69,10 @@ def _write_observation(group, obs: Observation) -> None:
     clouds = group.create_group("clouds")
     for name, pts in obs.clouds.items():
         clouds.create_dataset(name, data=np.asarray(pts, np.float32).reshape(-1, 3), compression="gzip")
+    if obs.colors is not None:
+        colors = group.create_group("colors")
+        for name, rgb in obs.colors.items():
+            colors.create_dataset(name, data=np.asarray(rgb, np.uint8).reshape(-1, 3), compression="gzip")
     poses = group.create_group("object_poses")
     for name, pose in obs.object_poses.items():
         poses[name] = pose.matrix
@@ -95,7 +101,13 @@ def _read_observation(group) -> Observation:
         qpos=np.asarray(group["qpos"]),
         object_poses={n: Pose(np.asarray(d)) for n, d in group["object_poses"].items()},
         rgb=np.asarray(group["rgb"]) if "rgb" in group else None,
+        colors={n: np.asarray(d, np.uint8) for n, d in group["colors"].items()} if "colors" in group else None,
     )
+
+
+def _read_mesh(group) -> Mesh:
+    colors = np.asarray(group["vertex_colors"], np.uint8) if "vertex_colors" in group else None
+    return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors)
 
 
 def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any],
@@ -147,6 +159,8 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
                     mg = meshes.create_group(key)
                     mg["vertices"] = np.asarray(mesh.vertices, np.float64)
                     mg["faces"] = np.asarray(mesh.faces, np.int64)
+                    if mesh.vertex_colors is not None:
+                        mg["vertex_colors"] = np.asarray(mesh.vertex_colors, np.uint8)
                 refs[name] = key
             fg.attrs["mesh_refs"] = json.dumps(refs)
             fg["tcp_poses"] = demo.tcp_poses.matrix
@@ -221,8 +235,7 @@ class DemoFile:
         try:
             fg = g["foci"]
             refs = json.loads(fg.attrs["mesh_refs"])
-            meshes = {n: Mesh(np.asarray(self._file["meshes"][key]["vertices"]),
-                              np.asarray(self._file["meshes"][key]["faces"])) for n, key in refs.items()}
+            meshes = {n: _read_mesh(self._file["meshes"][key]) for n, key in refs.items()}
             observations = {int(s): _read_observation(og) for s, og in fg["observations"].items()}
             return Demo(
                 task=str(fg.attrs["task"]), seed=int(fg.attrs["seed"]),

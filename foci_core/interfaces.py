@@ -206,6 +206,10 @@ class MotionPlanner(Part):
         """
 
     @abc.abstractmethod
+    def forward_kinematics(self, q: np.ndarray) -> Pose:
+        """World TCP pose at arm joint positions `q`."""
+
+    @abc.abstractmethod
     def inverse_kinematics(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:
         """Arm joint positions reaching `pose` with the TCP, nearest `seed`; None if none."""
 

@@ -9,6 +9,8 @@ maps an object name to one of the names in `SYMMETRY_NAMES`:
 - `cube`: the 24 rotations of a cube;
 - `box`: a cuboid with three different side lengths (4 rotations: identity, 180 deg about x, y, z);
 - `square-prism-x|y|z`: a cuboid whose cross-section normal to that axis is a square (8 rotations);
+- `quarter-turns-x|y|z`: the 4 quarter turns about that axis only (a square prism whose two
+  ends differ, e.g. by colour: ManiSkill's PegInsertionSide peg);
 - `flip-x|y|z`: only a half turn about that axis (2 rotations);
 - `axial-x|y|z`: any rotation about that axis (a cone, a cup without handle);
 - `cylinder-x|y|z`: any rotation about that axis, and a half turn about a perpendicular one;
@@ -77,6 +79,8 @@ def _build_symmetries() -> dict[str, Symmetry]:
     for label, axis in _AXES.items():
         keeps_axis = np.abs(np.einsum("kij,j->ki", cube, axis) @ axis) > 0.5
         out[f"square-prism-{label}"] = Symmetry(f"square-prism-{label}", cube[keeps_axis])
+        fixes_axis = np.einsum("kij,j->ki", cube, axis) @ axis > 0.5
+        out[f"quarter-turns-{label}"] = Symmetry(f"quarter-turns-{label}", cube[fixes_axis])
         out[f"flip-{label}"] = Symmetry(f"flip-{label}", np.stack([np.eye(3), _half_turn(axis)]))
         out[f"axial-{label}"] = Symmetry(f"axial-{label}", eye, axis=axis)
         out[f"cylinder-{label}"] = Symmetry(f"cylinder-{label}", eye, axis=axis, flip=True)

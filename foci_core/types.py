@@ -75,6 +75,9 @@ class TaskSpec:
 class Mesh:
     vertices: np.ndarray  # (V, 3) in the object's own frame
     faces: np.ndarray  # (F, 3) int
+    # (V, 3) uint8 sRGB colour of each vertex as an evenly lit camera would show it (brightness
+    # aside), when the simulator knows it; the colour-aware registration scores with it.
+    vertex_colors: np.ndarray | None = None
 
 
 @dataclass
@@ -97,6 +100,9 @@ class Observation:
     qpos: np.ndarray
     object_poses: dict[str, Pose]  # privileged: used by the `gt` estimator and for scoring
     rgb: np.ndarray | None = None  # (H, W, 3) uint8, only when asked for
+    # object name -> (N, 3) uint8 sRGB colour of each point, row by row with `clouds[name]`;
+    # None when the camera gives no colour.
+    colors: dict[str, np.ndarray] | None = None
 
 
 @dataclass

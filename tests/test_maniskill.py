@@ -8,7 +8,8 @@ import pytest
 pytestmark = pytest.mark.sim
 
 EXPERT_SEEDS = {"stack-cube": [11], "place-sphere": [12], "stack-pyramid": [13], "peg-insertion": [14],
-                "pull-cube-tool": [18], "poke-cube": [16], "plug-charger": [17]}
+                "pull-cube-tool": [18], "poke-cube": [16], "plug-charger": [17],
+                "open-drawer": [19], "turn-tap": [20]}
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,8 @@ def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):
 
 
 @pytest.mark.parametrize("task", ["stack-cube", "place-sphere", "stack-pyramid", "peg-insertion",
-                                  "plug-charger", "pull-cube-tool", "poke-cube"])
+                                  "plug-charger", "pull-cube-tool", "poke-cube", "open-drawer",
+                                  "turn-tap"])
 def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
     spec = _spec(task)
     obs = sim.reset(spec, seed=3)
@@ -128,8 +130,10 @@ def test_execute_tracks_a_joint_trajectory(sim):
     rec = sim.execute(JointTrajectory(path, np.zeros(len(path), bool), sim.dt))
     assert rec["qpos"].shape == (len(path), 7)
     np.testing.assert_allclose(sim.qpos(), target, atol=0.02)
-    tcp_expected = sim.kinematics().fk(sim.qpos())
-    np.testing.assert_allclose(sim.tcp_pose().matrix, tcp_expected, atol=1e-4)
+    from foci_maniskill.motion import expert_planner
+
+    tcp_expected = expert_planner(sim).forward_kinematics(sim.qpos())
+    np.testing.assert_allclose(sim.tcp_pose().matrix, tcp_expected.matrix, atol=1e-4)
     sim.set_gripper(True)
     assert sim.gripper_closed()
     assert sim.env.agent.robot.get_qpos()[0, -1].item() < 0.01

@@ -36,7 +36,7 @@ def observation_with(poses: dict[str, Pose], clouds: dict[str, np.ndarray] | Non
 
 # ----------------------------------------------------------------------------- symmetry
 
-@pytest.mark.parametrize("name,size", [("cube", 24), ("box", 4), ("square-prism-x", 8), ("flip-z", 2), ("none", 1)])
+@pytest.mark.parametrize("name,size", [("cube", 24), ("box", 4), ("square-prism-x", 8), ("quarter-turns-x", 4), ("flip-z", 2), ("none", 1)])
 def test_discrete_symmetries_fold_to_zero_and_have_the_right_size(name, size):
     sym = get_symmetry(name)
     assert len(sym.rotations) == size
@@ -55,6 +55,15 @@ def test_square_prism_keeps_its_axis():
     assert np.degrees(rotation_error(quarter_y, np.eye(3), "square-prism-x")) == pytest.approx(90.0, abs=1e-6)
     quarter_x = Pose.from_axis_angle(np.array([np.pi / 2, 0.0, 0.0])).rotation
     assert rotation_error(quarter_x, np.eye(3), "square-prism-x") < 1e-9
+
+
+def test_quarter_turns_keep_head_and_tail_apart():
+    # A peg whose ends differ: turning it end for end is an error, a quarter turn about x is not.
+    end_for_end = Pose.from_axis_angle(np.array([0.0, np.pi, 0.0])).rotation
+    assert np.degrees(rotation_error(end_for_end, np.eye(3), "quarter-turns-x")) == pytest.approx(180.0, abs=1e-6)
+    assert rotation_error(end_for_end, np.eye(3), "square-prism-x") < 1e-9
+    quarter_x = Pose.from_axis_angle(np.array([np.pi / 2, 0.0, 0.0])).rotation
+    assert rotation_error(quarter_x, np.eye(3), "quarter-turns-x") < 1e-9
 
 
 @pytest.mark.parametrize("axis", ["x", "y", "z"])

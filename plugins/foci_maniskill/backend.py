@@ -61,6 +61,8 @@ def pick_render_device(preference: str = "auto") -> str:
 def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
     """gym.make on the CPU physics backend with a render device picked for this machine."""
     backend = pick_render_device(render_device)
+    from . import articulated  # noqa: F401  (registers the Foci* articulated envs with ManiSkill)
+
     try:
         return gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos",
                         sim_backend="physx_cpu", render_backend=backend, **kwargs)

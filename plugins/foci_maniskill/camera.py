@@ -65,7 +65,11 @@ class FrontCamera:
                           extrinsics=Pose(extr), width=self.config.width, height=self.config.height)
 
     def capture(self, ids_by_name: dict[str, list[int]], rng: np.random.Generator,
-                with_rgb: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+                with_rgb: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray | None,
+                                                 dict[str, np.ndarray] | None]:
+        """(clouds, image, colours): per-object world clouds, the RGB image when `with_rgb`, and
+        per-object (N, 3) uint8 point colours, row by row with the clouds, when the config's
+        `colors` is on (else None)."""
         self.scene.update_render()
         self.component.take_picture()
         ps = np.asarray(self.component.get_picture("PositionSegmentation"))
@@ -77,17 +81,64 @@ class FrontCamera:
             depth = -pos[..., 2:3]
             noisy = depth + rng.normal(0.0, self.config.depth_noise_std, depth.shape)
             pos = pos * np.where(depth > 0, noisy / np.maximum(depth, 1e-9), 1.0)
+        # The colour picture comes from the same render pass: reading it costs a copy, no render.
+        image = self._color_image() if (with_rgb or self.config.colors) else None
         model = np.asarray(self.component.get_model_matrix(), float)
         clouds: dict[str, np.ndarray] = {}
+        colors: dict[str, np.ndarray] | None = {} if self.config.colors else None
         for name, ids in ids_by_name.items():
             mask = valid & np.isin(seg, ids)
             pts = pos[mask]
             if len(pts) < self.config.min_points:
                 clouds[name] = np.zeros((0, 3))
+                if colors is not None:
+                    colors[name] = np.zeros((0, 3), np.uint8)
                 continue
             clouds[name] = pts @ model[:3, :3].T + model[:3, 3]
-        rgb = None
-        if with_rgb:
-            color = np.asarray(self.component.get_picture("Color"))[..., :3]
-            rgb = np.clip(color * 255.0 if color.dtype != np.uint8 else color, 0, 255).astype(np.uint8)
-        return clouds, rgb
+            if colors is not None:
+                colors[name] = image[mask]  # same mask, same row order as the points
+        return clouds, (image if with_rgb else None), colors
+
+    def _color_image(self) -> np.ndarray:
+        color = np.asarray(self.component.get_picture("Color"))[..., :3]
+        return np.clip(color * 255.0 if color.dtype != np.uint8 else color, 0, 255).astype(np.uint8)
+
+
+def _linear_to_srgb8(linear: np.ndarray) -> np.ndarray:
+    """Linear-light RGB in [0, 1] -> 8-bit sRGB (how the Color picture encodes a material's base
+    colour, up to the shading's brightness)."""
+    c = np.clip(np.asarray(linear, float), 0.0, 1.0)
+    srgb = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1 / 2.4) - 0.055)
+    return np.round(srgb * 255.0).astype(np.uint8)
+
+
+def render_body_colors(entity: sapien.Entity, points: np.ndarray, samples_per_shape: int = 2000) -> np.ndarray | None:
+    """(N, 3) uint8 sRGB colour of each of `points` (entity frame, e.g. collision-mesh vertices):
+    the base colour of the nearest visual shape of the entity's render body. None when the body
+    has no shapes or any of its materials is textured (its colour then varies over the surface)."""
+    from mani_skill.utils.geometry.trimesh_utils import get_render_shape_meshes
+    from scipy.spatial import cKDTree
+    import trimesh
+
+    body = entity.find_component_by_type(sapien.render.RenderBodyComponent)
+    if body is None:
+        return None
+    surfaces, colors = [], []
+    rng = np.random.default_rng(0)  # fixed: the same object always gets the same colours
+    for shape in body.render_shapes:
+        meshes = get_render_shape_meshes(shape)  # entity frame, one per part of a triangle mesh
+        materials = ([p.material for p in shape.parts] if isinstance(shape, sapien.render.RenderShapeTriangleMesh)
+                     else [shape.material] * len(meshes))
+        for mesh, material in zip(meshes, materials):
+            if material.base_color_texture is not None:
+                return None
+            # Vertices and surface samples both: a collision vertex on a visual corner or face
+            # then finds its own shape at (near) zero distance.
+            dense, _ = trimesh.sample.sample_surface(mesh, samples_per_shape, seed=rng)
+            pts = np.vstack([np.asarray(mesh.vertices, float), np.asarray(dense, float)])
+            surfaces.append(pts)
+            colors.append(np.repeat(_linear_to_srgb8(material.base_color[:3])[None], len(pts), axis=0))
+    if not surfaces:
+        return None
+    _, nearest = cKDTree(np.vstack(surfaces)).query(np.asarray(points, float), k=1)
+    return np.vstack(colors)[nearest]

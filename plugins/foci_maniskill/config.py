@@ -21,6 +21,7 @@ class CameraConfig(SimulatorConfig):
     far: float = Field(3.0, gt=0.0)
     depth_noise_std: float = Field(0.0, ge=0.0)  # metres, Gaussian along each ray
     min_points: int = Field(20, ge=0)  # a cloud with fewer points is reported empty
+    colors: bool = True  # per-point colours (Observation.colors) from the same render
 
 
 class PerturbationConfig(SimulatorConfig):
@@ -28,6 +29,21 @@ class PerturbationConfig(SimulatorConfig):
 
     camera_position_offset: Vec3 = (0.0, 0.0, 0.0)  # metres, world frame
     camera_rotation_offset_deg: Vec3 = (0.0, 0.0, 0.0)  # roll, pitch, yaw of the camera
+    # Loose boxes of random size and colour on the free part of the table, placed
+    # anew each episode (seeded by the episode); obstacles for the arm and occluders for the camera.
+    distractors: int = Field(0, ge=0, le=8)
+    distractor_half_size: tuple[float, float] = (0.015, 0.035)  # metres, range of half extents
+    distractor_clearance: float = Field(0.1, ge=0.0)  # metres from task objects and goal markers
+    # The table top this much higher (+) or lower (-) relative to the robot: the robot base is
+    # moved by the opposite amount, so the task's own scene and checks stay as they are.
+    table_height_offset: float = Field(0.0, ge=-0.1, le=0.1)
+
+    @field_validator("distractor_half_size")
+    @classmethod
+    def _size_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.005 <= v[0] <= v[1] <= 0.08:
+            raise ValueError("distractor_half_size must be (min, max) with 0.005 <= min <= max <= 0.08")
+        return v
 
 
 class ManiSkillConfig(SimulatorConfig):
@@ -35,7 +51,7 @@ class ManiSkillConfig(SimulatorConfig):
     camera: CameraConfig = Field(default_factory=CameraConfig)
     perturbations: PerturbationConfig = Field(default_factory=PerturbationConfig)
     gripper_steps: int = Field(12, ge=1)  # control steps to close or open the gripper
-    max_joint_speed: float = Field(1.2, gt=0.0)  # rad/s for the experts' joint interpolation
+    expert_planner: str = "fcl-rrt"  # planner the scripted experts use for free-space moves
 
     @field_validator("render_device")
     @classmethod

@@ -14,6 +14,7 @@ import numpy as np
 from foci_core.se3 import Pose
 
 from .motion import ExpertFailure, Mover, best_box_axis, top_down_grasp, translated
+from .articulated_experts import open_drawer, turn_tap
 
 CUBE = 0.04  # edge of the ManiSkill cubes
 
@@ -171,15 +172,35 @@ def _world_yaw(pose_m: np.ndarray, yaw: float) -> np.ndarray:
     return out
 
 
+def _tilted(grasp: np.ndarray, angle: float) -> np.ndarray:
+    """`grasp` turned by `angle` about its closing (y) axis: the fingers still straddle the
+    same faces, the hand leans so that the wrist stays nearer the robot."""
+    c, s_ = np.cos(angle), np.sin(angle)
+    turn = np.eye(4)
+    turn[:3, :3] = [[c, 0, s_], [0, 1, 0], [-s_, 0, c]]
+    return grasp @ turn
+
+
+def _lean_for_reach(mv: Mover, top_down: np.ndarray, obj: np.ndarray, forward: np.ndarray,
+                    object_goals: list[np.ndarray]) -> np.ndarray:
+    """The grasp of `obj` (now at `obj`) that reaches every one of `object_goals` (poses the object
+    must take while held): `top_down` itself, else `top_down` leaning the fingers towards the
+    world direction `forward` as little as needed. Leaning keeps the wrist nearer the robot,
+    which reaches further at table height. The grasp offset is known before grasping."""
+    lean = 1.0 if top_down[:3, 0] @ forward > 0 else -1.0
+    for angle in np.radians([0.0, 15.0, 30.0, 45.0]):
+        grasp = _tilted(top_down, lean * angle)
+        offset = np.linalg.inv(obj) @ grasp  # T_ofs: the TCP in the object frame
+        if all(mv.planner.inverse_kinematics(Pose(g @ offset), mv.q) is not None for g in object_goals):
+            return grasp
+    return top_down  # nothing reaches: the expert will say where the motion failed
+
+
 def pull_cube_tool(mv: Mover) -> None:
     env = mv.sim.env
     tool = _m(mv.sim.object_poses()["tool"])
-    x_ref = mv.commanded_tcp()[:3, 0]
-    # Grasp the handle 5 cm along it: towards the centre of mass, yet the hand stays near
-    # enough to the robot when the hook must reach a cube at the far end of the table.
-    grasp_at = tool @ np.array([0.05, 0.0, 0.0, 1.0])
-    _grasp_and_lift(mv, top_down_grasp(grasp_at[:3], tool[:3, 1], x_ref), lift=0.08)
     cube = _m(mv.sim.object_poses()["cube"])
+    x_ref = mv.commanded_tcp()[:3, 0]
     half_hook, handle = float(env.hook_length) / 2, float(env.handle_length)
     # Tool frame: handle along +x from the origin, hook at the far end on the +y side.
     # Put the hook's inner face 1.5 cm beyond the cube, the cube inside the hook's width.
@@ -188,11 +209,16 @@ def pull_cube_tool(mv: Mover) -> None:
     goal[:3, 3] = [cube[0, 3] + float(env.cube_half_size) + 0.015 - hook_inner_x,
                    cube[1, 3] - 0.06, float(env.height) / 2 + 0.004]
     above = translated(goal, [0, 0, 0.045])
+    pull = cube[0, 3] + 0.12  # towards the robot until the cube is well inside the success radius
+    # Grasp the handle 4 cm along it (near enough to the centre of mass to hold it level),
+    # leaning back if the hook must go beyond a top-down hand's reach.
+    top_down = top_down_grasp((tool @ np.array([0.04, 0.0, 0.0, 1.0]))[:3], tool[:3, 1], x_ref)
+    grasp = _lean_for_reach(mv, top_down, tool, tool[:3, 0],
+                            [above, goal, translated(goal, [-pull, 0, 0])])
+    _grasp_and_lift(mv, grasp, lift=0.08)
     mv.move_free(_tcp_for_object(mv, "tool", above))
     _servo(mv, "tool", above, iterations=2)  # the tool turns in the hand under its own weight
     _shift_with_object(mv, "tool", above, goal, speed=0.1)
-    # Pull straight towards the robot until the cube is well inside the success radius.
-    pull = cube[0, 3] + 0.12
     mv.move(translated(mv.commanded_tcp(), [-pull, 0, 0]), speed=0.12, settle=5)
 
 
@@ -203,17 +229,19 @@ def poke_cube(mv: Mover) -> None:
     half_len, half_width = float(env.peg_half_length), float(env.peg_half_width)
     # Grasp 8 cm towards the tail: the cube's goal can be near the arm's reach, and the
     # further back the hand holds the peg, the less far the TCP has to go.
-    grasp_at = peg @ np.array([-0.08, 0.0, 0.0, 1.0])
-    _grasp_and_lift(mv, top_down_grasp(grasp_at[:3], peg[:3, 1], x_ref), lift=0.06)
     cube = _m(mv.sim.object_poses()["cube"])
-    goal_xy = _m(mv.sim.object_poses()["cube"])[:2, 3] + [0.05 + float(env.goal_radius), 0.0]
+    goal_xy = cube[:2, 3] + [0.05 + float(env.goal_radius), 0.0]
     # Peg along world x, head 3 cm behind the cube's back face, just above the table.
     start = _world_yaw(cube, 0.0)
     start[:3, 3] = [cube[0, 3] - float(env.cube_half_size) - 0.03 - half_len, cube[1, 3], half_width + 0.004]
+    travel = goal_xy[0] - cube[0, 3] + 0.03
+    top_down = top_down_grasp((peg @ np.array([-0.08, 0.0, 0.0, 1.0]))[:3], peg[:3, 1], x_ref)
+    grasp = _lean_for_reach(mv, top_down, peg, peg[:3, 0],
+                            [translated(start, [0, 0, 0.06]), start, translated(start, [travel, 0, 0])])
+    _grasp_and_lift(mv, grasp, lift=0.06)
     mv.move_free(translated(_tcp_for_object(mv, "peg", start), [0, 0, 0.06]))
     mv.move(_tcp_for_object(mv, "peg", start), speed=0.1, settle=3)
     # Push along x: the flat head squares the cube up, then carries it to the goal's centre.
-    travel = goal_xy[0] - cube[0, 3] + 0.03
     mv.move(translated(mv.commanded_tcp(), [travel, 0, 0]), speed=0.08, settle=8)
 
 
@@ -247,18 +275,20 @@ EXPERTS: dict[str, Callable[[Mover], None]] = {
     "pull-cube-tool": pull_cube_tool,
     "poke-cube": poke_cube,
     "plug-charger": plug_charger,
+    "open-drawer": open_drawer, "turn-tap": turn_tap,
 }
 
 
-def run_expert(sim, task_name: str) -> bool:
-    """Run the expert of `task_name` on `sim` (already reset); False if it could not move."""
+def run_expert(sim, task_name: str, planner=None) -> bool:
+    """Run the expert of `task_name` on `sim` (already reset) with `planner` (None: the default
+    planner); False if it could not move."""
     expert = EXPERTS.get(task_name)
     if expert is None:
         from foci_core.errors import PluginError
 
         raise PluginError(f"no scripted expert for task '{task_name}'; experts: {', '.join(sorted(EXPERTS))}")
     try:
-        expert(Mover(sim))
+        expert(Mover(sim, planner))
     except ExpertFailure as exc:
         sim.expert_failure = str(exc)
         return False

@@ -1,4 +1,9 @@
-"""Straight-line TCP motions for the scripted experts: IK at every control step, then execution.
+"""TCP motions for the scripted experts, on the project's motion planner.
+
+Free-space moves go through the recipe's planner (`fcl-rrt` by default: collision-free against
+the table, the fixtures and the task objects, with the held object attached); contact-rich
+straight-line moves (reach down, push, insert) solve the planner's IK at every control step so
+the TCP follows the line at a chosen speed.
 
 Every move starts from the arm's commanded joint target (not the measured state, which sags
 under gravity and contact), so consecutive moves join without jumps.
@@ -8,31 +13,39 @@ from __future__ import annotations
 
 import numpy as np
 
+from foci_core.interfaces import MotionPlanner
 from foci_core.se3 import Pose
-from foci_core.types import JointTrajectory
-
-from .kinematics import PandaKinematics
+from foci_core.types import GRIPPER, CollisionObject, JointTrajectory, PlanningScene
 
 
 class ExpertFailure(RuntimeError):
-    """The expert could not produce a motion (no IK on the path); the demo is a failure."""
+    """The expert could not produce a motion (no IK on the path, no free path); the demo fails."""
+
+
+def expert_planner(sim, name: str = "fcl-rrt", seed: int = 0) -> MotionPlanner:
+    """A planner from the registry, set up for the simulator's robot and seeded per episode."""
+    from foci_core.registry import get_registry
+
+    planner = get_registry().build("planner", name, {"seed": int(seed)})
+    planner.setup(sim.robot_description(), sim.dt, base_pose=sim.robot_base_pose())
+    return planner
 
 
 class Mover:
-    def __init__(self, sim, linear_speed: float = 0.25, angular_speed: float = 1.5,
-                 max_joint_step: float = 0.15):
+    def __init__(self, sim, planner: MotionPlanner | None = None, linear_speed: float = 0.25,
+                 angular_speed: float = 1.5, max_joint_step: float = 0.15):
         self.sim = sim
-        self.kin: PandaKinematics = sim.kinematics()
+        self.planner = planner if planner is not None else expert_planner(sim)
         self.linear_speed = linear_speed
         self.angular_speed = angular_speed
         self.max_joint_step = max_joint_step  # rad per control step; more means an IK branch flip
 
     @property
     def q(self) -> np.ndarray:
-        return self.sim._held_target()
+        return self.sim.commanded_qpos()
 
     def commanded_tcp(self) -> np.ndarray:
-        return self.kin.fk(self.q)
+        return np.asarray(self.planner.forward_kinematics(self.q).matrix, float)
 
     def move(self, goal: np.ndarray, speed: float | None = None, settle: int = 2,
              closed: bool | None = None) -> None:
@@ -47,8 +60,7 @@ class Mover:
         q = self.q
         path = []
         for t in np.linspace(0.0, 1.0, n + 1)[1:]:
-            target = start.interpolate(end, t).matrix
-            sol = self.kin.ik(target, q)
+            sol = self.planner.inverse_kinematics(start.interpolate(end, t), q)
             if sol is None:
                 raise ExpertFailure(f"no IK solution on the path to {np.round(end.translation, 3)}")
             if np.max(np.abs(sol - q)) > self.max_joint_step:
@@ -58,23 +70,32 @@ class Mover:
         path.extend([q] * settle)
         self.sim.execute(JointTrajectory(np.array(path), np.full(len(path), closed), dt))
 
+    def _scene(self) -> PlanningScene:
+        """The simulator's true scene; what the hand holds is attached to it."""
+        objects = self.sim.collision_objects()
+        held = None
+        if self.sim.gripper_closed():
+            held = next((n for n in self.sim.task_objects() if self.sim.is_grasping(n)), None)
+        if held is None:
+            return PlanningScene(obstacles=objects)
+        obj = next(o for o in objects if o.name == held)
+        attached = CollisionObject(held, self.sim.tcp_pose().inv() @ obj.pose, obj.mesh,
+                                   obj.box_half_extents)
+        return PlanningScene(obstacles=[o for o in objects if o.name != held], attached=attached,
+                             allowed_contacts={(GRIPPER, held)})
+
     def move_free(self, goal: np.ndarray, settle: int = 2, closed: bool | None = None) -> None:
-        """Move in joint space (straight in q) to the 4x4 TCP pose `goal`: for moves through free
+        """A collision-free joint-space path to the 4x4 TCP pose `goal`, for moves through free
         space, where the wrist may have to turn further than a Cartesian path allows."""
         closed = self.sim.gripper_closed() if closed is None else closed
-        q0 = self.q
-        seeds = [q0]
-        for turn in (np.pi / 2, -np.pi / 2, np.pi, -np.pi):
-            s = q0.copy()
-            s[6] += turn
-            seeds.append(s)
-        solutions = [sol for sol in (self.kin.ik(goal, s, iterations=400) for s in seeds) if sol is not None]
-        if not solutions:
-            raise ExpertFailure(f"no IK solution for {np.round(np.asarray(goal)[:3, 3], 3)}")
-        q1 = min(solutions, key=lambda sol: float(np.max(np.abs(sol - q0))))
-        n = max(2, int(np.ceil(np.max(np.abs(q1 - q0)) / (self.sim.config.max_joint_speed * self.sim.dt))))
-        path = [q0 + (q1 - q0) * t for t in np.linspace(0.0, 1.0, n + 1)[1:]] + [q1] * settle
-        self.sim.execute(JointTrajectory(np.array(path), np.full(len(path), closed), self.sim.dt))
+        result = self.planner.plan_to_pose(self.q, Pose(np.asarray(goal, float)), self._scene(),
+                                           gripper_closed=closed)
+        if not result.success:
+            raise ExpertFailure(f"no free path to {np.round(np.asarray(goal)[:3, 3], 3)}: "
+                                f"{result.failure.value} {result.message}".strip())
+        traj = result.trajectory
+        positions = np.vstack([traj.positions, np.repeat(traj.positions[-1:], settle, 0)])
+        self.sim.execute(JointTrajectory(positions, np.full(len(positions), closed), traj.dt))
 
     def gripper(self, closed: bool, steps: int | None = None) -> None:
         self.sim.set_gripper(closed, steps)

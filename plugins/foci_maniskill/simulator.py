@@ -21,12 +21,13 @@ from foci_core.types import (
 )
 
 from . import backend
-from .camera import FrontCamera
+from .camera import FrontCamera, render_body_colors
 from .config import ManiSkillConfig
-from .kinematics import ARM_DOF, PandaKinematics
+from .perturbations import DISTRACTOR_PREFIX, Perturber
 from .tasks import RUNTIMES, TaskRuntime
 
 OPEN, CLOSED = 1.0, -1.0  # pd_joint_pos gripper action
+ARM_DOF = 7
 _NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
 
 
@@ -64,7 +65,7 @@ class ManiSkillSimulator(Simulator):
         self._runtime: TaskRuntime | None = None
         self._camera: FrontCamera | None = None
         self._camera_scene = None
-        self._kin: PandaKinematics | None = None
+        self._perturber = Perturber(self.config.perturbations)
         self._closed = False
         self._rng = np.random.default_rng(0)
         self._log: list[dict[str, Any]] = []
@@ -113,17 +114,12 @@ class ManiSkillSimulator(Simulator):
             self._camera_scene = scene
         return self._camera
 
-    def kinematics(self) -> PandaKinematics:
-        if self._kin is None:
-            self._kin = PandaKinematics(Path(self.env.agent.urdf_path), _pose_of(self.env.agent.robot.pose.raw_pose))
-        return self._kin
-
     # ------------------------------------------------------------------ episode
     def reset(self, task: TaskSpec, seed: int) -> Observation:
         runtime = self._runtime_for(task)
         self._open(runtime)
         self._env.reset(seed=int(seed))
-        self._kin = None
+        self._perturber.apply(self.env, seed, self._keep_free())
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
         self._log = [self._record()]
@@ -133,6 +129,25 @@ class ManiSkillSimulator(Simulator):
         self._observations = {0: obs}
         return obs
 
+    def _keep_free(self) -> list[tuple[np.ndarray, float]]:
+        """(World xy, radius) discs a distractor must stay out of: each task object's footprint,
+        every other actor of the task (goal markers), the straight lines between the task
+        objects, where things get moved, and whatever else the env says it will sweep."""
+        discs = [(_pose_of(a.pose.raw_pose).translation[:2], 0.0) for name, a in self.env.scene.actors.items()
+                 if name not in ("ground", "table-workspace") and not name.startswith(DISTRACTOR_PREFIX)]
+        poses = self.object_poses()
+        centres = [p.translation[:2] for p in poses.values()]
+        for name, pose in poses.items():
+            radius = float(np.max(np.linalg.norm(self.object_mesh(name).vertices[:, :2], axis=1)))
+            discs.append((pose.translation[:2], radius))
+        for i, a in enumerate(centres):
+            for b in centres[i + 1:]:
+                discs.extend((a + (b - a) * t, 0.0) for t in np.linspace(0.0, 1.0, 6))
+        swept = getattr(self.env, "foci_swept_xy", None)  # e.g. where an opened drawer will be
+        if callable(swept):
+            discs.extend((np.asarray(xy, float), 0.0) for xy in swept())
+        return discs
+
     def _record(self) -> dict[str, Any]:
         return {"tcp": self.tcp_pose().matrix, "qpos": self.qpos(), "gripper": self._closed,
                 "objects": {n: p.matrix for n, p in self.object_poses().items()}}
@@ -140,10 +155,13 @@ class ManiSkillSimulator(Simulator):
     def observe(self, with_rgb: bool = False) -> Observation:
         camera = self._ensure_camera()
         ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.actors}
-        clouds, rgb = camera.capture(ids, self._rng, with_rgb=with_rgb)
+        clouds, rgb, colors = camera.capture(ids, self._rng, with_rgb=with_rgb)
         return Observation(step=len(self._log) - 1, clouds=clouds, camera=camera.info(),
                            tcp_pose=self.tcp_pose(), gripper_closed=self._closed, qpos=self.qpos(),
-                           object_poses=self.object_poses(), rgb=rgb)
+                           object_poses=self.object_poses(), rgb=rgb, colors=colors)
+
+    def task_objects(self) -> list[str]:
+        return list(self._runtime.actors)
 
     def object_poses(self) -> dict[str, Pose]:
         return {n: _pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.actors}
@@ -154,7 +172,11 @@ class ManiSkillSimulator(Simulator):
         mesh = get_component_mesh(_physx_component(self._actor(name)), to_world_frame=False)
         if mesh is None:
             raise PluginError(f"object '{name}' has no collision geometry")
-        return Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))
+        vertices = np.asarray(mesh.vertices, float)
+        o = self._actor(name)._objs[0]
+        # Colours of the visual shapes (a peg's head and tail) that geometry alone cannot tell apart.
+        colors = render_body_colors(getattr(o, "entity", o), vertices)
+        return Mesh(vertices, np.asarray(mesh.faces, np.int64), vertex_colors=colors)
 
     def collision_objects(self) -> list[CollisionObject]:
         """Task objects under their task names, then every other actor (table, fixtures)."""
@@ -224,10 +246,10 @@ class ManiSkillSimulator(Simulator):
 
     def set_gripper(self, closed: bool, steps: int | None = None) -> dict[str, Any]:
         steps = self.config.gripper_steps if steps is None else steps
-        hold = self._held_target()
+        hold = self.commanded_qpos()
         return self.execute(JointTrajectory(np.repeat(hold[None], steps, 0), np.full(steps, closed), self.dt))
 
-    def _held_target(self) -> np.ndarray:
+    def commanded_qpos(self) -> np.ndarray:
         """The arm's current joint target (not its sagging measured state) to hold still."""
         target = self.env.agent.controller.controllers["arm"]._target_qpos
         return target[0].cpu().numpy().astype(float)
@@ -239,13 +261,14 @@ class ManiSkillSimulator(Simulator):
     # ------------------------------------------------------------------ demos
     def expert_demo(self, task: TaskSpec, seed: int) -> Demo:
         from .experts import run_expert
+        from .motion import expert_planner
 
         started = time.perf_counter()
         self.reset(task, seed)
         self.expert_failure = ""
-        run_expert(self, task.name)
+        run_expert(self, task.name, expert_planner(self, self.config.expert_planner, seed))
         # let things come to rest so the env's static checks apply
-        self.execute(JointTrajectory(np.repeat(self._held_target()[None], 5, 0), np.full(5, self._closed), self.dt))
+        self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], 5, 0), np.full(5, self._closed), self.dt))
         return self.current_demo(task, seed, seconds=time.perf_counter() - started)
 
     def current_demo(self, task: TaskSpec, seed: int, seconds: float = 0.0) -> Demo:
@@ -262,6 +285,8 @@ class ManiSkillSimulator(Simulator):
                           "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),
                           "events": [[int(i), e] for i, e in self._events],
                           **({"expert_failure": self.expert_failure} if self.expert_failure else {}),
+                          **({"perturbations": self.config.perturbations.model_dump(mode="json")}
+                             if self._perturber.active else {}),
                           **backend.versions()})
 
     def close(self) -> None:
@@ -271,7 +296,6 @@ class ManiSkillSimulator(Simulator):
         self._runtime = None
         self._camera = None
         self._camera_scene = None
-        self._kin = None
 
 
 def subtask_ends(task: TaskSpec, events: list[tuple[int, str]], length: int) -> list[int]:

@@ -14,8 +14,8 @@ SUITE = "relational"
 GOI, OOI = InteractionKind.GOI, InteractionKind.OOI
 
 
-def _grasp(target: str, what: str) -> SubtaskSpec:
-    return SubtaskSpec(GOI, GRIPPER, target, f"pick up the {what}", "close")
+def _grasp(target: str, what: str, verb: str = "pick up") -> SubtaskSpec:
+    return SubtaskSpec(GOI, GRIPPER, target, f"{verb} the {what}", "close")
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,8 @@ RUNTIMES: dict[str, TaskRuntime] = {r.spec.name: r for r in [
     _task("peg-insertion", "PegInsertionSide-v1", "Insert the peg sideways into the hole of the box.",
           [_grasp("peg", "peg"),
            SubtaskSpec(OOI, "peg", "box", "insert the peg into the hole", "none")],
-          {"peg": "peg", "box": "box"}, robot_uid="panda_wristcam"),
+          # the peg's head and tail differ in colour; its square section turns by quarters
+          {"peg": "peg", "box": "box"}, robot_uid="panda_wristcam", symmetries={"peg": "quarter-turns-x"}),
     _task("plug-charger", "PlugCharger-v1", "Plug the charger into the wall receptacle.",
           [_grasp("charger", "charger"),
            SubtaskSpec(OOI, "charger", "receptacle", "plug the charger into the receptacle", "none")],
@@ -66,7 +67,18 @@ RUNTIMES: dict[str, TaskRuntime] = {r.spec.name: r for r in [
     _task("poke-cube", "PokeCube-v1", "Grasp the peg and poke the cube into the goal region.",
           [_grasp("peg", "peg"),
            SubtaskSpec(OOI, "peg", "cube", "push the cube to the goal with the peg", "none")],
-          {"peg": "peg", "cube": "cube"}, symmetries={"cube": "cube"}),
+          # PokeCube's peg is one colour end to end: a square prism in shape and looks
+          {"peg": "peg", "cube": "cube"}, symmetries={"peg": "square-prism-x", "cube": "cube"}),
+    # Articulated tasks (plugins/foci_maniskill/articulated.py): the objects are links. The
+    # moving link is held to the end; "open" releases the handle once the joint has moved.
+    _task("open-drawer", "FociOpenDrawer-v1", "Pull the drawer out of the cabinet by its handle.",
+          [_grasp("drawer", "drawer handle", "grasp"),
+           SubtaskSpec(OOI, "drawer", "cabinet", "pull the drawer open", "open")],
+          {"drawer": "drawer", "cabinet": "cabinet"}),
+    _task("turn-tap", "FociTurnTap-v1", "Turn the tap's lever handle counter-clockwise.",
+          [_grasp("tap_handle", "tap handle", "grasp"),
+           SubtaskSpec(OOI, "tap_handle", "tap_base", "turn the tap handle", "open")],
+          {"tap_handle": "tap_handle", "tap_base": "tap_base"}),
 ]}
 
 TASKS: list[TaskSpec] = [r.spec for r in RUNTIMES.values()]

@@ -43,6 +43,9 @@ class RegistrationConfig(PoseEstimatorConfig):
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
     use_camera: bool = Field(True, description="Score coverage and violation from the camera "
                                                "(needs Observation.camera).")
+    use_color: bool = Field(True, description="Multiply the score by colour agreement when the observation has "
+                                              "point colours and the mesh vertex colours of two hues or more "
+                                              "(tells a peg's head from its tail); else geometry only.")
     seed: int = Field(0, description="Seed of RANSAC sampling.")
 
 

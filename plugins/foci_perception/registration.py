@@ -14,7 +14,10 @@ The score multiplies *fitness* (share of observed points on the mesh), *coverage
 mesh surface the camera would see, inside the image and not behind other observed objects, that
 was observed) and 1 - *violation* (share of observed points the camera saw through where the pose
 puts solid matter). Fitness alone cannot tell a small face slid over a large one from the right
-pose; coverage and violation can. `confidence` is that product.
+pose; coverage and violation can. When the observation has point colours and the mesh vertex
+colours of at least two distinguishable hues, the score is also multiplied by *colour agreement*
+(share of observed inliers whose chromaticity class matches the nearest model point's): a peg is
+geometrically a square prism, only its colours tell head from tail. `confidence` is that product.
 """
 
 from __future__ import annotations
@@ -56,6 +59,61 @@ def super_fibonacci_rotations(count: int) -> np.ndarray:
     return quat_to_matrix(q, "wxyz")
 
 
+# ---------------------------------------------------------------------- colour
+_DARK = 0.02  # linear-light R+G+B below which a pixel's chromaticity is mostly noise
+_SAME_HUE = 0.06  # chromaticity distance within which two model colours count as one
+_MATCH = 0.15  # farthest an observed chromaticity may lie from its palette colour
+
+
+def chromaticity(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((N, 2) r, g chromaticity in linear light, (N,) bool bright enough) of uint8 sRGB colours.
+    Shading scales all three linear channels alike, so r/(r+g+b), g/(r+g+b) stay put where
+    plain RGB distances would not."""
+    c = np.asarray(rgb, dtype=np.float64).reshape(-1, 3) / 255.0
+    linear = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    total = linear.sum(axis=1)
+    return linear[:, :2] / np.maximum(total, 1e-9)[:, None], total > _DARK
+
+
+def color_palette(vertex_colors: np.ndarray | None) -> np.ndarray | None:
+    """Distinct chromaticities among a mesh's vertex colours (greedy merge within _SAME_HUE);
+    None unless there are at least two, since one colour cannot tell poses apart."""
+    if vertex_colors is None or len(vertex_colors) == 0:
+        return None
+    chroma, _ = chromaticity(np.unique(np.asarray(vertex_colors, np.uint8).reshape(-1, 3), axis=0))
+    palette: list[np.ndarray] = []
+    for c in chroma:
+        if all(np.linalg.norm(c - p) > _SAME_HUE for p in palette):
+            palette.append(c)
+    return np.array(palette) if len(palette) >= 2 else None
+
+
+def classify_colors(rgb: np.ndarray, palette: np.ndarray) -> np.ndarray:
+    """(N,) index of the nearest palette chromaticity per colour; -1 where too dark or too far
+    from every palette colour (a highlight, a shadow): such points do not vote."""
+    chroma, bright = chromaticity(rgb)
+    distance = np.linalg.norm(chroma[:, None] - palette[None], axis=2)
+    labels = np.argmin(distance, axis=1)
+    return np.where(bright & (distance[np.arange(len(labels)), labels] < _MATCH), labels, -1)
+
+
+def _surface_labels(raycaster, mesh: Mesh, palette: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Palette index of each model-frame point: the colour with the largest summed barycentric
+    weight over the vertices of the nearest face. (The nearest vertex alone would be wrong on a
+    long face spanning two colours: a prism's side face, whose corners are half head, half tail.)"""
+    o3d = _open3d()
+    hit = raycaster.compute_closest_points(o3d.core.Tensor(np.asarray(points, dtype=np.float32)))
+    faces = np.asarray(mesh.faces, dtype=np.int64)[hit["primitive_ids"].numpy().astype(np.int64)]
+    uv = hit["primitive_uvs"].numpy().astype(np.float64)
+    weights = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+    vertex_labels = classify_colors(mesh.vertex_colors, palette)[faces]  # (M, 3)
+    votes = np.zeros((len(points), len(palette)))
+    for corner in range(3):
+        known = vertex_labels[:, corner] >= 0
+        np.add.at(votes, (np.nonzero(known)[0], vertex_labels[known, corner]), weights[known, corner])
+    return np.where(votes.max(axis=1) > 0, np.argmax(votes, axis=1), -1)
+
+
 def _kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """Batched least-squares rigid transforms (B, 4, 4) taking (B, k, 3) src onto dst."""
     cs, cd = src.mean(axis=1, keepdims=True), dst.mean(axis=1, keepdims=True)
@@ -80,6 +138,7 @@ class _Level:
     tree: cKDTree
     cloud: object  # open3d PointCloud with normals
     voxel: float
+    labels: np.ndarray | None = None  # (M,) index into the model's colour palette, -1: unknown
 
 
 @dataclass
@@ -92,6 +151,7 @@ class _Model:
     centre: np.ndarray  # centre of the bounding box, object frame
     envelope: np.ndarray  # (K, 3, 3) rotations mapping the bounding box onto itself
     grid: NearestGrid  # nearest coarse-level point, for the many-start coarse ICP
+    palette: np.ndarray | None = None  # (P >= 2, 2) chromaticities of the mesh's colours, or None
 
     @property
     def voxel(self) -> float:
@@ -124,6 +184,7 @@ class _Hypothesis:
     coverage: float = 0.0
     rmse: float = np.inf
     violation: float = 0.0  # share of observed points behind the posed model's visible surface
+    color: float = 1.0  # share of colour-classified observed inliers agreeing with the model
 
 
 def _outer_surface(mesh: Mesh, points: np.ndarray, normals: np.ndarray, diameter: float) -> tuple[np.ndarray, np.ndarray]:
@@ -288,22 +349,31 @@ class RegistrationEstimator(PoseEstimator):
         camera = observation.camera if self.config.use_camera else None
         others = [c for n, c in observation.clouds.items() if n != name and len(c)]
         occluders = np.concatenate(others) if others else None
-        return self.register(observation.clouds[name], mesh, camera, occluders)
+        colors = (observation.colors or {}).get(name) if self.config.use_color else None
+        return self.register(observation.clouds[name], mesh, camera, occluders, colors)
 
     def register(self, points: np.ndarray, mesh: Mesh, camera: CameraInfo | np.ndarray | None = None,
-                 occluders: np.ndarray | None = None) -> PoseEstimate:
+                 occluders: np.ndarray | None = None, colors: np.ndarray | None = None) -> PoseEstimate:
         """World pose of `mesh`'s object from its observed world-frame `points`.
 
         `camera` (the CameraInfo, or only the camera's world position) enables the coverage and
         violation scores; without it only fitness counts. With a CameraInfo, surface outside the
         image or behind `occluders` (world points of other objects) is not expected to be seen.
+        `colors` ((N, 3) uint8, row by row with `points`) add the colour agreement to the score
+        when the mesh has vertex colours of two hues or more and `use_color` is on.
         Fewer than `min_points` points give confidence 0 and `info["failure"]`.
         """
         started = time.perf_counter()
         cfg = self.config
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        points = points[np.all(np.isfinite(points), axis=1)]
+        finite = np.all(np.isfinite(points), axis=1)
+        if colors is not None and len(colors) != len(points):
+            colors = None  # not aligned with the points: better no colour than wrong colour
+        points = points[finite]
         model = self._model(mesh)
+        labels = None
+        if colors is not None and cfg.use_color and model.palette is not None:
+            labels = classify_colors(np.asarray(colors).reshape(-1, 3)[finite], model.palette)
         count = len(voxel_downsample(points, model.voxel)[0])
         if count < cfg.min_points:
             centre = points.mean(axis=0) if len(points) else np.zeros(3)
@@ -318,10 +388,14 @@ class RegistrationEstimator(PoseEstimator):
         # Sparse views (a far or low-resolution camera) leave gaps wider than the voxel between
         # observed points; normals need wider neighbourhoods there, and coverage must not count
         # those gaps as unseen surface.
-        spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
+        raw_tree = cKDTree(points)
+        spacing = float(np.median(raw_tree.query(points, k=2)[0][:, 1]))
         reach = 1.5 * spacing
         fine = _level(points, model.voxel, camera=position, spacing=spacing)
         coarse = _level(points, model.coarse.voxel, camera=position, spacing=spacing)
+        if labels is not None:  # a voxel mean takes the colour class of the raw point nearest it
+            fine.labels = labels[raw_tree.query(fine.points, k=1)[1]]
+            coarse.labels = labels[raw_tree.query(coarse.points, k=1)[1]]
         rng = np.random.default_rng(cfg.seed)
 
         hypotheses = self._grid_hypotheses(fine.points, model, position)
@@ -366,11 +440,15 @@ class RegistrationEstimator(PoseEstimator):
         self._score(best, fine, model.fine, model.raycaster, view, reach, thin=False)
         winner = max(best, key=lambda h: h.score)
         pose = Pose(np.linalg.inv(winner.transform))
-        return PoseEstimate(pose, float(np.clip(winner.fitness * winner.coverage * (1 - winner.violation), 0, 1)), {
+        confidence = winner.fitness * winner.coverage * (1 - winner.violation) * winner.color
+        info = {
             "estimator": "registration", "fitness": winner.fitness, "coverage": winner.coverage,
             "violation": winner.violation, "inlier_rmse": winner.rmse, "hypothesis": winner.origin,
-            "hypotheses": len(hypotheses), "points": int(len(points)), "voxel": model.voxel,
-            "seconds": time.perf_counter() - started})
+            "hypotheses": len(hypotheses), "points": int(len(points)), "voxel": model.voxel}
+        if labels is not None:
+            info["color"] = winner.color
+        info["seconds"] = time.perf_counter() - started
+        return PoseEstimate(pose, float(np.clip(confidence, 0, 1)), info)
 
     # ------------------------------------------------------------------ model
     @staticmethod
@@ -379,8 +457,9 @@ class RegistrationEstimator(PoseEstimator):
         return max(4 * voxel, 0.25 * diameter)
 
     def _model(self, mesh: Mesh) -> _Model:
+        colors = b"" if mesh.vertex_colors is None else np.ascontiguousarray(mesh.vertex_colors, np.uint8).tobytes()
         digest = hashlib.sha1(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
-                              + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes()).hexdigest()
+                              + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes() + colors).hexdigest()
         if digest in self._models:
             return self._models[digest]
         cfg = self.config
@@ -395,8 +474,14 @@ class RegistrationEstimator(PoseEstimator):
         raycaster.add_triangles(np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32))
         lo, hi = np.min(mesh.vertices, axis=0), np.max(mesh.vertices, axis=0)
         grid = NearestGrid(coarse.points, self._coarse_distance(diameter, voxel), voxel)
+        palette = None
+        if cfg.use_color and mesh.vertex_colors is not None and len(mesh.vertex_colors) == len(mesh.vertices):
+            palette = color_palette(mesh.vertex_colors)
+        if palette is not None:
+            fine.labels = _surface_labels(raycaster, mesh, palette, fine.points)
+            coarse.labels = _surface_labels(raycaster, mesh, palette, coarse.points)
         model = _Model(fine, coarse, raycaster, self._fpfh(fine.cloud, voxel), diameter, 0.5 * (lo + hi),
-                       _envelope_rotations(hi - lo), grid)
+                       _envelope_rotations(hi - lo), grid, palette)
         self._models[digest] = model
         return model
 
@@ -549,11 +634,25 @@ class RegistrationEstimator(PoseEstimator):
             coverage[expected.sum(axis=1) == 0] = 0.0
             distance, first = _first_hits(raycaster, eyes, local)
             violation = np.mean(first < distance - max(threshold, 0.003), axis=1)
+        color = None
+        if scene.labels is not None and model.labels is not None:
+            # Colour agreement over the inliers whose colour was classified: a pose with the
+            # right shape but head and tail swapped matches the geometry and not the colours.
+            seen = scene.labels[:: stride(len(scene.points))]
+            _, nearest = model.tree.query(local.reshape(-1, 3), k=1)
+            expected_label = model.labels[nearest].reshape(k, -1)
+            voters = inside & (seen >= 0)[None] & (expected_label >= 0)
+            agree = np.sum(voters & (expected_label == seen[None]), axis=1)
+            votes = voters.sum(axis=1)
+            color = np.where(votes > 0, agree / np.maximum(votes, 1), 1.0)  # no vote: no verdict
         for i, h in enumerate(hypotheses):
             h.fitness, h.coverage, h.violation = float(fitness[i]), float(coverage[i]), float(violation[i])
             h.rmse = float(rmse[i]) if np.isfinite(rmse[i]) else np.inf
             rmse_term = h.rmse / threshold if np.isfinite(h.rmse) else 1.0
             h.score = h.fitness * h.coverage * (1.0 - h.violation) - 0.05 * rmse_term
+            if color is not None:
+                h.color = float(color[i])
+                h.score = h.fitness * h.coverage * (1.0 - h.violation) * h.color - 0.05 * rmse_term
 
     @staticmethod
     def _same(a: np.ndarray, b: np.ndarray, voxel: float) -> bool:

@@ -75,6 +75,9 @@ class _KinematicPlanner(MotionPlanner):
             self.setup()
         return self.kin
 
+    def forward_kinematics(self, q: np.ndarray) -> Pose:
+        return self._kin().fk(q)
+
     def inverse_kinematics(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:
         c = self.config
         return self._kin().ik(pose, seed, restarts=c.ik_restarts, pos_tol=c.ik_position_tolerance,

@@ -60,9 +60,10 @@ class Executor:
     def prepare(self) -> None:
         """(Re)load the robot model into the planner when the simulator's robot changed."""
         robot = self.sim.robot_description()
-        key = tuple(sorted((k, str(v)) for k, v in robot.items()))
+        base = self.sim.robot_base_pose()
+        # the base moves with a table-height perturbation, so it is part of what was set up
+        key = (tuple(sorted((k, str(v)) for k, v in robot.items())), tuple(np.round(base.matrix, 6).ravel()))
         if key != self._ready_for:
-            base = self.sim.robot_base_pose() if hasattr(self.sim, "robot_base_pose") else None
             self.planner.setup(robot, self.sim.dt, base_pose=base)
             if hasattr(self.planner, "set_embodiment"):
                 self.planner.set_embodiment(self.embodiment)

@@ -1,0 +1,119 @@
+"""Robustness perturbations of the `maniskill` simulator: distractors, table height, camera pose,
+depth noise. Each must change the scene the way it says, the same way for the same seed, and
+leave the task solvable."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.sim
+
+
+def _sim(**perturbations):
+    from foci_maniskill.config import ManiSkillConfig
+    from foci_maniskill.simulator import ManiSkillSimulator
+
+    camera = perturbations.pop("camera", {})
+    return ManiSkillSimulator(ManiSkillConfig(perturbations=perturbations, camera=camera))
+
+
+def _spec(name):
+    from foci_maniskill.tasks import RUNTIMES
+
+    return RUNTIMES[name].spec
+
+
+def _distractor_poses(sim):
+    from foci_maniskill.perturbations import DISTRACTOR_PREFIX
+
+    return {n: a.pose.raw_pose[0, :3].numpy().copy() for n, a in sim.env.scene.actors.items()
+            if n.startswith(DISTRACTOR_PREFIX)}
+
+
+@pytest.fixture(scope="module")
+def cluttered():
+    sim = _sim(distractors=4, table_height_offset=0.04)
+    yield sim
+    sim.close()
+
+
+def test_distractors_stand_clear_of_the_task_and_repeat_by_seed(cluttered):
+    spec = _spec("stack-cube")
+    obs = cluttered.reset(spec, seed=2)
+    first = _distractor_poses(cluttered)
+    assert len(first) == 4
+    objects = [p.translation for p in obs.object_poses.values()]
+    for name, p in first.items():
+        assert -0.3 < p[0] < 0.3 and abs(p[1]) < 0.4 and 0.0 < p[2] < 0.08, name  # on the table
+        # clearance 10 cm from the task objects' centres (plus the distractor's footprint)
+        assert min(np.linalg.norm(p[:2] - o[:2]) for o in objects) > 0.1, name
+    # the planner sees them: they are collision objects of the scene
+    names = {o.name for o in cluttered.collision_objects()}
+    assert set(first) <= names
+    cluttered.reset(spec, seed=3)
+    moved = _distractor_poses(cluttered)
+    assert any(np.linalg.norm(moved[n] - first[n]) > 0.02 for n in first)
+    cluttered.reset(spec, seed=2)
+    again = _distractor_poses(cluttered)
+    for n in first:
+        np.testing.assert_allclose(again[n], first[n], atol=1e-6)
+
+
+def test_table_height_moves_the_robot_base_and_the_expert_still_succeeds(cluttered):
+    spec = _spec("stack-cube")
+    cluttered.reset(spec, seed=4)
+    assert cluttered.robot_base_pose().translation[2] == pytest.approx(-0.04, abs=1e-4)
+    demo = cluttered.expert_demo(spec, seed=4)
+    assert demo.success, demo.meta.get("expert_failure", "task check failed")
+
+
+def test_camera_offset_moves_the_view_not_the_points():
+    spec = _spec("stack-cube")
+    plain, shifted = _sim(), _sim(camera_position_offset=(0.0, 0.05, 0.03),
+                                  camera_rotation_offset_deg=(0.0, 0.0, 4.0))
+    try:
+        a, b = plain.reset(spec, seed=1), shifted.reset(spec, seed=1)
+        offset = b.camera.extrinsics.translation - a.camera.extrinsics.translation
+        np.testing.assert_allclose(offset, [0.0, 0.05, 0.03], atol=1e-6)
+        for name in spec.objects:
+            # a different view of the same object: other pixels, the same surface in the world
+            assert not np.array_equal(a.clouds[name].shape, b.clouds[name].shape) or \
+                not np.allclose(a.clouds[name], b.clouds[name])
+            np.testing.assert_allclose(a.clouds[name].mean(0), b.clouds[name].mean(0), atol=0.01)
+    finally:
+        plain.close()
+        shifted.close()
+
+
+def test_depth_noise_is_seeded_and_of_the_set_size():
+    spec = _spec("stack-cube")
+    clean, noisy = _sim(), _sim(camera={"depth_noise_std": 0.004})
+    try:
+        a = clean.reset(spec, seed=1)
+        b = noisy.reset(spec, seed=1)
+        c = noisy.reset(spec, seed=1)
+        for name in spec.objects:
+            np.testing.assert_allclose(b.clouds[name], c.clouds[name])  # same seed, same noise
+            cam = a.camera.extrinsics.translation
+            ra = np.linalg.norm(a.clouds[name] - cam, axis=1)
+            rb = np.linalg.norm(b.clouds[name] - cam, axis=1)
+            assert len(ra) == len(rb)
+            # along each ray, depth moved by noise of about the set standard deviation
+            assert 0.5 * 0.004 < np.std(rb - ra) < 2.0 * 0.004
+    finally:
+        clean.close()
+        noisy.close()
+
+
+def test_bad_perturbation_values_are_refused():
+    from pydantic import ValidationError
+
+    from foci_maniskill.config import ManiSkillConfig
+
+    with pytest.raises(ValidationError, match="distractor_half_size"):
+        ManiSkillConfig(perturbations={"distractor_half_size": (0.05, 0.01)})
+    with pytest.raises(ValidationError, match="table_height_offset"):
+        ManiSkillConfig(perturbations={"table_height_offset": 0.5})
+    with pytest.raises(ValidationError, match="extra"):
+        ManiSkillConfig(perturbations={"object_scale": 1.2})
