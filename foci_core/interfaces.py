@@ -214,6 +214,11 @@ class MotionPlanner(Part):
         """Arm joint positions reaching `pose` with the TCP, nearest `seed`; None if none."""
 
     @abc.abstractmethod
+    def plan_to_joints(self, start: np.ndarray, goal: np.ndarray, scene: PlanningScene,
+                       gripper_closed: bool = False) -> PlanResult:
+        """A collision-free, time-parameterised path from joint state `start` to joint state `goal`."""
+
+    @abc.abstractmethod
     def plan_to_pose(self, start: np.ndarray, goal: Pose, scene: PlanningScene,
                      gripper_closed: bool = False) -> PlanResult:
         """A collision-free, time-parameterised path from joint state `start` to TCP `goal`."""

@@ -210,9 +210,9 @@ def pull_cube_tool(mv: Mover) -> None:
                    cube[1, 3] - 0.06, float(env.height) / 2 + 0.004]
     above = translated(goal, [0, 0, 0.045])
     pull = cube[0, 3] + 0.12  # towards the robot until the cube is well inside the success radius
-    # Grasp the handle 4 cm along it (near enough to the centre of mass to hold it level),
+    # Grasp the handle 5 cm along it (near enough to the centre of mass to hold it level),
     # leaning back if the hook must go beyond a top-down hand's reach.
-    top_down = top_down_grasp((tool @ np.array([0.04, 0.0, 0.0, 1.0]))[:3], tool[:3, 1], x_ref)
+    top_down = top_down_grasp((tool @ np.array([0.05, 0.0, 0.0, 1.0]))[:3], tool[:3, 1], x_ref)
     grasp = _lean_for_reach(mv, top_down, tool, tool[:3, 0],
                             [above, goal, translated(goal, [-pull, 0, 0])])
     _grasp_and_lift(mv, grasp, lift=0.08)

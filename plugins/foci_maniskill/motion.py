@@ -86,10 +86,26 @@ class Mover:
 
     def move_free(self, goal: np.ndarray, settle: int = 2, closed: bool | None = None) -> None:
         """A collision-free joint-space path to the 4x4 TCP pose `goal`, for moves through free
-        space, where the wrist may have to turn further than a Cartesian path allows."""
+        space, where the wrist may have to turn further than a Cartesian path allows.
+
+        The goal configuration is the IK solution needing the least joint travel, of those
+        seeded from here and from here with the wrist turned: an arbitrary solution can sit
+        near a joint limit and leave no room for the straight moves that follow."""
         closed = self.sim.gripper_closed() if closed is None else closed
-        result = self.planner.plan_to_pose(self.q, Pose(np.asarray(goal, float)), self._scene(),
-                                           gripper_closed=closed)
+        q0, target = self.q, Pose(np.asarray(goal, float))
+        seeds = [q0]
+        for turn in (np.pi / 2, -np.pi / 2, np.pi, -np.pi):
+            turned = q0.copy()
+            turned[6] += turn
+            seeds.append(turned)
+        solutions = [q for q in (self.planner.inverse_kinematics(target, s) for s in seeds) if q is not None]
+        scene = self._scene()
+        result = None
+        if solutions:
+            q1 = min(solutions, key=lambda q: float(np.max(np.abs(q - q0))))
+            result = self.planner.plan_to_joints(q0, q1, scene, gripper_closed=closed)
+        if result is None or not result.success:  # that one collides: let the planner choose
+            result = self.planner.plan_to_pose(q0, target, scene, gripper_closed=closed)
         if not result.success:
             raise ExpertFailure(f"no free path to {np.round(np.asarray(goal)[:3, 3], 3)}: "
                                 f"{result.failure.value} {result.message}".strip())
