@@ -144,9 +144,15 @@ def peg_insertion(mv: Mover) -> None:
     pre = goal @ back
     mv.move_free(_tcp_for_object(mv, "peg", pre))
     _servo(mv, "peg", pre, iterations=3)
+    # Push in 5 mm steps, each corrected by the peg's measured pose: a lateral error of the
+    # hole's 3 mm clearance jams the head on the rim, and the arm drifts by that much under
+    # contact; correcting as it goes keeps the head centred.
+    for x in np.arange(back[0, 3] + 0.005, 0.02 + 1e-9, 0.005):  # to 2 cm past the hole's centre
+        step = np.eye(4)
+        step[0, 3] = x
+        _servo(mv, "peg", goal @ step, iterations=1)
     push = np.eye(4)
-    push[0, 3] = 0.02  # head 2 cm past the hole's centre; the check needs >= -1.5 cm
-    _shift_with_object(mv, "peg", pre, goal @ push, speed=0.04)
+    push[0, 3] = 0.02  # the check needs the head >= -1.5 cm from the hole's centre
     _servo(mv, "peg", goal @ push, iterations=2)  # friction in the hole holds the peg back
 
 

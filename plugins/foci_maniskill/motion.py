@@ -18,6 +18,9 @@ from foci_core.se3 import Pose
 from foci_core.types import GRIPPER, CollisionObject, JointTrajectory, PlanningScene
 
 
+JOINT_LIMIT_MARGIN = 0.25  # rad a free move's goal configuration keeps from every joint limit
+
+
 class ExpertFailure(RuntimeError):
     """The expert could not produce a motion (no IK on the path, no free path); the demo fails."""
 
@@ -102,7 +105,11 @@ class Mover:
         scene = self._scene()
         result = None
         if solutions:
-            q1 = min(solutions, key=lambda q: float(np.max(np.abs(q - q0))))
+            lower, upper = self.sim.joint_limits()
+            margin = [float(np.min(np.minimum(q - lower, upper - q))) for q in solutions]
+            # a wrist parked at its limit leaves no room for the straight moves that follow
+            roomy = [q for q, m in zip(solutions, margin) if m >= JOINT_LIMIT_MARGIN] or solutions
+            q1 = min(roomy, key=lambda q: float(np.max(np.abs(q - q0))))
             result = self.planner.plan_to_joints(q0, q1, scene, gripper_closed=closed)
         if result is None or not result.success:  # that one collides: let the planner choose
             result = self.planner.plan_to_pose(q0, target, scene, gripper_closed=closed)

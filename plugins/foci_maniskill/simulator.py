@@ -198,6 +198,11 @@ class ManiSkillSimulator(Simulator):
     def qpos(self) -> np.ndarray:
         return self.env.agent.robot.get_qpos()[0, :ARM_DOF].cpu().numpy().astype(float)
 
+    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper limits of the arm joints (rad)."""
+        limits = self.env.agent.robot.get_qlimits()[0, :ARM_DOF].cpu().numpy().astype(float)
+        return limits[:, 0], limits[:, 1]
+
     def tcp_pose(self) -> Pose:
         return _pose_of(self.env.agent.tcp.pose.raw_pose)
 
