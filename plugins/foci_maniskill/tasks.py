@@ -78,7 +78,8 @@ RUNTIMES: dict[str, TaskRuntime] = {r.spec.name: r for r in [
     _task("turn-tap", "FociTurnTap-v1", "Turn the tap's lever handle counter-clockwise.",
           [_grasp("tap_handle", "tap handle", "grasp"),
            SubtaskSpec(OOI, "tap_handle", "tap_base", "turn the tap handle", "open")],
-          {"tap_handle": "tap_handle", "tap_base": "tap_base"}),
+          # the lever (a bar on a square hub, one colour) looks the same turned over about its length
+          {"tap_handle": "tap_handle", "tap_base": "tap_base"}, symmetries={"tap_handle": "flip-x"}),
 ]}
 
 TASKS: list[TaskSpec] = [r.spec for r in RUNTIMES.values()]
