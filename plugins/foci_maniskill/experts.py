@@ -189,9 +189,9 @@ def _tilted(grasp: np.ndarray, angle: float) -> np.ndarray:
 
 def _lean_for_reach(mv: Mover, top_down: np.ndarray, obj: np.ndarray, forward: np.ndarray,
                     object_goals: list[np.ndarray]) -> np.ndarray:
-    """The grasp of `obj` (now at `obj`) that reaches every one of `object_goals` (poses the object
-    must take while held): `top_down` itself, else `top_down` leaning the fingers towards the
-    world direction `forward` as little as needed. Leaning keeps the wrist nearer the robot,
+    """The grasp of the object now at pose `obj` that reaches every one of `object_goals` (poses
+    the object must take while held): `top_down` itself, else `top_down` leaning the fingers
+    towards the world direction `forward` as little as needed. Leaning keeps the wrist nearer the robot,
     which reaches further at table height. The grasp offset is known before grasping."""
     lean = 1.0 if top_down[:3, 0] @ forward > 0 else -1.0
     for angle in np.radians([0.0, 15.0, 30.0, 45.0]):
