@@ -2,6 +2,10 @@
 time; physics steps per second.
 
     python benchmarks/simulation.py [--seeds 100] [--tasks stack-cube,peg-insertion] [--json]
+        [--object-scale 1.2 | --object-scale 0.8,1.2]
+
+`--object-scale` runs the experts under the object-scale perturbation: one factor, or a range
+drawn per episode (each episode then rebuilds its scene, which the seconds per demo include).
 
 Seconds per demo exclude the one-time shader warm-up (the first camera frame of the process),
 which is measured and reported on its own.
@@ -23,14 +27,17 @@ def main() -> None:
     parser.add_argument("--tasks", default="", help="comma-separated; default: every task with an expert")
     parser.add_argument("--frames", type=int, default=10, help="camera frames to time")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--object-scale", default="1", help="a factor, or min,max drawn per episode")
     args = parser.parse_args()
+    scale = [float(v) for v in args.object_scale.split(",")]
 
+    from foci_maniskill.config import ManiSkillConfig
     from foci_maniskill.experts import EXPERTS
     from foci_maniskill.simulator import ManiSkillSimulator
     from foci_maniskill.tasks import RUNTIMES
 
     names = [t for t in args.tasks.split(",") if t] or list(EXPERTS)
-    sim = ManiSkillSimulator()
+    sim = ManiSkillSimulator(ManiSkillConfig(perturbations={"object_scale": scale[0] if len(scale) == 1 else scale}))
     t0 = time.perf_counter()
     sim.reset(RUNTIMES[names[0]].spec, 0)
     warmup = time.perf_counter() - t0
@@ -67,7 +74,7 @@ def main() -> None:
                      "success_rate": ok / args.seeds, "failed_seeds": failures,
                      "median_s_per_demo": statistics.median(seconds), "max_s_per_demo": max(seconds)})
     sim.close()
-    result = {"warmup_s": warmup, "camera": {"width": sim.config.camera.width,
+    result = {"object_scale": scale, "warmup_s": warmup, "camera": {"width": sim.config.camera.width,
                                               "height": sim.config.camera.height,
                                               "median_frame_s": statistics.median(frame_times)},
               "sim_steps_per_s": steps_per_s, "tasks": rows}

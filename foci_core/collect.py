@@ -42,10 +42,14 @@ def file_info(task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], dict[s
     meta = demos[0].meta if demos else {}
     versions = {k: str(meta.get(k, "")) for k in ("mani_skill", "sapien")}
     control_mode = meta.get("control_mode", "")
-    env_info = {"env_id": task.env_id, "task": task.name, "robot": task.robot, "control_mode": control_mode,
-                "max_episode_steps": 100_000,
+    # the env the demos ran in (a scaled variant under the object-scale perturbation) and its
+    # kwargs, where every demo shares them (each demo's meta keeps its own)
+    kwargs = [d.meta.get("env_kwargs", {}) for d in demos]
+    shared = {k: v for k, v in (kwargs[0] if kwargs else {}).items() if all(kw.get(k) == v for kw in kwargs)}
+    env_info = {"env_id": meta.get("env_id", task.env_id), "task": task.name, "robot": task.robot,
+                "control_mode": control_mode, "max_episode_steps": 100_000,
                 "env_kwargs": {"obs_mode": "none", "control_mode": control_mode, "sim_backend": "physx_cpu",
-                               "robot_uids": meta.get("robot_uid", "")}}
+                               "robot_uids": meta.get("robot_uid", ""), **shared}}
     return env_info, versions
 
 

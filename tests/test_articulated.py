@@ -46,7 +46,8 @@ def test_success_needs_the_joint_moved_past_the_threshold(sim, task):
     assert not sim.success()
     start = float(_articulation(env).get_qpos()[0, 0])
     if task == "open-drawer":
-        below, above = art.DRAWER_SUCCESS_OPENING - 0.01, art.DRAWER_SUCCESS_OPENING + 0.01
+        opening = art.DRAWER_SUCCESS_FRACTION * art.DRAWER_TRAVEL
+        below, above = opening - 0.01, opening + 0.01
     else:
         below, above = start + art.TAP_SUCCESS_TURN - 0.05, start + art.TAP_SUCCESS_TURN + 0.05
     _set_joint(env, below)

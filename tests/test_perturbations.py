@@ -1,11 +1,13 @@
-"""Robustness perturbations of the `maniskill` simulator: distractors, table height, camera pose,
-depth noise. Each must change the scene the way it says, the same way for the same seed, and
+"""Robustness perturbations of the `maniskill` simulator: distractors, table height, object
+scale, camera pose, depth noise. Each must change the scene the way it says, the same way for the same seed, and
 leave the task solvable."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import sapien
+import torch
 
 pytestmark = pytest.mark.sim
 
@@ -115,5 +117,61 @@ def test_bad_perturbation_values_are_refused():
         ManiSkillConfig(perturbations={"distractor_half_size": (0.05, 0.01)})
     with pytest.raises(ValidationError, match="table_height_offset"):
         ManiSkillConfig(perturbations={"table_height_offset": 0.5})
+    with pytest.raises(ValidationError, match="object_scale"):
+        ManiSkillConfig(perturbations={"object_scale": 2.0})
+    with pytest.raises(ValidationError, match="object_scale"):
+        ManiSkillConfig(perturbations={"object_scale": (1.2, 0.9)})
     with pytest.raises(ValidationError, match="extra"):
-        ManiSkillConfig(perturbations={"object_scale": 1.2})
+        ManiSkillConfig(perturbations={"lighting": 0.5})
+
+
+def _world_min_z(sim, name):
+    mesh, pose = sim.object_mesh(name), sim.object_poses()[name]
+    return float((mesh.vertices @ pose.matrix[:3, :3].T)[:, 2].min() + pose.translation[2])
+
+
+def test_object_scale_rebuilds_the_objects_and_the_success_check_uses_it():
+    spec = _spec("stack-cube")
+    sim = _sim(object_scale=1.25)
+    try:
+        demo = sim.expert_demo(spec, seed=3)
+        assert demo.success, demo.meta.get("expert_failure", "task check failed")
+        assert demo.meta["env_id"] == "FociScaledStackCube-v1"
+        assert demo.meta["env_kwargs"] == {"object_scale": 1.25}
+        for name in spec.objects:
+            np.testing.assert_allclose(np.ptp(demo.meshes[name].vertices, axis=0), 0.05, atol=1e-6)
+        sim.reset(spec, seed=3)
+        assert abs(_world_min_z(sim, "cube_a")) < 2e-3  # set down on the table, not sunk into it
+        env, b = sim.env, sim.object_poses()["cube_b"].translation
+        # cube A on cube B at the scaled height counts, at the shipped 4 cm it does not
+        for height, stacked in ((0.05, True), (0.04, False)):
+            env.cubeA.set_pose(sapien.Pose(p=[b[0], b[1], b[2] + height]))
+            assert sim.success() is stacked, height
+    finally:
+        sim.close()
+
+
+def test_object_scale_range_draws_per_episode_and_repeats_by_seed():
+    spec = _spec("open-drawer")
+    sim = _sim(object_scale=(0.75, 0.85))
+    try:
+        scales, extents = {}, {}
+        for seed in (0, 1, 0):
+            sim.reset(spec, seed)
+            scale = sim.env.object_scale
+            assert 0.75 <= scale <= 0.85
+            assert scales.setdefault(seed, scale) == scale
+            extent = np.ptp(sim.object_mesh("cabinet").vertices, axis=0)
+            assert extents.setdefault(seed, extent) is extent or np.allclose(extents[seed], extent)
+        assert scales[0] != scales[1]
+        # the cabinet's 14 cm height, scaled; the drawer's success needs 60 % of its scaled travel
+        np.testing.assert_allclose(extents[0][2], 0.14 * scales[0], atol=1e-6)
+        from foci_maniskill.articulated import DRAWER_SUCCESS_FRACTION, DRAWER_TRAVEL
+
+        needed = DRAWER_SUCCESS_FRACTION * DRAWER_TRAVEL * scales[0]
+        art = sim.env.cabinet_articulation
+        for opening, opened in ((needed - 0.005, False), (needed + 0.005, True)):
+            art.set_qpos(torch.tensor([[opening]], dtype=torch.float32))
+            assert sim.success() is opened, opening
+    finally:
+        sim.close()

@@ -9,6 +9,10 @@ pose and size, so the rendered depth lies on the link's collision mesh (which Fo
 the object's mesh). No cylinders: ManiSkill's `get_component_mesh` builds them along z while
 PhysX cylinders run along x, so their reported mesh would be turned.
 
+`object_scale` (the object-scale perturbation) scales the bodies: the cabinet, the drawer and its
+travel; the tap's foot, column, hub and lever length. What the hand holds keeps its size (the
+handle bar, its posts and standoff; the lever's section), as handles are sized to hands.
+
 Layout: the Foci front camera looks from +x (the far side of the table) towards the robot base
 at x = -0.615. A drawer front facing the robot would face away from that camera, so the cabinet
 stands to the robot's left (+y) with its drawer front facing the middle of the table and turned
@@ -32,6 +36,8 @@ from mani_skill.utils.registration import register_env
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.pose import Pose
 
+from .scaled import ObjectScale
+
 ROBOT_BASE = [-0.615, 0.0, 0.0]  # ManiSkill's usual Panda base on the table scene
 
 # ---------------------------------------------------------------------------------- drawer
@@ -39,7 +45,7 @@ CABINET_DEPTH, CABINET_WIDTH, CABINET_HEIGHT = 0.24, 0.26, 0.14  # outer size (x
 PANEL = 0.012  # cabinet wall thickness
 GAP = 0.005  # clearance between drawer and cabinet walls
 DRAWER_TRAVEL = 0.20  # prismatic joint range [0, travel]
-DRAWER_SUCCESS_OPENING = 0.6 * DRAWER_TRAVEL  # 0.12 m: "open" means at least 60 % of the travel
+DRAWER_SUCCESS_FRACTION = 0.6  # "open" means at least 60 % of the travel (0.12 m at scale 1)
 # Bar centre in front of the drawer front: the open inner finger (2.6 cm thick, 4-6.6 cm from
 # the TCP) fits between the bar and the front.
 HANDLE_STANDOFF = 0.075
@@ -84,7 +90,7 @@ def _yaw_pose(x: float, y: float, yaw: float) -> Pose:
                                q=torch.tensor(np.array([euler2quat(0, 0, yaw)]), dtype=torch.float32))
 
 
-class _TableArticulationEnv(BaseEnv):
+class _TableArticulationEnv(ObjectScale, BaseEnv):
     """Shared set-up: the table scene, the Panda at ManiSkill's usual pose, cameras, CPU sim."""
 
     SUPPORTED_ROBOTS = ["panda"]
@@ -131,7 +137,7 @@ class OpenDrawerEnv(_TableArticulationEnv):
 
     Randomised per seed: cabinet centre x in [-0.15, -0.09], y in [0.28, 0.33]; yaw so that the
     front faces -y turned 20-45 deg towards +x; the drawer starts 0-1.5 cm open.
-    Success: the drawer is open by at least 0.12 m (60 % of its travel).
+    Success: the drawer is open by at least 60 % of its travel (0.12 m at scale 1).
     """
 
     def _load_scene(self, options: dict):
@@ -141,7 +147,11 @@ class OpenDrawerEnv(_TableArticulationEnv):
 
         cabinet = builder.create_link_builder()
         cabinet.set_name("cabinet")
-        d, w, h, t = CABINET_DEPTH / 2, CABINET_WIDTH / 2, CABINET_HEIGHT, PANEL
+        k = self.object_scale
+        d, w, h, t = k * CABINET_DEPTH / 2, k * CABINET_WIDTH / 2, k * CABINET_HEIGHT, PANEL
+        self.drawer_travel = k * DRAWER_TRAVEL
+        self.cabinet_half_depth = d
+        handle_height = h - (CABINET_HEIGHT - HANDLE_HEIGHT)  # as far below the top as shipped
         _add_box(cabinet, [0, 0, t / 2], [d, w, t / 2], WOOD)  # bottom
         _add_box(cabinet, [0, 0, h - t / 2], [d, w, t / 2], WOOD)  # top
         for side in (1, -1):
@@ -164,14 +174,14 @@ class OpenDrawerEnv(_TableArticulationEnv):
         _add_box(drawer, [d - front_t / 2, 0, (z0 + z1) / 2], [front_t / 2, inner_w, (z1 - z0) / 2], DRAWER_COLOR)
         # Bar handle fused into the drawer link: a bar along y on two posts, with grippy contact.
         bar_x = d + HANDLE_STANDOFF
-        _add_box(drawer, [bar_x, 0, HANDLE_HEIGHT], [HANDLE_THICKNESS / 2, HANDLE_LENGTH / 2, HANDLE_THICKNESS / 2],
+        _add_box(drawer, [bar_x, 0, handle_height], [HANDLE_THICKNESS / 2, HANDLE_LENGTH / 2, HANDLE_THICKNESS / 2],
                  METAL, friction=1.0)
         post_len = HANDLE_STANDOFF - HANDLE_THICKNESS / 2
         for side in (1, -1):
-            _add_box(drawer, [d + post_len / 2, side * HANDLE_POST_Y, HANDLE_HEIGHT],
+            _add_box(drawer, [d + post_len / 2, side * HANDLE_POST_Y, handle_height],
                      [post_len / 2, HANDLE_POST / 2, HANDLE_POST / 2], METAL)
         drawer.set_joint_name("drawer_slide")
-        drawer.set_joint_properties(type="prismatic", limits=[[0.0, DRAWER_TRAVEL]],
+        drawer.set_joint_properties(type="prismatic", limits=[[0.0, self.drawer_travel]],
                                     pose_in_parent=sapien.Pose(), pose_in_child=sapien.Pose(),
                                     friction=0.3, damping=8.0)
 
@@ -179,7 +189,7 @@ class OpenDrawerEnv(_TableArticulationEnv):
         self.cabinet = self.cabinet_articulation.links_map["cabinet"]
         self.drawer = self.cabinet_articulation.links_map["drawer"]
         # Privileged geometry for the scripted expert, in the drawer link's frame.
-        self.handle_center_local = np.array([bar_x, 0.0, HANDLE_HEIGHT])
+        self.handle_center_local = np.array([bar_x, 0.0, handle_height])
         self.drawer_axis_local = np.array([1.0, 0.0, 0.0])
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
@@ -197,9 +207,9 @@ class OpenDrawerEnv(_TableArticulationEnv):
         """World xy points the drawer and its handle pass through when pulled fully open (kept
         free of distractor objects)."""
         pose = self.drawer.pose.to_transformation_matrix()[0].cpu().numpy()
-        front = CABINET_DEPTH / 2 + HANDLE_STANDOFF
+        front = self.cabinet_half_depth + HANDLE_STANDOFF
         return [(pose @ np.array([front + s, y, 0.0, 1.0]))[:2]
-                for s in np.linspace(0.0, DRAWER_TRAVEL, 5) for y in (-HANDLE_LENGTH / 2, HANDLE_LENGTH / 2)]
+                for s in np.linspace(0.0, self.drawer_travel, 5) for y in (-HANDLE_LENGTH / 2, HANDLE_LENGTH / 2)]
 
     @property
     def drawer_opening(self) -> torch.Tensor:
@@ -207,7 +217,7 @@ class OpenDrawerEnv(_TableArticulationEnv):
 
     def evaluate(self):
         opening = self.drawer_opening
-        return {"opening": opening, "success": opening >= DRAWER_SUCCESS_OPENING}
+        return {"opening": opening, "success": opening >= DRAWER_SUCCESS_FRACTION * self.drawer_travel}
 
 
 @register_env("FociTurnTap-v1", max_episode_steps=500)
@@ -233,23 +243,26 @@ class TurnTapEnv(_TableArticulationEnv):
 
         base = builder.create_link_builder()
         base.set_name("tap_base")
-        fx, fy, fz = (v / 2 for v in TAP_FOOT)
+        k = self.object_scale
+        fx, fy, fz = (k * v / 2 for v in TAP_FOOT)
         _add_box(base, [0, 0, fz], [fx, fy, fz], METAL)
-        column_half = (TAP_COLUMN_TOP - TAP_FOOT[2]) / 2
-        _add_box(base, [0, 0, TAP_FOOT[2] + column_half], [TAP_COLUMN_HALF_WIDTH] * 2 + [column_half], METAL)
+        column_top, pivot_height = k * TAP_COLUMN_TOP, k * TAP_PIVOT_HEIGHT
+        column_half = (column_top - 2 * fz) / 2
+        _add_box(base, [0, 0, 2 * fz + column_half], [k * TAP_COLUMN_HALF_WIDTH] * 2 + [column_half], METAL)
         # Spout towards the base's -y, below the lever and outside its sweep.
-        _add_box(base, [0, -0.045, 0.075], [0.012, 0.03, 0.01], METAL)
+        _add_box(base, [0, -0.045 * k, 0.075 * k], [0.012 * k, 0.03 * k, 0.01 * k], METAL)
 
         handle = builder.create_link_builder(base)
         handle.set_name("tap_handle")
-        _add_box(handle, [0, 0, 0], [TAP_HUB_HALF_WIDTH] * 2 + [TAP_HUB_HEIGHT / 2], RED)
-        _add_box(handle, [LEVER_LENGTH / 2, 0, 0], [LEVER_LENGTH / 2, LEVER_WIDTH / 2, LEVER_HEIGHT / 2], RED,
-                 friction=1.0)
+        self.lever_length = k * LEVER_LENGTH
+        _add_box(handle, [0, 0, 0], [k * TAP_HUB_HALF_WIDTH] * 2 + [k * TAP_HUB_HEIGHT / 2], RED)
+        _add_box(handle, [self.lever_length / 2, 0, 0], [self.lever_length / 2, LEVER_WIDTH / 2, LEVER_HEIGHT / 2],
+                 RED, friction=1.0)
         # SAPIEN revolute joints turn about the joint frame's x axis: put that axis on +z.
         x_to_z = euler2quat(0, -np.pi / 2, 0)
         handle.set_joint_name("tap_hinge")
         handle.set_joint_properties(type="revolute", limits=[list(TAP_LIMITS)],
-                                    pose_in_parent=sapien.Pose(p=[0, 0, TAP_PIVOT_HEIGHT], q=x_to_z),
+                                    pose_in_parent=sapien.Pose(p=[0, 0, pivot_height], q=x_to_z),
                                     pose_in_child=sapien.Pose(q=x_to_z), friction=0.05, damping=0.5)
 
         self.tap = builder.build(name="tap", fix_root_link=True)
@@ -257,7 +270,7 @@ class TurnTapEnv(_TableArticulationEnv):
         self.tap_handle = self.tap.links_map["tap_handle"]
         self.start_angle = torch.zeros(1)
         # Privileged geometry for the scripted expert, in the handle link's frame.
-        self.lever_grasp_local = np.array([LEVER_GRASP_RADIUS, 0.0, 0.0])
+        self.lever_grasp_local = np.array([k * LEVER_GRASP_RADIUS, 0.0, 0.0])
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
@@ -274,7 +287,7 @@ class TurnTapEnv(_TableArticulationEnv):
     def foci_swept_xy(self) -> list[np.ndarray]:
         """World xy points the lever's tip passes through over its whole range."""
         pose = self.tap_base.pose.to_transformation_matrix()[0].cpu().numpy()
-        return [(pose @ np.array([LEVER_LENGTH * np.cos(a), LEVER_LENGTH * np.sin(a), 0.0, 1.0]))[:2]
+        return [(pose @ np.array([self.lever_length * np.cos(a), self.lever_length * np.sin(a), 0.0, 1.0]))[:2]
                 for a in np.linspace(TAP_LIMITS[0], TAP_LIMITS[1], 8)]
 
     @property

@@ -12,7 +12,7 @@ import numpy as np
 
 from .motion import Mover, top_down_grasp, translated
 
-DRAWER_PULL_TO = 0.17  # m of opening the expert aims for (success needs 0.12, the limit is 0.20)
+DRAWER_PULL_TO = 0.85  # of the drawer's travel, the opening the expert aims for (success needs 0.6)
 TAP_TURN_BY = np.deg2rad(80.0)  # the expert's turn (success needs 60 deg)
 TAP_ARC_STEP = np.deg2rad(10.0)  # arc split into chords: 10 deg at 8.5 cm sags by 0.3 mm
 
@@ -45,7 +45,7 @@ def open_drawer(mv: Mover) -> None:
     _reach_down_and_close(mv, grasp)
     opening = float(env.drawer_opening[0])
     # The slide is a straight line, so one straight TCP move along it, slowly for the damping.
-    mv.move(translated(mv.commanded_tcp(), (DRAWER_PULL_TO - opening) * pull_axis), speed=0.08, settle=5)
+    mv.move(translated(mv.commanded_tcp(), (DRAWER_PULL_TO * env.drawer_travel - opening) * pull_axis), speed=0.08, settle=5)
     _release_and_lift(mv)
 
 

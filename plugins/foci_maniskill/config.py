@@ -7,6 +7,8 @@ from pydantic import Field, field_validator
 from foci_core.config import SimulatorConfig
 
 Vec3 = tuple[float, float, float]
+# Object scales the tasks support: beyond these the gripper's 8 cm opening or a task's layout breaks.
+OBJECT_SCALE_LIMITS = (0.7, 1.3)
 
 
 class CameraConfig(SimulatorConfig):
@@ -37,6 +39,19 @@ class PerturbationConfig(SimulatorConfig):
     # The table top this much higher (+) or lower (-) relative to the robot: the robot base is
     # moved by the opposite amount, so the task's own scene and checks stay as they are.
     table_height_offset: float = Field(0.0, ge=-0.1, le=0.1)
+    # The task objects built this many times their shipped size (scaled/articulated envs rebuild
+    # them, and the success checks use the scaled sizes): one factor for every episode, or
+    # [min, max] to draw one per episode, seeded by the episode.
+    object_scale: float | tuple[float, float] = 1.0
+
+    @field_validator("object_scale")
+    @classmethod
+    def _scale_range(cls, v: float | tuple[float, float]) -> float | tuple[float, float]:
+        lo, hi = (v, v) if isinstance(v, (int, float)) else v
+        if not OBJECT_SCALE_LIMITS[0] <= lo <= hi <= OBJECT_SCALE_LIMITS[1]:
+            raise ValueError(f"object_scale must be a factor or [min, max] within "
+                             f"{OBJECT_SCALE_LIMITS[0]}..{OBJECT_SCALE_LIMITS[1]} (min <= max)")
+        return v
 
     @field_validator("distractor_half_size")
     @classmethod

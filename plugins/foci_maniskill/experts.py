@@ -16,7 +16,6 @@ from foci_core.se3 import Pose
 from .motion import ExpertFailure, Mover, best_box_axis, top_down_grasp, translated
 from .articulated_experts import open_drawer, turn_tap
 
-CUBE = 0.04  # edge of the ManiSkill cubes
 
 
 def _m(pose: Pose) -> np.ndarray:
@@ -83,10 +82,15 @@ def _place(mv: Mover, obj: str, goal_pos: np.ndarray, align_to: np.ndarray | Non
     mv.move(translated(mv.commanded_tcp(), [0, 0, 0.06]), speed=0.15)
 
 
+def _cube_edge(env) -> float:
+    """The cubes' edge (4 cm as shipped; other sizes under the object-scale perturbation)."""
+    return 2.0 * float(env.cube_half_size[0])
+
+
 def stack_cube(mv: Mover) -> None:
     _grasp_and_lift(mv, _cube_grasp(mv, "cube_a"))
     b = _m(mv.sim.object_poses()["cube_b"])
-    _place(mv, "cube_a", b[:3, 3] + [0, 0, CUBE], align_to=b)
+    _place(mv, "cube_a", b[:3, 3] + [0, 0, _cube_edge(mv.sim.env)], align_to=b)
 
 
 def place_sphere(mv: Mover) -> None:
@@ -102,6 +106,7 @@ def place_sphere(mv: Mover) -> None:
 
 
 def stack_pyramid(mv: Mover) -> None:
+    edge = _cube_edge(mv.sim.env)
     _grasp_and_lift(mv, _cube_grasp(mv, "cube_a"))
     poses = mv.sim.object_poses()
     a, b = _m(poses["cube_a"]), _m(poses["cube_b"])
@@ -112,19 +117,19 @@ def stack_pyramid(mv: Mover) -> None:
     c_xy = _m(poses["cube_c"])[:2, 3]
 
     def score(f: np.ndarray) -> float:
-        spot = b[:2, 3] + f[:2] * (CUBE + 0.002)
+        spot = b[:2, 3] + f[:2] * (edge + 0.002)
         blocked = np.linalg.norm(spot - c_xy) < 0.075  # the spot, or the fingers there, hit C
         return float(f @ (a[:3, 3] - b[:3, 3])) - (10.0 if blocked else 0.0)
 
     side = max(faces, key=score)
-    a_goal = b[:3, 3] + side * (CUBE + 0.002)
+    a_goal = b[:3, 3] + side * (edge + 0.002)
     a_goal[2] = b[2, 3]
     _place(mv, "cube_a", a_goal, align_to=b)
     mv.sim.mark_subtask_start()
     _grasp_and_lift(mv, _cube_grasp(mv, "cube_c"), lift=0.12)
     poses = mv.sim.object_poses()
     a, b = _m(poses["cube_a"]), _m(poses["cube_b"])
-    top = 0.5 * (a[:3, 3] + b[:3, 3]) + [0, 0, CUBE]
+    top = 0.5 * (a[:3, 3] + b[:3, 3]) + [0, 0, edge]
     _place(mv, "cube_c", top, align_to=b, hover=0.05)
 
 
@@ -210,11 +215,13 @@ def pull_cube_tool(mv: Mover) -> None:
     half_hook, handle = float(env.hook_length) / 2, float(env.handle_length)
     # Tool frame: handle along +x from the origin, hook at the far end on the +y side.
     # Put the hook's inner face 1.5 cm beyond the cube, the cube inside the hook's width.
+    # (The hook spans y in [0, 2 width]; the cube's centre goes at 1.2 widths, 6 cm as shipped.)
     hook_inner_x = handle - 2 * half_hook
+    cube_half = float(env.cube_half_size)
     goal = np.eye(4)
-    goal[:3, 3] = [cube[0, 3] + float(env.cube_half_size) + 0.015 - hook_inner_x,
-                   cube[1, 3] - 0.06, float(env.height) / 2 + 0.004]
-    above = translated(goal, [0, 0, 0.045])
+    goal[:3, 3] = [cube[0, 3] + cube_half + 0.015 - hook_inner_x,
+                   cube[1, 3] - 1.2 * float(env.width), float(env.height) / 2 + 0.004]
+    above = translated(goal, [0, 0, 2 * cube_half + 0.005])  # the tool's bottom clears the cube
     pull = cube[0, 3] + 0.12  # towards the robot until the cube is well inside the success radius
     # Grasp the handle 5 cm along it (near enough to the centre of mass to hold it level),
     # leaning back if the hook must go beyond a top-down hand's reach.

@@ -1,4 +1,5 @@
-"""Scene perturbations for robustness studies: distractor objects and the table's height.
+"""Scene perturbations for robustness studies: distractor objects, the table's height and the
+size the task objects are built at (the scaled envs themselves are in `scaled.py`).
 
 Applied after each reset, on top of the task's own randomisation, from a generator seeded by the
 episode seed, so the same seed gives the same perturbed scene. (The camera offsets live with
@@ -14,6 +15,7 @@ from .config import PerturbationConfig
 
 DISTRACTOR_PREFIX = "foci_distractor_"
 _STREAM = 4_243  # keeps the distractor draws independent of the task's own randomisation
+_SCALE_STREAM = 4_244
 # The part of the table the arm works over (world x, y), where distractors get in the way.
 TABLE_REGION = ((-0.25, 0.25), (-0.35, 0.35))
 
@@ -28,7 +30,20 @@ class Perturber:
 
     @property
     def active(self) -> bool:
-        return self.config.distractors > 0 or self.config.table_height_offset != 0.0
+        return self.config.distractors > 0 or self.config.table_height_offset != 0.0 or self.scales
+
+    @property
+    def scales(self) -> bool:
+        """Whether the task objects are built at another size than shipped."""
+        return self.config.object_scale != 1.0
+
+    def object_scale(self, seed: int) -> float:
+        """The scale of episode `seed`: the fixed factor, or a draw from [min, max] seeded by it
+        (rounded to 0.1 %, so that nearby draws do not rebuild the scene for nothing)."""
+        scale = self.config.object_scale
+        if isinstance(scale, (int, float)):
+            return float(scale)
+        return round(float(np.random.default_rng([int(seed), _SCALE_STREAM]).uniform(*scale)), 3)
 
     def apply(self, env, seed: int, keep_away: list[tuple[np.ndarray, float]]) -> None:
         """Perturb the freshly reset `env`; `keep_away` are (world xy, radius) discs to leave free

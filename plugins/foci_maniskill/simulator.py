@@ -82,12 +82,25 @@ class ManiSkillSimulator(Simulator):
                               f"it runs: {', '.join(sorted(RUNTIMES))}")
         return runtime
 
-    def _open(self, runtime: TaskRuntime) -> None:
+    def _env_id(self, runtime: TaskRuntime) -> str:
+        """The env to make: the task's own, or its scaled variant under the object-scale perturbation."""
+        env_id = runtime.spec.env_id
+        if not self._perturber.scales or env_id.startswith("Foci"):  # Foci's envs scale themselves
+            return env_id
+        from .scaled import SCALED_ENV_IDS
+
+        if env_id not in SCALED_ENV_IDS:
+            raise PluginError(f"task '{runtime.spec.name}' ({env_id}) has no scaled variant, so "
+                              "perturbations.object_scale must be 1 for it")
+        return SCALED_ENV_IDS[env_id]
+
+    def _open(self, runtime: TaskRuntime, scale: float) -> None:
         if self._runtime is not None and self._runtime.spec.env_id == runtime.spec.env_id:
             return
         self.close()
-        self._env = backend.open_env(runtime.spec.env_id, render_device=self.config.render_device,
-                                     robot_uids=runtime.robot_uid, max_episode_steps=100_000)
+        kwargs = {"object_scale": scale} if self._perturber.scales else {}
+        self._env = backend.open_env(self._env_id(runtime), render_device=self.config.render_device,
+                                     robot_uids=runtime.robot_uid, max_episode_steps=100_000, **kwargs)
         self._runtime = runtime
 
     @property
@@ -117,8 +130,13 @@ class ManiSkillSimulator(Simulator):
     # ------------------------------------------------------------------ episode
     def reset(self, task: TaskSpec, seed: int) -> Observation:
         runtime = self._runtime_for(task)
-        self._open(runtime)
-        self._env.reset(seed=int(seed))
+        scale = self._perturber.object_scale(seed)
+        self._open(runtime, scale)
+        if self._perturber.scales and self.env.object_scale != scale:  # rebuild the objects at this size
+            self.env.object_scale = scale
+            self._env.reset(seed=int(seed), options={"reconfigure": True})
+        else:
+            self._env.reset(seed=int(seed))
         self._perturber.apply(self.env, seed, self._keep_free())
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
@@ -285,7 +303,8 @@ class ManiSkillSimulator(Simulator):
                     observations=dict(self._observations), success=self.success(),
                     meshes={n: self.object_mesh(n) for n in self._runtime.actors},
                     actions=np.array(self._actions, np.float32).reshape(len(self._actions), ARM_DOF + 1),
-                    meta={"env_id": task.env_id, "robot_uid": self._runtime.robot_uid,
+                    meta={"env_id": self._env_id(self._runtime), "robot_uid": self._runtime.robot_uid,
+                          **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
                           "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
                           "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),
                           "events": [[int(i), e] for i, e in self._events],

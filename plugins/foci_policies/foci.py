@@ -39,7 +39,7 @@ class FociPolicy(Policy):
         super().__init__(config)
         self.predictors: dict[str, Any] = {}
         self._executor: Executor | None = None
-        self._meshes: dict[tuple[str, str], Mesh] = {}
+        self._meshes: dict[tuple[str, int, str], Mesh] = {}
 
     # ------------------------------------------------------------------ configs
     def model_config(self) -> dict[str, Any]:
@@ -61,10 +61,12 @@ class FociPolicy(Policy):
                              symmetries=task.symmetries)
 
     def _mesh(self, simulator: Simulator, task: TaskSpec, seed: int, name: str) -> Mesh | None:
-        """The object's mesh (known-model assumption, as with FoundationPose in the paper)."""
+        """The object's mesh in the scene of episode `seed` (known-model assumption, as with
+        FoundationPose in the paper): objects can differ per seed (PegInsertionSide's sizes, the
+        object-scale perturbation), so the cache is per seed."""
         if name == GRIPPER:
             return None
-        key = (task.name, name)
+        key = (task.name, int(seed), name)
         if key not in self._meshes:
             try:
                 self._meshes[key] = simulator.object_mesh(name)
@@ -81,7 +83,8 @@ class FociPolicy(Policy):
         if not demos:
             raise FociError(f"no demos to train task '{task.name}' on")
         simulator = self.parts.simulator
-        simulator.reset(task, demos[0].seed)  # meshes of this task's objects
+        if not all(d.meshes for d in demos):  # the simulator's meshes stand in for missing ones
+            simulator.reset(task, demos[0].seed)
         samples = self._builder(simulator, task, demos[0].seed).for_demos(demos, task)
         paths = train_interactions(samples, self.model_config(), self.config.training, out_dir / "models",
                                    progress=progress)
@@ -114,6 +117,7 @@ class FociPolicy(Policy):
         if not self.predictors:
             raise FociError("the foci policy has no model: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
+        self._meshes = {k: m for k, m in self._meshes.items() if k[1] != int(seed)}  # this scene's, fresh
         executor = self.executor(simulator)
         builder = self._builder(simulator, task, seed)
         check = PoseCheck()

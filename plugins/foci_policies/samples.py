@@ -82,12 +82,14 @@ class SampleBuilder:
         self.gripper = gripper_cloud(gripper_points)
         self.rng = np.random.default_rng(seed)
 
-    def object_cloud(self, observation: Observation, name: str) -> tuple[np.ndarray, Pose] | None:
-        """(canonical cloud, estimated pose) of `name`, or None when the camera did not see it."""
+    def object_cloud(self, observation: Observation, name: str,
+                     mesh: Mesh | None = None) -> tuple[np.ndarray, Pose] | None:
+        """(canonical cloud, estimated pose) of `name`, or None when the camera did not see it.
+        `mesh` is the object's model when the caller has it (a demo's own), else the lookup's."""
         points = observation.clouds.get(name)
         if points is None or len(points) < 10:
             return None
-        estimate = self.estimator.estimate(observation, name, self.meshes(name))
+        estimate = self.estimator.estimate(observation, name, mesh if mesh is not None else self.meshes(name))
         if estimate.confidence <= 0:
             return None
         pose = symmetric_representative(estimate.pose, self.symmetries.get(name))
@@ -99,20 +101,22 @@ class SampleBuilder:
             raise FociError(f"demo {demo.task} seed {demo.seed} has {len(demo.subtask_ends)} subtask ends; "
                             f"task '{task.name}' has {len(task.subtasks)} subtasks")
         samples = []
+        # The demo's own meshes: objects may differ per seed (PegInsertionSide sizes, scale perturbation).
+        own = demo.meshes or {}
         for segment in self.segmenter.segment(demo, task):
             recorded = relative_waypoints(demo, segment, self.horizon)
             for step in sorted(demo.observations):
                 if step > segment.t_start:
                     continue  # only what the policy could see before the interaction starts
                 obs = demo.observations[step]
-                target = self.object_cloud(obs, segment.target)
+                target = self.object_cloud(obs, segment.target, own.get(segment.target))
                 if target is None:
                     continue
                 target_cloud, target_pose = target
                 if segment.kind == InteractionKind.GOI:
                     source_cloud, source_pose = self.gripper, obs.tcp_pose
                 else:
-                    source = self.object_cloud(obs, segment.source)
+                    source = self.object_cloud(obs, segment.source, own.get(segment.source))
                     if source is None:
                         continue
                     source_cloud, source_pose = source
