@@ -175,3 +175,28 @@ def test_object_scale_range_draws_per_episode_and_repeats_by_seed():
             assert sim.success() is opened, opening
     finally:
         sim.close()
+
+
+@pytest.mark.parametrize("env_id", ["PegInsertionSide-v1", "StackCube-v1"])
+def test_scaled_variant_at_scale_one_is_the_shipped_task(env_id):
+    """The variants rebuild some tasks' objects themselves; at scale 1 they must match ManiSkill's."""
+    from foci_maniskill import backend
+    from foci_maniskill.scaled import SCALED_ENV_IDS
+
+    robot = "panda_wristcam" if env_id.startswith("Peg") else "panda"
+    shipped = backend.open_env(env_id, robot_uids=robot)
+    variant = backend.open_env(SCALED_ENV_IDS[env_id], robot_uids=robot, object_scale=1.0)
+    try:
+        for env in (shipped, variant):
+            env.reset(seed=5)
+        a, b = shipped.unwrapped, variant.unwrapped
+        for name, actor in a.scene.actors.items():
+            np.testing.assert_allclose(b.scene.actors[name].pose.raw_pose.numpy(), actor.pose.raw_pose.numpy(),
+                                       atol=1e-6, err_msg=name)
+        if env_id.startswith("Peg"):
+            np.testing.assert_allclose(b.peg_half_sizes.numpy(), a.peg_half_sizes.numpy())
+            np.testing.assert_allclose(b.box_hole_offsets.p.numpy(), a.box_hole_offsets.p.numpy())
+        assert bool(a.evaluate()["success"][0]) == bool(b.evaluate()["success"][0])
+    finally:
+        shipped.close()
+        variant.close()
