@@ -34,12 +34,21 @@ class RegistrationConfig(PoseEstimatorConfig):
     ransac_hypotheses: int = Field(4, ge=1, description="Best distinct RANSAC poses kept.")
     rotation_grid: int = Field(48, ge=0, description="Extra hypotheses: rotations spread over SO(3) "
                                                     "placed at the observed centroid (0: none).")
+    plane_faces: int = Field(6, ge=0, description="Extra hypotheses: each of this many largest planar model faces "
+                                                  "laid onto the dominant observed planes (0: none).")
     coarse_iterations: int = Field(12, ge=1, description="Coarse (batched) ICP iterations per hypothesis.")
     refine_top: int = Field(4, ge=1, description="Hypotheses refined by the fine ICP.")
     fine_iterations: int = Field(40, ge=1, description="Fine ICP iterations.")
     refinement: Literal["point-to-plane", "gicp"] = Field(
         "gicp", description="Fine ICP: Generalized ICP (open3d) or point-to-plane with normal-compatible "
                             "matches.")
+    polish_margin: float = Field(
+        0.02, ge=0, description="After Generalized ICP, a point-to-plane pass from each result replaces it "
+                                "where it scores better by more than this (0: off).")
+    upright_margin: float = Field(
+        0.02, ge=0, description="Refined poses scoring within this of the best are told apart by "
+                                "how upright they leave the object (its z axis along world +z): "
+                                "what a symmetric-looking view cannot decide (0: off).")
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
     use_camera: bool = Field(True, description="Score coverage and violation from the camera "
                                                "(needs Observation.camera).")

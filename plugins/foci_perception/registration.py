@@ -8,7 +8,11 @@ of rotations placed at the observed centroid (small objects give few, weak featu
 get a batched point-to-plane ICP on a coarse level and are scored; the best are also tried turned
 by the rotations of their bounding box (a box with a hole looks like a cube but for the hole);
 the best few are refined (point-to-plane ICP whose matches must agree in normal direction, or
-open3d's Generalized ICP) and scored again.
+open3d's Generalized ICP, then a point-to-plane pass kept where it scores clearly better) and
+scored again. Plane hypotheses lay each large planar face of the model onto the dominant observed
+planes in four quarter turns: of a mostly hidden object (a drawer inside its cabinet) one face
+may be all that is seen, and the other hypotheses then never come near. Among refined poses that
+score within a small margin, the most upright wins (a view that cannot tell them apart).
 
 The score multiplies *fitness* (share of observed points on the mesh), *coverage* (share of the
 mesh surface the camera would see, inside the image and not behind other observed objects, that
@@ -152,6 +156,7 @@ class _Model:
     envelope: np.ndarray  # (K, 3, 3) rotations mapping the bounding box onto itself
     grid: NearestGrid  # nearest coarse-level point, for the many-start coarse ICP
     palette: np.ndarray | None = None  # (P >= 2, 2) chromaticities of the mesh's colours, or None
+    faces: list[_Plane] | None = None  # large planar faces of the outer surface, largest first
 
     @property
     def voxel(self) -> float:
@@ -218,6 +223,81 @@ def _envelope_rotations(extent: np.ndarray, tolerance: float = 0.05) -> np.ndarr
     permuted = np.abs(np.einsum("kij,j->ki", cube, extent))
     same = np.all(np.abs(permuted - extent) <= tolerance * np.max(extent), axis=1)
     return cube[same]
+
+
+@dataclass
+class _Plane:
+    """A planar patch: outward (model) or camera-facing (scene) normal, the centre of its extent,
+    its principal in-plane axis and its extents along that axis and the one across."""
+
+    normal: np.ndarray
+    centre: np.ndarray
+    axis: np.ndarray
+    extent: np.ndarray  # (2,) along `axis`, along normal x axis
+    points: int
+
+
+def _patch(points: np.ndarray, normal: np.ndarray, trim: float = 0.0) -> _Plane:
+    """The _Plane of coplanar `points` with this normal (principal axis by PCA); the extent
+    leaves out the `trim` share of points at each end (stray points of an observed cloud)."""
+    centroid = points.mean(axis=0)
+    flat = points - centroid
+    flat -= np.outer(flat @ normal, normal)
+    _, _, vt = np.linalg.svd(flat, full_matrices=False)
+    axis = vt[0] - normal * (vt[0] @ normal)
+    axis /= np.linalg.norm(axis)
+    frame = np.stack([axis, np.cross(normal, axis)])
+    uv = flat @ frame.T
+    lo, hi = np.percentile(uv, 100 * trim, axis=0), np.percentile(uv, 100 * (1 - trim), axis=0)
+    return _Plane(normal, centroid + 0.5 * (lo + hi) @ frame, axis, hi - lo, len(points))
+
+
+def _model_faces(points: np.ndarray, normals: np.ndarray, voxel: float, count: int = 6,
+                 min_share: float = 0.03) -> list[_Plane]:
+    """The `count` largest planar faces among outer-surface samples (whose normals are their
+    triangles' normals): samples grouped by normal, then by offset along it."""
+    keys = np.round(normals, 3)
+    _, group = np.unique(keys, axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    out = []
+    for g in range(group.max() + 1):
+        members = np.nonzero(group == g)[0]
+        if len(members) < min_share * len(points):
+            continue
+        normal = normals[members[0]] / np.linalg.norm(normals[members[0]])
+        offset = points[members] @ normal
+        order = np.argsort(offset)
+        breaks = np.nonzero(np.diff(offset[order]) > 0.5 * voxel)[0] + 1
+        for run in np.split(order, breaks):
+            if len(run) >= min_share * len(points):
+                out.append(_patch(points[members[run]], normal))
+    out.sort(key=lambda f: -f.points)
+    return out[:count]
+
+
+def _scene_planes(level: "_Level", count: int = 2, min_share: float = 0.2) -> list[_Plane]:
+    """Up to `count` dominant planes of an observed cloud (deterministic RANSAC seeded by every
+    k-th point and its normal), each taking at least `min_share` of the points."""
+    points, normals = level.points, level.normals
+    left = np.arange(len(points))
+    out = []
+    for _ in range(count):
+        if len(left) < max(10, min_share * len(points)):
+            break
+        seeds = left[:: max(1, len(left) // 100)]
+        n = normals[seeds]
+        dist = np.abs((points[left][None] - points[seeds][:, None]) @ n[..., None])[..., 0]
+        agree = np.abs(normals[left] @ n.T).T > 0.9
+        inlier = (dist < level.voxel) & agree
+        best = int(np.argmax(inlier.sum(axis=1)))
+        members = left[inlier[best]]
+        if len(members) < min_share * len(points):
+            break
+        _, _, vt = np.linalg.svd(points[members] - points[members].mean(axis=0), full_matrices=False)
+        normal = vt[2] if vt[2] @ normals[members].mean(axis=0) > 0 else -vt[2]
+        out.append(_patch(points[members], normal, trim=0.01))
+        left = left[~inlier[best]]
+    return out
 
 
 class NearestGrid:
@@ -399,6 +479,7 @@ class RegistrationEstimator(PoseEstimator):
         rng = np.random.default_rng(cfg.seed)
 
         hypotheses = self._grid_hypotheses(fine.points, model, position)
+        hypotheses += self._plane_hypotheses(fine, model)
         if cfg.global_method != "none":
             scene_features = self._fpfh(fine.cloud, model.voxel)
             if cfg.global_method in ("ransac", "both"):
@@ -420,25 +501,48 @@ class RegistrationEstimator(PoseEstimator):
         hypotheses += self._envelope_variants(best[:2], model, coarse, view, reach)
         best = self._distinct_best(hypotheses, cfg.refine_top, model.voxel)
         half = max(cfg.fine_iterations // 2, 1)
+
+        def nearest(points):
+            _, index = model.fine.tree.query(points.reshape(-1, 3), k=1)
+            return index.reshape(points.shape[:-1]), np.ones(points.shape[:-1], dtype=bool)
+
+        def point_to_plane(transforms, stages):
+            for distance, iterations in stages:
+                transforms = batched_point_to_plane(fine.points, model.fine, nearest, transforms, distance,
+                                                    iterations, fine.normals, oriented)
+            return transforms
+
         if cfg.refinement == "gicp":
             for h in best:
                 h.transform = self._icp(fine, model.fine, h.transform, 3 * model.voxel, half)
                 h.transform = self._icp(fine, model.fine, h.transform, cfg.inlier_distance * model.voxel,
                                         cfg.fine_iterations - half, fine=True)
         else:
-            def nearest(points):
-                _, index = model.fine.tree.query(points.reshape(-1, 3), k=1)
-                return index.reshape(points.shape[:-1]), np.ones(points.shape[:-1], dtype=bool)
-
-            transforms = np.stack([h.transform for h in best])
-            for distance, iterations in ((3 * model.voxel, half), (cfg.inlier_distance * model.voxel,
-                                                                   cfg.fine_iterations - half)):
-                transforms = batched_point_to_plane(fine.points, model.fine, nearest, transforms, distance,
-                                                    iterations, fine.normals, oriented)
+            transforms = point_to_plane(np.stack([h.transform for h in best]),
+                                        ((3 * model.voxel, half), (cfg.inlier_distance * model.voxel,
+                                                                   cfg.fine_iterations - half)))
             for h, transform in zip(best, transforms):
                 h.transform = transform
         self._score(best, fine, model.fine, model.raycaster, view, reach, thin=False)
+        if cfg.refinement == "gicp" and cfg.polish_margin > 0:
+            # Where a model face can slide within the seen surface (a drawer front rolling about
+            # its normal, held only by its handle) Generalized ICP may stop degrees off; matches
+            # that must agree in normal then pull on the edges. Kept only where clearly better;
+            # tried on the two leaders only (it is a local fix, not a new start).
+            best.sort(key=lambda h: -h.score)
+            leaders = best[:2]
+            polished = [_Hypothesis(t, h.origin + "+polish") for h, t in zip(
+                leaders, point_to_plane(np.stack([h.transform for h in leaders]),
+                                        ((cfg.inlier_distance * model.voxel, max(cfg.fine_iterations // 4, 1)),)))]
+            self._score(polished, fine, model.fine, model.raycaster, view, reach, thin=False)
+            best = [p if p.score > h.score + cfg.polish_margin else h for h, p in zip(leaders, polished)] + best[2:]
         winner = max(best, key=lambda h: h.score)
+        if cfg.upright_margin > 0:
+            # A near tie is a view that cannot tell the poses apart (an open-fronted box seen from
+            # the front looks the same upside down); objects usually stand as modelled.
+            close = [h for h in best if h.score >= winner.score - cfg.upright_margin]
+            up = np.array([np.linalg.inv(h.transform)[2, 2] for h in close])
+            winner = max((h for h, u in zip(close, up) if u >= up.max() - 0.1), key=lambda h: h.score)
         pose = Pose(np.linalg.inv(winner.transform))
         confidence = winner.fitness * winner.coverage * (1 - winner.violation) * winner.color
         info = {
@@ -469,6 +573,7 @@ class RegistrationEstimator(PoseEstimator):
         rng = np.random.default_rng(cfg.seed)
         samples, normals = sample_surface(mesh, cfg.model_points, rng)
         samples, normals = _outer_surface(mesh, samples, normals, diameter)
+        faces = _model_faces(samples, normals, voxel, cfg.plane_faces)
         fine, coarse = _level(samples, voxel, normals), _level(samples, 2 * voxel, normals)
         raycaster = _open3d().t.geometry.RaycastingScene()
         raycaster.add_triangles(np.asarray(mesh.vertices, dtype=np.float32), np.asarray(mesh.faces, dtype=np.uint32))
@@ -481,7 +586,7 @@ class RegistrationEstimator(PoseEstimator):
             fine.labels = _surface_labels(raycaster, mesh, palette, fine.points)
             coarse.labels = _surface_labels(raycaster, mesh, palette, coarse.points)
         model = _Model(fine, coarse, raycaster, self._fpfh(fine.cloud, voxel), diameter, 0.5 * (lo + hi),
-                       _envelope_rotations(hi - lo), grid, palette)
+                       _envelope_rotations(hi - lo), grid, palette, faces)
         self._models[digest] = model
         return model
 
@@ -512,6 +617,39 @@ class RegistrationEstimator(PoseEstimator):
             translation = centroid - rot @ visible.mean(axis=0)
             obj = Pose.from_rt(rot, translation)
             out.append(_Hypothesis(obj.inv().matrix, "grid"))
+        return out
+
+    def _plane_hypotheses(self, scene: _Level, model: _Model, keep: int = 12) -> list[_Hypothesis]:
+        """Poses laying a large planar model face onto a dominant observed plane, in the four
+        quarter turns that line up their principal axes. Of an object mostly hidden (a drawer
+        inside its cabinet) one face may be all that is seen: features and centroid-placed
+        rotations then miss, while the face pins down all but these few turns."""
+        out = []
+        if not model.faces:
+            return out
+        for plane in _scene_planes(scene):
+            for face in model.faces:
+                for turn in range(4):
+                    axis = plane.axis if turn % 2 == 0 else np.cross(plane.normal, plane.axis)
+                    axis = axis if turn < 2 else -axis
+                    # A face smaller than what was seen of it cannot be that face.
+                    seen = plane.extent if turn % 2 == 0 else plane.extent[::-1]
+                    if np.any(seen > face.extent + 2 * model.voxel):
+                        continue
+                    world = np.stack([axis, np.cross(plane.normal, axis), plane.normal], axis=1)
+                    local = np.stack([face.axis, np.cross(face.normal, face.axis), face.normal], axis=1)
+                    rot = world @ local.T
+                    obj = Pose.from_rt(rot, plane.centre - rot @ face.centre)
+                    out.append(_Hypothesis(obj.inv().matrix, "plane"))
+        if len(out) > keep:
+            # Only the few that already put most observed points near the surface go on.
+            sample = scene.points[:: max(1, len(scene.points) // 200)]
+            transforms = np.stack([h.transform for h in out])
+            moved = sample[None] @ np.swapaxes(transforms[:, :3, :3], 1, 2) + transforms[:, None, :3, 3]
+            index, inside = model.grid.query(moved)
+            near = inside & (np.sum((model.coarse.points[index] - moved) ** 2, axis=2) < (2 * model.voxel) ** 2)
+            order = np.argsort(-near.mean(axis=1), kind="stable")
+            out = [out[i] for i in order[:keep]]
         return out
 
     def _envelope_variants(self, seeds: list[_Hypothesis], model: _Model, coarse: _Level,
