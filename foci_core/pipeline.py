@@ -123,7 +123,7 @@ class Pipeline:
         unknown = [s for s in stages if s not in STAGES]
         if unknown:
             raise FociError(f"unknown stage(s) {unknown}; stages: {', '.join(STAGES)}")
-        prepare_run_dir(self.recipe, self.run_dir)
+        prepare_run_dir(self.recipe, self.run_dir, fresh=self.fresh)
         self._say(f"run folder: {self.run_dir}")
         results: dict[str, Any] = {}
         try:

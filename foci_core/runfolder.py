@@ -50,8 +50,49 @@ def default_run_dir(recipe: Recipe, root: Path = Path("runs")) -> Path:
     return root / recipe.name
 
 
-def prepare_run_dir(recipe: Recipe, out: Path) -> Path:
-    """Create `out` and write recipe.yaml and versions.json into it (overwriting both)."""
+# Recipe keys a run may change and still resume: more episodes or runs extend the results.
+RESUMABLE_KEYS = ("evaluation.episodes", "evaluation.runs", "evaluation.plot_episodes")
+# What a run folder holds that a resume would reuse.
+STAGE_OUTPUTS = ("results.jsonl", "checkpoints", "demos", "segments")
+
+
+def recipe_differences(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two resolved recipes (as plain data)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for key in sorted(set(old) | set(new), key=str):
+            out += recipe_differences(old.get(key), new.get(key), f"{prefix}{key}.")
+        return out
+    return [] if old == new else [prefix.rstrip(".")]
+
+
+def check_resumable(recipe: Recipe, out: Path) -> None:
+    """Refuse to resume in `out` when what it holds came from another recipe: its results would
+    be reused as if they were this recipe's (an evaluation under other perturbations, say)."""
+    import yaml
+
+    from .errors import RecipeError
+
+    stored = out / "recipe.yaml"
+    if not stored.is_file() or not any((out / name).exists() for name in STAGE_OUTPUTS):
+        return
+    try:
+        old = yaml.safe_load(stored.read_text())
+    except yaml.YAMLError:
+        old = None
+    changed = [k for k in recipe_differences(old if isinstance(old, dict) else {}, yaml.safe_load(recipe.to_yaml()))
+               if k not in RESUMABLE_KEYS]
+    if changed:
+        more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
+        raise RecipeError(f"{out} holds results of another recipe: '{changed[0]}' differs{more}; "
+                          f"pass --fresh to discard them, or --out for another folder")
+
+
+def prepare_run_dir(recipe: Recipe, out: Path, fresh: bool = False) -> Path:
+    """Create `out` and write recipe.yaml and versions.json into it (overwriting both), after
+    checking that it resumes the same recipe (unless `fresh`: earlier results are discarded)."""
+    if not fresh:
+        check_resumable(recipe, out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "recipe.yaml").write_text(recipe.to_yaml())
     (out / "versions.json").write_text(json.dumps(versions_record(recipe), indent=2) + "\n")

@@ -123,3 +123,21 @@ def test_missing_default_part_is_explained(tmp_path, toy_registry):
     message = error_of(write(tmp_path, data), toy_registry)
     assert message.endswith("planner: not given, and the default planner 'fcl-rrt' is not installed; "
                             "available: toy-planner")
+
+
+def test_a_run_folder_resumes_only_the_recipe_that_filled_it(tmp_path, toy_registry):
+    from foci_core.runfolder import prepare_run_dir
+
+    path = write(tmp_path, dict(TOY_RECIPE))
+    out = tmp_path / "run"
+    prepare_run_dir(load_recipe(path, registry=toy_registry), out)
+    (out / "results.jsonl").write_text('{"task": "t", "run": 0, "seed": 1, "success": true}\n')
+    # more episodes extend the results: a resume
+    prepare_run_dir(load_recipe(path, ["evaluation.episodes=50"], registry=toy_registry), out)
+    # another setting would mix its episodes with these: refused in one line naming the key
+    other = load_recipe(path, ["evaluation.seed=7"], registry=toy_registry)
+    with pytest.raises(RecipeError, match=r"'evaluation\.seed' differs.*--fresh") as info:
+        prepare_run_dir(other, out)
+    assert "\n" not in str(info.value)
+    assert (out / "results.jsonl").exists()  # nothing was lost by refusing
+    prepare_run_dir(other, out, fresh=True)  # --fresh: the user discards them

@@ -83,7 +83,7 @@ def attach(app: typer.Typer) -> None:
         ckpts = _checkpoints(checkpoint, recipe.model.tasks)
         from foci_core.runfolder import prepare_run_dir
 
-        prepare_run_dir(recipe, out)
+        prepare_run_dir(recipe, out, fresh=fresh)
         try:
             pipeline.stage_evaluate(ckpts)
         finally:
