@@ -1,7 +1,6 @@
 """The CLI through typer's runner (toy registry) and through real subprocesses of `foci`."""
 
 import json
-import os
 import shutil
 import subprocess
 import sys

@@ -43,7 +43,6 @@ def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):
                         o3d.core.Tensor(mesh.faces.astype(np.uint32)))
     ans = scene.compute_closest_points(o3d.core.Tensor(points_obj.astype(np.float32)))
     closest = ans["points"].numpy().astype(float)
-    normals = ans["primitive_normals"].numpy().astype(float)
     dist = np.linalg.norm(points_obj - closest, axis=1)
     # Seen from this one camera, each point is where the ray from the camera first meets the mesh.
     rays = points_obj - cam_obj

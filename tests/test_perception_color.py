@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.conftest import simulator_or_skip
+
 from foci_core.se3 import Pose, axis_angle_to_matrix
 from foci_core.symmetry import Symmetry, pose_error
 from foci_core.types import Mesh
@@ -141,16 +143,7 @@ PEG_SEEDS = (0, 1, 3)
 
 @pytest.fixture(scope="module")
 def simulator():
-    from foci_core.errors import FociError
-    from foci_core.registry import get_registry
-
-    registry = get_registry()
-    if "peg-insertion" not in registry.tasks or "maniskill" not in registry.names("simulator"):
-        pytest.skip("the maniskill simulator plugin is not available")
-    try:
-        sim = registry.build("simulator", "maniskill")
-    except FociError as exc:
-        pytest.skip(f"simulator 'maniskill' cannot be built here: {exc}")
+    sim = simulator_or_skip(["peg-insertion"])
     yield sim
     sim.close()
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from tests.conftest import simulator_or_skip
 from scipy.spatial import cKDTree
 
 from foci_core.symmetry import pose_error
@@ -25,20 +27,7 @@ SEEDS = (0, 1)
 
 @pytest.fixture(scope="module")
 def simulator():
-    from foci_core.errors import FociError
-    from foci_core.registry import get_registry
-
-    registry = get_registry()
-    missing = [t for t, _ in CASES if t not in registry.tasks]
-    if missing:
-        pytest.skip(f"tasks {missing} are not registered (simulator plugin not available yet)")
-    name = registry.task(CASES[0][0]).simulator
-    if name not in registry.names("simulator"):
-        pytest.skip(f"simulator '{name}' is not registered yet")
-    try:
-        sim = registry.build("simulator", name)
-    except FociError as exc:
-        pytest.skip(f"simulator '{name}' cannot be built here: {exc}")
+    sim = simulator_or_skip(sorted({t for t, _ in CASES}))
     yield sim
     sim.close()
 

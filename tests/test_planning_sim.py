@@ -18,7 +18,7 @@ def env():
     e.close()
 
 
-def _pose(raw) -> "Pose":
+def _pose(raw):
     from foci_core.se3 import Pose
 
     raw = np.asarray(raw, dtype=np.float64).reshape(-1)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.conftest import simulator_or_skip
+
 from foci_core.registry import get_registry
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error
@@ -113,18 +115,7 @@ def test_cabinet_comes_out_upright(seed):
 
 @pytest.fixture(scope="module")
 def simulator():
-    from foci_core.errors import FociError
-
-    registry = get_registry()
-    if "open-drawer" not in registry.tasks:
-        pytest.skip("task open-drawer is not registered (simulator plugin not available)")
-    name = registry.task("open-drawer").simulator
-    if name not in registry.names("simulator"):
-        pytest.skip(f"simulator '{name}' is not registered")
-    try:
-        sim = registry.build("simulator", name)
-    except FociError as exc:
-        pytest.skip(f"simulator '{name}' cannot be built here: {exc}")
+    sim = simulator_or_skip(["open-drawer"])
     yield sim
     sim.close()
 

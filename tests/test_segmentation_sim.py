@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import pytest
 
+from tests.conftest import simulator_or_skip
+
 from foci_segmentation.analysis import variability
 from foci_segmentation.segmenters import PeltSegmenter
 
@@ -20,23 +22,10 @@ MAX_SEEDS = 16
 
 @pytest.fixture(scope="module")
 def expert_demos():
-    from foci_core.errors import FociError
     from foci_core.registry import get_registry
 
     registry = get_registry()
-    missing = [t for t in TASKS if t not in registry.tasks]
-    if missing:
-        pytest.skip(f"tasks {missing} are not registered (simulator plugin not available yet)")
-    sim_name = registry.task(TASKS[0]).simulator
-    if sim_name not in registry.names("simulator"):
-        pytest.skip(f"simulator '{sim_name}' is not registered yet")
-    from foci_core.vulkan import configure_vulkan
-
-    configure_vulkan()  # before SAPIEN loads: point it at a Vulkan driver
-    try:
-        sim = registry.build("simulator", sim_name)
-    except FociError as exc:
-        pytest.skip(f"simulator '{sim_name}' cannot be built here: {exc}")
+    sim = simulator_or_skip(TASKS)
     out = {}
     try:
         for name in TASKS:

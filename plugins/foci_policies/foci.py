@@ -21,7 +21,7 @@ from foci_core.errors import DataFileError, FociError
 from foci_core.interfaces import Policy, Simulator
 from foci_core.se3 import Pose
 from foci_core.types import (GRIPPER, Demo, EpisodeFailure, EpisodeResult, InteractionKind, Mesh,
-                             Observation, TaskSpec)
+                             TaskSpec)
 
 from .config import FociPolicyConfig
 from .execution import Executor, PoseCheck, allowed_contacts, executor_for, held_object
