@@ -174,7 +174,11 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
                 _write_observation(obs_group.create_group(str(int(step))), obs)
             episodes.append({"episode_id": i, "episode_seed": int(demo.seed), "reset_kwargs": {"seed": int(demo.seed)},
                              "control_mode": env_info.get("control_mode", ""), "elapsed_steps": n_act,
-                             "success": bool(demo.success), "info": {"task": demo.task}})
+                             "success": bool(demo.success),
+                             # the env kwargs of this episode (a per-episode object scale): ManiSkill's
+                             # replay takes one set for the file, from env_info
+                             "info": {"task": demo.task, **({"env_kwargs": demo.meta["env_kwargs"]}
+                                                            if demo.meta.get("env_kwargs") else {})}})
             count += 1
     sidecar = {"env_info": {"env_id": env_info.get("env_id", ""),
                             "max_episode_steps": int(env_info.get("max_episode_steps", 0)),

@@ -130,7 +130,11 @@ def _world_min_z(sim, name):
     return float((mesh.vertices @ pose.matrix[:3, :3].T)[:, 2].min() + pose.translation[2])
 
 
-def test_object_scale_rebuilds_the_objects_and_the_success_check_uses_it():
+def test_object_scale_rebuilds_the_objects_and_the_success_check_uses_it(tmp_path):
+    import json
+
+    from foci_core.collect import save_collection
+
     spec = _spec("stack-cube")
     sim = _sim(object_scale=1.25)
     try:
@@ -138,6 +142,11 @@ def test_object_scale_rebuilds_the_objects_and_the_success_check_uses_it():
         assert demo.success, demo.meta.get("expert_failure", "task check failed")
         assert demo.meta["env_id"] == "FociScaledStackCube-v1"
         assert demo.meta["env_kwargs"] == {"object_scale": 1.25}
+        # the file says which env and scale to replay it in, as ManiSkill's replay reads it
+        save_collection(tmp_path / "scaled.h5", spec, [demo])
+        env_info = json.loads((tmp_path / "scaled.json").read_text())["env_info"]
+        assert env_info["env_id"] == "FociScaledStackCube-v1"
+        assert env_info["env_kwargs"]["object_scale"] == 1.25
         for name in spec.objects:
             np.testing.assert_allclose(np.ptp(demo.meshes[name].vertices, axis=0), 0.05, atol=1e-6)
         sim.reset(spec, seed=3)
