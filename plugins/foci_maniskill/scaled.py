@@ -62,6 +62,26 @@ class ObjectScale:
             setattr(self, name, scaled_value(getattr(type(self), name), self.object_scale))
         super()._load_scene(options)
 
+    def _after_reconfigure(self, options):
+        super()._after_reconfigure(options)
+        if self.object_scale != 1.0:
+            self._keep_shipped_masses()
+
+    def _keep_shipped_masses(self) -> None:
+        """The perturbation changes geometry, not weight: each moving body keeps the mass and
+        inertia it has at scale 1. At their density a 1.2 x L-tool and cube weigh 1.7 x as much,
+        and the cube's drag on the hook, 20 cm from the grasp, turns the tool in the hand."""
+        s = self.object_scale
+        robot = self.agent.robot
+        bodies = [b for a in self.scene.actors.values() for b in a._bodies]
+        bodies += [b for art in self.scene.articulations.values() if art is not robot
+                   for link in art.links for b in link._bodies]
+        for body in bodies:
+            if not hasattr(body, "set_mass") or getattr(body, "kinematic", False):
+                continue  # static and kinematic bodies have no weight to keep
+            body.set_mass(body.mass / s ** 3)
+            body.set_inertia(body.inertia / s ** 5)
+
 
 def _set_down_and_spread(cubes: list, half: float, scale: float) -> None:
     """Cubes on the table (centre at `half`) and, when larger than shipped, their xy offsets
@@ -113,13 +133,6 @@ class ScaledPlaceSphereEnv(ObjectScale, PlaceSphereEnv):
 class ScaledPullCubeToolEnv(ObjectScale, PullCubeToolEnv):
     _scaled_attributes = ("cube_half_size", "cube_size", "handle_length", "hook_length", "width", "height")
 
-    def _load_scene(self, options: dict):
-        super()._load_scene(options)
-        # The tool keeps its shipped mass and inertia: at its density a 1.3 x tool weighs 2.2 x as
-        # much, about a 13 cm lever from the grasp, and turns in any top-down grip.
-        for body in self.l_shape_tool._bodies:
-            body.set_mass(body.mass / self.object_scale ** 3)
-            body.set_inertia(body.inertia / self.object_scale ** 5)
 
 
 @register_env("FociScaledPokeCube-v1", max_episode_steps=50)
