@@ -28,6 +28,7 @@ from .tasks import RUNTIMES, TaskRuntime
 
 OPEN, CLOSED = 1.0, -1.0  # pd_joint_pos gripper action
 ARM_DOF = 7
+EXPERT_SETTLE_STEPS = 10  # held still after an expert finishes, before its success check
 _NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
 
 
@@ -290,8 +291,10 @@ class ManiSkillSimulator(Simulator):
         self.reset(task, seed)
         self.expert_failure = ""
         run_expert(self, task.name, expert_planner(self, self.config.expert_planner, seed))
-        # let things come to rest so the env's static checks apply
-        self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], 5, 0), np.full(5, self._closed), self.dt))
+        # let things come to rest so the env's static checks apply (as long as a policy's episode
+        # end holds still: a just-released cube may still rock after 5 steps)
+        steps = EXPERT_SETTLE_STEPS
+        self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed), self.dt))
         return self.current_demo(task, seed, seconds=time.perf_counter() - started)
 
     def current_demo(self, task: TaskSpec, seed: int, seconds: float = 0.0) -> Demo:
