@@ -48,7 +48,8 @@ def file_info(task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], dict[s
     shared = {k: v for k, v in (kwargs[0] if kwargs else {}).items() if all(kw.get(k) == v for kw in kwargs)}
     env_info = {"env_id": meta.get("env_id", task.env_id), "task": task.name, "robot": task.robot,
                 "control_mode": control_mode, "max_episode_steps": 100_000,
-                "env_kwargs": {"obs_mode": "none", "control_mode": control_mode, "sim_backend": "physx_cpu",
+                "env_kwargs": {"obs_mode": "none", "reward_mode": "none", "control_mode": control_mode,
+                               "sim_backend": "physx_cpu",
                                "robot_uids": meta.get("robot_uid", ""), **shared}}
     return env_info, versions
 

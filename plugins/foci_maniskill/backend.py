@@ -64,7 +64,9 @@ def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
     from . import articulated  # noqa: F401  (registers the Foci* articulated envs with ManiSkill)
 
     try:
-        return gym.make(env_id, obs_mode="none", control_mode="pd_joint_pos",
+        # reward_mode "none": nothing here reads rewards, and a dense reward costs up to half of
+        # every step (PegInsertionSide's pose algebra); success comes from evaluate() regardless
+        return gym.make(env_id, obs_mode="none", reward_mode="none", control_mode="pd_joint_pos",
                         sim_backend="physx_cpu", render_backend=backend, **kwargs)
     except RuntimeError as exc:
         if "rendering device" in str(exc):
