@@ -28,7 +28,9 @@ from .tasks import RUNTIMES, TaskRuntime
 
 OPEN, CLOSED = 1.0, -1.0  # pd_joint_pos gripper action
 ARM_DOF = 7
-EXPERT_SETTLE_STEPS = 10  # held still after an expert finishes, before its success check
+# held still after an expert finishes, before its success check (10 would lose a peg-insertion
+# seed whose jammed peg slides back out, 5 one scaled stack-cube seed whose cube still rocks)
+EXPERT_SETTLE_STEPS = 5
 _NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
 
 
@@ -291,8 +293,7 @@ class ManiSkillSimulator(Simulator):
         self.reset(task, seed)
         self.expert_failure = ""
         run_expert(self, task.name, expert_planner(self, self.config.expert_planner, seed))
-        # let things come to rest so the env's static checks apply (as long as a policy's episode
-        # end holds still: a just-released cube may still rock after 5 steps)
+        # let things come to rest so the env's static checks apply
         steps = EXPERT_SETTLE_STEPS
         self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed), self.dt))
         return self.current_demo(task, seed, seconds=time.perf_counter() - started)
