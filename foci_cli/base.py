@@ -1,44 +1,110 @@
-"""The typer app class every command module uses: user errors become one line and exit code 2."""
+"""The typer app class every command module uses: every user mistake becomes one line on stderr
+and exit code 2, whether the command's code found it (FociError), the operating system refused
+a file (OSError), or the command line itself is wrong (click's usage errors). `FOCI_DEBUG=1`
+shows the traceback behind any of them."""
 
 from __future__ import annotations
 
 import functools
+import os
 from typing import Any, Callable
 
 import typer
+from typer.core import TyperGroup
+
+try:  # typer vendors click (typer._click) since 0.24; before, it raised click's own exceptions
+    from typer._click import exceptions as click_errors
+except ImportError:  # pragma: no cover
+    from click import exceptions as click_errors
 
 from foci_core.errors import FociError
 
 from .console import fail
 
+# What Ctrl-C leaves behind, for commands that write nothing resumable: every file is written
+# under a temporary name and renamed when complete.
+NOT_RESUMABLE = "interrupted; nothing was left half-written"
 
-def _user_errors(func: Callable) -> Callable:
+
+def debugging() -> bool:
+    return os.environ.get("FOCI_DEBUG", "").strip() not in ("", "0")
+
+
+def os_error_line(exc: OSError) -> str:
+    """'PATH: No space left on device' rather than '[Errno 28] ...' and a traceback."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    paths = [p for p in (exc.filename, exc.filename2) if p]
+    return f"{' -> '.join(map(str, paths))}: {reason}" if paths else reason
+
+
+def _user_errors(func: Callable, interrupted: str) -> Callable:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any):
         try:
             return func(*args, **kwargs)
         except FociError as exc:
+            if debugging():
+                raise
             fail(str(exc), exc.exit_code)
+        except OSError as exc:  # a file the system refuses (full disk, permissions): the user's to fix
+            if debugging():
+                raise
+            fail(os_error_line(exc))
         except KeyboardInterrupt:
-            fail("interrupted; what was written so far is kept, run the same command to resume", 130)
+            fail(interrupted, 130)
 
     return wrapper
 
 
+def _usage_line(exc: Any) -> str:
+    message = exc.format_message()
+    ctx = getattr(exc, "ctx", None)
+    if isinstance(exc, click_errors.UsageError) and ctx is not None:
+        return f"{ctx.command_path}: {message} (see {ctx.command_path} --help)"
+    return message
+
+
+class FociGroup(TyperGroup):
+    """The root command group: click's usage errors (a missing option, a value out of range)
+    become one line like every other mistake, instead of a usage box."""
+
+    def main(self, args: Any = None, prog_name: Any = None, complete_var: Any = None,
+             standalone_mode: bool = True, **extra: Any) -> Any:
+        try:
+            code = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
+                                standalone_mode=False, **extra)
+        except click_errors.NoArgsIsHelpError as exc:  # `foci recipe` alone: its help
+            exc.show()
+            code = exc.exit_code
+        except click_errors.ClickException as exc:
+            if debugging():
+                raise
+            fail(_usage_line(exc), exc.exit_code)
+        except typer.Abort:
+            fail("aborted", 1)
+        if not standalone_mode:
+            return code
+        raise SystemExit(code if isinstance(code, int) else 0)
+
+
 class FociTyper(typer.Typer):
-    """typer.Typer whose commands turn FociError into a one-line message (no traceback)."""
+    """typer.Typer whose commands turn user errors into a one-line message (no traceback).
+
+    `command(..., interrupted="...")` says what Ctrl-C leaves behind (default: nothing
+    half-written); a resumable command says that running it again resumes."""
 
     def __init__(self, **kwargs: Any):
         kwargs.setdefault("no_args_is_help", True)
         kwargs.setdefault("pretty_exceptions_enable", False)
         kwargs.setdefault("add_completion", False)
+        kwargs.setdefault("cls", FociGroup)
         super().__init__(**kwargs)
 
-    def command(self, *args: Any, **kwargs: Any):
+    def command(self, *args: Any, interrupted: str = NOT_RESUMABLE, **kwargs: Any):
         decorator = super().command(*args, **kwargs)
 
         def register(func: Callable) -> Callable:
-            decorator(_user_errors(func))
+            decorator(_user_errors(func, interrupted))
             return func
 
         return register

@@ -1,4 +1,9 @@
-"""Shared output helpers: rich tables for people, JSON for scripts, one-line errors."""
+"""Shared output helpers: rich tables for people, JSON for scripts, one-line errors.
+
+Everything Foci prints holds user data (paths, recipe keys and values, task names, HDF5
+attributes), so the consoles interpret no rich markup at all: "[/red]" in a value prints as
+written instead of crashing the command or vanishing. Styling is explicit, through `styled`.
+"""
 
 from __future__ import annotations
 
@@ -7,12 +12,28 @@ import sys
 from typing import Any, Iterable, Sequence
 
 from rich.console import Console
-from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
-console = Console()
-err_console = Console(stderr=True)
+console = Console(markup=False)
+err_console = Console(stderr=True, markup=False)
+
+
+def styled(text: Any, style: str = "") -> Text:
+    """`text` shown literally, in `style` (e.g. "green", "bold red")."""
+    return Text(str(text), style=style)
+
+
+def line(*pieces: Any) -> Text:
+    """One line joined from plain strings and `styled` pieces; no markup is interpreted."""
+    out = Text()
+    for piece in pieces:
+        out.append(piece if isinstance(piece, Text) else Text(str(piece)))
+    return out
+
+
+def say(*pieces: Any) -> None:
+    console.print(line(*pieces), highlight=False, soft_wrap=True)
 
 
 def print_json(data: Any) -> None:
@@ -21,17 +42,24 @@ def print_json(data: Any) -> None:
 
 
 def print_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
-    table = Table(title=title, title_justify="left")
+    table = Table(title=Text(title), title_justify="left")
     for i, c in enumerate(columns):
         # the first columns (names) stay whole; the others wrap in what is left
-        table.add_column(c, no_wrap=i < 2, ratio=2 if i == len(columns) - 1 else None)
+        table.add_column(Text(c), no_wrap=i < 2, ratio=2 if i == len(columns) - 1 else None)
     for r in rows:
         # cell text is data, not markup: "[v, w, d]" must print as written; pass a rich Text to style
-        table.add_row(*[v if isinstance(v, Text) else escape("" if v is None else str(v)) for v in r])
+        table.add_row(*[v if isinstance(v, Text) else Text("" if v is None else str(v)) for v in r])
     console.print(table)
+
+
+def one_line(message: str) -> str:
+    """The message on one line: a user error never spans several (multi-line causes are joined)."""
+    parts = [p.strip() for p in str(message).splitlines() if p.strip()]
+    return "; ".join(parts) if parts else "unknown error"
 
 
 def fail(message: str, code: int = 2) -> None:
     """Print one line to stderr and exit; for user mistakes, never a traceback."""
-    err_console.print(f"[bold red]error:[/bold red] {message}", highlight=False, soft_wrap=True)
+    err_console.print(line(styled("error:", "bold red"), " ", one_line(message)), highlight=False,
+                      soft_wrap=True)
     raise SystemExit(code)

@@ -6,7 +6,7 @@ import typer
 
 from rich.text import Text
 
-from ..console import console, print_json, print_table
+from ..console import console, print_json, print_table, styled
 
 
 def attach(app: typer.Typer) -> None:
@@ -27,6 +27,6 @@ def attach(app: typer.Typer) -> None:
                         [[c.name, Text("ok", style="green") if c.ok else Text("missing", style="red"), c.detail,
                           "" if c.ok else c.fix]
                          for c in checks])
-            console.print("[green]all good[/green]" if ok else "[red]some checks failed: see 'fix'[/red]")
+            console.print(styled("all good", "green") if ok else styled("some checks failed: see 'fix'", "red"))
         if not ok:
             raise typer.Exit(1)
