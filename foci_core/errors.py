@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, Iterable, Mapping
+
+if TYPE_CHECKING:
+    from pydantic import ValidationError
+
 
 class FociError(Exception):
     """A mistake the user can fix (bad recipe, unknown name, missing file). No traceback."""
@@ -27,3 +32,26 @@ class DataFileError(FociError):
 
 class EnvironmentProblem(FociError):
     """Something about the machine (no Vulkan device, missing package); names the fix."""
+
+
+def validation_problem(exc: "ValidationError", accepted_keys: Iterable[str] | None = None,
+                       given: Mapping[str, Any] | None = None) -> tuple[list[Any], str]:
+    """The first error of a pydantic ValidationError as (location, one-line message): the one
+    formatter behind every config and recipe message. `accepted_keys` are listed for an unknown
+    key; `given` (the parameters as passed) supplies the value when pydantic has none to show."""
+    err = exc.errors()[0]
+    loc = list(err.get("loc", ()))
+    kind = err.get("type", "")
+    if kind == "extra_forbidden":
+        keys = sorted(accepted_keys or [])
+        return loc, "unknown key" + (f"; accepted: {', '.join(keys)}" if accepted_keys is not None else "")
+    message = str(err.get("msg", "invalid value")).removeprefix("Value error, ")
+    if kind == "missing":
+        return loc, "missing: this key is required"
+    if kind == "value_error":  # our own validators name the value themselves
+        return loc, message
+    if "input" in err and not isinstance(err["input"], Mapping):
+        message += f" (got {err['input']!r})"
+    elif given is not None and loc and str(loc[0]) in given:
+        message += f" (got {given[str(loc[0])]!r})"
+    return loc, message

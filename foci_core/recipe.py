@@ -6,23 +6,30 @@
     segmenter: {type: pelt, penalty: 0.6}   # or the short form `segmenter: fixed20`
     ...
 
-Loading validates everything up front: the sections' keys, each part's plugin name (against the
-registry) and its parameters (against the plugin's config class). A mistake raises `RecipeError`
-with one line `FILE:LINE: yaml.path: what is wrong; what is accepted`.
+A recipe may start from others (`base: suite.yaml`) and state only what differs; see
+`foci_core.recipe_files` for how files are read and composed.
+
+Loading validates everything up front, `foci recipe validate` exactly as `foci run`: the
+sections' keys and values (a plain folder name, counts and seeds in range, evaluation seeds
+apart from the demo seeds), each part's plugin name (against the registry) and its parameters
+(against the plugin's config class). A mistake raises `RecipeError` with one line
+`FILE:LINE: yaml.path: what is wrong; what is accepted` (or `--set KEY=VALUE: ...` where the
+value came from the command line).
 """
 
 from __future__ import annotations
 
-import copy
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError, field_validator
 
-from .config import PartConfig
-from .errors import PluginError, RecipeError
+from .config import LARGEST_INT, CheckedModel, PartConfig
+from .errors import PluginError, RecipeError, validation_problem
+from .recipe_files import Origin, RawRecipe, compose_recipe, short_forms_expanded
 from .registry import PART_KINDS, Registry, get_registry
 
 # The plugin each part uses when a recipe leaves it out (the paper's choices where they exist).
@@ -38,36 +45,48 @@ DEFAULT_PARTS: dict[str, str] = {
     "policy": "foci",
 }
 
+# A run folder is runs/<name>/: the name is one plain path component.
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,99}$")
+SEED = Field(ge=0, le=LARGEST_INT)
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+
+class _Section(CheckedModel):
+    pass
 
 
 class DemosSection(_Section):
     """How the demonstrations are collected."""
 
-    count: int = Field(1, ge=1, description="demonstrations per task (the method needs one)")
-    seed: int = Field(0, ge=0, description="seed of the first demo; demo k uses seed + k")
+    count: int = Field(1, ge=1, le=1000, description="demonstrations per task (the method needs one)")
+    seed: int = Field(0, ge=0, le=LARGEST_INT, description="seed of the first demo; demo k uses seed + k")
     keep_failures: bool = False
-    max_attempts: int = Field(20, ge=1, description="expert attempts per kept demo before giving up")
+    max_attempts: int = Field(20, ge=1, le=1000, description="expert attempts per kept demo before giving up")
 
 
 class EvaluationSection(_Section):
     """How the trained policy is evaluated."""
 
-    episodes: int = Field(25, ge=1, description="unseen episodes per run")
-    runs: int = Field(3, ge=1, description="independent runs (different seeds) for mean and std")
-    seed: int = Field(10_000, ge=0, description="first episode seed; disjoint from the demo seeds")
+    episodes: int = Field(25, ge=1, le=100_000, description="unseen episodes per run")
+    runs: int = Field(3, ge=1, le=1000, description="independent runs (different seeds) for mean and std")
+    seed: int = Field(10_000, ge=0, le=LARGEST_INT, description="first episode seed; disjoint from the demo seeds")
     plot_episodes: list[int] = Field(default_factory=list,
                                      description="episode indices whose predicted and executed TCP paths are plotted")
 
 
 class RecipeModel(_Section):
     name: str = "recipe"
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=LARGEST_INT)
     tasks: list[str] = Field(default_factory=lambda: ["stack-cube"], min_length=1)
     demos: DemosSection = Field(default_factory=DemosSection)
     evaluation: EvaluationSection = Field(default_factory=EvaluationSection)
+
+    @field_validator("name")
+    @classmethod
+    def _plain_folder_name(cls, name: str) -> str:
+        if not NAME_PATTERN.match(name) or name in (".", ".."):
+            raise ValueError(f"{name!r} is not a plain folder name (the run folder is runs/<name>/): "
+                             "use up to 100 letters, digits, '.', '_', '+' or '-', starting with a letter or digit")
+        return name
 
 
 SECTION_KEYS = set(RecipeModel.model_fields)
@@ -82,6 +101,7 @@ class PartChoice:
     config: PartConfig
     distribution: str
     version: str
+    preset: dict[str, Any] = field(default_factory=dict)  # what an alias sets
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": self.name, **self.config.model_dump(mode="json")}
@@ -95,10 +115,35 @@ class Recipe:
     parts: dict[str, PartChoice]
     source: str  # file path, or "<template>"
     overrides: list[str] = field(default_factory=list)
+    raw: RawRecipe | None = None  # what was written, with the origin of every value
 
     @property
     def name(self) -> str:
         return self.model.name
+
+    def sources(self) -> dict[str, str]:
+        """Dotted key of every resolved value -> where it came from: `FILE:LINE`, the `--set`
+        that gave it, the alias that presets it, or `default`."""
+        out: dict[str, str] = {}
+
+        def walk(value: Any, path: tuple[Any, ...]) -> None:
+            if isinstance(value, dict) and value:
+                for key, child in value.items():
+                    walk(child, path + (key,))
+                return
+            origin = self.raw.origin_of(path, exact=True) if self.raw is not None else None
+            if origin is not None:
+                out[_dotted(path)] = str(origin)
+                return
+            choice = self.parts.get(path[0]) if path else None
+            if choice is not None and len(path) == 2 and choice.name != choice.canonical \
+                    and path[1] in (choice.preset or {}):
+                out[_dotted(path)] = f"alias '{choice.name}' of {choice.kind} '{choice.canonical}'"
+            else:
+                out[_dotted(path)] = "default"
+
+        walk(self.resolved(), ())
+        return out
 
     def resolved(self) -> dict[str, Any]:
         """Everything, defaults filled in: what a run folder records."""
@@ -115,27 +160,7 @@ class Recipe:
                 for k, p in self.parts.items()}
 
 
-# ---------------------------------------------------------------------------- YAML positions
-
-def _line_of(root: yaml.Node | None, path: Iterable[Any]) -> int | None:
-    """1-based line of the node at `path` (keys / indices), or of its deepest existing parent."""
-    node = root
-    line = node.start_mark.line + 1 if node is not None else None
-    for key in path:
-        if isinstance(node, yaml.MappingNode):
-            for k_node, v_node in node.value:
-                if k_node.value == str(key):
-                    node, line = v_node, k_node.start_mark.line + 1
-                    break
-            else:
-                return line
-        elif isinstance(node, yaml.SequenceNode) and isinstance(key, int) and key < len(node.value):
-            node = node.value[key]
-            line = node.start_mark.line + 1
-        else:
-            return line
-    return line
-
+# ---------------------------------------------------------------------------- locations
 
 def _dotted(path: Iterable[Any]) -> str:
     out = ""
@@ -145,27 +170,14 @@ def _dotted(path: Iterable[Any]) -> str:
 
 
 class _Locator:
-    def __init__(self, source: str, root: yaml.Node | None, overridden: set[tuple[str, ...]]):
-        self.source, self.root, self.overridden = source, root, overridden
+    """Turns a problem at a recipe path into one line naming where its value was written."""
+
+    def __init__(self, source: str, raw: RawRecipe):
+        self.source, self.raw = source, raw
 
     def error(self, path: list[Any], message: str) -> RecipeError:
-        key = tuple(str(p) for p in path)
-        if any(key[: len(o)] == o for o in self.overridden):
-            where = f"{self.source} (--set)"
-        else:
-            line = _line_of(self.root, path)
-            where = f"{self.source}:{line}" if line else self.source
-        return RecipeError(f"{where}: {_dotted(path)}: {message}")
-
-
-def _pydantic_message(err: Mapping[str, Any]) -> str:
-    kind = err.get("type", "")
-    if kind == "extra_forbidden":
-        return "unknown key"
-    msg = err.get("msg", "invalid value")
-    if "input" in err and kind not in ("missing",):
-        return f"{msg} (got {err['input']!r})"
-    return msg
+        origin = self.raw.origin_of(path)
+        return RecipeError(f"{origin or self.source}: {_dotted(path)}: {message}")
 
 
 # ---------------------------------------------------------------------------- overrides
@@ -175,90 +187,88 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if "=" not in text:
         raise RecipeError(f"--set {text!r}: expected KEY.PATH=VALUE, e.g. --set segmenter.penalty=0.4")
     key, _, raw = text.partition("=")
-    path = [p for p in key.strip().split(".") if p]
-    if not path:
-        raise RecipeError(f"--set {text!r}: the key is empty")
+    key = key.strip()
+    if not key:
+        raise RecipeError(f"--set {text!r}: the key is empty; expected KEY.PATH=VALUE")
+    path = key.split(".")
+    if any(not p.strip() for p in path):
+        raise RecipeError(f"--set {text!r}: '{key}' has an empty part (a leading, trailing or doubled '.')")
+    if not raw.strip():
+        raise RecipeError(f"--set {text!r}: the value is empty; give one (write null for none)")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = yaml.safe_load(raw)
     except yaml.YAMLError:
         value = raw
-    return path, value
+    return [p.strip() for p in path], value
 
 
-def apply_override(data: dict[str, Any], path: list[str], value: Any) -> None:
-    node = data
-    for i, key in enumerate(path[:-1]):
-        child = node.get(key)
-        if child is None:
-            child = node[key] = {}
-        elif isinstance(child, str) and i == 0 and key in PART_KINDS:
-            child = node[key] = {"type": child}  # short form `segmenter: pelt`
-        elif not isinstance(child, dict):
-            raise RecipeError(f"--set {'.'.join(path)}: '{'.'.join(path[: i + 1])}' is not a mapping")
-        node = child
-    node[path[-1]] = value
+def _apply_overrides(raw: RawRecipe, overrides: Iterable[str],
+                     replace_parts: Mapping[str, str] | None) -> None:
+    for text in overrides:
+        keys, value = parse_override(text)
+        if keys[0] in PART_KINDS and len(keys) == 1 and isinstance(value, str):
+            value = {"type": value}
+        raw.replace(tuple(keys), value, Origin(option=f"--set {text}"))
+    for kind, name in (replace_parts or {}).items():
+        raw.replace((kind,), {"type": name}, Origin(option=f"--{kind.replace('_', '-')} {name}"))
 
 
 # ---------------------------------------------------------------------------- loading
 
-def _read(path: Path) -> tuple[dict[str, Any], yaml.Node | None]:
-    if not path.is_file():
-        raise RecipeError(f"{path}: no such recipe file")
-    text = path.read_text()
-    try:
-        root = yaml.compose(text)
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise RecipeError(f"{path}{line}: not valid YAML: {problem}") from None
-    if data is None:
-        data = {}
-    if not isinstance(data, dict):
-        raise RecipeError(f"{path}:1: a recipe must be a mapping of sections, got {type(data).__name__}")
-    return data, root
-
-
 def load_recipe(path: str | Path, overrides: Iterable[str] = (), registry: Registry | None = None,
                 replace_parts: Mapping[str, str] | None = None) -> Recipe:
-    """Read, override and validate a recipe file.
+    """Read (with its bases), override and validate a recipe file.
 
     `overrides` are `--set a.b=value` strings; `replace_parts` swaps a part's plugin
     (`{"segmenter": "fixed20"}`, as `foci ablate` does), dropping the old plugin's parameters.
     """
+    raw = read_raw(path)
+    return _build(raw, str(path), overrides, registry, replace_parts)
+
+
+def read_raw(path: str | Path) -> RawRecipe:
+    """The file composed with its bases, before overrides and validation (`foci recipe show`)."""
     path = Path(path)
-    data, root = _read(path)
-    return build_recipe(data, str(path), root, overrides, registry, replace_parts)
+    raw = compose_recipe(path, PART_KINDS)
+    if "name" not in raw.data:  # named after its file
+        raw.data["name"] = path.stem
+        raw.origins[("name",)] = Origin(option=f"{path} (its file name)")
+    return raw
 
 
-def build_recipe(data: Mapping[str, Any], source: str, root: yaml.Node | None = None,
-                 overrides: Iterable[str] = (), registry: Registry | None = None,
+def build_recipe(data: Mapping[str, Any], source: str, overrides: Iterable[str] = (),
+                 registry: Registry | None = None,
                  replace_parts: Mapping[str, str] | None = None) -> Recipe:
+    """A recipe from data already in memory (a template, a test); `source` names it in errors."""
+    import copy
+
+    raw = short_forms_expanded(RawRecipe(copy.deepcopy(dict(data)), {(): Origin(source)}, [source]), PART_KINDS)
+    return _build(raw, source, overrides, registry, replace_parts)
+
+
+def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Registry | None,
+           replace_parts: Mapping[str, str] | None) -> Recipe:
     registry = registry or get_registry()
-    data = copy.deepcopy(dict(data))
-    overridden: set[tuple[str, ...]] = set()
     overrides = list(overrides)
-    for text in overrides:
-        keys, value = parse_override(text)
-        apply_override(data, keys, value)
-        overridden.add(tuple(keys))
-    for kind, name in (replace_parts or {}).items():
-        data[kind] = {"type": name}
-        overridden.add((kind,))
-    where = _Locator(source, root, overridden)
+    _apply_overrides(raw, overrides, replace_parts)
+    data = raw.data
+    where = _Locator(source, raw)
 
     for key in data:
         if key not in TOP_LEVEL_KEYS:
-            accepted = ", ".join(sorted(TOP_LEVEL_KEYS))
+            accepted = ", ".join(sorted(TOP_LEVEL_KEYS | {"base"}))
             raise where.error([key], f"unknown section; accepted: {accepted}")
 
     sections = {k: v for k, v in data.items() if k in SECTION_KEYS}
+    for key, value in sections.items():
+        if key in ("demos", "evaluation") and not isinstance(value, dict):
+            raise where.error([key], f"expected a mapping of settings, got {value!r}")
     try:
         model = RecipeModel(**sections)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        raise where.error(list(err["loc"]), _pydantic_message(err)) from None
+        loc, message = validation_problem(exc, _section_keys(exc))
+        raise where.error(loc, message) from None
+    _check_sections(model, where)
 
     def check_tasks() -> None:
         for i, task in enumerate(model.tasks):
@@ -274,12 +284,12 @@ def build_recipe(data: Mapping[str, Any], source: str, root: yaml.Node | None = 
         if kind == "tasks":
             check_tasks()
             continue
-        raw = data.get(kind, DEFAULT_PARTS[kind])
-        if isinstance(raw, str):
-            raw = {"type": raw}
-        if not isinstance(raw, dict):
-            raise where.error([kind], f"expected a plugin name or a mapping with 'type', got {raw!r}")
-        params = dict(raw)
+        raw_part = data.get(kind, DEFAULT_PARTS[kind])
+        if isinstance(raw_part, str):
+            raw_part = {"type": raw_part}
+        if not isinstance(raw_part, dict):
+            raise where.error([kind], f"expected a plugin name or a mapping with 'type', got {raw_part!r}")
+        params = dict(raw_part)
         name = params.pop("type", None)
         if name is None:
             name = DEFAULT_PARTS[kind]
@@ -296,16 +306,59 @@ def build_recipe(data: Mapping[str, Any], source: str, root: yaml.Node | None = 
         try:
             config = spec.config_class(**{**preset, **params})
         except ValidationError as exc:
-            err = exc.errors()[0]
-            loc = list(err["loc"])
-            message = _pydantic_message(err)
-            if err.get("type") == "extra_forbidden":
-                fields = ", ".join(sorted(spec.config_class.model_fields)) or "none"
+            loc, message = validation_problem(exc)
+            if exc.errors()[0].get("type") == "extra_forbidden":
+                fields = ", ".join(sorted(_fields_at(spec.config_class, loc[:-1]))) or "none"
                 message = f"unknown key for {kind} '{name}'; accepted: {fields}"
             raise where.error([kind, *loc], message) from None
-        parts[kind] = PartChoice(kind, name, spec.name, config, spec.distribution, spec.version)
+        parts[kind] = PartChoice(kind, name, spec.name, config, spec.distribution, spec.version, preset)
     parts = {k: parts[k] for k in PART_KINDS}
-    return Recipe(model, parts, source, overrides)
+    return Recipe(model, parts, source, overrides, raw)
+
+
+def _section_keys(exc: ValidationError) -> list[str]:
+    """The keys accepted where a section's unknown key was found."""
+    return sorted(_fields_at(RecipeModel, list(exc.errors()[0].get("loc", ()))[:-1]))
+
+
+def _fields_at(model: type, path: list[Any]) -> list[str]:
+    """Field names of the (nested) config class at `path`."""
+    for key in path:
+        field_info = getattr(model, "model_fields", {}).get(str(key))
+        annotation = getattr(field_info, "annotation", None)
+        if not (isinstance(annotation, type) and hasattr(annotation, "model_fields")):
+            return []
+        model = annotation
+    return list(getattr(model, "model_fields", {}))
+
+
+def _check_sections(model: RecipeModel, where: _Locator) -> None:
+    """What no single field can check: values that only make sense together."""
+    demos, ev = model.demos, model.evaluation
+    seen: dict[str, int] = {}
+    for i, task in enumerate(model.tasks):
+        if task in seen:
+            raise where.error(["tasks", i], f"'{task}' is listed twice (also tasks[{seen[task]}])")
+        seen[task] = i
+    shown: set[int] = set()
+    for i, index in enumerate(ev.plot_episodes):
+        if not 0 <= index < ev.episodes:
+            raise where.error(["evaluation", "plot_episodes", i],
+                              f"episode {index} does not exist: evaluation.episodes is {ev.episodes}, "
+                              f"so indices go from 0 to {ev.episodes - 1}")
+        if index in shown:
+            raise where.error(["evaluation", "plot_episodes", i], f"episode {index} is listed twice")
+        shown.add(index)
+    last_demo_seed = demos.seed + demos.count * demos.max_attempts - 1
+    if last_demo_seed > LARGEST_INT:
+        raise where.error(["demos", "seed"], f"the demo seeds would run to {last_demo_seed}, beyond {LARGEST_INT}")
+    last_seed = ev.seed + ev.runs * ev.episodes - 1
+    if last_seed > LARGEST_INT:
+        raise where.error(["evaluation", "seed"], f"the episode seeds would run to {last_seed}, beyond {LARGEST_INT}")
+    if ev.seed <= last_demo_seed and last_seed >= demos.seed:
+        raise where.error(["evaluation", "seed"],
+                          f"{ev.seed} overlaps the demo seeds {demos.seed}..{last_demo_seed} (demos.seed + "
+                          f"demos.count x demos.max_attempts); use a seed of at least {last_demo_seed + 1}")
 
 
 def template(registry: Registry | None = None) -> dict[str, Any]:

@@ -72,7 +72,8 @@ def test_unknown_section_and_section_key(tmp_path, toy_registry):
     path = write(tmp_path, "tasks: [toy-stack]\nsegmentor: window\n")
     assert error_of(path, toy_registry).startswith(f"{path}:2: segmentor: unknown section; accepted: ")
     path = write(tmp_path, "tasks: [toy-stack]\ndemos:\n  count: 1\n  cuont: 2\n")
-    assert error_of(path, toy_registry) == f"{path}:4: demos.cuont: unknown key"
+    assert error_of(path, toy_registry) == (f"{path}:4: demos.cuont: unknown key; "
+                                           "accepted: count, keep_failures, max_attempts, seed")
 
 
 def test_unknown_task_lists_tasks(tmp_path, toy_registry):
@@ -98,7 +99,7 @@ def test_overrides(tmp_path, toy_registry):
     path = write(tmp_path, dict(TOY_RECIPE, segmenter="window"), "short.yaml")
     assert load_recipe(path, ["segmenter.frames=4"], registry=toy_registry).parts["segmenter"].config.frames == 4
     message = error_of(path, toy_registry, overrides=["segmenter.frames=zero"])
-    assert message.startswith(f"{path} (--set): segmenter.frames: ")
+    assert message.startswith("--set segmenter.frames=zero: segmenter.frames: ")
     with pytest.raises(RecipeError, match="expected KEY.PATH=VALUE"):
         parse_override("segmenter.frames")
 
@@ -135,7 +136,7 @@ def test_a_run_folder_resumes_only_the_recipe_that_filled_it(tmp_path, toy_regis
     # more episodes extend the results: a resume
     prepare_run_dir(load_recipe(path, ["evaluation.episodes=50"], registry=toy_registry), out)
     # another setting would mix its episodes with these: refused in one line naming the key
-    other = load_recipe(path, ["evaluation.seed=7"], registry=toy_registry)
+    other = load_recipe(path, ["evaluation.seed=70000"], registry=toy_registry)
     with pytest.raises(RecipeError, match=r"'evaluation\.seed' differs.*--fresh") as info:
         prepare_run_dir(other, out)
     assert "\n" not in str(info.value)

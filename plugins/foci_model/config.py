@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from foci_core.config import GoalHeadConfig, PointCloudEncoderConfig, TextEncoderConfig
+from foci_core.config import CheckedModel, GoalHeadConfig, PointCloudEncoderConfig, TextEncoderConfig
 
 
 # --------------------------------------------------------------------------- point-cloud encoders
@@ -92,8 +92,8 @@ class OneStageHeadConfig(GoalHeadConfig):
 
 # --------------------------------------------------------------------------- model and training
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+class _Strict(CheckedModel):
+    """Nested settings: as strict as a part's config (unknown keys, infinities, booleans as numbers)."""
 
 
 class PartChoice(_Strict):
