@@ -1,39 +1,145 @@
-"""Collecting expert demonstrations: shared by `foci demos collect` and the pipeline's demos stage."""
+"""Collecting expert demonstrations: shared by `foci demos collect` and the pipeline's demos stage.
+
+Collection is resumable. While it runs, each finished demo is written at once, whole, into a
+folder beside the final file (`<file>.partial/`, one small demo file per kept seed, and
+`progress.json` recording every seed tried); an interruption loses at most the demo being
+simulated, and the same command resumes with the next seed. When enough demos are kept they
+are merged into the final file (written under a temporary name, then renamed) and the folder
+is removed.
+"""
 
 from __future__ import annotations
 
+import json
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from .demofile import write_demos
+from .demofile import read_demos, write_demos
+from .errors import DataFileError, FociError
+from .files import write_json_atomic
 from .interfaces import Simulator
 from .types import Demo, TaskSpec
+
+PROGRESS = "progress.json"
+PROGRESS_FORMAT = "foci-collection"
 
 
 @dataclass
 class Collection:
-    demos: list[Demo] = field(default_factory=list)
-    tried: int = 0
+    kept: int = 0  # demos kept so far
+    tried: int = 0  # seeds tried so far (resumed ones included)
     failed_seeds: list[int] = field(default_factory=list)
+    resumed: int = 0  # seeds already tried by the interrupted collection this one continued
+    demos: list[Demo] = field(default_factory=list)  # the kept demos, once the file is written
 
 
-def collect_demos(simulator: Simulator, task: TaskSpec, count: int, seed: int, max_attempts: int,
-                  keep_failures: bool = False,
-                  on_attempt: Callable[[Collection, int], None] | None = None) -> Collection:
+def partial_folder(path: Path) -> Path:
+    """Where an unfinished collection into `path` keeps its demos."""
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+class _Progress:
+    """The record of an unfinished collection: who it is for, and every seed tried so far."""
+
+    def __init__(self, folder: Path, identity: dict[str, Any]):
+        self.folder, self.identity = folder, identity
+        self.attempts: list[dict[str, Any]] = []  # {"seed", "success", "file" (kept) or None}
+
+    @classmethod
+    def open(cls, folder: Path, identity: dict[str, Any], target: Path) -> "_Progress":
+        progress = cls(folder, identity)
+        record_path = folder / PROGRESS
+        if not record_path.is_file():
+            return progress
+        try:
+            record = json.loads(record_path.read_text(encoding="utf-8"))
+            stored = record["identity"]
+            attempts = [dict(a) for a in record["attempts"]]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise DataFileError(f"{record_path}: unreadable record of an interrupted collection "
+                                f"({type(exc).__name__}); pass --fresh to discard it") from None
+        if stored != identity:
+            changed = sorted(k for k in set(stored) | set(identity) if stored.get(k) != identity.get(k))
+            then = ", ".join(f"{k}={stored.get(k)!r} (now {identity.get(k)!r})" for k in changed)
+            raise FociError(f"{folder} holds an interrupted collection into {target} started with {then}; "
+                            "run that command again to resume it, or pass --fresh to discard it")
+        for attempt in attempts:  # a kept demo whose file is gone (or half-copied) is tried again
+            name = attempt.get("file")
+            if name is None or _readable(folder / name):
+                progress.attempts.append(attempt)
+        return progress
+
+    def save(self) -> None:
+        write_json_atomic(self.folder / PROGRESS, {"format": PROGRESS_FORMAT, "identity": self.identity,
+                                                   "attempts": self.attempts})
+
+    @property
+    def tried_seeds(self) -> set[int]:
+        return {int(a["seed"]) for a in self.attempts}
+
+    def kept_files(self) -> list[Path]:
+        return [self.folder / a["file"] for a in sorted(self.attempts, key=lambda a: a["seed"]) if a.get("file")]
+
+
+def _readable(path: Path) -> bool:
+    try:
+        return len(read_demos(path)) == 1
+    except FociError:
+        return False
+
+
+def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int, seed: int,
+                    max_attempts: int, keep_failures: bool = False,
+                    on_attempt: Callable[[Collection, int], None] | None = None,
+                    settings: dict[str, Any] | None = None, fresh: bool = False,
+                    require_all: bool = False) -> Collection:
     """Run the task's expert from seeds seed, seed+1, ... until `count` demos are kept or
-    `max_attempts` seeds were tried. Failed demos are kept only with `keep_failures`."""
-    out = Collection()
-    while len(out.demos) < count and out.tried < max_attempts:
-        current = seed + out.tried
+    `max_attempts` seeds were tried (failed demos are kept only with `keep_failures`), into
+    the demo file `path`, resuming an interrupted collection into it (same
+    task, first seed, keep_failures and `settings`, e.g. the simulator's config) unless `fresh`.
+
+    With `require_all`, too few successes raise FociError and the partial folder stays (a
+    later run with more attempts continues from the next seed); otherwise the demos kept are
+    written and the caller decides."""
+    path = Path(path)
+    folder = partial_folder(path)
+    if fresh and folder.exists():
+        shutil.rmtree(folder)
+    identity = {"task": task.name, "seed": int(seed), "keep_failures": bool(keep_failures),
+                "settings": settings or {}}
+    progress = _Progress.open(folder, identity, path)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = Collection(kept=len(progress.kept_files()), tried=len(progress.attempts),
+                     resumed=len(progress.attempts),
+                     failed_seeds=sorted(int(a["seed"]) for a in progress.attempts if not a["success"]))
+    current = seed
+    while out.kept < count and out.tried < max_attempts:
+        while current in progress.tried_seeds:
+            current += 1
         demo = simulator.expert_demo(task, current)
-        out.tried += 1
+        name = None
         if demo.success or keep_failures:
-            out.demos.append(demo)
+            name = f"seed-{current:010d}.h5"
+            save_collection(folder / name, task, [demo])  # whole, or not at all
+            out.kept += 1
+        progress.attempts.append({"seed": current, "success": bool(demo.success), "file": name})
+        progress.save()
+        out.tried += 1
         if not demo.success:
             out.failed_seeds.append(current)
         if on_attempt is not None:
             on_attempt(out, current)
+        current += 1
+    if require_all and out.kept < count:
+        raise FociError(f"the expert of task '{task.name}' succeeded on only {out.kept} of {out.tried} seeds "
+                        f"(from seed {seed}); raise the attempts to try more seeds: the collection resumes "
+                        f"from {folder}")
+    out.demos = [d for f in progress.kept_files() for d in read_demos(f)]
+    save_collection(path, task, out.demos)
+    shutil.rmtree(folder, ignore_errors=True)
     return out
 
 

@@ -27,6 +27,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from .errors import DataFileError
+from .files import atomic_output, write_text_atomic
 from .se3 import Pose
 from .types import CameraInfo, Demo, Mesh, Observation
 
@@ -120,10 +121,9 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
     import foci_core
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     episodes = []
     count = 0
-    with h5py.File(path, "w") as f:
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs["format"] = FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         f.attrs["foci_version"] = foci_core.__version__
@@ -185,16 +185,29 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
                             "env_kwargs": dict(env_info.get("env_kwargs", {}))},
                "source_type": "motionplanning", "source_desc": "Foci scripted expert (privileged state)",
                "episodes": episodes}
-    path.with_suffix(".json").write_text(json.dumps(sidecar, indent=2))
+    write_text_atomic(path.with_suffix(".json"), json.dumps(sidecar, indent=2))
     return count
 
 
+def _problem(exc: Exception) -> str:
+    """h5py's KeyError text, shortened: "object 'foci' doesn't exist"."""
+    text = str(exc).strip("'\" ")
+    if "(" in text and text.endswith(")"):
+        text = text[text.rindex("(") + 1:-1]
+    return text or type(exc).__name__
+
+
 class DemoFile:
-    """A demo file opened for reading: `len(f)`, `f.load(k)`, `f.info()`, `f.attrs`."""
+    """A demo file opened for reading: `len(f)`, `f.load(k)`, `f.info()`, `f.attrs`.
+
+    Opening checks the file's layout (format tag and version, demo group names), and every
+    read of a demo turns a missing or malformed part into one DataFileError naming the demo."""
 
     def __init__(self, path: str | Path):
         h5py = _h5py()
         self.path = Path(path)
+        if self.path.is_dir():
+            raise DataFileError(f"{self.path} is a folder, not a demo file")
         if not self.path.is_file():
             raise DataFileError(f"demo file {self.path} does not exist")
         try:
@@ -202,20 +215,38 @@ class DemoFile:
         except OSError as exc:
             raise DataFileError(f"{self.path} is not a readable HDF5 file ({exc.__class__.__name__}: "
                                 f"{str(exc).splitlines()[0]}); expected a file written by `foci demos collect`") from None
+        try:
+            self._check_layout()
+        except DataFileError:
+            self._file.close()
+            raise
+
+    def _check_layout(self) -> None:
         fmt = self._file.attrs.get("format")
         if isinstance(fmt, bytes):
-            fmt = fmt.decode()
+            fmt = fmt.decode(errors="replace")
         if fmt != FORMAT:
-            self._file.close()
             raise DataFileError(f"{self.path} is an HDF5 file but not a Foci demo file (attribute "
                                 f"'format' is {fmt!r}, expected {FORMAT!r}); write one with `foci demos collect`")
-        version = int(self._file.attrs.get("format_version", 0))
+        raw_version = self._file.attrs.get("format_version", 0)
+        try:
+            version = int(raw_version)
+            if version != raw_version:
+                raise ValueError
+        except (TypeError, ValueError):
+            raise DataFileError(f"{self.path}: attribute 'format_version' is {_plain(raw_version)!r}, expected an "
+                                f"integer (this Foci writes {FORMAT_VERSION})") from None
         if version > FORMAT_VERSION:
-            self._file.close()
             raise DataFileError(f"{self.path} has demo format version {version}; this Foci reads up to "
                                 f"{FORMAT_VERSION}: upgrade Foci")
-        self.attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in self._file.attrs.items()}
-        self._keys = sorted((k for k in self._file if k.startswith("traj_")), key=lambda k: int(k[5:]))
+        self.attrs = {k: (v.decode(errors="replace") if isinstance(v, bytes) else v)
+                      for k, v in self._file.attrs.items()}
+        keys = [k for k in self._file if k.startswith("traj_")]
+        odd = [k for k in keys if not k[5:].isdigit()]
+        if odd:
+            raise DataFileError(f"{self.path}: group '{odd[0]}' is not a demo group (expected traj_0, "
+                                "traj_1, ...); the file was not written by `foci demos collect`")
+        self._keys = sorted(keys, key=lambda k: int(k[5:]))
 
     def __len__(self) -> int:
         return len(self._keys)
@@ -231,8 +262,13 @@ class DemoFile:
 
     def _group(self, k: int):
         if not 0 <= k < len(self._keys):
+            if not self._keys:
+                raise DataFileError(f"{self.path} holds no demos; there is no demo {k}")
             raise DataFileError(f"{self.path} has demos 0..{len(self._keys) - 1}; there is no demo {k}")
         return self._file[self._keys[k]]
+
+    def _corrupt(self, k: int, exc: Exception) -> DataFileError:
+        return DataFileError(f"{self.path}: demo {k} ({self._keys[k]}) is incomplete or corrupt: {_problem(exc)}")
 
     def load(self, k: int) -> Demo:
         g = self._group(k)
@@ -252,8 +288,8 @@ class DemoFile:
                 meta=json.loads(fg.attrs["meta"]), meshes=meshes,
                 actions=np.asarray(g["actions"]),
             )
-        except (KeyError, ValueError, OSError) as exc:
-            raise DataFileError(f"{self.path}: demo {k} ({self._keys[k]}) is incomplete or corrupt: {exc}") from None
+        except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError) as exc:
+            raise self._corrupt(k, exc) from None
 
     def demos(self) -> list[Demo]:
         return [self.load(k) for k in range(len(self))]
@@ -261,13 +297,24 @@ class DemoFile:
     def info(self) -> dict[str, Any]:
         rows = []
         for k, key in enumerate(self._keys):
-            fg = self._file[key]["foci"]
-            rows.append({"demo": k, "seed": int(fg.attrs["seed"]), "success": bool(fg.attrs["success"]),
-                         "steps": int(fg["tcp_poses"].shape[0]),
-                         "subtask_ends": [int(t) for t in fg.attrs["subtask_ends"]],
-                         "observations": sorted(int(s) for s in fg["observations"])})
-        return {"path": str(self.path), **{k: (v.item() if hasattr(v, "item") else v) for k, v in self.attrs.items()},
-                "demos": len(rows), "successes": sum(r["success"] for r in rows), "episodes": rows}
+            try:
+                fg = self._file[key]["foci"]
+                rows.append({"demo": k, "seed": int(fg.attrs["seed"]), "success": bool(fg.attrs["success"]),
+                             "steps": int(fg["tcp_poses"].shape[0]),
+                             "subtask_ends": [int(t) for t in fg.attrs["subtask_ends"]],
+                             "observations": sorted(int(s) for s in fg["observations"])})
+            except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError) as exc:
+                raise self._corrupt(k, exc) from None
+        head = {k: _plain(v) for k, v in self.attrs.items()}
+        return {"path": str(self.path), **head, "demos": len(rows),
+                "successes": sum(r["success"] for r in rows), "episodes": rows}
+
+
+def _plain(value: Any) -> Any:
+    """An HDF5 attribute as JSON-able data."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value.item() if hasattr(value, "item") else value
 
 
 def read_demos(path: str | Path) -> list[Demo]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from .files import atomic_output, write_text_atomic
 from .recipe import Recipe
 
 
@@ -30,7 +31,8 @@ def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
     ax.set_title(title)
     ax.tick_params(axis="x", rotation=20)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
 
 
@@ -54,7 +56,7 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
     lines += ["", "The resolved recipe is in `recipe.yaml`, versions in `versions.json`, one line per "
               "episode in `results.jsonl`."]
     path = run_dir / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    write_text_atomic(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -84,5 +86,6 @@ def episode_plot(path: Path, clouds: dict[str, Any], executed: Any, predicted: l
     ax.set_title(title)
     ax.legend(loc="upper left", fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)

@@ -8,7 +8,6 @@
 
 from __future__ import annotations
 
-import json
 import platform
 import sys
 from datetime import datetime, timezone
@@ -16,6 +15,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from .files import check_output_folder, write_json_atomic, write_text_atomic
 from .recipe import Recipe
 
 LIBRARIES = ("numpy", "torch", "sapien", "mani-skill", "open3d", "pin", "python-fcl", "ruptures",
@@ -77,8 +77,8 @@ def check_resumable(recipe: Recipe, out: Path) -> None:
     if not stored.is_file() or not any((out / name).exists() for name in STAGE_OUTPUTS):
         return
     try:
-        old = yaml.safe_load(stored.read_text())
-    except yaml.YAMLError:
+        old = yaml.safe_load(stored.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError):
         old = None
     changed = [k for k in recipe_differences(old if isinstance(old, dict) else {}, yaml.safe_load(recipe.to_yaml()))
                if k not in RESUMABLE_KEYS]
@@ -91,16 +91,15 @@ def check_resumable(recipe: Recipe, out: Path) -> None:
 def prepare_run_dir(recipe: Recipe, out: Path, fresh: bool = False) -> Path:
     """Create `out` and write recipe.yaml and versions.json into it (overwriting both), after
     checking that it resumes the same recipe (unless `fresh`: earlier results are discarded)."""
+    check_output_folder(out)
     if not fresh:
         check_resumable(recipe, out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "recipe.yaml").write_text(recipe.to_yaml())
-    (out / "versions.json").write_text(json.dumps(versions_record(recipe), indent=2) + "\n")
+    write_text_atomic(out / "recipe.yaml", recipe.to_yaml())
+    write_json_atomic(out / "versions.json", versions_record(recipe))
     return out
 
 
 def write_json(path: Path, data: Any) -> None:
     """Write JSON atomically, so an interrupted run never leaves half a file."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
-    tmp.replace(path)
+    write_json_atomic(path, data)

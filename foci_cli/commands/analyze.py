@@ -33,7 +33,7 @@ def attach(app: typer.Typer) -> None:
 
         part = build_segmenter(segmenter, settings or [])
         reports = [variability(demos, task, part, waypoints)
-                   for task, demos in group_by_task(read_demo_file(file))]
+                   for task, demos in group_by_task(read_demo_file(file), 2, "a spread across demos", file)]
         if as_json:
             print_json({"file": str(file), "reports": reports})
             return

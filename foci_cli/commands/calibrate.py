@@ -35,10 +35,14 @@ def attach(app: typer.Typer) -> None:
 
         if length_term not in LENGTH_TERMS:
             raise FociError(f"--length-term {length_term!r}: accepted: {', '.join(LENGTH_TERMS)}")
+        from foci_core.files import atomic_output, check_output_file
+
+        if plot is not None:
+            check_output_file(plot, "--plot", suffixes=(".png",))
         base = build_segmenter("pelt", settings or []).config
         groups = []
         for f in files:
-            groups.extend(group_by_task(read_demo_file(f)))
+            groups.extend(group_by_task(read_demo_file(f), 2, "the penalty calibration (a spread across demos)", f))
         names = [t.name for t, _ in groups]
         if len(set(names)) != len(names):
             raise FociError(f"a task appears in more than one file: {names}; give each task's demos once")
@@ -49,7 +53,8 @@ def attach(app: typer.Typer) -> None:
         if plot is not None:
             from foci_segmentation.plotting import plot_calibration
 
-            plot_calibration(result, plot)
+            with atomic_output(plot) as tmp:
+                plot_calibration(result, tmp)
         if as_json:
             print_json({"files": [str(f) for f in files], **result, "plot": str(plot) if plot else None})
             return

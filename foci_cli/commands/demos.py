@@ -8,58 +8,75 @@ from typing import Optional
 import typer
 
 from ..base import FociTyper
-from ..console import console, print_json, print_table
+from foci_core.config import LARGEST_INT
+
+from ..console import console, print_json, print_table, say, styled
 
 
 def attach(app: typer.Typer) -> None:
     demos = FociTyper(help="Record scripted-expert demos and inspect demo files.")
     app.add_typer(demos, name="demos")
 
-    @demos.command("collect")
+    @demos.command("collect", interrupted="interrupted; the demos finished so far are kept in "
+                                          "<out>.partial/: run the same command to resume")
     def collect(
         task: str = typer.Option(..., "--task", "-t", help="Task name (see `foci tasks`)."),
-        n: int = typer.Option(10, "-n", "--num", min=1, help="Demos to keep."),
-        seed: int = typer.Option(0, "--seed", help="First episode seed; later demos use the next seeds."),
+        n: int = typer.Option(10, "-n", "--num", min=1, max=1000, help="Demos to keep."),
+        seed: int = typer.Option(0, "--seed", min=0, max=LARGEST_INT,
+                                 help="First episode seed; later demos use the next seeds."),
         out: Path = typer.Option(..., "--out", "-o", help="HDF5 file to write (a .json sidecar goes beside it)."),
         keep_failures: bool = typer.Option(False, "--keep-failures", help="Also keep demos whose expert failed."),
-        max_attempts: Optional[int] = typer.Option(None, "--max-attempts", help="Seeds to try at most (default 3n)."),
+        max_attempts: Optional[int] = typer.Option(None, "--max-attempts", min=1, max=100_000,
+                                                   help="Seeds to try at most (default 3n)."),
         simulator: Optional[str] = typer.Option(None, "--simulator", help="Simulator part (default: the task's own)."),
+        fresh: bool = typer.Option(False, "--fresh", help="Replace OUT, and discard an interrupted collection into it."),
         as_json: bool = typer.Option(False, "--json", help="Print a JSON summary."),
     ) -> None:
-        """Run the task's scripted expert from consecutive seeds and write the demos to OUT."""
+        """Run the task's scripted expert from consecutive seeds and write the demos to OUT.
+
+        Each finished demo is kept at once in OUT.partial/; an interrupted collection resumes
+        from the next seed when the same command runs again."""
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        from foci_core.collect import collect_demos, save_collection
+        from foci_core.collect import collect_to_file, partial_folder
         from foci_core.errors import FociError
+        from foci_core.files import check_output_file, check_output_folder
         from foci_core.registry import get_registry
 
-        if out.suffix not in (".h5", ".hdf5"):
-            raise FociError(f"--out {out}: demo files end in .h5 or .hdf5")
+        check_output_file(out, "--out", suffixes=(".h5", ".hdf5"))
+        check_output_folder(partial_folder(out), None)
+        if out.exists() and not fresh:
+            raise FociError(f"--out {out} exists; pass --fresh to replace it, or choose another file")
         registry = get_registry()
         entry = registry.task(task)
-        sim = registry.build("simulator", simulator or entry.simulator)
-        attempts = max_attempts or 3 * n
+        sim_name = simulator or entry.simulator
+        sim = registry.build("simulator", sim_name)
+        attempts = max_attempts if max_attempts is not None else 3 * n
+        settings = {"simulator": sim_name, "config": sim.config.model_dump(mode="json")
+                    if hasattr(getattr(sim, "config", None), "model_dump") else {}}
         try:
-            with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                          TextColumn("{task.fields[note]}"), TimeElapsedColumn(), console=console,
-                          disable=as_json, transient=False) as progress:
+            with Progress(TextColumn("{task.description}", style="bold", markup=False), BarColumn(),
+                          MofNCompleteColumn(), TextColumn("{task.fields[note]}", markup=False),
+                          TimeElapsedColumn(), console=console, disable=as_json, transient=False) as progress:
                 bar = progress.add_task(f"collect {task}", total=n, note="")
 
                 def shown(collection, seed):
-                    progress.update(bar, completed=len(collection.demos),
+                    progress.update(bar, completed=collection.kept,
                                     note=f"seed {seed}, {len(collection.failed_seeds)} failed")
 
-                collection = collect_demos(sim, entry.spec, n, seed, attempts, keep_failures, shown)
-            written = save_collection(out, entry.spec, collection.demos)
+                collection = collect_to_file(sim, entry.spec, out, n, seed, attempts, keep_failures, shown,
+                                             settings=settings, fresh=fresh)
         finally:
             sim.close()
-        tried, failed = collection.tried, collection.failed_seeds
-        summary = {"file": str(out), "task": task, "kept": written, "tried": tried, "failed_seeds": failed}
+        written, tried, failed = collection.kept, collection.tried, collection.failed_seeds
+        summary = {"file": str(out), "task": task, "kept": written, "tried": tried, "failed_seeds": failed,
+                   "resumed": collection.resumed}
         if as_json:
             print_json(summary)
         else:
-            console.print(f"wrote {written} demos of {task} to {out} ({tried} seeds tried, "
-                          f"{len(failed)} expert failures)")
+            resumed = f", {collection.resumed} of them before an interruption" if collection.resumed else ""
+            say(f"wrote {written} demos of {task} to {out} ({tried} seeds tried{resumed}, "
+                f"{len(failed)} expert failures)")
         if written < n:
             raise FociError(f"only {written} of {n} demos succeeded in {tried} seeds; "
                             "raise --max-attempts or pass --keep-failures")
@@ -78,7 +95,10 @@ def attach(app: typer.Typer) -> None:
             print_json(summary)
             return
         head = {k: v for k, v in summary.items() if k not in ("episodes",)}
-        console.print("  ".join(f"[bold]{k}[/bold]={v}" for k, v in head.items()))
+        pieces = []
+        for k, v in head.items():
+            pieces += [styled(k, "bold"), f"={v}  "]
+        say(*pieces)
         print_table(f"demos in {file}", ["demo", "seed", "success", "steps", "subtask ends", "observed at"],
                     [[r["demo"], r["seed"], r["success"], r["steps"], r["subtask_ends"], r["observations"]]
                      for r in summary["episodes"]])
@@ -86,10 +106,13 @@ def attach(app: typer.Typer) -> None:
     @demos.command("show")
     def show(
         file: Path = typer.Argument(..., help="Demo file (.h5)."),
-        demo: int = typer.Option(0, "--demo", "-k", help="Which demo (0-based)."),
+        demo: int = typer.Option(0, "--demo", "-k", min=0, help="Which demo (0-based)."),
         out: Path = typer.Option(..., "--out", "-o", help="PNG to write."),
     ) -> None:
         """Plot one demo: the TCP path over the object clouds of its first frame, in 3-D."""
+        from foci_core.files import atomic_output, check_output_file
+
+        check_output_file(out, "--out", suffixes=(".png",))
         import matplotlib
 
         matplotlib.use("Agg")
@@ -101,6 +124,10 @@ def attach(app: typer.Typer) -> None:
             d = f.load(demo)
         fig = plt.figure(figsize=(8, 6))
         ax = fig.add_subplot(projection="3d")
+        if not d.observations:
+            from foci_core.errors import DataFileError
+
+            raise DataFileError(f"{file}: demo {demo} has no observations to plot")
         first = d.observations[min(d.observations)]
         for name, pts in first.clouds.items():
             if len(pts):
@@ -115,7 +142,7 @@ def attach(app: typer.Typer) -> None:
         ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.set_zlabel("z [m]")
         ax.set_title(f"{d.task} seed {d.seed} ({'success' if d.success else 'failure'})")
         ax.legend(loc="upper left", fontsize=7)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=120)
+        with atomic_output(out) as tmp:
+            fig.savefig(tmp, dpi=120)
         plt.close(fig)
-        console.print(f"wrote {out}")
+        say(f"wrote {out}")

@@ -27,6 +27,10 @@ def attach(app: typer.Typer) -> None:
         from foci_core.errors import FociError
         from foci_segmentation.cli_support import build_segmenter, read_demo_file, segmenter_params, task_of
 
+        from foci_core.files import atomic_output, check_output_file
+
+        if plot is not None:
+            check_output_file(plot, "--plot", suffixes=(".png",))
         demos = read_demo_file(file)
         if demo is not None:
             if not 0 <= demo < len(demos):
@@ -41,7 +45,8 @@ def attach(app: typer.Typer) -> None:
             from foci_segmentation.plotting import plot_segmentation
 
             d, task, segs = records[0]
-            plot_segmentation(d, task, segs, plot)
+            with atomic_output(plot) as tmp:
+                plot_segmentation(d, task, segs, tmp)
         if as_json:
             print_json({"file": str(file), "segmenter": segmenter, "params": segmenter_params(part),
                         "demos": [{"task": d.task, "seed": int(d.seed), "length": d.length,

@@ -34,10 +34,17 @@ def task_of(name: str) -> TaskSpec:
     return get_registry().task(name).spec
 
 
-def group_by_task(demos: Sequence[Demo]) -> list[tuple[TaskSpec, list[Demo]]]:
+def group_by_task(demos: Sequence[Demo], min_demos: int = 1, why: str = "",
+                  source: Path | str = "") -> list[tuple[TaskSpec, list[Demo]]]:
+    """Demos grouped by task, in file order; `min_demos` per task (cross-demo statistics need
+    two at least), else one DataFileError naming the task, the file and `why`."""
     groups: OrderedDict[str, list[Demo]] = OrderedDict()
     for d in demos:
         groups.setdefault(d.task, []).append(d)
+    for name, ds in groups.items():
+        if len(ds) < min_demos:
+            raise DataFileError(f"{source or 'the demo file'} holds {len(ds)} demo(s) of task '{name}'; "
+                                f"{why or 'this'} needs at least {min_demos} per task")
     return [(task_of(name), ds) for name, ds in groups.items()]
 
 

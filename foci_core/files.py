@@ -1,0 +1,129 @@
+"""Output paths, checked before the work starts, and files written atomically.
+
+Every command that writes checks each output path first (`check_output_file`,
+`check_output_folder`): a directory where a file goes, a file where a folder goes, or a place
+the system will not let us write is refused in one line before anything is simulated or
+trained. Every file is then written under a temporary name beside its final one and renamed
+when complete (`atomic_output`, `write_text_atomic`, `write_json_atomic`), so an interruption
+leaves the old file or the new one, never half of one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+from .errors import FociError
+
+
+class OutputPathError(FociError):
+    """An output path that cannot be written; found before any work is done."""
+
+
+def _label(path: Path, option: str | None) -> str:
+    return f"{option} {path}" if option else str(path)
+
+
+def _first_existing(path: Path) -> Path:
+    """`path` itself or its nearest ancestor that exists (what must accept new entries)."""
+    current = path
+    while not os.path.lexists(current):
+        parent = current.parent
+        if parent == current:
+            break
+        current = parent
+    return current
+
+
+def _probe_writable(folder: Path, label: str) -> None:
+    """Create and remove a file in `folder`: the only check that holds for root, read-only
+    mounts and /proc alike (os.access answers for permissions only). The folder's times are
+    put back, so a refused command leaves no trace at all."""
+    before = os.stat(folder)
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".foci-probe-", dir=folder)
+    except OSError as exc:
+        raise OutputPathError(f"{label}: cannot write in {folder}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(probe)
+    try:
+        os.utime(folder, ns=(before.st_atime_ns, before.st_mtime_ns))
+    except OSError:
+        pass
+
+
+def _check_parents(path: Path, label: str) -> None:
+    anchor = _first_existing(path.parent)
+    if not anchor.is_dir():
+        raise OutputPathError(f"{label}: {anchor} is a file, not a folder; choose another path")
+    _probe_writable(anchor, label)
+
+
+def check_output_file(path: str | Path, option: str | None = "--out",
+                      suffixes: Sequence[str] | None = None) -> Path:
+    """Refuse, before the work, a file output that cannot be written: a folder already there,
+    a file where one of its folders goes, a place the system refuses, or a wrong suffix."""
+    path = Path(path)
+    label = _label(path, option)
+    if path.is_dir():
+        example = path / ("out" + (suffixes[0] if suffixes else ""))
+        raise OutputPathError(f"{label} is a folder; give a file name (e.g. {example})")
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise OutputPathError(f"{label}: expected a file name ending in {' or '.join(suffixes)}")
+    if path.name in ("", ".", ".."):
+        raise OutputPathError(f"{label}: give a file name")
+    if os.path.lexists(path) and not path.is_file():
+        raise OutputPathError(f"{label} exists and is not a regular file")
+    _check_parents(path, label)
+    return path
+
+
+def check_output_folder(path: str | Path, option: str | None = "--out") -> Path:
+    """Refuse, before the work, a folder output that cannot be written: a file already there
+    (or where one of its parents goes), or a place the system refuses."""
+    path = Path(path)
+    label = _label(path, option)
+    if os.path.lexists(path) and not path.is_dir():
+        raise OutputPathError(f"{label} is a file, not a folder; give a folder (it is created if missing)")
+    if path.is_dir():
+        _probe_writable(path, label)
+    else:
+        _check_parents(path, label)
+    return path
+
+
+def temporary_name(path: Path) -> Path:
+    """A hidden name beside `path` that keeps its suffix (matplotlib and h5py go by it)."""
+    return path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
+
+
+@contextmanager
+def atomic_output(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path to write `path`'s content to; on success it replaces `path` in
+    one rename, on any error (or Ctrl-C) it is removed and `path` is left as it was."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_name(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    with atomic_output(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+    return Path(path)
+
+
+def write_json_atomic(path: str | Path, data: Any) -> Path:
+    return write_text_atomic(path, json.dumps(data, indent=2, default=str) + "\n")
