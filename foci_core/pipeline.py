@@ -22,10 +22,12 @@ from typing import Any, Callable, Iterable
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.text import Text
 
 from .errors import FociError, MissingStageError
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
+from .files import write_text_atomic
 from .runfolder import prepare_run_dir, write_json
 from .types import Demo, EpisodeResult, TaskSpec
 
@@ -66,22 +68,15 @@ class Parts:
 
 
 def _progress(console: Console) -> Progress:
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), TextColumn("{task.fields[status]}"), console=console,
+    return Progress(TextColumn("{task.description}", style="bold", markup=False), BarColumn(),
+                    MofNCompleteColumn(), TimeElapsedColumn(),
+                    TextColumn("{task.fields[status]}", markup=False), console=console,
                     transient=False)
 
 
 def episode_seeds(recipe: Recipe, run: int) -> list[int]:
     ev = recipe.model.evaluation
     return [ev.seed + run * ev.episodes + i for i in range(ev.episodes)]
-
-
-def check_seeds(recipe: Recipe) -> None:
-    demos, ev = recipe.model.demos, recipe.model.evaluation
-    last_demo_seed = demos.seed + demos.count * demos.max_attempts
-    if ev.seed < last_demo_seed:
-        raise FociError(f"{recipe.source}: evaluation.seed {ev.seed} overlaps the demo seeds "
-                        f"{demos.seed}..{last_demo_seed - 1}; use a seed of at least {last_demo_seed}")
 
 
 @dataclass
@@ -97,7 +92,6 @@ class Pipeline:
         self.registry = self.registry or get_registry()
         self.parts = Parts(self.recipe, self.registry)
         self.demos_dir = self.demos_dir or self.run_dir / "demos"
-        check_seeds(self.recipe)
 
     # ------------------------------------------------------------------ helpers
     def tasks(self) -> list[TaskSpec]:
@@ -114,8 +108,9 @@ class Pipeline:
 
         return read_demos(path)
 
-    def _say(self, text: str) -> None:
-        self.console.print(text, highlight=False)
+    def _say(self, text: str, style: str = "") -> None:
+        # Text, not markup: paths and names are printed as written, brackets and all
+        self.console.print(Text(text, style=style), highlight=False, soft_wrap=True)
 
     # ------------------------------------------------------------------ stages
     def run(self, stages: Iterable[str] = STAGES) -> dict[str, Any]:
@@ -131,13 +126,13 @@ class Pipeline:
                 if stage in stages:
                     started = time.perf_counter()
                     results[stage] = getattr(self, f"stage_{stage}")()
-                    self._say(f"[green]stage {stage} done[/green] in {time.perf_counter() - started:.1f} s")
+                    self._say(f"stage {stage} done in {time.perf_counter() - started:.1f} s", "green")
         finally:
             self.parts.close()
         return results
 
     def stage_demos(self) -> dict[str, str]:
-        from .collect import collect_demos, save_collection
+        from .collect import collect_to_file
 
         self.demos_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.recipe.model.demos
@@ -153,15 +148,13 @@ class Pipeline:
                 bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
 
                 def shown(collection, seed, bar=bar, progress=progress):
-                    progress.update(bar, completed=len(collection.demos),
+                    progress.update(bar, completed=collection.kept,
                                     status=f"seed {seed}, {len(collection.failed_seeds)} expert failures")
 
-                collection = collect_demos(self.parts.simulator, task, cfg.count, cfg.seed, attempts,
-                                           cfg.keep_failures, shown)
-            if len(collection.demos) < cfg.count:
-                raise FociError(f"the expert of task '{task.name}' succeeded on only {len(collection.demos)} "
-                                f"of {attempts} seeds; raise demos.max_attempts")
-            save_collection(path, task, collection.demos)
+                # each finished demo is kept at once: an interrupted run resumes with the next seed
+                collect_to_file(self.parts.simulator, task, path, cfg.count, cfg.seed, attempts,
+                                cfg.keep_failures, shown, fresh=self.fresh, require_all=True,
+                                settings={"simulator": self.recipe.parts["simulator"].to_dict()})
         return out
 
     def stage_segments(self) -> dict[str, Any]:
@@ -186,23 +179,36 @@ class Pipeline:
         return self.run_dir / "checkpoints" / task.name
 
     def stage_train(self) -> dict[str, str]:
+        from .checkpoints import MARKER, mark_done, resolve_marker, write_record
+
         policy = self.parts.policy
         out: dict[str, str] = {}
         for task in self.tasks():
             ckpt_dir = self.checkpoint_dir(task)
-            done = ckpt_dir / "DONE"
-            if done.exists() and not self.fresh:
-                out[task.name] = done.read_text().strip()
+            if (ckpt_dir / MARKER).exists() and not self.fresh:
+                out[task.name] = str(resolve_marker(ckpt_dir))
                 self._say(f"training {task.name}: reusing {out[task.name]}")
                 continue
             ckpt_dir.mkdir(parents=True, exist_ok=True)
-            # a checkpoint folder carries what made it, so it can be evaluated on its own
+            # a checkpoint folder carries what made it, so it can be evaluated (and checked) on its own
             for name in ("recipe.yaml", "versions.json"):
-                (ckpt_dir / name).write_text((self.run_dir / name).read_text())
+                write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
+            write_record(ckpt_dir, self.recipe, task.name, self.run_dir)
             path = policy.train(self.load_demos(task), task, ckpt_dir)
-            done.write_text(str(path) + "\n")
+            mark_done(ckpt_dir, Path(path))
             out[task.name] = str(path)
         return out
+
+    def trained_checkpoint(self, task: TaskSpec) -> Path:
+        """This run's checkpoint of `task`, checked against the recipe (task, model settings)."""
+        from .checkpoints import MARKER, check_checkpoint, resolve_marker
+
+        folder = self.checkpoint_dir(task)
+        if not (folder / MARKER).exists():
+            raise MissingStageError(f"no trained checkpoint for task '{task.name}' in {folder}: "
+                                    "run the 'train' stage first")
+        check_checkpoint(folder, self.recipe, task.name)
+        return resolve_marker(folder)
 
     def results_path(self) -> Path:
         return self.run_dir / "results.jsonl"
@@ -233,13 +239,7 @@ class Pipeline:
         sim = self.parts.simulator
         with _progress(self.console) as progress, path.open("a") as sink:
             for task in self.tasks():
-                ckpt = (checkpoints or {}).get(task.name)
-                if ckpt is None:
-                    marker = self.checkpoint_dir(task) / "DONE"
-                    if not marker.exists():
-                        raise MissingStageError(f"no trained checkpoint for task '{task.name}' in "
-                                                f"{self.checkpoint_dir(task)}: run the 'train' stage first")
-                    ckpt = Path(marker.read_text().strip())
+                ckpt = (checkpoints or {}).get(task.name) or self.trained_checkpoint(task)
                 policy.load(Path(ckpt))
                 total = ev.runs * ev.episodes
                 bar = progress.add_task(f"eval {task.name}", total=total, status="")

@@ -8,12 +8,16 @@ from typing import List, Optional
 import typer
 
 from foci_core.errors import DataFileError, FociError
+from foci_core.files import check_output_folder
 from foci_core.pipeline import Pipeline
-from foci_core.recipe import load_recipe
+from foci_core.recipe import Recipe, load_recipe
 from foci_core.runfolder import default_run_dir
 
 from ..console import console, err_console, print_json, print_table
 from .recipe import SET_HELP
+
+RESUMABLE = ("interrupted; the demos, checkpoints and episodes finished so far are kept: "
+             "run the same command to resume")
 
 
 def _summary_table(title: str, summary: dict) -> None:
@@ -25,18 +29,24 @@ def _summary_table(title: str, summary: dict) -> None:
     print_table(title, ["task", "success %", "episodes", "runs", "failures"], rows)
 
 
-def _checkpoints(root: Path, tasks: list[str]) -> dict[str, Path]:
-    """Per-task checkpoints from a run folder, its checkpoints/ folder, or one task's folder."""
+def _checkpoints(root: Path, recipe: Recipe) -> dict[str, Path]:
+    """Per-task checkpoints from a run folder, its checkpoints/ folder, or one task's folder,
+    each checked against the recipe (trained on that task, with its model settings)."""
+    from foci_core.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
+
+    tasks = recipe.model.tasks
     out: dict[str, Path] = {}
     for task in tasks:
         for base in (root / "checkpoints" / task, root / task):
-            marker = base / "DONE"
-            if marker.is_file():
-                out[task] = Path(marker.read_text().strip())
+            if (base / MARKER).is_file():
+                check_checkpoint(base, recipe, task)
+                out[task] = resolve_marker(base)
                 break
         else:
-            if len(tasks) == 1 and (root / "policy.json").is_file():
-                out[task] = root
+            if len(tasks) == 1 and ((root / MARKER).is_file() or (root / RECORD).is_file()
+                                    or (root / "policy.json").is_file()):
+                check_checkpoint(root, recipe, task)
+                out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
             else:
                 raise DataFileError(f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
                                     f"{task}/DONE, {root}/{task}/DONE, or a policy folder with policy.json)")
@@ -44,7 +54,7 @@ def _checkpoints(root: Path, tasks: list[str]) -> dict[str, Path]:
 
 
 def attach(app: typer.Typer) -> None:
-    @app.command("train")
+    @app.command("train", interrupted=RESUMABLE)
     def train(
         recipe_file: Path = typer.Argument(..., help="Recipe YAML file."),
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder (default runs/<recipe name>)."),
@@ -53,17 +63,18 @@ def attach(app: typer.Typer) -> None:
     ) -> None:
         """Collect demos (if missing), segment them and train the policy; resumable."""
         recipe = load_recipe(recipe_file, set_)
-        out = out or default_run_dir(recipe)
+        out = check_output_folder(out or default_run_dir(recipe), "--out")
         results = Pipeline(recipe, out, fresh=fresh, console=console).run(["demos", "segments", "train"])
         for task, path in results["train"].items():
             console.print(f"{task}: checkpoint {path}")
 
-    @app.command("eval")
+    @app.command("eval", interrupted=RESUMABLE)
     def evaluate(
         recipe_file: Path = typer.Argument(..., help="Recipe YAML file."),
         checkpoint: Path = typer.Option(..., "--checkpoint", "-c", help="Run folder or checkpoint folder."),
-        episodes: Optional[int] = typer.Option(None, "--episodes", help="Episodes per run (default: the recipe's)."),
-        runs: Optional[int] = typer.Option(None, "--runs", help="Runs (default: the recipe's)."),
+        episodes: Optional[int] = typer.Option(None, "--episodes", min=1, max=100_000,
+                                               help="Episodes per run (default: the recipe's)."),
+        runs: Optional[int] = typer.Option(None, "--runs", min=1, max=1000, help="Runs (default: the recipe's)."),
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Where results go (default: <checkpoint>/eval)."),
         set_: List[str] = typer.Option([], "--set", help=SET_HELP),
         fresh: bool = typer.Option(False, "--fresh", help="Discard earlier results instead of resuming."),
@@ -76,11 +87,12 @@ def attach(app: typer.Typer) -> None:
         if runs is not None:
             overrides.append(f"evaluation.runs={runs}")
         recipe = load_recipe(recipe_file, overrides)
-        if not checkpoint.exists():
-            raise DataFileError(f"--checkpoint {checkpoint}: no such folder")
-        out = out or checkpoint / "eval"
+        if not checkpoint.is_dir():
+            raise DataFileError(f"--checkpoint {checkpoint}: " + ("a file; give the run folder or checkpoint "
+                                "folder" if checkpoint.exists() else "no such folder"))
+        out = check_output_folder(out or checkpoint / "eval", "--out")
         pipeline = Pipeline(recipe, out, fresh=fresh, console=err_console if as_json else console)
-        ckpts = _checkpoints(checkpoint, recipe.model.tasks)
+        ckpts = _checkpoints(checkpoint, recipe)
         from foci_core.runfolder import prepare_run_dir
 
         prepare_run_dir(recipe, out, fresh=fresh)
@@ -102,12 +114,15 @@ def attach(app: typer.Typer) -> None:
     ) -> None:
         """Rebuild results.json and report.md of a run folder from its results.jsonl."""
         recipe_path = run_dir / "recipe.yaml"
+        if not run_dir.is_dir():
+            raise DataFileError(f"{run_dir}: " + ("a file, not a run folder" if run_dir.exists() else "no such folder"))
         if not recipe_path.is_file():
             raise DataFileError(f"{run_dir}: not a run folder (no recipe.yaml)")
         recipe = load_recipe(recipe_path)
         pipeline = Pipeline(recipe, run_dir, console=console)
         if not pipeline.results_path().is_file():
             raise FociError(f"{run_dir}: no results.jsonl yet: run `foci eval` or `foci run` first")
+        check_output_folder(run_dir, None)  # results.json, report.md and success.png go here
         summary = pipeline.stage_report()
         if as_json:
             print_json(summary)

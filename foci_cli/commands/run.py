@@ -8,10 +8,12 @@ from typing import List, Optional
 import typer
 
 from foci_core.pipeline import STAGES, run_recipe
+from foci_core.files import check_output_folder
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir, write_json
 
 from ..console import console, err_console, print_json, print_table
+from .pipeline_stages import RESUMABLE
 from .recipe import SET_HELP
 
 STAGE_HELP = f"Run only these stages (repeatable): {', '.join(STAGES)}."
@@ -30,7 +32,7 @@ def _variant_table(title: str, variants: list[tuple[str, dict]], tasks: list[str
 
 
 def attach(app: typer.Typer) -> None:
-    @app.command("run")
+    @app.command("run", interrupted=RESUMABLE)
     def run(
         recipe_file: Path = typer.Argument(Path("recipes/quickstart.yaml"), help="Recipe YAML file."),
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder (default runs/<recipe name>)."),
@@ -41,7 +43,7 @@ def attach(app: typer.Typer) -> None:
     ) -> None:
         """Collect demos, segment, train, evaluate and report, into one run folder."""
         recipe = load_recipe(recipe_file, set_)
-        out = out or default_run_dir(recipe)
+        out = check_output_folder(out or default_run_dir(recipe), "--out")
         # with --json, stdout carries only the JSON; progress goes to stderr
         results = run_recipe(recipe, out, fresh=fresh, stages=stage or STAGES,
                              console=err_console if as_json else console)
@@ -52,7 +54,7 @@ def attach(app: typer.Typer) -> None:
             _variant_table(f"{recipe.name}: success %", [(recipe.name, report)], recipe.model.tasks)
             console.print(f"report: {out / 'report.md'}")
 
-    @app.command("ablate")
+    @app.command("ablate", interrupted=RESUMABLE)
     def ablate(
         recipe_file: Path = typer.Argument(..., help="Base recipe YAML file."),
         simulator: List[str] = typer.Option([], "--simulator"),
@@ -82,7 +84,7 @@ def attach(app: typer.Typer) -> None:
             variants = [("base", {})]
         # Validate every variant before running any, so a typo fails in a second, not an hour.
         recipes = [(label, load_recipe(recipe_file, set_, replace_parts=swap)) for label, swap in variants]
-        root = out or Path("runs") / f"{base.name}-ablate"
+        root = check_output_folder(out or Path("runs") / f"{base.name}-ablate", "--out")
         # Demos depend only on the simulator and the demo settings: variants that keep the
         # simulator share one demos folder.
         shown = err_console if as_json else console

@@ -23,6 +23,8 @@ class ExecutionSettings(PolicyConfig):
 class FociPolicyConfig(PolicyConfig):
     """The Foci Policy: predict the interaction segment in the target's frame, then plan."""
 
+    evaluation_settings = ("samples", "reobserve", "execution", "training.threads")
+
     horizon: int = Field(3, ge=1, description="n: waypoints per interaction segment (1 = goal only)")
     width: int = Field(128, ge=8, description="token width of the model")
     heads: int = Field(4, ge=1)
@@ -47,6 +49,8 @@ class GoalOnlyConfig(FociPolicyConfig):
 class ReplayConfig(PolicyConfig):
     """The demo's TCP keyframes, carried to the new scene by Generalized ICP of object clouds."""
 
+    evaluation_settings = ("voxel_size", "max_correspondence", "iterations", "execution")
+
     voxel_size: float = Field(0.004, gt=0)
     max_correspondence: float = Field(0.03, gt=0, description="GICP correspondence distance (m)")
     iterations: int = Field(60, ge=1)
@@ -55,6 +59,8 @@ class ReplayConfig(PolicyConfig):
 
 class KeyframeBCConfig(PolicyConfig):
     """Action-centric baseline: scene cloud -> world-frame TCP keyposes, regressed directly."""
+
+    evaluation_settings = ("execution",)
 
     width: int = Field(128, ge=8)
     num_points: int = Field(2048, ge=16, description="points of the scene cloud")

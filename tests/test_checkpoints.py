@@ -1,0 +1,151 @@
+"""A checkpoint knows its task, model settings and run: the pipeline's train stage records them,
+evaluation refuses a mismatch in one line, and references are relative, so a moved run folder
+still works (toy registry: the toy-mean policy trains without a simulator)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+from pydantic import Field
+from rich.console import Console
+from typer.testing import CliRunner
+
+import foci_core.registry as registry_module
+from foci_core import hookimpl
+from foci_core.config import PolicyConfig
+from foci_core.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
+from foci_core.demofile import write_demos
+from foci_core.errors import FociError
+from foci_core.pipeline import Pipeline
+from foci_core.recipe import build_recipe
+from foci_core.registry import load_registry
+from tests import toy_plugins
+from tests.test_demofile import ENV, _demo
+from tests.toy_plugins import TOY_RECIPE, TOY_TASK
+
+OTHER_TASK = dataclasses.replace(TOY_TASK, name="toy-other")
+RECIPE = dict(TOY_RECIPE, policy={"type": "toy-mean", "width": 4})
+
+
+class ToyMeanConfig(PolicyConfig):
+    evaluation_settings = ("attempts",)
+
+    width: int = Field(4, ge=1, description="a model setting: fixed by the checkpoint")
+    attempts: int = Field(1, ge=1, description="an evaluation setting: free at evaluation")
+
+
+class ToyMeanPolicy:
+    """Remembers the mean final TCP position of its demos (toy; trains without a simulator)."""
+
+    config_class = ToyMeanConfig
+
+    def __init__(self, config):
+        self.config = config
+        self.mean = None
+
+    def bind(self, parts):
+        self.parts = parts
+
+    def train(self, demos, task, out_dir, progress=None):
+        mean = np.mean([d.tcp_poses.translation[-1] for d in demos], axis=0)
+        (out_dir / "mean.json").write_text(json.dumps({"task": task.name, "mean": mean.tolist()}))
+        return out_dir
+
+    def load(self, checkpoint):
+        self.mean = json.loads((checkpoint / "mean.json").read_text())["mean"]
+
+
+class _MorePlugins:
+    @hookimpl
+    def foci_register_task(self, register):
+        register(OTHER_TASK, simulator="toy-sim")
+
+    @hookimpl
+    def foci_register_policy(self, register):
+        register("toy-mean", ToyMeanPolicy, config=ToyMeanConfig)
+
+
+@pytest.fixture
+def registry(monkeypatch):
+    monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
+    reg = load_registry(extra_plugins=[toy_plugins, _MorePlugins()])
+    monkeypatch.setattr(registry_module, "_CACHED", reg)
+    return reg
+
+
+def trained_run(tmp_path, registry, name="run"):
+    recipe = build_recipe(RECIPE, "<test>", registry=registry)
+    run = tmp_path / name
+    demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)]
+    write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})
+    Pipeline(recipe, run, console=Console(quiet=True), registry=registry).run(["train"])
+    return recipe, run
+
+
+def test_train_records_task_model_settings_and_a_relative_marker(tmp_path, registry):
+    recipe, run = trained_run(tmp_path, registry)
+    folder = run / "checkpoints" / "toy-stack"
+    record = json.loads((folder / RECORD).read_text())
+    assert record["task"] == "toy-stack" and record["policy"] == "toy-mean"
+    assert record["model"]["policy"] == {"type": "toy-mean", "width": 4}  # `attempts` is an evaluation setting
+    assert record["run"]["recipe"] == "toy" and record["run"]["folder"] == "run"
+    assert record["run"]["demos"]["count"] == 1
+    assert (folder / MARKER).read_text().strip() == "."
+    assert str(tmp_path) not in (folder / MARKER).read_text()
+
+
+def test_a_moved_run_folder_still_evaluates_its_checkpoint(tmp_path, registry):
+    recipe, run = trained_run(tmp_path, registry)
+    moved = tmp_path / "elsewhere" / "copied"
+    moved.parent.mkdir()
+    shutil.copytree(run, moved)
+    shutil.rmtree(run)
+    pipeline = Pipeline(recipe, moved, console=Console(quiet=True), registry=registry)
+    path = pipeline.trained_checkpoint(TOY_TASK)
+    assert path.resolve() == (moved / "checkpoints" / "toy-stack").resolve()
+    policy = pipeline.parts.policy
+    policy.load(path)
+    assert len(policy.mean) == 3
+    # a marker of an older run names where the run used to be: the folder it is in wins
+    (moved / "checkpoints" / "toy-stack" / MARKER).write_text(str(run / "checkpoints" / "toy-stack") + "\n")
+    assert resolve_marker(moved / "checkpoints" / "toy-stack") == moved / "checkpoints" / "toy-stack"
+
+
+def test_another_task_or_other_model_settings_are_refused(tmp_path, registry):
+    recipe, run = trained_run(tmp_path, registry)
+    folder = run / "checkpoints" / "toy-stack"
+    check_checkpoint(folder, recipe, "toy-stack")
+    # evaluation settings may change
+    check_checkpoint(folder, build_recipe(RECIPE, "<t>", ["policy.attempts=5"], registry=registry), "toy-stack")
+    with pytest.raises(FociError, match=r"trained on task 'toy-stack'; the recipe evaluates it on 'toy-other'"):
+        check_checkpoint(folder, recipe, "toy-other")
+    wider = build_recipe(RECIPE, "<t>", ["policy.width=8"], registry=registry)
+    with pytest.raises(FociError, match=r"trained with policy\.width=4, the recipe says 8") as info:
+        check_checkpoint(folder, wider, "toy-stack")
+    assert "\n" not in str(info.value)
+    other_encoder = build_recipe(RECIPE, "<t>", ["text_encoder.dim=3"], registry=registry)
+    with pytest.raises(FociError, match=r"text_encoder\.dim=8, the recipe says 3"):
+        check_checkpoint(folder, other_encoder, "toy-stack")
+
+
+@pytest.mark.parametrize("change, expected", [
+    ({"tasks": ["toy-other"]}, "trained on task 'toy-stack'; the recipe evaluates it on 'toy-other'"),
+    ({"policy": {"type": "toy-mean", "width": 16}}, "trained with policy.width=4, the recipe says 16"),
+])
+def test_foci_eval_refuses_before_writing_anything(tmp_path, registry, change, expected):
+    from foci_cli.app import app
+
+    _, run = trained_run(tmp_path, registry)
+    path = tmp_path / "eval.yaml"
+    path.write_text(yaml.safe_dump(dict(RECIPE, **change)))
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    result = CliRunner().invoke(app, ["eval", str(path), "--checkpoint", str(run / "checkpoints" / "toy-stack"),
+                                      "--out", str(tmp_path / "eval")])
+    assert result.exit_code == 2, result.output
+    assert result.stderr.count("\n") == 1 and expected in result.stderr
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
