@@ -21,7 +21,7 @@ from pydantic import ValidationError
 
 from . import hookspecs
 from .config import PartConfig
-from .errors import PluginError
+from .errors import PluginError, validation_problem
 from .types import TaskSpec
 
 ENTRY_POINT_GROUP = "foci"
@@ -198,16 +198,17 @@ class Registry:
 
     def config_for(self, kind: str, name: str, params: Mapping[str, Any] | None = None) -> PartConfig:
         spec, preset = self.resolve(kind, name)
+        params = dict(params or {})
         try:
-            return spec.config_class(**{**preset, **dict(params or {})})
+            return spec.config_class(**{**preset, **params})
         except ValidationError as exc:
-            err = exc.errors()[0]
-            where = ".".join(str(p) for p in err["loc"]) or "(parameters)"
-            if err.get("type") == "extra_forbidden":
-                accepted = ", ".join(sorted(spec.config_class.model_fields)) or "none"
-                raise PluginError(f"{kind} '{name}': unknown parameter {where}; accepted: {accepted}") from None
-            given = f" (got {err['input']!r})" if "input" in err and err.get("type") != "missing" else ""
-            raise PluginError(f"{kind} '{name}': parameter {where}: {err.get('msg', 'invalid value')}{given}") from None
+            loc, message = validation_problem(exc, spec.config_class.model_fields, params)
+            where = ".".join(str(p) for p in loc)
+            if not where:  # a check across parameters
+                raise PluginError(f"{kind} '{name}': {message}") from None
+            if exc.errors()[0].get("type") == "extra_forbidden":
+                raise PluginError(f"{kind} '{name}': unknown parameter {where}; {message.partition('; ')[2]}") from None
+            raise PluginError(f"{kind} '{name}': parameter {where}: {message}") from None
 
     def build(self, kind: str, name: str, params: Mapping[str, Any] | PartConfig | None = None) -> Any:
         spec, _ = self.resolve(kind, name)

@@ -8,8 +8,6 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import yaml
-from pydantic import ValidationError
-
 from foci_core.errors import DataFileError, EnvironmentProblem, PluginError
 from foci_core.interfaces import Segmenter
 from foci_core.registry import get_registry
@@ -60,17 +58,7 @@ def parse_settings(settings: Sequence[str]) -> dict[str, Any]:
 
 
 def build_segmenter(name: str, settings: Sequence[str] = ()) -> Segmenter:
-    params = parse_settings(settings)
-    try:
-        return get_registry().build("segmenter", name, params)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(p) for p in err.get("loc", ()))
-        message = err["msg"].removeprefix("Value error, ")
-        if not key:  # a check across parameters
-            raise PluginError(f"segmenter '{name}': {message}") from None
-        given = f" (got {params[key]!r})" if key in params else ""
-        raise PluginError(f"segmenter '{name}': parameter {key}: {message}{given}") from None
+    return get_registry().build("segmenter", name, parse_settings(settings))
 
 
 def segmenter_params(segmenter: Segmenter) -> dict[str, Any]:
