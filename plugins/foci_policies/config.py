@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from foci_core.config import PolicyConfig
 from foci_model.config import TrainingConfig
@@ -38,6 +38,13 @@ class FociPolicyConfig(PolicyConfig):
     gripper_points: int = Field(512, ge=16, description="points of the canonical gripper cloud (GOI source)")
     training: TrainingConfig = Field(default_factory=TrainingConfig)
     execution: ExecutionSettings = Field(default_factory=ExecutionSettings)
+
+    @model_validator(mode="after")
+    def _heads_divide_width(self):
+        # checked here, at recipe load, not only when the model is built after the demos
+        if self.width % self.heads:
+            raise ValueError(f"width {self.width} is not divisible by heads {self.heads}")
+        return self
 
 
 class GoalOnlyConfig(FociPolicyConfig):
