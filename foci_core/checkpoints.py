@@ -16,6 +16,7 @@ reference inside a run folder is relative, so a copied or moved run folder still
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -55,11 +56,12 @@ def model_settings(recipe: Recipe) -> dict[str, Any]:
     return settings
 
 
-def write_record(checkpoint_dir: Path, recipe: Recipe, task: str, run_dir: Path) -> None:
-    """Before training: what this checkpoint is (the pipeline calls it for every policy)."""
+def write_record(checkpoint_dir: Path, recipe: Recipe, tasks: list[str], run_dir: Path) -> None:
+    """Before training: what this checkpoint is (the pipeline calls it for every policy); `tasks`
+    are the tasks it learns (one, or all of a multi-task policy's)."""
     resolved = recipe.resolved()
     write_json_atomic(checkpoint_dir / RECORD, {
-        "format": RECORD_FORMAT, "task": task, "policy": recipe.parts["policy"].canonical,
+        "format": RECORD_FORMAT, "tasks": list(tasks), "policy": recipe.parts["policy"].canonical,
         "model": model_settings(recipe),
         "run": {"recipe": recipe.name, "folder": Path(run_dir).name, "demos": resolved["demos"],
                 **{k: resolved[k] for k in TRAINING_DATA}},
@@ -67,12 +69,10 @@ def write_record(checkpoint_dir: Path, recipe: Recipe, task: str, run_dir: Path)
 
 
 def mark_done(checkpoint_dir: Path, path: Path) -> str:
-    """After training: DONE names the checkpoint relative to its folder (so the folder moves)."""
+    """After training: DONE names the checkpoint relative to its own folder (`.`, or
+    `../all-tasks` for a task of a shared checkpoint), so the run folder can move."""
     checkpoint_dir, path = Path(checkpoint_dir), Path(path)
-    try:
-        relative = path.resolve().relative_to(checkpoint_dir.resolve()).as_posix()
-    except ValueError:  # a policy that wrote outside its folder: keep where it is
-        relative = str(path.resolve())
+    relative = Path(os.path.relpath(path.resolve(), checkpoint_dir.resolve())).as_posix()
     write_text_atomic(checkpoint_dir / MARKER, relative + "\n")
     return relative
 
@@ -129,13 +129,17 @@ def _value_at(data: Any, dotted: str) -> Any:
 
 def check_checkpoint(checkpoint_dir: Path, recipe: Recipe, task: str) -> None:
     """Refuse, in one line, a checkpoint trained on another task or with other model settings
-    than `recipe` states."""
+    than `recipe` states. A task's folder whose DONE names a shared checkpoint is checked by
+    that checkpoint's record."""
     record = read_record(checkpoint_dir)
+    if record is None and (Path(checkpoint_dir) / MARKER).is_file():
+        record = read_record(resolve_marker(checkpoint_dir))
     if record is None:
         return  # trained before checkpoints recorded themselves: nothing to compare with
-    trained_on = record.get("task")
-    if trained_on != task:
-        raise FociError(f"checkpoint {checkpoint_dir} was trained on task '{trained_on}'; the recipe "
+    trained_on = list(record.get("tasks") or [])
+    if task not in trained_on:
+        learnt = ", ".join(f"'{t}'" for t in trained_on) or "no task"
+        raise FociError(f"checkpoint {checkpoint_dir} was trained on task {learnt}; the recipe "
                         f"evaluates it on '{task}': give the checkpoint of '{task}'")
     differing = _first_difference(record.get("model", {}), model_settings(recipe))
     if differing:

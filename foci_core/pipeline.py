@@ -193,7 +193,7 @@ class Pipeline:
             # a checkpoint folder carries what made it, so it can be evaluated (and checked) on its own
             for name in ("recipe.yaml", "versions.json"):
                 write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
-            write_record(ckpt_dir, self.recipe, task.name, self.run_dir)
+            write_record(ckpt_dir, self.recipe, [task.name], self.run_dir)
             path = policy.train(self.load_demos(task), task, ckpt_dir)
             mark_done(ckpt_dir, Path(path))
             out[task.name] = str(path)

@@ -91,7 +91,7 @@ def test_train_records_task_model_settings_and_a_relative_marker(tmp_path, regis
     recipe, run = trained_run(tmp_path, registry)
     folder = run / "checkpoints" / "toy-stack"
     record = json.loads((folder / RECORD).read_text())
-    assert record["task"] == "toy-stack" and record["policy"] == "toy-mean"
+    assert record["tasks"] == ["toy-stack"] and record["policy"] == "toy-mean"
     assert record["model"]["policy"] == {"type": "toy-mean", "width": 4}  # `attempts` is an evaluation setting
     assert record["run"]["recipe"] == "toy" and record["run"]["folder"] == "run"
     assert record["run"]["demos"]["count"] == 1
