@@ -162,3 +162,32 @@ def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):
     resolved = yaml.safe_load((root / "segmenter-fixed10" / "recipe.yaml").read_text())
     assert resolved["segmenter"] == {"type": "fixed10", "frames": 10}
     assert not (root / "segmenter-fixed10" / "demos").exists()  # the shared demos were used
+
+
+def test_a_real_checkpoint_is_refused_for_another_task_or_other_model_settings(tiny_run, tmp_path):
+    recipe, out, _ = tiny_run
+    checkpoint = out / "checkpoints" / "stack-cube"
+    record = json.loads((checkpoint / "checkpoint.json").read_text())
+    assert record["tasks"] == ["stack-cube"] and record["model"]["policy"]["width"] == SMALL["policy"]["width"]
+    assert (checkpoint / "DONE").read_text().strip() == "."
+    for extra, expected in (
+            (["--set", "tasks=[peg-insertion]"], "trained on task 'stack-cube'; the recipe evaluates it on 'peg-insertion'"),
+            (["--set", "policy.width=64"], "trained with policy.width=32, the recipe says 64")):
+        proc = subprocess.run([FOCI, "eval", str(recipe), "--checkpoint", str(checkpoint), "--out",
+                               str(tmp_path / "eval"), *extra], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        assert proc.stderr.count("\n") == 1 and expected in proc.stderr
+        assert not (tmp_path / "eval").exists()
+
+
+def test_a_moved_run_folder_still_evaluates(tiny_run, tmp_path):
+    import shutil
+
+    recipe, out, _ = tiny_run
+    moved = tmp_path / "moved" / "run"
+    shutil.copytree(out, moved, ignore=shutil.ignore_patterns("eval"))
+    proc = subprocess.run([FOCI, "eval", str(recipe), "--checkpoint", str(moved), "--episodes", "1",
+                           "--set", "evaluation.plot_episodes=[]", "--out", str(tmp_path / "eval"), "--json"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["tasks"]["stack-cube"]["episodes"] == 1

@@ -1,0 +1,45 @@
+"""A real `foci demos collect` interrupted with Ctrl-C keeps the demos it finished and resumes
+with the next seed; the final file holds every demo once, the kept one unchanged."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from foci_core.collect import partial_folder
+from foci_core.demofile import read_demos
+from tests.test_cli import FOCI
+
+pytestmark = [pytest.mark.sim, pytest.mark.slow]
+
+
+def test_interrupted_collect_resumes_from_the_next_seed(tmp_path):
+    out = tmp_path / "demos.h5"
+    args = [FOCI, "demos", "collect", "--task", "stack-cube", "-n", "2", "--out", str(out)]
+    first_kept = partial_folder(out) / "seed-0000000000.h5"
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.time() + 600
+    while time.time() < deadline and proc.poll() is None and not first_kept.exists():
+        time.sleep(0.2)
+    assert proc.poll() is None, "collect finished before it could be interrupted"
+    time.sleep(1.0)  # into the second demo
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr[-2000:]
+    assert "the demos finished so far are kept" in stderr and "Traceback" not in stderr
+    assert not out.exists()
+    kept = read_demos(first_kept)[0]
+
+    done = subprocess.run(args, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "1 of them before an interruption" in done.stdout
+    demos = read_demos(out)
+    assert [d.seed for d in demos] == [0, 1]
+    assert np.array_equal(demos[0].tcp_poses.matrix, kept.tcp_poses.matrix)
+    assert not partial_folder(out).exists()
