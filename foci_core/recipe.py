@@ -47,7 +47,6 @@ DEFAULT_PARTS: dict[str, str] = {
 
 # A run folder is runs/<name>/: the name is one plain path component.
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,99}$")
-SEED = Field(ge=0, le=LARGEST_INT)
 
 
 class _Section(CheckedModel):
