@@ -253,6 +253,8 @@ def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Regi
     data = raw.data
     where = _Locator(source, raw)
 
+    if "base" in data:  # load_recipe has applied and removed a file's bases
+        raise where.error(["base"], "a base is read from a recipe file only; write `base:` in the file")
     for key in data:
         if key not in TOP_LEVEL_KEYS:
             accepted = ", ".join(sorted(TOP_LEVEL_KEYS | {"base"}))

@@ -239,6 +239,7 @@ COMPOSITION = [
          {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": b"seed: \xe9\n"}),
     Case("base-cycle", ["recipe", "validate", "r.yaml"], "includes itself (r.yaml -> b.yaml -> r.yaml)",
          {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": "base: r.yaml\n"}),
+    recipe("base-by-set", OK, "--set base=b.yaml: base: a base is read from a recipe file only", "--set", "base=b.yaml"),
     Case("show-bad", ["recipe", "show", "r.yaml"], "r.yaml:2: seed:", {"r.yaml": "name: x\nseed: -4\n"}),
 ]
 # `recipe validate` applies every check `run` applies, and `run`, `train`, `eval`, `ablate` the same
