@@ -115,6 +115,8 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
     out = Collection(kept=len(progress.kept_files()), tried=len(progress.attempts),
                      resumed=len(progress.attempts),
                      failed_seeds=sorted(int(a["seed"]) for a in progress.attempts if not a["success"]))
+    if out.resumed and on_attempt is not None:  # show where the interrupted collection got to
+        on_attempt(out, max(progress.tried_seeds))
     current = seed
     while out.kept < count and out.tried < max_attempts:
         while current in progress.tried_seeds:
