@@ -51,6 +51,13 @@ class Part(abc.ABC):
     def __init__(self, config: PartConfig | None = None):
         self.config = config if config is not None else self.config_class()
 
+    def begin_episode(self, seed: int) -> None:
+        """Called before every evaluation episode with its seed. A part that keeps random state
+        between calls (a planner's generator, a noise stream) restarts it here from its own seed
+        and this one, so that an episode's outcome depends on its seed alone, never on which
+        episodes ran before it in the same process (what lets a resumed or parallel evaluation
+        reproduce a serial one)."""
+
 
 class Simulator(Part):
     """A physics simulator with a robot, one fixed camera and privileged state.

@@ -67,6 +67,11 @@ class ManiSkillConfig(SimulatorConfig):
     perturbations: PerturbationConfig = Field(default_factory=PerturbationConfig)
     gripper_steps: int = Field(12, ge=1)  # control steps to close or open the gripper
     expert_planner: str = "fcl-rrt"  # planner the scripted experts use for free-space moves
+    fresh_scene: bool = Field(True, description=(
+        "rebuild the scene at every reset, so an episode depends on its seed alone (PhysX keeps "
+        "contact and sleep state across a plain reset, and PegInsertionSide draws its peg at the "
+        "last rebuild); off saves about 0.5 s per episode, but an episode then depends on the "
+        "episodes run before it in the same process"))
 
     @field_validator("render_device")
     @classmethod

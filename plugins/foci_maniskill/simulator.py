@@ -135,8 +135,13 @@ class ManiSkillSimulator(Simulator):
         runtime = self._runtime_for(task)
         scale = self._perturber.object_scale(seed)
         self._open(runtime, scale)
-        if self._perturber.scales and self.env.object_scale != scale:  # rebuild the objects at this size
+        rescale = self._perturber.scales and self.env.object_scale != scale
+        if rescale:  # rebuild the objects at this size
             self.env.object_scale = scale
+        if rescale or self.config.fresh_scene:
+            # A plain reset teleports bodies but leaves PhysX's hidden state (contact caches, sleep
+            # timers, drive targets) as the last episode left it: the same seed then played out
+            # micrometres to millimetres apart depending on what ran before (see `fresh_scene`).
             self._env.reset(seed=int(seed), options={"reconfigure": True})
         else:
             self._env.reset(seed=int(seed))

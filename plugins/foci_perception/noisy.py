@@ -2,8 +2,9 @@
 
 Each estimate is perturbed independently: a translation drawn uniformly in [-t, t] on each world
 axis, and a rotation about the object's origin made of angles drawn uniformly in [-r, r] about
-each world axis (applied x, then y, then z). The stream of draws is seeded per object name, so
-the noise an object gets does not depend on the order in which objects are estimated.
+each world axis (applied x, then y, then z). The stream of draws is seeded per object name (and
+per episode, from `begin_episode`), so the noise an object gets does not depend on the order in
+which objects are estimated, nor on the episodes run before.
 """
 
 from __future__ import annotations
@@ -43,10 +44,17 @@ class NoisyEstimator(PoseEstimator):
 
         self.base = get_registry().build("pose_estimator", self.config.base, self.config.base_params)
         self._streams: dict[str, np.random.Generator] = {}
+        self._episode: list[int] = []  # the episode's seed, once begin_episode named one
+
+    def begin_episode(self, seed: int) -> None:
+        """Each episode draws its own noise, whatever ran before it."""
+        self._episode = [int(seed)]
+        self._streams = {}
+        self.base.begin_episode(seed)
 
     def _rng(self, name: str) -> np.random.Generator:
         if name not in self._streams:
-            self._streams[name] = np.random.default_rng([self.config.seed, zlib.crc32(name.encode())])
+            self._streams[name] = np.random.default_rng([self.config.seed, zlib.crc32(name.encode()), *self._episode])
         return self._streams[name]
 
     def estimate(self, observation: Observation, name: str, mesh: Mesh | None = None) -> PoseEstimate:

@@ -8,7 +8,8 @@ Poses are world-frame poses of the arm's TCP frame (`panda_hand_tcp`); with anot
 mounted the caller maps canonical TCP goals through `Embodiment.to_robot` first, and
 `set_embodiment` makes `fcl-rrt` check that gripper's geometry. Randomness (IK restarts, RRT
 samples) comes from one Generator seeded by `config.seed`, so a planner built with the same seed
-and asked the same queries in the same order returns the same trajectories.
+and asked the same queries in the same order returns the same trajectories; `begin_episode(seed)`
+restarts it from (config.seed, seed), so an episode's plans do not depend on the episodes before.
 """
 
 from __future__ import annotations
@@ -56,6 +57,9 @@ class _KinematicPlanner(MotionPlanner):
         self.robot_paths: dict[str, Path] = {}
         self.dt = 0.05
         self.rng = np.random.default_rng(self.config.seed)
+
+    def begin_episode(self, seed: int) -> None:
+        self.rng = np.random.default_rng([self.config.seed, int(seed)])
 
     # ------------------------------------------------------------------ set-up
     def setup(self, robot: dict[str, Path] | None = None, dt: float = 0.05,

@@ -101,10 +101,12 @@ class FociPolicy(Policy):
         if not manifest_path.is_file():
             raise DataFileError(f"{checkpoint}: not a Foci policy checkpoint (no {MANIFEST})")
         manifest = json.loads(manifest_path.read_text())
-        if self.config.training.threads:
-            import torch
+        import torch
 
-            torch.set_num_threads(self.config.training.threads)  # OpenMP spinning costs more than it gives here
+        # A fixed thread count, whatever process runs the episodes (a Ray worker starts with one,
+        # this process with one per core): sums split over other thread counts round apart.
+        # One by default: OpenMP spinning costs more than it gives on models this small.
+        torch.set_num_threads(self.config.training.threads or 1)
         self.predictors = {kind: load(checkpoint / rel) for kind, rel in manifest["models"].items()}
 
     # ------------------------------------------------------------------ acting

@@ -123,6 +123,7 @@ class KeyframeBCPolicy(Policy):
         if not path.is_file():
             raise DataFileError(f"{checkpoint}: not a keyframe-bc checkpoint (no {WEIGHTS})")
         data = torch.load(path, weights_only=False)
+        torch.set_num_threads(1)  # the same sums in every process that runs episodes (see FociPolicy.load)
         self.net = self._build(data["outputs"])
         self.net.load_state_dict(data["state_dict"])
         self.net.eval()
