@@ -7,8 +7,13 @@ there already is reused (unless `fresh`), so an interrupted run resumes where it
     <run>/demos/<task>.h5                       (shared between ablation variants)
     <run>/segments/<task>.json
     <run>/checkpoints/<task>/                   (whatever the policy writes)
+    <run>/seeds.json                            (the evaluation's seed list)
     <run>/results.jsonl                          (one line per episode, appended as it ends)
+    <run>/warmups.jsonl                          (each evaluation worker's simulator warm-up)
     <run>/results.json, report.md, success.png
+
+Evaluation runs on the executor the recipe names (`executor: serial | local | ray`, see
+foci_core.executor and foci_core.evaluation).
 """
 
 from __future__ import annotations
@@ -27,9 +32,10 @@ from rich.text import Text
 from .errors import FociError, MissingStageError
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
+from .episodes import read_rows
 from .files import write_text_atomic
 from .runfolder import prepare_run_dir, write_json
-from .types import Demo, EpisodeResult, TaskSpec
+from .types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
 
@@ -37,10 +43,10 @@ STAGES = ("demos", "segments", "train", "evaluate", "report")
 class Parts:
     """The recipe's parts, each built once on first use."""
 
-    def __init__(self, recipe: Recipe, registry: Registry | None = None):
+    def __init__(self, recipe: Recipe, registry: Registry | None = None, shared: dict[str, Any] | None = None):
         self.recipe = recipe
         self.registry = registry or get_registry()
-        self._built: dict[str, Any] = {}
+        self._built: dict[str, Any] = dict(shared or {})  # parts built elsewhere (a worker's simulator)
 
     def get(self, kind: str) -> Any:
         if kind not in PART_KINDS:
@@ -61,6 +67,14 @@ class Parts:
         except KeyError:
             raise AttributeError(kind) from None
 
+    def begin_episode(self, seed: int) -> None:
+        """Build every part (so none starts its random state mid-evaluation) and let each restart
+        its per-episode state from `seed` (`foci_core.interfaces.Part.begin_episode`)."""
+        for kind in PART_KINDS:
+            hook = getattr(self.get(kind), "begin_episode", None)
+            if hook is not None:
+                hook(seed)
+
     def close(self) -> None:
         sim = self._built.get("simulator")
         if sim is not None and hasattr(sim, "close"):
@@ -74,9 +88,6 @@ def _progress(console: Console) -> Progress:
                     transient=False)
 
 
-def episode_seeds(recipe: Recipe, run: int) -> list[int]:
-    ev = recipe.model.evaluation
-    return [ev.seed + run * ev.episodes + i for i in range(ev.episodes)]
 
 
 @dataclass
@@ -214,90 +225,34 @@ class Pipeline:
         return self.run_dir / "results.jsonl"
 
     def read_results(self) -> list[dict[str, Any]]:
-        path = self.results_path()
-        if not path.exists():
-            return []
-        rows = []
-        for line in path.read_text().splitlines():
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue  # a line cut short by a kill: that episode runs again
-        return rows
+        """The episodes of results.jsonl, checked line by line (a line of the wrong shape is a
+        DataFileError naming it; a last line cut short by a kill is left out)."""
+        return [row for _, row in read_rows(self.results_path())]
 
     def stage_evaluate(self, checkpoints: dict[str, Path] | None = None) -> list[dict[str, Any]]:
-        ev = self.recipe.model.evaluation
-        path = self.results_path()
-        if self.fresh and path.exists():
-            path.unlink()
-        _drop_partial_line(path)
-        done = {(r["task"], r["run"], r["seed"]) for r in self.read_results()}
-        policy = self.parts.policy
-        sim = self.parts.simulator
-        with _progress(self.console) as progress, path.open("a") as sink:
-            for task in self.tasks():
-                ckpt = (checkpoints or {}).get(task.name) or self.trained_checkpoint(task)
-                policy.load(Path(ckpt))
-                total = ev.runs * ev.episodes
-                bar = progress.add_task(f"eval {task.name}", total=total, status="")
-                successes = 0
-                for run in range(ev.runs):
-                    for index, seed in enumerate(episode_seeds(self.recipe, run)):
-                        if (task.name, run, seed) in done:
-                            progress.advance(bar)
-                            continue
-                        started = time.perf_counter()
-                        result: EpisodeResult = policy.run_episode(sim, task, seed)
-                        result.seconds = result.seconds or (time.perf_counter() - started)
-                        if index in ev.plot_episodes:
-                            self._plot_episode(sim, task, run, index, seed, result)
-                        row = {"run": run, "episode": index, **result.to_dict()}
-                        sink.write(json.dumps(row) + "\n")
-                        sink.flush()
-                        successes += int(result.success)
-                        progress.advance(bar)
-                        progress.update(bar, status=f"{successes} new successes")
+        from .evaluation import FolderEvaluation, evaluate_folders
+
+        ckpts = {task.name: Path((checkpoints or {}).get(task.name) or self.trained_checkpoint(task))
+                 for task in self.tasks()}
+        evaluate_folders([FolderEvaluation(self, ckpts, adopt_parts=True)], self.console)
         return self.read_results()
-
-    def _plot_episode(self, sim: Any, task: TaskSpec, run: int, index: int, seed: int,
-                      result: EpisodeResult) -> None:
-        from .report import episode_plot
-
-        record = sim.current_demo(task, seed) if hasattr(sim, "current_demo") else None
-        if record is None:
-            return
-        first = record.observations[min(record.observations)]
-        out = self.run_dir / "episodes"
-        out.mkdir(exist_ok=True)
-        verdict = "success" if result.success else f"failure: {result.failure.value if result.failure else '?'}"
-        episode_plot(out / f"{task.name}-run{run}-episode{index}.png", first.clouds,
-                     record.tcp_poses.translation, result.info.get("predicted_tcp", []),
-                     f"{task.name} seed {seed} ({verdict})")
 
     def stage_report(self) -> dict[str, Any]:
         from .report import write_report
 
+        from .evaluation import read_warmups
+
         rows = self.read_results()
-        summary = summarise(rows, self.recipe)
+        summary = summarise(rows, self.recipe, read_warmups(self.run_dir))
         write_json(self.run_dir / "results.json", summary)
         write_report(self.run_dir, self.recipe, summary)
         return summary
 
 
-def _drop_partial_line(path: Path) -> None:
-    """A run killed mid-write can leave half a line; cut it so the next line starts clean."""
-    if not path.exists():
-        return
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        path.write_bytes(data[: data.rfind(b"\n") + 1])
-
-
-def summarise(rows: list[dict[str, Any]], recipe: Recipe) -> dict[str, Any]:
-    """Success mean and std over runs, per task, and failure counts by category."""
+def summarise(rows: list[dict[str, Any]], recipe: Recipe,
+              warmups: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Success mean and std over runs, per task, failure counts by category, and the seconds
+    of the episodes and of the simulator warm-ups (kept apart)."""
     tasks: dict[str, Any] = {}
     for name in recipe.model.tasks:
         mine = [r for r in rows if r["task"] == name]
@@ -312,9 +267,27 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe) -> dict[str, Any]:
             if not r["success"]:
                 key = r.get("failure") or "unknown"
                 failures[key] = failures.get(key, 0) + 1
+        seconds = sorted(float(r.get("seconds", 0.0)) for r in mine)
+        warm = [float(w["seconds"]) for w in warmups or [] if w.get("task") == name]
         tasks[name] = {"episodes": len(mine), "runs": len(per_run), "success_per_run": per_run,
-                       "success_mean": mean, "success_std": std, "failures": failures}
+                       "success_mean": mean, "success_std": std, "failures": failures,
+                       "episode_seconds_median": seconds[len(seconds) // 2] if seconds else None,
+                       "warmup_seconds": warm}
     return {"recipe": recipe.name, "tasks": tasks}
+
+
+def evaluate_pipelines(pipelines: list[Pipeline], console: Console) -> list[dict[str, Any]]:
+    """Evaluate several trained run folders together (the variants of `foci ablate`) on the
+    executor of the first one's recipe, then report each; returns their summaries."""
+    from .evaluation import FolderEvaluation, evaluate_folders
+
+    folders = [FolderEvaluation(p, {t.name: p.trained_checkpoint(t) for t in p.tasks()}) for p in pipelines]
+    try:
+        evaluate_folders(folders, console)
+    finally:
+        for p in pipelines:
+            p.parts.close()
+    return [p.stage_report() for p in pipelines]
 
 
 def run_recipe(recipe: Recipe, out: Path, fresh: bool = False, stages: Iterable[str] = STAGES,

@@ -22,12 +22,13 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Literal, Mapping, Optional
 
 import yaml
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from .config import LARGEST_INT, CheckedModel, PartConfig
+from .episodes import RUN_SEED_STRIDE
 from .errors import PluginError, RecipeError, validation_problem
 from .recipe_files import Origin, RawRecipe, compose_recipe, short_forms_expanded
 from .registry import PART_KINDS, Registry, get_registry
@@ -65,11 +66,28 @@ class DemosSection(_Section):
 class EvaluationSection(_Section):
     """How the trained policy is evaluated."""
 
-    episodes: int = Field(25, ge=1, le=100_000, description="unseen episodes per run")
+    episodes: int = Field(25, ge=1, le=RUN_SEED_STRIDE, description="unseen episodes per run")
     runs: int = Field(3, ge=1, le=1000, description="independent runs (different seeds) for mean and std")
     seed: int = Field(10_000, ge=0, le=LARGEST_INT, description="first episode seed; disjoint from the demo seeds")
     plot_episodes: list[int] = Field(default_factory=list,
                                      description="episode indices whose predicted and executed TCP paths are plotted")
+
+
+class ExecutorSection(_Section):
+    """Where evaluation episodes run; results are the same on each (docs/scaling.md)."""
+
+    type: Literal["serial", "local", "ray"] = Field(
+        "serial", description="serial: one after another here; local: a process pool over this machine's "
+                              "cores; ray: Ray actors on a cluster (pip install 'foci[ray]')")
+    workers: int = Field(0, ge=0, le=100_000, description="parallel workers; 0: one per core (local) or per "
+                                                          "CPU of the Ray cluster")
+    address: Optional[str] = Field(None, description="ray: the cluster to join (RAY_ADDRESS, when set, wins); "
+                                                     "none: a Ray instance started on this machine")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _short_form(cls, data: Any) -> Any:
+        return {"type": data} if isinstance(data, str) else data  # `executor: ray`
 
 
 class RecipeModel(_Section):
@@ -78,6 +96,7 @@ class RecipeModel(_Section):
     tasks: list[str] = Field(default_factory=lambda: ["stack-cube"], min_length=1)
     demos: DemosSection = Field(default_factory=DemosSection)
     evaluation: EvaluationSection = Field(default_factory=EvaluationSection)
+    executor: ExecutorSection = Field(default_factory=ExecutorSection)
 
     @field_validator("name")
     @classmethod
@@ -90,6 +109,8 @@ class RecipeModel(_Section):
 
 SECTION_KEYS = set(RecipeModel.model_fields)
 TOP_LEVEL_KEYS = SECTION_KEYS | set(PART_KINDS)
+# sections with a short form `key: name` for `key: {type: name}`
+SHORT_FORMS = (*PART_KINDS, "executor")
 
 
 @dataclass
@@ -205,7 +226,7 @@ def _apply_overrides(raw: RawRecipe, overrides: Iterable[str],
                      replace_parts: Mapping[str, str] | None) -> None:
     for text in overrides:
         keys, value = parse_override(text)
-        if keys[0] in PART_KINDS and len(keys) == 1 and isinstance(value, str):
+        if keys[0] in SHORT_FORMS and len(keys) == 1 and isinstance(value, str):
             value = {"type": value}
         raw.replace(tuple(keys), value, Origin(option=f"--set {text}"))
     for kind, name in (replace_parts or {}).items():
@@ -228,7 +249,7 @@ def load_recipe(path: str | Path, overrides: Iterable[str] = (), registry: Regis
 def read_raw(path: str | Path) -> RawRecipe:
     """The file composed with its bases, before overrides and validation (`foci recipe show`)."""
     path = Path(path)
-    raw = compose_recipe(path, PART_KINDS)
+    raw = compose_recipe(path, SHORT_FORMS)
     if "name" not in raw.data:  # named after its file
         raw.data["name"] = path.stem
         raw.origins[("name",)] = Origin(option=f"{path} (its file name)")
@@ -241,7 +262,7 @@ def build_recipe(data: Mapping[str, Any], source: str, overrides: Iterable[str] 
     """A recipe from data already in memory (a template, a test); `source` names it in errors."""
     import copy
 
-    raw = short_forms_expanded(RawRecipe(copy.deepcopy(dict(data)), {(): Origin(source)}, [source]), PART_KINDS)
+    raw = short_forms_expanded(RawRecipe(copy.deepcopy(dict(data)), {(): Origin(source)}, [source]), SHORT_FORMS)
     return _build(raw, source, overrides, registry, replace_parts)
 
 

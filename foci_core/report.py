@@ -43,6 +43,11 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
     for name, t in summary["tasks"].items():
         failures = ", ".join(f"{k}: {v}" for k, v in sorted(t["failures"].items())) or "none"
         lines.append(f"| {name} | {_fmt(t['success_mean'], t['success_std'])} | {t['episodes']} | {failures} |")
+    warm = [w for t in summary["tasks"].values() for w in t.get("warmup_seconds") or []]
+    if warm:
+        mid = sorted(warm)[len(warm) // 2]
+        lines += ["", f"Simulator warm-up: {mid:.1f} s median over {len(warm)} evaluation worker(s) "
+                      "(`warmups.jsonl`), paid once per worker and counted in no episode's seconds."]
     lines += ["", "## Parts", "", "| part | plugin | distribution | version |", "|---|---|---|---|"]
     for kind, p in recipe.parts.items():
         lines.append(f"| {kind} | {p.name} | {p.distribution} | {p.version} |")

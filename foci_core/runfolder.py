@@ -50,10 +50,20 @@ def default_run_dir(recipe: Recipe, root: Path = Path("runs")) -> Path:
     return root / recipe.name
 
 
-# Recipe keys a run may change and still resume: more episodes or runs extend the results.
+# Recipe keys a run may change and still resume: more episodes or runs extend the results
+# (along the same seed list, foci_core.episodes); the executor changes where episodes run, not
+# what they give.
 RESUMABLE_KEYS = ("evaluation.episodes", "evaluation.runs", "evaluation.plot_episodes")
+RESUMABLE_SECTIONS = ("executor",)
 # What a run folder holds that a resume would reuse.
 STAGE_OUTPUTS = ("results.jsonl", "checkpoints", "demos", "segments")
+
+
+def _holds_output(path: Path) -> bool:
+    """An empty file or folder (an evaluation that failed before its first episode) holds nothing."""
+    if path.is_dir():
+        return any(path.iterdir())
+    return path.is_file() and path.stat().st_size > 0
 
 
 def recipe_differences(old: Any, new: Any, prefix: str = "") -> list[str]:
@@ -74,14 +84,14 @@ def check_resumable(recipe: Recipe, out: Path) -> None:
     from .errors import RecipeError
 
     stored = out / "recipe.yaml"
-    if not stored.is_file() or not any((out / name).exists() for name in STAGE_OUTPUTS):
+    if not stored.is_file() or not any(_holds_output(out / name) for name in STAGE_OUTPUTS):
         return
     try:
         old = yaml.safe_load(stored.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError):
         old = None
     changed = [k for k in recipe_differences(old if isinstance(old, dict) else {}, yaml.safe_load(recipe.to_yaml()))
-               if k not in RESUMABLE_KEYS]
+               if k not in RESUMABLE_KEYS and k.split(".")[0] not in RESUMABLE_SECTIONS]
     if changed:
         more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
         raise RecipeError(f"{out} holds results of another recipe: '{changed[0]}' differs{more}; "

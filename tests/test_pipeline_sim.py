@@ -1,5 +1,6 @@
 """The whole pipeline on the real simulator: `foci run` end to end, the Foci policy's execution
-chain on a demo's own segments, and an eval that is killed and resumes."""
+chain on a demo's own segments, and a parallel eval that is killed, resumes on Ray, and gives
+what a serial eval gives."""
 
 from __future__ import annotations
 
@@ -117,29 +118,64 @@ def test_gt_policy_executes_the_demo_segments_on_the_demo_seed(task_name, tmp_pa
         parts.close()
 
 
-def test_killed_eval_resumes_without_losing_or_repeating_episodes(tiny_run, tmp_path):
+def _episodes(path: Path) -> dict:
+    """The rows of results.jsonl by (task, run, episode), less their timings."""
+    out = {}
+    for line in path.read_text().splitlines():
+        row = json.loads(line)
+        row.pop("seconds")
+        row.get("info", {}).pop("plan_seconds", None)
+        out[(row["task"], row["run"], row["episode"])] = row
+    return out
+
+
+@pytest.fixture(scope="module")
+def serial_eval(tiny_run, tmp_path_factory):
+    """An uninterrupted serial evaluation of 2 runs x 2 episodes: what every other executor and
+    every resume must reproduce, episode by episode."""
+    recipe, out, _ = tiny_run
+    eval_dir = tmp_path_factory.mktemp("serial") / "eval"
+    proc = subprocess.run([FOCI, "eval", str(recipe), "--checkpoint", str(out), "--episodes", "2", "--runs", "2",
+                           "--out", str(eval_dir)], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return eval_dir
+
+
+def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episode(tiny_run, serial_eval, tmp_path):
+    """A local process pool killed halfway, resumed on a local Ray instance with 2 CPUs: nothing
+    lost or repeated, and every episode bit-identical to the serial run (predicted waypoints,
+    pose errors, outcome), though each was played after other episodes, or none, in its worker."""
+    pytest.importorskip("ray")
     recipe, out, _ = tiny_run
     eval_dir = tmp_path / "eval"
-    args = [FOCI, "eval", str(recipe), "--checkpoint", str(out), "--episodes", "3", "--out", str(eval_dir)]
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # a Ray instance of its own
+    args = [FOCI, "eval", str(recipe), "--checkpoint", str(out), "--episodes", "2", "--runs", "2",
+            "--out", str(eval_dir), "--set", "executor.workers=2"]
+    proc = subprocess.Popen([*args, "--executor", "local"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True, env=env)
     results = eval_dir / "results.jsonl"
     deadline = time.time() + 900
-    while time.time() < deadline:
+    while time.time() < deadline and proc.poll() is None:
         if results.exists() and results.read_text().count("\n") >= 1:
             break
-        if proc.poll() is not None:
-            break
-        time.sleep(0.5)
+        time.sleep(0.2)
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
     first = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
-    assert 1 <= len(first) <= 3
-    done = subprocess.run(args, capture_output=True, text=True, timeout=900)
-    assert done.returncode == 0, done.stderr[-2000:]
+    assert 1 <= len(first) < 4, "the pool was to be killed halfway"
+    done = subprocess.run([*args, "--executor", "ray"], capture_output=True, text=True, timeout=900, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "on ray (2 actors" in done.stdout
     rows = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
-    assert sorted(r["episode"] for r in rows) == [0, 1, 2]
+    assert sorted((r["run"], r["episode"]) for r in rows) == [(0, 0), (0, 1), (1, 0), (1, 1)]
     assert rows[: len(first)] == first  # what was written before the kill is kept as it was
+    assert _episodes(results) == _episodes(serial_eval / "results.jsonl")
+    assert {r["seed"] for r in rows} == {10000, 10001, 110000, 110001}  # runs never share a seed
+    assert (eval_dir / "episodes" / "stack-cube-run1-episode0.png").is_file()  # plotted by a worker
+    warmups = [json.loads(l) for l in (eval_dir / "warmups.jsonl").read_text().splitlines()]
+    assert {w["executor"] for w in warmups} <= {"local", "ray"} and all(w["seconds"] > 0 for w in warmups)
+    assert sum(w["executor"] == "ray" for w in warmups) == min(2, 4 - len(first))  # once per Ray actor used
 
 
 def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):

@@ -15,6 +15,7 @@ from foci_core.runfolder import default_run_dir
 
 from ..console import console, err_console, print_json, print_table
 from .recipe import SET_HELP
+from .run import EXECUTOR_HELP, executor_overrides
 
 RESUMABLE = ("interrupted; the demos, checkpoints and episodes finished so far are kept: "
              "run the same command to resume")
@@ -78,10 +79,11 @@ def attach(app: typer.Typer) -> None:
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Where results go (default: <checkpoint>/eval)."),
         set_: List[str] = typer.Option([], "--set", help=SET_HELP),
         fresh: bool = typer.Option(False, "--fresh", help="Discard earlier results instead of resuming."),
+        executor: Optional[str] = typer.Option(None, "--executor", help=EXECUTOR_HELP),
         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
     ) -> None:
         """Evaluate a trained policy on unseen episodes; one JSONL line per episode, resumable."""
-        overrides = list(set_)
+        overrides = [*set_, *executor_overrides(executor)]
         if episodes is not None:
             overrides.append(f"evaluation.episodes={episodes}")
         if runs is not None:

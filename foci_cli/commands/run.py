@@ -7,8 +7,10 @@ from typing import List, Optional
 
 import typer
 
-from foci_core.pipeline import STAGES, run_recipe
+from foci_core.errors import FociError
+from foci_core.executor import EXECUTORS
 from foci_core.files import check_output_folder
+from foci_core.pipeline import STAGES, Pipeline, evaluate_pipelines, run_recipe
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir, write_json
 
@@ -17,6 +19,18 @@ from .pipeline_stages import RESUMABLE
 from .recipe import SET_HELP
 
 STAGE_HELP = f"Run only these stages (repeatable): {', '.join(STAGES)}."
+EXECUTOR_HELP = ("Where evaluation episodes run: serial, local (a process pool over the cores) or ray "
+                 "(RAY_ADDRESS's cluster, else a local Ray instance); default: the recipe's executor. "
+                 "Results are the same on each.")
+
+
+def executor_overrides(executor: Optional[str]) -> list[str]:
+    """`--executor NAME` as the recipe override it stands for."""
+    if executor is None:
+        return []
+    if executor not in EXECUTORS:
+        raise FociError(f"--executor {executor!r}: unknown executor; accepted: {', '.join(EXECUTORS)}")
+    return [f"executor.type={executor}"]
 
 
 def _variant_table(title: str, variants: list[tuple[str, dict]], tasks: list[str]) -> None:
@@ -39,10 +53,11 @@ def attach(app: typer.Typer) -> None:
         set_: List[str] = typer.Option([], "--set", help=SET_HELP),
         fresh: bool = typer.Option(False, "--fresh", help="Redo every stage even if its outputs exist."),
         stage: List[str] = typer.Option([], "--stage", help=STAGE_HELP),
+        executor: Optional[str] = typer.Option(None, "--executor", help=EXECUTOR_HELP),
         as_json: bool = typer.Option(False, "--json", help="Print the results as JSON."),
     ) -> None:
         """Collect demos, segment, train, evaluate and report, into one run folder."""
-        recipe = load_recipe(recipe_file, set_)
+        recipe = load_recipe(recipe_file, [*set_, *executor_overrides(executor)])
         out = check_output_folder(out or default_run_dir(recipe), "--out")
         # with --json, stdout carries only the JSON; progress goes to stderr
         results = run_recipe(recipe, out, fresh=fresh, stages=stage or STAGES,
@@ -69,12 +84,14 @@ def attach(app: typer.Typer) -> None:
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder of the variants (default runs/<name>-ablate)."),
         set_: List[str] = typer.Option([], "--set", help=SET_HELP),
         fresh: bool = typer.Option(False, "--fresh", help="Redo every stage of every variant."),
+        executor: Optional[str] = typer.Option(None, "--executor", help=EXECUTOR_HELP),
         as_json: bool = typer.Option(False, "--json", help="Print the table as JSON."),
     ) -> None:
         """Run the recipe once per variant (one part swapped each), sharing the demos; one table."""
         choices = {"simulator": simulator, "segmenter": segmenter, "pose_estimator": pose_estimator,
                    "pointcloud_encoder": pointcloud_encoder, "text_encoder": text_encoder,
                    "goal_head": goal_head, "planner": planner, "embodiment": embodiment, "policy": policy}
+        set_ = [*set_, *executor_overrides(executor)]
         base = load_recipe(recipe_file, set_)
         variants: list[tuple[str, dict[str, str]]] = []
         for kind, names in choices.items():
@@ -88,16 +105,21 @@ def attach(app: typer.Typer) -> None:
         # Demos depend only on the simulator and the demo settings: variants that keep the
         # simulator share one demos folder.
         shown = err_console if as_json else console
-        summaries = []
+        # Every variant is trained first, then all are evaluated together, so a parallel
+        # executor keeps its workers busy across variants.
+        pipelines = []
         for label, recipe in recipes:
             sim = recipe.parts["simulator"].name
-            demos_dir = root / f"demos-{sim}"
             shown.rule(label)
-            results = run_recipe(recipe, root / label.replace("=", "-"), fresh=fresh, console=shown,
-                                 demos_dir=demos_dir)
-            summaries.append((label, results["report"]))
-            write_json(root / "ablation.json", {"recipe": str(recipe_file), "variants":
-                                                [{"variant": l, "results": s} for l, s in summaries]})
+            pipeline = Pipeline(recipe, root / label.replace("=", "-"), fresh=fresh, console=shown,
+                                demos_dir=root / f"demos-{sim}")
+            pipeline.run(("demos", "segments", "train"))
+            pipelines.append(pipeline)
+        shown.rule("evaluation")
+        reports = evaluate_pipelines(pipelines, shown)
+        summaries = [(label, report) for (label, _), report in zip(recipes, reports)]
+        write_json(root / "ablation.json", {"recipe": str(recipe_file), "variants":
+                                            [{"variant": l, "results": s} for l, s in summaries]})
         if as_json:
             print_json({"recipe": str(recipe_file), "variants": [{"variant": l, "results": s} for l, s in summaries]})
         else:

@@ -1,0 +1,134 @@
+"""The evaluate stage of one or more run folders (the variants of an ablation), on one executor.
+
+For each folder: check what it holds against its seed list (`episodes.plan_episodes`), then hand
+every episode not yet done to the executor, all folders together, so that a parallel executor
+keeps every worker busy across variants. Rows are appended to each folder's results.jsonl as they
+arrive (in whatever order the workers finish); a killed evaluation resumes with nothing lost or
+repeated. Each worker's simulator warm-up goes to `<run>/warmups.jsonl`, not into an episode.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
+from .executor import EpisodeJob, EpisodeOutcome, make_executor, raise_outcome_error, recipe_key
+
+WARMUPS_FILE = "warmups.jsonl"
+
+
+@dataclass
+class FolderEvaluation:
+    """One run folder's part of an evaluation: its pipeline and the checkpoint of each task."""
+
+    pipeline: Any  # foci_core.pipeline.Pipeline
+    checkpoints: dict[str, Path]
+    adopt_parts: bool = False  # a serial evaluation uses the pipeline's parts (their simulator is warm)
+
+
+def read_warmups(run_dir: Path) -> list[dict[str, Any]]:
+    path = run_dir / WARMUPS_FILE
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a line cut short by a kill; warm-ups are timing notes, not results
+        if isinstance(row, dict) and isinstance(row.get("seconds"), (int, float)):
+            out.append(row)
+    return out
+
+
+def discard_results(run_dir: Path) -> None:
+    """What --fresh discards of an evaluation."""
+    for name in (RESULTS_FILE, SEEDS_FILE, WARMUPS_FILE):
+        (run_dir / name).unlink(missing_ok=True)
+
+
+def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
+    """Run every pending episode of `folders` on the executor the first folder's recipe names
+    (`executor.type`, `.workers`, `.address`), writing each folder's rows as they arrive."""
+    if not folders:
+        return
+    jobs: list[EpisodeJob] = []
+    for index, folder in enumerate(folders):
+        pipeline = folder.pipeline
+        recipe, run_dir = pipeline.recipe, pipeline.run_dir
+        if pipeline.fresh:
+            discard_results(run_dir)
+        results = run_dir / RESULTS_FILE
+        drop_partial_line(results)
+        rows = read_rows(results)
+        ev = recipe.model.evaluation
+        plan = plan_episodes(run_dir, recipe.model.tasks, ev.seed, ev.episodes, ev.runs, rows,
+                             lambda text: console.print(text, highlight=False, markup=False))
+        done = {(r["task"], r["run"], r["episode"]) for _, r in rows}
+        resolved = recipe.resolved()
+        for episode in plan:
+            if episode.key in done:
+                continue
+            jobs.append(EpisodeJob(index, resolved, recipe.source, episode.task, episode.run, episode.episode,
+                                   episode.seed, str(folder.checkpoints[episode.task]),
+                                   plot=episode.episode in ev.plot_episodes))
+    settings = folders[0].pipeline.recipe.model.executor
+    first = folders[0].pipeline
+    # serial: the pipelines' own parts, so a simulator warmed by an earlier stage stays warm
+    adopted = {recipe_key(f.pipeline.recipe): f.pipeline.parts for f in folders if f.adopt_parts}
+    executor = make_executor(settings.type, settings.workers, settings.address, registry=first.registry,
+                             adopted=adopted)
+    sinks = [ResultsSink(f.pipeline.run_dir / RESULTS_FILE) for f in folders]
+    warmups: list[float] = []
+    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                        TimeElapsedColumn(), TextColumn("{task.fields[status]}"), console=console)
+    bars: dict[tuple[int, str], Any] = {}
+    successes: dict[tuple[int, str], int] = {}
+    label = len(folders) > 1
+    try:
+        with progress:
+            for index, folder in enumerate(folders):
+                recipe = folder.pipeline.recipe
+                ev = recipe.model.evaluation
+                for task in recipe.model.tasks:
+                    left = sum(1 for j in jobs if j.folder == index and j.task == task)
+                    name = f"{folder.pipeline.run_dir.name}: {task}" if label else task
+                    bars[(index, task)] = progress.add_task(f"eval {name}", total=ev.runs * ev.episodes,
+                                                            completed=ev.runs * ev.episodes - left, status="")
+                    successes[(index, task)] = 0
+            if jobs:
+                console.print(f"evaluating {len(jobs)} episodes on {executor.describe()}", highlight=False)
+
+            def arrived(outcome: EpisodeOutcome) -> None:
+                if outcome.error is not None:
+                    raise_outcome_error(outcome)
+                job = outcome.job
+                run_dir = folders[job.folder].pipeline.run_dir
+                if outcome.warmup is not None:
+                    warmups.append(outcome.warmup["seconds"])
+                    with (run_dir / WARMUPS_FILE).open("a") as log:
+                        log.write(json.dumps({**outcome.warmup, "executor": settings.type}) + "\n")
+                if outcome.plot_png is not None:
+                    (run_dir / "episodes").mkdir(exist_ok=True)
+                    (run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png").write_bytes(
+                        outcome.plot_png)
+                sinks[job.folder].write(outcome.row)
+                key = (job.folder, job.task)
+                successes[key] += int(outcome.row["success"])
+                progress.update(bars[key], advance=1, status=f"{successes[key]} new successes")
+
+            executor.run(jobs, arrived)
+    finally:
+        for sink in sinks:
+            sink.close()
+        executor.close()
+    if warmups:
+        console.print(f"simulator warm-up: {statistics.median(warmups):.1f} s median over {len(warmups)} "
+                      "worker(s), paid once per worker and in no episode's seconds", highlight=False)
