@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from .errors import DataFileError, RecipeError
+from .files import write_json_atomic
 
 RUN_SEED_STRIDE = 100_000  # seeds per run: the most episodes a run may have
 SEEDS_FILE = "seeds.json"
@@ -132,12 +133,6 @@ class ResultsSink:
 
 # ---------------------------------------------------------------------------- the seed list
 
-def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    tmp.replace(path)
-
-
 def _recorded_shape(run_dir: Path) -> tuple[int, int] | None:
     path = run_dir / SEEDS_FILE
     if not path.is_file():
@@ -180,7 +175,7 @@ def plan_episodes(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes
         change = ("extending" if episodes >= before[0] and runs >= before[1] else "changing")
         say(f"{change} the seed list of {run_dir}: {before[0]} episodes x {before[1]} runs -> {episodes} x "
             f"{runs} (the same seeds; {len(rows)} episodes already done)")
-    _write_json(run_dir / SEEDS_FILE, {
+    write_json_atomic(run_dir / SEEDS_FILE, {
         "rule": f"seed of episode i in run r = {first_seed} + {RUN_SEED_STRIDE} * r + i",
         "first_seed": first_seed, "episodes": episodes, "runs": runs, "tasks": tasks,
         "seeds": seed_lists(first_seed, episodes, runs)})

@@ -19,6 +19,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
+from .files import atomic_output
 from .executor import EpisodeJob, EpisodeOutcome, make_executor, raise_outcome_error, recipe_key
 
 WARMUPS_FILE = "warmups.jsonl"
@@ -87,8 +88,9 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                              adopted=adopted)
     sinks = [ResultsSink(f.pipeline.run_dir / RESULTS_FILE) for f in folders]
     warmups: list[float] = []
-    progress = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), TextColumn("{task.fields[status]}"), console=console)
+    progress = Progress(TextColumn("{task.description}", style="bold", markup=False), BarColumn(),
+                        MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("{task.fields[status]}", markup=False),
+                        console=console)
     bars: dict[tuple[int, str], Any] = {}
     successes: dict[tuple[int, str], int] = {}
     label = len(folders) > 1
@@ -104,7 +106,8 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                                                             completed=ev.runs * ev.episodes - left, status="")
                     successes[(index, task)] = 0
             if jobs:
-                console.print(f"evaluating {len(jobs)} episodes on {executor.describe()}", highlight=False)
+                console.print(f"evaluating {len(jobs)} episodes on {executor.describe()}", highlight=False,
+                              markup=False)
 
             def arrived(outcome: EpisodeOutcome) -> None:
                 if outcome.error is not None:
@@ -117,8 +120,8 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                         log.write(json.dumps({**outcome.warmup, "executor": settings.type}) + "\n")
                 if outcome.plot_png is not None:
                     (run_dir / "episodes").mkdir(exist_ok=True)
-                    (run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png").write_bytes(
-                        outcome.plot_png)
+                    with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png") as tmp:
+                        Path(tmp).write_bytes(outcome.plot_png)
                 sinks[job.folder].write(outcome.row)
                 key = (job.folder, job.task)
                 successes[key] += int(outcome.row["success"])
@@ -131,4 +134,4 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
         executor.close()
     if warmups:
         console.print(f"simulator warm-up: {statistics.median(warmups):.1f} s median over {len(warmups)} "
-                      "worker(s), paid once per worker and in no episode's seconds", highlight=False)
+                      "worker(s), paid once per worker and in no episode's seconds", highlight=False, markup=False)

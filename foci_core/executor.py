@@ -176,10 +176,11 @@ def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:
         return None
     first = record.observations[min(record.observations)]
     verdict = "success" if result.success else f"failure: {result.failure.value if result.failure else '?'}"
-    buffer = io.BytesIO()
-    episode_plot(buffer, first.clouds, record.tcp_poses.translation, result.info.get("predicted_tcp", []),
-                 f"{task.name} seed {job.seed} ({verdict})")
-    return buffer.getvalue()
+    with tempfile.TemporaryDirectory() as folder:  # rendered here, written by the driver
+        path = Path(folder) / "episode.png"
+        episode_plot(path, first.clouds, record.tcp_poses.translation, result.info.get("predicted_tcp", []),
+                     f"{task.name} seed {job.seed} ({verdict})")
+        return path.read_bytes()
 
 
 def raise_outcome_error(outcome: EpisodeOutcome) -> None:
