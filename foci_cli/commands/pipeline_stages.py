@@ -8,6 +8,7 @@ from typing import List, Optional
 import typer
 
 from foci_core.errors import DataFileError, FociError
+from foci_core.executor import EXECUTORS
 from foci_core.files import check_output_folder
 from foci_core.pipeline import Pipeline
 from foci_core.recipe import Recipe, load_recipe
@@ -15,10 +16,21 @@ from foci_core.runfolder import default_run_dir
 
 from ..console import console, err_console, print_json, print_table
 from .recipe import SET_HELP
-from .run import EXECUTOR_HELP, executor_overrides
 
 RESUMABLE = ("interrupted; the demos, checkpoints and episodes finished so far are kept: "
              "run the same command to resume")
+EXECUTOR_HELP = ("Where evaluation episodes run: serial, local (a process pool over the cores) or ray "
+                 "(RAY_ADDRESS's cluster, else a local Ray instance); default: the recipe's executor. "
+                 "Results are the same on each.")
+
+
+def executor_overrides(executor: Optional[str]) -> list[str]:
+    """`--executor NAME` as the recipe override it stands for."""
+    if executor is None:
+        return []
+    if executor not in EXECUTORS:
+        raise FociError(f"--executor {executor!r}: unknown executor; accepted: {', '.join(EXECUTORS)}")
+    return [f"executor.type={executor}"]
 
 
 def _summary_table(title: str, summary: dict) -> None:

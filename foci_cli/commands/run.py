@@ -7,32 +7,16 @@ from typing import List, Optional
 
 import typer
 
-from foci_core.errors import FociError
-from foci_core.executor import EXECUTORS
 from foci_core.files import check_output_folder
 from foci_core.pipeline import STAGES, Pipeline, evaluate_pipelines, run_recipe
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir, write_json
 
 from ..console import console, err_console, print_json, print_table
-from .pipeline_stages import RESUMABLE
+from .pipeline_stages import EXECUTOR_HELP, RESUMABLE, executor_overrides
 from .recipe import SET_HELP
 
 STAGE_HELP = f"Run only these stages (repeatable): {', '.join(STAGES)}."
-EXECUTOR_HELP = ("Where evaluation episodes run: serial, local (a process pool over the cores) or ray "
-                 "(RAY_ADDRESS's cluster, else a local Ray instance); default: the recipe's executor. "
-                 "Results are the same on each.")
-
-
-def executor_overrides(executor: Optional[str]) -> list[str]:
-    """`--executor NAME` as the recipe override it stands for."""
-    if executor is None:
-        return []
-    if executor not in EXECUTORS:
-        raise FociError(f"--executor {executor!r}: unknown executor; accepted: {', '.join(EXECUTORS)}")
-    return [f"executor.type={executor}"]
-
-
 def _variant_table(title: str, variants: list[tuple[str, dict]], tasks: list[str]) -> None:
     rows = []
     for label, summary in variants:
