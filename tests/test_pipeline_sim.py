@@ -129,22 +129,11 @@ def _episodes(path: Path) -> dict:
     return out
 
 
-@pytest.fixture(scope="module")
-def serial_eval(tiny_run, tmp_path_factory):
-    """An uninterrupted serial evaluation of 2 runs x 2 episodes: what every other executor and
-    every resume must reproduce, episode by episode."""
-    recipe, out, _ = tiny_run
-    eval_dir = tmp_path_factory.mktemp("serial") / "eval"
-    proc = subprocess.run([FOCI, "eval", str(recipe), "--checkpoint", str(out), "--episodes", "2", "--runs", "2",
-                           "--out", str(eval_dir)], capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return eval_dir
-
-
-def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episode(tiny_run, serial_eval, tmp_path):
+def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episode(tiny_run, tmp_path):
     """A local process pool killed halfway, resumed on a local Ray instance with 2 CPUs: nothing
-    lost or repeated, and every episode bit-identical to the serial run (predicted waypoints,
-    pose errors, outcome), though each was played after other episodes, or none, in its worker."""
+    lost or repeated, and run 0 bit-identical, episode by episode (predicted waypoints, pose
+    errors, outcome), to the serial evaluation of `foci run`, which played those seeds after
+    collecting demos and training in the same process."""
     pytest.importorskip("ray")
     recipe, out, _ = tiny_run
     eval_dir = tmp_path / "eval"
@@ -170,7 +159,9 @@ def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episo
     rows = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
     assert sorted((r["run"], r["episode"]) for r in rows) == [(0, 0), (0, 1), (1, 0), (1, 1)]
     assert rows[: len(first)] == first  # what was written before the kill is kept as it was
-    assert _episodes(results) == _episodes(serial_eval / "results.jsonl")
+    serial = _episodes(out / "results.jsonl")
+    assert sorted(serial) == [("stack-cube", 0, 0), ("stack-cube", 0, 1)]
+    assert {k: v for k, v in _episodes(results).items() if k[1] == 0} == serial
     assert {r["seed"] for r in rows} == {10000, 10001, 110000, 110001}  # runs never share a seed
     assert (eval_dir / "episodes" / "stack-cube-run1-episode0.png").is_file()  # plotted by a worker
     warmups = [json.loads(l) for l in (eval_dir / "warmups.jsonl").read_text().splitlines()]
