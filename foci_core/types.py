@@ -8,7 +8,8 @@ control steps of the simulator (its `control_freq`); a pose "of the gripper" is 
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -184,6 +185,36 @@ class TrainingSample:
     source_in_target: Pose | None = None  # at observation time, for the pose-feature ablation
     demo_seed: int = 0
     obs_step: int = 0
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """What a planner needs to model a robot: its URDF/SRDF and which of its joints it moves.
+
+    Only the `arm_joints` move; every other joint (fingers, a mobile base, a torso, a head) is
+    held at its value in `joint_positions` (a joint missing there: 0). `tcp_frame` is the URDF
+    frame whose pose is "the TCP" (the robot's own tool frame; `Embodiment.tcp_offset` relates
+    it to the canonical TCP). `gripper_links` are the links of the hand, allowed to touch what
+    it grasps; `finger_joints` open and close it. `acceleration_limits` (rad/s^2, one per arm
+    joint) bound the time parameterisation, as URDFs give only velocities.
+    """
+
+    name: str
+    urdf: Path
+    srdf: Path | None
+    arm_joints: tuple[str, ...]
+    tcp_frame: str
+    gripper_links: tuple[str, ...]
+    acceleration_limits: tuple[float, ...]
+    finger_joints: tuple[str, ...] = ()
+    joint_positions: tuple[tuple[str, float], ...] = ()  # (joint, value) pairs: hashable
+
+    def held(self) -> dict[str, float]:
+        return dict(self.joint_positions)
+
+    def with_joint_positions(self, positions: dict[str, float]) -> "RobotDescription":
+        merged = {**self.held(), **{k: float(v) for k, v in positions.items()}}
+        return replace(self, joint_positions=tuple(sorted(merged.items())))
 
 
 @dataclass

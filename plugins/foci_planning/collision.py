@@ -1,8 +1,8 @@
-"""Collision checking of the Panda against a planning scene with python-fcl.
+"""Collision checking of a robot against a planning scene with python-fcl.
 
-`RobotCollisionModel` holds the arm's link shapes (URDF collision meshes as convex hulls), the
-self-collision pairs left after the SRDF's disabled pairs, and optionally a gripper's own geometry
-in place of the Panda hand. `CollisionChecker` binds it to one `PlanningScene`: the static
+`RobotCollisionModel` holds the robot's link shapes (URDF collision meshes as convex hulls), the
+self-collision pairs left after the SRDF's disabled pairs and the pairs joined by a joint, and
+optionally another gripper's geometry in place of the robot's own hand. `CollisionChecker` binds it to one `PlanningScene`: the static
 obstacles, the object held in the hand (attached to the TCP) and the pairs allowed to touch.
 
 Names in `PlanningScene.allowed_contacts` are obstacle names, the attached object's name, robot
@@ -21,8 +21,9 @@ import numpy as np
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
-from .geometry import Shape, obstacle_shape, padded_shape, srdf_disabled_pairs, urdf_link_shapes
-from .kinematics import PandaKinematics
+from .geometry import (Shape, obstacle_shape, padded_shape, srdf_disabled_pairs, urdf_adjacent_pairs,
+                       urdf_link_shapes)
+from .kinematics import RobotKinematics
 
 GRIPPER_GROUP = "gripper"
 ROBOT_GROUP = "robot"
@@ -35,30 +36,39 @@ def _normalise_pairs(pairs) -> set[frozenset[str]]:
 
 
 class RobotCollisionModel:
-    """The Panda's collision shapes on the kinematic model `kin`."""
+    """The robot's collision shapes on the kinematic model `kin`.
 
-    def __init__(self, kin: PandaKinematics, srdf_path: str | Path | None = None,
-                 base_link: str = "panda_link0", padding: float = 0.0):
+    Links no arm joint moves (`static_links`: a Panda's base, a Fetch's base, torso and head) are
+    not checked against the scene, where no motion can change their contacts, nor against each
+    other; they are checked against the links that move.
+    """
+
+    def __init__(self, kin: RobotKinematics, srdf_path: str | Path | None = None, padding: float = 0.0):
         """`padding` (m) grows the shapes checked against obstacles (self-collision uses the
-        exact hulls): it covers what a sampled edge check can miss between its samples."""
+        exact hulls): it covers what a sampled edge check can miss between its samples.
+        `srdf_path` None: the robot description's SRDF."""
         self.kin = kin
-        self.base_link = base_link
         self.padding = float(padding)
-        self.disabled = srdf_disabled_pairs(Path(srdf_path) if srdf_path else None)
+        srdf = srdf_path if srdf_path is not None else kin.description.srdf
         self._urdf_shapes = urdf_link_shapes(kin.urdf_path)
-        self.gripper_links: tuple[str, ...] = PANDA_GRIPPER_LINKS
+        self.disabled = srdf_disabled_pairs(Path(srdf) if srdf else None) | urdf_adjacent_pairs(
+            kin.urdf_path, set(self._urdf_shapes))
+        self.static_links = frozenset(kin.static_frames())
+        self.robot_gripper_links: tuple[str, ...] = tuple(kin.description.gripper_links)
+        self.gripper_links: tuple[str, ...] = self.robot_gripper_links
         self.set_gripper_geometry(None)
 
     def set_gripper_geometry(self, shapes: list[CollisionObject] | None,
                              tcp_offset: Pose | None = None) -> None:
-        """Mount another gripper: drop the Panda hand and fingers, add `shapes` fixed to the TCP.
+        """Mount another gripper: drop the robot's hand and fingers, add `shapes` fixed to the TCP.
 
         `shapes` are given in the gripper's TCP frame; `tcp_offset` is that frame in the arm's
-        TCP frame. They inherit the hand's SRDF exemptions. None restores the Panda hand.
+        TCP frame. They inherit the hand's SRDF exemptions. None restores the robot's own hand.
         """
+        hand = self.robot_gripper_links[0]
         shapes_out: list[tuple[str, Shape]] = []  # (parent frame, shape)
         for link, link_shapes in self._urdf_shapes.items():
-            if shapes is not None and link in PANDA_GRIPPER_LINKS:
+            if shapes is not None and link in self.robot_gripper_links:
                 continue
             shapes_out.extend((link, s) for s in link_shapes)
         if shapes is not None:
@@ -66,7 +76,7 @@ class RobotCollisionModel:
             for obj in shapes:
                 s = obstacle_shape(obj, "convex")
                 s.local = offset @ s.local
-                s.name = "panda_hand"  # same self-collision rules as the hand it replaces
+                s.name = hand  # same self-collision rules as the hand it replaces
                 shapes_out.append((TCP_PARENT, s))
         self.parents = [p for p, _ in shapes_out]
         self.shapes = [s for _, s in shapes_out]
@@ -151,8 +161,8 @@ class CollisionChecker:
 
         env_pairs = []
         for i, labels in enumerate(moving_labels):
-            if i < n_robot and robot.shapes[i].name == robot.base_link:
-                continue  # the fixed base stands on the table; no motion can change its contacts
+            if i < n_robot and robot.shapes[i].name in robot.static_links:
+                continue  # a base on the table, a torso: no motion can change their contacts
             for j, o in enumerate(self.obstacles):
                 if not allowed_pair(labels, {o.name}):
                     env_pairs.append((i, j))
@@ -165,6 +175,8 @@ class CollisionChecker:
                         la, lb = robot.shapes[i].name, robot.shapes[k].name
                         if la == lb or frozenset((la, lb)) in robot.disabled:
                             continue
+                        if la in robot.static_links and lb in robot.static_links:
+                            continue  # neither moves
                     elif k >= n_robot:  # the held object against a robot shape
                         if robot.shapes[i].name in robot.gripper_links:
                             continue  # it is held by the gripper: contact is the point

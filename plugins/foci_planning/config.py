@@ -16,11 +16,12 @@ class KinematicsConfig(PlannerConfig):
     ik_restarts: int = Field(30, ge=0, description="random IK restarts after the seeded attempt")
     ik_position_tolerance: float = Field(1e-4, gt=0, description="metres")
     ik_rotation_tolerance: float = Field(1e-3, gt=0, description="radians")
-    finger_opening: float = Field(0.04, ge=0, le=0.04,
-                                  description="finger joint position of the collision model, m")
+    finger_opening: float | None = Field(
+        None, ge=0, le=0.1, description="finger joint position of the collision model, m "
+        "(default: the robot's open hand, as its description holds it)")
     velocity_scale: float = Field(0.5, gt=0, le=1, description="fraction of the URDF velocity limits")
     acceleration_scale: float = Field(0.5, gt=0, le=1,
-                                      description="fraction of the Panda's acceleration limits")
+                                      description="fraction of the robot's acceleration limits")
     tracking_velocity_scale: float = Field(0.25, gt=0, le=1,
                                            description="fraction of the velocity limits while tracking "
                                            "interaction waypoints (contact-rich, so slower)")

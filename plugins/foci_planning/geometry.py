@@ -213,6 +213,21 @@ def urdf_link_shapes(urdf_path: Path, prefer_convex: bool = True,
     return out
 
 
+def urdf_adjacent_pairs(urdf_path: Path, with_geometry: set[str]) -> set[frozenset[str]]:
+    """Pairs of links joined by a joint (through links without collision geometry): their hulls
+    meet at the joint by construction. An SRDF usually lists them; Fetch's does not."""
+    root = ET.parse(urdf_path).getroot()
+    parent = {j.find("child").get("link"): j.find("parent").get("link") for j in root.findall("joint")}
+    pairs = set()
+    for link in with_geometry:
+        up = parent.get(link)
+        while up is not None and up not in with_geometry:
+            up = parent.get(up)
+        if up is not None:
+            pairs.add(frozenset((link, up)))
+    return pairs
+
+
 def srdf_disabled_pairs(srdf_path: Path | None) -> set[frozenset[str]]:
     if srdf_path is None or not Path(srdf_path).is_file():
         return set()

@@ -1,20 +1,23 @@
-"""Panda arm kinematics with Pinocchio: TCP forward kinematics, Jacobian and damped-least-squares IK.
+"""Arm kinematics with Pinocchio: TCP forward kinematics, Jacobian and damped-least-squares IK.
 
-The model is ManiSkill's `panda_v2.urdf`, read straight from the installed `mani_skill` package's
-assets (the package itself is not imported, so neither is SAPIEN). The two finger joints are
-locked at a fixed opening, leaving the 7 arm joints.
+Any robot given by a `RobotDescription` (URDF + the names of its arm joints and TCP frame):
+every joint but the arm's is locked at the description's value, leaving a fixed-base arm. The
+default is ManiSkill's Panda (`panda_v2.urdf`, fingers locked open), read straight from the
+installed `mani_skill` package's assets (the package itself is not imported, so neither is SAPIEN).
 
+    kin = RobotKinematics(fetch_description(), base_pose)
     kin = PandaKinematics()                 # base at the world origin
-    tcp = kin.fk(q)                         # Pose of `panda_hand_tcp`
+    tcp = kin.fk(q)                         # Pose of the TCP frame
     q_goal = kin.ik(tcp_goal, seed_q=q)     # (7,) array, or None
 
-All poses are in the world frame; `base_pose` (the world pose of `panda_link0`) maps between the
-world and the model's own frame.
+All poses are in the world frame; `base_pose` (the world pose of the URDF's root link) maps
+between the world and the model's own frame.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import xml.etree.ElementTree as ET
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,32 +25,67 @@ import pinocchio as pin
 
 from foci_core.errors import EnvironmentProblem
 from foci_core.se3 import Pose
+from foci_core.types import RobotDescription
+
+from .robots import PANDA_ACCELERATION_LIMITS, maniskill_robot_dir, panda_description  # noqa: F401
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 TCP_FRAME = "panda_hand_tcp"
-# The Franka datasheet's joint acceleration limits (rad/s^2); the URDF gives only velocities.
-PANDA_ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+# A continuous joint (Fetch's roll joints) is modelled as revolute over two turns: one angle per
+# joint keeps q a plain vector, and the simulator's unbounded joints stay inside these.
+CONTINUOUS_LIMIT = 2 * np.pi
 
 
 def maniskill_panda_dir() -> Path:
     """The folder of ManiSkill's Panda description, found without importing mani_skill."""
-    spec = importlib.util.find_spec("mani_skill")
-    if spec is None or not spec.submodule_search_locations:
-        raise EnvironmentProblem(
-            "the Panda URDF comes from the mani_skill package, which is not installed: "
-            "pip install mani-skill==3.0.1"
-        )
-    folder = Path(next(iter(spec.submodule_search_locations))) / "assets" / "robots" / "panda"
-    if not (folder / "panda_v2.urdf").is_file():
-        raise EnvironmentProblem(f"no panda_v2.urdf under {folder}; reinstall mani-skill==3.0.1")
-    return folder
+    return maniskill_robot_dir("panda")
 
 
 def default_panda_paths() -> dict[str, Path]:
     """{"urdf": ..., "srdf": ...} of ManiSkill's panda_v2 description."""
-    folder = maniskill_panda_dir()
-    return {"urdf": folder / "panda_v2.urdf", "srdf": folder / "panda_v2.srdf"}
+    d = panda_description()
+    return {"urdf": d.urdf, "srdf": d.srdf}
+
+
+def urdf_xml(urdf_path: Path) -> str:
+    """The URDF's text with continuous joints as revolute ones (limits +-CONTINUOUS_LIMIT)."""
+    root = ET.parse(urdf_path).getroot()
+    for joint in root.iter("joint"):
+        if joint.get("type") != "continuous":
+            continue
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit", effort="0", velocity="1")
+        limit.set("lower", repr(-CONTINUOUS_LIMIT))
+        limit.set("upper", repr(CONTINUOUS_LIMIT))
+    return ET.tostring(root, encoding="unicode")
+
+
+def reduced_model(description: RobotDescription) -> tuple[pin.Model, pin.Model]:
+    """(full model, model of the arm joints only), the others locked at their held values."""
+    full = pin.buildModelFromXML(urdf_xml(description.urdf))
+    missing = [n for n in description.arm_joints if not full.existJointName(n)]
+    if missing:
+        raise EnvironmentProblem(f"{description.urdf} has no joint {missing[0]!r} "
+                                 f"(arm joints of robot '{description.name}')")
+    held = description.held()
+    q_ref = pin.neutral(full)
+    lock_ids = []
+    for jid in range(1, full.njoints):
+        name = full.names[jid]
+        if name in description.arm_joints:
+            continue
+        lock_ids.append(jid)
+        if name in held:
+            q_ref[full.joints[jid].idx_q] = held[name]
+    reduced = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    # the reduced model keeps the URDF's joint order; the description's order is the arm's
+    if [reduced.names[i] for i in range(1, reduced.njoints)] != list(description.arm_joints):
+        raise EnvironmentProblem(f"robot '{description.name}': arm joints {list(description.arm_joints)} "
+                                 f"are not in the URDF's chain order")
+    return full, reduced
 
 
 def _rotation_error(r_goal: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
@@ -55,36 +93,28 @@ def _rotation_error(r_goal: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
     return pin.log3(r_goal @ r_cur.T)
 
 
-class PandaKinematics:
-    """Forward and inverse kinematics of the Panda's TCP over the 7 arm joints.
+class RobotKinematics:
+    """Forward and inverse kinematics of a robot's TCP over its arm joints.
 
-    Attributes: `arm_dof` (7), `joint_names`, `lower` / `upper` (joint limits, rad),
-    `velocity_limits` (rad/s, from the URDF), `acceleration_limits` (rad/s^2, datasheet),
-    `base_pose` (world pose of the robot base), `model` (the reduced Pinocchio model).
+    Attributes: `arm_dof`, `joint_names`, `lower` / `upper` (joint limits, rad),
+    `velocity_limits` (rad/s, from the URDF), `acceleration_limits` (rad/s^2, the description's),
+    `base_pose` (world pose of the robot's root link), `model` (the reduced Pinocchio model),
+    `description` (the `RobotDescription` it was built from).
     """
 
-    arm_dof = 7
     stall_window = 20  # iterations after which a random IK restart that stopped improving ends
 
-    def __init__(self, urdf_path: str | Path | None = None, base_pose: Pose | None = None,
-                 finger_opening: float = 0.04, tcp_frame: str = TCP_FRAME):
-        self.urdf_path = Path(urdf_path) if urdf_path is not None else default_panda_paths()["urdf"]
+    def __init__(self, description: RobotDescription, base_pose: Pose | None = None):
+        self.description = description
+        self.urdf_path = Path(description.urdf)
         if not self.urdf_path.is_file():
             raise EnvironmentProblem(f"robot URDF not found: {self.urdf_path}")
-        full = pin.buildModelFromUrdf(str(self.urdf_path))
-        self.full_model = full
-        lock_ids = [full.getJointId(n) for n in FINGER_JOINTS if full.existJointName(n)]
-        q_ref = pin.neutral(full)
-        for name in FINGER_JOINTS:
-            if full.existJointName(name):
-                q_ref[full.joints[full.getJointId(name)].idx_q] = finger_opening
-        self.model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
-        if self.model.nq != self.arm_dof:
-            raise EnvironmentProblem(
-                f"{self.urdf_path} has {self.model.nq} arm joints after locking the fingers; "
-                f"the Panda kinematics needs {self.arm_dof}"
-            )
+        self.full_model, self.model = reduced_model(description)
+        self.arm_dof = self.model.nq
+        if self.model.nv != self.arm_dof:
+            raise EnvironmentProblem(f"{self.urdf_path}: an arm joint has more than one degree of freedom")
         self.data = self.model.createData()
+        tcp_frame = description.tcp_frame
         if not self.model.existFrame(tcp_frame):
             raise EnvironmentProblem(f"{self.urdf_path} has no frame {tcp_frame!r}")
         self.tcp_frame = tcp_frame
@@ -93,12 +123,19 @@ class PandaKinematics:
         self.lower = np.array(self.model.lowerPositionLimit, dtype=np.float64)
         self.upper = np.array(self.model.upperPositionLimit, dtype=np.float64)
         self.velocity_limits = np.array(self.model.velocityLimit, dtype=np.float64)
-        self.acceleration_limits = PANDA_ACCELERATION_LIMITS.copy()
+        self.acceleration_limits = np.array(description.acceleration_limits, dtype=np.float64)
+        if self.acceleration_limits.shape != (self.arm_dof,):
+            raise EnvironmentProblem(f"robot '{description.name}' gives {len(self.acceleration_limits)} "
+                                     f"acceleration limits for {self.arm_dof} arm joints")
         self.base_pose = base_pose if base_pose is not None else Pose()
         self._base_inv = self.base_pose.inv()
 
+    def static_frames(self) -> set[str]:
+        """Frames no arm joint moves (a base, a torso, a head): fixed to the root."""
+        return {f.name for f in self.model.frames if f.parentJoint == 0}
+
     def set_base_pose(self, base_pose: Pose) -> None:
-        """Place the robot base (panda_link0) at `base_pose` in the world."""
+        """Place the robot's root link at `base_pose` in the world."""
         self.base_pose = base_pose
         self._base_inv = base_pose.inv()
 
@@ -114,7 +151,7 @@ class PandaKinematics:
         return self.data.oMf[self.tcp_frame_id].homogeneous
 
     def fk(self, q: np.ndarray) -> Pose:
-        """World TCP pose for (7,) or (N, 7) joint positions (a single Pose or a batch of N)."""
+        """World TCP pose for (dof,) or (N, dof) joint positions (a single Pose or a batch of N)."""
         q = self._check_q(q)
         if q.ndim == 1:
             return Pose(self.base_pose.matrix @ self._tcp_in_base(q))
@@ -130,7 +167,7 @@ class PandaKinematics:
         return {f.name: b @ self.data.oMf[i].homogeneous for i, f in enumerate(self.model.frames)}
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """(6, 7) TCP Jacobian in the world frame: rows are linear then angular velocity."""
+        """(6, dof) TCP Jacobian in the world frame: rows are linear then angular velocity."""
         q = self._check_q(q)
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
@@ -248,3 +285,15 @@ class PandaKinematics:
                 break
         head, rest = (kept[:1], kept[1:]) if seeded_first else ([], kept)
         return head + sorted(rest, key=lambda s: float(np.linalg.norm(s - seed)))
+
+
+class PandaKinematics(RobotKinematics):
+    """ManiSkill's Panda (`panda_v2.urdf`, another URDF of it with `urdf_path`), fingers locked
+    at `finger_opening`."""
+
+    def __init__(self, urdf_path: str | Path | None = None, base_pose: Pose | None = None,
+                 finger_opening: float = 0.04, tcp_frame: str = TCP_FRAME):
+        d = panda_description(finger_opening)
+        if urdf_path is not None:
+            d = replace(d, urdf=Path(urdf_path))
+        super().__init__(replace(d, tcp_frame=tcp_frame), base_pose)

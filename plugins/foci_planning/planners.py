@@ -1,12 +1,13 @@
 """The `fcl-rrt` and `straight` motion planners.
 
-Both solve IK with `PandaKinematics`, track Cartesian waypoints the same way and time-parameterise
-with TOPP-RA; `fcl-rrt` adds python-fcl collision checking and RRT-Connect. Every query ends in a
-`PlanResult`: success with a trajectory at the controller's rate, or a typed `PlanFailure`.
+Both solve IK with `RobotKinematics` (any robot a `RobotDescription` names; ManiSkill's Panda by
+default), track Cartesian waypoints the same way and time-parameterise with TOPP-RA; `fcl-rrt`
+adds python-fcl collision checking and RRT-Connect. Every query ends in a `PlanResult`: success
+with a trajectory at the controller's rate, or a typed `PlanFailure`.
 
-Poses are world-frame poses of the arm's TCP frame (`panda_hand_tcp`); with another gripper
-mounted the caller maps canonical TCP goals through `Embodiment.to_robot` first, and
-`set_embodiment` makes `fcl-rrt` check that gripper's geometry. Randomness (IK restarts, RRT
+Poses are world-frame poses of the robot's own TCP frame (`panda_hand_tcp`, Fetch's
+`gripper_link`); the caller maps canonical TCP goals through `Embodiment.to_robot` first, and
+`set_embodiment` makes `fcl-rrt` check a mounted gripper's geometry. Randomness (IK restarts, RRT
 samples) comes from one Generator seeded by `config.seed`, so a planner built with the same seed
 and asked the same queries in the same order returns the same trajectories; `begin_episode(seed)`
 restarts it from (config.seed, seed), so an episode's plans do not depend on the episodes before.
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,13 +25,22 @@ import numpy as np
 from foci_core.errors import FociError, PluginError
 from foci_core.interfaces import Embodiment, MotionPlanner
 from foci_core.se3 import Pose
-from foci_core.types import JointTrajectory, PlanFailure, PlanningScene, PlanResult
+from foci_core.types import JointTrajectory, PlanFailure, PlanningScene, PlanResult, RobotDescription
 
 from .config import FclRrtConfig, KinematicsConfig, StraightConfig
-from .kinematics import PandaKinematics, default_panda_paths
+from .kinematics import RobotKinematics
+from .robots import panda_description
 from .timing import stop_at_corners_retime, toppra_retime
 
 LIMIT_SLACK = 1e-3  # simulators report joints a hair past their limits
+
+
+def _panda_with(files: dict) -> RobotDescription:
+    unknown = set(files) - {"urdf", "srdf"}
+    if unknown:
+        raise PluginError(f"robot files may name 'urdf' and 'srdf', not {sorted(unknown)}")
+    d = panda_description()
+    return replace(d, **{k: Path(v) for k, v in files.items()})
 
 
 def typed_outcome(method):
@@ -53,8 +64,8 @@ class _KinematicPlanner(MotionPlanner):
 
     def __init__(self, config: KinematicsConfig | None = None):
         super().__init__(config)
-        self.kin: PandaKinematics | None = None
-        self.robot_paths: dict[str, Path] = {}
+        self.kin: RobotKinematics | None = None
+        self.robot: RobotDescription | None = None
         self.dt = 0.05
         self.rng = np.random.default_rng(self.config.seed)
 
@@ -62,19 +73,21 @@ class _KinematicPlanner(MotionPlanner):
         self.rng = np.random.default_rng([self.config.seed, int(seed)])
 
     # ------------------------------------------------------------------ set-up
-    def setup(self, robot: dict[str, Path] | None = None, dt: float = 0.05,
+    def setup(self, robot: RobotDescription | dict[str, Path] | None = None, dt: float = 0.05,
               base_pose: Pose | None = None) -> None:
-        """Load the URDF/SRDF (ManiSkill's panda_v2 when `robot` is None or empty)."""
-        paths = dict(default_panda_paths())
-        paths.update({k: Path(v) for k, v in (robot or {}).items()})
+        """Load the robot: a `RobotDescription`, or ManiSkill's Panda (None, or a dict that
+        replaces its "urdf" / "srdf" files)."""
+        description = robot if isinstance(robot, RobotDescription) else _panda_with(robot or {})
         if dt <= 0:
             raise PluginError(f"planner time step must be > 0 s, got dt={dt}")
-        self.robot_paths = paths
+        if self.config.finger_opening is not None and description.finger_joints:
+            description = description.with_joint_positions(
+                {j: self.config.finger_opening for j in description.finger_joints})
+        self.robot = description
         self.dt = float(dt)
-        self.kin = PandaKinematics(paths["urdf"], base_pose=base_pose,
-                                   finger_opening=self.config.finger_opening)
+        self.kin = RobotKinematics(description, base_pose=base_pose)
 
-    def _kin(self) -> PandaKinematics:
+    def _kin(self) -> RobotKinematics:
         if self.kin is None:
             self.setup()
         return self.kin
@@ -182,7 +195,7 @@ class StraightPlanner(_KinematicPlanner):
         q_goal = np.asarray(goal, dtype=np.float64).reshape(-1)
         if q_goal.shape != q0.shape or not self._kin().within_limits(q_goal, LIMIT_SLACK):
             return PlanResult.fail(PlanFailure.INVALID_INPUT,
-                                   f"joint goal {np.round(q_goal, 4).tolist()} is not 7 positions "
+                                   f"joint goal {np.round(q_goal, 4).tolist()} is not {q0.size} positions "
                                    "within the joint limits", time.perf_counter() - t0)
         samples = self._retime(np.stack([q0, np.clip(q_goal, self.kin.lower, self.kin.upper)]))
         return PlanResult(True, self._trajectory(samples, gripper_closed), None, "",
@@ -229,13 +242,12 @@ class FclRrtPlanner(_KinematicPlanner):
         self._embodiment: Embodiment | None = None
         self.last_stats: dict[str, float] = {}
 
-    def setup(self, robot: dict[str, Path] | None = None, dt: float = 0.05,
+    def setup(self, robot: RobotDescription | dict[str, Path] | None = None, dt: float = 0.05,
               base_pose: Pose | None = None) -> None:
         from .collision import RobotCollisionModel
 
         super().setup(robot, dt, base_pose)
-        self.collision_model = RobotCollisionModel(self.kin, self.robot_paths.get("srdf"),
-                                                   padding=self.config.padding)
+        self.collision_model = RobotCollisionModel(self.kin, self.robot.srdf, padding=self.config.padding)
         if self._embodiment is None and self.config.embodiment != "panda":
             from foci_core.registry import get_registry
 
@@ -244,7 +256,8 @@ class FclRrtPlanner(_KinematicPlanner):
             self.set_embodiment(self._embodiment)
 
     def set_embodiment(self, embodiment: Embodiment | None) -> None:
-        """Collision-check this gripper's geometry instead of the Panda hand's (None: Panda)."""
+        """Collision-check this gripper's geometry instead of the robot's own hand (None, or an
+        embodiment without finger geometry: the robot's own)."""
         self._embodiment = embodiment
         if self.collision_model is None:
             return

@@ -2,9 +2,10 @@
 
 It shares no collision code with the planner: Pinocchio reads the URDF's own (non-convex)
 collision meshes into a `pinocchio.GeometryModel`, obstacles become coal (hpp-fcl) shapes, the
-SRDF's disabled pairs are removed by Pinocchio's own SRDF reader, and `pinocchio.computeCollisions`
-tests every remaining pair. The planner uses convex hulls, which contain these meshes, so a path
-the planner accepts must pass here.
+SRDF's disabled pairs are removed by Pinocchio's own SRDF reader (and the pairs whose joint joins
+them, read from Pinocchio's model), and `pinocchio.computeCollisions` tests every remaining pair.
+The planner uses convex hulls, which contain these meshes, so a path the planner accepts must
+pass here.
 """
 
 from __future__ import annotations
@@ -18,9 +19,7 @@ import pinocchio as pin
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
-from .kinematics import FINGER_JOINTS, PandaKinematics
-
-_GRIPPER = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
+from .kinematics import RobotKinematics, urdf_xml
 
 
 def _coal_geometry(obj: CollisionObject):
@@ -39,20 +38,30 @@ def _coal_geometry(obj: CollisionObject):
 class IndependentChecker:
     """Dense collision check of joint paths in a scene, with Pinocchio + coal."""
 
-    def __init__(self, kin: PandaKinematics, srdf_path: str | Path, scene: PlanningScene,
-                 finger_opening: float = 0.04):
+    def __init__(self, kin: RobotKinematics, srdf_path: str | Path | None, scene: PlanningScene,
+                 finger_opening: float | None = None):
+        """`kin`'s robot (its description names the arm, the held joints and the gripper) in
+        `scene`; fingers at `finger_opening` (None: as the description holds them)."""
         self.kin = kin
+        description = kin.description
         urdf = str(kin.urdf_path)
-        self.model = pin.buildModelFromUrdf(urdf)
-        self.geom = pin.buildGeomFromUrdf(self.model, urdf, pin.GeometryType.COLLISION,
-                                          package_dirs=[str(Path(urdf).parent)])
+        xml = urdf_xml(kin.urdf_path)  # continuous joints as revolute: one angle each
+        self.model = pin.buildModelFromXML(xml)
+        self.geom = pin.buildGeomFromUrdfString(self.model, xml, pin.GeometryType.COLLISION,
+                                                package_dirs=[str(Path(urdf).parent)])
+        _resolve_relative_meshes(self.geom, Path(urdf).parent)
         self.base = kin.base_pose.matrix
         base_inv = np.linalg.inv(self.base)
-        self._arm_idx = [self.model.joints[self.model.getJointId(f"panda_joint{i}")].idx_q
-                         for i in range(1, 8)]
+        self._arm_idx = [self.model.joints[self.model.getJointId(n)].idx_q for n in description.arm_joints]
         self._q = pin.neutral(self.model)
-        for name in FINGER_JOINTS:
-            self._q[self.model.joints[self.model.getJointId(name)].idx_q] = finger_opening
+        held = description.held()
+        if finger_opening is not None:
+            held.update({j: finger_opening for j in description.finger_joints})
+        for name, value in held.items():
+            if self.model.existJointName(name):
+                self._q[self.model.joints[self.model.getJointId(name)].idx_q] = value
+        gripper = set(description.gripper_links)
+        static = self._static_links()
         n_robot = len(self.geom.geometryObjects)
         robot_names = [g.name for g in self.geom.geometryObjects]
         attached = scene.attached
@@ -78,13 +87,14 @@ class IndependentChecker:
         self.geom.addAllCollisionPairs()
         pin.removeCollisionPairs(self.model, self.geom, str(srdf_path))
         allowed = {frozenset(p) for p in scene.allowed_contacts}
+        adjacent = self._adjacent_links()
 
         def labels(i: int) -> set[str]:
             name = self._names[i]
             out = {name}
             if i < n_robot:
                 out.add("robot")
-                if name in _GRIPPER:
+                if name in gripper:
                     out.add("gripper")
             return out
 
@@ -96,14 +106,19 @@ class IndependentChecker:
                 continue  # two obstacles
             if attached_id in (a, b):
                 other = b if a == attached_id else a
-                if other < n_robot and self._names[other] in _GRIPPER:
+                if other < n_robot and self._names[other] in gripper:
                     continue
                 if other >= n_robot and self._names[other] == attached.name:
                     continue
             if a < n_robot and b < n_robot and self._names[a] == self._names[b]:
                 continue
-            if "panda_link0" in (self._names[a], self._names[b]) and (a >= n_robot or b >= n_robot):
-                continue  # the base stands on the table
+            if a < n_robot and b < n_robot and frozenset((self._names[a], self._names[b])) in adjacent:
+                continue  # joined by a joint
+            if a < n_robot and b < n_robot and self._names[a] in static and self._names[b] in static:
+                continue  # neither moves
+            if (a < n_robot and self._names[a] in static and b >= n_robot) or (
+                    b < n_robot and self._names[b] in static and a >= n_robot):
+                continue  # a base on the table: no motion changes its contacts
             if any(frozenset((x, y)) in allowed for x in la for y in lb):
                 continue
             keep.append(cp)
@@ -112,6 +127,42 @@ class IndependentChecker:
             self.geom.addCollisionPair(cp)
         self.data = self.model.createData()
         self.geom_data = pin.GeometryData(self.geom)
+
+    def _link_name(self, joint_id: int) -> str:
+        """The link a joint moves: the body frame attached to it."""
+        for f in self.model.frames:
+            if f.parentJoint == joint_id and f.type == pin.FrameType.BODY:
+                return f.name
+        return self.model.names[joint_id]
+
+    def _static_links(self) -> set[str]:
+        """Links whose pose no arm joint changes (they may still hang from locked joints)."""
+        arm = {self.model.getJointId(n) for n in self.kin.description.arm_joints}
+        moving = set()
+        for jid in range(1, self.model.njoints):
+            j, chain = jid, False
+            while j > 0:
+                if j in arm:
+                    chain = True
+                    break
+                j = self.model.parents[j]
+            if chain:
+                moving.add(jid)
+        return {g.name.rsplit("_", 1)[0] for g in self.geom.geometryObjects if g.parentJoint not in moving}
+
+    def _adjacent_links(self) -> set[frozenset[str]]:
+        """Pairs of links with geometry joined by one joint (or by joints of links without any)."""
+        with_geometry: dict[int, str] = {}
+        for g in self.geom.geometryObjects:
+            with_geometry.setdefault(g.parentFrame, g.name.rsplit("_", 1)[0])
+        pairs = set()
+        for frame_id, link in with_geometry.items():
+            f = self.model.frames[frame_id].parentFrame
+            while f > 0 and f not in with_geometry:
+                f = self.model.frames[f].parentFrame
+            if f in with_geometry:
+                pairs.add(frozenset((link, with_geometry[f])))
+        return pairs
 
     @staticmethod
     def _link_of(geometry_name: str) -> str:
@@ -147,3 +198,11 @@ class IndependentChecker:
 
     def tcp_pose(self, q: np.ndarray) -> Pose:
         return self.kin.fk(q)
+
+
+def _resolve_relative_meshes(geom: pin.GeometryModel, folder: Path) -> None:
+    """Mesh paths a URDF gives relative to itself (Fetch's), made absolute."""
+    for g in geom.geometryObjects:
+        path = Path(g.meshPath) if g.meshPath else None
+        if path is not None and not path.is_absolute() and (folder / path).is_file():
+            g.meshPath = str(folder / path)
