@@ -239,11 +239,14 @@ class MotionPlanner(Part):
 class Embodiment(Part):
     """A gripper: the offset between the canonical TCP and this gripper's TCP, and its geometry.
 
-    Skills are learned in the canonical TCP frame; `to_robot(T)` maps a canonical TCP pose to the
-    pose the arm's TCP must reach with this gripper mounted, `from_robot` goes back.
+    Skills are learned in the canonical TCP frame (`foci_core.gripper`); `to_robot(T)` maps a
+    canonical TCP pose to the pose the robot's own TCP frame must reach with this gripper,
+    `from_robot` goes back. `robot` names the robot the gripper is on (the simulator's
+    `RobotDescription.name`), None where any will do.
     """
 
     config_class = EmbodimentConfig
+    robot: str | None = None
 
     @property
     @abc.abstractmethod
@@ -259,6 +262,14 @@ class Embodiment(Part):
     def finger_geometry(self) -> list[CollisionObject]:
         """Collision shapes of the fingers in the TCP frame (empty: the robot model's own)."""
         return []
+
+    def gripper_cloud(self, count: int, seed: int = 0) -> np.ndarray:
+        """(count, 3) points standing for the gripper as the source of a gripper-object
+        interaction, in the canonical TCP frame: the canonical gripper's, which every skill is
+        learned with (a gripper that differs from it is carried over by `tcp_offset`)."""
+        from .gripper import canonical_gripper_cloud
+
+        return canonical_gripper_cloud(count, seed)
 
 
 class Policy(Part):

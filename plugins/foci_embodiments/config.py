@@ -19,3 +19,7 @@ class RobotiqGripperConfig(EmbodimentConfig):
     mount_yaw_deg: float = Field(0.0, ge=-180, le=180,
                                  description="rotation of the gripper about the flange axis, degrees")
     opening: float = Field(0.085, gt=0, le=0.085, description="finger gap the geometry is modelled at, m")
+
+
+class FetchGripperConfig(EmbodimentConfig):
+    """`fetch`: the Fetch robot's own gripper (run with `simulator.robot: fetch`)."""

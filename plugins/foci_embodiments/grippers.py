@@ -1,9 +1,10 @@
-"""Gripper adapters: where each gripper's TCP sits relative to the arm's TCP frame, and its shape.
+"""Gripper adapters: where each gripper's TCP sits relative to the robot's TCP frame, and its shape.
 
-The arm's TCP frame is the Panda model's `panda_hand_tcp`, fixed to the flange 0.1034 m out along
-z. A skill is learned for the canonical TCP (the Panda hand's grasp point, y = closing direction,
-z = approach). With another gripper mounted, its own grasp point X = `tcp_offset` (in the arm's
-TCP frame) must reach a canonical goal T, so the arm's TCP goes to T @ X^-1 (`to_robot`).
+A skill is learned for the canonical TCP (the Panda hand's grasp point `panda_hand_tcp`, 0.1034 m
+past the flange; y = closing direction, z = approach). A gripper's own grasp point
+X = `tcp_offset` (in the robot's TCP frame) must reach a canonical goal T, so the robot's TCP goes
+to T @ X^-1 (`to_robot`). The Robotiq adapter sits on the Panda's flange (the robot's TCP frame
+is `panda_hand_tcp`); the Fetch adapter is Fetch's own gripper, TCP frame `gripper_link`.
 """
 
 from __future__ import annotations
@@ -14,15 +15,19 @@ from foci_core.interfaces import Embodiment
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject
 
-from .config import PandaGripperConfig, RobotiqGripperConfig
+from .config import FetchGripperConfig, PandaGripperConfig, RobotiqGripperConfig
 
 PANDA_HAND_TCP_LENGTH = 0.1034  # panda_hand -> panda_hand_tcp in panda_v2.urdf
+PANDA_FINGERTIP_PAST_TCP = 0.0095  # the Panda's finger hulls end this far past its TCP along z
+# Fetch's finger links reach 3.1 cm past the origin of `gripper_link` along its x axis (fetch.urdf)
+FETCH_FINGERTIP_PAST_GRIPPER_LINK = 0.031
 
 
 class PandaGripper(Embodiment):
     """The Franka hand: the canonical gripper, so the offset is the identity."""
 
     config_class = PandaGripperConfig
+    robot = "panda"
 
     @property
     def tcp_offset(self) -> Pose:
@@ -33,6 +38,7 @@ class RobotiqGripper(Embodiment):
     """A Robotiq 2F-85-like gripper: longer TCP, optional mount yaw, boxy fingers and housing."""
 
     config_class = RobotiqGripperConfig
+    robot = "panda"  # mounted on the Panda's flange
 
     @property
     def tcp_offset(self) -> Pose:
@@ -63,3 +69,20 @@ class RobotiqGripper(Embodiment):
             shapes.append(box(f"robotiq_{side}_finger",
                               [0.0, sign * (half_gap + 0.006), -0.0215], [0.011, 0.006, 0.0325]))
         return shapes
+
+
+class FetchGripper(Embodiment):
+    """Fetch's own parallel gripper. Its TCP frame `gripper_link` approaches along x and closes
+    along y; the canonical TCP (approach z, closing y) sits on that x axis as far behind the
+    fingertips as the Panda's does (9.5 mm), so a grasp learned with the Panda holds an object
+    as deep between Fetch's fingers. Collision checks use the Fetch model's own finger meshes."""
+
+    config_class = FetchGripperConfig
+    robot = "fetch"
+
+    @property
+    def tcp_offset(self) -> Pose:
+        # columns: the canonical x, y, z axes in gripper_link's frame (x_c = -z, y_c = y, z_c = x)
+        rot = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+        depth = FETCH_FINGERTIP_PAST_GRIPPER_LINK - PANDA_FINGERTIP_PAST_TCP
+        return Pose.from_rt(rot, [depth, 0.0, 0.0])

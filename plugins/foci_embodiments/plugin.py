@@ -5,7 +5,7 @@ Only light modules (configs) are imported here; implementations load when a part
 
 from foci_core import hookimpl
 
-from .config import PandaGripperConfig, RobotiqGripperConfig
+from .config import FetchGripperConfig, PandaGripperConfig, RobotiqGripperConfig
 
 
 @hookimpl
@@ -15,3 +15,5 @@ def foci_register_embodiment(register):
     register("robotiq", "foci_embodiments.grippers:RobotiqGripper", config=RobotiqGripperConfig,
              aliases=["robotiq-2f85"],
              summary="Robotiq 2F-85-like gripper: fixed TCP offset and its own finger geometry")
+    register("fetch", "foci_embodiments.grippers:FetchGripper", config=FetchGripperConfig,
+             summary="Fetch's own gripper: its tool frame from the canonical TCP; its URDF's fingers")

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from foci_core.errors import PluginError
 from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error
@@ -61,13 +62,23 @@ class Executor:
         """(Re)load the robot model into the planner when the simulator's robot changed."""
         robot = self.sim.robot_description()
         base = self.sim.robot_base_pose()
+        name = getattr(robot, "name", None)
+        wanted = getattr(self.embodiment, "robot", None)
+        if wanted is not None and name is not None and name != wanted:
+            raise PluginError(f"embodiment '{type(self.embodiment).__name__}' is a gripper of the {wanted}, "
+                              f"but the simulator runs the {name}: set embodiment.type={name} "
+                              f"(or simulator.robot={wanted})")
         # the base moves with a table-height perturbation, so it is part of what was set up
-        key = (tuple(sorted((k, str(v)) for k, v in robot.items())), tuple(np.round(base.matrix, 6).ravel()))
+        key = (repr(robot), tuple(np.round(base.matrix, 6).ravel()))
         if key != self._ready_for:
             self.planner.setup(robot, self.sim.dt, base_pose=base)
             if hasattr(self.planner, "set_embodiment"):
                 self.planner.set_embodiment(self.embodiment)
             self._ready_for = key
+
+    def canonical_tcp(self) -> Pose:
+        """The TCP pose now, in the canonical frame skills are learned in."""
+        return self.embodiment.from_robot(self.sim.tcp_pose())
 
     def scene(self, object_poses: dict[str, Pose], meshes: dict[str, object], held: str | None,
               allowed: set[tuple[str, str]]) -> PlanningScene:

@@ -58,7 +58,8 @@ class FociPolicy(Policy):
 
         return SampleBuilder(self.parts.segmenter, self.parts.pose_estimator, mesh, c.horizon, c.num_points,
                              c.voxel_size, c.sampling, c.gripper_points, seed=c.training.seed,
-                             symmetries=task.symmetries)
+                             symmetries=task.symmetries,
+                             gripper=self.parts.embodiment.gripper_cloud(c.gripper_points))
 
     def _mesh(self, simulator: Simulator, task: TaskSpec, seed: int, name: str) -> Mesh | None:
         """The object's mesh in the scene of episode `seed` (known-model assumption, as with
@@ -162,19 +163,19 @@ class FociPolicy(Policy):
                 raise FociError(f"the checkpoint has no {subtask.kind.value} model for task '{task.name}'")
             target_pose = estimates[subtask.target]
             if subtask.kind == InteractionKind.GOI:
-                source_cloud, source_pose = builder.gripper, simulator.tcp_pose()
+                source_cloud, source_pose = builder.gripper, executor.canonical_tcp()
             else:
                 source_cloud, source_pose = clouds[subtask.source], estimates[subtask.source]
                 if grasp_offset is None or (index > 0 and self.config.reobserve):
                     # closed loop: the offset as the held object is seen now (catches slip in hand)
-                    grasp_offset = source_pose.inv() @ simulator.tcp_pose()
+                    grasp_offset = source_pose.inv() @ executor.canonical_tcp()
             trajectories = predictor.predict(source_cloud, clouds[subtask.target], subtask.instruction,
                                              samples=self.config.samples,
                                              source_in_target=target_pose.inv() @ source_pose, seed=seed)
             held = held_object(task, index)
             poses = dict(estimates)
             if held is not None and held in poses:
-                poses[held] = simulator.tcp_pose() @ grasp_offset.inv()  # carried with the hand
+                poses[held] = executor.canonical_tcp() @ grasp_offset.inv()  # carried with the hand
             meshes = {n: self._mesh(simulator, task, seed, n) for n in poses}
             scene = executor.scene(poses, meshes, held, allowed_contacts(subtask))
             outcome = None
@@ -193,7 +194,7 @@ class FociPolicy(Policy):
                 if not simulator.is_grasping(subtask.target):
                     return result(False, EpisodeFailure.GRASP, f"subtask {index}: '{subtask.target}' not in hand")
                 # T_ofs = T_src^-1 T_tcp, with the source pose the policy believes (open loop)
-                grasp_offset = estimates[subtask.target].inv() @ simulator.tcp_pose()
+                grasp_offset = estimates[subtask.target].inv() @ executor.canonical_tcp()
             elif subtask.gripper_event == "open":
                 executor.retreat(executor.scene(poses, meshes, None, allowed_contacts(subtask)))
                 grasp_offset = None

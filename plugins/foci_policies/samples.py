@@ -15,36 +15,13 @@ from typing import Callable
 import numpy as np
 
 from foci_core.errors import FociError
+from foci_core.gripper import canonical_gripper_cloud as gripper_cloud
 from foci_core.interfaces import PoseEstimator, Segmenter
 from foci_core.se3 import Pose
 from foci_core.segments import relative_waypoints
 from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, Observation, TaskSpec, TrainingSample
 
 MeshLookup = Callable[[str], "Mesh | None"]
-
-
-def gripper_cloud(count: int, seed: int = 0) -> np.ndarray:
-    """Points on a two-finger parallel gripper in its TCP frame (z: approach, y: closing).
-
-    Only its shape's consistency matters: it is the same input in training and at test time.
-    Palm 0.2 x 0.06 x 0.04 m behind the TCP, two fingers 0.02 x 0.02 x 0.05 m at +-0.04 m.
-    """
-    rng = np.random.default_rng(seed)
-    boxes = [  # (centre, half extents)
-        (np.array([0.0, 0.0, -0.075]), np.array([0.03, 0.1, 0.02])),
-        (np.array([0.0, 0.04, -0.03]), np.array([0.01, 0.01, 0.025])),
-        (np.array([0.0, -0.04, -0.03]), np.array([0.01, 0.01, 0.025])),
-    ]
-    areas = np.array([2 * (h[0] * h[1] + h[1] * h[2] + h[0] * h[2]) for _, h in boxes])
-    counts = np.floor(count * areas / areas.sum()).astype(int)
-    counts[0] += count - counts.sum()
-    points = []
-    for (centre, half), n in zip(boxes, counts):
-        p = rng.uniform(-1, 1, size=(n, 3))
-        axis = rng.integers(3, size=n)
-        p[np.arange(n), axis] = np.sign(p[np.arange(n), axis] + 1e-9)  # push onto a face
-        points.append(centre + p * half)
-    return np.concatenate(points)
 
 
 def canonical_cloud(points: np.ndarray, pose: Pose, voxel_size: float, count: int, method: str,
@@ -70,7 +47,9 @@ class SampleBuilder:
 
     def __init__(self, segmenter: Segmenter, estimator: PoseEstimator, meshes: MeshLookup, horizon: int,
                  num_points: int, voxel_size: float, sampling: str, gripper_points: int, seed: int = 0,
-                 symmetries: dict[str, str] | None = None):
+                 symmetries: dict[str, str] | None = None, gripper: np.ndarray | None = None):
+        """`gripper`: the GOI source cloud (the embodiment's canonical gripper; default: the
+        canonical gripper with `gripper_points` points)."""
         self.symmetries = dict(symmetries or {})
         self.segmenter = segmenter
         self.estimator = estimator
@@ -79,7 +58,7 @@ class SampleBuilder:
         self.num_points = num_points
         self.voxel_size = voxel_size
         self.sampling = sampling
-        self.gripper = gripper_cloud(gripper_points)
+        self.gripper = gripper if gripper is not None else gripper_cloud(gripper_points)
         self.rng = np.random.default_rng(seed)
 
     def object_cloud(self, observation: Observation, name: str,
