@@ -74,6 +74,17 @@ def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
         raise
 
 
+def supported_robots(env_id: str) -> list[str] | None:
+    """The robot uids an env class declares (ManiSkill's SUPPORTED_ROBOTS); None if it says not."""
+    from mani_skill.utils.registration import REGISTERED_ENVS
+
+    from . import articulated  # noqa: F401  (registers the Foci* envs)
+
+    spec = REGISTERED_ENVS.get(env_id)
+    supported = getattr(spec.cls, "SUPPORTED_ROBOTS", None) if spec is not None else None
+    return [s for s in supported if isinstance(s, str)] if supported else None
+
+
 def versions() -> dict[str, str]:
     import mani_skill
 

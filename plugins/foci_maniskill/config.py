@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, field_validator
 
 from foci_core.config import SimulatorConfig
@@ -62,6 +64,9 @@ class PerturbationConfig(SimulatorConfig):
 
 
 class ManiSkillConfig(SimulatorConfig):
+    # the robot: the Panda the experts drive, or ManiSkill's Fetch (a Panda-trained skill runs on
+    # it with embodiment.type=fetch); see plugins/foci_maniskill/robots.py for where it stands
+    robot: Literal["panda", "fetch"] = "panda"
     render_device: str = "auto"  # "auto", "cuda", or a SAPIEN device such as "pci:0"
     camera: CameraConfig = Field(default_factory=CameraConfig)
     perturbations: PerturbationConfig = Field(default_factory=PerturbationConfig)

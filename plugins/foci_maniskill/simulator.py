@@ -1,4 +1,5 @@
-"""The `maniskill` simulator: ManiSkill3 tasks on CPU physics with the Panda and a front camera."""
+"""The `maniskill` simulator: ManiSkill3 tasks on CPU physics with the Panda (or ManiSkill's Fetch,
+`robot: fetch`) and a front camera."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from foci_core.types import (
     JointTrajectory,
     Mesh,
     Observation,
+    RobotDescription,
     TaskSpec,
 )
 
@@ -24,6 +26,7 @@ from . import backend
 from .camera import FrontCamera, render_body_colors
 from .config import ManiSkillConfig
 from .perturbations import DISTRACTOR_PREFIX, Perturber
+from .robots import ROBOTS, place
 from .tasks import RUNTIMES, TaskRuntime
 
 OPEN, CLOSED = 1.0, -1.0  # pd_joint_pos gripper action
@@ -58,7 +61,8 @@ def _physx_component(obj: Any):
 
 
 class ManiSkillSimulator(Simulator):
-    """ManiSkill3 (SAPIEN) on the CPU physics backend: Panda, pd_joint_pos, one front RGB-D camera."""
+    """ManiSkill3 (SAPIEN) on the CPU physics backend: Panda or Fetch, pd_joint_pos, one front
+    RGB-D camera. Only the arm moves: a Fetch's base, torso and head are held where they start."""
 
     config_class = ManiSkillConfig
 
@@ -69,6 +73,11 @@ class ManiSkillSimulator(Simulator):
         self._camera: FrontCamera | None = None
         self._camera_scene = None
         self._perturber = Perturber(self.config.perturbations)
+        self._robot = ROBOTS[self.config.robot]
+        self._arm: list[int] = []  # indices of the arm joints in the robot's qpos
+        self._still_parts: list = []  # pd_joint_pos parts that hold still (Fetch's body, base)
+        self._still_at: list[np.ndarray] = []  # where each holds its joints
+        self._uid = ""
         self._closed = False
         self._rng = np.random.default_rng(0)
         self._log: list[dict[str, Any]] = []
@@ -97,14 +106,36 @@ class ManiSkillSimulator(Simulator):
                               "perturbations.object_scale must be 1 for it")
         return SCALED_ENV_IDS[env_id]
 
+    def _robot_uid(self, runtime: TaskRuntime) -> str:
+        """The ManiSkill robot of this task: the task's own Panda, or the configured robot where
+        the task's env supports it."""
+        uid = self._robot.uid
+        if uid is None:
+            return runtime.robot_uid
+        supported = backend.supported_robots(self._env_id(runtime))
+        if supported is not None and uid not in supported:
+            raise PluginError(f"task '{runtime.spec.name}' ({runtime.spec.env_id}) does not run with "
+                              f"simulator.robot={self._robot.name}; its env supports: {', '.join(supported)}")
+        return uid
+
     def _open(self, runtime: TaskRuntime, scale: float) -> None:
         if self._runtime is not None and self._runtime.spec.env_id == runtime.spec.env_id:
             return
         self.close()
         kwargs = {"object_scale": scale} if self._perturber.scales else {}
+        uid = self._robot_uid(runtime)
         self._env = backend.open_env(self._env_id(runtime), render_device=self.config.render_device,
-                                     robot_uids=runtime.robot_uid, max_episode_steps=100_000, **kwargs)
+                                     robot_uids=uid, max_episode_steps=100_000, **kwargs)
         self._runtime = runtime
+        self._uid = uid
+        agent = self.env.agent
+        names = [j.name for j in agent.robot.active_joints]
+        arm = getattr(agent, "arm_joint_names", None) or names[:ARM_DOF]
+        self._arm = [names.index(n) for n in arm]
+        parts = agent.controller.controllers
+        if list(parts)[:2] != ["arm", "gripper"]:
+            raise PluginError(f"robot '{uid}': pd_joint_pos has parts {list(parts)}, expected arm and gripper first")
+        self._still_parts = [c for name, c in parts.items() if name not in ("arm", "gripper")]
 
     @property
     def env(self):
@@ -145,6 +176,8 @@ class ManiSkillSimulator(Simulator):
             self._env.reset(seed=int(seed), options={"reconfigure": True})
         else:
             self._env.reset(seed=int(seed))
+        place(self.env, self._robot)
+        self._still_at = [c.qpos[0].cpu().numpy().astype(float) for c in self._still_parts]
         self._perturber.apply(self.env, seed, self._keep_free())
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
@@ -222,11 +255,11 @@ class ManiSkillSimulator(Simulator):
         return out
 
     def qpos(self) -> np.ndarray:
-        return self.env.agent.robot.get_qpos()[0, :ARM_DOF].cpu().numpy().astype(float)
+        return self.env.agent.robot.get_qpos()[0, self._arm].cpu().numpy().astype(float)
 
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper limits of the arm joints (rad)."""
-        limits = self.env.agent.robot.get_qlimits()[0, :ARM_DOF].cpu().numpy().astype(float)
+        """Lower and upper limits of the arm joints (rad; a continuous joint's are infinite)."""
+        limits = self.env.agent.robot.get_qlimits()[0, self._arm].cpu().numpy().astype(float)
         return limits[:, 0], limits[:, 1]
 
     def tcp_pose(self) -> Pose:
@@ -244,17 +277,50 @@ class ManiSkillSimulator(Simulator):
     def robot_base_pose(self) -> Pose:
         return _pose_of(self.env.agent.robot.pose.raw_pose)
 
-    def robot_description(self) -> dict[str, Path]:
+    def robot_description(self) -> RobotDescription:
+        """The robot's model (foci_planning.robots), its base, torso and head at their values now."""
+        from dataclasses import replace
+
+        from foci_planning.robots import robot_description
+
         urdf = Path(self.env.agent.urdf_path)
-        return {"urdf": urdf, "srdf": urdf.with_suffix(".srdf")}
+        srdf = urdf.with_suffix(".srdf")
+        d = replace(robot_description(self._robot.name), urdf=urdf, srdf=srdf if srdf.is_file() else None)
+        robot = self.env.agent.robot
+        qpos = robot.get_qpos()[0].cpu().numpy().astype(float)
+        moving = set(d.arm_joints) | set(d.finger_joints)  # the fingers are modelled open
+        held = {j.name: round(float(qpos[i]), 6) for i, j in enumerate(robot.active_joints)
+                if j.name not in moving}
+        return d.with_joint_positions(held)
 
     # ------------------------------------------------------------------ acting
     def _step(self, q_arm: np.ndarray, closed: bool) -> None:
         action = np.concatenate([np.asarray(q_arm, float), [CLOSED if closed else OPEN]])
+        if self._still_parts:
+            action = np.concatenate([action, self._hold_still()])
         self._env.step(action.astype(np.float32))
         self._actions.append(action)
         self._closed = bool(closed)
         self._log.append(self._record())
+
+    def _action_size(self) -> int:
+        """Arm, gripper, and (a Fetch's) body and base: the pd_joint_pos action ManiSkill replays."""
+        return ARM_DOF + 1 + sum(int(np.prod(p.action_space.shape)) for p in self._still_parts)
+
+    def _hold_still(self) -> np.ndarray:
+        """The action of the parts that do not move: a part of joint-position deltas (Fetch's
+        torso and head) steers back to where it started, a velocity part (its base, which
+        `robots.place` anchors) commands zero."""
+        out = []
+        for part, start in zip(self._still_parts, self._still_at):
+            n = int(np.prod(part.action_space.shape))
+            if getattr(part.config, "use_delta", False) and len(start) == n:
+                now = part.qpos[0].cpu().numpy().astype(float)
+                low, high = part.action_space.low, part.action_space.high
+                out.append(np.clip(start - now, low, high))
+            else:
+                out.append(np.zeros(n))
+        return np.concatenate(out)
 
     def _records(self, start: int) -> dict[str, Any]:
         part = self._log[start:]
@@ -294,6 +360,11 @@ class ManiSkillSimulator(Simulator):
         from .experts import run_expert
         from .motion import expert_planner
 
+        if self._robot.name != "panda":
+            raise PluginError(f"the scripted experts drive the Panda, not simulator.robot={self._robot.name}: "
+                              "record demos with the Panda; a policy trained on them runs on "
+                              f"{self._robot.name} with --set simulator.robot={self._robot.name} "
+                              f"--set embodiment.type={self._robot.name}")
         started = time.perf_counter()
         self.reset(task, seed)
         self.expert_failure = ""
@@ -311,8 +382,8 @@ class ManiSkillSimulator(Simulator):
                     qpos=rec["qpos"], object_poses=rec["objects"], subtask_ends=ends,
                     observations=dict(self._observations), success=self.success(),
                     meshes={n: self.object_mesh(n) for n in self._runtime.actors},
-                    actions=np.array(self._actions, np.float32).reshape(len(self._actions), ARM_DOF + 1),
-                    meta={"env_id": self._env_id(self._runtime), "robot_uid": self._runtime.robot_uid,
+                    actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
+                    meta={"env_id": self._env_id(self._runtime), "robot_uid": self._uid,
                           **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
                           "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
                           "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),
