@@ -49,7 +49,6 @@ class IndependentChecker:
         self.model = pin.buildModelFromXML(xml)
         self.geom = pin.buildGeomFromUrdfString(self.model, xml, pin.GeometryType.COLLISION,
                                                 package_dirs=[str(Path(urdf).parent)])
-        _resolve_relative_meshes(self.geom, Path(urdf).parent)
         self.base = kin.base_pose.matrix
         base_inv = np.linalg.inv(self.base)
         self._arm_idx = [self.model.joints[self.model.getJointId(n)].idx_q for n in description.arm_joints]
@@ -85,7 +84,8 @@ class IndependentChecker:
             attached_id = self.geom.addGeometryObject(go)
             self._names.append(attached.name)
         self.geom.addAllCollisionPairs()
-        pin.removeCollisionPairs(self.model, self.geom, str(srdf_path))
+        if srdf_path is not None and Path(srdf_path).is_file():
+            pin.removeCollisionPairs(self.model, self.geom, str(srdf_path))
         allowed = {frozenset(p) for p in scene.allowed_contacts}
         adjacent = self._adjacent_links()
 
@@ -127,13 +127,6 @@ class IndependentChecker:
             self.geom.addCollisionPair(cp)
         self.data = self.model.createData()
         self.geom_data = pin.GeometryData(self.geom)
-
-    def _link_name(self, joint_id: int) -> str:
-        """The link a joint moves: the body frame attached to it."""
-        for f in self.model.frames:
-            if f.parentJoint == joint_id and f.type == pin.FrameType.BODY:
-                return f.name
-        return self.model.names[joint_id]
 
     def _static_links(self) -> set[str]:
         """Links whose pose no arm joint changes (they may still hang from locked joints)."""
@@ -199,10 +192,3 @@ class IndependentChecker:
     def tcp_pose(self, q: np.ndarray) -> Pose:
         return self.kin.fk(q)
 
-
-def _resolve_relative_meshes(geom: pin.GeometryModel, folder: Path) -> None:
-    """Mesh paths a URDF gives relative to itself (Fetch's), made absolute."""
-    for g in geom.geometryObjects:
-        path = Path(g.meshPath) if g.meshPath else None
-        if path is not None and not path.is_absolute() and (folder / path).is_file():
-            g.meshPath = str(folder / path)
