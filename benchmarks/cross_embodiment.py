@@ -1,0 +1,161 @@
+"""Cross-embodiment: Panda-trained Foci checkpoints evaluated on the Panda and on ManiSkill's Fetch.
+
+Per task one checkpoint is trained on Panda demos (`foci train`, registration poses), then
+evaluated twice on the same seeds with `foci eval`: as trained, and with
+`--set simulator.robot=fetch --set embodiment.type=fetch` (no retraining). Everything lands in
+`ROOT/<task>/` (the run folder, `eval-panda/`, `eval-fetch/`); evaluations resume, and a
+finished checkpoint is not trained again.
+
+    python benchmarks/cross_embodiment.py run [--root runs/fetch] [--tasks stack-cube,...]
+    python benchmarks/cross_embodiment.py table [--root runs/fetch]     # markdown, from the folders
+    python benchmarks/cross_embodiment.py reach       # how far each robot reaches a top-down grasp
+
+The table is computed from the `results.jsonl` of the eval folders only: per robot the success
+rate as mean +- standard deviation over the evaluation's runs, the Fetch's rate as a fraction of
+the Panda's, the failures by kind, and how many of the Fetch's failures were a pose for which
+the planner found no IK solution (beyond the arm's reach from where it stands).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+TASKS = ["stack-cube", "stack-pyramid", "place-sphere", "poke-cube", "pull-cube-tool"]
+RECIPES = Path(__file__).resolve().parents[1] / "recipes"
+# a small model that trains in about a minute on one CPU core; poses by registration
+SETTINGS = ["pose_estimator.type=registration", "policy.width=64", "policy.num_points=512",
+            "policy.training.steps=600"]
+FETCH = ["simulator.robot=fetch", "embodiment.type=fetch"]
+
+
+def _foci() -> str:
+    return shutil.which("foci", path=str(Path(sys.executable).parent)) or "foci"
+
+
+def _sets(values: list[str]) -> list[str]:
+    return [a for v in values for a in ("--set", v)]
+
+
+def commands(root: Path, task: str) -> list[list[str]]:
+    recipe, run = str(RECIPES / f"{task}.yaml"), root / task
+    return [
+        [_foci(), "train", recipe, "--out", str(run), *_sets(SETTINGS)],
+        [_foci(), "eval", recipe, "--checkpoint", str(run), "--out", str(run / "eval-panda"), *_sets(SETTINGS)],
+        [_foci(), "eval", recipe, "--checkpoint", str(run), "--out", str(run / "eval-fetch"),
+         *_sets(SETTINGS + FETCH)],
+    ]
+
+
+def run(root: Path, tasks: list[str]) -> None:
+    for task in tasks:
+        train, *evals = commands(root, task)
+        # a finished checkpoint is kept as it is (a recipe key added since would refuse the resume)
+        if not (root / task / "checkpoints" / task / "DONE").is_file():
+            print("$", " ".join(train), flush=True)
+            subprocess.run(train, check=True)
+        for cmd in evals:
+            print("$", " ".join(cmd), flush=True)
+            subprocess.run(cmd, check=True)
+
+
+def _rows(folder: Path) -> list[dict]:
+    path = folder / "results.jsonl"
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _rate(rows: list[dict]) -> tuple[float, float]:
+    """Success % as mean and standard deviation over the runs."""
+    runs: dict[int, list[bool]] = {}
+    for r in rows:
+        runs.setdefault(int(r["run"]), []).append(bool(r["success"]))
+    rates = [100.0 * sum(v) / len(v) for v in runs.values()]
+    return statistics.mean(rates), (statistics.stdev(rates) if len(rates) > 1 else 0.0)
+
+
+def _failures(rows: list[dict]) -> str:
+    kinds = Counter(r["failure"] for r in rows if not r["success"])
+    return ", ".join(f"{k}: {n}" for k, n in kinds.most_common()) or "none"
+
+
+def table(root: Path, tasks: list[str]) -> str:
+    lines = ["| task | episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
+             "of them out of the Fetch's reach | Panda failures |",
+             "|---|---|---|---|---|---|---|---|"]
+    for task in tasks:
+        panda, fetch = _rows(root / task / "eval-panda"), _rows(root / task / "eval-fetch")
+        if not panda or not fetch:
+            lines.append(f"| {task} | (not evaluated yet) | | | | | | |")
+            continue
+        seeds_p, seeds_f = sorted(r["seed"] for r in panda), sorted(r["seed"] for r in fetch)
+        common = sorted(set(seeds_p) & set(seeds_f))
+        panda = [r for r in panda if r["seed"] in common]
+        fetch = [r for r in fetch if r["seed"] in common]
+        (pm, ps), (fm, fs) = _rate(panda), _rate(fetch)
+        ratio = f"{100.0 * fm / pm:.0f} %" if pm > 0 else "-"
+        runs = len({r["run"] for r in fetch})
+        # a pose no IK solution reaches (the planner's no_ik): beyond the arm's reach from its base
+        unreachable = sum(1 for r in fetch if not r["success"] and "no_ik" in r.get("reason", ""))
+        lines.append(f"| {task} | {len(common) // max(runs, 1)} x {runs} | {pm:.1f} ± {ps:.1f} | "
+                     f"{fm:.1f} ± {fs:.1f} | {ratio} | {_failures(fetch)} | {unreachable} | {_failures(panda)} |")
+    return "\n".join(lines)
+
+
+def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2)) -> str:
+    """Per robot, as placed by the simulator: the furthest table x (m) at which a top-down
+    canonical TCP (the skills' grasps) at each height has an IK solution, found by bisection."""
+    import numpy as np
+
+    from foci_core.registry import get_registry
+    from foci_core.se3 import Pose
+    from foci_maniskill.robots import ROBOTS
+    from foci_planning.kinematics import RobotKinematics
+    from foci_planning.robots import robot_description
+
+    down = np.diag([1.0, -1.0, -1.0])
+    lines = ["| robot | " + " | ".join(f"z = {z:.3f}, y = {y:.1f}" for z in heights for y in ys) + " |",
+             "|---|" + "---|" * (len(heights) * len(ys))]
+    bases = {"panda": (-0.615, 0.0, 0.0), "fetch": ROBOTS["fetch"].base_position}  # panda: ManiSkill's
+    for name in ("panda", "fetch"):
+        kin = RobotKinematics(robot_description(name), Pose.from_rt(None, bases[name]))
+        gripper = get_registry().build("embodiment", name, {})
+        seed = np.array(ROBOTS[name].ready) if ROBOTS[name].ready else 0.5 * (kin.lower + kin.upper)
+        cells = []
+        for z in heights:
+            for y in ys:
+                lo, hi = -0.2, 0.6
+                for _ in range(12):
+                    mid = 0.5 * (lo + hi)
+                    goal = gripper.to_robot(Pose.from_rt(down, [mid, y, z]))
+                    ok = kin.ik(goal, seed, restarts=30, rng=0) is not None
+                    lo, hi = (mid, hi) if ok else (lo, mid)
+                cells.append(f"{lo:.3f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("mode", choices=["run", "table", "reach"])
+    parser.add_argument("--root", type=Path, default=Path("runs/fetch"))
+    parser.add_argument("--tasks", default=",".join(TASKS), help="comma-separated")
+    args = parser.parse_args()
+    tasks = [t for t in args.tasks.split(",") if t]
+    if args.mode == "run":
+        run(args.root, tasks)
+    elif args.mode == "reach":
+        print(reach())
+    else:
+        print(table(args.root, tasks))
+
+
+if __name__ == "__main__":
+    main()
