@@ -128,13 +128,19 @@ class ManiSkillSimulator(Simulator):
                                      robot_uids=uid, max_episode_steps=100_000, **kwargs)
         self._runtime = runtime
         self._uid = uid
+        self._bind_robot()
+
+    def _bind_robot(self) -> None:
+        """Find the arm's joints and the controller parts that hold still; again after every
+        reset, as a reconfiguring one builds the robot anew."""
         agent = self.env.agent
         names = [j.name for j in agent.robot.active_joints]
         arm = getattr(agent, "arm_joint_names", None) or names[:ARM_DOF]
         self._arm = [names.index(n) for n in arm]
         parts = agent.controller.controllers
         if list(parts)[:2] != ["arm", "gripper"]:
-            raise PluginError(f"robot '{uid}': pd_joint_pos has parts {list(parts)}, expected arm and gripper first")
+            raise PluginError(f"robot '{self._uid}': pd_joint_pos has parts {list(parts)}, "
+                              "expected arm and gripper first")
         self._still_parts = [c for name, c in parts.items() if name not in ("arm", "gripper")]
 
     @property
@@ -176,6 +182,7 @@ class ManiSkillSimulator(Simulator):
             self._env.reset(seed=int(seed), options={"reconfigure": True})
         else:
             self._env.reset(seed=int(seed))
+        self._bind_robot()
         place(self.env, self._robot)
         self._still_at = [c.qpos[0].cpu().numpy().astype(float) for c in self._still_parts]
         self._perturber.apply(self.env, seed, self._keep_free())
