@@ -33,6 +33,20 @@ class Collection:
     failed_seeds: list[int] = field(default_factory=list)
     resumed: int = 0  # seeds already tried by the interrupted collection this one continued
     demos: list[Demo] = field(default_factory=list)  # the kept demos, once the file is written
+    unseen: dict[int, list[str]] = field(default_factory=dict)  # seed -> task objects its first view misses
+
+
+MIN_VISIBLE_POINTS = 10  # fewer points of an object in a demo's first view: the demo cannot teach
+
+
+def unseen_objects(demo: Demo, task: TaskSpec) -> list[str]:
+    """The task objects the demo's first observation does not show: a policy trained on it
+    would have no cloud (or pose) of them."""
+    if not demo.observations:
+        return list(task.objects)
+    first = demo.observations[min(demo.observations)]
+    # judged where the simulator reports a cloud (possibly empty) for the object
+    return [n for n in task.objects if n in first.clouds and len(first.clouds[n]) < MIN_VISIBLE_POINTS]
 
 
 def partial_folder(path: Path) -> Path:
@@ -122,23 +136,32 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
         while current in progress.tried_seeds:
             current += 1
         demo = simulator.expert_demo(task, current)
+        missed = unseen_objects(demo, task)
+        if missed:  # reported now, not when training finds no sample of them
+            out.unseen[current] = missed
         name = None
-        if demo.success or keep_failures:
+        if (demo.success and not missed) or keep_failures:
             name = f"seed-{current:010d}.h5"
             save_collection(folder / name, task, [demo])  # whole, or not at all
             out.kept += 1
-        progress.attempts.append({"seed": current, "success": bool(demo.success), "file": name})
+        progress.attempts.append({"seed": current, "success": bool(demo.success and not missed), "file": name})
         progress.save()
         out.tried += 1
-        if not demo.success:
+        if not demo.success or missed:
             out.failed_seeds.append(current)
         if on_attempt is not None:
             on_attempt(out, current)
         current += 1
     if require_all and out.kept < count:
+        unseen = ""
+        if out.unseen:
+            first = min(out.unseen)
+            unseen = (f"; on {len(out.unseen)} of them the camera does not see "
+                      f"{', '.join(repr(n) for n in out.unseen[first])} (seed {first}): place the camera "
+                      f"where it sees every task object")
         raise FociError(f"the expert of task '{task.name}' succeeded on only {out.kept} of {out.tried} seeds "
-                        f"(from seed {seed}); raise the attempts to try more seeds: the collection resumes "
-                        f"from {folder}")
+                        f"(from seed {seed}){unseen}; raise the attempts to try more seeds: the collection "
+                        f"resumes from {folder}")
     out.demos = [d for f in progress.kept_files() for d in read_demos(f)]
     save_collection(path, task, out.demos)
     shutil.rmtree(folder, ignore_errors=True)

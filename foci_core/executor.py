@@ -28,6 +28,7 @@ from typing import Any, Callable
 
 from . import errors
 from .errors import EnvironmentProblem, FociError
+from .privileged import counting_reads
 
 EXECUTORS = ("serial", "local", "ray")
 
@@ -117,7 +118,7 @@ class EpisodeWorker:
             sim_key = _recipe_key(job.recipe.get("simulator", {}))
             shared = {"simulator": self._simulators[sim_key]} if sim_key in self._simulators else {}
             parts = Parts(recipe, self._registry(), shared=shared)
-            self._simulators.setdefault(sim_key, parts.simulator)
+            self._simulators.setdefault(sim_key, parts.true_simulator())
             self._parts[key] = parts
             self._own.add(key)
         return key, self._parts[key]
@@ -125,7 +126,7 @@ class EpisodeWorker:
     def run(self, job: EpisodeJob) -> EpisodeOutcome:
         key, parts = self._parts_for(job)
         task = self._registry().task(job.task).spec
-        sim = parts.simulator
+        sim = parts.simulator  # the policy's view: privileged state behind the guard
         outcome = EpisodeOutcome(job)
         checkpoint = job.checkpoint.unpack() if isinstance(job.checkpoint, PackedFolder) else Path(job.checkpoint)
         if self._loaded.get(key) != (job.task, str(checkpoint)):
@@ -144,11 +145,14 @@ class EpisodeWorker:
             self._warm.add((id(sim), job.task))
         parts.begin_episode(job.seed)
         started = time.perf_counter()
-        result = parts.policy.run_episode(sim, task, job.seed)
+        with counting_reads() as reads:
+            result = parts.policy.run_episode(sim, task, job.seed)
         result.seconds = result.seconds or (time.perf_counter() - started)
-        outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict()}
+        # what the episode knew of the simulator's true state, and why (foci_core.privileged)
+        outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict(),
+                       "privileged_reads": dict(sorted(reads.items()))}
         if job.plot:
-            outcome.plot_png = _episode_png(sim, task, job, result)
+            outcome.plot_png = _episode_png(parts.true_simulator(), task, job, result)
         return outcome
 
     def run_caught(self, job: EpisodeJob) -> EpisodeOutcome:

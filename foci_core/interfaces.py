@@ -287,9 +287,20 @@ class Policy(Part):
               progress: Callable[[dict[str, float]], None] | None = None) -> Path:
         """Fit to `demos`; write a checkpoint under `out_dir`; return its path."""
 
+    def multitask(self) -> bool:
+        """Whether this policy, as configured, learns every task of a recipe in one model
+        (`train_tasks`) instead of one model per task (`train`)."""
+        return False
+
+    def train_tasks(self, demos: dict[str, list[Demo]], tasks: list[TaskSpec], out_dir: Path,
+                    progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+        """Fit one model to the demos of several tasks (an instruction selects the task); write
+        one checkpoint under `out_dir` that `load` restores for any of them."""
+        raise PluginError(f"policy {type(self).__name__} learns one task at a time")
+
     @abc.abstractmethod
     def load(self, checkpoint: Path) -> None:
-        """Restore what `train` wrote."""
+        """Restore what `train` (or `train_tasks`) wrote."""
 
     @abc.abstractmethod
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:

@@ -29,7 +29,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.text import Text
 
-from .errors import FociError, MissingStageError
+from .errors import DataFileError, FociError, MissingStageError
+from .privileged import GuardedSimulator, guard_demo
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
 from .episodes import read_rows
@@ -38,6 +39,7 @@ from .runfolder import prepare_run_dir, write_json
 from .types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
+MULTITASK_DIR = "all-tasks"  # checkpoints/<this>/: the one model of a multi-task policy
 
 
 class Parts:
@@ -47,6 +49,7 @@ class Parts:
         self.recipe = recipe
         self.registry = registry or get_registry()
         self._built: dict[str, Any] = dict(shared or {})  # parts built elsewhere (a worker's simulator)
+        self._guarded: GuardedSimulator | None = None
 
     def get(self, kind: str) -> Any:
         if kind not in PART_KINDS:
@@ -58,6 +61,18 @@ class Parts:
                 part.bind(self)
             self._built[kind] = part
         return self._built[kind]
+
+    @property
+    def simulator(self) -> GuardedSimulator:
+        """The simulator as a policy sees it: true object poses, obstacles and contacts behind
+        the guard of `foci_core.privileged`."""
+        if self._guarded is None or self._guarded.inner is not self.get("simulator"):
+            self._guarded = GuardedSimulator(self.get("simulator"))
+        return self._guarded
+
+    def true_simulator(self) -> Any:
+        """The simulator itself: for collecting demos, scoring and plots, never for a policy."""
+        return self.get("simulator")
 
     def __getattr__(self, kind: str) -> Any:
         if kind.startswith("_"):
@@ -163,7 +178,7 @@ class Pipeline:
                                     status=f"seed {seed}, {len(collection.failed_seeds)} expert failures")
 
                 # each finished demo is kept at once: an interrupted run resumes with the next seed
-                collect_to_file(self.parts.simulator, task, path, cfg.count, cfg.seed, attempts,
+                collect_to_file(self.parts.true_simulator(), task, path, cfg.count, cfg.seed, attempts,
                                 cfg.keep_failures, shown, fresh=self.fresh, require_all=True,
                                 settings={"simulator": self.recipe.parts["simulator"].to_dict()})
         return out
@@ -190,9 +205,11 @@ class Pipeline:
         return self.run_dir / "checkpoints" / task.name
 
     def stage_train(self) -> dict[str, str]:
-        from .checkpoints import MARKER, mark_done, resolve_marker, write_record
+        from .checkpoints import MARKER, resolve_marker
 
         policy = self.parts.policy
+        if policy.multitask():
+            return self._train_together(policy)
         out: dict[str, str] = {}
         for task in self.tasks():
             ckpt_dir = self.checkpoint_dir(task)
@@ -200,15 +217,48 @@ class Pipeline:
                 out[task.name] = str(resolve_marker(ckpt_dir))
                 self._say(f"training {task.name}: reusing {out[task.name]}")
                 continue
-            ckpt_dir.mkdir(parents=True, exist_ok=True)
-            # a checkpoint folder carries what made it, so it can be evaluated (and checked) on its own
-            for name in ("recipe.yaml", "versions.json"):
-                write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
-            write_record(ckpt_dir, self.recipe, [task.name], self.run_dir)
-            path = policy.train(self.load_demos(task), task, ckpt_dir)
-            mark_done(ckpt_dir, Path(path))
+            self._start_checkpoint(ckpt_dir, [task])
+            started = time.perf_counter()
+            # recorded object tracks stay behind the guard: a policy learns from what it perceives
+            path = policy.train([guard_demo(d) for d in self.load_demos(task)], task, ckpt_dir)
+            self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
             out[task.name] = str(path)
         return out
+
+    def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
+        from .checkpoints import write_record
+
+        ckpt_dir.mkdir(parents=True, exist_ok=True)
+        # a checkpoint folder carries what made it, so it can be evaluated (and checked) on its own
+        for name in ("recipe.yaml", "versions.json"):
+            write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
+        write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir)
+
+    def _finish_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float) -> None:
+        from .checkpoints import mark_done
+
+        write_json(ckpt_dir / "training.json", {"tasks": [t.name for t in tasks],
+                                                "seconds": round(time.perf_counter() - started, 2)})
+        mark_done(ckpt_dir, path)
+
+    def _train_together(self, policy: Any) -> dict[str, str]:
+        """Multi-task: one checkpoint for every task of the recipe; each task's DONE names it."""
+        from .checkpoints import MARKER, mark_done, resolve_marker
+
+        tasks = self.tasks()
+        shared = self.run_dir / "checkpoints" / MULTITASK_DIR
+        if (shared / MARKER).exists() and not self.fresh:
+            self._say(f"training {', '.join(t.name for t in tasks)} together: reusing {shared}")
+        else:
+            self._start_checkpoint(shared, tasks)
+            started = time.perf_counter()
+            demos = {t.name: [guard_demo(d) for d in self.load_demos(t)] for t in tasks}
+            self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
+        path = resolve_marker(shared)
+        for task in tasks:
+            self.checkpoint_dir(task).mkdir(parents=True, exist_ok=True)
+            mark_done(self.checkpoint_dir(task), path)
+        return {t.name: str(path) for t in tasks}
 
     def trained_checkpoint(self, task: TaskSpec) -> Path:
         """This run's checkpoint of `task`, checked against the recipe (task, model settings)."""
@@ -276,18 +326,41 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe,
     return {"recipe": recipe.name, "tasks": tasks}
 
 
-def evaluate_pipelines(pipelines: list[Pipeline], console: Console) -> list[dict[str, Any]]:
-    """Evaluate several trained run folders together (the variants of `foci ablate`) on the
-    executor of the first one's recipe, then report each; returns their summaries."""
-    from .evaluation import FolderEvaluation, evaluate_folders
+def checkpoints_in(root: Path, recipe: Recipe) -> dict[str, Path]:
+    """Per-task checkpoints from a run folder, its checkpoints/ folder, or one task's folder,
+    each checked against the recipe (trained on that task, with its model settings)."""
+    from .checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
 
-    folders = [FolderEvaluation(p, {t.name: p.trained_checkpoint(t) for t in p.tasks()}) for p in pipelines]
+    tasks = recipe.model.tasks
+    out: dict[str, Path] = {}
+    for task in tasks:
+        for base in (root / "checkpoints" / task, root / task):
+            if (base / MARKER).is_file():
+                check_checkpoint(base, recipe, task)
+                out[task] = resolve_marker(base)
+                break
+        else:
+            if len(tasks) == 1 and ((root / MARKER).is_file() or (root / RECORD).is_file()
+                                    or (root / "policy.json").is_file()):
+                check_checkpoint(root, recipe, task)
+                out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
+            else:
+                raise DataFileError(f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
+                                    f"{task}/DONE, {root}/{task}/DONE, or a policy folder with policy.json)")
+    return out
+
+
+def evaluate_run(recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh: bool = False,
+                 console: Console | None = None) -> dict[str, Any]:
+    """Evaluate trained `checkpoints` with `recipe` into the run folder `out`, then report; no
+    training (`foci eval`, and ablation variants that differ at evaluation only)."""
+    pipeline = Pipeline(recipe, out, fresh=fresh, console=console or Console())
+    prepare_run_dir(recipe, out, fresh=fresh)
     try:
-        evaluate_folders(folders, console)
+        pipeline.stage_evaluate(checkpoints)
     finally:
-        for p in pipelines:
-            p.parts.close()
-    return [p.stage_report() for p in pipelines]
+        pipeline.parts.close()
+    return pipeline.stage_report()
 
 
 def run_recipe(recipe: Recipe, out: Path, fresh: bool = False, stages: Iterable[str] = STAGES,

@@ -136,6 +136,8 @@ class Recipe:
     source: str  # file path, or "<template>"
     overrides: list[str] = field(default_factory=list)
     raw: RawRecipe | None = None  # what was written, with the origin of every value
+    # kind -> the old part's parameters that a swapped-in part (`replace_parts`) did not accept
+    dropped: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -222,28 +224,61 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return [p.strip() for p in path], value
 
 
-def _apply_overrides(raw: RawRecipe, overrides: Iterable[str],
-                     replace_parts: Mapping[str, str] | None) -> None:
-    for text in overrides:
-        keys, value = parse_override(text)
-        if keys[0] in SHORT_FORMS and len(keys) == 1 and isinstance(value, str):
-            value = {"type": value}
-        raw.replace(tuple(keys), value, Origin(option=f"--set {text}"))
+def _apply_overrides(raw: RawRecipe, overrides: Iterable[str], replace_parts: Mapping[str, str] | None,
+                     registry: Registry, overrides_after: Iterable[str] = ()) -> dict[str, list[str]]:
+    """Apply `--set`s, then part swaps (keeping the old part's parameters the new one accepts),
+    then `overrides_after`; returns what each swap dropped."""
+    def apply(texts: Iterable[str]) -> None:
+        for text in texts:
+            keys, value = parse_override(text)
+            if keys[0] in SHORT_FORMS and len(keys) == 1 and isinstance(value, str):
+                value = {"type": value}
+            raw.replace(tuple(keys), value, Origin(option=f"--set {text}"))
+
+    apply(overrides)
+    dropped: dict[str, list[str]] = {}
     for kind, name in (replace_parts or {}).items():
-        raw.replace((kind,), {"type": name}, Origin(option=f"--{kind.replace('_', '-')} {name}"))
+        swapped, lost = _swapped_part(registry, kind, name, raw.data.get(kind))
+        raw.replace((kind,), swapped, Origin(option=f"--{kind.replace('_', '-')} {name}"))
+        if lost:
+            dropped[kind] = lost
+    apply(overrides_after)
+    return dropped
+
+
+def _swapped_part(registry: Registry, kind: str, name: str, old: Any) -> tuple[dict[str, Any], list[str]]:
+    """The part `name` in place of `old`, keeping each of old's parameters that the new part
+    accepts as it is (a key it has, a value that validates); returns it and the keys dropped."""
+    try:
+        spec, preset = registry.resolve(kind, name)
+    except PluginError:
+        return {"type": name}, []  # the recipe's own check reports the unknown name
+    params = {k: v for k, v in old.items() if k != "type"} if isinstance(old, Mapping) else {}
+    kept: dict[str, Any] = {}
+    for key, value in params.items():
+        if key in preset or key not in spec.config_class.model_fields:
+            continue
+        try:
+            spec.config_class(**{**preset, **kept, key: value})
+        except ValidationError:
+            continue
+        kept[key] = value
+    return {"type": name, **kept}, sorted(set(params) - set(kept))
 
 
 # ---------------------------------------------------------------------------- loading
 
 def load_recipe(path: str | Path, overrides: Iterable[str] = (), registry: Registry | None = None,
-                replace_parts: Mapping[str, str] | None = None) -> Recipe:
+                replace_parts: Mapping[str, str] | None = None, overrides_after: Iterable[str] = ()) -> Recipe:
     """Read (with its bases), override and validate a recipe file.
 
     `overrides` are `--set a.b=value` strings; `replace_parts` swaps a part's plugin
-    (`{"segmenter": "fixed20"}`, as `foci ablate` does), dropping the old plugin's parameters.
+    (`{"segmenter": "fixed20"}`, as `foci ablate` does), keeping the old plugin's parameters that
+    the new one accepts (`Recipe.dropped` lists the others); `overrides_after` apply to the
+    swapped-in parts.
     """
     raw = read_raw(path)
-    return _build(raw, str(path), overrides, registry, replace_parts)
+    return _build(raw, str(path), overrides, registry, replace_parts, overrides_after)
 
 
 def read_raw(path: str | Path) -> RawRecipe:
@@ -267,10 +302,11 @@ def build_recipe(data: Mapping[str, Any], source: str, overrides: Iterable[str] 
 
 
 def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Registry | None,
-           replace_parts: Mapping[str, str] | None) -> Recipe:
+           replace_parts: Mapping[str, str] | None, overrides_after: Iterable[str] = ()) -> Recipe:
     registry = registry or get_registry()
-    overrides = list(overrides)
-    _apply_overrides(raw, overrides, replace_parts)
+    overrides_after = list(overrides_after)
+    dropped = _apply_overrides(raw, overrides, replace_parts, registry, overrides_after)
+    overrides = list(overrides) + overrides_after
     data = raw.data
     where = _Locator(source, raw)
 
@@ -335,7 +371,7 @@ def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Regi
             raise where.error([kind, *loc], message) from None
         parts[kind] = PartChoice(kind, name, spec.name, config, spec.distribution, spec.version, preset)
     parts = {k: parts[k] for k in PART_KINDS}
-    return Recipe(model, parts, source, overrides, raw)
+    return Recipe(model, parts, source, overrides, raw, dropped)
 
 
 def _section_keys(exc: ValidationError) -> list[str]:

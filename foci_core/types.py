@@ -17,6 +17,7 @@ import numpy as np
 from .se3 import Pose
 
 GRIPPER = "gripper"  # the source name of a gripper-object interaction
+ROBOT_BASE = "robot_base"  # a goal frame every robot knows: its own base
 
 
 class InteractionKind(str, enum.Enum):
@@ -35,6 +36,18 @@ class SubtaskSpec:
     # What the gripper does at the subtask's end: "close" (grasp), "open" (release) or "none"
     # (push, pull, turn: the subtask ends with the demo or the next event).
     gripper_event: str = "none"
+    # A third frame, for subtasks in which the source moves another object without holding it
+    # (a tool pulling a cube, a peg poking one): `moves` names that object and `goal` the frame
+    # that decides where it must end (a task object, e.g. a goal marker, or ROBOT_BASE). The
+    # interaction then relates the source to `moves` up to their contact; from there the source
+    # carries it rigidly along the demonstrated direction in the goal frame to the demonstrated
+    # place (as a grasp's T_ofs carries a held object).
+    moves: str = ""
+    goal: str = ""
+    # The axes the source's relation to `moves` is learned in: "target", the moved object's own
+    # (a peg squared up to the cube it pokes), or "goal", the goal frame's at the moved object's
+    # place (a hook kept square to the robot whatever way the cube is turned).
+    contact_frame: str = "target"
 
 
 @dataclass(frozen=True)
@@ -49,6 +62,9 @@ class TaskSpec:
     objects: tuple[str, ...]  # task objects the camera must see, by the names subtasks use
     robot: str = "panda"
     symmetries: dict[str, str] = field(default_factory=dict)  # object -> "cube" | "cylinder-z" ...
+    # Objects the camera sees that have no body (a goal marker drawn on the table): their place is
+    # the centre of their points, they are never obstacles and have no mesh.
+    markers: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -59,6 +75,7 @@ class TaskSpec:
             "robot": self.robot,
             "objects": list(self.objects),
             "symmetries": dict(self.symmetries),
+            "markers": list(self.markers),
             "subtasks": [
                 {
                     "kind": s.kind.value,
@@ -66,6 +83,7 @@ class TaskSpec:
                     "target": s.target,
                     "instruction": s.instruction,
                     "gripper_event": s.gripper_event,
+                    **({"moves": s.moves, "goal": s.goal, "contact_frame": s.contact_frame} if s.moves else {}),
                 }
                 for s in self.subtasks
             ],
@@ -104,6 +122,10 @@ class Observation:
     # object name -> (N, 3) uint8 sRGB colour of each point, row by row with `clouds[name]`;
     # None when the camera gives no colour.
     colors: dict[str, np.ndarray] | None = None
+    # (M, 3) world points of everything else the camera sees (table, fixtures, clutter): not on
+    # the robot, not on a task object; None when the simulator gives none. Obstacles for the
+    # planner come from here when the planning scene is observed.
+    scene_cloud: np.ndarray | None = None
 
 
 @dataclass

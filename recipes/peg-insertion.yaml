@@ -1,4 +1,4 @@
-# peg-insertion with the suite's settings (suite.yaml); `foci recipe show recipes/peg-insertion.yaml` prints them resolved.
+# peg-insertion alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
+# poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
 base: suite.yaml
-name: peg-insertion
 tasks: [peg-insertion]

@@ -1,4 +1,4 @@
-# place-sphere with the suite's settings (suite.yaml); `foci recipe show recipes/place-sphere.yaml` prints them resolved.
+# place-sphere alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
+# poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
 base: suite.yaml
-name: place-sphere
 tasks: [place-sphere]

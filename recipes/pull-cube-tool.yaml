@@ -1,4 +1,4 @@
-# pull-cube-tool with the suite's settings (suite.yaml); `foci recipe show recipes/pull-cube-tool.yaml` prints them resolved.
+# pull-cube-tool alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
+# poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
 base: suite.yaml
-name: pull-cube-tool
 tasks: [pull-cube-tool]

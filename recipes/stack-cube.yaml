@@ -1,4 +1,4 @@
-# stack-cube with the suite's settings (suite.yaml); `foci recipe show recipes/stack-cube.yaml` prints them resolved.
+# stack-cube alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
+# poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
 base: suite.yaml
-name: stack-cube
 tasks: [stack-cube]

@@ -1,4 +1,4 @@
-# stack-pyramid with the suite's settings (suite.yaml); `foci recipe show recipes/stack-pyramid.yaml` prints them resolved.
+# stack-pyramid alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
+# poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
 base: suite.yaml
-name: stack-pyramid
 tasks: [stack-pyramid]

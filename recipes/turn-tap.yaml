@@ -1,5 +1,4 @@
-# turn-tap (a procedural articulated task, plugins/foci_maniskill/articulated.py) with the suite's
-# settings (suite.yaml); `foci recipe show recipes/turn-tap.yaml` prints them resolved.
+# turn-tap alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
+# poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
 base: suite.yaml
-name: turn-tap
 tasks: [turn-tap]

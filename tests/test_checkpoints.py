@@ -21,9 +21,11 @@ from foci_core.config import PolicyConfig
 from foci_core.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
 from foci_core.demofile import write_demos
 from foci_core.errors import FociError
+from foci_core.interfaces import Policy
 from foci_core.pipeline import Pipeline
 from foci_core.recipe import build_recipe
 from foci_core.registry import load_registry
+from foci_core.types import EpisodeFailure, EpisodeResult
 from tests import toy_plugins
 from tests.test_demofile import ENV, _demo
 from tests.toy_plugins import TOY_RECIPE, TOY_TASK
@@ -39,17 +41,17 @@ class ToyMeanConfig(PolicyConfig):
     attempts: int = Field(1, ge=1, description="an evaluation setting: free at evaluation")
 
 
-class ToyMeanPolicy:
+class ToyMeanPolicy(Policy):
     """Remembers the mean final TCP position of its demos (toy; trains without a simulator)."""
 
     config_class = ToyMeanConfig
 
     def __init__(self, config):
-        self.config = config
+        super().__init__(config)
         self.mean = None
 
-    def bind(self, parts):
-        self.parts = parts
+    def run_episode(self, simulator, task, seed):
+        return EpisodeResult(task.name, seed, False, EpisodeFailure.EXECUTION, "the toy does not act")
 
     def train(self, demos, task, out_dir, progress=None):
         mean = np.mean([d.tcp_poses.translation[-1] for d in demos], axis=0)

@@ -68,6 +68,8 @@ def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
     cam_centre = cam.extrinsics.translation
     for name, pts in obs.clouds.items():
         assert len(pts) >= sim.config.camera.min_points, f"{task}: {name} not seen"
+        if name in spec.markers:
+            continue  # drawn on the table: no body, no mesh
         mesh = sim.object_mesh(name)
         pose = obs.object_poses[name]
         local = pose.inv().apply(pts)
@@ -114,8 +116,10 @@ def test_expert_succeeds_and_records_a_consistent_demo(sim, task):
                 assert not demo.gripper_closed[t] and demo.gripper_closed[t + 1]
             elif sub.gripper_event == "open":
                 assert demo.gripper_closed[t] and not demo.gripper_closed[t + 1]
-        assert 0 in demo.observations and len(demo.observations) == len(spec.subtasks)
-        assert set(demo.meshes) == set(spec.objects)
+        # the first frame, each later subtask's start, and the last frame
+        assert 0 in demo.observations and T - 1 in demo.observations
+        assert len(demo.observations) == len(spec.subtasks) + 1
+        assert set(demo.meshes) == set(spec.objects) - set(spec.markers)
 
 
 def test_execute_tracks_a_joint_trajectory(sim):

@@ -106,7 +106,7 @@ def test_gt_policy_executes_the_demo_segments_on_the_demo_seed(task_name, tmp_pa
     parts = Parts(recipe)
     try:
         task = get_registry().task(task_name).spec
-        demo = parts.simulator.expert_demo(task, 3)
+        demo = parts.true_simulator().expert_demo(task, 3)
         assert demo.success
         policy = parts.policy
         segments = parts.segmenter.segment(demo, task)
@@ -170,25 +170,49 @@ def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episo
 
 
 def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):
+    """Every policy runs through the guard: an honest setting reads true state only to score or
+    to label failures; an evaluation-only variant reuses the base's checkpoint."""
     import shutil
 
     recipe, out, _ = tiny_run
+    from foci_core.ablation import demos_folder
+    from foci_core.recipe import load_recipe
+
     root = tmp_path / "ablate"
-    (root / "demos-maniskill").mkdir(parents=True)
-    shutil.copy(out / "demos" / "stack-cube.h5", root / "demos-maniskill" / "stack-cube.h5")
+    shared = root / demos_folder(load_recipe(recipe))  # the variants' demos: the same simulator and demos
+    shared.mkdir(parents=True)
+    shutil.copy(out / "demos" / "stack-cube.h5", shared / "stack-cube.h5")
     proc = subprocess.run([FOCI, "ablate", str(recipe), "--segmenter", "fixed10", "--head", "one-stage",
+                           "--policy", "goal-only", "--policy", "replay",
+                           "--variant", "kbc: policy.type=keyframe-bc; policy.steps=60; policy.validate_every=20",
+                           "--eval-variant", "noisy: pose_estimator.type=noisy-mild",
                            "--set", "evaluation.episodes=1", "--set", "evaluation.plot_episodes=[]",
+                           "--set", "pose_estimator.type=registration",
                            "--out", str(root), "--json"], capture_output=True, text=True, timeout=1500)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     data = json.loads(proc.stdout)
     labels = [v["variant"] for v in data["variants"]]
-    assert labels == ["segmenter=fixed10", "goal_head=one-stage"]
+    assert labels == ["base", "segmenter=fixed10", "goal_head=one-stage", "policy=goal-only", "policy=replay",
+                      "kbc", "noisy"]
     for v in data["variants"]:
         assert v["results"]["tasks"]["stack-cube"]["episodes"] == 1
+    honest = {"scoring", "failure-label"}
+    for label in ("base", "policy-goal-only", "policy-replay", "kbc", "noisy"):
+        rows = [json.loads(l) for l in (root / label / "results.jsonl").read_text().splitlines() if l.strip()]
+        # the paper's pose-noise study perturbs true poses: a named privileged variant
+        allowed = honest | {"gt-pose"} if label == "noisy" else honest
+        assert rows and all(set(r["privileged_reads"]) <= allowed for r in rows), label
+        assert all(r["privileged_reads"].get("scoring", 0) >= 1 for r in rows)  # success is read to score
     assert (root / "segmenter-fixed10" / "recipe.yaml").exists()
     resolved = yaml.safe_load((root / "segmenter-fixed10" / "recipe.yaml").read_text())
     assert resolved["segmenter"] == {"type": "fixed10", "frames": 10}
+    assert resolved["policy"]["width"] == 32  # the recipe's policy settings are kept by a swap
+    kbc = yaml.safe_load((root / "kbc" / "recipe.yaml").read_text())["policy"]
+    assert kbc["type"] == "keyframe-bc" and kbc["steps"] == 60 and kbc["width"] == 32
     assert not (root / "segmenter-fixed10" / "demos").exists()  # the shared demos were used
+    assert not (root / "noisy" / "checkpoints").exists()  # evaluation only: the base's checkpoint
+    table = (root / "ablation.md").read_text()
+    assert "| noisy |" in table and "reused" in table and (root / "ablation.png").is_file()
 
 
 def test_a_real_checkpoint_is_refused_for_another_task_or_other_model_settings(tiny_run, tmp_path):

@@ -54,3 +54,12 @@ def _flat(data, prefix=""):
         else:
             out[f"{prefix}{k}"] = v
     return out
+
+
+def test_shipped_recipes_are_honest():
+    """No shipped recipe uses privileged state: ground truth is a named variant, not a default."""
+    for path in RECIPES:
+        resolved = load_recipe(path).resolved()
+        assert resolved["pose_estimator"]["type"] == "registration", path.name
+        assert resolved["policy"].get("labels", "estimated") == "estimated", path.name
+        assert resolved["policy"].get("execution", {}).get("planning_scene", "observed") == "observed", path.name

@@ -10,8 +10,8 @@ import typer
 from foci_core.errors import DataFileError, FociError
 from foci_core.executor import EXECUTORS
 from foci_core.files import check_output_folder
-from foci_core.pipeline import Pipeline
-from foci_core.recipe import Recipe, load_recipe
+from foci_core.pipeline import Pipeline, checkpoints_in, evaluate_run
+from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir
 
 from ..console import console, err_console, print_json, print_table
@@ -40,30 +40,6 @@ def _summary_table(title: str, summary: dict) -> None:
         mean = "-" if not s["episodes"] else f"{100 * s['success_mean']:.1f} ± {100 * s['success_std']:.1f}"
         rows.append([task, mean, s["episodes"], s["runs"], failures])
     print_table(title, ["task", "success %", "episodes", "runs", "failures"], rows)
-
-
-def _checkpoints(root: Path, recipe: Recipe) -> dict[str, Path]:
-    """Per-task checkpoints from a run folder, its checkpoints/ folder, or one task's folder,
-    each checked against the recipe (trained on that task, with its model settings)."""
-    from foci_core.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
-
-    tasks = recipe.model.tasks
-    out: dict[str, Path] = {}
-    for task in tasks:
-        for base in (root / "checkpoints" / task, root / task):
-            if (base / MARKER).is_file():
-                check_checkpoint(base, recipe, task)
-                out[task] = resolve_marker(base)
-                break
-        else:
-            if len(tasks) == 1 and ((root / MARKER).is_file() or (root / RECORD).is_file()
-                                    or (root / "policy.json").is_file()):
-                check_checkpoint(root, recipe, task)
-                out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
-            else:
-                raise DataFileError(f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
-                                    f"{task}/DONE, {root}/{task}/DONE, or a policy folder with policy.json)")
-    return out
 
 
 def attach(app: typer.Typer) -> None:
@@ -105,28 +81,37 @@ def attach(app: typer.Typer) -> None:
             raise DataFileError(f"--checkpoint {checkpoint}: " + ("a file; give the run folder or checkpoint "
                                 "folder" if checkpoint.exists() else "no such folder"))
         out = check_output_folder(out or checkpoint / "eval", "--out")
-        pipeline = Pipeline(recipe, out, fresh=fresh, console=err_console if as_json else console)
-        ckpts = _checkpoints(checkpoint, recipe)
-        from foci_core.runfolder import prepare_run_dir
-
-        prepare_run_dir(recipe, out, fresh=fresh)
-        try:
-            pipeline.stage_evaluate(ckpts)
-        finally:
-            pipeline.parts.close()
-        summary = pipeline.stage_report()
+        ckpts = checkpoints_in(checkpoint, recipe)
+        summary = evaluate_run(recipe, out, ckpts, fresh=fresh, console=err_console if as_json else console)
         if as_json:
             print_json(summary)
         else:
             _summary_table(f"{recipe.name}: evaluation", summary)
-            console.print(f"results: {pipeline.results_path()}")
+            console.print(f"results: {out / 'results.jsonl'}")
 
     @app.command("report")
     def report(
-        run_dir: Path = typer.Argument(..., help="A run folder (with recipe.yaml and results.jsonl)."),
+        run_dir: Path = typer.Argument(..., help="A run folder (with recipe.yaml and results.jsonl), or an "
+                                       "ablation folder (with ablation.json)."),
         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+        into: Optional[Path] = typer.Option(None, "--into", help="An ablation's tables go into this Markdown "
+                                            "page (e.g. docs/RESULTS.md), as the section --section."),
+        section: Optional[str] = typer.Option(None, "--section", help="Title of that section."),
     ) -> None:
-        """Rebuild results.json and report.md of a run folder from its results.jsonl."""
+        """Rebuild results.json and report.md of a run folder from its results.jsonl; or put an
+        ablation's tables into a results page."""
+        if into is not None or section is not None:
+            import shlex
+            import sys
+
+            from foci_core.ablation import ablation_section, write_section
+
+            if into is None or not section:
+                raise FociError("--into and --section go together: the page and the title of its section")
+            command = "foci " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+            write_section(into, section, ablation_section(run_dir, section, into, command))
+            console.print(f"{into}: section '{section}' written", markup=False, highlight=False)
+            return
         recipe_path = run_dir / "recipe.yaml"
         if not run_dir.is_dir():
             raise DataFileError(f"{run_dir}: " + ("a file, not a run folder" if run_dir.exists() else "no such folder"))

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import shlex
+import sys
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
 from foci_core.files import check_output_folder
-from foci_core.pipeline import STAGES, Pipeline, evaluate_pipelines, run_recipe
+from foci_core.pipeline import STAGES, run_recipe
 from foci_core.recipe import load_recipe
-from foci_core.runfolder import default_run_dir, write_json
+from foci_core.runfolder import default_run_dir
 
 from ..console import console, err_console, print_json, print_table
 from .pipeline_stages import EXECUTOR_HELP, RESUMABLE, executor_overrides
@@ -64,47 +66,41 @@ def attach(app: typer.Typer) -> None:
         goal_head: List[str] = typer.Option([], "--goal-head", "--head", help="e.g. one-stage"),
         planner: List[str] = typer.Option([], "--planner"),
         embodiment: List[str] = typer.Option([], "--embodiment", "--gripper"),
-        policy: List[str] = typer.Option([], "--policy"),
+        policy: List[str] = typer.Option([], "--policy", help="e.g. --policy replay; the recipe's policy "
+                                         "settings that it accepts are kept"),
+        variant: List[str] = typer.Option([], "--variant", help="'LABEL: key=value; key=value': any settings "
+                                          "changed, e.g. '5 demos: demos.count=5'"),
+        eval_variant: List[str] = typer.Option([], "--eval-variant", help="'LABEL: key=value; ...' changed at "
+                                               "evaluation only: evaluates the base's checkpoints"),
+        base: bool = typer.Option(False, "--base", help="Also run the recipe as it is (implied by --variant "
+                                  "and --eval-variant)."),
         out: Optional[Path] = typer.Option(None, "--out", "-o", help="Folder of the variants (default runs/<name>-ablate)."),
         set_: List[str] = typer.Option([], "--set", help=SET_HELP),
         fresh: bool = typer.Option(False, "--fresh", help="Redo every stage of every variant."),
         executor: Optional[str] = typer.Option(None, "--executor", help=EXECUTOR_HELP),
         as_json: bool = typer.Option(False, "--json", help="Print the table as JSON."),
     ) -> None:
-        """Run the recipe once per variant (one part swapped each), sharing the demos; one table."""
-        choices = {"simulator": simulator, "segmenter": segmenter, "pose_estimator": pose_estimator,
-                   "pointcloud_encoder": pointcloud_encoder, "text_encoder": text_encoder,
-                   "goal_head": goal_head, "planner": planner, "embodiment": embodiment, "policy": policy}
-        set_ = [*set_, *executor_overrides(executor)]
-        base = load_recipe(recipe_file, set_)
-        variants: list[tuple[str, dict[str, str]]] = []
-        for kind, names in choices.items():
-            for name in names:
-                variants.append((f"{kind}={name}", {kind: name}))
-        if not variants:
-            variants = [("base", {})]
-        # Validate every variant before running any, so a typo fails in a second, not an hour.
-        recipes = [(label, load_recipe(recipe_file, set_, replace_parts=swap)) for label, swap in variants]
-        root = check_output_folder(out or Path("runs") / f"{base.name}-ablate", "--out")
-        # Demos depend only on the simulator and the demo settings: variants that keep the
-        # simulator share one demos folder.
+        """Run the recipe once per variant (a part swapped, or settings changed), sharing the demos; one table."""
+        from foci_core.ablation import build_variants, run_variants
+
+        swaps = {"simulator": simulator, "segmenter": segmenter, "pose_estimator": pose_estimator,
+                 "pointcloud_encoder": pointcloud_encoder, "text_encoder": text_encoder,
+                 "goal_head": goal_head, "planner": planner, "embodiment": embodiment, "policy": policy}
+        # every variant is validated before any runs, so a typo fails in a second, not an hour
+        variants = build_variants(recipe_file, [*set_, *executor_overrides(executor)], swaps, variant,
+                                  eval_variant, include_base=base)
+        root = check_output_folder(out or Path("runs") / f"{variants[0].recipe.name}-ablate", "--out")
         shown = err_console if as_json else console
-        # Every variant is trained first, then all are evaluated together, so a parallel
-        # executor keeps its workers busy across variants.
-        pipelines = []
-        for label, recipe in recipes:
-            sim = recipe.parts["simulator"].name
-            shown.rule(label)
-            pipeline = Pipeline(recipe, root / label.replace("=", "-"), fresh=fresh, console=shown,
-                                demos_dir=root / f"demos-{sim}")
-            pipeline.run(("demos", "segments", "train"))
-            pipelines.append(pipeline)
-        shown.rule("evaluation")
-        reports = evaluate_pipelines(pipelines, shown)
-        summaries = [(label, report) for (label, _), report in zip(recipes, reports)]
-        write_json(root / "ablation.json", {"recipe": str(recipe_file), "variants":
-                                            [{"variant": l, "results": s} for l, s in summaries]})
+        for v in variants:
+            for kind, keys in v.recipe.dropped.items():
+                shown.print(f"{v.label}: {kind} settings of the recipe that {v.recipe.parts[kind].name} does not "
+                            f"accept, dropped: {', '.join(keys)}", highlight=False, markup=False)
+        command = "foci ablate " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["ablate"] else ""
+        done = run_variants(variants, root, shown, fresh=fresh, command=command)
+        summaries = [(v.label, s) for v, s in done]
         if as_json:
             print_json({"recipe": str(recipe_file), "variants": [{"variant": l, "results": s} for l, s in summaries]})
         else:
-            _variant_table(f"ablation of {base.name}: success %", summaries, base.model.tasks)
+            _variant_table(f"ablation of {variants[0].recipe.name}: success %", summaries,
+                           variants[0].recipe.model.tasks)
+            console.print(f"tables: {root / 'ablation.md'}", highlight=False, markup=False)

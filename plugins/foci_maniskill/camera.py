@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 import sapien
@@ -38,6 +39,14 @@ def _euler_xyz(deg: tuple[float, float, float]) -> np.ndarray:
     return Rotation.from_euler("xyz", deg, degrees=True).as_matrix()
 
 
+@dataclass
+class Capture:
+    clouds: dict[str, np.ndarray]
+    image: np.ndarray | None
+    colors: dict[str, np.ndarray] | None
+    scene: np.ndarray | None
+
+
 class FrontCamera:
     """One camera added to a SAPIEN scene; `capture` returns clouds keyed by object name."""
 
@@ -65,11 +74,10 @@ class FrontCamera:
                           extrinsics=Pose(extr), width=self.config.width, height=self.config.height)
 
     def capture(self, ids_by_name: dict[str, list[int]], rng: np.random.Generator,
-                with_rgb: bool = False) -> tuple[dict[str, np.ndarray], np.ndarray | None,
-                                                 dict[str, np.ndarray] | None]:
-        """(clouds, image, colours): per-object world clouds, the RGB image when `with_rgb`, and
-        per-object (N, 3) uint8 point colours, row by row with the clouds, when the config's
-        `colors` is on (else None)."""
+                with_rgb: bool = False, not_scene_ids: list[int] | None = None) -> "Capture":
+        """Per-object world clouds (and colours, row by row with them, when the config's `colors`
+        is on), the RGB image when `with_rgb`, and, when `not_scene_ids` is given, the scene
+        cloud: every other valid point whose render id is not among those ids nor the objects'."""
         self.scene.update_render()
         self.component.take_picture()
         ps = np.asarray(self.component.get_picture("PositionSegmentation"))
@@ -97,7 +105,11 @@ class FrontCamera:
             clouds[name] = pts @ model[:3, :3].T + model[:3, 3]
             if colors is not None:
                 colors[name] = image[mask]  # same mask, same row order as the points
-        return clouds, (image if with_rgb else None), colors
+        scene = None
+        if not_scene_ids is not None:
+            taken = [i for ids in ids_by_name.values() for i in ids] + list(not_scene_ids)
+            scene = pos[valid & ~np.isin(seg, taken)] @ model[:3, :3].T + model[:3, 3]
+        return Capture(clouds, image if with_rgb else None, colors, scene)
 
     def _color_image(self) -> np.ndarray:
         color = np.asarray(self.component.get_picture("Color"))[..., :3]

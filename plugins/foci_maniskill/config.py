@@ -9,6 +9,8 @@ from pydantic import Field, field_validator
 from foci_core.config import SimulatorConfig
 
 Vec3 = tuple[float, float, float]
+DEFAULT_EYE: Vec3 = (0.55, 0.0, 0.5)  # the front camera faces the robot across the table
+DEFAULT_TARGET: Vec3 = (-0.05, 0.0, 0.05)
 # Object scales the tasks support: beyond these the gripper's 8 cm opening or a task's layout breaks.
 OBJECT_SCALE_LIMITS = (0.7, 1.3)
 
@@ -19,13 +21,23 @@ class CameraConfig(SimulatorConfig):
     width: int = Field(320, ge=16, le=2048)
     height: int = Field(240, ge=16, le=2048)
     fov_deg: float = Field(55.0, gt=5.0, lt=170.0)  # vertical field of view
-    eye: Vec3 = (0.55, 0.0, 0.5)
-    target: Vec3 = (-0.05, 0.0, 0.05)
+    # Where it stands and looks (world frame); None: the task's own placement (a task whose
+    # objects the standard view misses sometimes has one), else DEFAULT_EYE / DEFAULT_TARGET.
+    eye: Vec3 | None = None
+    target: Vec3 | None = None
     near: float = Field(0.01, gt=0.0)
     far: float = Field(3.0, gt=0.0)
     depth_noise_std: float = Field(0.0, ge=0.0)  # metres, Gaussian along each ray
     min_points: int = Field(20, ge=0)  # a cloud with fewer points is reported empty
     colors: bool = True  # per-point colours (Observation.colors) from the same render
+
+
+class BarrierConfig(SimulatorConfig):
+    """A box standing across the way between two task objects, placed anew each episode."""
+
+    between: tuple[str, str]  # task objects by their Foci names, e.g. [cube_a, cube_b]
+    half_size: Vec3 = (0.01, 0.06, 0.08)  # metres: thickness along the line, width across, height
+    fraction: float = Field(0.5, gt=0.0, lt=1.0)  # where along the line from the first to the second
 
 
 class PerturbationConfig(SimulatorConfig):
@@ -45,6 +57,9 @@ class PerturbationConfig(SimulatorConfig):
     # them, and the success checks use the scaled sizes): one factor for every episode, or
     # [min, max] to draw one per episode, seeded by the episode.
     object_scale: float | tuple[float, float] = 1.0
+    # Boxes across the way between task objects (a wall the arm must go around or over); the
+    # policies are not told: they see it in the camera's scene cloud.
+    barriers: list[BarrierConfig] = Field(default_factory=list)
 
     @field_validator("object_scale")
     @classmethod

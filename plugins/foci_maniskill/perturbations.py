@@ -14,6 +14,7 @@ import sapien
 from .config import PerturbationConfig
 
 DISTRACTOR_PREFIX = "foci_distractor_"
+BARRIER_PREFIX = "foci_barrier_"
 _STREAM = 4_243  # keeps the distractor draws independent of the task's own randomisation
 _SCALE_STREAM = 4_244
 # The part of the table the arm works over (world x, y), where distractors get in the way.
@@ -27,10 +28,12 @@ class Perturber:
         self.config = config
         self._scene = None
         self._distractors: list[tuple[object, np.ndarray]] = []  # actor, half extents
+        self._barriers: list[object] = []
 
     @property
     def active(self) -> bool:
-        return self.config.distractors > 0 or self.config.table_height_offset != 0.0 or self.scales
+        return (self.config.distractors > 0 or self.config.table_height_offset != 0.0 or self.scales
+                or bool(self.config.barriers))
 
     @property
     def scales(self) -> bool:
@@ -45,19 +48,22 @@ class Perturber:
             return float(scale)
         return round(float(np.random.default_rng([int(seed), _SCALE_STREAM]).uniform(*scale)), 3)
 
-    def apply(self, env, seed: int, keep_away: list[tuple[np.ndarray, float]]) -> None:
+    def apply(self, env, seed: int, keep_away: list[tuple[np.ndarray, float]],
+              objects_xy: dict[str, np.ndarray] | None = None) -> None:
         """Perturb the freshly reset `env`; `keep_away` are (world xy, radius) discs to leave free
-        (each also gets the clearance)."""
+        (each also gets the clearance); `objects_xy` places the barriers."""
         if not self.active:
             return
         rng = np.random.default_rng([int(seed), _STREAM])
         if self.config.table_height_offset:
             self._lower_robot(env)
+        if self._scene is not env.scene and (self.config.distractors or self.config.barriers):
+            self._build(env, np.random.default_rng([0, _STREAM]))  # a reconfigure rebuilt the scene
+            self._scene = env.scene
         if self.config.distractors:
-            if self._scene is not env.scene:  # a reconfigure rebuilt the scene
-                self._build(env, np.random.default_rng([0, _STREAM]))
-                self._scene = env.scene
             self._place(rng, keep_away)
+        if self.config.barriers:
+            self._place_barriers(objects_xy or {})
 
     def _lower_robot(self, env) -> None:
         robot = env.agent.robot
@@ -82,6 +88,30 @@ class Perturber:
             builder.initial_pose = sapien.Pose(p=[0.0, 0.6 + 0.1 * i, half[2]])  # off the work area
             actor = builder.build(name=f"{DISTRACTOR_PREFIX}{i}")
             self._distractors.append((actor, half))
+        self._barriers = []
+        for i, barrier in enumerate(self.config.barriers):
+            builder = env.scene.create_actor_builder()
+            builder.add_box_collision(half_size=barrier.half_size)
+            builder.add_box_visual(half_size=barrier.half_size,
+                                   material=sapien.render.RenderMaterial(base_color=[0.55, 0.45, 0.35, 1.0]))
+            builder.initial_pose = sapien.Pose(p=[0.3, -0.6 - 0.1 * i, barrier.half_size[2]])
+            self._barriers.append(builder.build(name=f"{BARRIER_PREFIX}{i}"))
+
+    def _place_barriers(self, objects_xy: dict[str, np.ndarray]) -> None:
+        from foci_core.errors import PluginError
+
+        for actor, barrier in zip(self._barriers, self.config.barriers):
+            missing = [n for n in barrier.between if n not in objects_xy]
+            if missing:
+                raise PluginError(f"perturbations.barriers: the task has no object '{missing[0]}'; "
+                                  f"objects: {', '.join(sorted(objects_xy))}")
+            a, b = (np.asarray(objects_xy[n], float)[:2] for n in barrier.between)
+            xy = a + barrier.fraction * (b - a)
+            yaw = float(np.arctan2(*(b - a)[::-1]))  # thickness along the line, width across it
+            q = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+            actor.set_pose(sapien.Pose(p=[xy[0], xy[1], barrier.half_size[2] + 1e-3], q=q))
+            actor.set_linear_velocity(np.zeros(3))
+            actor.set_angular_velocity(np.zeros(3))
 
     def _place(self, rng: np.random.Generator, keep_away: list[tuple[np.ndarray, float]]) -> None:
         taken = [(np.asarray(p, float)[:2], float(r)) for p, r in keep_away]
@@ -105,5 +135,5 @@ class Perturber:
 
     @property
     def names(self) -> list[str]:
-        return [a.name for a, _ in self._distractors]
+        return [a.name for a, _ in self._distractors] + [a.name for a in self._barriers]
 

@@ -24,8 +24,8 @@ from foci_core.types import (
 
 from . import backend
 from .camera import FrontCamera, render_body_colors
-from .config import ManiSkillConfig
-from .perturbations import DISTRACTOR_PREFIX, Perturber
+from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
+from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
 from .robots import ROBOTS, place
 from .tasks import RUNTIMES, TaskRuntime
 
@@ -163,9 +163,15 @@ class ManiSkillSimulator(Simulator):
     def _ensure_camera(self) -> FrontCamera:
         scene = self.env.scene.sub_scenes[0]
         if self._camera is None or self._camera_scene is not scene:  # rebuilt by a reconfigure
-            self._camera = FrontCamera(scene, self.config.camera, self.config.perturbations)
+            self._camera = FrontCamera(scene, self._camera_config(), self.config.perturbations)
             self._camera_scene = scene
         return self._camera
+
+    def _camera_config(self):
+        """The recipe's camera, placed where the task wants it unless the recipe places it."""
+        config = self.config.camera
+        eye, target = self._runtime.camera or (DEFAULT_EYE, DEFAULT_TARGET)
+        return config.model_copy(update={"eye": tuple(config.eye or eye), "target": tuple(config.target or target)})
 
     # ------------------------------------------------------------------ episode
     def reset(self, task: TaskSpec, seed: int) -> Observation:
@@ -185,7 +191,8 @@ class ManiSkillSimulator(Simulator):
         self._bind_robot()
         place(self.env, self._robot)
         self._still_at = [c.qpos[0].cpu().numpy().astype(float) for c in self._still_parts]
-        self._perturber.apply(self.env, seed, self._keep_free())
+        self._perturber.apply(self.env, seed, self._keep_free(),
+                              {n: p.translation for n, p in self.object_poses().items()})
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
         self._log = [self._record()]
@@ -200,10 +207,12 @@ class ManiSkillSimulator(Simulator):
         every other actor of the task (goal markers), the straight lines between the task
         objects, where things get moved, and whatever else the env says it will sweep."""
         discs = [(_pose_of(a.pose.raw_pose).translation[:2], 0.0) for name, a in self.env.scene.actors.items()
-                 if name not in ("ground", "table-workspace") and not name.startswith(DISTRACTOR_PREFIX)]
+                 if name not in ("ground", "table-workspace") and not name.startswith((DISTRACTOR_PREFIX, BARRIER_PREFIX))]
         poses = self.object_poses()
         centres = [p.translation[:2] for p in poses.values()]
         for name, pose in poses.items():
+            if name in self._runtime.spec.markers:
+                continue  # drawn on the table: its actor's centre is kept free above
             radius = float(np.max(np.linalg.norm(self.object_mesh(name).vertices[:, :2], axis=1)))
             discs.append((pose.translation[:2], radius))
         for i, a in enumerate(centres):
@@ -221,10 +230,20 @@ class ManiSkillSimulator(Simulator):
     def observe(self, with_rgb: bool = False) -> Observation:
         camera = self._ensure_camera()
         ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.actors}
-        clouds, rgb, colors = camera.capture(ids, self._rng, with_rgb=with_rgb)
-        return Observation(step=len(self._log) - 1, clouds=clouds, camera=camera.info(),
+        shot = camera.capture(ids, self._rng, with_rgb=with_rgb, not_scene_ids=self._not_scene_ids())
+        return Observation(step=len(self._log) - 1, clouds=shot.clouds, camera=camera.info(),
                            tcp_pose=self.tcp_pose(), gripper_closed=self._closed, qpos=self.qpos(),
-                           object_poses=self.object_poses(), rgb=rgb, colors=colors)
+                           object_poses=self.object_poses(), rgb=shot.image, colors=shot.colors,
+                           scene_cloud=shot.scene)
+
+    def _not_scene_ids(self) -> list[int]:
+        """Render ids kept out of the scene cloud: the robot's own links (a robot knows its body
+        and filters it out) and what the env hides from observations (goal sites)."""
+        ids = [i for link in self.env.agent.robot.links for i in _entity_ids(link)]
+        for hidden in getattr(self.env, "_hidden_objects", []):
+            for part in getattr(hidden, "links", None) or [hidden]:  # an articulation, or an actor
+                ids.extend(_entity_ids(part))
+        return ids
 
     def task_objects(self) -> list[str]:
         return list(self._runtime.actors)
@@ -232,8 +251,15 @@ class ManiSkillSimulator(Simulator):
     def object_poses(self) -> dict[str, Pose]:
         return {n: _pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.actors}
 
+    def _bodies(self) -> list[str]:
+        """The task objects that have a body (all but the markers)."""
+        return [n for n in self._runtime.actors if n not in self._runtime.spec.markers]
+
     def object_mesh(self, name: str) -> Mesh:
         from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
+
+        if self._runtime is not None and name in self._runtime.spec.markers:
+            raise PluginError(f"'{name}' of task '{self._runtime.spec.name}' is a marker: it has no body or mesh")
 
         mesh = get_component_mesh(_physx_component(self._actor(name)), to_world_frame=False)
         if mesh is None:
@@ -249,7 +275,7 @@ class ManiSkillSimulator(Simulator):
         from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
 
         poses = self.object_poses()
-        out = [CollisionObject(n, poses[n], self.object_mesh(n)) for n in self._runtime.actors]
+        out = [CollisionObject(n, poses[n], self.object_mesh(n)) for n in self._bodies()]
         task_ids = {i for n in self._runtime.actors for i in _entity_ids(self._actor(n))}
         for name, actor in self.env.scene.actors.items():
             if name == "ground" or set(_entity_ids(actor)) & task_ids:
@@ -359,7 +385,7 @@ class ManiSkillSimulator(Simulator):
         return target[0].cpu().numpy().astype(float)
 
     def mark_subtask_start(self) -> None:
-        """Render the observation at which the next subtask starts (kept in the demo)."""
+        """Render an observation now and keep it in the demo (each subtask's start, the end)."""
         self._observations[len(self._log) - 1] = self.observe()
 
     # ------------------------------------------------------------------ demos
@@ -379,6 +405,7 @@ class ManiSkillSimulator(Simulator):
         # let things come to rest so the env's static checks apply
         steps = EXPERT_SETTLE_STEPS
         self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed), self.dt))
+        self.mark_subtask_start()  # the last frame: where things ended, as a camera saw it
         return self.current_demo(task, seed, seconds=time.perf_counter() - started)
 
     def current_demo(self, task: TaskSpec, seed: int, seconds: float = 0.0) -> Demo:
@@ -388,9 +415,10 @@ class ManiSkillSimulator(Simulator):
         return Demo(task=task.name, seed=int(seed), tcp_poses=rec["tcp"], gripper_closed=rec["gripper_closed"],
                     qpos=rec["qpos"], object_poses=rec["objects"], subtask_ends=ends,
                     observations=dict(self._observations), success=self.success(),
-                    meshes={n: self.object_mesh(n) for n in self._runtime.actors},
+                    meshes={n: self.object_mesh(n) for n in self._bodies()},
                     actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
                     meta={"env_id": self._env_id(self._runtime), "robot_uid": self._uid,
+                          "robot_base_pose": self.robot_base_pose().matrix.tolist(),
                           **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
                           "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
                           "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from foci_core.types import GRIPPER, InteractionKind, SubtaskSpec, TaskSpec
+from foci_core.types import GRIPPER, ROBOT_BASE, InteractionKind, SubtaskSpec, TaskSpec
 
 SUITE = "relational"
 GOI, OOI = InteractionKind.GOI, InteractionKind.OOI
@@ -23,13 +23,17 @@ class TaskRuntime:
     spec: TaskSpec
     robot_uid: str  # ManiSkill robot: PegInsertionSide/PlugCharger accept only panda_wristcam
     actors: dict[str, str]  # foci object name -> attribute of the ManiSkill env (actor or link)
+    # (eye, target) of the front camera where its default place misses a task object on some
+    # episodes (checked over 100 seeds by tests/test_camera_views.py); None: the default
+    camera: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
 
-def _task(name, env_id, description, subtasks, actors, robot_uid="panda", symmetries=None):
+def _task(name, env_id, description, subtasks, actors, robot_uid="panda", symmetries=None, markers=(),
+          camera=None):
     spec = TaskSpec(name=name, suite=SUITE, env_id=env_id, description=description,
                     subtasks=tuple(subtasks), objects=tuple(actors), robot="panda",
-                    symmetries=dict(symmetries or {}))
-    return TaskRuntime(spec, robot_uid, dict(actors))
+                    symmetries=dict(symmetries or {}), markers=tuple(markers))
+    return TaskRuntime(spec, robot_uid, dict(actors), camera)
 
 
 RUNTIMES: dict[str, TaskRuntime] = {r.spec.name: r for r in [
@@ -54,21 +58,29 @@ RUNTIMES: dict[str, TaskRuntime] = {r.spec.name: r for r in [
           [_grasp("peg", "peg"),
            SubtaskSpec(OOI, "peg", "box", "insert the peg into the hole", "none")],
           # the peg's head and tail differ in colour; its square section turns by quarters
-          {"peg": "peg", "box": "box"}, robot_uid="panda_wristcam", symmetries={"peg": "quarter-turns-x"}),
+          {"peg": "peg", "box": "box"}, robot_uid="panda_wristcam", symmetries={"peg": "quarter-turns-x"},
+          camera=((0.75, 0.05, 0.6), (-0.05, 0.05, 0.05))),  # further back: the long box fits the view
     _task("plug-charger", "PlugCharger-v1", "Plug the charger into the wall receptacle.",
           [_grasp("charger", "charger"),
            SubtaskSpec(OOI, "charger", "receptacle", "plug the charger into the receptacle", "none")],
           {"charger": "charger", "receptacle": "receptacle"}, robot_uid="panda_wristcam",
-          symmetries={"charger": "flip-x", "receptacle": "flip-x"}),
+          symmetries={"charger": "flip-x", "receptacle": "flip-x"},
+          camera=((0.0, 0.65, 0.7), (-0.05, 0.0, 0.05))),  # from the side: from the front the wall hides the charger
+    # Success is decided by a third frame: how close the cube ends to the robot's base.
     _task("pull-cube-tool", "PullCubeTool-v1", "Use the L-shaped tool to pull the cube closer.",
           [_grasp("tool", "L-shaped tool"),
-           SubtaskSpec(OOI, "tool", "cube", "pull the cube towards the robot with the tool", "none")],
+           SubtaskSpec(OOI, "tool", "cube", "pull the cube towards the robot with the tool", "none",
+                       moves="cube", goal=ROBOT_BASE, contact_frame="goal")],
           {"tool": "l_shape_tool", "cube": "cube"}, symmetries={"cube": "cube"}),
+    # ... and here by the red-white target on the table that the cube must end on.
     _task("poke-cube", "PokeCube-v1", "Grasp the peg and poke the cube into the goal region.",
           [_grasp("peg", "peg"),
-           SubtaskSpec(OOI, "peg", "cube", "push the cube to the goal with the peg", "none")],
+           SubtaskSpec(OOI, "peg", "cube", "push the cube to the goal with the peg", "none",
+                       moves="cube", goal="goal_region")],
           # PokeCube's peg is one colour end to end: a square prism in shape and looks
-          {"peg": "peg", "cube": "cube"}, symmetries={"peg": "square-prism-x", "cube": "cube"}),
+          {"peg": "peg", "cube": "cube", "goal_region": "goal_region"},
+          symmetries={"peg": "square-prism-x", "cube": "cube"}, markers=("goal_region",),
+          camera=((0.85, 0.0, 0.65), (0.05, 0.0, 0.0))),  # further back: the goal lies near the table's edge
     # Articulated tasks (plugins/foci_maniskill/articulated.py): the objects are links. The
     # moving link is held to the end; "open" releases the handle once the joint has moved.
     _task("open-drawer", "FociOpenDrawer-v1", "Pull the drawer out of the cabinet by its handle.",

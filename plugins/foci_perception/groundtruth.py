@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from foci_core.errors import FociError
 from foci_core.interfaces import PoseEstimator
+from foci_core.privileged import GT_POSE, privileged
 from foci_core.types import GRIPPER, Mesh, Observation, PoseEstimate
 
 from .config import GroundTruthConfig
@@ -18,9 +19,11 @@ class GroundTruthEstimator(PoseEstimator):
         if name == GRIPPER:
             return PoseEstimate(observation.tcp_pose.copy(), 1.0, {"estimator": "gt", "source": "tcp"})
         try:
-            pose = observation.object_poses[name]
+            with privileged(GT_POSE):  # this estimator is the named upper bound
+                pose = observation.object_poses[name]
         except KeyError:
-            known = ", ".join(sorted(observation.object_poses)) or "none"
+            with privileged(GT_POSE):
+                known = ", ".join(sorted(observation.object_poses)) or "none"
             raise FociError(f"pose estimator 'gt': the observation has no pose of '{name}'; "
                             f"objects: {known}") from None
         return PoseEstimate(pose.copy(), 1.0, {"estimator": "gt"})

@@ -29,7 +29,7 @@ from foci_core.errors import FociError
 from foci_core.interfaces import PoseEstimator
 from foci_core.se3 import Pose
 from foci_core.symmetry import equivalent_nearest, get_symmetry
-from foci_core.types import Demo, InteractionKind, Mesh, PoseEstimate, TaskSpec
+from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, PoseEstimate, TaskSpec
 
 OBSERVED, CARRIED, AT_REST = "observed", "carried", "at-rest"
 
@@ -155,14 +155,21 @@ def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], 
 
 
 def demo_estimates(demo: Demo, estimator: PoseEstimator, names: Sequence[str],
-                   meshes: Mapping[str, Mesh] | None = None) -> dict[str, dict[int, PoseEstimate]]:
-    """`estimator` run on every observation stored in the demo: name -> step -> estimate."""
+                   meshes: Mapping[str, Mesh] | None = None,
+                   markers: Sequence[str] = ()) -> dict[str, dict[int, PoseEstimate]]:
+    """`estimator` run on every observation stored in the demo: name -> step -> estimate.
+    Markers (no body) are placed at the centre of their points instead."""
+    from foci_core.markers import marker_estimate
+
     meshes = meshes or {}
     out: dict[str, dict[int, PoseEstimate]] = {name: {} for name in names}
     for step, obs in sorted(demo.observations.items()):
         for name in names:
-            if name in obs.clouds or name in obs.object_poses:
-                out[name][int(step)] = estimator.estimate(obs, name, meshes.get(name))
+            if not len(obs.clouds.get(name, ())):  # only where the camera saw it
+                continue
+            estimate = marker_estimate(obs, name) if name in markers else estimator.estimate(obs, name, meshes.get(name))
+            if estimate is not None:
+                out[name][int(step)] = estimate
     return out
 
 
@@ -171,8 +178,35 @@ def demo_tracks(demo: Demo, task: TaskSpec, estimator: PoseEstimator, meshes: Ma
     """Poses of the task's objects (or `names`) at every step of `demo`, estimated by `estimator`
     on the demo's stored observations and carried with the gripper while grasped."""
     names = list(task.objects if names is None else names)
-    estimates = demo_estimates(demo, estimator, names, meshes)
+    estimates = demo_estimates(demo, estimator, names, meshes, task.markers)
     grasps = grasp_intervals(task, demo)
-    return {name: track_object(name, demo.length, estimates[name], demo.tcp_poses, grasps.get(name, ()),
-                               task.symmetries.get(name), min_confidence)
-            for name in names}
+    tracks = {name: track_object(name, demo.length, estimates[name], demo.tcp_poses, grasps.get(name, ()),
+                                 task.symmetries.get(name), min_confidence)
+              for name in names}
+    for index, sub in enumerate(task.subtasks):
+        if sub.moves and sub.moves in tracks and (sub.source in tracks or sub.source == GRIPPER):
+            pusher = demo.tcp_poses if sub.source == GRIPPER else tracks[sub.source].poses
+            start = int(demo.subtask_ends[index - 1]) + 1 if index > 0 else 0
+            carry_pushed(tracks[sub.moves], pusher, start, int(demo.subtask_ends[index]))
+    return tracks
+
+
+def carry_pushed(track: PoseTrack, pusher: Pose, start: int, end: int) -> PoseTrack:
+    """Fill in the motion of an object that `pusher` moved between `start` and `end` without
+    holding it (a cube pulled by a tool), from its pose at rest before and the first estimate
+    after: while moving it keeps the offset to the pusher that it has at that estimate, and the
+    contact began where that offset puts it nearest its pose at rest. In place; returns it."""
+    after = [t for t in range(end, len(track)) if track.origin[t] == OBSERVED]
+    if not after or start >= end:
+        return track  # never seen after the push: it stays where it was seen
+    seen = after[0]
+    offset = pusher[seen].inv() @ track.poses[seen]  # the source-to-object contact offset
+    carried = pusher[start:seen + 1] @ offset
+    rest = track.poses[start].translation
+    contact = start + int(np.argmin(np.linalg.norm(carried.translation - rest, axis=1)))
+    mats = track.poses.matrix.copy()
+    mats[contact:seen + 1] = carried.matrix[contact - start:]
+    origin = track.origin.copy()
+    origin[contact:seen + 1] = CARRIED
+    track.poses, track.origin = Pose(mats), origin
+    return track

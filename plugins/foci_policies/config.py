@@ -7,7 +7,8 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from foci_core.config import PolicyConfig
-from foci_model.config import TrainingConfig
+from foci_model.config import AugmentationConfig, TrainingConfig
+from foci_perception.config import ObservedSceneConfig
 
 
 class ExecutionSettings(PolicyConfig):
@@ -18,12 +19,17 @@ class ExecutionSettings(PolicyConfig):
     settle_steps: int = Field(10, ge=0, description="steps to hold still at the end of an episode")
     pose_error_translation: float = Field(0.02, gt=0, description="estimate off from gt beyond this (m): pose failure")
     pose_error_rotation_deg: float = Field(10.0, gt=0, description="... or beyond this (deg)")
+    planning_scene: Literal["observed", "privileged"] = Field(
+        "observed", description="obstacles other than the task objects: read off the camera's scene cloud, "
+                                "or the simulator's true fixtures (upper-bound ablation)")
+    observed_scene: ObservedSceneConfig = Field(default_factory=ObservedSceneConfig)
 
 
 class FociPolicyConfig(PolicyConfig):
     """The Foci Policy: predict the interaction segment in the target's frame, then plan."""
 
-    evaluation_settings = ("samples", "reobserve", "execution", "training.threads")
+    evaluation_settings = ("samples", "reobserve", "execution", "training.threads", "approach_standoff",
+                           "in_hand_correction")
 
     horizon: int = Field(3, ge=1, description="n: waypoints per interaction segment (1 = goal only)")
     width: int = Field(128, ge=8, description="token width of the model")
@@ -35,7 +41,21 @@ class FociPolicyConfig(PolicyConfig):
     pose_features: bool = Field(False, description="add the source pose as a token (paper ablation)")
     samples: int = Field(3, ge=1, description="trajectories drawn per subtask; tried best first until one plans")
     reobserve: bool = Field(False, description="observe and re-estimate poses before each subtask (closed loop)")
+    in_hand_correction: bool = Field(
+        False, description="once the first waypoint of an object-object segment is reached, see the held "
+                           "object again and correct the rest of the segment by its grasp offset as seen "
+                           "(a held tool turns in the hand); the paper's execution is open loop")
+    labels: Literal["estimated", "privileged"] = Field(
+        "estimated", description="object poses along the demos: from the pose estimator at the demos' "
+                                 "observations, carried through grasps (the paper's), or the simulator's "
+                                 "recorded tracks (upper-bound ablation)")
+    multitask: bool = Field(False, description="one GOI and one OOI model over all the recipe's tasks, the "
+                                               "instruction selecting the task (the paper's); else one per task")
     gripper_points: int = Field(512, ge=16, description="points of the canonical gripper cloud (GOI source)")
+    approach_standoff: float = Field(
+        0.0, ge=0, description="> 0: go to the predicted final pose only, from this far back along the TCP's "
+                               "approach axis (m), touching the target only on that last straight stretch "
+                               "(goal-only's approach); 0: the predicted segment's own waypoints")
     training: TrainingConfig = Field(default_factory=TrainingConfig)
     execution: ExecutionSettings = Field(default_factory=ExecutionSettings)
 
@@ -51,6 +71,9 @@ class GoalOnlyConfig(FociPolicyConfig):
     """Foci with n = 1: only the final relative pose (static-goal paradigm)."""
 
     horizon: int = Field(1, ge=1, le=1, description="fixed at 1: the static goal")
+    approach_standoff: float = Field(
+        0.05, gt=0, description="the final pose is approached from this far back along the TCP's approach "
+                                "axis (m), the stand-off of the scripted experts' grasps and places")
 
 
 class ReplayConfig(PolicyConfig):
@@ -61,6 +84,8 @@ class ReplayConfig(PolicyConfig):
     voxel_size: float = Field(0.004, gt=0)
     max_correspondence: float = Field(0.03, gt=0, description="GICP correspondence distance (m)")
     iterations: int = Field(60, ge=1)
+    labels: Literal["estimated", "privileged"] = Field(
+        "estimated", description="object poses along the demo for the segmenter: estimated, or recorded (ablation)")
     execution: ExecutionSettings = Field(default_factory=ExecutionSettings)
 
 
@@ -71,10 +96,18 @@ class KeyframeBCConfig(PolicyConfig):
 
     width: int = Field(128, ge=8)
     num_points: int = Field(2048, ge=16, description="points of the scene cloud")
-    steps: int = Field(600, ge=1, description="optimiser steps")
+    steps: int = Field(3000, ge=1, description="most optimiser steps; fewer when the held-out loss stops improving")
+    validate_every: int = Field(50, ge=1, description="steps between held-out checks")
+    patience: int = Field(8, ge=1, description="held-out checks without improvement before training stops")
+    validation_scenes: int = Field(64, ge=1, description="held-out scenes: the demos under augmentations of their own")
     batch_size: int = Field(8, ge=1)
     lr: float = Field(3e-4, gt=0)
     weight_decay: float = Field(0.01, ge=0)
     seed: int = 0
-    augment_translation: float = Field(0.0, ge=0, description="jitter of scene and keyposes together (m)")
+    augmentation: AugmentationConfig = Field(default_factory=AugmentationConfig,
+                                             description="per-object cloud augmentation, as Foci's training")
+    augment_translation: float = Field(0.1, ge=0, description="scene and keyposes shifted together on the table (m)")
+    augment_yaw_deg: float = Field(180.0, ge=0, le=180, description="... and turned together about the vertical (deg)")
+    labels: Literal["estimated", "privileged"] = Field(
+        "estimated", description="object poses along the demos for the segmenter: estimated, or recorded (ablation)")
     execution: ExecutionSettings = Field(default_factory=ExecutionSettings)

@@ -8,15 +8,17 @@ never raised: a policy reports them as the episode's failure.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from foci_core.errors import PluginError
 from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
+from foci_core.privileged import PLANNING_SCENE, SCORING, privileged
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error
-from foci_core.types import (GRIPPER, CollisionObject, EpisodeFailure, PlanFailure, PlanningScene,
-                             PlanResult, SubtaskSpec, TaskSpec)
+from foci_core.types import (GRIPPER, CollisionObject, EpisodeFailure, Observation, PlanFailure,
+                             PlanningScene, PlanResult, SubtaskSpec, TaskSpec)
 
 from .config import ExecutionSettings
 
@@ -36,7 +38,9 @@ class PoseCheck:
 
     errors: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (m, deg)
 
-    def add(self, name: str, estimate: Pose, truth: Pose, symmetry: str | None) -> None:
+    def add(self, name: str, estimate: Pose, observation: Observation, symmetry: str | None) -> None:
+        with privileged(SCORING):  # the true pose only grades the estimate
+            truth = observation.object_poses[name]
         t, r = pose_error(estimate, truth, symmetry)
         self.errors[name] = (float(t), float(np.degrees(r)))
 
@@ -57,6 +61,7 @@ class Executor:
         self.embodiment = embodiment
         self.settings = settings
         self._ready_for: tuple | None = None
+        self._fixtures: list[CollisionObject] | None = None  # this episode's non-task obstacles
 
     def prepare(self) -> None:
         """(Re)load the robot model into the planner when the simulator's robot changed."""
@@ -80,41 +85,86 @@ class Executor:
         """The TCP pose now, in the canonical frame skills are learned in."""
         return self.embodiment.from_robot(self.sim.tcp_pose())
 
+    def observe_scene(self, observation: Observation, task_objects: tuple[str, ...]) -> int:
+        """Fix this episode's obstacles other than the task objects: read off the observation's
+        scene cloud (`planning_scene: observed`, the default) or, as an upper-bound ablation,
+        the simulator's true fixtures (`privileged`). Returns how many there are."""
+        if self.settings.planning_scene == "privileged":
+            with privileged(PLANNING_SCENE):
+                self._fixtures = [o for o in self.sim.collision_objects() if o.name not in task_objects]
+        else:
+            from foci_perception.obstacles import observed_obstacles
+
+            self._fixtures = observed_obstacles(observation.scene_cloud, self.sim.robot_base_pose(),
+                                                self.settings.observed_scene)
+        return len(self._fixtures)
+
+    @property
+    def table(self) -> str | None:
+        """The name of the table among this episode's obstacles (None if there is none)."""
+        from foci_perception.obstacles import TABLE
+
+        names = [o.name for o in self._fixtures or []]
+        return TABLE if TABLE in names else next((n for n in names if "table" in n), None)
+
     def scene(self, object_poses: dict[str, Pose], meshes: dict[str, object], held: str | None,
               allowed: set[tuple[str, str]]) -> PlanningScene:
-        """Obstacles at their estimated poses (the fixtures, e.g. the table, as the simulator has
-        them); the held object attached to the hand at its grasp offset."""
-        obstacles: list[CollisionObject] = []
-        for obj in self.sim.collision_objects():
-            if obj.name in object_poses:
-                obstacles.append(CollisionObject(obj.name, object_poses[obj.name], meshes.get(obj.name, obj.mesh),
-                                                 obj.box_half_extents))
-            else:
-                obstacles.append(obj)
+        """The task objects at the policy's estimated poses with their meshes, the held one
+        attached to the hand at its grasp offset, and the episode's other obstacles
+        (`observe_scene`)."""
+        if self._fixtures is None:
+            raise RuntimeError("Executor.observe_scene must run at the start of each episode")
+        obstacles = [CollisionObject(name, pose, meshes.get(name)) for name, pose in object_poses.items()
+                     if meshes.get(name) is not None]
+        obstacles.extend(self._fixtures)
         attached = None
         if held is not None:
             tcp = self.sim.tcp_pose()
             attached = CollisionObject(held, tcp.inv() @ object_poses[held], meshes.get(held))
         return PlanningScene(obstacles=obstacles, attached=attached, allowed_contacts=set(allowed))
 
-    def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
-        """Plan to canonical_tcp[0] (collision-free), track canonical_tcp[1:], execute."""
+    def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool,
+             approach_scene: PlanningScene | None = None,
+             correct: "Callable[[Pose], Pose] | None" = None) -> StepOutcome:
+        """Plan to canonical_tcp[0] (collision-free in `approach_scene`, default `scene`), track
+        canonical_tcp[1:] (checked in `scene`), execute. `correct`, called once the first
+        waypoint is reached, may return the rest anew (a held object seen again)."""
         robot_tcp = self.embodiment.to_robot(canonical_tcp)
         if len(robot_tcp.shape) == 0:
             robot_tcp = Pose(robot_tcp.matrix[None])
         seconds = 0.0
-        first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], scene, gripper_closed=closed)
+        first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], approach_scene or scene,
+                                                      gripper_closed=closed)
         seconds += first.planning_time
+        if not first.success and approach_scene is not None and first.failure == PlanFailure.GOAL_IN_COLLISION:
+            # the first waypoint itself touches the target (a segment that starts in contact)
+            first = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], scene, gripper_closed=closed)
+            seconds += first.planning_time
         if not first.success:
             return StepOutcome(False, EpisodeFailure.PLANNING, _reason("approach", first), seconds)
         self.sim.execute(first.trajectory)
-        if len(robot_tcp) > 1:
-            rest = self.planner.track(self.sim.qpos(), robot_tcp[1:], scene, gripper_closed=closed)
-            seconds += rest.planning_time
-            if not rest.success:
-                return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), seconds, moved=True)
-            self.sim.execute(rest.trajectory)
-        return StepOutcome(True, plan_seconds=seconds, moved=True)
+        if len(robot_tcp) == 1:
+            return StepOutcome(True, plan_seconds=seconds, moved=True)
+        remaining = robot_tcp[1:]
+        if correct is not None:
+            remaining = self.embodiment.to_robot(correct(canonical_tcp[1:]))
+            remaining = Pose(remaining.matrix.reshape(-1, 4, 4))
+        rest = self._track(remaining, scene, closed)
+        rest.plan_seconds += seconds
+        return rest
+
+    def track(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
+        """Follow the TCP waypoints from where the arm is (Cartesian, no free-space plan)."""
+        robot_tcp = self.embodiment.to_robot(canonical_tcp)
+        return self._track(Pose(robot_tcp.matrix.reshape(-1, 4, 4)), scene, closed)
+
+    def _track(self, robot_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
+        rest = self.planner.track(self.sim.qpos(), robot_tcp, scene, gripper_closed=closed)
+        if not rest.success:
+            return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), rest.planning_time,
+                               moved=True)
+        self.sim.execute(rest.trajectory)
+        return StepOutcome(True, plan_seconds=rest.planning_time, moved=True)
 
     def gripper_event(self, subtask: SubtaskSpec) -> None:
         if subtask.gripper_event == "close":
@@ -156,6 +206,15 @@ def allowed_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
     if subtask.kind.value == "GOI":
         return {(GRIPPER, subtask.target)}
     return {(subtask.source, subtask.target), (GRIPPER, subtask.source), (GRIPPER, subtask.target)}
+
+
+def approach_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
+    """Contacts allowed on the free way to a subtask's first waypoint: none with the target,
+    which is touched only on the tracked part that follows (a tool that swept through the cube
+    it should hook would push it away); the hand keeps touching what it holds."""
+    if subtask.kind.value == "GOI":
+        return set()
+    return {(GRIPPER, subtask.source)}
 
 
 def held_object(task: TaskSpec, index: int) -> str | None:

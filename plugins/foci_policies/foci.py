@@ -10,8 +10,8 @@ the rest. Open loop by default: everything is observed once, at the start.
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -20,12 +20,14 @@ import numpy as np
 from foci_core.errors import DataFileError, FociError
 from foci_core.interfaces import Policy, Simulator
 from foci_core.se3 import Pose
-from foci_core.types import (GRIPPER, Demo, EpisodeFailure, EpisodeResult, InteractionKind, Mesh,
-                             TaskSpec)
+from foci_core.types import (GRIPPER, ROBOT_BASE, Demo, EpisodeFailure, EpisodeResult, InteractionKind, Mesh,
+                             SubtaskSpec, TaskSpec)
 
 from .config import FociPolicyConfig
-from .execution import Executor, PoseCheck, allowed_contacts, executor_for, held_object
-from .samples import SampleBuilder
+from .episode import EpisodeState, standoff_waypoints
+from .pushing import PushGoal, cut_at_contact, push_path
+from .execution import Executor, StepOutcome, executor_for, held_object
+from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
 
@@ -38,6 +40,7 @@ class FociPolicy(Policy):
     def __init__(self, config: FociPolicyConfig | None = None):
         super().__init__(config)
         self.predictors: dict[str, Any] = {}
+        self.push_goals: dict[str, dict[int, PushGoal]] = {}  # task -> subtask index -> push
         self._executor: Executor | None = None
         self._meshes: dict[tuple[str, int, str], Mesh] = {}
 
@@ -77,22 +80,45 @@ class FociPolicy(Policy):
         return self._meshes[key]
 
     # ------------------------------------------------------------------ training
+    def multitask(self) -> bool:
+        return self.config.multitask
+
     def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
               progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+        return self.train_tasks({task.name: demos}, [task], out_dir, progress)
+
+    def train_tasks(self, demos: dict[str, list[Demo]], tasks: list[TaskSpec], out_dir: Path,
+                    progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+        """One GOI and one OOI model over every task's samples: the instruction tells them apart."""
         from foci_model.training import train_interactions
 
+        samples, pushes = [], {}
+        for task in tasks:
+            task_samples, task_pushes = self._samples(demos.get(task.name, []), task)
+            samples.extend(task_samples)
+            if task_pushes:
+                pushes[task.name] = {str(i): goal.to_dict() for i, goal in task_pushes.items()}
+        paths = train_interactions(samples, self.model_config(), self.config.training, out_dir / "models",
+                                   progress=progress)
+        manifest = {"tasks": [t.name for t in tasks], "policy": "foci", "horizon": self.config.horizon,
+                    "samples": len(samples), "models": {k: str(Path(p).relative_to(out_dir)) for k, p in paths.items()},
+                    **({"push_goals": pushes} if pushes else {})}
+        (out_dir / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+        return out_dir
+
+    def _samples(self, demos: list[Demo], task: TaskSpec) -> tuple[list, dict[int, PushGoal]]:
+        """The task's training samples, and each pushing subtask's demonstrated push."""
         if not demos:
             raise FociError(f"no demos to train task '{task.name}' on")
         simulator = self.parts.simulator
         if not all(d.meshes for d in demos):  # the simulator's meshes stand in for missing ones
             simulator.reset(task, demos[0].seed)
-        samples = self._builder(simulator, task, demos[0].seed).for_demos(demos, task)
-        paths = train_interactions(samples, self.model_config(), self.config.training, out_dir / "models",
-                                   progress=progress)
-        manifest = {"task": task.name, "policy": "foci", "horizon": self.config.horizon,
-                    "samples": len(samples), "models": {k: str(Path(p).relative_to(out_dir)) for k, p in paths.items()}}
-        (out_dir / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
-        return out_dir
+        # the paper's procedure: object poses along the demos as the estimator sees them at the
+        # demos' observations, carried with the gripper through grasps (`labels: estimated`)
+        demos = training_demos(demos, task, self.parts.pose_estimator, self.config.labels)
+        cut = [cut_at_contact(d, task) for d in demos]  # pushes: learn up to the contact
+        pushes = {i: PushGoal.mean([goals[i] for _, goals in cut]) for i in cut[0][1]}
+        return self._builder(simulator, task, demos[0].seed).for_demos([d for d, _ in cut], task), pushes
 
     def load(self, checkpoint: Path) -> None:
         from foci_model.inference import load
@@ -109,6 +135,8 @@ class FociPolicy(Policy):
         # One by default: OpenMP spinning costs more than it gives on models this small.
         torch.set_num_threads(self.config.training.threads or 1)
         self.predictors = {kind: load(checkpoint / rel) for kind, rel in manifest["models"].items()}
+        self.push_goals = {task: {int(i): PushGoal.from_dict(g) for i, g in goals.items()}
+                           for task, goals in manifest.get("push_goals", {}).items()}
 
     # ------------------------------------------------------------------ acting
     def executor(self, simulator: Simulator) -> Executor:
@@ -116,89 +144,133 @@ class FociPolicy(Policy):
         return self._executor
 
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:
-        started = time.perf_counter()
         if not self.predictors:
             raise FociError("the foci policy has no model: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
         self._meshes = {k: m for k, m in self._meshes.items() if k[1] != int(seed)}  # this scene's, fresh
         executor = self.executor(simulator)
         builder = self._builder(simulator, task, seed)
-        check = PoseCheck()
-        info: dict[str, Any] = {"predicted_tcp": [], "plan_seconds": 0.0}
-
-        def result(success: bool, failure: EpisodeFailure | None = None, reason: str = "") -> EpisodeResult:
-            off = check.worst_offender(self.config.execution)
-            if not success and off is not None:
-                failure, reason = EpisodeFailure.POSE_ESTIMATE, f"{off}; then {reason}"
-            info["pose_errors"] = {k: [round(t, 4), round(r, 2)] for k, (t, r) in check.errors.items()}
-            return EpisodeResult(task.name, seed, success, failure, reason, time.perf_counter() - started, info)
-
-        estimates: dict[str, Pose] = {}
+        episode = EpisodeState(simulator, task, seed, executor, self.config.execution)
+        episode.begin(observation)
+        episode.info.update({"predicted_tcp": [], "plan_seconds": 0.0})
         clouds: dict[str, np.ndarray] = {}
-        for name in task.objects:  # open loop: every object is seen once, before the robot moves
-            seen = builder.object_cloud(observation, name)
+
+        def see(name: str) -> bool:
+            seen = builder.object_cloud(observation, name, episode.mesh(name))
             if seen is not None:
-                clouds[name], estimates[name] = seen
-                check.add(name, estimates[name], observation.object_poses[name], task.symmetries.get(name))
-        grasp_offset: Pose | None = None
+                clouds[name] = seen[0]
+                episode.believe(name, seen[1], observation)
+            return seen is not None
+
+        episode.estimate_markers(observation)
+        for name in task.objects:  # open loop: every object is seen once, before the robot moves
+            if name not in task.markers:
+                see(name)
         for index, subtask in enumerate(task.subtasks):
             if index > 0 and self.config.reobserve:
                 # Re-estimate what the robot has moved (the held object); untouched objects keep
                 # their first estimate: from one fixed camera the arm now hides them in part.
                 observation = simulator.observe()
                 held_now = held_object(task, index)
-                if held_now is not None:
-                    estimates.pop(held_now, None)
-                    clouds.pop(held_now, None)
+                if held_now is not None and see(held_now):
+                    # closed loop: the offset as the held object is seen now (catches slip in hand)
+                    episode.grasp_offset = episode.estimates[held_now].inv() @ executor.canonical_tcp()
             for name in (subtask.target, subtask.source):
-                if name == GRIPPER or name in estimates:
-                    continue
-                seen = builder.object_cloud(observation, name)
-                if seen is None:
-                    return result(False, EpisodeFailure.POSE_ESTIMATE, f"'{name}' not visible to the camera")
-                clouds[name], estimates[name] = seen
-                check.add(name, estimates[name], observation.object_poses[name], task.symmetries.get(name))
+                if name != GRIPPER and name not in clouds and not see(name):
+                    return episode.result(False, EpisodeFailure.POSE_ESTIMATE, f"'{name}' not visible to the camera")
             predictor = self.predictors.get(subtask.kind.value)
             if predictor is None:
                 raise FociError(f"the checkpoint has no {subtask.kind.value} model for task '{task.name}'")
-            target_pose = estimates[subtask.target]
+            target_pose, target_cloud = episode.estimates[subtask.target], clouds[subtask.target]
+            if subtask.moves and subtask.contact_frame == "goal":  # learned in the goal frame's axes
+                frame = self._goal_frame(episode, subtask)
+                seen = None if frame is None else builder.object_cloud(
+                    observation, subtask.target, episode.mesh(subtask.target), relation_axes(task, index, frame=frame))
+                if seen is None:
+                    return episode.result(False, EpisodeFailure.POSE_ESTIMATE,
+                                          f"subtask {index}: the goal '{subtask.goal}' or '{subtask.target}' not seen")
+                target_cloud, target_pose = seen
             if subtask.kind == InteractionKind.GOI:
                 source_cloud, source_pose = builder.gripper, executor.canonical_tcp()
             else:
-                source_cloud, source_pose = clouds[subtask.source], estimates[subtask.source]
-                if grasp_offset is None or (index > 0 and self.config.reobserve):
-                    # closed loop: the offset as the held object is seen now (catches slip in hand)
-                    grasp_offset = source_pose.inv() @ executor.canonical_tcp()
-            trajectories = predictor.predict(source_cloud, clouds[subtask.target], subtask.instruction,
+                source_cloud = clouds[subtask.source]
+                if episode.grasp_offset is None:  # held without a grasp seen: as estimated now
+                    episode.grasp_offset = episode.estimates[subtask.source].inv() @ executor.canonical_tcp()
+                source_pose = executor.canonical_tcp() @ episode.grasp_offset.inv()
+            trajectories = predictor.predict(source_cloud, target_cloud, subtask.instruction,
                                              samples=self.config.samples,
                                              source_in_target=target_pose.inv() @ source_pose, seed=seed)
-            held = held_object(task, index)
-            poses = dict(estimates)
-            if held is not None and held in poses:
-                poses[held] = executor.canonical_tcp() @ grasp_offset.inv()  # carried with the hand
-            meshes = {n: self._mesh(simulator, task, seed, n) for n in poses}
-            scene = executor.scene(poses, meshes, held, allowed_contacts(subtask))
+            scene = episode.scene(index, subtask)
+            if subtask.moves and executor.table is not None:  # a pushing tool runs just above the table
+                scene = dataclasses.replace(scene, allowed_contacts=scene.allowed_contacts
+                                            | {(subtask.source, executor.table)})
+            approach = episode.approach_scene(index, subtask)  # the target is touched on the tracked part only
+            correct = None
+            if self.config.in_hand_correction and subtask.kind != InteractionKind.GOI:
+                def correct(rest: Pose, index=index, subtask=subtask, target_pose=target_pose) -> Pose:
+                    """At the first waypoint, near the interaction: the held object as seen now."""
+                    offset = episode.grasp_offset
+                    now = simulator.observe()
+                    seen = builder.object_cloud(now, subtask.source, episode.mesh(subtask.source))
+                    if seen is None:
+                        return rest
+                    episode.grasp_offset = seen[1].inv() @ executor.canonical_tcp()
+                    episode.info["in_hand_correction_m"] = round(float(np.linalg.norm(
+                        (episode.grasp_offset.inv() @ offset).translation)), 4)
+                    return rest @ offset.inv() @ episode.grasp_offset
             outcome = None
             for k in range(len(trajectories)):  # best mode first; the next if it cannot be reached
                 rel = trajectories[k]
-                tcp = target_pose @ rel if subtask.kind == InteractionKind.GOI else target_pose @ rel @ grasp_offset
-                outcome = executor.move(tcp, scene, closed=simulator.gripper_closed())
-                info["plan_seconds"] += outcome.plan_seconds
+                tcp = target_pose @ rel
+                if subtask.kind != InteractionKind.GOI:
+                    tcp = tcp @ episode.grasp_offset
+                if self.config.approach_standoff > 0:
+                    tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff)
+                outcome = executor.move(tcp, scene, closed=simulator.gripper_closed(), approach_scene=approach,
+                                        correct=correct)
+                episode.info["plan_seconds"] += outcome.plan_seconds
                 if outcome.ok or outcome.moved or k == len(trajectories) - 1:
-                    info["predicted_tcp"].append(tcp.translation.tolist())
+                    episode.info["predicted_tcp"].append(tcp.translation.tolist())
                     break
+            if outcome.ok and subtask.moves:
+                outcome = self._push(episode, index, subtask, scene)
             if not outcome.ok:
-                return result(False, outcome.failure, f"subtask {index} ({subtask.instruction}): {outcome.reason}")
-            executor.gripper_event(subtask)
-            if subtask.gripper_event == "close":
-                if not simulator.is_grasping(subtask.target):
-                    return result(False, EpisodeFailure.GRASP, f"subtask {index}: '{subtask.target}' not in hand")
-                # T_ofs = T_src^-1 T_tcp, with the source pose the policy believes (open loop)
-                grasp_offset = estimates[subtask.target].inv() @ executor.canonical_tcp()
-            elif subtask.gripper_event == "open":
-                executor.retreat(executor.scene(poses, meshes, None, allowed_contacts(subtask)))
-                grasp_offset = None
-        executor.settle()
-        success = simulator.success()
-        return result(success, None if success else EpisodeFailure.EXECUTION,
-                      "" if success else "every step ran, but the task's success check failed")
+                return episode.result(False, outcome.failure, f"subtask {index} ({subtask.instruction}): {outcome.reason}")
+            failed = episode.gripper_event(index, subtask)
+            if failed is not None:
+                return failed
+        return episode.finish()
+
+    def _push(self, episode: EpisodeState, index: int, subtask: SubtaskSpec, scene) -> StepOutcome:
+        """From the contact the approach ended in, carry `subtask.moves` to its goal: the source
+        keeps its offset to the object, which moves along the demonstrated direction in the goal
+        frame to the demonstrated place."""
+        sim, task = episode.sim, episode.task
+        goal = self.push_goals.get(task.name, {}).get(index)
+        if goal is None:
+            raise FociError(f"the checkpoint has no push for subtask {index} of task '{task.name}': train it again")
+        frame = self._goal_frame(episode, subtask)
+        if frame is None:
+            return StepOutcome(False, EpisodeFailure.POSE_ESTIMATE, f"the goal '{subtask.goal}' is not visible")
+        moved = episode.estimates[subtask.moves]
+        path = push_path(moved, frame, goal)
+        if len(path) == 0:
+            return StepOutcome(True)
+        hand = episode.executor.canonical_tcp()
+        source = hand if subtask.kind == InteractionKind.GOI else hand @ episode.grasp_offset.inv()
+        contact = moved.inv() @ source  # the source in the moved object's frame, held from here
+        tcp = path @ contact
+        if subtask.kind != InteractionKind.GOI:
+            tcp = tcp @ episode.grasp_offset
+        outcome = episode.executor.track(tcp, scene, closed=sim.gripper_closed())
+        if outcome.ok:
+            episode.estimates[subtask.moves] = path[len(path) - 1]
+        episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - moved.translation)), 4)
+        return outcome
+
+    @staticmethod
+    def _goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
+        """A pushing subtask's goal frame as the robot knows it now: its base, or a marker seen."""
+        if subtask.goal == ROBOT_BASE:
+            return episode.sim.robot_base_pose()
+        return episode.estimates.get(subtask.goal)

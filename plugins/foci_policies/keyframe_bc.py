@@ -10,7 +10,6 @@ keyposes together by a random planar offset.
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 from typing import Callable
 
@@ -19,10 +18,12 @@ import numpy as np
 from foci_core.errors import DataFileError, FociError
 from foci_core.interfaces import Policy, Simulator
 from foci_core.se3 import Pose
-from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
+from foci_core.types import Demo, EpisodeResult, TaskSpec
 
 from .config import KeyframeBCConfig
-from .execution import Executor, allowed_contacts, executor_for, held_object
+from .episode import EpisodeState
+from .execution import Executor, executor_for
+from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
 
@@ -77,44 +78,75 @@ class KeyframeBCPolicy(Policy):
         import torch
 
         c = self.config
-        rng = np.random.default_rng(c.seed)
         scenes, targets = [], []
-        for demo in demos:
+        for demo in training_demos(demos, task, self.parts.pose_estimator, c.labels):
             segments = self.parts.segmenter.segment(demo, task)
             keys = np.concatenate([demo.tcp_poses[[s.t_start, s.t_goal]].vector9() for s in segments])
             first = demo.observations[min(demo.observations)]
-            scenes.append(first.clouds)
+            scenes.append({n: first.clouds[n] for n in task.objects if len(first.clouds.get(n, ()))})
             targets.append(keys)
         outputs = len(targets[0])
+        rng = np.random.default_rng(c.seed)
+
+        def batch(count: int, draw: np.random.Generator):
+            items = [self._augmented(scenes[i], targets[i], draw) for i in draw.integers(len(scenes), size=count)]
+            return (torch.tensor(np.stack([p for p, _ in items]), dtype=torch.float32),
+                    torch.tensor(np.stack([t for _, t in items]), dtype=torch.float32))
+
+        def loss_of(net, p, t):
+            pred = net(p)
+            return (pred[..., :3] - t[..., :3]).abs().mean() + 0.1 * (pred[..., 3:] - t[..., 3:]).abs().mean()
+
+        # The training length is chosen on the demos: held-out scenes are the demos moved by
+        # augmentations drawn from a stream of their own; the weights with the lowest held-out
+        # loss are kept, and training stops when it has not improved for `patience` checks.
+        held_out = batch(c.validation_scenes, np.random.default_rng([c.seed, 1]))
+        best = (float("inf"), 0, None)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(c.seed)
             net = self._build(outputs)
             optimiser = torch.optim.AdamW(net.parameters(), lr=c.lr, weight_decay=c.weight_decay)
-            for step in range(c.steps):
-                batch_p, batch_t = [], []
-                for _ in range(c.batch_size):
-                    i = rng.integers(len(scenes))
-                    shift = np.zeros(3)
-                    shift[:2] = rng.uniform(-c.augment_translation, c.augment_translation, 2)
-                    batch_p.append(scene_cloud(scenes[i], task.objects, c.num_points, rng) + shift)
-                    t = targets[i].copy()
-                    t[:, :3] += shift
-                    batch_t.append(t)
-                p = torch.tensor(np.stack(batch_p), dtype=torch.float32)
-                t = torch.tensor(np.stack(batch_t), dtype=torch.float32)
-                pred = net(p)
-                loss = (pred[..., :3] - t[..., :3]).abs().mean() + 0.1 * (pred[..., 3:] - t[..., 3:]).abs().mean()
+            for step in range(1, c.steps + 1):
+                net.train()
+                loss = loss_of(net, *batch(c.batch_size, rng))
                 optimiser.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
                 optimiser.step()
-                if progress is not None:
-                    progress({"step": step + 1, "total_steps": c.steps, "loss": loss.item()})
-        torch.save({"state_dict": net.state_dict(), "outputs": outputs, "objects": list(task.objects)},
-                   out_dir / WEIGHTS)
-        (out_dir / "policy.json").write_text(json.dumps({"task": task.name, "policy": "keyframe-bc",
-                                                         "final_loss": loss.item()}, indent=2) + "\n")
+                if step % c.validate_every == 0 or step == c.steps:
+                    net.eval()
+                    with torch.no_grad():
+                        held = float(loss_of(net, *held_out))
+                    if held < best[0]:
+                        best = (held, step, {k: v.clone() for k, v in net.state_dict().items()})
+                    if progress is not None:
+                        progress({"step": step, "total_steps": c.steps, "loss": loss.item(), "held_out": held})
+                    if step - best[1] >= c.patience * c.validate_every:
+                        break
+        torch.save({"state_dict": best[2], "outputs": outputs, "objects": list(task.objects)}, out_dir / WEIGHTS)
+        (out_dir / "policy.json").write_text(json.dumps({
+            "task": task.name, "policy": "keyframe-bc", "chosen_step": best[1], "steps_run": step,
+            "held_out_loss": round(best[0], 5)}, indent=2) + "\n")
         return out_dir
+
+    def _augmented(self, clouds: dict[str, np.ndarray], keys: np.ndarray,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """One training scene: each object's cloud with Foci's per-cloud augmentation (rigid
+        jitter, point dropout, noise), then scene and keyposes moved together by a planar rigid
+        motion (yaw about the scene's centre, a shift on the table)."""
+        from foci_model.dataset import augment_cloud
+
+        c = self.config
+        per_object = max(1, c.num_points // max(1, len(clouds)))
+        points = np.concatenate([augment_cloud(cloud, per_object, c.augmentation, rng) for cloud in clouds.values()])
+        points = points[rng.choice(len(points), size=c.num_points, replace=len(points) < c.num_points)]
+        centre = np.array([*points[:, :2].mean(axis=0), 0.0])
+        yaw = np.radians(rng.uniform(-c.augment_yaw_deg, c.augment_yaw_deg))
+        shift = np.array([*rng.uniform(-c.augment_translation, c.augment_translation, 2), 0.0])
+        motion = (Pose.from_rt(None, centre + shift) @ Pose.from_axis_angle(np.array([0.0, 0.0, yaw]))
+                  @ Pose.from_rt(None, -centre))
+        moved_keys = (motion @ Pose.from_vector9(keys)).vector9()
+        return points @ motion.rotation.T + motion.translation, moved_keys
 
     def load(self, checkpoint: Path) -> None:
         import torch
@@ -132,33 +164,26 @@ class KeyframeBCPolicy(Policy):
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:
         import torch
 
-        started = time.perf_counter()
         if self.net is None:
             raise FociError("the keyframe-bc policy has no weights: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
         executor = self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
+        episode = EpisodeState(simulator, task, seed, executor, self.config.execution)
+        episode.begin(observation)
         rng = np.random.default_rng(seed)
         with torch.no_grad():
             p = torch.tensor(scene_cloud(observation.clouds, self.objects, self.config.num_points, rng)[None],
                              dtype=torch.float32)
             keys = Pose.from_vector9(self.net(p)[0].double().numpy())
-
-        def result(success: bool, failure: EpisodeFailure | None = None, reason: str = "") -> EpisodeResult:
-            return EpisodeResult(task.name, seed, success, failure, reason, time.perf_counter() - started, {})
-
-        meshes = {n: simulator.object_mesh(n) for n in task.objects}
+        # obstacles: the task objects as the recipe's pose estimator sees them, like every policy
+        episode.estimate_all(observation, self.parts.pose_estimator)
         for index, subtask in enumerate(task.subtasks):
-            held = held_object(task, index)
-            scene = executor.scene(simulator.object_poses(), meshes, held, allowed_contacts(subtask))
-            outcome = executor.move(keys[2 * index: 2 * index + 2], scene, closed=simulator.gripper_closed())
+            outcome = executor.move(keys[2 * index: 2 * index + 2], episode.scene(index, subtask),
+                                    closed=simulator.gripper_closed(),
+                                    approach_scene=episode.approach_scene(index, subtask))
             if not outcome.ok:
-                return result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
-            executor.gripper_event(subtask)
-            if subtask.gripper_event == "close" and not simulator.is_grasping(subtask.target):
-                return result(False, EpisodeFailure.GRASP, f"subtask {index}: '{subtask.target}' not in hand")
-            if subtask.gripper_event == "open":
-                executor.retreat(executor.scene(simulator.object_poses(), meshes, None, allowed_contacts(subtask)))
-        executor.settle()
-        success = simulator.success()
-        return result(success, None if success else EpisodeFailure.EXECUTION,
-                      "" if success else "keyposes executed, success check failed")
+                return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
+            failed = episode.gripper_event(index, subtask)
+            if failed is not None:
+                return failed
+        return episode.finish("keyposes executed")

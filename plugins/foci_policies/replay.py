@@ -9,9 +9,8 @@ clouds of the subtask's target object.
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 
@@ -21,7 +20,9 @@ from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
 from .config import ReplayConfig
-from .execution import Executor, allowed_contacts, executor_for, held_object
+from .episode import EpisodeState
+from .execution import Executor, executor_for
+from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
 
@@ -71,7 +72,7 @@ class ReplayPolicy(Policy):
               progress: Callable[[dict[str, float]], None] | None = None) -> Path:
         if not demos:
             raise FociError(f"no demos to replay for task '{task.name}'")
-        demo = demos[0]  # one demonstration: the method's setting
+        demo = training_demos(demos[:1], task, self.parts.pose_estimator, self.config.labels)[0]  # one: the method's setting
         segments = self.parts.segmenter.segment(demo, task)
         keyframes, clouds = [], {}
         for seg in segments:
@@ -96,42 +97,28 @@ class ReplayPolicy(Policy):
         self.clouds = [data[f"cloud{i}"] for i in range(len(data["keyframes"]))]
 
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:
-        started = time.perf_counter()
         if self.keyframes is None:
             raise FociError("the replay policy has no keyframes: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
         executor = self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
         c = self.config
-        info: dict[str, Any] = {"fitness": []}
-
-        def result(success: bool, failure: EpisodeFailure | None = None, reason: str = "") -> EpisodeResult:
-            return EpisodeResult(task.name, seed, success, failure, reason, time.perf_counter() - started, info)
-
-        poses = simulator.object_poses()  # fixtures for collision only; task objects re-estimated below
+        episode = EpisodeState(simulator, task, seed, executor, c.execution)
+        episode.begin(observation)
+        episode.info["fitness"] = []
+        # the planning scene from the policy's own estimates, like every other policy's
+        episode.estimate_all(observation, self.parts.pose_estimator)
         for index, subtask in enumerate(task.subtasks):
             test_cloud = observation.clouds.get(subtask.target)
             if test_cloud is None or len(test_cloud) < 10:
-                return result(False, EpisodeFailure.POSE_ESTIMATE, f"'{subtask.target}' not visible")
+                return episode.result(False, EpisodeFailure.POSE_ESTIMATE, f"'{subtask.target}' not visible")
             transfer, fitness = gicp(self.clouds[index], test_cloud, c.voxel_size, c.max_correspondence, c.iterations)
-            info["fitness"].append(round(fitness, 3))
-            tcp = transfer @ self.keyframes[index]
-            held = held_object(task, index)
-            meshes = {n: simulator.object_mesh(n) for n in poses if n in task.objects}
-            live = dict(poses)
-            if held is not None:
-                live[held] = simulator.object_poses()[held]
-            scene = executor.scene({n: p for n, p in live.items() if n in meshes}, meshes, held,
-                                   allowed_contacts(subtask))
-            outcome = executor.move(tcp, scene, closed=simulator.gripper_closed())
+            episode.info["fitness"].append(round(fitness, 3))
+            outcome = executor.move(transfer @ self.keyframes[index], episode.scene(index, subtask),
+                                    closed=simulator.gripper_closed(),
+                                    approach_scene=episode.approach_scene(index, subtask))
             if not outcome.ok:
-                return result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
-            executor.gripper_event(subtask)
-            if subtask.gripper_event == "close" and not simulator.is_grasping(subtask.target):
-                return result(False, EpisodeFailure.GRASP, f"subtask {index}: '{subtask.target}' not in hand")
-            if subtask.gripper_event == "open":
-                executor.retreat(executor.scene({n: p for n, p in simulator.object_poses().items() if n in meshes},
-                                                meshes, None, allowed_contacts(subtask)))
-        executor.settle()
-        success = simulator.success()
-        return result(success, None if success else EpisodeFailure.EXECUTION,
-                      "" if success else "keyframes executed, success check failed")
+                return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
+            failed = episode.gripper_event(index, subtask)
+            if failed is not None:
+                return failed
+        return episode.finish("keyframes executed")

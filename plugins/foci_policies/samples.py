@@ -10,6 +10,7 @@ is the gripper model's, the same in every sample.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable
 
 import numpy as np
@@ -61,10 +62,11 @@ class SampleBuilder:
         self.gripper = gripper if gripper is not None else gripper_cloud(gripper_points)
         self.rng = np.random.default_rng(seed)
 
-    def object_cloud(self, observation: Observation, name: str,
-                     mesh: Mesh | None = None) -> tuple[np.ndarray, Pose] | None:
+    def object_cloud(self, observation: Observation, name: str, mesh: Mesh | None = None,
+                     axes: np.ndarray | None = None) -> tuple[np.ndarray, Pose] | None:
         """(canonical cloud, estimated pose) of `name`, or None when the camera did not see it.
-        `mesh` is the object's model when the caller has it (a demo's own), else the lookup's."""
+        `mesh` is the object's model when the caller has it (a demo's own), else the lookup's;
+        `axes` (3x3) replace the estimate's rotation (a relation learned in another frame's axes)."""
         points = observation.clouds.get(name)
         if points is None or len(points) < 10:
             return None
@@ -72,6 +74,8 @@ class SampleBuilder:
         if estimate.confidence <= 0:
             return None
         pose = symmetric_representative(estimate.pose, self.symmetries.get(name))
+        if axes is not None:
+            pose = Pose.from_rt(axes, pose.translation)
         cloud = canonical_cloud(points, pose, self.voxel_size, self.num_points, self.sampling, self.rng)
         return cloud, pose
 
@@ -88,7 +92,8 @@ class SampleBuilder:
                 if step > segment.t_start:
                     continue  # only what the policy could see before the interaction starts
                 obs = demo.observations[step]
-                target = self.object_cloud(obs, segment.target, own.get(segment.target))
+                target = self.object_cloud(obs, segment.target, own.get(segment.target),
+                                           relation_axes(task, segment.subtask_index, demo_frame=demo))
                 if target is None:
                     continue
                 target_cloud, target_pose = target
@@ -126,5 +131,48 @@ class SampleBuilder:
         return samples
 
 
+def relation_axes(task: TaskSpec, index: int, demo_frame: Demo | None = None,
+                  frame: Pose | None = None) -> np.ndarray | None:
+    """The axes subtask `index` relates its source to its target in, where they are not the
+    target's own (`SubtaskSpec.contact_frame: goal`): the goal frame's, as seen in the demo
+    `demo_frame` or given as `frame`."""
+    sub = task.subtasks[index]
+    if not sub.moves or sub.contact_frame != "goal":
+        return None
+    if frame is None:
+        from .pushing import demo_goal_frame
+
+        frame = demo_goal_frame(demo_frame, task, sub.goal)
+    return frame.rotation
+
+
 def is_gripper(name: str) -> bool:
     return name == GRIPPER
+
+
+def perceived_demos(demos: list[Demo], task: TaskSpec, estimator: PoseEstimator) -> list[Demo]:
+    """The demos as a robot would know them: each object's track is what `estimator` sees at the
+    demo's observations, held still between them and carried rigidly with the gripper while
+    grasped (`foci_perception.tracking`), in place of the simulator's recorded poses."""
+    from foci_perception.tracking import demo_tracks
+
+    out = []
+    for demo in demos:
+        try:
+            tracks = demo_tracks(demo, task, estimator, demo.meshes or None)
+        except FociError as exc:
+            raise FociError(f"demo seed {demo.seed} of task '{task.name}': {exc}") from None
+        out.append(dataclasses.replace(demo, object_poses={n: t.poses for n, t in tracks.items()},
+                                       meta={**demo.meta, "labels": "estimated"}))
+    return out
+
+
+def training_demos(demos: list[Demo], task: TaskSpec, estimator: PoseEstimator, labels: str) -> list[Demo]:
+    """The demos a policy learns from: perceived (`labels: estimated`), or with the simulator's
+    recorded object tracks opened for this use (`privileged`, an upper-bound ablation)."""
+    if labels == "estimated":
+        return perceived_demos(demos, task, estimator)
+    from foci_core.privileged import LABELS, privileged
+
+    with privileged(LABELS):
+        return [dataclasses.replace(d, object_poses={n: d.object_poses[n] for n in d.object_poses}) for d in demos]

@@ -1,0 +1,289 @@
+"""Variants of a recipe side by side: `foci ablate`.
+
+A variant is the base recipe with one part swapped (`--segmenter fixed20`), or with any settings
+changed (`--variant "5 demos: demos.count=5"`), or changed at evaluation only
+(`--eval-variant "w/ GT pose: pose_estimator.type=gt"`): an evaluation-only variant evaluates
+the base variant's checkpoints and trains nothing. Variants that keep the simulator share one
+demos folder. Each variant has its run folder under the ablation's root; the root gets
+`ablation.json`, `ablation.md` (success, training time, failure categories) and `ablation.png`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from .errors import FociError
+from .recipe import Recipe, load_recipe
+from .registry import PART_KINDS
+from .runfolder import write_json
+
+BASE = "base"
+FAILURES = ("pose_estimate", "planning", "grasp", "execution")
+
+
+@dataclass
+class Variant:
+    label: str
+    recipe: Recipe
+    eval_only: bool = False
+    changes: list[str] = field(default_factory=list)  # what differs from the base, for the table
+
+    @property
+    def folder(self) -> str:
+        return re.sub(r"[^A-Za-z0-9_.=+-]+", "-", self.label.replace("=", "-")).strip("-") or "variant"
+
+
+def parse_variant(text: str, option: str) -> tuple[str, list[str]]:
+    """'LABEL: key=value; key=value' -> (LABEL, ['key=value', ...])."""
+    label, sep, rest = text.partition(":")
+    settings = [s.strip() for s in rest.split(";") if s.strip()]
+    if not sep or not label.strip() or not settings or any("=" not in s for s in settings):
+        raise FociError(f"{option} {text!r}: expected 'LABEL: key=value; key=value', e.g. "
+                        f"'5 demos: demos.count=5'")
+    return label.strip(), settings
+
+
+def build_variants(recipe_file: Path, overrides: list[str], swaps: Mapping[str, Iterable[str]],
+                   variants: Iterable[str] = (), eval_variants: Iterable[str] = (),
+                   include_base: bool = False) -> list[Variant]:
+    """Every variant, validated before any runs (a typo fails in a second, not an hour)."""
+    base = load_recipe(recipe_file, overrides)
+    out: list[Variant] = []
+    eval_variants = list(eval_variants)
+    variants = list(variants)
+    if include_base or eval_variants or variants:
+        out.append(Variant(BASE, base))
+    for kind, names in swaps.items():
+        for name in names:
+            recipe = load_recipe(recipe_file, overrides, replace_parts={kind: name})
+            dropped = recipe.dropped.get(kind, [])
+            changes = [f"{kind}={name}"] + ([f"{kind} settings it does not accept dropped: {', '.join(dropped)}"]
+                                            if dropped else [])
+            out.append(Variant(f"{kind}={name}", recipe, changes=changes))
+    for text, eval_only in [(t, False) for t in variants] + [(t, True) for t in eval_variants]:
+        label, settings = parse_variant(text, "--eval-variant" if eval_only else "--variant")
+        # `policy.type=replay` swaps the part as --policy does; the other settings then apply to it
+        swap, rest = {}, []
+        for setting in settings:
+            key, _, value = (x.strip() for x in setting.partition("="))
+            kind = key[: -len(".type")] if key.endswith(".type") else None
+            if kind in PART_KINDS:
+                swap[kind] = value
+            else:
+                rest.append(setting)
+        recipe = load_recipe(recipe_file, overrides, replace_parts=swap, overrides_after=rest)
+        changes = list(settings) + [f"{k} settings it does not accept dropped: {', '.join(v)}"
+                                    for k, v in recipe.dropped.items()]
+        if eval_only:
+            changes.append("evaluation only: the base's checkpoints")
+        out.append(Variant(label, recipe, eval_only=eval_only, changes=changes))
+    if not out:
+        out.append(Variant(BASE, base))
+    labels = [v.label for v in out]
+    dupes = sorted({x for x in labels if labels.count(x) > 1})
+    if dupes:
+        raise FociError(f"two variants are labelled '{dupes[0]}'; give each its own label")
+    return out
+
+
+def run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool = False,
+                 command: str = "") -> list[tuple[Variant, dict[str, Any]]]:
+    """Run each variant into root/<folder>: every trained variant's demos, segments and training
+    first (variants that would collect the same demos share them), then every evaluation
+    together on the recipe's executor (so a parallel executor keeps its workers busy across
+    variants; an evaluation-only variant evaluates the base's checkpoints), then the reports and
+    the ablation's tables. Each stage resumes, so an interrupted ablation keeps what it did."""
+    from .evaluation import FolderEvaluation, evaluate_folders
+    from .pipeline import Pipeline, checkpoints_in
+    from .runfolder import prepare_run_dir
+
+    base_dir = root / variants[0].folder
+    pipelines, folders = [], []
+    for variant in variants:
+        console.rule(variant.label)
+        pipeline = Pipeline(variant.recipe, root / variant.folder, fresh=fresh, console=console,
+                            demos_dir=root / demos_folder(variant.recipe))
+        if variant.eval_only:
+            prepare_run_dir(variant.recipe, pipeline.run_dir, fresh=fresh)
+            checkpoints = checkpoints_in(base_dir, variant.recipe)
+        else:
+            pipeline.run(("demos", "segments", "train"))
+            checkpoints = {t.name: pipeline.trained_checkpoint(t) for t in pipeline.tasks()}
+        pipelines.append(pipeline)
+        folders.append(FolderEvaluation(pipeline, checkpoints))
+    console.rule("evaluation")
+    try:
+        evaluate_folders(folders, console)
+    finally:
+        for pipeline in pipelines:
+            pipeline.parts.close()
+    done = [(v, p.stage_report()) for v, p in zip(variants, pipelines)]
+    write_ablation(root, done, command)
+    return done
+
+
+def demos_folder(recipe: Recipe) -> str:
+    """The shared demos folder of variants that would collect the same demos: the same simulator
+    with the same settings (perturbations included) and the same demo settings."""
+    import hashlib
+    import json
+
+    sim = recipe.parts["simulator"]
+    key = json.dumps({"simulator": sim.to_dict(), "demos": recipe.model.demos.model_dump(mode="json")},
+                     sort_keys=True)
+    return f"demos-{sim.name}-{hashlib.sha1(key.encode()).hexdigest()[:8]}"
+
+
+def training_seconds(run_dir: Path, task: str) -> float | None:
+    """Seconds the train stage took for `task` in a run folder (None: not trained there)."""
+    import json
+
+    for folder in (run_dir / "checkpoints" / task, run_dir / "checkpoints" / "all-tasks"):
+        record = folder / "training.json"
+        if record.is_file():
+            data = json.loads(record.read_text())
+            if task in data.get("tasks", [task]):
+                return float(data["seconds"])
+    return None
+
+
+def write_ablation(root: Path, done: list[tuple[Variant, dict[str, Any]]], command: str = "") -> None:
+    tasks: list[str] = []
+    for _, summary in done:
+        tasks += [t for t in summary["tasks"] if t not in tasks]
+    rows = []
+    for variant, summary in done:
+        per_task = {}
+        for task in tasks:
+            s = summary["tasks"].get(task, {})
+            seconds = None if variant.eval_only else training_seconds(root / variant.folder, task)
+            per_task[task] = {**s, "training_seconds": seconds}
+        rows.append({"variant": variant.label, "folder": variant.folder, "eval_only": variant.eval_only,
+                     "changes": variant.changes, "results": {**summary, "tasks": per_task}})
+    write_json(root / "ablation.json", {"command": command, "tasks": tasks, "variants": rows})
+    (root / "ablation.md").write_text(ablation_markdown(rows, tasks, command))
+    if rows and tasks:
+        ablation_plot(root / "ablation.png", rows, tasks)
+
+
+def _cell(s: Mapping[str, Any]) -> str:
+    if s.get("failed"):
+        return "failed"
+    if not s.get("episodes"):
+        return "-"
+    return f"{100 * s['success_mean']:.1f} ± {100 * s['success_std']:.1f}"
+
+
+def suite_mean(row: Mapping[str, Any]) -> float | None:
+    """Mean success over the tasks a variant has results for (equal weight per task)."""
+    means = [s["success_mean"] for s in row["results"]["tasks"].values() if s.get("episodes")]
+    return sum(means) / len(means) if means else None
+
+
+def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str = "") -> str:
+    lines = ["# Ablation", ""]
+    if command:
+        lines += ["```", command, "```", ""]
+    lines += ["Success % (mean ± std over runs):", "",
+              "| variant | " + " | ".join(tasks) + " | average |", "|---" * (len(tasks) + 2) + "|"]
+    for row in rows:
+        mean = suite_mean(row)
+        cells = [_cell(row["results"]["tasks"][t]) for t in tasks]
+        lines.append(f"| {row['variant']} | " + " | ".join(cells) + f" | {'-' if mean is None else f'{100 * mean:.1f}'} |")
+    lines += ["", "Failure categories, % of each variant's episodes:", "",
+              "| variant | episodes | success | " + " | ".join(FAILURES) + " |", "|---" * (len(FAILURES) + 3) + "|"]
+    for row in rows:
+        stats = row["results"]["tasks"].values()
+        episodes = sum(s.get("episodes", 0) for s in stats)
+        counts = {f: sum(s.get("failures", {}).get(f, 0) for s in stats) for f in FAILURES}
+        wins = sum(round(s.get("success_mean", 0) * s.get("episodes", 0)) for s in stats if s.get("episodes"))
+        pct = (lambda n: f"{100 * n / episodes:.1f}") if episodes else (lambda n: "-")
+        lines.append(f"| {row['variant']} | {episodes} | {pct(wins)} | " + " | ".join(pct(counts[f]) for f in FAILURES) + " |")
+    lines += ["", "Training time (s) per task:", "", "| variant | " + " | ".join(tasks) + " |", "|---" * (len(tasks) + 1) + "|"]
+    for row in rows:
+        cells = []
+        for t in tasks:
+            sec = row["results"]["tasks"][t].get("training_seconds")
+            cells.append("reused" if row["eval_only"] else ("-" if sec is None else f"{sec:.0f}"))
+        lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
+    lines += ["", "Variants:", ""]
+    lines += [f"- **{row['variant']}** (`{row['folder']}/`): " + ("; ".join(row["changes"]) or "the recipe as it is")
+              for row in rows]
+    failed = [(row["variant"], t, s["failed"]) for row in rows for t, s in row["results"]["tasks"].items() if s.get("failed")]
+    if failed:
+        lines += ["", "Failed tasks:", ""] + [f"- {v} / {t}: {why}" for v, t, why in failed]
+    lines += ["", "![ablation](ablation.png)", ""]
+    return "\n".join(lines)
+
+
+def ablation_plot(path: Path, rows: list[dict[str, Any]], tasks: list[str]) -> None:
+    """Grouped bars: success per task, one bar per variant, std over runs as error bars."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    x = np.arange(len(tasks))
+    width = 0.8 / max(1, len(rows))
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(tasks) + 2), 3.6))
+    for i, row in enumerate(rows):
+        stats = [row["results"]["tasks"][t] for t in tasks]
+        means = [100 * s["success_mean"] if s.get("episodes") else 0.0 for s in stats]
+        stds = [100 * s["success_std"] if s.get("episodes") else 0.0 for s in stats]
+        ax.bar(x + (i - (len(rows) - 1) / 2) * width, means, width, yerr=stds, capsize=2, label=row["variant"])
+    ax.set_xticks(x, tasks, rotation=20)
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("success (%)")
+    ax.legend(fontsize=7, ncol=min(3, len(rows)))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+SECTION_START = "<!-- foci:section {name} -->"
+SECTION_END = "<!-- /foci:section {name} -->"
+
+
+def write_section(document: Path, name: str, body: str) -> None:
+    """Put `body` into `document` between the markers of section `name` (replacing what was
+    there, or appended at the end), so a results page is regenerated, never typed."""
+    from .files import write_text_atomic
+
+    start, end = SECTION_START.format(name=name), SECTION_END.format(name=name)
+    text = document.read_text(encoding="utf-8") if document.is_file() else ""
+    block = f"{start}\n{body.rstrip()}\n{end}"
+    if start in text and end in text:
+        head, rest = text.split(start, 1)
+        text = head + block + rest.split(end, 1)[1]
+    else:
+        text = text.rstrip() + ("\n\n" if text.strip() else "") + block + "\n"
+    write_text_atomic(document, text)
+
+
+def ablation_section(root: Path, title: str, document: Path, regenerate: str) -> str:
+    """The ablation in `root` as a section of the results page `document`: its tables with the
+    command that ran it and the one that wrote the section; its plot copied beside the page
+    (`<page folder>/results/<section>.png`), since run folders are not part of the repository."""
+    import json
+    import shutil
+
+    from .errors import DataFileError
+
+    record = root / "ablation.json"
+    if not record.is_file():
+        raise DataFileError(f"{root}: not an ablation folder (no ablation.json)")
+    data = json.loads(record.read_text(encoding="utf-8"))
+    markdown = ablation_markdown(data["variants"], data["tasks"], data.get("command", ""))
+    body = markdown.split("\n", 2)[2]  # without its own heading
+    slug = re.sub(r"[^a-z0-9]+", "-", title.lower()).strip("-") or "section"
+    if (root / "ablation.png").is_file():
+        (document.parent / "results").mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(root / "ablation.png", document.parent / "results" / f"{slug}.png")
+        body = body.replace("![ablation](ablation.png)", f"![{title}](results/{slug}.png)")
+    else:
+        body = body.replace("![ablation](ablation.png)", "")
+    return f"## {title}\n\nWritten by `{regenerate}` from `{root}`.\n\n{body}"

@@ -1,0 +1,134 @@
+"""What every policy does around its own predictions in one episode, done one way for all.
+
+`EpisodeState` keeps what the robot believes about the scene: each task object's estimated pose
+(from the recipe's pose estimator, once, before the robot moves), the held object carried with
+the hand at the grasp offset measured when it closed, and the episode's obstacles from the first
+observation. It builds each subtask's planning scene from those beliefs, fires the gripper events,
+and scores the episode. True state is read only for scoring and failure labels.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from foci_core.interfaces import PoseEstimator, Simulator
+from foci_core.privileged import FAILURE_LABEL, SCORING, privileged
+from foci_core.se3 import Pose
+from foci_core.types import (GRIPPER, EpisodeFailure, EpisodeResult, Mesh, Observation, PlanningScene,
+                             SubtaskSpec, TaskSpec)
+
+from .config import ExecutionSettings
+from .execution import Executor, PoseCheck, allowed_contacts, approach_contacts, held_object
+
+
+class EpisodeState:
+    def __init__(self, simulator: Simulator, task: TaskSpec, seed: int, executor: Executor,
+                 settings: ExecutionSettings):
+        self.sim = simulator
+        self.task = task
+        self.seed = int(seed)
+        self.executor = executor
+        self.settings = settings
+        self.started = time.perf_counter()
+        self.check = PoseCheck()
+        self.estimates: dict[str, Pose] = {}
+        self.meshes: dict[str, Mesh] = {}
+        self.grasp_offset: Pose | None = None  # T_obj^-1 T_tcp of the held object
+        self.info: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ beliefs
+    def mesh(self, name: str) -> Mesh:
+        if name not in self.meshes:
+            self.meshes[name] = self.sim.object_mesh(name)
+        return self.meshes[name]
+
+    def begin(self, observation: Observation) -> None:
+        """Fix the episode's obstacles from the first observation."""
+        self.info["obstacles"] = self.executor.observe_scene(observation, self.task.objects)
+
+    def believe(self, name: str, pose: Pose, observation: Observation) -> None:
+        """Take `pose` as the estimate of `name` (graded against the truth, for the record;
+        a marker's frame says only where it is, so only its position is graded)."""
+        self.estimates[name] = pose
+        symmetry = "sphere" if name in self.task.markers else self.task.symmetries.get(name)
+        self.check.add(name, pose, observation, symmetry)
+
+    def estimate_markers(self, observation: Observation) -> None:
+        """Place the task's markers (bodiless goal targets) at the centres of their points."""
+        from foci_core.markers import marker_estimate
+
+        for name in self.task.markers:
+            estimate = marker_estimate(observation, name)
+            if estimate is not None:
+                self.believe(name, estimate.pose, observation)
+
+    def estimate_all(self, observation: Observation, estimator: PoseEstimator, min_points: int = 10) -> None:
+        """Estimate every task object the camera sees and has no estimate of yet."""
+        self.estimate_markers(observation)
+        for name in self.task.objects:
+            if name in self.estimates or name in self.task.markers or len(observation.clouds.get(name, ())) < min_points:
+                continue
+            estimate = estimator.estimate(observation, name, self.mesh(name))
+            if estimate.confidence > 0:
+                self.believe(name, estimate.pose, observation)
+
+    def scene(self, index: int, subtask: SubtaskSpec, poses: dict[str, Pose] | None = None,
+              allowed: set[tuple[str, str]] | None = None) -> PlanningScene:
+        """Subtask `index`'s planning scene: every estimated object, the held one in the hand."""
+        poses = dict(self.estimates if poses is None else poses)
+        held = held_object(self.task, index)
+        if held is not None and held in poses and self.grasp_offset is not None:
+            poses[held] = self.executor.canonical_tcp() @ self.grasp_offset.inv()  # carried with the hand
+        poses = {n: p for n, p in poses.items() if n not in self.task.markers}  # no bodies to hit
+        meshes = {n: self.mesh(n) for n in poses if n != GRIPPER}
+        return self.executor.scene(poses, meshes, held if held in poses else None,
+                                   allowed_contacts(subtask) if allowed is None else allowed)
+
+    def approach_scene(self, index: int, subtask: SubtaskSpec) -> PlanningScene:
+        """The scene of the free move to a subtask's first waypoint: its target may not be touched."""
+        return self.scene(index, subtask, allowed=approach_contacts(subtask))
+
+    # ------------------------------------------------------------------ acting
+    def gripper_event(self, index: int, subtask: SubtaskSpec) -> EpisodeResult | None:
+        """Fire the subtask's gripper event; a failed grasp ends the episode (its result)."""
+        self.executor.gripper_event(subtask)
+        if subtask.gripper_event == "close":
+            with privileged(FAILURE_LABEL):
+                in_hand = self.sim.is_grasping(subtask.target)
+            if not in_hand:
+                return self.result(False, EpisodeFailure.GRASP, f"subtask {index}: '{subtask.target}' not in hand")
+            if subtask.target in self.estimates:
+                # T_ofs = T_obj^-1 T_tcp, with the object pose the policy believes (open loop)
+                self.grasp_offset = self.estimates[subtask.target].inv() @ self.executor.canonical_tcp()
+        elif subtask.gripper_event == "open":
+            released = held_object(self.task, index)
+            if released is not None and released in self.estimates and self.grasp_offset is not None:
+                self.estimates[released] = self.executor.canonical_tcp() @ self.grasp_offset.inv()  # where it was let go
+            self.grasp_offset = None
+            self.executor.retreat(self.scene(index + 1, subtask))
+        return None
+
+    def result(self, success: bool, failure: EpisodeFailure | None = None, reason: str = "") -> EpisodeResult:
+        off = self.check.worst_offender(self.settings)
+        if not success and off is not None:
+            failure, reason = EpisodeFailure.POSE_ESTIMATE, f"{off}; then {reason}"
+        self.info["pose_errors"] = {k: [round(t, 4), round(r, 2)] for k, (t, r) in self.check.errors.items()}
+        return EpisodeResult(self.task.name, self.seed, success, failure, reason,
+                             time.perf_counter() - self.started, self.info)
+
+    def finish(self, what: str = "every step ran") -> EpisodeResult:
+        """Hold still, then score."""
+        self.executor.settle()
+        with privileged(SCORING):
+            success = self.sim.success()
+        return self.result(success, None if success else EpisodeFailure.EXECUTION,
+                           "" if success else f"{what}, but the task's success check failed")
+
+
+def standoff_waypoints(goal: Pose, distance: float) -> Pose:
+    """[stand-off, goal]: the goal TCP pose backed off `distance` along its approach axis (TCP z)."""
+    back = goal @ Pose.from_rt(None, np.array([0.0, 0.0, -distance]))
+    return Pose(np.stack([back.matrix, goal.matrix]))

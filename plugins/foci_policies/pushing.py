@@ -1,0 +1,116 @@
+"""Subtasks whose source moves another object without holding it (`SubtaskSpec.moves`).
+
+The learned interaction relates the source to the moved object up to their contact, the way a
+grasp's segment ends at the grasp: the demo is cut at the contact, the step after which the moved
+object leaves its place. What follows the contact is carried out, not predicted: the source keeps
+its contact offset to the object (as T_ofs keeps a held object in the hand) and moves it along the
+demonstrated direction in the subtask's goal frame (`SubtaskSpec.goal`: a marker, or the robot's
+base), level with the table, until it is as far along as it was in the demo. The source may
+touch the table on the way: pushing tools run just above it.
+
+    demo, goals = cut_at_contact(demo, task)     # training: segments end at the contact
+    path = push_path(obj_pose, goal_pose, goals[i])  # acting: the object's poses to the goal
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from foci_core.errors import FociError
+from foci_core.markers import marker_estimate
+from foci_core.se3 import Pose
+from foci_core.types import ROBOT_BASE, Demo, TaskSpec
+
+CONTACT_TOLERANCE = 0.005  # m: the object counts as moved once this far from its place at rest
+MIN_PUSH = 0.005  # m: nearer the goal than this, there is nothing to push
+
+
+@dataclass
+class PushGoal:
+    """Move the object along `direction` (a unit vector in the goal frame) until its coordinate
+    along it is `reach` (m, in the goal frame)."""
+
+    direction: np.ndarray
+    reach: float
+
+    def to_dict(self) -> dict:
+        return {"direction": [round(float(x), 6) for x in self.direction], "reach": round(float(self.reach), 6)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> "PushGoal":
+        return cls(np.asarray(data["direction"], dtype=np.float64), float(data["reach"]))
+
+    @classmethod
+    def mean(cls, goals: list["PushGoal"]) -> "PushGoal":
+        direction = np.mean([g.direction for g in goals], axis=0)
+        return cls(direction / max(np.linalg.norm(direction), 1e-12), float(np.mean([g.reach for g in goals])))
+
+
+def contact_step(poses: Pose, start: int, end: int, tolerance: float = CONTACT_TOLERANCE) -> int:
+    """The last step in [start, end] at which the object is still within `tolerance` of where it
+    was at `start`: after it, the object moves."""
+    moved = np.linalg.norm(poses.translation[start:end + 1] - poses.translation[start], axis=1) > tolerance
+    if not moved.any():
+        return end
+    return start + max(int(np.argmax(moved)) - 1, 0)
+
+
+def demo_goal_frame(demo: Demo, task: TaskSpec, goal: str) -> Pose:
+    """The goal frame as the robot knew it in the demo: its base, or a marker where first seen."""
+    if goal == ROBOT_BASE:
+        if "robot_base_pose" not in demo.meta:
+            raise FociError(f"demo seed {demo.seed} of '{task.name}' does not record the robot's base pose; "
+                            "collect the demos again")
+        return Pose(np.asarray(demo.meta["robot_base_pose"], dtype=np.float64))
+    if goal not in task.markers:
+        raise FociError(f"task '{task.name}': goal '{goal}' must be '{ROBOT_BASE}' or one of its markers")
+    for step in sorted(demo.observations):
+        estimate = marker_estimate(demo.observations[step], goal)
+        if estimate is not None:
+            return estimate.pose
+    raise FociError(f"demo seed {demo.seed} of '{task.name}': the camera never sees the goal '{goal}'")
+
+
+def cut_at_contact(demo: Demo, task: TaskSpec) -> tuple[Demo, dict[int, PushGoal]]:
+    """The demo with each pushing subtask ending at its contact, and what each push achieved."""
+    ends = list(demo.subtask_ends)
+    goals: dict[int, PushGoal] = {}
+    for index, sub in enumerate(task.subtasks):
+        if not sub.moves:
+            continue
+        track = demo.object_poses[sub.moves]
+        start = int(ends[index - 1]) + 1 if index > 0 else 0
+        end = int(ends[index])
+        contact = contact_step(track, start, end)
+        frame = demo_goal_frame(demo, task, sub.goal)
+        begin = frame.inv().apply(track.translation[start][None])[0]
+        final = frame.inv().apply(track.translation[demo.length - 1][None])[0]
+        # pushed objects slide on what they rest on: the push runs level (an object dropped onto
+        # the table after its first view would otherwise tilt the push into the table)
+        up = frame.inv().rotation @ np.array([0.0, 0.0, 1.0])
+        travel = (final - begin) - ((final - begin) @ up) * up
+        if np.linalg.norm(travel) < MIN_PUSH:
+            raise FociError(f"demo seed {demo.seed} of '{task.name}': '{sub.moves}' does not move in subtask "
+                            f"{index} ({sub.instruction}) as far as the demo's observations show")
+        direction = travel / np.linalg.norm(travel)
+        goals[index] = PushGoal(direction, float(direction @ final))
+        ends[index] = max(contact, start + 1)
+    return dataclasses.replace(demo, subtask_ends=ends), goals
+
+
+def push_path(obj: Pose, goal_frame: Pose, goal: PushGoal, step: float = 0.01) -> Pose:
+    """The object's poses from `obj` along the goal's direction to its reach (orientation kept);
+    empty where it is there already."""
+    here = float(goal.direction @ goal_frame.inv().apply(obj.translation[None])[0])
+    length = goal.reach - here
+    if length < MIN_PUSH:
+        return Pose.identity((0,))
+    world_dir = goal_frame.rotation @ goal.direction
+    count = max(2, int(np.ceil(length / step)))
+    mats = np.repeat(obj.matrix[None], count, axis=0)
+    mats[:, :3, 3] += np.outer(np.linspace(length / count, length, count), world_dir)
+    return Pose(mats)

@@ -1,0 +1,45 @@
+"""Ablation variants and the results page they are written into (no simulator)."""
+
+from __future__ import annotations
+
+import pytest
+
+from foci_core.ablation import ablation_markdown, parse_variant, suite_mean, write_section
+from foci_core.errors import FociError
+
+
+def test_variant_text_is_label_then_settings():
+    assert parse_variant("5 demos: demos.count=5; simulator.perturbations.object_scale=[0.8, 1.2]", "--variant") == (
+        "5 demos", ["demos.count=5", "simulator.perturbations.object_scale=[0.8, 1.2]"])
+    for bad in ("no colon", ": demos.count=5", "label:", "label: demos.count"):
+        with pytest.raises(FociError, match="expected 'LABEL: key=value"):
+            parse_variant(bad, "--variant")
+
+
+def _row(label, per_task, eval_only=False):
+    return {"variant": label, "folder": label, "eval_only": eval_only, "changes": [],
+            "results": {"tasks": {t: {"episodes": 4, "success_mean": m, "success_std": 0.0,
+                                      "failures": {"planning": round(4 * (1 - m))}, "training_seconds": 12.0}
+                                  for t, m in per_task.items()}}}
+
+
+def test_ablation_table_averages_tasks_and_counts_failures():
+    rows = [_row("base", {"a": 1.0, "b": 0.5}), _row("gt", {"a": 1.0, "b": 1.0}, eval_only=True)]
+    assert suite_mean(rows[0]) == pytest.approx(0.75)
+    text = ablation_markdown(rows, ["a", "b"], "foci ablate x.yaml")
+    assert "| base | 100.0 ± 0.0 | 50.0 ± 0.0 | 75.0 |" in text
+    assert "| base | 8 | 75.0 | 0.0 | 25.0 | 0.0 | 0.0 |" in text  # 2 of 8 episodes: planning
+    assert "| gt | reused | reused |" in text and "| base | 12 | 12 |" in text
+    assert "foci ablate x.yaml" in text
+
+
+def test_a_section_is_replaced_in_place_and_the_rest_kept(tmp_path):
+    page = tmp_path / "RESULTS.md"
+    page.write_text("# Results\n\nIntro typed by a person.\n")
+    write_section(page, "Main", "## Main\n\nfirst")
+    write_section(page, "Other", "## Other\n\nx")
+    write_section(page, "Main", "## Main\n\nsecond")
+    text = page.read_text()
+    assert text.startswith("# Results\n\nIntro typed by a person.")
+    assert "second" in text and "first" not in text and text.count("<!-- foci:section Main -->") == 1
+    assert text.index("Main") < text.index("Other")
