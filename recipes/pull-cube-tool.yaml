@@ -1,4 +1,5 @@
 # pull-cube-tool alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
 # poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
 base: suite.yaml
+name: pull-cube-tool
 tasks: [pull-cube-tool]
