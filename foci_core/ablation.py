@@ -97,7 +97,7 @@ def run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool 
     variants; an evaluation-only variant evaluates the base's checkpoints), then the reports and
     the ablation's tables. Each stage resumes, so an interrupted ablation keeps what it did."""
     from .evaluation import FolderEvaluation, evaluate_folders
-    from .pipeline import Pipeline, checkpoints_in
+    from .pipeline import FAILED_FILE, Pipeline, checkpoints_in
     from .runfolder import prepare_run_dir
 
     base_dir = root / variants[0].folder
@@ -106,9 +106,11 @@ def run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool 
         console.rule(variant.label)
         pipeline = Pipeline(variant.recipe, root / variant.folder, fresh=fresh, console=console,
                             demos_dir=root / demos_folder(variant.recipe))
-        if variant.eval_only:
+        if variant.eval_only:  # the base's checkpoints; its failed tasks fail here too
             prepare_run_dir(variant.recipe, pipeline.run_dir, fresh=fresh)
-            checkpoints = checkpoints_in(base_dir, variant.recipe)
+            failed = pipelines[0].failed_tasks()
+            write_json(pipeline.run_dir / FAILED_FILE, failed)
+            checkpoints = checkpoints_in(base_dir, variant.recipe, skip=set(failed))
         else:
             pipeline.run(("demos", "segments", "train"))
             checkpoints = {t.name: pipeline.trained_checkpoint(t) for t in pipeline.tasks()}

@@ -75,8 +75,8 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
         done = {(r["task"], r["run"], r["episode"]) for _, r in rows}
         resolved = recipe.resolved()
         for episode in plan:
-            if episode.key in done:
-                continue
+            if episode.key in done or episode.task not in folder.checkpoints:
+                continue  # done already, or a task that failed before evaluation (no checkpoint)
             jobs.append(EpisodeJob(index, resolved, recipe.source, episode.task, episode.run, episode.episode,
                                    episode.seed, str(folder.checkpoints[episode.task]),
                                    plot=episode.episode in ev.plot_episodes))
@@ -100,6 +100,8 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                 recipe = folder.pipeline.recipe
                 ev = recipe.model.evaluation
                 for task in recipe.model.tasks:
+                    if task not in folder.checkpoints:
+                        continue
                     left = sum(1 for j in jobs if j.folder == index and j.task == task)
                     name = f"{folder.pipeline.run_dir.name}: {task}" if label else task
                     bars[(index, task)] = progress.add_task(f"eval {name}", total=ev.runs * ev.episodes,

@@ -18,12 +18,13 @@ foci_core.executor and foci_core.evaluation).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -39,6 +40,7 @@ from .runfolder import prepare_run_dir, write_json
 from .types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
+FAILED_FILE = "failed_tasks.json"  # tasks that failed a stage, and why: the others went on
 MULTITASK_DIR = "all-tasks"  # checkpoints/<this>/: the one model of a multi-task policy
 
 
@@ -121,7 +123,29 @@ class Pipeline:
 
     # ------------------------------------------------------------------ helpers
     def tasks(self) -> list[TaskSpec]:
-        return [self.registry.task(name).spec for name in self.recipe.model.tasks]
+        """The recipe's tasks, less those that failed a stage of this run (`failed_tasks`)."""
+        failed = self.failed_tasks()
+        return [self.registry.task(name).spec for name in self.recipe.model.tasks if name not in failed]
+
+    def failed_tasks(self) -> dict[str, str]:
+        """Task -> why it failed (stage and one-line reason), as recorded in failed_tasks.json."""
+        path = self.run_dir / FAILED_FILE
+        try:
+            data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+        except (OSError, ValueError):
+            return {}
+        return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
+
+    @contextlib.contextmanager
+    def _task_stage(self, task: TaskSpec, stage: str) -> Iterator[None]:
+        """One task's part of a stage: a FociError fails that task alone (recorded, reported in
+        the table with its reason) and the other tasks go on."""
+        try:
+            yield
+        except FociError as exc:
+            failed = {**self.failed_tasks(), task.name: f"{stage}: {exc}"}
+            write_json(self.run_dir / FAILED_FILE, failed)
+            self._say(f"task {task.name} failed in the {stage} stage, the others go on: {exc}", "red")
 
     def demo_file(self, task: TaskSpec) -> Path:
         return self.demos_dir / f"{task.name}.h5"
@@ -145,6 +169,7 @@ class Pipeline:
         if unknown:
             raise FociError(f"unknown stage(s) {unknown}; stages: {', '.join(STAGES)}")
         prepare_run_dir(self.recipe, self.run_dir, fresh=self.fresh)
+        (self.run_dir / FAILED_FILE).unlink(missing_ok=True)  # every task gets another go
         self._say(f"run folder: {self.run_dir}")
         results: dict[str, Any] = {}
         try:
@@ -164,23 +189,24 @@ class Pipeline:
         cfg = self.recipe.model.demos
         out: dict[str, str] = {}
         for task in self.tasks():
-            path = self.demo_file(task)
-            out[task.name] = str(path)
-            if path.exists() and not self.fresh:
-                self._say(f"demos for {task.name}: reusing {path}")
-                continue
-            attempts = cfg.count * cfg.max_attempts
-            with _progress(self.console) as progress:
-                bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
+            with self._task_stage(task, "demos"):
+                path = self.demo_file(task)
+                out[task.name] = str(path)
+                if path.exists() and not self.fresh:
+                    self._say(f"demos for {task.name}: reusing {path}")
+                    continue
+                attempts = cfg.count * cfg.max_attempts
+                with _progress(self.console) as progress:
+                    bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
 
-                def shown(collection, seed, bar=bar, progress=progress):
-                    progress.update(bar, completed=collection.kept,
-                                    status=f"seed {seed}, {len(collection.failed_seeds)} expert failures")
+                    def shown(collection, seed, bar=bar, progress=progress):
+                        progress.update(bar, completed=collection.kept,
+                                        status=f"seed {seed}, {len(collection.failed_seeds)} expert failures")
 
-                # each finished demo is kept at once: an interrupted run resumes with the next seed
-                collect_to_file(self.parts.true_simulator(), task, path, cfg.count, cfg.seed, attempts,
-                                cfg.keep_failures, shown, fresh=self.fresh, require_all=True,
-                                settings={"simulator": self.recipe.parts["simulator"].to_dict()})
+                    # each finished demo is kept at once: an interrupted run resumes with the next seed
+                    collect_to_file(self.parts.true_simulator(), task, path, cfg.count, cfg.seed, attempts,
+                                    cfg.keep_failures, shown, fresh=self.fresh, require_all=True,
+                                    settings={"simulator": self.recipe.parts["simulator"].to_dict()})
         return out
 
     def stage_segments(self) -> dict[str, Any]:
@@ -189,16 +215,17 @@ class Pipeline:
         segmenter = self.parts.segmenter
         summary: dict[str, Any] = {}
         for task in self.tasks():
-            path = out_dir / f"{task.name}.json"
-            if path.exists() and not self.fresh:
-                summary[task.name] = json.loads(path.read_text())
-                continue
-            demos = self.load_demos(task)
-            record = {"segmenter": self.recipe.parts["segmenter"].to_dict(),
-                      "demos": [{"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]}
-                                for d in demos]}
-            write_json(path, record)
-            summary[task.name] = record
+            with self._task_stage(task, "segments"):
+                path = out_dir / f"{task.name}.json"
+                if path.exists() and not self.fresh:
+                    summary[task.name] = json.loads(path.read_text())
+                    continue
+                demos = self.load_demos(task)
+                record = {"segmenter": self.recipe.parts["segmenter"].to_dict(),
+                          "demos": [{"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]}
+                                    for d in demos]}
+                write_json(path, record)
+                summary[task.name] = record
         return summary
 
     def checkpoint_dir(self, task: TaskSpec) -> Path:
@@ -212,17 +239,18 @@ class Pipeline:
             return self._train_together(policy)
         out: dict[str, str] = {}
         for task in self.tasks():
-            ckpt_dir = self.checkpoint_dir(task)
-            if (ckpt_dir / MARKER).exists() and not self.fresh:
-                out[task.name] = str(resolve_marker(ckpt_dir))
-                self._say(f"training {task.name}: reusing {out[task.name]}")
-                continue
-            self._start_checkpoint(ckpt_dir, [task])
-            started = time.perf_counter()
-            # recorded object tracks stay behind the guard: a policy learns from what it perceives
-            path = policy.train([guard_demo(d) for d in self.load_demos(task)], task, ckpt_dir)
-            self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
-            out[task.name] = str(path)
+            with self._task_stage(task, "train"):
+                ckpt_dir = self.checkpoint_dir(task)
+                if (ckpt_dir / MARKER).exists() and not self.fresh:
+                    out[task.name] = str(resolve_marker(ckpt_dir))
+                    self._say(f"training {task.name}: reusing {out[task.name]}")
+                    continue
+                self._start_checkpoint(ckpt_dir, [task])
+                started = time.perf_counter()
+                # recorded object tracks stay behind the guard: a policy learns from what it perceives
+                path = policy.train([guard_demo(d) for d in self.load_demos(task)], task, ckpt_dir)
+                self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
+                out[task.name] = str(path)
         return out
 
     def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
@@ -252,8 +280,14 @@ class Pipeline:
         else:
             self._start_checkpoint(shared, tasks)
             started = time.perf_counter()
-            demos = {t.name: [guard_demo(d) for d in self.load_demos(t)] for t in tasks}
-            self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
+            try:
+                demos = {t.name: [guard_demo(d) for d in self.load_demos(t)] for t in tasks}
+                self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
+            except FociError as exc:  # one model for all: it fails for all, the run still reports
+                write_json(self.run_dir / FAILED_FILE, {**self.failed_tasks(),
+                                                        **{t.name: f"train (together): {exc}" for t in tasks}})
+                self._say(f"training the tasks together failed: {exc}", "red")
+                return {}
         path = resolve_marker(shared)
         for task in tasks:
             self.checkpoint_dir(task).mkdir(parents=True, exist_ok=True)
@@ -283,7 +317,7 @@ class Pipeline:
         from .evaluation import FolderEvaluation, evaluate_folders
 
         ckpts = {task.name: Path((checkpoints or {}).get(task.name) or self.trained_checkpoint(task))
-                 for task in self.tasks()}
+                 for task in self.tasks() if task.name in (checkpoints or {}) or checkpoints is None}
         evaluate_folders([FolderEvaluation(self, ckpts, adopt_parts=True)], self.console)
         return self.read_results()
 
@@ -293,14 +327,14 @@ class Pipeline:
         from .evaluation import read_warmups
 
         rows = self.read_results()
-        summary = summarise(rows, self.recipe, read_warmups(self.run_dir))
+        summary = summarise(rows, self.recipe, read_warmups(self.run_dir), self.failed_tasks())
         write_json(self.run_dir / "results.json", summary)
         write_report(self.run_dir, self.recipe, summary)
         return summary
 
 
-def summarise(rows: list[dict[str, Any]], recipe: Recipe,
-              warmups: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+def summarise(rows: list[dict[str, Any]], recipe: Recipe, warmups: list[dict[str, Any]] | None = None,
+              failed: dict[str, str] | None = None) -> dict[str, Any]:
     """Success mean and std over runs, per task, failure counts by category, and the seconds
     of the episodes and of the simulator warm-ups (kept apart)."""
     tasks: dict[str, Any] = {}
@@ -322,18 +356,18 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe,
         tasks[name] = {"episodes": len(mine), "runs": len(per_run), "success_per_run": per_run,
                        "success_mean": mean, "success_std": std, "failures": failures,
                        "episode_seconds_median": seconds[len(seconds) // 2] if seconds else None,
-                       "warmup_seconds": warm}
+                       "warmup_seconds": warm, **({"failed": failed[name]} if name in (failed or {}) else {})}
     return {"recipe": recipe.name, "tasks": tasks}
 
 
-def checkpoints_in(root: Path, recipe: Recipe) -> dict[str, Path]:
+def checkpoints_in(root: Path, recipe: Recipe, skip: set[str] = frozenset()) -> dict[str, Path]:
     """Per-task checkpoints from a run folder, its checkpoints/ folder, or one task's folder,
     each checked against the recipe (trained on that task, with its model settings)."""
     from .checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
 
     tasks = recipe.model.tasks
     out: dict[str, Path] = {}
-    for task in tasks:
+    for task in [t for t in tasks if t not in skip]:
         for base in (root / "checkpoints" / task, root / task):
             if (base / MARKER).is_file():
                 check_checkpoint(base, recipe, task)

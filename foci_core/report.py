@@ -42,6 +42,8 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
     lines.append("|---|---|---|---|")
     for name, t in summary["tasks"].items():
         failures = ", ".join(f"{k}: {v}" for k, v in sorted(t["failures"].items())) or "none"
+        if t.get("failed"):  # the task stopped before its episodes; the others went on
+            failures = f"task failed in {t['failed']}"
         lines.append(f"| {name} | {_fmt(t['success_mean'], t['success_std'])} | {t['episodes']} | {failures} |")
     warm = [w for t in summary["tasks"].values() for w in t.get("warmup_seconds") or []]
     if warm:

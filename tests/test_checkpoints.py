@@ -151,3 +151,21 @@ def test_foci_eval_refuses_before_writing_anything(tmp_path, registry, change, e
     assert result.exit_code == 2, result.output
     assert result.stderr.count("\n") == 1 and expected in result.stderr
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
+
+
+def test_one_task_failing_does_not_stop_the_others(tmp_path, registry):
+    """A task whose stage fails is reported with its reason; the other tasks go on."""
+    from foci_core.pipeline import FAILED_FILE, summarise
+
+    recipe = build_recipe(dict(RECIPE, tasks=["toy-stack", "toy-other"]), "<test>", registry=registry)
+    run = tmp_path / "run"
+    demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)]
+    write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})  # none of toy-other
+    pipeline = Pipeline(recipe, run, console=Console(quiet=True), registry=registry)
+    pipeline.run(["train"])
+    assert (run / "checkpoints" / "toy-stack" / MARKER).is_file()
+    failed = json.loads((run / FAILED_FILE).read_text())
+    assert list(failed) == ["toy-other"] and failed["toy-other"].startswith("train: no demos for task 'toy-other'")
+    assert [t.name for t in pipeline.tasks()] == ["toy-stack"]
+    summary = summarise([], recipe, failed=pipeline.failed_tasks())
+    assert summary["tasks"]["toy-other"]["failed"].startswith("train:") and "failed" not in summary["tasks"]["toy-stack"]
