@@ -142,9 +142,13 @@ class Pipeline:
         the table with its reason) and the other tasks go on."""
         try:
             yield
+        except MissingStageError:
+            raise  # an earlier stage was not run: the user's order, not this task's fault
         except FociError as exc:
             failed = {**self.failed_tasks(), task.name: f"{stage}: {exc}"}
             write_json(self.run_dir / FAILED_FILE, failed)
+            if not self.tasks():  # nothing left to go on with: the run itself failed
+                raise FociError(f"every task failed; {task.name} in the {stage} stage: {exc}") from exc
             self._say(f"task {task.name} failed in the {stage} stage, the others go on: {exc}", "red")
 
     def demo_file(self, task: TaskSpec) -> Path:

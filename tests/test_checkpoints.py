@@ -160,12 +160,13 @@ def test_one_task_failing_does_not_stop_the_others(tmp_path, registry):
     recipe = build_recipe(dict(RECIPE, tasks=["toy-stack", "toy-other"]), "<test>", registry=registry)
     run = tmp_path / "run"
     demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)]
-    write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})  # none of toy-other
+    write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})
+    (run / "demos" / "toy-other.h5").write_bytes(b"not an HDF5 file")  # a broken demo file fails one task
     pipeline = Pipeline(recipe, run, console=Console(quiet=True), registry=registry)
     pipeline.run(["train"])
     assert (run / "checkpoints" / "toy-stack" / MARKER).is_file()
     failed = json.loads((run / FAILED_FILE).read_text())
-    assert list(failed) == ["toy-other"] and failed["toy-other"].startswith("train: no demos for task 'toy-other'")
+    assert list(failed) == ["toy-other"] and failed["toy-other"].startswith("train: ")
     assert [t.name for t in pipeline.tasks()] == ["toy-stack"]
     summary = summarise([], recipe, failed=pipeline.failed_tasks())
     assert summary["tasks"]["toy-other"]["failed"].startswith("train:") and "failed" not in summary["tasks"]["toy-stack"]
