@@ -1,7 +1,8 @@
 """The typer app class every command module uses: every user mistake becomes one line on stderr
 and exit code 2, whether the command's code found it (FociError), the operating system refused
 a file (OSError), or the command line itself is wrong (click's usage errors). `FOCI_DEBUG=1`
-shows the traceback behind any of them."""
+shows the traceback behind any of them. Anything else a plugin's code raises is named as that
+plugin's fault in one line (exit code 1)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ try:  # typer vendors click (typer._click) since 0.24; before, it raised click's
 except ImportError:  # pragma: no cover
     from click import exceptions as click_errors
 
-from foci_core.errors import FociError
+from foci_core.errors import FociError, PluginFault
 
 from .console import fail
 
@@ -28,6 +29,20 @@ NOT_RESUMABLE = "interrupted; nothing was left half-written"
 
 def debugging() -> bool:
     return os.environ.get("FOCI_DEBUG", "").strip() not in ("", "0")
+
+
+def _plugin_fault(exc: BaseException) -> None:
+    """A plugin's code raised: one line naming the part and its distribution (the traceback
+    under --debug / FOCI_DEBUG=1); an error outside any plugin is Foci's own and keeps it."""
+    from foci_core import registry as registry_module
+
+    loaded = registry_module._CACHED
+    who = loaded.blame(exc) if loaded is not None else None
+    if who is None or debugging():
+        raise exc
+    text = str(exc).strip().splitlines()
+    fail(f"{who} failed: {type(exc).__name__}{': ' + text[0] if text else ''}; a fault of that plugin, "
+         f"not of your input ({registry_module.DEBUG_HINT})", 1)
 
 
 def os_error_line(exc: OSError) -> str:
@@ -42,6 +57,11 @@ def _user_errors(func: Callable, interrupted: str) -> Callable:
     def wrapper(*args: Any, **kwargs: Any):
         try:
             return func(*args, **kwargs)
+        except PluginFault as exc:
+            if debugging():
+                raise
+            fail(f"{exc}; a fault of that plugin, not of your input (--debug or FOCI_DEBUG=1 shows the "
+                 "traceback)", exc.exit_code)
         except FociError as exc:
             if debugging():
                 raise
@@ -52,6 +72,8 @@ def _user_errors(func: Callable, interrupted: str) -> Callable:
             fail(os_error_line(exc))
         except KeyboardInterrupt:
             fail(interrupted, 130)
+        except Exception as exc:  # noqa: BLE001 (a plugin's bug, or Foci's)
+            _plugin_fault(exc)
 
     return wrapper
 

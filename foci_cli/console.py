@@ -58,6 +58,11 @@ def one_line(message: str) -> str:
     return "; ".join(parts) if parts else "unknown error"
 
 
+def warn(message: str) -> None:
+    """One line to stderr; the command goes on."""
+    err_console.print(line(styled("warning:", "yellow"), " ", one_line(message)), highlight=False, soft_wrap=True)
+
+
 def fail(message: str, code: int = 2) -> None:
     """Print one line to stderr and exit; for user mistakes, never a traceback."""
     err_console.print(line(styled("error:", "bold red"), " ", one_line(message)), highlight=False,

@@ -1,20 +1,26 @@
-"""Checks of the machine for `foci doctor`: each dependency, its version, and the fix if missing."""
+"""Checks of the machine for `foci doctor`: each dependency, its version, and the fix if missing.
+
+Core checks what core needs (Python, its own libraries); every plugin adds the checks of what its
+parts need through the `foci_doctor_checks` hook, and a plugin that failed to load is a failed
+check of its own. Core holds no list of plugin libraries.
+"""
 
 from __future__ import annotations
 
 import importlib
-import json
-import os
 import platform
-import subprocess
 import sys
 import warnings
 from dataclasses import dataclass
 from importlib import metadata
+from typing import TYPE_CHECKING, Iterable
 
-from .vulkan import configure_vulkan
+if TYPE_CHECKING:
+    from .registry import Registry
 
 INSTALL_FIX = "run `bash scripts/install.sh` from the Foci checkout (installs into .venv)"
+# What foci_core itself imports (pyproject's required dependencies).
+CORE_LIBRARIES = ("numpy", "scipy", "pydantic", "pyyaml", "pluggy", "typer", "rich", "matplotlib", "h5py")
 
 
 @dataclass
@@ -23,60 +29,55 @@ class Check:
     ok: bool
     detail: str
     fix: str = ""
+    source: str = "foci"  # who asked for the check: "foci" (core) or a plugin's name
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "ok": self.ok, "detail": self.detail, "fix": self.fix}
+        return {"name": self.name, "ok": self.ok, "detail": self.detail, "fix": self.fix, "source": self.source}
 
 
-def _package(label: str, module: str, dist: str, fix: str = INSTALL_FIX) -> Check:
+def package_check(label: str, module: str, dist: str, fix: str = INSTALL_FIX) -> Check:
+    """Whether `module` imports; its distribution's version if it does."""
     try:
-        with warnings.catch_warnings():  # SAPIEN warns when it uses its own Vulkan loader
+        with warnings.catch_warnings():  # e.g. SAPIEN warns when it uses its own Vulkan loader
             warnings.simplefilter("ignore")
             importlib.import_module(module)
         return Check(label, True, metadata.version(dist))
-    except Exception as exc:  # any import failure is what the user needs to see
+    except Exception as exc:  # noqa: BLE001 (any import failure is what the user needs to see)
         return Check(label, False, f"cannot import {module}: {exc}".splitlines()[0], fix)
 
 
-_RENDER_PROBE = """
-import json, sapien.render as r
-s = r.get_device_summary()
-names = [l.split(':', 1)[1].strip() for l in s.splitlines() if l.startswith(('GPU:', 'CPU:'))]
-print(json.dumps(names))
-"""
-
-
-def render_device_check(timeout: float = 120.0) -> Check:
-    """Ask SAPIEN for its render devices in a child process (a broken driver can abort it)."""
-    driver = configure_vulkan()
-    fix = ("no Vulkan driver: run `bash scripts/install.sh` (installs SwiftShader into .venv) or "
-           "install your GPU's Vulkan driver")
-    try:
-        proc = subprocess.run([sys.executable, "-W", "ignore", "-c", _RENDER_PROBE], capture_output=True, text=True,
-                              timeout=timeout, env=dict(os.environ))
-    except subprocess.TimeoutExpired:
-        return Check("render device", False, f"SAPIEN did not answer in {timeout:.0f} s", fix)
-    names: list[str] = []
-    if proc.returncode == 0:
+def versions_of(names: Iterable[str]) -> dict[str, str | None]:
+    """Installed version of each distribution (None: not installed)."""
+    out: dict[str, str | None] = {}
+    for name in names:
         try:
-            names = json.loads(proc.stdout.strip().splitlines()[-1])
-        except (ValueError, IndexError):
-            names = []
-    if not names:
-        return Check("render device", False, f"none found (driver: {driver})", fix)
-    return Check("render device", True, f"{', '.join(names)} (driver: {driver})")
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
 
 
-def run_checks(render: bool = True) -> list[Check]:
+def run_checks(probe_devices: bool = True, registry: "Registry | None" = None) -> list[Check]:
+    from .registry import get_registry
+
+    registry = registry or get_registry()
     checks = [Check("python", sys.version_info >= (3, 10), platform.python_version(),
                     "Foci needs Python 3.10 or newer")]
-    checks.append(_package("torch", "torch", "torch", "pip install torch==2.13.0 (the CPU wheel)"))
-    checks.append(_package("sapien", "sapien", "sapien"))
-    if render:
-        checks.append(render_device_check())
-    checks.append(_package("mani-skill", "mani_skill", "mani-skill"))
-    checks.append(_package("open3d", "open3d", "open3d"))
-    checks.append(_package("pinocchio", "pinocchio", "pin"))
-    checks.append(_package("fcl", "fcl", "python-fcl"))
-    checks.append(_package("ruptures", "ruptures", "ruptures"))
+    checks += [package_check(name, "yaml" if name == "pyyaml" else name, name) for name in
+               ("numpy", "pydantic", "pluggy", "pyyaml")]
+    for info, answer in registry.call_each("foci_doctor_checks", probe_devices=probe_devices):
+        answer = [] if answer is None else answer
+        if not isinstance(answer, (list, tuple)) or not all(isinstance(c, Check) for c in answer):
+            checks.append(Check(f"plugin {info.name}", False,
+                                f"its foci_doctor_checks returned {type(answer).__name__}, not a list of "
+                                "foci_core.doctor.Check", f"a fault of {info.distribution}: report it to its authors",
+                                source=info.name))
+            continue
+        for check in answer:
+            check.source = info.name
+            checks.append(check)
+    for info in registry.broken:  # includes plugins whose doctor hook itself raised
+        checks.append(Check(f"plugin {info.name}", False, info.error,
+                            f"reinstall {info.distribution}, or skip it with FOCI_PLUGINS=no:{info.name}",
+                            source=info.name))
     return checks

@@ -55,3 +55,13 @@ def validation_problem(exc: "ValidationError", accepted_keys: Iterable[str] | No
     elif given is not None and loc and str(loc[0]) in given:
         message += f" (got {given[str(loc[0])]!r})"
     return loc, message
+
+
+class PluginFault(FociError):
+    """A plugin's own code failed: a part raised, or returned something of the wrong type.
+
+    Not the user's mistake, so the exit code differs (1); the message names the part and its
+    distribution, and the CLI shows the traceback under `--debug` / `FOCI_DEBUG=1`.
+    """
+
+    exit_code = 1

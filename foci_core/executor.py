@@ -175,7 +175,7 @@ class EpisodeWorker:
 def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:
     from .report import episode_plot
 
-    record = sim.current_demo(task, job.seed) if hasattr(sim, "current_demo") else None
+    record = sim.current_demo(task, job.seed)
     if record is None:
         return None
     first = record.observations[min(record.observations)]

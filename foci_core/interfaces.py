@@ -44,12 +44,20 @@ from .types import (
 
 
 class Part(abc.ABC):
-    """Common base: keeps the validated config."""
+    """Common base: keeps the validated config.
+
+    Methods with a body here are optional capabilities with their defaults: a part overrides
+    them when it has the capability, and callers call them without probing (no `hasattr`).
+    """
 
     config_class: type[PartConfig] = PartConfig
 
     def __init__(self, config: PartConfig | None = None):
         self.config = config if config is not None else self.config_class()
+
+    def bind(self, parts: Any) -> None:
+        """Receive the recipe's other parts (`foci_core.pipeline.Parts`), once, right after the
+        pipeline built this part. Most parts need none; the default ignores them."""
 
     def begin_episode(self, seed: int) -> None:
         """Called before every evaluation episode with its seed. A part that keeps random state
@@ -120,6 +128,11 @@ class Simulator(Part):
     @abc.abstractmethod
     def expert_demo(self, task: TaskSpec, seed: int) -> Demo:
         """Run the task's scripted expert from a reset with `seed` and record a demo."""
+
+    def current_demo(self, task: TaskSpec, seed: int) -> Demo | None:
+        """The episode recorded since the last reset, as a demo (for plots and videos of
+        evaluation episodes); None where the simulator does not record one (the default)."""
+        return None
 
     def robot_description(self) -> dict[str, Path]:
         """Paths of the robot's URDF and SRDF, for kinematics and collision models."""
@@ -235,6 +248,10 @@ class MotionPlanner(Part):
               gripper_closed: bool = False) -> PlanResult:
         """A joint path through the TCP waypoints (Cartesian tracking), collision checked."""
 
+    def set_embodiment(self, embodiment: "Embodiment | None") -> None:
+        """The gripper mounted on the arm, whose geometry collision checks should use (after
+        `setup`). The default ignores it: the planner checks the robot model's own hand."""
+
 
 class Embodiment(Part):
     """A gripper: the offset between the canonical TCP and this gripper's TCP, and its geometry.
@@ -281,6 +298,11 @@ class Policy(Part):
     def bind(self, parts: Any) -> None:
         """Receive the recipe's other parts (`foci_core.pipeline.Parts`: `parts.segmenter`, ...)."""
         self.parts = parts
+
+    def is_checkpoint(self, folder: Path) -> bool:
+        """Whether `folder` holds what `load` takes, so that `foci eval --checkpoint FOLDER` can
+        name a policy's own folder; the checkpoint's layout is the policy's. Default: never."""
+        return False
 
     @abc.abstractmethod
     def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,

@@ -59,8 +59,7 @@ class Parts:
         if kind not in self._built:
             choice = self.recipe.parts[kind]
             part = self.registry.build(kind, choice.canonical, choice.config)
-            if hasattr(part, "bind"):
-                part.bind(self)
+            part.bind(self)
             self._built[kind] = part
         return self._built[kind]
 
@@ -88,13 +87,11 @@ class Parts:
         """Build every part (so none starts its random state mid-evaluation) and let each restart
         its per-episode state from `seed` (`foci_core.interfaces.Part.begin_episode`)."""
         for kind in PART_KINDS:
-            hook = getattr(self.get(kind), "begin_episode", None)
-            if hook is not None:
-                hook(seed)
+            self.get(kind).begin_episode(seed)
 
     def close(self) -> None:
         sim = self._built.get("simulator")
-        if sim is not None and hasattr(sim, "close"):
+        if sim is not None:
             sim.close()
 
 
@@ -365,8 +362,9 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe, warmups: list[dict[str
 
 
 def checkpoints_in(root: Path, recipe: Recipe, skip: set[str] = frozenset()) -> dict[str, Path]:
-    """Per-task checkpoints from a run folder, its checkpoints/ folder, or one task's folder,
-    each checked against the recipe (trained on that task, with its model settings)."""
+    """Per-task checkpoints from a run folder, its checkpoints/ folder, one task's folder, or
+    (one task) a folder the recipe's policy says holds its checkpoint (the layout is the
+    policy's), each checked against the recipe (trained on that task, with its model settings)."""
     from .checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
 
     tasks = recipe.model.tasks
@@ -379,12 +377,13 @@ def checkpoints_in(root: Path, recipe: Recipe, skip: set[str] = frozenset()) -> 
                 break
         else:
             if len(tasks) == 1 and ((root / MARKER).is_file() or (root / RECORD).is_file()
-                                    or (root / "policy.json").is_file()):
+                                    or Parts(recipe).policy.is_checkpoint(root)):
                 check_checkpoint(root, recipe, task)
                 out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
             else:
                 raise DataFileError(f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
-                                    f"{task}/DONE, {root}/{task}/DONE, or a policy folder with policy.json)")
+                                    f"{task}/DONE, {root}/{task}/DONE, or a checkpoint folder of the "
+                                    f"recipe's policy)")
     return out
 
 

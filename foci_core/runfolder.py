@@ -11,28 +11,28 @@ from __future__ import annotations
 import platform
 import sys
 from datetime import datetime, timezone
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from .doctor import CORE_LIBRARIES, versions_of
 from .files import check_output_folder, write_json_atomic, write_text_atomic
 from .recipe import Recipe
 
-LIBRARIES = ("numpy", "torch", "sapien", "mani-skill", "open3d", "pin", "python-fcl", "ruptures",
-             "pydantic", "pluggy")
-
 
 def library_versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {}
-    for name in LIBRARIES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
+    """Versions of core's libraries and of those each plugin says its parts use."""
+    from .registry import get_registry
+
+    out = versions_of(CORE_LIBRARIES)
+    for _, answer in get_registry().call_each("foci_run_versions"):
+        if isinstance(answer, dict):  # anything else is ignored: a record must not stop a run
+            out.update({str(k): (None if v is None else str(v)) for k, v in answer.items()})
     return out
 
 
 def versions_record(recipe: Recipe) -> dict[str, Any]:
+    """What made a run: Foci, Python, the libraries (core's, and those each plugin names through
+    `foci_run_versions`) and each part's plugin distribution and version."""
     from . import __version__
 
     return {

@@ -34,9 +34,15 @@ def test_each_hook_registers_its_kind(kind, monkeypatch):
         assert all(not registry.plugins[k] for k in PART_KINDS if k != kind)
 
 
+CONTRIBUTION_HOOKS = {"foci_register_commands", "foci_doctor_checks", "foci_run_versions"}
+
+
+def _hookspec_names():
+    return {n for n in dir(hookspecs) if n.startswith("foci_") and callable(getattr(hookspecs, n))}
+
+
 def test_hookspecs_match_kinds():
-    specs = {n for n in dir(hookspecs) if n.startswith("foci_register_")}
-    assert specs == {f"foci_register_{s}" for s in KINDS.values()}
+    assert _hookspec_names() == {f"foci_register_{s}" for s in KINDS.values()} | CONTRIBUTION_HOOKS
 
 
 def test_aliases_with_presets(toy_registry):
@@ -155,13 +161,139 @@ def test_config_base_forbids_extra():
         C(b=2)
 
 
-def test_every_hook_is_documented_and_tested():
-    """Like llm's check: each hookspec is in the plugin guide and exercised by a test here."""
+def test_every_hook_is_documented_with_its_signature_and_tested():
+    """As datasette checks its plugin hooks: each hookspec appears in the plugin guide with its
+    exact signature, and the toy plugin implements it (so a test here calls it)."""
+    import inspect
+    import re
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     guide = (root / "docs" / "plugins.md").read_text()
     toy = (root / "tests" / "toy_plugins.py").read_text()
-    for name in (n for n in dir(hookspecs) if n.startswith("foci_register_")):
-        assert f"`{name}`" in guide, f"{name} missing from docs/plugins.md"
+    documented = dict(re.findall(r"`(foci_\w+)\(([^`]*)\)`", guide))
+    for name in _hookspec_names():
+        params = ", ".join(inspect.signature(getattr(hookspecs, name)).parameters)
+        assert name in documented, f"{name} missing from docs/plugins.md"
+        assert documented[name] == params, f"docs/plugins.md gives {name}({documented[name]}), the hook is {name}({params})"
         assert f"def {name}(" in toy, f"{name} has no toy implementation under test"
+    assert set(documented) <= _hookspec_names(), "docs/plugins.md documents hooks that do not exist"
+
+
+# ------------------------------------------------------------------ pluggy: order, blocking, tracing
+
+def test_contribution_hooks_are_called_through_pluggy(toy_registry):
+    results = toy_registry.call_each("foci_run_versions")
+    assert [(info.name, r) for info, r in results] == [("tests.toy_plugins", {"toy-lib": "1.0"})]
+    (info, checks), = toy_registry.call_each("foci_doctor_checks", probe_devices=False)
+    assert checks[0].detail == "not probed"
+
+
+def test_call_order_and_tryfirst_come_from_pluggy(monkeypatch):
+    monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
+
+    class First:
+        @hookimpl
+        def foci_run_versions(self):
+            return {"who": "first"}
+
+    class Second:
+        @hookimpl
+        def foci_run_versions(self):
+            return {"who": "second"}
+
+    class Early:
+        @hookimpl(trylast=True)
+        def foci_run_versions(self):
+            return {"who": "trylast"}
+
+    registry = load_registry(extra_plugins=[First(), Second(), Early()])
+    # first-registered first (pluggy calls last-registered first); trylast moves as pluggy moves it
+    assert [r["who"] for _, r in registry.call_each("foci_run_versions")] == ["trylast", "first", "second"]
+
+
+def test_foci_plugins_blocks_by_name_and_blocked_plugins_are_not_imported(monkeypatch):
+    monkeypatch.setenv("FOCI_PLUGINS", "no:segmentation")
+    registry = load_registry()
+    assert registry.sources["segmentation"].status == "blocked"
+    assert registry.manager.is_blocked("segmentation")
+    assert "pelt" not in registry.plugins["segmenter"] and "gt" in registry.plugins["pose_estimator"]
+    monkeypatch.setenv("FOCI_PLUGINS", "perception,segmentation,no:segmentation")
+    registry = load_registry()
+    assert [i.name for i in registry.sources.values() if i.status == "loaded"] == ["perception"]
+
+
+def test_trace_names_each_hook_and_who_answers(monkeypatch, capsys):
+    monkeypatch.setenv("FOCI_PLUGINS", "segmentation")
+    monkeypatch.setenv("FOCI_TRACE_PLUGINS", "1")
+    load_registry()
+    err = capsys.readouterr().err
+    assert "[foci plugins] foci_register_segmenter(register) -> segmentation" in err
+
+
+# ------------------------------------------------------------------ a plugin's faults are its own
+
+def test_a_hook_that_raises_sets_only_that_plugin_aside(monkeypatch):
+    monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
+    registry = load_registry(extra_plugins=[toy_plugins])
+
+    class Boom:
+        @staticmethod
+        @hookimpl
+        def foci_register_segmenter(register):
+            register("half-done", toy_plugins.WindowSegmenter)
+
+        @staticmethod
+        @hookimpl
+        def foci_register_planner(register):
+            raise RuntimeError("no planner today")
+
+    from foci_core.registry import PluginInfo
+
+    registry._load_isolated(Boom, PluginInfo("boom", "foci-boom", "0.3", Boom.__module__))
+    (broken,) = registry.broken
+    assert broken.name == "boom" and broken.status == "broken"
+    assert "plugin 'boom' from foci-boom 0.3 failed in foci_register_planner: RuntimeError: no planner today" \
+        in broken.error
+    assert "half-done" not in registry.plugins["segmenter"]  # what it registered before is forgotten
+    assert "window" in registry.plugins["segmenter"]  # the others keep theirs
+    assert not registry.manager.has_plugin("boom")
+
+
+def test_a_part_built_as_the_wrong_type_is_its_plugins_fault(toy_registry):
+    from foci_core.errors import PluginFault
+
+    with pytest.raises(PluginFault, match=r"policy 'toy-policy' \(plugin 'tests.toy_plugins' from \(local\)\) "
+                                          r"built a _Unbuildable, not a foci_core.interfaces.Policy"):
+        toy_registry.build("policy", "toy-policy")
+
+
+def test_a_factory_that_raises_is_its_plugins_fault(monkeypatch):
+    from foci_core.errors import PluginFault
+
+    monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
+
+    def explode(config):
+        raise ZeroDivisionError("division by zero")
+
+    class Fragile:
+        @staticmethod
+        @hookimpl
+        def foci_register_segmenter(register):
+            register("fragile", explode, config=toy_plugins.WindowConfig)
+
+    registry = load_registry(extra_plugins=[Fragile])
+    with pytest.raises(PluginFault, match=r"segmenter 'fragile' .* failed to build: ZeroDivisionError"):
+        registry.build("segmenter", "fragile")
+
+
+def test_blame_finds_the_part_whose_code_raised(toy_registry):
+    segmenter = toy_registry.build("segmenter", "window")
+    try:
+        segmenter.segment(None, None)  # demo None: its own code raises
+    except AttributeError as exc:
+        assert toy_registry.blame(exc).startswith("segmenter 'window' (plugin 'tests.toy_plugins'")
+    try:
+        {}["missing"]
+    except KeyError as exc:
+        assert toy_registry.blame(exc) is None  # no plugin code ran: Foci's own fault

@@ -197,7 +197,10 @@ def test_fixed_is_cut_at_the_previous_subtask_end(demos_and_truth):
 
 def test_bad_parameters_are_one_line_errors(segmentation_registry, monkeypatch):
     from foci_core import registry
-    from foci_segmentation.cli_support import build_segmenter
+    from foci_core.inputs import build_part
+
+    def build_segmenter(name, settings=()):
+        return build_part("segmenter", name, settings)
 
     monkeypatch.setattr(registry, "_CACHED", segmentation_registry)
     with pytest.raises(PluginError, match="parameter penalty.*got -1"):
@@ -310,12 +313,12 @@ def test_penalty_calibration(demos_and_truth):
     betas = (0.0, 0.3, 0.6)
     result = calibrate([(TASK, demos)], betas)
     sweep = result["tasks"][0]["sweep"]
-    assert [r["beta"] for r in sweep] == list(betas)
+    assert [r["value"] for r in sweep] == list(betas)
     assert min(r["score"] for r in sweep) == 0.0 and max(r["score"] for r in sweep) == 1.0
     assert sweep[0]["interval_frames"] < 5 < sweep[2]["interval_frames"]  # beta 0 cuts everywhere
-    assert result["best_beta"] > 0.0
+    assert result["best_value"] > 0.0
     literal = calibrate([(TASK, demos)], betas, length_term="compactness")
-    assert literal["best_beta"] == 0.0  # the degenerate optimum the default term avoids
+    assert literal["best_value"] == 0.0  # the degenerate optimum the default term avoids
 
 
 def test_segmentation_plot(tmp_path, demos_and_truth):

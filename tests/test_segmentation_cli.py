@@ -1,4 +1,4 @@
-"""`foci segment`, `foci analyze variance|intervals`, `foci calibrate penalty` on a demo file of
+"""`foci segment`, `foci analyze variance|intervals`, `foci calibrate penalty|sweep` on a demo file of
 synthetic demos (written with `foci_core.demofile`)."""
 
 from __future__ import annotations
@@ -97,8 +97,26 @@ def test_calibrate_penalty(cli, demo_file, tmp_path):
     result = cli("calibrate", "penalty", str(path), "--json", "--plot", str(png))
     assert result.exit_code == 0, result.output
     data = json.loads(result.output)
-    assert data["betas"] == [round(0.1 * i, 1) for i in range(11)]
-    assert data["best_beta"] in data["betas"] and data["best_beta"] > 0
+    assert data["parameter"] == "penalty" and data["segmenter"] == "pelt"
+    assert data["values"] == [round(0.1 * i, 1) for i in range(11)]
+    assert data["best_value"] in data["values"] and data["best_value"] > 0
     assert png.stat().st_size > 10_000
     bad = cli("calibrate", "penalty", str(path), "--length-term", "shortest")
     assert bad.exit_code == 2 and "completeness" in bad.output
+
+
+def test_calibrate_sweeps_any_segmenters_parameter(cli, demo_file):
+    path, _ = demo_file
+    result = cli("calibrate", "sweep", str(path), "--segmenter", "fixed", "--param", "frames",
+                 "--values", "5,20,40", "--json")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    assert data["values"] == [5, 20, 40] and data["best_value"] in (5, 20, 40)
+    rows = data["tasks"][0]["sweep"]
+    assert [round(r["interval_frames"]) for r in rows] == [5, 20, 40]
+    for args, words in [(("--segmenter", "fixed", "--param", "penalty", "--values", "1,2"), "has no such parameter"),
+                        (("--segmenter", "pelt", "--param", "penalty", "--values", "0.5"), "at least two values"),
+                        (("--segmenter", "pelt", "--param", "penalty", "--values", "a,b"), "give numbers"),
+                        (("--segmenter", "fixed", "--param", "frames", "--values", "0,5"), "parameter frames")]:
+        bad = cli("calibrate", "sweep", str(path), *args)
+        assert bad.exit_code == 2 and words in bad.output, (args, bad.output)

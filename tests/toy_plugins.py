@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from foci_core import hookimpl
+from foci_core import hookimpl, interfaces
 from foci_core.config import (EmbodimentConfig, GoalHeadConfig, PlannerConfig, PointCloudEncoderConfig,
                               PolicyConfig, PoseEstimatorConfig, SegmenterConfig, SimulatorConfig,
                               TextEncoderConfig)
@@ -21,11 +21,10 @@ class WindowConfig(SegmenterConfig):
     frames: int = Field(15, ge=1)
 
 
-class WindowSegmenter:
+class WindowSegmenter(interfaces.Segmenter):
     """Last N frames before each subtask end (toy)."""
 
-    def __init__(self, config: WindowConfig):
-        self.config = config
+    config_class = WindowConfig
 
     def segment(self, demo, task):
         out, prev = [], 0
@@ -40,11 +39,8 @@ class ToyEstimatorConfig(PoseEstimatorConfig):
     pass
 
 
-class ToyEstimator:
+class ToyEstimator(interfaces.PoseEstimator):
     """Privileged pose (toy)."""
-
-    def __init__(self, config):
-        self.config = config
 
     def estimate(self, observation, name, mesh=None):
         return PoseEstimate(observation.object_poses[name], 1.0)
@@ -58,11 +54,12 @@ class ToyTextConfig(TextEncoderConfig):
     dim: int = 8
 
 
-class ToyText:
+class ToyText(interfaces.TextEncoder):
     """Bag of character codes (toy)."""
 
-    def __init__(self, config):
-        self.config = config
+    @property
+    def dim(self) -> int:
+        return self.config.dim
 
     def encode(self, texts):
         out = np.zeros((len(texts), self.config.dim), np.float32)
@@ -72,12 +69,12 @@ class ToyText:
         return out
 
 
-class ToyEmbodiment:
+class ToyEmbodiment(interfaces.Embodiment):
     """Identity gripper (toy)."""
 
-    def __init__(self, config):
-        self.config = config
-        self.tcp_offset = Pose()
+    @property
+    def tcp_offset(self) -> Pose:
+        return Pose()
 
 
 TOY_TASK = TaskSpec(
@@ -88,7 +85,7 @@ TOY_TASK = TaskSpec(
 
 
 class _Unbuildable:
-    """Registered only for listing tests."""
+    """Registered only for listing tests: building it is a plugin fault (not a Part)."""
 
     def __init__(self, config):
         self.config = config
@@ -158,3 +155,23 @@ TOY_RECIPE = {
     "embodiment": "toy-gripper",
     "policy": "toy-policy",
 }
+
+
+@hookimpl
+def foci_register_commands(app):
+    @app.command("toy-hello")
+    def toy_hello() -> None:
+        """Say hello (toy)."""
+        print("hello from the toy plugin")
+
+
+@hookimpl
+def foci_doctor_checks(probe_devices):
+    from foci_core.doctor import Check
+
+    return [Check("toy device", True, "probed" if probe_devices else "not probed")]
+
+
+@hookimpl
+def foci_run_versions():
+    return {"toy-lib": "1.0"}

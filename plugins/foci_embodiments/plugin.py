@@ -1,4 +1,4 @@
-"""Registers this package's parts with Foci (entry point `foci_embodiments` in the group `foci`).
+"""Registers this package's parts with Foci (entry point `embodiments` in the group `foci`).
 
 Only light modules (configs) are imported here; implementations load when a part is built.
 """

@@ -1,6 +1,7 @@
-"""Registers this package's parts with Foci (entry point `foci_maniskill` in the group `foci`).
+"""Registers this package's parts with Foci (entry point `maniskill` in the group `foci`).
 
-Only light modules (configs, task data) are imported here; the simulator loads SAPIEN when built.
+Only light modules (configs, task definitions) are imported here; the simulator loads SAPIEN when
+built.
 """
 
 from foci_core import hookimpl
@@ -19,3 +20,17 @@ def foci_register_simulator(register):
 def foci_register_task(register):
     for spec in TASKS:
         register(spec, simulator="maniskill")
+
+
+@hookimpl
+def foci_doctor_checks(probe_devices):
+    from .doctor import checks
+
+    return checks(probe_devices)
+
+
+@hookimpl
+def foci_run_versions():
+    from foci_core.doctor import versions_of
+
+    return versions_of(["sapien", "mani-skill", "gymnasium"])

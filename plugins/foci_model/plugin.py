@@ -42,3 +42,17 @@ def foci_register_goal_head(register):
              summary="two-stage: GMM over the goal pose (NLL), then a goal-conditioned decoder (L1)")
     register("one-stage", "foci_model.heads:OneStageGoalHead", config=OneStageHeadConfig,
              summary="one-stage ablation: all n relative poses regressed directly (L1)")
+
+
+@hookimpl
+def foci_doctor_checks(probe_devices):
+    from foci_core.doctor import package_check
+
+    return [package_check("torch", "torch", "torch", "pip install torch==2.13.0 (the CPU wheel)")]
+
+
+@hookimpl
+def foci_run_versions():
+    from foci_core.doctor import versions_of
+
+    return versions_of(["torch"])

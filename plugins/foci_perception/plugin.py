@@ -1,4 +1,4 @@
-"""Registers this package's parts with Foci (entry point `foci_perception` in the group `foci`).
+"""Registers this package's parts with Foci (entry point `perception` in the group `foci`).
 
 Only light modules (configs) are imported here; implementations load when a part is built.
 """
@@ -19,3 +19,17 @@ def foci_register_pose_estimator(register):
              aliases={f"noisy-{level}": {"translation": t, "rotation_deg": r}
                       for level, (t, r) in NOISE_LEVELS.items()},
              summary="Another estimator's poses plus seeded uniform noise per axis (mild/medium/hard)")
+
+
+@hookimpl
+def foci_doctor_checks(probe_devices):
+    from foci_core.doctor import package_check
+
+    return [package_check("open3d", "open3d", "open3d")]
+
+
+@hookimpl
+def foci_run_versions():
+    from foci_core.doctor import versions_of
+
+    return versions_of(["open3d"])

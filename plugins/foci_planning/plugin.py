@@ -1,4 +1,4 @@
-"""Registers this package's parts with Foci (entry point `foci_planning` in the group `foci`).
+"""Registers this package's parts with Foci (entry point `planning` in the group `foci`).
 
 Only light modules (configs) are imported here; implementations load when a part is built.
 """
@@ -15,3 +15,18 @@ def foci_register_planner(register):
              summary="RRT-Connect with python-fcl collision checks, shortcuts, TOPP-RA timing")
     register("straight", "foci_planning.planners:StraightPlanner", config=StraightConfig,
              summary="joint-space line to an IK solution, no collision checking (baseline)")
+
+
+@hookimpl
+def foci_doctor_checks(probe_devices):
+    from foci_core.doctor import package_check
+
+    return [package_check("pinocchio", "pinocchio", "pin"), package_check("fcl", "fcl", "python-fcl"),
+            package_check("toppra", "toppra", "toppra")]
+
+
+@hookimpl
+def foci_run_versions():
+    from foci_core.doctor import versions_of
+
+    return versions_of(["pin", "python-fcl", "toppra"])

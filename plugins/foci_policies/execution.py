@@ -77,8 +77,7 @@ class Executor:
         key = (repr(robot), tuple(np.round(base.matrix, 6).ravel()))
         if key != self._ready_for:
             self.planner.setup(robot, self.sim.dt, base_pose=base)
-            if hasattr(self.planner, "set_embodiment"):
-                self.planner.set_embodiment(self.embodiment)
+            self.planner.set_embodiment(self.embodiment)
             self._ready_for = key
 
     def canonical_tcp(self) -> Pose:

@@ -120,6 +120,9 @@ class FociPolicy(Policy):
         pushes = {i: PushGoal.mean([goals[i] for _, goals in cut]) for i in cut[0][1]}
         return self._builder(simulator, task, demos[0].seed).for_demos([d for d, _ in cut], task), pushes
 
+    def is_checkpoint(self, folder: Path) -> bool:
+        return (Path(folder) / MANIFEST).is_file()
+
     def load(self, checkpoint: Path) -> None:
         from foci_model.inference import load
 

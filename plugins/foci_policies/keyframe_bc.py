@@ -148,6 +148,9 @@ class KeyframeBCPolicy(Policy):
         moved_keys = (motion @ Pose.from_vector9(keys)).vector9()
         return points @ motion.rotation.T + motion.translation, moved_keys
 
+    def is_checkpoint(self, folder: Path) -> bool:
+        return (Path(folder) / WEIGHTS).is_file()
+
     def load(self, checkpoint: Path) -> None:
         import torch
 

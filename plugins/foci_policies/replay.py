@@ -88,6 +88,9 @@ class ReplayPolicy(Policy):
                                                          "demo_seed": demo.seed}, indent=2) + "\n")
         return out_dir
 
+    def is_checkpoint(self, folder: Path) -> bool:
+        return (Path(folder) / KEYFRAMES).is_file()
+
     def load(self, checkpoint: Path) -> None:
         path = Path(checkpoint) / KEYFRAMES
         if not path.is_file():

@@ -1,13 +1,13 @@
-"""Calibrating the PELT penalty beta once for all tasks (paper appendix, "Choice of Interaction
-Segment Parameter").
+"""Calibrating a segmenter parameter once for all tasks: the PELT penalty beta in the paper
+(appendix, "Choice of Interaction Segment Parameter"), or any numeric parameter of any segmenter.
 
-For each task and each beta of the sweep, the demos are segmented and three terms measured: the
-segments' cross-demo translation std and rotation std (mean over subtasks, see `spread`) and the
-normalised interval length (t_g - t_s over the subtask's window, mean over demos and subtasks).
-Per task, each term is min-max normalised over the sweep, the terms are summed and the sum is
-min-max normalised again to [0, 1]; the per-task scores are averaged over tasks and the beta
-with the lowest mean score wins (the smaller beta on ties). A term that is undefined for a task
-(rotation under a continuous symmetry) is left out of that task's sum.
+For each task and each value of the sweep (beta below), the demos are segmented and three terms
+measured: the segments' cross-demo translation std and rotation std (mean over subtasks, see
+`spread`) and the normalised interval length (t_g - t_s over the subtask's window, mean over
+demos and subtasks). Per task, each term is min-max normalised over the sweep, the terms are
+summed and the sum is min-max normalised again to [0, 1]; the per-task scores are averaged over
+tasks and the value with the lowest mean score wins (the first of the sweep on ties). A term
+that is undefined for a task (rotation under a continuous symmetry) is left out of that task's sum.
 
 The length term: the paper balances "interaction completeness against trajectory compactness".
 Both variance terms fall as beta falls (shorter segments), so a length term that also falls with
@@ -23,6 +23,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from foci_core.interfaces import Segmenter
 from foci_core.types import Demo, TaskSpec
 
 from .analysis import WAYPOINTS, segment_all, segment_spreads
@@ -44,19 +45,24 @@ def _normalise(values: Sequence[float | None]) -> np.ndarray | None:
 LENGTH_TERMS = ("completeness", "compactness")
 
 
-def sweep_task(demos: Sequence[Demo], task: TaskSpec, betas: Sequence[float], base: PeltConfig,
-               n: int = WAYPOINTS, length_term: str = "completeness",
-               progress: Callable[[], None] | None = None) -> dict[str, Any]:
+def pelt_penalty(base: PeltConfig | None = None) -> Callable[[float], Segmenter]:
+    """The segmenter at each value of a sweep: PELT with that penalty, other settings from `base`."""
+    base = base or PeltConfig()
+    return lambda beta: PeltSegmenter(base.model_copy(update={"penalty": float(beta)}))
+
+
+def sweep_task(demos: Sequence[Demo], task: TaskSpec, values: Sequence[float],
+               segmenter_at: Callable[[float], Segmenter], n: int = WAYPOINTS,
+               length_term: str = "completeness", progress: Callable[[], None] | None = None) -> dict[str, Any]:
     windows = [subtask_windows(d, task) for d in demos]
     rows = []
-    for beta in betas:
-        segmenter = PeltSegmenter(base.model_copy(update={"penalty": float(beta)}))
-        segments = segment_all(demos, task, segmenter)
+    for value in values:
+        segments = segment_all(demos, task, segmenter_at(value))
         spreads = segment_spreads(demos, task, segments, n)
         rot = [s.rotation_deg for s in spreads if s.rotation_deg is not None]
         frac = [seg.length / max(w.goal - w.start, 1)
                 for segs, ws in zip(segments, windows) for seg, w in zip(segs, ws)]
-        rows.append({"beta": float(beta),
+        rows.append({"value": value,
                      "translation_cm": float(np.mean([s.translation_cm for s in spreads])),
                      "rotation_deg": float(np.mean(rot)) if rot else None,
                      "interval_fraction": float(np.mean(frac)),
@@ -73,15 +79,17 @@ def sweep_task(demos: Sequence[Demo], task: TaskSpec, betas: Sequence[float], ba
     return {"task": task.name, "demos": len(demos), "sweep": rows}
 
 
-def calibrate(groups: Sequence[tuple[TaskSpec, Sequence[Demo]]], betas: Sequence[float] = DEFAULT_BETAS,
-              base: PeltConfig | None = None, n: int = WAYPOINTS,
-              length_term: str = "completeness",
-              progress: Callable[[], None] | None = None) -> dict[str, Any]:
+def calibrate(groups: Sequence[tuple[TaskSpec, Sequence[Demo]]], values: Sequence[float] = DEFAULT_BETAS,
+              segmenter_at: Callable[[float], Segmenter] | None = None, n: int = WAYPOINTS,
+              length_term: str = "completeness", progress: Callable[[], None] | None = None,
+              parameter: str = "penalty") -> dict[str, Any]:
+    """Sweep `parameter` over `values` (in the given order: ties go to the first), with
+    `segmenter_at(value)` the segmenter at each value (default: PELT's penalty)."""
     if length_term not in LENGTH_TERMS:
         raise ValueError(f"length_term must be one of {LENGTH_TERMS}, got {length_term!r}")
-    base = base or PeltConfig()
-    tasks = [sweep_task(demos, task, betas, base, n, length_term, progress) for task, demos in groups]
+    segmenter_at = segmenter_at or pelt_penalty()
+    tasks = [sweep_task(demos, task, values, segmenter_at, n, length_term, progress) for task, demos in groups]
     mean = np.mean([[r["score"] for r in t["sweep"]] for t in tasks], axis=0)
-    best = int(np.argmin(mean))  # argmin returns the first (smallest beta) of equal minima
-    return {"betas": [float(b) for b in betas], "length_term": length_term, "mean_score": [round(float(m), 4) for m in mean],
-            "best_beta": float(betas[best]), "tasks": tasks}
+    best = int(np.argmin(mean))  # argmin returns the first of equal minima
+    return {"parameter": parameter, "values": list(values), "length_term": length_term,
+            "mean_score": [round(float(m), 4) for m in mean], "best_value": values[best], "tasks": tasks}

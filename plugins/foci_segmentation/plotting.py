@@ -57,7 +57,7 @@ def plot_segmentation(demo: Demo, task: TaskSpec, segments: Sequence[Interaction
 
 def plot_calibration(result: dict[str, Any], path: Path) -> Path:
     plt = _pyplot()
-    betas = result["betas"]
+    values, parameter = result["values"], result["parameter"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     panels = [("translation_cm", "(a) segment translation std (cm)"),
               ("rotation_deg", "(b) segment rotation std (deg)"),
@@ -66,15 +66,15 @@ def plot_calibration(result: dict[str, Any], path: Path) -> Path:
         for t in result["tasks"]:
             ys = [r[key] for r in t["sweep"]]
             if all(y is not None for y in ys):
-                ax.plot(betas, ys, marker="o", ms=3, lw=1, label=t["task"])
+                ax.plot(values, ys, marker="o", ms=3, lw=1, label=t["task"])
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel("penalty β")
-    axes[2].plot(betas, result["mean_score"], color="k", lw=2, marker="s", ms=4, label="mean score")
+        ax.set_xlabel(parameter)
+    axes[2].plot(values, result["mean_score"], color="k", lw=2, marker="s", ms=4, label="mean score")
     for ax in axes:
-        ax.axvline(result["best_beta"], color="r", ls="--", lw=1)
+        ax.axvline(result["best_value"], color="r", ls="--", lw=1)
     axes[2].legend(fontsize=7)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"penalty calibration: best β = {result['best_beta']}", fontsize=11)
+    fig.suptitle(f"{parameter} calibration: best {parameter} = {result['best_value']}", fontsize=11)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
-"""Registers this package's parts with Foci (entry point `foci_segmentation` in the group `foci`).
+"""Registers this package's parts with Foci (entry point `segmentation` in the group `foci`).
 
-Only light modules (configs) are imported here; implementations load when a part is built.
+Only light modules (configs) are imported here; implementations load when a part is built, and
+the commands module (typer only) when the CLI starts.
 """
 
 from foci_core import hookimpl
@@ -20,3 +21,24 @@ def foci_register_segmenter(register):
              summary="The last N frames before each subtask's end")
     register("none", f"{_SEGMENTERS}:WholeSubtaskSegmenter", config=WholeSubtaskConfig,
              summary="No segmentation: the whole subtask, from the previous subtask's end")
+
+
+@hookimpl
+def foci_register_commands(app):
+    from .commands import attach
+
+    attach(app)
+
+
+@hookimpl
+def foci_doctor_checks(probe_devices):
+    from foci_core.doctor import package_check
+
+    return [package_check("ruptures", "ruptures", "ruptures")]
+
+
+@hookimpl
+def foci_run_versions():
+    from foci_core.doctor import versions_of
+
+    return versions_of(["ruptures"])
