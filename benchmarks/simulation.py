@@ -31,15 +31,16 @@ def main() -> None:
     args = parser.parse_args()
     scale = [float(v) for v in args.object_scale.split(",")]
 
+    from foci_core.registry import get_registry
     from foci_maniskill.config import ManiSkillConfig
-    from foci_maniskill.experts import EXPERTS
     from foci_maniskill.simulator import ManiSkillSimulator
-    from foci_maniskill.tasks import RUNTIMES
 
-    names = [t for t in args.tasks.split(",") if t] or list(EXPERTS)
+    registry = get_registry()
+    names = [t for t in args.tasks.split(",") if t] or sorted(n for n, e in registry.tasks.items()
+                                                             if e.simulator == "maniskill")
     sim = ManiSkillSimulator(ManiSkillConfig(perturbations={"object_scale": scale[0] if len(scale) == 1 else scale}))
     t0 = time.perf_counter()
-    sim.reset(RUNTIMES[names[0]].spec, 0)
+    sim.reset(registry.task(names[0]).spec, 0)
     warmup = time.perf_counter() - t0
 
     frame_times = []
@@ -58,7 +59,7 @@ def main() -> None:
 
     rows = []
     for name in names:
-        spec = RUNTIMES[name].spec
+        spec = registry.task(name).spec
         seconds, ok, failures = [], 0, []
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             t = time.perf_counter()

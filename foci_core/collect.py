@@ -169,19 +169,16 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
 
 
 def file_info(task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], dict[str, str]]:
-    """(env_info, versions) for `write_demos`, from what the simulator put into the demos' meta."""
+    """(env_info, versions) for `write_demos`, from what the simulator put into the demos' meta:
+    the env they ran in, what it was made with (`make_kwargs`), and the per-episode `env_kwargs`
+    where every demo shares them (each demo keeps its own)."""
     meta = demos[0].meta if demos else {}
     versions = {k: str(meta.get(k, "")) for k in ("mani_skill", "sapien")}
-    control_mode = meta.get("control_mode", "")
-    # the env the demos ran in (a scaled variant under the object-scale perturbation) and its
-    # kwargs, where every demo shares them (each demo's meta keeps its own)
     kwargs = [d.meta.get("env_kwargs", {}) for d in demos]
     shared = {k: v for k, v in (kwargs[0] if kwargs else {}).items() if all(kw.get(k) == v for kw in kwargs)}
     env_info = {"env_id": meta.get("env_id", task.env_id), "task": task.name, "robot": task.robot,
-                "control_mode": control_mode, "max_episode_steps": 100_000,
-                "env_kwargs": {"obs_mode": "none", "reward_mode": "none", "control_mode": control_mode,
-                               "sim_backend": "physx_cpu",
-                               "robot_uids": meta.get("robot_uid", ""), **shared}}
+                "control_mode": meta.get("control_mode", ""), "max_episode_steps": meta.get("max_episode_steps", 0),
+                "env_kwargs": {**meta.get("make_kwargs", {}), **shared}}
     return env_info, versions
 
 

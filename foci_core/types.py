@@ -65,6 +65,10 @@ class TaskSpec:
     # Objects the camera sees that have no body (a goal marker drawn on the table): their place is
     # the centre of their points, they are never obstacles and have no mesh.
     markers: tuple[str, ...] = ()
+    # What the task's simulator needs to run it (for `maniskill`, a `foci_maniskill.ManiSkillTask`:
+    # where each object is in the env, the robot, the scripted expert). Core passes it on unread,
+    # so a task is one unit: registering it is all a simulator needs.
+    runtime: Any = field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -22,9 +22,9 @@ def sim():
 
 
 def _spec(name):
-    from foci_maniskill.tasks import RUNTIMES
+    from foci_core.registry import get_registry
 
-    return RUNTIMES[name].spec
+    return get_registry().task(name).spec
 
 
 def _articulation(env):

@@ -1,4 +1,6 @@
-"""A third-party plugin package appears after `pip install`, with no change to Foci."""
+"""A third-party plugin package appears after `pip install`, with no change to Foci: its segmenter
+is listed and selected, and its task (ManiSkill's PushCube-v1, with its own expert) runs through
+`foci run` end to end."""
 
 import importlib
 import json
@@ -8,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from foci_core.se3 import Pose
 from foci_core.types import Demo
@@ -61,3 +64,44 @@ def test_example_segmenter_segments_a_demo(installed_example, monkeypatch):
                 object_poses={}, subtask_ends=[20, 39], observations={}, success=True)
     segments = segmenter.segment(demo, TOY_TASK)
     assert [(s.t_start, s.t_goal) for s in segments] == [(10, 20), (30, 39)]
+
+
+def test_example_task_is_listed_with_its_distribution(installed_example):
+    import os
+
+    env = dict(os.environ, PYTHONPATH=str(installed_example))
+    tasks = json.loads(run_foci("tasks", "--json", env=env, check=True).stdout)["tasks"]
+    push = next(t for t in tasks if t["name"] == "push-cube")
+    assert push["distribution"] == "foci-plugin-example" and push["simulator"] == "maniskill"
+    assert push["env_id"] == "PushCube-v1" and [s["kind"] for s in push["subtasks"]] == ["GOI"]
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_foci_run_on_the_example_task_end_to_end(installed_example, tmp_path):
+    """The task comes only from the example package (ManiSkill env, object map, expert): demos,
+    segments, training, evaluation and the report all run on it."""
+    import os
+
+    from tests.test_pipeline_sim import SMALL
+
+    recipe = tmp_path / "push.yaml"
+    recipe.write_text(yaml.safe_dump(dict(SMALL, name="push", tasks=["push-cube"],
+                                          evaluation={"episodes": 2, "runs": 1, "seed": 10000})))
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(installed_example))
+    proc = subprocess.run([str(Path(sys.executable).parent / "foci"), "run", str(recipe), "--out", str(out),
+                           "--json"], capture_output=True, text=True, timeout=1500, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    demos = json.loads((out / "demos" / "push-cube.json").read_text())
+    assert demos["env_info"]["env_id"] == "PushCube-v1"
+    assert [e["success"] for e in demos["episodes"]] == [True]  # the example's expert pushed the cube home
+    segments = json.loads((out / "segments" / "push-cube.json").read_text())["demos"][0]["segments"]
+    assert [s["kind"] for s in segments] == ["GOI"] and segments[0]["t_goal"] > segments[0]["t_start"]
+    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines() if line.strip()]
+    assert [(r["task"], r["episode"]) for r in rows] == [("push-cube", 0), ("push-cube", 1)]
+    assert all(r["success"] or r["failure"] in ("pose_estimate", "planning", "grasp", "execution") for r in rows)
+    report = json.loads(proc.stdout)["results"]["tasks"]["push-cube"]
+    assert report["episodes"] == 2
+    versions = json.loads((out / "versions.json").read_text())
+    assert versions["plugins"]["policy"]["distribution"] == "foci"

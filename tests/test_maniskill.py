@@ -29,9 +29,9 @@ def registry():
 
 
 def _spec(name):
-    from foci_maniskill.tasks import RUNTIMES
+    from foci_core.registry import get_registry
 
-    return RUNTIMES[name].spec
+    return get_registry().task(name).spec
 
 
 def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):

@@ -21,9 +21,9 @@ def _sim(**perturbations):
 
 
 def _spec(name):
-    from foci_maniskill.tasks import RUNTIMES
+    from foci_core.registry import get_registry
 
-    return RUNTIMES[name].spec
+    return get_registry().task(name).spec
 
 
 def _distractor_poses(sim):

@@ -58,16 +58,18 @@ def pick_render_device(preference: str = "auto") -> str:
     raise EnvironmentProblem(NO_DEVICE_HINT)
 
 
-def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
-    """gym.make on the CPU physics backend with a render device picked for this machine."""
-    backend = pick_render_device(render_device)
-    from . import articulated  # noqa: F401  (registers the Foci* articulated envs with ManiSkill)
+# reward_mode "none": nothing here reads rewards, and a dense reward costs up to half of every
+# step (PegInsertionSide's pose algebra); success comes from evaluate() regardless
+MAKE_KWARGS = {"obs_mode": "none", "reward_mode": "none", "control_mode": "pd_joint_pos",
+               "sim_backend": "physx_cpu"}
 
+
+def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
+    """gym.make on the CPU physics backend with a render device picked for this machine (the
+    env id must be registered: a task's runtime names the modules that register its envs)."""
+    backend = pick_render_device(render_device)
     try:
-        # reward_mode "none": nothing here reads rewards, and a dense reward costs up to half of
-        # every step (PegInsertionSide's pose algebra); success comes from evaluate() regardless
-        return gym.make(env_id, obs_mode="none", reward_mode="none", control_mode="pd_joint_pos",
-                        sim_backend="physx_cpu", render_backend=backend, **kwargs)
+        return gym.make(env_id, **MAKE_KWARGS, render_backend=backend, **kwargs)
     except RuntimeError as exc:
         if "rendering device" in str(exc):
             raise EnvironmentProblem(NO_DEVICE_HINT) from exc
@@ -75,10 +77,9 @@ def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
 
 
 def supported_robots(env_id: str) -> list[str] | None:
-    """The robot uids an env class declares (ManiSkill's SUPPORTED_ROBOTS); None if it says not."""
+    """The robot uids an env class declares (ManiSkill's SUPPORTED_ROBOTS); None if it says not
+    (or the env is not registered yet: a task's runtime registers its envs before it asks)."""
     from mani_skill.utils.registration import REGISTERED_ENVS
-
-    from . import articulated  # noqa: F401  (registers the Foci* envs)
 
     spec = REGISTERED_ENVS.get(env_id)
     supported = getattr(spec.cls, "SUPPORTED_ROBOTS", None) if spec is not None else None

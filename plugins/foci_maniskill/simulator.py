@@ -27,13 +27,14 @@ from .camera import FrontCamera, render_body_colors
 from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
 from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
 from .robots import ROBOTS, place
-from .tasks import RUNTIMES, TaskRuntime
+from .taskdef import ManiSkillTask, runtime_of
 
 OPEN, CLOSED = 1.0, -1.0  # pd_joint_pos gripper action
 ARM_DOF = 7
 # held still after an expert finishes, before its success check (10 would lose a peg-insertion
 # seed whose jammed peg slides back out, 5 one scaled stack-cube seed whose cube still rocks)
 EXPERT_SETTLE_STEPS = 5
+MAX_EPISODE_STEPS = 100_000  # episodes end when the policy or expert stops, not on a step count
 _NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
 
 
@@ -69,7 +70,8 @@ class ManiSkillSimulator(Simulator):
     def __init__(self, config: ManiSkillConfig | None = None):
         super().__init__(config)
         self._env = None
-        self._runtime: TaskRuntime | None = None
+        self._task: TaskSpec | None = None  # the task whose env is open
+        self._runtime: ManiSkillTask | None = None  # and its runtime
         self._camera: FrontCamera | None = None
         self._camera_scene = None
         self._perturber = Perturber(self.config.perturbations)
@@ -87,46 +89,39 @@ class ManiSkillSimulator(Simulator):
         self.expert_failure = ""  # why the last expert stopped early, if it did
 
     # ------------------------------------------------------------------ set-up
-    def _runtime_for(self, task: TaskSpec) -> TaskRuntime:
-        runtime = RUNTIMES.get(task.name)
-        if runtime is None:
-            raise PluginError(f"the maniskill simulator does not run task '{task.name}'; "
-                              f"it runs: {', '.join(sorted(RUNTIMES))}")
-        return runtime
-
-    def _env_id(self, runtime: TaskRuntime) -> str:
+    def _env_id(self, task: TaskSpec) -> str:
         """The env to make: the task's own, or its scaled variant under the object-scale perturbation."""
-        env_id = runtime.spec.env_id
-        if not self._perturber.scales or env_id.startswith("Foci"):  # Foci's envs scale themselves
-            return env_id
-        from .scaled import SCALED_ENV_IDS
-
-        if env_id not in SCALED_ENV_IDS:
-            raise PluginError(f"task '{runtime.spec.name}' ({env_id}) has no scaled variant, so "
+        if not self._perturber.scales:
+            return task.env_id
+        scaled = runtime_of(task).scaled_env_id
+        if scaled is None:
+            raise PluginError(f"task '{task.name}' ({task.env_id}) has no scaled variant, so "
                               "perturbations.object_scale must be 1 for it")
-        return SCALED_ENV_IDS[env_id]
+        return scaled
 
-    def _robot_uid(self, runtime: TaskRuntime) -> str:
+    def _robot_uid(self, task: TaskSpec) -> str:
         """The ManiSkill robot of this task: the task's own Panda, or the configured robot where
         the task's env supports it."""
         uid = self._robot.uid
         if uid is None:
-            return runtime.robot_uid
-        supported = backend.supported_robots(self._env_id(runtime))
+            return runtime_of(task).robot_uid
+        supported = backend.supported_robots(self._env_id(task))
         if supported is not None and uid not in supported:
-            raise PluginError(f"task '{runtime.spec.name}' ({runtime.spec.env_id}) does not run with "
+            raise PluginError(f"task '{task.name}' ({task.env_id}) does not run with "
                               f"simulator.robot={self._robot.name}; its env supports: {', '.join(supported)}")
         return uid
 
-    def _open(self, runtime: TaskRuntime, scale: float) -> None:
-        if self._runtime is not None and self._runtime.spec.env_id == runtime.spec.env_id:
+    def _open(self, task: TaskSpec, scale: float) -> None:
+        runtime = runtime_of(task)
+        if self._task is not None and self._task.env_id == task.env_id and self._runtime == runtime:
             return
         self.close()
+        runtime.register_envs(task.name)
         kwargs = {"object_scale": scale} if self._perturber.scales else {}
-        uid = self._robot_uid(runtime)
-        self._env = backend.open_env(self._env_id(runtime), render_device=self.config.render_device,
-                                     robot_uids=uid, max_episode_steps=100_000, **kwargs)
-        self._runtime = runtime
+        uid = self._robot_uid(task)
+        self._env = backend.open_env(self._env_id(task), render_device=self.config.render_device,
+                                     robot_uids=uid, max_episode_steps=MAX_EPISODE_STEPS, **kwargs)
+        self._task, self._runtime = task, runtime
         self._uid = uid
         self._bind_robot()
 
@@ -155,10 +150,15 @@ class ManiSkillSimulator(Simulator):
 
     def _actor(self, name: str):
         try:
-            return getattr(self.env, self._runtime.actors[name])
+            attribute = self._runtime.objects[name]
         except KeyError:
-            raise PluginError(f"task '{self._runtime.spec.name}' has no object '{name}'; "
-                              f"objects: {', '.join(self._runtime.actors)}") from None
+            raise PluginError(f"task '{self._task.name}' has no object '{name}'; "
+                              f"objects: {', '.join(self._runtime.objects)}") from None
+        try:
+            return getattr(self.env, attribute)
+        except AttributeError:
+            raise PluginError(f"task '{self._task.name}': its object '{name}' names the env attribute "
+                              f"'{attribute}', which {self._task.env_id} does not have") from None
 
     def _ensure_camera(self) -> FrontCamera:
         scene = self.env.scene.sub_scenes[0]
@@ -175,9 +175,8 @@ class ManiSkillSimulator(Simulator):
 
     # ------------------------------------------------------------------ episode
     def reset(self, task: TaskSpec, seed: int) -> Observation:
-        runtime = self._runtime_for(task)
         scale = self._perturber.object_scale(seed)
-        self._open(runtime, scale)
+        self._open(task, scale)
         rescale = self._perturber.scales and self.env.object_scale != scale
         if rescale:  # rebuild the objects at this size
             self.env.object_scale = scale
@@ -211,7 +210,7 @@ class ManiSkillSimulator(Simulator):
         poses = self.object_poses()
         centres = [p.translation[:2] for p in poses.values()]
         for name, pose in poses.items():
-            if name in self._runtime.spec.markers:
+            if name in self._task.markers:
                 continue  # drawn on the table: its actor's centre is kept free above
             radius = float(np.max(np.linalg.norm(self.object_mesh(name).vertices[:, :2], axis=1)))
             discs.append((pose.translation[:2], radius))
@@ -229,7 +228,7 @@ class ManiSkillSimulator(Simulator):
 
     def observe(self, with_rgb: bool = False) -> Observation:
         camera = self._ensure_camera()
-        ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.actors}
+        ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.objects}
         shot = camera.capture(ids, self._rng, with_rgb=with_rgb, not_scene_ids=self._not_scene_ids())
         return Observation(step=len(self._log) - 1, clouds=shot.clouds, camera=camera.info(),
                            tcp_pose=self.tcp_pose(), gripper_closed=self._closed, qpos=self.qpos(),
@@ -246,20 +245,20 @@ class ManiSkillSimulator(Simulator):
         return ids
 
     def task_objects(self) -> list[str]:
-        return list(self._runtime.actors)
+        return list(self._runtime.objects)
 
     def object_poses(self) -> dict[str, Pose]:
-        return {n: _pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.actors}
+        return {n: _pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.objects}
 
     def _bodies(self) -> list[str]:
         """The task objects that have a body (all but the markers)."""
-        return [n for n in self._runtime.actors if n not in self._runtime.spec.markers]
+        return [n for n in self._runtime.objects if n not in self._task.markers]
 
     def object_mesh(self, name: str) -> Mesh:
         from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
 
-        if self._runtime is not None and name in self._runtime.spec.markers:
-            raise PluginError(f"'{name}' of task '{self._runtime.spec.name}' is a marker: it has no body or mesh")
+        if self._runtime is not None and name in self._task.markers:
+            raise PluginError(f"'{name}' of task '{self._task.name}' is a marker: it has no body or mesh")
 
         mesh = get_component_mesh(_physx_component(self._actor(name)), to_world_frame=False)
         if mesh is None:
@@ -276,7 +275,7 @@ class ManiSkillSimulator(Simulator):
 
         poses = self.object_poses()
         out = [CollisionObject(n, poses[n], self.object_mesh(n)) for n in self._bodies()]
-        task_ids = {i for n in self._runtime.actors for i in _entity_ids(self._actor(n))}
+        task_ids = {i for n in self._runtime.objects for i in _entity_ids(self._actor(n))}
         for name, actor in self.env.scene.actors.items():
             if name == "ground" or set(_entity_ids(actor)) & task_ids:
                 continue  # the ground is an infinite plane below the table
@@ -357,7 +356,7 @@ class ManiSkillSimulator(Simulator):
 
     def _records(self, start: int) -> dict[str, Any]:
         part = self._log[start:]
-        names = list(self._runtime.actors)
+        names = list(self._runtime.objects)
         return {"tcp": Pose(np.stack([r["tcp"] for r in part])) if part else Pose.identity((0,)),
                 "qpos": np.array([r["qpos"] for r in part]).reshape(len(part), ARM_DOF),
                 "gripper_closed": np.array([r["gripper"] for r in part], bool),
@@ -401,7 +400,7 @@ class ManiSkillSimulator(Simulator):
         started = time.perf_counter()
         self.reset(task, seed)
         self.expert_failure = ""
-        run_expert(self, task.name, expert_planner(self, self.config.expert_planner, seed))
+        run_expert(self, task, expert_planner(self, self.config.expert_planner, seed))
         # let things come to rest so the env's static checks apply
         steps = EXPERT_SETTLE_STEPS
         self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed), self.dt))
@@ -417,8 +416,11 @@ class ManiSkillSimulator(Simulator):
                     observations=dict(self._observations), success=self.success(),
                     meshes={n: self.object_mesh(n) for n in self._bodies()},
                     actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
-                    meta={"env_id": self._env_id(self._runtime), "robot_uid": self._uid,
+                    meta={"env_id": self._env_id(task), "robot_uid": self._uid,
                           "robot_base_pose": self.robot_base_pose().matrix.tolist(),
+                          # what a replay of the file needs besides each episode's env_kwargs
+                          "make_kwargs": {**backend.MAKE_KWARGS, "robot_uids": self._uid},
+                          "max_episode_steps": MAX_EPISODE_STEPS,
                           **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
                           "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
                           "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),
@@ -432,6 +434,7 @@ class ManiSkillSimulator(Simulator):
         if self._env is not None:
             self._env.close()
         self._env = None
+        self._task = None
         self._runtime = None
         self._camera = None
         self._camera_scene = None

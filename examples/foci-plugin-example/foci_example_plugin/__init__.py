@@ -1,43 +1,22 @@
-"""An example Foci plugin: the `last-fraction` segmenter.
+"""An example third-party Foci plugin: the `last-fraction` segmenter and the `push-cube` task.
 
-It keeps the last `fraction` of each subtask (between the previous subtask's end and this one's)
-as the interaction segment: a simple, explainable baseline next to PELT.
+Its parts are registered through the hooks below, exactly as Foci's own plugins register theirs;
+the entry point `example` in pyproject.toml is all Foci needs to find them.
 """
 
-from __future__ import annotations
-
-from pydantic import Field
-
 from foci_core import hookimpl
-from foci_core.config import SegmenterConfig
-from foci_core.interfaces import Segmenter
-from foci_core.types import Demo, InteractionSegment, TaskSpec
-
-
-class LastFractionConfig(SegmenterConfig):
-    fraction: float = Field(0.25, gt=0.0, le=1.0, description="share of the subtask kept, from its end")
-
-
-class LastFractionSegmenter(Segmenter):
-    """The last fraction of each subtask as its interaction segment."""
-
-    config_class = LastFractionConfig
-
-    def segment(self, demo: Demo, task: TaskSpec) -> list[InteractionSegment]:
-        segments = []
-        previous_end = 0
-        for index, (spec, t_goal) in enumerate(zip(task.subtasks, demo.subtask_ends)):
-            span = t_goal - previous_end
-            t_start = max(previous_end, int(round(t_goal - self.config.fraction * span)))
-            segments.append(InteractionSegment(
-                subtask_index=index, kind=spec.kind, source=spec.source, target=spec.target,
-                instruction=spec.instruction, t_start=t_start, t_goal=t_goal, change_points=[],
-                segmenter="last-fraction"))
-            previous_end = t_goal
-        return segments
 
 
 @hookimpl
 def foci_register_segmenter(register):
+    from .segmenter import LastFractionConfig, LastFractionSegmenter
+
     register("last-fraction", LastFractionSegmenter, config=LastFractionConfig,
              aliases={"last-half": {"fraction": 0.5}})
+
+
+@hookimpl
+def foci_register_task(register):
+    from .push_cube import PUSH_CUBE
+
+    register(PUSH_CUBE, simulator="maniskill")

@@ -1,0 +1,52 @@
+"""`peg-insertion`: ManiSkill's PegInsertionSide-v1, the peg sideways into the box's hole."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from foci_core.se3 import Pose
+from foci_core.types import InteractionKind, SubtaskSpec
+
+from ..experts import Mover, grasp_and_lift, matrix, servo, tcp_for_object, top_down_grasp
+from ..taskdef import grasp_subtask, maniskill_task
+
+OOI = InteractionKind.OOI
+
+
+def peg_insertion(mv: Mover) -> None:
+    env = mv.sim.env
+    half_len = float(env.peg_half_sizes[0, 0])
+    peg = matrix(mv.sim.object_poses()["peg"])
+    # Grasp 4 cm behind the middle: near the centre of mass, yet the fingers stay clear of the
+    # box when the head reaches the hole's centre (the box face is at the peg's middle then).
+    # The TCP's x axis points to the tail, which keeps the wrist camera (on the hand's +x side)
+    # away from the box.
+    center = peg[:3, 3] - peg[:3, 0] * 0.04
+    grasp_and_lift(mv, top_down_grasp(center, peg[:3, 1], -peg[:3, 0]), lift=0.1)
+    goal = matrix(Pose.from_pos_quat(env.goal_pose.p[0].numpy(), env.goal_pose.q[0].numpy(), "wxyz"))
+    back = np.eye(4)
+    back[0, 3] = -(half_len + 0.015)  # peg head 1.5 cm in front of the hole's entry
+    pre = goal @ back
+    mv.move_free(tcp_for_object(mv, "peg", pre))
+    servo(mv, "peg", pre, iterations=3)
+    # Push in 5 mm steps, each corrected by the peg's measured pose: a lateral error of the
+    # hole's 3 mm clearance jams the head on the rim, and the arm drifts by that much under
+    # contact; correcting as it goes keeps the head centred.
+    for x in np.arange(back[0, 3] + 0.005, 0.02 + 1e-9, 0.005):  # to 2 cm past the hole's centre
+        step = np.eye(4)
+        step[0, 3] = x
+        servo(mv, "peg", goal @ step, iterations=1)
+    push = np.eye(4)
+    push[0, 3] = 0.02  # the check needs the head >= -1.5 cm from the hole's centre
+    servo(mv, "peg", goal @ push, iterations=2)  # friction in the hole holds the peg back
+
+
+TASK = maniskill_task(
+    "peg-insertion", "PegInsertionSide-v1", "Insert the peg sideways into the hole of the box.",
+    [grasp_subtask("peg", "peg"),
+     SubtaskSpec(OOI, "peg", "box", "insert the peg into the hole", "none")],
+    objects={"peg": "peg", "box": "box"}, expert=peg_insertion, robot_uid="panda_wristcam",
+    # the peg's head and tail differ in colour; its square section turns by quarters
+    symmetries={"peg": "quarter-turns-x"},
+    camera=((0.75, 0.05, 0.6), (-0.05, 0.05, 0.05)),  # further back: the long box fits the view
+    scaled_env_id="FociScaledPegInsertionSide-v1", env_modules=("foci_maniskill.scaled",))
