@@ -71,7 +71,7 @@ def _color_symmetry(mesh, geometric: str):
     from scipy.spatial import cKDTree
 
     from foci_core.symmetry import SYMMETRIES, Symmetry
-    from foci_perception.registration import classify_colors, color_palette
+    from foci_perception.registration.colour import classify_colors, color_palette
 
     group = SYMMETRIES.get(geometric)
     palette = color_palette(mesh.vertex_colors)

@@ -384,13 +384,13 @@ def test_detected_symmetry_matches_the_shape(shape_name):
 
 def test_internal_faces_of_overlapping_parts_are_dropped():
     from foci_perception.pointcloud import sample_surface
-    from foci_perception.registration import _outer_surface
+    from foci_perception.registration.model import outer_surface
     from foci_perception.synthetic import _box, merge_meshes
 
     # Two boxes overlapping by half: the faces inside the union must go, the outside stays.
     mesh = merge_meshes([_box((0.02, 0.02, 0.02), (0.0, 0.0, 0.0)), _box((0.02, 0.02, 0.02), (0.02, 0.0, 0.0))])
     points, normals = sample_surface(mesh, 4000, np.random.default_rng(0))
-    kept, _ = _outer_surface(mesh, points, normals, 0.08)
+    kept, _ = outer_surface(mesh, points, normals, 0.08)
     inside = (kept[:, 0] > -0.0199) & (kept[:, 0] < 0.0399) & np.all(np.abs(kept[:, 1:]) < 0.0199, axis=1)
     assert not inside.any()
     # 10 of the 12 faces are outside (the coplanar side faces of both boxes count twice).
@@ -398,12 +398,13 @@ def test_internal_faces_of_overlapping_parts_are_dropped():
 
 
 def test_batched_point_to_plane_converges_from_rough_starts():
-    from foci_perception.registration import NearestGrid, _level, batched_point_to_plane
+    from foci_perception.registration.icp import NearestGrid, batched_point_to_plane
+    from foci_perception.registration.levels import build_level
     from foci_perception.pointcloud import sample_surface
 
     obj = shape("l-tool")
     points, normals = sample_surface(obj.mesh, 6000, np.random.default_rng(1))
-    model = _level(points, 0.006, normals)
+    model = build_level(points, 0.006, normals)
     grid = NearestGrid(model.points, 0.05, 0.003)
     rng = np.random.default_rng(2)
     observed = points[rng.choice(len(points), 300, replace=False)]
@@ -422,23 +423,24 @@ def test_batched_point_to_plane_converges_from_rough_starts():
 
 
 def test_view_hides_what_is_outside_the_image_or_behind_another_object():
-    from foci_perception.registration import _View
+    from foci_perception.registration.visibility import View
 
     camera = look_at_camera([0.5, 0.0, 0.0], [0.0, 0.0, 0.0], 64, 64, np.radians(40))
     occluder = np.array([[0.25, 0.0, 0.0]])  # on the optical axis, halfway
-    view = _View(camera.extrinsics.translation, camera, occluder)
+    view = View(camera.extrinsics.translation, camera, occluder)
     seen = view.can_see(np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 0.01]]))
     assert list(seen) == [False, True, False, True]
 
 
 def test_kabsch_and_rotation_spread():
-    from foci_perception.registration import _kabsch, super_fibonacci_rotations
+    from foci_perception.registration.hypotheses import super_fibonacci_rotations
+    from foci_perception.registration.icp import kabsch
 
     rng = np.random.default_rng(40)
     truth = np.stack([Pose.from_rt(random_rotation(rng), rng.normal(size=3)).matrix for _ in range(4)])
     src = rng.normal(size=(4, 5, 3))
     dst = src @ np.swapaxes(truth[:, :3, :3], 1, 2) + truth[:, None, :3, 3]
-    assert np.allclose(_kabsch(src, dst), truth, atol=1e-9)
+    assert np.allclose(kabsch(src, dst), truth, atol=1e-9)
     grid = super_fibonacci_rotations(48)
     assert np.allclose(np.linalg.det(grid), 1.0)
     # Every rotation lies within about 61 degrees of one of the 48 (measured over 2000 probes).

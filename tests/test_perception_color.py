@@ -15,14 +15,9 @@ from foci_core.se3 import Pose, axis_angle_to_matrix
 from foci_core.symmetry import Symmetry, pose_error
 from foci_core.types import Mesh
 from foci_perception.config import RegistrationConfig
-from foci_perception.registration import (
-    RegistrationEstimator,
-    _open3d,
-    _surface_labels,
-    chromaticity,
-    classify_colors,
-    color_palette,
-)
+from foci_perception.registration import RegistrationEstimator
+from foci_perception.registration.colour import chromaticity, classify_colors, color_palette, surface_labels
+from foci_perception.registration.levels import require_open3d
 from foci_perception.synthetic import look_at_camera, peg, synthetic_observation
 
 HEAD, TAIL = np.array([137, 67, 50], np.uint8), np.array([137, 142, 144], np.uint8)  # as rendered
@@ -63,12 +58,12 @@ def test_surface_labels_follow_the_colours_along_long_faces():
     barycentric weight, so the split falls at the middle, not at the nearest corner."""
     mesh = _two_colour_peg()
     palette = color_palette(mesh.vertex_colors)
-    raycaster = _open3d().t.geometry.RaycastingScene()
+    raycaster = require_open3d().t.geometry.RaycastingScene()
     raycaster.add_triangles(mesh.vertices.astype(np.float32), mesh.faces.astype(np.uint32))
     x = np.linspace(-0.095, 0.095, 20)
     x = x[np.abs(x) > 0.005]
     points = np.stack([x, np.full_like(x, 0.005), np.full_like(x, 0.02)], axis=1)  # on the top face
-    labels = _surface_labels(raycaster, mesh, palette, points)
+    labels = surface_labels(raycaster, mesh, palette, points)
     head, tail = classify_colors(np.array([HEAD, TAIL]), palette)
     np.testing.assert_array_equal(labels, np.where(x > 0, head, tail))
 

@@ -15,7 +15,9 @@ from foci_core.registry import get_registry
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error
 from foci_perception.config import RegistrationConfig
-from foci_perception.registration import RegistrationEstimator, _level, _model_faces, _scene_planes
+from foci_perception.registration import RegistrationEstimator
+from foci_perception.registration.levels import build_level
+from foci_perception.registration.planes import model_faces, scene_planes
 from foci_perception.synthetic import _box, look_at_camera, merge_meshes, synthetic_observation
 
 CAMERA = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 320, 240, np.radians(55))
@@ -64,13 +66,13 @@ def test_model_faces_and_scene_planes_of_a_box():
     from foci_perception.pointcloud import sample_surface
 
     points, normals = sample_surface(mesh, 4000, rng)
-    faces = _model_faces(points, normals, 0.004)
+    faces = model_faces(points, normals, 0.004)
     assert len(faces) == 6
     assert np.allclose(faces[0].extent, [0.1, 0.06], atol=0.005)  # the two 10 x 6 cm faces first
     assert abs(abs(faces[0].normal[2]) - 1) < 1e-6 and abs(abs(faces[0].axis[0]) - 1) < 1e-3
     # Seen from above, the top face is the dominant plane, its normal towards the camera.
     top = points[points[:, 2] > 0.0199]
-    planes = _scene_planes(_level(top + rng.normal(0, 3e-4, top.shape), 0.004, camera=np.array([0, 0, 1.0])))
+    planes = scene_planes(build_level(top + rng.normal(0, 3e-4, top.shape), 0.004, camera=np.array([0, 0, 1.0])))
     assert len(planes) >= 1 and planes[0].normal[2] > 0.99
     assert np.allclose(planes[0].centre, [0, 0, 0.02], atol=0.004)
 
