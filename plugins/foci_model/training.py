@@ -155,10 +155,6 @@ def train(samples: Sequence[TrainingSample], model_cfg: ModelConfig | Mapping | 
     """
     model_cfg = parse_config(ModelConfig, model_cfg, "model")
     train_cfg = parse_config(TrainingConfig, train_cfg, "training")
-    out_dir = Path(out_dir)
-    snapshot_path = out_dir / checkpoint.SNAPSHOT_NAME
-    final_path = out_dir / checkpoint.FINAL_NAME
-
     previous_threads = torch.get_num_threads()
     if train_cfg.threads:
         torch.set_num_threads(train_cfg.threads)
@@ -167,122 +163,156 @@ def train(samples: Sequence[TrainingSample], model_cfg: ModelConfig | Mapping | 
         # state is untouched and the weights depend only on the seed.
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(train_cfg.seed)
-            return _train(samples, model_cfg, train_cfg, out_dir, snapshot_path, final_path, progress,
-                          resume, show_progress, registry, label)
+            run = TrainingRun(samples, model_cfg, train_cfg, Path(out_dir), registry, label)
+            if resume and run.resume():
+                return run.final_path
+            run.optimise(progress, show_progress)
+            return run.finish()
     finally:
         torch.set_num_threads(previous_threads)
 
 
-def _train(samples, model_cfg: ModelConfig, train_cfg: TrainingConfig, out_dir: Path, snapshot_path: Path,
-           final_path: Path, progress, resume, show_progress, registry, label) -> Path:
-    built = build_model(model_cfg, registry)
-    model = built.model
-    instructions = sorted({s.instruction for s in samples})
-    embeddings = built.text_encoder.encode(instructions) if instructions else np.zeros((0, built.text_encoder.dim))
-    text_cache = {text: emb for text, emb in zip(instructions, embeddings)}
-    dataset = InteractionDataset(samples, model_cfg.horizon, text_cache, need_source_pose=model_cfg.pose_features)
-    stats = dataset.statistics()
-    model.set_normalisation(stats["cloud_scale"], stats["pos_mean"], stats["pos_scale"])
+class TrainingRun:
+    """One training run's state, in the order it is used: the data and the model, the optimiser
+    and its schedule, the random streams, then the step, the epoch order and the loss history
+    (all of which a snapshot keeps, so a resumed run ends where an uninterrupted one does)."""
 
-    steps_per_epoch = math.ceil(len(dataset) / train_cfg.batch_size)
-    total = train_cfg.steps or train_cfg.epochs * steps_per_epoch
-    goal_only_steps = int(train_cfg.goal_only_fraction * total)
-    fingerprint = {"model": model_cfg.model_dump(mode="json"), "training": train_cfg.model_dump(mode="json"),
-                   "data": data_fingerprint(dataset)}
-    fingerprint["training"].pop("checkpoint_every")
-    fingerprint["training"].pop("threads")
+    def __init__(self, samples: Sequence[TrainingSample], model_cfg: ModelConfig, train_cfg: TrainingConfig,
+                 out_dir: Path, registry: Registry | None = None, label: str | None = None):
+        self.samples, self.model_cfg, self.cfg, self.out_dir = samples, model_cfg, train_cfg, out_dir
+        self.snapshot_path = out_dir / checkpoint.SNAPSHOT_NAME
+        self.final_path = out_dir / checkpoint.FINAL_NAME
+        self._build(registry)
+        self.steps_per_epoch = math.ceil(len(self.dataset) / train_cfg.batch_size)
+        self.total = train_cfg.steps or train_cfg.epochs * self.steps_per_epoch
+        self.goal_only_steps = int(train_cfg.goal_only_fraction * self.total)
+        self.fingerprint = {"model": model_cfg.model_dump(mode="json"), "training": train_cfg.model_dump(mode="json"),
+                            "data": data_fingerprint(self.dataset)}
+        self.fingerprint["training"].pop("checkpoint_every")
+        self.fingerprint["training"].pop("threads")
+        self.params = [p for p in self.model.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.AdamW(self.params, lr=train_cfg.lr, weight_decay=train_cfg.weight_decay)
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(
+            self.optimizer, lambda s: cosine_lr(s, self.total, train_cfg.lr, train_cfg.lr_min) / train_cfg.lr)
+        self.rng = np.random.default_rng(train_cfg.seed)
+        self.mask_generator = torch.Generator().manual_seed(train_cfg.seed)
+        self.weights = train_cfg.loss_weights.model_dump()
+        self.history: list[dict[str, float]] = []
+        self.step, self.epoch_order, self.epoch_pos = 0, self.rng.permutation(len(self.dataset)), 0
+        self.seconds_before = 0.0
+        self.started = time.perf_counter()
+        self.label = label or f"training {self.dataset.kind.value}"
 
-    params = [p for p in model.parameters() if p.requires_grad]
-    optimizer = torch.optim.AdamW(params, lr=train_cfg.lr, weight_decay=train_cfg.weight_decay)
-    scheduler = torch.optim.lr_scheduler.LambdaLR(
-        optimizer, lambda s: cosine_lr(s, total, train_cfg.lr, train_cfg.lr_min) / train_cfg.lr)
-    rng = np.random.default_rng(train_cfg.seed)
-    mask_generator = torch.Generator().manual_seed(train_cfg.seed)
-    history: list[dict[str, float]] = []
-    step, epoch_order, epoch_pos = 0, rng.permutation(len(dataset)), 0
-    seconds_before = 0.0
+    def _build(self, registry: Registry | None) -> None:
+        """The model, the instruction embeddings and the dataset, normalised by its statistics."""
+        built = build_model(self.model_cfg, registry)
+        self.model, self.resolved = built.model, built.resolved
+        instructions = sorted({s.instruction for s in self.samples})
+        embeddings = (built.text_encoder.encode(instructions) if instructions
+                      else np.zeros((0, built.text_encoder.dim)))
+        self.text_cache = {text: emb for text, emb in zip(instructions, embeddings)}
+        self.dataset = InteractionDataset(self.samples, self.model_cfg.horizon, self.text_cache,
+                                          need_source_pose=self.model_cfg.pose_features)
+        self.stats = self.dataset.statistics()
+        self.model.set_normalisation(self.stats["cloud_scale"], self.stats["pos_mean"], self.stats["pos_scale"])
 
-    if resume and snapshot_path.is_file():
-        snap = checkpoint.read(snapshot_path)
-        if snap.get("fingerprint") != fingerprint:
-            raise FociError(f"{snapshot_path} was written by a run with other configs or data; "
+    def resume(self) -> bool:
+        """Continue from the snapshot, if there is one; True when that run had already finished."""
+        if not self.snapshot_path.is_file():
+            return False
+        snap = checkpoint.read(self.snapshot_path)
+        if snap.get("fingerprint") != self.fingerprint:
+            raise FociError(f"{self.snapshot_path} was written by a run with other configs or data; "
                             "pass resume=False (or use another output folder) to start afresh")
-        model.load_state_dict(snap["state_dict"])
-        optimizer.load_state_dict(snap["optimizer"])
-        scheduler.load_state_dict(snap["scheduler"])
-        rng.bit_generator.state = snap["numpy_rng"]
-        mask_generator.set_state(snap["mask_rng"])
+        self.model.load_state_dict(snap["state_dict"])
+        self.optimizer.load_state_dict(snap["optimizer"])
+        self.scheduler.load_state_dict(snap["scheduler"])
+        self.rng.bit_generator.state = snap["numpy_rng"]
+        self.mask_generator.set_state(snap["mask_rng"])
         torch.set_rng_state(snap["torch_rng"])
-        step, history = snap["step"], snap["history"]
-        epoch_order, epoch_pos = np.asarray(snap["epoch_order"]), snap["epoch_pos"]
-        seconds_before = snap.get("seconds", 0.0)
-        if step >= total and final_path.is_file():
-            return final_path
+        self.step, self.history = snap["step"], snap["history"]
+        self.epoch_order, self.epoch_pos = np.asarray(snap["epoch_order"]), snap["epoch_pos"]
+        self.seconds_before = snap.get("seconds", 0.0)
+        return self.step >= self.total and self.final_path.is_file()
 
-    def contents(extra: dict[str, Any]) -> dict[str, Any]:
-        return {"kind": dataset.kind.value, "model_config": model_cfg.model_dump(mode="json"),
-                "resolved": built.resolved, "training_config": train_cfg.model_dump(mode="json"),
-                "statistics": stats, "text_cache": {k: torch.from_numpy(np.asarray(v, dtype=np.float32))
-                                                    for k, v in text_cache.items()},
-                "state_dict": model.state_dict(), "step": step, "total_steps": total,
-                "history": history, "fingerprint": fingerprint, "num_samples": len(dataset),
-                "tasks": sorted({s.task for s in samples}), **extra}
+    def _contents(self, extra: dict[str, Any]) -> dict[str, Any]:
+        return {"kind": self.dataset.kind.value, "model_config": self.model_cfg.model_dump(mode="json"),
+                "resolved": self.resolved, "training_config": self.cfg.model_dump(mode="json"),
+                "statistics": self.stats, "text_cache": {k: torch.from_numpy(np.asarray(v, dtype=np.float32))
+                                                         for k, v in self.text_cache.items()},
+                "state_dict": self.model.state_dict(), "step": self.step, "total_steps": self.total,
+                "history": self.history, "fingerprint": self.fingerprint, "num_samples": len(self.dataset),
+                "tasks": sorted({s.task for s in self.samples}), **extra}
 
-    def snapshot() -> None:
-        checkpoint.save(contents({
-            "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-            "numpy_rng": rng.bit_generator.state, "mask_rng": mask_generator.get_state(),
-            "torch_rng": torch.get_rng_state(), "epoch_order": epoch_order.tolist(), "epoch_pos": epoch_pos,
-            "seconds": seconds_before + time.perf_counter() - started}), snapshot_path)
+    def seconds(self) -> float:
+        return self.seconds_before + time.perf_counter() - self.started
 
-    label = label or f"training {dataset.kind.value}"
-    bar = _Bar(show_progress, total, label, step)
-    aug = train_cfg.augmentation
-    weights = train_cfg.loss_weights.model_dump()
-    started = time.perf_counter()
-    model.train()
-    try:
-        while step < total:
-            if epoch_pos >= len(epoch_order):
-                epoch_order, epoch_pos = rng.permutation(len(dataset)), 0
-            idx = epoch_order[epoch_pos:epoch_pos + train_cfg.batch_size]
-            epoch_pos += len(idx)
-            b = to_tensors(dataset.batch(idx.tolist(), model_cfg.num_points, rng, aug))
-            terms = model.loss(b["source"], b["target"], b["text"], b["poses"], b["source_pose"],
-                               mask_ratio=aug.token_mask_ratio, generator=mask_generator)
-            named = {k: v for k, v in terms.items() if k != "total"}
-            if step < goal_only_steps and "goal" in named:
-                loss = weights["goal"] * named["goal"]
-            else:
-                loss = sum(weights.get(k, 1.0) * v for k, v in named.items())
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(params, train_cfg.grad_clip)
-            lr = optimizer.param_groups[0]["lr"]
-            optimizer.step()
-            scheduler.step()
-            step += 1
-            record = {"step": step, "total": float(loss.detach()), "lr": lr,
-                      **{k: float(v.detach()) for k, v in named.items()}}
-            history.append(record)
-            bar.update(step, record["total"])
-            if progress is not None:
-                progress({**record, "loss": record["total"], "total_steps": total})
-            if step % train_cfg.checkpoint_every == 0 and step < total:
-                snapshot()
-    finally:
-        bar.close()
+    def snapshot(self) -> None:
+        checkpoint.save(self._contents({
+            "optimizer": self.optimizer.state_dict(), "scheduler": self.scheduler.state_dict(),
+            "numpy_rng": self.rng.bit_generator.state, "mask_rng": self.mask_generator.get_state(),
+            "torch_rng": torch.get_rng_state(), "epoch_order": self.epoch_order.tolist(),
+            "epoch_pos": self.epoch_pos, "seconds": self.seconds()}), self.snapshot_path)
 
-    seconds = seconds_before + time.perf_counter() - started
-    metrics = {"kind": dataset.kind.value, "steps": total, "samples": len(dataset), "seconds": round(seconds, 2),
-               "final_loss": float(np.mean([h["total"] for h in history[-max(1, steps_per_epoch):]])),
-               **goal_errors(model, dataset, model_cfg.num_points, train_cfg.seed)}
-    snapshot()
-    checkpoint.save(contents({"metrics": metrics}), final_path)
-    plot_loss_curve(history, out_dir / "loss_curve.png", f"{label} ({len(dataset)} samples)",
-                    goal_only_steps if any("goal" in h for h in history) else 0)
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    return final_path
+    def _next_batch(self) -> dict[str, torch.Tensor | None]:
+        if self.epoch_pos >= len(self.epoch_order):
+            self.epoch_order, self.epoch_pos = self.rng.permutation(len(self.dataset)), 0
+        idx = self.epoch_order[self.epoch_pos:self.epoch_pos + self.cfg.batch_size]
+        self.epoch_pos += len(idx)
+        return to_tensors(self.dataset.batch(idx.tolist(), self.model_cfg.num_points, self.rng, self.cfg.augmentation))
+
+    def _train_step(self) -> dict[str, float]:
+        """One optimiser step; the goal term alone during the goal-only stage, else the weighted sum."""
+        b = self._next_batch()
+        terms = self.model.loss(b["source"], b["target"], b["text"], b["poses"], b["source_pose"],
+                                mask_ratio=self.cfg.augmentation.token_mask_ratio, generator=self.mask_generator)
+        named = {k: v for k, v in terms.items() if k != "total"}
+        weights = self.weights
+        if self.step < self.goal_only_steps and "goal" in named:
+            loss = weights["goal"] * named["goal"]
+        else:
+            loss = sum(weights.get(k, 1.0) * v for k, v in named.items())
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.params, self.cfg.grad_clip)
+        lr = self.optimizer.param_groups[0]["lr"]
+        self.optimizer.step()
+        self.scheduler.step()
+        self.step += 1
+        record = {"step": self.step, "total": float(loss.detach()), "lr": lr,
+                  **{k: float(v.detach()) for k, v in named.items()}}
+        self.history.append(record)
+        return record
+
+    def optimise(self, progress: ProgressCallback | None = None, show_progress: bool = True) -> None:
+        """Steps to the end, with a snapshot every `checkpoint_every` steps."""
+        bar = _Bar(show_progress, self.total, self.label, self.step)
+        self.started = time.perf_counter()
+        self.model.train()
+        try:
+            while self.step < self.total:
+                record = self._train_step()
+                bar.update(self.step, record["total"])
+                if progress is not None:
+                    progress({**record, "loss": record["total"], "total_steps": self.total})
+                if self.step % self.cfg.checkpoint_every == 0 and self.step < self.total:
+                    self.snapshot()
+        finally:
+            bar.close()
+
+    def finish(self) -> Path:
+        """Metrics, the last snapshot, model.pt, the loss curve and metrics.json."""
+        history, dataset = self.history, self.dataset
+        metrics = {"kind": dataset.kind.value, "steps": self.total, "samples": len(dataset),
+                   "seconds": round(self.seconds(), 2),
+                   "final_loss": float(np.mean([h["total"] for h in history[-max(1, self.steps_per_epoch):]])),
+                   **goal_errors(self.model, dataset, self.model_cfg.num_points, self.cfg.seed)}
+        self.snapshot()
+        checkpoint.save(self._contents({"metrics": metrics}), self.final_path)
+        plot_loss_curve(history, self.out_dir / "loss_curve.png", f"{self.label} ({len(dataset)} samples)",
+                        self.goal_only_steps if any("goal" in h for h in history) else 0)
+        (self.out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        return self.final_path
 
 
 def train_interactions(samples: Sequence[TrainingSample], model_cfg: ModelConfig | Mapping | None = None,
