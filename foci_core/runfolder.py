@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import json
 import platform
 import sys
 from datetime import datetime, timezone
@@ -113,3 +114,23 @@ def prepare_run_dir(recipe: Recipe, out: Path, fresh: bool = False) -> Path:
 def write_json(path: Path, data: Any) -> None:
     """Write JSON atomically, so an interrupted run never leaves half a file."""
     write_json_atomic(path, data)
+
+
+def missing_parts(run_dir: Path) -> list[str]:
+    """The parts a run folder's versions.json records that no installed plugin provides now,
+    each as "segmenter 'tail' (foci-tail 0.1.0)": what to install again to use the folder."""
+    from .registry import get_registry
+
+    try:
+        recorded = json.loads((Path(run_dir) / "versions.json").read_text()).get("plugins", {})
+    except (OSError, ValueError, AttributeError):
+        return []
+    registry = get_registry()
+    out = []
+    for kind, part in recorded.items() if isinstance(recorded, dict) else []:
+        if not isinstance(part, dict) or kind not in registry.plugins:
+            continue
+        if part.get("name") not in registry.plugins[kind]:
+            source = f"{part.get('distribution', '?')} {part.get('version', '')}".strip()
+            out.append(f"{kind} '{part.get('name')}' ({source})")
+    return out

@@ -117,7 +117,16 @@ def attach(app: typer.Typer) -> None:
             raise DataFileError(f"{run_dir}: " + ("a file, not a run folder" if run_dir.exists() else "no such folder"))
         if not recipe_path.is_file():
             raise DataFileError(f"{run_dir}: not a run folder (no recipe.yaml)")
-        recipe = load_recipe(recipe_path)
+        try:
+            recipe = load_recipe(recipe_path)
+        except FociError as exc:
+            from foci_core.runfolder import missing_parts
+
+            missing = missing_parts(run_dir)
+            if not missing:
+                raise
+            raise type(exc)(f"{exc}; this run used {', '.join(missing)}, which is not installed now: "
+                            "install it again to use the folder") from None
         pipeline = Pipeline(recipe, run_dir, console=console)
         if not pipeline.results_path().is_file():
             raise FociError(f"{run_dir}: no results.jsonl yet: run `foci eval` or `foci run` first")
