@@ -79,7 +79,8 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                 continue  # done already, or a task that failed before evaluation (no checkpoint)
             jobs.append(EpisodeJob(index, resolved, recipe.source, episode.task, episode.run, episode.episode,
                                    episode.seed, str(folder.checkpoints[episode.task]),
-                                   plot=episode.episode in ev.plot_episodes))
+                                   plot=episode.episode in ev.plot_episodes,
+                                   film=episode.episode in ev.video_episodes))
     settings = folders[0].pipeline.recipe.model.executor
     first = folders[0].pipeline
     # serial: the pipelines' own parts, so a simulator warmed by an earlier stage stays warm
@@ -124,6 +125,10 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                     (run_dir / "episodes").mkdir(exist_ok=True)
                     with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png") as tmp:
                         Path(tmp).write_bytes(outcome.plot_png)
+                for suffix, data in (outcome.video or {}).items():  # the MP4 and its GIF preview
+                    (run_dir / "episodes").mkdir(exist_ok=True)
+                    with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}{suffix}") as tmp:
+                        Path(tmp).write_bytes(data)
                 sinks[job.folder].write(outcome.row)
                 key = (job.folder, job.task)
                 successes[key] += int(outcome.row["success"])

@@ -75,6 +75,7 @@ class EpisodeJob:
     seed: int
     checkpoint: str | PackedFolder
     plot: bool = False
+    film: bool = False  # evaluation.video_episodes: the simulator's render camera films it
 
 
 @dataclass
@@ -83,6 +84,7 @@ class EpisodeOutcome:
     row: dict[str, Any] | None = None
     warmup: dict[str, Any] | None = None  # set when this worker first warmed its simulator for the task
     plot_png: bytes | None = None
+    video: dict[str, bytes] | None = None  # {".mp4": ..., ".gif": ...} of a filmed episode
     error: tuple[str, str] | None = None  # (FociError subclass name or "bug", message or traceback)
 
 
@@ -144,10 +146,17 @@ class EpisodeWorker:
                               "seconds": round(time.perf_counter() - started, 3)}
             self._warm.add((id(sim), job.task))
         parts.begin_episode(job.seed)
-        started = time.perf_counter()
-        with counting_reads() as reads:
-            result = parts.policy.run_episode(sim, task, job.seed)
-        result.seconds = result.seconds or (time.perf_counter() - started)
+        truth = parts.true_simulator()  # films the episode; the policy never sees it
+        truth.record_video(job.film)
+        try:
+            started = time.perf_counter()
+            with counting_reads() as reads:
+                result = parts.policy.run_episode(sim, task, job.seed)
+            result.seconds = result.seconds or (time.perf_counter() - started)
+            if job.film:
+                outcome.video = _episode_video(truth)
+        finally:
+            truth.record_video(False)
         # what the episode knew of the simulator's true state, and why (foci_core.privileged)
         outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict(),
                        "privileged_reads": dict(sorted(reads.items()))}
@@ -185,6 +194,15 @@ def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:
         episode_plot(path, first.clouds, record.tcp_poses.translation, result.info.get("predicted_tcp", []),
                      f"{task.name} seed {job.seed} ({verdict})")
         return path.read_bytes()
+
+
+def _episode_video(sim: Any) -> dict[str, bytes]:
+    """The filmed episode as MP4 and GIF bytes (encoded here, written by the driver)."""
+    from .report import write_video
+
+    frames, fps = sim.video()
+    with tempfile.TemporaryDirectory() as folder:
+        return {path.suffix: path.read_bytes() for path in write_video(Path(folder) / "episode", frames, fps)}
 
 
 def raise_outcome_error(outcome: EpisodeOutcome) -> None:

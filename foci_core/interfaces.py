@@ -130,9 +130,18 @@ class Simulator(Part):
         """Run the task's scripted expert from a reset with `seed` and record a demo."""
 
     def current_demo(self, task: TaskSpec, seed: int) -> Demo | None:
-        """The episode recorded since the last reset, as a demo (for plots and videos of
-        evaluation episodes); None where the simulator does not record one (the default)."""
+        """The episode recorded since the last reset, as a demo (for plots of evaluation
+        episodes); None where the simulator does not record one (the default)."""
         return None
+
+    def record_video(self, on: bool) -> None:
+        """Keep frames of a render camera (a view for people) from the next reset on, for
+        `evaluation.video_episodes`; `False` stops. The default records nothing."""
+
+    def video(self) -> tuple[list[np.ndarray], float]:
+        """The (H, W, 3) uint8 frames kept since the last reset, and their rate in frames per
+        second of simulated time; none by default."""
+        return [], 0.0
 
     def robot_description(self) -> dict[str, Path]:
         """Paths of the robot's URDF and SRDF, for kinematics and collision models."""

@@ -71,6 +71,8 @@ class EvaluationSection(_Section):
     seed: int = Field(10_000, ge=0, le=LARGEST_INT, description="first episode seed; disjoint from the demo seeds")
     plot_episodes: list[int] = Field(default_factory=list,
                                      description="episode indices whose predicted and executed TCP paths are plotted")
+    video_episodes: list[int] = Field(default_factory=list,
+                                      description="episode indices filmed by the simulator's render camera (MP4 + GIF)")
 
 
 class ExecutorSection(_Section):
@@ -398,15 +400,16 @@ def _check_sections(model: RecipeModel, where: _Locator) -> None:
         if task in seen:
             raise where.error(["tasks", i], f"'{task}' is listed twice (also tasks[{seen[task]}])")
         seen[task] = i
-    shown: set[int] = set()
-    for i, index in enumerate(ev.plot_episodes):
-        if not 0 <= index < ev.episodes:
-            raise where.error(["evaluation", "plot_episodes", i],
-                              f"episode {index} does not exist: evaluation.episodes is {ev.episodes}, "
-                              f"so indices go from 0 to {ev.episodes - 1}")
-        if index in shown:
-            raise where.error(["evaluation", "plot_episodes", i], f"episode {index} is listed twice")
-        shown.add(index)
+    for key in ("plot_episodes", "video_episodes"):
+        shown: set[int] = set()
+        for i, index in enumerate(getattr(ev, key)):
+            if not 0 <= index < ev.episodes:
+                raise where.error(["evaluation", key, i],
+                                  f"episode {index} does not exist: evaluation.episodes is {ev.episodes}, "
+                                  f"so indices go from 0 to {ev.episodes - 1}")
+            if index in shown:
+                raise where.error(["evaluation", key, i], f"episode {index} is listed twice")
+            shown.add(index)
     last_demo_seed = demos.seed + demos.count * demos.max_attempts - 1
     if last_demo_seed > LARGEST_INT:
         raise where.error(["demos", "seed"], f"the demo seeds would run to {last_demo_seed}, beyond {LARGEST_INT}")

@@ -60,6 +60,11 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
     if plots:
         lines += ["", "## Episodes: predicted waypoints against the executed TCP path", ""]
         lines += [f"![{p.stem}](episodes/{p.name})" for p in plots]
+    videos = sorted((run_dir / "episodes").glob("*.mp4")) if (run_dir / "episodes").is_dir() else []
+    if videos:
+        lines += ["", "## Episode videos (click a preview for the MP4)", ""]
+        lines += [f"[![{v.stem}](episodes/{v.stem}.gif)](episodes/{v.name})" if v.with_suffix(".gif").is_file()
+                  else f"[{v.stem}](episodes/{v.name})" for v in videos]
     lines += ["", "The resolved recipe is in `recipe.yaml`, versions in `versions.json`, one line per "
               "episode in `results.jsonl`."]
     path = run_dir / "report.md"
@@ -96,3 +101,24 @@ def episode_plot(path: Path, clouds: dict[str, Any], executed: Any, predicted: l
     with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=110)
     plt.close(fig)
+
+
+def write_video(stem: Path, frames: list[Any], fps: float) -> list[Path]:
+    """`stem`.mp4 (H.264 through imageio's ffmpeg) and a smaller `stem`.gif preview (half size,
+    at most 8 frames per second) of an episode's frames; [] when there are none."""
+    import imageio.v2 as imageio
+    import numpy as np
+
+    if not frames or fps <= 0:
+        return []
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    mp4, gif = stem.with_suffix(".mp4"), stem.with_suffix(".gif")
+    with imageio.get_writer(mp4, fps=fps, codec="libx264", quality=7, macro_block_size=16,
+                            ffmpeg_log_level="error") as writer:
+        for frame in frames:
+            writer.append_data(np.asarray(frame, np.uint8))
+    step = max(1, int(round(fps / 8.0)))
+    preview = [np.asarray(f, np.uint8)[::2, ::2] for f in frames[::step]]
+    imageio.mimsave(gif, preview, duration=1000.0 * step / fps, loop=0)
+    return [mp4, gif]

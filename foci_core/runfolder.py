@@ -54,7 +54,8 @@ def default_run_dir(recipe: Recipe, root: Path = Path("runs")) -> Path:
 # Recipe keys a run may change and still resume: more episodes or runs extend the results
 # (along the same seed list, foci_core.episodes); the executor changes where episodes run, not
 # what they give.
-RESUMABLE_KEYS = ("evaluation.episodes", "evaluation.runs", "evaluation.plot_episodes")
+RESUMABLE_KEYS = ("evaluation.episodes", "evaluation.runs", "evaluation.plot_episodes",
+                  "evaluation.video_episodes")
 RESUMABLE_SECTIONS = ("executor",)
 # What a run folder holds that a resume would reuse.
 STAGE_OUTPUTS = ("results.jsonl", "checkpoints", "demos", "segments")

@@ -25,7 +25,7 @@ SMALL = {
     "name": "tiny",
     "tasks": ["stack-cube"],
     "demos": {"count": 1, "seed": 0},
-    "evaluation": {"episodes": 2, "runs": 1, "seed": 10000, "plot_episodes": [0]},
+    "evaluation": {"episodes": 2, "runs": 1, "seed": 10000, "plot_episodes": [0], "video_episodes": [1]},
     "simulator": {"type": "maniskill"},
     "segmenter": {"type": "pelt"},
     "pose_estimator": {"type": "gt"},
@@ -60,8 +60,17 @@ def test_foci_run_end_to_end(tiny_run):
     recipe, out, proc = tiny_run
     for name in ("recipe.yaml", "versions.json", "demos/stack-cube.h5", "segments/stack-cube.json",
                  "checkpoints/stack-cube/DONE", "results.jsonl", "results.json", "report.md",
-                 "episodes/stack-cube-run0-episode0.png"):
+                 "episodes/stack-cube-run0-episode0.png", "episodes/stack-cube-run0-episode1.mp4",
+                 "episodes/stack-cube-run0-episode1.gif"):
         assert (out / name).exists(), name
+    import imageio.v2 as imageio
+
+    video = imageio.get_reader(out / "episodes/stack-cube-run0-episode1.mp4")
+    frames = [f for f in video]
+    assert len(frames) > 10 and frames[0].shape == (240, 320, 3)
+    assert frames[0].std() > 10  # a picture of the scene, not a blank
+    assert not np.array_equal(frames[0], frames[-1])  # the robot moved
+    assert "(episodes/stack-cube-run0-episode1.mp4)" in (out / "report.md").read_text()
     rows = [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines() if l.strip()]
     assert [(r["run"], r["episode"]) for r in rows] == [(0, 0), (0, 1)]
     assert all(r["seed"] >= 10000 for r in rows)

@@ -22,6 +22,10 @@ with warnings.catch_warnings():
 
 import gymnasium as gym  # noqa: E402
 import mani_skill.envs  # noqa: E402,F401  (registers ManiSkill's environments)
+
+from .quiet import native_stderr_filtered, quiet_maniskill_logger  # noqa: E402
+
+quiet_maniskill_logger()
 import mani_skill.envs.sapien_env as _sapien_env  # noqa: E402
 from mani_skill.envs.utils.system.backend import parse_sim_and_render_backend as _ms_parse  # noqa: E402
 
@@ -47,7 +51,8 @@ def pick_render_device(preference: str = "auto") -> str:
     candidates = ["cuda", "pci:0"] if preference == "auto" else [preference]
     for name in candidates:
         try:
-            device = sapien.Device(name)
+            with native_stderr_filtered():
+                device = sapien.Device(name)
         except RuntimeError:
             continue
         if device.can_render():
@@ -69,7 +74,8 @@ def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
     env id must be registered: a task's runtime names the modules that register its envs)."""
     backend = pick_render_device(render_device)
     try:
-        return gym.make(env_id, **MAKE_KWARGS, render_backend=backend, **kwargs)
+        with native_stderr_filtered():
+            return gym.make(env_id, **MAKE_KWARGS, render_backend=backend, **kwargs)
     except RuntimeError as exc:
         if "rendering device" in str(exc):
             raise EnvironmentProblem(NO_DEVICE_HINT) from exc

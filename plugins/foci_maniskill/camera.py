@@ -1,4 +1,5 @@
-"""The fixed front RGB-D camera: renders depth + segmentation and cuts per-object world clouds."""
+"""The fixed front RGB-D camera (depth + segmentation, cut into per-object world clouds), and the
+render camera of episode videos."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import sapien
 from foci_core.se3 import Pose
 from foci_core.types import CameraInfo
 
-from .config import CameraConfig, PerturbationConfig
+from .config import CameraConfig, PerturbationConfig, VideoConfig
 
 # Columns: the OpenCV camera axes (x right, y down, z forward) in SAPIEN's camera frame
 # (x forward, y left, z up).
@@ -112,6 +113,28 @@ class FrontCamera:
         return Capture(clouds, image if with_rgb else None, colors, scene)
 
     def _color_image(self) -> np.ndarray:
+        color = np.asarray(self.component.get_picture("Color"))[..., :3]
+        return np.clip(color * 255.0 if color.dtype != np.uint8 else color, 0, 255).astype(np.uint8)
+
+
+class VideoCamera:
+    """A colour-only camera for episode videos, added to a SAPIEN scene."""
+
+    def __init__(self, scene: sapien.Scene, config: VideoConfig):
+        shader = os.path.join(os.path.dirname(sapien.__file__), "vulkan_shader", "minimal")
+        self.component = sapien.render.RenderCameraComponent(config.width, config.height, shader)
+        self.component.set_fovy(np.deg2rad(config.fov_deg), compute_x=True)
+        self.entity = sapien.Entity()
+        self.entity.name = "foci_video_camera"
+        self.entity.add_component(self.component)
+        self.entity.set_pose(sapien.Pose(look_at(np.asarray(config.eye), np.asarray(config.target))))
+        scene.add_entity(self.entity)
+        self.scene = scene
+
+    def frame(self) -> np.ndarray:
+        """(H, W, 3) uint8 RGB of the scene now."""
+        self.scene.update_render()
+        self.component.take_picture()
         color = np.asarray(self.component.get_picture("Color"))[..., :3]
         return np.clip(color * 255.0 if color.dtype != np.uint8 else color, 0, 255).astype(np.uint8)
 

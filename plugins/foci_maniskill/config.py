@@ -78,12 +78,25 @@ class PerturbationConfig(SimulatorConfig):
         return v
 
 
+class VideoConfig(SimulatorConfig):
+    """The render camera of episode videos (evaluation.video_episodes): a view for people,
+    from the front-left, not one a policy sees."""
+
+    width: int = Field(320, ge=16, le=1920, multiple_of=16)  # the MP4 codec wants multiples of 16
+    height: int = Field(240, ge=16, le=1088, multiple_of=16)
+    fov_deg: float = Field(55.0, gt=5.0, lt=170.0)
+    eye: Vec3 = (0.55, 0.65, 0.6)
+    target: Vec3 = (-0.15, 0.0, 0.2)
+    every: int = Field(4, ge=1)  # a frame every this many control steps
+
+
 class ManiSkillConfig(SimulatorConfig):
     # the robot: the Panda the experts drive, or ManiSkill's Fetch (a Panda-trained skill runs on
     # it with embodiment.type=fetch); see plugins/foci_maniskill/robots.py for where it stands
     robot: Literal["panda", "fetch"] = "panda"
     render_device: str = "auto"  # "auto", "cuda", or a SAPIEN device such as "pci:0"
     camera: CameraConfig = Field(default_factory=CameraConfig)
+    video: VideoConfig = Field(default_factory=VideoConfig)
     perturbations: PerturbationConfig = Field(default_factory=PerturbationConfig)
     gripper_steps: int = Field(12, ge=1)  # control steps to close or open the gripper
     expert_planner: str = "fcl-rrt"  # planner the scripted experts use for free-space moves

@@ -23,7 +23,7 @@ from foci_core.types import (
 )
 
 from . import backend
-from .camera import FrontCamera, render_body_colors
+from .camera import FrontCamera, VideoCamera, render_body_colors
 from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
 from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
 from .robots import ROBOTS, place
@@ -74,6 +74,9 @@ class ManiSkillSimulator(Simulator):
         self._runtime: ManiSkillTask | None = None  # and its runtime
         self._camera: FrontCamera | None = None
         self._camera_scene = None
+        self._recording = False  # keep video frames (evaluation.video_episodes)
+        self._video_camera: VideoCamera | None = None
+        self._frames: list[np.ndarray] = []
         self._perturber = Perturber(self.config.perturbations)
         self._robot = ROBOTS[self.config.robot]
         self._arm: list[int] = []  # indices of the arm joints in the robot's qpos
@@ -164,8 +167,24 @@ class ManiSkillSimulator(Simulator):
         scene = self.env.scene.sub_scenes[0]
         if self._camera is None or self._camera_scene is not scene:  # rebuilt by a reconfigure
             self._camera = FrontCamera(scene, self._camera_config(), self.config.perturbations)
+            self._video_camera = None
             self._camera_scene = scene
         return self._camera
+
+    def _keep_frame(self) -> None:
+        if not self._recording or (len(self._log) - 1) % self.config.video.every:
+            return
+        self._ensure_camera()
+        if self._video_camera is None:
+            self._video_camera = VideoCamera(self._camera_scene, self.config.video)
+        self._frames.append(self._video_camera.frame())
+
+    def record_video(self, on: bool) -> None:
+        """Keep a render-camera frame every `video.every` control steps from the next reset on."""
+        self._recording, self._frames = bool(on), []
+
+    def video(self) -> tuple[list[np.ndarray], float]:
+        return list(self._frames), float(self.env.control_freq) / self.config.video.every if self._frames else 0.0
 
     def _camera_config(self):
         """The recipe's camera, placed where the task wants it unless the recipe places it."""
@@ -197,6 +216,8 @@ class ManiSkillSimulator(Simulator):
         self._log = [self._record()]
         self._actions: list[np.ndarray] = []
         self._events = []
+        self._frames = []
+        self._keep_frame()
         obs = self.observe()
         self._observations = {0: obs}
         return obs
@@ -334,6 +355,7 @@ class ManiSkillSimulator(Simulator):
         self._actions.append(action)
         self._closed = bool(closed)
         self._log.append(self._record())
+        self._keep_frame()
 
     def _action_size(self) -> int:
         """Arm, gripper, and (a Fetch's) body and base: the pd_joint_pos action ManiSkill replays."""
@@ -437,6 +459,7 @@ class ManiSkillSimulator(Simulator):
         self._task = None
         self._runtime = None
         self._camera = None
+        self._video_camera = None
         self._camera_scene = None
 
 
