@@ -173,7 +173,7 @@ def file_info(task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], dict[s
     the env they ran in, what it was made with (`make_kwargs`), and the per-episode `env_kwargs`
     where every demo shares them (each demo keeps its own)."""
     meta = demos[0].meta if demos else {}
-    versions = {k: str(meta.get(k, "")) for k in ("mani_skill", "sapien")}
+    versions = {str(k): str(v) for k, v in (meta.get("versions") or {}).items()}  # the simulator's libraries
     kwargs = [d.meta.get("env_kwargs", {}) for d in demos]
     shared = {k: v for k, v in (kwargs[0] if kwargs else {}).items() if all(kw.get(k) == v for kw in kwargs)}
     env_info = {"env_id": meta.get("env_id", task.env_id), "task": task.name, "robot": task.robot,

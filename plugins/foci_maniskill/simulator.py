@@ -450,7 +450,7 @@ class ManiSkillSimulator(Simulator):
                           **({"expert_failure": self.expert_failure} if self.expert_failure else {}),
                           **({"perturbations": self.config.perturbations.model_dump(mode="json")}
                              if self._perturber.active else {}),
-                          **backend.versions()})
+                          "versions": backend.versions()})
 
     def close(self) -> None:
         if self._env is not None:
