@@ -34,6 +34,30 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return m
 
 
+_SHADER = os.path.join(os.path.dirname(sapien.__file__), "vulkan_shader", "minimal")
+_KEEPERS: dict[tuple[str, str], tuple] = {}
+
+
+def keep_shader_compiled(scene: sapien.Scene, shader: str = _SHADER) -> None:
+    """SAPIEN frees a shader's compiled pipelines when the last camera using it goes, as it does
+    whenever a task switch closes the env (and with it the scene and its cameras); SwiftShader
+    then compiles them again at the next picture, half a minute or more. A 16x16 camera on the
+    same device, in a scene of its own kept for the process, holds them: a task switch then
+    costs a second."""
+    device = scene.render_system.device
+    key = (str(device), shader)
+    if key in _KEEPERS:
+        return
+    keeper = sapien.Scene([sapien.physx.PhysxCpuSystem(), sapien.render.RenderSystem(device)])
+    camera = sapien.render.RenderCameraComponent(16, 16, shader)
+    entity = sapien.Entity()
+    entity.add_component(camera)
+    keeper.add_entity(entity)
+    keeper.update_render()
+    camera.take_picture()
+    _KEEPERS[key] = (keeper, camera)
+
+
 def _euler_xyz(deg: tuple[float, float, float]) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
@@ -56,8 +80,8 @@ class FrontCamera:
         pose = look_at(np.add(config.eye, perturb.camera_position_offset), config.target)
         pose[:3, :3] = pose[:3, :3] @ _euler_xyz(perturb.camera_rotation_offset_deg)
         self.pose_sapien = pose
-        shader = os.path.join(os.path.dirname(sapien.__file__), "vulkan_shader", "minimal")
-        self.component = sapien.render.RenderCameraComponent(config.width, config.height, shader)
+        keep_shader_compiled(scene)
+        self.component = sapien.render.RenderCameraComponent(config.width, config.height, _SHADER)
         self.component.set_fovy(np.deg2rad(config.fov_deg), compute_x=True)
         self.component.near = config.near
         self.component.far = config.far
@@ -121,8 +145,8 @@ class VideoCamera:
     """A colour-only camera for episode videos, added to a SAPIEN scene."""
 
     def __init__(self, scene: sapien.Scene, config: VideoConfig):
-        shader = os.path.join(os.path.dirname(sapien.__file__), "vulkan_shader", "minimal")
-        self.component = sapien.render.RenderCameraComponent(config.width, config.height, shader)
+        keep_shader_compiled(scene)
+        self.component = sapien.render.RenderCameraComponent(config.width, config.height, _SHADER)
         self.component.set_fovy(np.deg2rad(config.fov_deg), compute_x=True)
         self.entity = sapien.Entity()
         self.entity.name = "foci_video_camera"
