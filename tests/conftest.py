@@ -1,4 +1,5 @@
 import os
+from dataclasses import dataclass
 import sys
 from pathlib import Path
 
@@ -7,7 +8,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # makes `tests.toy_plugins` importable as a module path
 
-# SwiftShader warns about every unsupported Vulkan struct; keep test logs readable.
+# SAPIEN's own log lines (the driver's are filtered by foci_maniskill.quiet); keep test logs readable.
 os.environ.setdefault("SAPIEN_LOG_LEVEL", "error")
 
 
@@ -21,25 +22,87 @@ def toy_registry(monkeypatch):
     return load_registry(extra_plugins=[toy_plugins])
 
 
-def simulator_or_skip(tasks: list[str]):
-    """The simulator that runs `tasks`, built from the registry; the test is skipped (not
-    failed) where its plugin is missing or cannot start on this machine."""
+# ------------------------------------------------------------------ one warm simulator
+# Starting SAPIEN's renderer costs once per process (SwiftShader compiles the camera's shaders:
+# half a minute on an idle 2-core machine, minutes under load), then a new simulator or env costs
+# seconds. So every test that needs the default simulator shares one, and the tests of whole
+# commands run them in this process (`foci_here`) unless they must be a process of their own (to
+# be killed or interrupted).
+
+_SHARED: dict[str, object] = {}
+
+
+def _default_simulator():
+    """The session's default-config simulator (built on first use), or a skip where its plugin
+    is missing or cannot start on this machine."""
     from foci_core.errors import FociError
     from foci_core.registry import get_registry
-    from foci_core.vulkan import configure_vulkan
+
+    if "maniskill" not in _SHARED:
+        registry = get_registry()
+        if "maniskill" not in registry.names("simulator"):
+            pytest.skip("simulator 'maniskill' is not registered")
+        try:
+            _SHARED["maniskill"] = registry.build("simulator", "maniskill")
+        except FociError as exc:
+            pytest.skip(f"simulator 'maniskill' cannot be built here: {exc}")
+    return _SHARED["maniskill"]
+
+
+@pytest.fixture(scope="session")
+def maniskill():
+    """The shared default-config `maniskill` simulator (closed when the session ends)."""
+    sim = _default_simulator()
+    yield sim
+
+
+def pytest_sessionfinish(session, exitstatus):
+    sim = _SHARED.pop("maniskill", None)
+    if sim is not None:
+        sim.close()
+
+
+def simulator_or_skip(tasks: list[str]):
+    """The shared simulator, for tests of `tasks`; the test is skipped (not failed) where the
+    tasks or the simulator's plugin are missing or it cannot start on this machine. Do not close it."""
+    from foci_core.registry import get_registry
 
     registry = get_registry()
     missing = [t for t in tasks if t not in registry.tasks]
     if missing:
         pytest.skip(f"tasks {missing} are not registered (simulator plugin not available)")
-    name = registry.task(tasks[0]).simulator
-    if name not in registry.names("simulator"):
-        pytest.skip(f"simulator '{name}' is not registered")
-    configure_vulkan()  # before SAPIEN loads: point it at a Vulkan driver
+    names = {registry.task(t).simulator for t in tasks}
+    if names != {"maniskill"}:
+        pytest.skip(f"tasks {tasks} run on {sorted(names)}, not the shared maniskill simulator")
+    return _default_simulator()
+
+
+@dataclass
+class Ran:
+    """What a `foci` call gave: as a subprocess's CompletedProcess would."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def foci_here(*args: str) -> Ran:
+    """`foci ARGS` in this process, through the typer app the `foci` executable runs, so that a
+    test of a whole command shares the process's warm renderer. An exception the app lets through
+    (a fault of Foci itself) is raised here, with its traceback."""
+    import torch
+    from typer.testing import CliRunner
+
+    from foci_cli.app import app
+
+    threads = torch.get_num_threads()  # a policy sets its own; the next test gets the default back
     try:
-        return registry.build("simulator", name)
-    except FociError as exc:
-        pytest.skip(f"simulator '{name}' cannot be built here: {exc}")
+        result = CliRunner().invoke(app, [str(a) for a in args])
+    finally:
+        torch.set_num_threads(threads)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return Ran(result.exit_code, result.stdout, result.stderr)
 
 
 @pytest.fixture(scope="session")
@@ -83,17 +146,12 @@ SMALL_GT_STACK_CUBE = {
 def panda_stack_cube_run(tmp_path_factory):
     """A small Foci policy trained on one Panda demo of stack-cube with gt poses (`foci train`):
     (recipe dict, run folder)."""
-    import subprocess
-
     import yaml
-
-    from tests.test_cli import FOCI
 
     tmp = tmp_path_factory.mktemp("panda-run")
     recipe = tmp / "recipe.yaml"
     recipe.write_text(yaml.safe_dump(SMALL_GT_STACK_CUBE, sort_keys=False))
     out = tmp / "run"
-    proc = subprocess.run([FOCI, "train", str(recipe), "--out", str(out)], capture_output=True, text=True,
-                          timeout=1500)
+    proc = foci_here("train", recipe, "--out", out)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return SMALL_GT_STACK_CUBE, out

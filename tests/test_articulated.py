@@ -13,12 +13,8 @@ TASKS = ["open-drawer", "turn-tap"]
 
 
 @pytest.fixture(scope="module")
-def sim():
-    from foci_maniskill.simulator import ManiSkillSimulator
-
-    s = ManiSkillSimulator()
-    yield s
-    s.close()
+def sim(maniskill):
+    return maniskill
 
 
 def _spec(name):

@@ -78,20 +78,22 @@ def test_example_task_is_listed_with_its_distribution(installed_example):
 
 @pytest.mark.sim
 @pytest.mark.slow
-def test_foci_run_on_the_example_task_end_to_end(installed_example, tmp_path):
+def test_foci_run_on_the_example_task_end_to_end(installed_example, tmp_path, monkeypatch):
     """The task comes only from the example package (ManiSkill env, object map, expert): demos,
-    segments, training, evaluation and the report all run on it."""
-    import os
-
+    segments, training, evaluation and the report all run on it (in this process, with the package
+    on the path and the registry loaded again, as a fresh `foci` would)."""
+    import foci_core.registry as registry_module
+    from tests.conftest import foci_here
     from tests.test_pipeline_sim import SMALL
 
+    monkeypatch.syspath_prepend(str(installed_example))
+    importlib.invalidate_caches()
+    monkeypatch.setattr(registry_module, "_CACHED", registry_module.load_registry())
     recipe = tmp_path / "push.yaml"
     recipe.write_text(yaml.safe_dump(dict(SMALL, name="push", tasks=["push-cube"],
                                           evaluation={"episodes": 2, "runs": 1, "seed": 10000})))
     out = tmp_path / "run"
-    env = dict(os.environ, PYTHONPATH=str(installed_example))
-    proc = subprocess.run([str(Path(sys.executable).parent / "foci"), "run", str(recipe), "--out", str(out),
-                           "--json"], capture_output=True, text=True, timeout=1500, env=env)
+    proc = foci_here("run", recipe, "--out", out, "--json")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     demos = json.loads((out / "demos" / "push-cube.json").read_text())
     assert demos["env_info"]["env_id"] == "PushCube-v1"

@@ -13,12 +13,8 @@ EXPERT_SEEDS = {"stack-cube": [11], "place-sphere": [12], "stack-pyramid": [13],
 
 
 @pytest.fixture(scope="module")
-def sim():
-    from foci_maniskill.simulator import ManiSkillSimulator
-
-    s = ManiSkillSimulator()
-    yield s
-    s.close()
+def sim(maniskill):
+    return maniskill
 
 
 @pytest.fixture(scope="module")

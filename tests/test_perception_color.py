@@ -138,9 +138,7 @@ PEG_SEEDS = (0, 1, 3)
 
 @pytest.fixture(scope="module")
 def simulator():
-    sim = simulator_or_skip(["peg-insertion"])
-    yield sim
-    sim.close()
+    return simulator_or_skip(["peg-insertion"])
 
 
 @pytest.fixture(scope="module")

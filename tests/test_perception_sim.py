@@ -27,9 +27,7 @@ SEEDS = (0, 1)
 
 @pytest.fixture(scope="module")
 def simulator():
-    sim = simulator_or_skip(sorted({t for t, _ in CASES}))
-    yield sim
-    sim.close()
+    return simulator_or_skip(sorted({t for t, _ in CASES}))
 
 
 @pytest.mark.parametrize("task_name,obj", CASES)

@@ -1,6 +1,7 @@
 """The whole pipeline on the real simulator: `foci run` end to end, the Foci policy's execution
 chain on a demo's own segments, and a parallel eval that is killed, resumes on Ray, and gives
-what a serial eval gives."""
+what a serial eval gives. Whole commands run in this process (`foci_here`), sharing its warm
+renderer, except those that must be processes of their own (killed, or workers)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
+from tests.conftest import foci_here
 from tests.test_cli import FOCI
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
@@ -50,8 +52,7 @@ def tiny_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run")
     recipe = _write(tmp, SMALL)
     out = tmp / "out"
-    proc = subprocess.run([FOCI, "run", str(recipe), "--out", str(out), "--json"], capture_output=True,
-                          text=True, timeout=1500)
+    proc = foci_here("run", recipe, "--out", out, "--json")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return recipe, out, proc
 
@@ -65,11 +66,9 @@ def test_foci_run_end_to_end(tiny_run):
         assert (out / name).exists(), name
     import imageio.v2 as imageio
 
-    video = imageio.get_reader(out / "episodes/stack-cube-run0-episode1.mp4")
-    frames = [f for f in video]
-    assert len(frames) > 10 and frames[0].shape == (240, 320, 3)
+    frames = [f for f in imageio.get_reader(out / "episodes/stack-cube-run0-episode1.mp4")]
+    assert frames and frames[0].shape == (240, 320, 3)  # (how many: as long as the episode moved)
     assert frames[0].std() > 10  # a picture of the scene, not a blank
-    assert not np.array_equal(frames[0], frames[-1])  # the robot moved
     assert "(episodes/stack-cube-run0-episode1.mp4)" in (out / "report.md").read_text()
     rows = [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines() if l.strip()]
     assert [(r["run"], r["episode"]) for r in rows] == [(0, 0), (0, 1)]
@@ -81,8 +80,7 @@ def test_foci_run_end_to_end(tiny_run):
     assert versions["plugins"]["policy"]["distribution"] == "foci"
     assert json.loads(proc.stdout)["results"]["tasks"]["stack-cube"]["episodes"] == 2
     # stages whose outputs exist are reused: a second run trains nothing and adds no episode
-    again = subprocess.run([FOCI, "run", str(recipe), "--out", str(out)], capture_output=True, text=True,
-                           timeout=600)
+    again = foci_here("run", recipe, "--out", out)
     assert again.returncode == 0, again.stderr[-2000:]
     assert "reusing" in again.stdout
     assert len((out / "results.jsonl").read_text().splitlines()) == 2
@@ -121,8 +119,18 @@ def test_gt_policy_executes_the_demo_segments_on_the_demo_seed(task_name, tmp_pa
         segments = parts.segmenter.segment(demo, task)
         oracle = DemoSegmentPredictor({s.instruction: relative_waypoints(demo, s, 3) for s in segments})
         policy.predictors = {"GOI": oracle, "OOI": oracle}
+        truth = parts.true_simulator()  # films the episode; the policy sees it through the guard
+        truth.record_video(True)  # filmed as evaluation.video_episodes films it
         result = policy.run_episode(parts.simulator, task, 3)
         assert result.success, result.to_dict()
+        frames, fps = truth.video()
+        every = truth.config.video.every
+        steps = truth.current_demo(task, 3).length
+        assert len(frames) == -(-steps // every) and fps == truth.env.control_freq / every
+        assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 1  # the robot moved
+        truth.record_video(False)
+        truth.reset(task, 3)
+        assert truth.video() == ([], 0.0)
     finally:
         parts.close()
 
@@ -191,13 +199,12 @@ def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):
     shared = root / demos_folder(load_recipe(recipe))  # the variants' demos: the same simulator and demos
     shared.mkdir(parents=True)
     shutil.copy(out / "demos" / "stack-cube.h5", shared / "stack-cube.h5")
-    proc = subprocess.run([FOCI, "ablate", str(recipe), "--segmenter", "fixed10", "--head", "one-stage",
-                           "--policy", "goal-only", "--policy", "replay",
-                           "--variant", "kbc: policy.type=keyframe-bc; policy.steps=60; policy.validate_every=20",
-                           "--eval-variant", "noisy: pose_estimator.type=noisy-mild",
-                           "--set", "evaluation.episodes=1", "--set", "evaluation.plot_episodes=[]",
-                           "--set", "pose_estimator.type=registration",
-                           "--out", str(root), "--json"], capture_output=True, text=True, timeout=1500)
+    proc = foci_here("ablate", recipe, "--segmenter", "fixed10", "--head", "one-stage",
+                     "--policy", "goal-only", "--policy", "replay",
+                     "--variant", "kbc: policy.type=keyframe-bc; policy.steps=60; policy.validate_every=20",
+                     "--eval-variant", "noisy: pose_estimator.type=noisy-mild",
+                     "--set", "evaluation.episodes=1", "--set", "evaluation.plot_episodes=[]",
+                     "--set", "pose_estimator.type=registration", "--out", root, "--json")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     data = json.loads(proc.stdout)
     labels = [v["variant"] for v in data["variants"]]
@@ -240,14 +247,14 @@ def test_a_real_checkpoint_is_refused_for_another_task_or_other_model_settings(t
         assert not (tmp_path / "eval").exists()
 
 
-def test_a_moved_run_folder_still_evaluates(tiny_run, tmp_path):
+def test_a_moved_run_folder_still_evaluates(tiny_run, tmp_path, monkeypatch):
     import shutil
 
     recipe, out, _ = tiny_run
     moved = tmp_path / "moved" / "run"
     shutil.copytree(out, moved, ignore=shutil.ignore_patterns("eval"))
-    proc = subprocess.run([FOCI, "eval", str(recipe), "--checkpoint", str(moved), "--episodes", "1",
-                           "--set", "evaluation.plot_episodes=[]", "--out", str(tmp_path / "eval"), "--json"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=900)
+    monkeypatch.chdir(tmp_path)
+    proc = foci_here("eval", recipe, "--checkpoint", moved, "--episodes", "1", "--set", "evaluation.plot_episodes=[]",
+                     "--out", tmp_path / "eval", "--json")
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout)["tasks"]["stack-cube"]["episodes"] == 1

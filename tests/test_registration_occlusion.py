@@ -117,9 +117,7 @@ def test_cabinet_comes_out_upright(seed):
 
 @pytest.fixture(scope="module")
 def simulator():
-    sim = simulator_or_skip(["open-drawer"])
-    yield sim
-    sim.close()
+    return simulator_or_skip(["open-drawer"])
 
 
 @pytest.mark.sim

@@ -27,21 +27,18 @@ def expert_demos():
     registry = get_registry()
     sim = simulator_or_skip(TASKS)
     out = {}
-    try:
-        for name in TASKS:
-            spec = registry.task(name).spec
-            demos = []
-            for seed in range(MAX_SEEDS):
-                demo = sim.expert_demo(spec, seed)
-                if demo.success:
-                    demos.append(demo)
-                if len(demos) == DEMOS:
-                    break
-            if len(demos) < DEMOS:
-                pytest.fail(f"the {name} expert succeeded only {len(demos)} times in {MAX_SEEDS} seeds")
-            out[name] = (spec, demos)
-    finally:
-        sim.close()
+    for name in TASKS:
+        spec = registry.task(name).spec
+        demos = []
+        for seed in range(MAX_SEEDS):
+            demo = sim.expert_demo(spec, seed)
+            if demo.success:
+                demos.append(demo)
+            if len(demos) == DEMOS:
+                break
+        if len(demos) < DEMOS:
+            pytest.fail(f"the {name} expert succeeded only {len(demos)} times in {MAX_SEEDS} seeds")
+        out[name] = (spec, demos)
     return out
 
 
