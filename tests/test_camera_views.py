@@ -23,9 +23,7 @@ MIN_INSIDE = 0.9  # share of the model's points that project into the image
 
 @pytest.fixture(scope="module")
 def sim():
-    simulator = simulator_or_skip(TASKS)
-    yield simulator
-    simulator.close()
+    return simulator_or_skip(TASKS)  # the session's warm simulator: not closed here
 
 
 def _model_points(sim, task, name, pose):

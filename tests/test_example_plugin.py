@@ -90,8 +90,11 @@ def test_foci_run_on_the_example_task_end_to_end(installed_example, tmp_path, mo
     importlib.invalidate_caches()
     monkeypatch.setattr(registry_module, "_CACHED", registry_module.load_registry())
     recipe = tmp_path / "push.yaml"
-    recipe.write_text(yaml.safe_dump(dict(SMALL, name="push", tasks=["push-cube"],
-                                          evaluation={"episodes": 2, "runs": 1, "seed": 10000})))
+    # honest, as the shipped tasks' recipes are: registration poses, labels from them, obstacles
+    # read off the camera; the policy sees the simulator through the guard
+    policy = dict(SMALL["policy"], labels="estimated", execution={"planning_scene": "observed"})
+    recipe.write_text(yaml.safe_dump(dict(SMALL, name="push", tasks=["push-cube"], pose_estimator={"type": "registration"},
+                                          policy=policy, evaluation={"episodes": 2, "runs": 1, "seed": 10000})))
     out = tmp_path / "run"
     proc = foci_here("run", recipe, "--out", out, "--json")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -103,6 +106,9 @@ def test_foci_run_on_the_example_task_end_to_end(installed_example, tmp_path, mo
     rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines() if line.strip()]
     assert [(r["task"], r["episode"]) for r in rows] == [("push-cube", 0), ("push-cube", 1)]
     assert all(r["success"] or r["failure"] in ("pose_estimate", "planning", "grasp", "execution") for r in rows)
+    # true state was read to score and to label failures, never to act
+    assert all(set(r["privileged_reads"]) <= {"scoring", "failure-label"} for r in rows)
+    assert all(r["privileged_reads"].get("scoring", 0) >= 1 for r in rows)
     report = json.loads(proc.stdout)["results"]["tasks"]["push-cube"]
     assert report["episodes"] == 2
     versions = json.loads((out / "versions.json").read_text())

@@ -3,22 +3,37 @@ labels from estimated poses, and the third frame of pushing tasks."""
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 
 from foci_core.privileged import HONEST_REASONS, counting_reads
+from tests.conftest import simulator_or_skip
 from tests.test_pipeline_sim import SMALL, DemoSegmentPredictor
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 
+@contextlib.contextmanager
 def _parts(tasks: list[str], **simulator):
+    """The parts of a small registration recipe: on the session's warm simulator where the
+    recipe's simulator is the default one (every reset rebuilds the scene, so an episode depends
+    on its seed alone), else on a simulator of their own, closed after."""
     from foci_core.pipeline import Parts
     from foci_core.recipe import build_recipe
 
     data = dict(SMALL, tasks=tasks, pose_estimator={"type": "registration"},
                 simulator={"type": "maniskill", **simulator})
-    return Parts(build_recipe(data, "<test>"))
+    recipe = build_recipe(data, "<test>")
+    if not simulator:
+        yield Parts(recipe, shared={"simulator": simulator_or_skip(tasks)})
+        return
+    parts = Parts(recipe)
+    try:
+        yield parts
+    finally:
+        parts.close()
 
 
 def _oracle(policy, demo, task):
@@ -44,8 +59,7 @@ def test_policy_plans_around_a_barrier_it_only_sees():
     from foci_perception.obstacles import TABLE, observed_obstacles
 
     barrier = {"between": ["cube_a", "cube_b"], "half_size": [0.01, 0.07, 0.1]}
-    parts = _parts(["stack-cube"], perturbations={"barriers": [barrier]})
-    try:
+    with _parts(["stack-cube"], perturbations={"barriers": [barrier]}) as parts:
         task = get_registry().task("stack-cube").spec
         sim = parts.true_simulator()
         demo = sim.expert_demo(task, 3)  # the expert plans with the true scene, wall included
@@ -71,8 +85,6 @@ def test_policy_plans_around_a_barrier_it_only_sees():
         blind = policy.run_episode(parts.simulator, task, 3)
         knocked = next(o.pose for o in sim.collision_objects() if o.name == "foci_barrier_0")
         assert not blind.success or np.linalg.norm(knocked.translation - wall_pose.translation) > 0.01
-    finally:
-        parts.close()
 
 
 def test_estimated_labels_agree_with_the_recorded_ones():
@@ -81,8 +93,7 @@ def test_estimated_labels_agree_with_the_recorded_ones():
     from foci_core.registry import get_registry
     from foci_policies.samples import training_demos
 
-    parts = _parts(["stack-cube"])
-    try:
+    with _parts(["stack-cube"]) as parts:
         task = get_registry().task("stack-cube").spec
         demo = guard_demo(parts.true_simulator().expert_demo(task, 3))
         policy = parts.policy
@@ -97,8 +108,6 @@ def test_estimated_labels_agree_with_the_recorded_ones():
             turn = a.rel_traj.inv() @ b.rel_traj
             angle = np.degrees(np.arccos(np.clip((np.trace(turn.rotation, axis1=-2, axis2=-1) - 1) / 2, -1, 1)))
             assert angle.max() < 3.0, f"{a.instruction}: labels {angle.max():.1f} deg apart"
-    finally:
-        parts.close()
 
 
 @pytest.mark.parametrize("task_name", ["poke-cube", "pull-cube-tool"])
@@ -107,8 +116,7 @@ def test_pushing_tasks_succeed_from_the_demo_segments_and_push(task_name):
     (the target marker, the robot's base) says, on the demo's seed and on another one."""
     from foci_core.registry import get_registry
 
-    parts = _parts([task_name])
-    try:
+    with _parts([task_name]) as parts:
         task = get_registry().task(task_name).spec
         demo = parts.true_simulator().expert_demo(task, 0)
         assert demo.success
@@ -120,8 +128,6 @@ def test_pushing_tasks_succeed_from_the_demo_segments_and_push(task_name):
         assert results[0].success, results[0].to_dict()
         assert sum(r.success for r in results.values()) >= 2, {s: r.to_dict() for s, r in results.items()}
         assert all(r.info["pushed_m"] > 0.03 for r in results.values() if r.success)
-    finally:
-        parts.close()
 
 
 def test_multitask_model_predicts_each_tasks_goal(tmp_path):
