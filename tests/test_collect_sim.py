@@ -22,8 +22,10 @@ def test_interrupted_collect_resumes_from_the_next_seed(tmp_path):
     out = tmp_path / "demos.h5"
     args = [FOCI, "demos", "collect", "--task", "stack-cube", "-n", "2", "--out", str(out)]
     first_kept = partial_folder(out) / "seed-0000000000.h5"
+    # Ctrl-C as a terminal sends it, even where this test runs as a background job (which starts
+    # with SIGINT ignored, and a child inherits that)
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None and not first_kept.exists():
         time.sleep(0.2)

@@ -204,6 +204,7 @@ def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):
                      "--variant", "kbc: policy.type=keyframe-bc; policy.steps=60; policy.validate_every=20",
                      "--eval-variant", "noisy: pose_estimator.type=noisy-mild",
                      "--set", "evaluation.episodes=1", "--set", "evaluation.plot_episodes=[]",
+                     "--set", "evaluation.video_episodes=[]",
                      "--set", "pose_estimator.type=registration", "--out", root, "--json")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     data = json.loads(proc.stdout)
@@ -255,6 +256,7 @@ def test_a_moved_run_folder_still_evaluates(tiny_run, tmp_path, monkeypatch):
     shutil.copytree(out, moved, ignore=shutil.ignore_patterns("eval"))
     monkeypatch.chdir(tmp_path)
     proc = foci_here("eval", recipe, "--checkpoint", moved, "--episodes", "1", "--set", "evaluation.plot_episodes=[]",
+                     "--set", "evaluation.video_episodes=[]",
                      "--out", tmp_path / "eval", "--json")
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout)["tasks"]["stack-cube"]["episodes"] == 1
