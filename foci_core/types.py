@@ -69,6 +69,9 @@ class TaskSpec:
     # where each object is in the env, the robot, the scripted expert). Core passes it on unread,
     # so a task is one unit: registering it is all a simulator needs.
     runtime: Any = field(default=None, compare=False, repr=False)
+    # Object -> the functional frame its interactions relate to (`foci_core.frames`: the hole of
+    # a box, the head of a peg), found on the object's mesh; poses and meshes are given in it.
+    frames: dict[str, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -80,6 +83,7 @@ class TaskSpec:
             "objects": list(self.objects),
             "symmetries": dict(self.symmetries),
             "markers": list(self.markers),
+            **({"frames": dict(self.frames)} if self.frames else {}),
             "subtasks": [
                 {
                     "kind": s.kind.value,

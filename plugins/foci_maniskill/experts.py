@@ -38,7 +38,7 @@ def grasp_and_lift(mv: Mover, grasp: np.ndarray, approach_height: float = 0.08,
 
 def tcp_for_object(mv: Mover, obj_name: str, object_goal: np.ndarray) -> np.ndarray:
     """TCP pose that puts the held object at `object_goal`, given how it sits in the hand now."""
-    t_src = matrix(mv.sim.object_poses()[obj_name])
+    t_src = matrix(mv.sim.body_poses()[obj_name])
     t_ofs = np.linalg.inv(t_src) @ matrix(mv.sim.tcp_pose())  # T_ofs = T_src^-1 T_tcp
     return object_goal @ t_ofs
 
@@ -46,7 +46,7 @@ def tcp_for_object(mv: Mover, obj_name: str, object_goal: np.ndarray) -> np.ndar
 def cube_grasp(mv: Mover, name: str) -> np.ndarray:
     """Top-down grasp of a cube, closing across the pair of faces whose finger spots are clear
     of the other objects (open fingers reach ~5 cm either side); else the least wrist turn."""
-    poses = mv.sim.object_poses()
+    poses = mv.sim.body_poses()
     pose = matrix(poses[name])
     others = [matrix(p)[:2, 3] for n, p in poses.items() if n != name]
     x_ref = mv.commanded_tcp()[:3, 0]
@@ -75,7 +75,7 @@ def place(mv: Mover, obj: str, goal_pos: np.ndarray, align_to: np.ndarray | None
            drop: float = 0.003, hover: float = 0.06) -> None:
     def tcp_goal() -> np.ndarray:
         # From the object's pose in the hand now: it may have slipped or rolled since the grasp.
-        held = matrix(mv.sim.object_poses()[obj])
+        held = matrix(mv.sim.body_poses()[obj])
         goal = np.eye(4)
         goal[:3, :3] = held[:3, :3] if align_to is None else yaw_aligned(held, align_to)
         goal[:3, 3] = goal_pos + [0, 0, drop]
@@ -95,7 +95,7 @@ def cube_edge(env) -> float:
 def servo(mv: Mover, obj: str, desired: np.ndarray, iterations: int = 3) -> None:
     """Correct the commanded TCP by the held object's pose error (absorbs slip and arm sag)."""
     for _ in range(iterations):
-        actual = matrix(mv.sim.object_poses()[obj])
+        actual = matrix(mv.sim.body_poses()[obj])
         delta = desired @ np.linalg.inv(actual)
         mv.move(delta @ mv.commanded_tcp(), speed=0.04, settle=3)
 

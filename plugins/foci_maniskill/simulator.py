@@ -12,6 +12,7 @@ import numpy as np
 from foci_core.errors import PluginError
 from foci_core.interfaces import Simulator
 from foci_core.se3 import Pose
+from foci_core.frames import express_in, frame_offset
 from foci_core.types import (
     CollisionObject,
     Demo,
@@ -82,6 +83,7 @@ class ManiSkillSimulator(Simulator):
         self._arm: list[int] = []  # indices of the arm joints in the robot's qpos
         self._still_parts: list = []  # pd_joint_pos parts that hold still (Fetch's body, base)
         self._still_at: list[np.ndarray] = []  # where each holds its joints
+        self._object_frames: dict[str, Pose] = {}  # object -> its functional frame in its body's frame
         self._uid = ""
         self._closed = False
         self._rng = np.random.default_rng(0)
@@ -208,6 +210,8 @@ class ManiSkillSimulator(Simulator):
             self._env.reset(seed=int(seed))
         self._bind_robot()
         place(self.env, self._robot)
+        # the task's functional frames, found on this episode's meshes (a hole drawn anew)
+        self._object_frames = {n: frame_offset(kind, self._body_mesh(n)) for n, kind in task.frames.items()}
         self._still_at = [c.qpos[0].cpu().numpy().astype(float) for c in self._still_parts]
         self._perturber.apply(self.env, seed, self._keep_free(),
                               {n: p.translation for n, p in self.object_poses().items()})
@@ -269,6 +273,12 @@ class ManiSkillSimulator(Simulator):
         return list(self._runtime.objects)
 
     def object_poses(self) -> dict[str, Pose]:
+        """Each task object's pose: of its functional frame where the task declares one."""
+        poses = self.body_poses()
+        return {n: p @ self._object_frames[n] if n in self._object_frames else p for n, p in poses.items()}
+
+    def body_poses(self) -> dict[str, Pose]:
+        """The bodies' own poses, as the simulator keeps them (the experts servo on these)."""
         return {n: _pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.objects}
 
     def _bodies(self) -> list[str]:
@@ -276,6 +286,12 @@ class ManiSkillSimulator(Simulator):
         return [n for n in self._runtime.objects if n not in self._task.markers]
 
     def object_mesh(self, name: str) -> Mesh:
+        """The object's model, in the frame `object_poses` gives it (its functional frame where
+        the task declares one)."""
+        mesh = self._body_mesh(name)
+        return express_in(mesh, self._object_frames[name]) if name in self._object_frames else mesh
+
+    def _body_mesh(self, name: str) -> Mesh:
         from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
 
         if self._runtime is not None and name in self._task.markers:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 from foci_core.errors import PluginError
+from foci_core.frames import FRAME_KINDS
 from foci_core.types import GRIPPER, ROBOT_BASE, InteractionKind, SubtaskSpec, TaskSpec
 
 Camera = tuple[tuple[float, float, float], tuple[float, float, float]]  # (eye, target), metres
@@ -66,9 +67,11 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
                    objects: Mapping[str, str], expert: Callable[..., Any] | str, *, suite: str = "relational",
                    robot_uid: str = "panda", symmetries: Mapping[str, str] | None = None,
                    scaled_env_id: str | None = None, env_modules: Sequence[str] = (),
-                   markers: Sequence[str] = (), camera: Camera | None = None) -> TaskSpec:
+                   markers: Sequence[str] = (), camera: Camera | None = None,
+                   frames: Mapping[str, str] | None = None) -> TaskSpec:
     """A TaskSpec whose runtime the maniskill simulator runs; the task objects are `objects`' keys,
-    of which `markers` are seen but have no body (a goal drawn on the table).
+    of which `markers` are seen but have no body (a goal drawn on the table); `frames` gives
+    objects a functional frame (`foci_core.frames`).
 
     Checked here, so a task that cannot run fails when its plugin loads, not at its first reset."""
     if not objects:
@@ -89,13 +92,19 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
     unknown = set(markers) - names
     if unknown:
         raise PluginError(f"task '{name}': markers {sorted(unknown)} are not among its objects")
+    unknown = set(frames or {}) - (names - set(markers))
+    if unknown:
+        raise PluginError(f"task '{name}': frames of {sorted(unknown)}, which are not among its bodies")
+    bad = {k for k in (frames or {}).values() if k not in FRAME_KINDS}
+    if bad:
+        raise PluginError(f"task '{name}': unknown object frames {sorted(bad)}; known: {', '.join(FRAME_KINDS)}")
     if not (callable(expert) or (isinstance(expert, str) and ":" in expert)):
         raise PluginError(f"task '{name}': expert must be a function or 'module:function', not {expert!r}")
     camera = None if camera is None else (tuple(map(float, camera[0])), tuple(map(float, camera[1])))
     runtime = ManiSkillTask(dict(objects), expert, robot_uid, scaled_env_id, tuple(env_modules), camera)
     return TaskSpec(name=name, suite=suite, env_id=env_id, description=description, subtasks=tuple(subtasks),
                     objects=tuple(objects), robot="panda", symmetries=dict(symmetries or {}),
-                    markers=tuple(markers), runtime=runtime)
+                    markers=tuple(markers), frames=dict(frames or {}), runtime=runtime)
 
 
 def runtime_of(task: TaskSpec) -> ManiSkillTask:

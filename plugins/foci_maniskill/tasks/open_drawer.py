@@ -18,7 +18,7 @@ DRAWER_PULL_TO = 0.85  # of the drawer's travel, the opening the expert aims for
 
 def open_drawer(mv: Mover) -> None:
     env = mv.sim.env
-    drawer = matrix(mv.sim.object_poses()["drawer"])
+    drawer = matrix(mv.sim.body_poses()["drawer"])
     handle = (drawer @ np.append(env.handle_center_local, 1.0))[:3]
     pull_axis = drawer[:3, :3] @ env.drawer_axis_local  # out of the cabinet, horizontal
     # Fingers close along the pull axis, straddling the bar: the inner finger then pushes the

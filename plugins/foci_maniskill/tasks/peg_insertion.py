@@ -16,7 +16,7 @@ OOI = InteractionKind.OOI
 def peg_insertion(mv: Mover) -> None:
     env = mv.sim.env
     half_len = float(env.peg_half_sizes[0, 0])
-    peg = matrix(mv.sim.object_poses()["peg"])
+    peg = matrix(mv.sim.body_poses()["peg"])
     # Grasp 4 cm behind the middle: near the centre of mass, yet the fingers stay clear of the
     # box when the head reaches the hole's centre (the box face is at the peg's middle then).
     # The TCP's x axis points to the tail, which keeps the wrist camera (on the hand's +x side)
@@ -49,4 +49,7 @@ TASK = maniskill_task(
     # the peg's head and tail differ in colour; its square section turns by quarters
     symmetries={"peg": "quarter-turns-x"},
     camera=((0.75, 0.05, 0.6), (-0.05, 0.05, 0.05)),  # further back: the long box fits the view
+    # each episode draws the hole's place in the box and the peg's length anew: the insertion
+    # relates the peg's head to the hole, found on each episode's models
+    frames={"box": "through-hole-x", "peg": "end+x"},
     scaled_env_id="FociScaledPegInsertionSide-v1", env_modules=("foci_maniskill.scaled",))

@@ -13,12 +13,12 @@ OOI = InteractionKind.OOI
 
 
 def place_sphere(mv: Mover) -> None:
-    sphere = matrix(mv.sim.object_poses()["sphere"])
+    sphere = matrix(mv.sim.body_poses()["sphere"])
     x_ref = mv.commanded_tcp()[:3, 0]
     grasp = top_down_grasp(sphere[:3, 3], np.cross([0.0, 0, -1], x_ref), x_ref)
     grasp_and_lift(mv, grasp)
     env = mv.sim.env
-    bin_pos = matrix(mv.sim.object_poses()["bin"])[:3, 3]
+    bin_pos = matrix(mv.sim.body_poses()["bin"])[:3, 3]
     # Sphere centre resting on the bin floor: the floor's top plus the radius.
     rest = bin_pos + [0, 0, float(env.radius) + float(env.block_half_size[0])]
     place(mv, "sphere", rest, drop=0.002)

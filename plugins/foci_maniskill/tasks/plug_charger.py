@@ -15,7 +15,7 @@ OOI = InteractionKind.OOI
 
 def plug_charger(mv: Mover) -> None:
     env = mv.sim.env
-    charger = matrix(mv.sim.object_poses()["charger"])
+    charger = matrix(mv.sim.body_poses()["charger"])
     base_half = np.asarray(env._base_size, float)
     # Grasp the base's middle from above, a little high so the fingertips clear the table;
     # the TCP x axis points back from the plug, keeping the wrist camera away from the wall.

@@ -14,12 +14,12 @@ OOI = InteractionKind.OOI
 
 def poke_cube(mv: Mover) -> None:
     env = mv.sim.env
-    peg = matrix(mv.sim.object_poses()["peg"])
+    peg = matrix(mv.sim.body_poses()["peg"])
     x_ref = mv.commanded_tcp()[:3, 0]
     half_len, half_width = float(env.peg_half_length), float(env.peg_half_width)
     # Grasp 8 cm towards the tail: the cube's goal can be near the arm's reach, and the
     # further back the hand holds the peg, the less far the TCP has to go.
-    cube = matrix(mv.sim.object_poses()["cube"])
+    cube = matrix(mv.sim.body_poses()["cube"])
     goal_xy = cube[:2, 3] + [0.05 + float(env.goal_radius), 0.0]
     # Peg along world x, head 3 cm behind the cube's back face, just above the table.
     start = world_yaw(cube, 0.0)

@@ -14,8 +14,8 @@ OOI = InteractionKind.OOI
 
 def pull_cube_tool(mv: Mover) -> None:
     env = mv.sim.env
-    tool = matrix(mv.sim.object_poses()["tool"])
-    cube = matrix(mv.sim.object_poses()["cube"])
+    tool = matrix(mv.sim.body_poses()["tool"])
+    cube = matrix(mv.sim.body_poses()["cube"])
     x_ref = mv.commanded_tcp()[:3, 0]
     half_hook, handle = float(env.hook_length) / 2, float(env.handle_length)
     # Tool frame: handle along +x from the origin, hook at the far end on the +y side.

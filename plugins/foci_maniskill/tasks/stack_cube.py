@@ -12,7 +12,7 @@ OOI = InteractionKind.OOI
 
 def stack_cube(mv: Mover) -> None:
     grasp_and_lift(mv, cube_grasp(mv, "cube_a"))
-    b = matrix(mv.sim.object_poses()["cube_b"])
+    b = matrix(mv.sim.body_poses()["cube_b"])
     place(mv, "cube_a", b[:3, 3] + [0, 0, cube_edge(mv.sim.env)], align_to=b)
 
 

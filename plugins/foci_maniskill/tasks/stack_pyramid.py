@@ -15,7 +15,7 @@ OOI = InteractionKind.OOI
 def stack_pyramid(mv: Mover) -> None:
     edge = cube_edge(mv.sim.env)
     grasp_and_lift(mv, cube_grasp(mv, "cube_a"))
-    poses = mv.sim.object_poses()
+    poses = mv.sim.body_poses()
     a, b = matrix(poses["cube_a"]), matrix(poses["cube_b"])
     # B's face towards A, of those across the fingers' closing axis: opening the gripper then
     # cannot knock B away.
@@ -34,7 +34,7 @@ def stack_pyramid(mv: Mover) -> None:
     place(mv, "cube_a", a_goal, align_to=b)
     mv.sim.mark_subtask_start()
     grasp_and_lift(mv, cube_grasp(mv, "cube_c"), lift=0.12)
-    poses = mv.sim.object_poses()
+    poses = mv.sim.body_poses()
     a, b = matrix(poses["cube_a"]), matrix(poses["cube_b"])
     top = 0.5 * (a[:3, 3] + b[:3, 3]) + [0, 0, edge]
     place(mv, "cube_c", top, align_to=b, hover=0.05)

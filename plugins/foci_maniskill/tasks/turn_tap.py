@@ -28,7 +28,7 @@ def _turn_about_z(pose: np.ndarray, pivot: np.ndarray, angle: float) -> np.ndarr
 
 def turn_tap(mv: Mover) -> None:
     env = mv.sim.env
-    lever = matrix(mv.sim.object_poses()["tap_handle"])  # frame on the axis, +x along the lever
+    lever = matrix(mv.sim.body_poses()["tap_handle"])  # frame on the axis, +x along the lever
     pivot = lever[:3, 3]
     along = lever[:3, 0]
     grip_at = (lever @ np.append(env.lever_grasp_local, 1.0))[:3]

@@ -1,0 +1,90 @@
+"""Functional object frames: the frame an interaction relates to, found on the object's model.
+
+A box whose hole is drawn anew each episode cannot carry one demonstration's goal in a frame at
+the box's centre; in a frame at the hole it can. A task declares per object which frame its
+interactions use (`TaskSpec.frames`, object -> kind below); the kind is a function of the mesh
+alone, so it is found on whatever model the robot has of the object (the known-model assumption)
+and every pose estimator that returns the mesh's pose returns the functional frame's pose once
+the mesh is expressed in it (`express_in`).
+
+Kinds:
+- ``through-hole-x``: a hole through the object along its x axis; the frame at the hole's centre
+  (in y and z, where no face covers the object's outline seen along x) on the object's x = 0
+  plane, axes as the object's.
+- ``end+x`` / ``end-x``: the object's end face along +x / -x (a peg's head, a plug's tip): the
+  frame at the centre of that end, axes as the object's.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .errors import FociError
+from .se3 import Pose
+from .types import Mesh
+
+_HOLE_GRID = 400  # cells per side of the outline raster (0.25 mm on a 10 cm face)
+
+
+def through_hole_x(mesh: Mesh) -> Pose:
+    """The centre of the hole seen through the mesh along x: raster the outline in (y, z) with
+    every triangle's projection; the cells no triangle covers inside the outline's box are the
+    hole (faces along x project to lines and cover nothing)."""
+    v = np.asarray(mesh.vertices, float)
+    lo, hi = v[:, 1:].min(axis=0), v[:, 1:].max(axis=0)
+    ys = np.linspace(lo[0], hi[0], _HOLE_GRID)
+    zs = np.linspace(lo[1], hi[1], _HOLE_GRID)
+    grid = np.stack(np.meshgrid(ys, zs, indexing="ij"), axis=-1).reshape(-1, 2)
+    covered = np.zeros(len(grid), bool)
+    for tri in v[np.asarray(mesh.faces)][:, :, 1:]:  # (3, 2) projected corners
+        a, b, c = tri
+        det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1])
+        if abs(det) < 1e-12:
+            continue  # a face along x: seen edge-on
+        d = grid - a
+        u = (d[:, 0] * (c[1] - a[1]) - (c[0] - a[0]) * d[:, 1]) / det
+        w = ((b[0] - a[0]) * d[:, 1] - d[:, 0] * (b[1] - a[1])) / det
+        covered |= (u >= -1e-9) & (w >= -1e-9) & (u + w <= 1 + 1e-9)
+    free = ~covered.reshape(_HOLE_GRID, _HOLE_GRID)
+    free[[0, -1], :] = free[:, [0, -1]] = False  # the outline's own border is not a hole
+    if not free.any():
+        raise FociError("the mesh has no hole through it along x")
+    centre = grid.reshape(_HOLE_GRID, _HOLE_GRID, 2)[free].mean(axis=0)
+    return Pose.from_rt(None, np.array([0.0, centre[0], centre[1]]))
+
+
+def _end(sign: float) -> Callable[[Mesh], Pose]:
+    def end(mesh: Mesh) -> Pose:
+        v = np.asarray(mesh.vertices, float)
+        x = v[:, 0].max() if sign > 0 else v[:, 0].min()
+        face = v[np.abs(v[:, 0] - x) < 1e-4]  # the end face (within 0.1 mm)
+        centre = 0.5 * (face.min(axis=0) + face.max(axis=0))
+        return Pose.from_rt(None, np.array([x, centre[1], centre[2]]))
+
+    end.__doc__ = f"The centre of the mesh's end face along {'+' if sign > 0 else '-'}x."
+    return end
+
+
+FRAME_KINDS: dict[str, Callable[[Mesh], Pose]] = {
+    "through-hole-x": through_hole_x,
+    "end+x": _end(1.0),
+    "end-x": _end(-1.0),
+}
+
+
+def frame_offset(kind: str, mesh: Mesh) -> Pose:
+    """The functional frame `kind` of `mesh`, in the mesh's own frame."""
+    try:
+        find = FRAME_KINDS[kind]
+    except KeyError:
+        raise FociError(f"unknown object frame '{kind}'; known: {', '.join(FRAME_KINDS)}") from None
+    return find(mesh)
+
+
+def express_in(mesh: Mesh, offset: Pose) -> Mesh:
+    """`mesh` with its vertices in the frame `offset` (given in the mesh's frame)."""
+    inv = offset.inv().matrix
+    vertices = np.asarray(mesh.vertices, float) @ inv[:3, :3].T + inv[:3, 3]
+    return Mesh(vertices, mesh.faces, vertex_colors=mesh.vertex_colors)

@@ -1,0 +1,88 @@
+"""Functional object frames (`TaskSpec.frames`): found on the object's model, given by the simulator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from foci_core.errors import FociError
+from foci_core.frames import express_in, frame_offset
+from foci_core.se3 import Pose
+from foci_core.types import Mesh
+
+
+def _box(centre, half) -> tuple[np.ndarray, np.ndarray]:
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return np.asarray(centre) + corners * np.asarray(half), faces
+
+
+def _box_with_hole(hole_y: float, hole_z: float, inner: float = 0.02, outer: float = 0.1) -> Mesh:
+    """Four slabs around a square hole along x, like ManiSkill's PegInsertionSide box."""
+    parts = [((0, (hole_y + inner + outer) / 2, 0), (0.05, (outer - hole_y - inner) / 2, outer)),
+             ((0, (hole_y - inner - outer) / 2, 0), (0.05, (outer + hole_y - inner) / 2, outer)),
+             ((0, hole_y, (hole_z + inner + outer) / 2), (0.05, inner, (outer - hole_z - inner) / 2)),
+             ((0, hole_y, (hole_z - inner - outer) / 2), (0.05, inner, (outer + hole_z - inner) / 2))]
+    vertices, faces = [], []
+    for centre, half in parts:
+        v, f = _box(centre, half)
+        faces.append(f + 8 * len(vertices))
+        vertices.append(v)
+    return Mesh(np.concatenate(vertices), np.concatenate(faces))
+
+
+@pytest.mark.parametrize("hole", [(0.0, 0.0), (0.031, -0.022), (-0.05, 0.04)])
+def test_the_hole_frame_is_at_the_holes_centre(hole):
+    offset = frame_offset("through-hole-x", _box_with_hole(*hole))
+    assert np.allclose(offset.translation, [0.0, *hole], atol=5e-4)
+    assert np.allclose(offset.rotation, np.eye(3))
+
+
+def test_a_solid_box_has_no_hole_and_unknown_kinds_are_named():
+    v, f = _box((0, 0, 0), (0.05, 0.05, 0.05))
+    with pytest.raises(FociError, match="no hole"):
+        frame_offset("through-hole-x", Mesh(v, f))
+    with pytest.raises(FociError, match="unknown object frame 'tip'; known: through-hole-x, end"):
+        frame_offset("tip", Mesh(v, f))
+
+
+def test_end_frames_and_a_mesh_expressed_in_them():
+    v, f = _box((0.01, 0.0, 0.0), (0.1, 0.02, 0.02))
+    mesh = Mesh(v, f)
+    head, tail = frame_offset("end+x", mesh), frame_offset("end-x", mesh)
+    assert np.allclose(head.translation, [0.11, 0, 0]) and np.allclose(tail.translation, [-0.09, 0, 0])
+    moved = express_in(mesh, head)
+    assert np.isclose(moved.vertices[:, 0].max(), 0.0) and np.isclose(moved.vertices[:, 0].min(), -0.2)
+    # a world pose of the body, and the same point through the functional frame
+    body = Pose.from_rt(np.eye(3), np.array([0.3, 0.1, 0.02]))
+    world = body.matrix[:3, :3] @ mesh.vertices[5] + body.translation
+    via = (body @ head).matrix
+    assert np.allclose(via[:3, :3] @ moved.vertices[5] + via[:3, 3], world)
+
+
+@pytest.mark.sim
+def test_peg_insertions_hole_and_head_agree_with_the_simulators_own():
+    """On several episodes (the hole and the peg's length drawn anew), the frames found on the
+    models agree with ManiSkill's box_hole_pose and peg_head_pose within 1 mm, and the model is
+    given in the frame its pose is."""
+    from foci_core.registry import get_registry
+    from tests.conftest import simulator_or_skip
+
+    sim = simulator_or_skip(["peg-insertion"])
+    task = get_registry().task("peg-insertion").spec
+    holes = []
+    for seed in (0, 3, 7, 11):
+        sim.reset(task, seed)
+        env = sim.env
+        for name, truth in (("box", env.box_hole_pose), ("peg", env.peg_head_pose)):
+            found = sim.object_poses()[name]
+            assert np.linalg.norm(found.translation - truth.p[0].numpy()) < 1e-3, (seed, name)
+            mesh = sim.object_mesh(name)
+            body = sim.body_poses()[name]
+            raw = sim._body_mesh(name)
+            a = found.matrix[:3, :3] @ mesh.vertices.T + found.translation[:, None]
+            b = body.matrix[:3, :3] @ raw.vertices.T + body.translation[:, None]
+            assert np.allclose(a, b, atol=1e-6)
+        holes.append((sim.body_poses()["box"].inv() @ sim.object_poses()["box"]).translation)
+    assert np.ptp(np.array(holes)[:, 1:], axis=0).max() > 0.005  # the hole moved between episodes
