@@ -13,7 +13,6 @@ The folder also gets `model.pt` (for inference), `loss_curve.png` and `metrics.j
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import time
 from pathlib import Path
@@ -24,6 +23,7 @@ import torch
 from pydantic import BaseModel, ValidationError
 
 from foci_core.errors import FociError
+from foci_core.files import write_json_atomic
 from foci_core.registry import Registry
 from foci_core.se3_torch import geodesic_angle, rot6d_to_matrix
 from foci_core.types import InteractionKind, TrainingSample
@@ -128,7 +128,14 @@ class _Bar:
         if not enabled:
             return
         from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
         self.progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                                  TextColumn("loss {task.fields[loss]}"), TimeElapsedColumn(), TimeRemainingColumn(),
@@ -311,7 +318,7 @@ class TrainingRun:
         checkpoint.save(self._contents({"metrics": metrics}), self.final_path)
         plot_loss_curve(history, self.out_dir / "loss_curve.png", f"{self.label} ({len(dataset)} samples)",
                         self.goal_only_steps if any("goal" in h for h in history) else 0)
-        (self.out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        write_json_atomic(self.out_dir / "metrics.json", metrics)
         return self.final_path
 
 

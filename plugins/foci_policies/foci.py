@@ -18,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from foci_core.errors import DataFileError, FociError
+from foci_core.files import write_json_atomic
 from foci_core.interfaces import Policy, Simulator
 from foci_core.se3 import Pose
 from foci_core.types import (GRIPPER, ROBOT_BASE, Demo, EpisodeFailure, EpisodeResult, InteractionKind, Mesh,
@@ -103,7 +104,7 @@ class FociPolicy(Policy):
         manifest = {"tasks": [t.name for t in tasks], "policy": "foci", "horizon": self.config.horizon,
                     "samples": len(samples), "models": {k: str(Path(p).relative_to(out_dir)) for k, p in paths.items()},
                     **({"push_goals": pushes} if pushes else {})}
-        (out_dir / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+        write_json_atomic(out_dir / MANIFEST, manifest)
         return out_dir
 
     def _samples(self, demos: list[Demo], task: TaskSpec) -> tuple[list, dict[int, PushGoal]]:

@@ -9,13 +9,13 @@ keyposes together by a random planar offset.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from foci_core.errors import DataFileError, FociError
+from foci_core.files import atomic_output, write_json_atomic
 from foci_core.interfaces import Policy, Simulator
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeResult, TaskSpec
@@ -123,10 +123,11 @@ class KeyframeBCPolicy(Policy):
                         progress({"step": step, "total_steps": c.steps, "loss": loss.item(), "held_out": held})
                     if step - best[1] >= c.patience * c.validate_every:
                         break
-        torch.save({"state_dict": best[2], "outputs": outputs, "objects": list(task.objects)}, out_dir / WEIGHTS)
-        (out_dir / "policy.json").write_text(json.dumps({
+        with atomic_output(out_dir / WEIGHTS) as tmp:
+            torch.save({"state_dict": best[2], "outputs": outputs, "objects": list(task.objects)}, tmp)
+        write_json_atomic(out_dir / "policy.json", {
             "task": task.name, "policy": "keyframe-bc", "chosen_step": best[1], "steps_run": step,
-            "held_out_loss": round(best[0], 5)}, indent=2) + "\n")
+            "held_out_loss": round(best[0], 5)})
         return out_dir
 
     def _augmented(self, clouds: dict[str, np.ndarray], keys: np.ndarray,

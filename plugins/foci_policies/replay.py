@@ -8,13 +8,13 @@ clouds of the subtask's target object.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from foci_core.errors import DataFileError, FociError
+from foci_core.files import atomic_output, write_json_atomic
 from foci_core.interfaces import Policy, Simulator
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
@@ -83,9 +83,9 @@ class ReplayPolicy(Policy):
                 raise FociError(f"demo {demo.task} seed {demo.seed}: '{seg.target}' is never seen before "
                                 f"subtask {seg.subtask_index}")
             clouds[f"cloud{seg.subtask_index}"] = demo.observations[seen[-1]].clouds[seg.target]
-        np.savez(out_dir / KEYFRAMES, keyframes=np.stack(keyframes), **clouds)
-        (out_dir / "policy.json").write_text(json.dumps({"task": task.name, "policy": "replay",
-                                                         "demo_seed": demo.seed}, indent=2) + "\n")
+        with atomic_output(out_dir / KEYFRAMES) as tmp:
+            np.savez(tmp, keyframes=np.stack(keyframes), **clouds)
+        write_json_atomic(out_dir / "policy.json", {"task": task.name, "policy": "replay", "demo_seed": demo.seed})
         return out_dir
 
     def is_checkpoint(self, folder: Path) -> bool:
