@@ -149,13 +149,15 @@ def peg_scenes(simulator):
     scenes = []
     for seed in PEG_SEEDS:
         obs = simulator.reset(task, seed)
-        scenes.append((seed, obs, simulator.object_mesh("peg")))
+        # the peg's body frame (at its middle), not the task's head frame: these seeds were
+        # chosen as ones where geometry alone mistakes the head for the tail in that frame
+        scenes.append((seed, obs, simulator._body_mesh("peg"), simulator.body_poses()["peg"]))
     return scenes
 
 
 @pytest.mark.sim
 def test_rendered_points_and_mesh_carry_the_pegs_colours(peg_scenes):
-    _, obs, mesh = peg_scenes[0]
+    _, obs, mesh, body = peg_scenes[0]
     colors, cloud = obs.colors["peg"], obs.clouds["peg"]
     assert colors.dtype == np.uint8 and colors.shape == cloud.shape
     palette = color_palette(mesh.vertex_colors)
@@ -164,7 +166,7 @@ def test_rendered_points_and_mesh_carry_the_pegs_colours(peg_scenes):
     tail_label = classify_colors(mesh.vertex_colors[mesh.vertices[:, 0] < 0], palette)
     assert len(set(head_label)) == 1 and len(set(tail_label)) == 1 and head_label[0] != tail_label[0]
     # Point colours sit row by row with the points: the head half is seen in the head's colour.
-    local = obs.object_poses["peg"].inv().apply(cloud)
+    local = body.inv().apply(cloud)
     labels = classify_colors(colors, palette)
     assert np.mean(labels[local[:, 0] > 0.005] == head_label[0]) > 0.95
     assert np.mean(labels[local[:, 0] < -0.005] == tail_label[0]) > 0.95
@@ -179,8 +181,7 @@ def test_colour_gets_the_rendered_pegs_head_and_tail_right(peg_scenes):
     with_color = registry.build("pose_estimator", "registration")
     without = registry.build("pose_estimator", "registration", {"use_color": False})
     reversed_without = []
-    for seed, obs, mesh in peg_scenes:
-        truth = obs.object_poses["peg"]
+    for seed, obs, mesh, truth in peg_scenes:
         est = with_color.estimate(obs, "peg", mesh)
         trans, rot = pose_error(est.pose, truth, QUARTER_TURNS_X)
         assert trans < 0.005, f"seed {seed}: {trans * 1000:.1f} mm"
