@@ -19,7 +19,8 @@ from foci_core.symmetry import (SYMMETRIES, SYMMETRY_NAMES, equivalent_nearest, 
 from foci_core.types import GRIPPER, Demo, InteractionKind, Observation, PoseEstimate, SubtaskSpec, TaskSpec
 from foci_perception.canonical import canonicalize, canonicalize_observation
 from foci_perception.synthetic import look_at_camera, random_resting_pose, shape, synthetic_observation
-from foci_perception.tracking import AT_REST, CARRIED, OBSERVED, grasp_intervals, mean_pose, track_object
+from foci_perception.tracking import (AT_REST, CARRIED, OBSERVED, grasp_intervals, mean_pose, still_track,
+                                      track_object)
 
 CAMERA = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 200, 150, np.radians(55))
 
@@ -363,6 +364,23 @@ def test_unobserved_grasp_uses_the_pose_before_it():
     assert track.grasp_offset[0].allclose(offset, atol=1e-9)
     with pytest.raises(FociError, match="no pose estimate of 'cube' with confidence >= 0.3"):
         track_object("cube", demo.length, {3: PoseEstimate(truth[3], 0.1)}, demo.tcp_poses, [(12, 30)])
+
+
+def test_an_object_no_subtask_moves_keeps_one_pose_through_a_bad_view():
+    """A cabinet seen half hidden by the hand comes back turned by a quarter: one pose for the
+    whole demo from the estimates that agree with the most confident, the outlier left out."""
+    rng = np.random.default_rng(33)
+    truth = Pose.from_rt(random_rotation(rng), [0.3, -0.1, 0.2])
+    quarter = Pose.from_rt(np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), np.array([0.01, 0.0, 0.0]))
+    estimates = {0: PoseEstimate(truth, 0.9), 47: PoseEstimate(truth @ quarter, 0.6),
+                 119: PoseEstimate(Pose.from_rt(truth.rotation, truth.translation + [0.002, 0, 0]), 0.9)}
+    track = still_track("cabinet", 120, estimates)
+    assert np.allclose(track.poses.matrix, track.poses[0].matrix)
+    assert np.linalg.norm(track.poses[60].translation - truth.translation) < 0.0015
+    assert np.degrees(truth.distance(track.poses[60])[1]) < 0.5
+    assert list(track.origin[[0, 47, 60, 119]]) == [OBSERVED, AT_REST, AT_REST, OBSERVED]
+    with pytest.raises(FociError, match="no pose estimate of 'cabinet'"):
+        still_track("cabinet", 120, {0: PoseEstimate(truth, 0.1)})
 
 
 def test_mean_pose_of_close_poses():

@@ -9,7 +9,9 @@ to be rigid and the grasp rigid:
   `T_ofs = T_tcp^-1 T_obj`, averaged over every estimate available during the grasp (or, with
   none, taken from the last pose before it). This fills the gaps and removes per-frame drift;
 - otherwise the object is at rest: each frame takes the latest known pose (observed, or where the
-  gripper left it), and frames before the first estimate take that first estimate.
+  gripper left it), and frames before the first estimate take that first estimate;
+- an object that no subtask moves (never a source, never grasped, never pushed: a target at rest,
+  a cabinet) has one pose for the whole demo, from its estimates that agree (`still_track`).
 
 For a symmetric object every estimate is first turned into the symmetric equivalent nearest the
 previous known pose, so that the object's frame does not jump between equivalent choices.
@@ -154,6 +156,34 @@ def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], 
     return PoseTrack(name, Pose(poses), origin.astype(str), confidence, offsets)
 
 
+def still_track(name: str, length: int, estimates: Mapping[int, PoseEstimate], symmetry: str | None = None,
+                min_confidence: float = 0.3, agree_m: float = 0.02, agree_deg: float = 10.0) -> PoseTrack:
+    """The track of an object that no subtask moves (a target at rest, a cabinet, a marker): one
+    pose for the whole demo, the confidence-weighted mean of the estimates that agree with the
+    most confident one. A view in which the hand hides most of it may get it wrong (a box turned
+    by a quarter); taken as "the latest estimate" it would carry that error to the demo's end."""
+    sym = get_symmetry(symmetry, where=f"symmetry of '{name}'")
+    usable = [(int(t), e) for t, e in sorted(estimates.items()) if e.confidence >= min_confidence and 0 <= t < length]
+    if not usable:
+        raise FociError(f"no pose estimate of '{name}' with confidence >= {min_confidence} "
+                        f"(steps tried: {sorted(estimates) or 'none'})")
+    best = max(usable, key=lambda item: item[1].confidence)[1].pose
+    agreeing = []
+    for t, e in usable:
+        pose = e.pose if sym.is_trivial else Pose.from_rt(equivalent_nearest(e.pose.rotation, best.rotation, sym),
+                                                          e.pose.translation)
+        turn = (best.inv() @ pose).rotation
+        angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
+        if np.linalg.norm(pose.translation - best.translation) <= agree_m and angle <= agree_deg:
+            agreeing.append((t, pose, e.confidence))
+    pose = mean_pose([p for _, p, _ in agreeing], [c for _, _, c in agreeing])
+    origin = np.full(length, AT_REST, dtype=object)
+    origin[[t for t, _, _ in agreeing]] = OBSERVED
+    conf = float(np.mean([c for _, _, c in agreeing]))
+    return PoseTrack(name, Pose(np.repeat(pose.matrix[None], length, axis=0)), origin.astype(str),
+                     np.full(length, conf), [])
+
+
 def demo_estimates(demo: Demo, estimator: PoseEstimator, names: Sequence[str],
                    meshes: Mapping[str, Mesh] | None = None,
                    markers: Sequence[str] = ()) -> dict[str, dict[int, PoseEstimate]]:
@@ -180,8 +210,11 @@ def demo_tracks(demo: Demo, task: TaskSpec, estimator: PoseEstimator, meshes: Ma
     names = list(task.objects if names is None else names)
     estimates = demo_estimates(demo, estimator, names, meshes, task.markers)
     grasps = grasp_intervals(task, demo)
-    tracks = {name: track_object(name, demo.length, estimates[name], demo.tcp_poses, grasps.get(name, ()),
-                                 task.symmetries.get(name), min_confidence)
+    moved = set(grasps) | {s.source for s in task.subtasks} | {s.moves for s in task.subtasks if s.moves}
+    tracks = {name: still_track(name, demo.length, estimates[name], task.symmetries.get(name), min_confidence)
+              if name not in moved else
+              track_object(name, demo.length, estimates[name], demo.tcp_poses, grasps.get(name, ()),
+                           task.symmetries.get(name), min_confidence)
               for name in names}
     for index, sub in enumerate(task.subtasks):
         if sub.moves and sub.moves in tracks and (sub.source in tracks or sub.source == GRIPPER):
