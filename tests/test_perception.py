@@ -383,6 +383,16 @@ def test_an_object_no_subtask_moves_keeps_one_pose_through_a_bad_view():
         still_track("cabinet", 120, {0: PoseEstimate(truth, 0.1)})
 
 
+def test_an_in_grasp_view_far_from_the_pose_before_the_grasp_is_left_out():
+    task, demo, offset = _pick_place_demo(np.random.default_rng(34))
+    truth = demo.object_poses["cube"]
+    wrong = Pose.from_rt(truth[20].rotation, truth[20].translation + [0.1, 0, 0])  # the hand over it
+    track = track_object("cube", demo.length, {3: PoseEstimate(truth[3], 1.0), 20: PoseEstimate(wrong, 0.9)},
+                         demo.tcp_poses, [(12, 30)])
+    assert track.grasp_offset[0].allclose(offset, atol=1e-9)
+    assert np.allclose(track.poses.matrix[12:31], truth.matrix[12:31], atol=1e-9)
+
+
 def test_mean_pose_of_close_poses():
     rng = np.random.default_rng(32)
     centre = Pose.from_rt(random_rotation(rng), [0.1, 0.2, 0.3])

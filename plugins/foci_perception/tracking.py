@@ -6,8 +6,8 @@ to be rigid and the grasp rigid:
 
 - while the gripper holds an object (from the end of the subtask that closes on it to the end of
   the next subtask that opens), its pose is the TCP pose composed with one fixed grasp offset
-  `T_ofs = T_tcp^-1 T_obj`, averaged over every estimate available during the grasp (or, with
-  none, taken from the last pose before it). This fills the gaps and removes per-frame drift;
+  `T_ofs = T_tcp^-1 T_obj`, averaged over the estimates during the grasp that agree with the
+  last pose before it (or, with none, taken from that pose). This fills the gaps and removes per-frame drift;
 - otherwise the object is at rest: each frame takes the latest known pose (observed, or where the
   gripper left it), and frames before the first estimate take that first estimate;
 - an object that no subtask moves (never a source, never grasped, never pushed: a target at rest,
@@ -124,6 +124,8 @@ def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], 
             candidates = [(tcp_poses[s].inv() @ e.pose, e.confidence) for s, e in inside]
             if reference is None and candidates:
                 reference = candidates[0][0]
+            elif candidates:  # a view with the hand over the object can be far off: keep those that agree
+                candidates = [(o, c) for o, c in candidates if _agrees(folded(o, reference), reference)]
             if candidates:
                 offset = mean_pose([folded(o, reference) for o, _ in candidates], [c for _, c in candidates])
                 conf = float(np.mean([c for _, c in candidates]))
@@ -156,6 +158,12 @@ def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], 
     return PoseTrack(name, Pose(poses), origin.astype(str), confidence, offsets)
 
 
+def _agrees(pose: Pose, reference: Pose, within_m: float = 0.02, within_deg: float = 10.0) -> bool:
+    turn = (reference.inv() @ pose).rotation
+    angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
+    return bool(np.linalg.norm(pose.translation - reference.translation) <= within_m and angle <= within_deg)
+
+
 def still_track(name: str, length: int, estimates: Mapping[int, PoseEstimate], symmetry: str | None = None,
                 min_confidence: float = 0.3, agree_m: float = 0.02, agree_deg: float = 10.0) -> PoseTrack:
     """The track of an object that no subtask moves (a target at rest, a cabinet, a marker): one
@@ -172,9 +180,7 @@ def still_track(name: str, length: int, estimates: Mapping[int, PoseEstimate], s
     for t, e in usable:
         pose = e.pose if sym.is_trivial else Pose.from_rt(equivalent_nearest(e.pose.rotation, best.rotation, sym),
                                                           e.pose.translation)
-        turn = (best.inv() @ pose).rotation
-        angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
-        if np.linalg.norm(pose.translation - best.translation) <= agree_m and angle <= agree_deg:
+        if _agrees(pose, best, agree_m, agree_deg):
             agreeing.append((t, pose, e.confidence))
     pose = mean_pose([p for _, p, _ in agreeing], [c for _, _, c in agreeing])
     origin = np.full(length, AT_REST, dtype=object)
