@@ -23,18 +23,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from foci_core.episodes import comparable_episodes
+
 EXECUTORS = ("serial", "local", "ray")
 FOCI = str(Path(sys.executable).with_name("foci"))
-
-
-def episodes_of(path: Path) -> dict:
-    out = {}
-    for line in path.read_text().splitlines():
-        row = json.loads(line)
-        row.pop("seconds")
-        row.get("info", {}).pop("plan_seconds", None)
-        out[(row["task"], row["run"], row["episode"])] = row
-    return out
 
 
 def one_eval(recipe: Path, checkpoint: Path, executor: str, episodes: int, workers: int, out: Path) -> dict:
@@ -50,7 +42,7 @@ def one_eval(recipe: Path, checkpoint: Path, executor: str, episodes: int, worke
     warmups = [json.loads(l)["seconds"] for l in (out / "warmups.jsonl").read_text().splitlines()]
     seconds = [json.loads(l)["seconds"] for l in (out / "results.jsonl").read_text().splitlines()]
     return {"wall_s": wall, "warmups_s": warmups, "episode_s_median": statistics.median(seconds),
-            "episodes": episodes_of(out / "results.jsonl")}
+            "episodes": comparable_episodes(out / "results.jsonl")}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -102,6 +102,19 @@ def read_rows(path: Path) -> list[tuple[int, dict[str, Any]]]:
     return rows
 
 
+
+def comparable_episodes(path: Path) -> dict[tuple[str, int, int], dict[str, Any]]:
+    """The episodes of a results file by (task, run, episode), less their timings (`seconds`,
+    `info.plan_seconds`): what two executors running the same seeds must agree on exactly."""
+    out = {}
+    for _, row in read_rows(path):
+        row = dict(row)
+        row.pop("seconds", None)
+        if isinstance(row.get("info"), dict):
+            row["info"] = {k: v for k, v in row["info"].items() if k != "plan_seconds"}
+        out[(row["task"], row["run"], row["episode"])] = row
+    return out
+
 def drop_partial_line(path: Path) -> None:
     """A run killed mid-write can leave half a line; cut it so the next line starts clean."""
     if not path.exists():

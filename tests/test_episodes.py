@@ -141,3 +141,20 @@ def test_unknown_executor_is_one_line(tmp_path):
     assert proc.returncode == 2
     lines = [l for l in (proc.stdout + proc.stderr).splitlines() if l.strip()]
     assert len(lines) == 1 and "--executor 'dask'" in lines[0] and "serial, local, ray" in lines[0], lines
+
+
+def test_comparable_episodes_leave_out_only_the_timings(tmp_path):
+    from foci_core.episodes import comparable_episodes
+
+    def row(seconds, plan, success):
+        return json.dumps({"run": 0, "episode": 0, "task": "stack-cube", "seed": 10000, "success": success,
+                           "failure": None, "reason": "", "seconds": seconds,
+                           "info": {"plan_seconds": plan, "obstacles": 1}}) + "\n"
+
+    a, b, c = tmp_path / "a.jsonl", tmp_path / "b.jsonl", tmp_path / "c.jsonl"
+    a.write_text(row(1.0, 0.1, True))
+    b.write_text(row(2.5, 0.7, True))
+    c.write_text(row(1.0, 0.1, False))
+    assert comparable_episodes(a) == comparable_episodes(b)
+    assert comparable_episodes(a) != comparable_episodes(c)
+    assert comparable_episodes(a)[("stack-cube", 0, 0)]["info"] == {"obstacles": 1}

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
+from foci_core.episodes import comparable_episodes
 from tests.conftest import foci_here
 from tests.test_cli import FOCI
 
@@ -135,17 +136,6 @@ def test_gt_policy_executes_the_demo_segments_on_the_demo_seed(task_name, tmp_pa
         parts.close()
 
 
-def _episodes(path: Path) -> dict:
-    """The rows of results.jsonl by (task, run, episode), less their timings."""
-    out = {}
-    for line in path.read_text().splitlines():
-        row = json.loads(line)
-        row.pop("seconds")
-        row.get("info", {}).pop("plan_seconds", None)
-        out[(row["task"], row["run"], row["episode"])] = row
-    return out
-
-
 def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episode(tiny_run, tmp_path):
     """A local process pool killed halfway, resumed on a local Ray instance with 2 CPUs: nothing
     lost or repeated, and run 0 bit-identical, episode by episode (predicted waypoints, pose
@@ -176,9 +166,9 @@ def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episo
     rows = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
     assert sorted((r["run"], r["episode"]) for r in rows) == [(0, 0), (0, 1), (1, 0), (1, 1)]
     assert rows[: len(first)] == first  # what was written before the kill is kept as it was
-    serial = _episodes(out / "results.jsonl")
+    serial = comparable_episodes(out / "results.jsonl")
     assert sorted(serial) == [("stack-cube", 0, 0), ("stack-cube", 0, 1)]
-    assert {k: v for k, v in _episodes(results).items() if k[1] == 0} == serial
+    assert {k: v for k, v in comparable_episodes(results).items() if k[1] == 0} == serial
     assert {r["seed"] for r in rows} == {10000, 10001, 110000, 110001}  # runs never share a seed
     assert (eval_dir / "episodes" / "stack-cube-run1-episode0.png").is_file()  # plotted by a worker
     warmups = [json.loads(l) for l in (eval_dir / "warmups.jsonl").read_text().splitlines()]
