@@ -337,6 +337,17 @@ class ManiSkillSimulator(Simulator):
     def gripper_closed(self) -> bool:
         return self._closed
 
+    def wrist_force(self) -> np.ndarray:
+        """The summed contact forces on the robot's gripper links at the last physics step."""
+        from foci_planning.robots import robot_description
+
+        robot = self.env.agent.robot
+        links = [n for n in robot_description(self._robot.name).gripper_links if n in robot.links_map]
+        if not links:
+            raise PluginError(f"robot '{self._robot.name}' has none of its gripper links in the simulation")
+        forces = robot.get_net_contact_forces(links)[0].cpu().numpy()
+        return forces.sum(axis=0).astype(float)
+
     def is_grasping(self, name: str) -> bool:
         return bool(self.env.agent.is_grasping(self._actor(name))[0])
 

@@ -11,6 +11,19 @@ from foci_model.config import AugmentationConfig, TrainingConfig
 from foci_perception.config import ObservedSceneConfig
 
 
+class ComplianceSettings(PolicyConfig):
+    """The compliant final approach (`execution.tracking: compliant`): the last stretch of an
+    object-object segment in small steps, each checked against the wrist force."""
+
+    final_distance: float = Field(0.03, gt=0, description="the last this much of the segment's path (m) is tracked compliantly")
+    step: float = Field(0.002, gt=0, description="TCP travel per step (m)")
+    force_limit: float = Field(10.0, gt=0, description="a step that meets more wrist force than this (N, "
+                                                       "less the reading before the stretch) is taken back")
+    search_radius: float = Field(0.003, ge=0, description="sideways search when the tip jams: offsets up to this "
+                                                         "far across the approach direction (m); 0: stop at once")
+    search_points: int = Field(8, ge=0, description="offsets tried per jam, on a spiral out to search_radius")
+
+
 class ExecutionSettings(PolicyConfig):
     """How predicted TCP poses become robot motion, shared by every policy."""
 
@@ -23,6 +36,11 @@ class ExecutionSettings(PolicyConfig):
         "observed", description="obstacles other than the task objects: read off the camera's scene cloud, "
                                 "or the simulator's true fixtures (upper-bound ablation)")
     observed_scene: ObservedSceneConfig = Field(default_factory=ObservedSceneConfig)
+    tracking: Literal["position", "compliant"] = Field(
+        "position", description="the end of an object-object segment: followed in position as planned (the "
+                                "paper's), or in small steps that stop at a wrist-force limit and search "
+                                "sideways when the held object jams (execution.compliance)")
+    compliance: ComplianceSettings = Field(default_factory=ComplianceSettings)
 
 
 class FociPolicyConfig(PolicyConfig):

@@ -92,6 +92,11 @@ class EpisodeState:
         return self.scene(index, subtask, allowed=approach_contacts(subtask))
 
     # ------------------------------------------------------------------ acting
+    def note(self, index: int, outcome) -> None:
+        """Keep what the compliant tracker met in subtask `index` (forces, searches, a stop)."""
+        if outcome.details:
+            self.info.setdefault("compliance", {})[str(index)] = {**outcome.details, "reason": outcome.reason}
+
     def gripper_event(self, index: int, subtask: SubtaskSpec) -> EpisodeResult | None:
         """Fire the subtask's gripper event; a failed grasp ends the episode (its result)."""
         self.executor.gripper_event(subtask)

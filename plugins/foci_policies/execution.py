@@ -30,6 +30,7 @@ class StepOutcome:
     reason: str = ""
     plan_seconds: float = 0.0
     moved: bool = False  # whether the arm moved before a failure (then no retry from the start)
+    details: dict = field(default_factory=dict)  # what the compliant tracker met, for the record
 
 
 @dataclass
@@ -124,10 +125,12 @@ class Executor:
 
     def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool,
              approach_scene: PlanningScene | None = None,
-             correct: "Callable[[Pose], Pose] | None" = None) -> StepOutcome:
+             correct: "Callable[[Pose], Pose] | None" = None, compliant: bool = False) -> StepOutcome:
         """Plan to canonical_tcp[0] (collision-free in `approach_scene`, default `scene`), track
         canonical_tcp[1:] (checked in `scene`), execute. `correct`, called once the first
-        waypoint is reached, may return the rest anew (a held object seen again)."""
+        waypoint is reached, may return the rest anew (a held object seen again). `compliant`:
+        the end of the tracked part is the compliant final approach where the settings ask for
+        it (`tracking: compliant`)."""
         robot_tcp = self.embodiment.to_robot(canonical_tcp)
         if len(robot_tcp.shape) == 0:
             robot_tcp = Pose(robot_tcp.matrix[None])
@@ -148,7 +151,12 @@ class Executor:
         if correct is not None:
             remaining = self.embodiment.to_robot(correct(canonical_tcp[1:]))
             remaining = Pose(remaining.matrix.reshape(-1, 4, 4))
-        rest = self._track(remaining, scene, closed)
+        if compliant and self.settings.tracking == "compliant":
+            from .compliance import CompliantTracker
+
+            rest = CompliantTracker(self, self.settings.compliance).follow(remaining, scene, closed)
+        else:
+            rest = self._track(remaining, scene, closed)
         rest.plan_seconds += seconds
         return rest
 
@@ -205,6 +213,12 @@ def allowed_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
     if subtask.kind.value == "GOI":
         return {(GRIPPER, subtask.target)}
     return {(subtask.source, subtask.target), (GRIPPER, subtask.source), (GRIPPER, subtask.target)}
+
+
+def ends_compliant(subtask: SubtaskSpec) -> bool:
+    """Whether a subtask's segment ends in the compliant final approach (when asked for): a held
+    object brought to its target; not a grasp, and not a push, which must press on."""
+    return subtask.kind.value == "OOI" and not subtask.moves
 
 
 def approach_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:

@@ -27,7 +27,7 @@ from foci_core.types import (GRIPPER, ROBOT_BASE, Demo, EpisodeFailure, EpisodeR
 from .config import FociPolicyConfig
 from .episode import EpisodeState, standoff_waypoints
 from .pushing import PushGoal, cut_at_contact, push_path
-from .execution import Executor, StepOutcome, executor_for, held_object
+from .execution import Executor, StepOutcome, ends_compliant, executor_for, held_object
 from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
@@ -231,7 +231,8 @@ class FociPolicy(Policy):
                 if self.config.approach_standoff > 0:
                     tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff)
                 outcome = executor.move(tcp, scene, closed=simulator.gripper_closed(), approach_scene=approach,
-                                        correct=correct)
+                                        correct=correct, compliant=ends_compliant(subtask))
+                episode.note(index, outcome)
                 episode.info["plan_seconds"] += outcome.plan_seconds
                 if outcome.ok or outcome.moved or k == len(trajectories) - 1:
                     episode.info["predicted_tcp"].append(tcp.translation.tolist())

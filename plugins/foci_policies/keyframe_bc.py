@@ -22,7 +22,7 @@ from foci_core.types import Demo, EpisodeResult, TaskSpec
 
 from .config import KeyframeBCConfig
 from .episode import EpisodeState
-from .execution import Executor, executor_for
+from .execution import Executor, ends_compliant, executor_for
 from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
@@ -184,7 +184,9 @@ class KeyframeBCPolicy(Policy):
         for index, subtask in enumerate(task.subtasks):
             outcome = executor.move(keys[2 * index: 2 * index + 2], episode.scene(index, subtask),
                                     closed=simulator.gripper_closed(),
-                                    approach_scene=episode.approach_scene(index, subtask))
+                                    approach_scene=episode.approach_scene(index, subtask),
+                                    compliant=ends_compliant(subtask))
+            episode.note(index, outcome)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
             failed = episode.gripper_event(index, subtask)

@@ -21,7 +21,7 @@ from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
 from .config import ReplayConfig
 from .episode import EpisodeState
-from .execution import Executor, executor_for
+from .execution import Executor, ends_compliant, executor_for
 from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
@@ -118,7 +118,9 @@ class ReplayPolicy(Policy):
             episode.info["fitness"].append(round(fitness, 3))
             outcome = executor.move(transfer @ self.keyframes[index], episode.scene(index, subtask),
                                     closed=simulator.gripper_closed(),
-                                    approach_scene=episode.approach_scene(index, subtask))
+                                    approach_scene=episode.approach_scene(index, subtask),
+                                    compliant=ends_compliant(subtask))
+            episode.note(index, outcome)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
             failed = episode.gripper_event(index, subtask)
