@@ -7,7 +7,9 @@ millimetres off its hole is shoved along the box face or out of the fingers. Her
 reading before the stretch (the held object's weight), is compared with `force_limit`. A move
 that meets more is taken back, and offsets across the approach direction are tried on a spiral
 (the search a person does with a plug); when none lets the tip advance, the arm stops where it
-was, short of the goal, without pressing on. Only the robot's own sensing is read.
+was, short of the goal, without pressing on. A step the planning scene says would touch
+something (the wrist meeting the box face) stops the arm the same way. Only the robot's own
+sensing and its planning scene are read.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from foci_core.errors import PluginError
 from foci_core.se3 import Pose
-from foci_core.types import EpisodeFailure, PlanningScene
+from foci_core.types import PlanningScene
 
 from .config import ComplianceSettings
 
@@ -86,13 +88,14 @@ class CompliantTracker:
                               "execution.tracking=compliant needs it (use position)")
         return np.asarray(force, float)
 
-    def _step_to(self, target: Pose, scene: PlanningScene, closed: bool) -> tuple[bool, float]:
-        """Move to `target`; (whether the tracker found a path, seconds planning)."""
+    def _step_to(self, target: Pose, scene: PlanningScene, closed: bool) -> tuple[bool, float, str]:
+        """Move to `target`; (whether the tracker found a path, seconds planning, why not)."""
         planner, sim = self.executor.planner, self.executor.sim
         result = planner.track(sim.qpos(), Pose(target.matrix[None]), scene, gripper_closed=closed)
         if result.success:
             sim.execute(result.trajectory)
-        return result.success, result.planning_time
+        failure = getattr(result.failure, "value", str(result.failure))
+        return result.success, result.planning_time, "" if result.success else f"{failure}: {result.message}"
 
     def follow(self, waypoints: Pose, scene: PlanningScene, closed: bool) -> "StepOutcome":
         from .execution import StepOutcome
@@ -101,23 +104,27 @@ class CompliantTracker:
         start = self.executor.sim.tcp_pose()
         head, final = split_final(waypoints, start, s.final_distance)
         seconds = 0.0
+        tare = self._force()  # at the segment's first waypoint, before anything is touched
         if head is not None:
             outcome = self.executor._track(head, scene, closed)
             if not outcome.ok:
                 return outcome
             seconds += outcome.plan_seconds
         path = densify(final, self.executor.sim.tcp_pose(), s.step)
-        tare = self._force()
         shift = np.zeros(3)  # the offset a search found, kept for the rest of the path
         previous = self.executor.sim.tcp_pose()
         record: dict[str, Any] = {"steps": len(path), "searches": 0, "peak_force": 0.0}
         for i in range(len(path)):
             target = Pose.from_rt(None, shift) @ path[i]
-            ok, dt = self._step_to(target, scene, closed)
+            ok, dt, why = self._step_to(target, scene, closed)
             seconds += dt
             if not ok:
-                return StepOutcome(False, EpisodeFailure.PLANNING, f"compliant step {i + 1}/{len(path)}: no path",
-                                   seconds, moved=True, details=record)
+                # the planning scene says the next step would touch (or cannot reach): stop
+                # short here, as at the force limit, rather than abandon the segment
+                left = float(np.linalg.norm(path.translation[-1] + shift - previous.translation))
+                record.update(stopped_at_step=i + 1, left_m=round(left, 4), blocked=why[:160])
+                return StepOutcome(True, None, f"compliant: stopped {100 * left:.1f} cm short, the next step "
+                                               f"blocked ({why[:80]})", seconds, moved=True, details=record)
             force = float(np.linalg.norm(self._force() - tare))
             record["peak_force"] = round(max(record["peak_force"], force), 2)
             if force <= s.force_limit:
@@ -132,7 +139,7 @@ class CompliantTracker:
                 aside = Pose.from_rt(None, offset) @ previous
                 seconds += self._step_to(aside, scene, closed)[1]
                 ahead = Pose.from_rt(None, offset) @ target
-                ok, dt = self._step_to(ahead, scene, closed)
+                ok, dt, _ = self._step_to(ahead, scene, closed)
                 seconds += dt
                 force = float(np.linalg.norm(self._force() - tare))
                 record["peak_force"] = round(max(record["peak_force"], force), 2)

@@ -15,7 +15,7 @@ class ComplianceSettings(PolicyConfig):
     """The compliant final approach (`execution.tracking: compliant`): the last stretch of an
     object-object segment in small steps, each checked against the wrist force."""
 
-    final_distance: float = Field(0.03, gt=0, description="the last this much of the segment's path (m) is tracked compliantly")
+    final_distance: float = Field(0.10, gt=0, description="the last this much of the segment's path (m) is tracked compliantly")
     step: float = Field(0.002, gt=0, description="TCP travel per step (m)")
     force_limit: float = Field(10.0, gt=0, description="a step that meets more wrist force than this (N, "
                                                        "less the reading before the stretch) is taken back")
