@@ -13,6 +13,10 @@ Kinds:
   plane, axes as the object's.
 - ``end+x`` / ``end-x``: the object's end face along +x / -x (a peg's head, a plug's tip): the
   frame at the centre of that end, axes as the object's.
+- ``centre``: the centre of the mesh's bounding box, axes as the object's: the centre of
+  symmetry of an object whose model origin lies elsewhere (a receptacle plate whose origin is on
+  its front face looks the same turned front to back about its centre; `foci_core.symmetry`
+  folds such turns about the frame's origin).
 """
 
 from __future__ import annotations
@@ -67,7 +71,14 @@ def _end(sign: float) -> Callable[[Mesh], Pose]:
     return end
 
 
+def centre(mesh: Mesh) -> Pose:
+    """The centre of the mesh's bounding box."""
+    v = np.asarray(mesh.vertices, float)
+    return Pose.from_rt(None, 0.5 * (v.min(axis=0) + v.max(axis=0)))
+
+
 FRAME_KINDS: dict[str, Callable[[Mesh], Pose]] = {
+    "centre": centre,
     "through-hole-x": through_hole_x,
     "end+x": _end(1.0),
     "end-x": _end(-1.0),

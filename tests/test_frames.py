@@ -43,7 +43,7 @@ def test_a_solid_box_has_no_hole_and_unknown_kinds_are_named():
     v, f = _box((0, 0, 0), (0.05, 0.05, 0.05))
     with pytest.raises(FociError, match="no hole"):
         frame_offset("through-hole-x", Mesh(v, f))
-    with pytest.raises(FociError, match="unknown object frame 'tip'; known: through-hole-x, end"):
+    with pytest.raises(FociError, match="unknown object frame 'tip'; known: centre, through-hole-x, end"):
         frame_offset("tip", Mesh(v, f))
 
 
@@ -59,6 +59,27 @@ def test_end_frames_and_a_mesh_expressed_in_them():
     world = body.matrix[:3, :3] @ mesh.vertices[5] + body.translation
     via = (body @ head).matrix
     assert np.allclose(via[:3, :3] @ moved.vertices[5] + via[:3, 3], world)
+
+
+def test_a_plate_seen_from_either_face_is_one_pose_in_its_centre_frame():
+    """PlugCharger's receptacle: origin on its front face, slots through it. Turned front to back
+    it looks the same; in its centre frame that turn is one of the box's half turns, so the
+    symmetric estimate is no error, while about the face origin it was 2 cm off."""
+    from foci_core.symmetry import pose_error
+
+    v, f = _box((-0.01, 0.0, 0.0), (0.01, 0.05, 0.05))  # x from -0.02 (back) to 0 (front)
+    mesh = Mesh(v, f)
+    centre = frame_offset("centre", mesh)
+    assert np.allclose(centre.translation, [-0.01, 0, 0]) and np.allclose(centre.rotation, np.eye(3))
+    body = Pose.from_rt(np.eye(3), np.array([0.05, 0.0, 0.1]))
+    half_turn_z = Pose.from_axis_angle(np.array([0.0, 0.0, np.pi]))
+    # the same plate, its back where its front was: a half turn about the centre
+    flipped = body @ centre @ half_turn_z @ centre.inv()
+    assert np.allclose(np.sort(flipped.apply(v), axis=0), np.sort(body.apply(v), axis=0))
+    t, _ = pose_error(flipped, body, "box")
+    assert t > 0.019  # about the face origin the two differ by the plate's thickness
+    t, r = pose_error(flipped @ centre, body @ centre, "box")
+    assert t < 1e-9 and r < 1e-9
 
 
 @pytest.mark.sim
