@@ -110,10 +110,10 @@ class Simulator(Part):
         """True after a close command, until the next open command."""
 
     def wrist_force(self) -> np.ndarray | None:
-        """The net contact force (N, world frame, shape (3,)) on the hand and its fingers, as a
-        wrist force sensor reads it (a real Panda estimates it from its joint torques): the
-        grip's own squeeze cancels, and what a held object meets passes through. None where the
-        simulator senses no force (the default); compliant tracking then refuses to run."""
+        """The external force (N, world frame, shape (3,)) on the hand, as a wrist force sensor
+        reads it or a Panda estimates it from its joint torques: the grip's own squeeze is not
+        in it, what a held object meets is. None where the simulator senses no force (the
+        default); compliant tracking then refuses to run."""
         return None
 
     @abc.abstractmethod

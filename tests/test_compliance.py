@@ -87,5 +87,5 @@ def test_compliant_tracking_stops_at_its_force_limit_on_a_blocked_path():
             assert "stopped" in outcome.reason and outcome.details["searches"] == 1, outcome.details
             assert outcome.details["left_m"] > 0.03  # the goal is 3 cm inside the table
             assert sim.tcp_pose().translation[2] > 0.0  # still above the table top
-    assert pressed["position"] > 10 * limit, pressed  # what the compliant tracker prevents
+    assert pressed["position"] > 10 * limit, pressed  # what the compliant tracker prevents (about 400 N)
     assert pressed["compliant"] <= limit, pressed

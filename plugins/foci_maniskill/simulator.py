@@ -44,6 +44,11 @@ def _pose_of(raw: Any) -> Pose:
     return Pose.from_pos_quat(raw[:3], raw[3:], order="wxyz")
 
 
+def _rotation_vector(r: np.ndarray) -> np.ndarray:
+    """The axis-angle vector of a small rotation matrix."""
+    return 0.5 * np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+
+
 def _entity_ids(obj: Any) -> list[int]:
     """Per-scene render ids of a ManiSkill Actor or Link (segmentation labels)."""
     ids = []
@@ -338,15 +343,49 @@ class ManiSkillSimulator(Simulator):
         return self._closed
 
     def wrist_force(self) -> np.ndarray:
-        """The summed contact forces on the robot's gripper links at the last physics step."""
-        from foci_planning.robots import robot_description
-
+        """The force at the TCP that the arm's joint torques hold against, as a Panda estimates
+        its external wrench from its joint torque sensors: the drives' torques (stiffness times
+        the position error, less damping times the velocity; gravity is balanced apart) mapped
+        through the TCP's Jacobian. It sees what a held object meets whichever way it is pushed,
+        where the contact report sums only the normal impulses on the fingers (friction along
+        the finger pads, an insertion's own direction, is not in it)."""
         robot = self.env.agent.robot
-        links = [n for n in robot_description(self._robot.name).gripper_links if n in robot.links_map]
-        if not links:
-            raise PluginError(f"robot '{self._robot.name}' has none of its gripper links in the simulation")
-        forces = robot.get_net_contact_forces(links)[0].cpu().numpy()
-        return forces.sum(axis=0).astype(float)
+        joints = [robot.active_joints[i] for i in self._arm]
+        q = robot.get_qpos()[0].cpu().numpy().astype(float)
+        qd = robot.get_qvel()[0].cpu().numpy().astype(float)[self._arm]
+        target = robot.get_drive_targets()[0].cpu().numpy().astype(float)[self._arm]
+        k = np.array([float(j.stiffness[0]) for j in joints])
+        d = np.array([float(j.damping[0]) for j in joints])
+        limit = np.array([float(j.force_limit[0]) for j in joints])
+        torque = np.clip(k * (target - q[self._arm]) - d * qd, -limit, limit)
+        wrench = np.linalg.lstsq(self._tcp_jacobian(q).T, torque, rcond=None)[0]
+        return -wrench[:3]  # the force the surroundings put on the hand
+
+    def _tcp_jacobian(self, q: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+        """(6, arm joints) world-frame Jacobian of the TCP (linear; angular), by differences of
+        the robot model's forward kinematics."""
+        if getattr(self, "_pinocchio", None) is None or self._pinocchio[0] is not self.env.agent.robot:
+            robot = self.env.agent.robot
+            model = robot.create_pinocchio_model()
+            links = [link.name for link in robot.get_links()]
+            self._pinocchio = (robot, model, links.index(self.env.agent.tcp.name))
+        _, model, tcp = self._pinocchio
+
+        def tcp_at(x: np.ndarray):
+            model.compute_forward_kinematics(x)
+            pose = model.get_link_pose(tcp)
+            return np.asarray(pose.p, float), Pose.from_pos_quat(pose.p, pose.q, "wxyz").rotation
+
+        p0, r0 = tcp_at(q)
+        base = self.robot_base_pose().rotation  # the model's poses are in the robot's base frame
+        jac = np.zeros((6, len(self._arm)))
+        for col, i in enumerate(self._arm):
+            x = q.copy()
+            x[i] += eps
+            p, r = tcp_at(x)
+            jac[:3, col] = base @ (p - p0) / eps
+            jac[3:, col] = base @ _rotation_vector(r @ r0.T) / eps
+        return jac
 
     def is_grasping(self, name: str) -> bool:
         return bool(self.env.agent.is_grasping(self._actor(name))[0])

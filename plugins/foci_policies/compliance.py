@@ -97,6 +97,24 @@ class CompliantTracker:
         failure = getattr(result.failure, "value", str(result.failure))
         return result.success, result.planning_time, "" if result.success else f"{failure}: {result.message}"
 
+    def _ease_off(self, at: Pose, direction: np.ndarray, tare: np.ndarray, scene: PlanningScene,
+                  closed: bool, tries: int = 5) -> tuple[Pose, float]:
+        """Back away from `at` against `direction`, a step at a time, until the force is under
+        the limit again (a pressed contact keeps some of its load when the arm returns to where
+        it first met it); (the pose it rests at, seconds planning)."""
+        seconds = 0.0
+        d = direction / max(np.linalg.norm(direction), 1e-12)
+        for _ in range(tries):
+            if float(np.linalg.norm(self._force() - tare)) <= self.settings.force_limit:
+                break
+            back = Pose.from_rt(None, -self.settings.step * d) @ at
+            ok, dt, _ = self._step_to(back, scene, closed)
+            seconds += dt
+            if not ok:
+                break
+            at = back
+        return at, seconds
+
     def follow(self, waypoints: Pose, scene: PlanningScene, closed: bool) -> "StepOutcome":
         from .execution import StepOutcome
 
@@ -149,6 +167,8 @@ class CompliantTracker:
                 seconds += self._step_to(aside, scene, closed)[1]
             if not found:
                 seconds += self._step_to(previous, scene, closed)[1]
+                previous, dt = self._ease_off(previous, direction, tare, scene, closed)
+                seconds += dt
                 left = float(np.linalg.norm(path.translation[-1] + shift - previous.translation))
                 record.update(stopped_at_step=i + 1, left_m=round(left, 4))
                 return StepOutcome(True, None, f"compliant: stopped {100 * left:.1f} cm short at the force limit",
