@@ -115,14 +115,20 @@ class CompliantTracker:
             at = back
         return at, seconds
 
-    def follow(self, waypoints: Pose, scene: PlanningScene, closed: bool) -> "StepOutcome":
+    def tare(self) -> np.ndarray:
+        """The force reading to take later readings against: read at rest before the segment's
+        free approach, with nothing touched but what is held (its weight; at most that where it
+        still rests on the table). At the segment's first waypoint the held object may already
+        press on its target."""
+        return self._force()
+
+    def follow(self, waypoints: Pose, scene: PlanningScene, closed: bool, tare: np.ndarray) -> "StepOutcome":
         from .execution import StepOutcome
 
         s = self.settings
         start = self.executor.sim.tcp_pose()
         head, final = split_final(waypoints, start, s.final_distance)
         seconds = 0.0
-        tare = self._force()  # at the segment's first waypoint, before anything is touched
         if head is not None:
             outcome = self.executor._track(head, scene, closed)
             if not outcome.ok:

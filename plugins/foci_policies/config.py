@@ -15,7 +15,9 @@ class ComplianceSettings(PolicyConfig):
     """The compliant final approach (`execution.tracking: compliant`): the last stretch of an
     object-object segment in small steps, each checked against the wrist force."""
 
-    final_distance: float = Field(0.10, gt=0, description="the last this much of the segment's path (m) is tracked compliantly")
+    final_distance: float = Field(0.3, gt=0, description="the last this much of the segment's tracked path (m) "
+                                                        "goes compliantly (the default: all of it, as a peg "
+                                                        "meets the walls of its hole from its entry on)")
     step: float = Field(0.002, gt=0, description="TCP travel per step (m)")
     force_limit: float = Field(10.0, gt=0, description="a step that meets more wrist force than this (N, "
                                                        "less the reading before the stretch) is taken back")

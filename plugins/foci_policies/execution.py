@@ -135,6 +135,12 @@ class Executor:
         if len(robot_tcp.shape) == 0:
             robot_tcp = Pose(robot_tcp.matrix[None])
         seconds = 0.0
+        compliance = None
+        if compliant and self.settings.tracking == "compliant":
+            from .compliance import CompliantTracker
+
+            compliance = CompliantTracker(self, self.settings.compliance)
+            tare = compliance.tare()
         first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], approach_scene or scene,
                                                       gripper_closed=closed)
         seconds += first.planning_time
@@ -151,10 +157,8 @@ class Executor:
         if correct is not None:
             remaining = self.embodiment.to_robot(correct(canonical_tcp[1:]))
             remaining = Pose(remaining.matrix.reshape(-1, 4, 4))
-        if compliant and self.settings.tracking == "compliant":
-            from .compliance import CompliantTracker
-
-            rest = CompliantTracker(self, self.settings.compliance).follow(remaining, scene, closed)
+        if compliance is not None:
+            rest = compliance.follow(remaining, scene, closed, tare)
         else:
             rest = self._track(remaining, scene, closed)
         rest.plan_seconds += seconds
