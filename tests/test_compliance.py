@@ -77,6 +77,8 @@ def test_compliant_tracking_stops_at_its_force_limit_on_a_blocked_path():
         executor = Executor(sim, registry.build("planner", "fcl-rrt", {}), registry.build("embodiment", "panda", {}),
                             ExecutionSettings(tracking=mode, compliance={"final_distance": 0.15, "force_limit": limit}))
         executor.prepare()
+        sim.set_gripper(False, steps=5)
+        assert np.linalg.norm(sim.wrist_force()) < 2.0  # at rest, touching nothing
         down = sim.tcp_pose().rotation  # pointing down
         above, below = (Pose.from_rt(down, np.array([-0.1, 0.2, z])) for z in (0.10, -0.03))  # clear of the cubes
         waypoints = executor.embodiment.from_robot(Pose(np.stack([above.matrix, below.matrix])))
