@@ -20,7 +20,7 @@ class ComplianceSettings(PolicyConfig):
                                                         "meets the walls of its hole from its entry on)")
     step: float = Field(0.002, gt=0, description="TCP travel per step (m)")
     force_limit: float = Field(10.0, gt=0, description="a step that meets more wrist force than this (N, "
-                                                       "less the reading before the stretch) is taken back")
+                                                       "less its reading at rest before the approach) is taken back")
     search_radius: float = Field(0.003, ge=0, description="sideways search when the tip jams: offsets up to this "
                                                          "far across the approach direction (m); 0: stop at once")
     search_points: int = Field(8, ge=0, description="offsets tried per jam, on a spiral out to search_radius")
