@@ -97,6 +97,10 @@ class CompliantTracker:
         failure = getattr(result.failure, "value", str(result.failure))
         return result.success, result.planning_time, "" if result.success else f"{failure}: {result.message}"
 
+    def _load(self, tare: np.ndarray) -> float:
+        """The size of the force now, against the tare (N)."""
+        return float(np.linalg.norm(self._force() - tare))
+
     def _ease_off(self, at: Pose, direction: np.ndarray, tare: np.ndarray, scene: PlanningScene,
                   closed: bool, tries: int = 5) -> tuple[Pose, float]:
         """Back away from `at` against `direction`, a step at a time, until the force is under
@@ -105,7 +109,7 @@ class CompliantTracker:
         seconds = 0.0
         d = direction / max(np.linalg.norm(direction), 1e-12)
         for _ in range(tries):
-            if float(np.linalg.norm(self._force() - tare)) <= self.settings.force_limit:
+            if self._load(tare) <= self.settings.force_limit:
                 break
             back = Pose.from_rt(None, -self.settings.step * d) @ at
             ok, dt, _ = self._step_to(back, scene, closed)
@@ -130,7 +134,7 @@ class CompliantTracker:
         head, final = split_final(waypoints, start, s.final_distance)
         seconds = 0.0
         if head is not None:
-            outcome = self.executor._track(head, scene, closed)
+            outcome = self.executor.track_robot_tcp(head, scene, closed)
             if not outcome.ok:
                 return outcome
             seconds += outcome.plan_seconds
@@ -145,11 +149,9 @@ class CompliantTracker:
             if not ok:
                 # the planning scene says the next step would touch (or cannot reach): stop
                 # short here, as at the force limit, rather than abandon the segment
-                left = float(np.linalg.norm(path.translation[-1] + shift - previous.translation))
-                record.update(stopped_at_step=i + 1, left_m=round(left, 4), blocked=why[:160])
-                return StepOutcome(True, None, f"compliant: stopped {100 * left:.1f} cm short, the next step "
-                                               f"blocked ({why[:80]})", seconds, moved=True, details=record)
-            force = float(np.linalg.norm(self._force() - tare))
+                record["blocked"] = why[:160]
+                return _stopped(record, i, path, shift, previous, seconds, f"the next step blocked ({why[:80]})")
+            force = self._load(tare)
             record["peak_force"] = round(max(record["peak_force"], force), 2)
             if force <= s.force_limit:
                 previous = target
@@ -165,7 +167,7 @@ class CompliantTracker:
                 ahead = Pose.from_rt(None, offset) @ target
                 ok, dt, _ = self._step_to(ahead, scene, closed)
                 seconds += dt
-                force = float(np.linalg.norm(self._force() - tare))
+                force = self._load(tare)
                 record["peak_force"] = round(max(record["peak_force"], force), 2)
                 if ok and force <= s.force_limit:
                     shift, previous, found = shift + offset, ahead, True
@@ -175,8 +177,16 @@ class CompliantTracker:
                 seconds += self._step_to(previous, scene, closed)[1]
                 previous, dt = self._ease_off(previous, direction, tare, scene, closed)
                 seconds += dt
-                left = float(np.linalg.norm(path.translation[-1] + shift - previous.translation))
-                record.update(stopped_at_step=i + 1, left_m=round(left, 4))
-                return StepOutcome(True, None, f"compliant: stopped {100 * left:.1f} cm short at the force limit",
-                                   seconds, moved=True, details=record)
+                return _stopped(record, i, path, shift, previous, seconds, "at the force limit")
         return StepOutcome(True, plan_seconds=seconds, moved=True, details=record)
+
+
+def _stopped(record: dict[str, Any], step: int, path: Pose, shift: np.ndarray, at: Pose, seconds: float,
+             why: str) -> "StepOutcome":
+    """The outcome of a stretch that ends short of its goal, at `at` (the arm stays there)."""
+    from .execution import StepOutcome
+
+    left = float(np.linalg.norm(path.translation[-1] + shift - at.translation))
+    record.update(stopped_at_step=step + 1, left_m=round(left, 4))
+    return StepOutcome(True, None, f"compliant: stopped {100 * left:.1f} cm short, {why}", seconds, moved=True,
+                       details=record)

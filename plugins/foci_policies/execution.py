@@ -160,16 +160,17 @@ class Executor:
         if compliance is not None:
             rest = compliance.follow(remaining, scene, closed, tare)
         else:
-            rest = self._track(remaining, scene, closed)
+            rest = self.track_robot_tcp(remaining, scene, closed)
         rest.plan_seconds += seconds
         return rest
 
     def track(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
         """Follow the TCP waypoints from where the arm is (Cartesian, no free-space plan)."""
         robot_tcp = self.embodiment.to_robot(canonical_tcp)
-        return self._track(Pose(robot_tcp.matrix.reshape(-1, 4, 4)), scene, closed)
+        return self.track_robot_tcp(Pose(robot_tcp.matrix.reshape(-1, 4, 4)), scene, closed)
 
-    def _track(self, robot_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
+    def track_robot_tcp(self, robot_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
+        """Follow TCP waypoints given in the robot's own TCP frame (see `track`)."""
         rest = self.planner.track(self.sim.qpos(), robot_tcp, scene, gripper_closed=closed)
         if not rest.success:
             return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), rest.planning_time,
