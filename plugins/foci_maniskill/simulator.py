@@ -35,6 +35,7 @@ ARM_DOF = 7
 # held still after an expert finishes, before its success check (10 would lose a peg-insertion
 # seed whose jammed peg slides back out, 5 one scaled stack-cube seed whose cube still rocks)
 EXPERT_SETTLE_STEPS = 5
+EXPERT_SETTLE_ROUNDS = 5  # at most this many rounds of settle steps while the task check fails
 MAX_EPISODE_STEPS = 100_000  # episodes end when the policy or expert stops, not on a step count
 _NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
 
@@ -489,9 +490,14 @@ class ManiSkillSimulator(Simulator):
         self.reset(task, seed)
         self.expert_failure = ""
         run_expert(self, task, expert_planner(self, self.config.expert_planner, seed))
-        # let things come to rest so the env's static checks apply
+        # let things come to rest so the env's static checks apply; a placed object still
+        # moving a little faster than the check allows (1 cm/s) gets a few steps more, up to a limit
         steps = EXPERT_SETTLE_STEPS
-        self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed), self.dt))
+        for _ in range(EXPERT_SETTLE_ROUNDS):
+            self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed),
+                                         self.dt))
+            if self.expert_failure or self.success():
+                break
         self.mark_subtask_start()  # the last frame: where things ended, as a camera saw it
         return self.current_demo(task, seed, seconds=time.perf_counter() - started)
 
