@@ -45,11 +45,6 @@ def _pose_of(raw: Any) -> Pose:
     return Pose.from_pos_quat(raw[:3], raw[3:], order="wxyz")
 
 
-def _rotation_vector(r: np.ndarray) -> np.ndarray:
-    """The axis-angle vector of a small rotation matrix."""
-    return 0.5 * np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-
-
 def _entity_ids(obj: Any) -> list[int]:
     """Per-scene render ids of a ManiSkill Actor or Link (segmentation labels)."""
     ids = []
@@ -359,34 +354,19 @@ class ManiSkillSimulator(Simulator):
         d = np.array([float(j.damping[0]) for j in joints])
         limit = np.array([float(j.force_limit[0]) for j in joints])
         torque = np.clip(k * (target - q[self._arm]) - d * qd, -limit, limit)
-        wrench = np.linalg.lstsq(self._tcp_jacobian(q).T, torque, rcond=None)[0]
+        wrench = np.linalg.lstsq(self._tcp_jacobian(q[self._arm]).T, torque, rcond=None)[0]
         return -wrench[:3]  # the force the surroundings put on the hand
 
-    def _tcp_jacobian(self, q: np.ndarray, eps: float = 1e-6) -> np.ndarray:
-        """(6, arm joints) world-frame Jacobian of the TCP (linear; angular), by differences of
-        the robot model's forward kinematics."""
-        if getattr(self, "_pinocchio", None) is None or self._pinocchio[0] is not self.env.agent.robot:
-            robot = self.env.agent.robot
-            model = robot.create_pinocchio_model()
-            links = [link.name for link in robot.get_links()]
-            self._pinocchio = (robot, model, links.index(self.env.agent.tcp.name))
-        _, model, tcp = self._pinocchio
+    def _tcp_jacobian(self, q_arm: np.ndarray) -> np.ndarray:
+        """(6, arm joints) world-frame TCP Jacobian from the robot's model (the planner's
+        kinematics), rebuilt when the robot or its base changed."""
+        from foci_planning.kinematics import RobotKinematics
 
-        def tcp_at(x: np.ndarray):
-            model.compute_forward_kinematics(x)
-            pose = model.get_link_pose(tcp)
-            return np.asarray(pose.p, float), Pose.from_pos_quat(pose.p, pose.q, "wxyz").rotation
-
-        p0, r0 = tcp_at(q)
-        base = self.robot_base_pose().rotation  # the model's poses are in the robot's base frame
-        jac = np.zeros((6, len(self._arm)))
-        for col, i in enumerate(self._arm):
-            x = q.copy()
-            x[i] += eps
-            p, r = tcp_at(x)
-            jac[:3, col] = base @ (p - p0) / eps
-            jac[3:, col] = base @ _rotation_vector(r @ r0.T) / eps
-        return jac
+        robot, base = self.robot_description(), self.robot_base_pose()
+        key = (repr(robot), tuple(np.round(base.matrix, 6).ravel()))
+        if getattr(self, "_kinematics", None) is None or self._kinematics[0] != key:
+            self._kinematics = (key, RobotKinematics(robot, base_pose=base))
+        return self._kinematics[1].jacobian(q_arm)
 
     def is_grasping(self, name: str) -> bool:
         return bool(self.env.agent.is_grasping(self._actor(name))[0])
