@@ -11,6 +11,10 @@ Kinds:
 - ``through-hole-x``: a hole through the object along its x axis; the frame at the hole's centre
   (in y and z, where no face covers the object's outline seen along x) on the object's x = 0
   plane, axes as the object's.
+- ``hole-entry-x``: the same hole's mouth on the object's -x face (where a peg moving along +x
+  enters): the frame at the hole's centre in y and z on that face, axes as the object's. A peg
+  whose middle is placed at the mouth has its grasp (near the middle) at the same distance
+  from the face whatever the episode's box depth.
 - ``end+x`` / ``end-x``: the object's end face along +x / -x (a peg's head, a plug's tip): the
   frame at the centre of that end, axes as the object's.
 - ``centre``: the centre of the mesh's bounding box, axes as the object's: the centre of
@@ -32,10 +36,10 @@ from .types import Mesh
 _HOLE_GRID = 400  # cells per side of the outline raster (0.25 mm on a 10 cm face)
 
 
-def through_hole_x(mesh: Mesh) -> Pose:
-    """The centre of the hole seen through the mesh along x: raster the outline in (y, z) with
-    every triangle's projection; the cells no triangle covers inside the outline's box are the
-    hole (faces along x project to lines and cover nothing)."""
+def _hole_centre_yz(mesh: Mesh) -> np.ndarray:
+    """The (y, z) centre of the hole seen through the mesh along x: raster the outline in (y, z)
+    with every triangle's projection; the cells no triangle covers inside the outline's box are
+    the hole (faces along x project to lines and cover nothing)."""
     v = np.asarray(mesh.vertices, float)
     lo, hi = v[:, 1:].min(axis=0), v[:, 1:].max(axis=0)
     ys = np.linspace(lo[0], hi[0], _HOLE_GRID)
@@ -55,8 +59,18 @@ def through_hole_x(mesh: Mesh) -> Pose:
     free[[0, -1], :] = free[:, [0, -1]] = False  # the outline's own border is not a hole
     if not free.any():
         raise FociError("the mesh has no hole through it along x")
-    centre = grid.reshape(_HOLE_GRID, _HOLE_GRID, 2)[free].mean(axis=0)
-    return Pose.from_rt(None, np.array([0.0, centre[0], centre[1]]))
+    return grid.reshape(_HOLE_GRID, _HOLE_GRID, 2)[free].mean(axis=0)
+
+
+def through_hole_x(mesh: Mesh) -> Pose:
+    """The hole's centre in (y, z) on the mesh's x = 0 plane."""
+    return Pose.from_rt(None, np.array([0.0, *_hole_centre_yz(mesh)]))
+
+
+def hole_entry_x(mesh: Mesh) -> Pose:
+    """The hole's centre in (y, z) on the mesh's -x face."""
+    x = float(np.asarray(mesh.vertices, float)[:, 0].min())
+    return Pose.from_rt(None, np.array([x, *_hole_centre_yz(mesh)]))
 
 
 def _end(sign: float) -> Callable[[Mesh], Pose]:
@@ -80,6 +94,7 @@ def centre(mesh: Mesh) -> Pose:
 FRAME_KINDS: dict[str, Callable[[Mesh], Pose]] = {
     "centre": centre,
     "through-hole-x": through_hole_x,
+    "hole-entry-x": hole_entry_x,
     "end+x": _end(1.0),
     "end-x": _end(-1.0),
 }

@@ -37,13 +37,16 @@ def test_the_hole_frame_is_at_the_holes_centre(hole):
     offset = frame_offset("through-hole-x", _box_with_hole(*hole))
     assert np.allclose(offset.translation, [0.0, *hole], atol=5e-4)
     assert np.allclose(offset.rotation, np.eye(3))
+    entry = frame_offset("hole-entry-x", _box_with_hole(*hole))  # the slabs span x in [-0.05, 0.05]
+    assert np.allclose(entry.translation, [-0.05, *hole], atol=5e-4)
+    assert np.allclose(entry.rotation, np.eye(3))
 
 
 def test_a_solid_box_has_no_hole_and_unknown_kinds_are_named():
     v, f = _box((0, 0, 0), (0.05, 0.05, 0.05))
     with pytest.raises(FociError, match="no hole"):
         frame_offset("through-hole-x", Mesh(v, f))
-    with pytest.raises(FociError, match="unknown object frame 'tip'; known: centre, through-hole-x, end"):
+    with pytest.raises(FociError, match="unknown object frame 'tip'; known: centre, through-hole-x, hole-entry-x, end"):
         frame_offset("tip", Mesh(v, f))
 
 
@@ -85,8 +88,9 @@ def test_a_plate_seen_from_either_face_is_one_pose_in_its_centre_frame():
 @pytest.mark.sim
 def test_peg_insertions_hole_and_head_agree_with_the_simulators_own():
     """On several episodes (the hole and the peg's length drawn anew), the frames found on the
-    models agree with ManiSkill's box_hole_pose and peg_head_pose within 1 mm, and the model is
-    given in the frame its pose is."""
+    models agree with ManiSkill's own within 1 mm (the hole's mouth: its box_hole_pose moved back
+    by the box's half depth, which is the peg's half length; the peg: its body's centre), and
+    the model is given in the frame its pose is."""
     from foci_core.registry import get_registry
     from tests.conftest import simulator_or_skip
 
@@ -96,9 +100,12 @@ def test_peg_insertions_hole_and_head_agree_with_the_simulators_own():
     for seed in (0, 3, 7, 11):
         sim.reset(task, seed)
         env = sim.env
-        for name, truth in (("box", env.box_hole_pose), ("peg", env.peg_head_pose)):
+        hole = env.box_hole_pose
+        half_depth = float(env.peg_half_sizes[0, 0])
+        mouth = hole.p[0].numpy() - half_depth * Pose.from_pos_quat(hole.p[0].numpy(), hole.q[0].numpy(), "wxyz").rotation[:, 0]
+        for name, truth in (("box", mouth), ("peg", env.peg.pose.p[0].numpy())):
             found = sim.object_poses()[name]
-            assert np.linalg.norm(found.translation - truth.p[0].numpy()) < 1e-3, (seed, name)
+            assert np.linalg.norm(found.translation - truth) < 1e-3, (seed, name)
             mesh = sim.object_mesh(name)
             body = sim.body_poses()[name]
             raw = sim._body_mesh(name)

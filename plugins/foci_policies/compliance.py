@@ -93,7 +93,7 @@ class CompliantTracker:
         planner, sim = self.executor.planner, self.executor.sim
         result = planner.track(sim.qpos(), Pose(target.matrix[None]), scene, gripper_closed=closed)
         if result.success:
-            sim.execute(result.trajectory)
+            self.executor.execute_held(result.trajectory)
         failure = getattr(result.failure, "value", str(result.failure))
         return result.success, result.planning_time, "" if result.success else f"{failure}: {result.message}"
 

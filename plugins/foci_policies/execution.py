@@ -17,10 +17,21 @@ from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
 from foci_core.privileged import PLANNING_SCENE, SCORING, privileged
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error
-from foci_core.types import (GRIPPER, CollisionObject, EpisodeFailure, Observation, PlanFailure,
-                             PlanningScene, PlanResult, SubtaskSpec, TaskSpec)
+from foci_core.types import (GRIPPER, CollisionObject, EpisodeFailure, JointTrajectory, Observation,
+                             PlanFailure, PlanningScene, PlanResult, SubtaskSpec, TaskSpec)
 
 from .config import ExecutionSettings
+
+
+# a segment that starts with the held object inside its target is entered from up to this far
+# back along its first stretch (m), where the object is this far clear of the target's hull
+ENTRY_BACKOFF = 0.2
+ENTRY_CLEARANCE = 0.01
+# before a held object is taken into contact the arm comes to rest this near its waypoint (m),
+# in at most this many rounds of this many control steps
+REST_TOLERANCE = 0.0005
+REST_ROUNDS = 4
+REST_STEPS = 5
 
 
 @dataclass
@@ -63,6 +74,7 @@ class Executor:
         self.settings = settings
         self._ready_for: tuple | None = None
         self._fixtures: list[CollisionObject] | None = None  # this episode's non-task obstacles
+        self.sag: np.ndarray | None = None  # joint targets' raise that holds the current load (come_to_rest)
 
     def prepare(self) -> None:
         """(Re)load the robot model into the planner when the simulator's robot changed."""
@@ -125,12 +137,17 @@ class Executor:
 
     def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool,
              approach_scene: PlanningScene | None = None,
-             correct: "Callable[[Pose], Pose] | None" = None, compliant: bool = False) -> StepOutcome:
+             correct: "Callable[[Pose], Pose] | None" = None, compliant: bool = False,
+             target: str | None = None) -> StepOutcome:
         """Plan to canonical_tcp[0] (collision-free in `approach_scene`, default `scene`), track
         canonical_tcp[1:] (checked in `scene`), execute. `correct`, called once the first
         waypoint is reached, may return the rest anew (a held object seen again). `compliant`:
         the end of the tracked part is the compliant final approach where the settings ask for
-        it (`tracking: compliant`)."""
+        it (`tracking: compliant`). `target`: the object the segment acts on; a segment that
+        starts with the held object inside it is entered from outside (`way_in`)."""
+        self.sag = None
+        if target is not None:
+            canonical_tcp = self.way_in(canonical_tcp, scene, target)
         robot_tcp = self.embodiment.to_robot(canonical_tcp)
         if len(robot_tcp.shape) == 0:
             robot_tcp = Pose(robot_tcp.matrix[None])
@@ -153,6 +170,8 @@ class Executor:
         self.sim.execute(first.trajectory)
         if len(robot_tcp) == 1:
             return StepOutcome(True, plan_seconds=seconds, moved=True)
+        if compliant:
+            self.come_to_rest(robot_tcp[0], first.trajectory.positions[-1])
         remaining = robot_tcp[1:]
         if correct is not None:
             remaining = self.embodiment.to_robot(correct(canonical_tcp[1:]))
@@ -163,6 +182,45 @@ class Executor:
             rest = self.track_robot_tcp(remaining, scene, closed)
         rest.plan_seconds += seconds
         return rest
+
+    def way_in(self, canonical_tcp: Pose, scene: PlanningScene, target: str) -> Pose:
+        """`canonical_tcp` with a waypoint put in front where its first one has the held object
+        already inside `target`'s hull: a segment cut once the contact had begun (a peg part way
+        into its hole). The new waypoint lies on the segment's first stretch carried on
+        backwards, the first waypoint's orientation, nearest first where the held object is
+        `ENTRY_CLEARANCE` clear of the hull, out to `ENTRY_BACKOFF`. A free path straight to a
+        pose inside a hole would come at it from any side; from there the arm follows the
+        segment in. Unchanged when nothing is held, the target is not in the scene, the segment
+        has no first stretch, or no such pose is within reach."""
+        mats = canonical_tcp.matrix.reshape(-1, 4, 4)
+        held = scene.attached
+        hull = next((o for o in scene.obstacles if o.name == target and o.mesh is not None), None)
+        if held is None or held.mesh is None or hull is None or len(mats) < 2:
+            return canonical_tcp
+        from scipy.spatial import ConvexHull
+
+        facets = ConvexHull(hull.pose.apply(np.asarray(hull.mesh.vertices, float))).equations
+        in_tcp = held.pose.apply(np.asarray(held.mesh.vertices, float))  # held object, robot TCP frame
+
+        def reach(canonical: np.ndarray) -> float:
+            """How far inside the hull the held object's deepest vertex is (< 0: clear by that)."""
+            points = self.embodiment.to_robot(Pose(canonical)).apply(in_tcp)
+            return float((points @ facets[:, :3].T + facets[:, 3]).max(axis=1).min() * -1.0)
+
+        if reach(mats[0]) < -ENTRY_CLEARANCE:
+            return canonical_tcp
+        first, rest = mats[0, :3, 3], mats[1:, :3, 3]
+        moving = np.linalg.norm(rest - first, axis=1) > 0.002
+        if not moving.any():
+            return canonical_tcp
+        back = first - rest[np.argmax(moving)]
+        back /= np.linalg.norm(back)
+        for distance in np.arange(0.005, ENTRY_BACKOFF + 1e-9, 0.005):
+            entry = mats[0].copy()
+            entry[:3, 3] = first + distance * back
+            if reach(entry) < -ENTRY_CLEARANCE:
+                return Pose(np.concatenate([entry[None], mats]))
+        return canonical_tcp
 
     def track(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
         """Follow the TCP waypoints from where the arm is (Cartesian, no free-space plan)."""
@@ -175,10 +233,11 @@ class Executor:
         if not rest.success:
             return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), rest.planning_time,
                                moved=True)
-        self.sim.execute(rest.trajectory)
+        self.execute_held(rest.trajectory)
         return StepOutcome(True, plan_seconds=rest.planning_time, moved=True)
 
     def gripper_event(self, subtask: SubtaskSpec) -> None:
+        self.sag = None  # the load changes
         if subtask.gripper_event == "close":
             self.sim.set_gripper(True)
         elif subtask.gripper_event == "open":
@@ -193,6 +252,31 @@ class Executor:
         result = self.planner.track(self.sim.qpos(), Pose(up.matrix[None]), scene, gripper_closed=False)
         if result.success:
             self.sim.execute(result.trajectory)
+
+    def come_to_rest(self, robot_tcp: Pose, q: np.ndarray) -> None:
+        """Hold the arm at joint target `q` until the TCP (as its joint encoders put it) is within
+        `REST_TOLERANCE` of `robot_tcp`, at most `REST_ROUNDS` rounds, raising the target by
+        what the joints still fall short each round. A joint-position controller holding a
+        load ends a few millimetres low (2-3 mm with a peg, about a hole's clearance); what
+        it took to cancel that is kept in `sag` and added to the rest of the segment's
+        targets (`execute_held`), since the load stays the same along it."""
+        q = np.asarray(q, float)
+        closed = self.sim.gripper_closed()
+        offset = np.zeros_like(q)
+        for _ in range(REST_ROUNDS):
+            self.sim.execute(JointTrajectory(np.repeat((q + offset)[None], REST_STEPS, 0),
+                                             np.full(REST_STEPS, closed), self.sim.dt))
+            if np.linalg.norm(self.sim.tcp_pose().translation - robot_tcp.translation) <= REST_TOLERANCE:
+                break
+            offset += q - self.sim.qpos()[: len(q)]
+        self.sag = offset
+
+    def execute_held(self, trajectory: JointTrajectory) -> None:
+        """Execute `trajectory` with the targets raised by the sag found at rest (if any)."""
+        if self.sag is not None and np.any(self.sag):
+            trajectory = JointTrajectory(np.asarray(trajectory.positions, float) + self.sag,
+                                         trajectory.gripper_closed, trajectory.dt)
+        self.sim.execute(trajectory)
 
     def settle(self) -> None:
         if self.settings.settle_steps > 0:

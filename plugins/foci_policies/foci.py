@@ -231,7 +231,7 @@ class FociPolicy(Policy):
                 if self.config.approach_standoff > 0:
                     tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff)
                 outcome = executor.move(tcp, scene, closed=simulator.gripper_closed(), approach_scene=approach,
-                                        correct=correct, compliant=ends_compliant(subtask))
+                                        correct=correct, compliant=ends_compliant(subtask), target=subtask.target)
                 episode.note(index, outcome)
                 episode.info["plan_seconds"] += outcome.plan_seconds
                 if outcome.ok or outcome.moved or k == len(trajectories) - 1:

@@ -185,7 +185,7 @@ class KeyframeBCPolicy(Policy):
             outcome = executor.move(keys[2 * index: 2 * index + 2], episode.scene(index, subtask),
                                     closed=simulator.gripper_closed(),
                                     approach_scene=episode.approach_scene(index, subtask),
-                                    compliant=ends_compliant(subtask))
+                                    compliant=ends_compliant(subtask), target=subtask.target)
             episode.note(index, outcome)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")

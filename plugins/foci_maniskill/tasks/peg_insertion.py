@@ -11,17 +11,22 @@ from ..experts import Mover, grasp_and_lift, matrix, servo, tcp_for_object, top_
 from ..taskdef import grasp_subtask, maniskill_task
 
 OOI = InteractionKind.OOI
+# The box is as deep as the peg is long; the check wants the head at most 1.5 cm short of the
+# hole's centre, so the peg goes in half its length and the hand ends up near the box's face. A
+# grasp 6 cm behind the middle with the head stopped at the centre leaves the hand and wrist a
+# median 1.8 cm clear of the face over 30 seeds; the earlier 4 cm and 2 cm past the centre
+# pressed the wrist on the face in 12 of 12 (benchmarks/peg_clearance.py).
+GRASP_BEHIND = 0.06
+HEAD_PAST_CENTRE = 0.0
 
 
 def peg_insertion(mv: Mover) -> None:
     env = mv.sim.env
     half_len = float(env.peg_half_sizes[0, 0])
     peg = matrix(mv.sim.body_poses()["peg"])
-    # Grasp 4 cm behind the middle: near the centre of mass, yet the fingers stay clear of the
-    # box when the head reaches the hole's centre (the box face is at the peg's middle then).
     # The TCP's x axis points to the tail, which keeps the wrist camera (on the hand's +x side)
     # away from the box.
-    center = peg[:3, 3] - peg[:3, 0] * 0.04
+    center = peg[:3, 3] - peg[:3, 0] * GRASP_BEHIND
     grasp_and_lift(mv, top_down_grasp(center, peg[:3, 1], -peg[:3, 0]), lift=0.1)
     goal = matrix(Pose.from_pos_quat(env.goal_pose.p[0].numpy(), env.goal_pose.q[0].numpy(), "wxyz"))
     back = np.eye(4)
@@ -32,12 +37,12 @@ def peg_insertion(mv: Mover) -> None:
     # Push in 5 mm steps, each corrected by the peg's measured pose: a lateral error of the
     # hole's 3 mm clearance jams the head on the rim, and the arm drifts by that much under
     # contact; correcting as it goes keeps the head centred.
-    for x in np.arange(back[0, 3] + 0.005, 0.02 + 1e-9, 0.005):  # to 2 cm past the hole's centre
+    for x in np.arange(back[0, 3] + 0.005, HEAD_PAST_CENTRE + 1e-9, 0.005):
         step = np.eye(4)
         step[0, 3] = x
         servo(mv, "peg", goal @ step, iterations=1)
     push = np.eye(4)
-    push[0, 3] = 0.02  # the check needs the head >= -1.5 cm from the hole's centre
+    push[0, 3] = HEAD_PAST_CENTRE
     servo(mv, "peg", goal @ push, iterations=2)  # friction in the hole holds the peg back
 
 
@@ -49,7 +54,9 @@ TASK = maniskill_task(
     # the peg's head and tail differ in colour; its square section turns by quarters
     symmetries={"peg": "quarter-turns-x"},
     camera=((0.75, 0.05, 0.6), (-0.05, 0.05, 0.05)),  # further back: the long box fits the view
-    # each episode draws the hole's place in the box and the peg's length anew: the insertion
-    # relates the peg's head to the hole, found on each episode's models
-    frames={"box": "through-hole-x", "peg": "end+x"},
+    # each episode draws the hole's place in the box and the peg's length anew, and the box's
+    # depth is the peg's length: the insertion relates the peg's middle to the hole's mouth,
+    # found on each episode's models, so the grasp near the middle stays as far from the box
+    # face as in the demo and the head goes as deep past the hole's centre
+    frames={"box": "hole-entry-x", "peg": "centre"},
     scaled_env_id="FociScaledPegInsertionSide-v1", env_modules=("foci_maniskill.scaled",))
