@@ -1,7 +1,12 @@
 """The Foci policy's execution, apart from its model: with gt poses, the demo's own interaction
-segments (the training labels, in the functional frames of the task) executed on the demo's own
-seed insert the peg. A failure here is the frames', the grasp offset's, the planner's or the
-tracker's, never the learning's."""
+segments (the training labels, in the functional frames of the task) insert the peg on the demo's
+own seed and on an episode whose peg is 1.6 cm longer and whose hole is elsewhere. A failure here
+is the frames', the grasp offset's, the planner's or the tracker's, never the learning's.
+
+The insertion segment starts with the peg already part way into the hole (where the change
+points cut it), and the arm holding the peg rests 2-3 mm low: without the way in from outside
+(`Executor.way_in`) and the sag cancelled at rest (`Executor.come_to_rest`) the peg met the
+box's face on both seeds."""
 
 from __future__ import annotations
 
@@ -20,7 +25,7 @@ class DemoSegments:
         return [self.rel_traj]
 
 
-def test_gt_foci_executing_the_demos_own_segments_inserts_the_peg_on_the_demos_seed():
+def test_gt_foci_executing_the_demos_own_segments_inserts_the_peg_on_the_demos_seed_and_another():
     from foci_core.pipeline import Parts
     from foci_core.recipe import build_recipe
     from tests.conftest import simulator_or_skip
@@ -38,6 +43,7 @@ def test_gt_foci_executing_the_demos_own_segments_inserts_the_peg_on_the_demos_s
         first.setdefault(sample.kind.value, sample)
     assert set(first) == {"GOI", "OOI"}
     policy.predictors = {kind: DemoSegments(s.rel_traj) for kind, s in first.items()}
-    result = policy.run_episode(parts.simulator, task, demo.seed)
-    assert result.success, result.to_dict()
-    assert max(t for t, _ in result.info["pose_errors"].values()) < 1e-6  # gt: the frames are exact
+    for seed in (demo.seed, 10006):  # 10006: a peg half length of 0.123 m against the demo's 0.107
+        result = policy.run_episode(parts.simulator, task, seed)
+        assert result.success, result.to_dict()
+        assert max(t for t, _ in result.info["pose_errors"].values()) < 1e-6  # gt: the frames are exact
