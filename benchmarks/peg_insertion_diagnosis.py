@@ -7,7 +7,7 @@ poses with --gt) and prints, per episode, one table row from the simulator's tru
 here for diagnosis only, after the policy has finished): the head in ManiSkill's hole frame (the
 success check wants x >= -0.015 m and y, z within the hole's radius), the peg's axis against the
 hole's, how far the TCP ended from the last predicted TCP, and the head's distance from the TCP
-(at the grasp it is the peg's half length plus the grasp's 4 cm behind the middle; less means the
+(at the grasp it is the peg's half length plus the expert's grasp offset, 6 cm behind the middle; less means the
 peg slid back through the fingers).
 """
 
