@@ -12,7 +12,8 @@ actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
     /traj_N/foci            attrs: task, seed, success, subtask_ends, meta (JSON), mesh_refs (JSON)
         tcp_poses (T,4,4), gripper_closed (T,), qpos (T,dof), objects/<name> (T,4,4)
         observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>, [colors/<name>],
-                              object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height)
+                              object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height),
+                              [robot_cloud]
 
 Reading never imports the simulator.
 """
@@ -85,6 +86,9 @@ def _write_observation(group, obs: Observation) -> None:
         cam.attrs["height"] = int(obs.camera.height)
     if obs.rgb is not None:
         group.create_dataset("rgb", data=obs.rgb, compression="gzip")
+    if obs.robot_cloud is not None:
+        group.create_dataset("robot_cloud", data=np.asarray(obs.robot_cloud, np.float32).reshape(-1, 3),
+                             compression="gzip")
 
 
 def _read_observation(group) -> Observation:
@@ -103,6 +107,7 @@ def _read_observation(group) -> Observation:
         object_poses={n: Pose(np.asarray(d)) for n, d in group["object_poses"].items()},
         rgb=np.asarray(group["rgb"]) if "rgb" in group else None,
         colors={n: np.asarray(d, np.uint8) for n, d in group["colors"].items()} if "colors" in group else None,
+        robot_cloud=np.asarray(group["robot_cloud"], np.float64) if "robot_cloud" in group else None,
     )
 
 

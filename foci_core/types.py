@@ -134,6 +134,10 @@ class Observation:
     # the robot, not on a task object; None when the simulator gives none. Obstacles for the
     # planner come from here when the planning scene is observed.
     scene_cloud: np.ndarray | None = None
+    # (R, 3) world points on the robot's own body, which a robot finds by its model at its joint
+    # state (its self-filter): they hide what is behind them, so a pose estimator does not
+    # expect to see surface there; None when the simulator gives none.
+    robot_cloud: np.ndarray | None = None
 
 
 @dataclass

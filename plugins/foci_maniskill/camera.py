@@ -70,6 +70,7 @@ class Capture:
     image: np.ndarray | None
     colors: dict[str, np.ndarray] | None
     scene: np.ndarray | None
+    robot: np.ndarray | None = None
 
 
 class FrontCamera:
@@ -99,10 +100,12 @@ class FrontCamera:
                           extrinsics=Pose(extr), width=self.config.width, height=self.config.height)
 
     def capture(self, ids_by_name: dict[str, list[int]], rng: np.random.Generator,
-                with_rgb: bool = False, not_scene_ids: list[int] | None = None) -> "Capture":
+                with_rgb: bool = False, not_scene_ids: list[int] | None = None,
+                robot_ids: list[int] | None = None) -> "Capture":
         """Per-object world clouds (and colours, row by row with them, when the config's `colors`
-        is on), the RGB image when `with_rgb`, and, when `not_scene_ids` is given, the scene
-        cloud: every other valid point whose render id is not among those ids nor the objects'."""
+        is on), the RGB image when `with_rgb`, when `not_scene_ids` is given the scene cloud
+        (every other valid point whose render id is not among those ids nor the objects'), and
+        when `robot_ids` is given the points on those (the robot's own links)."""
         self.scene.update_render()
         self.component.take_picture()
         ps = np.asarray(self.component.get_picture("PositionSegmentation"))
@@ -134,7 +137,10 @@ class FrontCamera:
         if not_scene_ids is not None:
             taken = [i for ids in ids_by_name.values() for i in ids] + list(not_scene_ids)
             scene = pos[valid & ~np.isin(seg, taken)] @ model[:3, :3].T + model[:3, 3]
-        return Capture(clouds, image if with_rgb else None, colors, scene)
+        robot = None
+        if robot_ids is not None:
+            robot = pos[valid & np.isin(seg, robot_ids)] @ model[:3, :3].T + model[:3, 3]
+        return Capture(clouds, image if with_rgb else None, colors, scene, robot)
 
     def _color_image(self) -> np.ndarray:
         color = np.asarray(self.component.get_picture("Color"))[..., :3]

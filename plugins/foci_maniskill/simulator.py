@@ -255,16 +255,21 @@ class ManiSkillSimulator(Simulator):
     def observe(self, with_rgb: bool = False) -> Observation:
         camera = self._ensure_camera()
         ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.objects}
-        shot = camera.capture(ids, self._rng, with_rgb=with_rgb, not_scene_ids=self._not_scene_ids())
+        shot = camera.capture(ids, self._rng, with_rgb=with_rgb, not_scene_ids=self._not_scene_ids(),
+                              robot_ids=self._robot_ids())
         return Observation(step=len(self._log) - 1, clouds=shot.clouds, camera=camera.info(),
                            tcp_pose=self.tcp_pose(), gripper_closed=self._closed, qpos=self.qpos(),
                            object_poses=self.object_poses(), rgb=shot.image, colors=shot.colors,
-                           scene_cloud=shot.scene)
+                           scene_cloud=shot.scene, robot_cloud=shot.robot)
+
+    def _robot_ids(self) -> list[int]:
+        """Render ids of the robot's own links."""
+        return [i for link in self.env.agent.robot.links for i in _entity_ids(link)]
 
     def _not_scene_ids(self) -> list[int]:
         """Render ids kept out of the scene cloud: the robot's own links (a robot knows its body
         and filters it out) and what the env hides from observations (goal sites)."""
-        ids = [i for link in self.env.agent.robot.links for i in _entity_ids(link)]
+        ids = self._robot_ids()
         for hidden in getattr(self.env, "_hidden_objects", []):
             for part in getattr(hidden, "links", None) or [hidden]:  # an articulation, or an actor
                 ids.extend(_entity_ids(part))

@@ -53,7 +53,9 @@ TASK = maniskill_task(
     objects={"peg": "peg", "box": "box"}, expert=peg_insertion, robot_uid="panda_wristcam",
     # the peg's head and tail differ in colour; its square section turns by quarters
     symmetries={"peg": "quarter-turns-x"},
-    camera=((0.75, 0.05, 0.6), (-0.05, 0.05, 0.05)),  # further back: the long box fits the view
+    # from the front right, facing the hole's mouth: the box is a cube and only its hole tells
+    # one of its turns from another; seen from the front the mouth was edge-on
+    camera=((0.55, -0.45, 0.55), (-0.02, 0.1, 0.08)),
     # each episode draws the hole's place in the box and the peg's length anew, and the box's
     # depth is the peg's length: the insertion relates the peg's middle to the hole's mouth,
     # found on each episode's models, so the grasp near the middle stays as far from the box
