@@ -29,7 +29,8 @@ def _demo(seed: int, success: bool = True) -> Demo:
     cam = CameraInfo(np.array([[100.0, 0, 80], [0, 100, 60], [0, 0, 1]]), _random_poses(rng, 1)[0], 160, 120)
     obs = {t: Observation(step=t, clouds={"cube_a": rng.normal(size=(50, 3)), "cube_b": np.zeros((0, 3))},
                           camera=cam, tcp_pose=tcp[t], gripper_closed=t > 10, qpos=rng.normal(size=7),
-                          object_poses={k: v[t] for k, v in objects.items()})
+                          object_poses={k: v[t] for k, v in objects.items()},
+                          robot_cloud=rng.normal(size=(20, 3)) if t == 0 else None)
            for t in (0, 12)}
     box = Mesh(rng.normal(size=(8, 3)), rng.integers(0, 8, size=(12, 3)))
     return Demo(task="stack-cube", seed=seed, tcp_poses=tcp, gripper_closed=np.arange(steps) > 10,
@@ -64,6 +65,10 @@ def test_round_trip(tmp_path):
             np.testing.assert_allclose(oa.camera.intrinsics, ob.camera.intrinsics)
             assert oa.camera.extrinsics.allclose(ob.camera.extrinsics)
             assert ob.gripper_closed == oa.gripper_closed
+            if oa.robot_cloud is None:
+                assert ob.robot_cloud is None
+            else:
+                np.testing.assert_allclose(oa.robot_cloud, ob.robot_cloud, atol=1e-6)
         np.testing.assert_allclose(a.meshes["cube_a"].vertices, b.meshes["cube_a"].vertices)
         assert b.meta == a.meta
     with h5py.File(path) as f:  # one mesh stored once, referenced twice per demo

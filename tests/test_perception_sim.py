@@ -61,3 +61,24 @@ def test_canonical_rendered_cloud_lies_on_the_mesh(simulator):
     distance, _ = cKDTree(surface).query(canonical)
     assert canonical.shape == (512, 3)
     assert np.median(distance) < 0.003  # rendered points sit on the mesh in the object's frame
+
+
+def test_the_robots_own_points_are_apart_and_tell_the_boxs_turns_apart(simulator):
+    """The camera's points on the robot (`Observation.robot_cloud`) are in no object's cloud nor
+    the scene cloud; as occluders they let registration tell PegInsertionSide's box (a cube
+    whose hole alone breaks its 24 turns) from its turns on episodes where the front camera and
+    no occluder took it 90 or 180 degrees off (benchmarks/pose_estimation.py)."""
+    from foci_core.registry import get_registry
+
+    registry = get_registry()
+    task = registry.task("peg-insertion").spec
+    estimator = registry.build("pose_estimator", "registration")
+    for seed in (10000, 10001, 10009):
+        obs = simulator.reset(task, seed)
+        assert obs.robot_cloud is not None and len(obs.robot_cloud) > 100
+        robot = cKDTree(obs.robot_cloud)
+        for cloud in [*obs.clouds.values(), obs.scene_cloud]:
+            assert np.all(robot.query(cloud, k=1)[0] > 1e-6)  # no point shared
+        est = estimator.estimate(obs, "box", simulator.object_mesh("box"))
+        trans, rot = pose_error(est.pose, obs.object_poses["box"], None)
+        assert trans < 0.005 and np.degrees(rot) < 3.0, (seed, trans, np.degrees(rot))
