@@ -15,7 +15,7 @@ OOI = InteractionKind.OOI
 # hole's centre, so the peg goes in half its length and the hand ends up near the box's face. A
 # grasp 6 cm behind the middle with the head stopped at the centre leaves the hand and wrist a
 # median 1.8 cm clear of the face over 30 seeds; the earlier 4 cm and 2 cm past the centre
-# pressed the wrist on the face in 12 of 12 (benchmarks/peg_clearance.py).
+# pressed the arm on the box in 30 of 30 (benchmarks/peg_clearance.py).
 GRASP_BEHIND = 0.06
 HEAD_PAST_CENTRE = 0.0
 
