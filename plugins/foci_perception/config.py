@@ -50,6 +50,8 @@ class RegistrationConfig(PoseEstimatorConfig):
                                 "how upright they leave the object (its z axis along world +z): "
                                 "what a symmetric-looking view cannot decide (0: off).")
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
+    robot_occludes: bool = Field(True, description="The robot's own points (Observation.robot_cloud) hide "
+                                                   "what is behind them, as other objects' points do.")
     use_camera: bool = Field(True, description="Score coverage and violation from the camera "
                                                "(needs Observation.camera).")
     use_color: bool = Field(True, description="Multiply the score by colour agreement when the observation has "

@@ -67,7 +67,7 @@ class RegistrationEstimator(PoseEstimator):
                             f"clouds: {', '.join(sorted(observation.clouds)) or 'none'}")
         camera = observation.camera if self.config.use_camera else None
         others = [c for n, c in observation.clouds.items() if n != name and len(c)]
-        if observation.robot_cloud is not None and len(observation.robot_cloud):
+        if self.config.robot_occludes and observation.robot_cloud is not None and len(observation.robot_cloud):
             others.append(observation.robot_cloud)  # the arm in front of the object hides it
         occluders = np.concatenate(others) if others else None
         colors = (observation.colors or {}).get(name) if self.config.use_color else None
