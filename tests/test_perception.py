@@ -475,3 +475,31 @@ def test_kabsch_and_rotation_spread():
     probes = np.stack([random_rotation(rng) for _ in range(200)])
     nearest = rotation_error(probes[:, None], grid[None], "none").min(axis=1)
     assert np.degrees(nearest.max()) < 65.0
+
+
+def test_the_arm_hides_surface_without_costing_the_pose_and_lowers_the_confidence(registration):
+    """Surface behind the robot's links is not expected (the pose stays right), and the confidence
+    falls with the share of the object the arm hides: a hand-covered sliver that fits well must
+    not outrank a clear view when a demo's poses are tracked."""
+    import dataclasses
+
+    from foci_perception.synthetic import _box
+
+    obj = shape("holed-box")
+    truth = Pose.from_rt(None, [-0.05, 0.0, obj.rest_height])
+    # A plate between the camera and the box, as a hand over it would be: it hides about half.
+    plate = Pose.from_rt(None, [0.13, 0.0, 0.22])
+    rng = np.random.default_rng(13)
+    both = synthetic_observation({"box": (obj.mesh, truth), "hand": (_box((0.01, 0.07, 0.05)), plate)},
+                                 CAMERA, 0.001, rng)
+    hidden = dataclasses.replace(both, clouds={"box": both.clouds["box"]}, robot_cloud=both.clouds["hand"])
+    clear = synthetic_observation({"box": (obj.mesh, truth)}, CAMERA, 0.001, rng)
+
+    seen_clear = registration.estimate(clear, "box", obj.mesh)
+    seen_hidden = registration.estimate(hidden, "box", obj.mesh)
+    t, r = pose_error(seen_hidden.pose, truth, obj.symmetry)
+    assert t < 0.005 and np.degrees(r) < 3.0
+    assert 0.2 < seen_hidden.info["unhidden"] < 0.8 and seen_clear.info["unhidden"] == 1.0
+    assert seen_hidden.confidence < 0.85 * seen_clear.confidence
+    blind = get_registry().build("pose_estimator", "registration", {"robot_occludes": False})
+    assert blind.estimate(hidden, "box", obj.mesh).info["unhidden"] == 1.0

@@ -67,19 +67,24 @@ class RegistrationEstimator(PoseEstimator):
                             f"clouds: {', '.join(sorted(observation.clouds)) or 'none'}")
         camera = observation.camera if self.config.use_camera else None
         others = [c for n, c in observation.clouds.items() if n != name and len(c)]
-        if self.config.robot_occludes and observation.robot_cloud is not None and len(observation.robot_cloud):
-            others.append(observation.robot_cloud)  # the arm in front of the object hides it
         occluders = np.concatenate(others) if others else None
+        robot = None
+        if self.config.robot_occludes and observation.robot_cloud is not None and len(observation.robot_cloud):
+            robot = observation.robot_cloud  # the arm in front of the object hides it
         colors = (observation.colors or {}).get(name) if self.config.use_color else None
-        return self.register(observation.clouds[name], mesh, camera, occluders, colors)
+        return self.register(observation.clouds[name], mesh, camera, occluders, colors, robot)
 
     def register(self, points: np.ndarray, mesh: Mesh, camera: CameraInfo | np.ndarray | None = None,
-                 occluders: np.ndarray | None = None, colors: np.ndarray | None = None) -> PoseEstimate:
+                 occluders: np.ndarray | None = None, colors: np.ndarray | None = None,
+                 robot: np.ndarray | None = None) -> PoseEstimate:
         """World pose of `mesh`'s object from its observed world-frame `points`.
 
         `camera` (the CameraInfo, or only the camera's world position) enables the coverage and
         violation scores; without it only fitness counts. With a CameraInfo, surface outside the
-        image or behind `occluders` (world points of other objects) is not expected to be seen.
+        image or behind `occluders` (world points of other objects) or `robot` (world points of
+        the robot's links) is not expected to be seen; the confidence is scaled by the share of
+        the surface the robot leaves in view, since a pose fitted to a hand-covered sliver may fit
+        well and still be poorly pinned down.
         `colors` ((N, 3) uint8, row by row with `points`) add the colour agreement to the score
         when the mesh has vertex colours of two hues or more and `use_color` is on.
         Fewer than `min_points` points give confidence 0 and `info["failure"]`.
@@ -93,7 +98,7 @@ class RegistrationEstimator(PoseEstimator):
             return PoseEstimate(Pose.from_rt(None, centre), 0.0, {
                 "estimator": "registration", "failure": f"{count} observed points (< {self.config.min_points})",
                 "points": int(len(points)), "seconds": time.perf_counter() - started})
-        scene = self._scene(points, labels, model, camera, occluders)
+        scene = self._scene(points, labels, model, camera, occluders, robot)
         hypotheses = self._hypotheses(scene, model)
         self._coarse_search(hypotheses, scene, model)
         candidates = self._candidates(hypotheses, scene, model)
@@ -101,9 +106,10 @@ class RegistrationEstimator(PoseEstimator):
         candidates = self._polish(candidates, scene, model)
         winner = self._choose(candidates)
         pose = Pose(np.linalg.inv(winner.transform))
-        confidence = winner.fitness * winner.coverage * (1 - winner.violation) * winner.color
+        confidence = winner.fitness * winner.coverage * (1 - winner.violation) * winner.color * winner.unhidden
         info = {
             "estimator": "registration", "fitness": winner.fitness, "coverage": winner.coverage,
+            "unhidden": winner.unhidden,
             "violation": winner.violation, "inlier_rmse": winner.rmse, "hypothesis": winner.origin,
             "hypotheses": len(hypotheses), "points": int(len(points)), "voxel": model.voxel}
         if labels is not None:
@@ -134,9 +140,10 @@ class RegistrationEstimator(PoseEstimator):
         return points[finite], labels
 
     def _scene(self, points: np.ndarray, labels: np.ndarray | None, model: Model,
-               camera: CameraInfo | np.ndarray | None, occluders: np.ndarray | None) -> Scene:
+               camera: CameraInfo | np.ndarray | None, occluders: np.ndarray | None,
+               robot: np.ndarray | None = None) -> Scene:
         if isinstance(camera, CameraInfo):
-            view = View(camera.extrinsics.translation, camera, occluders)
+            view = View(camera.extrinsics.translation, camera, occluders, robot=robot)
         else:
             view = None if camera is None else View(camera)
         position = None if view is None else view.position

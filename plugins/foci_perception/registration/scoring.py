@@ -1,7 +1,10 @@
 """How good a pose is: fitness (share of observed points on the posed mesh), coverage (share of
 the surface the camera would see that was observed), 1 - violation (share of observed points
 the camera saw through where the pose puts solid matter) and, with colours, colour agreement;
-minus a small RMSE term that breaks ties."""
+minus a small RMSE term that breaks ties. Surface behind the robot's arm is not expected, so the
+score does not punish a right pose for it; how much of the surface the arm hides is kept beside
+it (`unhidden`), for the confidence: a pose fitted to what the hand leaves in view may fit well
+and still be poorly pinned down."""
 
 from __future__ import annotations
 
@@ -37,7 +40,7 @@ def score(hypotheses: list[Hypothesis], scene: Level, model: Level, raycaster, v
     fitness = inside.mean(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         rmse = np.sqrt(np.sum(np.where(inside, dist ** 2, 0.0), axis=1) / inside.sum(axis=1))
-    coverage, violation = np.ones(k), np.zeros(k)
+    coverage, violation, unhidden = np.ones(k), np.zeros(k), np.ones(k)
     if view is not None:
         # Ray casting against the mesh in its own frame, from the camera placed by each
         # hypothesis: the camera must see the model points it would see (coverage), and must
@@ -51,6 +54,9 @@ def score(hypotheses: list[Hypothesis], scene: Level, model: Level, raycaster, v
         covered = expected & np.isfinite(near).reshape(k, -1)
         coverage = covered.sum(axis=1) / np.maximum(expected.sum(axis=1), 1)
         coverage[expected.sum(axis=1) == 0] = 0.0
+        if view.hides_robot:
+            past_robot = visible & view.can_see(world.reshape(-1, 3), past_robot=True).reshape(k, -1)
+            unhidden = expected.sum(axis=1) / np.maximum(past_robot.sum(axis=1), 1)
         distance, first = first_hits(raycaster, eyes, local)
         violation = np.mean(first < distance - max(threshold, 0.003), axis=1)
     color = None
@@ -66,6 +72,7 @@ def score(hypotheses: list[Hypothesis], scene: Level, model: Level, raycaster, v
         color = np.where(votes > 0, agree / np.maximum(votes, 1), 1.0)  # no vote: no verdict
     for i, h in enumerate(hypotheses):
         h.fitness, h.coverage, h.violation = float(fitness[i]), float(coverage[i]), float(violation[i])
+        h.unhidden = float(unhidden[i])
         h.rmse = float(rmse[i]) if np.isfinite(rmse[i]) else np.inf
         rmse_term = h.rmse / threshold if np.isfinite(h.rmse) else 1.0
         h.score = h.fitness * h.coverage * (1.0 - h.violation) - 0.05 * rmse_term
