@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import abc
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
 
@@ -51,13 +51,21 @@ class Part(abc.ABC):
     """
 
     config_class: type[PartConfig] = PartConfig
+    # The recipe's other parts this one works with, by kind ("segmenter", "pose_estimator", ...;
+    # "simulator" is the guarded view a policy may see), plus "choices" (the recipe's part
+    # choices: kind -> PartChoice, to build a fresh part or record which were used) and
+    # "registry". The pipeline hands each to `connect` as the keyword argument of that name.
+    uses: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: PartConfig | None = None):
         self.config = config if config is not None else self.config_class()
 
-    def bind(self, parts: Any) -> None:
-        """Receive the recipe's other parts (`foci_core.pipeline.Parts`), once, right after the
-        pipeline built this part. Most parts need none; the default ignores them."""
+    def connect(self, **parts: Any) -> None:
+        """Receive the parts named in `uses`, as keyword arguments of those names, once, right
+        after the pipeline built this part. Most parts use none; the default takes none."""
+        if parts:
+            raise PluginError(f"{type(self).__name__} declares `uses` but not `connect` to take "
+                              f"{', '.join(sorted(parts))}")
 
     def begin_episode(self, seed: int) -> None:
         """Called before every evaluation episode with its seed. A part that keeps random state
@@ -309,11 +317,6 @@ class Policy(Part):
     """Learns a task from demos and acts in the simulator, one episode at a time."""
 
     config_class = PolicyConfig
-    parts: Any = None
-
-    def bind(self, parts: Any) -> None:
-        """Receive the recipe's other parts (`foci_core.pipeline.Parts`: `parts.segmenter`, ...)."""
-        self.parts = parts
 
     def is_checkpoint(self, folder: Path) -> bool:
         """Whether `folder` holds what `load` takes, so that `foci eval --checkpoint FOLDER` can

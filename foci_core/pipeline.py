@@ -30,7 +30,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.text import Text
 
-from .errors import DataFileError, FociError, MissingStageError
+from .errors import DataFileError, FociError, MissingStageError, PluginError
 from .privileged import GuardedSimulator, guard_demo
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
@@ -59,9 +59,23 @@ class Parts:
         if kind not in self._built:
             choice = self.recipe.parts[kind]
             part = self.registry.build(kind, choice.canonical, choice.config)
-            part.bind(self)
             self._built[kind] = part
+            part.connect(**{name: self._used(kind, name) for name in part.uses})
         return self._built[kind]
+
+    def _used(self, kind: str, name: str) -> Any:
+        """What a `kind` part that declares `name` in its `uses` receives."""
+        if name == "simulator":
+            return self.simulator
+        if name == "choices":
+            return dict(self.recipe.parts)
+        if name == "registry":
+            return self.registry
+        if name in PART_KINDS and name != kind:
+            return self.get(name)
+        accepted = ", ".join([k for k in PART_KINDS if k != kind] + ["choices", "registry"])
+        raise PluginError(f"{kind} '{self.recipe.parts[kind].name}' uses '{name}', which is not a part it "
+                          f"can be given; accepted: {accepted}")
 
     @property
     def simulator(self) -> GuardedSimulator:

@@ -43,10 +43,10 @@ def _oracle(policy, demo, task):
     from foci_policies.pushing import cut_at_contact
     from foci_policies.samples import training_demos
 
-    perceived = training_demos([guard_demo(demo)], task, policy.parts.pose_estimator, "estimated")[0]
+    perceived = training_demos([guard_demo(demo)], task, policy.pose_estimator, "estimated")[0]
     cut, pushes = cut_at_contact(perceived, task)
     labels = {}
-    for sample in policy._builder(policy.parts.simulator, task, demo.seed).for_demo(cut, task):
+    for sample in policy._builder(policy.simulator, task, demo.seed).for_demo(cut, task):
         labels.setdefault(sample.instruction, sample.rel_traj)  # from the first observation
     oracle = DemoSegmentPredictor(labels)
     policy.predictors = {"GOI": oracle, "OOI": oracle}

@@ -297,3 +297,44 @@ def test_blame_finds_the_part_whose_code_raised(toy_registry):
         {}["missing"]
     except KeyError as exc:
         assert toy_registry.blame(exc) is None  # no plugin code ran: Foci's own fault
+
+
+def test_every_built_in_part_connect_takes_exactly_what_it_uses():
+    """A part gets the other parts it works with as named arguments (`Part.uses` -> `connect`),
+    never the whole set: each name it declares is one the pipeline can give, and its `connect`
+    takes those names and no others."""
+    import inspect
+
+    from foci_core.registry import get_registry
+
+    registry = get_registry()
+    for kind in PART_KINDS:
+        for name in registry.names(kind):
+            cls = registry.plugins[kind][name].load_factory()
+            if not isinstance(cls, type):
+                continue
+            uses = set(cls.uses)
+            assert uses <= (set(PART_KINDS) - {kind}) | {"choices", "registry"}, (kind, name, uses)
+            params = {p for p, v in inspect.signature(cls.connect).parameters.items()
+                      if v.kind == inspect.Parameter.KEYWORD_ONLY}
+            if uses:
+                assert params == uses, (kind, name, uses, params)
+
+
+def test_a_part_that_uses_what_no_pipeline_gives_is_named():
+    from pathlib import Path
+
+    from foci_core.interfaces import Segmenter
+    from foci_core.pipeline import Parts
+    from foci_core.recipe import load_recipe
+
+    class Greedy(Segmenter):
+        uses = ("weather",)
+
+        def segment(self, demo, task):
+            return []
+
+    parts = Parts(load_recipe(Path(__file__).parents[1] / "recipes" / "stack-cube.yaml"))
+    parts.registry = type("One", (), {"build": staticmethod(lambda kind, name, config: Greedy())})()
+    with pytest.raises(PluginError, match="uses 'weather', which is not a part it can be given; accepted: "):
+        parts.get("segmenter")

@@ -283,14 +283,6 @@ class Executor:
             self.sim.set_gripper(self.sim.gripper_closed(), steps=self.settings.settle_steps)
 
 
-def executor_for(current: "Executor | None", simulator: Simulator, parts, settings: ExecutionSettings) -> Executor:
-    """The policy's executor for this simulator (kept between episodes), ready to plan."""
-    if current is None or current.sim is not simulator:
-        current = Executor(simulator, parts.planner, parts.embodiment, settings)
-    current.prepare()
-    return current
-
-
 def _reason(stage: str, result: PlanResult) -> str:
     failure = result.failure.value if isinstance(result.failure, PlanFailure) else str(result.failure)
     return f"{stage}: {failure}" + (f" ({result.message})" if result.message else "")

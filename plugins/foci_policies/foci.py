@@ -19,7 +19,7 @@ import numpy as np
 
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import write_json_atomic
-from foci_core.interfaces import Policy, Simulator
+from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
 from foci_core.se3 import Pose
 from foci_core.types import (GRIPPER, ROBOT_BASE, Demo, EpisodeFailure, EpisodeResult, InteractionKind, Mesh,
                              SubtaskSpec, TaskSpec)
@@ -27,29 +27,37 @@ from foci_core.types import (GRIPPER, ROBOT_BASE, Demo, EpisodeFailure, EpisodeR
 from .config import FociPolicyConfig
 from .episode import EpisodeState, standoff_waypoints
 from .pushing import PushGoal, cut_at_contact, push_path
-from .execution import Executor, StepOutcome, ends_compliant, executor_for, held_object
+from .base import PlanningPolicy
+from .execution import StepOutcome, ends_compliant, held_object
 from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
 
 
-class FociPolicy(Policy):
+class FociPolicy(PlanningPolicy):
     """Foci Policy: object-centric interaction segments, then collision-free planning."""
 
     config_class = FociPolicyConfig
+    uses = PlanningPolicy.uses + ("simulator", "choices")
 
     def __init__(self, config: FociPolicyConfig | None = None):
         super().__init__(config)
         self.predictors: dict[str, Any] = {}
         self.push_goals: dict[str, dict[int, PushGoal]] = {}  # task -> subtask index -> push
-        self._executor: Executor | None = None
+        self.simulator: Simulator | None = None  # for the demos' meshes where a demo file has none
+        self.choices: dict[str, Any] = {}
         self._meshes: dict[tuple[str, int, str], Mesh] = {}
+
+    def connect(self, *, segmenter: Segmenter, pose_estimator: PoseEstimator, planner: MotionPlanner,
+                embodiment: Embodiment, simulator: Simulator, choices: dict[str, Any]) -> None:
+        super().connect(segmenter=segmenter, pose_estimator=pose_estimator, planner=planner, embodiment=embodiment)
+        # the model's encoders and head are built inside training: the choices, not the parts
+        self.simulator, self.choices = simulator, choices
 
     # ------------------------------------------------------------------ configs
     def model_config(self) -> dict[str, Any]:
         c = self.config
-        recipe_parts = self.parts.recipe.parts
-        choice = {k: {"name": recipe_parts[k].canonical, "params": recipe_parts[k].config.model_dump(mode="json")}
+        choice = {k: {"name": self.choices[k].canonical, "params": self.choices[k].config.model_dump(mode="json")}
                   for k in ("pointcloud_encoder", "text_encoder", "goal_head")}
         return {**choice, "width": c.width, "heads": c.heads, "fusion_layers": c.fusion_layers,
                 "horizon": c.horizon, "num_points": c.num_points, "pose_features": c.pose_features}
@@ -60,10 +68,10 @@ class FociPolicy(Policy):
         def mesh(name: str) -> Mesh | None:
             return self._mesh(simulator, task, demo_seed, name)
 
-        return SampleBuilder(self.parts.segmenter, self.parts.pose_estimator, mesh, c.horizon, c.num_points,
+        return SampleBuilder(self.segmenter, self.pose_estimator, mesh, c.horizon, c.num_points,
                              c.voxel_size, c.sampling, c.gripper_points, seed=c.training.seed,
                              symmetries=task.symmetries,
-                             gripper=self.parts.embodiment.gripper_cloud(c.gripper_points))
+                             gripper=self.embodiment.gripper_cloud(c.gripper_points))
 
     def _mesh(self, simulator: Simulator, task: TaskSpec, seed: int, name: str) -> Mesh | None:
         """The object's mesh in the scene of episode `seed` (known-model assumption, as with
@@ -111,12 +119,12 @@ class FociPolicy(Policy):
         """The task's training samples, and each pushing subtask's demonstrated push."""
         if not demos:
             raise FociError(f"no demos to train task '{task.name}' on")
-        simulator = self.parts.simulator
+        simulator = self.simulator
         if not all(d.meshes for d in demos):  # the simulator's meshes stand in for missing ones
             simulator.reset(task, demos[0].seed)
         # the paper's procedure: object poses along the demos as the estimator sees them at the
         # demos' observations, carried with the gripper through grasps (`labels: estimated`)
-        demos = training_demos(demos, task, self.parts.pose_estimator, self.config.labels)
+        demos = training_demos(demos, task, self.pose_estimator, self.config.labels)
         cut = [cut_at_contact(d, task) for d in demos]  # pushes: learn up to the contact
         pushes = {i: PushGoal.mean([goals[i] for _, goals in cut]) for i in cut[0][1]}
         return self._builder(simulator, task, demos[0].seed).for_demos([d for d, _ in cut], task), pushes
@@ -143,10 +151,6 @@ class FociPolicy(Policy):
                            for task, goals in manifest.get("push_goals", {}).items()}
 
     # ------------------------------------------------------------------ acting
-    def executor(self, simulator: Simulator) -> Executor:
-        self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
-        return self._executor
-
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:
         if not self.predictors:
             raise FociError("the foci policy has no model: train it or load a checkpoint first")

@@ -16,13 +16,14 @@ import numpy as np
 
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import atomic_output, write_json_atomic
-from foci_core.interfaces import Policy, Simulator
+from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeResult, TaskSpec
 
 from .config import KeyframeBCConfig
 from .episode import EpisodeState
-from .execution import Executor, ends_compliant, executor_for
+from .base import PlanningPolicy
+from .execution import ends_compliant
 from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
@@ -57,20 +58,27 @@ def _network(encoder_module, width: int, outputs: int):
     return KeyposeRegressor()
 
 
-class KeyframeBCPolicy(Policy):
+class KeyframeBCPolicy(PlanningPolicy):
     """Action-centric keyframe regression from the scene cloud."""
 
     config_class = KeyframeBCConfig
+    uses = PlanningPolicy.uses + ("choices", "registry")
 
     def __init__(self, config: KeyframeBCConfig | None = None):
         super().__init__(config)
         self.net = None
         self.objects: tuple[str, ...] = ()
-        self._executor: Executor | None = None
+        self.choices: dict = {}
+        self.registry = None
+
+    def connect(self, *, segmenter: Segmenter, pose_estimator: PoseEstimator, planner: MotionPlanner,
+                embodiment: Embodiment, choices: dict, registry) -> None:
+        super().connect(segmenter=segmenter, pose_estimator=pose_estimator, planner=planner, embodiment=embodiment)
+        self.choices, self.registry = choices, registry  # a fresh encoder of the recipe's choice
 
     def _build(self, outputs: int):
-        choice = self.parts.recipe.parts["pointcloud_encoder"]
-        encoder = self.parts.registry.build("pointcloud_encoder", choice.canonical, choice.config)
+        choice = self.choices["pointcloud_encoder"]
+        encoder = self.registry.build("pointcloud_encoder", choice.canonical, choice.config)
         return _network(encoder.build(self.config.width), self.config.width, outputs)
 
     def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
@@ -79,8 +87,8 @@ class KeyframeBCPolicy(Policy):
 
         c = self.config
         scenes, targets = [], []
-        for demo in training_demos(demos, task, self.parts.pose_estimator, c.labels):
-            segments = self.parts.segmenter.segment(demo, task)
+        for demo in training_demos(demos, task, self.pose_estimator, c.labels):
+            segments = self.segmenter.segment(demo, task)
             keys = np.concatenate([demo.tcp_poses[[s.t_start, s.t_goal]].vector9() for s in segments])
             first = demo.observations[min(demo.observations)]
             scenes.append({n: first.clouds[n] for n in task.objects if len(first.clouds.get(n, ()))})
@@ -171,7 +179,7 @@ class KeyframeBCPolicy(Policy):
         if self.net is None:
             raise FociError("the keyframe-bc policy has no weights: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
-        executor = self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
+        executor = self.executor(simulator)
         episode = EpisodeState(simulator, task, seed, executor, self.config.execution)
         episode.begin(observation)
         rng = np.random.default_rng(seed)
@@ -180,7 +188,7 @@ class KeyframeBCPolicy(Policy):
                              dtype=torch.float32)
             keys = Pose.from_vector9(self.net(p)[0].double().numpy())
         # obstacles: the task objects as the recipe's pose estimator sees them, like every policy
-        episode.estimate_all(observation, self.parts.pose_estimator)
+        episode.estimate_all(observation, self.pose_estimator)
         for index, subtask in enumerate(task.subtasks):
             outcome = executor.move(keys[2 * index: 2 * index + 2], episode.scene(index, subtask),
                                     closed=simulator.gripper_closed(),

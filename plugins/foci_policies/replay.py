@@ -15,13 +15,14 @@ import numpy as np
 
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import atomic_output, write_json_atomic
-from foci_core.interfaces import Policy, Simulator
+from foci_core.interfaces import Simulator
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
 from .config import ReplayConfig
 from .episode import EpisodeState
-from .execution import Executor, ends_compliant, executor_for
+from .base import PlanningPolicy
+from .execution import ends_compliant
 from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
@@ -57,7 +58,7 @@ def gicp(source: np.ndarray, target: np.ndarray, voxel: float, max_distance: flo
     return Pose(best[1]), float(best[0][0])
 
 
-class ReplayPolicy(Policy):
+class ReplayPolicy(PlanningPolicy):
     """Replay: demo TCP keyframes carried to the new scene by Generalized ICP."""
 
     config_class = ReplayConfig
@@ -66,14 +67,13 @@ class ReplayPolicy(Policy):
         super().__init__(config)
         self.keyframes: Pose | None = None  # (subtasks, 2)
         self.clouds: list[np.ndarray] = []
-        self._executor: Executor | None = None
 
     def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
               progress: Callable[[dict[str, float]], None] | None = None) -> Path:
         if not demos:
             raise FociError(f"no demos to replay for task '{task.name}'")
-        demo = training_demos(demos[:1], task, self.parts.pose_estimator, self.config.labels)[0]  # one: the method's setting
-        segments = self.parts.segmenter.segment(demo, task)
+        demo = training_demos(demos[:1], task, self.pose_estimator, self.config.labels)[0]  # one: the method's setting
+        segments = self.segmenter.segment(demo, task)
         keyframes, clouds = [], {}
         for seg in segments:
             keyframes.append(np.stack([demo.tcp_poses.matrix[seg.t_start], demo.tcp_poses.matrix[seg.t_goal]]))
@@ -103,13 +103,13 @@ class ReplayPolicy(Policy):
         if self.keyframes is None:
             raise FociError("the replay policy has no keyframes: train it or load a checkpoint first")
         observation = simulator.reset(task, seed)
-        executor = self._executor = executor_for(self._executor, simulator, self.parts, self.config.execution)
+        executor = self.executor(simulator)
         c = self.config
         episode = EpisodeState(simulator, task, seed, executor, c.execution)
         episode.begin(observation)
         episode.info["fitness"] = []
         # the planning scene from the policy's own estimates, like every other policy's
-        episode.estimate_all(observation, self.parts.pose_estimator)
+        episode.estimate_all(observation, self.pose_estimator)
         for index, subtask in enumerate(task.subtasks):
             test_cloud = observation.clouds.get(subtask.target)
             if test_cloud is None or len(test_cloud) < 10:
