@@ -48,6 +48,9 @@ class SubtaskSpec:
     # (a peg squared up to the cube it pokes), or "goal", the goal frame's at the moved object's
     # place (a hook kept square to the robot whatever way the cube is turned).
     contact_frame: str = "target"
+    # Other objects the source is meant to end up touching besides the target (the second cube
+    # a pyramid's top rests on): their contact with the source is allowed as the target's is.
+    touches: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,7 @@ class TaskSpec:
                     "instruction": s.instruction,
                     "gripper_event": s.gripper_event,
                     **({"moves": s.moves, "goal": s.goal, "contact_frame": s.contact_frame} if s.moves else {}),
+                    **({"touches": list(s.touches)} if s.touches else {}),
                 }
                 for s in self.subtasks
             ],

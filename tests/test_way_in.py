@@ -64,3 +64,23 @@ def test_a_segment_starting_clear_of_its_target_or_holding_nothing_is_left_alone
     assert executor.way_in(inside, _scene(executor, held=False), "box") is inside  # a grasp: nothing held
     assert executor.way_in(inside, _scene(executor), "drawer") is inside  # the target is not in the scene
     assert executor.way_in(_segment([0.04, 0.04]), _scene(executor), "box").matrix.shape[0] == 2  # no stretch
+
+
+def test_what_else_a_subtask_touches_is_an_allowed_contact_and_must_be_a_task_object():
+    """A pyramid's top cube rests on both cubes below: its contact with the one that is not the
+    target is intended too (`SubtaskSpec.touches`), and a name that is no task object is refused
+    when the task is defined."""
+    from foci_core.errors import PluginError
+    from foci_core.registry import get_registry
+    from foci_core.types import InteractionKind, SubtaskSpec
+    from foci_maniskill.taskdef import maniskill_task
+    from foci_policies.execution import allowed_contacts
+
+    top = get_registry().task("stack-pyramid").spec.subtasks[3]
+    assert ("cube_c", "cube_a") in allowed_contacts(top) and ("cube_c", "cube_b") in allowed_contacts(top)
+    first = get_registry().task("stack-pyramid").spec.subtasks[1]
+    assert ("cube_a", "cube_c") not in allowed_contacts(first)
+    with pytest.raises(PluginError, match="subtask 0 names touches 'lid', which is not one of its objects"):
+        maniskill_task("t", "StackCube-v1", "d",
+                       [SubtaskSpec(InteractionKind.OOI, "a", "b", "put a on b", "open", touches=("lid",))],
+                       {"a": "cubeA", "b": "cubeB"}, expert="x")

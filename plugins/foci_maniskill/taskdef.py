@@ -82,7 +82,7 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
             if obj not in names and not (role == "source" and obj == GRIPPER):
                 raise PluginError(f"task '{name}': subtask {i} names {role} '{obj}', which is not one of its "
                                   f"objects ({', '.join(objects)})")
-        for role, obj in (("moves", sub.moves), ("goal", sub.goal)):
+        for role, obj in (("moves", sub.moves), ("goal", sub.goal), *(("touches", t) for t in sub.touches)):
             if obj and obj not in names and not (role == "goal" and obj == ROBOT_BASE):
                 raise PluginError(f"task '{name}': subtask {i} names {role} '{obj}', which is not one of its "
                                   f"objects ({', '.join(objects)})")

@@ -290,10 +290,12 @@ def _reason(stage: str, result: PlanResult) -> str:
 
 def allowed_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
     """The intended contact of a subtask: the gripper with the object to grasp or push, the held
-    object with its target (and the gripper with the held object)."""
+    object with its target and with what else it is meant to touch (and the gripper with the
+    held object)."""
     if subtask.kind.value == "GOI":
         return {(GRIPPER, subtask.target)}
-    return {(subtask.source, subtask.target), (GRIPPER, subtask.source), (GRIPPER, subtask.target)}
+    return {(subtask.source, subtask.target), (GRIPPER, subtask.source), (GRIPPER, subtask.target),
+            *((subtask.source, other) for other in subtask.touches)}
 
 
 def ends_compliant(subtask: SubtaskSpec) -> bool:

@@ -46,7 +46,8 @@ TASK = maniskill_task(
     [grasp_subtask("cube_a", "red cube"),
      SubtaskSpec(OOI, "cube_a", "cube_b", "place the red cube next to the green cube", "open"),
      grasp_subtask("cube_c", "blue cube"),
-     SubtaskSpec(OOI, "cube_c", "cube_b", "stack the blue cube on the red and green cubes", "open")],
+     SubtaskSpec(OOI, "cube_c", "cube_b", "stack the blue cube on the red and green cubes", "open",
+                 touches=("cube_a",))],
     objects={"cube_a": "cubeA", "cube_b": "cubeB", "cube_c": "cubeC"}, expert=stack_pyramid,
     symmetries={"cube_a": "cube", "cube_b": "cube", "cube_c": "cube"},
     scaled_env_id="FociScaledStackPyramid-v1", env_modules=("foci_maniskill.scaled",))
