@@ -361,6 +361,10 @@ class RayExecutor(Executor):
                 ray.init(address=self.address, **options)
             else:
                 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+                # Ray starts its workers at nice 15: beside any other busy process (another run, a
+                # test) they then get a fraction of a core, and a simulator's warm-up took 10x as
+                # long as in a local pool's worker. The episodes are this instance's whole work.
+                os.environ.setdefault("RAY_worker_niceness", "0")
                 ray.init(num_cpus=self.requested or os.cpu_count() or 1,
                          object_store_memory=200 * 1024 * 1024, **options)
                 self._started_here = True

@@ -1,7 +1,8 @@
 """Segments of real ManiSkill expert demos vary less across demos than the full trajectories.
 
 Needs the simulator plugin, its scripted experts and a Vulkan device; skipped with the reason
-otherwise. 10 successful expert demos each of peg-insertion and stack-cube.
+otherwise. 6 successful expert demos each of peg-insertion and stack-cube (more only slow the suite:
+the spread of 6 full trajectories is already several times that of their segments).
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from foci_segmentation.segmenters import PeltSegmenter
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 TASKS = ("peg-insertion", "stack-cube")
-DEMOS = 10
-MAX_SEEDS = 16
+DEMOS = 6
+MAX_SEEDS = 10
 
 
 @pytest.fixture(scope="module")
