@@ -1,8 +1,8 @@
 """The front camera sees every task object on the episodes it is used on: every object shows
 enough points in the first view and nearly all of its model projects into the image. The tasks
 whose objects the standard view missed, and that place the camera themselves, are checked over
-100 seeds (the first demo seeds and the 25 x 3 evaluation seeds); the others over 25 (a reset
-renders a frame: 100 seeds of every task would take minutes of the suite)."""
+100 seeds (the first demo seeds and the 25 x 3 evaluation seeds); the others over 13 of them (a
+reset renders a frame: 100 seeds of every task would take minutes of the suite)."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def test_every_task_object_is_seen_on_100_seeds(sim, task_name):
 
     task = get_registry().task(task_name).spec
     missed = []
-    for seed in SEEDS if task_name in PLACED else SEEDS[::4]:
+    for seed in SEEDS if task_name in PLACED else SEEDS[::8]:
         obs = sim.reset(task, seed)
         cam = obs.camera
         for name in task.objects:

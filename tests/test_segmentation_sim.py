@@ -1,9 +1,8 @@
 """Segments of real ManiSkill expert demos vary less across demos than the full trajectories.
 
 Needs the simulator plugin, its scripted experts and a Vulkan device; skipped with the reason
-otherwise. 6 successful expert demos each of peg-insertion and stack-cube (more only slow the suite:
-the spread of 6 full trajectories is already several times that of their segments).
-"""
+otherwise. 6 successful expert demos each of peg-insertion and stack-cube: enough for the
+comparison, and each demo more costs the suite seconds."""
 
 from __future__ import annotations
 
