@@ -59,8 +59,12 @@ class Parts:
         if kind not in self._built:
             choice = self.recipe.parts[kind]
             part = self.registry.build(kind, choice.canonical, choice.config)
-            self._built[kind] = part
-            part.connect(**{name: self._used(kind, name) for name in part.uses})
+            self._built[kind] = part  # before connecting: two parts may use each other
+            try:
+                part.connect(**{name: self._used(kind, name) for name in part.uses})
+            except BaseException:
+                del self._built[kind]  # not half-connected for the next caller
+                raise
         return self._built[kind]
 
     def _used(self, kind: str, name: str) -> Any:

@@ -338,3 +338,4 @@ def test_a_part_that_uses_what_no_pipeline_gives_is_named():
     parts.registry = type("One", (), {"build": staticmethod(lambda kind, name, config: Greedy())})()
     with pytest.raises(PluginError, match="uses 'weather', which is not a part it can be given; accepted: "):
         parts.get("segmenter")
+    assert "segmenter" not in parts._built  # not kept half-connected
