@@ -66,6 +66,16 @@ def test_a_segment_starting_clear_of_its_target_or_holding_nothing_is_left_alone
     assert executor.way_in(_segment([0.04, 0.04]), _scene(executor), "box").matrix.shape[0] == 2  # no stretch
 
 
+def test_the_way_in_can_be_turned_off(executor):
+    from foci_policies.config import ExecutionSettings
+    from foci_policies.execution import Executor
+
+    inside = _segment([0.04, 0.06, 0.08])
+    assert len(executor.way_in(inside, _scene(executor), "box")) == 4
+    off = Executor(None, None, executor.embodiment, ExecutionSettings(way_in=False))
+    assert off.way_in(inside, _scene(off), "box") is inside
+
+
 def test_what_else_a_subtask_touches_is_an_allowed_contact_and_must_be_a_task_object():
     """A pyramid's top cube rests on both cubes below: its contact with the one that is not the
     target is intended too (`SubtaskSpec.touches`), and a name that is no task object is refused

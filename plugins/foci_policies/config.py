@@ -31,6 +31,10 @@ class ExecutionSettings(PolicyConfig):
 
     approach_check: bool = Field(True, description="plan collision-free to the first waypoint")
     retreat_height: float = Field(0.05, ge=0, description="lift after a release (m)")
+    way_in: bool = Field(True, description="a segment whose first waypoint has the held object already inside "
+                                           "its target is entered from outside, along the segment's own line")
+    rest_before_contact: bool = Field(True, description="hold at an object-object segment's first waypoint until "
+                                                        "the loaded arm is there, and keep the raise that took")
     settle_steps: int = Field(10, ge=0, description="steps to hold still at the end of an episode")
     pose_error_translation: float = Field(0.02, gt=0, description="estimate off from gt beyond this (m): pose failure")
     pose_error_rotation_deg: float = Field(10.0, gt=0, description="... or beyond this (deg)")

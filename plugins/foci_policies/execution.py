@@ -170,7 +170,7 @@ class Executor:
         self.sim.execute(first.trajectory)
         if len(robot_tcp) == 1:
             return StepOutcome(True, plan_seconds=seconds, moved=True)
-        if compliant:
+        if compliant and self.settings.rest_before_contact:
             self.come_to_rest(robot_tcp[0], first.trajectory.positions[-1])
         remaining = robot_tcp[1:]
         if correct is not None:
@@ -190,12 +190,13 @@ class Executor:
         backwards, the first waypoint's orientation, nearest first where the held object is
         `ENTRY_CLEARANCE` clear of the hull, out to `ENTRY_BACKOFF`. A free path straight to a
         pose inside a hole would come at it from any side; from there the arm follows the
-        segment in. Unchanged when nothing is held, the target is not in the scene, the segment
-        has no first stretch, or no such pose is within reach."""
+        segment in. Unchanged when the settings turn it off (`way_in: false`), nothing is held,
+        the target is not in the scene, the segment has no first stretch, or no such pose is
+        within reach."""
         mats = canonical_tcp.matrix.reshape(-1, 4, 4)
         held = scene.attached
         hull = next((o for o in scene.obstacles if o.name == target and o.mesh is not None), None)
-        if held is None or held.mesh is None or hull is None or len(mats) < 2:
+        if not self.settings.way_in or held is None or held.mesh is None or hull is None or len(mats) < 2:
             return canonical_tcp
         from scipy.spatial import ConvexHull
 
