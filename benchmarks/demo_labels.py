@@ -37,8 +37,7 @@ def main() -> None:
     from foci_core.demofile import read_demos
     from foci_core.privileged import LABELS, privileged
     from foci_core.registry import get_registry
-    from foci_core.se3 import Pose
-    from foci_core.symmetry import equivalent_nearest, get_symmetry
+    from foci_core.symmetry import fold_pose
     from foci_perception.tracking import demo_tracks
 
     registry = get_registry()
@@ -46,10 +45,7 @@ def main() -> None:
     demos = read_demos(args.demo_file)
 
     def folded(name, reference, pose):
-        sym = get_symmetry(task.symmetries.get(name))
-        if sym.is_trivial:
-            return pose
-        return Pose.from_rt(equivalent_nearest(pose.rotation, reference.rotation, sym), pose.translation)
+        return fold_pose(pose, reference, task.symmetries.get(name))
 
     for params in args.params or ["{}"]:
         estimator = registry.build("pose_estimator", "registration", json.loads(params) or None)
