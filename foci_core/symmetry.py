@@ -176,3 +176,32 @@ def equivalent_nearest(rotation: np.ndarray, reference: np.ndarray, symmetry: st
 def fold_pose(pose: Pose, reference: Pose, symmetry: str | Symmetry | None) -> Pose:
     """`pose` with its rotation replaced by the symmetric equivalent nearest `reference`'s."""
     return Pose.from_rt(equivalent_nearest(pose.rotation, reference.rotation, symmetry), pose.translation)
+
+
+def upright_turns(pose: Pose, symmetry: str | Symmetry | None, tolerance_deg: float = 10.0) -> list[Pose]:
+    """The world-frame motions W that carry an object at `pose` onto itself and keep the world's
+    vertical: W @ pose = pose @ g with g in the group, W a rotation about the vertical through the
+    object's origin. Identity first, then by angle (a cube's quarter turns, then its half turn).
+    A grasp turned by W holds the same object as the unturned one, from another side.
+
+    A continuous symmetry whose axis stands vertical gives the quarter turns about it (any angle
+    would do; four are what a grasp can use). `tolerance_deg`: how far from vertical the axis of
+    a turn may be when the estimate leans a little."""
+    sym = get_symmetry(symmetry)
+    rotation = np.asarray(pose.rotation, dtype=np.float64)
+    up = np.array([0.0, 0.0, 1.0])
+    cos_tol = np.cos(np.radians(tolerance_deg))
+    if sym.full:
+        worlds = [axis_angle_to_matrix(a * up) for a in (0.0, np.pi / 2, -np.pi / 2, np.pi)]
+    elif sym.axis is not None:
+        axis = rotation @ sym.axis
+        if abs(axis @ up) < cos_tol:
+            worlds = [np.eye(3)]
+        else:
+            worlds = [axis_angle_to_matrix(a * axis) for a in (0.0, np.pi / 2, -np.pi / 2, np.pi)]
+    else:
+        worlds = [rotation @ g @ rotation.T for g in sym.rotations]
+        worlds = [w for w in worlds if w[:, 2] @ up >= cos_tol]
+    worlds.sort(key=lambda w: float(rotation_angle(w)))
+    centre = np.asarray(pose.translation, dtype=np.float64)
+    return [Pose.from_rt(w, centre - w @ centre) for w in worlds]

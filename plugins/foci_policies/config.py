@@ -35,6 +35,10 @@ class ExecutionSettings(PolicyConfig):
                                            "its target is entered from outside, along the segment's own line")
     rest_before_contact: bool = Field(True, description="hold at an object-object segment's first waypoint until "
                                                         "the loaded arm is there, and keep the raise that took")
+    symmetry_turns: bool = Field(True, description="a grasp of a symmetric object, or the place of a held one, "
+                                                   "whose path collides or has no IK is tried again turned by "
+                                                   "the object's symmetries about the vertical (a cube's quarter "
+                                                   "turns), before anything moves")
     settle_steps: int = Field(10, ge=0, description="steps to hold still at the end of an episode")
     pose_error_translation: float = Field(0.02, gt=0, description="estimate off from gt beyond this (m): pose failure")
     pose_error_rotation_deg: float = Field(10.0, gt=0, description="... or beyond this (deg)")

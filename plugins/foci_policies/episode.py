@@ -17,7 +17,8 @@ import numpy as np
 from foci_core.interfaces import PoseEstimator, Simulator
 from foci_core.privileged import FAILURE_LABEL, SCORING, privileged
 from foci_core.se3 import Pose
-from foci_core.types import (GRIPPER, EpisodeFailure, EpisodeResult, Mesh, Observation, PlanningScene,
+from foci_core.symmetry import upright_turns
+from foci_core.types import (GRIPPER, EpisodeFailure, InteractionKind, EpisodeResult, Mesh, Observation, PlanningScene,
                              SubtaskSpec, TaskSpec)
 
 from .config import ExecutionSettings
@@ -90,6 +91,32 @@ class EpisodeState:
     def approach_scene(self, index: int, subtask: SubtaskSpec) -> PlanningScene:
         """The scene of the free move to a subtask's first waypoint: its target may not be touched."""
         return self.scene(index, subtask, allowed=approach_contacts(subtask))
+
+    def turned(self, subtask: SubtaskSpec, tcp: Pose) -> list[Pose]:
+        """`tcp` (a subtask's TCP waypoints) from the other sides of a symmetric object, the
+        alternatives to try where `tcp` cannot be planned (nearest turns first; none when the
+        settings turn them off):
+        - a grasp: turned with the target by its symmetries about the vertical (a cube's quarter
+          turns): the same object, held from another side;
+        - a held object's place: each waypoint's object frame turned by the held object's
+          symmetry (as about the vertical at the segment's end), the hand going round with it:
+          the object takes the same room at every waypoint, the arm comes at it another way."""
+        if not self.settings.symmetry_turns:
+            return []
+        if subtask.kind == InteractionKind.GOI:
+            if subtask.target not in self.estimates:
+                return []
+            turns = upright_turns(self.estimates[subtask.target], self.task.symmetries.get(subtask.target))
+            return [turn @ tcp for turn in turns[1:]]
+        offset = self.grasp_offset
+        if offset is None or subtask.source not in self.estimates:
+            return []
+        end = tcp[len(tcp) - 1] @ offset.inv()  # the held object at the segment's end
+        out = []
+        for turn in upright_turns(end, self.task.symmetries.get(subtask.source))[1:]:
+            in_object = end.inv() @ turn @ end  # the symmetry, in the object's own frame
+            out.append(tcp @ (offset.inv() @ in_object @ offset))
+        return out
 
     # ------------------------------------------------------------------ acting
     def note(self, index: int, outcome) -> None:

@@ -138,13 +138,16 @@ class Executor:
     def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool,
              approach_scene: PlanningScene | None = None,
              correct: "Callable[[Pose], Pose] | None" = None, compliant: bool = False,
-             target: str | None = None) -> StepOutcome:
+             target: str | None = None, check_whole: bool = False) -> StepOutcome:
         """Plan to canonical_tcp[0] (collision-free in `approach_scene`, default `scene`), track
         canonical_tcp[1:] (checked in `scene`), execute. `correct`, called once the first
         waypoint is reached, may return the rest anew (a held object seen again). `compliant`:
         the end of the tracked part is the compliant final approach where the settings ask for
         it (`tracking: compliant`). `target`: the object the segment acts on; a segment that
-        starts with the held object inside it is entered from outside (`way_in`)."""
+        starts with the held object inside it is entered from outside (`way_in`). `check_whole`:
+        plan the tracked part too before the arm moves, and fail without moving if it cannot be
+        followed (so that another candidate can be tried). Not for a compliant end, which is
+        meant to meet contact that the plan would call a collision."""
         self.sag = None
         if target is not None:
             canonical_tcp = self.way_in(canonical_tcp, scene, target)
@@ -167,6 +170,11 @@ class Executor:
             seconds += first.planning_time
         if not first.success:
             return StepOutcome(False, EpisodeFailure.PLANNING, _reason("approach", first), seconds)
+        if check_whole and len(robot_tcp) > 1 and compliance is None:
+            whole = self.planner.track(first.trajectory.positions[-1], robot_tcp[1:], scene, gripper_closed=closed)
+            seconds += whole.planning_time
+            if not whole.success:
+                return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", whole), seconds)
         self.sim.execute(first.trajectory)
         if len(robot_tcp) == 1:
             return StepOutcome(True, plan_seconds=seconds, moved=True)
@@ -323,3 +331,19 @@ def held_object(task: TaskSpec, index: int) -> str | None:
         elif spec.gripper_event == "open":
             held = None
     return held
+
+
+def move_first_that_plans(executor: Executor, candidates: list[Pose], **move) -> tuple[StepOutcome, int]:
+    """Try `executor.move(candidate, **move)` in turn until one can be planned whole; the last
+    candidate is moved as far as it goes. Returns the outcome and the index of the one moved.
+    Candidates are what a policy holds equally good: its goal head's modes, or a grasp turned by
+    the object's symmetry."""
+    outcome, index, seconds = None, 0, 0.0
+    for index, candidate in enumerate(candidates):
+        last = index == len(candidates) - 1
+        outcome = executor.move(candidate, check_whole=not last, **move)
+        seconds += outcome.plan_seconds
+        if outcome.ok or outcome.moved or last:
+            break
+    outcome.plan_seconds = seconds  # every try's planning
+    return outcome, index

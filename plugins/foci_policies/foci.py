@@ -28,7 +28,7 @@ from .config import FociPolicyConfig
 from .episode import EpisodeState, standoff_waypoints
 from .pushing import PushGoal, cut_at_contact, push_path
 from .base import PlanningPolicy
-from .execution import StepOutcome, ends_compliant, held_object
+from .execution import StepOutcome, ends_compliant, held_object, move_first_that_plans
 from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
@@ -226,21 +226,23 @@ class FociPolicy(PlanningPolicy):
                     episode.info["in_hand_correction_m"] = round(float(np.linalg.norm(
                         (episode.grasp_offset.inv() @ offset).translation)), 4)
                     return rest @ offset.inv() @ episode.grasp_offset
-            outcome = None
-            for k in range(len(trajectories)):  # best mode first; the next if it cannot be reached
-                rel = trajectories[k]
+            candidates = []
+            for rel in trajectories:  # best mode first; the next if it cannot be planned whole
                 tcp = target_pose @ rel
                 if subtask.kind != InteractionKind.GOI:
                     tcp = tcp @ episode.grasp_offset
                 if self.config.approach_standoff > 0:
                     tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff)
-                outcome = executor.move(tcp, scene, closed=simulator.gripper_closed(), approach_scene=approach,
-                                        correct=correct, compliant=ends_compliant(subtask), target=subtask.target)
-                episode.note(index, outcome)
-                episode.info["plan_seconds"] += outcome.plan_seconds
-                if outcome.ok or outcome.moved or k == len(trajectories) - 1:
-                    episode.info["predicted_tcp"].append(tcp.translation.tolist())
-                    break
+                candidates.append(tcp)
+            # then the best mode from the other sides of a symmetric object
+            candidates += episode.turned(subtask, candidates[0])
+            outcome, chosen = move_first_that_plans(
+                executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
+                correct=correct, compliant=ends_compliant(subtask), target=subtask.target)
+            episode.note(index, outcome)
+            episode.info["plan_seconds"] += outcome.plan_seconds
+            episode.info["predicted_tcp"].append(candidates[chosen].translation.tolist())
+            episode.info.setdefault("candidate", []).append(chosen)
             if outcome.ok and subtask.moves:
                 outcome = self._push(episode, index, subtask, scene)
             if not outcome.ok:

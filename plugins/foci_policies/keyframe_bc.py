@@ -23,7 +23,7 @@ from foci_core.types import Demo, EpisodeResult, TaskSpec
 from .config import KeyframeBCConfig
 from .episode import EpisodeState
 from .base import PlanningPolicy
-from .execution import ends_compliant
+from .execution import ends_compliant, move_first_that_plans
 from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
@@ -190,10 +190,11 @@ class KeyframeBCPolicy(PlanningPolicy):
         # obstacles: the task objects as the recipe's pose estimator sees them, like every policy
         episode.estimate_all(observation, self.pose_estimator)
         for index, subtask in enumerate(task.subtasks):
-            outcome = executor.move(keys[2 * index: 2 * index + 2], episode.scene(index, subtask),
-                                    closed=simulator.gripper_closed(),
-                                    approach_scene=episode.approach_scene(index, subtask),
-                                    compliant=ends_compliant(subtask), target=subtask.target)
+            pair = keys[2 * index: 2 * index + 2]
+            outcome, _ = move_first_that_plans(
+                executor, [pair, *episode.turned(subtask, pair)], scene=episode.scene(index, subtask),
+                closed=simulator.gripper_closed(), approach_scene=episode.approach_scene(index, subtask),
+                compliant=ends_compliant(subtask), target=subtask.target)
             episode.note(index, outcome)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")

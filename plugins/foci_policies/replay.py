@@ -22,7 +22,7 @@ from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 from .config import ReplayConfig
 from .episode import EpisodeState
 from .base import PlanningPolicy
-from .execution import ends_compliant
+from .execution import ends_compliant, move_first_that_plans
 from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
@@ -116,10 +116,11 @@ class ReplayPolicy(PlanningPolicy):
                 return episode.result(False, EpisodeFailure.POSE_ESTIMATE, f"'{subtask.target}' not visible")
             transfer, fitness = gicp(self.clouds[index], test_cloud, c.voxel_size, c.max_correspondence, c.iterations)
             episode.info["fitness"].append(round(fitness, 3))
-            outcome = executor.move(transfer @ self.keyframes[index], episode.scene(index, subtask),
-                                    closed=simulator.gripper_closed(),
-                                    approach_scene=episode.approach_scene(index, subtask),
-                                    compliant=ends_compliant(subtask), target=subtask.target)
+            keys = transfer @ self.keyframes[index]
+            outcome, _ = move_first_that_plans(
+                executor, [keys, *episode.turned(subtask, keys)], scene=episode.scene(index, subtask),
+                closed=simulator.gripper_closed(), approach_scene=episode.approach_scene(index, subtask),
+                compliant=ends_compliant(subtask), target=subtask.target)
             episode.note(index, outcome)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
