@@ -29,7 +29,9 @@ class ComplianceSettings(PolicyConfig):
 class ExecutionSettings(PolicyConfig):
     """How predicted TCP poses become robot motion, shared by every policy."""
 
-    approach_check: bool = Field(True, description="plan collision-free to the first waypoint")
+    approach_check: bool = Field(True, description="no effect: the free move to the first waypoint is always "
+                                                   "planned collision-free (kept so that the recipes earlier "
+                                                   "versions wrote into run folders still load)")
     retreat_height: float = Field(0.05, ge=0, description="lift after a release (m)")
     way_in: bool = Field(True, description="a segment whose first waypoint has the held object already inside "
                                            "its target is entered from outside, along the segment's own line")

@@ -300,10 +300,11 @@ def _reason(stage: str, result: PlanResult) -> str:
 def allowed_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
     """The intended contact of a subtask: the gripper with the object to grasp or push, the held
     object with its target and with what else it is meant to touch (and the gripper with the
-    held object)."""
+    held object). Not the hand with the target of a held object: a finger between a cube and
+    the one it is placed next to pushes that one away."""
     if subtask.kind.value == "GOI":
         return {(GRIPPER, subtask.target)}
-    return {(subtask.source, subtask.target), (GRIPPER, subtask.source), (GRIPPER, subtask.target),
+    return {(subtask.source, subtask.target), (GRIPPER, subtask.source),
             *((subtask.source, other) for other in subtask.touches)}
 
 
