@@ -90,6 +90,8 @@ def test_what_else_a_subtask_touches_is_an_allowed_contact_and_must_be_a_task_ob
     assert ("cube_c", "cube_a") in allowed_contacts(top) and ("cube_c", "cube_b") in allowed_contacts(top)
     first = get_registry().task("stack-pyramid").spec.subtasks[1]
     assert ("cube_a", "cube_c") not in allowed_contacts(first)
+    # the hand holds the red cube: it may touch that cube, never the green one it goes next to
+    assert ("gripper", "cube_a") in allowed_contacts(first) and ("gripper", "cube_b") not in allowed_contacts(first)
     with pytest.raises(PluginError, match="subtask 0 names touches 'lid', which is not one of its objects"):
         maniskill_task("t", "StackCube-v1", "d",
                        [SubtaskSpec(InteractionKind.OOI, "a", "b", "put a on b", "open", touches=("lid",))],
