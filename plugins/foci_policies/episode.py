@@ -18,8 +18,8 @@ from foci_core.interfaces import PoseEstimator, Simulator
 from foci_core.privileged import FAILURE_LABEL, SCORING, privileged
 from foci_core.se3 import Pose
 from foci_core.symmetry import upright_turns
-from foci_core.types import (GRIPPER, EpisodeFailure, InteractionKind, EpisodeResult, Mesh, Observation, PlanningScene,
-                             SubtaskSpec, TaskSpec)
+from foci_core.types import (GRIPPER, EpisodeFailure, EpisodeResult, InteractionKind, Mesh, Observation,
+                             PlanningScene, SubtaskSpec, TaskSpec)
 
 from .config import ExecutionSettings
 from .execution import Executor, PoseCheck, allowed_contacts, approach_contacts, held_object
