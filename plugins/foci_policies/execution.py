@@ -161,25 +161,36 @@ class Executor:
 
             compliance = CompliantTracker(self, self.settings.compliance)
             tare = compliance.tare()
-        first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], approach_scene or scene,
-                                                      gripper_closed=closed)
-        seconds += first.planning_time
-        if not first.success and approach_scene is not None and first.failure == PlanFailure.GOAL_IN_COLLISION:
-            # the first waypoint itself touches the target (a segment that starts in contact)
-            first = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], scene, gripper_closed=closed)
+        approach, descent, arrive, planned = self._from_above(robot_tcp[0], approach_scene or scene, closed)
+        seconds += planned
+        if descent is None:  # straight to the first waypoint
+            first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], approach_scene or scene,
+                                                          gripper_closed=closed)
             seconds += first.planning_time
-        if not first.success:
-            return StepOutcome(False, EpisodeFailure.PLANNING, _reason("approach", first), seconds)
+            if not first.success and approach_scene is not None and first.failure == PlanFailure.GOAL_IN_COLLISION:
+                # the first waypoint itself touches the target (a segment that starts in contact)
+                first = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], scene, gripper_closed=closed)
+                seconds += first.planning_time
+            if not first.success:
+                return StepOutcome(False, EpisodeFailure.PLANNING, _reason("approach", first), seconds)
+            approach, arrive = [first.trajectory], first.trajectory.positions[-1]
         if check_whole and len(robot_tcp) > 1 and compliance is None:
-            whole = self.planner.track(first.trajectory.positions[-1], robot_tcp[1:], scene, gripper_closed=closed)
+            whole = self.planner.track(arrive, robot_tcp[1:], scene, gripper_closed=closed)
             seconds += whole.planning_time
             if not whole.success:
                 return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", whole), seconds)
-        self.sim.execute(first.trajectory)
+        for trajectory in approach:
+            self.sim.execute(trajectory)
+        if descent is not None:
+            down = self.track_robot_tcp(descent, approach_scene or scene, closed)
+            seconds += down.plan_seconds
+            if not down.ok:
+                down.plan_seconds = seconds
+                return down
         if len(robot_tcp) == 1:
             return StepOutcome(True, plan_seconds=seconds, moved=True)
         if compliant and self.settings.rest_before_contact:
-            self.come_to_rest(robot_tcp[0], first.trajectory.positions[-1])
+            self.come_to_rest(robot_tcp[0], arrive)
         remaining = robot_tcp[1:]
         if correct is not None:
             remaining = self.embodiment.to_robot(correct(canonical_tcp[1:]))
@@ -190,6 +201,42 @@ class Executor:
             rest = self.track_robot_tcp(remaining, scene, closed)
         rest.plan_seconds += seconds
         return rest
+
+    def _from_above(self, robot_tcp: Pose, scene: PlanningScene,
+                    closed: bool) -> tuple[list[JointTrajectory], Pose | None, np.ndarray | None, float]:
+        """A held object's free move to a segment's first waypoint `robot_tcp` by way of the air:
+        a straight rise of `approach_from_above` m where the arm is (where it can be followed),
+        the planned path to that height above the waypoint, and a straight descent onto it.
+        Returns the trajectories to execute before the descent, the descent (one waypoint), the
+        joints its plan ends at, and the planning seconds. The first waypoint is often just
+        above the target (a hook hovering over the cube it is to pull), and a grasped object
+        often starts beside it on the table; a free path between the two skims past the target
+        with the planner's few millimetres, which a loaded arm lagging below its plan does not
+        keep. ([], None, None, s) where the settings turn it off, nothing is held, the move is
+        shorter than twice the rise (the hand already there, as after grasping a handle), or
+        the way from above cannot be planned: then the path goes straight to the waypoint."""
+        height = self.settings.approach_from_above
+        if height <= 0 or scene.attached is None:
+            return [], None, None, 0.0
+        tcp = self.sim.tcp_pose()
+        if np.linalg.norm(tcp.translation - robot_tcp.translation) < 2 * height:
+            return [], None, None, 0.0
+        up = Pose.from_rt(None, np.array([0.0, 0.0, height]))
+        start, before, seconds = self.sim.qpos(), [], 0.0
+        rise = self.planner.track(start, Pose((up @ tcp).matrix[None]), scene, gripper_closed=closed)
+        seconds += rise.planning_time
+        if rise.success:
+            start, before = rise.trajectory.positions[-1], [rise.trajectory]
+        first = self.planner.plan_to_pose(start, up @ robot_tcp, scene, gripper_closed=closed)
+        seconds += first.planning_time
+        if not first.success:
+            return [], None, None, seconds
+        descent = Pose(robot_tcp.matrix[None])
+        down = self.planner.track(first.trajectory.positions[-1], descent, scene, gripper_closed=closed)
+        seconds += down.planning_time
+        if not down.success:
+            return [], None, None, seconds
+        return before + [first.trajectory], descent, down.trajectory.positions[-1], seconds
 
     def way_in(self, canonical_tcp: Pose, scene: PlanningScene, target: str) -> Pose:
         """`canonical_tcp` with a waypoint put in front where its first one has the held object
