@@ -75,6 +75,9 @@ class TaskSpec:
     # Object -> the functional frame its interactions relate to (`foci_core.frames`: the hole of
     # a box, the head of a peg), found on the object's mesh; poses and meshes are given in it.
     frames: dict[str, str] = field(default_factory=dict)
+    # Objects that move only along a joint of an articulation fixed to the world (a drawer, a
+    # tap's lever): held, they are turned or drawn out, never lifted and carried.
+    jointed: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -87,6 +90,7 @@ class TaskSpec:
             "symmetries": dict(self.symmetries),
             "markers": list(self.markers),
             **({"frames": dict(self.frames)} if self.frames else {}),
+            **({"jointed": list(self.jointed)} if self.jointed else {}),
             "subtasks": [
                 {
                     "kind": s.kind.value,

@@ -68,10 +68,11 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
                    robot_uid: str = "panda", symmetries: Mapping[str, str] | None = None,
                    scaled_env_id: str | None = None, env_modules: Sequence[str] = (),
                    markers: Sequence[str] = (), camera: Camera | None = None,
-                   frames: Mapping[str, str] | None = None) -> TaskSpec:
+                   frames: Mapping[str, str] | None = None, jointed: Sequence[str] = ()) -> TaskSpec:
     """A TaskSpec whose runtime the maniskill simulator runs; the task objects are `objects`' keys,
     of which `markers` are seen but have no body (a goal drawn on the table); `frames` gives
-    objects a functional frame (`foci_core.frames`).
+    objects a functional frame (`foci_core.frames`); `jointed` names the objects that move only
+    along an articulation's joint (`TaskSpec.jointed`).
 
     Checked here, so a task that cannot run fails when its plugin loads, not at its first reset."""
     if not objects:
@@ -98,13 +99,17 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
     bad = {k for k in (frames or {}).values() if k not in FRAME_KINDS}
     if bad:
         raise PluginError(f"task '{name}': unknown object frames {sorted(bad)}; known: {', '.join(FRAME_KINDS)}")
+    unknown = set(jointed) - (names - set(markers))
+    if unknown:
+        raise PluginError(f"task '{name}': jointed objects {sorted(unknown)}, which are not among its bodies")
     if not (callable(expert) or (isinstance(expert, str) and ":" in expert)):
         raise PluginError(f"task '{name}': expert must be a function or 'module:function', not {expert!r}")
     camera = None if camera is None else (tuple(map(float, camera[0])), tuple(map(float, camera[1])))
     runtime = ManiSkillTask(dict(objects), expert, robot_uid, scaled_env_id, tuple(env_modules), camera)
     return TaskSpec(name=name, suite=suite, env_id=env_id, description=description, subtasks=tuple(subtasks),
                     objects=tuple(objects), robot="panda", symmetries=dict(symmetries or {}),
-                    markers=tuple(markers), frames=dict(frames or {}), runtime=runtime)
+                    markers=tuple(markers), frames=dict(frames or {}), jointed=tuple(jointed),
+                    runtime=runtime)
 
 
 def runtime_of(task: TaskSpec) -> ManiSkillTask:

@@ -138,7 +138,7 @@ class Executor:
     def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool,
              approach_scene: PlanningScene | None = None,
              correct: "Callable[[Pose], Pose] | None" = None, compliant: bool = False,
-             target: str | None = None, check_whole: bool = False) -> StepOutcome:
+             target: str | None = None, check_whole: bool = False, carried: bool = True) -> StepOutcome:
         """Plan to canonical_tcp[0] (collision-free in `approach_scene`, default `scene`), track
         canonical_tcp[1:] (checked in `scene`), execute. `correct`, called once the first
         waypoint is reached, may return the rest anew (a held object seen again). `compliant`:
@@ -147,7 +147,9 @@ class Executor:
         starts with the held object inside it is entered from outside (`way_in`). `check_whole`:
         plan the tracked part too before the arm moves, and fail without moving if it cannot be
         followed (so that another candidate can be tried). Not for a compliant end, which is
-        meant to meet contact that the plan would call a collision."""
+        meant to meet contact that the plan would call a collision. `carried`: a held object
+        that can be lifted (not a drawer or a lever: `TaskSpec.jointed`) comes from above
+        (`approach_from_above`)."""
         self.sag = None
         if target is not None:
             canonical_tcp = self.way_in(canonical_tcp, scene, target)
@@ -161,7 +163,8 @@ class Executor:
 
             compliance = CompliantTracker(self, self.settings.compliance)
             tare = compliance.tare()
-        approach, descent, arrive, planned = self._from_above(robot_tcp[0], approach_scene or scene, closed)
+        approach, descent, arrive, planned = ([], None, None, 0.0) if not carried else \
+            self._from_above(robot_tcp[0], approach_scene or scene, closed)
         seconds += planned
         if descent is None:  # straight to the first waypoint
             first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], approach_scene or scene,
@@ -359,6 +362,12 @@ def ends_compliant(subtask: SubtaskSpec) -> bool:
     """Whether a subtask's segment ends in the compliant final approach (when asked for): a held
     object brought to its target; not a grasp, and not a push, which must press on."""
     return subtask.kind.value == "OOI" and not subtask.moves
+
+
+def carried(task: TaskSpec, subtask: SubtaskSpec) -> bool:
+    """Whether the subtask's source, once held, is lifted and carried (not a drawer or a lever,
+    which move only along their joint)."""
+    return subtask.source not in task.jointed
 
 
 def approach_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:

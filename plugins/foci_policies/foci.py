@@ -28,7 +28,7 @@ from .config import FociPolicyConfig
 from .episode import EpisodeState, standoff_waypoints
 from .pushing import PushGoal, cut_at_contact, push_path
 from .base import PlanningPolicy
-from .execution import StepOutcome, ends_compliant, held_object, move_first_that_plans
+from .execution import StepOutcome, carried, ends_compliant, held_object, move_first_that_plans
 from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
@@ -238,7 +238,8 @@ class FociPolicy(PlanningPolicy):
             candidates += episode.turned(subtask, candidates[0])
             outcome, chosen = move_first_that_plans(
                 executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
-                correct=correct, compliant=ends_compliant(subtask), target=subtask.target)
+                correct=correct, compliant=ends_compliant(subtask), target=subtask.target,
+                carried=carried(task, subtask))
             episode.note(index, outcome)
             episode.info["plan_seconds"] += outcome.plan_seconds
             episode.info["predicted_tcp"].append(candidates[chosen].translation.tolist())

@@ -23,7 +23,7 @@ from foci_core.types import Demo, EpisodeResult, TaskSpec
 from .config import KeyframeBCConfig
 from .episode import EpisodeState
 from .base import PlanningPolicy
-from .execution import ends_compliant, move_first_that_plans
+from .execution import carried, ends_compliant, move_first_that_plans
 from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
@@ -194,7 +194,8 @@ class KeyframeBCPolicy(PlanningPolicy):
             outcome, _ = move_first_that_plans(
                 executor, [pair, *episode.turned(subtask, pair)], scene=episode.scene(index, subtask),
                 closed=simulator.gripper_closed(), approach_scene=episode.approach_scene(index, subtask),
-                compliant=ends_compliant(subtask), target=subtask.target)
+                compliant=ends_compliant(subtask), target=subtask.target,
+                carried=carried(task, subtask))
             episode.note(index, outcome)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")

@@ -22,7 +22,7 @@ from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 from .config import ReplayConfig
 from .episode import EpisodeState
 from .base import PlanningPolicy
-from .execution import ends_compliant, move_first_that_plans
+from .execution import carried, ends_compliant, move_first_that_plans
 from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
@@ -120,7 +120,8 @@ class ReplayPolicy(PlanningPolicy):
             outcome, _ = move_first_that_plans(
                 executor, [keys, *episode.turned(subtask, keys)], scene=episode.scene(index, subtask),
                 closed=simulator.gripper_closed(), approach_scene=episode.approach_scene(index, subtask),
-                compliant=ends_compliant(subtask), target=subtask.target)
+                compliant=ends_compliant(subtask), target=subtask.target,
+                carried=carried(task, subtask))
             episode.note(index, outcome)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")

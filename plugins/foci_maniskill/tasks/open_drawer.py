@@ -38,6 +38,6 @@ TASK = maniskill_task(
     "open-drawer", "FociOpenDrawer-v1", "Pull the drawer out of the cabinet by its handle.",
     [grasp_subtask("drawer", "drawer handle", "grasp"),
      SubtaskSpec(OOI, "drawer", "cabinet", "pull the drawer open", "open")],
-    objects={"drawer": "drawer", "cabinet": "cabinet"}, expert=open_drawer,
+    objects={"drawer": "drawer", "cabinet": "cabinet"}, expert=open_drawer, jointed=("drawer",),
     # the env takes object_scale itself
     scaled_env_id="FociOpenDrawer-v1", env_modules=("foci_maniskill.articulated",))
