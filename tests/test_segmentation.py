@@ -13,7 +13,7 @@ from foci_core.registry import load_registry
 from foci_core.se3 import Pose
 from foci_core.segments import relative_track, relative_waypoints, waypoint_times, with_waypoints
 from foci_segmentation.analysis import intervals, variability
-from foci_segmentation.calibration import calibrate
+from foci_segmentation.calibration import calibrate, pelt_penalty
 from foci_segmentation.changepoints import detect_change_points, penalty_value
 from foci_segmentation.config import FixedConfig, PeltConfig
 from foci_segmentation.segmenters import FixedSegmenter, PeltSegmenter, WholeSubtaskSegmenter
@@ -153,6 +153,19 @@ def test_exact_solver_beats_or_ties_every_other_segmentation():
             pts = [0, *cps, 17]
             if min(np.diff(pts)) >= 2:
                 assert found <= objective([*cps, 17]) + 1e-9
+
+
+def test_change_points_too_close_to_the_goal_are_passed_over(demos_and_truth):
+    demo = demos_and_truth[0][0]
+    paper = PeltSegmenter(PeltConfig(min_frames=0)).segment(demo, TASK)
+    windows = subtask_windows(demo, TASK)
+    assert PeltSegmenter(PeltConfig()).segment(demo, TASK) == paper  # onsets here are >= 10 frames out
+    for i, (seg, w) in enumerate(zip(paper, windows)):
+        # a minimum just over this segment's length skips its onset for the one before it
+        longer = PeltSegmenter(PeltConfig(min_frames=seg.t_goal - seg.t_start + 1)).segment(demo, TASK)[i]
+        earlier = [p for p in seg.change_points if p < seg.t_start]
+        assert longer.t_start == max(earlier, default=w.start) < seg.t_start
+        assert longer.t_goal == seg.t_goal and longer.change_points == seg.change_points
 
 
 def test_no_change_point_gives_the_whole_subtask(demos_and_truth):
@@ -311,13 +324,14 @@ def test_interval_statistics(demos_and_truth):
 def test_penalty_calibration(demos_and_truth):
     demos = demos_and_truth[0][:6]
     betas = (0.0, 0.3, 0.6)
-    result = calibrate([(TASK, demos)], betas)
+    paper = pelt_penalty(PeltConfig(min_frames=0))  # beta 0 then cuts down to min_size frames
+    result = calibrate([(TASK, demos)], betas, paper)
     sweep = result["tasks"][0]["sweep"]
     assert [r["value"] for r in sweep] == list(betas)
     assert min(r["score"] for r in sweep) == 0.0 and max(r["score"] for r in sweep) == 1.0
     assert sweep[0]["interval_frames"] < 5 < sweep[2]["interval_frames"]  # beta 0 cuts everywhere
     assert result["best_value"] > 0.0
-    literal = calibrate([(TASK, demos)], betas, length_term="compactness")
+    literal = calibrate([(TASK, demos)], betas, paper, length_term="compactness")
     assert literal["best_value"] == 0.0  # the degenerate optimum the default term avoids
 
 

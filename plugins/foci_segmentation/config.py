@@ -16,6 +16,8 @@ class PeltConfig(SegmenterConfig):
     for windows shorter than `short_window`; when nothing is found in a window of at least
     `retry_min_frames` frames, it is tried once more at `retry_factor` times that penalty. When
     still nothing is found, the segment is the whole subtask (from the previous subtask's end).
+    A change point less than `min_frames` frames before t_g is passed over: it marks where the
+    arm slows to rest before the gripper event, not where the interaction begins.
     """
 
     penalty: float = Field(0.6, ge=0.0, description="beta: larger finds fewer change points")
@@ -25,6 +27,8 @@ class PeltConfig(SegmenterConfig):
         "auto", description="exact (= auto): NumPy dynamic programming, same optimum as pelt; "
                             "pelt: ruptures' Python Pelt; kernelcpd: ruptures' C solver (jump 1 only)")
     short_window: int = Field(50, ge=0, description="windows shorter than this get half the penalty")
+    min_frames: int = Field(10, ge=0, description="shortest interaction segment, in frames: later "
+                            "change points (a deceleration before t_g) are passed over; 0: the paper's rule")
     retry_factor: float = Field(0.3, gt=0.0, le=1.0)
     retry_min_frames: int = Field(20, ge=0)
 

@@ -25,7 +25,8 @@ def _segment(task: TaskSpec, window: SubtaskWindow, t_start: int, change_points:
 
 
 class PeltSegmenter(Segmenter):
-    """Interaction onset = the last PELT (RBF kernel) change point of [v, w, d] before t_g.
+    """Interaction onset = the last PELT (RBF kernel) change point of [v, w, d] at least
+    `min_frames` before t_g.
 
     Rule when no change point is found (after the retry at a lower penalty, see `PeltConfig`):
     the segment starts at the window's start, i.e. it is the whole subtask.
@@ -46,7 +47,9 @@ class PeltSegmenter(Segmenter):
         segments = []
         for window in subtask_windows(demo, task):
             points = self.change_points(subtask_signals(demo, task, window, kinematics))
-            before = [p for p in points if p < window.goal]
+            # a demo's arm decelerates to rest before the gripper event; a change point there
+            # would leave a segment of a few frames that shows none of the interaction
+            before = [p for p in points if p <= window.goal - self.config.min_frames]
             segments.append(_segment(task, window, max(before, default=window.start), points, "pelt"))
         return segments
 
