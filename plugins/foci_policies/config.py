@@ -34,9 +34,10 @@ class ExecutionSettings(PolicyConfig):
                                                    "versions wrote into run folders still load)")
     retreat_height: float = Field(0.05, ge=0, description="lift after a release (m)")
     approach_from_above: float = Field(0.03, ge=0, le=0.2,
-                                       description="a held object's free move to a segment ends with a straight "
-                                                   "descent of this much onto its first waypoint (m; 0: straight "
-                                                   "there), where the way from above can be planned")
+                                       description="a held object's free move to a segment rises this much where "
+                                                   "the arm is, goes to this far above the first waypoint and "
+                                                   "descends straight onto it (m; 0: straight there), where the "
+                                                   "way from above can be planned")
     way_in: bool = Field(True, description="a segment whose first waypoint has the held object already inside "
                                            "its target is entered from outside, along the segment's own line")
     rest_before_contact: bool = Field(True, description="hold at an object-object segment's first waypoint until "

@@ -149,9 +149,10 @@ class Executor:
         followed (so that another candidate can be tried). Not for a compliant end, which is
         meant to meet contact that the plan would call a collision. `carried`: a held object
         that can be lifted (not a drawer or a lever: `TaskSpec.jointed`) comes from above
-        (`approach_from_above`)."""
+        (`approach_from_above`); a held jointed one goes straight to the first waypoint, and
+        only where that line cannot be followed along a planned path."""
         self.sag = None
-        if target is not None:
+        if target is not None and carried:  # a jointed object sits in what it is jointed to
             canonical_tcp = self.way_in(canonical_tcp, scene, target)
         robot_tcp = self.embodiment.to_robot(canonical_tcp)
         if len(robot_tcp.shape) == 0:
@@ -166,7 +167,15 @@ class Executor:
         approach, descent, arrive, planned = ([], None, None, 0.0) if not carried else \
             self._from_above(robot_tcp[0], approach_scene or scene, closed)
         seconds += planned
-        if descent is None:  # straight to the first waypoint
+        if not carried and closed:
+            # a held drawer or lever moves only along its joint, so the hand goes to the first
+            # waypoint in a straight line from where it is (a free path through joint space
+            # would drag it about); checked in `scene`, as it touches what it is jointed to
+            along = self.planner.track(self.sim.qpos(), robot_tcp[:1], scene, gripper_closed=closed)
+            seconds += along.planning_time
+            if along.success:
+                approach, arrive = [along.trajectory], along.trajectory.positions[-1]
+        if descent is None and not approach:  # a planned path to the first waypoint
             first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], approach_scene or scene,
                                                           gripper_closed=closed)
             seconds += first.planning_time
