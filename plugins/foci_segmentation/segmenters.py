@@ -49,7 +49,8 @@ class PeltSegmenter(Segmenter):
             points = self.change_points(subtask_signals(demo, task, window, kinematics))
             # a demo's arm decelerates to rest before the gripper event; a change point there
             # would leave a segment of a few frames that shows none of the interaction
-            before = [p for p in points if p <= window.goal - self.config.min_frames]
+            # (at least 1 frame: with min_frames 0 this is the paper's "before t_g")
+            before = [p for p in points if window.goal - p >= max(self.config.min_frames, 1)]
             segments.append(_segment(task, window, max(before, default=window.start), points, "pelt"))
         return segments
 
