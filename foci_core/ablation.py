@@ -133,8 +133,11 @@ def demos_folder(recipe: Recipe) -> str:
     import hashlib
     import json
 
-    sim = recipe.parts["simulator"]
-    key = json.dumps({"simulator": sim.to_dict(), "demos": recipe.model.demos.model_dump(mode="json")},
+    sim = recipe.demo_simulator_choice
+    # `demos.simulator` is in the simulator's settings already; left out so that folders named
+    # before the key existed keep their names
+    key = json.dumps({"simulator": sim.to_dict(), "demos": recipe.model.demos.model_dump(mode="json",
+                                                                                      exclude={"simulator"})},
                      sort_keys=True)
     return f"demos-{sim.name}-{hashlib.sha1(key.encode()).hexdigest()[:8]}"
 

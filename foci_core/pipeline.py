@@ -52,6 +52,7 @@ class Parts:
         self.registry = registry or get_registry()
         self._built: dict[str, Any] = dict(shared or {})  # parts built elsewhere (a worker's simulator)
         self._guarded: GuardedSimulator | None = None
+        self._demo_sim: Any = None
 
     def get(self, kind: str) -> Any:
         if kind not in PART_KINDS:
@@ -93,6 +94,16 @@ class Parts:
         """The simulator itself: for collecting demos, scoring and plots, never for a policy."""
         return self.get("simulator")
 
+    def demo_simulator(self) -> Any:
+        """The simulator the demos are recorded on: the simulator itself, or (with
+        `demos.simulator` settings) one of its own, built once."""
+        if self.recipe.demo_simulator is None:
+            return self.true_simulator()
+        if self._demo_sim is None:
+            choice = self.recipe.demo_simulator
+            self._demo_sim = self.registry.build("simulator", choice.canonical, choice.config)
+        return self._demo_sim
+
     def __getattr__(self, kind: str) -> Any:
         if kind.startswith("_"):
             raise AttributeError(kind)
@@ -108,9 +119,10 @@ class Parts:
             self.get(kind).begin_episode(seed)
 
     def close(self) -> None:
-        sim = self._built.get("simulator")
-        if sim is not None:
-            sim.close()
+        for sim in (self._built.get("simulator"), self._demo_sim):
+            if sim is not None:
+                sim.close()
+        self._demo_sim = None
 
 
 def _progress(console: Console) -> Progress:
@@ -223,9 +235,9 @@ class Pipeline:
                                         status=f"seed {seed}, {len(collection.failed_seeds)} expert failures")
 
                     # each finished demo is kept at once: an interrupted run resumes with the next seed
-                    collect_to_file(self.parts.true_simulator(), task, path, cfg.count, cfg.seed, attempts,
+                    collect_to_file(self.parts.demo_simulator(), task, path, cfg.count, cfg.seed, attempts,
                                     cfg.keep_failures, shown, fresh=self.fresh, require_all=True,
-                                    settings={"simulator": self.recipe.parts["simulator"].to_dict()})
+                                    settings={"simulator": self.recipe.demo_simulator_choice.to_dict()})
         return out
 
     def stage_segments(self) -> dict[str, Any]:

@@ -61,6 +61,11 @@ class DemosSection(_Section):
     seed: int = Field(0, ge=0, le=LARGEST_INT, description="seed of the first demo; demo k uses seed + k")
     keep_failures: bool = False
     max_attempts: int = Field(20, ge=1, le=1000, description="expert attempts per kept demo before giving up")
+    simulator: dict[str, Any] = Field(
+        default_factory=dict,
+        description="simulator settings that differ while the demos are recorded, merged over the "
+                    "simulator's own: e.g. {perturbations: {object_scale: [0.8, 1.0]}} records objects "
+                    "of sizes the evaluation does not draw")
 
 
 class EvaluationSection(_Section):
@@ -140,6 +145,12 @@ class Recipe:
     raw: RawRecipe | None = None  # what was written, with the origin of every value
     # kind -> the old part's parameters that a swapped-in part (`replace_parts`) did not accept
     dropped: dict[str, list[str]] = field(default_factory=dict)
+    # the simulator the demos are recorded with: `simulator` with `demos.simulator` merged over it
+    demo_simulator: PartChoice | None = None
+
+    @property
+    def demo_simulator_choice(self) -> PartChoice:
+        return self.demo_simulator or self.parts["simulator"]
 
     @property
     def name(self) -> str:
@@ -373,7 +384,36 @@ def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Regi
             raise where.error([kind, *loc], message) from None
         parts[kind] = PartChoice(kind, name, spec.name, config, spec.distribution, spec.version, preset)
     parts = {k: parts[k] for k in PART_KINDS}
-    return Recipe(model, parts, source, overrides, raw, dropped)
+    return Recipe(model, parts, source, overrides, raw, dropped,
+                  _demo_simulator(parts["simulator"], model.demos.simulator, registry, where))
+
+
+def _merged(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in changes.items():
+        old = out.get(key)
+        out[key] = _merged(old, value) if isinstance(old, Mapping) and isinstance(value, Mapping) else value
+    return out
+
+
+def _demo_simulator(sim: PartChoice, changes: Mapping[str, Any], registry: Registry,
+                    where: "_Locator") -> PartChoice | None:
+    """The simulator part with `demos.simulator` merged over its settings (None: no change)."""
+    if not changes:
+        return None
+    if "type" in changes:
+        raise where.error(["demos", "simulator", "type"],
+                          "the demos are recorded on the recipe's simulator; change its settings only")
+    spec, _ = registry.resolve("simulator", sim.name)
+    try:
+        config = spec.config_class(**_merged(sim.config.model_dump(), changes))
+    except ValidationError as exc:
+        loc, message = validation_problem(exc)
+        if exc.errors()[0].get("type") == "extra_forbidden":
+            fields = ", ".join(sorted(_fields_at(spec.config_class, loc[:-1]))) or "none"
+            message = f"unknown key for simulator '{sim.name}'; accepted: {fields}"
+        raise where.error(["demos", "simulator", *loc], message) from None
+    return PartChoice(sim.kind, sim.name, sim.canonical, config, sim.distribution, sim.version, sim.preset)
 
 
 def _section_keys(exc: ValidationError) -> list[str]:

@@ -43,3 +43,28 @@ def test_a_section_is_replaced_in_place_and_the_rest_kept(tmp_path):
     assert text.startswith("# Results\n\nIntro typed by a person.")
     assert "second" in text and "first" not in text and text.count("<!-- foci:section Main -->") == 1
     assert text.index("Main") < text.index("Other")
+
+
+def test_demos_can_be_recorded_with_other_simulator_settings_than_the_evaluation():
+    from pathlib import Path
+
+    from foci_core.ablation import demos_folder
+    from foci_core.errors import RecipeError
+    from foci_core.recipe import load_recipe
+
+    suite = Path(__file__).resolve().parents[1] / "recipes" / "suite.yaml"
+    plain = load_recipe(suite)
+    assert plain.demo_simulator is None and plain.demo_simulator_choice is plain.parts["simulator"]
+    sizes = load_recipe(suite, ["demos.simulator.perturbations.object_scale=[0.8,1.0]",
+                                "simulator.perturbations.object_scale=[1.05,1.25]"])
+    demo_sim, sim = sizes.demo_simulator.config, sizes.parts["simulator"].config
+    assert demo_sim.perturbations.object_scale == (0.8, 1.0) and sim.perturbations.object_scale == (1.05, 1.25)
+    assert demo_sim.camera == sim.camera  # merged over the simulator's settings, not in their place
+    # the demos' folder follows the simulator they are recorded on, not the evaluation's
+    same_demos = load_recipe(suite, ["demos.simulator.perturbations.object_scale=[0.8,1.0]"])
+    assert demos_folder(sizes) == demos_folder(same_demos) != demos_folder(plain)
+    for bad, said in (("demos.simulator.perturbations.object_scale=2", "within 0.7..1.3"),
+                      ("demos.simulator.perturbationz=1", "accepted: camera"),
+                      ("demos.simulator.type=other", "change its settings only")):
+        with pytest.raises(RecipeError, match=f"demos.simulator.*{said}"):
+            load_recipe(suite, [bad])

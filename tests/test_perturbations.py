@@ -209,3 +209,20 @@ def test_scaled_variant_at_scale_one_is_the_shipped_task(env_id):
     finally:
         shipped.close()
         variant.close()
+
+
+def test_demos_are_recorded_at_the_sizes_demos_simulator_names(tmp_path):
+    from foci_core.pipeline import Pipeline
+    from foci_core.recipe import build_recipe
+
+    recipe = build_recipe({"name": "sizes", "tasks": ["stack-cube"], "pose_estimator": "gt",
+                           "demos": {"count": 1, "simulator": {"perturbations": {"object_scale": 0.8}}},
+                           "simulator": {"type": "maniskill", "perturbations": {"object_scale": 1.2}}},
+                          "<test>")
+    pipeline = Pipeline(recipe, tmp_path / "run")
+    pipeline.run(("demos",))
+    (demo,) = pipeline.load_demos(_spec("stack-cube"))
+    assert demo.meta["env_kwargs"] == {"object_scale": 0.8}
+    for name in ("cube_a", "cube_b"):
+        np.testing.assert_allclose(np.ptp(demo.meshes[name].vertices, axis=0), 0.032, atol=1e-6)
+    assert recipe.parts["simulator"].config.perturbations.object_scale == 1.2  # the evaluation's
