@@ -18,10 +18,13 @@ import numpy as np
 from foci_core.errors import FociError
 from foci_core.gripper import canonical_gripper_cloud as gripper_cloud
 from foci_core.interfaces import PoseEstimator, Segmenter
-from foci_core.se3 import Pose
+from foci_core.se3 import Pose, rotation_angle
 from foci_core.segments import relative_waypoints
+from foci_core.symmetry import get_symmetry
 from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, Observation, TaskSpec, TrainingSample
 
+# Aligning frames across demos: a turn that moves the goal 1 cm counts as much as one of 0.2 rad.
+ALIGN_METRES_PER_RADIAN = 0.05
 MeshLookup = Callable[[str], "Mesh | None"]
 
 
@@ -79,7 +82,12 @@ class SampleBuilder:
         cloud = canonical_cloud(points, pose, self.voxel_size, self.num_points, self.sampling, self.rng)
         return cloud, pose
 
-    def for_demo(self, demo: Demo, task: TaskSpec) -> list[TrainingSample]:
+    def for_demo(self, demo: Demo, task: TaskSpec,
+                 references: dict[int, Pose] | None = None) -> list[TrainingSample]:
+        """The demo's samples. `references` (subtask index -> the goal relation of the first
+        demo's first sample, filled in where missing) align a symmetric target's frame across
+        demos: see `_aligned_frame`."""
+        references = {} if references is None else references
         if len(demo.subtask_ends) != len(task.subtasks):
             raise FociError(f"demo {demo.task} seed {demo.seed} has {len(demo.subtask_ends)} subtask ends; "
                             f"task '{task.name}' has {len(task.subtasks)} subtasks")
@@ -92,8 +100,8 @@ class SampleBuilder:
                 if step > segment.t_start:
                     continue  # only what the policy could see before the interaction starts
                 obs = demo.observations[step]
-                target = self.object_cloud(obs, segment.target, own.get(segment.target),
-                                           relation_axes(task, segment.subtask_index, demo_frame=demo))
+                axes = relation_axes(task, segment.subtask_index, demo_frame=demo)
+                target = self.object_cloud(obs, segment.target, own.get(segment.target), axes)
                 if target is None:
                     continue
                 target_cloud, target_pose = target
@@ -109,11 +117,44 @@ class SampleBuilder:
                 rel = self._frame_change(demo, segment.target, step, target_pose).inv() @ recorded
                 if segment.kind != InteractionKind.GOI:
                     rel = rel @ self._frame_change(demo, segment.source, step, source_pose)
+                reference = references.setdefault(segment.subtask_index, rel[-1])
+                turn = None if axes is not None else self._aligned_frame(segment.target, rel[-1], reference)
+                if turn is not None:  # the same object, in the frame that agrees with the first demo
+                    target_pose = target_pose @ turn
+                    target_cloud = canonical_cloud(obs.clouds[segment.target], target_pose, self.voxel_size,
+                                                   self.num_points, self.sampling, self.rng)
+                    rel = turn.inv() @ rel
                 samples.append(TrainingSample(
                     task=task.name, kind=segment.kind, instruction=segment.instruction,
                     source_cloud=source_cloud, target_cloud=target_cloud, rel_traj=rel,
                     source_in_target=target_pose.inv() @ source_pose, demo_seed=demo.seed, obs_step=step))
         return samples
+
+    def _aligned_frame(self, target: str, goal: Pose, reference: Pose) -> Pose | None:
+        """The symmetry turn g (target frame -> target frame @ g) that brings this sample's goal
+        relation nearest `reference`, the first demo's; None where no turn does better than none.
+
+        A symmetric target looks the same in each of its equivalent frames, and the frame used
+        (the one nearest the world's axes) is the same at test time, so what differs between
+        demos is which side of the target the demonstrator chose. Left unaligned, five demos of
+        stack-pyramid put the red cube on four sides of the green one; the model that places it
+        and the model that stacks the blue cube on both then pick their sides apart. Aligned, the
+        demos agree on one side, as a single demo does. Finite groups only: a continuous one has
+        no preferred side to disagree about."""
+        sym = get_symmetry(self.symmetries.get(target))
+        if sym.is_continuous or len(sym.rotations) < 2:
+            return None
+
+        def cost(g: np.ndarray) -> float:
+            moved = Pose.from_rt(g.T, np.zeros(3)) @ goal
+            return float(np.linalg.norm(moved.translation - reference.translation)
+                         + ALIGN_METRES_PER_RADIAN * rotation_angle(reference.rotation.T @ moved.rotation))
+
+        costs = [cost(g) for g in sym.rotations]
+        best = int(np.argmin(costs))
+        if costs[best] >= cost(np.eye(3)) - 1e-6:
+            return None
+        return Pose.from_rt(sym.rotations[best], np.zeros(3))
 
     @staticmethod
     def _frame_change(demo: Demo, name: str, step: int, frame: Pose) -> Pose:
@@ -121,7 +162,8 @@ class SampleBuilder:
         return demo.object_poses[name][step].inv() @ frame
 
     def for_demos(self, demos: list[Demo], task: TaskSpec) -> list[TrainingSample]:
-        samples = [s for d in demos for s in self.for_demo(d, task)]
+        references: dict[int, Pose] = {}
+        samples = [s for d in demos for s in self.for_demo(d, task, references)]
         kinds = {s.kind for s in samples}
         missing = [sub for sub in task.subtasks if sub.kind not in kinds]
         if missing:
