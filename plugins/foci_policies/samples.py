@@ -20,7 +20,7 @@ from foci_core.gripper import canonical_gripper_cloud as gripper_cloud
 from foci_core.interfaces import PoseEstimator, Segmenter
 from foci_core.se3 import Pose, rotation_angle
 from foci_core.segments import relative_waypoints
-from foci_core.symmetry import get_symmetry
+from foci_core.symmetry import equivalent_nearest, get_symmetry
 from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, Observation, TaskSpec, TrainingSample
 
 # Aligning frames across demos: a turn that moves the goal 1 cm counts as much as one of 0.2 rad.
@@ -118,7 +118,9 @@ class SampleBuilder:
                 if segment.kind != InteractionKind.GOI:
                     rel = rel @ self._frame_change(demo, segment.source, step, source_pose)
                 reference = references.setdefault(segment.subtask_index, rel[-1])
-                turn = None if axes is not None else self._aligned_frame(segment.target, rel[-1], reference)
+                source = None if segment.kind == InteractionKind.GOI else segment.source
+                turn = None if axes is not None else self._aligned_frame(segment.target, source, rel[-1],
+                                                                         reference)
                 if turn is not None:  # the same object, in the frame that agrees with the first demo
                     target_pose = target_pose @ turn
                     target_cloud = canonical_cloud(obs.clouds[segment.target], target_pose, self.voxel_size,
@@ -130,7 +132,7 @@ class SampleBuilder:
                     source_in_target=target_pose.inv() @ source_pose, demo_seed=demo.seed, obs_step=step))
         return samples
 
-    def _aligned_frame(self, target: str, goal: Pose, reference: Pose) -> Pose | None:
+    def _aligned_frame(self, target: str, source: str | None, goal: Pose, reference: Pose) -> Pose | None:
         """The symmetry turn g (target frame -> target frame @ g) that brings this sample's goal
         relation nearest `reference`, the first demo's; None where no turn does better than none.
 
@@ -140,15 +142,18 @@ class SampleBuilder:
         stack-pyramid put the red cube on four sides of the green one; the model that places it
         and the model that stacks the blue cube on both then pick their sides apart. Aligned, the
         demos agree on one side, as a single demo does. Finite groups only: a continuous one has
-        no preferred side to disagree about."""
+        no preferred side to disagree about. Rotations are compared up to the source's own
+        symmetry (`source` None: the gripper)."""
         sym = get_symmetry(self.symmetries.get(target))
         if sym.is_continuous or len(sym.rotations) < 2:
             return None
+        source_symmetry = self.symmetries.get(source) if source else None
 
         def cost(g: np.ndarray) -> float:
             moved = Pose.from_rt(g.T, np.zeros(3)) @ goal
+            rotation = equivalent_nearest(moved.rotation, reference.rotation, source_symmetry)
             return float(np.linalg.norm(moved.translation - reference.translation)
-                         + ALIGN_METRES_PER_RADIAN * rotation_angle(reference.rotation.T @ moved.rotation))
+                         + ALIGN_METRES_PER_RADIAN * rotation_angle(reference.rotation.T @ rotation))
 
         costs = [cost(g) for g in sym.rotations]
         best = int(np.argmin(costs))
