@@ -73,7 +73,7 @@ def test_unknown_section_and_section_key(tmp_path, toy_registry):
     assert error_of(path, toy_registry).startswith(f"{path}:2: segmentor: unknown section; accepted: ")
     path = write(tmp_path, "tasks: [toy-stack]\ndemos:\n  count: 1\n  cuont: 2\n")
     assert error_of(path, toy_registry) == (f"{path}:4: demos.cuont: unknown key; "
-                                           "accepted: count, keep_failures, max_attempts, seed")
+                                           "accepted: count, keep_failures, max_attempts, seed, simulator")
 
 
 def test_unknown_task_lists_tasks(tmp_path, toy_registry):
