@@ -65,7 +65,9 @@ def test_a_held_jointed_object_goes_straight_to_its_segment_without_backing_out(
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor
 
-    grasp = down_pose([0.05, 0.0, 0.12])
+    # the hand holds the lever turned 75 deg back from the segment's start: a path planned
+    # through joint space over that turn strays 2.3 mm from the straight line, the tracked one not
+    grasp = _turned(down_pose([0.05, 0.0, 0.12]), -70.0)
     start = planner.plan_to_pose(HOME_Q, grasp, PlanningScene([table()]))
     assert start.success, start.message
     arm = ArmThatFollows(planner, start.trajectory.positions[-1])
@@ -75,7 +77,7 @@ def test_a_held_jointed_object_goes_straight_to_its_segment_without_backing_out(
     scene = PlanningScene([table(), _mesh_box("hub", [0.05, 0.0, 0.07], [0.03, 0.03, 0.03])],
                           attached=_mesh_box("lever", [0.0, 0.0, 0.02], [0.01, 0.01, 0.02]),
                           allowed_contacts={("lever", "hub")})
-    robot = Pose(np.stack([_turned(grasp, d).matrix for d in (5.0, 40.0, 80.0)]))
+    robot = Pose(np.stack([_turned(grasp, 70.0 + d).matrix for d in (5.0, 40.0, 80.0)]))
     segment = embodiment.from_robot(robot)
     assert len(executor.way_in(segment, scene, "hub").matrix) == 4  # a carried object would back out
 
@@ -88,5 +90,5 @@ def test_a_held_jointed_object_goes_straight_to_its_segment_without_backing_out(
     for q in first.positions:  # along the line there
         p = fk(q).translation
         s = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
-        assert np.linalg.norm(p - (a + s * (b - a))) < 0.0015
+        assert np.linalg.norm(p - (a + s * (b - a))) < 0.001
     assert np.linalg.norm(fk(arm.q).translation - robot.matrix[-1, :3, 3]) < 0.002  # and on to the end
