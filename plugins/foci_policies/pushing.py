@@ -52,8 +52,12 @@ class PushGoal:
 
 def contact_step(poses: Pose, start: int, end: int, tolerance: float = CONTACT_TOLERANCE) -> int:
     """The last step in [start, end] at which the object is still within `tolerance` of where it
-    was at `start`: after it, the object moves."""
-    moved = np.linalg.norm(poses.translation[start:end + 1] - poses.translation[start], axis=1) > tolerance
+    was at `start`, across the table: after it, the object moves. Height is left out, since a
+    pushed object slides on what it rests on: PullCubeTool drops its cube from 1.5 cm, and an
+    estimated track that first saw it before it settled would otherwise count the settling
+    (5-6 mm) as the tool's contact and leave the subtask no segment before it."""
+    shift = poses.translation[start:end + 1, :2] - poses.translation[start, :2]
+    moved = np.linalg.norm(shift, axis=1) > tolerance
     if not moved.any():
         return end
     return start + max(int(np.argmax(moved)) - 1, 0)
