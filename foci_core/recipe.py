@@ -377,15 +377,21 @@ def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Regi
         try:
             config = spec.config_class(**{**preset, **params})
         except ValidationError as exc:
-            loc, message = validation_problem(exc)
-            if exc.errors()[0].get("type") == "extra_forbidden":
-                fields = ", ".join(sorted(_fields_at(spec.config_class, loc[:-1]))) or "none"
-                message = f"unknown key for {kind} '{name}'; accepted: {fields}"
+            loc, message = _part_problem(exc, spec.config_class, kind, name)
             raise where.error([kind, *loc], message) from None
         parts[kind] = PartChoice(kind, name, spec.name, config, spec.distribution, spec.version, preset)
     parts = {k: parts[k] for k in PART_KINDS}
     return Recipe(model, parts, source, overrides, raw, dropped,
                   _demo_simulator(parts["simulator"], model.demos.simulator, registry, where))
+
+
+def _part_problem(exc: ValidationError, config_class: type, kind: str, name: str) -> tuple[list[Any], str]:
+    """A part's invalid parameters as (location, message); an unknown key lists the accepted ones."""
+    loc, message = validation_problem(exc)
+    if exc.errors()[0].get("type") == "extra_forbidden":
+        fields = ", ".join(sorted(_fields_at(config_class, loc[:-1]))) or "none"
+        message = f"unknown key for {kind} '{name}'; accepted: {fields}"
+    return loc, message
 
 
 def _merged(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
@@ -408,10 +414,7 @@ def _demo_simulator(sim: PartChoice, changes: Mapping[str, Any], registry: Regis
     try:
         config = spec.config_class(**_merged(sim.config.model_dump(), changes))
     except ValidationError as exc:
-        loc, message = validation_problem(exc)
-        if exc.errors()[0].get("type") == "extra_forbidden":
-            fields = ", ".join(sorted(_fields_at(spec.config_class, loc[:-1]))) or "none"
-            message = f"unknown key for simulator '{sim.name}'; accepted: {fields}"
+        loc, message = _part_problem(exc, spec.config_class, "simulator", sim.name)
         raise where.error(["demos", "simulator", *loc], message) from None
     return PartChoice(sim.kind, sim.name, sim.canonical, config, sim.distribution, sim.version, sim.preset)
 
