@@ -20,7 +20,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
 from .files import atomic_output
-from .executor import EpisodeJob, EpisodeOutcome, make_executor, raise_outcome_error, recipe_key
+from .episode_worker import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
+from .executor import make_executor
 
 WARMUPS_FILE = "warmups.jsonl"
 
@@ -86,7 +87,8 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
     # serial: the pipelines' own parts, so a simulator warmed by an earlier stage stays warm
     adopted = {recipe_key(f.pipeline.recipe): f.pipeline.parts for f in folders if f.adopt_parts}
     executor = make_executor(settings.type, settings.workers, settings.address, registry=first.registry,
-                             adopted=adopted)
+                             adopted=adopted, notice=lambda text: console.print(text, style="yellow",
+                                                                                highlight=False, markup=False))
     sinks = [ResultsSink(f.pipeline.run_dir / RESULTS_FILE) for f in folders]
     warmups: list[float] = []
     progress = Progress(TextColumn("{task.description}", style="bold", markup=False), BarColumn(),

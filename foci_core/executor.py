@@ -1,216 +1,23 @@
 """Where evaluation episodes run: `serial` (this process), `local` (a process pool over this
 machine's cores) or `ray` (Ray actors on a cluster, or on a local Ray instance).
 
-Every executor runs the same `EpisodeWorker`: it builds a recipe's parts once and keeps them,
-simulator included, for every episode it is given, so the simulator's warm-up (tens of seconds
-with a software Vulkan driver) is paid once per worker and reported apart from the episodes.
-Before each episode it calls `Parts.begin_episode(seed)`, so what an episode does depends on its
-seed alone; a parallel evaluation then gives, episode by episode, the rows a serial one gives.
-Workers send rows (and episode plots) back to the process that started the evaluation, which
-alone writes the run folder: Ray workers on other machines need no shared file system.
+Every executor runs the same `EpisodeWorker` (foci_core.episode_worker), so a parallel
+evaluation gives, episode by episode, the rows a serial one gives. Workers send rows (and
+episode plots) back to the process that started the evaluation, which alone writes the run
+folder: Ray workers on other machines need no shared file system.
 """
 
 from __future__ import annotations
 
 import abc
-import io
-import json
 import os
-import socket
-import tarfile
-import tempfile
-import time
-import traceback
-from dataclasses import dataclass
-from hashlib import sha256
 from pathlib import Path
 from typing import Any, Callable
 
-from . import errors
+from .episode_worker import EpisodeJob, EpisodeOutcome, EpisodeWorker, PackedFolder
 from .errors import EnvironmentProblem, FociError
-from .privileged import counting_reads
 
 EXECUTORS = ("serial", "local", "ray")
-
-
-@dataclass(frozen=True)
-class PackedFolder:
-    """A checkpoint folder as bytes, for workers that may not see this machine's files."""
-
-    digest: str
-    data: bytes
-
-    @classmethod
-    def of(cls, folder: Path) -> "PackedFolder":
-        buffer = io.BytesIO()
-        with tarfile.open(fileobj=buffer, mode="w:gz") as tar:
-            tar.add(str(folder), arcname=".")
-        data = buffer.getvalue()
-        return cls(sha256(data).hexdigest()[:16], data)
-
-    def unpack(self) -> Path:
-        """The folder, unpacked once per machine under the temporary directory."""
-        out = Path(tempfile.gettempdir()) / "foci-checkpoints" / self.digest
-        if not (out / ".complete").is_file():
-            out.mkdir(parents=True, exist_ok=True)
-            with tarfile.open(fileobj=io.BytesIO(self.data), mode="r:gz") as tar:
-                try:
-                    tar.extractall(out, filter="data")
-                except TypeError:  # a Python without extraction filters (before 3.10.12 / 3.11.4)
-                    tar.extractall(out)
-            (out / ".complete").write_text("")
-        return out
-
-
-@dataclass(frozen=True)
-class EpisodeJob:
-    """One episode for a worker: everything it needs travels with it (plain data)."""
-
-    folder: int  # which of the evaluated run folders it belongs to
-    recipe: dict[str, Any]  # the resolved recipe
-    source: str
-    task: str
-    run: int
-    episode: int
-    seed: int
-    checkpoint: str | PackedFolder
-    plot: bool = False
-    film: bool = False  # evaluation.video_episodes: the simulator's render camera films it
-
-
-@dataclass
-class EpisodeOutcome:
-    job: EpisodeJob
-    row: dict[str, Any] | None = None
-    warmup: dict[str, Any] | None = None  # set when this worker first warmed its simulator for the task
-    plot_png: bytes | None = None
-    video: dict[str, bytes] | None = None  # {".mp4": ..., ".gif": ...} of a filmed episode
-    error: tuple[str, str] | None = None  # (FociError subclass name or "bug", message or traceback)
-
-
-def _recipe_key(recipe: dict[str, Any]) -> str:
-    return json.dumps(recipe, sort_keys=True, default=str)
-
-
-class EpisodeWorker:
-    """Runs episodes, keeping each recipe's parts (and one simulator per simulator setting,
-    shared between recipes) from one episode to the next."""
-
-    def __init__(self, registry=None, adopted: dict[str, Any] | None = None, label: str = ""):
-        self.registry = registry
-        self.label = label or f"{socket.gethostname()}:{os.getpid()}"
-        self._parts: dict[str, Any] = dict(adopted or {})  # recipe key -> Parts
-        self._own: set[str] = set()  # keys of the Parts this worker built (and so closes)
-        self._simulators: dict[str, Any] = {}  # simulator setting -> simulator
-        self._loaded: dict[str, tuple[str, str]] = {}  # recipe key -> (task, checkpoint) its policy holds
-        self._warm: set[tuple[int, str]] = set()  # (simulator id, task) already warmed
-
-    def _registry(self):
-        from .registry import get_registry
-
-        return self.registry or get_registry()
-
-    def _parts_for(self, job: EpisodeJob):
-        from .pipeline import Parts
-        from .recipe import build_recipe
-
-        key = _recipe_key(job.recipe)
-        if key not in self._parts:
-            recipe = build_recipe(job.recipe, job.source, registry=self._registry())
-            sim_key = _recipe_key(job.recipe.get("simulator", {}))
-            shared = {"simulator": self._simulators[sim_key]} if sim_key in self._simulators else {}
-            parts = Parts(recipe, self._registry(), shared=shared)
-            self._simulators.setdefault(sim_key, parts.true_simulator())
-            self._parts[key] = parts
-            self._own.add(key)
-        return key, self._parts[key]
-
-    def run(self, job: EpisodeJob) -> EpisodeOutcome:
-        key, parts = self._parts_for(job)
-        task = self._registry().task(job.task).spec
-        sim = parts.simulator  # the policy's view: privileged state behind the guard
-        outcome = EpisodeOutcome(job)
-        checkpoint = job.checkpoint.unpack() if isinstance(job.checkpoint, PackedFolder) else Path(job.checkpoint)
-        if self._loaded.get(key) != (job.task, str(checkpoint)):
-            parts.policy.load(checkpoint)
-            self._loaded[key] = (job.task, str(checkpoint))
-        if (id(sim), job.task) not in self._warm:
-            # Warm-up, timed apart: the first reset builds the scene and compiles the camera's
-            # shaders, and one unrecorded episode pays every other first-time cost (the planner's
-            # robot model, the estimator's object models, torch's first call). An episode depends
-            # on its seed alone, so the recorded one that follows is unchanged by it.
-            started = time.perf_counter()
-            parts.begin_episode(job.seed)
-            parts.policy.run_episode(sim, task, job.seed)
-            outcome.warmup = {"worker": self.label, "task": job.task,
-                              "seconds": round(time.perf_counter() - started, 3)}
-            self._warm.add((id(sim), job.task))
-        parts.begin_episode(job.seed)
-        truth = parts.true_simulator()  # films the episode; the policy never sees it
-        truth.record_video(job.film)
-        try:
-            started = time.perf_counter()
-            with counting_reads() as reads:
-                result = parts.policy.run_episode(sim, task, job.seed)
-            result.seconds = result.seconds or (time.perf_counter() - started)
-            if job.film:
-                outcome.video = _episode_video(truth)
-        finally:
-            truth.record_video(False)
-        # what the episode knew of the simulator's true state, and why (foci_core.privileged)
-        outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict(),
-                       "privileged_reads": dict(sorted(reads.items()))}
-        if job.plot:
-            outcome.plot_png = _episode_png(parts.true_simulator(), task, job, result)
-        return outcome
-
-    def run_caught(self, job: EpisodeJob) -> EpisodeOutcome:
-        """`run`, with a failure sent back as data (for workers in other processes)."""
-        try:
-            return self.run(job)
-        except FociError as exc:
-            return EpisodeOutcome(job, error=(type(exc).__name__, str(exc)))
-        except Exception:  # a bug: its traceback goes back whole
-            return EpisodeOutcome(job, error=("bug", f"in worker {self.label}:\n{traceback.format_exc()}"))
-
-    def close(self) -> None:
-        for key in self._own:
-            self._parts[key].close()  # closes the simulator too; a shared one closes once
-        self._parts.clear()
-        self._own.clear()
-        self._simulators.clear()
-
-
-def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:
-    from .report import episode_plot
-
-    record = sim.current_demo(task, job.seed)
-    if record is None:
-        return None
-    first = record.observations[min(record.observations)]
-    verdict = "success" if result.success else f"failure: {result.failure.value if result.failure else '?'}"
-    with tempfile.TemporaryDirectory() as folder:  # rendered here, written by the driver
-        path = Path(folder) / "episode.png"
-        episode_plot(path, first.clouds, record.tcp_poses.translation, result.info.get("predicted_tcp", []),
-                     f"{task.name} seed {job.seed} ({verdict})")
-        return path.read_bytes()
-
-
-def _episode_video(sim: Any) -> dict[str, bytes]:
-    """The filmed episode as MP4 and GIF bytes (encoded here, written by the driver)."""
-    from .report import write_video
-
-    frames, fps = sim.video()
-    with tempfile.TemporaryDirectory() as folder:
-        return {path.suffix: path.read_bytes() for path in write_video(Path(folder) / "episode", frames, fps)}
-
-
-def raise_outcome_error(outcome: EpisodeOutcome) -> None:
-    kind, message = outcome.error
-    cls = getattr(errors, kind, None)
-    if isinstance(cls, type) and issubclass(cls, FociError):
-        raise cls(message)
-    raise RuntimeError(f"episode {outcome.job.task} seed {outcome.job.seed} failed {message}")
 
 
 # ---------------------------------------------------------------------------- executors
@@ -220,6 +27,8 @@ Done = Callable[[EpisodeOutcome], None]
 
 class Executor(abc.ABC):
     name = ""
+    # where an executor says what it did about a dead worker (the evaluation's console)
+    notice: Callable[[str], None] = staticmethod(lambda text: None)
 
     @abc.abstractmethod
     def run(self, jobs: list[EpisodeJob], done: Done) -> None:
@@ -270,41 +79,117 @@ def _pool_run(job: EpisodeJob) -> EpisodeOutcome:
     return _POOL_WORKER.run_caught(job)
 
 
+# A worker process can die under an episode: a native library's crash (libOpen3D segfaulted
+# once in 2700 episodes of a study, and not again when the episode was run alone). The episode
+# is then run again in a new worker; one that kills its worker this often is stopped with a
+# one-line error instead, the rows before it being saved already.
+MAX_WORKER_DEATHS = 3
+
+
+class WorkerDeaths:
+    """How often each episode was running when its worker died."""
+
+    def __init__(self, notice: Callable[[str], None]):
+        self.notice = notice
+        self.counts: dict[tuple[int, str, int, int], int] = {}
+
+    def record(self, job: EpisodeJob, how: str) -> None:
+        key = (job.folder, job.task, job.run, job.episode)
+        self.counts[key] = self.counts.get(key, 0) + 1
+        if self.counts[key] >= MAX_WORKER_DEATHS:
+            raise EnvironmentProblem(
+                f"episode {job.task} seed {job.seed} (run {job.run}) killed its worker process "
+                f"{self.counts[key]} times ({how}); the rows before it are saved, and the same command resumes")
+        self.notice(f"a worker process died ({how}) while running {job.task} seed {job.seed}; "
+                    "running it again in a new worker")
+
+
+def _death_of(processes: list[Any]) -> str:
+    """How a pool's process ended, as far as its exit code tells."""
+    import signal
+
+    for process in processes:
+        process.join(timeout=5)  # the pool ends them all; the one that died first tells why
+        code = process.exitcode
+        if code not in (None, 0, -signal.SIGTERM):
+            if code < 0:
+                try:
+                    return f"killed by {signal.Signals(-code).name}"
+                except ValueError:
+                    pass
+            return f"exit code {code}"
+    return "its process ended"
+
+
 class LocalExecutor(Executor):
-    """A pool of worker processes on this machine, one per core unless told otherwise."""
+    """A pool of worker processes on this machine, one per core unless told otherwise.
+
+    At most one episode per worker is handed over at a time, so that when a worker dies the
+    episodes that were running are known. They are run again in a new pool, one at a time
+    (a bystander is then not blamed), and the others follow in parallel as before."""
 
     name = "local"
 
-    def __init__(self, workers: int = 0):
+    def __init__(self, workers: int = 0, runner: Callable[[EpisodeJob], EpisodeOutcome] | None = None):
         self.workers = workers or os.cpu_count() or 1
+        self.runner = runner or _pool_run  # a module-level function: the pool pickles it by name
         self._pool = None
 
     def describe(self) -> str:
         return f"local ({self.workers} worker processes)"
 
-    def run(self, jobs: list[EpisodeJob], done: Done) -> None:
+    def _started_pool(self):
         import multiprocessing
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures import ProcessPoolExecutor
 
-        if not jobs:
-            return
         if self._pool is None:
             # spawned, not forked: a fork would copy this process's SAPIEN and torch state
             self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
                                              initializer=_pool_init)
-        pending = {self._pool.submit(_pool_run, job) for job in jobs}
+        return self._pool
+
+    def run(self, jobs: list[EpisodeJob], done: Done) -> None:
+        from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        queue = list(jobs)
+        suspects: list[EpisodeJob] = []  # running when a worker died: rerun one at a time
+        deaths = WorkerDeaths(self.notice)
         try:
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    done(future.result())
+            while queue or suspects:
+                pool = self._started_pool()
+                running: dict[Any, EpisodeJob] = {}
+                lost: list[EpisodeJob] = []
+                while (queue or suspects or running) and not lost:
+                    limit = 1 if suspects else self.workers
+                    while len(running) < limit and (queue or suspects):
+                        job = suspects.pop(0) if suspects else queue.pop(0)
+                        running[pool.submit(self.runner, job)] = job
+                    processes = list((getattr(pool, "_processes", None) or {}).values())
+                    finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                    for future in finished:
+                        job = running.pop(future)
+                        try:
+                            outcome = future.result()
+                        except BrokenProcessPool:
+                            lost.append(job)
+                            continue
+                        done(outcome)
+                if lost:
+                    # every episode still running died with the pool; a finished one came back
+                    lost += [job for future, job in running.items() if not _came_back(future, done)]
+                    how = _death_of(processes)
+                    self._terminate()
+                    for job in lost:
+                        deaths.record(job, how)
+                    suspects = lost + suspects
         except BaseException:
             self._terminate()
             raise
 
     def _terminate(self) -> None:
         if self._pool is not None:
-            for process in list(getattr(self._pool, "_processes", {}).values()):
+            for process in list((getattr(self._pool, "_processes", None) or {}).values()):
                 process.terminate()
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
@@ -315,14 +200,26 @@ class LocalExecutor(Executor):
             self._pool = None
 
 
-class RayEpisodeWorker:
-    """The Ray actor: one EpisodeWorker, alive as long as the evaluation."""
+def _came_back(future: Any, done: Done) -> bool:
+    """Whether a future of a broken pool holds an outcome (then handed to `done`)."""
+    from concurrent.futures import wait
 
-    def __init__(self):
-        self.worker = EpisodeWorker()
+    wait([future])
+    if future.exception() is not None:
+        return False
+    done(future.result())
+    return True
+
+
+class RayEpisodeWorker:
+    """The Ray actor: one EpisodeWorker, alive as long as the evaluation (or `runner`, a
+    function run on each job instead)."""
+
+    def __init__(self, runner: Callable[[EpisodeJob], EpisodeOutcome] | None = None):
+        self.runner = runner or EpisodeWorker().run_caught
 
     def run(self, job: EpisodeJob) -> EpisodeOutcome:
-        return self.worker.run_caught(job)
+        return self.runner(job)
 
 
 def _import_ray():
@@ -341,8 +238,10 @@ class RayExecutor(Executor):
 
     name = "ray"
 
-    def __init__(self, workers: int = 0, address: str | None = None):
+    def __init__(self, workers: int = 0, address: str | None = None,
+                 runner: Callable[[EpisodeJob], EpisodeOutcome] | None = None):
         self.ray = _import_ray()
+        self.runner = runner
         self.address = os.environ.get("RAY_ADDRESS") or address or None
         self.requested = workers
         self._started_here = False
@@ -390,7 +289,7 @@ class RayExecutor(Executor):
         self._connect()
         if not self._actors:
             actor = ray.remote(num_cpus=1)(RayEpisodeWorker)
-            self._actors = [actor.remote() for _ in range(self.workers)]
+            self._actors = [actor.remote(self.runner) for _ in range(self.workers)]
         # Checkpoints travel through Ray's object store: workers may be on machines without
         # this one's files. One packed copy per folder.
         packed: dict[str, Any] = {}
@@ -402,21 +301,31 @@ class RayExecutor(Executor):
             return EpisodeJob(**{**job.__dict__, "checkpoint": packed[path]})
 
         queue = list(jobs)
-        inflight: dict[Any, Any] = {}
+        deaths = WorkerDeaths(self.notice)
+        inflight: dict[Any, tuple[Any, EpisodeJob]] = {}
         for actor in self._actors:
             if queue:
-                inflight[actor.run.remote(shipped(queue.pop(0)))] = actor
+                job = queue.pop(0)
+                inflight[actor.run.remote(shipped(job))] = (actor, job)
         while inflight:
             ready, _ = ray.wait(list(inflight), num_returns=1)
             for ref in ready:
-                actor = inflight.pop(ref)
-                if queue:
-                    inflight[actor.run.remote(shipped(queue.pop(0)))] = actor
+                actor, job = inflight.pop(ref)
                 try:
                     outcome = ray.get(ref)
                 except self.ray.exceptions.RayActorError as exc:
-                    raise EnvironmentProblem(f"a Ray worker died: {str(exc).splitlines()[0]}") from None
-                done(outcome)
+                    # one actor, one episode: the one that was running is rerun first, on a new actor
+                    deaths.record(job, str(exc).splitlines()[0])
+                    queue.insert(0, job)
+                    self._actors.remove(actor)
+                    actor = ray.remote(num_cpus=1)(RayEpisodeWorker).remote(self.runner)
+                    self._actors.append(actor)
+                    outcome = None
+                if queue:
+                    follow = queue.pop(0)
+                    inflight[actor.run.remote(shipped(follow))] = (actor, follow)
+                if outcome is not None:
+                    done(outcome)
 
     def close(self) -> None:
         for actor in self._actors:
@@ -428,17 +337,16 @@ class RayExecutor(Executor):
 
 
 def make_executor(kind: str, workers: int = 0, address: str | None = None, registry=None,
-                  adopted: dict[str, Any] | None = None) -> Executor:
+                  adopted: dict[str, Any] | None = None, notice: Callable[[str], None] | None = None) -> Executor:
+    executor: Executor
     if kind == "serial":
-        return SerialExecutor(registry, adopted)
-    if kind == "local":
-        return LocalExecutor(workers)
-    if kind == "ray":
-        return RayExecutor(workers, address)
-    raise FociError(f"unknown executor '{kind}'; accepted: {', '.join(EXECUTORS)}")
-
-
-
-def recipe_key(recipe: Any) -> str:
-    """The key under which a worker keeps a recipe's parts (for `adopted`)."""
-    return _recipe_key(recipe.resolved())
+        executor = SerialExecutor(registry, adopted)
+    elif kind == "local":
+        executor = LocalExecutor(workers)
+    elif kind == "ray":
+        executor = RayExecutor(workers, address)
+    else:
+        raise FociError(f"unknown executor '{kind}'; accepted: {', '.join(EXECUTORS)}")
+    if notice is not None:
+        executor.notice = notice
+    return executor
