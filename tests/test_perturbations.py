@@ -1,5 +1,5 @@
 """Robustness perturbations of the `maniskill` simulator: distractors, table height, object
-scale, camera pose, depth noise. Each must change the scene the way it says, the same way for the same seed, and
+scale, camera pose, depth noise, object colour, table texture, lighting. Each must change the scene the way it says, the same way for the same seed, and
 leave the task solvable."""
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def _distractor_poses(sim):
 
 @pytest.fixture(scope="module")
 def cluttered():
-    sim = _sim(distractors=4, table_height_offset=0.04)
+    sim = _sim(distractors=4, table_height_offset=0.04, object_colour=True, table_texture=True, lighting=True)
     yield sim
     sim.close()
 
@@ -68,6 +68,32 @@ def test_table_height_moves_the_robot_base_and_the_expert_still_succeeds(clutter
     assert cluttered.robot_base_pose().translation[2] == pytest.approx(-0.04, abs=1e-4)
     demo = cluttered.expert_demo(spec, seed=4)
     assert demo.success, demo.meta.get("expert_failure", "task check failed")
+
+
+def _look(sim, spec, seed):
+    sim.reset(spec, seed=seed)
+    shot = sim.observe(with_rgb=True)
+    colours = {n: c.astype(float).mean(axis=0) for n, c in shot.colors.items()}
+    return shot.rgb, colours, float(np.mean(sim.env.scene.ambient_light))
+
+
+def test_appearance_changes_by_seed_and_the_object_models_keep_their_shipped_colours(cluttered):
+    spec = _spec("stack-cube")
+    image, colours, ambient = _look(cluttered, spec, 5)
+    image_again, _, _ = _look(cluttered, spec, 5)
+    np.testing.assert_array_equal(image_again, image)  # the same seed looks the same
+    other_image, other, other_ambient = _look(cluttered, spec, 6)
+    for name in ("cube_a", "cube_b"):
+        assert np.abs(other[name] - colours[name]).sum() > 30, name  # repainted per episode
+    # the shipped cubes are red and green; seen repainted, modelled as shipped
+    for name, shipped in (("cube_a", [255, 0, 0]), ("cube_b", [0, 255, 0])):
+        model = cluttered.object_mesh(name).vertex_colors
+        assert model is not None and (model == shipped).all(), name
+    assert ambient != pytest.approx(other_ambient, abs=1e-3)
+    assert 0.3 * 0.5 * 0.8 <= ambient <= 0.3 * 1.5 * 1.2  # ManiSkill's 0.3, scaled within the stated ranges
+    # the table top: a check pattern of two colours, other colours on another seed
+    table, table_other = (picture[-40:, :].reshape(-1, 3).astype(float) for picture in (image, other_image))
+    assert np.abs(table.mean(axis=0) - table_other.mean(axis=0)).sum() > 30
 
 
 def test_camera_offset_moves_the_view_not_the_points():

@@ -177,10 +177,13 @@ def _linear_to_srgb8(linear: np.ndarray) -> np.ndarray:
     return np.round(srgb * 255.0).astype(np.uint8)
 
 
-def render_body_colors(entity: sapien.Entity, points: np.ndarray, samples_per_shape: int = 2000) -> np.ndarray | None:
+def render_body_colors(entity: sapien.Entity, points: np.ndarray, look=None,
+                       samples_per_shape: int = 2000) -> np.ndarray | None:
     """(N, 3) uint8 sRGB colour of each of `points` (entity frame, e.g. collision-mesh vertices):
     the base colour of the nearest visual shape of the entity's render body. None when the body
-    has no shapes or any of its materials is textured (its colour then varies over the surface)."""
+    has no shapes or any of its materials is textured (its colour then varies over the surface).
+    `look(material)` gives a material's (base colour, texture); default: as it is now."""
+    look = look or (lambda material: (material.base_color, material.base_color_texture))
     from mani_skill.utils.geometry.trimesh_utils import get_render_shape_meshes
     from scipy.spatial import cKDTree
     import trimesh
@@ -195,14 +198,15 @@ def render_body_colors(entity: sapien.Entity, points: np.ndarray, samples_per_sh
         materials = ([p.material for p in shape.parts] if isinstance(shape, sapien.render.RenderShapeTriangleMesh)
                      else [shape.material] * len(meshes))
         for mesh, material in zip(meshes, materials):
-            if material.base_color_texture is not None:
+            base_color, texture = look(material)
+            if texture is not None:
                 return None
             # Vertices and surface samples both: a collision vertex on a visual corner or face
             # then finds its own shape at (near) zero distance.
             dense, _ = trimesh.sample.sample_surface(mesh, samples_per_shape, seed=rng)
             pts = np.vstack([np.asarray(mesh.vertices, float), np.asarray(dense, float)])
             surfaces.append(pts)
-            colors.append(np.repeat(_linear_to_srgb8(material.base_color[:3])[None], len(pts), axis=0))
+            colors.append(np.repeat(_linear_to_srgb8(base_color[:3])[None], len(pts), axis=0))
     if not surfaces:
         return None
     _, nearest = cKDTree(np.vstack(surfaces)).query(np.asarray(points, float), k=1)

@@ -60,6 +60,11 @@ class PerturbationConfig(SimulatorConfig):
     # Boxes across the way between task objects (a wall the arm must go around or over); the
     # policies are not told: they see it in the camera's scene cloud.
     barriers: list[BarrierConfig] = Field(default_factory=list)
+    # COLOSSEUM's appearance changes, drawn anew each episode (seeded by it). The object models a
+    # policy gets keep the shipped colours: a robot's meshes do not know how a part was painted.
+    object_colour: bool = False  # every visual part of every task object gets a random colour
+    table_texture: bool = False  # the table top gets a random two-colour check pattern
+    lighting: bool = False  # the ambient and directional lights get a random brightness and tint
 
     @field_validator("object_scale")
     @classmethod

@@ -1,5 +1,6 @@
 """Scene perturbations for robustness studies: distractor objects, the table's height and the
-size the task objects are built at (the scaled envs themselves are in `scaled.py`).
+size the task objects are built at (the scaled envs themselves are in `scaled.py`), and their
+appearance (`appearance.py`).
 
 Applied after each reset, on top of the task's own randomisation, from a generator seeded by the
 episode seed, so the same seed gives the same perturbed scene. (The camera offsets live with
@@ -11,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import sapien
 
+from .appearance import Appearance
 from .config import PerturbationConfig
 
 DISTRACTOR_PREFIX = "foci_distractor_"
@@ -29,11 +31,12 @@ class Perturber:
         self._scene = None
         self._distractors: list[tuple[object, np.ndarray]] = []  # actor, half extents
         self._barriers: list[object] = []
+        self.appearance = Appearance(config)
 
     @property
     def active(self) -> bool:
         return (self.config.distractors > 0 or self.config.table_height_offset != 0.0 or self.scales
-                or bool(self.config.barriers))
+                or bool(self.config.barriers) or self.appearance.active)
 
     @property
     def scales(self) -> bool:
@@ -49,9 +52,10 @@ class Perturber:
         return round(float(np.random.default_rng([int(seed), _SCALE_STREAM]).uniform(*scale)), 3)
 
     def apply(self, env, seed: int, keep_away: list[tuple[np.ndarray, float]],
-              objects_xy: dict[str, np.ndarray] | None = None) -> None:
+              objects_xy: dict[str, np.ndarray] | None = None, task_objects: list | None = None) -> None:
         """Perturb the freshly reset `env`; `keep_away` are (world xy, radius) discs to leave free
-        (each also gets the clearance); `objects_xy` places the barriers."""
+        (each also gets the clearance); `objects_xy` places the barriers; `task_objects` (actors
+        or links) are recoloured."""
         if not self.active:
             return
         rng = np.random.default_rng([int(seed), _STREAM])
@@ -64,6 +68,8 @@ class Perturber:
             self._place(rng, keep_away)
         if self.config.barriers:
             self._place_barriers(objects_xy or {})
+        if self.appearance.active:
+            self.appearance.apply(env, seed, task_objects or [])
 
     def _lower_robot(self, env) -> None:
         robot = env.agent.robot

@@ -215,7 +215,8 @@ class ManiSkillSimulator(Simulator):
         self._object_frames = {n: frame_offset(kind, self._body_mesh(n)) for n, kind in task.frames.items()}
         self._still_at = [c.qpos[0].cpu().numpy().astype(float) for c in self._still_parts]
         self._perturber.apply(self.env, seed, self._keep_free(),
-                              {n: p.translation for n, p in self.object_poses().items()})
+                              {n: p.translation for n, p in self.object_poses().items()},
+                              [self._actor(n) for n in self._bodies()])
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
         self._log = [self._record()]
@@ -309,7 +310,7 @@ class ManiSkillSimulator(Simulator):
         vertices = np.asarray(mesh.vertices, float)
         o = self._actor(name)._objs[0]
         # Colours of the visual shapes (a peg's head and tail) that geometry alone cannot tell apart.
-        colors = render_body_colors(getattr(o, "entity", o), vertices)
+        colors = render_body_colors(getattr(o, "entity", o), vertices, self._perturber.appearance.shipped_look)
         return Mesh(vertices, np.asarray(mesh.faces, np.int64), vertex_colors=colors)
 
     def collision_objects(self) -> list[CollisionObject]:
