@@ -269,26 +269,41 @@ def write_section(document: Path, name: str, body: str) -> None:
     write_text_atomic(document, text)
 
 
-def ablation_section(root: Path, title: str, document: Path, regenerate: str) -> str:
-    """The ablation in `root` as a section of the results page `document`: its tables with the
-    command that ran it and the one that wrote the section; its plot copied beside the page
-    (`<page folder>/results/<section>.png`), since run folders are not part of the repository."""
+def read_ablation(root: Path) -> dict[str, Any]:
     import json
-    import shutil
 
     from .errors import DataFileError
 
     record = root / "ablation.json"
     if not record.is_file():
         raise DataFileError(f"{root}: not an ablation folder (no ablation.json)")
-    data = json.loads(record.read_text(encoding="utf-8"))
+    return json.loads(record.read_text(encoding="utf-8"))
+
+
+def ablation_section(root: Path, title: str, document: Path, regenerate: str, curve: str | None = None) -> str:
+    """The ablation in `root` as a section of the results page `document`: its tables with the
+    command that ran it and the one that wrote the section; its plot copied beside the page
+    (`<page folder>/results/<section>.png`), since run folders are not part of the repository.
+    With `curve`, a recipe key, the suite average against that setting follows (`curves`)."""
+    import shutil
+
+    data = read_ablation(root)
     markdown = ablation_markdown(data["variants"], data["tasks"], data.get("command", ""))
     body = markdown.split("\n", 2)[2]  # without its own heading
     slug = re.sub(r"[^a-z0-9]+", "-", title.lower()).strip("-") or "section"
+    figures = document.parent / "results"
     if (root / "ablation.png").is_file():
-        (document.parent / "results").mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(root / "ablation.png", document.parent / "results" / f"{slug}.png")
+        figures.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(root / "ablation.png", figures / f"{slug}.png")
         body = body.replace("![ablation](ablation.png)", f"![{title}](results/{slug}.png)")
     else:
         body = body.replace("![ablation](ablation.png)", "")
+    if curve is not None:
+        from .curves import curve_file_name, curve_markdown, curve_plot, curve_points
+
+        lines = curve_points(root, data, curve)
+        name = f"{slug}-{curve_file_name(curve)}"
+        figures.mkdir(parents=True, exist_ok=True)
+        curve_plot(figures / name, lines, curve, title)
+        body = f"{body.rstrip()}\n\n{curve_markdown(lines, curve)}\n\n![{title}: against {curve}](results/{name})\n"
     return f"## {title}\n\nWritten by `{regenerate}` from `{root}`.\n\n{body}"

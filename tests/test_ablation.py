@@ -68,3 +68,46 @@ def test_demos_can_be_recorded_with_other_simulator_settings_than_the_evaluation
                       ("demos.simulator.type=other", "change its settings only")):
         with pytest.raises(RecipeError, match=f"demos.simulator.*{said}"):
             load_recipe(suite, [bad])
+
+
+def _demo_count_ablation(root):
+    """An ablation folder as `foci ablate` leaves it: ablation.json and each variant's resolved
+    recipe (only the keys the curve reads)."""
+    import json
+
+    import yaml
+
+    variants = [("base", [], 1, "foci", 0.4), ("3 demos", ["demos.count=3"], 3, "foci", 0.6),
+                ("keyframe-bc", ["policy=keyframe-bc", "policy settings it does not accept dropped: horizon"],
+                 1, "keyframe-bc", 0.1),
+                ("keyframe-bc, 3 demos", ["policy.type=keyframe-bc", "demos.count=3"], 3, "keyframe-bc", 0.2)]
+    rows = []
+    for label, changes, count, policy, success in variants:
+        folder = label.replace(" ", "-").replace(",", "")
+        (root / folder).mkdir(parents=True)
+        (root / folder / "recipe.yaml").write_text(yaml.safe_dump({"demos": {"count": count},
+                                                                    "policy": {"type": policy}}))
+        row = _row(label, {"a": success, "b": success})
+        rows.append({**row, "folder": folder, "changes": changes})
+    (root / "ablation.json").write_text(json.dumps({"command": "foci ablate x.yaml", "tasks": ["a", "b"],
+                                                    "variants": rows}))
+
+
+def test_the_data_efficiency_curve_has_one_line_per_policy(tmp_path):
+    from tests.conftest import foci_here
+
+    root = tmp_path / "demos-ablate"
+    _demo_count_ablation(root)
+    ran = foci_here("report", root, "--curve", "demos.count")
+    assert ran.returncode == 0, ran.stdout + ran.stderr
+    assert "| base | 40.0 | 60.0 |" in ran.stdout
+    assert "| policy.type=keyframe-bc | 10.0 | 20.0 |" in ran.stdout  # `--policy X` and `policy.type=X` alike
+    assert (root / "curve-demos-count.png").stat().st_size > 1000
+    page = tmp_path / "RESULTS.md"
+    ran = foci_here("report", root, "--curve", "demos.count", "--into", page, "--section", "Demos")
+    assert ran.returncode == 0, ran.stdout + ran.stderr
+    text = page.read_text()
+    assert "| line | demos.count = 1 | demos.count = 3 |" in text
+    assert "(results/demos-curve-demos-count.png)" in text and (tmp_path / "results" / "demos-curve-demos-count.png").is_file()
+    ran = foci_here("report", root, "--curve", "policy.type")
+    assert ran.returncode != 0 and "'policy.type' is 'foci', not a number" in ran.stdout + ran.stderr

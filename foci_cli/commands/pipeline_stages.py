@@ -97,6 +97,9 @@ def attach(app: typer.Typer) -> None:
         into: Optional[Path] = typer.Option(None, "--into", help="An ablation's tables go into this Markdown "
                                             "page (e.g. docs/RESULTS.md), as the section --section."),
         section: Optional[str] = typer.Option(None, "--section", help="Title of that section."),
+        curve: Optional[str] = typer.Option(None, "--curve", help="An ablation's suite average against this "
+                                            "numeric recipe setting, one line per other change (e.g. "
+                                            "demos.count: the data-efficiency curve); a PNG in the folder."),
     ) -> None:
         """Rebuild results.json and report.md of a run folder from its results.jsonl; or put an
         ablation's tables into a results page."""
@@ -109,8 +112,17 @@ def attach(app: typer.Typer) -> None:
             if into is None or not section:
                 raise FociError("--into and --section go together: the page and the title of its section")
             command = "foci " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-            write_section(into, section, ablation_section(run_dir, section, into, command))
+            write_section(into, section, ablation_section(run_dir, section, into, command, curve=curve))
             console.print(f"{into}: section '{section}' written", markup=False, highlight=False)
+            return
+        if curve is not None:
+            from foci_core.ablation import read_ablation
+            from foci_core.curves import curve_file_name, curve_markdown, curve_plot, curve_points
+
+            lines = curve_points(run_dir, read_ablation(run_dir), curve)
+            plot = curve_plot(run_dir / curve_file_name(curve), lines, curve, run_dir.name)
+            console.print(curve_markdown(lines, curve), markup=False, highlight=False)
+            console.print(f"plot: {plot}", markup=False, highlight=False)
             return
         recipe_path = run_dir / "recipe.yaml"
         if not run_dir.is_dir():
