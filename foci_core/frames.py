@@ -17,6 +17,9 @@ Kinds:
   from the face whatever the episode's box depth.
 - ``end+x`` / ``end-x``: the object's end face along +x / -x (a peg's head, a plug's tip): the
   frame at the centre of that end, axes as the object's.
+- ``top-end+x``: the top edge of the object's +x end face: the frame at that face's centre in y,
+  at the mesh's highest z, axes as the object's. A cabinet's drawers are placed from its top
+  and front, so a drawer keeps its place in this frame when the cabinet is built larger.
 - ``centre``: the centre of the mesh's bounding box, axes as the object's: the centre of
   symmetry of an object whose model origin lies elsewhere (a receptacle plate whose origin is on
   its front face looks the same turned front to back about its centre; `foci_core.symmetry`
@@ -85,6 +88,14 @@ def _end(sign: float) -> Callable[[Mesh], Pose]:
     return end
 
 
+def top_end_x(mesh: Mesh) -> Pose:
+    """The top edge of the mesh's +x end face: its centre in y, at the mesh's top."""
+    v = np.asarray(mesh.vertices, float)
+    x = v[:, 0].max()
+    face = v[np.abs(v[:, 0] - x) < 1e-4]
+    return Pose.from_rt(None, np.array([x, 0.5 * (face[:, 1].min() + face[:, 1].max()), v[:, 2].max()]))
+
+
 def centre(mesh: Mesh) -> Pose:
     """The centre of the mesh's bounding box."""
     v = np.asarray(mesh.vertices, float)
@@ -97,6 +108,7 @@ FRAME_KINDS: dict[str, Callable[[Mesh], Pose]] = {
     "hole-entry-x": hole_entry_x,
     "end+x": _end(1.0),
     "end-x": _end(-1.0),
+    "top-end+x": top_end_x,
 }
 
 

@@ -39,9 +39,10 @@ TASK = maniskill_task(
     [grasp_subtask("drawer", "drawer handle", "grasp"),
      SubtaskSpec(OOI, "drawer", "cabinet", "pull the drawer open", "open")],
     objects={"drawer": "drawer", "cabinet": "cabinet"}, expert=open_drawer, jointed=("drawer",),
-    # The handle bar is the drawer link's front end (+x, the pull axis): the grasp relates to it.
-    # The drawer's own origin is its box's centre, which moves away from the handle as the
-    # drawer is built larger, while the handle is sized to hands and stays as it is.
-    frames={"drawer": "end+x"},
+    # The handle bar is the drawer link's front end (+x, the pull axis): the grasp relates to it,
+    # and the pull to the cabinet's top front edge, from which the drawer is placed. The links'
+    # own origins are their boxes' centres, which move away from the handle as the cabinet is
+    # built larger, while the handle is sized to hands and stays as it is.
+    frames={"drawer": "end+x", "cabinet": "top-end+x"},
     # the env takes object_scale itself
     scaled_env_id="FociOpenDrawer-v1", env_modules=("foci_maniskill.articulated",))
