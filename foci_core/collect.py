@@ -136,6 +136,7 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
         while current in progress.tried_seeds:
             current += 1
         demo = simulator.expert_demo(task, current)
+        demo.meta[FRAMES_KEY] = dict(task.frames)  # its poses and meshes are in these (see stale_frames)
         missed = unseen_objects(demo, task)
         if missed:  # reported now, not when training finds no sample of them
             out.unseen[current] = missed
@@ -180,6 +181,23 @@ def file_info(task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], dict[s
                 "control_mode": meta.get("control_mode", ""), "max_episode_steps": meta.get("max_episode_steps", 0),
                 "env_kwargs": {**meta.get("make_kwargs", {}), **shared}}
     return env_info, versions
+
+
+FRAMES_KEY = "object_frames"
+
+
+def stale_frames(demos: list[Demo], task: TaskSpec) -> str | None:
+    """Why demos of `task` no longer fit it, or None. A demo's object poses and meshes are
+    expressed in the functional frames its task had when it was recorded (`TaskSpec.frames`);
+    a task whose frames changed since needs its demos recorded again. A demo from before the
+    frames were recorded counts as recorded without any, so it is stale for a task that has some."""
+    want = dict(task.frames)
+    for demo in demos:
+        had = dict(demo.meta.get(FRAMES_KEY, {}))
+        if had != want:
+            return (f"seed {demo.seed} was recorded with the object frames {had or 'none'}, "
+                    f"and task '{task.name}' now has {want or 'none'}")
+    return None
 
 
 def save_collection(path: Path, task: TaskSpec, demos: list[Demo]) -> int:

@@ -189,6 +189,36 @@ class Pipeline:
 
         return read_demos(path)
 
+    def demos_digest(self, task: TaskSpec) -> str:
+        """What the task's demo file holds, in short: segments and checkpoints made from other
+        demos (recorded again since) are made again, not reused."""
+        from hashlib import sha256
+
+        return sha256(self.demo_file(task).read_bytes()).hexdigest()[:16]
+
+    def _made_from_other_demos(self, record: Path, task: TaskSpec, what: str) -> bool:
+        """Whether the JSON `record` names demos other than the task's file holds now (a record
+        from before demos were recorded in it names none, and is kept)."""
+        if not record.is_file():
+            return False
+        made_from = (json.loads(record.read_text()).get("made_from") or {}).get(task.name)
+        if made_from is None or made_from == self.demos_digest(task):
+            return False
+        self._say(f"{what} {task.name}: made from other demos than {self.demo_file(task)} holds now; "
+                  "making it again", "yellow")
+        return True
+
+    def training_demos(self, task: TaskSpec) -> list[Demo]:
+        """The task's demos, refused when they were recorded in other object frames."""
+        from .collect import stale_frames
+
+        demos = self.load_demos(task)
+        stale = stale_frames(demos, task)
+        if stale is not None:
+            raise DataFileError(f"{self.demo_file(task)}: {stale}; record the demos again (the 'demos' stage "
+                                "does, with --fresh or once the file is removed)")
+        return demos
+
     def _say(self, text: str, style: str = "") -> None:
         # Text, not markup: paths and names are printed as written, brackets and all
         self.console.print(Text(text, style=style), highlight=False, soft_wrap=True)
@@ -214,7 +244,7 @@ class Pipeline:
         return results
 
     def stage_demos(self) -> dict[str, str]:
-        from .collect import collect_to_file
+        from .collect import collect_to_file, stale_frames
 
         self.demos_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.recipe.model.demos
@@ -223,9 +253,14 @@ class Pipeline:
             with self._task_stage(task, "demos"):
                 path = self.demo_file(task)
                 out[task.name] = str(path)
-                if path.exists() and not self.fresh:
-                    self._say(f"demos for {task.name}: reusing {path}")
-                    continue
+                fresh = self.fresh
+                if path.exists() and not fresh:
+                    stale = stale_frames(self.load_demos(task), task)
+                    if stale is None:
+                        self._say(f"demos for {task.name}: reusing {path}")
+                        continue
+                    self._say(f"demos for {task.name}: {path}: {stale}; recording them again", "yellow")
+                    fresh = True
                 attempts = cfg.count * cfg.max_attempts
                 with _progress(self.console) as progress:
                     bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
@@ -236,7 +271,7 @@ class Pipeline:
 
                     # each finished demo is kept at once: an interrupted run resumes with the next seed
                     collect_to_file(self.parts.demo_simulator(), task, path, cfg.count, cfg.seed, attempts,
-                                    cfg.keep_failures, shown, fresh=self.fresh, require_all=True,
+                                    cfg.keep_failures, shown, fresh=fresh, require_all=True,
                                     settings={"simulator": self.recipe.demo_simulator_choice.to_dict()})
         return out
 
@@ -248,11 +283,12 @@ class Pipeline:
         for task in self.tasks():
             with self._task_stage(task, "segments"):
                 path = out_dir / f"{task.name}.json"
-                if path.exists() and not self.fresh:
+                if path.exists() and not self.fresh and not self._made_from_other_demos(path, task, "segments of"):
                     summary[task.name] = json.loads(path.read_text())
                     continue
                 demos = self.load_demos(task)
                 record = {"segmenter": self.recipe.parts["segmenter"].to_dict(),
+                          "made_from": {task.name: self.demos_digest(task)},
                           "demos": [{"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]}
                                     for d in demos]}
                 write_json(path, record)
@@ -272,14 +308,15 @@ class Pipeline:
         for task in self.tasks():
             with self._task_stage(task, "train"):
                 ckpt_dir = self.checkpoint_dir(task)
-                if (ckpt_dir / MARKER).exists() and not self.fresh:
+                if ((ckpt_dir / MARKER).exists() and not self.fresh
+                        and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")):
                     out[task.name] = str(resolve_marker(ckpt_dir))
                     self._say(f"training {task.name}: reusing {out[task.name]}")
                     continue
                 self._start_checkpoint(ckpt_dir, [task])
                 started = time.perf_counter()
                 # recorded object tracks stay behind the guard: a policy learns from what it perceives
-                path = policy.train([guard_demo(d) for d in self.load_demos(task)], task, ckpt_dir)
+                path = policy.train([guard_demo(d) for d in self.training_demos(task)], task, ckpt_dir)
                 self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
                 out[task.name] = str(path)
         return out
@@ -297,7 +334,8 @@ class Pipeline:
         from .checkpoints import mark_done
 
         write_json(ckpt_dir / "training.json", {"tasks": [t.name for t in tasks],
-                                                "seconds": round(time.perf_counter() - started, 2)})
+                                                "seconds": round(time.perf_counter() - started, 2),
+                                                "made_from": {t.name: self.demos_digest(t) for t in tasks}})
         mark_done(ckpt_dir, path)
 
     def _train_together(self, policy: Any) -> dict[str, str]:
@@ -306,13 +344,14 @@ class Pipeline:
 
         tasks = self.tasks()
         shared = self.run_dir / "checkpoints" / MULTITASK_DIR
-        if (shared / MARKER).exists() and not self.fresh:
+        if (shared / MARKER).exists() and not self.fresh and not any(
+                self._made_from_other_demos(shared / "training.json", t, "training") for t in tasks):
             self._say(f"training {', '.join(t.name for t in tasks)} together: reusing {shared}")
         else:
             self._start_checkpoint(shared, tasks)
             started = time.perf_counter()
             try:
-                demos = {t.name: [guard_demo(d) for d in self.load_demos(t)] for t in tasks}
+                demos = {t.name: [guard_demo(d) for d in self.training_demos(t)] for t in tasks}
                 self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
             except FociError as exc:  # one model for all: it fails for all, the run still reports
                 write_json(self.run_dir / FAILED_FILE, {**self.failed_tasks(),

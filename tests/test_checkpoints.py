@@ -101,6 +101,38 @@ def test_train_records_task_model_settings_and_a_relative_marker(tmp_path, regis
     assert str(tmp_path) not in (folder / MARKER).read_text()
 
 
+def test_a_checkpoint_made_from_other_demos_is_trained_again(tmp_path, registry):
+    recipe, run = trained_run(tmp_path, registry)
+    mean = json.loads((run / "checkpoints" / "toy-stack" / "mean.json").read_text())["mean"]
+    Pipeline(recipe, run, console=Console(quiet=True), registry=registry).run(["train"])  # the same demos: kept
+    assert json.loads((run / "checkpoints" / "toy-stack" / "mean.json").read_text())["mean"] == mean
+    # the demos recorded again (other seeds): the checkpoint is not theirs, and is made again
+    demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (2, 3)]
+    (run / "demos" / "toy-stack.h5").unlink()
+    write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})
+    said = Console(record=True, width=300)
+    Pipeline(recipe, run, console=said, registry=registry).run(["train"])
+    assert "made from other demos" in said.export_text()
+    retrained = json.loads((run / "checkpoints" / "toy-stack" / "mean.json").read_text())["mean"]
+    assert retrained != mean and np.allclose(retrained, np.mean([d.tcp_poses.translation[-1] for d in demos], axis=0))
+
+
+def test_demos_recorded_in_other_object_frames_are_refused_for_training(tmp_path, registry):
+    from foci_core.collect import FRAMES_KEY, stale_frames
+
+    framed = dataclasses.replace(TOY_TASK, frames={"cube": "centre"})
+    demo = dataclasses.replace(_demo(0), task="toy-stack")
+    assert "recorded with the object frames none" in stale_frames([demo], framed)  # from before frames were kept
+    assert stale_frames([dataclasses.replace(demo, meta={**demo.meta, FRAMES_KEY: {"cube": "centre"}})], framed) is None
+    assert stale_frames([demo], TOY_TASK) is None  # no frames then, none now
+    recipe = build_recipe(RECIPE, "<test>", registry=registry)
+    run = tmp_path / "run"
+    write_demos(run / "demos" / "toy-stack.h5", [demo], env_info=ENV, versions={})
+    pipeline = Pipeline(recipe, run, console=Console(quiet=True), registry=registry)
+    with pytest.raises(FociError, match="object frames none, and task 'toy-stack' now has"):
+        pipeline.training_demos(framed)
+
+
 def test_a_moved_run_folder_still_evaluates_its_checkpoint(tmp_path, registry):
     recipe, run = trained_run(tmp_path, registry)
     moved = tmp_path / "elsewhere" / "copied"

@@ -190,7 +190,7 @@ def test_object_scale_range_draws_per_episode_and_repeats_by_seed():
     spec = _spec("open-drawer")
     sim = _sim(object_scale=(0.75, 0.85))
     try:
-        scales, extents = {}, {}
+        scales, extents, handles = {}, {}, {}
         for seed in (0, 1, 0):
             sim.reset(spec, seed)
             scale = sim.env.object_scale
@@ -198,7 +198,16 @@ def test_object_scale_range_draws_per_episode_and_repeats_by_seed():
             assert scales.setdefault(seed, scale) == scale
             extent = np.ptp(sim.object_mesh("cabinet").vertices, axis=0)
             assert extents.setdefault(seed, extent) is extent or np.allclose(extents[seed], extent)
+            # The handle (sized to hands, not scaled) in the functional frames the task relates
+            # the grasp and the pull to: the drawer's front end, the cabinet's top front edge.
+            poses = sim.object_poses()
+            handle = sim.body_poses()["drawer"].matrix @ np.append(sim.env.handle_center_local, 1.0)
+            opened = float(sim.env.drawer_opening[0]) * sim.env.drawer_axis_local  # reset draws an opening
+            handles[seed] = ((poses["drawer"].inv().matrix @ handle)[:3],
+                             (poses["cabinet"].inv().matrix @ handle)[:3] - opened)
         assert scales[0] != scales[1]
+        for in_drawer, in_cabinet in zip(handles[0], handles[1]):
+            np.testing.assert_allclose(in_drawer, in_cabinet, atol=1e-3)  # the same place at both sizes
         # the cabinet's 14 cm height, scaled; the drawer's success needs 60 % of its scaled travel
         np.testing.assert_allclose(extents[0][2], 0.14 * scales[0], atol=1e-6)
         from foci_maniskill.articulated import DRAWER_SUCCESS_FRACTION, DRAWER_TRAVEL
