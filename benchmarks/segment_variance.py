@@ -14,12 +14,14 @@ The segmenter is the suite's (PELT, penalty 0.6, its defaults otherwise) on the 
 file holds, i.e. the simulator's. Demo files come from `foci demos collect`:
 
     foci demos collect --task stack-cube --num 30 -o demos30/stack-cube.h5   # ... one per task
-    python benchmarks/segment_variance.py demos30/*.h5 --plot docs/results/penalty-calibration.png
+    python benchmarks/segment_variance.py demos30/*.h5 --plot docs/results/penalty-calibration.png \
+        --into docs/RESULTS.md --section "Segments across 30 demos per task"
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -96,7 +98,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="the last this many demos of each file are the calibration's development set")
     parser.add_argument("--waypoints", type=int, default=50)
     parser.add_argument("--plot", type=Path, help="write the calibration figure here (PNG)")
+    parser.add_argument("--into", type=Path, help="write the tables into this page (docs/RESULTS.md) ...")
+    parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
     args = parser.parse_args(argv)
+    if (args.into is None) != (args.section is None):
+        parser.error("--into and --section go together")
 
     from foci_core.inputs import build_part, group_by_task, read_demo_file
     from foci_segmentation.analysis import intervals, variability
@@ -124,7 +130,19 @@ def main(argv: list[str] | None = None) -> int:
            f"**Penalty calibration** on the last {args.calibration_demos} demos of each task "
            f"(cells: the task's score, and its mean interval): best beta **{result['best_value']}** "
            f"(paper: {PAPER_BETA} on RLBench-18).", "", *calibration_table(result)]
-    print("\n".join(out))
+    text = "\n".join(out)
+    print(text)
+    if args.into is not None:
+        import shlex
+
+        from foci_core.ablation import write_section
+
+        command = "python " + " ".join(shlex.quote(a) for a in [sys.argv[0], *(argv or sys.argv[1:])])
+        figure = ""
+        if args.plot is not None:
+            figure = f"\n\n![penalty calibration]({Path(os.path.relpath(args.plot, args.into.parent)).as_posix()})"
+        write_section(args.into, args.section, f"## {args.section}\n\nWritten by:\n\n```\n{command}\n```\n\n"
+                                                 f"{text}{figure}\n")
     return 0
 
 
