@@ -163,8 +163,16 @@ class LocalExecutor(Executor):
                 while (queue or suspects or running) and not lost:
                     limit = 1 if suspects else self.workers
                     while len(running) < limit and (queue or suspects):
-                        job = suspects.pop(0) if suspects else queue.pop(0)
-                        running[pool.submit(self.runner, job)] = job
+                        source = suspects if suspects else queue
+                        job = source.pop(0)
+                        try:
+                            running[pool.submit(self.runner, job)] = job
+                        except BrokenProcessPool:  # it broke since the last wait: not this job's doing
+                            source.insert(0, job)
+                            break
+                    if not running:  # broke with nothing running: a new pool, no one blamed
+                        self._terminate()
+                        break
                     processes = list((getattr(pool, "_processes", None) or {}).values())
                     finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
                     for future in finished:
