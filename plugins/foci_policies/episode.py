@@ -160,7 +160,11 @@ class EpisodeState:
                            "" if success else f"{what}, but the task's success check failed")
 
 
-def standoff_waypoints(goal: Pose, distance: float) -> Pose:
-    """[stand-off, goal]: the goal TCP pose backed off `distance` along its approach axis (TCP z)."""
-    back = goal @ Pose.from_rt(None, np.array([0.0, 0.0, -distance]))
+def standoff_waypoints(goal: Pose, distance: float, along: np.ndarray | None = None) -> Pose:
+    """[stand-off, goal]: the goal TCP pose backed off `distance` along its approach axis (TCP
+    z), or against the world direction `along` (a push's), keeping its orientation."""
+    if along is None:
+        back = goal @ Pose.from_rt(None, np.array([0.0, 0.0, -distance]))
+    else:
+        back = Pose.from_rt(None, -distance * np.asarray(along, float)) @ goal
     return Pose(np.stack([back.matrix, goal.matrix]))

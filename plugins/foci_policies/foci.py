@@ -232,7 +232,8 @@ class FociPolicy(PlanningPolicy):
                 if subtask.kind != InteractionKind.GOI:
                     tcp = tcp @ episode.grasp_offset
                 if self.config.approach_standoff > 0:
-                    tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff)
+                    tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff,
+                                             self._push_direction(episode, index, subtask))
                 candidates.append(tcp)
             # then the best mode from the other sides of a symmetric object
             candidates += episode.turned(subtask, candidates[0])
@@ -279,6 +280,19 @@ class FociPolicy(PlanningPolicy):
             episode.estimates[subtask.moves] = path[len(path) - 1]
         episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - moved.translation)), 4)
         return outcome
+
+    def _push_direction(self, episode: EpisodeState, index: int, subtask: SubtaskSpec) -> np.ndarray | None:
+        """Where a pushing subtask will move its object (world, across the table), or None.
+        A static goal for a push is its contact; it is approached along the push, from behind
+        the contact, as a push starts: from above, a hook or peg would land on the object."""
+        goal = self.push_goals.get(episode.task.name, {}).get(index) if subtask.moves else None
+        frame = None if goal is None else self._goal_frame(episode, subtask)
+        if frame is None:
+            return None
+        direction = frame.rotation @ goal.direction
+        direction[2] = 0.0
+        norm = float(np.linalg.norm(direction))
+        return direction / norm if norm > 1e-9 else None
 
     @staticmethod
     def _goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
