@@ -231,7 +231,11 @@ class FociPolicy(PlanningPolicy):
                 tcp = target_pose @ rel
                 if subtask.kind != InteractionKind.GOI:
                     tcp = tcp @ episode.grasp_offset
-                if self.config.approach_standoff > 0:
+                if self.config.approach_standoff > 0 and not carried(task, subtask):
+                    # a held drawer or lever cannot be backed off from its goal: it moves along its
+                    # joint only, so the static goal is gone to in a straight line
+                    tcp = Pose(tcp.matrix[-1:])
+                elif self.config.approach_standoff > 0:
                     tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff,
                                              self._push_direction(episode, index, subtask))
                 candidates.append(tcp)
