@@ -147,8 +147,10 @@ def test_bad_perturbation_values_are_refused():
         ManiSkillConfig(perturbations={"object_scale": 2.0})
     with pytest.raises(ValidationError, match="object_scale"):
         ManiSkillConfig(perturbations={"object_scale": (1.2, 0.9)})
+    with pytest.raises(ValidationError, match="lighting"):
+        ManiSkillConfig(perturbations={"lighting": 0.5})  # on or off, not a strength
     with pytest.raises(ValidationError, match="extra"):
-        ManiSkillConfig(perturbations={"lighting": 0.5})
+        ManiSkillConfig(perturbations={"fog": 0.5})
 
 
 def _world_min_z(sim, name):
