@@ -76,11 +76,16 @@ def hole_entry_x(mesh: Mesh) -> Pose:
     return Pose.from_rt(None, np.array([x, *_hole_centre_yz(mesh)]))
 
 
+def _end_face(mesh: Mesh, sign: float) -> tuple[float, np.ndarray]:
+    """(x, vertices) of the mesh's end face along +x (sign > 0) or -x, within 0.1 mm."""
+    v = np.asarray(mesh.vertices, float)
+    x = float(v[:, 0].max() if sign > 0 else v[:, 0].min())
+    return x, v[np.abs(v[:, 0] - x) < 1e-4]
+
+
 def _end(sign: float) -> Callable[[Mesh], Pose]:
     def end(mesh: Mesh) -> Pose:
-        v = np.asarray(mesh.vertices, float)
-        x = v[:, 0].max() if sign > 0 else v[:, 0].min()
-        face = v[np.abs(v[:, 0] - x) < 1e-4]  # the end face (within 0.1 mm)
+        x, face = _end_face(mesh, sign)
         centre = 0.5 * (face.min(axis=0) + face.max(axis=0))
         return Pose.from_rt(None, np.array([x, centre[1], centre[2]]))
 
@@ -90,10 +95,9 @@ def _end(sign: float) -> Callable[[Mesh], Pose]:
 
 def top_end_x(mesh: Mesh) -> Pose:
     """The top edge of the mesh's +x end face: its centre in y, at the mesh's top."""
-    v = np.asarray(mesh.vertices, float)
-    x = v[:, 0].max()
-    face = v[np.abs(v[:, 0] - x) < 1e-4]
-    return Pose.from_rt(None, np.array([x, 0.5 * (face[:, 1].min() + face[:, 1].max()), v[:, 2].max()]))
+    x, face = _end_face(mesh, 1.0)
+    top = float(np.asarray(mesh.vertices, float)[:, 2].max())
+    return Pose.from_rt(None, np.array([x, 0.5 * (face[:, 1].min() + face[:, 1].max()), top]))
 
 
 def centre(mesh: Mesh) -> Pose:

@@ -24,6 +24,7 @@ from foci_core.types import (
 )
 
 from . import backend
+from .appearance import entity_of
 from .camera import FrontCamera, VideoCamera, render_body_colors
 from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
 from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
@@ -308,9 +309,8 @@ class ManiSkillSimulator(Simulator):
         if mesh is None:
             raise PluginError(f"object '{name}' has no collision geometry")
         vertices = np.asarray(mesh.vertices, float)
-        o = self._actor(name)._objs[0]
         # Colours of the visual shapes (a peg's head and tail) that geometry alone cannot tell apart.
-        colors = render_body_colors(getattr(o, "entity", o), vertices, self._perturber.appearance.shipped_look)
+        colors = render_body_colors(entity_of(self._actor(name)), vertices, self._perturber.appearance.shipped_look)
         return Mesh(vertices, np.asarray(mesh.faces, np.int64), vertex_colors=colors)
 
     def collision_objects(self) -> list[CollisionObject]:
