@@ -192,12 +192,18 @@ def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str
     lines = ["# Ablation", ""]
     if command:
         lines += ["```", command, "```", ""]
+    base = next((suite_mean(row) for row in rows if row["folder"] == BASE), None)
+    # a drop as robustness studies report it (COLOSSEUM: 58.9 -> 25.3 is a 57 % drop)
+    relative = ["vs base"] if base else []
     lines += ["Success % (mean ± std over runs):", "",
-              "| variant | " + " | ".join(tasks) + " | average |", "|---" * (len(tasks) + 2) + "|"]
+              "| variant | " + " | ".join(tasks + ["average"] + relative) + " |",
+              "|---" * (len(tasks) + 2 + len(relative)) + "|"]
     for row in rows:
         mean = suite_mean(row)
-        cells = [_cell(row["results"]["tasks"][t]) for t in tasks]
-        lines.append(f"| {row['variant']} | " + " | ".join(cells) + f" | {'-' if mean is None else f'{100 * mean:.1f}'} |")
+        cells = [_cell(row["results"]["tasks"][t]) for t in tasks] + ["-" if mean is None else f"{100 * mean:.1f}"]
+        if relative:
+            cells.append("-" if mean is None or row["folder"] == BASE else f"{100 * (mean - base) / base:+.1f} %")
+        lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
     lines += ["", "Failure categories, % of each variant's episodes:", "",
               "| variant | episodes | success | " + " | ".join(FAILURES) + " |", "|---" * (len(FAILURES) + 3) + "|"]
     for row in rows:

@@ -31,6 +31,13 @@ def test_ablation_table_averages_tasks_and_counts_failures():
     assert "| base | 8 | 75.0 | 0.0 | 25.0 | 0.0 | 0.0 |" in text  # 2 of 8 episodes: planning
     assert "| gt | reused | reused |" in text and "| base | 12 | 12 |" in text
     assert "foci ablate x.yaml" in text
+    assert "| gt | 100.0 ± 0.0 | 100.0 ± 0.0 | 100.0 | +33.3 % |" in text  # (100 - 75) / 75
+
+
+def test_the_change_from_base_is_relative_and_left_out_without_a_base():
+    rows = [_row("base", {"a": 0.589}), _row("all perturbations", {"a": 0.253}, eval_only=True)]
+    assert "| all perturbations | 25.3 ± 0.0 | 25.3 | -57.0 % |" in ablation_markdown(rows, ["a"])
+    assert "vs base" not in ablation_markdown(rows[1:], ["a"])
 
 
 def test_a_section_is_replaced_in_place_and_the_rest_kept(tmp_path):
