@@ -8,6 +8,8 @@ finished checkpoint is not trained again.
 
     python benchmarks/cross_embodiment.py run [--root runs/fetch] [--tasks stack-cube,...]
     python benchmarks/cross_embodiment.py table [--root runs/fetch]     # markdown, from the folders
+    python benchmarks/cross_embodiment.py table --ablation runs/fetch-main [--fetch Fetch]
+        [--into docs/RESULTS.md --section TITLE]   # an ablation's base (Panda) against its Fetch variant
     python benchmarks/cross_embodiment.py reach       # how far each robot reaches a top-down grasp
 
 The table is computed from the `results.jsonl` of the eval folders only: per robot the success
@@ -86,12 +88,24 @@ def _failures(rows: list[dict]) -> str:
     return ", ".join(f"{k}: {n}" for k, n in kinds.most_common()) or "none"
 
 
-def table(root: Path, tasks: list[str]) -> str:
+def _task_rows(folder: Path, task: str) -> list[dict]:
+    return [r for r in _rows(folder) if r.get("task") == task]
+
+
+def folder_pairs(root: Path, tasks: list[str], ablation: bool, fetch_folder: str) -> dict[str, tuple[list, list]]:
+    """Per task the Panda's and the Fetch's episodes: from `ROOT/<task>/eval-panda|eval-fetch`,
+    or, for an ablation (`foci ablate ... --eval-variant 'Fetch: simulator.robot=fetch;
+    embodiment.type=fetch'`), from its base folder and its Fetch variant's folder."""
+    if ablation:
+        return {t: (_task_rows(root / "base", t), _task_rows(root / fetch_folder, t)) for t in tasks}
+    return {t: (_rows(root / t / "eval-panda"), _rows(root / t / "eval-fetch")) for t in tasks}
+
+
+def table(pairs: dict[str, tuple[list, list]]) -> str:
     lines = ["| task | episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
              "of them out of the Fetch's reach | Panda failures |",
              "|---|---|---|---|---|---|---|---|"]
-    for task in tasks:
-        panda, fetch = _rows(root / task / "eval-panda"), _rows(root / task / "eval-fetch")
+    for task, (panda, fetch) in pairs.items():
         if not panda or not fetch:
             lines.append(f"| {task} | (not evaluated yet) | | | | | | |")
             continue
@@ -147,14 +161,30 @@ def main() -> None:
     parser.add_argument("mode", choices=["run", "table", "reach"])
     parser.add_argument("--root", type=Path, default=Path("runs/fetch"))
     parser.add_argument("--tasks", default=",".join(TASKS), help="comma-separated")
+    parser.add_argument("--ablation", type=Path, help="table: an ablation folder instead of --root's layout")
+    parser.add_argument("--fetch", default="Fetch", help="table: the ablation's Fetch variant folder")
+    parser.add_argument("--into", type=Path, help="table: write it into this page (docs/RESULTS.md) ...")
+    parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
     args = parser.parse_args()
+    if (args.into is None) != (args.section is None):
+        parser.error("--into and --section go together")
     tasks = [t for t in args.tasks.split(",") if t]
     if args.mode == "run":
         run(args.root, tasks)
     elif args.mode == "reach":
         print(reach())
     else:
-        print(table(args.root, tasks))
+        root = args.ablation or args.root
+        text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch))
+        print(text)
+        if args.into is not None:
+            import shlex
+
+            from foci_core.ablation import write_section
+
+            command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
+            write_section(args.into, args.section, f"## {args.section}\n\nWritten by:\n\n```\n{command}\n```\n\n"
+                                                     f"{text}\n")
 
 
 if __name__ == "__main__":
