@@ -116,6 +116,39 @@ def _read_mesh(group) -> Mesh:
     return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors)
 
 
+# What a demo records about its recording, not about the demonstration: left out of its digest
+RECORDING_ONLY = ("seconds",)
+
+
+def content_digest(path: str | Path) -> str:
+    """A short digest of what a demo file holds: every dataset and attribute, in a fixed order,
+    less the recording's wall time. Demos recorded again from the same seeds digest the same,
+    where the file's bytes (its recording time among them) would not."""
+    h5py = _h5py()
+    digest = hashlib.sha256()
+
+    def add(name: str, item) -> None:
+        digest.update(name.encode())
+        for key in sorted(item.attrs):
+            value = item.attrs[key]
+            if key == "meta":
+                value = json.dumps({k: v for k, v in json.loads(value).items() if k not in RECORDING_ONLY},
+                                   sort_keys=True)
+            digest.update(f"{key}={np.asarray(value).tolist()!r}".encode())
+        if isinstance(item, h5py.Dataset):
+            data = np.asarray(item[()])
+            digest.update(f"{data.dtype.str}{data.shape}".encode())
+            digest.update(np.ascontiguousarray(data).tobytes())
+
+    try:
+        with h5py.File(path, "r") as f:
+            add("/", f)
+            f.visititems(add)  # h5py visits in name order
+    except OSError as exc:
+        raise DataFileError(f"{path}: not a readable demo file ({_problem(exc)})") from None
+    return digest.hexdigest()[:16]
+
+
 def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any],
                 versions: dict[str, str]) -> int:
     """Write `demos` to a new HDF5 file at `path` (and its JSON sidecar); return how many.

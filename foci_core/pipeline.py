@@ -190,8 +190,14 @@ class Pipeline:
         return read_demos(path)
 
     def demos_digest(self, task: TaskSpec) -> str:
-        """What the task's demo file holds, in short: segments and checkpoints made from other
-        demos (recorded again since) are made again, not reused."""
+        """What the task's demo file holds, in short (`demofile.content_digest`): segments and
+        checkpoints made from other demos are made again, not reused."""
+        from .demofile import content_digest
+
+        return content_digest(self.demo_file(task))
+
+    def _file_digest(self, task: TaskSpec) -> str:
+        # what records written before content digests name: the file's bytes
         from hashlib import sha256
 
         return sha256(self.demo_file(task).read_bytes()).hexdigest()[:16]
@@ -202,7 +208,7 @@ class Pipeline:
         if not record.is_file():
             return False
         made_from = (json.loads(record.read_text()).get("made_from") or {}).get(task.name)
-        if made_from is None or made_from == self.demos_digest(task):
+        if made_from is None or made_from in (self.demos_digest(task), self._file_digest(task)):
             return False
         self._say(f"{what} {task.name}: made from other demos than {self.demo_file(task)} holds now; "
                   "making it again", "yellow")

@@ -106,6 +106,13 @@ def test_a_checkpoint_made_from_other_demos_is_trained_again(tmp_path, registry)
     mean = json.loads((run / "checkpoints" / "toy-stack" / "mean.json").read_text())["mean"]
     Pipeline(recipe, run, console=Console(quiet=True), registry=registry).run(["train"])  # the same demos: kept
     assert json.loads((run / "checkpoints" / "toy-stack" / "mean.json").read_text())["mean"] == mean
+    # the same demos recorded again, in another wall time: the file's bytes differ, its content does not
+    again = [dataclasses.replace(_demo(s), task="toy-stack", meta={**_demo(s).meta, "seconds": 99.0}) for s in (0, 1)]
+    (run / "demos" / "toy-stack.h5").unlink()
+    write_demos(run / "demos" / "toy-stack.h5", again, env_info=ENV, versions={})
+    said = Console(record=True, width=300)
+    Pipeline(recipe, run, console=said, registry=registry).run(["train"])
+    assert "made from other demos" not in said.export_text()
     # the demos recorded again (other seeds): the checkpoint is not theirs, and is made again
     demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (2, 3)]
     (run / "demos" / "toy-stack.h5").unlink()
