@@ -149,6 +149,58 @@ def content_digest(path: str | Path) -> str:
     return digest.hexdigest()[:16]
 
 
+def _file_items(path: str | Path) -> dict[str, Any]:
+    """Every dataset (name -> array) and attribute (name@key -> value) of an HDF5 file; a demo's
+    meta is split into its keys (name@meta.key), less the recording-only ones."""
+    h5py = _h5py()
+    if not Path(path).is_file():
+        raise DataFileError(f"{path}: no such demo file")
+    out: dict[str, Any] = {}
+
+    def add(name: str, item) -> None:
+        for key, value in item.attrs.items():
+            if key == "meta":
+                for k, v in json.loads(value).items():
+                    if k not in RECORDING_ONLY:
+                        out[f"{name}@meta.{k}"] = v
+            else:
+                out[f"{name}@{key}"] = np.asarray(value).tolist()
+        if isinstance(item, h5py.Dataset):
+            out[name] = np.asarray(item[()])
+
+    try:
+        with h5py.File(path, "r") as f:
+            add("/", f)
+            f.visititems(add)
+    except OSError as exc:
+        raise DataFileError(f"{path}: not a readable demo file ({_problem(exc)})") from None
+    return out
+
+
+def compare_files(a: str | Path, b: str | Path) -> list[dict[str, Any]]:
+    """What differs between two demo files, item by item (datasets, attributes, meta keys; the
+    recording's wall time left out): an empty list when they hold the same demonstrations."""
+    left, right = _file_items(a), _file_items(b)
+    rows = []
+    for name in sorted(set(left) | set(right)):
+        if name not in left or name not in right:
+            rows.append({"item": name, "difference": f"only in the {'first' if name in left else 'second'} file"})
+            continue
+        x, y = left[name], right[name]
+        if isinstance(x, np.ndarray) and isinstance(y, np.ndarray):
+            if x.shape != y.shape or x.dtype != y.dtype:
+                rows.append({"item": name, "difference": f"{x.dtype}{list(x.shape)} against {y.dtype}{list(y.shape)}"})
+            elif not np.array_equal(x, y, equal_nan=x.dtype.kind in "fc"):
+                if x.dtype.kind in "fciu":
+                    gap = float(np.nanmax(np.abs(x.astype(np.float64) - y.astype(np.float64))))
+                    rows.append({"item": name, "difference": f"values differ by up to {gap:.3g}"})
+                else:
+                    rows.append({"item": name, "difference": "values differ"})
+        elif json.dumps(_json_safe(x), sort_keys=True) != json.dumps(_json_safe(y), sort_keys=True):
+            rows.append({"item": name, "difference": f"{str(x)[:60]} against {str(y)[:60]}"})
+    return rows
+
+
 def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any],
                 versions: dict[str, str]) -> int:
     """Write `demos` to a new HDF5 file at `path` (and its JSON sidecar); return how many.

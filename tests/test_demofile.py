@@ -131,3 +131,27 @@ def test_collect_unknown_task_lists_the_tasks(tmp_path):
                                       "--out", str(tmp_path / "x.h5")])
     assert result.exit_code == 2
     assert "unknown task 'stack-cubes'" in result.output and "stack-cube" in result.output
+
+
+def test_compare_tells_the_same_demos_recorded_again_from_other_ones(tmp_path):
+    import dataclasses
+
+    from foci_cli.app import app
+    from foci_core.demofile import compare_files, content_digest
+
+    first, again, other = tmp_path / "a.h5", tmp_path / "b.h5", tmp_path / "c.h5"
+    write_demos(first, [_demo(0)], env_info=ENV, versions={})
+    write_demos(again, [dataclasses.replace(_demo(0), meta={**_demo(0).meta, "seconds": 12.5})], env_info=ENV, versions={})
+    moved = _demo(0)
+    shifted = moved.object_poses["cube_b"].matrix.copy()
+    shifted[:, 0, 3] += 0.002
+    write_demos(other, [dataclasses.replace(moved, object_poses={**moved.object_poses, "cube_b": Pose(shifted)})],
+                env_info=ENV, versions={})
+    assert compare_files(first, again) == [] and content_digest(first) == content_digest(again)
+    rows = compare_files(first, other)
+    assert [r["item"] for r in rows] == ["traj_0/foci/objects/cube_b"] and "up to 0.002" in rows[0]["difference"]
+    assert content_digest(first) != content_digest(other)
+    said = CliRunner().invoke(app, ["demos", "compare", str(first), str(again)])
+    assert said.exit_code == 0 and "hold the same demonstrations" in said.output
+    missing = CliRunner().invoke(app, ["demos", "compare", str(first), str(tmp_path / "none.h5")])
+    assert missing.exit_code != 0 and "no such demo file" in missing.output and "Traceback" not in missing.output

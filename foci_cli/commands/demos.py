@@ -1,4 +1,4 @@
-"""`foci demos collect|info|show`: record expert demos into HDF5 files and inspect them."""
+"""`foci demos collect|info|compare|show`: record expert demos into HDF5 files and inspect them."""
 
 from __future__ import annotations
 
@@ -102,6 +102,24 @@ def attach(app: typer.Typer) -> None:
         print_table(f"demos in {file}", ["demo", "seed", "success", "steps", "subtask ends", "observed at"],
                     [[r["demo"], r["seed"], r["success"], r["steps"], r["subtask_ends"], r["observations"]]
                      for r in summary["episodes"]])
+
+    @demos.command("compare")
+    def compare(
+        first: Path = typer.Argument(..., help="Demo file (.h5)."),
+        second: Path = typer.Argument(..., help="Demo file (.h5) to compare it with."),
+        as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+    ) -> None:
+        """Whether two demo files hold the same demonstrations: every array, attribute and meta
+        key, less the recording's wall time (e.g. demos recorded again at another commit)."""
+        from foci_core.demofile import compare_files
+
+        rows = compare_files(first, second)
+        if as_json:
+            print_json({"same": not rows, "differences": rows})
+        elif not rows:
+            say(f"{first} and {second} hold the same demonstrations")
+        else:
+            print_table(f"{len(rows)} differences", ["item", "difference"], [[r["item"], r["difference"]] for r in rows])
 
     @demos.command("show")
     def show(
