@@ -293,6 +293,7 @@ def test_typed_failures(kin):
     spin = Pose.stack([tcp @ Pose.from_axis_angle(np.array([0.0, 0.0, a])) for a in (0.2, 0.6, 1.2)])
     r = rrt.track(q_wrist, spin, PlanningScene([table()]))
     assert r.failure == PlanFailure.TRACKING_DISCONTINUITY and "joint jump" in r.message
+    assert "panda_joint7 at its limit" in r.message  # the message says which joint ran out
     unspin = Pose.stack([tcp @ Pose.from_axis_angle(np.array([0.0, 0.0, -a])) for a in (0.2, 0.6, 1.2)])
     assert rrt.track(q_wrist, unspin, PlanningScene([table()])).success  # the other way is fine
 

@@ -164,20 +164,31 @@ class _KinematicPlanner(MotionPlanner):
         for k in range(1, len(poses)):
             q = kin.ik(poses[k], qs[-1], restarts=0, pos_tol=c.ik_position_tolerance,
                        rot_tol=c.ik_rotation_tolerance)
+            why = ""
             if q is None:
+                # the seeded solve failed: a joint at its limit says the path leaves the arm's
+                # workspace in this configuration (the Fetch's elbow on a pull towards its body)
+                why = _at_limits(kin, qs[-1])
                 q = kin.ik(poses[k], qs[-1], restarts=c.ik_restarts, pos_tol=c.ik_position_tolerance,
                            rot_tol=c.ik_rotation_tolerance, rng=self.rng)
                 if q is None:
                     return None, PlanResult.fail(
-                        PlanFailure.NO_IK, f"tracking sample {k}/{len(poses) - 1} has no IK solution")
+                        PlanFailure.NO_IK, f"tracking sample {k}/{len(poses) - 1} has no IK solution{why}")
             jump = float(np.max(np.abs(q - qs[-1])))
             if jump > c.max_joint_jump:
                 return None, PlanResult.fail(
                     PlanFailure.TRACKING_DISCONTINUITY,
                     f"joint jump of {jump:.3f} rad at tracking sample {k}/{len(poses) - 1} "
-                    f"(limit max_joint_jump={c.max_joint_jump})")
+                    f"(limit max_joint_jump={c.max_joint_jump}){why}")
             qs.append(q)
         return np.asarray(qs), None
+
+
+def _at_limits(kin, q: np.ndarray, within: float = 0.02) -> str:
+    """'; <joint> at its limit (<value> rad)' for each arm joint within `within` rad of a limit."""
+    names = [kin.joint_names[i] for i in range(len(q))
+             if min(q[i] - kin.lower[i], kin.upper[i] - q[i]) < within]
+    return "".join(f"; {n} at its limit ({q[kin.joint_names.index(n)]:.3f} rad)" for n in names)
 
 
 class StraightPlanner(_KinematicPlanner):
