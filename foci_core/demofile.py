@@ -124,28 +124,16 @@ def content_digest(path: str | Path) -> str:
     """A short digest of what a demo file holds: every dataset and attribute, in a fixed order,
     less the recording's wall time. Demos recorded again from the same seeds digest the same,
     where the file's bytes (its recording time among them) would not."""
-    h5py = _h5py()
     digest = hashlib.sha256()
-
-    def add(name: str, item) -> None:
+    for name, value in sorted(_file_items(path).items()):
         digest.update(name.encode())
-        for key in sorted(item.attrs):
-            value = item.attrs[key]
-            if key == "meta":
-                value = json.dumps({k: v for k, v in json.loads(value).items() if k not in RECORDING_ONLY},
-                                   sort_keys=True)
-            digest.update(f"{key}={np.asarray(value).tolist()!r}".encode())
-        if isinstance(item, h5py.Dataset):
-            data = np.asarray(item[()])
-            digest.update(f"{data.dtype.str}{data.shape}".encode())
-            digest.update(np.ascontiguousarray(data).tobytes())
-
-    try:
-        with h5py.File(path, "r") as f:
-            add("/", f)
-            f.visititems(add)  # h5py visits in name order
-    except OSError as exc:
-        raise DataFileError(f"{path}: not a readable demo file ({_problem(exc)})") from None
+        if isinstance(value, np.ndarray) and value.dtype.kind != "O":  # objects: their text, not pointers
+            digest.update(f"{value.dtype.str}{value.shape}".encode())
+            digest.update(np.ascontiguousarray(value).tobytes())
+        elif isinstance(value, np.ndarray):
+            digest.update(repr(value.tolist()).encode())
+        else:
+            digest.update(json.dumps(_json_safe(value), sort_keys=True).encode())
     return digest.hexdigest()[:16]
 
 
