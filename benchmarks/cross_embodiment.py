@@ -178,13 +178,9 @@ def main() -> None:
         text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch))
         print(text)
         if args.into is not None:
-            import shlex
+            from foci_core.ablation import write_script_section
 
-            from foci_core.ablation import write_section
-
-            command = "python " + " ".join(shlex.quote(a) for a in sys.argv)
-            write_section(args.into, args.section, f"## {args.section}\n\nWritten by:\n\n```\n{command}\n```\n\n"
-                                                     f"{text}\n")
+            write_script_section(args.into, args.section, sys.argv, text)
 
 
 if __name__ == "__main__":

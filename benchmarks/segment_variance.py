@@ -133,16 +133,12 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(out)
     print(text)
     if args.into is not None:
-        import shlex
+        from foci_core.ablation import write_script_section
 
-        from foci_core.ablation import write_section
-
-        command = "python " + " ".join(shlex.quote(a) for a in [sys.argv[0], *(argv or sys.argv[1:])])
         figure = ""
         if args.plot is not None:
             figure = f"\n\n![penalty calibration]({Path(os.path.relpath(args.plot, args.into.parent)).as_posix()})"
-        write_section(args.into, args.section, f"## {args.section}\n\nWritten by:\n\n```\n{command}\n```\n\n"
-                                                 f"{text}{figure}\n")
+        write_script_section(args.into, args.section, [sys.argv[0], *(argv or sys.argv[1:])], text + figure)
     return 0
 
 

@@ -275,6 +275,15 @@ def write_section(document: Path, name: str, body: str) -> None:
     write_text_atomic(document, text)
 
 
+def write_script_section(document: Path, title: str, argv: list[str], body: str) -> None:
+    """A benchmark script's output as section `title` of `document`, headed by the command line
+    (`python <argv>`) that wrote it, so that it can be run again."""
+    import shlex
+
+    command = "python " + " ".join(shlex.quote(a) for a in argv)
+    write_section(document, title, f"## {title}\n\nWritten by:\n\n```\n{command}\n```\n\n{body}\n")
+
+
 def read_ablation(root: Path) -> dict[str, Any]:
     import json
 
