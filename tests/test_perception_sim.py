@@ -27,7 +27,7 @@ SEEDS = (0, 1)
 
 @pytest.fixture(scope="module")
 def simulator():
-    return simulator_or_skip(sorted({t for t, _ in CASES}))
+    return simulator_or_skip(sorted({t for t, _ in CASES} | {"plug-charger"}))
 
 
 @pytest.mark.parametrize("task_name,obj", CASES)
@@ -47,6 +47,23 @@ def test_registration_recovers_rendered_poses(simulator, task_name, obj):
         assert trans < 0.005, f"{task_name}/{obj} seed {seed}: {trans * 1000:.1f} mm"
         assert np.degrees(rot) < 3.0, f"{task_name}/{obj} seed {seed}: {np.degrees(rot):.1f} deg ({symmetry})"
         assert est.confidence > 0.5
+
+
+def test_a_square_plate_comes_out_upright_not_a_quarter_turn_off(simulator):
+    # PlugCharger's receptacle is a 10 x 10 cm plate whose outside is the same turned a quarter
+    # about its normal; only its slots (a few pixels) differ. On these seeds the search used to
+    # refine only quarter-turned poses, and the upright tie-break had no upright one to choose.
+    from foci_core.registry import get_registry
+
+    registry = get_registry()
+    task = registry.task("plug-charger").spec
+    estimator = registry.build("pose_estimator", "registration")
+    for seed in (1, 5, 7):
+        obs = simulator.reset(task, seed)
+        est = estimator.estimate(obs, "receptacle", simulator.object_mesh("receptacle"))
+        trans, rot = pose_error(est.pose, obs.object_poses["receptacle"], task.symmetries["receptacle"])
+        assert np.degrees(rot) < 3.0, f"receptacle seed {seed}: {np.degrees(rot):.1f} deg"
+        assert trans < 0.003, f"receptacle seed {seed}: {trans * 1000:.1f} mm"
 
 
 def test_canonical_rendered_cloud_lies_on_the_mesh(simulator):

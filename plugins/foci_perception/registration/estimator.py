@@ -20,7 +20,7 @@ from ..config import RegistrationConfig
 from ..pointcloud import voxel_downsample
 from .colour import classify_colors
 from .hypotheses import (Hypothesis, distinct_best, envelope_turns, fgr, grid_hypotheses, plane_hypotheses,
-                         ransac)
+                         ransac, same_pose)
 from .icp import batched_point_to_plane, open3d_icp
 from .levels import Level, build_level, fpfh
 from .model import Model, build_model, coarse_distance
@@ -104,6 +104,7 @@ class RegistrationEstimator(PoseEstimator):
         candidates = self._candidates(hypotheses, scene, model)
         self._refine(candidates, scene, model)
         candidates = self._polish(candidates, scene, model)
+        candidates += self._leader_turns(candidates, scene, model)
         winner = self._choose(candidates)
         pose = Pose(np.linalg.inv(winner.transform))
         confidence = winner.fitness * winner.coverage * (1 - winner.violation) * winner.color * winner.unhidden
@@ -249,6 +250,22 @@ class RegistrationEstimator(PoseEstimator):
             leaders, self._point_to_plane(np.stack([h.transform for h in leaders]), scene, model, stage))]
         self._score(polished, scene, scene.fine, model.fine, model, thin=False)
         return [p if p.score > h.score + cfg.polish_margin else h for h, p in zip(leaders, polished)] + candidates[2:]
+
+    def _leader_turns(self, candidates: list[Hypothesis], scene: Scene, model: Model) -> list[Hypothesis]:
+        """The refined leader turned by each envelope rotation not already among the candidates,
+        scored on the fine levels. Where the mesh's outside has that symmetry (a square plate
+        turned a quarter about its normal, told apart only by small slots) a turn fits as well
+        as the leader, and the search may not have refined it: the choice can only break a tie
+        between poses it holds."""
+        if not self.config.leader_turns or len(model.envelope) <= 1:
+            return []
+        leader = max(candidates, key=lambda h: h.score)
+        turns = [Hypothesis(t.transform, leader.origin + "+turn") for t in envelope_turns([leader], model)
+                 if not any(same_pose(t.transform, c.transform, model.voxel) for c in candidates)]
+        if turns:
+            # a short fit each, as the polish: the leader's fit carries details a turn does not match
+            self._refine(turns, scene, model)
+        return turns
 
     def _choose(self, candidates: list[Hypothesis]) -> Hypothesis:
         """The best score; among near ties, the most upright."""
