@@ -49,9 +49,11 @@ class RegistrationConfig(PoseEstimatorConfig):
         0.02, ge=0, description="Refined poses scoring within this of the best are told apart by "
                                 "how upright they leave the object (its z axis along world +z): "
                                 "what a symmetric-looking view cannot decide (0: off).")
-    leader_turns: bool = Field(True, description="Score the refined leader turned by each rotation of its "
-                                                 "bounding box onto itself, so that the upright tie-break "
-                                                 "can choose among poses the view cannot tell apart.")
+    leader_turns: bool = Field(False, description="Score the refined leader turned by each rotation of its "
+                                                  "bounding box onto itself, so that the upright tie-break "
+                                                  "can choose among poses the view cannot tell apart (off: "
+                                                  "it helped at reset but not in plug-charger's episodes, "
+                                                  "docs/perception.md).")
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
     robot_occludes: bool = Field(True, description="The robot's own points (Observation.robot_cloud) hide "
                                                    "what is behind them, as other objects' points do.")
