@@ -4,6 +4,7 @@ ratios to serial measured in the same invocation; and whether every executor gav
 episodes (timings aside).
 
     python benchmarks/executors.py --checkpoint runs/quickstart [--episodes 12] [--repeats 3] [--workers 0] [--json]
+        [--into docs/RESULTS.md --section TITLE]   # the table as a section of the results page
 
 `--checkpoint` is a trained run folder (`foci run recipes/quickstart.yaml` makes runs/quickstart;
 `--recipe` defaults to its recipe.yaml). Each run is a fresh `foci eval` process, so its wall
@@ -54,7 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=0, help="local/ray workers (0: one per core)")
     parser.add_argument("--executors", default=",".join(EXECUTORS))
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--into", type=Path, help="write the table into this page (docs/RESULTS.md) ...")
+    parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
     args = parser.parse_args(argv)
+    if (args.into is None) != (args.section is None):
+        parser.error("--into and --section go together")
     recipe = args.recipe or args.checkpoint / "recipe.yaml"
     executors = [e for e in args.executors.split(",") if e]
     runs: dict[str, list[dict]] = {e: [] for e in executors}
@@ -89,7 +94,26 @@ def main(argv: list[str] | None = None) -> int:
         for executor, f in figures.items():
             print(f"{executor:<8} {f['wall_s_median']:>8.1f} {f['ratio_to_' + executors[0]]:>6.2f} {f['workers']:>7} "
                   f"{f['warmup_s_median']:>9.1f} {f['episode_s_median']:>9.2f}  {f['same_episodes_as_first']}")
+    if args.into:
+        from foci_core.ablation import write_script_section
+
+        write_script_section(args.into, args.section, [sys.argv[0], *(argv or sys.argv[1:])],
+                             markdown_table(report, executors[0]))
     return 0
+
+
+def markdown_table(report: dict, reference: str) -> str:
+    """The figures as a results-page table: one row per executor, its wall time against the first's."""
+    lines = [f"`foci eval` of {report['episodes']} episodes, median of {report['repeats']} runs each, "
+             f"{report['cpu_count']} cores (load average after: "
+             f"{', '.join(str(x) for x in report['load_average_after'])}).", "",
+             f"| executor | wall s (median) | wall s (runs) | ratio to {reference} | workers | warm-up s | "
+             "episode s | same episodes |", "|---|---|---|---|---|---|---|---|"]
+    for executor, f in report["executors"].items():
+        lines.append(f"| {executor} | {f['wall_s_median']:.1f} | {', '.join(f'{w:.1f}' for w in f['wall_s'])} | "
+                     f"{f['ratio_to_' + reference]:.2f} | {f['workers']} | {f['warmup_s_median']:.1f} | "
+                     f"{f['episode_s_median']:.2f} | {'yes' if f['same_episodes_as_first'] else 'NO'} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
