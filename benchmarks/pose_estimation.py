@@ -45,6 +45,8 @@ def _rendered(task_names: list[str], scenes: int, camera: dict | None) -> Iterat
             for seed in range(scenes):
                 obs = simulator.reset(task, seed)
                 for name in task.objects:
+                    if name in task.markers:  # drawn on the table, no body: nothing to register
+                        continue
                     yield (task_name, name, task.symmetries.get(name, "none"), obs, simulator.object_mesh(name),
                            obs.object_poses[name])
     finally:
