@@ -51,9 +51,9 @@ def test_registration_recovers_rendered_poses(simulator, task_name, obj):
 
 def test_a_square_plate_comes_out_upright_not_a_quarter_turn_off(simulator):
     # PlugCharger's receptacle is a 10 x 10 cm plate whose outside is the same turned a quarter
-    # about its normal; only its slots (a few pixels) differ. On these seeds the search used to
-    # refine only quarter-turned poses, and the upright tie-break had no upright one to choose
-    # (`leader_turns`, off by default: docs/perception.md says why).
+    # about its normal; only its slots (a few pixels) differ. On these seeds the search refines
+    # only quarter-turned poses, and without `leader_turns` the upright tie-break has no upright
+    # one to choose (it is off by default: docs/perception.md says why).
     from foci_core.registry import get_registry
 
     registry = get_registry()

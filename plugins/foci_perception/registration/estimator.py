@@ -263,7 +263,7 @@ class RegistrationEstimator(PoseEstimator):
         turns = [Hypothesis(t.transform, leader.origin + "+turn") for t in envelope_turns([leader], model)
                  if not any(same_pose(t.transform, c.transform, model.voxel) for c in candidates)]
         if turns:
-            # a short fit each, as the polish: the leader's fit carries details a turn does not match
+            # fitted again as the candidates were: the leader's fit carries details a turn does not match
             self._refine(turns, scene, model)
         return turns
 
