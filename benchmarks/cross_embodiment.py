@@ -29,6 +29,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from foci_core.ablation import add_section_options, section_wanted, write_script_section
+
 TASKS = ["stack-cube", "stack-pyramid", "place-sphere", "poke-cube", "pull-cube-tool"]
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 # a small model that trains in about a minute on one CPU core; poses by registration
@@ -163,11 +165,9 @@ def main() -> None:
     parser.add_argument("--tasks", default=",".join(TASKS), help="comma-separated")
     parser.add_argument("--ablation", type=Path, help="table: an ablation folder instead of --root's layout")
     parser.add_argument("--fetch", default="Fetch", help="table: the ablation's Fetch variant folder")
-    parser.add_argument("--into", type=Path, help="table: write it into this page (docs/RESULTS.md) ...")
-    parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
+    add_section_options(parser, "the table (mode table)")
     args = parser.parse_args()
-    if (args.into is None) != (args.section is None):
-        parser.error("--into and --section go together")
+    into_page = section_wanted(parser, args)
     tasks = [t for t in args.tasks.split(",") if t]
     if args.mode == "run":
         run(args.root, tasks)
@@ -177,9 +177,7 @@ def main() -> None:
         root = args.ablation or args.root
         text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch))
         print(text)
-        if args.into is not None:
-            from foci_core.ablation import write_script_section
-
+        if into_page:
             write_script_section(args.into, args.section, sys.argv, text)
 
 

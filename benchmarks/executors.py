@@ -24,6 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from foci_core.ablation import add_section_options, section_wanted, write_script_section
 from foci_core.episodes import comparable_episodes
 
 EXECUTORS = ("serial", "local", "ray")
@@ -55,11 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=0, help="local/ray workers (0: one per core)")
     parser.add_argument("--executors", default=",".join(EXECUTORS))
     parser.add_argument("--json", action="store_true")
-    parser.add_argument("--into", type=Path, help="write the table into this page (docs/RESULTS.md) ...")
-    parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
+    add_section_options(parser, "the table")
     args = parser.parse_args(argv)
-    if (args.into is None) != (args.section is None):
-        parser.error("--into and --section go together")
+    into_page = section_wanted(parser, args)
     recipe = args.recipe or args.checkpoint / "recipe.yaml"
     executors = [e for e in args.executors.split(",") if e]
     runs: dict[str, list[dict]] = {e: [] for e in executors}
@@ -94,9 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         for executor, f in figures.items():
             print(f"{executor:<8} {f['wall_s_median']:>8.1f} {f['ratio_to_' + executors[0]]:>6.2f} {f['workers']:>7} "
                   f"{f['warmup_s_median']:>9.1f} {f['episode_s_median']:>9.2f}  {f['same_episodes_as_first']}")
-    if args.into:
-        from foci_core.ablation import write_script_section
-
+    if into_page:
         write_script_section(args.into, args.section, [sys.argv[0], *(argv or sys.argv[1:])],
                              markdown_table(report, executors[0]))
     return 0

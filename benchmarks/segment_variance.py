@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from foci_core.ablation import add_section_options, section_wanted, write_script_section
+
 # the paper's averages over RLBench-18 (appendix), shown beside ours
 PAPER_REDUCTION_PCT = {"GOI": (78.6, 90.5), "OOI": (73.4, 92.3)}
 PAPER_BETA = 0.6
@@ -98,11 +100,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="the last this many demos of each file are the calibration's development set")
     parser.add_argument("--waypoints", type=int, default=50)
     parser.add_argument("--plot", type=Path, help="write the calibration figure here (PNG)")
-    parser.add_argument("--into", type=Path, help="write the tables into this page (docs/RESULTS.md) ...")
-    parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
+    add_section_options(parser)
     args = parser.parse_args(argv)
-    if (args.into is None) != (args.section is None):
-        parser.error("--into and --section go together")
+    into_page = section_wanted(parser, args)
 
     from foci_core.inputs import build_part, group_by_task, read_demo_file
     from foci_segmentation.analysis import intervals, variability
@@ -132,9 +132,7 @@ def main(argv: list[str] | None = None) -> int:
            f"(paper: {PAPER_BETA} on RLBench-18).", "", *calibration_table(result)]
     text = "\n".join(out)
     print(text)
-    if args.into is not None:
-        from foci_core.ablation import write_script_section
-
+    if into_page:
         figure = ""
         if args.plot is not None:
             figure = f"\n\n![penalty calibration]({Path(os.path.relpath(args.plot, args.into.parent)).as_posix()})"

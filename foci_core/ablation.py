@@ -284,6 +284,21 @@ def write_script_section(document: Path, title: str, argv: list[str], body: str)
     write_section(document, title, f"## {title}\n\nWritten by:\n\n```\n{command}\n```\n\n{body}\n")
 
 
+def add_section_options(parser: Any, what: str = "the tables") -> None:
+    """`--into PAGE --section TITLE` on a benchmark script's argparse parser: where it writes
+    `what` as a section of the results page (`write_script_section`)."""
+    parser.add_argument("--into", type=Path, help=f"write {what} into this page (docs/RESULTS.md) ...")
+    parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
+
+
+def section_wanted(parser: Any, args: Any) -> bool:
+    """Whether the parsed `args` ask for a results-page section; one given without the other is a
+    usage error, reported by `parser` like any other."""
+    if (args.into is None) != (args.section is None):
+        parser.error("--into and --section go together")
+    return args.into is not None
+
+
 def read_ablation(root: Path) -> dict[str, Any]:
     import json
 
