@@ -42,6 +42,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     try:
         for seed in (int(s) for s in args.seeds.split(",")):
+            pipeline.parts.begin_episode(seed)  # the parts' per-episode state, as `foci eval` sets it
             result = policy.run_episode(pipeline.parts.simulator, task, seed)
             env = sim.env
             _, head = env.has_peg_inserted()
