@@ -91,8 +91,10 @@ def curve_plot(path: Path, lines: dict[str, list[tuple[float, float, str]]], key
     ax.set_ylim(0, 100)
     ax.set_xlabel(key)
     ax.set_ylabel("suite average success (%)")
-    if title:
-        ax.set_title(title, fontsize=9)
+    if title:  # a section's title is often longer than the plot is wide
+        import textwrap
+
+        ax.set_title("\n".join(textwrap.wrap(title, 70)), fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
