@@ -10,7 +10,7 @@ finished checkpoint is not trained again.
     python benchmarks/cross_embodiment.py table [--root runs/fetch]     # markdown, from the folders
     python benchmarks/cross_embodiment.py table --ablation runs/fetch-main [--fetch Fetch]
         [--into docs/RESULTS.md --section TITLE]   # an ablation's base (Panda) against its Fetch variant
-    python benchmarks/cross_embodiment.py reach       # how far each robot reaches a top-down grasp
+    python benchmarks/cross_embodiment.py reach [--torsos 0.2,0]   # how far each robot reaches a top-down grasp
 
 The table is computed from the `results.jsonl` of the eval folders only: per robot the success
 rate as mean +- standard deviation over the evaluation's runs, the Fetch's rate as a fraction of
@@ -125,9 +125,12 @@ def table(pairs: dict[str, tuple[list, list]]) -> str:
     return "\n".join(lines)
 
 
-def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2)) -> str:
+def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=()) -> str:
     """Per robot, as placed by the simulator: the furthest table x (m) at which a top-down
-    canonical TCP (the skills' grasps) at each height has an IK solution, found by bisection."""
+    canonical TCP (the skills' grasps) at each height has an IK solution, found by bisection.
+    `torsos`: more Fetch rows, its torso held at each of these heights (m) instead of its own."""
+    import dataclasses
+
     import numpy as np
 
     from foci_core.registry import get_registry
@@ -140,8 +143,14 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2)) -> str:
     lines = ["| robot | " + " | ".join(f"z = {z:.3f}, y = {y:.1f}" for z in heights for y in ys) + " |",
              "|---|" + "---|" * (len(heights) * len(ys))]
     bases = {"panda": (-0.615, 0.0, 0.0), "fetch": ROBOTS["fetch"].base_position}  # panda: ManiSkill's
-    for name in ("panda", "fetch"):
-        kin = RobotKinematics(robot_description(name), Pose.from_rt(None, bases[name]))
+    rows = [("panda", "panda", None), ("fetch", "fetch", None)]
+    rows += [(f"fetch, torso at {t:g} m", "fetch", t) for t in torsos]
+    for label, name, torso in rows:
+        description = robot_description(name)
+        if torso is not None:
+            held = {**dict(description.joint_positions), "torso_lift_joint": torso}
+            description = dataclasses.replace(description, joint_positions=tuple(sorted(held.items())))
+        kin = RobotKinematics(description, Pose.from_rt(None, bases[name]))
         gripper = get_registry().build("embodiment", name, {})
         seed = np.array(ROBOTS[name].ready) if ROBOTS[name].ready else 0.5 * (kin.lower + kin.upper)
         cells = []
@@ -154,7 +163,7 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2)) -> str:
                     ok = kin.ik(goal, seed, restarts=30, rng=0) is not None
                     lo, hi = (mid, hi) if ok else (lo, mid)
                 cells.append(f"{lo:.3f}")
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -164,6 +173,7 @@ def main() -> None:
     parser.add_argument("--root", type=Path, default=Path("runs/fetch"))
     parser.add_argument("--tasks", default=",".join(TASKS), help="comma-separated")
     parser.add_argument("--ablation", type=Path, help="table: an ablation folder instead of --root's layout")
+    parser.add_argument("--torsos", default="", help="reach: also the Fetch with its torso at these heights (m), comma-separated")
     parser.add_argument("--fetch", default="Fetch", help="table: the ablation's Fetch variant folder")
     add_section_options(parser, "the table (mode table)")
     args = parser.parse_args()
@@ -172,7 +182,7 @@ def main() -> None:
     if args.mode == "run":
         run(args.root, tasks)
     elif args.mode == "reach":
-        print(reach())
+        print(reach(torsos=[float(t) for t in args.torsos.split(",") if t]))
     else:
         root = args.ablation or args.root
         text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch))
