@@ -51,9 +51,10 @@ class RegistrationConfig(PoseEstimatorConfig):
                                 "what a symmetric-looking view cannot decide (0: off).")
     leader_turns: bool = Field(False, description="Score the refined leader turned by each rotation of its "
                                                   "bounding box onto itself, so that the upright tie-break "
-                                                  "can choose among poses the view cannot tell apart (off: "
-                                                  "it helped at reset but not in plug-charger's episodes, "
-                                                  "docs/perception.md).")
+                                                  "can choose among poses the view cannot tell apart (off by "
+                                                  "default: at test time it did not help plug-charger; "
+                                                  "recipes/plug-charger.yaml turns it on for its demos' "
+                                                  "labels, docs/perception.md).")
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
     robot_occludes: bool = Field(True, description="The robot's own points (Observation.robot_cloud) hide "
                                                    "what is behind them, as other objects' points do.")
