@@ -76,6 +76,25 @@ def test_fetch_gripper_maps_the_canonical_tcp_to_its_own_tool_frame(fetch):
     assert np.array_equal(gripper.gripper_cloud(64), get_registry().build("embodiment", "panda", {}).gripper_cloud(64))
 
 
+def test_a_tipped_grasp_reaches_where_the_learned_one_does_not(fetch):
+    down = np.diag([1.0, -1.0, -1.0])  # top-down, closing across the table (world -y)
+    far = Pose(np.stack([Pose.from_rt(down, [0.2, 0.0, z]).matrix for z in (0.08, 0.02)]))
+    assert FetchGripper().grasps(far, FETCH_BASE) == [far]  # no tilt: as learned
+    gripper = get_registry().build("embodiment", "fetch", {"grasp_tilt_deg": 20})
+    tipped, learned = gripper.grasps(far, FETCH_BASE)
+    assert learned is far
+    assert np.allclose(tipped.translation, far.translation)  # same grasp point, same faces held
+    assert np.allclose(tipped.rotation[:, :, 1], far.rotation[:, :, 1])  # closing axis kept
+    approach = tipped.rotation[-1][:, 2]
+    assert np.isclose(np.degrees(np.arctan2(approach[0], -approach[2])), 20.0)  # tips away from the base
+    q = np.array(ROBOTS["fetch"].ready)
+    assert fetch.ik(gripper.to_robot(far[1]), q, restarts=30, rng=0) is None  # beyond the top-down reach
+    assert fetch.ik(gripper.to_robot(tipped[1]), q, restarts=30, rng=0) is not None
+    # a closing axis that points at the base leaves nothing to tip about
+    along = Pose.from_rt(down @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), [0.2, 0.0, 0.02])
+    assert gripper.grasps(along, FETCH_BASE)[0].allclose(along)
+
+
 def test_fetch_ready_pose_puts_the_canonical_tcp_where_the_panda_starts(fetch):
     gripper = FetchGripper()
     panda_start = PandaKinematics(base_pose=ROBOT_BASE).fk(HOME_Q)

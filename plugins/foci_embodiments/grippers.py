@@ -86,3 +86,31 @@ class FetchGripper(Embodiment):
         rot = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
         depth = FETCH_FINGERTIP_PAST_GRIPPER_LINK - PANDA_FINGERTIP_PAST_TCP
         return Pose.from_rt(rot, [depth, 0.0, 0.0])
+
+    def grasps(self, canonical_tcp: Pose, base: Pose) -> list[Pose]:
+        """The grasp tipped by `grasp_tilt_deg` first, then as learned. Fetch's top-down reach
+        ends about 5 cm nearer than the Panda's (docs/simulation.md); tipping the fingertips
+        20 degrees away from the base moves it about 11 cm further out."""
+        tilt = np.deg2rad(self.config.grasp_tilt_deg)
+        if tilt == 0.0:
+            return [canonical_tcp]
+        return [tip_about_closing_axis(canonical_tcp, base, tilt), canonical_tcp]
+
+
+def tip_about_closing_axis(canonical_tcp: Pose, base: Pose, tilt: float) -> Pose:
+    """Each waypoint turned about its own closing axis (canonical y, through the TCP) so that
+    the approach axis (z) tips by up to `tilt` rad towards the horizontal direction from `base`
+    to the grasp's last waypoint. The angle scales with how far the tip direction (x) lies along
+    that direction: a closing axis that points at the base gets none."""
+    mats = canonical_tcp.matrix.reshape(-1, 4, 4)
+    away = mats[-1, :3, 3] - base.translation
+    away[2] = 0.0
+    if np.linalg.norm(away) < 1e-9:
+        return canonical_tcp
+    away /= np.linalg.norm(away)
+    out = mats.copy()
+    for i, m in enumerate(mats):
+        angle = tilt * float(m[:3, 0] @ away)  # turning about y moves z towards x
+        c, s = np.cos(angle), np.sin(angle)
+        out[i, :3, :3] = m[:3, :3] @ np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return Pose(out.reshape(canonical_tcp.matrix.shape))

@@ -241,6 +241,10 @@ class FociPolicy(PlanningPolicy):
                 candidates.append(tcp)
             # then the best mode from the other sides of a symmetric object
             candidates += episode.turned(subtask, candidates[0])
+            if subtask.kind == InteractionKind.GOI and subtask.gripper_event == "close":
+                # each as the gripper takes it (a Fetch hand may tip it to reach further)
+                base = simulator.robot_base_pose()
+                candidates = [g for c in candidates for g in executor.embodiment.grasps(c, base)]
             outcome, chosen = move_first_that_plans(
                 executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
                 correct=correct, compliant=ends_compliant(subtask), target=subtask.target,
