@@ -8,9 +8,9 @@ finished checkpoint is not trained again.
 
     python benchmarks/cross_embodiment.py run [--root runs/fetch] [--tasks stack-cube,...]
     python benchmarks/cross_embodiment.py table [--root runs/fetch]     # markdown, from the folders
-    python benchmarks/cross_embodiment.py table --ablation runs/fetch-main [--fetch Fetch]
+    python benchmarks/cross_embodiment.py table --ablation runs/fetch-main [--fetch Fetch ...]
         [--into docs/RESULTS.md --section TITLE]   # an ablation's base (Panda) against its Fetch variant
-    python benchmarks/cross_embodiment.py reach [--torsos 0.2,0]   # how far each robot reaches a top-down grasp
+    python benchmarks/cross_embodiment.py reach [--torsos 0.2,0] [--tilts 20,-20]   # where each robot reaches a top-down grasp
 
 The table is computed from the `results.jsonl` of the eval folders only: per robot the success
 rate as mean +- standard deviation over the evaluation's runs, the Fetch's rate as a fraction of
@@ -94,41 +94,55 @@ def _task_rows(folder: Path, task: str) -> list[dict]:
     return [r for r in _rows(folder) if r.get("task") == task]
 
 
-def folder_pairs(root: Path, tasks: list[str], ablation: bool, fetch_folder: str) -> dict[str, tuple[list, list]]:
-    """Per task the Panda's and the Fetch's episodes: from `ROOT/<task>/eval-panda|eval-fetch`,
-    or, for an ablation (`foci ablate ... --eval-variant 'Fetch: simulator.robot=fetch;
-    embodiment.type=fetch'`), from its base folder and its Fetch variant's folder."""
+def folder_pairs(root: Path, tasks: list[str], ablation: bool,
+                 fetch_folders: list[str]) -> dict[str, tuple[list, dict[str, list]]]:
+    """Per task the Panda's episodes and, per Fetch variant, the Fetch's: from
+    `ROOT/<task>/eval-panda|eval-fetch`, or, for an ablation (`foci ablate ... --eval-variant
+    'Fetch: simulator.robot=fetch; embodiment.type=fetch'`), from its base folder and each Fetch
+    variant's folder."""
     if ablation:
-        return {t: (_task_rows(root / "base", t), _task_rows(root / fetch_folder, t)) for t in tasks}
-    return {t: (_rows(root / t / "eval-panda"), _rows(root / t / "eval-fetch")) for t in tasks}
+        return {t: (_task_rows(root / "base", t), {f: _task_rows(root / f, t) for f in fetch_folders})
+                for t in tasks}
+    return {t: (_rows(root / t / "eval-panda"), {"Fetch": _rows(root / t / "eval-fetch")}) for t in tasks}
 
 
-def table(pairs: dict[str, tuple[list, list]]) -> str:
-    lines = ["| task | episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
-             "of them out of the Fetch's reach | Panda failures |",
-             "|---|---|---|---|---|---|---|---|"]
-    for task, (panda, fetch) in pairs.items():
-        if not panda or not fetch:
-            lines.append(f"| {task} | (not evaluated yet) | | | | | | |")
-            continue
-        seeds_p, seeds_f = sorted(r["seed"] for r in panda), sorted(r["seed"] for r in fetch)
-        common = sorted(set(seeds_p) & set(seeds_f))
-        panda = [r for r in panda if r["seed"] in common]
-        fetch = [r for r in fetch if r["seed"] in common]
-        (pm, ps), (fm, fs) = _rate(panda), _rate(fetch)
-        ratio = f"{100.0 * fm / pm:.0f} %" if pm > 0 else "-"
-        runs = len({r["run"] for r in fetch})
-        # a pose no IK solution reaches (the planner's no_ik): beyond the arm's reach from its base
-        unreachable = sum(1 for r in fetch if not r["success"] and "no_ik" in r.get("reason", ""))
-        lines.append(f"| {task} | {len(common) // max(runs, 1)} x {runs} | {pm:.1f} ± {ps:.1f} | "
-                     f"{fm:.1f} ± {fs:.1f} | {ratio} | {_failures(fetch)} | {unreachable} | {_failures(panda)} |")
+def table(pairs: dict[str, tuple[list, dict[str, list]]]) -> str:
+    """One row per task and Fetch variant, on the seeds both robots played."""
+    variants = sorted({v for _, fetches in pairs.values() for v in fetches}, key=lambda v: (len(v), v))
+    several = len(variants) > 1
+    head = "| task | " + ("Fetch variant | " if several else "")
+    lines = [head + "episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
+             "of them out of the Fetch's reach | of them a joint at its limit | Panda failures |",
+             "|---|" + ("---|" if several else "") + "---|---|---|---|---|---|---|---|"]
+    for task, (panda_all, fetches) in pairs.items():
+        for variant in variants:
+            fetch = fetches.get(variant, [])
+            cell = f"| {task} | " + (f"{variant} | " if several else "")
+            if not panda_all or not fetch:
+                lines.append(cell + "(not evaluated yet) | | | | | | | |")
+                continue
+            common = sorted({r["seed"] for r in panda_all} & {r["seed"] for r in fetch})
+            panda = [r for r in panda_all if r["seed"] in common]
+            fetch = [r for r in fetch if r["seed"] in common]
+            (pm, ps), (fm, fs) = _rate(panda), _rate(fetch)
+            ratio = f"{100.0 * fm / pm:.0f} %" if pm > 0 else "-"
+            runs = len({r["run"] for r in fetch})
+            # a pose no IK solution reaches (the planner's no_ik): beyond the arm's reach from its base
+            unreachable = sum(1 for r in fetch if not r["success"] and "no_ik" in r.get("reason", ""))
+            # the planner names a joint at its limit where a tracked path left the workspace
+            at_limit = sum(1 for r in fetch if not r["success"] and "at its limit" in r.get("reason", ""))
+            lines.append(cell + f"{len(common) // max(runs, 1)} x {runs} | {pm:.1f} ± {ps:.1f} | "
+                         f"{fm:.1f} ± {fs:.1f} | {ratio} | {_failures(fetch)} | {unreachable} | "
+                         f"{at_limit} | {_failures(panda)} |")
     return "\n".join(lines)
 
 
-def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=()) -> str:
-    """Per robot, as placed by the simulator: the furthest table x (m) at which a top-down
-    canonical TCP (the skills' grasps) at each height has an IK solution, found by bisection.
-    `torsos`: more Fetch rows, its torso held at each of these heights (m) instead of its own."""
+def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=(), tilts=()) -> str:
+    """Per robot, as placed by the simulator: the nearest and the furthest table x (m) at which a
+    top-down canonical TCP (the skills' grasps) at each height has an IK solution, the ends of the
+    stretch along x that holds the first x reached. `torsos`: more Fetch rows, its torso held at each of these
+    heights (m) instead of its own; `tilts`: more Fetch rows, the grasp tipped about its closing
+    axis by each of these angles (degrees, `embodiment.grasp_tilt_deg`)."""
     import dataclasses
 
     import numpy as np
@@ -139,30 +153,46 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=()) -> str:
     from foci_planning.kinematics import RobotKinematics
     from foci_planning.robots import robot_description
 
-    down = np.diag([1.0, -1.0, -1.0])
+    down = np.diag([1.0, -1.0, -1.0])  # canonical x along the table's x: tipping moves the reach in x
     lines = ["| robot | " + " | ".join(f"z = {z:.3f}, y = {y:.1f}" for z in heights for y in ys) + " |",
              "|---|" + "---|" * (len(heights) * len(ys))]
     bases = {"panda": (-0.615, 0.0, 0.0), "fetch": ROBOTS["fetch"].base_position}  # panda: ManiSkill's
-    rows = [("panda", "panda", None), ("fetch", "fetch", None)]
-    rows += [(f"fetch, torso at {t:g} m", "fetch", t) for t in torsos]
-    for label, name, torso in rows:
+    rows = [("panda", "panda", None, 0.0), ("fetch", "fetch", None, 0.0)]
+    rows += [(f"fetch, torso at {t:g} m", "fetch", t, 0.0) for t in torsos]
+    rows += [(f"fetch, grasp tipped {a:g} deg", "fetch", None, a) for a in tilts]
+    for label, name, torso, tilt in rows:
         description = robot_description(name)
         if torso is not None:
             held = {**dict(description.joint_positions), "torso_lift_joint": torso}
             description = dataclasses.replace(description, joint_positions=tuple(sorted(held.items())))
-        kin = RobotKinematics(description, Pose.from_rt(None, bases[name]))
-        gripper = get_registry().build("embodiment", name, {})
+        base = Pose.from_rt(None, bases[name])
+        kin = RobotKinematics(description, base)
+        gripper = get_registry().build("embodiment", name, {"grasp_tilt_deg": tilt} if tilt else {})
         seed = np.array(ROBOTS[name].ready) if ROBOTS[name].ready else 0.5 * (kin.lower + kin.upper)
+
+        def reaches(x, y, z) -> bool:
+            grasp = gripper.grasps(Pose.from_rt(down, [x, y, z]), base)[0]
+            return kin.ik(gripper.to_robot(grasp), seed, restarts=30, rng=0) is not None
+
         cells = []
         for z in heights:
             for y in ys:
-                lo, hi = -0.2, 0.6
-                for _ in range(12):
-                    mid = 0.5 * (lo + hi)
-                    goal = gripper.to_robot(Pose.from_rt(down, [mid, y, z]))
-                    ok = kin.ik(goal, seed, restarts=30, rng=0) is not None
-                    lo, hi = (mid, hi) if ok else (lo, mid)
-                cells.append(f"{lo:.3f}")
+                inside = next((x for x in np.arange(-0.3, 0.31, 0.05) if reaches(x, y, z)), None)
+                if inside is None:
+                    cells.append("-")
+                    continue
+                ends = []
+                for step in (-0.01, 0.01):  # out from a reached x in 1 cm steps, then bisect the last
+                    lo = inside
+                    while abs(lo + step) < 1.0 and reaches(lo + step, y, z):
+                        lo += step
+                    hi = lo + step
+                    for _ in range(6):
+                        mid = 0.5 * (lo + hi)
+                        lo, hi = (mid, hi) if reaches(mid, y, z) else (lo, mid)
+                    ends.append(lo)
+                near = f"{ends[0]:.3f}" if ends[0] > -0.995 else "< -0.99"  # past the scan's end
+                cells.append(f"{near} .. {ends[1]:.3f}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -174,7 +204,9 @@ def main() -> None:
     parser.add_argument("--tasks", default=",".join(TASKS), help="comma-separated")
     parser.add_argument("--ablation", type=Path, help="table: an ablation folder instead of --root's layout")
     parser.add_argument("--torsos", default="", help="reach: also the Fetch with its torso at these heights (m), comma-separated")
-    parser.add_argument("--fetch", default="Fetch", help="table: the ablation's Fetch variant folder")
+    parser.add_argument("--tilts", default="", help="reach: also the Fetch with its grasps tipped by these angles (degrees), comma-separated")
+    parser.add_argument("--fetch", action="append", help="table: an ablation's Fetch variant folder "
+                        "(repeatable; default Fetch)")
     add_section_options(parser, "the table (mode table)")
     args = parser.parse_args()
     into_page = section_wanted(parser, args)
@@ -182,10 +214,11 @@ def main() -> None:
     if args.mode == "run":
         run(args.root, tasks)
     elif args.mode == "reach":
-        print(reach(torsos=[float(t) for t in args.torsos.split(",") if t]))
+        print(reach(torsos=[float(t) for t in args.torsos.split(",") if t],
+                    tilts=[float(t) for t in args.tilts.split(",") if t]))
     else:
         root = args.ablation or args.root
-        text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch))
+        text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch or ["Fetch"]))
         print(text)
         if into_page:
             write_script_section(args.into, args.section, sys.argv, text)
