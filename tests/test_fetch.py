@@ -90,6 +90,10 @@ def test_a_tipped_grasp_reaches_where_the_learned_one_does_not(fetch):
     q = np.array(ROBOTS["fetch"].ready)
     assert fetch.ik(gripper.to_robot(far[1]), q, restarts=30, rng=0) is None  # beyond the top-down reach
     assert fetch.ik(gripper.to_robot(tipped[1]), q, restarts=30, rng=0) is not None
+    # a tool that will pull something towards the base is taken as learned: tipped away, the
+    # stretch the arm reaches would end further from the base
+    assert gripper.grasps(far, FETCH_BASE, pushed=np.array([-1.0, 0.0, 0.0])) == [far]
+    assert len(gripper.grasps(far, FETCH_BASE, pushed=np.array([1.0, 0.0, 0.0]))) == 2  # a poke
     # a closing axis that points at the base leaves nothing to tip about
     along = Pose.from_rt(down @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), [0.2, 0.0, 0.02])
     assert gripper.grasps(along, FETCH_BASE)[0].allclose(along)

@@ -243,8 +243,8 @@ class FociPolicy(PlanningPolicy):
             candidates += episode.turned(subtask, candidates[0])
             if subtask.kind == InteractionKind.GOI and subtask.gripper_event == "close":
                 # each as the gripper takes it (a Fetch hand may tip it to reach further)
-                base = simulator.robot_base_pose()
-                candidates = [g for c in candidates for g in executor.embodiment.grasps(c, base)]
+                base, pushed = simulator.robot_base_pose(), self._pushed_next(episode, index)
+                candidates = [g for c in candidates for g in executor.embodiment.grasps(c, base, pushed)]
             outcome, chosen = move_first_that_plans(
                 executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
                 correct=correct, compliant=ends_compliant(subtask), target=subtask.target,
@@ -301,6 +301,14 @@ class FociPolicy(PlanningPolicy):
         direction[2] = 0.0
         norm = float(np.linalg.norm(direction))
         return direction / norm if norm > 1e-9 else None
+
+    def _pushed_next(self, episode: EpisodeState, index: int) -> np.ndarray | None:
+        """Where the object grasped in subtask `index` will push something (world direction,
+        from the demonstrated push), if the next subtask is such a push."""
+        subtasks = episode.task.subtasks
+        if index + 1 >= len(subtasks) or not subtasks[index + 1].moves:
+            return None
+        return self._push_direction(episode, index + 1, subtasks[index + 1])
 
     @staticmethod
     def _goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
