@@ -79,7 +79,8 @@ def test_fetch_gripper_maps_the_canonical_tcp_to_its_own_tool_frame(fetch):
 def test_a_tipped_grasp_reaches_where_the_learned_one_does_not(fetch):
     down = np.diag([1.0, -1.0, -1.0])  # top-down, closing across the table (world -y)
     far = Pose(np.stack([Pose.from_rt(down, [0.2, 0.0, z]).matrix for z in (0.08, 0.02)]))
-    assert FetchGripper().grasps(far, FETCH_BASE) == [far]  # no tilt: as learned
+    learned_only = get_registry().build("embodiment", "fetch", {"grasp_tilt_deg": 0})
+    assert learned_only.grasps(far, FETCH_BASE) == [far]  # no tilt: as learned
     gripper = get_registry().build("embodiment", "fetch", {"grasp_tilt_deg": 20})
     tipped, learned = gripper.grasps(far, FETCH_BASE)
     assert learned is far

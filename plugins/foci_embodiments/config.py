@@ -25,8 +25,9 @@ class FetchGripperConfig(EmbodimentConfig):
     """`fetch`: the Fetch robot's own gripper (run with `simulator.robot: fetch`)."""
 
     grasp_tilt_deg: float = Field(
-        0.0, ge=-60, le=60,
+        20.0, ge=-60, le=60,
         description="take each grasp turned about the gripper's closing axis by up to this much, "
                     "degrees, its fingertips tipped away from the robot's base (towards it where "
                     "negative): the arm reaches further over the table; the grasp as learned is "
-                    "tried after it. 0: every grasp as learned")
+                    "tried after it, and taken alone for a tool that will pull something towards "
+                    "the robot. 0: every grasp as learned")
