@@ -304,13 +304,13 @@ class Embodiment(Part):
         """Collision shapes of the fingers in the TCP frame (empty: the robot model's own)."""
         return []
 
-    def grasps(self, canonical_tcp: Pose, base: Pose, pushed: np.ndarray | None = None) -> list[Pose]:
+    def grasps(self, canonical_tcp: Pose, base: Pose) -> list[Pose]:
         """The ways this gripper takes a learned grasp (`canonical_tcp`: its waypoints, world
-        frame), most preferred first, for a robot whose base stands at `base`; `pushed`: the
-        world direction the held object will push something in, where it will. A parallel
+        frame), most preferred first, for a robot whose base stands at `base`. A parallel
         gripper holds an object between the same two faces however it is turned about its
         closing axis, so an arm that reaches less far may take the grasp tipped; the held
-        object's offset is then read from where the hand ended up. Default: as learned."""
+        object's offset is then read from where the hand ended up. The policy tries first
+        those from which it can follow the held object's next moves. Default: as learned."""
         return [canonical_tcp]
 
     def gripper_cloud(self, count: int, seed: int = 0) -> np.ndarray:

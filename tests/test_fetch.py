@@ -82,7 +82,7 @@ def test_a_tipped_grasp_reaches_where_the_learned_one_does_not(fetch):
     learned_only = get_registry().build("embodiment", "fetch", {"grasp_tilt_deg": 0})
     assert learned_only.grasps(far, FETCH_BASE) == [far]  # no tilt: as learned
     gripper = get_registry().build("embodiment", "fetch", {"grasp_tilt_deg": 20})
-    tipped, learned = gripper.grasps(far, FETCH_BASE)
+    tipped, half, learned = gripper.grasps(far, FETCH_BASE)
     assert learned is far
     assert np.allclose(tipped.translation, far.translation)  # same grasp point, same faces held
     assert np.allclose(tipped.rotation[:, :, 1], far.rotation[:, :, 1])  # closing axis kept
@@ -91,10 +91,8 @@ def test_a_tipped_grasp_reaches_where_the_learned_one_does_not(fetch):
     q = np.array(ROBOTS["fetch"].ready)
     assert fetch.ik(gripper.to_robot(far[1]), q, restarts=30, rng=0) is None  # beyond the top-down reach
     assert fetch.ik(gripper.to_robot(tipped[1]), q, restarts=30, rng=0) is not None
-    # a tool that will pull something towards the base is taken as learned: tipped away, the
-    # stretch the arm reaches would end further from the base
-    assert gripper.grasps(far, FETCH_BASE, pushed=np.array([-1.0, 0.0, 0.0])) == [far]
-    assert len(gripper.grasps(far, FETCH_BASE, pushed=np.array([1.0, 0.0, 0.0]))) == 2  # a poke
+    approach = half.rotation[-1][:, 2]
+    assert np.isclose(np.degrees(np.arctan2(approach[0], -approach[2])), 10.0)
     # a closing axis that points at the base leaves nothing to tip about
     along = Pose.from_rt(down @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), [0.2, 0.0, 0.02])
     assert gripper.grasps(along, FETCH_BASE)[0].allclose(along)

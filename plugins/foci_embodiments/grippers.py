@@ -87,19 +87,16 @@ class FetchGripper(Embodiment):
         depth = FETCH_FINGERTIP_PAST_GRIPPER_LINK - PANDA_FINGERTIP_PAST_TCP
         return Pose.from_rt(rot, [depth, 0.0, 0.0])
 
-    def grasps(self, canonical_tcp: Pose, base: Pose, pushed: np.ndarray | None = None) -> list[Pose]:
-        """The grasp tipped by `grasp_tilt_deg` first, then as learned. Fetch's top-down reach
-        ends about 5 cm nearer than the Panda's (docs/simulation.md); tipping the fingertips
-        20 degrees away from the base moves its stretch about 11 cm further out, and its near
-        end as far: a held tool that will pull something towards the robot is taken as learned."""
+    def grasps(self, canonical_tcp: Pose, base: Pose) -> list[Pose]:
+        """The grasp tipped by `grasp_tilt_deg`, by half that, then as learned. Fetch's
+        top-down reach ends about 5 cm nearer than the Panda's (docs/simulation.md); tipping the
+        fingertips 20 degrees away from the base moves the stretch it reaches about 11 cm further
+        out, its near end too: a tool that pulls something back towards the robot may need less."""
         tilt = np.deg2rad(self.config.grasp_tilt_deg)
         if tilt == 0.0:
             return [canonical_tcp]
-        if pushed is not None:
-            away = canonical_tcp.matrix.reshape(-1, 4, 4)[-1, :3, 3] - base.translation
-            if float(np.dot(pushed[:2], away[:2])) * tilt < 0.0:  # pushed the way the tip shortens
-                return [canonical_tcp]
-        return [tip_about_closing_axis(canonical_tcp, base, tilt), canonical_tcp]
+        return [tip_about_closing_axis(canonical_tcp, base, tilt),
+                tip_about_closing_axis(canonical_tcp, base, 0.5 * tilt), canonical_tcp]
 
 
 def tip_about_closing_axis(canonical_tcp: Pose, base: Pose, tilt: float) -> Pose:

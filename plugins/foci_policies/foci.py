@@ -186,28 +186,16 @@ class FociPolicy(PlanningPolicy):
             for name in (subtask.target, subtask.source):
                 if name != GRIPPER and name not in clouds and not see(name):
                     return episode.result(False, EpisodeFailure.POSE_ESTIMATE, f"'{name}' not visible to the camera")
-            predictor = self.predictors.get(subtask.kind.value)
-            if predictor is None:
-                raise FociError(f"the checkpoint has no {subtask.kind.value} model for task '{task.name}'")
-            target_pose, target_cloud = episode.estimates[subtask.target], clouds[subtask.target]
-            if subtask.moves and subtask.contact_frame == "goal":  # learned in the goal frame's axes
-                frame = self._goal_frame(episode, subtask)
-                seen = None if frame is None else builder.object_cloud(
-                    observation, subtask.target, episode.mesh(subtask.target), relation_axes(task, index, frame=frame))
-                if seen is None:
-                    return episode.result(False, EpisodeFailure.POSE_ESTIMATE,
-                                          f"subtask {index}: the goal '{subtask.goal}' or '{subtask.target}' not seen")
-                target_cloud, target_pose = seen
             if subtask.kind == InteractionKind.GOI:
-                source_cloud, source_pose = builder.gripper, executor.canonical_tcp()
+                source_pose = executor.canonical_tcp()
             else:
-                source_cloud = clouds[subtask.source]
                 if episode.grasp_offset is None:  # held without a grasp seen: as estimated now
                     episode.grasp_offset = episode.estimates[subtask.source].inv() @ executor.canonical_tcp()
                 source_pose = executor.canonical_tcp() @ episode.grasp_offset.inv()
-            trajectories = predictor.predict(source_cloud, target_cloud, subtask.instruction,
-                                             samples=self.config.samples,
-                                             source_in_target=target_pose.inv() @ source_pose, seed=seed)
+            predicted = self._predict(episode, builder, observation, clouds, index, source_pose)
+            if isinstance(predicted, str):
+                return episode.result(False, EpisodeFailure.POSE_ESTIMATE, predicted)
+            trajectories, target_pose = predicted
             scene = episode.scene(index, subtask)
             if subtask.moves and executor.table is not None:  # a pushing tool runs just above the table
                 scene = dataclasses.replace(scene, allowed_contacts=scene.allowed_contacts
@@ -242,9 +230,13 @@ class FociPolicy(PlanningPolicy):
             # then the best mode from the other sides of a symmetric object
             candidates += episode.turned(subtask, candidates[0])
             if subtask.kind == InteractionKind.GOI and subtask.gripper_event == "close":
-                # each as the gripper takes it (a Fetch hand may tip it to reach further)
-                base, pushed = simulator.robot_base_pose(), self._pushed_next(episode, index)
-                candidates = [g for c in candidates for g in executor.embodiment.grasps(c, base, pushed)]
+                # each as the gripper takes it (a Fetch hand may tip it to reach further), those
+                # from which the held object's next moves can be followed first
+                base = simulator.robot_base_pose()
+                ways = [executor.embodiment.grasps(c, base) for c in candidates]
+                if any(len(w) > 1 for w in ways):
+                    ways = self._reachable_first(episode, builder, observation, clouds, index, ways)
+                candidates = [g for w in ways for g in w]
             outcome, chosen = move_first_that_plans(
                 executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
                 correct=correct, compliant=ends_compliant(subtask), target=subtask.target,
@@ -302,13 +294,67 @@ class FociPolicy(PlanningPolicy):
         norm = float(np.linalg.norm(direction))
         return direction / norm if norm > 1e-9 else None
 
-    def _pushed_next(self, episode: EpisodeState, index: int) -> np.ndarray | None:
-        """Where the object grasped in subtask `index` will push something (world direction,
-        from the demonstrated push), if the next subtask is such a push."""
-        subtasks = episode.task.subtasks
-        if index + 1 >= len(subtasks) or not subtasks[index + 1].moves:
-            return None
-        return self._push_direction(episode, index + 1, subtasks[index + 1])
+    def _predict(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
+                 index: int, source_pose: Pose) -> tuple[list[Pose], Pose] | str:
+        """Subtask `index`'s predicted relative trajectories (best mode first) and the target
+        pose they are relative to, for the source at `source_pose`; or why the target is not
+        seen."""
+        task = episode.task
+        subtask = task.subtasks[index]
+        predictor = self.predictors.get(subtask.kind.value)
+        if predictor is None:
+            raise FociError(f"the checkpoint has no {subtask.kind.value} model for task '{task.name}'")
+        target_pose, target_cloud = episode.estimates[subtask.target], clouds[subtask.target]
+        if subtask.moves and subtask.contact_frame == "goal":  # learned in the goal frame's axes
+            frame = self._goal_frame(episode, subtask)
+            seen = None if frame is None else builder.object_cloud(
+                observation, subtask.target, episode.mesh(subtask.target), relation_axes(task, index, frame=frame))
+            if seen is None:
+                return f"subtask {index}: the goal '{subtask.goal}' or '{subtask.target}' not seen"
+            target_cloud, target_pose = seen
+        source_cloud = builder.gripper if subtask.kind == InteractionKind.GOI else clouds[subtask.source]
+        trajectories = predictor.predict(source_cloud, target_cloud, subtask.instruction,
+                                         samples=self.config.samples,
+                                         source_in_target=target_pose.inv() @ source_pose, seed=episode.seed)
+        return trajectories, target_pose
+
+    def _reachable_first(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
+                         index: int, ways: list[list[Pose]]) -> list[list[Pose]]:
+        """Each candidate's ways to take the grasp of subtask `index`, those from which the arm
+        can follow the held object's next segment (and its push) first, in their order
+        otherwise. The next segment is predicted now, from where the object lies: open loop,
+        the hand holds it there once grasped. A grasp whose next segment cannot be predicted,
+        or that is not followed by one of the held object, keeps the gripper's order."""
+        task, executor = episode.task, episode.executor
+        name = task.subtasks[index].target
+        following = task.subtasks[index + 1] if index + 1 < len(task.subtasks) else None
+        if following is None or following.kind == InteractionKind.GOI or following.source != name \
+                or name not in episode.estimates or following.target not in clouds:
+            return ways
+        obj = episode.estimates[name]
+        predicted = self._predict(episode, builder, observation, clouds, index + 1, obj)
+        if isinstance(predicted, str):
+            return ways
+        trajectories, target_pose = predicted
+        path = target_pose @ trajectories[0]  # the held object's poses, best mode
+        path = Pose(path.matrix.reshape(-1, 4, 4))
+        goal = self.push_goals.get(task.name, {}).get(index + 1) if following.moves else None
+        frame = self._goal_frame(episode, following) if goal is not None else None
+        if frame is not None and following.moves in episode.estimates:
+            moved = episode.estimates[following.moves]
+            pushed = push_path(moved, frame, goal)
+            if len(pushed):  # the held object keeps its offset to the pushed one
+                path = Pose(np.concatenate([path.matrix, (pushed @ (moved.inv() @ path[len(path) - 1])).matrix]))
+
+        def followed(grasp: Pose) -> bool:
+            offset = obj.inv() @ grasp[len(grasp) - 1] if len(grasp.shape) else obj.inv() @ grasp
+            robot = executor.embodiment.to_robot(path @ offset)
+            q = executor.planner.inverse_kinematics(robot[0], executor.sim.qpos())
+            if q is None:
+                return False
+            return executor.planner.track(q, Pose(robot.matrix[1:]), None, gripper_closed=True).success
+
+        return [sorted(w, key=lambda g: not followed(g)) if len(w) > 1 else w for w in ways]
 
     @staticmethod
     def _goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
