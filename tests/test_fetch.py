@@ -82,7 +82,7 @@ def test_a_tipped_grasp_reaches_where_the_learned_one_does_not(fetch):
     learned_only = get_registry().build("embodiment", "fetch", {"grasp_tilt_deg": 0})
     assert learned_only.grasps(far, FETCH_BASE) == [far]  # no tilt: as learned
     gripper = get_registry().build("embodiment", "fetch", {"grasp_tilt_deg": 20})
-    tipped, half, learned = gripper.grasps(far, FETCH_BASE)
+    tipped, half, learned, back_half, back = gripper.grasps(far, FETCH_BASE)
     assert learned is far
     assert np.allclose(tipped.translation, far.translation)  # same grasp point, same faces held
     assert np.allclose(tipped.rotation[:, :, 1], far.rotation[:, :, 1])  # closing axis kept
@@ -91,8 +91,9 @@ def test_a_tipped_grasp_reaches_where_the_learned_one_does_not(fetch):
     q = np.array(ROBOTS["fetch"].ready)
     assert fetch.ik(gripper.to_robot(far[1]), q, restarts=30, rng=0) is None  # beyond the top-down reach
     assert fetch.ik(gripper.to_robot(tipped[1]), q, restarts=30, rng=0) is not None
-    approach = half.rotation[-1][:, 2]
-    assert np.isclose(np.degrees(np.arctan2(approach[0], -approach[2])), 10.0)
+    for way, degrees in ((half, 10.0), (back_half, -10.0), (back, -20.0)):
+        approach = way.rotation[-1][:, 2]
+        assert np.isclose(np.degrees(np.arctan2(approach[0], -approach[2])), degrees)
     # a closing axis that points at the base leaves nothing to tip about
     along = Pose.from_rt(down @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), [0.2, 0.0, 0.02])
     assert gripper.grasps(along, FETCH_BASE)[0].allclose(along)

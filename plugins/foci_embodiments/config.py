@@ -28,6 +28,7 @@ class FetchGripperConfig(EmbodimentConfig):
         20.0, ge=-60, le=60,
         description="take each grasp turned about the gripper's closing axis by up to this much, "
                     "degrees, its fingertips tipped away from the robot's base (towards it where "
-                    "negative): the arm reaches further over the table; half that tip and the "
-                    "grasp as learned are the alternatives, and the policy takes first the one "
-                    "from which it can follow the held object's next moves. 0: every grasp as learned")
+                    "negative): the arm reaches further over the table; half that tip, the grasp "
+                    "as learned and the same tips towards the base are the alternatives, and the "
+                    "policy takes first those from which it can follow the held object's next "
+                    "moves. 0: every grasp as learned")

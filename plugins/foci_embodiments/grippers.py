@@ -88,15 +88,18 @@ class FetchGripper(Embodiment):
         return Pose.from_rt(rot, [depth, 0.0, 0.0])
 
     def grasps(self, canonical_tcp: Pose, base: Pose) -> list[Pose]:
-        """The grasp tipped by `grasp_tilt_deg`, by half that, then as learned. Fetch's
-        top-down reach ends about 5 cm nearer than the Panda's (docs/simulation.md); tipping the
-        fingertips 20 degrees away from the base moves the stretch it reaches about 11 cm further
-        out, its near end too: a tool that pulls something back towards the robot may need less."""
+        """The grasp tipped away from the base by `grasp_tilt_deg`, by half that, as learned,
+        then tipped towards the base by half and by the whole. Fetch's top-down reach ends about
+        5 cm nearer than the Panda's (docs/simulation.md); tipping the fingertips 20 degrees away
+        from the base moves the stretch it reaches about 11 cm further out, its near end too, so
+        a tool that reaches out and pulls something back to the robot may need another tip."""
         tilt = np.deg2rad(self.config.grasp_tilt_deg)
         if tilt == 0.0:
             return [canonical_tcp]
         return [tip_about_closing_axis(canonical_tcp, base, tilt),
-                tip_about_closing_axis(canonical_tcp, base, 0.5 * tilt), canonical_tcp]
+                tip_about_closing_axis(canonical_tcp, base, 0.5 * tilt), canonical_tcp,
+                tip_about_closing_axis(canonical_tcp, base, -0.5 * tilt),
+                tip_about_closing_axis(canonical_tcp, base, -tilt)]
 
 
 def tip_about_closing_axis(canonical_tcp: Pose, base: Pose, tilt: float) -> Pose:

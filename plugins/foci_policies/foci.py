@@ -216,17 +216,7 @@ class FociPolicy(PlanningPolicy):
                     return rest @ offset.inv() @ episode.grasp_offset
             candidates = []
             for rel in trajectories:  # best mode first; the next if it cannot be planned whole
-                tcp = target_pose @ rel
-                if subtask.kind != InteractionKind.GOI:
-                    tcp = tcp @ episode.grasp_offset
-                if self.config.approach_standoff > 0 and not carried(task, subtask):
-                    # a held drawer or lever cannot be backed off from its goal: it moves along its
-                    # joint only, so the static goal is gone to in a straight line
-                    tcp = Pose(tcp.matrix[-1:])
-                elif self.config.approach_standoff > 0:
-                    tcp = standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff,
-                                             self._push_direction(episode, index, subtask))
-                candidates.append(tcp)
+                candidates.append(self._waypoints(episode, index, target_pose @ rel, episode.grasp_offset))
             # then the best mode from the other sides of a symmetric object
             candidates += episode.turned(subtask, candidates[0])
             if subtask.kind == InteractionKind.GOI and subtask.gripper_event == "close":
@@ -234,9 +224,9 @@ class FociPolicy(PlanningPolicy):
                 # from which the held object's next moves can be followed first
                 base = simulator.robot_base_pose()
                 ways = [executor.embodiment.grasps(c, base) for c in candidates]
-                if any(len(w) > 1 for w in ways):
-                    ways = self._reachable_first(episode, builder, observation, clouds, index, ways)
                 candidates = [g for w in ways for g in w]
+                if any(len(w) > 1 for w in ways):
+                    candidates = self._reachable_first(episode, builder, observation, clouds, index, ways)
             outcome, chosen = move_first_that_plans(
                 executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
                 correct=correct, compliant=ends_compliant(subtask), target=subtask.target,
@@ -294,6 +284,20 @@ class FociPolicy(PlanningPolicy):
         norm = float(np.linalg.norm(direction))
         return direction / norm if norm > 1e-9 else None
 
+    def _waypoints(self, episode: EpisodeState, index: int, source_path: Pose, offset: Pose | None) -> Pose:
+        """Subtask `index`'s TCP waypoints for the source's predicted world poses: the hand
+        itself (a GOI) or the held object at `offset` (T_obj^-1 T_tcp)."""
+        subtask = episode.task.subtasks[index]
+        tcp = source_path if subtask.kind == InteractionKind.GOI else source_path @ offset
+        if self.config.approach_standoff > 0 and not carried(episode.task, subtask):
+            # a held drawer or lever cannot be backed off from its goal: it moves along its
+            # joint only, so the static goal is gone to in a straight line
+            return Pose(tcp.matrix[-1:])
+        if self.config.approach_standoff > 0:
+            return standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff,
+                                      self._push_direction(episode, index, subtask))
+        return tcp
+
     def _predict(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
                  index: int, source_pose: Pose) -> tuple[list[Pose], Pose] | str:
         """Subtask `index`'s predicted relative trajectories (best mode first) and the target
@@ -319,42 +323,48 @@ class FociPolicy(PlanningPolicy):
         return trajectories, target_pose
 
     def _reachable_first(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
-                         index: int, ways: list[list[Pose]]) -> list[list[Pose]]:
-        """Each candidate's ways to take the grasp of subtask `index`, those from which the arm
-        can follow the held object's next segment (and its push) first, in their order
-        otherwise. The next segment is predicted now, from where the object lies: open loop,
-        the hand holds it there once grasped. A grasp whose next segment cannot be predicted,
-        or that is not followed by one of the held object, keeps the gripper's order."""
+                         index: int, ways: list[list[Pose]]) -> list[Pose]:
+        """The grasp candidates of subtask `index` (each candidate's ways to take it, in turn),
+        those from which the arm can follow the held object's next segment (and its push) first,
+        each group in its order. The next segment is predicted now, from where the object lies:
+        open loop, the hand holds it there once grasped. Where it cannot be predicted, or the
+        next segment is not the held object's, the order is kept."""
         task, executor = episode.task, episode.executor
         name = task.subtasks[index].target
         following = task.subtasks[index + 1] if index + 1 < len(task.subtasks) else None
         if following is None or following.kind == InteractionKind.GOI or following.source != name \
                 or name not in episode.estimates or following.target not in clouds:
-            return ways
+            return [g for w in ways for g in w]
         obj = episode.estimates[name]
         predicted = self._predict(episode, builder, observation, clouds, index + 1, obj)
         if isinstance(predicted, str):
-            return ways
+            return [g for w in ways for g in w]
         trajectories, target_pose = predicted
         path = target_pose @ trajectories[0]  # the held object's poses, best mode
         path = Pose(path.matrix.reshape(-1, 4, 4))
+        pushed = Pose.identity((0,))
         goal = self.push_goals.get(task.name, {}).get(index + 1) if following.moves else None
         frame = self._goal_frame(episode, following) if goal is not None else None
         if frame is not None and following.moves in episode.estimates:
             moved = episode.estimates[following.moves]
-            pushed = push_path(moved, frame, goal)
-            if len(pushed):  # the held object keeps its offset to the pushed one
-                path = Pose(np.concatenate([path.matrix, (pushed @ (moved.inv() @ path[len(path) - 1])).matrix]))
+            # the held object keeps its offset to the pushed one
+            pushed = push_path(moved, frame, goal) @ (moved.inv() @ path[len(path) - 1])
 
         def followed(grasp: Pose) -> bool:
-            offset = obj.inv() @ grasp[len(grasp) - 1] if len(grasp.shape) else obj.inv() @ grasp
-            robot = executor.embodiment.to_robot(path @ offset)
+            offset = obj.inv() @ Pose(grasp.matrix.reshape(-1, 4, 4)[-1])
+            tcp = self._waypoints(episode, index + 1, path, offset).matrix.reshape(-1, 4, 4)
+            if len(pushed):
+                tcp = np.concatenate([tcp, (pushed @ offset).matrix])
+            robot = executor.embodiment.to_robot(Pose(tcp))
             q = executor.planner.inverse_kinematics(robot[0], executor.sim.qpos())
             if q is None:
                 return False
             return executor.planner.track(q, Pose(robot.matrix[1:]), None, gripper_closed=True).success
 
-        return [sorted(w, key=lambda g: not followed(g)) if len(w) > 1 else w for w in ways]
+        marks = [[followed(g) for g in w] for w in ways]
+        episode.info.setdefault("grasps_followed", {})[str(index)] = marks
+        flat = [(m, g) for ms, w in zip(marks, ways) for m, g in zip(ms, w)]
+        return [g for m, g in flat if m] + [g for m, g in flat if not m]
 
     @staticmethod
     def _goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
