@@ -10,7 +10,8 @@ finished checkpoint is not trained again.
     python benchmarks/cross_embodiment.py table [--root runs/fetch]     # markdown, from the folders
     python benchmarks/cross_embodiment.py table --ablation runs/fetch-main [--fetch Fetch ...]
         [--into docs/RESULTS.md --section TITLE]   # an ablation's base (Panda) against its Fetch variant
-    python benchmarks/cross_embodiment.py reach [--torsos 0.2,0] [--tilts 20,-20]   # where each robot reaches a top-down grasp
+    python benchmarks/cross_embodiment.py reach [--torsos 0.2,0] [--tilts 20,-20]
+        [--into docs/RESULTS.md --section TITLE]   # where each robot reaches a top-down grasp
 
 The table is computed from the `results.jsonl` of the eval folders only: per robot the success
 rate as mean +- standard deviation over the evaluation's runs, the Fetch's rate as a fraction of
@@ -90,6 +91,17 @@ def _failures(rows: list[dict]) -> str:
     return ", ".join(f"{k}: {n}" for k, n in kinds.most_common()) or "none"
 
 
+def _unfollowable(rows: list[dict]) -> str:
+    """Failures in which, at some grasp, the policy's look-ahead found no way to take it from
+    which the held object's next segment could be followed (`grasps_followed`); '-' where no
+    episode has a look-ahead (grasps as learned)."""
+    looked = [r for r in rows if r.get("info", {}).get("grasps_followed")]
+    if not looked:
+        return "-"
+    return str(sum(1 for r in looked if not r["success"] and any(
+        not any(any(m) for m in marks) for marks in r["info"]["grasps_followed"].values())))
+
+
 def _task_rows(folder: Path, task: str) -> list[dict]:
     return [r for r in _rows(folder) if r.get("task") == task]
 
@@ -112,14 +124,15 @@ def table(pairs: dict[str, tuple[list, dict[str, list]]]) -> str:
     several = len(variants) > 1
     head = "| task | " + ("Fetch variant | " if several else "")
     lines = [head + "episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
-             "of them out of the Fetch's reach | of them a joint at its limit | Panda failures |",
-             "|---|" + ("---|" if several else "") + "---|---|---|---|---|---|---|---|"]
+             "of them out of the Fetch's reach | of them a joint at its limit | "
+             "of them with no grasp the look-ahead could follow | Panda failures |",
+             "|---|" + ("---|" if several else "") + "---|---|---|---|---|---|---|---|---|"]
     for task, (panda_all, fetches) in pairs.items():
         for variant in variants:
             fetch = fetches.get(variant, [])
             cell = f"| {task} | " + (f"{variant} | " if several else "")
             if not panda_all or not fetch:
-                lines.append(cell + "(not evaluated yet) | | | | | | | |")
+                lines.append(cell + "(not evaluated yet) | | | | | | | | |")
                 continue
             common = sorted({r["seed"] for r in panda_all} & {r["seed"] for r in fetch})
             panda = [r for r in panda_all if r["seed"] in common]
@@ -133,7 +146,7 @@ def table(pairs: dict[str, tuple[list, dict[str, list]]]) -> str:
             at_limit = sum(1 for r in fetch if not r["success"] and "at its limit" in r.get("reason", ""))
             lines.append(cell + f"{len(common) // max(runs, 1)} x {runs} | {pm:.1f} ± {ps:.1f} | "
                          f"{fm:.1f} ± {fs:.1f} | {ratio} | {_failures(fetch)} | {unreachable} | "
-                         f"{at_limit} | {_failures(panda)} |")
+                         f"{at_limit} | {_unfollowable(fetch)} | {_failures(panda)} |")
     return "\n".join(lines)
 
 
@@ -157,7 +170,7 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=(), tilts=()) -> str
     lines = ["| robot | " + " | ".join(f"z = {z:.3f}, y = {y:.1f}" for z in heights for y in ys) + " |",
              "|---|" + "---|" * (len(heights) * len(ys))]
     bases = {"panda": (-0.615, 0.0, 0.0), "fetch": ROBOTS["fetch"].base_position}  # panda: ManiSkill's
-    rows = [("panda", "panda", None, 0.0), ("fetch", "fetch", None, 0.0)]
+    rows = [("panda", "panda", None, 0.0), ("fetch, grasp as learned", "fetch", None, 0.0)]
     rows += [(f"fetch, torso at {t:g} m", "fetch", t, 0.0) for t in torsos]
     rows += [(f"fetch, grasp tipped {a:g} deg", "fetch", None, a) for a in tilts]
     for label, name, torso, tilt in rows:
@@ -167,7 +180,7 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=(), tilts=()) -> str
             description = dataclasses.replace(description, joint_positions=tuple(sorted(held.items())))
         base = Pose.from_rt(None, bases[name])
         kin = RobotKinematics(description, base)
-        gripper = get_registry().build("embodiment", name, {"grasp_tilt_deg": tilt} if tilt else {})
+        gripper = get_registry().build("embodiment", name, {"grasp_tilt_deg": tilt} if name == "fetch" else {})
         seed = np.array(ROBOTS[name].ready) if ROBOTS[name].ready else 0.5 * (kin.lower + kin.upper)
 
         def reaches(x, y, z) -> bool:
@@ -207,21 +220,22 @@ def main() -> None:
     parser.add_argument("--tilts", default="", help="reach: also the Fetch with its grasps tipped by these angles (degrees), comma-separated")
     parser.add_argument("--fetch", action="append", help="table: an ablation's Fetch variant folder "
                         "(repeatable; default Fetch)")
-    add_section_options(parser, "the table (mode table)")
+    add_section_options(parser, "the table (modes table and reach)")
     args = parser.parse_args()
     into_page = section_wanted(parser, args)
     tasks = [t for t in args.tasks.split(",") if t]
     if args.mode == "run":
         run(args.root, tasks)
-    elif args.mode == "reach":
-        print(reach(torsos=[float(t) for t in args.torsos.split(",") if t],
-                    tilts=[float(t) for t in args.tilts.split(",") if t]))
+        return
+    if args.mode == "reach":
+        text = reach(torsos=[float(t) for t in args.torsos.split(",") if t],
+                     tilts=[float(t) for t in args.tilts.split(",") if t])
     else:
         root = args.ablation or args.root
         text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch or ["Fetch"]))
-        print(text)
-        if into_page:
-            write_script_section(args.into, args.section, sys.argv, text)
+    print(text)
+    if into_page:
+        write_script_section(args.into, args.section, sys.argv, text)
 
 
 if __name__ == "__main__":
