@@ -93,3 +93,6 @@ def test_panda_trained_checkpoint_stacks_the_cube_with_the_fetch(fetch_simulator
     result = policy.run_episode(fetch_simulator, _task("stack-cube"), 10001)
     assert result.success, result.to_dict()
     assert fetch_simulator.robot_description().name == "fetch"
+    # before the grasp the policy looked ahead at the place, each of the Fetch's ways to take it
+    marks = result.info["grasps_followed"]["0"]
+    assert all(len(ways) == 5 for ways in marks) and any(any(ways) for ways in marks)
