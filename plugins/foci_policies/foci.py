@@ -226,7 +226,8 @@ class FociPolicy(PlanningPolicy):
                 ways = [executor.embodiment.grasps(c, base) for c in candidates]
                 candidates = [g for w in ways for g in w]
                 if any(len(w) > 1 for w in ways):
-                    candidates = self._reachable_first(episode, builder, observation, clouds, index, ways)
+                    candidates = self._reachable_first(episode, builder, observation, clouds, index, ways) \
+                        or candidates
             outcome, chosen = move_first_that_plans(
                 executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
                 correct=correct, compliant=ends_compliant(subtask), target=subtask.target,
@@ -323,22 +324,22 @@ class FociPolicy(PlanningPolicy):
         return trajectories, target_pose
 
     def _reachable_first(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
-                         index: int, ways: list[list[Pose]]) -> list[Pose]:
+                         index: int, ways: list[list[Pose]]) -> list[Pose] | None:
         """The grasp candidates of subtask `index` (each candidate's ways to take it, in turn),
         those from which the arm can follow the held object's next segment (and its push) first,
         each group in its order. The next segment is predicted now, from where the object lies:
-        open loop, the hand holds it there once grasped. Where it cannot be predicted, or the
-        next segment is not the held object's, the order is kept."""
+        open loop, the hand holds it there once grasped. None where it cannot be predicted, or
+        the next segment is not the held object's: the order stands."""
         task, executor = episode.task, episode.executor
         name = task.subtasks[index].target
         following = task.subtasks[index + 1] if index + 1 < len(task.subtasks) else None
         if following is None or following.kind == InteractionKind.GOI or following.source != name \
                 or name not in episode.estimates or following.target not in clouds:
-            return [g for w in ways for g in w]
+            return None
         obj = episode.estimates[name]
         predicted = self._predict(episode, builder, observation, clouds, index + 1, obj)
         if isinstance(predicted, str):
-            return [g for w in ways for g in w]
+            return None
         trajectories, target_pose = predicted
         path = target_pose @ trajectories[0]  # the held object's poses, best mode
         path = Pose(path.matrix.reshape(-1, 4, 4))
