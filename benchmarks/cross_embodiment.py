@@ -93,13 +93,13 @@ def _failures(rows: list[dict]) -> str:
 
 def _unfollowable(rows: list[dict]) -> str:
     """Failures in which, at some grasp, the policy's look-ahead found no way to take it from
-    which the held object's next segment could be followed (`grasps_followed`); '-' where no
-    episode has a look-ahead (grasps as learned)."""
+    which all of the held object's next moves could be followed (`grasps_followed`: 1, or True
+    in runs before partial pushes); '-' where no episode has a look-ahead (grasps as learned)."""
     looked = [r for r in rows if r.get("info", {}).get("grasps_followed")]
     if not looked:
         return "-"
     return str(sum(1 for r in looked if not r["success"] and any(
-        not any(any(m) for m in marks) for marks in r["info"]["grasps_followed"].values())))
+        not any(m == 1 for ways in marks for m in ways) for marks in r["info"]["grasps_followed"].values())))
 
 
 def _task_rows(folder: Path, task: str) -> list[dict]:

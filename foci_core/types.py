@@ -288,10 +288,14 @@ class PlanResult:
     failure: PlanFailure | None = None
     message: str = ""
     planning_time: float = 0.0
+    # a failed `track`: how many of its waypoints, from the first, the arm can follow in full
+    # before the failure (0 where the planner does not say); a caller may follow those alone
+    followed: int = 0
 
     @classmethod
-    def fail(cls, failure: PlanFailure, message: str = "", planning_time: float = 0.0) -> "PlanResult":
-        return cls(False, None, failure, message, planning_time)
+    def fail(cls, failure: PlanFailure, message: str = "", planning_time: float = 0.0,
+             followed: int = 0) -> "PlanResult":
+        return cls(False, None, failure, message, planning_time, followed)
 
 
 @dataclass

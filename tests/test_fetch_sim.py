@@ -95,4 +95,4 @@ def test_panda_trained_checkpoint_stacks_the_cube_with_the_fetch(fetch_simulator
     assert fetch_simulator.robot_description().name == "fetch"
     # before the grasp the policy looked ahead at the place, each of the Fetch's ways to take it
     marks = result.info["grasps_followed"]["0"]
-    assert all(len(ways) == 5 for ways in marks) and any(any(ways) for ways in marks)
+    assert all(len(ways) == 5 for ways in marks) and any(m == 1.0 for ways in marks for m in ways)

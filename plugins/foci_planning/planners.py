@@ -141,25 +141,31 @@ class _KinematicPlanner(MotionPlanner):
     def cartesian_samples(self, start_tcp: Pose, waypoints: Pose) -> Pose:
         """TCP poses from `start_tcp` through `waypoints`, interpolated in SE(3) (linear
         translation, slerp rotation) finely enough for the tracking step limits."""
+        return self._samples(start_tcp, waypoints)[0]
+
+    def _samples(self, start_tcp: Pose, waypoints: Pose) -> tuple[Pose, np.ndarray]:
+        """`cartesian_samples`, and the index of the sample at which each waypoint is reached."""
         c = self.config
         anchors = [start_tcp] + [waypoints[i] for i in range(len(waypoints))]
-        out = [start_tcp.matrix]
+        out, ends = [start_tcp.matrix], []
         for a, b in zip(anchors[:-1], anchors[1:]):
             dpos, dang = a.distance(b)
             n = int(max(1, np.ceil(float(dpos) / c.tracking_position_step),
                         np.ceil(float(dang) / c.tracking_rotation_step)))
             out.extend(a.interpolate(b, np.array(k / n)).matrix for k in range(1, n + 1))
-        return Pose(np.stack(out))
+            ends.append(len(out) - 1)
+        return Pose(np.stack(out)), np.asarray(ends)
 
-    def _track_joints(self, start: np.ndarray, waypoints: Pose) -> tuple[np.ndarray | None, PlanResult | None]:
-        """IK along the interpolated waypoints, each seeded by the previous solution."""
+    def _track_joints(self, start: np.ndarray, waypoints: Pose) -> tuple[np.ndarray | None, PlanResult | None, np.ndarray]:
+        """IK along the interpolated waypoints, each seeded by the previous solution. Also the
+        sample index at which each waypoint is reached (`_followed`)."""
         kin, c = self._kin(), self.config
         if waypoints.shape == ():
             waypoints = Pose(waypoints.matrix[None])
         if len(waypoints.shape) != 1 or len(waypoints) == 0:
             return None, PlanResult.fail(PlanFailure.INVALID_INPUT,
-                                         f"waypoints must be a 1-D batch of poses, got {waypoints.shape}")
-        poses = self.cartesian_samples(kin.fk(start), waypoints)
+                                         f"waypoints must be a 1-D batch of poses, got {waypoints.shape}"), np.zeros(0)
+        poses, ends = self._samples(kin.fk(start), waypoints)
         qs = [start]
         for k in range(1, len(poses)):
             q = kin.ik(poses[k], qs[-1], restarts=0, pos_tol=c.ik_position_tolerance,
@@ -173,15 +179,21 @@ class _KinematicPlanner(MotionPlanner):
                            rot_tol=c.ik_rotation_tolerance, rng=self.rng)
                 if q is None:
                     return None, PlanResult.fail(
-                        PlanFailure.NO_IK, f"tracking sample {k}/{len(poses) - 1} has no IK solution{why}")
+                        PlanFailure.NO_IK, f"tracking sample {k}/{len(poses) - 1} has no IK solution{why}",
+                        followed=_followed(ends, k)), ends
             jump = float(np.max(np.abs(q - qs[-1])))
             if jump > c.max_joint_jump:
                 return None, PlanResult.fail(
                     PlanFailure.TRACKING_DISCONTINUITY,
                     f"joint jump of {jump:.3f} rad at tracking sample {k}/{len(poses) - 1} "
-                    f"(limit max_joint_jump={c.max_joint_jump}){why}")
+                    f"(limit max_joint_jump={c.max_joint_jump}){why}", followed=_followed(ends, k)), ends
             qs.append(q)
-        return np.asarray(qs), None
+        return np.asarray(qs), None, ends
+
+
+def _followed(ends: np.ndarray, sample: int) -> int:
+    """How many waypoints are reached (their samples `ends`) before tracking sample `sample`."""
+    return int(np.count_nonzero(ends < sample))
 
 
 def _at_limits(kin, q: np.ndarray, within: float = 0.02) -> str:
@@ -234,7 +246,7 @@ class StraightPlanner(_KinematicPlanner):
         q0 = self._start(start)
         if isinstance(q0, str):
             return PlanResult.fail(PlanFailure.INVALID_INPUT, q0, time.perf_counter() - t0)
-        qs, failure = self._track_joints(q0, waypoints)
+        qs, failure, _ = self._track_joints(q0, waypoints)
         if failure is not None:
             failure.planning_time = time.perf_counter() - t0
             return failure
@@ -446,7 +458,7 @@ class FclRrtPlanner(_KinematicPlanner):
         if hits:
             return PlanResult.fail(PlanFailure.START_IN_COLLISION, f"start collides: {hits[0]}",
                                    time.perf_counter() - t0)
-        qs, failure = self._track_joints(q0, waypoints)
+        qs, failure, ends = self._track_joints(q0, waypoints)
         if failure is not None:
             failure.planning_time = time.perf_counter() - t0
             return failure
@@ -454,5 +466,5 @@ class FclRrtPlanner(_KinematicPlanner):
         if hit is not None:
             return PlanResult.fail(PlanFailure.PATH_IN_COLLISION,
                                    f"tracking sample {hit[0] + 1}/{len(qs) - 1} collides: {hit[1][0]}",
-                                   time.perf_counter() - t0)
+                                   time.perf_counter() - t0, followed=_followed(ends, hit[0] + 1))
         return self._finish(qs, checker, gripper_closed, t0, tracking=True)

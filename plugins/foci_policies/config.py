@@ -46,6 +46,9 @@ class ExecutionSettings(PolicyConfig):
                                                    "whose path collides or has no IK is tried again turned by "
                                                    "the object's symmetries about the vertical (a cube's quarter "
                                                    "turns), before anything moves")
+    partial_push: bool = Field(True, description="a push whose far end the arm cannot follow (its reach ends "
+                                                 "first) is carried as far as it can be, and the task's check "
+                                                 "decides; false: such a push fails before the arm moves")
     settle_steps: int = Field(10, ge=0, description="steps to hold still at the end of an episode")
     pose_error_translation: float = Field(0.02, gt=0, description="estimate off from gt beyond this (m): pose failure")
     pose_error_rotation_deg: float = Field(10.0, gt=0, description="... or beyond this (deg)")

@@ -41,6 +41,7 @@ class StepOutcome:
     reason: str = ""
     plan_seconds: float = 0.0
     moved: bool = False  # whether the arm moved before a failure (then no retry from the start)
+    followed: int | None = None  # a track cut short (`partial`): how many of its waypoints were followed
     details: dict = field(default_factory=dict)  # what the compliant tracker met, for the record
 
 
@@ -290,19 +291,27 @@ class Executor:
                 return Pose(np.concatenate([entry[None], mats]))
         return canonical_tcp
 
-    def track(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
-        """Follow the TCP waypoints from where the arm is (Cartesian, no free-space plan)."""
+    def track(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool, partial: bool = False) -> StepOutcome:
+        """Follow the TCP waypoints from where the arm is (Cartesian, no free-space plan).
+        `partial`: where the whole cannot be followed, follow the waypoints up to the failure
+        that the planner reports (`PlanResult.followed`), and say how many (`followed`)."""
         robot_tcp = self.embodiment.to_robot(canonical_tcp)
-        return self.track_robot_tcp(Pose(robot_tcp.matrix.reshape(-1, 4, 4)), scene, closed)
+        return self.track_robot_tcp(Pose(robot_tcp.matrix.reshape(-1, 4, 4)), scene, closed, partial)
 
-    def track_robot_tcp(self, robot_tcp: Pose, scene: PlanningScene, closed: bool) -> StepOutcome:
+    def track_robot_tcp(self, robot_tcp: Pose, scene: PlanningScene, closed: bool,
+                        partial: bool = False) -> StepOutcome:
         """Follow TCP waypoints given in the robot's own TCP frame (see `track`)."""
         rest = self.planner.track(self.sim.qpos(), robot_tcp, scene, gripper_closed=closed)
+        seconds, followed = rest.planning_time, None
+        if not rest.success and partial and rest.followed > 0:
+            cut = self.planner.track(self.sim.qpos(), robot_tcp[:rest.followed], scene, gripper_closed=closed)
+            seconds += cut.planning_time
+            if cut.success:
+                rest, followed = cut, rest.followed
         if not rest.success:
-            return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), rest.planning_time,
-                               moved=True)
+            return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), seconds, moved=True)
         self.execute_held(rest.trajectory)
-        return StepOutcome(True, plan_seconds=rest.planning_time, moved=True)
+        return StepOutcome(True, plan_seconds=seconds, moved=True, followed=followed)
 
     def gripper_event(self, subtask: SubtaskSpec) -> None:
         self.sag = None  # the load changes

@@ -266,10 +266,15 @@ class FociPolicy(PlanningPolicy):
         tcp = path @ contact
         if subtask.kind != InteractionKind.GOI:
             tcp = tcp @ episode.grasp_offset
-        outcome = episode.executor.track(tcp, scene, closed=sim.gripper_closed())
+        outcome = episode.executor.track(tcp, scene, closed=sim.gripper_closed(),
+                                         partial=self.config.execution.partial_push)
+        reached = len(path) if outcome.followed is None else outcome.followed
         if outcome.ok:
-            episode.estimates[subtask.moves] = path[len(path) - 1]
+            episode.estimates[subtask.moves] = path[reached - 1]
         episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - moved.translation)), 4)
+        if outcome.followed is not None:  # cut short where the arm's reach ends
+            episode.info["push_followed_m"] = round(float(np.linalg.norm(
+                path.translation[reached - 1] - moved.translation)), 4)
         return outcome
 
     def _push_direction(self, episode: EpisodeState, index: int, subtask: SubtaskSpec) -> np.ndarray | None:
@@ -326,8 +331,8 @@ class FociPolicy(PlanningPolicy):
     def _reachable_first(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
                          index: int, ways: list[list[Pose]]) -> list[Pose] | None:
         """The grasp candidates of subtask `index` (each candidate's ways to take it, in turn),
-        those from which the arm can follow the held object's next segment (and its push) first,
-        each group in its order. The next segment is predicted now, from where the object lies:
+        ordered by how much of the held object's next segment (and its push) the arm can follow
+        from each, ties in their order. The next segment is predicted now, from where the object lies:
         open loop, the hand holds it there once grasped. None where it cannot be predicted, or
         the next segment is not the held object's: the order stands."""
         task, executor = episode.task, episode.executor
@@ -351,21 +356,29 @@ class FociPolicy(PlanningPolicy):
             # the held object keeps its offset to the pushed one
             pushed = push_path(moved, frame, goal) @ (moved.inv() @ path[len(path) - 1])
 
-        def followed(grasp: Pose) -> bool:
+        partial = self.config.execution.partial_push and len(pushed) > 0
+
+        def followed(grasp: Pose) -> float:
+            """How much of the next moves the arm can follow from this grasp: 1 for all of
+            them; the share of the push followed where a push may stop short; else 0."""
             offset = obj.inv() @ Pose(grasp.matrix.reshape(-1, 4, 4)[-1])
             tcp = self._waypoints(episode, index + 1, path, offset).matrix.reshape(-1, 4, 4)
+            segment = len(tcp) - 1  # tracked waypoints before the push
             if len(pushed):
                 tcp = np.concatenate([tcp, (pushed @ offset).matrix])
             robot = executor.embodiment.to_robot(Pose(tcp))
             q = executor.planner.inverse_kinematics(robot[0], executor.sim.qpos())
             if q is None:
-                return False
-            return executor.planner.track(q, Pose(robot.matrix[1:]), None, gripper_closed=True).success
+                return 0.0
+            result = executor.planner.track(q, Pose(robot.matrix[1:]), None, gripper_closed=True)
+            if result.success:
+                return 1.0
+            return max(result.followed - segment, 0) / len(pushed) if partial else 0.0
 
-        marks = [[followed(g) for g in w] for w in ways]
+        marks = [[round(followed(g), 3) for g in w] for w in ways]
         episode.info.setdefault("grasps_followed", {})[str(index)] = marks
         flat = [(m, g) for ms, w in zip(marks, ways) for m, g in zip(ms, w)]
-        return [g for m, g in flat if m] + [g for m, g in flat if not m]
+        return [g for _, g in sorted(flat, key=lambda mg: -mg[0])]  # stable: ties keep their order
 
     @staticmethod
     def _goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
