@@ -102,6 +102,13 @@ def _unfollowable(rows: list[dict]) -> str:
         not any(m == 1 for ways in marks for m in ways) for marks in r["info"]["grasps_followed"].values())))
 
 
+def _cut_short(rows: list[dict]) -> str:
+    """Episodes whose push the arm followed only part of the way (`push_followed_m`, runs with
+    `execution.partial_push`), and how many of those the task's check passed."""
+    cut = [r for r in rows if "push_followed_m" in r.get("info", {})]
+    return f"{len(cut)} ({sum(1 for r in cut if r['success'])})"
+
+
 def _task_rows(folder: Path, task: str) -> list[dict]:
     return [r for r in _rows(folder) if r.get("task") == task]
 
@@ -125,14 +132,15 @@ def table(pairs: dict[str, tuple[list, dict[str, list]]]) -> str:
     head = "| task | " + ("Fetch variant | " if several else "")
     lines = [head + "episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
              "of them out of the Fetch's reach | of them a joint at its limit | "
-             "of them with no grasp the look-ahead could follow | Panda failures |",
-             "|---|" + ("---|" if several else "") + "---|---|---|---|---|---|---|---|---|"]
+             "of them with no grasp the look-ahead could follow | Fetch pushes cut short (succeeded) | "
+             "Panda failures | Panda pushes cut short (succeeded) |",
+             "|---|" + ("---|" if several else "") + "---|---|---|---|---|---|---|---|---|---|---|"]
     for task, (panda_all, fetches) in pairs.items():
         for variant in variants:
             fetch = fetches.get(variant, [])
             cell = f"| {task} | " + (f"{variant} | " if several else "")
             if not panda_all or not fetch:
-                lines.append(cell + "(not evaluated yet) | | | | | | | | |")
+                lines.append(cell + "(not evaluated yet) | | | | | | | | | | |")
                 continue
             common = sorted({r["seed"] for r in panda_all} & {r["seed"] for r in fetch})
             panda = [r for r in panda_all if r["seed"] in common]
@@ -146,7 +154,8 @@ def table(pairs: dict[str, tuple[list, dict[str, list]]]) -> str:
             at_limit = sum(1 for r in fetch if not r["success"] and "at its limit" in r.get("reason", ""))
             lines.append(cell + f"{len(common) // max(runs, 1)} x {runs} | {pm:.1f} ± {ps:.1f} | "
                          f"{fm:.1f} ± {fs:.1f} | {ratio} | {_failures(fetch)} | {unreachable} | "
-                         f"{at_limit} | {_unfollowable(fetch)} | {_failures(panda)} |")
+                         f"{at_limit} | {_unfollowable(fetch)} | {_cut_short(fetch)} | {_failures(panda)} | "
+                         f"{_cut_short(panda)} |")
     return "\n".join(lines)
 
 

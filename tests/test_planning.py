@@ -326,6 +326,24 @@ def test_tracking_follows_waypoints_and_respects_allowed_contacts(kin):
     assert exact.path_contacts(q, 0.005) == []
 
 
+def test_a_failed_track_says_how_many_waypoints_can_be_followed(kin):
+    """`PlanResult.followed`: the waypoints before the failure, which can then be followed alone
+    (a push carried as far as the arm reaches)."""
+    rrt = make_rrt()
+    start = kin.ik(down_pose([0.0, 0.0, 0.2]), HOME_Q)
+    out = Pose.stack([down_pose([x, 0.0, 0.2]) for x in np.arange(0.05, 0.8, 0.05)])  # past the Panda's reach
+    r = rrt.track(start, out, PlanningScene([table()]))
+    assert not r.success and r.failure in (PlanFailure.NO_IK, PlanFailure.TRACKING_DISCONTINUITY)
+    assert 3 <= r.followed < len(out), r.followed
+    assert rrt.track(start, out[:r.followed], PlanningScene([table()])).success
+    assert not rrt.track(start, out[:r.followed + 1], PlanningScene([table()])).success
+    # a collision: the waypoints before the wall
+    wall = box("wall", [0.17, 0.0, 0.2], [0.01, 0.2, 0.2])  # the hand meets it past x = 0.1
+    r = rrt.track(start, out[:r.followed], PlanningScene([table(), wall]))
+    assert r.failure == PlanFailure.PATH_IN_COLLISION and 1 <= r.followed <= 2, (r.message, r.followed)
+    assert rrt.track(start, out[:r.followed], PlanningScene([table(), wall])).success
+
+
 def test_plan_to_joints_and_registry():
     from foci_core.registry import get_registry
 
