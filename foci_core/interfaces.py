@@ -270,7 +270,9 @@ class MotionPlanner(Part):
     @abc.abstractmethod
     def track(self, start: np.ndarray, waypoints: Pose, scene: PlanningScene,
               gripper_closed: bool = False) -> PlanResult:
-        """A joint path through the TCP waypoints (Cartesian tracking), collision checked."""
+        """A joint path through the TCP waypoints (Cartesian tracking), collision checked. A
+        failure may say how many waypoints, from the first, could be followed before it
+        (`PlanResult.followed`); a push is then carried that far (`execution.partial_push`)."""
 
     def set_embodiment(self, embodiment: "Embodiment | None") -> None:
         """The gripper mounted on the arm, whose geometry collision checks should use (after

@@ -156,7 +156,8 @@ class _KinematicPlanner(MotionPlanner):
             ends.append(len(out) - 1)
         return Pose(np.stack(out)), np.asarray(ends)
 
-    def _track_joints(self, start: np.ndarray, waypoints: Pose) -> tuple[np.ndarray | None, PlanResult | None, np.ndarray]:
+    def _track_joints(self, start: np.ndarray,
+                      waypoints: Pose) -> tuple[np.ndarray | None, PlanResult | None, np.ndarray]:
         """IK along the interpolated waypoints, each seeded by the previous solution. Also the
         sample index at which each waypoint is reached (`_followed`)."""
         kin, c = self._kin(), self.config
@@ -164,7 +165,8 @@ class _KinematicPlanner(MotionPlanner):
             waypoints = Pose(waypoints.matrix[None])
         if len(waypoints.shape) != 1 or len(waypoints) == 0:
             return None, PlanResult.fail(PlanFailure.INVALID_INPUT,
-                                         f"waypoints must be a 1-D batch of poses, got {waypoints.shape}"), np.zeros(0)
+                                         f"waypoints must be a 1-D batch of poses, got {waypoints.shape}"), \
+                np.zeros(0)
         poses, ends = self._samples(kin.fk(start), waypoints)
         qs = [start]
         for k in range(1, len(poses)):
