@@ -168,8 +168,10 @@ def write_ablation(root: Path, done: list[tuple[Variant, dict[str, Any]]], comma
             per_task[task] = {**s, "training_seconds": seconds}
         rows.append({"variant": variant.label, "folder": variant.folder, "eval_only": variant.eval_only,
                      "changes": variant.changes, "results": {**summary, "tasks": per_task}})
-    write_json(root / "ablation.json", {"command": command, "tasks": tasks, "variants": rows})
-    (root / "ablation.md").write_text(ablation_markdown(rows, tasks, command))
+    grounding = grounding_of(tasks)
+    write_json(root / "ablation.json", {"command": command, "tasks": tasks, "grounding": grounding,
+                                        "variants": rows})
+    (root / "ablation.md").write_text(ablation_markdown(rows, tasks, command, grounding))
     if rows and tasks:
         ablation_plot(root / "ablation.png", rows, tasks)
 
@@ -188,19 +190,50 @@ def suite_mean(row: Mapping[str, Any]) -> float | None:
     return sum(means) / len(means) if means else None
 
 
-def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str = "") -> str:
+def grounding_of(tasks: Iterable[str]) -> dict[str, str]:
+    """Task -> its `TaskSpec.grounding_difficulty`, for the registered ones among `tasks`."""
+    from .registry import get_registry
+
+    registered = get_registry().tasks
+    return {t: registered[t].spec.grounding_difficulty for t in tasks if t in registered}
+
+
+def group_means(row: Mapping[str, Any], grounding: Mapping[str, str]) -> dict[str, float | None]:
+    """Mean success over each grounding group's tasks (equal weight per task), the groups in
+    GROUNDING_DIFFICULTIES' order, those without tasks left out: the paper reports its
+    RLBench-18 so (easy 79.6 %, hard 7.8 %)."""
+    from .types import GROUNDING_DIFFICULTIES
+
+    out: dict[str, float | None] = {}
+    for group in GROUNDING_DIFFICULTIES:
+        members = [t for t, g in grounding.items() if g == group and t in row["results"]["tasks"]]
+        if members:
+            means = [row["results"]["tasks"][t]["success_mean"] for t in members
+                     if row["results"]["tasks"][t].get("episodes")]
+            out[group] = sum(means) / len(means) if means else None
+    return out
+
+
+def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str = "",
+                      grounding: Mapping[str, str] | None = None) -> str:
+    """The ablation's tables; with `grounding` (task -> easy | hard), each group's average
+    follows the suite's."""
     lines = ["# Ablation", ""]
     if command:
         lines += ["```", command, "```", ""]
     base = next((suite_mean(row) for row in rows if row["folder"] == BASE), None)
     # a drop as robustness studies report it (COLOSSEUM: 58.9 -> 25.3 is a 57 % drop)
     relative = ["vs base"] if base else []
+    grounding = {t: g for t, g in (grounding or {}).items() if t in tasks}
+    groups = list(group_means({"results": {"tasks": dict.fromkeys(tasks, {})}}, grounding))
     lines += ["Success % (mean ± std over runs):", "",
-              "| variant | " + " | ".join(tasks + ["average"] + relative) + " |",
-              "|---" * (len(tasks) + 2 + len(relative)) + "|"]
+              "| variant | " + " | ".join(tasks + ["average"] + [f"{g} average" for g in groups] + relative) + " |",
+              "|---" * (len(tasks) + 2 + len(groups) + len(relative)) + "|"]
     for row in rows:
         mean = suite_mean(row)
+        by_group = group_means(row, grounding)
         cells = [_cell(row["results"]["tasks"][t]) for t in tasks] + ["-" if mean is None else f"{100 * mean:.1f}"]
+        cells += ["-" if by_group.get(g) is None else f"{100 * by_group[g]:.1f}" for g in groups]
         if relative:
             cells.append("-" if mean is None or row["folder"] == BASE else f"{100 * (mean - base) / base:+.1f} %")
         lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
@@ -318,7 +351,9 @@ def ablation_section(root: Path, title: str, document: Path, regenerate: str, cu
     import shutil
 
     data = read_ablation(root)
-    markdown = ablation_markdown(data["variants"], data["tasks"], data.get("command", ""))
+    # folders written before the groups were recorded take them from the registered tasks
+    grounding = data.get("grounding") or grounding_of(data["tasks"])
+    markdown = ablation_markdown(data["variants"], data["tasks"], data.get("command", ""), grounding)
     body = markdown.split("\n", 2)[2]  # without its own heading
     slug = re.sub(r"[^a-z0-9]+", "-", title.lower()).strip("-") or "section"
     figures = document.parent / "results"

@@ -32,7 +32,7 @@ from pydantic import ValidationError
 from . import hookspecs, interfaces
 from .config import PartConfig
 from .errors import FociError, PluginError, PluginFault, validation_problem
-from .types import TaskSpec
+from .types import GROUNDING_DIFFICULTIES, TaskSpec
 
 ENTRY_POINT_GROUP = "foci"
 
@@ -362,6 +362,9 @@ class Registry:
             if not isinstance(spec, TaskSpec):
                 raise PluginError(f"{info.source}: foci_register_task must register TaskSpec objects, "
                                   f"not {type(spec).__name__}")
+            if spec.grounding_difficulty not in GROUNDING_DIFFICULTIES:
+                raise PluginError(f"{info.source}: task '{spec.name}' has grounding_difficulty "
+                                  f"{spec.grounding_difficulty!r}; accepted: {', '.join(GROUNDING_DIFFICULTIES)}")
             if spec.name in self.tasks:
                 other = self.tasks[spec.name].distribution
                 raise PluginError(f"duplicate task name '{spec.name}': registered by {other} and by "

@@ -53,6 +53,10 @@ class SubtaskSpec:
     touches: tuple[str, ...] = ()
 
 
+# TaskSpec.grounding_difficulty: the paper's split of tasks by how hard their objects are to ground
+GROUNDING_DIFFICULTIES = ("easy", "hard")
+
+
 @dataclass(frozen=True)
 class TaskSpec:
     """A task of a suite: which simulator environment it runs and what its subtasks are."""
@@ -78,6 +82,9 @@ class TaskSpec:
     # Objects that move only along a joint of an articulation fixed to the world (a drawer, a
     # tap's lever): held, they are turned or drawn out, never lifted and carried.
     jointed: tuple[str, ...] = ()
+    # How hard the task's objects are to ground from the camera (the paper's RLBench-18 split):
+    # "easy", or "hard" for thin or small objects, heavy occlusion or symmetric geometry.
+    grounding_difficulty: str = "easy"  # one of GROUNDING_DIFFICULTIES
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -89,6 +96,7 @@ class TaskSpec:
             "objects": list(self.objects),
             "symmetries": dict(self.symmetries),
             "markers": list(self.markers),
+            "grounding_difficulty": self.grounding_difficulty,
             **({"frames": dict(self.frames)} if self.frames else {}),
             **({"jointed": list(self.jointed)} if self.jointed else {}),
             "subtasks": [

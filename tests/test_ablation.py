@@ -118,3 +118,18 @@ def test_the_data_efficiency_curve_has_one_line_per_policy(tmp_path):
     assert "(results/demos-curve-demos-count.png)" in text and (tmp_path / "results" / "demos-curve-demos-count.png").is_file()
     ran = foci_here("report", root, "--curve", "policy.type")
     assert ran.returncode != 0 and "'policy.type' is 'foci', not a number" in ran.stdout + ran.stderr
+
+
+def test_the_table_gives_each_grounding_group_its_average_beside_the_tasks():
+    from foci_core.ablation import group_means
+
+    grounding = {"a": "easy", "b": "hard", "c": "hard"}
+    rows = [_row("base", {"a": 1.0, "b": 0.5, "c": 0.0}), _row("gt pose", {"a": 1.0, "b": 1.0, "c": 0.5}, True)]
+    assert group_means(rows[0], grounding) == {"easy": pytest.approx(1.0), "hard": pytest.approx(0.25)}
+    text = ablation_markdown(rows, ["a", "b", "c"], grounding=grounding)
+    assert "| variant | a | b | c | average | easy average | hard average | vs base |" in text
+    assert "| base | 100.0 ± 0.0 | 50.0 ± 0.0 | 0.0 ± 0.0 | 50.0 | 100.0 | 25.0 | - |" in text
+    assert "| gt pose | 100.0 ± 0.0 | 100.0 ± 0.0 | 50.0 ± 0.0 | 83.3 | 100.0 | 75.0 | +66.7 % |" in text
+    # a suite whose tasks are all easy gets only that group's column
+    assert "hard average" not in ablation_markdown(rows, ["a"], grounding=grounding)
+

@@ -21,7 +21,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from foci_core.errors import PluginError
 from foci_core.frames import FRAME_KINDS
-from foci_core.types import GRIPPER, ROBOT_BASE, InteractionKind, SubtaskSpec, TaskSpec
+from foci_core.types import GRIPPER, GROUNDING_DIFFICULTIES, ROBOT_BASE, InteractionKind, SubtaskSpec, TaskSpec
 
 Camera = tuple[tuple[float, float, float], tuple[float, float, float]]  # (eye, target), metres
 
@@ -68,11 +68,13 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
                    robot_uid: str = "panda", symmetries: Mapping[str, str] | None = None,
                    scaled_env_id: str | None = None, env_modules: Sequence[str] = (),
                    markers: Sequence[str] = (), camera: Camera | None = None,
-                   frames: Mapping[str, str] | None = None, jointed: Sequence[str] = ()) -> TaskSpec:
+                   frames: Mapping[str, str] | None = None, jointed: Sequence[str] = (),
+                   grounding_difficulty: str = "easy") -> TaskSpec:
     """A TaskSpec whose runtime the maniskill simulator runs; the task objects are `objects`' keys,
     of which `markers` are seen but have no body (a goal drawn on the table); `frames` gives
     objects a functional frame (`foci_core.frames`); `jointed` names the objects that move only
-    along an articulation's joint (`TaskSpec.jointed`).
+    along an articulation's joint (`TaskSpec.jointed`); `grounding_difficulty` is "easy" or
+    "hard" (thin or small objects, heavy occlusion, symmetric geometry).
 
     Checked here, so a task that cannot run fails when its plugin loads, not at its first reset."""
     if not objects:
@@ -102,6 +104,9 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
     unknown = set(jointed) - (names - set(markers))
     if unknown:
         raise PluginError(f"task '{name}': jointed objects {sorted(unknown)}, which are not among its bodies")
+    if grounding_difficulty not in GROUNDING_DIFFICULTIES:
+        raise PluginError(f"task '{name}': grounding_difficulty {grounding_difficulty!r}; accepted: "
+                          f"{', '.join(GROUNDING_DIFFICULTIES)}")
     if not (callable(expert) or (isinstance(expert, str) and ":" in expert)):
         raise PluginError(f"task '{name}': expert must be a function or 'module:function', not {expert!r}")
     camera = None if camera is None else (tuple(map(float, camera[0])), tuple(map(float, camera[1])))
@@ -109,7 +114,7 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
     return TaskSpec(name=name, suite=suite, env_id=env_id, description=description, subtasks=tuple(subtasks),
                     objects=tuple(objects), robot="panda", symmetries=dict(symmetries or {}),
                     markers=tuple(markers), frames=dict(frames or {}), jointed=tuple(jointed),
-                    runtime=runtime)
+                    grounding_difficulty=grounding_difficulty, runtime=runtime)
 
 
 def runtime_of(task: TaskSpec) -> ManiSkillTask:

@@ -61,4 +61,5 @@ TASK = maniskill_task(
     # found on each episode's models, so the grasp near the middle stays as far from the box
     # face as in the demo and the head goes as deep past the hole's centre
     frames={"box": "hole-entry-x", "peg": "centre"},
-    scaled_env_id="FociScaledPegInsertionSide-v1", env_modules=("foci_maniskill.scaled",))
+    scaled_env_id="FociScaledPegInsertionSide-v1", env_modules=("foci_maniskill.scaled",),
+    grounding_difficulty="hard")  # a thin peg into a small hole, the box telling its turns only by the hole

@@ -46,4 +46,5 @@ TASK = maniskill_task(
     # (a camera cannot tell the faces apart; the frame nearest the world's axes is the one used)
     symmetries={"charger": "flip-x", "receptacle": "box"}, frames={"receptacle": "centre"},
     camera=((0.0, 0.65, 0.7), (-0.05, 0.0, 0.05)),  # from the side: from the front the wall hides the charger
-    scaled_env_id="FociScaledPlugCharger-v1", env_modules=("foci_maniskill.scaled",))
+    scaled_env_id="FociScaledPlugCharger-v1", env_modules=("foci_maniskill.scaled",),
+    grounding_difficulty="hard")  # a small charger with thin prongs, partly hidden by the wall

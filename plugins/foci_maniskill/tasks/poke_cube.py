@@ -45,4 +45,5 @@ TASK = maniskill_task(
     # PokeCube's peg is one colour end to end: a square prism in shape and looks
     symmetries={"peg": "square-prism-x", "cube": "cube"}, markers=("goal_region",),
     camera=((0.85, 0.0, 0.65), (0.05, 0.0, 0.0)),  # further back: the goal lies near the table's edge
-    scaled_env_id="FociScaledPokeCube-v1", env_modules=("foci_maniskill.scaled",))
+    scaled_env_id="FociScaledPokeCube-v1", env_modules=("foci_maniskill.scaled",),
+    grounding_difficulty="hard")  # a thin peg of one colour end to end

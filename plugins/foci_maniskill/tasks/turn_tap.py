@@ -51,4 +51,5 @@ TASK = maniskill_task(
     objects={"tap_handle": "tap_handle", "tap_base": "tap_base"}, expert=turn_tap, jointed=("tap_handle",),
     # the lever (a bar on a square hub, one colour) looks the same turned over about its length
     symmetries={"tap_handle": "flip-x"},
-    scaled_env_id="FociTurnTap-v1", env_modules=("foci_maniskill.articulated",))
+    scaled_env_id="FociTurnTap-v1", env_modules=("foci_maniskill.articulated",),
+    grounding_difficulty="hard")  # a thin lever, the same turned end for end
