@@ -80,6 +80,10 @@ class SimulatorConfig(PartConfig):
     pass
 
 
+class GroundingConfig(PartConfig):
+    pass
+
+
 class SegmenterConfig(PartConfig):
     pass
 

@@ -45,6 +45,12 @@ def foci_register_task(register):
 
 
 @hookspec
+def foci_register_grounding(register):
+    """Register groundings (`foci_core.interfaces.Grounding`): what finds each task object's
+    points, the robot's and the rest of the scene in the camera's picture."""
+
+
+@hookspec
 def foci_register_segmenter(register):
     """Register interaction-segment finders (`foci_core.interfaces.Segmenter`)."""
 

@@ -16,6 +16,7 @@ import numpy as np
 from .config import (
     EmbodimentConfig,
     GoalHeadConfig,
+    GroundingConfig,
     PartConfig,
     PlannerConfig,
     PointCloudEncoderConfig,
@@ -28,9 +29,11 @@ from .config import (
 from .errors import PluginError
 from .se3 import Pose
 from .types import (
+    CameraFrame,
     CollisionObject,
     Demo,
     EpisodeResult,
+    Grounded,
     InteractionSegment,
     JointTrajectory,
     Mesh,
@@ -38,6 +41,7 @@ from .types import (
     PlanningScene,
     PlanResult,
     PoseEstimate,
+    RobotState,
     TaskSpec,
     TrainingSample,
 )
@@ -169,6 +173,27 @@ class Simulator(Part):
 
     def close(self) -> None:
         """Free the simulator's resources."""
+
+
+class Grounding(Part):
+    """Finds, in one picture of the camera, each task object's points, the robot's own points and
+    the rest of the scene: what a policy reads as `Observation.clouds`, `colors`, `robot_cloud`
+    and `scene_cloud`.
+
+    Its inputs are what a real robot has: the camera's world-frame cloud with colour and its
+    calibration (`frame`), the robot's joint state and model (`robot`), the instruction's task
+    objects (`task.objects`, `task.markers`) and their models (`models[name]`: the model a user
+    scanned, None for a marker, which has no body). A grounding may keep state between calls
+    within an episode (a held object carried with the TCP while the fingers hide it);
+    `begin_episode(seed)` starts it afresh.
+    """
+
+    config_class = GroundingConfig
+
+    @abc.abstractmethod
+    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec,
+               models: dict[str, Mesh | None]) -> Grounded:
+        """Each task object's points and colours, the robot's points and the scene's, in `frame`."""
 
 
 class Segmenter(Part):

@@ -23,6 +23,8 @@ from collections.abc import Iterator, Mapping
 from contextvars import ContextVar
 from typing import Any
 
+import numpy as np
+
 from .errors import FociError
 
 # Reads that leave a policy honest: they decide how an episode is scored, never what it does.
@@ -33,7 +35,8 @@ HONEST_REASONS = frozenset({SCORING, FAILURE_LABEL})
 GT_POSE = "gt-pose"  # the `gt` pose estimator
 PLANNING_SCENE = "planning-scene"  # policy.execution.planning_scene: privileged
 LABELS = "labels"  # policy.labels: privileged
-REASONS = HONEST_REASONS | {GT_POSE, PLANNING_SCENE, LABELS}
+GT_MASKS = "gt-masks"  # grounding: render-ids (the renderer's segmentation)
+REASONS = HONEST_REASONS | {GT_POSE, PLANNING_SCENE, LABELS, GT_MASKS}
 
 _reason: ContextVar[str | None] = ContextVar("foci_privileged_reason", default=None)
 _reads: ContextVar[Counter | None] = ContextVar("foci_privileged_reads", default=None)
@@ -107,6 +110,30 @@ class GuardedPoses(Mapping):
 
     def __repr__(self) -> str:
         return f"GuardedPoses({self._what}, {len(self._poses)} objects)"
+
+
+class GuardedSegmentation:
+    """The renderer's segmentation of one camera picture, behind the guard: which of the
+    picture's points (indices into `CameraFrame.points`) lie on each task object, on the robot
+    and on the rest of the scene, as the simulator's render ids say."""
+
+    def __init__(self, objects: Mapping[str, np.ndarray], robot: np.ndarray | None,
+                 scene: np.ndarray | None):
+        self._objects = {name: np.asarray(idx, np.int64) for name, idx in objects.items()}
+        self._robot = None if robot is None else np.asarray(robot, np.int64)
+        self._scene = None if scene is None else np.asarray(scene, np.int64)
+
+    def read(self) -> tuple[dict[str, np.ndarray], np.ndarray | None, np.ndarray | None]:
+        """(object -> point indices, robot's point indices, scene's point indices)."""
+        check_read("the camera's segmentation (render ids)")
+        return dict(self._objects), self._robot, self._scene
+
+    def unguarded(self) -> tuple[dict[str, np.ndarray], np.ndarray | None, np.ndarray | None]:
+        """The indices, for code that is not a policy (writing demo files)."""
+        return dict(self._objects), self._robot, self._scene
+
+    def __repr__(self) -> str:
+        return f"GuardedSegmentation({len(self._objects)} objects)"
 
 
 def guard_observation(observation: Any) -> Any:

@@ -36,6 +36,7 @@ from .registry import PART_KINDS, Registry, get_registry
 # The plugin each part uses when a recipe leaves it out (the paper's choices where they exist).
 DEFAULT_PARTS: dict[str, str] = {
     "simulator": "maniskill",
+    "grounding": "render-ids",
     "segmenter": "pelt",
     "pose_estimator": "gt",
     "pointcloud_encoder": "pointnet2",

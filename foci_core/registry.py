@@ -40,6 +40,7 @@ ENTRY_POINT_GROUP = "foci"
 KINDS: dict[str, str] = {
     "simulator": "simulator",
     "task": "task",
+    "grounding": "grounding",
     "segmenter": "segmenter",
     "pose_estimator": "pose_estimator",
     "pointcloud_encoder": "pointcloud_encoder",
@@ -53,6 +54,7 @@ PART_KINDS = tuple(k for k in KINDS if k != "task")
 # What a built part of each kind must be: the protocol (with its declared defaults) in interfaces.
 INTERFACES: dict[str, type] = {
     "simulator": interfaces.Simulator,
+    "grounding": interfaces.Grounding,
     "segmenter": interfaces.Segmenter,
     "pose_estimator": interfaces.PoseEstimator,
     "pointcloud_encoder": interfaces.PointCloudEncoder,

@@ -132,6 +132,20 @@ class CameraInfo:
 
 
 @dataclass
+class CameraFrame:
+    """One picture of the camera as a real RGB-D camera gives it: every pixel with a valid depth,
+    turned into a world point by the camera's calibration, with its colour. No render ids."""
+
+    points: np.ndarray  # (N, 3) float64 world frame, every pixel with valid depth
+    colors: np.ndarray | None  # (N, 3) uint8 sRGB, row by row with `points`; None without colour
+    pixels: np.ndarray  # (N, 2) int32 (row, col) of each point in the image
+    info: CameraInfo
+    # The renderer's segmentation of these points (`foci_core.privileged.GuardedSegmentation`),
+    # where the simulator gives one: privileged, read only by the `render-ids` grounding.
+    segmentation: Any = field(default=None, repr=False)
+
+
+@dataclass
 class Observation:
     """What a policy may see at one time step, plus privileged state kept for ground truth."""
 
@@ -154,6 +168,32 @@ class Observation:
     # state (its self-filter): they hide what is behind them, so a pose estimator does not
     # expect to see surface there; None when the simulator gives none.
     robot_cloud: np.ndarray | None = None
+    # The raw camera picture the clouds above were found in (`foci_core.interfaces.Grounding`);
+    # None where the simulator gives none.
+    frame: CameraFrame | None = None
+
+
+@dataclass
+class RobotState:
+    """What the robot knows of itself when a picture is taken: what a self-filter needs."""
+
+    qpos: np.ndarray  # arm joint positions, as `Simulator.qpos()`
+    tcp_pose: Pose
+    gripper_closed: bool
+    # the robot's model as `Simulator.robot_description()` gives it: a `RobotDescription`
+    # (urdf, srdf, the joints held still at their values) or {"urdf": ..., "srdf": ...}
+    description: "RobotDescription | dict[str, Path]"
+    base_pose: Pose
+
+
+@dataclass
+class Grounded:
+    """What a grounding found in one picture: the fields of `Observation` of the same names."""
+
+    clouds: dict[str, np.ndarray]  # task object -> (N, 3) world points
+    colors: dict[str, np.ndarray] | None  # task object -> (N, 3) uint8, row by row with clouds
+    robot_cloud: np.ndarray | None  # (R, 3) points on the robot's own body
+    scene_cloud: np.ndarray | None  # (M, 3) everything else: table, fixtures, clutter
 
 
 @dataclass

@@ -33,6 +33,7 @@ SUITE = textwrap.dedent("""\
     planner: toy-planner
     embodiment: toy-gripper
     policy: toy-policy
+    grounding: toy-ground
     """)
 
 

@@ -10,11 +10,13 @@ import numpy as np
 from pydantic import Field
 
 from foci_core import hookimpl, interfaces
-from foci_core.config import (EmbodimentConfig, GoalHeadConfig, PlannerConfig, PointCloudEncoderConfig,
+from foci_core.config import (EmbodimentConfig, GoalHeadConfig, GroundingConfig, PlannerConfig,
+                              PointCloudEncoderConfig,
                               PolicyConfig, PoseEstimatorConfig, SegmenterConfig, SimulatorConfig,
                               TextEncoderConfig)
 from foci_core.se3 import Pose
-from foci_core.types import GRIPPER, InteractionKind, InteractionSegment, PoseEstimate, SubtaskSpec, TaskSpec
+from foci_core.types import (GRIPPER, Grounded, InteractionKind, InteractionSegment, PoseEstimate, SubtaskSpec,
+                             TaskSpec)
 
 
 class WindowConfig(SegmenterConfig):
@@ -33,6 +35,20 @@ class WindowSegmenter(interfaces.Segmenter):
                                           max(prev, t_g - self.config.frames), t_g, [], "window"))
             prev = t_g
         return out
+
+
+class ToyGroundingConfig(GroundingConfig):
+    height: float = 0.0
+
+
+class ToyGrounding(interfaces.Grounding):
+    """Points above a height go to the first task object, the rest are the scene (toy)."""
+
+    def ground(self, frame, robot, task, models):
+        above = frame.points[:, 2] > self.config.height
+        first = task.objects[0]
+        return Grounded(clouds={first: frame.points[above]}, colors=None, robot_cloud=None,
+                        scene_cloud=frame.points[~above])
 
 
 class ToyEstimatorConfig(PoseEstimatorConfig):
@@ -102,6 +118,11 @@ def foci_register_task(register):
 
 
 @hookimpl
+def foci_register_grounding(register):
+    register("toy-ground", ToyGrounding, config=ToyGroundingConfig)
+
+
+@hookimpl
 def foci_register_segmenter(register):
     register("window", WindowSegmenter, config=WindowConfig,
              aliases={"window5": {"frames": 5}, "w": {}})
@@ -146,6 +167,7 @@ TOY_RECIPE = {
     "name": "toy",
     "tasks": ["toy-stack"],
     "simulator": {"type": "toy-sim"},
+    "grounding": "toy-ground",
     "segmenter": {"type": "window", "frames": 10},
     "pose_estimator": "toy-gt",
     "pointcloud_encoder": "toy-points",

@@ -4,8 +4,16 @@ Only light modules (configs) are imported here; implementations load when a part
 """
 
 from foci_core import hookimpl
+from foci_core.config import GroundingConfig
 
 from .config import NOISE_LEVELS, GroundTruthConfig, NoisyConfig, RegistrationConfig
+
+
+@hookimpl
+def foci_register_grounding(register):
+    register("render-ids", "foci_perception.render_ids:RenderIdsGrounding", config=GroundingConfig,
+             aliases={"gt-masks": {}},
+             summary="The renderer's segmentation ids (the 'w/ GT masks' upper bound; privileged)")
 
 
 @hookimpl
