@@ -9,9 +9,9 @@ finished checkpoint is not trained again.
     python benchmarks/cross_embodiment.py run [--root runs/fetch] [--tasks stack-cube,...]
     python benchmarks/cross_embodiment.py table [--root runs/fetch]     # markdown, from the folders
     python benchmarks/cross_embodiment.py table --ablation runs/fetch-main [--fetch Fetch ...]
-        [--into docs/RESULTS.md --section TITLE]   # an ablation's base (Panda) against its Fetch variant
+        [--into docs/results/cross-embodiment.md --section TITLE]   # an ablation's base (Panda) against its Fetch variant
     python benchmarks/cross_embodiment.py reach [--torsos 0.2,0] [--tilts 20,-20]
-        [--into docs/RESULTS.md --section TITLE]   # where each robot reaches a top-down grasp
+        [--into docs/results/cross-embodiment.md --section TITLE]   # where each robot reaches a top-down grasp
 
 The table is computed from the `results.jsonl` of the eval folders only: per robot the success
 rate as mean +- standard deviation over the evaluation's runs, the Fetch's rate as a fraction of

@@ -4,7 +4,7 @@ ratios to serial measured in the same invocation; and whether every executor gav
 episodes (timings aside).
 
     python benchmarks/executors.py --checkpoint runs/quickstart [--episodes 12] [--repeats 3] [--workers 0] [--json]
-        [--into docs/RESULTS.md --section TITLE]   # the table as a section of the results page
+        [--into docs/results/executors.md --section TITLE]   # the table as a section of the results page
 
 `--checkpoint` is a trained run folder (`foci run recipes/quickstart.yaml` makes runs/quickstart;
 `--recipe` defaults to its recipe.yaml). Each run is a fresh `foci eval` process, so its wall

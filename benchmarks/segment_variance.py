@@ -1,6 +1,6 @@
 """The paper's segment studies on the ManiSkill suite, from one demo file per task.
 
-Three tables, in markdown, as docs/RESULTS.md prints them:
+Three tables, in markdown, as docs/results/segmentation.md prints them:
 1. cross-demo trajectory variability (the paper's appendix table): the translation (cm) and
    rotation (deg) std of the full TCP trajectories in the world against those of the GOI and
    OOI interaction segments in their object frames, and the reduction in %, over every demo of
@@ -15,7 +15,7 @@ file holds, i.e. the simulator's. Demo files come from `foci demos collect`:
 
     foci demos collect --task stack-cube --num 30 -o demos30/stack-cube.h5   # ... one per task
     python benchmarks/segment_variance.py demos30/*.h5 --plot docs/results/penalty-calibration.png \
-        --into docs/RESULTS.md --section "Segments across 30 demos per task"
+        --into docs/results/segmentation.md --section "Segments across 30 demos per task"
 """
 
 from __future__ import annotations

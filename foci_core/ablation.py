@@ -320,7 +320,7 @@ def write_script_section(document: Path, title: str, argv: list[str], body: str)
 def add_section_options(parser: Any, what: str = "the tables") -> None:
     """`--into PAGE --section TITLE` on a benchmark script's argparse parser: where it writes
     `what` as a section of the results page (`write_script_section`)."""
-    parser.add_argument("--into", type=Path, help=f"write {what} into this page (docs/RESULTS.md) ...")
+    parser.add_argument("--into", type=Path, help=f"write {what} into this results page (docs/results/<topic>.md) ...")
     parser.add_argument("--section", help="... as the section of this title (with the command that wrote it)")
 
 
@@ -346,7 +346,7 @@ def read_ablation(root: Path) -> dict[str, Any]:
 def ablation_section(root: Path, title: str, document: Path, regenerate: str, curve: str | None = None) -> str:
     """The ablation in `root` as a section of the results page `document`: its tables with the
     command that ran it and the one that wrote the section; its plot copied beside the page
-    (`<page folder>/results/<section>.png`), since run folders are not part of the repository.
+    (`docs/results/<section>.png`, beside the topic pages), since run folders are not part of the repository.
     With `curve`, a recipe key, the suite average against that setting follows (`curves`)."""
     import shutil
 
@@ -356,11 +356,13 @@ def ablation_section(root: Path, title: str, document: Path, regenerate: str, cu
     markdown = ablation_markdown(data["variants"], data["tasks"], data.get("command", ""), grounding)
     body = markdown.split("\n", 2)[2]  # without its own heading
     slug = re.sub(r"[^a-z0-9]+", "-", title.lower()).strip("-") or "section"
-    figures = document.parent / "results"
+    # topic pages live in docs/results/ beside their figures; the index (docs/RESULTS.md) links into it
+    figures = document.parent if document.parent.name == "results" else document.parent / "results"
+    link = "" if figures == document.parent else "results/"
     if (root / "ablation.png").is_file():
         figures.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(root / "ablation.png", figures / f"{slug}.png")
-        body = body.replace("![ablation](ablation.png)", f"![{title}](results/{slug}.png)")
+        body = body.replace("![ablation](ablation.png)", f"![{title}]({link}{slug}.png)")
     else:
         body = body.replace("![ablation](ablation.png)", "")
     if curve is not None:
@@ -370,5 +372,5 @@ def ablation_section(root: Path, title: str, document: Path, regenerate: str, cu
         name = f"{slug}-{curve_file_name(curve)}"
         figures.mkdir(parents=True, exist_ok=True)
         curve_plot(figures / name, lines, curve, title)
-        body = f"{body.rstrip()}\n\n{curve_markdown(lines, curve)}\n\n![{title}: against {curve}](results/{name})\n"
+        body = f"{body.rstrip()}\n\n{curve_markdown(lines, curve)}\n\n![{title}: against {curve}]({link}{name})\n"
     return f"## {title}\n\nWritten by `{regenerate}` from `{root}`.\n\n{body}"

@@ -95,7 +95,7 @@ def attach(app: typer.Typer) -> None:
                                        "ablation folder (with ablation.json)."),
         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
         into: Optional[Path] = typer.Option(None, "--into", help="An ablation's tables go into this Markdown "
-                                            "page (e.g. docs/RESULTS.md), as the section --section."),
+                                            "page (e.g. docs/results/<topic>.md, or the index docs/RESULTS.md for the main table), as the section --section."),
         section: Optional[str] = typer.Option(None, "--section", help="Title of that section."),
         curve: Optional[str] = typer.Option(None, "--curve", help="An ablation's suite average against this "
                                             "numeric recipe setting, one line per other change (e.g. "
