@@ -16,13 +16,19 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from foci_core.episodes import read_rows
+from foci_core.errors import FociError
+
 
 def episodes(folder: Path) -> dict[tuple[str, int], dict]:
     path = folder / "results.jsonl"
     if not path.is_file():
         sys.exit(f"error: {folder}: no results.jsonl")
-    rows = (json.loads(line) for line in path.read_text().splitlines() if line.strip())
-    return {(r["task"], int(r["seed"])): r for r in rows}
+    try:
+        rows = read_rows(path)  # checked as `foci report` checks them
+    except FociError as exc:
+        sys.exit(f"error: {exc}")
+    return {(r["task"], int(r["seed"])): r for _, r in rows}
 
 
 def compare(a: Path, b: Path) -> dict:

@@ -22,15 +22,15 @@ the planner found no IK solution (beyond the arm's reach from where it stands).
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
-import statistics
 import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
 
 from foci_core.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.episodes import read_rows
+from foci_core.success import mean_and_spread, per_run_rates
 
 TASKS = ["stack-cube", "stack-pyramid", "place-sphere", "poke-cube", "pull-cube-tool"]
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
@@ -71,19 +71,13 @@ def run(root: Path, tasks: list[str]) -> None:
 
 
 def _rows(folder: Path) -> list[dict]:
-    path = folder / "results.jsonl"
-    if not path.is_file():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [row for _, row in read_rows(folder / "results.jsonl")]
 
 
 def _rate(rows: list[dict]) -> tuple[float, float]:
-    """Success % as mean and standard deviation over the runs."""
-    runs: dict[int, list[bool]] = {}
-    for r in rows:
-        runs.setdefault(int(r["run"]), []).append(bool(r["success"]))
-    rates = [100.0 * sum(v) / len(v) for v in runs.values()]
-    return statistics.mean(rates), (statistics.stdev(rates) if len(rates) > 1 else 0.0)
+    """Success % as mean and spread over the runs, as every results table gives them."""
+    mean, spread = mean_and_spread(per_run_rates(rows))
+    return (100.0 * mean, 100.0 * spread) if mean is not None else (0.0, 0.0)
 
 
 def _failures(rows: list[dict]) -> str:
