@@ -85,6 +85,8 @@ def calibration_table(result: dict) -> list[str]:
     lines = ["| beta | mean score | " + " | ".join(names) + " |", "|---" * (2 + len(names)) + "|"]
     for i, value in enumerate(result["values"]):
         mark = " (best)" if value == result["best_value"] else ""
+        if "in_use" in result and value == result["in_use"]["value"]:
+            mark += " (in use)"
         cells = [f"{value}{mark}", f"{result['mean_score'][i]:.3f}",
                  *[f"{t['sweep'][i]['score']:.2f} ({t['sweep'][i]['interval_frames']:.0f} fr)"
                    for t in result["tasks"]]]
@@ -95,7 +97,9 @@ def calibration_table(result: dict) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("files", nargs="+", type=Path, help="demo files, one per task")
-    parser.add_argument("--penalty", type=float, default=0.6, help="PELT penalty of tables 1 and 2")
+    parser.add_argument("--recipe", type=Path, default=Path(__file__).resolve().parents[1] / "recipes" / "suite.yaml",
+                        help="the recipe whose PELT penalty tables 1 and 2 use and the figure marks as in use")
+    parser.add_argument("--penalty", type=float, help="PELT penalty of tables 1 and 2 (default: the recipe's)")
     parser.add_argument("--calibration-demos", type=int, default=10,
                         help="the last this many demos of each file are the calibration's development set")
     parser.add_argument("--waypoints", type=int, default=50)
@@ -106,8 +110,12 @@ def main(argv: list[str] | None = None) -> int:
 
     from foci_core.inputs import build_part, group_by_task, read_demo_file
     from foci_segmentation.analysis import intervals, variability
-    from foci_segmentation.calibration import DEFAULT_BETAS, calibrate
+    from foci_segmentation.calibration import DEFAULT_BETAS, calibrate, value_in_use
     from foci_segmentation.plotting import plot_calibration
+
+    in_use = value_in_use("pelt", "penalty", str(os.path.relpath(args.recipe)))
+    if args.penalty is None:
+        args.penalty = in_use["value"]
 
     groups = []
     for path in args.files:
@@ -118,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     development = [(task, demos[-args.calibration_demos:]) for task, demos in groups]
     at = {beta: build_part("segmenter", "pelt", [f"penalty={beta}"]) for beta in DEFAULT_BETAS}
     result = calibrate(development, DEFAULT_BETAS, at.__getitem__, args.waypoints)
+    result["in_use"] = in_use
     if args.plot is not None:
         plot_calibration(result, args.plot)
 
@@ -129,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
            "**Interaction interval lengths** (same demos and segmenter):", "", *intervals_table(lengths), "",
            f"**Penalty calibration** on the last {args.calibration_demos} demos of each task "
            f"(cells: the task's score, and its mean interval): best beta **{result['best_value']}** "
-           f"(paper: {PAPER_BETA} on RLBench-18).", "", *calibration_table(result)]
+           f"(paper: {PAPER_BETA} on RLBench-18; {in_use['from']} uses {in_use['value']}).", "",
+           *calibration_table(result)]
     text = "\n".join(out)
     print(text)
     if into_page:

@@ -7,11 +7,11 @@ written instead of crashing the command or vanishing. Styling is explicit, throu
 
 from __future__ import annotations
 
-import json
 import sys
 from typing import Any, Iterable, Sequence
 
 from rich.console import Console
+from rich.measure import Measurement
 from rich.table import Table
 from rich.text import Text
 
@@ -38,7 +38,9 @@ def say(*pieces: Any) -> None:
 
 def print_json(data: Any) -> None:
     """Plain JSON on stdout (no rich markup, so it pipes into jq)."""
-    sys.stdout.write(json.dumps(data, indent=2, default=str) + "\n")
+    from foci_core.files import json_text
+
+    sys.stdout.write(json_text(data) + "\n")  # strict JSON: no NaN, which jq and browsers refuse
 
 
 def print_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
@@ -49,7 +51,26 @@ def print_table(title: str, columns: Sequence[str], rows: Iterable[Sequence[Any]
     for r in rows:
         # cell text is data, not markup: "[v, w, d]" must print as written; pass a rich Text to style
         table.add_row(*[v if isinstance(v, Text) else Text("" if v is None else str(v)) for v in r])
-    console.print(table)
+    width = natural_width(console, table)
+    if width is None:
+        console.print(table)
+        return
+    kept = console.width  # rich caps a print's width at its console's: widen it for this table
+    console.width = width
+    try:
+        console.print(table)
+    finally:
+        console.width = kept
+
+
+def natural_width(target: Console, table: Table) -> int | None:
+    """The width to draw `table` at: None on a terminal (cells wrap to fit it); piped or
+    redirected, the table's own width, so no column is shrunk to rich's 80-column default and
+    no cell is cut (a file or `grep` has no edge to fit)."""
+    if target.is_terminal:
+        return None
+    natural = Measurement.get(target, target.options.update(width=10_000), table).maximum
+    return max(natural, target.width)
 
 
 def one_line(message: str) -> str:

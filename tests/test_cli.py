@@ -134,3 +134,18 @@ def test_installed_foci_rejects_misspelt_plugin(tmp_path):
     assert len(lines) == 1, proc.stderr
     assert str(path) in lines[0] and "unknown segmenter 'pelr'; available:" in lines[0]
     assert "Traceback" not in proc.stderr + proc.stdout
+
+
+def test_piped_tables_keep_their_columns():
+    """Piped (not a terminal), a table is as wide as its cells, not rich's 80 columns: no cell
+    is cut and each row is one line a script can split."""
+    env = {k: v for k, v in __import__("os").environ.items() if k != "COLUMNS"}
+    proc = run_foci("tasks", env=env, check=True)
+    tasks = json.loads(run_foci("tasks", "--json", env=env, check=True).stdout)["tasks"]
+    assert "…" not in proc.stdout
+    rows = [line for line in proc.stdout.splitlines() if line.startswith("│")]
+    assert len(rows) == sum(len(t["subtasks"]) for t in tasks)  # one line per subtask: nothing wrapped
+    for task in tasks:
+        for subtask in task["subtasks"]:
+            assert any(subtask["instruction"] in row for row in rows), subtask["instruction"]
+    assert max(len(row) for row in rows) > 80

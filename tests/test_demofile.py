@@ -124,6 +124,27 @@ def test_cli_info_and_show(tmp_path):
     assert result.exit_code == 2
 
 
+
+def test_show_draws_with_equal_axes():
+    """A demo spread far more along one axis than the others is drawn in a cube of space: the
+    three axes span the same length and the box is as deep as it is wide and high."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from foci_cli.commands.demos import demo_figure
+
+    demo = _demo(0)
+    demo.tcp_poses = Pose.from_rt(None, np.stack([np.linspace(0, 2.0, demo.length),
+                                                  np.zeros(demo.length), np.zeros(demo.length)], axis=1))
+    fig = demo_figure(demo, plt)
+    ax = fig.axes[0]
+    spans = [np.diff(lim)[0] for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
+    assert spans[0] >= 2.0 and np.allclose(spans, spans[0])
+    assert np.allclose(ax.get_box_aspect() / ax.get_box_aspect()[0], 1.0)
+    plt.close(fig)
+
 def test_collect_unknown_task_lists_the_tasks(tmp_path):
     from foci_cli.app import app
 

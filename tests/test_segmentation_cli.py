@@ -101,8 +101,31 @@ def test_calibrate_penalty(cli, demo_file, tmp_path):
     assert data["values"] == [round(0.1 * i, 1) for i in range(11)]
     assert data["best_value"] in data["values"] and data["best_value"] > 0
     assert png.stat().st_size > 10_000
+    assert data["in_use"] == {"value": 0.6, "from": "pelt's default"}
     bad = cli("calibrate", "penalty", str(path), "--length-term", "shortest")
     assert bad.exit_code == 2 and "completeness" in bad.output
+
+
+def test_calibrate_marks_the_penalty_a_recipe_uses(demo_file, tmp_path, monkeypatch):
+    """The table and the figure mark the penalty the given recipe segments with (a full recipe,
+    validated with every installed plugin, as `foci run` would)."""
+    from foci_cli.app import app
+    from foci_core import registry
+
+    monkeypatch.delenv("FOCI_PLUGINS", raising=False)
+    monkeypatch.setattr(registry, "_CACHED", registry.load_registry(extra_plugins=[_SyntheticTask()]))
+    path, _ = demo_file
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text("name: r\nsegmenter: {type: pelt, penalty: 0.3}\n")
+    png = tmp_path / "cal.png"
+    shown = CliRunner().invoke(app, ["calibrate", "penalty", str(path), "--recipe", str(recipe), "--plot", str(png)])
+    assert shown.exit_code == 0, shown.output
+    marked = [line for line in shown.output.splitlines() if "in use" in line and line.startswith("│")]
+    assert len(marked) == 1 and marked[0].split("│")[1].strip() == "0.3"
+    assert f"in use: 0.3 ({recipe})" in shown.output
+    recipe.write_text("name: r\nsegmenter: {type: fixed, frames: 5}\n")
+    other = CliRunner().invoke(app, ["calibrate", "penalty", str(path), "--recipe", str(recipe)])
+    assert other.exit_code == 2 and "its segmenter is 'fixed', not 'pelt'" in other.output
 
 
 def test_calibrate_sweeps_any_segmenters_parameter(cli, demo_file):

@@ -140,27 +140,46 @@ def attach(app: typer.Typer) -> None:
 
         with DemoFile(file) as f:
             d = f.load(demo)
-        fig = plt.figure(figsize=(8, 6))
-        ax = fig.add_subplot(projection="3d")
         if not d.observations:
             from foci_core.errors import DataFileError
 
             raise DataFileError(f"{file}: demo {demo} has no observations to plot")
-        first = d.observations[min(d.observations)]
-        for name, pts in first.clouds.items():
-            if len(pts):
-                ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=2, label=f"{name} ({len(pts)} pts)")
-        path = d.tcp_poses.translation
-        ax.plot(path[:, 0], path[:, 1], path[:, 2], "k-", lw=1, label="TCP")
-        closed = d.gripper_closed
-        ax.scatter(path[closed, 0], path[closed, 1], path[closed, 2], c="r", s=4, label="gripper closed")
-        for i, t in enumerate(d.subtask_ends):
-            ax.scatter(*path[t], marker="*", s=80, c="m")
-            ax.text(*path[t], f" end {i}")
-        ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.set_zlabel("z [m]")
-        ax.set_title(f"{d.task} seed {d.seed} ({'success' if d.success else 'failure'})")
-        ax.legend(loc="upper left", fontsize=7)
+        fig = demo_figure(d, plt)
         with atomic_output(out) as tmp:
             fig.savefig(tmp, dpi=120)
         plt.close(fig)
         say(f"wrote {out}")
+
+
+def demo_figure(d, plt):
+    """One demo in 3-D: its first frame's object clouds, the TCP path, where the gripper is closed
+    and each subtask's end; drawn with equal axes, so distances and angles look as they are."""
+    import numpy as np
+
+    fig = plt.figure(figsize=(8, 6))
+    ax = fig.add_subplot(projection="3d")
+    first = d.observations[min(d.observations)]
+    drawn = []
+    for name, pts in first.clouds.items():
+        if len(pts):
+            ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=2, label=f"{name} ({len(pts)} pts)")
+            drawn.append(pts)
+    path = d.tcp_poses.translation
+    ax.plot(path[:, 0], path[:, 1], path[:, 2], "k-", lw=1, label="TCP")
+    drawn.append(path)
+    closed = d.gripper_closed
+    ax.scatter(path[closed, 0], path[closed, 1], path[closed, 2], c="r", s=4, label="gripper closed")
+    for i, t in enumerate(d.subtask_ends):
+        ax.scatter(*path[t], marker="*", s=80, c="m")
+        ax.text(*path[t], f" end {i}")
+    everything = np.concatenate(drawn)
+    low, high = everything.min(axis=0), everything.max(axis=0)
+    centre, half = (low + high) / 2, max(float(np.max(high - low)) / 2, 1e-3)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))  # a cube of space looks like a cube
+    ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.set_zlabel("z [m]")
+    ax.set_title(f"{d.task} seed {d.seed} ({'success' if d.success else 'failure'})")
+    ax.legend(loc="upper left", fontsize=7)
+    return fig

@@ -93,3 +93,22 @@ def calibrate(groups: Sequence[tuple[TaskSpec, Sequence[Demo]]], values: Sequenc
     best = int(np.argmin(mean))  # argmin returns the first of equal minima
     return {"parameter": parameter, "values": list(values), "length_term": length_term,
             "mean_score": [round(float(m), 4) for m in mean], "best_value": values[best], "tasks": tasks}
+
+
+def value_in_use(segmenter: str, parameter: str, recipe: str | None = None) -> dict[str, Any]:
+    """The value of `parameter` a run would segment with: the recipe's (`recipe`, a recipe file,
+    whose segmenter must be `segmenter`), else the segmenter's default (what a recipe that does
+    not set it gets). A calibration figure marks it beside the sweep's best."""
+    from foci_core.errors import FociError
+    from foci_core.recipe import load_recipe
+    from foci_core.registry import get_registry
+
+    spec, preset = get_registry().resolve("segmenter", segmenter)
+    if recipe is None:
+        value = preset.get(parameter, spec.config_class.model_fields[parameter].default)
+        return {"value": value, "from": f"{segmenter}'s default"}
+    choice = load_recipe(recipe).parts["segmenter"]
+    if choice.canonical != spec.name:
+        raise FociError(f"--recipe {recipe}: its segmenter is '{choice.name}', not '{segmenter}'; give a recipe "
+                        f"that segments with '{segmenter}', or leave --recipe out")
+    return {"value": getattr(choice.config, parameter), "from": str(recipe)}

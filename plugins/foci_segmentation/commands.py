@@ -158,7 +158,8 @@ def _parse_values(text: str) -> list[Any]:
 
 
 def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[Any], settings: list[str],
-               length_term: str, waypoints: int, plot: Optional[Path], as_json: bool) -> None:
+               length_term: str, waypoints: int, plot: Optional[Path], as_json: bool,
+               recipe: Optional[Path] = None) -> None:
     from rich.progress import Progress
 
     from foci_core.errors import FociError
@@ -166,7 +167,7 @@ def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[A
     from foci_core.inputs import build_part, group_by_task, parse_settings, read_demo_file
     from foci_core.registry import get_registry
 
-    from .calibration import LENGTH_TERMS, calibrate
+    from .calibration import LENGTH_TERMS, calibrate, value_in_use
 
     if length_term not in LENGTH_TERMS:
         raise FociError(f"--length-term {length_term!r}: accepted: {', '.join(LENGTH_TERMS)}")
@@ -180,6 +181,7 @@ def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[A
         accepted = ", ".join(sorted(spec.config_class.model_fields)) or "none"
         raise FociError(f"--param {parameter}: segmenter '{segmenter}' has no such parameter; its parameters: "
                         f"{accepted}")
+    in_use = value_in_use(segmenter, parameter, None if recipe is None else str(recipe))
     built = {v: build_part("segmenter", segmenter, [*settings, f"{parameter}={v}"]) for v in values}
     groups = []
     for f in files:
@@ -192,6 +194,7 @@ def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[A
         result = calibrate(groups, values, built.__getitem__, waypoints, length_term,
                            progress=lambda: bar.advance(job), parameter=parameter)
     result["segmenter"] = segmenter
+    result["in_use"] = in_use
     if plot is not None:
         from .plotting import plot_calibration
 
@@ -205,18 +208,23 @@ def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[A
         per_task = [t["sweep"][i] for t in result["tasks"]]
         rows.append([str(value), f"{result['mean_score'][i]:.3f}",
                      *[f"{r['score']:.2f} ({r['interval_frames']:.0f} fr)" for r in per_task],
-                     "◀ best" if value == result["best_value"] else ""])
+                     " ".join(mark for mark, here in (("◀ best", value == result["best_value"]),
+                                                      (f"◀ in use ({in_use['from']})", value == in_use["value"]))
+                              if here)])
     print_table(f"{segmenter} {parameter} calibration ({length_term}); cells: task score (mean interval)",
                 [parameter, "mean score", *names, ""], rows)
-    console.print(f"best {parameter}: {result['best_value']}", highlight=False, markup=False)
+    console.print(f"best {parameter}: {result['best_value']}; in use: {in_use['value']} ({in_use['from']})",
+                  highlight=False, markup=False, soft_wrap=True)
     if plot is not None:
-        console.print(f"plot written to {plot}", highlight=False, markup=False)
+        console.print(f"plot written to {plot}", highlight=False, markup=False, soft_wrap=True)
 
 
 def _attach_calibrate(app: typer.Typer) -> None:
     group = FociTyper(help="Calibrate segmentation parameters on development demos.")
     app.add_typer(group, name="calibrate")
     length_help = "completeness: score 1 - normalised length; compactness: + length."
+    recipe_help = ("Recipe whose value of the parameter the table and plot mark as in use "
+                   "(e.g. recipes/suite.yaml); default: the segmenter's default.")
 
     @group.command("penalty")
     def penalty(
@@ -230,10 +238,11 @@ def _attach_calibrate(app: typer.Typer) -> None:
         waypoints: int = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per segment."),
         plot: Optional[Path] = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+        recipe: Optional[Path] = typer.Option(None, "--recipe", help=recipe_help),
     ) -> None:
         """Sweep the penalty beta (0, 0.1, ..., 1); score variance and interval length per task; lowest mean wins."""
         _calibrate(files, segmenter, "penalty", _parse_values(values), settings or [], length_term, waypoints,
-                   plot, as_json)
+                   plot, as_json, recipe)
 
     @group.command("sweep")
     def sweep(
@@ -246,7 +255,8 @@ def _attach_calibrate(app: typer.Typer) -> None:
         waypoints: int = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per segment."),
         plot: Optional[Path] = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+        recipe: Optional[Path] = typer.Option(None, "--recipe", help=recipe_help),
     ) -> None:
         """Sweep any numeric parameter of any segmenter, scored as `calibrate penalty` scores beta."""
         _calibrate(files, segmenter, parameter, _parse_values(values), settings or [], length_term, waypoints,
-                   plot, as_json)
+                   plot, as_json, recipe)
