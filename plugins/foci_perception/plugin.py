@@ -6,6 +6,7 @@ Only light modules (configs) are imported here; implementations load when a part
 from foci_core import hookimpl
 from foci_core.config import GroundingConfig
 
+from .grounding.config import ModelSearchConfig
 from .config import NOISE_LEVELS, GroundTruthConfig, NoisyConfig, RegistrationConfig
 
 
@@ -14,6 +15,10 @@ def foci_register_grounding(register):
     register("render-ids", "foci_perception.render_ids:RenderIdsGrounding", config=GroundingConfig,
              aliases={"gt-masks": {}},
              summary="The renderer's segmentation ids (the 'w/ GT masks' upper bound; privileged)")
+    register("model-search", "foci_perception.grounding.model_search:ModelSearchGrounding",
+             config=ModelSearchConfig,
+             summary="The camera alone: robot removed by its model, table plane, clusters searched with "
+                     "each object's model (size, colour, shape)")
 
 
 @hookimpl

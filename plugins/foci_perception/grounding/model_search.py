@@ -1,0 +1,265 @@
+"""The `model-search` grounding: each task object found in the camera's picture by its model.
+
+1. the robot's own points, by its link meshes posed at the measured joint state (`self_filter`);
+2. the table, the largest near-horizontal plane of the rest (`table`);
+3. what stands on it, cut into clusters (`clusters`); a cluster holding several objects' own
+   colours is cut by colour (a cube on a cube, a drawer in its cabinet), and the clusters at a
+   closed gripper's TCP join (the fingers cut a held object in two);
+4. each object scored against each cluster by size and colour (`search`); where a runner-up
+   comes close, a registration of the model decides by shape, so that a look-alike (same shape
+   in another colour, or same colour in another shape) does not win; best pairs first;
+5. table points at an object's foot, of its colour, given back to it; markers (no body) found as
+   the largest off-colour patch on the table;
+6. an object held at the last picture and not found now is carried with the TCP (the fingers
+   hide it).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from scipy.spatial import Delaunay, cKDTree
+
+from foci_core.interfaces import Grounding
+from foci_core.se3 import Pose
+from foci_core.types import CameraFrame, Grounded, Mesh, RobotDescription, RobotState, TaskSpec
+
+from ..registration.colour import chromaticity
+from .clusters import voxel_clusters
+from .config import ModelSearchConfig
+from .search import ModelCue, cluster_extents, colour_score, colour_split, model_cue, size_score
+from .self_filter import RobotSurface, robot_mask
+from .table import split_table
+
+_SURFACES: dict[tuple[str, float], RobotSurface] = {}  # one per robot model and sampling, per process
+_TCP_REACH = 0.03  # clusters this close to a closed gripper's TCP are one held object
+
+
+def robot_surface(urdf, spacing: float) -> RobotSurface:
+    key = (str(urdf), float(spacing))
+    if key not in _SURFACES:
+        _SURFACES[key] = RobotSurface(urdf, spacing)
+    return _SURFACES[key]
+
+
+class ModelSearchGrounding(Grounding):
+    config_class = ModelSearchConfig
+
+    def __init__(self, config: ModelSearchConfig | None = None):
+        super().__init__(config)
+        self._cues: dict[str, tuple[int, ModelCue]] = {}
+        self._registration = None
+        self._last: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}  # name -> (points, tcp, held)
+        self._last_colors: dict[str, np.ndarray] = {}
+        self.last_info: dict[str, Any] = {}
+
+    def begin_episode(self, seed: int) -> None:
+        self._last, self._last_colors = {}, {}
+
+    # ------------------------------------------------------------------ the part
+    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec,
+               models: dict[str, Mesh | None]) -> Grounded:
+        cfg = self.config
+        started = time.perf_counter()
+        points = np.asarray(frame.points, dtype=np.float64)
+        n = len(points)
+        on_robot = self._robot_mask(points, robot)
+        free = np.nonzero(~on_robot)[0]
+        split = split_table(points[free], cfg.table_band, cfg.workspace_reach, robot.base_pose.translation[:2],
+                            cfg.max_height, cfg.plane_tolerance, cfg.seed)
+        above = free[split.above]
+        heights = np.full(n, -np.inf)
+        heights[free] = split.height
+        if frame.colors is not None:
+            chroma, bright = chromaticity(frame.colors)
+        else:
+            chroma, bright = np.zeros((n, 2)), np.zeros(n, dtype=bool)
+        bodies = [o for o in task.objects if o not in task.markers and models.get(o) is not None]
+        cues = {o: self._cue(models[o]) for o in bodies}
+        clusters = [above[c] for c in voxel_clusters(points[above], cfg.cluster_cell, cfg.min_cluster_points)]
+        if robot.gripper_closed:
+            clusters = self._join_at_tcp(clusters, points, robot.tcp_pose.translation)
+        clusters = self._split_by_colour(clusters, points, chroma, bright, cues)
+        found = self._assign(bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot)
+        band = free[(split.height > -cfg.table_band) & (split.height <= cfg.table_band) & ~split.above]
+        found = self._reclaim(found, band, points, chroma, bright)
+        for marker, index in self._markers(task, band, found, points, chroma, bright).items():
+            found[marker] = index
+        clouds, colors = self._carry(task, found, points, frame.colors, robot)
+        taken = np.zeros(n, dtype=bool)
+        for index in found.values():
+            taken[index] = True
+        scene = ~on_robot & ~taken
+        self.last_info = {"seconds": time.perf_counter() - started, "clusters": len(clusters), "scores": getattr(self, "_scores", None),
+                          "table_normal": None if split.plane is None else split.plane.normal.tolist()}
+        return Grounded(clouds=clouds, colors=colors, robot_cloud=points[on_robot], scene_cloud=points[scene])
+
+    # ------------------------------------------------------------------ steps
+    def _robot_mask(self, points: np.ndarray, robot: RobotState) -> np.ndarray:
+        cfg = self.config
+        description = robot.description
+        if isinstance(description, RobotDescription):
+            urdf, held, arm = description.urdf, description.held(), description.arm_joints
+        else:
+            urdf, held, arm = description["urdf"], {}, None
+        surface = robot_surface(urdf, cfg.robot_spacing)
+        return robot_mask(surface, points, robot.qpos, robot.base_pose, robot.gripper_closed, held, arm,
+                          cfg.robot_margin, cfg.finger_margin)
+
+    def _cue(self, mesh: Mesh) -> ModelCue:
+        key = id(mesh)
+        if key not in self._cues or self._cues[key][0] is not mesh:
+            self._cues[key] = (mesh, model_cue(mesh))
+        return self._cues[key][1]
+
+    def _join_at_tcp(self, clusters: list[np.ndarray], points: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:
+        """The clusters reaching within _TCP_REACH of a closed gripper's TCP, as one: the fingers
+        cut what they hold into pieces."""
+        near = [i for i, c in enumerate(clusters)
+                if np.min(np.linalg.norm(points[c] - tcp, axis=1)) < _TCP_REACH]
+        if len(near) < 2:
+            return clusters
+        joined = np.concatenate([clusters[i] for i in near])
+        return [joined] + [c for i, c in enumerate(clusters) if i not in near]
+
+    def _split_by_colour(self, clusters, points, chroma, bright, cues) -> list[np.ndarray]:
+        out = []
+        for c in clusters:
+            parts = colour_split(points[c], chroma[c], bright[c], cues, self.config.color_sigma)
+            out.extend([c] if parts is None else [c[idx] for idx in parts.values()])
+        return out
+
+    def _assign(self, bodies, cues, clusters, points, heights, chroma, bright, frame, models,
+                on_robot) -> dict[str, np.ndarray]:
+        """Object -> indices of its points: score every (object, cluster), confirm close calls by
+        shape, then take the best pairs first."""
+        cfg = self.config
+        if not bodies or not clusters:
+            return {}
+        extents = [cluster_extents(points[c], heights[c]) for c in clusters]
+        scores = np.zeros((len(bodies), len(clusters)))
+        for i, name in enumerate(bodies):
+            for j, c in enumerate(clusters):
+                scores[i, j] = size_score(extents[j], cues[name].extents, cfg.size_tolerance) * \
+                    colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
+        shape = np.ones_like(scores)
+        for i, name in enumerate(bodies):
+            order = np.argsort(-scores[i], kind="stable")
+            best = scores[i, order[0]]
+            close = [j for j in order[:3] if scores[i, j] >= cfg.shape_check_ratio * best and scores[i, j] > 0]
+            if len(close) < 2:
+                continue
+            for j in close:
+                shape[i, j] = self._shape_fit(points[clusters[j]], models[name], frame, points[on_robot],
+                                              None if frame.colors is None else frame.colors[clusters[j]])
+        total = scores * shape
+        self._scores = {"objects": bodies, "size_colour": scores.round(3).tolist(), "shape": shape.round(3).tolist(),
+                        "extents": [e.round(3).tolist() for e in extents], "sizes": [len(c) for c in clusters]}
+        found: dict[str, np.ndarray] = {}
+        used: set[int] = set()
+        for flat in np.argsort(-total, axis=None, kind="stable"):
+            i, j = np.unravel_index(flat, total.shape)
+            if total[i, j] < cfg.min_score:
+                break
+            if bodies[i] in found or j in used:
+                continue
+            found[bodies[i]] = clusters[j]
+            used.add(j)
+        return found
+
+    def _shape_fit(self, points: np.ndarray, mesh: Mesh, frame: CameraFrame, robot_points: np.ndarray,
+                   colors: np.ndarray | None) -> float:
+        """How well the model's shape explains the cluster: a registration's fitness x coverage x
+        (1 - violation) (colour left to the colour cue)."""
+        if self._registration is None:
+            from ..config import RegistrationConfig
+            from ..registration import RegistrationEstimator
+
+            params = {**self.config.shape_registration, "seed": self.config.seed, "use_color": False}
+            self._registration = RegistrationEstimator(RegistrationConfig(**params))
+        estimate = self._registration.register(points, mesh, frame.info, None, colors, robot_points)
+        info = estimate.info
+        if "failure" in info:
+            return 0.0
+        return float(info["fitness"] * info["coverage"] * (1.0 - info["violation"]))
+
+    def _reclaim(self, found, band, points, chroma, bright) -> dict[str, np.ndarray]:
+        """Table-band points at an object's foot that look like the object rather than the table."""
+        cfg = self.config
+        if not found or not len(band):
+            return found
+        table_chroma = np.median(chroma[band][bright[band]], axis=0) if bright[band].any() else None
+        out = {}
+        for name, index in found.items():
+            tree = cKDTree(points[index])
+            d, _ = tree.query(points[band], k=1, distance_upper_bound=cfg.reclaim_distance)
+            near = band[np.isfinite(d)]
+            if len(near) and table_chroma is not None and bright[index].any():
+                own = np.median(chroma[index][bright[index]], axis=0)
+                closer = np.linalg.norm(chroma[near] - own, axis=1) < np.linalg.norm(chroma[near] - table_chroma, axis=1)
+                near = near[closer & bright[near]]
+            out[name] = np.unique(np.concatenate([index, near])) if len(near) else index
+        return out
+
+    def _markers(self, task, band, found, points, chroma, bright) -> dict[str, np.ndarray]:
+        """Each marker: the largest patch of table points whose colour is not the table's
+        (largest first, one per marker), with every table point inside its outline."""
+        cfg = self.config
+        markers = [m for m in task.markers]
+        if not markers or not len(band) or not bright[band].any():
+            return {}
+        table_chroma = np.median(chroma[band][bright[band]], axis=0)
+        off = band[bright[band] & (np.linalg.norm(chroma[band] - table_chroma, axis=1) > 2 * cfg.color_sigma)]
+        taken = np.concatenate(list(found.values())) if found else np.zeros(0, int)
+        off = np.setdiff1d(off, taken)
+        if len(off) < cfg.marker_min_points:
+            return {}
+        blobs = [off[b] for b in voxel_clusters(points[off], cfg.cluster_cell, cfg.marker_min_points)]
+        out = {}
+        for marker, blob in zip(markers, blobs):
+            xy = points[blob, :2]
+            if len(np.unique(np.round(xy, 4), axis=0)) < 4:
+                out[marker] = blob
+                continue
+            try:
+                hull = Delaunay(xy)
+            except Exception:  # flat (collinear) blob: its own points
+                out[marker] = blob
+                continue
+            inside = band[hull.find_simplex(points[band, :2]) >= 0]
+            out[marker] = np.union1d(blob, np.setdiff1d(inside, taken))
+        return out
+
+    def _carry(self, task, found, points, colors, robot) -> tuple[dict, dict | None]:
+        """Clouds and colours; an object held at the last picture and not found now is carried
+        with the TCP. Remembers each object's points for the next picture."""
+        tcp = robot.tcp_pose.matrix
+        clouds: dict[str, np.ndarray] = {}
+        out_colors: dict[str, np.ndarray] | None = None if colors is None else {}
+        for name in task.objects:
+            if name in found:
+                cloud = points[found[name]]
+                col = None if colors is None else colors[found[name]]
+            elif name in self._last and self._last[name][2] and robot.gripper_closed:
+                previous, previous_tcp, _ = self._last[name]
+                moved = tcp @ np.linalg.inv(previous_tcp)
+                cloud = previous @ moved[:3, :3].T + moved[:3, 3]
+                col = None if colors is None else self._last_colors.get(name)
+            else:
+                cloud = np.zeros((0, 3))
+                col = None if colors is None else np.zeros((0, 3), np.uint8)
+            clouds[name] = cloud
+            if out_colors is not None:
+                out_colors[name] = col if col is not None and len(col) == len(cloud) else \
+                    np.zeros((len(cloud), 3), np.uint8)
+        self._last_colors = {} if out_colors is None else dict(out_colors)
+        for name, cloud in clouds.items():
+            held = bool(robot.gripper_closed and len(cloud) and
+                        np.min(np.linalg.norm(cloud - tcp[:3, 3], axis=1)) < self.config.hold_distance)
+            self._last[name] = (cloud, tcp, held)
+        return clouds, out_colors
+
+
+__all__ = ["ModelSearchGrounding"]

@@ -1,0 +1,109 @@
+"""Cues that tell which cluster is which object: size (a cluster's extents against its model's),
+colour (its chromaticity against the model's colours) and shape (a registration's fit), and the
+colour split of a cluster in which several objects touch.
+
+Sizes: a cluster stands on the table, so its height over the plane is the object's whole height
+however little of its sides is seen, and its footprint is the smallest rectangle about the
+vertical holding its points. Colours are compared as chromaticities in linear light
+(`registration.colour.chromaticity`), which shading leaves put.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from foci_core.types import Mesh
+
+from ..registration.colour import chromaticity
+
+_SAME_HUE = 0.03  # model colours closer than this are one
+_STANDING = 0.015  # a cluster reaching this close to the table stands on it (m)
+_ANGLES = np.radians(np.arange(0.0, 90.0, 5.0))
+
+
+@dataclass
+class ModelCue:
+    """What a model says about how its object looks: sorted extents and its colours."""
+
+    extents: np.ndarray  # (3,) ascending
+    palette: np.ndarray | None  # (K, 2) chromaticities of its colours; None: no colours known
+    diameter: float
+
+
+def model_cue(mesh: Mesh) -> ModelCue:
+    vertices = np.asarray(mesh.vertices, float)
+    extents = np.sort(np.ptp(vertices, axis=0))
+    palette = None
+    if mesh.vertex_colors is not None and len(mesh.vertex_colors):
+        chroma, bright = chromaticity(np.unique(np.asarray(mesh.vertex_colors, np.uint8).reshape(-1, 3), axis=0))
+        chroma = chroma[bright] if bright.any() else chroma
+        kept: list[np.ndarray] = []
+        for c in chroma:
+            if all(np.linalg.norm(c - k) > _SAME_HUE for k in kept):
+                kept.append(c)
+        palette = np.array(kept)
+    return ModelCue(extents, palette, float(np.linalg.norm(np.ptp(vertices, axis=0))))
+
+
+def cluster_extents(points: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """(3,) ascending: the smallest xy rectangle (over turns about the vertical) and the height:
+    from the table where the cluster stands on it (its foot may be hidden), else its own (a
+    drawer in its cabinet, a lever on its column, an object lifted)."""
+    xy = points[:, :2] - points[:, :2].mean(axis=0)
+    c, s = np.cos(_ANGLES), np.sin(_ANGLES)
+    u = xy @ np.stack([c, s])  # (N, A)
+    v = xy @ np.stack([-s, c])
+    width, depth = np.ptp(u, axis=0), np.ptp(v, axis=0)
+    best = int(np.argmin(width * depth))
+    standing = float(heights.min()) < _STANDING
+    height = max(float(heights.max()), 0.0) if standing else float(np.ptp(heights))
+    return np.sort([width[best], depth[best], height])
+
+
+def size_score(cluster: np.ndarray, model: np.ndarray, tolerance: float) -> float:
+    """1 where the extents agree within `tolerance`; a cluster larger than its model falls off
+    fast (it cannot be that object alone), a smaller one slowly (part of it may be hidden)."""
+    diff = cluster - model
+    excess = np.maximum(diff - tolerance, 0.0)
+    deficit = np.maximum(-diff - tolerance, 0.0)
+    return float(np.exp(-np.sum((excess / 0.01) ** 2) - np.sum((deficit / 0.05) ** 2)))
+
+
+def palette_distance(chroma: np.ndarray, palette: np.ndarray) -> np.ndarray:
+    """(N,) distance of each chromaticity to the nearest palette colour."""
+    return np.min(np.linalg.norm(chroma[:, None] - palette[None], axis=2), axis=1)
+
+
+def colour_score(chroma: np.ndarray, bright: np.ndarray, cue: ModelCue, sigma: float, floor: float) -> float:
+    """floor + (1 - floor) * exp(-(d / sigma)^2), d the median distance of the bright points'
+    chromaticities to the model's colours; 1 when either side has no colour."""
+    if cue.palette is None or not bright.any():
+        return 1.0
+    d = float(np.median(palette_distance(chroma[bright], cue.palette)))
+    return floor + (1.0 - floor) * float(np.exp(-(d / sigma) ** 2))
+
+
+def colour_split(points: np.ndarray, chroma: np.ndarray, bright: np.ndarray, cues: dict[str, ModelCue],
+                 sigma: float, min_share: float = 0.1, min_points: int = 15) -> dict[str, np.ndarray] | None:
+    """The cluster cut into the objects whose colours it holds, where at least two objects each
+    own enough of its points by a colour no other object has (a red cube on a green one, a
+    drawer in its cabinet); None otherwise. Points of no decisive colour go with the nearest
+    decided point. Returns object -> indices into `points`."""
+    names = [n for n, c in cues.items() if c.palette is not None]
+    if len(names) < 2 or not bright.any():
+        return None
+    distance = np.stack([palette_distance(chroma, cues[n].palette) for n in names], axis=1)  # (N, O)
+    order = np.sort(distance, axis=1)
+    nearest = np.argmin(distance, axis=1)
+    decided = bright & (order[:, 0] < 2 * sigma) & (order[:, 1] - order[:, 0] > 0.5 * sigma)
+    counts = np.bincount(nearest[decided], minlength=len(names))
+    owners = [i for i in range(len(names)) if counts[i] >= max(min_points, min_share * len(points))]
+    if len(owners) < 2:
+        return None
+    keep = decided & np.isin(nearest, owners)
+    _, index = cKDTree(points[keep]).query(points, k=1)
+    label = nearest[keep][index]
+    return {names[i]: np.nonzero(label == i)[0] for i in owners}
