@@ -38,7 +38,7 @@ DEFAULT_PARTS: dict[str, str] = {
     "simulator": "maniskill",
     "grounding": "render-ids",
     "segmenter": "pelt",
-    "pose_estimator": "gt",
+    "pose_estimator": "registration",
     "pointcloud_encoder": "pointnet2",
     "text_encoder": "hash",
     "goal_head": "gmm",

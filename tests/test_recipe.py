@@ -142,3 +142,18 @@ def test_a_run_folder_resumes_only_the_recipe_that_filled_it(tmp_path, toy_regis
     assert "\n" not in str(info.value)
     assert (out / "results.jsonl").exists()  # nothing was lost by refusing
     prepare_run_dir(other, out, fresh=True)  # --fresh: the user discards them
+
+
+def test_template_writes_the_honest_defaults():
+    """`foci recipe template` (and a recipe leaving a part out) gets the honest choices: poses
+    registered from the camera, labels from them, obstacles read off the camera; the `gt`
+    estimator is the named upper bound, never a default."""
+    from foci_core.registry import get_registry
+
+    registry = get_registry()
+    data = template(registry)
+    assert data["pose_estimator"]["type"] == "registration"
+    assert data["policy"]["labels"] == "estimated" and data["policy"]["execution"]["planning_scene"] == "observed"
+    estimator = registry.build("pose_estimator", data["pose_estimator"]["type"])
+    assert not estimator.privileged_reasons()
+    assert registry.build("pose_estimator", "gt").privileged_reasons()  # what the check above would catch
