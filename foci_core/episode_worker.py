@@ -154,6 +154,9 @@ class EpisodeWorker:
         # what the episode knew of the simulator's true state, and why (foci_core.privileged)
         outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict(),
                        "privileged_reads": dict(sorted(reads.items()))}
+        notes = truth.episode_notes()  # what the simulator did to the episode (a disturbance)
+        if notes:
+            outcome.row["simulator"] = notes
         if job.plot:
             outcome.plot_png = _episode_png(parts.true_simulator(), task, job, result)
         return outcome

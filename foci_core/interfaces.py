@@ -153,6 +153,17 @@ class Simulator(Part):
         episodes); None where the simulator does not record one (the default)."""
         return None
 
+    def gripper_width(self) -> float | None:
+        """The opening between the fingers (m), as the gripper's own joint encoders read it: a
+        grasp that closed on nothing closes all the way. None where the simulator does not say
+        (the default)."""
+        return None
+
+    def episode_notes(self) -> dict[str, Any]:
+        """What the simulator did to the episode since its reset beyond the task's own scene (a
+        disturbance, say), for the episode's row; never shown to a policy. Default: nothing."""
+        return {}
+
     def record_video(self, on: bool) -> None:
         """Keep frames of a render camera (a view for people) from the next reset on, for
         `evaluation.video_episodes`; `False` stops. The default records nothing."""

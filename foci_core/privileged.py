@@ -169,7 +169,7 @@ class GuardedSimulator:
     # proprioception, the camera, commands, and the object models (the known-model assumption)
     _OPEN = frozenset({"reset", "observe", "object_mesh", "qpos", "tcp_pose", "gripper_closed",
                        "set_gripper", "robot_description", "robot_base_pose", "dt", "commanded_qpos",
-                       "joint_limits", "task_objects", "wrist_force"})
+                       "joint_limits", "task_objects", "wrist_force", "gripper_width"})
 
     def __init__(self, simulator: Any):
         self._sim = simulator

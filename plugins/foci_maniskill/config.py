@@ -40,6 +40,27 @@ class BarrierConfig(SimulatorConfig):
     fraction: float = Field(0.5, gt=0.0, lt=1.0)  # where along the line from the first to the second
 
 
+class DisturbanceConfig(SimulatorConfig):
+    """A task object moved (or, held, turned in the grasp) once during an episode, at `when`:
+    after grasp number `step` (0: the first), at the start of subtask `step`, or after control
+    step `step`. `object`: the target or source of the subtask under way then, or a task object
+    by name. The shift (m, in a random direction on the table) and the yaw (deg, either way) are
+    drawn from these ranges, seeded by the episode."""
+
+    when: Literal["grasp", "segment_start", "step"] = "grasp"
+    step: int = Field(0, ge=0)
+    object: str = "target"
+    shift: tuple[float, float] = (0.0, 0.0)
+    yaw_deg: tuple[float, float] = (0.0, 0.0)
+
+    @field_validator("shift", "yaw_deg")
+    @classmethod
+    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 <= v[0] <= v[1]:
+            raise ValueError("must be [min, max] with 0 <= min <= max")
+        return v
+
+
 class PerturbationConfig(SimulatorConfig):
     """Scene changes for robustness studies; all zero = the benchmark's own scenes."""
 
@@ -65,6 +86,8 @@ class PerturbationConfig(SimulatorConfig):
     object_colour: bool = False  # every visual part of every task object gets a random colour
     table_texture: bool = False  # the table top gets a random two-colour check pattern
     lighting: bool = False  # the ambient and directional lights get a random brightness and tint
+    # the world moving while the robot works (closed-loop studies): see DisturbanceConfig
+    disturbance: DisturbanceConfig | None = None
 
     @field_validator("object_scale")
     @classmethod

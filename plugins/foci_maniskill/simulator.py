@@ -27,6 +27,7 @@ from . import backend
 from .appearance import entity_of
 from .camera import FrontCamera, VideoCamera, render_body_colors
 from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
+from .disturbance import Disturber
 from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
 from .robots import ROBOTS, place
 from .taskdef import ManiSkillTask, runtime_of
@@ -81,6 +82,7 @@ class ManiSkillSimulator(Simulator):
         self._video_camera: VideoCamera | None = None
         self._frames: list[np.ndarray] = []
         self._perturber = Perturber(self.config.perturbations)
+        self._disturber = Disturber()
         self._robot = ROBOTS[self.config.robot]
         self._arm: list[int] = []  # indices of the arm joints in the robot's qpos
         self._still_parts: list = []  # pd_joint_pos parts that hold still (Fetch's body, base)
@@ -218,6 +220,7 @@ class ManiSkillSimulator(Simulator):
         self._perturber.apply(self.env, seed, self._keep_free(),
                               {n: p.translation for n, p in self.object_poses().items()},
                               [self._actor(n) for n in self._bodies()])
+        self._disturber.begin(task, seed, self.config.perturbations.disturbance)
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
         self._log = [self._record()]
@@ -344,6 +347,14 @@ class ManiSkillSimulator(Simulator):
     def gripper_closed(self) -> bool:
         return self._closed
 
+    def gripper_width(self) -> float:
+        """The fingers' opening (m): the sum of the finger joints' positions (the Panda's and
+        the Fetch's fingers each slide from 0, closed, outwards)."""
+        robot = self.env.agent.robot
+        q = robot.get_qpos()[0].cpu().numpy().astype(float)
+        fingers = [i for i, j in enumerate(robot.active_joints) if "finger" in j.name and i not in self._arm]
+        return float(sum(q[i] for i in fingers))
+
     def wrist_force(self) -> np.ndarray:
         """The force at the TCP that the arm's joint torques hold against, as a Panda estimates
         its external wrench from its joint torque sensors: the drives' torques (stiffness times
@@ -441,12 +452,30 @@ class ManiSkillSimulator(Simulator):
         positions = np.asarray(trajectory.positions, float)
         if positions.ndim != 2 or positions.shape[1] != ARM_DOF:
             raise PluginError(f"joint trajectory must be (K, {ARM_DOF}); got {positions.shape}")
-        start = len(self._log)
+        start, events = len(self._log), len(self._events)
         for q, closed in zip(positions, np.asarray(trajectory.gripper_closed, bool)):
             if closed != self._closed:
                 self._events.append((len(self._log) - 1, "close" if closed else "open"))
             self._step(q, closed)
+            if self._disturber.active and self._disturber.config.when == "step":
+                self._disturb(None)
+        for _, event in self._events[events:]:  # a grasp or release has run its steps
+            self._disturb(event)
         return self._records(start)
+
+    def _disturb(self, event: str | None) -> None:
+        """The `disturbance` perturbation, where it falls now (`disturbance.py`)."""
+        step = len(self._log) - 1
+        if not self._disturber.due(step, event):
+            return
+        self._disturber.apply(step, self._actor, lambda n: self.body_poses()[n], self.is_grasping,
+                              self.tcp_pose(), self.body_poses())
+        self._log[-1] = self._record()  # the step's record shows the object where it is now
+
+    def episode_notes(self) -> dict[str, Any]:
+        """What the simulator did to this episode beyond the task's own scene (the disturbance)."""
+        record = self._disturber.record
+        return {"disturbance": dict(record)} if record is not None else {}
 
     def set_gripper(self, closed: bool, steps: int | None = None) -> dict[str, Any]:
         steps = self.config.gripper_steps if steps is None else steps
