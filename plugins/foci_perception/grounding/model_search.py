@@ -167,7 +167,30 @@ class ModelSearchGrounding(Grounding):
                 continue
             found[bodies[i]] = clusters[j]
             used.add(j)
+        self._absorb(found, [j for j in range(len(clusters)) if j not in used], clusters, bodies, cues, points,
+                     heights, chroma, bright)
         return found
+
+    def _absorb(self, found, left, clusters, bodies, cues, points, heights, chroma, bright) -> None:
+        """A left-over cluster next to a found object, of its colour, that the object's size still
+        has room for, joins it (a tap's spout, cut from its column by the voxel grid)."""
+        cfg = self.config
+        for j in left:
+            c = clusters[j]
+            best, owner = 0.0, None
+            for name, index in found.items():
+                if colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, 0.0) < 0.5:
+                    continue
+                gap, _ = cKDTree(points[index]).query(points[c], k=1)
+                if gap.min() > max(3 * cfg.cluster_cell, 0.3 * cues[name].diameter):  # the size check bounds it
+                    continue
+                joined = np.concatenate([index, c])
+                fit = size_score(cluster_extents(points[joined], heights[joined]), cues[name].extents,
+                                 cfg.size_tolerance)
+                if fit > 0.5 and fit > best:
+                    best, owner = fit, name
+            if owner is not None:
+                found[owner] = np.concatenate([found[owner], c])
 
     def _shape_fit(self, points: np.ndarray, mesh: Mesh, frame: CameraFrame, robot_points: np.ndarray,
                    colors: np.ndarray | None) -> float:
@@ -193,9 +216,12 @@ class ModelSearchGrounding(Grounding):
         table_chroma = np.median(chroma[band][bright[band]], axis=0) if bright[band].any() else None
         out = {}
         for name, index in found.items():
-            tree = cKDTree(points[index])
-            d, _ = tree.query(points[band], k=1, distance_upper_bound=cfg.reclaim_distance)
-            near = band[np.isfinite(d)]
+            own_points = points[index]
+            lo, hi = own_points.min(axis=0) - cfg.reclaim_distance, own_points.max(axis=0) + cfg.reclaim_distance
+            near = band[np.all((points[band] >= lo) & (points[band] <= hi), axis=1)]
+            if len(near):
+                d, _ = cKDTree(own_points).query(points[near], k=1, distance_upper_bound=cfg.reclaim_distance)
+                near = near[np.isfinite(d)]
             if len(near) and table_chroma is not None and bright[index].any():
                 own = np.median(chroma[index][bright[index]], axis=0)
                 closer = np.linalg.norm(chroma[near] - own, axis=1) < np.linalg.norm(chroma[near] - table_chroma, axis=1)

@@ -10,6 +10,7 @@ vertical holding its points. Colours are compared as chromaticities in linear li
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,7 @@ from foci_core.types import Mesh
 from ..registration.colour import chromaticity
 
 _SAME_HUE = 0.03  # model colours closer than this are one
+_PERMUTATIONS = tuple(itertools.permutations(range(3)))
 _STANDING = 0.015  # a cluster reaching this close to the table stands on it (m)
 _ANGLES = np.radians(np.arange(0.0, 90.0, 5.0))
 
@@ -64,12 +66,17 @@ def cluster_extents(points: np.ndarray, heights: np.ndarray) -> np.ndarray:
 
 
 def size_score(cluster: np.ndarray, model: np.ndarray, tolerance: float) -> float:
-    """1 where the extents agree within `tolerance`; a cluster larger than its model falls off
-    fast (it cannot be that object alone), a smaller one slowly (part of it may be hidden)."""
-    diff = cluster - model
-    excess = np.maximum(diff - tolerance, 0.0)
-    deficit = np.maximum(-diff - tolerance, 0.0)
-    return float(np.exp(-np.sum((excess / 0.01) ** 2) - np.sum((deficit / 0.05) ** 2)))
+    """1 where the cluster's extents fit the model's in some order within `tolerance`. A cluster
+    larger than its model falls off fast (it cannot be that object alone); a smaller one slowly,
+    and not at all along one axis: a single view may miss an object's depth (a drawer inside its
+    cabinet shows its front)."""
+    best = 0.0
+    for order in _PERMUTATIONS:
+        diff = cluster - model[list(order)]
+        excess = np.maximum(diff - tolerance, 0.0)
+        deficit = np.sort(np.maximum(-diff - tolerance, 0.0))[:-1]
+        best = max(best, float(np.exp(-np.sum((excess / 0.01) ** 2) - np.sum((deficit / 0.05) ** 2))))
+    return best
 
 
 def palette_distance(chroma: np.ndarray, palette: np.ndarray) -> np.ndarray:

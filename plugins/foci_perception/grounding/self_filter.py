@@ -23,6 +23,7 @@ from foci_core.se3 import Pose
 
 _CONTINUOUS_LIMIT = 2 * np.pi
 FINGER_OPENINGS = 9  # openings tried when the gripper is closed
+_MESH_SAMPLES: dict[tuple, np.ndarray | None] = {}  # (mesh file, scale, spacing) -> samples
 
 
 @dataclass
@@ -59,15 +60,25 @@ def _geometry_samples(geometry, base: Path, spacing: float, rng: np.random.Gener
         path = base / node.get("filename").replace("package://", "")
         if not path.is_file():
             raise EnvironmentProblem(f"robot model: mesh file {path} (from its URDF) does not exist")
-        mesh = trimesh.load(path, force="mesh")
-        scale = [float(v) for v in node.get("scale", "1 1 1").split()]
-        mesh.apply_scale(scale)
+        scale = tuple(float(v) for v in node.get("scale", "1 1 1").split())
+        key = (str(path.resolve()), scale, spacing)
+        if key not in _MESH_SAMPLES:  # robots of one family share their mesh files
+            mesh = trimesh.load(path, force="mesh", process=False)
+            mesh.apply_scale(scale)
+            _MESH_SAMPLES[key] = _surface_samples(mesh, spacing, rng)
+        return _MESH_SAMPLES[key]
     elif (node := geometry.find("box")) is not None:
         mesh = trimesh.creation.box([float(v) for v in node.get("size").split()])
     elif (node := geometry.find("cylinder")) is not None:
         mesh = trimesh.creation.cylinder(float(node.get("radius")), float(node.get("length")))
     elif (node := geometry.find("sphere")) is not None:
         mesh = trimesh.creation.icosphere(3, float(node.get("radius")))
+    return _surface_samples(mesh, spacing, rng)
+
+
+def _surface_samples(mesh, spacing: float, rng: np.random.Generator) -> np.ndarray | None:
+    import trimesh
+
     if mesh is None or mesh.area <= 0:
         return None
     count = int(np.clip(mesh.area / spacing ** 2, 200, 200_000))
@@ -99,14 +110,15 @@ class RobotSurface:
         finger_joints = {j.get("name") for j in root.iter("joint") if j.get("type") == "prismatic"}
         finger_links = {j.find("child").get("link") for j in root.iter("joint") if j.get("name") in finger_joints}
         self.finger_joints = sorted(finger_joints)
-        rng = np.random.default_rng(0)
         self.links: list[LinkSurface] = []
         for link in root.iter("link"):
             parts = []
             elements = link.findall("visual") or link.findall("collision")
             for element in elements:
                 geometry = element.find("geometry")
-                samples = None if geometry is None else _geometry_samples(geometry, urdf.parent, spacing, rng)
+                # a generator of its own per shape: its samples do not depend on what was loaded before
+                samples = None if geometry is None else _geometry_samples(geometry, urdf.parent, spacing,
+                                                                          np.random.default_rng(0))
                 if samples is not None:
                     m = _origin(element)
                     parts.append(samples @ m[:3, :3].T + m[:3, 3])
