@@ -72,9 +72,14 @@ attach_plugin_commands(app)
 
 
 def main() -> None:
+    from foci_core import interrupts
     from foci_core.registry import get_registry
 
+    interrupts.install()  # Ctrl-C and SIGTERM stop the whole command, workers included
     command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
+    for name in get_registry().unknown_selected:
+        warn(f"FOCI_PLUGINS names '{name}', which no installed plugin is called; installed: "
+             f"{', '.join(sorted(get_registry().entry_point_names)) or 'none'}")
     for info in get_registry().broken if command != "plugins" else []:  # `foci plugins` lists them
         warn(f"{info.error}; its parts and commands are missing (FOCI_PLUGINS=no:{info.name.split(' ')[0]} "
              "skips it; `foci plugins` lists what loaded)")

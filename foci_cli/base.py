@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
 from typing import Any, Callable
 
 import typer
@@ -36,6 +37,12 @@ def _plugin_fault(exc: BaseException) -> None:
     under --debug / FOCI_DEBUG=1); an error outside any plugin is Foci's own and keeps it."""
     from foci_core import registry as registry_module
 
+    from foci_core.files import environment_fault
+
+    environment = environment_fault(exc)
+    if environment is not None and not debugging():  # the machine's, not the plugin's nor the user's
+        fail(f"{environment}; a fault of this machine's resources, not of a plugin or of your input "
+             f"({registry_module.DEBUG_HINT})", 2)
     loaded = registry_module._CACHED
     who = loaded.blame(exc) if loaded is not None else None
     if who is None or debugging():
@@ -52,11 +59,38 @@ def os_error_line(exc: OSError) -> str:
     return f"{' -> '.join(map(str, paths))}: {reason}" if paths else reason
 
 
+def _stopped(interrupted: str, exc: BaseException | None = None) -> None:
+    """Ctrl-C (exit 130) or SIGTERM (exit 143): one line saying what was kept."""
+    from foci_core import interrupts
+
+    terminated = isinstance(exc, interrupts.Terminated) or interrupts.received() == signal.SIGTERM
+    fail(("terminated" + interrupted.removeprefix("interrupted")) if terminated else interrupted,
+         143 if terminated else 130)
+
+
+def _plugin_exit(exc: SystemExit) -> None:
+    """A plugin's code called sys.exit: named, instead of ending the command without a word."""
+    from foci_core import registry as registry_module
+
+    loaded = registry_module._CACHED
+    who = loaded.blame(exc) if loaded is not None else None
+    if who is None or debugging() or exc.code in (0, None):  # a plugin command may end itself
+        raise exc
+    fail(f"{who} called sys.exit({exc.code!r}); a fault of that plugin, not of your input "
+         f"({registry_module.DEBUG_HINT})", 1)
+
+
 def _user_errors(func: Callable, interrupted: str) -> Callable:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any):
+        from foci_core import interrupts
+
+        from foci_core.runfolder import release_run_folders
+
         try:
-            return func(*args, **kwargs)
+            result = func(*args, **kwargs)
+            interrupts.raise_if_interrupted()  # a signal whose exception a destructor swallowed
+            return result
         except PluginFault as exc:
             if debugging():
                 raise
@@ -70,10 +104,14 @@ def _user_errors(func: Callable, interrupted: str) -> Callable:
             if debugging():
                 raise
             fail(os_error_line(exc))
-        except KeyboardInterrupt:
-            fail(interrupted, 130)
+        except KeyboardInterrupt as exc:
+            _stopped(interrupted, exc)
+        except SystemExit as exc:
+            _plugin_exit(exc)
         except Exception as exc:  # noqa: BLE001 (a plugin's bug, or Foci's)
             _plugin_fault(exc)
+        finally:
+            release_run_folders()  # the command's folders are free for the next one
 
     return wrapper
 

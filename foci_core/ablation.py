@@ -86,7 +86,28 @@ def build_variants(recipe_file: Path, overrides: list[str], swaps: Mapping[str, 
     dupes = sorted({x for x in labels if labels.count(x) > 1})
     if dupes:
         raise FociError(f"two variants are labelled '{dupes[0]}'; give each its own label")
+    check_folders(out)
     return out
+
+
+# What an ablation's root holds besides its variants' folders.
+ROOT_ENTRIES = ("ablation.json", "ablation.md", "ablation.png")
+
+
+def check_folders(variants: list[Variant]) -> None:
+    """Refuse, before any work, variants whose run folders would be one folder (labels that
+    differ only in characters a folder name leaves out), or a folder the ablation itself uses."""
+    owner: dict[str, str] = {}
+    for variant in variants:
+        folder = variant.folder
+        if folder in ROOT_ENTRIES or folder.startswith("demos-"):
+            raise FociError(f"variant '{variant.label}' would be run in the folder {folder}/, which the "
+                            "ablation itself uses; give it another label")
+        if folder.lower() in owner:
+            raise FociError(f"variants '{owner[folder.lower()]}' and '{variant.label}' would both be run in the "
+                            f"folder {folder}/ (a folder name keeps only letters, digits and _.=+-); give them "
+                            "labels that differ there")
+        owner[folder.lower()] = variant.label
 
 
 def run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool = False,
@@ -96,11 +117,22 @@ def run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool 
     together on the recipe's executor (so a parallel executor keeps its workers busy across
     variants; an evaluation-only variant evaluates the base's checkpoints), then the reports and
     the ablation's tables. Each stage resumes, so an interrupted ablation keeps what it did."""
+    from .runfolder import lock_run_folder, released_after
+
+    check_folders(variants)
+    base_dir = root / variants[0].folder
+    with released_after(root, *(root / v.folder for v in variants)):
+        for folder in [root] + [root / v.folder for v in variants]:  # every one, before any work
+            lock_run_folder(folder)
+        return _run_variants(variants, root, console, fresh, command, base_dir)
+
+
+def _run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool, command: str,
+                  base_dir: Path) -> list[tuple[Variant, dict[str, Any]]]:
     from .evaluation import FolderEvaluation, evaluate_folders
     from .pipeline import FAILED_FILE, Pipeline, checkpoints_in
     from .runfolder import prepare_run_dir
 
-    base_dir = root / variants[0].folder
     pipelines, folders = [], []
     for variant in variants:
         console.rule(variant.label)
@@ -298,7 +330,7 @@ def write_section(document: Path, name: str, body: str) -> None:
     from .files import write_text_atomic
 
     start, end = SECTION_START.format(name=name), SECTION_END.format(name=name)
-    text = document.read_text(encoding="utf-8") if document.is_file() else ""
+    text = read_results_page(document)
     block = f"{start}\n{body.rstrip()}\n{end}"
     if start in text and end in text:
         head, rest = text.split(start, 1)
@@ -306,6 +338,34 @@ def write_section(document: Path, name: str, body: str) -> None:
     else:
         text = text.rstrip() + ("\n\n" if text.strip() else "") + block + "\n"
     write_text_atomic(document, text)
+
+
+PAGE_SUFFIXES = (".md", ".markdown")
+
+
+def read_results_page(document: Path) -> str:
+    """The text of a results page ("" for one not written yet), refused in one line when
+    `document` is something else: not Markdown, not text, or with section markers cut apart,
+    so that writing a section never destroys another file (an ablation.json, say)."""
+    from .errors import DataFileError
+
+    document = Path(document)
+    if document.suffix.lower() not in PAGE_SUFFIXES:
+        raise DataFileError(f"--into {document}: not a results page (expected a Markdown file ending in "
+                            f"{' or '.join(PAGE_SUFFIXES)}, e.g. docs/RESULTS.md)")
+    if not document.exists():
+        return ""
+    if not document.is_file():
+        raise DataFileError(f"--into {document}: a folder, not a results page (a Markdown file)")
+    try:
+        text = document.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataFileError(f"--into {document}: not a results page (not UTF-8 text: {exc.reason})") from None
+    starts, ends = text.count("<!-- foci:section "), text.count("<!-- /foci:section ")
+    if starts != ends:
+        raise DataFileError(f"--into {document}: its section markers do not pair up ({starts} openings, {ends} "
+                            "closings); mend the page before a section is written into it")
+    return text
 
 
 def write_script_section(document: Path, title: str, argv: list[str], body: str) -> None:
@@ -340,7 +400,58 @@ def read_ablation(root: Path) -> dict[str, Any]:
     record = root / "ablation.json"
     if not record.is_file():
         raise DataFileError(f"{root}: not an ablation folder (no ablation.json)")
-    return json.loads(record.read_text(encoding="utf-8"))
+    try:
+        data = json.loads(record.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataFileError(f"{record}: not readable JSON ({type(exc).__name__}); run the ablation again "
+                            "to write it") from None
+    problem = _ablation_problem(data)
+    if problem:
+        raise DataFileError(f"{record}: {problem}; expected the record `foci ablate` writes (run the "
+                            "ablation again to write it)")
+    return data
+
+
+_VARIANT_KEYS = {"variant": str, "folder": str, "eval_only": bool, "changes": list, "results": dict}
+_TASK_NUMBERS = ("success_mean", "success_std", "training_seconds", "episode_seconds_median")
+
+
+def _ablation_problem(data: Any) -> str | None:
+    """What is wrong with an ablation record, in a phrase (None: nothing)."""
+    if not isinstance(data, dict):
+        return f"a JSON {type(data).__name__}, not an object"
+    if not isinstance(data.get("tasks"), list) or not all(isinstance(t, str) for t in data["tasks"]):
+        return "'tasks' is missing or not a list of task names"
+    if not isinstance(data.get("variants"), list):
+        return "'variants' is missing or not a list"
+    if not isinstance(data.get("command", ""), str):
+        return "'command' is not text"
+    for i, row in enumerate(data["variants"]):
+        if not isinstance(row, dict):
+            return f"variants[{i}] is not an object"
+        for key, kind in _VARIANT_KEYS.items():
+            if not isinstance(row.get(key), kind):
+                return f"variants[{i}].{key} is missing or not {kind.__name__}"
+        per_task = row["results"].get("tasks")
+        if not isinstance(per_task, dict):
+            return f"variants[{i}].results.tasks is missing or not an object"
+        for task in data["tasks"]:
+            stats = per_task.get(task)
+            if not isinstance(stats, dict):
+                return f"variants[{i}].results.tasks.{task} is missing or not an object"
+            episodes = stats.get("episodes", 0)
+            if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 0:
+                return f"variants[{i}].results.tasks.{task}.episodes is {episodes!r}, not a count"
+            for key in _TASK_NUMBERS:
+                value = stats.get(key)
+                if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                    return f"variants[{i}].results.tasks.{task}.{key} is {value!r}, not a number"
+            if episodes and not isinstance(stats.get("success_mean"), (int, float)):
+                return f"variants[{i}].results.tasks.{task}.success_mean is missing for {episodes} episodes"
+            failures = stats.get("failures", {})
+            if not isinstance(failures, dict) or not all(isinstance(v, int) for v in failures.values()):
+                return f"variants[{i}].results.tasks.{task}.failures is not a mapping of category to count"
+    return None
 
 
 def ablation_section(root: Path, title: str, document: Path, regenerate: str, curve: str | None = None) -> str:

@@ -15,6 +15,7 @@ reference inside a run folder is relative, so a copied or moved run folder still
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -27,6 +28,7 @@ from .recipe import Recipe
 RECORD = "checkpoint.json"
 MARKER = "DONE"
 RECORD_FORMAT = "foci-checkpoint"
+FILES = "files"  # in the record: relative path -> sha256 of each file the policy wrote
 # The parts that make up the learned model; the policy's own parameters join them, less the
 # ones its config declares as evaluation settings (`PolicyConfig.evaluation_settings`).
 MODEL_PARTS = ("pointcloud_encoder", "text_encoder", "goal_head")
@@ -68,13 +70,82 @@ def write_record(checkpoint_dir: Path, recipe: Recipe, tasks: list[str], run_dir
     })
 
 
+def _skipped(relative: Path) -> bool:
+    """Files of a checkpoint folder that are not the checkpoint: its record and marker, hidden
+    (temporary) files, and run folders an evaluation wrote inside it (`foci eval` defaults to
+    <checkpoint>/eval)."""
+    return relative.as_posix() in (RECORD, MARKER) or any(p.startswith(".") for p in relative.parts)
+
+
+def file_digests(folder: Path) -> dict[str, str]:
+    """Relative path -> sha256 of every file the checkpoint in `folder` is made of."""
+    folder = Path(folder)
+    # a folder inside with a recipe of its own is a run folder (an evaluation's), not the checkpoint
+    evaluations = {p.parent for name in ("recipe.yaml", "results.jsonl", "seeds.json", ".foci-lock")
+                   for p in folder.rglob(name) if p.parent != folder}
+    out: dict[str, str] = {}
+    for path in sorted(folder.rglob("*")):
+        relative = path.relative_to(folder)
+        if not path.is_file() or _skipped(relative) or any(e in path.parents for e in evaluations):
+            continue
+        digest = hashlib.sha256()
+        with path.open("rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+        out[relative.as_posix()] = digest.hexdigest()
+    return out
+
+
 def mark_done(checkpoint_dir: Path, path: Path) -> str:
-    """After training: DONE names the checkpoint relative to its own folder (`.`, or
-    `../all-tasks` for a task of a shared checkpoint), so the run folder can move."""
+    """After training: the record gets the content digest of every file the policy wrote (so
+    a file swapped, edited or from another run is found before it is loaded), then DONE names
+    the checkpoint relative to its own folder (`.`, or `../all-tasks` for a task of a shared
+    checkpoint), so the run folder can move."""
     checkpoint_dir, path = Path(checkpoint_dir), Path(path)
+    record = read_record(checkpoint_dir)
+    if record is not None:
+        write_json_atomic(checkpoint_dir / RECORD, {**record, FILES: file_digests(checkpoint_dir)})
     relative = Path(os.path.relpath(path.resolve(), checkpoint_dir.resolve())).as_posix()
     write_text_atomic(checkpoint_dir / MARKER, relative + "\n")
     return relative
+
+
+def verify_files(checkpoint_dir: Path) -> None:
+    """Refuse, in one line, a checkpoint whose files are not the ones it recorded when it was
+    trained: one missing, changed, swapped with another, or a file naming another run's models."""
+    checkpoint_dir = Path(checkpoint_dir)
+    record = read_record(checkpoint_dir)
+    recorded = (record or {}).get(FILES)
+    if recorded is None:
+        return  # trained before checkpoints recorded their files
+    if not isinstance(recorded, dict) or not all(isinstance(v, str) for v in recorded.values()):
+        raise DataFileError(f"{checkpoint_dir / RECORD}: '{FILES}' is not a mapping of file to digest; the "
+                            "record is damaged: train again with --fresh")
+    now = file_digests(checkpoint_dir)
+    for name, digest in sorted(recorded.items()):
+        if name not in now:
+            raise DataFileError(f"checkpoint {checkpoint_dir}: {name} is missing, and the checkpoint was "
+                                "trained with it: restore it, or train again with --fresh")
+        if now[name] != digest:
+            twin = next((other for other, d in recorded.items() if d == now[name] and other != name), None)
+            how = f"it holds what {twin} held" if twin else "its content differs"
+            raise DataFileError(f"checkpoint {checkpoint_dir}: {name} is not the file it was trained with "
+                                f"({how}; content digest {now[name][:12]}, recorded {digest[:12]}): "
+                                "restore it, or train again with --fresh")
+
+
+def checkpoint_digest(checkpoint: Path) -> str:
+    """What a checkpoint is, in short: the digest of its recorded files (or, for one trained
+    before they were recorded, of the files it holds)."""
+    checkpoint = Path(checkpoint)
+    record = read_record(checkpoint) if checkpoint.is_dir() else None
+    files = (record or {}).get(FILES)
+    if not isinstance(files, dict):
+        if checkpoint.is_file():
+            files = {checkpoint.name: hashlib.sha256(checkpoint.read_bytes()).hexdigest()}
+        else:
+            files = file_digests(checkpoint)
+    return hashlib.sha256(json.dumps(files, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def resolve_marker(checkpoint_dir: Path) -> Path:
@@ -107,7 +178,15 @@ def read_record(checkpoint_dir: Path) -> dict[str, Any] | None:
         raise DataFileError(f"{path}: not readable JSON ({type(exc).__name__}); the checkpoint's "
                             "record is damaged: train again with --fresh") from None
     if not isinstance(record, dict) or record.get("format") != RECORD_FORMAT:
-        raise DataFileError(f"{path}: not a Foci checkpoint record")
+        raise DataFileError(f"{path}: not a Foci checkpoint record (expected a JSON object with "
+                            f"format '{RECORD_FORMAT}')")
+    for key, kind, expected in (("tasks", list, "a list of task names"), ("model", dict, "a mapping of settings")):
+        if key in record and not isinstance(record[key], kind):
+            raise DataFileError(f"{path}: '{key}' is {type(record[key]).__name__}, expected {expected}; the "
+                                "checkpoint's record is damaged: train again with --fresh")
+    if not all(isinstance(t, str) for t in record.get("tasks") or []):
+        raise DataFileError(f"{path}: 'tasks' holds something other than task names; the checkpoint's record "
+                            "is damaged: train again with --fresh")
     return record
 
 
@@ -133,9 +212,11 @@ def check_checkpoint(checkpoint_dir: Path, recipe: Recipe, task: str) -> None:
     that checkpoint's record."""
     record = read_record(checkpoint_dir)
     if record is None and (Path(checkpoint_dir) / MARKER).is_file():
-        record = read_record(resolve_marker(checkpoint_dir))
+        checkpoint_dir = resolve_marker(checkpoint_dir)
+        record = read_record(checkpoint_dir)
     if record is None:
         return  # trained before checkpoints recorded themselves: nothing to compare with
+    verify_files(checkpoint_dir)
     trained_on = list(record.get("tasks") or [])
     if task not in trained_on:
         learnt = ", ".join(f"'{t}'" for t in trained_on) or "no task"

@@ -49,14 +49,14 @@ def _line(changes: list[str], key: str) -> str:
 
 def curve_points(root: Path, data: dict[str, Any], key: str) -> dict[str, list[tuple[float, float, str]]]:
     """line -> [(setting value, suite average success in %, variant label)], by value."""
-    import yaml
+    from .recipe_files import safe_load_bounded
 
     lines: dict[str, list[tuple[float, float, str]]] = {}
     for row in data["variants"]:
         recipe_file = root / row["folder"] / "recipe.yaml"
         if not recipe_file.is_file():
             raise DataFileError(f"{recipe_file}: missing; the curve reads each variant's value of '{key}' from it")
-        x = _setting(yaml.safe_load(recipe_file.read_text(encoding="utf-8")) or {}, key, recipe_file)
+        x = _setting(safe_load_bounded(recipe_file.read_text(encoding="utf-8")) or {}, key, recipe_file)
         mean = suite_mean(row)
         if mean is None:
             continue  # nothing evaluated yet

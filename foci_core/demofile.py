@@ -148,7 +148,16 @@ def _file_items(path: str | Path) -> dict[str, Any]:
     def add(name: str, item) -> None:
         for key, value in item.attrs.items():
             if key == "meta":
-                for k, v in json.loads(value).items():
+                try:
+                    meta = json.loads(value)
+                except (TypeError, ValueError) as exc:
+                    raise DataFileError(f"{path}: {name}: attribute 'meta' is not JSON ({type(exc).__name__}), "
+                                        "expected a JSON object; the file is damaged") from None
+                if not isinstance(meta, dict):
+                    raise DataFileError(f"{path}: {name}: attribute 'meta' is a JSON {type(meta).__name__}, "
+                                        "expected an object; the file is damaged")
+                for k, v in meta.items():
+
                     if k not in RECORDING_ONLY:
                         out[f"{name}@meta.{k}"] = v
             else:
@@ -303,7 +312,8 @@ class DemoFile:
         fmt = self._file.attrs.get("format")
         if isinstance(fmt, bytes):
             fmt = fmt.decode(errors="replace")
-        if fmt != FORMAT:
+        if not isinstance(fmt, str) or fmt != FORMAT:  # an array attribute compares element-wise
+            fmt = _plain(fmt)
             raise DataFileError(f"{self.path} is an HDF5 file but not a Foci demo file (attribute "
                                 f"'format' is {fmt!r}, expected {FORMAT!r}); write one with `foci demos collect`")
         raw_version = self._file.attrs.get("format_version", 0)
@@ -349,8 +359,18 @@ class DemoFile:
         return DataFileError(f"{self.path}: demo {k} ({self._keys[k]}) is incomplete or corrupt: {_problem(exc)}")
 
     def load(self, k: int) -> Demo:
+        """Demo `k`, checked (`demo_problem`) before anyone uses it."""
+        demo = self._load(k)
+        problem = demo_problem(demo)
+        if problem:
+            raise DataFileError(f"{self.path}: demo {k} ({self._keys[k]}): {problem}; the file is damaged: "
+                                "record the demos again (`foci demos collect`)")
+        return demo
+
+    def _load(self, k: int) -> Demo:
         g = self._group(k)
         try:
+
             fg = g["foci"]
             refs = json.loads(fg.attrs["mesh_refs"])
             meshes = {n: _read_mesh(self._file["meshes"][key]) for n, key in refs.items()}
@@ -386,6 +406,84 @@ class DemoFile:
         head = {k: _plain(v) for k, v in self.attrs.items()}
         return {"path": str(self.path), **head, "demos": len(rows),
                 "successes": sum(r["success"] for r in rows), "episodes": rows}
+
+
+def _finite_poses(what: str, pose: Any, steps: int | None) -> str | None:
+    matrix = np.asarray(getattr(pose, "matrix", pose))
+    if matrix.dtype.kind not in "fiu":
+        return f"{what} holds {matrix.dtype} values, expected numbers"
+    if steps is not None and matrix.shape != (steps, 4, 4):
+        return f"{what} has shape {matrix.shape}, expected ({steps}, 4, 4): one pose per step"
+    if not np.isfinite(matrix).all():
+        return f"{what} holds NaN or infinite values, expected finite poses"
+    return None
+
+
+def _observation_problem(step: int, obs: Observation) -> str | None:
+    where = f"observation {step}"
+    for name, cloud in obs.clouds.items():
+        cloud = np.asarray(cloud)
+        if cloud.ndim != 2 or cloud.shape[1] != 3:
+            return f"{where}: cloud '{name}' has shape {cloud.shape}, expected (N, 3) points"
+        if not np.isfinite(cloud).all():
+            return f"{where}: cloud '{name}' holds NaN or infinite points"
+        if obs.colors is not None and name in obs.colors and np.asarray(obs.colors[name]).shape != cloud.shape:
+            return f"{where}: colours of '{name}' have shape {np.asarray(obs.colors[name]).shape}, expected {cloud.shape}"
+    if obs.robot_cloud is not None:
+        robot = np.asarray(obs.robot_cloud)
+        if robot.ndim != 2 or robot.shape[1] != 3 or not np.isfinite(robot).all():
+            return f"{where}: the robot's cloud has shape {robot.shape} or non-finite points, expected finite (N, 3)"
+    for what, pose in [("tcp_pose", obs.tcp_pose), *((f"object pose '{n}'", p) for n, p in obs.object_poses.items())]:
+        problem = _finite_poses(f"{where}: {what}", pose, None)
+        if problem or np.asarray(pose.matrix).shape != (4, 4):
+            return problem or f"{where}: {what} has shape {np.asarray(pose.matrix).shape}, expected (4, 4)"
+    if obs.camera is not None:
+        intrinsics = np.asarray(obs.camera.intrinsics)
+        if intrinsics.shape != (3, 3) or not np.isfinite(intrinsics).all():
+            return f"{where}: camera intrinsics of shape {intrinsics.shape}, expected a finite 3 x 3 matrix"
+        if obs.camera.width <= 0 or obs.camera.height <= 0:
+            return f"{where}: camera size {obs.camera.width} x {obs.camera.height}, expected positive"
+    return None
+
+
+def demo_problem(demo: Demo) -> str | None:
+    """What makes a demo read from a file unusable, in a phrase (None: nothing): every array's
+    shape against the demo's length, poses and points finite, subtask ends in order within the
+    demo, observations at steps of the demo. Checked once here, so that no part meets a
+    damaged demo (its fault would be blamed on the part)."""
+    steps = demo.length
+    if steps < 1:
+        return "it has no steps"
+    problem = _finite_poses("tcp_poses", demo.tcp_poses, steps)
+    if problem:
+        return problem
+    for name, pose in demo.object_poses.items():
+        problem = _finite_poses(f"the poses of object '{name}'", pose, steps)
+        if problem:
+            return problem
+    if np.asarray(demo.gripper_closed).shape != (steps,):
+        return f"gripper_closed has shape {np.asarray(demo.gripper_closed).shape}, expected ({steps},)"
+    qpos = np.asarray(demo.qpos)
+    if qpos.ndim != 2 or qpos.shape[0] != steps or qpos.dtype.kind not in "fiu" or not np.isfinite(qpos).all():
+        return f"qpos has shape {qpos.shape} (or non-finite values), expected finite ({steps}, joints)"
+    if demo.actions is not None:
+        actions = np.asarray(demo.actions)
+        if actions.size and (actions.ndim != 2 or actions.dtype.kind not in "fiu" or not np.isfinite(actions).all()):
+            return f"actions have shape {actions.shape} (or non-finite values), expected finite (steps - 1, A)"
+    ends = list(demo.subtask_ends)
+    if any(not 0 <= t < steps for t in ends):
+        return f"subtask_ends {ends} run outside the demo's steps 0..{steps - 1}"
+    if any(b < a for a, b in zip(ends, ends[1:])):
+        return f"subtask_ends {ends} are not in order"
+    if not isinstance(demo.meta, dict):
+        return f"meta is {type(demo.meta).__name__}, expected a JSON object"
+    for step, obs in sorted(demo.observations.items()):
+        if not 0 <= step < steps:
+            return f"observation {step} lies outside the demo's steps 0..{steps - 1}"
+        problem = _observation_problem(step, obs)
+        if problem:
+            return problem
+    return None
 
 
 def _plain(value: Any) -> Any:

@@ -14,6 +14,8 @@ that is not an episode's object is reported by its line number.
 from __future__ import annotations
 
 import json
+import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable
@@ -27,6 +29,14 @@ RESULTS_FILE = "results.jsonl"
 # key -> accepted type(s) of a results line (bool is not accepted where an int is meant)
 ROW_FIELDS: dict[str, tuple[type, ...]] = {"task": (str,), "run": (int,), "episode": (int,), "seed": (int,),
                                            "success": (bool,)}
+# key -> (accepted types, what is expected) of the other keys an episode's line may have
+OPTIONAL_FIELDS: dict[str, tuple[tuple[type, ...], str]] = {
+    "seconds": ((int, float, type(None)), "a number of seconds"),
+    "failure": ((str, type(None)), "a failure category (text) or null"),
+    "reason": ((str, type(None)), "text"),
+    "info": ((dict,), "a JSON object"),
+    "privileged_reads": ((dict,), "a JSON object"),
+}
 ROW_HINT = ("each line is one episode's JSON object with task, run, episode, seed and success; "
             "delete the line to run that episode again, or pass --fresh to start over")
 
@@ -67,6 +77,15 @@ def _row_problem(row: Any) -> str | None:
     for key in ("run", "episode"):
         if row[key] < 0:
             return f"'{key}' is {row[key]}, expected 0 or more"
+    for key, (types, expected) in OPTIONAL_FIELDS.items():
+        value = row.get(key)
+        if key in row and (not isinstance(value, types) or isinstance(value, bool) and bool not in types):
+            return f"'{key}' is {value!r}, expected {expected}"
+    seconds = row.get("seconds")
+    if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
+        return f"'seconds' is {seconds!r}, expected a finite number of 0 or more"
+    if row["success"] and row.get("failure") is not None:
+        return f"'failure' is {row['failure']!r} in a successful episode, expected null"
     return None
 
 
@@ -105,11 +124,13 @@ def read_rows(path: Path) -> list[tuple[int, dict[str, Any]]]:
 
 def comparable_episodes(path: Path) -> dict[tuple[str, int, int], dict[str, Any]]:
     """The episodes of a results file by (task, run, episode), less their timings (`seconds`,
-    `info.plan_seconds`): what two executors running the same seeds must agree on exactly."""
+    `info.plan_seconds`, a FOCI_PROFILE `profile`): what two executors running the same seeds
+    must agree on exactly."""
     out = {}
     for _, row in read_rows(path):
         row = dict(row)
         row.pop("seconds", None)
+        row.pop("profile", None)
         if isinstance(row.get("info"), dict):
             row["info"] = {k: v for k, v in row["info"].items() if k != "plan_seconds"}
         out[(row["task"], row["run"], row["episode"])] = row
@@ -133,14 +154,21 @@ class ResultsSink:
         self._file = None
 
     def write(self, row: dict[str, Any]) -> None:
+        from .files import json_text
+
         if self._file is None:
-            self._file = self.path.open("a")
-        self._file.write(json.dumps(row) + "\n")
-        self._file.flush()
+            self._file = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        # one write of the whole line, appended: a kill leaves the line whole or cut short (which
+        # `drop_partial_line` cuts off), never interleaved with another
+        data = (json_text(row, indent=None) + "\n").encode()
+        written = os.write(self._file, data)
+        if written != len(data):  # a short write (a full disk): the rest, or the OSError behind it
+            os.write(self._file, data[written:])
+        os.fsync(self._file)
 
     def close(self) -> None:
         if self._file is not None:
-            self._file.close()
+            os.close(self._file)
             self._file = None
 
 
@@ -163,6 +191,28 @@ def plan_episodes(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes
     results already in `run_dir` belong to it; writes seeds.json. Refuses (RecipeError) when a
     result on disk lies outside the list or has another seed than the list gives it."""
     tasks = list(tasks)
+    check_rows(run_dir, tasks, first_seed, episodes, runs, rows)
+    before = _recorded_shape(run_dir)
+    if before is None and rows:
+        before = (max(r["episode"] for _, r in rows) + 1, max(r["run"] for _, r in rows) + 1)
+    if before is not None and before != (episodes, runs):
+        change = ("extending" if episodes >= before[0] and runs >= before[1] else "changing")
+        say(f"{change} the seed list of {run_dir}: {before[0]} episodes x {before[1]} runs -> {episodes} x "
+            f"{runs} (the same seeds; {len(rows)} episodes already done)")
+    write_json_atomic(run_dir / SEEDS_FILE, {
+        "rule": f"seed of episode i in run r = {first_seed} + {RUN_SEED_STRIDE} * r + i",
+        "first_seed": first_seed, "episodes": episodes, "runs": runs, "tasks": tasks,
+        "seeds": seed_lists(first_seed, episodes, runs)})
+    return [Episode(task, run, index, seed) for task in tasks
+            for run, seeds in enumerate(seed_lists(first_seed, episodes, runs)) for index, seed in enumerate(seeds)]
+
+
+def check_rows(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes: int, runs: int,
+               rows: list[tuple[int, dict[str, Any]]]) -> None:
+    """Refuse (RecipeError) results of `run_dir` that the seed list `episodes` x `runs` from
+    `first_seed` does not hold: beyond it, of another task, or played with another seed. What
+    an evaluation refuses to resume, a report refuses to summarise."""
+    tasks = list(tasks)
     results = run_dir / RESULTS_FILE
     beyond = [(n, r) for n, r in rows if r["run"] >= runs or r["episode"] >= episodes]
     if beyond:
@@ -181,16 +231,3 @@ def plan_episodes(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes
             raise RecipeError(f"{results}:{number}: run {row['run']} episode {row['episode']} was played with "
                               f"seed {row['seed']}, but the seed list gives it {expected} (results of an "
                               "older Foci, whose runs could share seeds); pass --fresh to discard them")
-    before = _recorded_shape(run_dir)
-    if before is None and rows:
-        before = (max(r["episode"] for _, r in rows) + 1, max(r["run"] for _, r in rows) + 1)
-    if before is not None and before != (episodes, runs):
-        change = ("extending" if episodes >= before[0] and runs >= before[1] else "changing")
-        say(f"{change} the seed list of {run_dir}: {before[0]} episodes x {before[1]} runs -> {episodes} x "
-            f"{runs} (the same seeds; {len(rows)} episodes already done)")
-    write_json_atomic(run_dir / SEEDS_FILE, {
-        "rule": f"seed of episode i in run r = {first_seed} + {RUN_SEED_STRIDE} * r + i",
-        "first_seed": first_seed, "episodes": episodes, "runs": runs, "tasks": tasks,
-        "seeds": seed_lists(first_seed, episodes, runs)})
-    return [Episode(task, run, index, seed) for task in tasks
-            for run, seeds in enumerate(seed_lists(first_seed, episodes, runs)) for index, seed in enumerate(seeds)]

@@ -22,6 +22,7 @@ from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, 
 from .files import atomic_output
 from .episode_worker import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
 from .executor import make_executor
+from . import interrupts
 
 WARMUPS_FILE = "warmups.jsonl"
 
@@ -50,10 +51,71 @@ def read_warmups(run_dir: Path) -> list[dict[str, Any]]:
     return out
 
 
+# What an evaluation leaves in its folder, and --fresh discards together: never some of it.
+EVALUATED_FILE = "evaluated.json"  # which checkpoint (by content) played the rows of each task
+EVALUATION_OUTPUTS = (RESULTS_FILE, SEEDS_FILE, WARMUPS_FILE, EVALUATED_FILE, "results.json", "report.md",
+                      "success.png")
+
+
+def holds_results(run_dir: Path) -> bool:
+    return any((run_dir / name).exists() for name in EVALUATION_OUTPUTS) or (run_dir / "episodes").is_dir()
+
+
 def discard_results(run_dir: Path) -> None:
-    """What --fresh discards of an evaluation."""
-    for name in (RESULTS_FILE, SEEDS_FILE, WARMUPS_FILE):
+    """What --fresh discards of an evaluation: its rows with everything made from them."""
+    import shutil
+
+    for name in EVALUATION_OUTPUTS:
         (run_dir / name).unlink(missing_ok=True)
+    shutil.rmtree(run_dir / "episodes", ignore_errors=True)
+
+
+def read_evaluated(run_dir: Path) -> dict[str, dict[str, str]]:
+    """Task -> {"checkpoint": path, "digest": content digest} of the checkpoints that played the
+    folder's rows ({} for a folder from before they were recorded)."""
+    from .errors import DataFileError
+
+    path = run_dir / EVALUATED_FILE
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataFileError(f"{path}: not readable JSON ({type(exc).__name__}); pass --fresh to discard "
+                            "the folder's results") from None
+    tasks = data.get("tasks") if isinstance(data, dict) else None
+    if not isinstance(tasks, dict) or not all(isinstance(v, dict) and isinstance(v.get("digest"), str)
+                                              for v in tasks.values()):
+        raise DataFileError(f"{path}: expected {{\"tasks\": {{TASK: {{\"checkpoint\": ..., \"digest\": ...}}}}}}; "
+                            "pass --fresh to discard the folder's results")
+    return tasks
+
+
+def check_same_checkpoints(run_dir: Path, checkpoints: dict[str, Path], rows: list[tuple[int, dict[str, Any]]]) -> None:
+    """Refuse to add rows of one checkpoint to a folder whose rows another played (compared by
+    content, so a copied or moved checkpoint is the same one); then record the checkpoints."""
+    from .checkpoints import checkpoint_digest
+    from .errors import RecipeError
+    from .files import write_json_atomic
+
+    recorded = read_evaluated(run_dir)
+    played = {row["task"] for _, row in rows}
+    now = {task: {"checkpoint": str(path), "digest": checkpoint_digest(path)} for task, path in checkpoints.items()}
+    for task, entry in sorted(now.items()):
+        then = recorded.get(task)
+        if task in played and then is not None and then["digest"] != entry["digest"]:
+            raise RecipeError(f"{run_dir} holds results of task '{task}' played by another checkpoint "
+                              f"({then.get('checkpoint')}, content digest {then['digest']}); {entry['checkpoint']} "
+                              f"is {entry['digest']}: pass --fresh to discard them, or --out for another folder")
+    write_json_atomic(run_dir / EVALUATED_FILE, {"format": "foci-evaluated", "tasks": {**recorded, **now}})
+
+
+def _loads(folder: "FolderEvaluation") -> None:
+    """Load every checkpoint of `folder` with its policy: what --fresh checks before it
+    discards a folder's results (a checkpoint that cannot load leaves them as they were)."""
+    policy = folder.pipeline.parts.policy
+    for path in folder.checkpoints.values():
+        policy.load(Path(path))
 
 
 def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
@@ -65,11 +127,13 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
     for index, folder in enumerate(folders):
         pipeline = folder.pipeline
         recipe, run_dir = pipeline.recipe, pipeline.run_dir
-        if pipeline.fresh:
+        if pipeline.fresh and holds_results(run_dir):
+            _loads(folder)
             discard_results(run_dir)
         results = run_dir / RESULTS_FILE
         drop_partial_line(results)
         rows = read_rows(results)
+        check_same_checkpoints(run_dir, folder.checkpoints, rows)
         ev = recipe.model.evaluation
         plan = plan_episodes(run_dir, recipe.model.tasks, ev.seed, ev.episodes, ev.runs, rows,
                              lambda text: console.print(text, highlight=False, markup=False))
@@ -115,6 +179,7 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                               markup=False)
 
             def arrived(outcome: EpisodeOutcome) -> None:
+                interrupts.raise_if_interrupted()  # a signal a destructor swallowed stops here
                 if outcome.error is not None:
                     raise_outcome_error(outcome)
                 job = outcome.job

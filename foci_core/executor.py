@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .episode_worker import EpisodeJob, EpisodeOutcome, EpisodeWorker, PackedFolder
+from . import interrupts
 from .errors import EnvironmentProblem, FociError
 
 EXECUTORS = ("serial", "local", "ray")
@@ -70,6 +71,26 @@ def _pool_init() -> None:
     for name, value in _ONE_THREAD.items():  # before numpy or torch is imported in this process
         os.environ.setdefault(name, value)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _end_with_parent()
+
+
+def _end_with_parent() -> None:
+    """Linux: this worker gets SIGTERM when the process that started it ends, however it ends
+    (even killed outright, when it can clean up nothing), so no worker outlives an evaluation."""
+    import ctypes
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:  # the parent ended before the request took effect
+        os._exit(0)
 
 
 def _pool_run(job: EpisodeJob) -> EpisodeOutcome:
@@ -174,6 +195,8 @@ class LocalExecutor(Executor):
                         self._terminate()
                         break
                     processes = list((getattr(pool, "_processes", None) or {}).values())
+                    for process in processes:  # a second Ctrl-C ends them with this process
+                        interrupts.register_child(process)
                     finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
                     for future in finished:
                         job = running.pop(future)
@@ -197,9 +220,15 @@ class LocalExecutor(Executor):
 
     def _terminate(self) -> None:
         if self._pool is not None:
-            for process in list((getattr(self._pool, "_processes", None) or {}).values()):
+            processes = list((getattr(self._pool, "_processes", None) or {}).values())
+            for process in processes:
                 process.terminate()
             self._pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:  # gone before this process goes on (or exits)
+                process.join(timeout=5)
+                if process.exitcode is None:
+                    process.kill()
+                interrupts.forget_child(process)
             self._pool = None
 
     def close(self) -> None:

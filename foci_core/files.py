@@ -10,8 +10,11 @@ leaves the old file or the new one, never half of one.
 
 from __future__ import annotations
 
+import errno
 import json
+import math
 import os
+import shutil
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -79,6 +82,7 @@ def check_output_file(path: str | Path, option: str | None = "--out",
     if os.path.lexists(path) and not path.is_file():
         raise OutputPathError(f"{label} exists and is not a regular file")
     _check_parents(path, label)
+    note_output(path.parent)
     return path
 
 
@@ -93,6 +97,7 @@ def check_output_folder(path: str | Path, option: str | None = "--out") -> Path:
         _probe_writable(path, label)
     else:
         _check_parents(path, label)
+    note_output(path)
     return path
 
 
@@ -125,5 +130,78 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return Path(path)
 
 
+def finite_json(data: Any) -> Any:
+    """`data` with every NaN or infinite number as null: JSON has no NaN, and a reader (jq, a
+    browser, another language) refuses the `NaN` Python's json writes by default."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: finite_json(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [finite_json(v) for v in data]
+    if hasattr(data, "item") and hasattr(data, "dtype") and getattr(data, "shape", None) == ():  # numpy scalar
+        return finite_json(data.item())
+    return data
+
+
+def json_text(data: Any, indent: int | None = 2) -> str:
+    """Strict JSON of `data` (non-finite numbers as null; what json cannot write, as text)."""
+    return json.dumps(finite_json(data), indent=indent, default=str, allow_nan=False)
+
+
 def write_json_atomic(path: str | Path, data: Any) -> Path:
-    return write_text_atomic(path, json.dumps(data, indent=2, default=str) + "\n")
+    return write_text_atomic(path, json_text(data) + "\n")
+
+
+# ---------------------------------------------------------------------------- whose fault
+
+# Output folders the command writes to: where a failure to write is looked for first.
+_OUTPUTS: set[Path] = set()
+LOW_SPACE_BYTES = 64 * 1024 * 1024
+_SPACE_ERRNOS = (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC))
+_MEMORY_TEXTS = ("out of memory", "can't allocate memory", "cannot allocate memory", "bad_alloc")
+_WRITE_TEXTS = ("no space left on device", "file write failed", "disk quota exceeded")
+
+
+def note_output(path: str | Path) -> None:
+    """Remember a folder this command writes into (for `environment_fault`)."""
+    _OUTPUTS.add(Path(path))
+
+
+def _chain(exc: BaseException) -> list[BaseException]:
+    out: list[BaseException] = []
+    while exc is not None and exc not in out and len(out) < 20:
+        out.append(exc)
+        exc = exc.__cause__ or exc.__context__
+    return out
+
+
+def _low_space() -> str | None:
+    for folder in sorted(_OUTPUTS):
+        anchor = _first_existing(folder)
+        try:
+            free = shutil.disk_usage(anchor).free
+        except OSError:
+            continue
+        if free < LOW_SPACE_BYTES:
+            return f"the disk holding {folder} is full ({free // (1024 * 1024)} MB free)"
+    return None
+
+
+def environment_fault(exc: BaseException) -> str | None:
+    """What about this machine made `exc` happen (a full disk, exhausted memory), in one
+    phrase; None when it is not the machine's fault. Libraries raise these under their own
+    types (torch: RuntimeError "file write failed"), so the cause chain, the message and the
+    free space of the command's output folders are all looked at."""
+    for link in _chain(exc):
+        if isinstance(link, MemoryError):
+            return "out of memory (MemoryError): free memory, or use smaller settings"
+        if isinstance(link, OSError) and link.errno in _SPACE_ERRNOS:
+            where = f" at {link.filename}" if link.filename else ""
+            return f"no space left on the disk{where}"
+        text = str(link).lower()
+        if any(t in text for t in _MEMORY_TEXTS):
+            return f"out of memory ({type(link).__name__}: {str(link).strip().splitlines()[0][:200]})"
+        if any(t in text for t in _WRITE_TEXTS):
+            return _low_space() or f"a file could not be written ({str(link).strip().splitlines()[0][:200]})"
+    return None

@@ -11,6 +11,7 @@ from typing import Any, Sequence
 import yaml
 
 from .errors import DataFileError, PluginError
+from .recipe_files import safe_load_bounded
 from .registry import Registry, get_registry
 from .types import Demo, TaskSpec
 
@@ -55,7 +56,7 @@ def parse_settings(settings: Sequence[str], option: str = "--set") -> dict[str, 
         if not sep or not key.strip():
             raise PluginError(f"{option} {item!r}: expected key=value, e.g. {option} penalty=0.4")
         try:
-            out[key.strip()] = yaml.safe_load(value)
+            out[key.strip()] = safe_load_bounded(value)
         except yaml.YAMLError:
             raise PluginError(f"{option} {item!r}: the value is not a YAML scalar") from None
     return out

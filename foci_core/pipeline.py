@@ -36,7 +36,7 @@ from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
 from .episodes import read_rows
 from .files import write_text_atomic
-from .runfolder import prepare_run_dir, write_json
+from .runfolder import prepare_run_dir, released_after, write_json
 from .types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
@@ -235,6 +235,10 @@ class Pipeline:
         unknown = [s for s in stages if s not in STAGES]
         if unknown:
             raise FociError(f"unknown stage(s) {unknown}; stages: {', '.join(STAGES)}")
+        with released_after(self.run_dir):
+            return self._run(stages)
+
+    def _run(self, stages: list[str]) -> dict[str, Any]:
         prepare_run_dir(self.recipe, self.run_dir, fresh=self.fresh)
         (self.run_dir / FAILED_FILE).unlink(missing_ok=True)  # every task gets another go
         self._say(f"run folder: {self.run_dir}")
@@ -398,11 +402,15 @@ class Pipeline:
         return self.read_results()
 
     def stage_report(self) -> dict[str, Any]:
+        from .episodes import check_rows
         from .report import write_report
 
         from .evaluation import read_warmups
 
-        rows = self.read_results()
+        numbered = read_rows(self.results_path())
+        ev = self.recipe.model.evaluation
+        check_rows(self.run_dir, self.recipe.model.tasks, ev.seed, ev.episodes, ev.runs, numbered)
+        rows = [row for _, row in numbered]
         summary = summarise(rows, self.recipe, read_warmups(self.run_dir), self.failed_tasks())
         write_json(self.run_dir / "results.json", summary)
         write_report(self.run_dir, self.recipe, summary)
@@ -420,8 +428,9 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe, warmups: list[dict[str
         for run in sorted({r["run"] for r in mine}):
             episodes = [r for r in mine if r["run"] == run]
             per_run.append(sum(r["success"] for r in episodes) / len(episodes))
-        mean = sum(per_run) / len(per_run) if per_run else float("nan")
-        std = math.sqrt(sum((x - mean) ** 2 for x in per_run) / len(per_run)) if per_run else float("nan")
+        # None, not NaN, where there are no episodes: results.json and --json stay JSON
+        mean = sum(per_run) / len(per_run) if per_run else None
+        std = math.sqrt(sum((x - mean) ** 2 for x in per_run) / len(per_run)) if per_run else None
         failures: dict[str, int] = {}
         for r in mine:
             if not r["success"]:
@@ -466,13 +475,18 @@ def evaluate_run(recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh:
                  console: Console | None = None) -> dict[str, Any]:
     """Evaluate trained `checkpoints` with `recipe` into the run folder `out`, then report; no
     training (`foci eval`, and ablation variants that differ at evaluation only)."""
+    from .evaluation import FolderEvaluation, _loads, holds_results
+
     pipeline = Pipeline(recipe, out, fresh=fresh, console=console or Console())
-    prepare_run_dir(recipe, out, fresh=fresh)
-    try:
-        pipeline.stage_evaluate(checkpoints)
-    finally:
-        pipeline.parts.close()
-    return pipeline.stage_report()
+    with released_after(out):
+        if fresh and holds_results(out):  # the old results go only once the checkpoints load
+            _loads(FolderEvaluation(pipeline, checkpoints))
+        prepare_run_dir(recipe, out, fresh=fresh)
+        try:
+            pipeline.stage_evaluate(checkpoints)
+        finally:
+            pipeline.parts.close()
+        return pipeline.stage_report()
 
 
 def run_recipe(recipe: Recipe, out: Path, fresh: bool = False, stages: Iterable[str] = STAGES,

@@ -30,7 +30,7 @@ from pydantic import Field, ValidationError, field_validator, model_validator
 from .config import LARGEST_INT, CheckedModel, PartConfig
 from .episodes import RUN_SEED_STRIDE
 from .errors import PluginError, RecipeError, validation_problem
-from .recipe_files import Origin, RawRecipe, compose_recipe, short_forms_expanded
+from .recipe_files import Origin, RawRecipe, compose_recipe, safe_load_bounded, short_forms_expanded
 from .registry import PART_KINDS, Registry, get_registry
 
 # The plugin each part uses when a recipe leaves it out (the paper's choices where they exist).
@@ -232,7 +232,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not raw.strip():
         raise RecipeError(f"--set {text!r}: the value is empty; give one (write null for none)")
     try:
-        value = yaml.safe_load(raw)
+        value = safe_load_bounded(raw)
     except yaml.YAMLError:
         value = raw
     return [p.strip() for p in path], value
@@ -457,13 +457,19 @@ def _check_sections(model: RecipeModel, where: _Locator) -> None:
     last_demo_seed = demos.seed + demos.count * demos.max_attempts - 1
     if last_demo_seed > LARGEST_INT:
         raise where.error(["demos", "seed"], f"the demo seeds would run to {last_demo_seed}, beyond {LARGEST_INT}")
-    last_seed = ev.seed + ev.runs * ev.episodes - 1
+    # run r plays seeds ev.seed + RUN_SEED_STRIDE * r + (0 .. episodes - 1) (foci_core.episodes)
+    last_seed = ev.seed + RUN_SEED_STRIDE * (ev.runs - 1) + ev.episodes - 1
     if last_seed > LARGEST_INT:
         raise where.error(["evaluation", "seed"], f"the episode seeds would run to {last_seed}, beyond {LARGEST_INT}")
-    if ev.seed <= last_demo_seed and last_seed >= demos.seed:
-        raise where.error(["evaluation", "seed"],
-                          f"{ev.seed} overlaps the demo seeds {demos.seed}..{last_demo_seed} (demos.seed + "
-                          f"demos.count x demos.max_attempts); use a seed of at least {last_demo_seed + 1}")
+    for run in range(ev.runs):
+        first = ev.seed + RUN_SEED_STRIDE * run
+        if first <= last_demo_seed and first + ev.episodes - 1 >= demos.seed:
+            raise where.error(["evaluation", "seed"],
+                              f"{ev.seed} overlaps the demo seeds {demos.seed}..{last_demo_seed} (demos.seed + "
+                              f"demos.count x demos.max_attempts): run {run} plays seeds {first}.."
+                              f"{first + ev.episodes - 1} (evaluation.seed + {RUN_SEED_STRIDE} x run + episode); use an "
+                              f"evaluation.seed of at least {last_demo_seed + 1}, or a demos.seed above "
+                              f"{last_seed}")
 
 
 def template(registry: Registry | None = None) -> dict[str, Any]:

@@ -96,6 +96,94 @@ def _kind_of(value: Any) -> str:
             type(None): "empty"}.get(type(value), type(value).__name__)
 
 
+# ---------------------------------------------------------------------------- bounded YAML
+
+# A recipe is a few hundred values a few levels deep. These bounds refuse, in one line and in
+# milliseconds, what YAML allows and no recipe needs: aliases that expand exponentially (a
+# "billion laughs" that would fill the memory), an alias inside what it names (a value that
+# contains itself), and nesting so deep that reading it would exhaust Python's stack.
+MAX_DEPTH = 64
+MAX_VALUES = 100_000
+
+
+class YamlTooLarge(yaml.YAMLError):
+    """YAML that a recipe cannot be (see MAX_DEPTH, MAX_VALUES)."""
+
+    def __init__(self, problem: str, mark: Any = None):
+        super().__init__(problem)
+        self.problem, self.problem_mark = problem, mark
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, refusing nesting beyond MAX_DEPTH as it composes."""
+
+    def __init__(self, stream: str):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise YamlTooLarge(f"nested more than {MAX_DEPTH} levels deep; a recipe is a few levels deep",
+                                   self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _expanded_size(root: yaml.Node) -> None:
+    """Refuse a node graph that contains itself, or holds more than MAX_VALUES values once its
+    aliases are expanded (counted without expanding them)."""
+    sizes: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        children = [] if isinstance(node, yaml.ScalarNode) else (
+            [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else list(node.value))
+        if done:
+            on_path.discard(key)
+            sizes[key] = min(MAX_VALUES + 1, 1 + sum(sizes[id(c)] for c in children))
+            if sizes[key] > MAX_VALUES:
+                raise YamlTooLarge(f"its aliases (*name) expand to more than {MAX_VALUES} values; a recipe "
+                                   "has a few hundred: write the values out, or use fewer aliases", node.start_mark)
+            continue
+        if key in sizes:
+            continue
+        if key in on_path:
+            raise YamlTooLarge("an alias (*name) inside the value it names: that value would contain itself",
+                               node.start_mark)
+        on_path.add(key)
+        stack.append((node, True))
+        for child in children:
+            if id(child) in on_path:
+                raise YamlTooLarge("an alias (*name) inside the value it names: that value would contain itself",
+                                   child.start_mark)
+            if id(child) not in sizes:
+                stack.append((child, False))
+
+
+def load_bounded_yaml(text: str) -> tuple[yaml.Node | None, Any]:
+    """(root node, data) of one YAML document, within the bounds above; raises yaml.YAMLError
+    (YamlTooLarge for what is out of bounds)."""
+    loader = _BoundedLoader(text)
+    try:
+        root = loader.get_single_node()
+        if root is None:
+            return None, None
+        _expanded_size(root)
+        return root, loader.construct_document(root)
+    finally:
+        loader.dispose()
+
+
+def safe_load_bounded(text: str) -> Any:
+    """yaml.safe_load within the bounds above (for every YAML Foci reads)."""
+    return load_bounded_yaml(text)[1]
+
+
 # ---------------------------------------------------------------------------- one file
 
 def _decode(path: Path, raw: bytes) -> str:
@@ -159,8 +247,7 @@ def read_recipe_file(path: str | Path) -> RawRecipe:
         raise RecipeError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     source = str(path)
     try:
-        root = yaml.compose(text)
-        data = yaml.safe_load(text)
+        root, data = load_bounded_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f":{mark.line + 1}" if mark else ""

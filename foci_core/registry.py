@@ -207,6 +207,8 @@ class Registry:
     distributions: dict[str, str] = field(default_factory=dict)  # dist name -> version, of loaded plugins
     sources: dict[str, PluginInfo] = field(default_factory=dict)  # plugin name -> info (every status)
     manager: pluggy.PluginManager = field(default_factory=_new_manager)
+    entry_point_names: set[str] = field(default_factory=set)  # every installed plugin's name
+    unknown_selected: list[str] = field(default_factory=list)  # names in FOCI_PLUGINS no plugin has
     _built: dict[int, tuple[Any, PluginSpec]] = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ plugins
@@ -267,6 +269,8 @@ class Registry:
         """add_plugin, but a failure sets the plugin aside as broken instead of raising."""
         try:
             self.add_plugin(module, info.distribution, info.version, name=info.name)
+        except SystemExit as exc:  # sys.exit in a hook: named, not a silent end of every command
+            self.set_aside(info, f"{info.source} called sys.exit({exc.code!r}) while registering", exc)
         except Exception as exc:  # any failure of a third-party plugin must not take Foci down
             message = str(exc) if isinstance(exc, FociError) else f"{info.source} failed to register: {_one_line(exc)}"
             self.set_aside(info, message, exc)
@@ -306,6 +310,8 @@ class Registry:
             return True, self._call_one(info.name, hook_name, **kwargs)
         except FociError as exc:
             self.set_aside(info, str(exc), exc)
+        except SystemExit as exc:  # sys.exit in a hook: named, not a silent end of the command
+            self.set_aside(info, f"{info.source} called sys.exit({exc.code!r}) in {hook_name}", exc)
         except Exception as exc:  # noqa: BLE001 (a plugin's bug, reported as such)
             self.set_aside(info, f"{info.source} failed in {hook_name}: {_one_line(exc)}", exc)
         return False, []
@@ -460,25 +466,50 @@ class Registry:
         return entry[1]
 
     def blame(self, exc: BaseException) -> str | None:
-        """Whose code raised `exc`: the innermost built part running when it was raised (its
-        `self` in a traceback frame), else the plugin whose package the innermost plugin frame
-        is in; None when no plugin code was running (a fault of Foci itself)."""
+        """Whose code raised `exc`: the innermost frame that is a plugin's, named by the built
+        part running there (its `self`) or, for a plugin's plain function, by the part of that
+        plugin it was called from (else the plugin itself); a task's env id named in the error
+        blames the distribution that registered the task. None when no plugin code was running
+        (a fault of Foci itself)."""
         frames = []
         tb = exc.__traceback__
         while tb is not None:
             frames.append(tb.tb_frame)
             tb = tb.tb_next
-        for frame in reversed(frames):
+        loaded = [i for i in self.sources.values() if i.status == "loaded" and i.package != "foci_core"]
+
+        def plugin_of(frame: Any) -> PluginInfo | None:
+            module = str(frame.f_globals.get("__name__", ""))
+            return next((i for i in loaded if module == i.package or module.startswith(i.package + ".")), None)
+
+        found: str | None = None
+        for depth, frame in enumerate(reversed(frames)):
             owner = frame.f_locals.get("self")
             spec = self.spec_of(owner) if owner is not None else None
             if spec is not None:
-                return spec.label
-        loaded = [i for i in self.sources.values() if i.status == "loaded" and i.package != "foci_core"]
-        for frame in reversed(frames):
-            module = str(frame.f_globals.get("__name__", ""))
-            for info in loaded:
-                if module == info.package or module.startswith(info.package + "."):
-                    return info.source
+                found = spec.label
+                break
+            info = plugin_of(frame)
+            if info is not None:
+                outer = [self.spec_of(f.f_locals.get("self")) for f in reversed(frames[:len(frames) - depth - 1])
+                         if f.f_locals.get("self") is not None]
+                part = next((s for s in outer if s is not None), None)
+                found = part.label if part is not None and part.plugin == info.name else info.source
+                break
+        return (self._task_blamed(exc, found) if found else None) or found
+
+    def _task_blamed(self, exc: BaseException, found: str | None) -> str | None:
+        """The task whose env id the error names, when another distribution than the one that
+        registered it ran the failing code (a misspelt env id is the task's, not the simulator's)."""
+        text = str(exc)
+        for entry in self.tasks.values():
+            env_id = entry.spec.env_id
+            names = {env_id, env_id.rsplit("-v", 1)[0]} if env_id else set()
+            if any(n and re.search(rf"(?<![\w-]){re.escape(n)}(?![\w])", text) for n in names):
+                source = self.sources.get(entry.plugin)
+                label = source.source if source is not None else entry.distribution
+                if found is not None and entry.distribution not in found:
+                    return f"task '{entry.spec.name}' ({label}, its env id {env_id!r})"
         return None
 
     def task(self, name: str) -> TaskEntry:
@@ -531,6 +562,10 @@ def load_registry(extra_plugins: Iterable[Any] = ()) -> Registry:
     registry = Registry()
     selection = PluginSelection.from_environment()
     if selection.autoload:
+        registry.entry_point_names = {ep.name for ep in _entry_points()}
+        # a name FOCI_PLUGINS gives that no plugin has is said (foci_cli warns), not ignored
+        registry.unknown_selected = sorted(((selection.only or set()) | selection.skip)
+                                           - registry.entry_point_names)
         for ep in _entry_points():
             dist = ep.dist.name if ep.dist else LOCAL_DIST
             info = PluginInfo(ep.name, dist, ep.dist.version if ep.dist else "", ep.value)
@@ -548,6 +583,9 @@ def load_registry(extra_plugins: Iterable[Any] = ()) -> Registry:
                 continue
             try:
                 module = ep.load()
+            except SystemExit as exc:  # sys.exit at import: named, not a silent end of every command
+                registry.set_aside(info, f"{info.source} called sys.exit({exc.code!r}) while importing", exc)
+                continue
             except Exception as exc:  # noqa: BLE001 (a broken plugin must not take Foci down)
                 registry.set_aside(info, f"{info.source} failed to import: {_one_line(exc)}", exc)
                 continue

@@ -9,8 +9,8 @@ from .files import atomic_output, write_text_atomic
 from .recipe import Recipe
 
 
-def _fmt(mean: float, std: float) -> str:
-    if mean != mean:  # NaN: no episodes
+def _fmt(mean: float | None, std: float | None) -> str:
+    if mean is None or std is None or mean != mean:  # no episodes
         return "-"
     return f"{100 * mean:.1f} ± {100 * std:.1f}"
 
@@ -22,8 +22,11 @@ def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
     import matplotlib.pyplot as plt
 
     names = list(summary["tasks"])
-    means = [100 * summary["tasks"][n]["success_mean"] for n in names]
-    stds = [100 * summary["tasks"][n]["success_std"] for n in names]
+    def percent(value: float | None) -> float:
+        return float("nan") if value is None else 100 * value  # no episodes: no bar
+
+    means = [percent(summary["tasks"][n]["success_mean"]) for n in names]
+    stds = [percent(summary["tasks"][n]["success_std"]) for n in names]
     fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(names) + 2), 3.2))
     ax.bar(names, means, yerr=stds, capsize=4, color="#4c72b0")
     ax.set_ylim(0, 100)

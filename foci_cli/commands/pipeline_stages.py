@@ -12,7 +12,7 @@ from foci_core.executor import EXECUTORS
 from foci_core.files import check_output_folder
 from foci_core.pipeline import Pipeline, checkpoints_in, evaluate_run
 from foci_core.recipe import load_recipe
-from foci_core.runfolder import default_run_dir
+from foci_core.runfolder import default_run_dir, lock_run_folder
 
 from ..console import console, err_console, print_json, print_table
 from .recipe import SET_HELP
@@ -107,10 +107,11 @@ def attach(app: typer.Typer) -> None:
             import shlex
             import sys
 
-            from foci_core.ablation import ablation_section, write_section
+            from foci_core.ablation import ablation_section, read_results_page, write_section
 
             if into is None or not section:
                 raise FociError("--into and --section go together: the page and the title of its section")
+            read_results_page(into)  # a file that is not a results page is refused before anything is made
             command = "foci " + " ".join(shlex.quote(a) for a in sys.argv[1:])
             write_section(into, section, ablation_section(run_dir, section, into, command, curve=curve))
             console.print(f"{into}: section '{section}' written", markup=False, highlight=False)
@@ -143,6 +144,7 @@ def attach(app: typer.Typer) -> None:
         if not pipeline.results_path().is_file():
             raise FociError(f"{run_dir}: no results.jsonl yet: run `foci eval` or `foci run` first")
         check_output_folder(run_dir, None)  # results.json, report.md and success.png go here
+        lock_run_folder(run_dir)  # not while another command writes the folder
         summary = pipeline.stage_report()
         if as_json:
             print_json(summary)

@@ -1,0 +1,96 @@
+"""Ctrl-C and SIGTERM stop the whole command, whatever it is running.
+
+`install()` (the `foci` executable calls it) turns SIGINT into KeyboardInterrupt and SIGTERM
+into `Terminated` (a KeyboardInterrupt too, so every cleanup path that handles one handles
+both), and records the signal. The record matters because Python drops an exception raised
+while a destructor runs (SAPIEN's `Scene.__del__` runs in whatever code frees a scene): a
+command that checks `raise_if_interrupted()` at its safe points, between demos or episodes,
+stops anyway, and the CLI refuses to report success for a command that was signalled.
+
+A second signal while the first one's cleanup runs ends the process at once, with one line
+and no traceback, after terminating the child processes registered here (evaluation workers).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from typing import Any
+
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+class Terminated(KeyboardInterrupt):
+    """The process received SIGTERM."""
+
+
+_received: int | None = None
+_children: dict[int, Any] = {}  # pid -> process object with .terminate() (worker processes)
+
+
+def received() -> int | None:
+    """The first signal received since `install()` (None: none)."""
+    return _received
+
+
+def exit_code(default: int = 130) -> int:
+    return EXIT_CODES.get(_received, default) if _received is not None else default
+
+
+def _exception_for(signum: int) -> KeyboardInterrupt:
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def raise_if_interrupted() -> None:
+    """At a safe point: raise again a signal whose exception was swallowed (by a destructor)."""
+    if _received is not None:
+        raise _exception_for(_received)
+
+
+def register_child(process: Any) -> None:
+    """A child process to terminate when a second signal ends this process at once."""
+    pid = getattr(process, "pid", None)
+    if pid is not None:
+        _children[pid] = process
+
+
+def forget_child(process: Any) -> None:
+    _children.pop(getattr(process, "pid", None), None)
+
+
+def _terminate_children() -> None:
+    for process in list(_children.values()):
+        try:
+            process.terminate()
+        except Exception:  # noqa: BLE001 (gone already)
+            pass
+
+
+def _handler(signum: int, frame: Any) -> None:
+    global _received
+    if _received is not None:  # a second signal: stop now, quietly
+        _terminate_children()
+        try:
+            sys.stderr.write("error: interrupted again; stopped at once (finished files are whole, "
+                             "temporary ones may remain)\n")
+            sys.stderr.flush()
+        finally:
+            os._exit(EXIT_CODES.get(signum, 130))
+    _received = signum
+    raise _exception_for(signum)
+
+
+def install() -> None:
+    """Handle SIGINT and SIGTERM as this module says (main thread only; a no-op elsewhere)."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for signum in EXIT_CODES:
+        signal.signal(signum, _handler)
+
+
+def reset() -> None:
+    """Forget a received signal (tests that run several commands in one process)."""
+    global _received
+    _received = None
