@@ -113,3 +113,27 @@ def test_foci_run_on_the_example_task_end_to_end(installed_example, tmp_path, mo
     assert report["episodes"] == 2
     versions = json.loads((out / "versions.json").read_text())
     assert versions["plugins"]["policy"]["distribution"] == "foci"
+
+
+def test_a_run_folder_names_its_tasks_distribution(installed_example, tmp_path):
+    """versions.json records which distribution gave each task; with that package gone, `foci
+    report` says in one line which task it was and what to install again."""
+    import os
+
+    env = dict(os.environ, PYTHONPATH=str(installed_example))
+    recipe = tmp_path / "push.yaml"
+    recipe.write_text("name: push\ntasks: [push-cube]\n")
+    out = tmp_path / "run"
+    made = run_foci("run", str(recipe), "--out", str(out), "--stage", "report", env=env)
+    assert made.returncode == 0, made.stderr
+    versions = json.loads((out / "versions.json").read_text())
+    assert versions["tasks"] == {"push-cube": {"distribution": "foci-plugin-example", "version": "0.1.0"}}
+    episode = {"run": 0, "episode": 0, "task": "push-cube", "seed": 10000, "success": True, "failure": None,
+               "reason": "", "seconds": 1.0}
+    (out / "results.jsonl").write_text(json.dumps(episode) + "\n")
+    gone = run_foci("report", str(out))  # the example uninstalled
+    lines = [line for line in gone.stderr.splitlines() if line.strip()]
+    assert gone.returncode == 2 and len(lines) == 1, gone.stderr
+    assert "this run used task 'push-cube' (foci-plugin-example 0.1.0), which is not installed now" \
+        in " ".join(gone.stderr.split())
+    assert run_foci("report", str(out), env=env).returncode == 0
