@@ -9,6 +9,7 @@ is paid once per worker and reported apart from the episodes. Before each episod
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -22,7 +23,7 @@ from hashlib import sha256
 from pathlib import Path
 from typing import Any
 
-from . import errors
+from . import errors, stopwatch
 from .errors import FociError
 from .privileged import counting_reads
 
@@ -139,26 +140,32 @@ class EpisodeWorker:
             outcome.warmup = {"worker": self.label, "task": job.task,
                               "seconds": round(time.perf_counter() - started, 3)}
             self._warm.add((id(sim), job.task))
-        parts.begin_episode(job.seed)
-        truth = parts.true_simulator()  # films the episode; the policy never sees it
-        truth.record_video(job.film)
-        try:
-            started = time.perf_counter()
-            with counting_reads() as reads:
-                result = parts.policy.run_episode(sim, task, job.seed)
-            result.seconds = result.seconds or (time.perf_counter() - started)
-            if job.film:
-                outcome.video = _episode_video(truth)
-        finally:
-            truth.record_video(False)
-        # what the episode knew of the simulator's true state, and why (foci_core.privileged)
-        outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict(),
-                       "privileged_reads": dict(sorted(reads.items()))}
-        notes = truth.episode_notes()  # what the simulator did to the episode (a disturbance)
-        if notes:
-            outcome.row["simulator"] = notes
-        if job.plot:
-            outcome.plot_png = _episode_png(parts.true_simulator(), task, job, result)
+        # FOCI_PROFILE: the episode timed part by part (foci_core.stopwatch), into its row
+        with stopwatch.recording() if stopwatch.wanted() else _not_timed() as timing:
+            if timing is not None:
+                sim = stopwatch.TimedSimulator(sim)
+            parts.begin_episode(job.seed)
+            truth = parts.true_simulator()  # films the episode; the policy never sees it
+            truth.record_video(job.film)
+            try:
+                started = time.perf_counter()
+                with counting_reads() as reads:
+                    result = parts.policy.run_episode(sim, task, job.seed)
+                result.seconds = result.seconds or (time.perf_counter() - started)
+                if job.film:
+                    outcome.video = _episode_video(truth)
+            finally:
+                truth.record_video(False)
+            # what the episode knew of the simulator's true state, and why (foci_core.privileged)
+            outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict(),
+                           "privileged_reads": dict(sorted(reads.items()))}
+            notes = truth.episode_notes()  # what the simulator did to the episode (a disturbance)
+            if notes:
+                outcome.row["simulator"] = notes
+            if job.plot:
+                outcome.plot_png = _episode_png(parts.true_simulator(), task, job, result)
+        if timing is not None:
+            outcome.row["profile"] = stopwatch.summary(timing)
         return outcome
 
     def run_caught(self, job: EpisodeJob) -> EpisodeOutcome:
@@ -176,6 +183,11 @@ class EpisodeWorker:
         self._parts.clear()
         self._own.clear()
         self._simulators.clear()
+
+
+@contextlib.contextmanager
+def _not_timed():
+    yield None
 
 
 def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from foci_core import stopwatch
 from foci_core.errors import PluginError
 from foci_core.interfaces import Simulator
 from foci_core.se3 import Pose
@@ -172,7 +173,8 @@ class ManiSkillSimulator(Simulator):
     def _ensure_camera(self) -> FrontCamera:
         scene = self.env.scene.sub_scenes[0]
         if self._camera is None or self._camera_scene is not scene:  # rebuilt by a reconfigure
-            self._camera = FrontCamera(scene, self._camera_config(), self.config.perturbations)
+            with stopwatch.part("camera set-up"):
+                self._camera = FrontCamera(scene, self._camera_config(), self.config.perturbations)
             self._video_camera = None
             self._camera_scene = scene
         return self._camera
@@ -199,6 +201,7 @@ class ManiSkillSimulator(Simulator):
         return config.model_copy(update={"eye": tuple(config.eye or eye), "target": tuple(config.target or target)})
 
     # ------------------------------------------------------------------ episode
+    @stopwatch.timed("reset")
     def reset(self, task: TaskSpec, seed: int) -> Observation:
         scale = self._perturber.object_scale(seed)
         self._open(task, scale)
@@ -228,7 +231,8 @@ class ManiSkillSimulator(Simulator):
         self._events = []
         self._frames = []
         self._keep_frame()
-        obs = self.observe()
+        with stopwatch.part("render"):
+            obs = self.observe()
         self._observations = {0: obs}
         return obs
 
@@ -415,7 +419,8 @@ class ManiSkillSimulator(Simulator):
         action = np.concatenate([np.asarray(q_arm, float), [CLOSED if closed else OPEN]])
         if self._still_parts:
             action = np.concatenate([action, self._hold_still()])
-        self._env.step(action.astype(np.float32))
+        with stopwatch.part("physics"):
+            self._env.step(action.astype(np.float32))
         self._actions.append(action)
         self._closed = bool(closed)
         self._log.append(self._record())
@@ -448,6 +453,7 @@ class ManiSkillSimulator(Simulator):
                 "gripper_closed": np.array([r["gripper"] for r in part], bool),
                 "objects": {n: Pose(np.stack([r["objects"][n] for r in part])) for n in names} if part else {}}
 
+    @stopwatch.timed("tracking")
     def execute(self, trajectory: JointTrajectory) -> dict[str, Any]:
         positions = np.asarray(trajectory.positions, float)
         if positions.ndim != 2 or positions.shape[1] != ARM_DOF:

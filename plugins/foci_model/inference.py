@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from foci_core import stopwatch
 from foci_core.errors import FociError
 from foci_core.registry import Registry
 from foci_core.se3 import Pose
@@ -84,6 +85,7 @@ class Predictor:
                                  pose, samples=samples, generator=generator)
         return out[0].double().numpy()
 
+    @stopwatch.timed("inference")
     def predict(self, source_cloud: np.ndarray, target_cloud: np.ndarray, instruction: str,
                 samples: int = 1, source_in_target: Pose | None = None, seed: int = 0) -> Pose:
         """Pose (samples, n): relative trajectories, most likely mode first."""

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from foci_core import stopwatch
 from foci_core.errors import FociError, PluginError
 from foci_core.interfaces import Embodiment, MotionPlanner
 from foci_core.se3 import Pose
@@ -51,7 +52,8 @@ def typed_outcome(method):
     def wrapper(self, *args, **kwargs) -> PlanResult:
         t0 = time.perf_counter()
         try:
-            return method(self, *args, **kwargs)
+            with stopwatch.part("planning"):
+                return method(self, *args, **kwargs)
         except (FociError, ValueError) as exc:
             return PlanResult.fail(PlanFailure.INVALID_INPUT, f"{type(exc).__name__}: {exc}",
                                    time.perf_counter() - t0)
@@ -95,6 +97,7 @@ class _KinematicPlanner(MotionPlanner):
     def forward_kinematics(self, q: np.ndarray) -> Pose:
         return self._kin().fk(q)
 
+    @stopwatch.timed("planning")
     def inverse_kinematics(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:
         c = self.config
         return self._kin().ik(pose, seed, restarts=c.ik_restarts, pos_tol=c.ik_position_tolerance,

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from foci_core import stopwatch
 from foci_core.interfaces import PoseEstimator, Simulator
 from foci_core.privileged import FAILURE_LABEL, SCORING, privileged
 from foci_core.se3 import Pose
@@ -57,6 +58,7 @@ class EpisodeState:
         symmetry = "sphere" if name in self.task.markers else self.task.symmetries.get(name)
         self.check.add(name, pose, observation, symmetry)
 
+    @stopwatch.timed("perception")
     def estimate_markers(self, observation: Observation) -> None:
         """Place the task's markers (bodiless goal targets) at the centres of their points."""
         from foci_core.markers import marker_estimate
@@ -66,6 +68,7 @@ class EpisodeState:
             if estimate is not None:
                 self.believe(name, estimate.pose, observation)
 
+    @stopwatch.timed("perception")
     def estimate_all(self, observation: Observation, estimator: PoseEstimator, min_points: int = 10) -> None:
         """Estimate every task object the camera sees and has no estimate of yet."""
         self.estimate_markers(observation)

@@ -12,6 +12,7 @@ from typing import Callable
 
 import numpy as np
 
+from foci_core import stopwatch
 from foci_core.errors import PluginError
 from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
 from foci_core.privileged import PLANNING_SCENE, SCORING, privileged
@@ -98,6 +99,7 @@ class Executor:
         """The TCP pose now, in the canonical frame skills are learned in."""
         return self.embodiment.from_robot(self.sim.tcp_pose())
 
+    @stopwatch.timed("perception")
     def observe_scene(self, observation: Observation, task_objects: tuple[str, ...]) -> int:
         """Fix this episode's obstacles other than the task objects: read off the observation's
         scene cloud (`planning_scene: observed`, the default) or, as an upper-bound ablation,

@@ -15,6 +15,7 @@ from typing import Callable
 
 import numpy as np
 
+from foci_core import stopwatch
 from foci_core.errors import FociError
 from foci_core.gripper import canonical_gripper_cloud as gripper_cloud
 from foci_core.interfaces import PoseEstimator, Segmenter
@@ -65,6 +66,7 @@ class SampleBuilder:
         self.gripper = gripper if gripper is not None else gripper_cloud(gripper_points)
         self.rng = np.random.default_rng(seed)
 
+    @stopwatch.timed("perception")
     def object_cloud(self, observation: Observation, name: str, mesh: Mesh | None = None,
                      axes: np.ndarray | None = None) -> tuple[np.ndarray, Pose] | None:
         """(canonical cloud, estimated pose) of `name`, or None when the camera did not see it.
