@@ -14,7 +14,7 @@ class ModelSearchConfig(GroundingConfig):
     found among the clusters left by its model's shape, size and colour."""
 
     robot_margin: float = Field(0.01, gt=0, description="points this close to an arm or hand link are the robot (m)")
-    finger_margin: float = Field(0.003, gt=0, description="... to a finger link (kept small: a held object "
+    finger_margin: float = Field(0.005, gt=0, description="... to a finger link (kept small: a held object "
                                                           "touches the fingers) (m)")
     robot_spacing: float = Field(0.003, gt=0, description="spacing of the samples on the robot's link meshes (m)")
     table_band: float = Field(0.004, gt=0, description="points this close above the table plane are the "

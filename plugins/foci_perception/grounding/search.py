@@ -94,7 +94,7 @@ def colour_score(chroma: np.ndarray, bright: np.ndarray, cue: ModelCue, sigma: f
 
 
 def colour_split(points: np.ndarray, chroma: np.ndarray, bright: np.ndarray, cues: dict[str, ModelCue],
-                 sigma: float, min_share: float = 0.1, min_points: int = 15) -> dict[str, np.ndarray] | None:
+                 sigma: float, min_share: float = 0.005, min_points: int = 15) -> dict[str, np.ndarray] | None:
     """The cluster cut into the objects whose colours it holds, where at least two objects each
     own enough of its points by a colour no other object has (a red cube on a green one, a
     drawer in its cabinet); None otherwise. Points of no decisive colour go with the nearest

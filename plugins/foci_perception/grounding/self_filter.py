@@ -213,11 +213,17 @@ def robot_mask(surface: RobotSurface, points: np.ndarray, qpos: np.ndarray, base
         fingers = [p for link, p in zip(surface.links, poses) if link.finger]
         centre = np.mean([p[:3, 3] for p in fingers], axis=0)
         local = points[np.sum((points - centre) ** 2, axis=1) < 0.12 ** 2]
-        for value in np.linspace(0.0, surface.finger_upper(), FINGER_OPENINGS):
-            q = surface.configuration(qpos, held, arm_joints, value)
-            count = int(np.count_nonzero(surface.near(local, surface.link_poses(q, base), margin,
-                                                      finger_margin, fingers_only=True)))
-            if count > best:
-                best, opening = count, float(value)
+        upper = surface.finger_upper()
+        step = upper / (FINGER_OPENINGS - 1)
+        # coarse, then fine around the best: a few tenths of a millimetre decide a finger's edge
+        for values in (np.linspace(0.0, upper, FINGER_OPENINGS), None):
+            if values is None:
+                values = np.clip(np.linspace(opening - step, opening + step, FINGER_OPENINGS), 0.0, upper)
+            for value in values:
+                q = surface.configuration(qpos, held, arm_joints, float(value))
+                count = int(np.count_nonzero(surface.near(local, surface.link_poses(q, base), margin,
+                                                          finger_margin, fingers_only=True)))
+                if count > best:
+                    best, opening = count, float(value)
     q = surface.configuration(qpos, held, arm_joints, opening)
     return surface.near(points, surface.link_poses(q, base), margin, finger_margin)
