@@ -33,9 +33,10 @@ def test_each_task_recipe_is_the_suite_with_its_own_task():
 
     folder = RECIPES[0].parent
     suite = load_recipe(folder / "suite.yaml")
-    assert set(suite.model.tasks) == set(get_registry().tasks)
+    everything = load_recipe(folder / "suite-all.yaml").model.tasks
+    assert set(everything) == set(get_registry().tasks) and len(everything) == len(set(everything))
     flat_suite = _flat(suite.resolved())
-    for task in suite.model.tasks:
+    for task in everything:
         path = folder / f"{task}.yaml"
         assert yaml.safe_load(path.read_text())["base"] == "suite.yaml", path
         recipe = load_recipe(path)
@@ -44,6 +45,20 @@ def test_each_task_recipe_is_the_suite_with_its_own_task():
         for key, value in _flat(recipe.resolved()).items():
             if key not in own:
                 assert value == flat_suite[key], (path.name, key)
+
+
+def test_the_suites_split_the_tasks_and_all_holds_both():
+    """suite.yaml keeps the nine tasks of the main table, suite-path.yaml the ones whose success
+    depends on the path, suite-all.yaml both, in that order; each has the suite's settings."""
+    folder = RECIPES[0].parent
+    main, path, everything = (load_recipe(folder / f"{n}.yaml") for n in ("suite", "suite-path", "suite-all"))
+    assert len(main.model.tasks) == 9 and "crank-turn" in path.model.tasks and "drawer-put" in path.model.tasks
+    assert not set(main.model.tasks) & set(path.model.tasks)
+    assert everything.model.tasks == main.model.tasks + path.model.tasks
+    flat = _flat(main.resolved())
+    for recipe in (path, everything):
+        assert {k: v for k, v in _flat(recipe.resolved()).items() if k not in ("name", "tasks")} == \
+            {k: v for k, v in flat.items() if k not in ("name", "tasks")}
 
 
 def _flat(data, prefix=""):

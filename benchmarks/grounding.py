@@ -1,0 +1,175 @@
+"""How well a grounding (default `model-search`) finds each task object in rendered scenes.
+
+Per task object over `--scenes` resets per task (the suite's evaluation seeds, 10000 on): the
+median and 10th percentile of the intersection-over-union of the points the grounding found
+against the renderer's segmentation (the privileged ground truth, read here for scoring only),
+the share of scenes where it found nothing, and the median translation / rotation error (task
+symmetry) that the `registration` estimator reaches on the found points (`--no-pose` skips it);
+per task the median and 90th percentile seconds per observation (the robot's model and the
+objects' models prepared once beforehand, as a robot does at start-up), and the share of the
+robot's points the self-filter took. Goals: median IoU >= 0.9 for every object not in the
+gripper; grounding <= 0.3 s per observation.
+
+    python benchmarks/grounding.py [--scenes 100] [--tasks a,b] [--grounding model-search]
+        [--params '{"cluster_cell": 0.012}'] [--no-pose] [--json]
+        [--into docs/perception.md --section TITLE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from foci_core.ablation import add_section_options, section_wanted, write_script_section
+
+GOAL_IOU, GOAL_S = 0.9, 0.3
+FIRST_SEED = 10_000  # the suite's evaluation seeds (recipes/suite.yaml)
+ALL_TASKS = ("peg-insertion,plug-charger,stack-cube,place-sphere,pull-cube-tool,poke-cube,stack-pyramid,"
+             "open-drawer,turn-tap")
+
+
+def _truth(frame):
+    """(object -> point indices, robot's indices) of the frame, from the render ids."""
+    from foci_core.privileged import GT_MASKS, granted, privileged
+
+    with granted({GT_MASKS}), privileged(GT_MASKS):
+        objects, robot, _ = frame.segmentation.read()
+    return objects, robot
+
+
+def _indices(frame_tree, cloud: np.ndarray) -> np.ndarray:
+    """Rows of the frame's points that a found cloud holds (carried points, not in the frame, drop out)."""
+    if not len(cloud):
+        return np.zeros(0, np.int64)
+    distance, index = frame_tree.query(cloud, k=1)
+    return np.unique(index[distance < 1e-9])
+
+
+def _iou(found: np.ndarray, truth: np.ndarray) -> float:
+    union = len(np.union1d(found, truth))
+    return len(np.intersect1d(found, truth)) / union if union else 1.0
+
+
+def measure(task_names: list[str], scenes: int, grounding_name: str, params: dict, pose: bool) -> dict:
+    from dataclasses import replace
+
+    from scipy.spatial import cKDTree
+
+    from foci_core.registry import get_registry
+    from foci_core.symmetry import pose_error
+    from foci_core.types import RobotState
+
+    registry = get_registry()
+    simulator = registry.build("simulator", "maniskill")
+    grounding = registry.build("grounding", grounding_name, params or None)
+    estimator = registry.build("pose_estimator", "registration") if pose else None
+    rows: dict[tuple[str, str], dict] = {}
+    tasks: dict[str, dict] = {}
+    try:
+        for task_name in task_names:
+            task = registry.task(task_name).spec
+            timing = tasks.setdefault(task_name, {"task": task_name, "seconds": [], "robot_recall": []})
+            for seed in range(FIRST_SEED, FIRST_SEED + scenes):
+                obs = simulator.reset(task, seed)
+                frame = obs.frame
+                if frame is None:
+                    raise SystemExit("the simulator gives no camera frame (Observation.frame)")
+                robot = RobotState(obs.qpos, obs.tcp_pose, obs.gripper_closed, simulator.robot_description(),
+                                   simulator.robot_base_pose())
+                models = {n: None if n in task.markers else simulator.object_mesh(n) for n in task.objects}
+                if not timing["seconds"]:  # set-up, as a robot does at start: its model, the object models
+                    grounding.begin_episode(seed)
+                    grounding.ground(frame, robot, task, models)
+                grounding.begin_episode(seed)
+                started = time.perf_counter()
+                found = grounding.ground(frame, robot, task, models)
+                timing["seconds"].append(time.perf_counter() - started)
+                truth, robot_truth = _truth(frame)
+                tree = cKDTree(frame.points)
+                if robot_truth is not None and len(robot_truth) and found.robot_cloud is not None:
+                    taken = _indices(tree, found.robot_cloud)
+                    timing["robot_recall"].append(len(np.intersect1d(taken, robot_truth)) / len(robot_truth))
+                grounded = replace(obs, clouds=found.clouds, colors=found.colors, robot_cloud=found.robot_cloud,
+                                   scene_cloud=found.scene_cloud)
+                for name in task.objects:
+                    row = rows.setdefault((task_name, name), {"task": task_name, "object": name, "iou": [],
+                                                              "missed": 0, "trans_mm": [], "rot_deg": []})
+                    index = _indices(tree, found.clouds.get(name, np.zeros((0, 3))))
+                    row["iou"].append(_iou(index, truth.get(name, np.zeros(0, np.int64))))
+                    if not len(index):
+                        row["missed"] += 1
+                        continue
+                    if estimator is None or name in task.markers:
+                        continue
+                    estimate = estimator.estimate(grounded, name, models[name])
+                    if "failure" in estimate.info:
+                        continue
+                    t, r = pose_error(estimate.pose, obs.object_poses[name], task.symmetries.get(name, "none"))
+                    row["trans_mm"].append(1000.0 * t)
+                    row["rot_deg"].append(r)
+    finally:
+        simulator.close()
+    return {"scenes": scenes, "grounding": grounding_name, "params": params, "first_seed": FIRST_SEED,
+            "objects": list(rows.values()), "tasks": list(tasks.values())}
+
+
+def _median(values: list[float]) -> float | None:
+    return statistics.median(values) if values else None
+
+
+def _cell(value: float | None, digits: int) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def tables(result: dict) -> str:
+    lines = ["| task | object | median IoU | 10th pct IoU | scenes missed | median t (mm) | median r (deg) |",
+             "|---|---|---|---|---|---|---|"]
+    for row in result["objects"]:
+        iou = row["iou"]
+        mark = "" if not iou or statistics.median(iou) >= GOAL_IOU else " (below goal)"
+        lines.append(f"| {row['task']} | {row['object']} | {_cell(_median(iou), 3)}{mark} | "
+                     f"{_cell(float(np.percentile(iou, 10)) if iou else None, 3)} | {row['missed']}/{len(iou)} | "
+                     f"{_cell(_median(row['trans_mm']), 1)} | {_cell(_median(row['rot_deg']), 1)} |")
+    lines += ["", "| task | median s / observation | 90th pct s | robot points taken (median) |", "|---|---|---|---|"]
+    for task in result["tasks"]:
+        s = task["seconds"]
+        lines.append(f"| {task['task']} | {_cell(_median(s), 3)} | "
+                     f"{_cell(float(np.percentile(s, 90)) if s else None, 3)} | "
+                     f"{_cell(_median(task['robot_recall']), 4)} |")
+    every = [x for task in result["tasks"] for x in task["seconds"]]
+    lines.append(f"| **all** | **{_cell(_median(every), 3)}** | "
+                 f"{_cell(float(np.percentile(every, 90)) if every else None, 3)} | |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", type=int, default=100, help="rendered scenes (seeds) per task")
+    parser.add_argument("--tasks", default=ALL_TASKS, help="comma-separated tasks")
+    parser.add_argument("--grounding", default="model-search", help="the grounding to measure")
+    parser.add_argument("--params", default="{}", help="JSON parameters of the grounding")
+    parser.add_argument("--no-pose", action="store_true", help="skip the registration on the found points")
+    parser.add_argument("--json", action="store_true")
+    add_section_options(parser, "the tables")
+    args = parser.parse_args(argv)
+    into_page = section_wanted(parser, args)
+    result = measure(args.tasks.split(","), args.scenes, args.grounding, json.loads(args.params), not args.no_pose)
+    body = tables(result)
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(body)
+    if into_page:
+        write_script_section(args.into, args.section, ["benchmarks/grounding.py", *(argv or sys.argv[1:])],
+                             f"{args.scenes} scenes per task, seeds {FIRST_SEED} on, grounding "
+                             f"`{args.grounding}`.\n\n{body}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
