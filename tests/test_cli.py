@@ -59,14 +59,18 @@ def test_tasks(toy_cli):
 def test_recipe_validate_and_template(toy_cli, tmp_path):
     path = tmp_path / "toy.yaml"
     path.write_text(yaml.safe_dump(TOY_RECIPE))
-    result = runner.invoke(app, ["recipe", "validate", str(path), "--set", "segmenter.frames=3", "--json"])
+    # the toy registry's encoder, head, planner and policy are listed, not buildable: --no-build
+    result = runner.invoke(app, ["recipe", "validate", str(path), "--set", "segmenter.frames=3", "--json",
+                                 "--no-build"])
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["recipe"]["segmenter"] == {"type": "window", "frames": 3}
+    built = runner.invoke(app, ["recipe", "validate", str(path)])  # building finds the unbuildable part
+    assert built.exit_code == 1 and "'toy-points'" in built.output and "a fault of that plugin" in built.output
     result = runner.invoke(app, ["recipe", "template"])
     assert result.exit_code == 0 and yaml.safe_load(result.stdout)["segmenter"]["type"] == "window"
     out = tmp_path / "t.yaml"
     assert runner.invoke(app, ["recipe", "template", "--out", str(out)]).exit_code == 0
-    assert runner.invoke(app, ["recipe", "validate", str(out)]).exit_code == 0
+    assert runner.invoke(app, ["recipe", "validate", str(out), "--no-build"]).exit_code == 0
 
 
 def test_recipe_error_is_one_line_and_exit_2(toy_cli, tmp_path):
@@ -149,3 +153,19 @@ def test_piped_tables_keep_their_columns():
         for subtask in task["subtasks"]:
             assert any(subtask["instruction"] in row for row in rows), subtask["instruction"]
     assert max(len(row) for row in rows) > 80
+
+
+def test_recipe_validate_builds_the_parts(tmp_path):
+    """What only building a part finds (a parameter naming another part that is not installed)
+    fails `foci recipe validate` in one line naming the recipe's line and part; the simulator
+    is not started."""
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text("name: r\npose_estimator: {type: noisy, base: nosuch}\n")
+    proc = run_foci("recipe", "validate", str(recipe))
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert f"{recipe}:2: pose_estimator: noisy cannot be built: unknown pose_estimator 'nosuch'" in lines[0]
+    recipe.write_text("name: r\n")
+    proc = run_foci("recipe", "validate", str(recipe), "--set", "planner.embodiment=nosuch")
+    assert proc.returncode == 2 and "planner: fcl-rrt cannot be built: unknown embodiment 'nosuch'" in proc.stderr
+    assert run_foci("recipe", "validate", str(recipe)).returncode == 0

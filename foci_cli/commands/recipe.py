@@ -9,7 +9,8 @@ import typer
 import yaml
 
 from foci_core.files import check_output_file, write_text_atomic
-from foci_core.recipe import load_recipe, template
+from foci_core.errors import FociError, PluginFault, RecipeError
+from foci_core.recipe import Recipe, load_recipe, template
 
 from ..base import FociTyper
 from ..console import console, print_json, say, styled
@@ -40,6 +41,30 @@ def annotated_yaml(resolved: dict[str, Any], sources: dict[str, str]) -> str:
     return "\n".join(f"{text:<{width}}  # {src}" if src else text for text, src in rows) + "\n"
 
 
+# Parts `foci recipe validate` does not build: the simulator starts SAPIEN and its renderer
+# (seconds on an idle machine, minutes on a loaded one); its settings are validated all the same.
+NOT_BUILT = ("simulator",)
+
+
+def build_parts(recipe: Recipe) -> None:
+    """Build each part of `recipe` (but NOT_BUILT) as a run would, so that what only building finds
+    (a part's parameter naming another part that is not installed) is one line now, not a
+    failure minutes into a run. The parts are not connected: that needs the simulator."""
+    from foci_core.registry import get_registry
+
+    registry = get_registry()
+    for kind, choice in recipe.parts.items():
+        if kind in NOT_BUILT:
+            continue
+        try:
+            registry.build(kind, choice.canonical, choice.config)
+        except PluginFault:
+            raise  # the plugin's own bug, said to be so (exit code 1)
+        except FociError as exc:
+            where = recipe.raw.origin_of((kind,)) if recipe.raw is not None else None
+            raise RecipeError(f"{where or recipe.source}: {kind}: {choice.name} cannot be built: {exc}") from None
+
+
 def attach(app: typer.Typer) -> None:
     group = FociTyper(help="Check, explain and write recipes.")
     app.add_typer(group, name="recipe")
@@ -49,9 +74,14 @@ def attach(app: typer.Typer) -> None:
         file: Path = typer.Argument(..., help="Recipe YAML file."),
         set_: List[str] = typer.Option([], "--set", help=SET_HELP),
         as_json: bool = typer.Option(False, "--json", help="Print the resolved recipe as JSON."),
+        no_build: bool = typer.Option(False, "--no-build", help="Check the settings only; build no part."),
     ) -> None:
-        """Validate a recipe (every check `foci run` makes); print it resolved, with every default filled in."""
+        """Validate a recipe (every check `foci run` makes) and build each of its parts but the simulator
+        (starting SAPIEN takes from seconds to minutes; its settings are checked); print it resolved,
+        with every default filled in."""
         recipe = load_recipe(file, set_)
+        if not no_build:
+            build_parts(recipe)
         if as_json:
             print_json({"valid": True, "file": str(file), "recipe": recipe.resolved(),
                         "plugins": recipe.plugin_versions()})

@@ -266,6 +266,10 @@ class FclRrtPlanner(_KinematicPlanner):
 
     def __init__(self, config: FclRrtConfig | None = None):
         super().__init__(config)
+        if self.config.embodiment != "panda":  # the robot's own hand needs no part; another, said now if missing
+            from foci_core.registry import get_registry
+
+            get_registry().resolve("embodiment", self.config.embodiment)
         self.collision_model = None
         self._embodiment: Embodiment | None = None
         self.last_stats: dict[str, float] = {}
