@@ -84,8 +84,10 @@ class ModelSearchGrounding(Grounding):
         clusters = self._split_by_colour(clusters, points, chroma, bright, cues)
         found = self._assign(bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot)
         band = free[(split.height > -cfg.table_band) & (split.height <= cfg.table_band) & ~split.above]
-        found = self._reclaim(found, band, points, chroma, bright)
-        for marker, index in self._markers(task, band, found, points, chroma, bright).items():
+        lit = band[bright[band]]
+        table_chroma = np.median(chroma[lit[:: max(1, len(lit) // 5000)]], axis=0) if len(lit) else None
+        found = self._reclaim(found, band, points, chroma, bright, table_chroma)
+        for marker, index in self._markers(task, band, found, points, chroma, bright, table_chroma).items():
             found[marker] = index
         clouds, colors = self._carry(task, found, points, frame.colors, robot)
         taken = np.zeros(n, dtype=bool)
@@ -208,12 +210,11 @@ class ModelSearchGrounding(Grounding):
             return 0.0
         return float(info["fitness"] * info["coverage"] * (1.0 - info["violation"]))
 
-    def _reclaim(self, found, band, points, chroma, bright) -> dict[str, np.ndarray]:
+    def _reclaim(self, found, band, points, chroma, bright, table_chroma) -> dict[str, np.ndarray]:
         """Table-band points at an object's foot that look like the object rather than the table."""
         cfg = self.config
         if not found or not len(band):
             return found
-        table_chroma = np.median(chroma[band][bright[band]], axis=0) if bright[band].any() else None
         out = {}
         for name, index in found.items():
             own_points = points[index]
@@ -229,14 +230,13 @@ class ModelSearchGrounding(Grounding):
             out[name] = np.unique(np.concatenate([index, near])) if len(near) else index
         return out
 
-    def _markers(self, task, band, found, points, chroma, bright) -> dict[str, np.ndarray]:
+    def _markers(self, task, band, found, points, chroma, bright, table_chroma) -> dict[str, np.ndarray]:
         """Each marker: the largest patch of table points whose colour is not the table's
         (largest first, one per marker), with every table point inside its outline."""
         cfg = self.config
-        markers = [m for m in task.markers]
-        if not markers or not len(band) or not bright[band].any():
+        markers = list(task.markers)
+        if not markers or not len(band) or table_chroma is None:
             return {}
-        table_chroma = np.median(chroma[band][bright[band]], axis=0)
         off = band[bright[band] & (np.linalg.norm(chroma[band] - table_chroma, axis=1) > 2 * cfg.color_sigma)]
         taken = np.concatenate(list(found.values())) if found else np.zeros(0, int)
         off = np.setdiff1d(off, taken)
@@ -254,7 +254,9 @@ class ModelSearchGrounding(Grounding):
             except Exception:  # flat (collinear) blob: its own points
                 out[marker] = blob
                 continue
-            inside = band[hull.find_simplex(points[band, :2]) >= 0]
+            lo, hi = xy.min(axis=0), xy.max(axis=0)
+            box = band[np.all((points[band, :2] >= lo) & (points[band, :2] <= hi), axis=1)]
+            inside = box[hull.find_simplex(points[box, :2]) >= 0]
             out[marker] = np.union1d(blob, np.setdiff1d(inside, taken))
         return out
 

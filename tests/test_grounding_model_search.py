@@ -1,0 +1,246 @@
+"""The `model-search` grounding: the camera alone, the robot filtered by its own model.
+
+Fast tests on synthetic scenes ray-cast from meshes (the table plane, clusters, the colour split
+of touching cubes, a whole picture with a one-link robot and look-alike distractors); simulator
+tests (marked `sim`) on rendered scenes of every task, scored against the render ids.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from foci_core.se3 import Pose
+from foci_core.types import CameraFrame, Mesh, RobotState, TaskSpec
+from foci_perception.grounding.clusters import voxel_clusters
+from foci_perception.grounding.search import cluster_extents, colour_split, model_cue, size_score
+from foci_perception.grounding.table import fit_plane
+from foci_perception.synthetic import _box, look_at_camera, render_clouds
+
+RED, GREEN, BLUE, WOOD = (200, 30, 25), (30, 180, 40), (30, 40, 200), (160, 120, 80)
+
+
+def _coloured(mesh: Mesh, rgb) -> Mesh:
+    return Mesh(mesh.vertices, mesh.faces, np.tile(np.array(rgb, np.uint8), (len(mesh.vertices), 1)))
+
+
+def _cube_surface(centre, half=0.02, spacing=0.003) -> np.ndarray:
+    g = np.arange(-half, half + 1e-9, spacing)
+    u, v = np.meshgrid(g, g)
+    faces = []
+    for axis in range(3):
+        for sign in (-1, 1):
+            p = np.zeros((u.size, 3))
+            p[:, axis] = sign * half
+            p[:, (axis + 1) % 3], p[:, (axis + 2) % 3] = u.ravel(), v.ravel()
+            faces.append(p)
+    return np.unique(np.vstack(faces).round(6), axis=0) + np.asarray(centre)
+
+
+# ---------------------------------------------------------------------------------- parts
+@pytest.mark.parametrize("height", [-0.05, 0.0, 0.07])
+def test_table_plane_found_at_any_height(height):
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.5, 0.5, 20000), rng.uniform(-0.5, 0.5, 20000),
+                             height + rng.normal(0, 0.0005, 20000)])
+    clutter = _cube_surface([0.1, 0.0, height + 0.02])
+    wall = np.column_stack([np.full(8000, 0.45), rng.uniform(-0.5, 0.5, 8000), rng.uniform(height, height + 0.5, 8000)])
+    plane = fit_plane(np.vstack([table, clutter, wall]), 0.004, seed=0)
+    assert plane is not None
+    assert plane.normal[2] > 0.999
+    assert abs(plane.offset - height) < 0.001
+
+
+def test_no_plane_in_a_wall():
+    rng = np.random.default_rng(1)
+    wall = np.column_stack([np.zeros(5000), rng.uniform(-0.5, 0.5, 5000), rng.uniform(0, 0.5, 5000)])
+    assert fit_plane(wall, 0.004) is None
+
+
+def test_clusters_apart_and_together():
+    a, b = _cube_surface([0.0, 0.0, 0.02]), _cube_surface([0.07, 0.0, 0.02])  # 3 cm apart
+    clusters = voxel_clusters(np.vstack([a, b]), 0.01, 10)
+    assert len(clusters) == 2
+    assert sorted(len(c) for c in clusters) == sorted([len(a), len(b)])
+    touching = _cube_surface([0.041, 0.0, 0.02])  # 1 mm apart: one cluster
+    assert len(voxel_clusters(np.vstack([a, touching]), 0.01, 10)) == 1
+
+
+def test_touching_cubes_split_by_their_colours():
+    from foci_perception.registration.colour import chromaticity
+
+    bottom, top = _cube_surface([0.0, 0.0, 0.02]), _cube_surface([0.005, 0.0, 0.06])
+    points = np.vstack([bottom, top])
+    colours = np.vstack([np.tile(GREEN, (len(bottom), 1)), np.tile(RED, (len(top), 1))]).astype(np.uint8)
+    chroma, bright = chromaticity(colours)
+    cube = _box((0.02, 0.02, 0.02))
+    cues = {"red": model_cue(_coloured(cube, RED)), "green": model_cue(_coloured(cube, GREEN))}
+    parts = colour_split(points, chroma, bright, cues, sigma=0.05)
+    assert parts is not None
+    assert set(parts["green"]) == set(range(len(bottom)))
+    assert set(parts["red"]) == set(range(len(bottom), len(points)))
+    # one colour: no split
+    assert colour_split(bottom, chroma[: len(bottom)], bright[: len(bottom)], cues, sigma=0.05) is None
+
+
+def test_size_cue_tells_a_cube_from_a_slab_of_its_colour():
+    cube = model_cue(_box((0.02, 0.02, 0.02))).extents
+    seen = _cube_surface([0.0, 0.0, 0.02])
+    seen = seen[seen[:, 2] > 0.001]  # the table hides the bottom
+    extents = cluster_extents(seen, seen[:, 2])
+    assert size_score(extents, cube, 0.008) > 0.9
+    slab = seen * [2.0, 1.0, 1.0]  # 8 x 4 x 4 cm
+    assert size_score(cluster_extents(slab, slab[:, 2]), cube, 0.008) < 0.01
+
+
+# ---------------------------------------------------------------------------------- a whole picture
+_URDF = """<?xml version="1.0"?>
+<robot name="post">
+  <link name="base"/>
+  <link name="arm"><visual><origin xyz="0 0 0.1"/><geometry><box size="0.04 0.04 0.2"/></geometry></visual></link>
+  <joint name="swing" type="revolute"><parent link="base"/><child link="arm"/>
+    <axis xyz="1 0 0"/><limit lower="-1.5" upper="1.5" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def _frame(objects: dict[str, tuple[Mesh, Pose, tuple]], camera) -> tuple[CameraFrame, dict[str, np.ndarray]]:
+    clouds = render_clouds({n: (m, p) for n, (m, p, _) in objects.items()}, camera, table_height=None)
+    names = list(clouds)
+    points = np.vstack([clouds[n] for n in names])
+    colours = np.vstack([np.tile(objects[n][2], (len(clouds[n]), 1)) for n in names]).astype(np.uint8)
+    truth, start = {}, 0
+    for n in names:
+        truth[n] = np.arange(start, start + len(clouds[n]))
+        start += len(clouds[n])
+    local = camera.extrinsics.inv().apply(points)
+    uv = (local @ camera.intrinsics.T)[:, :2] / local[:, 2:3]
+    pixels = np.floor(uv[:, ::-1]).astype(np.int32)
+    return CameraFrame(points, colours, pixels, camera), truth
+
+
+def _iou(found: np.ndarray, truth: np.ndarray, tree: cKDTree) -> float:
+    if not len(found):
+        return 0.0
+    d, index = tree.query(found, k=1)
+    index = np.unique(index[d < 1e-9])
+    return len(np.intersect1d(index, truth)) / len(np.union1d(index, truth))
+
+
+def test_whole_picture_finds_objects_and_passes_over_lookalikes(tmp_path):
+    from foci_perception.grounding.model_search import ModelSearchGrounding
+
+    urdf = tmp_path / "post.urdf"
+    urdf.write_text(_URDF)
+    cube = _box((0.02, 0.02, 0.02))
+    swing = 0.4
+    arm_pose = Pose.from_axis_angle(np.array([swing, 0.0, 0.0])) @ Pose.from_rt(None, [0.0, 0.0, 0.1])
+    base = Pose.from_rt(None, [-0.25, 0.0, 0.0])
+    objects = {
+        "table": (_box((0.6, 0.6, 0.01), (0.0, 0.0, -0.01)), Pose(), WOOD),
+        "robot": (_box((0.02, 0.02, 0.1)), base @ arm_pose, (90, 90, 90)),
+        "cube_a": (cube, Pose.from_rt(None, [0.0, -0.1, 0.02]), RED),
+        "cube_b": (cube, Pose.from_rt(None, [0.05, 0.12, 0.02]), GREEN),
+        "blue_cube": (cube, Pose.from_rt(None, [0.12, 0.0, 0.02]), BLUE),  # same shape, other colour
+        "red_slab": (_box((0.045, 0.02, 0.02)), Pose.from_rt(None, [-0.1, 0.15, 0.02]), RED),  # same colour
+    }
+    camera = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 320, 240, np.radians(55))
+    frame, truth = _frame(objects, camera)
+    task = TaskSpec(name="two-cubes", suite="test", env_id="none", description="", subtasks=(),
+                    objects=("cube_a", "cube_b"))
+    robot = RobotState(np.array([swing]), Pose.from_rt(None, [0.0, 0.0, 1.0]), False, {"urdf": urdf}, base)
+    grounding = ModelSearchGrounding()
+    grounding.begin_episode(0)
+    found = grounding.ground(frame, robot, task, {"cube_a": _coloured(cube, RED), "cube_b": _coloured(cube, GREEN)})
+    tree = cKDTree(frame.points)
+    assert _iou(found.clouds["cube_a"], truth["cube_a"], tree) > 0.9
+    assert _iou(found.clouds["cube_b"], truth["cube_b"], tree) > 0.9
+    for lookalike in ("blue_cube", "red_slab"):
+        for name in ("cube_a", "cube_b"):
+            assert _iou(found.clouds[name], truth[lookalike], tree) == 0.0
+    assert _iou(found.robot_cloud, truth["robot"], tree) > 0.95
+    assert len(found.clouds["cube_a"]) == len(found.colors["cube_a"])
+    # everything not the robot's nor an object's is scene
+    assert len(found.robot_cloud) + len(found.scene_cloud) + sum(map(len, found.clouds.values())) == len(frame.points)
+
+
+# ---------------------------------------------------------------------------------- rendered scenes
+ALL_TASKS = ["peg-insertion", "plug-charger", "stack-cube", "place-sphere", "pull-cube-tool", "poke-cube",
+             "stack-pyramid", "open-drawer", "turn-tap"]
+
+
+def _rendered(simulator, task, seed):
+    from foci_core.privileged import GT_MASKS, granted, privileged
+
+    obs = simulator.reset(task, seed)
+    if obs.frame is None:
+        pytest.skip("the simulator gives no camera frame")
+    with granted({GT_MASKS}), privileged(GT_MASKS):  # scoring only
+        truth, robot_truth, _ = obs.frame.segmentation.read()
+    robot = RobotState(obs.qpos, obs.tcp_pose, obs.gripper_closed, simulator.robot_description(),
+                       simulator.robot_base_pose())
+    models = {n: None if n in task.markers else simulator.object_mesh(n) for n in task.objects}
+    return obs.frame, robot, models, truth, robot_truth
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("task_name", ALL_TASKS)
+def test_rendered_scenes_each_object_found(task_name):
+    from foci_core.registry import get_registry
+    from tests.conftest import simulator_or_skip
+
+    simulator = simulator_or_skip([task_name])
+    registry = get_registry()
+    task = registry.task(task_name).spec
+    grounding = registry.build("grounding", "model-search")
+    for seed in (0, 1):
+        frame, robot, models, truth, robot_truth = _rendered(simulator, task, seed)
+        grounding.begin_episode(seed)
+        found = grounding.ground(frame, robot, task, models)
+        tree = cKDTree(frame.points)
+        for name in task.objects:
+            iou = _iou(found.clouds[name], truth[name], tree)
+            assert iou >= 0.8, f"{task_name} seed {seed}: {name} IoU {iou:.2f}"
+        taken = _iou(found.robot_cloud, robot_truth, tree) if robot_truth is not None and len(robot_truth) else 1.0
+        d, index = tree.query(found.robot_cloud, k=1)
+        recall = len(np.intersect1d(index, robot_truth)) / len(robot_truth)
+        assert recall >= 0.95, f"{task_name} seed {seed}: the self-filter took {recall:.1%} of the robot"
+        assert taken > 0.9
+
+
+@pytest.mark.sim
+def test_rendered_lookalike_not_taken():
+    """A copy of the red cube moved across the table and painted blue (same shape, other
+    colour), and one of the red cube stretched to a slab (same colour, other shape): neither is
+    taken for a cube."""
+    from foci_core.registry import get_registry
+    from tests.conftest import simulator_or_skip
+
+    simulator = simulator_or_skip(["stack-cube"])
+    registry = get_registry()
+    task = registry.task("stack-cube").spec
+    frame, robot, models, truth, _ = _rendered(simulator, task, 0)
+    red = frame.points[truth["cube_a"]]
+    centre = red.mean(axis=0)
+    free = np.array([0.15, 0.25, 0.0])  # where neither cube is (checked below)
+    copy = red + free - np.array([centre[0], centre[1], 0.0]) + [0.0, 0.0, 0.0]
+    slab = (red - [centre[0], centre[1], 0.0]) * [2.0, 1.0, 1.0] + [-0.1, 0.3, 0.0]
+    for extra in (copy, slab):
+        assert np.min(np.linalg.norm(frame.points[truth["cube_b"]][:, None, :2] - extra[None, :, :2], axis=2)) > 0.05
+    blue = np.tile(np.array([30, 40, 200], np.uint8), (len(copy), 1))
+    points = np.vstack([frame.points, copy, slab])
+    colors = np.vstack([frame.colors, blue, frame.colors[truth["cube_a"]]])
+    pixels = np.vstack([frame.pixels, frame.pixels[truth["cube_a"]], frame.pixels[truth["cube_a"]]])
+    edited = CameraFrame(points, colors, pixels, frame.info)
+    grounding = registry.build("grounding", "model-search")
+    grounding.begin_episode(0)
+    found = grounding.ground(edited, robot, task, models)
+    tree = cKDTree(points)
+    n = len(frame.points)
+    copies = np.arange(n, n + len(copy))
+    slabs = np.arange(n + len(copy), len(points))
+    for name in task.objects:
+        assert _iou(found.clouds[name], copies, tree) == 0.0
+        assert _iou(found.clouds[name], slabs, tree) == 0.0
+    assert _iou(found.clouds["cube_a"], truth["cube_a"], tree) >= 0.9
