@@ -20,7 +20,7 @@ from foci_core.errors import FociError
 from foci_core.gripper import canonical_gripper_cloud as gripper_cloud
 from foci_core.interfaces import PoseEstimator, Segmenter
 from foci_core.se3 import Pose, rotation_angle
-from foci_core.segments import relative_waypoints
+from foci_core.segments import relative_track, relative_waypoints
 from foci_core.symmetry import equivalent_nearest, get_symmetry
 from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, Observation, TaskSpec, TrainingSample
 
@@ -97,7 +97,9 @@ class SampleBuilder:
         # The demo's own meshes: objects may differ per seed (PegInsertionSide sizes, scale perturbation).
         own = demo.meshes or {}
         for segment in self.segmenter.segment(demo, task):
+            check_motion(demo, task, segment)
             recorded = relative_waypoints(demo, segment, self.horizon)
+            made, unseen = len(samples), []
             for step in sorted(demo.observations):
                 if step > segment.t_start:
                     continue  # only what the policy could see before the interaction starts
@@ -105,6 +107,7 @@ class SampleBuilder:
                 axes = relation_axes(task, segment.subtask_index, demo_frame=demo)
                 target = self.object_cloud(obs, segment.target, own.get(segment.target), axes)
                 if target is None:
+                    unseen.append((step, segment.target))
                     continue
                 target_cloud, target_pose = target
                 if segment.kind == InteractionKind.GOI:
@@ -112,6 +115,7 @@ class SampleBuilder:
                 else:
                     source = self.object_cloud(obs, segment.source, own.get(segment.source))
                     if source is None:
+                        unseen.append((step, segment.source))
                         continue
                     source_cloud, source_pose = source
                 # tau in the frames the clouds are in: the recorded tracks re-expressed in the
@@ -132,6 +136,12 @@ class SampleBuilder:
                     task=task.name, kind=segment.kind, instruction=segment.instruction,
                     source_cloud=source_cloud, target_cloud=target_cloud, rel_traj=rel,
                     source_in_target=target_pose.inv() @ source_pose, demo_seed=demo.seed, obs_step=step))
+            if len(samples) == made:
+                seen = ", ".join(f"'{name}' at step {step}" for step, name in unseen) or "no observation"
+                raise FociError(f"{label_of(demo, task, segment)}: no training label: the pose estimator finds "
+                                f"the objects in none of the demo's observations up to the segment's start "
+                                f"(step {segment.t_start}; unseen: {seen}); record the demo again, or give "
+                                "the task a camera that sees them (docs/plugins.md, 'A task')")
         return samples
 
     def _aligned_frame(self, target: str, source: str | None, goal: Pose, reference: Pose) -> Pose | None:
@@ -178,6 +188,31 @@ class SampleBuilder:
                             f"'{missing[0].instruction}' (the demos' observations never show "
                             f"'{missing[0].target}' before the interaction)")
         return samples
+
+
+# A segment whose source moves less than this relative to its target, over the whole segment, teaches
+# nothing but to stay put: a label of zero motion.
+STILL_METRES, STILL_RADIANS = 1e-3, np.radians(1.0)
+
+
+def label_of(demo: Demo, task: TaskSpec, segment) -> str:
+    return (f"demo seed {demo.seed} of task '{task.name}', subtask {segment.subtask_index} "
+            f"({segment.instruction})")
+
+
+def check_motion(demo: Demo, task: TaskSpec, segment) -> None:
+    """A FociError naming the demo and subtask where the segment does not move its source
+    relative to its target (a degenerate label: a segment cut inside the rest before a gripper
+    event, or a source tracked still)."""
+    track = relative_track(demo, segment.source, segment.target)[segment.t_start:segment.t_goal + 1]
+    moved = track[0].inv() @ track
+    metres = float(np.max(np.linalg.norm(moved.translation, axis=1)))
+    radians = float(np.max(rotation_angle(moved.rotation)))
+    if metres < STILL_METRES and radians < STILL_RADIANS:
+        raise FociError(f"{label_of(demo, task, segment)}: no training label: its segment [{segment.t_start}, "
+                        f"{segment.t_goal}] moves '{segment.source}' {metres * 1000:.1f} mm and "
+                        f"{np.degrees(radians):.1f} deg relative to '{segment.target}' (a label of zero motion); "
+                        f"check the segmenter ('{segment.segmenter}') and the demo's object tracks")
 
 
 def relation_axes(task: TaskSpec, index: int, demo_frame: Demo | None = None,
