@@ -5,7 +5,8 @@ median and 10th percentile of the intersection-over-union of the points the grou
 against the renderer's segmentation (the privileged ground truth, read here for scoring only),
 the share of scenes where it found nothing, and the median translation / rotation error (task
 symmetry) that the `registration` estimator reaches on the found points (`--no-pose` skips it);
-per task the median and 90th percentile seconds per observation (the robot's model and the
+per task the median and 90th percentile seconds per observation (wall clock, and the median CPU
+seconds of the process: on a shared machine the wall clock counts other programs' turns) (the robot's model and the
 objects' models prepared once beforehand, as a robot does at start-up), and the share of the
 robot's points the self-filter took. Goals: median IoU >= 0.9 for every object not in the
 gripper; grounding <= 0.3 s per observation.
@@ -73,7 +74,8 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
     try:
         for task_name in task_names:
             task = registry.task(task_name).spec
-            timing = tasks.setdefault(task_name, {"task": task_name, "seconds": [], "robot_recall": []})
+            timing = tasks.setdefault(task_name, {"task": task_name, "seconds": [], "cpu_seconds": [],
+                                                  "robot_recall": []})
             for seed in range(FIRST_SEED, FIRST_SEED + scenes):
                 obs = simulator.reset(task, seed)
                 frame = obs.frame
@@ -86,9 +88,10 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
                     grounding.begin_episode(seed)
                     grounding.ground(frame, robot, task, models)
                 grounding.begin_episode(seed)
-                started = time.perf_counter()
+                started, cpu = time.perf_counter(), time.process_time()
                 found = grounding.ground(frame, robot, task, models)
                 timing["seconds"].append(time.perf_counter() - started)
+                timing["cpu_seconds"].append(time.process_time() - cpu)
                 truth, robot_truth = _truth(frame)
                 tree = cKDTree(frame.points)
                 if robot_truth is not None and len(robot_truth) and found.robot_cloud is not None:
@@ -135,15 +138,17 @@ def tables(result: dict) -> str:
         lines.append(f"| {row['task']} | {row['object']} | {_cell(_median(iou), 3)}{mark} | "
                      f"{_cell(float(np.percentile(iou, 10)) if iou else None, 3)} | {row['missed']}/{len(iou)} | "
                      f"{_cell(_median(row['trans_mm']), 1)} | {_cell(_median(row['rot_deg']), 1)} |")
-    lines += ["", "| task | median s / observation | 90th pct s | robot points taken (median) |", "|---|---|---|---|"]
+    lines += ["", "| task | median s / observation | 90th pct s | median CPU s | robot points taken (median) |",
+              "|---|---|---|---|---|"]
     for task in result["tasks"]:
         s = task["seconds"]
         lines.append(f"| {task['task']} | {_cell(_median(s), 3)} | "
-                     f"{_cell(float(np.percentile(s, 90)) if s else None, 3)} | "
+                     f"{_cell(float(np.percentile(s, 90)) if s else None, 3)} | {_cell(_median(task['cpu_seconds']), 3)} | "
                      f"{_cell(_median(task['robot_recall']), 4)} |")
     every = [x for task in result["tasks"] for x in task["seconds"]]
+    cpu = [x for task in result["tasks"] for x in task["cpu_seconds"]]
     lines.append(f"| **all** | **{_cell(_median(every), 3)}** | "
-                 f"{_cell(float(np.percentile(every, 90)) if every else None, 3)} | |")
+                 f"{_cell(float(np.percentile(every, 90)) if every else None, 3)} | {_cell(_median(cpu), 3)} | |")
     return "\n".join(lines)
 
 

@@ -244,3 +244,34 @@ def test_rendered_lookalike_not_taken():
         assert _iou(found.clouds[name], copies, tree) == 0.0
         assert _iou(found.clouds[name], slabs, tree) == 0.0
     assert _iou(found.clouds["cube_a"], truth["cube_a"], tree) >= 0.9
+
+
+def test_held_object_carried_with_the_tcp_where_the_fingers_hide_it(tmp_path):
+    from foci_perception.grounding.model_search import ModelSearchGrounding
+
+    urdf = tmp_path / "post.urdf"
+    urdf.write_text(_URDF)
+    cube = _box((0.02, 0.02, 0.02))
+    base = Pose.from_rt(None, [-0.5, 0.0, 0.0])  # the robot's one link stands out of view
+    camera = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 320, 240, np.radians(55))
+    table = (_box((0.6, 0.6, 0.01), (0.0, 0.0, -0.01)), Pose(), WOOD)
+    task = TaskSpec(name="one-cube", suite="test", env_id="none", description="", subtasks=(), objects=("cube",))
+    models = {"cube": _coloured(cube, RED)}
+    grounding = ModelSearchGrounding()
+    grounding.begin_episode(0)
+    held_at = Pose.from_rt(None, [0.0, 0.0, 0.04])
+    frame, _ = _frame({"table": table, "cube": (cube, Pose.from_rt(None, [0.0, 0.0, 0.02]), RED)}, camera)
+    first = grounding.ground(frame, RobotState(np.zeros(1), held_at, True, {"urdf": urdf}, base), task, models)
+    assert len(first.clouds["cube"]) > 50
+    # lifted 10 cm and hidden: the cloud moves with the TCP
+    lifted = Pose.from_rt(None, [0.0, 0.0, 0.14])
+    empty, _ = _frame({"table": table}, camera)
+    second = grounding.ground(empty, RobotState(np.zeros(1), lifted, True, {"urdf": urdf}, base), task, models)
+    np.testing.assert_allclose(second.clouds["cube"], first.clouds["cube"] + [0.0, 0.0, 0.1], atol=1e-9)
+    # opened: nothing is carried
+    third = grounding.ground(empty, RobotState(np.zeros(1), lifted, False, {"urdf": urdf}, base), task, models)
+    assert len(third.clouds["cube"]) == 0
+    # a new episode forgets
+    grounding.begin_episode(1)
+    fourth = grounding.ground(empty, RobotState(np.zeros(1), lifted, True, {"urdf": urdf}, base), task, models)
+    assert len(fourth.clouds["cube"]) == 0
