@@ -82,6 +82,8 @@ class ModelSearchGrounding(Grounding):
         if robot.gripper_closed:
             clusters = self._join_at_tcp(clusters, points, robot.tcp_pose.translation)
         clusters = self._split_by_colour(clusters, points, chroma, bright, cues)
+        clusters = self._split_by_shape(clusters, bodies, cues, points, heights, chroma, bright, frame, models,
+                                        on_robot)
         found = self._assign(bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot)
         band = free[(split.height > -cfg.table_band) & (split.height <= cfg.table_band) & ~split.above]
         lit = band[bright[band]]
@@ -132,6 +134,65 @@ class ModelSearchGrounding(Grounding):
             parts = colour_split(points[c], chroma[c], bright[c], cues, self.config.color_sigma)
             out.extend([c] if parts is None else [c[idx] for idx in parts.values()])
         return out
+
+    def _split_by_shape(self, clusters, bodies, cues, points, heights, chroma, bright, frame, models,
+                        on_robot) -> list[np.ndarray]:
+        """A cluster too large for any one object but of the colour of several (two cubes of one
+        colour stacked) is cut by their models: each registered in turn on what is left, the one
+        its fit covers best takes the points on its posed surface."""
+        cfg = self.config
+        out = []
+        for c in clusters:
+            extents = cluster_extents(points[c], heights[c])
+            fits = [size_score(extents, cues[n].extents, cfg.size_tolerance) for n in bodies]
+            alike = [n for n in bodies
+                     if colour_score(chroma[c], bright[c], cues[n], cfg.color_sigma, 0.0) > 0.5]
+            if len(alike) < 2 or max(fits, default=1.0) > 0.3 or len(c) < 2 * cfg.min_cluster_points:
+                out.append(c)
+                continue
+            remaining, parts = c, []
+            for _ in range(len(alike)):
+                best = None
+                for name in alike:
+                    estimate, inliers = self._fit_points(points[remaining], models[name], frame, points[on_robot])
+                    if estimate is None:
+                        continue
+                    cover = estimate.info["coverage"] * (1.0 - estimate.info["violation"])
+                    if best is None or cover > best[0]:
+                        best = (cover, name, inliers)
+                if best is None or not best[2].any():
+                    break
+                parts.append(remaining[best[2]])
+                alike = [n for n in alike if n != best[1]]
+                remaining = remaining[~best[2]]
+                if len(remaining) < cfg.min_cluster_points or not alike:
+                    break
+            if len(remaining):
+                parts.append(remaining)
+            out.extend(parts)
+        return out
+
+    def _fit_points(self, cloud: np.ndarray, mesh: Mesh, frame: CameraFrame, robot_points: np.ndarray):
+        """(registration estimate, (N,) bool: the points on the posed model's surface), or (None, None)."""
+        registration = self._registration_estimator()
+        estimate = registration.register(cloud, mesh, frame.info, None, None, robot_points)
+        if "failure" in estimate.info:
+            return None, None
+        model = registration.model(mesh)
+        local = estimate.pose.inv().apply(cloud)
+        import open3d as o3d
+
+        distance = model.raycaster.compute_distance(o3d.core.Tensor(local.astype(np.float32))).numpy()
+        return estimate, distance < 1.5 * model.voxel
+
+    def _registration_estimator(self):
+        if self._registration is None:
+            from ..config import RegistrationConfig
+            from ..registration import RegistrationEstimator
+
+            params = {**self.config.shape_registration, "seed": self.config.seed, "use_color": False}
+            self._registration = RegistrationEstimator(RegistrationConfig(**params))
+        return self._registration
 
     def _assign(self, bodies, cues, clusters, points, heights, chroma, bright, frame, models,
                 on_robot) -> dict[str, np.ndarray]:
@@ -198,13 +259,7 @@ class ModelSearchGrounding(Grounding):
                    colors: np.ndarray | None) -> float:
         """How well the model's shape explains the cluster: a registration's fitness x coverage x
         (1 - violation) (colour left to the colour cue)."""
-        if self._registration is None:
-            from ..config import RegistrationConfig
-            from ..registration import RegistrationEstimator
-
-            params = {**self.config.shape_registration, "seed": self.config.seed, "use_color": False}
-            self._registration = RegistrationEstimator(RegistrationConfig(**params))
-        estimate = self._registration.register(points, mesh, frame.info, None, colors, robot_points)
+        estimate = self._registration_estimator().register(points, mesh, frame.info, None, colors, robot_points)
         info = estimate.info
         if "failure" in info:
             return 0.0
