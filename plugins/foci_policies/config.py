@@ -26,8 +26,31 @@ class ComplianceSettings(PolicyConfig):
     search_points: int = Field(8, ge=0, description="offsets tried per jam, on a spiral out to search_radius")
 
 
+class FeedbackSettings(PolicyConfig):
+    """Closed loop (`execution.closed_loop`): what the robot sees again while it works, and what
+    counts as the world having moved."""
+
+    every_steps: int = Field(0, ge=0, description="while a segment is tracked, see the target and the held "
+                                                  "object again every this many control steps (0: only at "
+                                                  "each segment's start; each look renders the camera)")
+    moved_m: float = Field(0.01, gt=0, description="an object seen this far (m) from where the robot believed "
+                                                   "it has moved: its new pose is taken and the rest re-planned")
+    turned_deg: float = Field(5.0, gt=0, description="... or turned this much (deg; up to its symmetry)")
+    replans: int = Field(3, ge=0, description="at most this many re-plans of one segment's tracked part")
+    empty_grasp_width: float = Field(0.003, ge=0, description="fingers closer than this (m) after a grasp: it "
+                                                              "closed on nothing, and is tried once more from "
+                                                              "the target as seen again")
+
+
 class ExecutionSettings(PolicyConfig):
     """How predicted TCP poses become robot motion, shared by every policy."""
+
+    closed_loop: bool = Field(False, description="see the task objects again while working (execution.feedback): "
+                                                 "at each segment's start, and every feedback.every_steps while "
+                                                 "tracking; where the target or the held object moved, the rest "
+                                                 "is re-expressed in its new frame and re-planned; an empty grasp "
+                                                 "is tried once more. false: open loop, as the paper")
+    feedback: FeedbackSettings = Field(default_factory=FeedbackSettings)
 
     approach_check: bool = Field(True, description="no effect: the free move to the first waypoint is always "
                                                    "planned collision-free (kept so that the recipes earlier "

@@ -18,12 +18,16 @@ from foci_core import stopwatch
 from foci_core.interfaces import PoseEstimator, Simulator
 from foci_core.privileged import FAILURE_LABEL, SCORING, privileged
 from foci_core.se3 import Pose
-from foci_core.symmetry import upright_turns
+from foci_core.symmetry import pose_error, upright_turns
 from foci_core.types import (GRIPPER, EpisodeFailure, EpisodeResult, InteractionKind, Mesh, Observation,
                              PlanningScene, SubtaskSpec, TaskSpec)
 
 from .config import ExecutionSettings
 from .execution import Executor, PoseCheck, allowed_contacts, approach_contacts, held_object
+
+
+# what `gripper_event` returns for a grasp that closed on nothing and is to be tried again
+RETRY = "retry"
 
 
 class EpisodeState:
@@ -121,15 +125,37 @@ class EpisodeState:
             out.append(tcp @ (offset.inv() @ in_object @ offset))
         return out
 
+    def moved(self, name: str, believed: Pose, seen: Pose) -> tuple[float, float] | None:
+        """How far (m, deg) `seen` is from `believed`, where it is more than the closed loop's
+        tolerance (`feedback`), up to the object's symmetry; None where it stayed put."""
+        symmetry = "sphere" if name in self.task.markers else self.task.symmetries.get(name)
+        t, r = pose_error(seen, believed, symmetry)
+        t, r = float(t), float(np.degrees(r))
+        feedback = self.settings.feedback
+        return (t, r) if t > feedback.moved_m or r > feedback.turned_deg else None
+
+    def empty_grasp(self) -> bool:
+        """Whether the fingers closed on nothing, as the gripper's own encoders read it."""
+        width = self.sim.gripper_width()
+        return width is not None and width < self.settings.feedback.empty_grasp_width
+
     # ------------------------------------------------------------------ acting
     def note(self, index: int, outcome) -> None:
         """Keep what the compliant tracker met in subtask `index` (forces, searches, a stop)."""
         if outcome.details:
             self.info.setdefault("compliance", {})[str(index)] = {**outcome.details, "reason": outcome.reason}
 
-    def gripper_event(self, index: int, subtask: SubtaskSpec) -> EpisodeResult | None:
-        """Fire the subtask's gripper event; a failed grasp ends the episode (its result)."""
+    def gripper_event(self, index: int, subtask: SubtaskSpec,
+                      retry_empty: bool = False) -> EpisodeResult | str | None:
+        """Fire the subtask's gripper event; a failed grasp ends the episode (its result). With
+        `retry_empty`, a grasp that closed on nothing (`empty_grasp`) is opened again and lifted
+        clear instead, and `RETRY` returned: the policy tries it once more."""
         self.executor.gripper_event(subtask)
+        if subtask.gripper_event == "close" and retry_empty and self.empty_grasp():
+            self.info.setdefault("empty_grasps", []).append(index)
+            self.sim.set_gripper(False)
+            self.executor.retreat(self.scene(index, subtask))
+            return RETRY
         if subtask.gripper_event == "close":
             with privileged(FAILURE_LABEL):
                 in_hand = self.sim.is_grasping(subtask.target)

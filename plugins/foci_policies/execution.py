@@ -77,6 +77,10 @@ class Executor:
         self._ready_for: tuple | None = None
         self._fixtures: list[CollisionObject] | None = None  # this episode's non-task obstacles
         self.sag: np.ndarray | None = None  # joint targets' raise that holds the current load (come_to_rest)
+        # closed loop: called every `feedback.every_steps` while a segment is tracked; returns what
+        # moved (a `Correction`) or None (set by the policy per segment, None for open loop)
+        self.monitor: Callable[[], Correction | None] | None = None
+        self.replanned: list[tuple[JointTrajectory, PlanningScene]] = []  # the episode's re-planned tracks
 
     def prepare(self) -> None:
         """(Re)load the robot model into the planner when the simulator's robot changed."""
@@ -312,8 +316,46 @@ class Executor:
                 rest, followed = cut, rest.followed
         if not rest.success:
             return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", rest), seconds, moved=True)
-        self.execute_held(rest.trajectory)
-        return StepOutcome(True, plan_seconds=seconds, moved=True, followed=followed)
+        every = self.settings.feedback.every_steps if self.settings.closed_loop else 0
+        if self.monitor is None or every <= 0:
+            self.execute_held(rest.trajectory)
+            return StepOutcome(True, plan_seconds=seconds, moved=True, followed=followed)
+        return self._track_watched(robot_tcp if followed is None else robot_tcp[:followed], rest.trajectory,
+                                   scene, closed, seconds, followed, every)
+
+    def _track_watched(self, robot_tcp: Pose, trajectory: JointTrajectory, scene: PlanningScene, closed: bool,
+                       seconds: float, followed: int | None, every: int) -> StepOutcome:
+        """Execute a tracked segment `every` control steps at a time, asking `monitor` in between
+        whether the world moved; where it did, the waypoints not yet passed are carried into the
+        moved frames (`Correction`) and tracked again from where the arm is, at most
+        `feedback.replans` times."""
+        replans = 0
+        while True:
+            positions = np.asarray(trajectory.positions, float)
+            grip = np.asarray(trajectory.gripper_closed, bool)
+            correction, done = None, 0
+            while done < len(positions):
+                chunk = slice(done, done + every)
+                self.execute_held(JointTrajectory(positions[chunk], grip[chunk], trajectory.dt))
+                done += every
+                if done < len(positions) and replans < self.settings.feedback.replans:
+                    correction = self.monitor()
+                    if correction is not None:
+                        break
+            if correction is None:
+                return StepOutcome(True, plan_seconds=seconds, moved=True, followed=followed)
+            remaining = _not_yet_passed(robot_tcp, self.sim.tcp_pose())
+            robot_tcp = self.embodiment.to_robot(correction.apply(self.embodiment.from_robot(remaining)))
+            robot_tcp = Pose(robot_tcp.matrix.reshape(-1, 4, 4))
+            scene = correction.scene or scene
+            again = self.planner.track(self.sim.qpos(), robot_tcp, scene, gripper_closed=closed)
+            seconds += again.planning_time
+            replans += 1
+            if not again.success:
+                return StepOutcome(False, EpisodeFailure.PLANNING, _reason("re-planned tracking", again), seconds,
+                                   moved=True)
+            trajectory, followed = again.trajectory, None
+            self.replanned.append((trajectory, scene))
 
     def gripper_event(self, subtask: SubtaskSpec) -> None:
         self.sag = None  # the load changes
@@ -360,6 +402,27 @@ class Executor:
     def settle(self) -> None:
         if self.settings.settle_steps > 0:
             self.sim.set_gripper(self.sim.gripper_closed(), steps=self.settings.settle_steps)
+
+
+@dataclass
+class Correction:
+    """What a closed-loop look found moved, as a change of the canonical TCP waypoints still to
+    come: `tcp' = left @ tcp @ right` (`left`: the target's move, in the world; `right`: the held
+    object's new grasp offset, old^-1 @ new), and the planning scene at the new beliefs."""
+
+    left: Pose
+    right: Pose
+    scene: PlanningScene | None = None
+
+    def apply(self, canonical_tcp: Pose) -> Pose:
+        return self.left @ canonical_tcp @ self.right
+
+
+def _not_yet_passed(robot_tcp: Pose, now: Pose) -> Pose:
+    """The waypoints after the one nearest the TCP now (the last one at least)."""
+    mats = robot_tcp.matrix.reshape(-1, 4, 4)
+    nearest = int(np.argmin(np.linalg.norm(mats[:, :3, 3] - now.translation, axis=1)))
+    return Pose(mats[min(nearest + 1, len(mats) - 1):])
 
 
 def _reason(stage: str, result: PlanResult) -> str:

@@ -5,7 +5,11 @@ model for the GOIs and one for the OOIs. Act, per subtask: estimate the target's
 source's) pose, canonicalise the clouds, predict tau_rel, map it into the world
 (GOI: T_tcp = T_tgt T_rel; OOI: T_tcp = T_tgt T_rel T_ofs with the grasp offset
 T_ofs = T_src^-1 T_tcp), through the gripper adapter, then plan to the first waypoint and track
-the rest. Open loop by default: everything is observed once, at the start.
+the rest. Open loop by default: everything is observed once, at the start. Closed loop
+(`execution.closed_loop`): the target and the held object are seen again at each segment's start
+(and every `feedback.every_steps` while tracking); where one moved, the waypoints still to come
+are carried into its new frame and re-planned from where the arm is, and an empty grasp is tried
+once more.
 """
 
 from __future__ import annotations
@@ -21,14 +25,15 @@ from foci_core.errors import DataFileError, FociError
 from foci_core.files import write_json_atomic
 from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
 from foci_core.se3 import Pose
+from foci_core.symmetry import equivalent_nearest
 from foci_core.types import (GRIPPER, ROBOT_BASE, Demo, EpisodeFailure, EpisodeResult, InteractionKind, Mesh,
                              SubtaskSpec, TaskSpec)
 
 from .config import FociPolicyConfig
-from .episode import EpisodeState, standoff_waypoints
+from .episode import RETRY, EpisodeState, standoff_waypoints
 from .pushing import PushGoal, cut_at_contact, push_path
 from .base import PlanningPolicy
-from .execution import StepOutcome, carried, ends_compliant, held_object, move_first_that_plans
+from .execution import Correction, StepOutcome, carried, ends_compliant, held_object, move_first_that_plans
 from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
@@ -157,6 +162,7 @@ class FociPolicy(PlanningPolicy):
         observation = simulator.reset(task, seed)
         self._meshes = {k: m for k, m in self._meshes.items() if k[1] != int(seed)}  # this scene's, fresh
         executor = self.executor(simulator)
+        executor.replanned = []
         builder = self._builder(simulator, task, seed)
         episode = EpisodeState(simulator, task, seed, executor, self.config.execution)
         episode.begin(observation)
@@ -174,8 +180,24 @@ class FociPolicy(PlanningPolicy):
         for name in task.objects:  # open loop: every object is seen once, before the robot moves
             if name not in task.markers:
                 see(name)
-        for index, subtask in enumerate(task.subtasks):
-            if index > 0 and self.config.reobserve:
+        closed_loop = self.config.execution.closed_loop
+        index, retried = 0, set()
+        while index < len(task.subtasks):
+            subtask = task.subtasks[index]
+            executor.monitor = None
+            if closed_loop:
+                if index > 0 or index in retried:
+                    # the target and the held object as they are now; where one moved, its new
+                    # pose (and the held one's new grasp offset) before anything is predicted; a
+                    # grasp tried again takes the target as seen now, moved or not
+                    observation = simulator.observe()
+                    self._reground(episode, builder, observation, clouds, index, force=index in retried)
+                if self.config.execution.feedback.every_steps > 0:
+                    def monitor(index=index) -> Correction | None:
+                        return self._reground(episode, builder, simulator.observe(), clouds, index, carry=True)
+
+                    executor.monitor = monitor
+            elif index > 0 and self.config.reobserve:
                 # Re-estimate what the robot has moved (the held object); untouched objects keep
                 # their first estimate: from one fixed camera the arm now hides them in part.
                 observation = simulator.observe()
@@ -240,10 +262,60 @@ class FociPolicy(PlanningPolicy):
                 outcome = self._push(episode, index, subtask, scene)
             if not outcome.ok:
                 return episode.result(False, outcome.failure, f"subtask {index} ({subtask.instruction}): {outcome.reason}")
-            failed = episode.gripper_event(index, subtask)
+            failed = episode.gripper_event(index, subtask, retry_empty=closed_loop and index not in retried)
+            executor.monitor = None
+            if failed is RETRY:  # closed on nothing: once more, from the target as seen again
+                retried.add(index)
+                continue
             if failed is not None:
                 return failed
+            index += 1
         return episode.finish()
+
+    def _reground(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
+                  index: int, carry: bool = False, force: bool = False) -> Correction | None:
+        """Closed loop: subtask `index`'s target and the held object seen again in `observation`.
+        One that moved (beyond `execution.feedback`'s tolerance) takes its new pose, the held one
+        a new grasp offset. Returns how the segment's TCP waypoints change with them, or None
+        where nothing moved (`force`: the new estimates are taken all the same). `carry`: waypoints already predicted are carried into the new
+        frames (mid-segment), so the new pose is taken as the one of its symmetric look-alikes
+        nearest the old (a cube seen a quarter turn on has not turned)."""
+        task, executor = episode.task, episode.executor
+        subtask = task.subtasks[index]
+        held = held_object(task, index)
+        left, right, changed = Pose(), Pose(), False
+        for name in dict.fromkeys((subtask.target, held)):
+            if name is None or name == GRIPPER or name in task.markers:
+                continue
+            seen = builder.object_cloud(observation, name, episode.mesh(name))
+            if seen is None:
+                continue
+            cloud, pose = seen
+            tcp = executor.canonical_tcp()
+            in_hand = name == held and episode.grasp_offset is not None
+            believed = tcp @ episode.grasp_offset.inv() if in_hand else episode.estimates.get(name)
+            moved = None if believed is None else episode.moved(name, believed, pose)
+            if believed is not None and moved is None and not force:
+                continue  # where the robot believed it: keep the estimate made with the better view
+            if carry and believed is not None:
+                pose = Pose.from_rt(equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)),
+                                    pose.translation)
+                cloud = builder.cloud_in(observation, name, pose)
+            clouds[name] = cloud
+            episode.believe(name, pose, observation)
+            if in_hand:
+                offset = pose.inv() @ tcp
+                right = right @ episode.grasp_offset.inv() @ offset
+                episode.grasp_offset = offset
+            elif believed is not None and name == subtask.target:
+                left = pose @ believed.inv() @ left
+            changed = True
+            episode.info.setdefault("regrounded", []).append(
+                {"subtask": index, "object": name, "step": observation.step,
+                 **({"moved_m": round(moved[0], 4), "turned_deg": round(moved[1], 2)} if moved else {})})
+        if not changed:
+            return None
+        return Correction(left, right, episode.scene(index, subtask))
 
     def _push(self, episode: EpisodeState, index: int, subtask: SubtaskSpec, scene) -> StepOutcome:
         """From the contact the approach ended in, carry `subtask.moves` to its goal: the source

@@ -84,6 +84,11 @@ class SampleBuilder:
         cloud = canonical_cloud(points, pose, self.voxel_size, self.num_points, self.sampling, self.rng)
         return cloud, pose
 
+    def cloud_in(self, observation: Observation, name: str, pose: Pose) -> np.ndarray:
+        """`name`'s points in `observation` as a canonical cloud in the frame `pose`."""
+        return canonical_cloud(observation.clouds[name], pose, self.voxel_size, self.num_points, self.sampling,
+                               self.rng)
+
     def for_demo(self, demo: Demo, task: TaskSpec,
                  references: dict[int, Pose] | None = None) -> list[TrainingSample]:
         """The demo's samples. `references` (subtask index -> the goal relation of the first
