@@ -35,7 +35,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from foci_core.demofile import read_demos
-    from foci_core.privileged import LABELS, privileged
+    from foci_core.privileged import LABELS, granted, privileged
     from foci_core.registry import get_registry
     from foci_core.symmetry import fold_pose
     from foci_perception.tracking import demo_tracks
@@ -54,7 +54,7 @@ def main() -> None:
         print("|---|---|---|---|---|")
         for demo in demos:
             tracks = demo_tracks(demo, task, estimator, demo.meshes or None)
-            with privileged(LABELS):
+            with granted({LABELS}), privileged(LABELS):
                 truth = {n: demo.object_poses[n] for n in demo.object_poses}
             for index, sub in enumerate(task.subtasks):
                 if sub.source not in tracks or sub.target not in tracks:
@@ -69,7 +69,7 @@ def main() -> None:
         print("\n| demo seed | step | object | points | estimate | confidence |")
         print("|---|---|---|---|---|---|")
         for demo in demos:
-            with privileged(LABELS):
+            with granted({LABELS}), privileged(LABELS):
                 truth = {n: demo.object_poses[n] for n in demo.object_poses}
             for step, obs in sorted(demo.observations.items()):
                 for name in task.objects:

@@ -105,6 +105,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
+    from foci_core.privileged import grant_part
     from foci_core.registry import get_registry
     from foci_core.symmetry import pose_error
     from foci_perception.symmetry_detect import detect_symmetry
@@ -120,6 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
         camera = {"width": width, "height": height}
     scenes = _rendered(args.tasks.split(","), args.scenes, camera) if source == "rendered" else _synthetic(args.scenes)
     estimator = get_registry().build("pose_estimator", args.estimator, json.loads(args.params) or None)
+    grant_part(estimator)  # a `gt` or `noisy` upper bound reads what it declares, as in a recipe
 
     rows: dict[tuple[str, str], dict] = {}
     geometric: dict[int, str] = {}

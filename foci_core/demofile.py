@@ -13,7 +13,11 @@ actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
         tcp_poses (T,4,4), gripper_closed (T,), qpos (T,dof), objects/<name> (T,4,4)
         observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>, [colors/<name>],
                               object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height),
-                              [robot_cloud]
+                              [robot_cloud], [frame/{points,[colors],pixels,
+                              [segmentation/{objects/<name>,[robot],[scene]}]}]
+
+`frame` (format version 2) is the camera's raw picture a grounding reads (`Observation.frame`),
+its points stored as float32 like the clouds; a version 1 file has none, and loads without it.
 
 Reading never imports the simulator.
 """
@@ -30,10 +34,11 @@ import numpy as np
 from .errors import DataFileError
 from .files import atomic_output, write_text_atomic
 from .se3 import Pose
-from .types import CameraInfo, Demo, Mesh, Observation
+from .privileged import GuardedSegmentation
+from .types import CameraFrame, CameraInfo, Demo, Mesh, Observation
 
 FORMAT = "foci-demos"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: observations keep their camera frames
 
 
 def _h5py():
@@ -89,6 +94,40 @@ def _write_observation(group, obs: Observation) -> None:
     if obs.robot_cloud is not None:
         group.create_dataset("robot_cloud", data=np.asarray(obs.robot_cloud, np.float32).reshape(-1, 3),
                              compression="gzip")
+    if obs.frame is not None:
+        _write_frame(group.create_group("frame"), obs.frame)
+
+
+def _write_frame(group, frame: CameraFrame) -> None:
+    group.create_dataset("points", data=np.asarray(frame.points, np.float32).reshape(-1, 3), compression="gzip")
+    if frame.colors is not None:
+        group.create_dataset("colors", data=np.asarray(frame.colors, np.uint8).reshape(-1, 3), compression="gzip")
+    group.create_dataset("pixels", data=np.asarray(frame.pixels, np.int32).reshape(-1, 2), compression="gzip",
+                         shuffle=True)
+    if isinstance(frame.segmentation, GuardedSegmentation):
+        objects, robot, scene = frame.segmentation.unguarded()
+        seg = group.create_group("segmentation")
+        og = seg.create_group("objects")
+        for name, idx in objects.items():
+            og.create_dataset(name, data=np.asarray(idx, np.int32), compression="gzip", shuffle=True)
+        for name, idx in (("robot", robot), ("scene", scene)):
+            if idx is not None:
+                seg.create_dataset(name, data=np.asarray(idx, np.int32), compression="gzip", shuffle=True)
+
+
+def _read_frame(group, camera: CameraInfo | None) -> CameraFrame:
+    if camera is None:
+        raise KeyError("camera (a frame needs its calibration)")
+    segmentation = None
+    if "segmentation" in group:
+        seg = group["segmentation"]
+        segmentation = GuardedSegmentation(
+            {n: np.asarray(d, np.int64) for n, d in seg["objects"].items()},
+            np.asarray(seg["robot"], np.int64) if "robot" in seg else None,
+            np.asarray(seg["scene"], np.int64) if "scene" in seg else None)
+    return CameraFrame(points=np.asarray(group["points"], np.float64),
+                       colors=np.asarray(group["colors"], np.uint8) if "colors" in group else None,
+                       pixels=np.asarray(group["pixels"], np.int32), info=camera, segmentation=segmentation)
 
 
 def _read_observation(group) -> Observation:
@@ -108,6 +147,7 @@ def _read_observation(group) -> Observation:
         rgb=np.asarray(group["rgb"]) if "rgb" in group else None,
         colors={n: np.asarray(d, np.uint8) for n, d in group["colors"].items()} if "colors" in group else None,
         robot_cloud=np.asarray(group["robot_cloud"], np.float64) if "robot_cloud" in group else None,
+        frame=_read_frame(group["frame"], camera) if "frame" in group else None,
     )
 
 
@@ -117,7 +157,8 @@ def _read_mesh(group) -> Mesh:
 
 
 # What a demo records about its recording, not about the demonstration: left out of its digest
-RECORDING_ONLY = ("seconds",)
+# (the robot description names files by this machine's paths)
+RECORDING_ONLY = ("seconds", "robot_description")
 
 
 def content_digest(path: str | Path) -> str:

@@ -78,6 +78,13 @@ class Part(abc.ABC):
         episodes ran before it in the same process (what lets a resumed or parallel evaluation
         reproduce a serial one)."""
 
+    def privileged_reasons(self) -> frozenset[str]:
+        """The privileged reasons (`foci_core.privileged.REASONS`) this part, as configured, reads
+        simulator state under: what makes it a named upper bound (the `gt` estimator's
+        `gt-pose`, the `render-ids` grounding's `gt-masks`). The pipeline grants these and the
+        honest ones (scoring, failure labels) and no others; default: none."""
+        return frozenset()
+
 
 class Simulator(Part):
     """A physics simulator with a robot, one fixed camera and privileged state.
@@ -95,7 +102,10 @@ class Simulator(Part):
 
     @abc.abstractmethod
     def observe(self, with_rgb: bool = False) -> Observation:
-        """Render the camera and return clouds of each task object plus robot/object state."""
+        """Render the camera and return its raw frame (`Observation.frame`: every valid pixel's
+        world point and colour, with the renderer's segmentation behind the guard) plus the
+        robot's and the objects' state. The clouds it gives are its own privileged cut of the
+        frame: what a policy sees instead is what the recipe's grounding finds in the frame."""
 
     @abc.abstractmethod
     def object_poses(self) -> dict[str, Pose]:

@@ -31,7 +31,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.text import Text
 
 from .errors import DataFileError, FociError, MissingStageError, PluginError
-from .privileged import GuardedSimulator, guard_demo
+from .grounding import Grounder
+from .privileged import GuardedSimulator, grant_part, guard_demo
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
 from .episodes import read_rows
@@ -52,6 +53,7 @@ class Parts:
         self.registry = registry or get_registry()
         self._built: dict[str, Any] = dict(shared or {})  # parts built elsewhere (a worker's simulator)
         self._guarded: GuardedSimulator | None = None
+        self._guarded_for: Any = None  # the simulator behind `_guarded`
         self._demo_sim: Any = None
 
     def get(self, kind: str) -> Any:
@@ -60,6 +62,7 @@ class Parts:
         if kind not in self._built:
             choice = self.recipe.parts[kind]
             part = self.registry.build(kind, choice.canonical, choice.config)
+            grant_part(part)  # the privileged reasons it declares (the `gt` estimator's), no others
             self._built[kind] = part  # before connecting: two parts may use each other
             try:
                 part.connect(**{name: self._used(kind, name) for name in part.uses})
@@ -85,10 +88,18 @@ class Parts:
     @property
     def simulator(self) -> GuardedSimulator:
         """The simulator as a policy sees it: true object poses, obstacles and contacts behind
-        the guard of `foci_core.privileged`."""
-        if self._guarded is None or self._guarded.inner is not self.get("simulator"):
-            self._guarded = GuardedSimulator(self.get("simulator"))
+        the guard of `foci_core.privileged`, and every observation's points found by the
+        recipe's grounding in the camera's frame."""
+        if self._guarded is None or self._guarded_for is not self.get("simulator"):
+            self._guarded_for = self.get("simulator")
+            self._guarded = GuardedSimulator(self._guarded_for, Grounder(self.get("grounding")))
         return self._guarded
+
+    def grounded_demos(self, demos: list[Demo], task: TaskSpec, where: str = "the demo file") -> list[Demo]:
+        """`demos` with each recorded observation grounded by the recipe's grounding, as the
+        policy's live observations are (`foci_core.grounding`)."""
+        grounder = Grounder(self.get("grounding"))
+        return [grounder.demo(d, task, where) for d in demos]
 
     def true_simulator(self) -> Any:
         """The simulator itself: for collecting demos, scoring and plots, never for a policy."""
@@ -326,7 +337,8 @@ class Pipeline:
                 self._start_checkpoint(ckpt_dir, [task])
                 started = time.perf_counter()
                 # recorded object tracks stay behind the guard: a policy learns from what it perceives
-                path = policy.train([guard_demo(d) for d in self.training_demos(task)], task, ckpt_dir)
+                demos = self.parts.grounded_demos(self.training_demos(task), task, str(self.demo_file(task)))
+                path = policy.train([guard_demo(d) for d in demos], task, ckpt_dir)
                 self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
                 out[task.name] = str(path)
         return out
@@ -361,7 +373,9 @@ class Pipeline:
             self._start_checkpoint(shared, tasks)
             started = time.perf_counter()
             try:
-                demos = {t.name: [guard_demo(d) for d in self.training_demos(t)] for t in tasks}
+                demos = {t.name: [guard_demo(d) for d in self.parts.grounded_demos(self.training_demos(t), t,
+                                                                                   str(self.demo_file(t)))]
+                         for t in tasks}
                 self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
             except FociError as exc:  # one model for all: it fails for all, the run still reports
                 write_json(self.run_dir / FAILED_FILE, {**self.failed_tasks(),

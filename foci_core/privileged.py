@@ -3,23 +3,32 @@
 A simulator knows what no real robot does: every object's true pose, the obstacle list, the
 contacts behind `is_grasping`, the success check. A policy may read these only to score an
 episode or to label its failure, or in a variant that says it is an upper bound (the `gt` pose
-estimator, `planning_scene: privileged`, `labels: privileged`). Each such read names why:
+estimator, `planning_scene: privileged`, `labels: privileged`, `grounding: render-ids`). Each
+such read names why:
 
     with privileged("scoring"):
         truth = observation.object_poses[name]
 
-The pipeline hands a policy a `GuardedSimulator` and demos whose recorded object poses are
-guarded: outside a `privileged(...)` block, reading them raises `PrivilegedAccessError`. Every
-read is counted by its reason, and an episode's row in results.jsonl lists the counts, so a
-results file says what each episode knew.
+The honest reasons are always open. Any other is open only to a part the pipeline built and
+granted the reasons it declares (`Part.privileged_reasons`, e.g. the `gt` estimator's
+`gt-pose`), while that part's code runs, or inside a `granted(...)` block of a script or test;
+a plugin's own code cannot grant, so a policy that builds a `gt` estimator of its own, or opens
+`privileged("gt-pose")` itself, is refused. The pipeline hands a policy a
+`GuardedSimulator` (which does not give the simulator behind it away) and demos whose recorded
+object poses are guarded: outside a `privileged(...)` block, reading them raises
+`PrivilegedAccessError`. Every read is counted by its reason, and an episode's row in
+results.jsonl lists the counts, so a results file says what each episode knew.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import sys
+import weakref
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from contextvars import ContextVar
 from typing import Any
 
@@ -40,17 +49,95 @@ REASONS = HONEST_REASONS | {GT_POSE, PLANNING_SCENE, LABELS, GT_MASKS}
 
 _reason: ContextVar[str | None] = ContextVar("foci_privileged_reason", default=None)
 _reads: ContextVar[Counter | None] = ContextVar("foci_privileged_reads", default=None)
+_granted: ContextVar[frozenset[str]] = ContextVar("foci_privileged_granted", default=frozenset())
+_part_grants: "weakref.WeakKeyDictionary[Any, frozenset[str]]" = weakref.WeakKeyDictionary()
 
 
 class PrivilegedAccessError(FociError):
     """A policy read simulator state that a real robot would not have."""
 
 
+@functools.lru_cache(maxsize=1)
+def _plugin_packages() -> frozenset[str]:
+    """The top-level packages of every installed Foci plugin (entry-point group `foci`)."""
+    from importlib import metadata
+
+    return frozenset(ep.value.split(":")[0].split(".")[0] for ep in metadata.entry_points(group="foci")
+                     if ep.value.split(".")[0] != "foci_core")
+
+
+def _caller(depth: int) -> Any:
+    """The frame `depth` calls up, past contextlib's frames."""
+    frame = sys._getframe(depth + 1)
+    while frame is not None and frame.f_globals.get("__name__", "").startswith("contextlib"):
+        frame = frame.f_back
+    return frame
+
+
+def _refuse_plugin_caller(frame: Any, what: str) -> None:
+    module = "" if frame is None else str(frame.f_globals.get("__name__", ""))
+    if module.split(".")[0] in _plugin_packages():
+        raise PrivilegedAccessError(f"{module} tried to {what}: only the pipeline grants privileged reads, "
+                                    "for the reasons the recipe's parts declare")
+
+
+def _check_reasons(reasons: frozenset[str]) -> None:
+    unknown = sorted(reasons - REASONS)
+    if unknown:
+        raise ValueError(f"unknown reason(s) {unknown} for a privileged read; reasons: {sorted(REASONS)}")
+
+
+def grant_part(part: Any) -> None:
+    """Open to `part`'s code the privileged reasons it declares (`Part.privileged_reasons`): the
+    pipeline calls this for each part of the recipe it builds, and for nothing else."""
+    _refuse_plugin_caller(_caller(1), "grant a part privileged reads")
+    reasons = frozenset(part.privileged_reasons())
+    _check_reasons(reasons)
+    _part_grants[part] = reasons
+
+
+@contextlib.contextmanager
+def granted(reasons: Iterable[str]) -> Iterator[None]:
+    """Open `privileged(reason)` for `reasons` inside the block, for a script or a test that
+    reads as a part would (a benchmark labelling demos as `labels: privileged` does). A
+    plugin's code may not: a policy that could grant itself would make the guard a courtesy."""
+    _refuse_plugin_caller(_caller(1), "grant privileged reads")
+    reasons = frozenset(reasons)
+    _check_reasons(reasons)
+    token = _granted.set(_granted.get() | reasons)
+    try:
+        yield
+    finally:
+        _granted.reset(token)
+
+
+def _granted_here(reason: str, frame: Any) -> bool:
+    """Whether `reason` is open: honest, granted to the block, or to a part whose code is running."""
+    if reason in HONEST_REASONS or reason in _granted.get():
+        return True
+    while frame is not None:
+        owner = frame.f_locals.get("self")
+        if owner is not None:
+            try:
+                if reason in _part_grants.get(owner, ()):
+                    return True
+            except TypeError:  # an unhashable `self`: not a part the pipeline granted
+                pass
+        frame = frame.f_back
+    return False
+
+
 @contextlib.contextmanager
 def privileged(reason: str) -> Iterator[None]:
-    """Allow reads of privileged state inside the block, counted under `reason`."""
+    """Allow reads of privileged state inside the block, counted under `reason`: always for the
+    honest reasons, else only where it is granted (`grant_part`, `granted`)."""
     if reason not in REASONS:
         raise ValueError(f"unknown reason {reason!r} for a privileged read; reasons: {sorted(REASONS)}")
+    if not _granted_here(reason, _caller(1)):
+        raise PrivilegedAccessError(f"a privileged read for '{reason}' was not granted here: a part reads "
+                                    "privileged state only for a reason it declares (Part.privileged_reasons: "
+                                    "the gt estimator, planning_scene: privileged, labels: privileged, grounding: "
+                                    "render-ids) and the pipeline granted it when it built the recipe's parts")
     token = _reason.set(reason)
     try:
         yield
@@ -58,13 +145,16 @@ def privileged(reason: str) -> Iterator[None]:
         _reason.reset(token)
 
 
-def check_read(what: str) -> None:
-    """Raise unless inside a `privileged(...)` block; count the read under its reason."""
+def check_read(what: str, only: str | None = None) -> None:
+    """Raise unless inside a `privileged(...)` block (of the reason `only`, where given); count
+    the read under its reason."""
     reason = _reason.get()
     if reason is None:
         raise PrivilegedAccessError(
             f"{what} is privileged simulator state: a policy may read it only for scoring or "
             "failure labels (inside `with privileged(...)`), or in a variant named as privileged")
+    if only is not None and reason != only:
+        raise PrivilegedAccessError(f"{what} is read only under the privileged reason '{only}', not '{reason}'")
     counter = _reads.get()
     if counter is not None:
         counter[reason] += 1
@@ -125,7 +215,9 @@ class GuardedSegmentation:
 
     def read(self) -> tuple[dict[str, np.ndarray], np.ndarray | None, np.ndarray | None]:
         """(object -> point indices, robot's point indices, scene's point indices)."""
-        check_read("the camera's segmentation (render ids)")
+        # its own reason only: scoring never needs the render ids, so the honest reasons, open to
+        # every policy, do not open them
+        check_read("the camera's segmentation (render ids)", only=GT_MASKS)
         return dict(self._objects), self._robot, self._scene
 
     def unguarded(self) -> tuple[dict[str, np.ndarray], np.ndarray | None, np.ndarray | None]:
@@ -162,8 +254,12 @@ class GuardedSimulator:
     """What a policy sees of a simulator: the camera, the object models and the robot's own state.
 
     `object_poses()`, `collision_objects()`, `is_grasping()` and `success()` go through the
-    guard; observations and execution records come back with their object poses guarded. Any
-    attribute not listed here (the backend's env, say) is refused, so nothing leaks by accident.
+    guard; observations and execution records come back with their object poses guarded, and,
+    given a `grounder` (`foci_core.grounding.Grounder`: the recipe's grounding), with each task
+    object's, the robot's and the scene's points as that grounding found them in the camera's
+    frame, never the simulator's own cut. Any attribute not listed here (the backend's env, say)
+    is refused, and the simulator itself is kept in a closure, not an attribute, so nothing
+    leaks by accident.
     """
 
     # proprioception, the camera, commands, and the object models (the known-model assumption)
@@ -171,18 +267,29 @@ class GuardedSimulator:
                        "set_gripper", "robot_description", "robot_base_pose", "dt", "commanded_qpos",
                        "joint_limits", "task_objects", "wrist_force", "gripper_width"})
 
-    def __init__(self, simulator: Any):
-        self._sim = simulator
+    __slots__ = ("_attribute",)
 
-    @property
-    def inner(self) -> Any:
-        """The simulator itself (for the pipeline; a policy has no use for it)."""
-        return self._sim
+    def __init__(self, simulator: Any, grounder: Any = None):
+        def attribute(name: str) -> Any:
+            if name == "reset" and grounder is not None:
+                def reset(task: Any, seed: int) -> Any:
+                    observation = simulator.reset(task, seed)
+                    grounder.start(simulator, task)
+                    return grounder.observation(observation)
+                return reset
+            if name == "observe" and grounder is not None:
+                return lambda *args, **kwargs: grounder.observation(simulator.observe(*args, **kwargs))
+            return getattr(simulator, name)
+
+        object.__setattr__(self, "_attribute", attribute)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("a guarded simulator is read only")
 
     def __getattr__(self, name: str) -> Any:
         if name.startswith("_") or name not in self._OPEN:
             raise AttributeError(f"'{name}' of the simulator is not available to a policy")
-        value = getattr(self._sim, name)
+        value = self._attribute(name)
         if name in ("reset", "observe"):
             def observed(*args: Any, **kwargs: Any) -> Any:
                 return guard_observation(value(*args, **kwargs))
@@ -194,23 +301,23 @@ class GuardedSimulator:
         return value
 
     def execute(self, trajectory: Any) -> Any:
-        return _guard_records(self._sim.execute(trajectory))
+        return _guard_records(self._attribute("execute")(trajectory))
 
     def object_poses(self) -> Any:
         check_read("simulator.object_poses()")
-        return self._sim.object_poses()
+        return self._attribute("object_poses")()
 
     def collision_objects(self) -> Any:
         check_read("simulator.collision_objects()")
-        return self._sim.collision_objects()
+        return self._attribute("collision_objects")()
 
     def is_grasping(self, name: str) -> bool:
         check_read(f"simulator.is_grasping('{name}') (contacts)")
-        return self._sim.is_grasping(name)
+        return self._attribute("is_grasping")(name)
 
     def success(self) -> bool:
         check_read("simulator.success()")
-        return self._sim.success()
+        return self._attribute("success")()
 
 
 def _guard_records(records: Any) -> Any:

@@ -8,7 +8,7 @@ import contextlib
 import numpy as np
 import pytest
 
-from foci_core.privileged import HONEST_REASONS, counting_reads
+from foci_core.privileged import HONEST_REASONS, LABELS, counting_reads, granted
 from tests.conftest import simulator_or_skip
 from tests.test_pipeline_sim import SMALL, DemoSegmentPredictor
 
@@ -99,7 +99,8 @@ def test_estimated_labels_agree_with_the_recorded_ones():
         policy = parts.policy
         builder = policy._builder(parts.simulator, task, 3)
         estimated = builder.for_demos(training_demos([demo], task, parts.pose_estimator, "estimated"), task)
-        recorded = builder.for_demos(training_demos([demo], task, parts.pose_estimator, "privileged"), task)
+        with granted({LABELS}):  # as `labels: privileged` is granted to the policy that names it
+            recorded = builder.for_demos(training_demos([demo], task, parts.pose_estimator, "privileged"), task)
         assert len(estimated) == len(recorded) >= 2
         for a, b in zip(estimated, recorded):
             assert a.instruction == b.instruction

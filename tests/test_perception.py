@@ -12,6 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from foci_core.errors import FociError
+from foci_core.privileged import PrivilegedAccessError, grant_part
 from foci_core.registry import get_registry
 from foci_core.se3 import Pose
 from foci_core.symmetry import (SYMMETRIES, SYMMETRY_NAMES, equivalent_nearest, get_symmetry, pose_error,
@@ -120,6 +121,9 @@ def test_unknown_symmetry_is_a_one_line_error():
 def test_gt_reads_privileged_poses_and_names_missing_objects():
     registry = get_registry()
     gt = registry.build("pose_estimator", "gt")
+    with pytest.raises(PrivilegedAccessError, match="'gt-pose' was not granted"):
+        gt.estimate(observation_with({"cube": Pose()}), "cube")  # not built by the pipeline: refused
+    grant_part(gt)  # as the pipeline grants the recipe's parts what they declare
     pose = Pose.from_axis_angle(np.array([0.0, 0.0, 0.3]), [0.1, 0.0, 0.02])
     est = gt.estimate(observation_with({"cube": pose}), "cube")
     assert est.pose.allclose(pose) and est.confidence == 1.0
@@ -132,6 +136,7 @@ def test_gt_reads_privileged_poses_and_names_missing_objects():
                                                       ("noisy-hard", 0.02, 10.0)])
 def test_noise_stays_in_its_bounds_and_fills_them(alias, bound_m, bound_deg):
     noisy = get_registry().build("pose_estimator", alias, {"seed": 4})
+    grant_part(noisy)  # its base is `gt`: granted as the pipeline grants the recipe's parts
     truth = Pose.from_rt(random_rotation(np.random.default_rng(5)), [0.1, -0.2, 0.05])
     obs = observation_with({"peg": truth})
     offsets, angles = [], []
@@ -153,6 +158,7 @@ def test_noise_is_reproducible_by_seed_and_independent_of_object_order():
 
     def draws(seed, order):
         est = registry.build("pose_estimator", "noisy", {"seed": seed, "base": "gt"})
+        grant_part(est)
         out = {n: [] for n in poses}
         for _ in range(3):
             for n in order:
@@ -331,6 +337,7 @@ def test_grasped_object_is_carried_with_the_gripper_and_noise_averages_out():
     task, demo, offset = _pick_place_demo(rng)
     truth = demo.object_poses["cube"]
     noisy = get_registry().build("pose_estimator", "noisy-mild", {"seed": 1})
+    grant_part(noisy)
     cube_syms = SYMMETRIES["cube"].rotations
     estimates = {}
     for step in (0, 12, 16, 20, 24, 28, 35):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from foci_core.privileged import (GuardedPoses, GuardedSimulator, PrivilegedAccessError, counting_reads,
-                                  guard_demo, guard_observation, privileged)
+                                  guard_demo, guard_observation, granted, privileged)
 from foci_core.se3 import Pose
 from foci_core.types import Observation
 
@@ -46,7 +46,10 @@ def test_guarded_poses_refuse_reads_outside_a_privileged_block_and_count_those_i
     with counting_reads() as reads:
         with privileged("scoring"):
             assert poses["cube"].translation.tolist() == [0, 0, 0]
-        with privileged("gt-pose"):
+        with pytest.raises(PrivilegedAccessError, match="'gt-pose' was not granted"):
+            with privileged("gt-pose"):  # an upper-bound reason is open only where it is granted
+                pass
+        with granted({"gt-pose"}), privileged("gt-pose"):
             assert "cube" in poses
     assert reads == {"scoring": 1, "gt-pose": 1}
     with pytest.raises(ValueError, match="unknown reason"):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from foci_core.privileged import grant_part
 from foci_core.se3 import Pose
 from foci_core.symmetry import get_symmetry, upright_turns
 
@@ -94,7 +95,9 @@ def test_a_grasp_blocked_by_a_wall_is_taken_from_the_cubes_other_side():
     executor.prepare()
     episode = EpisodeState(sim, task, 3, executor, settings)
     episode.begin(observation)
-    episode.estimate_all(observation, registry.build("pose_estimator", "gt", {}))
+    gt = registry.build("pose_estimator", "gt", {})
+    grant_part(gt)  # as the pipeline grants the recipe's parts what they declare
+    episode.estimate_all(observation, gt)
     grasp = task.subtasks[0]
     cube = episode.estimates[grasp.target]
 

@@ -1,5 +1,5 @@
-"""The fixed front RGB-D camera (depth + segmentation, cut into per-object world clouds), and the
-render camera of episode videos."""
+"""The fixed front RGB-D camera (its raw world cloud with colour, and the renderer's segmentation
+of it into per-object clouds, privileged), and the render camera of episode videos."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 import sapien
 
+from foci_core.privileged import GuardedSegmentation
 from foci_core.se3 import Pose
-from foci_core.types import CameraInfo
+from foci_core.types import CameraFrame, CameraInfo
 
 from .config import CameraConfig, PerturbationConfig, VideoConfig
 
@@ -71,6 +72,7 @@ class Capture:
     colors: dict[str, np.ndarray] | None
     scene: np.ndarray | None
     robot: np.ndarray | None = None
+    frame: CameraFrame | None = None  # every valid pixel, with the segmentation behind the guard
 
 
 class FrontCamera:
@@ -105,7 +107,9 @@ class FrontCamera:
         """Per-object world clouds (and colours, row by row with them, when the config's `colors`
         is on), the RGB image when `with_rgb`, when `not_scene_ids` is given the scene cloud
         (every other valid point whose render id is not among those ids nor the objects'), and
-        when `robot_ids` is given the points on those (the robot's own links)."""
+        when `robot_ids` is given the points on those (the robot's own links). The raw frame
+        (every valid pixel's world point and colour) carries the same cut as indices into it:
+        a grounding reading the segmentation gets these clouds exactly."""
         self.scene.update_render()
         self.component.take_picture()
         ps = np.asarray(self.component.get_picture("PositionSegmentation"))
@@ -120,27 +124,39 @@ class FrontCamera:
         # The colour picture comes from the same render pass: reading it costs a copy, no render.
         image = self._color_image() if (with_rgb or self.config.colors) else None
         model = np.asarray(self.component.get_model_matrix(), float)
+        index = np.full(valid.shape, -1, np.int64)  # pixel -> its row in the frame's points
+        index[valid] = np.arange(int(valid.sum()))
         clouds: dict[str, np.ndarray] = {}
         colors: dict[str, np.ndarray] | None = {} if self.config.colors else None
+        cut: dict[str, np.ndarray] = {}
         for name, ids in ids_by_name.items():
             mask = valid & np.isin(seg, ids)
             pts = pos[mask]
             if len(pts) < self.config.min_points:
                 clouds[name] = np.zeros((0, 3))
+                cut[name] = np.zeros(0, np.int64)
                 if colors is not None:
                     colors[name] = np.zeros((0, 3), np.uint8)
                 continue
             clouds[name] = pts @ model[:3, :3].T + model[:3, 3]
+            cut[name] = index[mask]
             if colors is not None:
                 colors[name] = image[mask]  # same mask, same row order as the points
-        scene = None
+        scene = scene_cut = None
         if not_scene_ids is not None:
             taken = [i for ids in ids_by_name.values() for i in ids] + list(not_scene_ids)
-            scene = pos[valid & ~np.isin(seg, taken)] @ model[:3, :3].T + model[:3, 3]
-        robot = None
+            in_scene = valid & ~np.isin(seg, taken)
+            scene, scene_cut = pos[in_scene] @ model[:3, :3].T + model[:3, 3], index[in_scene]
+        robot = robot_cut = None
         if robot_ids is not None:
-            robot = pos[valid & np.isin(seg, robot_ids)] @ model[:3, :3].T + model[:3, 3]
-        return Capture(clouds, image if with_rgb else None, colors, scene, robot)
+            on_robot = valid & np.isin(seg, robot_ids)
+            robot, robot_cut = pos[on_robot] @ model[:3, :3].T + model[:3, 3], index[on_robot]
+        rows, cols = np.nonzero(valid)  # row by row, as boolean indexing orders the points
+        frame = CameraFrame(points=pos[valid] @ model[:3, :3].T + model[:3, 3],
+                            colors=image[valid] if colors is not None else None,
+                            pixels=np.stack([rows, cols], axis=1).astype(np.int32), info=self.info(),
+                            segmentation=GuardedSegmentation(cut, robot_cut, scene_cut))
+        return Capture(clouds, image if with_rgb else None, colors, scene, robot, frame)
 
     def _color_image(self) -> np.ndarray:
         color = np.asarray(self.component.get_picture("Color"))[..., :3]

@@ -14,6 +14,7 @@ from foci_core.errors import PluginError
 from foci_core.interfaces import Simulator
 from foci_core.se3 import Pose
 from foci_core.frames import express_in, frame_offset
+from foci_core.grounding import description_record
 from foci_core.types import (
     CollisionObject,
     Demo,
@@ -269,7 +270,7 @@ class ManiSkillSimulator(Simulator):
         return Observation(step=len(self._log) - 1, clouds=shot.clouds, camera=camera.info(),
                            tcp_pose=self.tcp_pose(), gripper_closed=self._closed, qpos=self.qpos(),
                            object_poses=self.object_poses(), rgb=shot.image, colors=shot.colors,
-                           scene_cloud=shot.scene, robot_cloud=shot.robot)
+                           scene_cloud=shot.scene, robot_cloud=shot.robot, frame=shot.frame)
 
     def _robot_ids(self) -> list[int]:
         """Render ids of the robot's own links."""
@@ -533,6 +534,8 @@ class ManiSkillSimulator(Simulator):
                     actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
                     meta={"env_id": self._env_id(task), "robot_uid": self._uid,
                           "robot_base_pose": self.robot_base_pose().matrix.tolist(),
+                          # the robot's model, for a grounding's self-filter on the recorded frames
+                          "robot_description": description_record(self.robot_description()),
                           # what a replay of the file needs besides each episode's env_kwargs
                           "make_kwargs": {**backend.MAKE_KWARGS, "robot_uids": self._uid},
                           "max_episode_steps": MAX_EPISODE_STEPS,

@@ -15,6 +15,9 @@ class GroundTruthEstimator(PoseEstimator):
 
     config_class = GroundTruthConfig
 
+    def privileged_reasons(self) -> frozenset[str]:
+        return frozenset({GT_POSE})
+
     def estimate(self, observation: Observation, name: str, mesh: Mesh | None = None) -> PoseEstimate:
         if name == GRIPPER:
             return PoseEstimate(observation.tcp_pose.copy(), 1.0, {"estimator": "gt", "source": "tcp"})

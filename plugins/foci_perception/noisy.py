@@ -52,6 +52,9 @@ class NoisyEstimator(PoseEstimator):
         self._streams = {}
         self.base.begin_episode(seed)
 
+    def privileged_reasons(self) -> frozenset[str]:
+        return self.base.privileged_reasons()  # what its base estimator reads
+
     def _rng(self, name: str) -> np.random.Generator:
         if name not in self._streams:
             self._streams[name] = np.random.default_rng([self.config.seed, zlib.crc32(name.encode()), *self._episode])

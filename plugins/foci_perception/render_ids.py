@@ -16,6 +16,9 @@ class RenderIdsGrounding(Grounding):
 
     config_class = GroundingConfig
 
+    def privileged_reasons(self) -> frozenset[str]:
+        return frozenset({GT_MASKS})
+
     def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec,
                models: dict[str, Mesh | None]) -> Grounded:
         if frame.segmentation is None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from foci_core.interfaces import Embodiment, MotionPlanner, Policy, PoseEstimator, Segmenter, Simulator
+from foci_core.privileged import FAILURE_LABEL, LABELS, PLANNING_SCENE, SCORING
 
 from .execution import Executor
 
@@ -25,6 +26,15 @@ class PlanningPolicy(Policy):
                 embodiment: Embodiment) -> None:
         self.segmenter, self.pose_estimator = segmenter, pose_estimator
         self.planner, self.embodiment = planner, embodiment
+
+    def privileged_reasons(self) -> frozenset[str]:
+        """It scores its episodes and labels their failures; the upper-bound settings read more."""
+        reasons = {SCORING, FAILURE_LABEL}
+        if self.config.execution.planning_scene == "privileged":
+            reasons.add(PLANNING_SCENE)
+        if getattr(self.config, "labels", "estimated") == "privileged":
+            reasons.add(LABELS)
+        return frozenset(reasons)
 
     def executor(self, simulator: Simulator) -> Executor:
         """The executor for this simulator (kept between episodes), ready to plan."""
