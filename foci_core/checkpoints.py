@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -58,16 +59,50 @@ def model_settings(recipe: Recipe) -> dict[str, Any]:
     return settings
 
 
-def write_record(checkpoint_dir: Path, recipe: Recipe, tasks: list[str], run_dir: Path) -> None:
+def write_record(checkpoint_dir: Path, recipe: Recipe, tasks: list[str], run_dir: Path,
+                 made_from: dict[str, str] | None = None) -> None:
     """Before training: what this checkpoint is (the pipeline calls it for every policy); `tasks`
-    are the tasks it learns (one, or all of a multi-task policy's)."""
+    are the tasks it learns (one, or all of a multi-task policy's), `made_from` the content
+    digest of each task's demos."""
     resolved = recipe.resolved()
     write_json_atomic(checkpoint_dir / RECORD, {
         "format": RECORD_FORMAT, "tasks": list(tasks), "policy": recipe.parts["policy"].canonical,
         "model": model_settings(recipe),
         "run": {"recipe": recipe.name, "folder": Path(run_dir).name, "demos": resolved["demos"],
                 **{k: resolved[k] for k in TRAINING_DATA}},
+        **({"made_from": dict(made_from)} if made_from is not None else {}),
     })
+
+
+def clear_for_training(checkpoint_dir: Path, made_from: dict[str, str], fresh: bool = False) -> bool:
+    """Before training into `checkpoint_dir`: empty it when what it holds is not to be resumed
+    (`fresh`, a finished training being made again, or an interrupted one of other demos), so
+    that a policy never resumes from another training's snapshot. Run folders inside it (an
+    evaluation's) are kept: their results name the checkpoint that played them. True when
+    something was removed."""
+    import shutil
+
+    checkpoint_dir = Path(checkpoint_dir)
+    if not checkpoint_dir.is_dir():
+        return False
+    try:
+        record = read_record(checkpoint_dir)
+    except DataFileError:
+        record = None  # damaged: nothing in it is worth resuming
+    other_demos = record is not None and record.get("made_from") not in (None, made_from)
+    damaged = record is None and (checkpoint_dir / RECORD).exists()
+    if not (fresh or (checkpoint_dir / MARKER).exists() or other_demos or damaged):
+        return False
+    removed = False
+    for entry in checkpoint_dir.iterdir():
+        if entry.is_dir() and (entry / "recipe.yaml").is_file():
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+        removed = True
+    return removed
 
 
 def _skipped(relative: Path) -> bool:
@@ -96,6 +131,40 @@ def file_digests(folder: Path) -> dict[str, str]:
     return out
 
 
+def _first_non_finite(data: Any, at: str = "") -> str | None:
+    if isinstance(data, float) and not math.isfinite(data):
+        return f"{at or 'the value'} = {data}"
+    if isinstance(data, dict):
+        items = data.items()
+    elif isinstance(data, list):
+        items = enumerate(data)
+    else:
+        return None
+    for key, value in items:
+        found = _first_non_finite(value, f"{at}.{key}" if at else str(key))
+        if found:
+            return found
+    return None
+
+
+def non_finite_number(folder: Path) -> str | None:
+    """The first NaN or infinite number in the JSON files a policy wrote into its checkpoint
+    (its metrics, its manifest), as "FILE: KEY = nan"; None when every number is finite."""
+    folder = Path(folder)
+    for path in sorted(folder.rglob("*.json")):
+        relative = path.relative_to(folder)
+        if _skipped(relative):
+            continue
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue  # not JSON: the policy's own format
+        found = _first_non_finite(data)
+        if found:
+            return f"{relative.as_posix()}: {found}"
+    return None
+
+
 def mark_done(checkpoint_dir: Path, path: Path) -> str:
     """After training: the record gets the content digest of every file the policy wrote (so
     a file swapped, edited or from another run is found before it is loaded), then DONE names
@@ -104,6 +173,10 @@ def mark_done(checkpoint_dir: Path, path: Path) -> str:
     checkpoint_dir, path = Path(checkpoint_dir), Path(path)
     record = read_record(checkpoint_dir)
     if record is not None:
+        bad = non_finite_number(checkpoint_dir)
+        if bad is not None:
+            raise FociError(f"training gave a checkpoint with {bad}; it is not marked done: look for NaN or "
+                            "infinite values in the demos, or lower the learning rate")
         write_json_atomic(checkpoint_dir / RECORD, {**record, FILES: file_digests(checkpoint_dir)})
     relative = Path(os.path.relpath(path.resolve(), checkpoint_dir.resolve())).as_posix()
     write_text_atomic(checkpoint_dir / MARKER, relative + "\n")

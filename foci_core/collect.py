@@ -70,11 +70,15 @@ class _Progress:
             return progress
         try:
             record = json.loads(record_path.read_text(encoding="utf-8"))
-            stored = record["identity"]
-            attempts = [dict(a) for a in record["attempts"]]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError) as exc:
             raise DataFileError(f"{record_path}: unreadable record of an interrupted collection "
                                 f"({type(exc).__name__}); pass --fresh to discard it") from None
+        problem = _progress_problem(record)
+        if problem:
+            raise DataFileError(f"{record_path}: {problem}, in the record of an interrupted collection; "
+                                "pass --fresh to discard it")
+        stored = record["identity"]
+        attempts = [dict(a) for a in record["attempts"]]
         if stored != identity:
             changed = sorted(k for k in set(stored) | set(identity) if stored.get(k) != identity.get(k))
             then = ", ".join(f"{k}={stored.get(k)!r} (now {identity.get(k)!r})" for k in changed)
@@ -98,6 +102,27 @@ class _Progress:
         return [self.folder / a["file"] for a in sorted(self.attempts, key=lambda a: a["seed"]) if a.get("file")]
 
 
+def _progress_problem(record: Any) -> str | None:
+    """What is wrong with a progress.json, in a phrase (None: nothing)."""
+    if not isinstance(record, dict):
+        return f"a JSON {type(record).__name__}, expected an object"
+    if not isinstance(record.get("identity"), dict):
+        return "'identity' is missing or not an object"
+    if not isinstance(record.get("attempts"), list):
+        return "'attempts' is missing or not a list"
+    for i, attempt in enumerate(record["attempts"]):
+        if not isinstance(attempt, dict):
+            return f"attempts[{i}] is not an object"
+        seed, name = attempt.get("seed"), attempt.get("file")
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            return f"attempts[{i}].seed is {seed!r}, expected a seed (0 or more)"
+        if not isinstance(attempt.get("success"), bool):
+            return f"attempts[{i}].success is {attempt.get('success')!r}, expected true or false"
+        if name is not None and (not isinstance(name, str) or Path(name).name != name or not name.endswith(".h5")):
+            return f"attempts[{i}].file is {name!r}, expected null or a demo file name in the folder"
+    return None
+
+
 def _readable(path: Path) -> bool:
     try:
         return len(read_demos(path)) == 1
@@ -118,14 +143,30 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
     With `require_all`, too few successes raise FociError and the partial folder stays (a
     later run with more attempts continues from the next seed); otherwise the demos kept are
     written and the caller decides."""
+    from .runfolder import LOCK_FILE, lock_run_folder, released_after
+
     path = Path(path)
     folder = partial_folder(path)
-    if fresh and folder.exists():
-        shutil.rmtree(folder)
+    with released_after(folder):
+        existed = folder.exists()
+        lock_run_folder(folder)  # one collection into a file at a time (the second says who has it)
+        if fresh and existed:
+            for entry in folder.iterdir():
+                if entry.name != LOCK_FILE:
+                    shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+        return _collect(simulator, task, path, folder, count, seed, max_attempts, keep_failures, on_attempt,
+                        settings, require_all)
+
+
+def _collect(simulator: Simulator, task: TaskSpec, path: Path, folder: Path, count: int, seed: int,
+             max_attempts: int, keep_failures: bool, on_attempt: Callable[[Collection, int], None] | None,
+             settings: dict[str, Any] | None, require_all: bool) -> Collection:
+    from . import interrupts
+    from .runfolder import release_run_folder
+
     identity = {"task": task.name, "seed": int(seed), "keep_failures": bool(keep_failures),
                 "settings": settings or {}}
     progress = _Progress.open(folder, identity, path)
-    folder.mkdir(parents=True, exist_ok=True)
     out = Collection(kept=len(progress.kept_files()), tried=len(progress.attempts),
                      resumed=len(progress.attempts),
                      failed_seeds=sorted(int(a["seed"]) for a in progress.attempts if not a["success"]))
@@ -147,6 +188,8 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
             out.kept += 1
         progress.attempts.append({"seed": current, "success": bool(demo.success and not missed), "file": name})
         progress.save()
+        # a Ctrl-C that a destructor swallowed (SAPIEN's Scene.__del__) stops here, the demo kept
+        interrupts.raise_if_interrupted()
         out.tried += 1
         if not demo.success or missed:
             out.failed_seeds.append(current)
@@ -165,6 +208,7 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
                         f"resumes from {folder}")
     out.demos = [d for f in progress.kept_files() for d in read_demos(f)]
     save_collection(path, task, out.demos)
+    release_run_folder(folder)
     shutil.rmtree(folder, ignore_errors=True)
     return out
 

@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
 from .files import atomic_output
 from .episode_worker import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
-from .executor import make_executor
+from .executor import auto_executor, make_executor
 from . import interrupts
 
 WARMUPS_FILE = "warmups.jsonl"
@@ -91,9 +91,11 @@ def read_evaluated(run_dir: Path) -> dict[str, dict[str, str]]:
     return tasks
 
 
-def check_same_checkpoints(run_dir: Path, checkpoints: dict[str, Path], rows: list[tuple[int, dict[str, Any]]]) -> None:
+def check_same_checkpoints(run_dir: Path, checkpoints: dict[str, Path], rows: list[tuple[int, dict[str, Any]]],
+                           record: bool = True) -> None:
     """Refuse to add rows of one checkpoint to a folder whose rows another played (compared by
-    content, so a copied or moved checkpoint is the same one); then record the checkpoints."""
+    content, so a copied or moved checkpoint is the same one); then (with `record`) record the
+    checkpoints."""
     from .checkpoints import checkpoint_digest
     from .errors import RecipeError
     from .files import write_json_atomic
@@ -107,7 +109,8 @@ def check_same_checkpoints(run_dir: Path, checkpoints: dict[str, Path], rows: li
             raise RecipeError(f"{run_dir} holds results of task '{task}' played by another checkpoint "
                               f"({then.get('checkpoint')}, content digest {then['digest']}); {entry['checkpoint']} "
                               f"is {entry['digest']}: pass --fresh to discard them, or --out for another folder")
-    write_json_atomic(run_dir / EVALUATED_FILE, {"format": "foci-evaluated", "tasks": {**recorded, **now}})
+    if record:
+        write_json_atomic(run_dir / EVALUATED_FILE, {"format": "foci-evaluated", "tasks": {**recorded, **now}})
 
 
 def _loads(folder: "FolderEvaluation") -> None:
@@ -150,7 +153,10 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
     first = folders[0].pipeline
     # serial: the pipelines' own parts, so a simulator warmed by an earlier stage stays warm
     adopted = {recipe_key(f.pipeline.recipe): f.pipeline.parts for f in folders if f.adopt_parts}
-    executor = make_executor(settings.type, settings.workers, settings.address, registry=first.registry,
+    kind, workers = settings.type, settings.workers
+    if kind == "auto":  # the cores where the episodes are enough to pay each worker's warm-up
+        kind, workers = auto_executor(len(jobs), settings.workers)
+    executor = make_executor(kind, workers, settings.address, registry=first.registry,
                              adopted=adopted, notice=lambda text: console.print(text, style="yellow",
                                                                                 highlight=False, markup=False))
     sinks = [ResultsSink(f.pipeline.run_dir / RESULTS_FILE) for f in folders]
@@ -187,7 +193,7 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                 if outcome.warmup is not None:
                     warmups.append(outcome.warmup["seconds"])
                     with (run_dir / WARMUPS_FILE).open("a") as log:
-                        log.write(json.dumps({**outcome.warmup, "executor": settings.type}) + "\n")
+                        log.write(json.dumps({**outcome.warmup, "executor": kind}) + "\n")
                 if outcome.plot_png is not None:
                     (run_dir / "episodes").mkdir(exist_ok=True)
                     with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png") as tmp:

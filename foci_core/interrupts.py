@@ -13,6 +13,7 @@ and no traceback, after terminating the child processes registered here (evaluat
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import sys
@@ -82,12 +83,22 @@ def _handler(signum: int, frame: Any) -> None:
     raise _exception_for(signum)
 
 
+def _ignore_late_signals() -> None:
+    """At exit, once a signal stopped the command: Python's finalisation puts the default
+    handlers back (a second Ctrl-C would then kill the process by its signal, not exit with
+    130/143); ignored handlers it leaves alone."""
+    if _received is not None:
+        for signum in EXIT_CODES:
+            signal.signal(signum, signal.SIG_IGN)
+
+
 def install() -> None:
     """Handle SIGINT and SIGTERM as this module says (main thread only; a no-op elsewhere)."""
     if threading.current_thread() is not threading.main_thread():
         return
     for signum in EXIT_CODES:
         signal.signal(signum, _handler)
+    atexit.register(_ignore_late_signals)  # after the threads are joined; what exits after it only exits
 
 
 def reset() -> None:

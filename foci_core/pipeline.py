@@ -344,13 +344,16 @@ class Pipeline:
         return out
 
     def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
-        from .checkpoints import write_record
+        from .checkpoints import clear_for_training, write_record
 
+        made_from = {t.name: self.demos_digest(t) for t in tasks}
+        # a training made again, or of other demos, starts afresh: never from another's snapshot
+        clear_for_training(ckpt_dir, made_from, fresh=self.fresh)
         ckpt_dir.mkdir(parents=True, exist_ok=True)
         # a checkpoint folder carries what made it, so it can be evaluated (and checked) on its own
         for name in ("recipe.yaml", "versions.json"):
             write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
-        write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir)
+        write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir, made_from)
 
     def _finish_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float) -> None:
         from .checkpoints import mark_done
@@ -489,12 +492,14 @@ def evaluate_run(recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh:
                  console: Console | None = None) -> dict[str, Any]:
     """Evaluate trained `checkpoints` with `recipe` into the run folder `out`, then report; no
     training (`foci eval`, and ablation variants that differ at evaluation only)."""
-    from .evaluation import FolderEvaluation, _loads, holds_results
+    from .evaluation import FolderEvaluation, _loads, check_same_checkpoints, holds_results
 
     pipeline = Pipeline(recipe, out, fresh=fresh, console=console or Console())
     with released_after(out):
         if fresh and holds_results(out):  # the old results go only once the checkpoints load
             _loads(FolderEvaluation(pipeline, checkpoints))
+        elif not fresh:  # results of another checkpoint are refused before the folder is touched
+            check_same_checkpoints(out, checkpoints, read_rows(out / "results.jsonl"), record=False)
         prepare_run_dir(recipe, out, fresh=fresh)
         try:
             pipeline.stage_evaluate(checkpoints)

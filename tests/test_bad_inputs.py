@@ -320,14 +320,50 @@ ARGUMENTS = [
     Case("segment-no-file", ["segment"], "Missing argument"),
 ]
 
+# ---------------------------------------------------------------------------- hostile files
+BOMB = "name: x\na: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
+    f"{b}: &{b} [{', '.join(['*' + a] * 9)}]\n" for a, b in zip("abcdef", "bcdefg"))
+DEEP_MAPPING = "name: x\n" + "".join("  " * i + f"k{i}:\n" for i in range(200)) + "  " * 200 + "v: 1\n"
+HOSTILE = [
+    recipe("alias-bomb", BOMB, "its aliases (*name) expand to more than 100000 values"),
+    recipe("alias-recursive", "name: x\na: &a [1, *a]\n", "an alias (*name) inside the value it names"),
+    recipe("alias-recursive-map", "name: x\nsegmenter: &s {type: pelt, again: *s}\n", "inside the value it names"),
+    recipe("nesting-deep-flow", "name: x\nseed: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than 64 levels"),
+    recipe("nesting-deep-block", DEEP_MAPPING, "nested more than 64 levels"),
+    recipe("seed-overlap-later-run", "name: x\ndemos: {seed: 100000}\nevaluation: {seed: 0, runs: 2}\n",
+           "overlaps the demo seeds 100000..100019 (demos.seed + demos.count x demos.max_attempts): run 1 plays"),
+    recipe("seed-overlap-third-run", "name: x\ndemos: {seed: 200010, count: 2}\nevaluation: {seed: 5, runs: 3}\n",
+           "run 2 plays seeds 200005..200029"),
+    Case("demo-format-array", ["demos", "info", "{in}/fmtarray.h5"], "attribute 'format' is [1, 2], expected 'foci-demos'"),
+    Case("demo-cloud-2-columns", ["segment", "{in}/cloud2.h5"], "cloud 'cube_a' has shape (50, 2), expected (N, 3)"),
+    Case("demo-ends-past-end", ["segment", "{in}/ends.h5"], "subtask_ends [10, 999] run outside the demo's steps"),
+    Case("demo-ends-backwards", ["segment", "{in}/backwards.h5"], "subtask_ends [20, 10] are not in order"),
+    Case("demo-nan-tcp", ["segment", "{in}/nantcp.h5"], "tcp_poses holds NaN or infinite values"),
+    Case("demo-nan-object", ["segment", "{in}/nanobj.h5"], "the poses of object 'cube_a' holds NaN"),
+    Case("demo-nan-cloud", ["segment", "{in}/nancloud.h5"], "cloud 'cube_a' holds NaN or infinite points"),
+    Case("demo-meta-not-json", ["demos", "compare", "{in}/good.h5", "{in}/metatext.h5"], "attribute 'meta' is not JSON"),
+    Case("demo-meta-list", ["demos", "compare", "{in}/good.h5", "{in}/metalist.h5"], "attribute 'meta' is a JSON list"),
+]
+
 GROUPS = {"markup": MARKUP, "outputs": OUTPUTS, "names": NAMES, "encoding": ENCODING, "keys": KEYS,
           "counts": COUNTS, "booleans": BOOLEANS, "ranges": RANGES, "shapes": SHAPES, "overrides": OVERRIDES,
           "composition": COMPOSITION, "same-checks": SAME_CHECKS, "demo-files": DEMO_FILES,
-          "arguments": ARGUMENTS}
+          "arguments": ARGUMENTS, "hostile": HOSTILE}
 ALL = [pytest.param(case, id=f"{group}:{case.id}") for group, cases in GROUPS.items() for case in cases]
 
 
 # ---------------------------------------------------------------------------- inputs and checks
+
+def _replace(f, name: str, data) -> None:
+    del f[name]
+    f[name] = data
+
+
+def _damage(f, name: str, index: tuple, value: float) -> None:
+    data = f[name][()]
+    data[index] = value
+    _replace(f, name, data)
+
 
 def _demo_file(path: Path, demos) -> None:
     write_demos(path, demos, env_info=ENV, versions={})
@@ -348,6 +384,15 @@ def inputs(tmp_path_factory) -> Path:
         "nottcp": lambda f: f.__delitem__("traj_1/foci/tcp_poses"),
         "noobs": lambda f: f.__delitem__("traj_0/foci/observations"),
         "markup": lambda f: f.attrs.__setitem__("format", "[/red]"),
+        "fmtarray": lambda f: f.attrs.__setitem__("format", np.array([1, 2])),
+        "cloud2": lambda f: _replace(f, "traj_0/foci/observations/0/clouds/cube_a", np.zeros((50, 2))),
+        "ends": lambda f: f["traj_0/foci"].attrs.__setitem__("subtask_ends", [10, 999]),
+        "backwards": lambda f: f["traj_1/foci"].attrs.__setitem__("subtask_ends", [20, 10]),
+        "nantcp": lambda f: _damage(f, "traj_0/foci/tcp_poses", (5, 0, 3), np.nan),
+        "nanobj": lambda f: _damage(f, "traj_1/foci/objects/cube_a", (3, 1, 3), np.inf),
+        "nancloud": lambda f: _damage(f, "traj_0/foci/observations/12/clouds/cube_a", (7, 2), np.nan),
+        "metatext": lambda f: f["traj_0/foci"].attrs.__setitem__("meta", "{not json"),
+        "metalist": lambda f: f["traj_0/foci"].attrs.__setitem__("meta", "[1, 2]"),
     }
     for name, damage in broken.items():
         _demo_file(folder / f"{name}.h5", [_demo(0), _demo(2)])

@@ -1,0 +1,75 @@
+"""A plugin with one small, real policy, `toy-play`, for tests of whole evaluations without a
+simulator: it learns the seeds of its demos and "plays" an episode by a rule of the episode's
+seed and what it learnt (it never touches the simulator), taking `pause` seconds per episode.
+
+Loaded in-process as an extra plugin, or through an entry point of a fake distribution
+(`toy_play_site`) so that a real `foci` subprocess finds it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from pydantic import Field
+
+from foci_core import hookimpl
+from foci_core.config import PolicyConfig
+from foci_core.errors import DataFileError
+from foci_core.interfaces import Policy
+from foci_core.types import EpisodeFailure, EpisodeResult
+
+WEIGHTS = "weights.json"
+
+
+class PlayConfig(PolicyConfig):
+    evaluation_settings = ("pause",)
+
+    offset: int = Field(0, ge=0, description="a model setting: fixed by the checkpoint")
+    pause: float = Field(0.0, ge=0, le=60, description="seconds each episode takes")
+
+
+class PlayPolicy(Policy):
+    """Succeeds where the episode's seed plus what it learnt is even (toy)."""
+
+    config_class = PlayConfig
+
+    def __init__(self, config=None):
+        super().__init__(config)
+        self.learnt: int | None = None
+
+    def train(self, demos, task, out_dir, progress=None):
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        learnt = sum(d.seed for d in demos) + self.config.offset
+        (Path(out_dir) / WEIGHTS).write_text(json.dumps({"task": task.name, "learnt": learnt}))
+        return Path(out_dir)
+
+    def is_checkpoint(self, folder):
+        return (Path(folder) / WEIGHTS).is_file()
+
+    def load(self, checkpoint):
+        path = Path(checkpoint) / WEIGHTS
+        if not path.is_file():
+            raise DataFileError(f"{checkpoint}: no {WEIGHTS}")
+        self.learnt = int(json.loads(path.read_text())["learnt"])
+
+    def run_episode(self, simulator, task, seed):
+        time.sleep(self.config.pause)
+        success = (seed + self.learnt) % 2 == 0
+        return EpisodeResult(task.name, seed, success, None if success else EpisodeFailure.EXECUTION, "toy rule")
+
+
+@hookimpl
+def foci_register_policy(register):
+    register("toy-play", PlayPolicy, config=PlayConfig)
+
+
+def toy_play_site(folder: Path, root: Path) -> dict[str, str]:
+    """A fake distribution `foci-toy-play` in `folder` whose entry point loads this module; the
+    environment variables a `foci` subprocess needs to find it (and the tests package)."""
+    info = folder / "foci_toy_play-0.1.dist-info"
+    info.mkdir(parents=True, exist_ok=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: foci-toy-play\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[foci]\ntoy-play = tests.toy_play\n")
+    return {"PYTHONPATH": f"{folder}:{root}"}
