@@ -21,7 +21,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
 from .files import atomic_output
 from .episode_worker import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
-from .executor import make_executor
+from .executor import auto_executor, make_executor
 from . import interrupts
 
 WARMUPS_FILE = "warmups.jsonl"
@@ -153,7 +153,10 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
     first = folders[0].pipeline
     # serial: the pipelines' own parts, so a simulator warmed by an earlier stage stays warm
     adopted = {recipe_key(f.pipeline.recipe): f.pipeline.parts for f in folders if f.adopt_parts}
-    executor = make_executor(settings.type, settings.workers, settings.address, registry=first.registry,
+    kind, workers = settings.type, settings.workers
+    if kind == "auto":  # the cores where the episodes are enough to pay each worker's warm-up
+        kind, workers = auto_executor(len(jobs), settings.workers)
+    executor = make_executor(kind, workers, settings.address, registry=first.registry,
                              adopted=adopted, notice=lambda text: console.print(text, style="yellow",
                                                                                 highlight=False, markup=False))
     sinks = [ResultsSink(f.pipeline.run_dir / RESULTS_FILE) for f in folders]
@@ -190,7 +193,7 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                 if outcome.warmup is not None:
                     warmups.append(outcome.warmup["seconds"])
                     with (run_dir / WARMUPS_FILE).open("a") as log:
-                        log.write(json.dumps({**outcome.warmup, "executor": settings.type}) + "\n")
+                        log.write(json.dumps({**outcome.warmup, "executor": kind}) + "\n")
                 if outcome.plot_png is not None:
                     (run_dir / "episodes").mkdir(exist_ok=True)
                     with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png") as tmp:

@@ -18,7 +18,21 @@ from .episode_worker import EpisodeJob, EpisodeOutcome, EpisodeWorker, PackedFol
 from . import interrupts
 from .errors import EnvironmentProblem, FociError
 
-EXECUTORS = ("serial", "local", "ray")
+EXECUTORS = ("auto", "serial", "local", "ray")
+# `auto`: a local pool where each worker gets at least this many episodes, else serial. Every
+# worker pays its own simulator warm-up (20-35 s with SwiftShader, two at once on two cores), which
+# a second worker wins back only over a few dozen episodes (docs/results/executors.md: slower on 12,
+# faster on 48).
+AUTO_EPISODES_PER_WORKER = 24
+
+
+def auto_executor(episodes: int, workers: int = 0, cores: int | None = None) -> tuple[str, int]:
+    """(executor, workers) that `auto` stands for on `episodes` pending episodes: `local` with one
+    worker per core (at most `workers` when that is set, and no more than give each worker
+    AUTO_EPISODES_PER_WORKER episodes) where that makes two or more, else `serial`."""
+    cores = cores or os.cpu_count() or 1
+    n = min(workers or cores, cores, episodes // AUTO_EPISODES_PER_WORKER)
+    return ("local", n) if n >= 2 else ("serial", 0)
 
 
 # ---------------------------------------------------------------------------- executors
@@ -253,7 +267,14 @@ class RayEpisodeWorker:
     function run on each job instead)."""
 
     def __init__(self, runner: Callable[[EpisodeJob], EpisodeOutcome] | None = None):
-        self.runner = runner or EpisodeWorker().run_caught
+        import socket
+
+        import ray
+
+        # which node of the cluster it runs on, in its label (warmups.jsonl's `worker`)
+        self.node = ray.get_runtime_context().get_node_id()
+        label = f"{socket.gethostname()}:{os.getpid()} node {self.node[:12]}"
+        self.runner = runner or EpisodeWorker(label=label).run_caught
 
     def run(self, job: EpisodeJob) -> EpisodeOutcome:
         return self.runner(job)
@@ -376,6 +397,8 @@ class RayExecutor(Executor):
 def make_executor(kind: str, workers: int = 0, address: str | None = None, registry=None,
                   adopted: dict[str, Any] | None = None, notice: Callable[[str], None] | None = None) -> Executor:
     executor: Executor
+    if kind == "auto":  # resolved by the caller, who knows how many episodes there are
+        raise FociError("executor 'auto' must be resolved with auto_executor(episodes) first")
     if kind == "serial":
         executor = SerialExecutor(registry, adopted)
     elif kind == "local":

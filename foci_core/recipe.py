@@ -84,9 +84,10 @@ class EvaluationSection(_Section):
 class ExecutorSection(_Section):
     """Where evaluation episodes run; results are the same on each (docs/scaling.md)."""
 
-    type: Literal["serial", "local", "ray"] = Field(
-        "serial", description="serial: one after another here; local: a process pool over this machine's "
-                              "cores; ray: Ray actors on a cluster (pip install 'foci[ray]')")
+    type: Literal["auto", "serial", "local", "ray"] = Field(
+        "auto", description="auto: local where each of two or more workers gets 24 episodes or more, "
+                            "else serial; serial: one after another here; local: a process pool over "
+                            "this machine's cores; ray: Ray actors on a cluster (pip install 'foci[ray]')")
     workers: int = Field(0, ge=0, le=100_000, description="parallel workers; 0: one per core (local) or per "
                                                           "CPU of the Ray cluster")
     address: Optional[str] = Field(None, description="ray: the cluster to join (RAY_ADDRESS, when set, wins); "

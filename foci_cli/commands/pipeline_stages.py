@@ -19,7 +19,8 @@ from .recipe import SET_HELP
 
 RESUMABLE = ("interrupted; the demos, checkpoints and episodes finished so far are kept: "
              "run the same command to resume")
-EXECUTOR_HELP = ("Where evaluation episodes run: serial, local (a process pool over the cores) or ray "
+EXECUTOR_HELP = ("Where evaluation episodes run: auto (local where there are enough episodes to pay "
+                 "each worker's warm-up, else serial), serial, local (a process pool over the cores) or ray "
                  "(RAY_ADDRESS's cluster, else a local Ray instance); default: the recipe's executor. "
                  "Results are the same on each.")
 

@@ -82,6 +82,30 @@ def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
         raise
 
 
+def settle_heap() -> None:
+    """ManiSkill collects garbage at every scene rebuild (`gc.collect()` in `BaseEnv._clear`),
+    which with torch, trimesh and the parts loaded scans some 400,000 objects: 0.5-1.3 s of
+    every reset. Once a task's first scene stands, everything alive is collected and then frozen
+    (`gc.freeze`), so that each later collection scans only what came since (milliseconds). What
+    was frozen and later dropped (that first scene) is freed at the next task's settling."""
+    import gc
+
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
+
+
+def step_action(env: Any, action: Any) -> None:
+    """One control step of a ManiSkill env: its controller and physics, as `env.step` runs them,
+    without what `env.step` computes after them for its return value (the task's `evaluate()`,
+    observations, reward), which nothing here reads and which costs twice the physics of a
+    tabletop step; success is asked of `evaluate()` when it is wanted. The env's step count
+    advances as `env.step` advances it."""
+    base = env.unwrapped
+    base._step_action(action)
+    base._elapsed_steps += 1
+
+
 def supported_robots(env_id: str) -> list[str] | None:
     """The robot uids an env class declares (ManiSkill's SUPPORTED_ROBOTS); None if it says not
     (or the env is not registered yet: a task's runtime registers its envs before it asks)."""

@@ -134,6 +134,7 @@ class ManiSkillSimulator(Simulator):
                                      robot_uids=uid, max_episode_steps=MAX_EPISODE_STEPS, **kwargs)
         self._task, self._runtime = task, runtime
         self._uid = uid
+        self._heap_settled = False  # until this env's first scene stands (backend.settle_heap)
         self._bind_robot()
 
     def _bind_robot(self) -> None:
@@ -216,6 +217,9 @@ class ManiSkillSimulator(Simulator):
             self._env.reset(seed=int(seed), options={"reconfigure": True})
         else:
             self._env.reset(seed=int(seed))
+        if not self._heap_settled:
+            backend.settle_heap()
+            self._heap_settled = True
         self._bind_robot()
         place(self.env, self._robot)
         # the task's functional frames, found on this episode's meshes (a hole drawn anew)
@@ -421,7 +425,7 @@ class ManiSkillSimulator(Simulator):
         if self._still_parts:
             action = np.concatenate([action, self._hold_still()])
         with stopwatch.part("physics"):
-            self._env.step(action.astype(np.float32))
+            backend.step_action(self._env, action.astype(np.float32))
         self._actions.append(action)
         self._closed = bool(closed)
         self._log.append(self._record())

@@ -56,7 +56,8 @@ class ModelSearchGrounding(Grounding):
         self.last_info: dict[str, Any] = {}
 
     def begin_episode(self, seed: int) -> None:
-        self._last, self._last_colors = {}, {}
+        # an episode's models are its own (a peg drawn anew): cues of the last ones go
+        self._last, self._last_colors, self._cues = {}, {}, {}
 
     # ------------------------------------------------------------------ the part
     def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec,
