@@ -166,8 +166,8 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=(), tilts=()) -> str
     from foci_core.registry import get_registry
     from foci_core.se3 import Pose
     from foci_maniskill.robots import ROBOTS
-    from foci_planning.kinematics import RobotKinematics
-    from foci_planning.robots import robot_description
+    from foci_core.robot.kinematics import RobotKinematics
+    from foci_core.robot.descriptions import robot_description
 
     down = np.diag([1.0, -1.0, -1.0])  # canonical x along the table's x: tipping moves the reach in x
     lines = ["| robot | " + " | ".join(f"z = {z:.3f}, y = {y:.1f}" for z in heights for y in ys) + " |",

@@ -22,7 +22,7 @@ import numpy as np
 
 def make_queries(n: int, seed: int, boxes: int = 4, max_height: float = 0.3):
     from foci_planning.collision import CollisionChecker, RobotCollisionModel
-    from foci_planning.kinematics import PandaKinematics, default_panda_paths
+    from foci_core.robot.kinematics import PandaKinematics, default_panda_paths
     from foci_planning.scenes import ROBOT_BASE, random_clutter, random_tcp_goal
 
     rng = np.random.default_rng(seed)
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from foci_core.registry import get_registry
-    from foci_planning.kinematics import default_panda_paths
+    from foci_core.robot.kinematics import default_panda_paths
     from foci_planning.scenes import ROBOT_BASE
     from foci_planning.verify import IndependentChecker
 

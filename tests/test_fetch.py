@@ -12,9 +12,9 @@ from foci_maniskill.robots import ROBOTS
 from foci_planning.collision import CollisionChecker
 from foci_planning.config import FclRrtConfig, StraightConfig
 from foci_planning.geometry import urdf_link_shapes
-from foci_planning.kinematics import PandaKinematics, RobotKinematics
+from foci_core.robot.kinematics import PandaKinematics, RobotKinematics
 from foci_planning.planners import FclRrtPlanner, StraightPlanner
-from foci_planning.robots import fetch_description
+from foci_core.robot.descriptions import fetch_description
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, obstacle_scene
 from foci_planning.verify import IndependentChecker
 

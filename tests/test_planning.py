@@ -14,7 +14,7 @@ from foci_core.types import CollisionObject, PlanFailure, PlanningScene
 
 from foci_planning.collision import CollisionChecker, RobotCollisionModel
 from foci_planning.config import FclRrtConfig, StraightConfig
-from foci_planning.kinematics import PandaKinematics, default_panda_paths
+from foci_core.robot.kinematics import PandaKinematics, default_panda_paths
 from foci_planning.planners import FclRrtPlanner, StraightPlanner
 from foci_planning.rrt import path_length, rrt_connect, shortcut
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, box, down_pose, obstacle_scene, table

@@ -386,7 +386,7 @@ class ManiSkillSimulator(Simulator):
     def _tcp_jacobian(self, q_arm: np.ndarray) -> np.ndarray:
         """(6, arm joints) world-frame TCP Jacobian from the robot's model (the planner's
         kinematics), rebuilt when the robot or its base changed."""
-        from foci_planning.kinematics import RobotKinematics
+        from foci_core.robot.kinematics import RobotKinematics
 
         robot, base = self.robot_description(), self.robot_base_pose()
         key = (repr(robot), tuple(np.round(base.matrix, 6).ravel()))
@@ -404,10 +404,10 @@ class ManiSkillSimulator(Simulator):
         return _pose_of(self.env.agent.robot.pose.raw_pose)
 
     def robot_description(self) -> RobotDescription:
-        """The robot's model (foci_planning.robots), its base, torso and head at their values now."""
+        """The robot's model (foci_core.robot.descriptions), its base, torso and head at their values now."""
         from dataclasses import replace
 
-        from foci_planning.robots import robot_description
+        from foci_core.robot.descriptions import robot_description
 
         urdf = Path(self.env.agent.urdf_path)
         srdf = urdf.with_suffix(".srdf")

@@ -23,7 +23,7 @@ from foci_core.types import CollisionObject, PlanningScene
 
 from .geometry import (Shape, obstacle_shape, padded_shape, srdf_disabled_pairs, urdf_adjacent_pairs,
                        urdf_link_shapes)
-from .kinematics import RobotKinematics
+from foci_core.robot.kinematics import RobotKinematics
 
 GRIPPER_GROUP = "gripper"
 ROBOT_GROUP = "robot"

@@ -29,8 +29,8 @@ from foci_core.se3 import Pose
 from foci_core.types import JointTrajectory, PlanFailure, PlanningScene, PlanResult, RobotDescription
 
 from .config import FclRrtConfig, KinematicsConfig, StraightConfig
-from .kinematics import RobotKinematics
-from .robots import panda_description
+from foci_core.robot.kinematics import RobotKinematics
+from foci_core.robot.descriptions import panda_description
 from .timing import stop_at_corners_retime, toppra_retime
 
 LIMIT_SLACK = 1e-3  # simulators report joints a hair past their limits

@@ -19,7 +19,7 @@ import pinocchio as pin
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
-from .kinematics import RobotKinematics, urdf_xml
+from foci_core.robot.kinematics import RobotKinematics, urdf_xml
 
 
 def _coal_geometry(obj: CollisionObject):
@@ -191,4 +191,3 @@ class IndependentChecker:
 
     def tcp_pose(self, q: np.ndarray) -> Pose:
         return self.kin.fk(q)
-

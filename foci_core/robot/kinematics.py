@@ -27,7 +27,7 @@ from foci_core.errors import EnvironmentProblem
 from foci_core.se3 import Pose
 from foci_core.types import RobotDescription
 
-from .robots import PANDA_ACCELERATION_LIMITS, maniskill_robot_dir, panda_description  # noqa: F401
+from .descriptions import PANDA_ACCELERATION_LIMITS, maniskill_robot_dir, panda_description  # noqa: F401
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
