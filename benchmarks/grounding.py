@@ -12,7 +12,8 @@ robot's points the self-filter took. Goals: median IoU >= 0.9 for every object n
 gripper; grounding <= 0.3 s per observation.
 
     python benchmarks/grounding.py [--scenes 100] [--tasks a,b] [--grounding model-search]
-        [--params '{"cluster_cell": 0.012}'] [--no-pose] [--json]
+        [--params '{"cluster_cell": 0.012}'] [--perturbations '{"distractors": 3}'] [--no-pose]
+        [--workers 3] [--json]
         [--into docs/perception.md --section TITLE]
 """
 
@@ -56,7 +57,8 @@ def _iou(found: np.ndarray, truth: np.ndarray) -> float:
     return len(np.intersect1d(found, truth)) / union if union else 1.0
 
 
-def measure(task_names: list[str], scenes: int, grounding_name: str, params: dict, pose: bool) -> dict:
+def measure(task_names: list[str], scenes: int, grounding_name: str, params: dict, pose: bool,
+            perturbations: dict | None = None) -> dict:
     from dataclasses import replace
 
     from scipy.spatial import cKDTree
@@ -66,7 +68,7 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
     from foci_core.types import RobotState
 
     registry = get_registry()
-    simulator = registry.build("simulator", "maniskill")
+    simulator = registry.build("simulator", "maniskill", {"perturbations": perturbations} if perturbations else None)
     grounding = registry.build("grounding", grounding_name, params or None)
     estimator = registry.build("pose_estimator", "registration") if pose else None
     rows: dict[tuple[str, str], dict] = {}
@@ -118,6 +120,7 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
     finally:
         simulator.close()
     return {"scenes": scenes, "grounding": grounding_name, "params": params, "first_seed": FIRST_SEED,
+            "perturbations": perturbations or {},
             "objects": list(rows.values()), "tasks": list(tasks.values())}
 
 
@@ -159,11 +162,27 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--grounding", default="model-search", help="the grounding to measure")
     parser.add_argument("--params", default="{}", help="JSON parameters of the grounding")
     parser.add_argument("--no-pose", action="store_true", help="skip the registration on the found points")
+    parser.add_argument("--perturbations", default="{}", help="JSON simulator.perturbations, e.g. "
+                                                                 "'{\"distractors\": 3, \"lighting\": true}'")
+    parser.add_argument("--workers", type=int, default=1, help="processes the tasks are spread over")
     parser.add_argument("--json", action="store_true")
     add_section_options(parser, "the tables")
     args = parser.parse_args(argv)
     into_page = section_wanted(parser, args)
-    result = measure(args.tasks.split(","), args.scenes, args.grounding, json.loads(args.params), not args.no_pose)
+    names, params = args.tasks.split(","), json.loads(args.params)
+    perturbations = json.loads(args.perturbations)
+    if args.workers > 1:  # tasks spread over processes, each with its own simulator
+        import multiprocessing
+
+        shares = [names[i:: args.workers] for i in range(min(args.workers, len(names)))]
+        with multiprocessing.get_context("spawn").Pool(len(shares)) as pool:
+            parts = pool.starmap(measure, [(share, args.scenes, args.grounding, params, not args.no_pose,
+                                            perturbations) for share in shares])
+        order = {name: i for i, name in enumerate(names)}
+        result = {**parts[0], "objects": sorted((r for p in parts for r in p["objects"]), key=lambda r: order[r["task"]]),
+                  "tasks": sorted((t for p in parts for t in p["tasks"]), key=lambda t: order[t["task"]])}
+    else:
+        result = measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations)
     body = tables(result)
     if args.json:
         print(json.dumps(result, indent=1))
@@ -172,7 +191,8 @@ def main(argv: list[str] | None = None) -> dict:
     if into_page:
         write_script_section(args.into, args.section, ["benchmarks/grounding.py", *(argv or sys.argv[1:])],
                              f"{args.scenes} scenes per task, seeds {FIRST_SEED} on, grounding "
-                             f"`{args.grounding}`.\n\n{body}")
+                             f"`{args.grounding}`, perturbations {json.dumps(perturbations) if perturbations else 'none'}."
+                             f"\n\n{body}")
     return result
 
 

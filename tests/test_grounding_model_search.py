@@ -9,14 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from foci_perception.grounding.clusters import voxel_clusters
+from foci_perception.grounding.search import (
+    cluster_extents,
+    colour_split,
+    model_cue,
+    size_score,
+)
+from foci_perception.grounding.table import fit_plane
+from foci_perception.synthetic import _box, look_at_camera, render_clouds
 from scipy.spatial import cKDTree
 
 from foci_core.se3 import Pose
 from foci_core.types import CameraFrame, Mesh, RobotState, TaskSpec
-from foci_perception.grounding.clusters import voxel_clusters
-from foci_perception.grounding.search import cluster_extents, colour_split, model_cue, size_score
-from foci_perception.grounding.table import fit_plane
-from foci_perception.synthetic import _box, look_at_camera, render_clouds
 
 RED, GREEN, BLUE, WOOD = (200, 30, 25), (30, 180, 40), (30, 40, 200), (160, 120, 80)
 
@@ -202,11 +207,10 @@ def test_rendered_scenes_each_object_found(task_name):
         for name in task.objects:
             iou = _iou(found.clouds[name], truth[name], tree)
             assert iou >= 0.8, f"{task_name} seed {seed}: {name} IoU {iou:.2f}"
-        taken = _iou(found.robot_cloud, robot_truth, tree) if robot_truth is not None and len(robot_truth) else 1.0
-        d, index = tree.query(found.robot_cloud, k=1)
+        _, index = tree.query(found.robot_cloud, k=1)
         recall = len(np.intersect1d(index, robot_truth)) / len(robot_truth)
         assert recall >= 0.95, f"{task_name} seed {seed}: the self-filter took {recall:.1%} of the robot"
-        assert taken > 0.9
+        assert _iou(found.robot_cloud, robot_truth, tree) > 0.9  # and little else
 
 
 @pytest.mark.sim

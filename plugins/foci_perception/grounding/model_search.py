@@ -20,16 +20,29 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from foci_core.interfaces import Grounding
-from foci_core.se3 import Pose
-from foci_core.types import CameraFrame, Grounded, Mesh, RobotDescription, RobotState, TaskSpec
+from foci_core.types import (
+    CameraFrame,
+    Grounded,
+    Mesh,
+    RobotDescription,
+    RobotState,
+    TaskSpec,
+)
 
 from ..registration.colour import chromaticity
 from .clusters import voxel_clusters
 from .config import ModelSearchConfig
-from .search import ModelCue, cluster_extents, colour_score, colour_split, model_cue, size_score
+from .search import (
+    ModelCue,
+    cluster_extents,
+    colour_score,
+    colour_split,
+    model_cue,
+    size_score,
+)
 from .self_filter import RobotSurface, robot_mask
 from .table import split_table
 
@@ -307,7 +320,7 @@ class ModelSearchGrounding(Grounding):
                 continue
             try:
                 hull = Delaunay(xy)
-            except Exception:  # flat (collinear) blob: its own points
+            except QhullError:  # flat (collinear) blob: its own points
                 out[marker] = blob
                 continue
             lo, hi = xy.min(axis=0), xy.max(axis=0)
