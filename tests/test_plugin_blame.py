@@ -82,3 +82,53 @@ def test_a_full_disk_is_the_machines_fault():
     assert fault is not None and "no space left" in fault
     assert environment_fault(ValueError("a plugin's own bug")) is None
     assert "out of memory" in environment_fault(MemoryError())
+
+
+THIRD_PARTY_TASKS = '''
+from foci_core import hookimpl
+from foci_core.types import GRIPPER, InteractionKind, SubtaskSpec
+from foci_maniskill import maniskill_task
+
+
+def buggy_expert(mv):
+    return {}["no such key"]  # the expert's own bug
+
+
+def _task(name, env_id):
+    return maniskill_task(name, env_id, "Push the cube forward.",
+                          [SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "push the cube", "none")],
+                          objects={"cube": "obj"}, expert=buggy_expert, suite="bad")
+
+
+@hookimpl
+def foci_register_task(register):
+    register(_task("misspelt-push", "PushCubee-v1"), simulator="maniskill")
+    register(_task("buggy-push", "PushCube-v1"), simulator="maniskill")
+'''
+
+
+@pytest.fixture(scope="module")
+def third_party_tasks(tmp_path_factory) -> Path:
+    pytest.importorskip("foci_maniskill")
+    folder = tmp_path_factory.mktemp("tasks")
+    info = folder / "foci_badtask-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: foci-badtask\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[foci]\nbadtask = foci_badtask\n")
+    (folder / "foci_badtask.py").write_text(THIRD_PARTY_TASKS)
+    return folder
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("task, expected", [
+    ("misspelt-push", "task 'misspelt-push' (plugin 'badtask' from foci-badtask 0.1, its env id 'PushCubee-v1') "
+                      "failed: NameNotFound"),
+    ("buggy-push", "plugin 'badtask' from foci-badtask 0.1 failed: KeyError"),
+])
+def test_a_third_party_tasks_fault_is_its_distributions(third_party_tasks, tmp_path, task, expected):
+    proc = run_foci("demos", "collect", "-t", task, "-n", "1", "--out", str(tmp_path / "d.h5"),
+                    env=_env(third_party_tasks))
+    assert proc.returncode == 1, proc.stderr
+    line = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert len(line) == 1 and expected in " ".join(line[0].split()), proc.stderr
+    assert "maniskill" not in line[0].split("failed:")[0]

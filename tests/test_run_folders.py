@@ -387,7 +387,7 @@ def test_a_signal_stops_eval_and_its_local_workers(play, play_env, tmp_path, sig
 SWALLOWED = '''
 import os, signal, sys
 from foci_core import interrupts
-from foci_cli.base import FociTyper
+from foci_core.cli import FociTyper
 
 app = FociTyper()
 
@@ -424,3 +424,41 @@ def test_a_ctrl_c_swallowed_by_a_destructor_still_stops_the_command(tmp_path):
     assert "Exception ignored" in proc.stderr  # Python did swallow it
     assert proc.returncode == 130, proc.stdout + proc.stderr
     assert proc.stderr.strip().splitlines()[-1].startswith("error: interrupted")
+
+
+# ---------------------------------------------------------------------------- training's end
+
+def test_a_checkpoint_with_a_nan_metric_is_not_marked_done(play, tmp_path):
+    from foci_core.errors import FociError
+
+    recipe = build_recipe(RECIPE, "<test>", registry=play)
+    folder = tmp_path / "run" / "checkpoints" / "stack-cube"
+    folder.mkdir(parents=True)
+    write_record(folder, recipe, ["stack-cube"], tmp_path / "run")
+    (folder / "models").mkdir()
+    (folder / "models" / "metrics.json").write_text('{"final_loss": NaN, "steps": 600}')  # as json.dumps writes it
+    with pytest.raises(FociError, match=r"models/metrics.json: final_loss = nan; it is not marked done") as info:
+        mark_done(folder, folder)
+    assert "\n" not in str(info.value)
+    assert not (folder / "DONE").exists()
+
+
+def test_a_training_made_again_starts_from_an_empty_folder_but_keeps_evaluations(play, tmp_path):
+    from foci_core.checkpoints import clear_for_training
+
+    run = trained(tmp_path / "run", play)
+    folder = run / "checkpoints" / "stack-cube"
+    (folder / "last.pt").write_bytes(b"a snapshot of the old training")
+    (folder / "eval").mkdir()
+    (folder / "eval" / "recipe.yaml").write_text("name: x\n")  # `foci eval -c <this folder>`'s default --out
+    assert not clear_for_training(tmp_path / "nothing-here", {"stack-cube": "abc"})
+    assert clear_for_training(folder, {"stack-cube": "abc"})  # finished (DONE): made again from scratch
+    assert sorted(p.name for p in folder.iterdir()) == ["eval"]
+    # an interrupted training of the same demos is resumed, one of other demos is not
+    recipe = build_recipe(RECIPE, "<test>", registry=play)
+    write_record(folder, recipe, ["stack-cube"], run, made_from={"stack-cube": "abc"})
+    (folder / "last.pt").write_bytes(b"half a training")
+    assert not clear_for_training(folder, {"stack-cube": "abc"})
+    assert (folder / "last.pt").is_file()
+    assert clear_for_training(folder, {"stack-cube": "other"})
+    assert not (folder / "last.pt").exists()
