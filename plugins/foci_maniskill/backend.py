@@ -84,10 +84,11 @@ def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):
 
 def settle_heap() -> None:
     """ManiSkill collects garbage at every scene rebuild (`gc.collect()` in `BaseEnv._clear`),
-    which with torch, trimesh and the parts loaded scans some 400,000 objects: 0.5-1.3 s of
-    every reset. Once a task's first scene stands, everything alive is collected and then frozen
-    (`gc.freeze`), so that each later collection scans only what came since (milliseconds). What
-    was frozen and later dropped (that first scene) is freed at the next task's settling."""
+    which with torch, trimesh and the parts loaded scans hundreds of thousands of objects: up to
+    a second of every reset. Once a task's first scene stands, everything alive is collected and
+    then frozen (`gc.freeze`), so that each later collection scans only what came since
+    (milliseconds). What was frozen and later dropped (that first scene) is freed at the next
+    task's settling."""
     import gc
 
     gc.unfreeze()
@@ -98,8 +99,8 @@ def settle_heap() -> None:
 def step_action(env: Any, action: Any) -> None:
     """One control step of a ManiSkill env: its controller and physics, as `env.step` runs them,
     without what `env.step` computes after them for its return value (the task's `evaluate()`,
-    observations, reward), which nothing here reads and which costs twice the physics of a
-    tabletop step; success is asked of `evaluate()` when it is wanted. The env's step count
+    observations, reward), which nothing here reads and which costs more than the physics of
+    a tabletop step; success is asked of `evaluate()` when it is wanted. The env's step count
     advances as `env.step` advances it."""
     base = env.unwrapped
     base._step_action(action)

@@ -8,7 +8,7 @@ every cloud by a scale measured on the training set, stored in the checkpoint).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
@@ -112,7 +112,14 @@ class ModelConfig(_Strict):
     heads: int = Field(4, ge=1)
     fusion_layers: int = Field(1, ge=1, description="Transformer encoder layers after cross-attention")
     dropout: float = Field(0.0, ge=0, lt=1)
-    horizon: int = Field(3, ge=1, description="n: poses per interaction segment")
+    horizon: Annotated[int, Field(ge=1)] | Literal["auto"] = Field(
+        3, description="n: poses per interaction segment; auto: as many as the longest training segment needs "
+                       "for its poses to lie at most waypoint_spacing m and waypoint_turn_deg apart "
+                       "(foci_model.horizon), fixed when training starts")
+    waypoint_spacing: float = Field(0.03, gt=0, description="horizon auto: metres between poses along the "
+                                                             "source's path in the target's frame")
+    waypoint_turn_deg: float = Field(30.0, gt=0, description="horizon auto: degrees the source turns between poses")
+    max_horizon: int = Field(24, ge=2, description="horizon auto: the most poses a segment gets")
     num_points: int = Field(2048, ge=16, description="points per cloud fed to the encoder")
     pose_features: bool = Field(False, description="add a source-pose token (paper ablation)")
 

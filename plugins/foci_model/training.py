@@ -162,6 +162,10 @@ def train(samples: Sequence[TrainingSample], model_cfg: ModelConfig | Mapping | 
     """
     model_cfg = parse_config(ModelConfig, model_cfg, "model")
     train_cfg = parse_config(TrainingConfig, train_cfg, "training")
+    if model_cfg.horizon == "auto":  # fixed now, from the segments this model learns
+        from .horizon import auto_horizon
+
+        model_cfg = model_cfg.model_copy(update={"horizon": auto_horizon(samples, model_cfg)})
     previous_threads = torch.get_num_threads()
     if train_cfg.threads:
         torch.set_num_threads(train_cfg.threads)
@@ -329,11 +333,9 @@ class TrainingRun:
 def train_interactions(samples: Sequence[TrainingSample], model_cfg: ModelConfig | Mapping | None = None,
                        train_cfg: TrainingConfig | Mapping | None = None, out_dir: str | Path = "models",
                        progress: ProgressCallback | None = None, resume: bool = True,
-                       show_progress: bool = True, registry: Registry | None = None,
-                       horizons: Mapping[str, int] | None = None) -> dict[str, Path]:
-    """One model per interaction kind present (multi-task across tasks): out_dir/goi, out_dir/ooi.
-    `horizons` (kind -> waypoints, `foci_model.horizon.kind_horizons`) replace the model
-    config's horizon for the kinds it names."""
+                       show_progress: bool = True, registry: Registry | None = None) -> dict[str, Path]:
+    """One model per interaction kind present (multi-task across tasks): out_dir/goi, out_dir/ooi;
+    with `horizon: auto`, each its own horizon, from its own segments."""
     by_kind: dict[InteractionKind, list[TrainingSample]] = {}
     for s in samples:
         by_kind.setdefault(InteractionKind(s.kind), []).append(s)
@@ -344,11 +346,7 @@ def train_interactions(samples: Sequence[TrainingSample], model_cfg: ModelConfig
         if kind not in by_kind:
             continue
         callback = None if progress is None else (lambda rec, k=kind.value: progress({**rec, "kind": k}))
-        kind_cfg = model_cfg
-        if horizons and kind.value in horizons:
-            kind_cfg = parse_config(ModelConfig, model_cfg, "model").model_copy(
-                update={"horizon": int(horizons[kind.value])})
-        paths[kind.value] = train(by_kind[kind], kind_cfg, train_cfg, Path(out_dir) / kind.value.lower(),
+        paths[kind.value] = train(by_kind[kind], model_cfg, train_cfg, Path(out_dir) / kind.value.lower(),
                                   progress=callback, resume=resume, show_progress=show_progress,
                                   registry=registry, label=f"training {kind.value}")
     return paths
