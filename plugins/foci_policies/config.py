@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -92,7 +92,16 @@ class FociPolicyConfig(PolicyConfig):
     evaluation_settings = ("samples", "reobserve", "execution", "training.threads", "approach_standoff",
                            "in_hand_correction")
 
-    horizon: int = Field(3, ge=1, description="n: waypoints per interaction segment (1 = goal only)")
+    horizon: Annotated[int, Field(ge=1)] | Literal["auto"] = Field(
+        3, description="n: waypoints per interaction segment (1 = goal only); auto: each interaction model "
+                       "as many as its longest demonstrated segment needs for waypoints at most "
+                       "waypoint_spacing m and waypoint_turn_deg apart (a crank's full turn is not three "
+                       "points), at most max_horizon")
+    waypoint_spacing: float = Field(0.03, gt=0, description="horizon auto: metres between waypoints along "
+                                                             "the source's path in the target's frame")
+    waypoint_turn_deg: float = Field(30.0, gt=0, description="horizon auto: degrees the source turns between "
+                                                             "waypoints")
+    max_horizon: int = Field(24, ge=2, description="horizon auto: the most waypoints a segment gets")
     width: int = Field(128, ge=8, description="token width of the model")
     heads: int = Field(4, ge=1)
     fusion_layers: int = Field(1, ge=1)

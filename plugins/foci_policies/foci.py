@@ -37,6 +37,8 @@ from .execution import Correction, StepOutcome, carried, ends_compliant, held_ob
 from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
+# horizon auto: poses per segment the samples carry, which each model resamples to its own horizon
+AUTO_SEGMENT_POSES = 64
 
 
 class FociPolicy(PlanningPolicy):
@@ -65,7 +67,9 @@ class FociPolicy(PlanningPolicy):
         choice = {k: {"name": self.choices[k].canonical, "params": self.choices[k].config.model_dump(mode="json")}
                   for k in ("pointcloud_encoder", "text_encoder", "goal_head")}
         return {**choice, "width": c.width, "heads": c.heads, "fusion_layers": c.fusion_layers,
-                "horizon": c.horizon, "num_points": c.num_points, "pose_features": c.pose_features}
+                "horizon": c.horizon, "num_points": c.num_points, "pose_features": c.pose_features,
+                **({"waypoint_spacing": c.waypoint_spacing, "waypoint_turn_deg": c.waypoint_turn_deg,
+                    "max_horizon": c.max_horizon} if c.horizon == "auto" else {})}
 
     def _builder(self, simulator: Simulator, task: TaskSpec, demo_seed: int) -> SampleBuilder:
         c = self.config
@@ -73,7 +77,8 @@ class FociPolicy(PlanningPolicy):
         def mesh(name: str) -> Mesh | None:
             return self._mesh(simulator, task, demo_seed, name)
 
-        return SampleBuilder(self.segmenter, self.pose_estimator, mesh, c.horizon, c.num_points,
+        poses = AUTO_SEGMENT_POSES if c.horizon == "auto" else c.horizon
+        return SampleBuilder(self.segmenter, self.pose_estimator, mesh, poses, c.num_points,
                              c.voxel_size, c.sampling, c.gripper_points, seed=c.training.seed,
                              symmetries=task.symmetries,
                              gripper=self.embodiment.gripper_cloud(c.gripper_points))
