@@ -36,7 +36,7 @@ from .registry import PART_KINDS, Registry, get_registry
 # The plugin each part uses when a recipe leaves it out (the paper's choices where they exist).
 DEFAULT_PARTS: dict[str, str] = {
     "simulator": "maniskill",
-    "grounding": "render-ids",
+    "grounding": "model-search",  # the camera alone; `render-ids` is the "w/ GT masks" upper bound
     "segmenter": "pelt",
     "pose_estimator": "registration",
     "pointcloud_encoder": "pointnet2",

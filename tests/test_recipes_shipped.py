@@ -76,5 +76,6 @@ def test_shipped_recipes_are_honest():
     for path in RECIPES:
         resolved = load_recipe(path).resolved()
         assert resolved["pose_estimator"]["type"] == "registration", path.name
+        assert resolved["grounding"]["type"] == "model-search", path.name  # no render ids
         assert resolved["policy"].get("labels", "estimated") == "estimated", path.name
         assert resolved["policy"].get("execution", {}).get("planning_scene", "observed") == "observed", path.name
