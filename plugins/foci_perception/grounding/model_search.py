@@ -62,11 +62,12 @@ class ModelSearchGrounding(Grounding):
 
     def __init__(self, config: ModelSearchConfig | None = None):
         super().__init__(config)
-        self._cues: dict[str, tuple[int, ModelCue]] = {}
+        self._cues: dict[int, tuple[Mesh, ModelCue]] = {}  # id(model) -> (model, its cue)
         self._registration = None
         self._last: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}  # name -> (points, tcp, held)
         self._last_colors: dict[str, np.ndarray] = {}
-        self.last_info: dict[str, Any] = {}
+        self.last_info: dict[str, Any] = {}  # what the last picture gave: seconds, clusters, scores
+        self._scores: dict[str, Any] | None = None
 
     def begin_episode(self, seed: int) -> None:
         # an episode's models are its own (a peg drawn anew): cues of the last ones go
@@ -77,6 +78,7 @@ class ModelSearchGrounding(Grounding):
                models: dict[str, Mesh | None]) -> Grounded:
         cfg = self.config
         started = time.perf_counter()
+        self._scores = None
         points = np.asarray(frame.points, dtype=np.float64)
         n = len(points)
         on_robot = self._robot_mask(points, robot)
@@ -110,7 +112,7 @@ class ModelSearchGrounding(Grounding):
         for index in found.values():
             taken[index] = True
         scene = ~on_robot & ~taken
-        self.last_info = {"seconds": time.perf_counter() - started, "clusters": len(clusters), "scores": getattr(self, "_scores", None),
+        self.last_info = {"seconds": time.perf_counter() - started, "clusters": len(clusters), "scores": self._scores,
                           "table_normal": None if split.plane is None else split.plane.normal.tolist()}
         return Grounded(clouds=clouds, colors=colors, robot_cloud=points[on_robot], scene_cloud=points[scene])
 
