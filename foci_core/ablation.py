@@ -176,14 +176,14 @@ def demos_folder(recipe: Recipe) -> str:
 
 def training_seconds(run_dir: Path, task: str) -> float | None:
     """Seconds the train stage took for `task` in a run folder (None: not trained there)."""
-    import json
+    from .files import read_json_object
 
     for folder in (run_dir / "checkpoints" / task, run_dir / "checkpoints" / "all-tasks"):
-        record = folder / "training.json"
-        if record.is_file():
-            data = json.loads(record.read_text())
-            if task in data.get("tasks", [task]):
-                return float(data["seconds"])
+        data = read_json_object(folder / "training.json")
+        tasks = data.get("tasks") if data is not None else None
+        if data is not None and task in (tasks if isinstance(tasks, list) else [task]):
+            seconds = data.get("seconds")  # a damaged record tells no time, and stops nothing
+            return float(seconds) if isinstance(seconds, (int, float)) and not isinstance(seconds, bool) else None
     return None
 
 

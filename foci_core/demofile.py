@@ -482,6 +482,9 @@ def _observation_problem(step: int, obs: Observation) -> str | None:
         intrinsics = np.asarray(obs.camera.intrinsics)
         if intrinsics.shape != (3, 3) or not np.isfinite(intrinsics).all():
             return f"{where}: camera intrinsics of shape {intrinsics.shape}, expected a finite 3 x 3 matrix"
+        problem = _finite_poses(f"{where}: camera extrinsics", obs.camera.extrinsics, None)
+        if problem:
+            return problem
         if obs.camera.width <= 0 or obs.camera.height <= 0:
             return f"{where}: camera size {obs.camera.width} x {obs.camera.height}, expected positive"
     return None
@@ -518,6 +521,14 @@ def demo_problem(demo: Demo) -> str | None:
         return f"subtask_ends {ends} are not in order"
     if not isinstance(demo.meta, dict):
         return f"meta is {type(demo.meta).__name__}, expected a JSON object"
+    for name, mesh in demo.meshes.items():
+        vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+        if vertices.ndim != 2 or vertices.shape[1:] != (3,) or not np.isfinite(vertices).all():
+            return f"the mesh of '{name}' has vertices of shape {vertices.shape} (or non-finite), expected finite (N, 3)"
+        if faces.size and (faces.ndim != 2 or faces.shape[1] != 3 or faces.dtype.kind not in "iu"
+                           or faces.min() < 0 or faces.max() >= len(vertices)):
+            return (f"the mesh of '{name}' has faces of shape {faces.shape} naming vertices outside 0.."
+                    f"{len(vertices) - 1}, expected (M, 3) vertex indices")
     for step, obs in sorted(demo.observations.items()):
         if not 0 <= step < steps:
             return f"observation {step} lies outside the demo's steps 0..{steps - 1}"

@@ -153,6 +153,16 @@ def write_json_atomic(path: str | Path, data: Any) -> Path:
     return write_text_atomic(path, json_text(data) + "\n")
 
 
+def read_json_object(path: str | Path) -> dict[str, Any] | None:
+    """A JSON object Foci wrote (a stage's record), or None when the file is unreadable, not
+    JSON or not an object: the caller makes it again instead of failing on it."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
 # ---------------------------------------------------------------------------- whose fault
 
 # Output folders the command writes to: where a failure to write is looked for first.

@@ -178,6 +178,9 @@ class Pipeline:
     def _task_stage(self, task: TaskSpec, stage: str) -> Iterator[None]:
         """One task's part of a stage: a FociError fails that task alone (recorded, reported in
         the table with its reason) and the other tasks go on."""
+        from . import interrupts
+
+        interrupts.raise_if_interrupted()  # a Ctrl-C a destructor swallowed stops before the next task
         try:
             yield
         except MissingStageError:
@@ -216,9 +219,16 @@ class Pipeline:
     def _made_from_other_demos(self, record: Path, task: TaskSpec, what: str) -> bool:
         """Whether the JSON `record` names demos other than the task's file holds now (a record
         from before demos were recorded in it names none, and is kept)."""
+        from .files import read_json_object
+
         if not record.is_file():
             return False
-        made_from = (json.loads(record.read_text()).get("made_from") or {}).get(task.name)
+        data = read_json_object(record)
+        if data is None or not isinstance(data.get("made_from") or {}, dict):  # damaged: made again
+            self._say(f"{what} {task.name}: {record} is damaged (expected a JSON object naming its demos); "
+                      "making it again", "yellow")
+            return True
+        made_from = (data.get("made_from") or {}).get(task.name)
         if made_from is None or made_from in (self.demos_digest(task), self._file_digest(task)):
             return False
         self._say(f"{what} {task.name}: made from other demos than {self.demo_file(task)} holds now; "

@@ -342,6 +342,8 @@ HOSTILE = [
     Case("demo-nan-object", ["segment", "{in}/nanobj.h5"], "the poses of object 'cube_a' holds NaN"),
     Case("demo-nan-cloud", ["segment", "{in}/nancloud.h5"], "cloud 'cube_a' holds NaN or infinite points"),
     Case("demo-meta-not-json", ["demos", "compare", "{in}/good.h5", "{in}/metatext.h5"], "attribute 'meta' is not JSON"),
+    Case("demo-mesh-faces", ["segment", "{in}/meshbad.h5"], "has faces of shape (1, 3) naming vertices outside"),
+    Case("demo-camera-nan", ["segment", "{in}/camnan.h5"], "camera extrinsics holds NaN"),
     Case("demo-meta-list", ["demos", "compare", "{in}/good.h5", "{in}/metalist.h5"], "attribute 'meta' is a JSON list"),
 ]
 
@@ -393,6 +395,8 @@ def inputs(tmp_path_factory) -> Path:
         "nancloud": lambda f: _damage(f, "traj_0/foci/observations/12/clouds/cube_a", (7, 2), np.nan),
         "metatext": lambda f: f["traj_0/foci"].attrs.__setitem__("meta", "{not json"),
         "metalist": lambda f: f["traj_0/foci"].attrs.__setitem__("meta", "[1, 2]"),
+        "meshbad": lambda f: _replace(f, f"meshes/{next(iter(f['meshes']))}/faces", np.array([[0, 1, 99]])),
+        "camnan": lambda f: _damage(f, "traj_0/foci/observations/0/camera/extrinsics", (0, 3), np.nan),
     }
     for name, damage in broken.items():
         _demo_file(folder / f"{name}.h5", [_demo(0), _demo(2)])
