@@ -279,3 +279,18 @@ def test_held_object_carried_with_the_tcp_where_the_fingers_hide_it(tmp_path):
     grounding.begin_episode(1)
     fourth = grounding.ground(empty, RobotState(np.zeros(1), lifted, True, {"urdf": urdf}, base), task, models)
     assert len(fourth.clouds["cube"]) == 0
+
+
+def test_empty_picture_gives_empty_clouds(tmp_path):
+    from foci_perception.grounding.model_search import ModelSearchGrounding
+
+    urdf = tmp_path / "post.urdf"
+    urdf.write_text(_URDF)
+    camera = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 32, 24)
+    frame = CameraFrame(np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 2), np.int32), camera)
+    task = TaskSpec(name="one-cube", suite="test", env_id="none", description="", subtasks=(), objects=("cube",),
+                    markers=())
+    found = ModelSearchGrounding().ground(frame, RobotState(np.zeros(1), Pose(), False, {"urdf": urdf}, Pose()), task,
+                                          {"cube": _box((0.02, 0.02, 0.02))})
+    assert found.clouds["cube"].shape == (0, 3) and found.colors["cube"].shape == (0, 3)
+    assert len(found.robot_cloud) == 0 and len(found.scene_cloud) == 0

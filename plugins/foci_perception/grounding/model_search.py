@@ -17,11 +17,13 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from foci_core.errors import PluginError
 from foci_core.interfaces import Grounding
 from foci_core.types import (
     CameraFrame,
@@ -122,8 +124,12 @@ class ModelSearchGrounding(Grounding):
         description = robot.description
         if isinstance(description, RobotDescription):
             urdf, held, arm = description.urdf, description.held(), description.arm_joints
-        else:
+        elif isinstance(description, Mapping) and description.get("urdf"):
             urdf, held, arm = description["urdf"], {}, None
+        else:
+            raise PluginError("grounding 'model-search' filters the robot out by its own model, but the robot "
+                              f"state names no URDF (description: {description!r}); give "
+                              "Simulator.robot_description() or a demo recorded with its robot_description")
         surface = robot_surface(urdf, cfg.robot_spacing)
         return robot_mask(surface, points, robot.qpos, robot.base_pose, robot.gripper_closed, held, arm,
                           cfg.robot_margin, cfg.finger_margin)
