@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        from foci_cli.console import print_table
+        from foci_core.cli import print_table
 
         print_table(f"{args.estimator} vs gt, {source} scenes",
                     ["task", "object", "sym (task/geom)", "n", "unseen", "pts", "trans mm", "rot deg", "rot deg geom",

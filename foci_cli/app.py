@@ -14,8 +14,8 @@ import typer
 import foci_core
 
 from . import commands
-from .base import FociTyper
-from .console import warn
+from foci_core.cli import FociTyper
+from foci_core.cli import warn
 
 app = FociTyper(help="Foci: interaction-centric manipulation policies from one demonstration.")
 

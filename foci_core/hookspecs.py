@@ -93,7 +93,7 @@ def foci_register_policy(register):
 @hookspec
 def foci_register_commands(app):
     """Add commands to the `foci` command line. `app` is its typer app: use `@app.command()`,
-    or `app.add_typer(foci_cli.base.FociTyper(...), name=...)` for a group. Import heavy modules
+    or `app.add_typer(foci_core.cli.FociTyper(...), name=...)` for a group. Import heavy modules
     inside the command functions: this hook runs on every `foci` call."""
 
 

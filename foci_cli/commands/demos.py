@@ -7,10 +7,10 @@ from typing import Optional
 
 import typer
 
-from ..base import FociTyper
+from foci_core.cli import FociTyper
 from foci_core.config import LARGEST_INT
 
-from ..console import console, print_json, print_table, say, styled
+from foci_core.cli import console, print_json, print_table, say, styled
 
 
 def attach(app: typer.Typer) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 from rich.text import Text
 
-from ..console import console, print_json, print_table, styled
+from foci_core.cli import console, print_json, print_table, styled
 
 
 def attach(app: typer.Typer) -> None:

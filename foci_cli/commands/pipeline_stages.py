@@ -14,7 +14,7 @@ from foci_core.pipeline import Pipeline, checkpoints_in, evaluate_run
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir, lock_run_folder
 
-from ..console import console, err_console, print_json, print_table
+from foci_core.cli import console, err_console, print_json, print_table
 from .recipe import SET_HELP
 
 RESUMABLE = ("interrupted; the demos, checkpoints and episodes finished so far are kept: "

@@ -8,7 +8,7 @@ import typer
 
 from foci_core.registry import PART_KINDS, get_registry
 
-from ..console import console, print_json, print_table
+from foci_core.cli import console, print_json, print_table
 
 
 def attach(app: typer.Typer) -> None:

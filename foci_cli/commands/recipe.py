@@ -12,8 +12,8 @@ from foci_core.files import check_output_file, write_text_atomic
 from foci_core.errors import FociError, PluginFault, RecipeError
 from foci_core.recipe import Recipe, load_recipe, template
 
-from ..base import FociTyper
-from ..console import console, print_json, say, styled
+from foci_core.cli import FociTyper
+from foci_core.cli import console, print_json, say, styled
 
 SET_HELP = "Override a recipe value: --set segmenter.penalty=0.4 (repeatable)."
 

@@ -14,7 +14,7 @@ from foci_core.pipeline import STAGES, run_recipe
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir
 
-from ..console import console, err_console, print_json, print_table
+from foci_core.cli import console, err_console, print_json, print_table
 from .pipeline_stages import EXECUTOR_HELP, RESUMABLE, executor_overrides
 from .recipe import SET_HELP
 

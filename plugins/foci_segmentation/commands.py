@@ -11,8 +11,8 @@ from typing import Any, List, Optional
 
 import typer
 
-from foci_cli.base import FociTyper
-from foci_cli.console import console, err_console, print_json, print_table
+from foci_core.cli import FociTyper
+from foci_core.cli import console, err_console, print_json, print_table
 
 SEGMENTER_HELP = "Segmenter name or alias (see `foci plugins --kind segmenter`)."
 SET_HELP = "Segmenter parameter key=value (repeatable)."
