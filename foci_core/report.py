@@ -39,6 +39,25 @@ def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
     plt.close(fig)
 
 
+def group_rows(summary: dict[str, Any]) -> list[str]:
+    """Rows of the report's table under its tasks: each grounding group's average success
+    (`TaskSpec.grounding_difficulty`, equal weight per task), where the run has tasks of both."""
+    from .ablation import group_means, grounding_of
+
+    grounding = grounding_of(summary["tasks"])
+    means = group_means({"results": summary}, grounding)
+    if len(means) < 2:
+        return []
+    rows = []
+    for group, mean in means.items():
+        names = [t for t, g in grounding.items() if g == group]
+        episodes = sum(summary["tasks"][t].get("episodes", 0) for t in names)
+        cell = "-" if mean is None else f"{100 * mean:.1f}"
+        count = f"{len(names)} task" + ("s" if len(names) > 1 else "")
+        rows.append(f"| *{group} average* ({count}) | {cell} | {episodes} | |")
+    return rows
+
+
 def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path:
     lines = [f"# Foci run: {recipe.name}", ""]
     lines.append("| task | success % (mean ± std over runs) | episodes | failures |")
@@ -48,6 +67,7 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
         if t.get("failed"):  # the task stopped before its episodes; the others went on
             failures = f"task failed in {t['failed']}"
         lines.append(f"| {name} | {_fmt(t['success_mean'], t['success_std'])} | {t['episodes']} | {failures} |")
+    lines += group_rows(summary)
     warm = [w for t in summary["tasks"].values() for w in t.get("warmup_seconds") or []]
     if warm:
         mid = sorted(warm)[len(warm) // 2]

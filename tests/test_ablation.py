@@ -133,3 +133,15 @@ def test_the_table_gives_each_grounding_group_its_average_beside_the_tasks():
     # a suite whose tasks are all easy gets only that group's column
     assert "hard average" not in ablation_markdown(rows, ["a"], grounding=grounding)
 
+
+
+def test_a_run_report_gives_the_grounding_groups_their_averages(tmp_path):
+    from foci_core.report import group_rows
+
+    def task(mean, episodes=4):
+        return {"episodes": episodes, "success_mean": mean, "success_std": 0.0, "failures": {}}
+
+    summary = {"tasks": {"stack-cube": task(1.0), "open-drawer": task(0.5), "peg-insertion": task(0.25)}}
+    assert group_rows(summary) == ["| *easy average* (2 tasks) | 75.0 | 8 | |",
+                                   "| *hard average* (1 task) | 25.0 | 4 | |"]
+    assert group_rows({"tasks": {"stack-cube": task(1.0)}}) == []  # one group: the task rows say it
