@@ -23,7 +23,8 @@ from foci_core.types import (GRIPPER, EpisodeFailure, EpisodeResult, Interaction
                              PlanningScene, SubtaskSpec, TaskSpec)
 
 from .config import ExecutionSettings
-from .execution import Executor, PoseCheck, allowed_contacts, approach_contacts, held_object
+from .execution import (Executor, PoseCheck, allowed_contacts, approach_contacts, carried, ends_compliant,
+                        held_object, move_first_that_plans)
 
 
 # what `gripper_event` returns for a grasp that closed on nothing and is to be tried again
@@ -144,6 +145,20 @@ class EpisodeState:
         """Keep what the compliant tracker met in subtask `index` (forces, searches, a stop)."""
         if outcome.details:
             self.info.setdefault("compliance", {})[str(index)] = {**outcome.details, "reason": outcome.reason}
+
+    def act(self, index: int, subtask: SubtaskSpec, tcp: Pose) -> EpisodeResult | None:
+        """Move subtask `index`'s TCP waypoints `tcp` (or, where they cannot be planned, the same
+        from the other sides of a symmetric object: `turned`) and fire its gripper event; the
+        episode's result where either fails, else None. What a policy that predicts one set of
+        waypoints per subtask does with them."""
+        outcome, _ = move_first_that_plans(
+            self.executor, [tcp, *self.turned(subtask, tcp)], scene=self.scene(index, subtask),
+            closed=self.sim.gripper_closed(), approach_scene=self.approach_scene(index, subtask),
+            compliant=ends_compliant(subtask), target=subtask.target, carried=carried(self.task, subtask))
+        self.note(index, outcome)
+        if not outcome.ok:
+            return self.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
+        return self.gripper_event(index, subtask)
 
     def gripper_event(self, index: int, subtask: SubtaskSpec,
                       retry_empty: bool = False) -> EpisodeResult | str | None:

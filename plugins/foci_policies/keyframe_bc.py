@@ -23,7 +23,6 @@ from foci_core.types import Demo, EpisodeResult, TaskSpec
 from .config import KeyframeBCConfig
 from .episode import EpisodeState
 from .base import PlanningPolicy
-from .execution import carried, ends_compliant, move_first_that_plans
 from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
@@ -191,15 +190,7 @@ class KeyframeBCPolicy(PlanningPolicy):
         episode.estimate_all(observation, self.pose_estimator)
         for index, subtask in enumerate(task.subtasks):
             pair = keys[2 * index: 2 * index + 2]
-            outcome, _ = move_first_that_plans(
-                executor, [pair, *episode.turned(subtask, pair)], scene=episode.scene(index, subtask),
-                closed=simulator.gripper_closed(), approach_scene=episode.approach_scene(index, subtask),
-                compliant=ends_compliant(subtask), target=subtask.target,
-                carried=carried(task, subtask))
-            episode.note(index, outcome)
-            if not outcome.ok:
-                return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
-            failed = episode.gripper_event(index, subtask)
+            failed = episode.act(index, subtask, pair)
             if failed is not None:
                 return failed
         return episode.finish("keyposes executed")

@@ -22,7 +22,6 @@ from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 from .config import ReplayConfig
 from .episode import EpisodeState
 from .base import PlanningPolicy
-from .execution import carried, ends_compliant, move_first_that_plans
 from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
@@ -117,15 +116,7 @@ class ReplayPolicy(PlanningPolicy):
             transfer, fitness = gicp(self.clouds[index], test_cloud, c.voxel_size, c.max_correspondence, c.iterations)
             episode.info["fitness"].append(round(fitness, 3))
             keys = transfer @ self.keyframes[index]
-            outcome, _ = move_first_that_plans(
-                executor, [keys, *episode.turned(subtask, keys)], scene=episode.scene(index, subtask),
-                closed=simulator.gripper_closed(), approach_scene=episode.approach_scene(index, subtask),
-                compliant=ends_compliant(subtask), target=subtask.target,
-                carried=carried(task, subtask))
-            episode.note(index, outcome)
-            if not outcome.ok:
-                return episode.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
-            failed = episode.gripper_event(index, subtask)
+            failed = episode.act(index, subtask, keys)
             if failed is not None:
                 return failed
         return episode.finish("keyframes executed")
