@@ -130,3 +130,19 @@ def test_a_run_folder_outlives_its_plugin(tail_package, tmp_path):
     again = run_foci("report", str(out), "--json", env=_env(tail_package))  # installed again
     assert again.returncode == 0, again.stderr
     assert json.loads(again.stdout)["tasks"]["stack-cube"]["episodes"] == 1
+
+
+def test_the_expert_helpers_are_public_and_documented():
+    """What a task plugin's expert may use is exported from `foci_maniskill`, has a docstring,
+    and is in the guide's table of expert helpers; the example imports only from there."""
+    import foci_maniskill
+
+    table = GUIDE.read_text().split("### Expert helpers", 1)[1].split("\n## ", 1)[0]
+    for name in foci_maniskill.EXPERT_HELPERS:
+        helper = getattr(foci_maniskill, name)
+        assert (helper.__doc__ or "").strip(), f"{name} has no docstring"
+        assert f"`{name}" in table, f"{name} is not in docs/plugins.md's expert helpers"
+        assert name in foci_maniskill.__all__
+    imports = [line for line in EXAMPLE_TASK.read_text().splitlines() if line.startswith(("from ", "import "))]
+    assert all(line.startswith(("from foci_core", "from foci_maniskill import", "from __future__", "import numpy"))
+               for line in imports), imports

@@ -29,6 +29,8 @@ def matrix(pose: Pose) -> np.ndarray:
 
 def grasp_and_lift(mv: Mover, grasp: np.ndarray, approach_height: float = 0.08,
                     lift: float = 0.1) -> None:
+    """A free move to `approach_height` above the 4x4 TCP pose `grasp`, straight down to it, close
+    the gripper (the next subtask starts here) and lift `lift` straight up."""
     mv.move_free(translated(grasp, [0, 0, approach_height]))
     mv.move(grasp, speed=0.12, settle=3)
     mv.gripper(True)
@@ -73,6 +75,9 @@ def yaw_aligned(held: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 def place(mv: Mover, obj: str, goal_pos: np.ndarray, align_to: np.ndarray | None = None,
            drop: float = 0.003, hover: float = 0.06) -> None:
+    """Put the held object `obj` with its origin `drop` above `goal_pos` (world xyz), its rotation
+    as held (or turned about z to be square with the rotation `align_to`): a free move to `hover`
+    above, straight down, open the gripper and lift the hand 6 cm."""
     def tcp_goal() -> np.ndarray:
         # From the object's pose in the hand now: it may have slipped or rolled since the grasp.
         held = matrix(mv.sim.body_poses()[obj])
@@ -140,6 +145,8 @@ def lean_for_reach(mv: Mover, top_down: np.ndarray, obj: np.ndarray, forward: np
 
 
 def reach_down_and_close(mv: Mover, grasp: np.ndarray, approach_height: float = 0.07) -> None:
+    """As `grasp_and_lift` without the lift: for an object that must not leave its place (a
+    drawer's handle, a tap's lever)."""
     mv.move_free(translated(grasp, [0, 0, approach_height]))
     mv.move(grasp, speed=0.1, settle=3)
     mv.gripper(True)
@@ -147,6 +154,7 @@ def reach_down_and_close(mv: Mover, grasp: np.ndarray, approach_height: float = 
 
 
 def release_and_lift(mv: Mover, lift: float = 0.06) -> None:
+    """Open the gripper and move the hand `lift` straight up."""
     mv.gripper(False)
     mv.move(translated(mv.commanded_tcp(), [0, 0, lift]), speed=0.12)
 

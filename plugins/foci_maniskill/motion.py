@@ -35,6 +35,12 @@ def expert_planner(sim, name: str = "fcl-rrt", seed: int = 0) -> MotionPlanner:
 
 
 class Mover:
+    """What a scripted expert moves the arm with, on the simulator it was given (`sim`, with its
+    true state: `sim.object_poses()`, `sim.body_poses()`, `sim.env`, the ManiSkill env) and the
+    recipe's expert planner (`planner`): `move` (a straight TCP line at a speed, IK at each
+    control step), `move_free` (a collision-free path), `gripper`, `commanded_tcp`. Poses are
+    4x4 world matrices. A move that cannot be made raises `ExpertFailure`: the demo fails."""
+
     def __init__(self, sim, planner: MotionPlanner | None = None, linear_speed: float = 0.25,
                  angular_speed: float = 1.5, max_joint_step: float = 0.15):
         self.sim = sim
@@ -151,6 +157,7 @@ def best_box_axis(rotation: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 def translated(pose: np.ndarray, offset) -> np.ndarray:
+    """The 4x4 pose `pose` moved by the world vector `offset`, its rotation kept."""
     out = np.array(pose, float)
     out[:3, 3] += np.asarray(offset, float)
     return out
