@@ -78,42 +78,53 @@ def test_example_task_is_listed_with_its_distribution(installed_example):
 
 @pytest.mark.sim
 @pytest.mark.slow
-def test_foci_run_on_the_example_task_end_to_end(installed_example, tmp_path, monkeypatch):
-    """The task comes only from the example package (ManiSkill env, object map, expert): demos,
-    segments, training, evaluation and the report all run on it (in this process, with the package
-    on the path and the registry loaded again, as a fresh `foci` would)."""
+def test_the_example_task_works_as_shipped(installed_example, tmp_path, monkeypatch):
+    """The task comes only from the example package (ManiSkill env, object map, expert): from one
+    demo, a small model trained for seconds pushes the cube into the goal on at least 8 of 10
+    unseen seeds, with the honest settings of the shipped recipes (registration poses, labels
+    from them, obstacles read off the camera; in this process, with the package on the path
+    and the registry loaded again, as a fresh `foci` would)."""
     import foci_core.registry as registry_module
     from tests.conftest import foci_here
-    from tests.test_pipeline_sim import SMALL
 
     monkeypatch.syspath_prepend(str(installed_example))
     importlib.invalidate_caches()
     monkeypatch.setattr(registry_module, "_CACHED", registry_module.load_registry())
+    shipped = yaml.safe_load((EXAMPLE / "push-cube.yaml").read_text())
+    assert shipped["tasks"] == ["push-cube"] and shipped["base"] == "../../recipes/suite.yaml"
     recipe = tmp_path / "push.yaml"
-    # honest, as the shipped tasks' recipes are: registration poses, labels from them, obstacles
-    # read off the camera; the policy sees the simulator through the guard
-    policy = dict(SMALL["policy"], labels="estimated", execution={"planning_scene": "observed"})
-    recipe.write_text(yaml.safe_dump(dict(SMALL, name="push", tasks=["push-cube"], pose_estimator={"type": "registration"},
-                                          policy=policy, evaluation={"episodes": 2, "runs": 1, "seed": 10000})))
+    # the suite's settings (as the example's push-cube.yaml), the model made small: the hash
+    # text encoder, a 2-component head, 32 wide, 256 points, 150 training steps
+    recipe.write_text(yaml.safe_dump({
+        "base": str(ROOT / "recipes" / "suite.yaml"), "name": "push", "tasks": ["push-cube"],
+        "evaluation": {"episodes": 10, "runs": 1, "seed": 10000},
+        "text_encoder": {"type": "hash"}, "goal_head": {"type": "gmm", "components": 2, "hidden": 64},
+        "policy": {"width": 32, "heads": 2, "num_points": 256, "samples": 2,
+                   "training": {"steps": 150, "batch_size": 4, "threads": 1}}}))
     out = tmp_path / "run"
     proc = foci_here("run", recipe, "--out", out, "--json")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    resolved = yaml.safe_load((out / "recipe.yaml").read_text())
+    assert resolved["pose_estimator"]["type"] == "registration" and resolved["policy"]["labels"] == "estimated"
+    assert resolved["policy"]["execution"]["planning_scene"] == "observed"
     demos = json.loads((out / "demos" / "push-cube.json").read_text())
     assert demos["env_info"]["env_id"] == "PushCube-v1"
     assert [e["success"] for e in demos["episodes"]] == [True]  # the example's expert pushed the cube home
     segments = json.loads((out / "segments" / "push-cube.json").read_text())["demos"][0]["segments"]
     assert [s["kind"] for s in segments] == ["GOI"] and segments[0]["t_goal"] > segments[0]["t_start"]
     rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines() if line.strip()]
-    assert [(r["task"], r["episode"]) for r in rows] == [("push-cube", 0), ("push-cube", 1)]
-    assert all(r["success"] or r["failure"] in ("pose_estimate", "planning", "grasp", "execution") for r in rows)
-    # true state was read to score and to label failures, never to act
-    assert all(set(r["privileged_reads"]) <= {"scoring", "failure-label"} for r in rows)
+    assert [r["episode"] for r in rows] == list(range(10)) and all(r["seed"] >= 10000 for r in rows)
+    assert sum(r["success"] for r in rows) >= 8, [(r["seed"], r["failure"], r["reason"]) for r in rows]
+    assert all(r["info"]["pushed_m"] > 0.05 for r in rows if r["success"])  # pushed, not found there
+    # true state was read to score and to label failures, never to act (but for the masks of the
+    # recipe's grounding, where it is the named `render-ids` upper bound)
+    allowed = {"scoring", "failure-label"} | ({"gt-masks"} if resolved["grounding"]["type"] == "render-ids" else set())
+    assert all(set(r["privileged_reads"]) <= allowed for r in rows)
     assert all(r["privileged_reads"].get("scoring", 0) >= 1 for r in rows)
-    report = json.loads(proc.stdout)["results"]["tasks"]["push-cube"]
-    assert report["episodes"] == 2
+    assert json.loads(proc.stdout)["results"]["tasks"]["push-cube"]["episodes"] == 10
     versions = json.loads((out / "versions.json").read_text())
     assert versions["plugins"]["policy"]["distribution"] == "foci"
-
+    assert versions["tasks"]["push-cube"]["distribution"] == "foci-plugin-example"
 
 def test_a_run_folder_names_its_tasks_distribution(installed_example, tmp_path):
     """versions.json records which distribution gave each task; with that package gone, `foci
