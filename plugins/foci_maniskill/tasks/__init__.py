@@ -18,3 +18,6 @@ TASKS: list[TaskSpec] = [m.TASK for m in (stack_cube, place_sphere, stack_pyrami
                                           pull_cube_tool, poke_cube, open_drawer, turn_tap)]
 # the path suite (recipes/suite-path.yaml): tasks whose success depends on the path
 TASKS += [m.TASK for m in (crank_turn, drawer_put)]
+from . import lift_peg_upright, push_t, shape_sort  # noqa: E402  (the path suite's small shape, reorientation, push)
+
+TASKS += [shape_sort.TASK, lift_peg_upright.TASK, push_t.TASK]
