@@ -51,6 +51,7 @@ _reason: ContextVar[str | None] = ContextVar("foci_privileged_reason", default=N
 _reads: ContextVar[Counter | None] = ContextVar("foci_privileged_reads", default=None)
 _granted: ContextVar[frozenset[str]] = ContextVar("foci_privileged_granted", default=frozenset())
 _part_grants: "weakref.WeakKeyDictionary[Any, frozenset[str]]" = weakref.WeakKeyDictionary()
+_unhashable_grants: dict[int, tuple[Any, frozenset[str]]] = {}  # a part that defines __eq__ only
 
 
 class PrivilegedAccessError(FociError):
@@ -93,7 +94,10 @@ def grant_part(part: Any) -> None:
     _refuse_plugin_caller(_caller(1), "grant a part privileged reads")
     reasons = frozenset(part.privileged_reasons())
     _check_reasons(reasons)
-    _part_grants[part] = reasons
+    try:
+        _part_grants[part] = reasons
+    except TypeError:  # unhashable: kept by identity (and alive, as the pipeline keeps its parts)
+        _unhashable_grants[id(part)] = (part, reasons)
 
 
 @contextlib.contextmanager
@@ -121,8 +125,10 @@ def _granted_here(reason: str, frame: Any) -> bool:
             try:
                 if reason in _part_grants.get(owner, ()):
                     return True
-            except TypeError:  # an unhashable `self`: not a part the pipeline granted
-                pass
+            except TypeError:  # an unhashable `self`: granted by identity, if at all
+                held = _unhashable_grants.get(id(owner))
+                if held is not None and held[0] is owner and reason in held[1]:
+                    return True
         frame = frame.f_back
     return False
 

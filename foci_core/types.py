@@ -147,7 +147,11 @@ class CameraFrame:
 
 @dataclass
 class Observation:
-    """What a policy may see at one time step, plus privileged state kept for ground truth."""
+    """What a policy may see at one time step, plus privileged state kept for ground truth.
+
+    `clouds`, `colors`, `scene_cloud` and `robot_cloud` are what the recipe's grounding found in
+    `frame` (`foci_core.grounding`): as a simulator gives them, before the pipeline grounds
+    them, they are its own render-id cut, privileged ground truth like `object_poses`."""
 
     step: int
     clouds: dict[str, np.ndarray]  # object name -> (N, 3) world-frame points from the camera

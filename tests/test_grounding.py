@@ -229,3 +229,44 @@ def test_under_the_camera_alone_the_segmentation_is_closed():
         assert seen.clouds[name] is not truth.clouds[name]
         assert len(seen.clouds[name]) > 0.8 * len(truth.clouds[name]), name
 
+
+TINY_POLICIES = {
+    "foci": {"width": 32, "heads": 2, "num_points": 128, "samples": 2, "training": {"steps": 5, "batch_size": 4}},
+    "goal-only": {"width": 32, "heads": 2, "num_points": 128, "samples": 2, "training": {"steps": 5, "batch_size": 4}},
+    "replay": {"iterations": 10},
+    "keyframe-bc": {"width": 16, "num_points": 256, "steps": 5, "validation_scenes": 2, "batch_size": 2},
+}
+
+
+@pytest.mark.sim
+@pytest.mark.slow
+def test_every_builtin_policy_trains_and_runs_through_the_guard_on_the_camera_alone(tmp_path):
+    """Each policy Foci ships, trained on a demo grounded from its frames and run for an episode,
+    under `model-search`: no read of the render ids, no upper-bound read at all."""
+    from foci_core.pipeline import Parts
+    from foci_core.privileged import HONEST_REASONS, counting_reads, guard_demo
+    from foci_core.recipe import build_recipe
+    from foci_core.registry import get_registry
+    from tests.conftest import simulator_or_skip
+    from tests.test_pipeline_sim import SMALL
+
+    registry = get_registry()
+    shipped = {n for n, spec in registry.plugins["policy"].items() if spec.distribution == "foci"}
+    assert shipped == set(TINY_POLICIES)
+    task = registry.task(CUBE_TASK).spec
+    simulator = simulator_or_skip([CUBE_TASK])
+    demo = simulator.expert_demo(task, 0)
+    assert demo.success and all(o.frame is not None for o in demo.observations.values())
+    for name, params in TINY_POLICIES.items():
+        recipe = build_recipe(dict(SMALL, tasks=[CUBE_TASK], grounding={"type": "model-search"},
+                                   pose_estimator={"type": "registration"}, policy={"type": name, **params}),
+                              "<test>")
+        parts = Parts(recipe, shared={"simulator": simulator})
+        with counting_reads() as reads:
+            demos = [guard_demo(d) for d in parts.grounded_demos([demo], task)]
+            checkpoint = parts.policy.train(demos, task, tmp_path / name)
+            parts.policy.load(checkpoint)
+            parts.begin_episode(10001)
+            result = parts.policy.run_episode(parts.simulator, task, 10001)
+        assert result.task == CUBE_TASK, name
+        assert set(reads) <= HONEST_REASONS, f"{name} read {dict(reads)}"
