@@ -137,6 +137,7 @@ class EpisodeWorker:
             started = time.perf_counter()
             parts.begin_episode(job.seed)
             parts.policy.run_episode(sim, task, job.seed)
+            _freeze_heap()
             outcome.warmup = {"worker": self.label, "task": job.task,
                               "seconds": round(time.perf_counter() - started, 3)}
             self._warm.add((id(sim), job.task))
@@ -183,6 +184,17 @@ class EpisodeWorker:
         self._parts.clear()
         self._own.clear()
         self._simulators.clear()
+
+
+def _freeze_heap() -> None:
+    """What the warm-up built (models, caches, the simulator's scene) stays for the worker's life:
+    collected once and frozen (`gc.freeze`), a garbage collection during an episode (the
+    simulator's own at a scene rebuild, or Python's) scans only what that episode made."""
+    import gc
+
+    gc.unfreeze()
+    gc.collect()
+    gc.freeze()
 
 
 @contextlib.contextmanager

@@ -11,6 +11,7 @@ link names, or the groups "gripper" (hand and fingers) and "robot" (every link).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections import deque
 from pathlib import Path
@@ -26,6 +27,16 @@ from .geometry import (Shape, obstacle_shape, padded_shape, srdf_disabled_pairs,
 from foci_core.robot.kinematics import RobotKinematics
 
 GRIPPER_GROUP = "gripper"
+
+
+@functools.lru_cache(maxsize=8)
+def _robot_shapes(urdf_path: Path, padding: float) -> tuple[dict[str, list[Shape]], dict[int, Shape]]:
+    """A URDF's link hulls and each one padded (by the hull's id), made once per process: the
+    hulls are most of a planner's set-up, which a policy runs at every episode. The shapes are
+    never changed after they are made, so the models built from them share them."""
+    shapes = urdf_link_shapes(urdf_path)
+    padded = {id(s): padded_shape(s, padding) for link_shapes in shapes.values() for s in link_shapes}
+    return shapes, padded
 ROBOT_GROUP = "robot"
 PANDA_GRIPPER_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
 TCP_PARENT = "__tcp__"
@@ -50,7 +61,7 @@ class RobotCollisionModel:
         self.kin = kin
         self.padding = float(padding)
         srdf = srdf_path if srdf_path is not None else kin.description.srdf
-        self._urdf_shapes = urdf_link_shapes(kin.urdf_path)
+        self._urdf_shapes, self._padded = _robot_shapes(Path(kin.urdf_path), self.padding)
         self.disabled = srdf_disabled_pairs(Path(srdf) if srdf else None) | urdf_adjacent_pairs(
             kin.urdf_path, set(self._urdf_shapes))
         self.static_links = frozenset(kin.static_frames())
@@ -81,7 +92,7 @@ class RobotCollisionModel:
         self.parents = [p for p, _ in shapes_out]
         self.shapes = [s for _, s in shapes_out]
         self.objects = [s.make_object() for s in self.shapes]
-        self.padded_shapes = [padded_shape(s, self.padding) for s in self.shapes]
+        self.padded_shapes = [self._padded.get(id(s)) or padded_shape(s, self.padding) for s in self.shapes]
         self.padded_objects = [s.make_object() for s in self.padded_shapes]
         frames = sorted({p for p in self.parents if p != TCP_PARENT})
         self.frame_names = frames + [TCP_PARENT]
