@@ -71,6 +71,18 @@ def reads_render_ids(grounding: Any) -> bool:
     return GT_MASKS in grounding.privileged_reasons()
 
 
+def frames_missing(demos: list[Demo], grounding: Any) -> str | None:
+    """Why `demos` cannot be grounded by `grounding` (observations recorded without camera
+    frames, before demo format 2), or None when they can."""
+    if reads_render_ids(grounding):
+        return None
+    frameless = sum(o.frame is None for d in demos for o in d.observations.values())
+    if not frameless:
+        return None
+    return (f"{frameless} recorded observations keep no camera frame (recorded before demo format 2), "
+            f"which grounding '{type(grounding).__name__}' needs")
+
+
 class Grounder:
     """One grounding part, applied to a simulator's observations episode by episode and to the
     observations of recorded demos."""

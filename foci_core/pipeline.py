@@ -31,7 +31,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.text import Text
 
 from .errors import DataFileError, FociError, MissingStageError, PluginError
-from .grounding import Grounder
+from .grounding import Grounder, frames_missing
 from .privileged import GuardedSimulator, grant_part, guard_demo
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
@@ -286,7 +286,8 @@ class Pipeline:
                 out[task.name] = str(path)
                 fresh = self.fresh
                 if path.exists() and not fresh:
-                    stale = stale_frames(self.load_demos(task), task)
+                    demos = self.load_demos(task)
+                    stale = stale_frames(demos, task) or frames_missing(demos, self.parts.get("grounding"))
                     if stale is None:
                         self._say(f"demos for {task.name}: reusing {path}")
                         continue

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from foci_core.errors import DataFileError, RecipeError
-from foci_core.grounding import Grounder
+from foci_core.grounding import Grounder, frames_missing
 from foci_core.privileged import (GuardedSegmentation, GuardedSimulator, PrivilegedAccessError, grant_part,
                                   granted, privileged)
 from foci_core.se3 import Pose
@@ -170,6 +170,10 @@ def test_demo_frames_round_trip_and_old_files_load(tmp_path):
     with pytest.raises(DataFileError, match="recorded without camera frames") as caught:
         Grounder(ToyGrounding(ToyGroundingConfig())).demo(frameless, task, "old.h5")
     assert "\n" not in str(caught.value) and str(caught.value).startswith("old.h5: demo 4")
+    # the demos stage records such a file again rather than train on it
+    assert "keep no camera frame" in frames_missing([frameless], ToyGrounding(ToyGroundingConfig()))
+    assert frames_missing([frameless], render_ids) is None
+    assert frames_missing(read_demos(path), ToyGrounding(ToyGroundingConfig())) is None
     grounded = Grounder(ToyGrounding(ToyGroundingConfig(height=0.01))).demo(read_demos(path)[0], task)
     assert len(grounded.observations[0].clouds[task.objects[0]]) == 6
 
