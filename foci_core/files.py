@@ -165,6 +165,23 @@ def read_json_object(path: str | Path) -> dict[str, Any] | None:
 
 # ---------------------------------------------------------------------------- whose fault
 
+# What libraries raise for a file whose bytes are not what they read (JSON, text, pickles, zip
+# archives such as torch's checkpoints), when a plugin reads one.
+_DAMAGED_TEXTS = ("pytorchstreamreader failed", "failed finding central directory", "invalid load key",
+                  "unpickling", "truncated")
+
+
+def damaged_file(exc: BaseException) -> bool:
+    """Whether `exc` is what reading a damaged file raises (a plugin reading its checkpoint,
+    say): the input's fault, not the plugin's."""
+    import pickle
+    import zipfile
+
+    if isinstance(exc, (json.JSONDecodeError, UnicodeDecodeError, EOFError, zipfile.BadZipFile,
+                        pickle.UnpicklingError)):
+        return True
+    return isinstance(exc, RuntimeError) and any(t in str(exc).lower() for t in _DAMAGED_TEXTS)
+
 # Output folders the command writes to: where a failure to write is looked for first.
 _OUTPUTS: set[Path] = set()
 LOW_SPACE_BYTES = 64 * 1024 * 1024

@@ -181,6 +181,9 @@ class Pipeline:
         from . import interrupts
 
         interrupts.raise_if_interrupted()  # a Ctrl-C a destructor swallowed stops before the next task
+        from . import interrupts
+
+        interrupts.raise_if_interrupted()  # a Ctrl-C a destructor swallowed stops before the next task
         try:
             yield
         except MissingStageError:
@@ -505,6 +508,10 @@ def evaluate_run(recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh:
     training (`foci eval`, and ablation variants that differ at evaluation only)."""
     from .evaluation import FolderEvaluation, _loads, check_same_checkpoints, holds_results
 
+    for task, path in checkpoints.items():  # its recipe.yaml and versions.json would be overwritten
+        if Path(path).resolve() == Path(out).resolve():
+            raise FociError(f"--out {out} is the checkpoint of '{task}' itself: its results would overwrite the "
+                            "checkpoint's own files; give another --out (the default is <checkpoint>/eval)")
     pipeline = Pipeline(recipe, out, fresh=fresh, console=console or Console())
     with released_after(out):
         if fresh and holds_results(out):  # the old results go only once the checkpoints load

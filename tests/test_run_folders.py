@@ -494,3 +494,25 @@ def test_a_damaged_stage_record_is_made_again_not_a_traceback(tmp_path, monkeypa
         text = said.export_text()
         assert f"{record} is damaged" in text and "making it again" in text, text
         assert json.loads(record.read_text())["demos"] == whole["demos"]
+
+
+@pytest.mark.parametrize("weights", ['{"learnt": 3', b"\xff\xfe not text"])
+def test_a_policy_file_that_is_not_json_is_the_inputs_fault(play, tmp_path, weights):
+    folder = tmp_path / "policy"  # a policy's own folder: no record to verify it by
+    folder.mkdir()
+    (folder / "weights.json").write_bytes(weights if isinstance(weights, bytes) else weights.encode())
+    result = foci_here("eval", recipe_file(tmp_path), "-c", folder, "--out", tmp_path / "e")
+    assert result.returncode == 2
+    line = one_line(result)
+    assert "policy 'toy-play'" in line and "could not read a file it was given" in line, line
+    assert "a fault of the input, not of the plugin" in line
+
+
+def test_results_are_not_written_over_the_checkpoint_itself(play, tmp_path):
+    run = trained(tmp_path / "run", play)
+    folder = run / "checkpoints" / "stack-cube"
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    result = foci_here("eval", recipe_file(tmp_path), "-c", folder, "--out", folder)
+    assert result.returncode == 2
+    assert "is the checkpoint of 'stack-cube' itself" in one_line(result)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before

@@ -37,7 +37,7 @@ def _plugin_fault(exc: BaseException) -> None:
     under --debug / FOCI_DEBUG=1); an error outside any plugin is Foci's own and keeps it."""
     from foci_core import registry as registry_module
 
-    from foci_core.files import environment_fault
+    from foci_core.files import damaged_file, environment_fault
 
     environment = environment_fault(exc)
     if environment is not None and not debugging():  # the machine's, not the plugin's nor the user's
@@ -48,6 +48,10 @@ def _plugin_fault(exc: BaseException) -> None:
     if who is None or debugging():
         raise exc
     text = str(exc).strip().splitlines()
+    if damaged_file(exc):  # the plugin read a file that is not what it wrote: the input's fault
+        fail(f"{who} could not read a file it was given: {type(exc).__name__}{': ' + text[0] if text else ''}; "
+             f"the file is damaged or not the plugin's (a fault of the input, not of the plugin; "
+             f"{registry_module.DEBUG_HINT})", 2)
     fail(f"{who} failed: {type(exc).__name__}{': ' + text[0] if text else ''}; a fault of that plugin, "
          f"not of your input ({registry_module.DEBUG_HINT})", 1)
 
