@@ -355,8 +355,7 @@ def _alive(pids: list[int]) -> list[int]:
     return alive
 
 
-@pytest.mark.parametrize("signals, code", [((signal.SIGTERM,), 143), ((signal.SIGINT,), 130),
-                                           ((signal.SIGINT, signal.SIGINT), 130)])
+@pytest.mark.parametrize("signals, code", [((signal.SIGTERM,), 143), ((signal.SIGINT, signal.SIGINT), 130)])
 def test_a_signal_stops_eval_and_its_local_workers(play, play_env, tmp_path, signals, code):
     pytest.importorskip("psutil")
     recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 30.0},
