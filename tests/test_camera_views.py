@@ -14,9 +14,9 @@ from tests.conftest import simulator_or_skip
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
 TASKS = ["stack-cube", "place-sphere", "stack-pyramid", "peg-insertion", "plug-charger", "pull-cube-tool",
-         "poke-cube", "open-drawer", "turn-tap"]
+         "poke-cube", "open-drawer", "turn-tap", "crank-turn", "drawer-put"]
 SEEDS = list(range(25)) + list(range(10000, 10075))  # demos, then the 25 x 3 evaluation episodes
-PLACED = {"peg-insertion", "plug-charger", "poke-cube"}  # their own camera placements
+PLACED = {"peg-insertion", "plug-charger", "poke-cube", "crank-turn"}  # their own camera placements
 MIN_POINTS = 20
 MIN_INSIDE = 0.9  # share of the model's points that project into the image
 
