@@ -9,6 +9,7 @@ actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
     /meshes/<sha1>/{vertices,faces[,vertex_colors]}   object meshes, stored once, referenced by hash
     /traj_N/actions                      (T-1, A) controller actions
     /traj_N/success, terminated, truncated   (T-1,) bool
+    /traj_N/env_states/{actors,articulations}/<name>   (T, D) the simulator's state at each step
     /traj_N/foci            attrs: task, seed, success, subtask_ends, meta (JSON), mesh_refs (JSON)
         tcp_poses (T,4,4), gripper_closed (T,), qpos (T,dof), objects/<name> (T,4,4)
         observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>, [colors/<name>],
@@ -151,6 +152,14 @@ def _read_observation(group) -> Observation:
     )
 
 
+def _read_env_states(group) -> dict[str, np.ndarray] | None:
+    """`traj_N/env_states/<kind>/<name>` as {"<kind>/<name>": (T, D)}; None in a file without them."""
+    if "env_states" not in group:
+        return None
+    return {f"{kind}/{name}": np.asarray(data) for kind, sub in group["env_states"].items()
+            for name, data in sub.items()}
+
+
 def _read_mesh(group) -> Mesh:
     colors = np.asarray(group["vertex_colors"], np.uint8) if "vertex_colors" in group else None
     return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors)
@@ -198,7 +207,6 @@ def _file_items(path: str | Path) -> dict[str, Any]:
                     raise DataFileError(f"{path}: {name}: attribute 'meta' is a JSON {type(meta).__name__}, "
                                         "expected an object; the file is damaged")
                 for k, v in meta.items():
-
                     if k not in RECORDING_ONLY:
                         out[f"{name}@meta.{k}"] = v
             else:
@@ -274,6 +282,11 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
             if n_act:
                 truncated[-1] = True
             g["truncated"] = truncated
+            if demo.env_states is not None:  # ManiSkill's layout: its replay's --use-env-states reads it
+                from .privileged import unguarded
+
+                for key, states in unguarded(demo.env_states).items():
+                    g[f"env_states/{key}"] = np.asarray(states, np.float32)
             fg = g.create_group("foci")
             fg.attrs["task"] = demo.task
             fg.attrs["seed"] = int(demo.seed)
@@ -411,7 +424,6 @@ class DemoFile:
     def _load(self, k: int) -> Demo:
         g = self._group(k)
         try:
-
             fg = g["foci"]
             refs = json.loads(fg.attrs["mesh_refs"])
             meshes = {n: _read_mesh(self._file["meshes"][key]) for n, key in refs.items()}
@@ -426,6 +438,7 @@ class DemoFile:
                 observations=observations, success=bool(fg.attrs["success"]),
                 meta=json.loads(fg.attrs["meta"]), meshes=meshes,
                 actions=np.asarray(g["actions"]),
+                env_states=_read_env_states(g),
             )
         except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError) as exc:
             raise self._corrupt(k, exc) from None

@@ -246,9 +246,11 @@ def guard_demo(demo: Any) -> Any:
     """The demo with its recorded object tracks and its observations' true poses guarded."""
     if isinstance(demo.object_poses, GuardedPoses):
         return demo
+    states = getattr(demo, "env_states", None)
     return dataclasses.replace(
         demo, object_poses=GuardedPoses(demo.object_poses, "demo.object_poses (recorded tracks)"),
-        observations={k: guard_observation(o) for k, o in demo.observations.items()})
+        observations={k: guard_observation(o) for k, o in demo.observations.items()},
+        **({"env_states": GuardedPoses(states, "demo.env_states (the simulator's state)")} if states else {}))
 
 
 def unguarded(poses: Mapping[str, Any]) -> dict[str, Any]:

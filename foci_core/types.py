@@ -10,7 +10,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -216,6 +216,10 @@ class Demo:
     meta: dict[str, Any] = field(default_factory=dict)
     meshes: dict[str, Mesh] = field(default_factory=dict)  # task objects, in their own frames
     actions: np.ndarray | None = None  # (T-1, A) controller actions that produced the steps
+    # The simulator's whole state at every step, as ManiSkill's trajectory files keep it (e.g.
+    # "actors/cube" -> (T, 13), "articulations/panda" -> (T, D)): what its replay tool sets with
+    # --use-env-states. True state, so privileged (behind the guard in a policy's demos).
+    env_states: Mapping[str, np.ndarray] | None = None
 
     @property
     def length(self) -> int:

@@ -1,11 +1,13 @@
 """A real `foci demos collect` interrupted with Ctrl-C keeps the demos it finished and resumes
-with the next seed; the final file holds every demo once, the kept one unchanged."""
+with the next seed; the final file holds every demo once, the kept one unchanged, and ManiSkill's
+own replay tool replays it, by its states and by its actions, as docs/simulation.md says."""
 
 from __future__ import annotations
 
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -13,6 +15,7 @@ import pytest
 
 from foci_core.collect import partial_folder
 from foci_core.demofile import read_demos
+from foci_core.vulkan import gpu_icd_files, swiftshader_icd
 from tests.test_cli import FOCI
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
@@ -45,3 +48,16 @@ def test_interrupted_collect_resumes_from_the_next_seed(tmp_path):
     assert [d.seed for d in demos] == [0, 1]
     assert np.array_equal(demos[0].tcp_poses.matrix, kept.tcp_poses.matrix)
     assert not partial_folder(out).exists()
+
+    # ManiSkill's replay tool, run as docs/simulation.md says (the SwiftShader driver named where
+    # the machine has no GPU driver): every demo succeeds again, set by its states or re-run
+    env = dict(os.environ)
+    if not gpu_icd_files() and swiftshader_icd() is not None:
+        env["VK_ICD_FILENAMES"] = str(swiftshader_icd())
+    for how in (["--use-env-states"], []):
+        replay = subprocess.run([sys.executable, "-m", "mani_skill.trajectory.replay_trajectory",
+                                 "--traj-path", str(out), *how], capture_output=True, text=True, env=env,
+                                timeout=600)
+        said = replay.stdout + replay.stderr
+        assert replay.returncode == 0, said[-2000:]
+        assert "Replayed 2 episodes, 2/2=100.00% demos saved" in said, said[-2000:]

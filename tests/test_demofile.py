@@ -176,3 +176,23 @@ def test_compare_tells_the_same_demos_recorded_again_from_other_ones(tmp_path):
     assert said.exit_code == 0 and "hold the same demonstrations" in said.output
     missing = CliRunner().invoke(app, ["demos", "compare", str(first), str(tmp_path / "none.h5")])
     assert missing.exit_code != 0 and "no such demo file" in missing.output and "Traceback" not in missing.output
+
+
+def test_env_states_are_kept_in_maniskills_layout(tmp_path):
+    """The simulator's state at every step goes where ManiSkill's replay tool reads it
+    (`traj_N/env_states/<kind>/<name>`, one row per step) and comes back with the demo."""
+    demo = _demo(0)
+    rng = np.random.default_rng(1)
+    states = {"actors/cube_a": rng.normal(size=(demo.length, 13)).astype(np.float32),
+              "articulations/panda": rng.normal(size=(demo.length, 31)).astype(np.float32)}
+    demo.env_states = states
+    path = tmp_path / "d.h5"
+    write_demos(path, [demo, _demo(2)], env_info=ENV, versions={})
+    with h5py.File(path, "r") as f:
+        assert f["traj_0/env_states/actors/cube_a"].shape == (demo.length, 13)
+        assert f["traj_0/env_states/articulations/panda"].shape[0] == len(f["traj_0/actions"]) + 1
+        assert "env_states" not in f["traj_1"]  # a demo recorded without them
+    back = read_demos(path)
+    assert set(back[0].env_states) == set(states)
+    assert all(np.array_equal(back[0].env_states[k], v) for k, v in states.items())
+    assert back[1].env_states is None

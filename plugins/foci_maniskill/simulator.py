@@ -264,7 +264,16 @@ class ManiSkillSimulator(Simulator):
 
     def _record(self) -> dict[str, Any]:
         return {"tcp": self.tcp_pose().matrix, "qpos": self.qpos(), "gripper": self._closed,
-                "objects": {n: p.matrix for n, p in self.object_poses().items()}}
+                "objects": {n: p.matrix for n, p in self.object_poses().items()},
+                "state": self._env_state()}
+
+    def _env_state(self) -> dict[str, np.ndarray]:
+        """The env's whole state now, keyed as ManiSkill's trajectory files nest it ("actors/cube"),
+        so that its replay tool can set it again (`--use-env-states`); well under a millisecond."""
+        state = self.env.get_state_dict()
+        return {f"{kind}/{name}": np.asarray(value[0].cpu().numpy() if hasattr(value, "cpu") else value[0],
+                                             np.float32)
+                for kind, group in state.items() for name, value in group.items()}
 
     def observe(self, with_rgb: bool = False) -> Observation:
         camera = self._ensure_camera()
@@ -536,12 +545,15 @@ class ManiSkillSimulator(Simulator):
                     observations=dict(self._observations), success=self.success(),
                     meshes={n: self.object_mesh(n) for n in self._bodies()},
                     actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
+                    env_states={k: np.stack([r["state"][k] for r in self._log]) for k in self._log[0]["state"]},
                     meta={"env_id": self._env_id(task), "robot_uid": self._uid,
                           "robot_base_pose": self.robot_base_pose().matrix.tolist(),
                           # the robot's model, for a grounding's self-filter on the recorded frames
                           "robot_description": description_record(self.robot_description()),
                           # what a replay of the file needs besides each episode's env_kwargs
-                          "make_kwargs": {**backend.MAKE_KWARGS, "robot_uids": self._uid},
+                          # (rendering none: ManiSkill cannot name a software Vulkan device, and a
+                          # replay by actions or states renders nothing; docs/simulation.md)
+                          "make_kwargs": {**backend.MAKE_KWARGS, "robot_uids": self._uid, "render_backend": "none"},
                           "max_episode_steps": MAX_EPISODE_STEPS,
                           **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
                           "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
