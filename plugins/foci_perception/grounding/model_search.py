@@ -25,6 +25,7 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from foci_core.errors import PluginError
 from foci_core.interfaces import Grounding
+from foci_core.se3 import Pose
 from foci_core.types import (
     CameraFrame,
     Grounded,
@@ -50,6 +51,8 @@ from .table import split_table
 
 _SURFACES: dict[tuple[str, float], RobotSurface] = {}  # one per robot model and sampling, per process
 _TCP_REACH = 0.03  # clusters this close to a closed gripper's TCP are one held object
+_SHAPE_SPLIT_CANDIDATES = 3  # models tried on a cluster too large for any one
+_SHAPE_SPLIT_COVER = 0.4  # a model covering less of what it would show does not cut a cluster
 
 
 def robot_surface(urdf, spacing: float) -> RobotSurface:
@@ -159,39 +162,51 @@ class ModelSearchGrounding(Grounding):
 
     def _split_by_shape(self, clusters, bodies, cues, points, heights, chroma, bright, frame, models,
                         on_robot) -> list[np.ndarray]:
-        """A cluster too large for any one object but of the colour of several (two cubes of one
-        colour stacked) is cut by their models: each registered in turn on what is left, the one
-        its fit covers best takes the points on its posed surface."""
+        """A cluster too large for any one object, in which several objects of its colour would fit
+        (two cubes of one colour stacked), is cut by their models: each registered in turn on what
+        is left, the one its fit covers best taking the points on its posed surface; then every
+        point goes to the posed model nearest it."""
         cfg = self.config
         out = []
         for c in clusters:
             extents = cluster_extents(points[c], heights[c])
             fits = [size_score(extents, cues[n].extents, cfg.size_tolerance) for n in bodies]
-            alike = [n for n in bodies
-                     if colour_score(chroma[c], bright[c], cues[n], cfg.color_sigma, 0.0) > 0.5]
-            if len(alike) < 2 or max(fits, default=1.0) > 0.3 or len(c) < 2 * cfg.min_cluster_points:
+            # models that would fit inside it, of its colour: one colour does not tell them apart, and
+            # where the colours differ from every model (a repainted object) a fit alone chooses
+            # badly (a drawer's box fits its cabinet's outside)
+            alike = {n: colour_score(chroma[c], bright[c], cues[n], cfg.color_sigma, 0.0) for n in bodies}
+            inside = [n for n in bodies if np.all(cues[n].extents <= extents + cfg.size_tolerance) and alike[n] > 0.5]
+            if len(inside) < 2 or max(fits, default=1.0) > 0.3 or len(c) < 2 * cfg.min_cluster_points:
                 out.append(c)
                 continue
-            remaining, parts = c, []
-            for _ in range(len(alike)):
+            candidates = sorted(inside, key=lambda n: -alike[n])[:_SHAPE_SPLIT_CANDIDATES]
+            remaining, fitted = c, []
+            while candidates and len(remaining) >= cfg.min_cluster_points:
                 best = None
-                for name in alike:
-                    estimate, inliers = self._fit_points(points[remaining], models[name], frame, points[on_robot])
+                for name in candidates:
+                    estimate, on_model = self._fit_points(points[remaining], models[name], frame, points[on_robot])
                     if estimate is None:
                         continue
                     cover = estimate.info["coverage"] * (1.0 - estimate.info["violation"])
                     if best is None or cover > best[0]:
-                        best = (cover, name, inliers)
-                if best is None or not best[2].any():
+                        best = (cover, name, estimate, on_model)
+                if best is None or best[0] < _SHAPE_SPLIT_COVER or not best[3].any():
                     break
-                parts.append(remaining[best[2]])
-                alike = [n for n in alike if n != best[1]]
-                remaining = remaining[~best[2]]
-                if len(remaining) < cfg.min_cluster_points or not alike:
-                    break
-            if len(remaining):
-                parts.append(remaining)
-            out.extend(parts)
+                fitted.append((best[1], best[2]))
+                candidates = [n for n in candidates if n != best[1]]
+                remaining = remaining[~best[3]]
+            if not fitted:
+                out.append(c)
+                continue
+            # Each point to the posed model nearest it, all fits at once: a drawer's front lies
+            # on the drawer, a few millimetres from its cabinet's rim, which took it while alone.
+            distance = np.stack([self._model_distance(points[c], models[name], estimate.pose)
+                                 for name, estimate in fitted])
+            nearest = np.argmin(distance, axis=0)
+            near = distance[nearest, np.arange(len(c))] < np.array(
+                [1.5 * self._registration_estimator().model(models[name]).voxel for name, _ in fitted])[nearest]
+            parts = [c[near & (nearest == k)] for k in range(len(fitted))] + [c[~near]]
+            out.extend(part for part in parts if len(part))
         return out
 
     def _fit_points(self, cloud: np.ndarray, mesh: Mesh, frame: CameraFrame, robot_points: np.ndarray):
@@ -200,12 +215,15 @@ class ModelSearchGrounding(Grounding):
         estimate = registration.register(cloud, mesh, frame.info, None, None, robot_points)
         if "failure" in estimate.info:
             return None, None
-        model = registration.model(mesh)
-        local = estimate.pose.inv().apply(cloud)
+        return estimate, self._model_distance(cloud, mesh, estimate.pose) < 1.5 * registration.model(mesh).voxel
+
+    def _model_distance(self, cloud: np.ndarray, mesh: Mesh, pose: Pose) -> np.ndarray:
+        """(N,) distance of world points to the surface of `mesh` posed at `pose`."""
         import open3d as o3d
 
-        distance = model.raycaster.compute_distance(o3d.core.Tensor(local.astype(np.float32))).numpy()
-        return estimate, distance < 1.5 * model.voxel
+        model = self._registration_estimator().model(mesh)
+        local = pose.inv().apply(cloud).astype(np.float32)
+        return model.raycaster.compute_distance(o3d.core.Tensor(local)).numpy().astype(np.float64)
 
     def _registration_estimator(self):
         if self._registration is None:
