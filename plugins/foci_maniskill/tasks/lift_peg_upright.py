@@ -91,4 +91,4 @@ TASK = maniskill_task(
      SubtaskSpec(OOI, "peg", "peg", "stand the peg upright on the table", "open")],
     objects={"peg": "peg"}, expert=lift_peg_upright,
     # a two-colour square prism: turning it a quarter about its length changes nothing seen
-    symmetries={"peg": "square-x"})
+    symmetries={"peg": "quarter-turns-x"})
