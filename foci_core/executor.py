@@ -21,9 +21,10 @@ from .errors import EnvironmentProblem, FociError
 EXECUTORS = ("auto", "serial", "local", "ray")
 # `auto`: a local pool where each worker gets at least this many episodes, else serial. Every
 # worker pays its own simulator warm-up (20-35 s with SwiftShader, two at once on two cores), which
-# a second worker wins back only over a few dozen episodes (docs/results/executors.md: slower on 12,
-# faster on 48).
-AUTO_EPISODES_PER_WORKER = 24
+# a second worker wins back only over dozens of episodes (docs/results/executors.md: slower on 12,
+# faster on 48 in a fresh `foci eval`); in `foci run` the serial evaluation keeps the demo stage's
+# warm simulator, and the quickstart's 75 episodes on two fresh workers took longer than serially.
+AUTO_EPISODES_PER_WORKER = 48
 
 
 def auto_executor(episodes: int, workers: int = 0, cores: int | None = None) -> tuple[str, int]:

@@ -85,7 +85,7 @@ class ExecutorSection(_Section):
     """Where evaluation episodes run; results are the same on each (docs/scaling.md)."""
 
     type: Literal["auto", "serial", "local", "ray"] = Field(
-        "auto", description="auto: local where each of two or more workers gets 24 episodes or more, "
+        "auto", description="auto: local where each of two or more workers gets 48 episodes or more, "
                             "else serial; serial: one after another here; local: a process pool over "
                             "this machine's cores; ray: Ray actors on a cluster (pip install 'foci[ray]')")
     workers: int = Field(0, ge=0, le=100_000, description="parallel workers; 0: one per core (local) or per "
