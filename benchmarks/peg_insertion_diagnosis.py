@@ -26,24 +26,16 @@ def main() -> None:
     parser.add_argument("--seeds", default="10000,10001,10002,10003")
     args = parser.parse_args()
 
-    from rich.console import Console
+    from foci_core.replay_runs import open_run
 
-    from foci_core.pipeline import Pipeline
-    from foci_core.recipe import load_recipe
-
-    recipe = load_recipe(args.run / "recipe.yaml", replace_parts={"pose_estimator": "gt"} if args.gt else None)
-    pipeline = Pipeline(recipe, args.run / ".diagnosis", console=Console(quiet=True))
-    policy = pipeline.parts.policy
-    policy.load(args.run / "checkpoints" / "peg-insertion")
-    task = pipeline.registry.task("peg-insertion").spec
-    sim = pipeline.parts.true_simulator()
+    run = open_run(args.run, replace_parts={"pose_estimator": "gt"} if args.gt else None)
     print("| seed | success | failure | peg half length (m) | head in hole frame (m) | hole radius (m) "
           "| peg axis vs hole axis (deg) | TCP to last predicted (mm) | head to TCP (m) |")
     print("|---|---|---|---|---|---|---|---|---|")
     try:
         for seed in (int(s) for s in args.seeds.split(",")):
-            pipeline.parts.begin_episode(seed)  # the parts' per-episode state, as `foci eval` sets it
-            result = policy.run_episode(pipeline.parts.simulator, task, seed)
+            result = run.play("peg-insertion", seed)
+            sim = run.truth()  # how the episode ended, read after it
             env = sim.env
             _, head = env.has_peg_inserted()
             poses = sim.object_poses()  # functional frames: the box's hole, the peg's head
@@ -56,7 +48,7 @@ def main() -> None:
                   f"| {', '.join(f'{v:+.4f}' for v in head[0].numpy())} | {float(env.box_hole_radii[0]):.4f} "
                   f"| {np.degrees(np.arccos(np.clip(axis, -1, 1))):.2f} | {gap} | {in_hand:.4f} |")
     finally:
-        pipeline.parts.close()
+        run.close()
 
 
 if __name__ == "__main__":

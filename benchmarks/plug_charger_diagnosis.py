@@ -33,25 +33,16 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
 
-    from rich.console import Console
+    from foci_core.replay_runs import open_run
 
-    from foci_core.pipeline import Pipeline
-    from foci_core.recipe import load_recipe
-
-    recipe = load_recipe(args.run / "recipe.yaml", args.overrides)
-    pipeline = Pipeline(recipe, args.run / ".diagnosis", console=Console(quiet=True))
-    policy = pipeline.parts.policy
-    policy.load(args.run / "checkpoints" / "plug-charger")
-    task = pipeline.registry.task("plug-charger").spec
-    sim = pipeline.parts.true_simulator()
+    run = open_run(args.run, args.overrides)
     print("| seed | success | failure | charger in goal frame x, y, z (mm) | rotation off goal (deg) "
           "| searches | stopped short (mm) | peak force (N) |")
     print("|---|---|---|---|---|---|---|---|")
     try:
         for seed in (int(s) for s in args.seeds.split(",")):
-            pipeline.parts.begin_episode(seed)  # the parts' per-episode state, as `foci eval` sets it
-            result = policy.run_episode(pipeline.parts.simulator, task, seed)
-            env = sim.env.unwrapped
+            result = run.play("plug-charger", seed)
+            env = run.truth().env.unwrapped  # how the episode ended, read after it
             rel = np.linalg.inv(_matrix(env.goal_pose)) @ _matrix(env.charger.pose)
             angle = np.degrees(np.arccos(np.clip((np.trace(rel[:3, :3]) - 1) / 2, -1, 1)))
             stretch = next(iter(result.info.get("compliance", {}).values()), {})
@@ -61,7 +52,7 @@ def main() -> None:
                   f"| {angle:.2f} | {stretch.get('searches', '-')} | {'-' if left is None else f'{left * 1000:.1f}'} "
                   f"| {stretch.get('peak_force', '-')} |", flush=True)
     finally:
-        pipeline.parts.close()
+        run.close()
 
 
 if __name__ == "__main__":

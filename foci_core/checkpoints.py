@@ -22,6 +22,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from pydantic import ValidationError
+
 from .errors import DataFileError, FociError
 from .files import write_json_atomic, write_text_atomic
 from .recipe import Recipe
@@ -263,14 +265,33 @@ def read_record(checkpoint_dir: Path) -> dict[str, Any] | None:
     return record
 
 
-def _first_difference(old: Any, new: Any, prefix: str = "") -> str | None:
+def _first_difference(old: Any, new: Any, prefix: str = "", default: Any = None) -> str | None:
+    """The first dotted key whose value differs between the recorded settings `old` and the
+    recipe's `new`. A key the record does not have (a setting added since the checkpoint was
+    trained) differs only where the recipe sets it to other than its `default`: at its default
+    it does what the code did before the setting existed."""
     if isinstance(old, dict) and isinstance(new, dict):
         for key in sorted(set(old) | set(new), key=str):
-            found = _first_difference(old.get(key), new.get(key), f"{prefix}{key}.")
+            below = default.get(key) if isinstance(default, dict) else None
+            if key not in old and isinstance(default, dict) and key in default and new.get(key) == below:
+                continue
+            found = _first_difference(old.get(key), new.get(key), f"{prefix}{key}.", below)
             if found:
                 return found
         return None
     return None if old == new else prefix.rstrip(".")
+
+
+def _default_settings(recipe: Recipe) -> dict[str, Any]:
+    """`model_settings` with every part at its config's defaults (same plugins)."""
+    out: dict[str, Any] = {}
+    for kind in ("policy", *MODEL_PARTS):
+        part = recipe.parts[kind]
+        try:
+            out[kind] = {"type": part.canonical, **type(part.config)().model_dump(mode="json")}
+        except ValidationError:  # a config with required keys has no defaults to fall back on
+            out[kind] = {}
+    return out
 
 
 def _value_at(data: Any, dotted: str) -> Any:
@@ -295,7 +316,7 @@ def check_checkpoint(checkpoint_dir: Path, recipe: Recipe, task: str) -> None:
         learnt = ", ".join(f"'{t}'" for t in trained_on) or "no task"
         raise FociError(f"checkpoint {checkpoint_dir} was trained on task {learnt}; the recipe "
                         f"evaluates it on '{task}': give the checkpoint of '{task}'")
-    differing = _first_difference(record.get("model", {}), model_settings(recipe))
+    differing = _first_difference(record.get("model", {}), model_settings(recipe), default=_default_settings(recipe))
     if differing:
         ours = _value_at(model_settings(recipe), differing)
         theirs = _value_at(record.get("model", {}), differing)

@@ -25,7 +25,7 @@ from foci_core.interfaces import Policy
 from foci_core.pipeline import Pipeline
 from foci_core.recipe import build_recipe
 from foci_core.registry import load_registry
-from foci_core.types import EpisodeFailure, EpisodeResult
+from foci_core.types import CameraFrame, EpisodeFailure, EpisodeResult
 from tests import toy_plugins
 from tests.test_demofile import ENV, _demo
 from tests.toy_plugins import TOY_RECIPE, TOY_TASK
@@ -80,10 +80,20 @@ def registry(monkeypatch):
     return reg
 
 
+def _framed(demo):
+    """The demo with a camera frame at each observation (what the recipe's grounding reads)."""
+    def framed(obs):
+        points = np.vstack([c for c in obs.clouds.values()])
+        frame = CameraFrame(points, None, np.zeros((len(points), 2), np.int32), obs.camera)
+        return dataclasses.replace(obs, frame=frame)
+
+    return dataclasses.replace(demo, task="toy-stack", observations={t: framed(o) for t, o in demo.observations.items()})
+
+
 def trained_run(tmp_path, registry, name="run"):
     recipe = build_recipe(RECIPE, "<test>", registry=registry)
     run = tmp_path / name
-    demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)]
+    demos = [_framed(_demo(s)) for s in (0, 1)]
     write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})
     Pipeline(recipe, run, console=Console(quiet=True), registry=registry).run(["train"])
     return recipe, run
@@ -107,14 +117,14 @@ def test_a_checkpoint_made_from_other_demos_is_trained_again(tmp_path, registry)
     Pipeline(recipe, run, console=Console(quiet=True), registry=registry).run(["train"])  # the same demos: kept
     assert json.loads((run / "checkpoints" / "toy-stack" / "mean.json").read_text())["mean"] == mean
     # the same demos recorded again, in another wall time: the file's bytes differ, its content does not
-    again = [dataclasses.replace(_demo(s), task="toy-stack", meta={**_demo(s).meta, "seconds": 99.0}) for s in (0, 1)]
+    again = [dataclasses.replace(_framed(_demo(s)), meta={**_demo(s).meta, "seconds": 99.0}) for s in (0, 1)]
     (run / "demos" / "toy-stack.h5").unlink()
     write_demos(run / "demos" / "toy-stack.h5", again, env_info=ENV, versions={})
     said = Console(record=True, width=300)
     Pipeline(recipe, run, console=said, registry=registry).run(["train"])
     assert "made from other demos" not in said.export_text()
     # the demos recorded again (other seeds): the checkpoint is not theirs, and is made again
-    demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (2, 3)]
+    demos = [_framed(_demo(s)) for s in (2, 3)]
     (run / "demos" / "toy-stack.h5").unlink()
     write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})
     said = Console(record=True, width=300)
@@ -174,6 +184,20 @@ def test_another_task_or_other_model_settings_are_refused(tmp_path, registry):
         check_checkpoint(folder, other_encoder, "toy-stack")
 
 
+def test_a_setting_added_since_training_is_refused_only_off_its_default(tmp_path, registry):
+    """A checkpoint whose record predates a setting (here `width`, whose default is 4) loads with
+    the setting at its default, which does what the code did before it existed; set otherwise,
+    it is refused."""
+    recipe, run = trained_run(tmp_path, registry)
+    folder = run / "checkpoints" / "toy-stack"
+    record = json.loads((folder / RECORD).read_text())
+    del record["model"]["policy"]["width"]
+    (folder / RECORD).write_text(json.dumps(record))
+    check_checkpoint(folder, recipe, "toy-stack")
+    with pytest.raises(FociError, match=r"trained with policy\.width=None, the recipe says 8"):
+        check_checkpoint(folder, build_recipe(RECIPE, "<t>", ["policy.width=8"], registry=registry), "toy-stack")
+
+
 @pytest.mark.parametrize("change, expected", [
     ({"tasks": ["toy-other"]}, "trained on task 'toy-stack'; the recipe evaluates it on 'toy-other'"),
     ({"policy": {"type": "toy-mean", "width": 16}}, "trained with policy.width=4, the recipe says 16"),
@@ -198,7 +222,7 @@ def test_one_task_failing_does_not_stop_the_others(tmp_path, registry):
 
     recipe = build_recipe(dict(RECIPE, tasks=["toy-stack", "toy-other"]), "<test>", registry=registry)
     run = tmp_path / "run"
-    demos = [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)]
+    demos = [_framed(_demo(s)) for s in (0, 1)]
     write_demos(run / "demos" / "toy-stack.h5", demos, env_info=ENV, versions={})
     (run / "demos" / "toy-other.h5").write_bytes(b"not an HDF5 file")  # a broken demo file fails one task
     pipeline = Pipeline(recipe, run, console=Console(quiet=True), registry=registry)

@@ -76,3 +76,20 @@ def test_a_grasp_that_closed_on_nothing_is_tried_once_more(panda_stack_cube_run)
         assert result.success, result.to_dict()
     finally:
         parts.close()
+
+
+def test_a_run_folder_opened_again_plays_an_episode_as_eval_does(panda_stack_cube_run):
+    """`foci_core.replay_runs`, what the diagnosis scripts open a run with: the run's own recipe
+    and checkpoint, the same episode as `foci eval` plays it."""
+    from foci_core.replay_runs import open_run
+
+    _, run_dir = panda_stack_cube_run
+    run = open_run(run_dir, ["policy.execution.closed_loop=true"])
+    try:
+        assert run.recipe.parts["policy"].config.execution.closed_loop and set(run.checkpoints) == {"stack-cube"}
+        first = run.play("stack-cube", 10001)
+        again = run.play("stack-cube", 10001)
+        assert first.success and again.success
+        assert first.info["predicted_tcp"] == again.info["predicted_tcp"]  # the seed alone decides
+    finally:
+        run.close()
