@@ -16,6 +16,9 @@ from foci_core.cli import console, print_json, print_table, say, styled
 def attach(app: typer.Typer) -> None:
     demos = FociTyper(help="Record scripted-expert demos and inspect demo files.")
     app.add_typer(demos, name="demos")
+    from .demos_lerobot import attach as attach_lerobot
+
+    attach_lerobot(demos)
 
     @demos.command("collect", interrupted="interrupted; the demos finished so far are kept in "
                                           "<out>.partial/: run the same command to resume")
