@@ -13,7 +13,13 @@ import pytest
 from typer.testing import CliRunner
 
 from foci_core.demofile import compare_files, write_demos
-from foci_core.lerobot_format import DATA_FILE, EPISODES_FILE, VIDEO_FILE, export_lerobot, key_frame_picture
+from foci_core.lerobot_format import (
+    DATA_FILE,
+    EPISODES_FILE,
+    VIDEO_FILE,
+    export_lerobot,
+    key_frame_picture,
+)
 from foci_core.se3 import Pose
 from foci_core.types import CameraFrame, CameraInfo, Demo, Mesh, Observation
 
@@ -73,9 +79,9 @@ def test_key_frame_picture_gives_back_the_colour_and_depth_the_camera_saw():
 
 
 def test_export_writes_lerobots_layout_and_import_gives_the_demos_back(tmp_path):
+    import imageio.v3 as iio
     import pyarrow as pa
     import pyarrow.parquet as pq
-    import imageio.v3 as iio
 
     from foci_cli.app import app
 
@@ -176,7 +182,7 @@ def test_lerobots_own_dataset_class_loads_the_export(tmp_path):
     path, pairs = _file(tmp_path)
     out = tmp_path / "ds"
     export_lerobot(path, out, instruction="stack the cube")
-    run = subprocess.run([LEROBOT_PYTHON, "-c", LOAD, str(out)], capture_output=True, text=True, timeout=300,
+    run = subprocess.run([LEROBOT_PYTHON, "-c", LOAD, str(out)], capture_output=True, text=True, timeout=300, check=False,
                          env={**os.environ, "HF_HUB_OFFLINE": "1"})
     assert run.returncode == 0, run.stderr[-3000:]
     total = sum(d.length for d, _ in pairs)
