@@ -136,6 +136,7 @@ def file_digests(folder: Path) -> dict[str, str]:
 def _first_non_finite(data: Any, at: str = "") -> str | None:
     if isinstance(data, float) and not math.isfinite(data):
         return f"{at or 'the value'} = {data}"
+    items: Any
     if isinstance(data, dict):
         items = data.items()
     elif isinstance(data, list):

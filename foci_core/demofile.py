@@ -111,9 +111,9 @@ def _write_frame(group, frame: CameraFrame) -> None:
         og = seg.create_group("objects")
         for name, idx in objects.items():
             og.create_dataset(name, data=np.asarray(idx, np.int32), compression="gzip", shuffle=True)
-        for name, idx in (("robot", robot), ("scene", scene)):
-            if idx is not None:
-                seg.create_dataset(name, data=np.asarray(idx, np.int32), compression="gzip", shuffle=True)
+        for name, part in (("robot", robot), ("scene", scene)):
+            if part is not None:
+                seg.create_dataset(name, data=np.asarray(part, np.int32), compression="gzip", shuffle=True)
 
 
 def _read_frame(group, camera: CameraInfo | None) -> CameraFrame:

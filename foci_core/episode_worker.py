@@ -227,6 +227,7 @@ def _episode_video(sim: Any) -> dict[str, bytes]:
 
 
 def raise_outcome_error(outcome: EpisodeOutcome) -> None:
+    assert outcome.error is not None, "raise_outcome_error needs an outcome that failed"
     kind, message = outcome.error
     cls = getattr(errors, kind, None)
     if isinstance(cls, type) and issubclass(cls, FociError):

@@ -151,7 +151,7 @@ class ResultsSink:
 
     def __init__(self, path: Path):
         self.path = path
-        self._file = None
+        self._file: int | None = None
 
     def write(self, row: dict[str, Any]) -> None:
         from .files import json_text
@@ -161,10 +161,11 @@ class ResultsSink:
         # one write of the whole line, appended: a kill leaves the line whole or cut short (which
         # `drop_partial_line` cuts off), never interleaved with another
         data = (json_text(row, indent=None) + "\n").encode()
-        written = os.write(self._file, data)
+        fd = self._file
+        written = os.write(fd, data)
         if written != len(data):  # a short write (a full disk): the rest, or the OSError behind it
-            os.write(self._file, data[written:])
-        os.fsync(self._file)
+            os.write(fd, data[written:])
+        os.fsync(fd)
 
     def close(self) -> None:
         if self._file is not None:

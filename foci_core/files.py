@@ -197,9 +197,10 @@ def note_output(path: str | Path) -> None:
 
 def _chain(exc: BaseException) -> list[BaseException]:
     out: list[BaseException] = []
-    while exc is not None and exc not in out and len(out) < 20:
-        out.append(exc)
-        exc = exc.__cause__ or exc.__context__
+    link: BaseException | None = exc
+    while link is not None and link not in out and len(out) < 20:
+        out.append(link)
+        link = link.__cause__ or link.__context__
     return out
 
 

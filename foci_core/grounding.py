@@ -104,7 +104,7 @@ class Grounder:
     def observation(self, observation: Observation) -> Observation:
         """The observation with its clouds, colours, robot and scene points as the grounding
         finds them in its frame."""
-        if self._task is None:
+        if self._task is None or self._base is None:
             raise PluginError("grounding: an observation before the episode started (reset first)")
         return self._grounded(observation, self._task, self._models, self._description, self._base)
 

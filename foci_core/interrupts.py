@@ -20,7 +20,7 @@ import sys
 import threading
 from typing import Any
 
-EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+EXIT_CODES: dict[int, int] = {int(signal.SIGINT): 130, int(signal.SIGTERM): 143}
 
 
 class Terminated(KeyboardInterrupt):
@@ -58,7 +58,9 @@ def register_child(process: Any) -> None:
 
 
 def forget_child(process: Any) -> None:
-    _children.pop(getattr(process, "pid", None), None)
+    pid = getattr(process, "pid", None)
+    if pid is not None:
+        _children.pop(pid, None)
 
 
 def _terminate_children() -> None:

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +37,7 @@ from .registry import PART_KINDS, Registry, get_registry
 from .episodes import read_rows
 from .files import write_text_atomic
 from .runfolder import prepare_run_dir, released_after, write_json
+from .success import mean_and_spread, per_run_rates
 from .types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
@@ -178,9 +178,6 @@ class Pipeline:
     def _task_stage(self, task: TaskSpec, stage: str) -> Iterator[None]:
         """One task's part of a stage: a FociError fails that task alone (recorded, reported in
         the table with its reason) and the other tasks go on."""
-        from . import interrupts
-
-        interrupts.raise_if_interrupted()  # a Ctrl-C a destructor swallowed stops before the next task
         from . import interrupts
 
         interrupts.raise_if_interrupted()  # a Ctrl-C a destructor swallowed stops before the next task
@@ -455,13 +452,8 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe, warmups: list[dict[str
     tasks: dict[str, Any] = {}
     for name in recipe.model.tasks:
         mine = [r for r in rows if r["task"] == name]
-        per_run = []
-        for run in sorted({r["run"] for r in mine}):
-            episodes = [r for r in mine if r["run"] == run]
-            per_run.append(sum(r["success"] for r in episodes) / len(episodes))
-        # None, not NaN, where there are no episodes: results.json and --json stay JSON
-        mean = sum(per_run) / len(per_run) if per_run else None
-        std = math.sqrt(sum((x - mean) ** 2 for x in per_run) / len(per_run)) if per_run else None
+        per_run = per_run_rates(mine)
+        mean, std = mean_and_spread(per_run)
         failures: dict[str, int] = {}
         for r in mine:
             if not r["success"]:

@@ -69,7 +69,7 @@ def _plugin_packages() -> frozenset[str]:
 
 def _caller(depth: int) -> Any:
     """The frame `depth` calls up, past contextlib's frames."""
-    frame = sys._getframe(depth + 1)
+    frame: Any = sys._getframe(depth + 1)
     while frame is not None and frame.f_globals.get("__name__", "").startswith("contextlib"):
         frame = frame.f_back
     return frame

@@ -327,4 +327,4 @@ def compose_recipe(path: str | Path, part_kinds: Iterable[str], _chain: tuple[Pa
         layer.data.pop("name", None)  # a base's name names the base, not this recipe
         layer.origins = {k: o for k, o in layer.origins.items() if not (k and k[0] == "name")}
         combined = layer if combined is None else merged(combined, layer, part_kinds)
-    return merged(combined, raw, part_kinds)
+    return raw if combined is None else merged(combined, raw, part_kinds)

@@ -178,7 +178,7 @@ class _PluginManager(pluggy.PluginManager):
     def parse_hookimpl_opts(self, plugin: Any, name: str):
         opts = super().parse_hookimpl_opts(plugin, name)
         if opts is None and name.startswith("foci_") and inspect.isroutine(getattr(plugin, name, None)):
-            opts = {}
+            opts = {}  # type: ignore[assignment]  # pluggy fills in the defaults of an empty set
         return opts
 
 
@@ -453,7 +453,8 @@ class Registry:
 
     def _remember(self, part: Any, spec: PluginSpec) -> None:
         try:
-            ref = weakref.ref(part, lambda _, key=id(part): self._built.pop(key, None))
+            key = id(part)
+            ref = weakref.ref(part, lambda _: self._built.pop(key, None))
         except TypeError:  # an object without weak references (__slots__): not traceable
             return
         self._built[id(part)] = (ref, spec)

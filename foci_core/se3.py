@@ -69,8 +69,8 @@ def matrix_to_quat(m: np.ndarray, order: QuatOrder) -> np.ndarray:
         q = np.array([w, x, y, z])
         q /= np.linalg.norm(q)
         out[i] = q if q[0] >= 0 else -q
-    out = out.reshape(m.shape[:-2] + (4,))
-    return out if order == "wxyz" else out[..., [1, 2, 3, 0]]
+    quats = out.reshape(m.shape[:-2] + (4,))
+    return quats if order == "wxyz" else quats[..., [1, 2, 3, 0]]
 
 
 def matrix_to_rot6d(m: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import functools
 import os
 import signal
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import typer
 from typer.core import TyperGroup
@@ -17,7 +17,7 @@ from typer.core import TyperGroup
 try:  # typer vendors click (typer._click) since 0.24; before, it raised click's own exceptions
     from typer._click import exceptions as click_errors
 except ImportError:  # pragma: no cover
-    from click import exceptions as click_errors
+    from click import exceptions as click_errors  # type: ignore[no-redef]
 
 from foci_core.errors import FociError, PluginFault
 
@@ -132,11 +132,12 @@ class FociGroup(TyperGroup):
     """The root command group: click's usage errors (a missing option, a value out of range)
     become one line like every other mistake, instead of a usage box."""
 
-    def main(self, args: Any = None, prog_name: Any = None, complete_var: Any = None,
-             standalone_mode: bool = True, **extra: Any) -> Any:
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None,
+             complete_var: str | None = None, standalone_mode: bool = True, windows_expand_args: bool = True,
+             **extra: Any) -> Any:
         try:
             code = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
-                                standalone_mode=False, **extra)
+                                standalone_mode=False, windows_expand_args=windows_expand_args, **extra)
         except click_errors.NoArgsIsHelpError as exc:  # `foci recipe` alone: its help
             exc.show()
             code = exc.exit_code

@@ -45,6 +45,8 @@ def maniskill_panda_dir() -> Path:
 def default_panda_paths() -> dict[str, Path]:
     """{"urdf": ..., "srdf": ...} of ManiSkill's panda_v2 description."""
     d = panda_description()
+    if d.srdf is None:
+        raise EnvironmentProblem(f"ManiSkill's panda description has no SRDF beside {d.urdf}")
     return {"urdf": d.urdf, "srdf": d.srdf}
 
 
