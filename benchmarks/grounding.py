@@ -115,8 +115,8 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
                     if "failure" in estimate.info:
                         continue
                     t, r = pose_error(estimate.pose, obs.object_poses[name], task.symmetries.get(name, "none"))
-                    row["trans_mm"].append(1000.0 * t)
-                    row["rot_deg"].append(r)
+                    row["trans_mm"].append(1000.0 * float(np.asarray(t).reshape(-1)[0]))
+                    row["rot_deg"].append(float(np.asarray(r).reshape(-1)[0]))
     finally:
         simulator.close()
     return {"scenes": scenes, "grounding": grounding_name, "params": params, "first_seed": FIRST_SEED,

@@ -51,6 +51,8 @@ from .table import split_table
 
 _SURFACES: dict[tuple[str, float], RobotSurface] = {}  # one per robot model and sampling, per process
 _TCP_REACH = 0.03  # clusters this close to a closed gripper's TCP are one held object
+_TABLE_BIN, _TABLE_SHARE = 0.02, 0.15  # chromaticity bins; a bin this much of the table is its colour
+_MARKER_SPAN = 0.3  # a marker drawn on the table is at most this wide (m)
 _SHAPE_SPLIT_CANDIDATES = 3  # models tried on a cluster too large for any one
 _SHAPE_SPLIT_COVER = 0.4  # a model covering less of what it would show does not cut a cluster
 
@@ -332,13 +334,20 @@ class ModelSearchGrounding(Grounding):
         markers = list(task.markers)
         if not markers or not len(band) or table_chroma is None:
             return {}
-        off = band[bright[band] & (np.linalg.norm(chroma[band] - table_chroma, axis=1) > 2 * cfg.color_sigma)]
+        lit = band[bright[band]]
+        sample = chroma[lit[:: max(1, len(lit) // 5000)]]
+        # the table's colours: its median's and any other taking a large share of it (a check pattern)
+        bins, counts = np.unique(np.round(sample / _TABLE_BIN).astype(np.int64), axis=0, return_counts=True)
+        table_colours = np.vstack([table_chroma[None], bins[counts > _TABLE_SHARE * len(sample)] * _TABLE_BIN])
+        distance = np.min(np.linalg.norm(chroma[lit][:, None] - table_colours[None], axis=2), axis=1)
+        off = lit[distance > 2 * cfg.color_sigma]
         taken = np.concatenate(list(found.values())) if found else np.zeros(0, int)
         off = np.setdiff1d(off, taken)
         if len(off) < cfg.marker_min_points:
             return {}
         blobs = [off[b] for b in voxel_clusters(points[off], cfg.cluster_cell, cfg.marker_min_points)]
         out = {}
+        blobs = [b for b in blobs if np.max(np.ptp(points[b, :2], axis=0)) <= _MARKER_SPAN]
         for marker, blob in zip(markers, blobs):
             xy = points[blob, :2]
             if len(np.unique(np.round(xy, 4), axis=0)) < 4:
