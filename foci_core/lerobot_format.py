@@ -135,7 +135,7 @@ def export_lerobot(demo_path: str | Path, out: str | Path, *, instruction: str, 
         columns["observation.state"] += list(state)
         columns["action"] += list(actions)
         columns[DEPTH_KEY] += [d.reshape(-1) for d in depth]
-        columns["observation.image_step"] += [[int(s)] for s in source]
+        columns["observation.image_step"] += [int(s) for s in source]
         columns["timestamp"] += [np.float32(t / fps) for t in range(n)]
         columns["frame_index"] += list(range(n))
         columns["episode_index"] += [i] * n
@@ -175,7 +175,8 @@ def export_lerobot(demo_path: str | Path, out: str | Path, *, instruction: str, 
         "action": pa.array([list(map(float, r)) for r in columns["action"]], pa.list_(pa.float32(), act)),
         DEPTH_KEY: pa.FixedSizeListArray.from_arrays(pa.array(np.concatenate(columns[DEPTH_KEY]), pa.uint16()),
                                                      height * width),
-        "observation.image_step": pa.array(columns["observation.image_step"], pa.list_(pa.int64(), 1)),
+        # a shape (1,) feature is a plain column to LeRobot, like the index columns
+        "observation.image_step": pa.array(columns["observation.image_step"], pa.int64()),
         "timestamp": pa.array(columns["timestamp"], pa.float32()),
         **{k: pa.array(columns[k], pa.int64()) for k in ("frame_index", "episode_index", "index", "task_index")},
     })
@@ -192,7 +193,7 @@ def export_lerobot(demo_path: str | Path, out: str | Path, *, instruction: str, 
              "action": _stats(np.stack(columns["action"])),
              IMAGE_KEY: _image_stats(images),
              DEPTH_KEY: _stats(np.stack(columns[DEPTH_KEY]).reshape(-1, 1)),
-             "observation.image_step": _stats(np.asarray(columns["observation.image_step"]))}
+             "observation.image_step": _stats(np.asarray(columns["observation.image_step"])[:, None])}
     for key in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
         stats[key] = _stats(np.asarray(columns[key], np.float64)[:, None])
     (out / "meta/stats.json").write_text(json.dumps(stats, indent=1))

@@ -104,7 +104,7 @@ def test_export_writes_lerobots_layout_and_import_gives_the_demos_back(tmp_path)
         column = data[key]
         assert len(column) == sum(lengths)
         width = ft["shape"][0]
-        if key in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
+        if ft["shape"] == [1]:  # LeRobot reads these as plain columns
             assert column.type == pa.from_numpy_dtype(np.dtype(ft["dtype"]))
         else:
             assert column.type.list_size == width
@@ -124,7 +124,7 @@ def test_export_writes_lerobots_layout_and_import_gives_the_demos_back(tmp_path)
     shown = video[lengths[0] + 7].astype(int)
     right, wrong = (np.abs(shown - pairs[1][1][step][0]).mean() for step in (5, 0))
     assert right < 12 and right < wrong / 2, (right, wrong)  # h264 and 4:2:0 colour blur the holes
-    assert np.asarray(data["observation.image_step"].to_pylist())[:, 0].tolist()[:7] == [0] * 5 + [5] * 2
+    assert data["observation.image_step"].to_pylist()[lengths[0]:][:7] == [0] * 5 + [5] * 2
     depth = np.asarray(data["observation.depth"][lengths[0] + 7].as_py(), np.uint16).reshape(H, W)
     assert np.array_equal(depth, key_frame_picture(pairs[1][0].observations[5])[1])
 
@@ -166,14 +166,7 @@ def test_import_names_what_a_foreign_or_edited_dataset_lacks(tmp_path):
 
 
 LEROBOT_PYTHON = os.environ.get("FOCI_LEROBOT_PYTHON", "")
-LOAD = """
-import sys
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
-ds = LeRobotDataset(repo_id="foci/test", root=sys.argv[1])
-item = ds[len(ds) - 1]
-print(len(ds), ds.num_episodes, tuple(item["observation.images.front"].shape), tuple(item["action"].shape),
-      item["task"])
-"""
+CHECK = Path(__file__).resolve().parents[1] / "scripts" / "lerobot_load_check.py"
 
 
 @pytest.mark.skipif(not LEROBOT_PYTHON, reason="FOCI_LEROBOT_PYTHON names no Python with lerobot "
@@ -182,9 +175,11 @@ def test_lerobots_own_dataset_class_loads_the_export(tmp_path):
     path, pairs = _file(tmp_path)
     out = tmp_path / "ds"
     export_lerobot(path, out, instruction="stack the cube")
-    run = subprocess.run([LEROBOT_PYTHON, "-c", LOAD, str(out)], capture_output=True, text=True, timeout=300, check=False,
+    run = subprocess.run([LEROBOT_PYTHON, str(CHECK), str(out), "--png", str(tmp_path / "f.png")],
+                         capture_output=True, text=True, timeout=300, check=False,
                          env={**os.environ, "HF_HUB_OFFLINE": "1"})
     assert run.returncode == 0, run.stderr[-3000:]
     total = sum(d.length for d, _ in pairs)
-    assert run.stdout.split()[:2] == [str(total), "2"]
-    assert "(3, 48, 64) (8,) stack the cube" in run.stdout
+    assert f"ds: {total} frames, 2 episodes, fps {FPS}" in run.stdout, run.stdout
+    assert f"image (3, {H}, {W}), state (15,), action (8,), depth ({H * W},)" in run.stdout, run.stdout
+    assert "task 'stack the cube'" in run.stdout and (tmp_path / "f.png").is_file()
