@@ -69,9 +69,9 @@ def build_variants(recipe_file: Path, overrides: list[str], swaps: Mapping[str, 
         swap, rest = {}, []
         for setting in settings:
             key, _, value = (x.strip() for x in setting.partition("="))
-            kind = key[: -len(".type")] if key.endswith(".type") else None
-            if kind in PART_KINDS:
-                swap[kind] = value
+            swapped = key[: -len(".type")] if key.endswith(".type") else None
+            if swapped in PART_KINDS:
+                swap[swapped] = value
             else:
                 rest.append(setting)
         recipe = load_recipe(recipe_file, overrides, replace_parts=swap, overrides_after=rest)
@@ -133,7 +133,8 @@ def _run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool
     from .pipeline import FAILED_FILE, Pipeline, checkpoints_in
     from .runfolder import prepare_run_dir
 
-    pipelines, folders = [], []
+    pipelines: list[Any] = []
+    folders: list[Any] = []
     for variant in variants:
         console.rule(variant.label)
         pipeline = Pipeline(variant.recipe, root / variant.folder, fresh=fresh, console=console,
@@ -265,9 +266,10 @@ def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str
         mean = suite_mean(row)
         by_group = group_means(row, grounding)
         cells = [_cell(row["results"]["tasks"][t]) for t in tasks] + ["-" if mean is None else f"{100 * mean:.1f}"]
-        cells += ["-" if by_group.get(g) is None else f"{100 * by_group[g]:.1f}" for g in groups]
+        cells += ["-" if (g_mean := by_group.get(g)) is None else f"{100 * g_mean:.1f}" for g in groups]
         if relative:
-            cells.append("-" if mean is None or row["folder"] == BASE else f"{100 * (mean - base) / base:+.1f} %")
+            cells.append("-" if mean is None or base is None or row["folder"] == BASE
+                         else f"{100 * (mean - base) / base:+.1f} %")
         lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
     lines += ["", "Failure categories, % of each variant's episodes:", "",
               "| variant | episodes | success | " + " | ".join(FAILURES) + " |", "|---" * (len(FAILURES) + 3) + "|"]

@@ -19,6 +19,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
+from .errors import PluginError
 from .files import atomic_output
 from .episode_worker import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
 from .executor import auto_executor, make_executor
@@ -202,9 +203,12 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                     (run_dir / "episodes").mkdir(exist_ok=True)
                     with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}{suffix}") as tmp:
                         Path(tmp).write_bytes(data)
-                sinks[job.folder].write(outcome.row)
+                row = outcome.row
+                if row is None:  # an outcome without a row or an error is a worker's bug
+                    raise PluginError(f"episode {job.task} seed {job.seed} came back without a result")
+                sinks[job.folder].write(row)
                 key = (job.folder, job.task)
-                successes[key] += int(outcome.row["success"])
+                successes[key] += int(row["success"])
                 progress.update(bars[key], advance=1, status=f"{successes[key]} new successes")
 
             executor.run(jobs, arrived)

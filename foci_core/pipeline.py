@@ -23,7 +23,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Collection, Iterable, Iterator
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -150,9 +150,10 @@ class Pipeline:
     recipe: Recipe
     run_dir: Path
     fresh: bool = False
-    demos_dir: Path | None = None  # shared demos (ablation); default <run>/demos
+    # None: the defaults, set in __post_init__ (so the attributes are never None after it)
+    demos_dir: Path = None  # type: ignore[assignment]  # shared demos (ablation); default <run>/demos
     console: Console = field(default_factory=Console)
-    registry: Registry | None = None
+    registry: Registry = None  # type: ignore[assignment]  # default: the installed plugins'
 
     def __post_init__(self) -> None:
         self.registry = self.registry or get_registry()
@@ -464,11 +465,11 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe, warmups: list[dict[str
         tasks[name] = {"episodes": len(mine), "runs": len(per_run), "success_per_run": per_run,
                        "success_mean": mean, "success_std": std, "failures": failures,
                        "episode_seconds_median": seconds[len(seconds) // 2] if seconds else None,
-                       "warmup_seconds": warm, **({"failed": failed[name]} if name in (failed or {}) else {})}
+                       "warmup_seconds": warm, **({"failed": failed[name]} if failed and name in failed else {})}
     return {"recipe": recipe.name, "tasks": tasks}
 
 
-def checkpoints_in(root: Path, recipe: Recipe, skip: set[str] = frozenset()) -> dict[str, Path]:
+def checkpoints_in(root: Path, recipe: Recipe, skip: Collection[str] = frozenset()) -> dict[str, Path]:
     """Per-task checkpoints from a run folder, its checkpoints/ folder, one task's folder, or
     (one task) a folder the recipe's policy says holds its checkpoint (the layout is the
     policy's), each checked against the recipe (trained on that task, with its model settings)."""
@@ -520,7 +521,7 @@ def evaluate_run(recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh:
 
 def run_recipe(recipe: Recipe, out: Path, fresh: bool = False, stages: Iterable[str] = STAGES,
                console: Console | None = None, demos_dir: Path | None = None) -> dict[str, Any]:
-    pipeline = Pipeline(recipe, out, fresh=fresh, demos_dir=demos_dir, console=console or Console())
+    pipeline = Pipeline(recipe, out, fresh=fresh, demos_dir=demos_dir or out / "demos", console=console or Console())
     return pipeline.run(stages)
 
 
