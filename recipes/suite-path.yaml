@@ -4,4 +4,4 @@
 # (recipes/suite.yaml); `recipes/suite-all.yaml` runs both suites.
 base: suite.yaml
 name: suite-path
-tasks: [crank-turn, drawer-put, shape-sort, lift-peg-upright, push-t]
+tasks: [crank-turn, drawer-put, ring-on-hook, either-slot, shape-sort, lift-peg-upright, push-t]

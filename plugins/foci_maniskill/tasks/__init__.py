@@ -21,3 +21,6 @@ TASKS += [m.TASK for m in (crank_turn, drawer_put)]
 from . import lift_peg_upright, push_t, shape_sort  # noqa: E402  (the path suite's small shape, reorientation, push)
 
 TASKS += [shape_sort.TASK, lift_peg_upright.TASK, push_t.TASK]
+from . import either_slot, ring_on_hook  # noqa: E402  (the path suite's hook and two slots)
+
+TASKS += [ring_on_hook.TASK, either_slot.TASK]

@@ -1,0 +1,5 @@
+# either-slot alone, with the suite's settings (recipes/suite.yaml: one demonstration, registration
+# poses, observed obstacles, estimated labels, MiniLM instructions; 25 unseen episodes x 3 runs).
+base: suite.yaml
+name: either-slot
+tasks: [either-slot]
