@@ -4,7 +4,7 @@
 
 With `policy.labels: estimated` (the default) a policy learns from the object poses that its
 pose estimator sees at the demo's stored observations, carried with the gripper through grasps
-(`foci_perception.tracking.demo_tracks`). This prints, for each estimator setting given (one
+(`foci_core.perception.tracking.demo_tracks`). This prints, for each estimator setting given (one
 `--params` JSON each; none: the default), each demo's seed and each object-object subtask: the
 error of the estimated source-in-target pose at the subtask's end (the label the goal head
 learns) against the simulator's recorded poses, and of each object's own pose there, with the
@@ -38,7 +38,7 @@ def main() -> None:
     from foci_core.privileged import LABELS, granted, privileged
     from foci_core.registry import get_registry
     from foci_core.symmetry import fold_pose
-    from foci_perception.tracking import demo_tracks
+    from foci_core.perception.tracking import demo_tracks
 
     registry = get_registry()
     task = registry.task(args.task).spec

@@ -56,7 +56,7 @@ def _oracle(policy, demo, task):
 def test_policy_plans_around_a_barrier_it_only_sees():
     """A wall stands between the two cubes; nothing but the camera tells the policy of it."""
     from foci_core.registry import get_registry
-    from foci_perception.obstacles import TABLE, observed_obstacles
+    from foci_core.perception.obstacles import TABLE, observed_obstacles
 
     barrier = {"between": ["cube_a", "cube_b"], "half_size": [0.01, 0.07, 0.1]}
     with _parts(["stack-cube"], perturbations={"barriers": [barrier]}) as parts:
@@ -79,7 +79,7 @@ def test_policy_plans_around_a_barrier_it_only_sees():
         after = next(o.pose for o in sim.collision_objects() if o.name == "foci_barrier_0")
         assert np.linalg.norm(after.translation - wall_pose.translation) < 0.005, "the arm hit the wall"
         # the control: blind to clutter (nothing above the table counts), the same policy hits it
-        from foci_perception.config import ObservedSceneConfig
+        from foci_core.perception.obstacles import ObservedSceneConfig
 
         policy.config.execution.observed_scene = ObservedSceneConfig(min_height=0.01, max_height=0.0101)
         blind = policy.run_episode(parts.simulator, task, 3)

@@ -18,9 +18,9 @@ from foci_core.se3 import Pose
 from foci_core.symmetry import (SYMMETRIES, SYMMETRY_NAMES, equivalent_nearest, get_symmetry, pose_error,
                                 rotation_error)
 from foci_core.types import GRIPPER, Demo, InteractionKind, Observation, PoseEstimate, SubtaskSpec, TaskSpec
-from foci_perception.canonical import canonicalize, canonicalize_observation
+from foci_core.perception.canonical import canonicalize, canonicalize_observation
 from foci_perception.synthetic import look_at_camera, random_resting_pose, shape, synthetic_observation
-from foci_perception.tracking import (AT_REST, CARRIED, OBSERVED, grasp_intervals, mean_pose, still_track,
+from foci_core.perception.tracking import (AT_REST, CARRIED, OBSERVED, grasp_intervals, mean_pose, still_track,
                                       track_object)
 
 CAMERA = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 200, 150, np.radians(55))
@@ -418,7 +418,7 @@ def test_detected_symmetry_matches_the_shape(shape_name):
 
 
 def test_internal_faces_of_overlapping_parts_are_dropped():
-    from foci_perception.pointcloud import sample_surface
+    from foci_core.perception.pointcloud import sample_surface
     from foci_perception.registration.model import outer_surface
     from foci_perception.synthetic import _box, merge_meshes
 
@@ -435,7 +435,7 @@ def test_internal_faces_of_overlapping_parts_are_dropped():
 def test_batched_point_to_plane_converges_from_rough_starts():
     from foci_perception.registration.icp import NearestGrid, batched_point_to_plane
     from foci_perception.registration.levels import build_level
-    from foci_perception.pointcloud import sample_surface
+    from foci_core.perception.pointcloud import sample_surface
 
     obj = shape("l-tool")
     points, normals = sample_surface(obj.mesh, 6000, np.random.default_rng(1))

@@ -13,8 +13,8 @@ from tests.conftest import simulator_or_skip
 from scipy.spatial import cKDTree
 
 from foci_core.symmetry import pose_error
-from foci_perception.canonical import canonicalize
-from foci_perception.pointcloud import sample_surface
+from foci_core.perception.canonical import canonicalize
+from foci_core.perception.pointcloud import sample_surface
 from foci_perception.symmetry_detect import detect_symmetry
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]

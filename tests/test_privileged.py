@@ -98,7 +98,7 @@ def _box_points(centre, half, step=0.004):
 
 
 def test_observed_obstacles_find_the_table_where_it_is_and_cover_a_box_on_it():
-    from foci_perception.obstacles import TABLE, observed_obstacles
+    from foci_core.perception.obstacles import TABLE, observed_obstacles
 
     rng = np.random.default_rng(0)
     height = 0.043  # the table, raised: found from the points, not told

@@ -63,7 +63,7 @@ def drawer_scene(seed: int):
 def test_model_faces_and_scene_planes_of_a_box():
     mesh = _box((0.05, 0.03, 0.02))
     rng = np.random.default_rng(0)
-    from foci_perception.pointcloud import sample_surface
+    from foci_core.perception.pointcloud import sample_surface
 
     points, normals = sample_surface(mesh, 4000, rng)
     faces = model_faces(points, normals, 0.004)

@@ -19,10 +19,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pydantic import BaseModel, ConfigDict, Field
+
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject
 
-from .config import ObservedSceneConfig
+
+class ObservedSceneConfig(BaseModel):
+    """How obstacles are read off the scene cloud (`foci_core.perception.obstacles`)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cell: float = Field(0.02, gt=0, description="grid cell of the clutter columns (m)")
+    min_height: float = Field(0.01, ge=0, description="points closer to the table than this are the table (m)")
+    noise_sigmas: float = Field(4.0, ge=0, description="... or closer than this many std of the plane's residual")
+    min_cell_points: int = Field(3, ge=1, description="fewer points in a cell are speckle, not an object")
+    merge_tolerance: float = Field(0.01, ge=0, description="neighbouring columns this close in height merge (m)")
+    reach: float = Field(1.2, gt=0, description="points farther than this from the robot base are ignored (m)")
+    max_height: float = Field(1.0, gt=0, description="points higher than this above the table are ignored (m)")
+    table_thickness: float = Field(0.05, gt=0, description="thickness of the table's slab (m)")
+    plane_iterations: int = Field(200, ge=10, description="RANSAC iterations of the table fit")
+    plane_tolerance: float = Field(0.004, gt=0, description="RANSAC inlier distance (m)")
+    max_tilt_deg: float = Field(20.0, gt=0, le=90, description="the table's normal within this of world up")
+
 
 TABLE = "table"
 CLUTTER_PREFIX = "observed_"

@@ -8,7 +8,7 @@ from pydantic import Field, model_validator
 
 from foci_core.config import PolicyConfig
 from foci_model.config import AugmentationConfig, TrainingConfig
-from foci_perception.config import ObservedSceneConfig
+from foci_core.perception.obstacles import ObservedSceneConfig
 
 
 class ComplianceSettings(PolicyConfig):

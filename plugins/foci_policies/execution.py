@@ -112,7 +112,7 @@ class Executor:
             with privileged(PLANNING_SCENE):
                 self._fixtures = [o for o in self.sim.collision_objects() if o.name not in task_objects]
         else:
-            from foci_perception.obstacles import observed_obstacles
+            from foci_core.perception.obstacles import observed_obstacles
 
             self._fixtures = observed_obstacles(observation.scene_cloud, self.sim.robot_base_pose(),
                                                 self.settings.observed_scene)
@@ -121,7 +121,7 @@ class Executor:
     @property
     def table(self) -> str | None:
         """The name of the table among this episode's obstacles (None if there is none)."""
-        from foci_perception.obstacles import TABLE
+        from foci_core.perception.obstacles import TABLE
 
         names = [o.name for o in self._fixtures or []]
         return TABLE if TABLE in names else next((n for n in names if "table" in n), None)

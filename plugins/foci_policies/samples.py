@@ -31,7 +31,7 @@ MeshLookup = Callable[[str], "Mesh | None"]
 
 def canonical_cloud(points: np.ndarray, pose: Pose, voxel_size: float, count: int, method: str,
                     rng: np.random.Generator) -> np.ndarray:
-    from foci_perception.canonical import canonicalize
+    from foci_core.perception.canonical import canonicalize
 
     return canonicalize(points, pose, voxel_size=voxel_size, num_points=count, sampling=method, rng=rng)
 
@@ -242,8 +242,8 @@ def is_gripper(name: str) -> bool:
 def perceived_demos(demos: list[Demo], task: TaskSpec, estimator: PoseEstimator) -> list[Demo]:
     """The demos as a robot would know them: each object's track is what `estimator` sees at the
     demo's observations, held still between them and carried rigidly with the gripper while
-    grasped (`foci_perception.tracking`), in place of the simulator's recorded poses."""
-    from foci_perception.tracking import demo_tracks
+    grasped (`foci_core.perception.tracking`), in place of the simulator's recorded poses."""
+    from foci_core.perception.tracking import demo_tracks
 
     out = []
     for demo in demos:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..obstacles import TablePlane
+from foci_core.perception.obstacles import TablePlane
 
 _SAMPLE = 4000  # points the hypotheses are scored on: a plane is pinned down by far fewer
 

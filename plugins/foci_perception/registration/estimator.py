@@ -17,7 +17,7 @@ from foci_core.se3 import Pose
 from foci_core.types import GRIPPER, CameraInfo, Mesh, Observation, PoseEstimate
 
 from ..config import RegistrationConfig
-from ..pointcloud import voxel_downsample
+from foci_core.perception.pointcloud import voxel_downsample
 from .colour import classify_colors
 from .hypotheses import (Hypothesis, distinct_best, envelope_turns, fgr, grid_hypotheses, plane_hypotheses,
                          ransac, same_pose)

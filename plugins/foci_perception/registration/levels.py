@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from foci_core.errors import EnvironmentProblem
 
-from ..pointcloud import voxel_downsample
+from foci_core.perception.pointcloud import voxel_downsample
 
 
 def require_open3d():

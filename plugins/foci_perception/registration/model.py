@@ -11,7 +11,7 @@ import numpy as np
 from foci_core.types import Mesh
 
 from ..config import RegistrationConfig
-from ..pointcloud import sample_surface
+from foci_core.perception.pointcloud import sample_surface
 from .colour import color_palette, surface_labels
 from .icp import NearestGrid
 from .levels import Level, build_level, fpfh, require_open3d
