@@ -1,7 +1,7 @@
 """Canonicalisation: an object's observed cloud expressed in its own (estimated) frame, voxelised
 and resampled to a fixed number of points, as the model's encoders take it.
 
-    from .canonical import canonicalize
+    from foci_core.perception.canonical import canonicalize
     points = canonicalize(obs.clouds["peg"], estimate.pose, rng=np.random.default_rng(seed))
     # (2048, 3) float32, in the peg's frame
 
