@@ -78,22 +78,29 @@ def test_the_t_counts_over_its_goal_only(sim):
     assert not sim.success()
 
 
-def test_the_peg_counts_standing_only(sim):
-    sim.reset(_spec("lift-peg-upright"), seed=3)
-    env = sim.env
-    assert not sim.success()  # lying
+def test_the_peg_counts_standing_on_the_coaster_only(sim):
+    from foci_maniskill.lift_peg import COASTER_HALF_HEIGHT
     from mani_skill.utils.structs.pose import Pose
     from transforms3d.euler import euler2mat
     from transforms3d.quaternions import mat2quat
 
+    sim.reset(_spec("lift-peg-upright"), seed=3)
+    env = sim.env
+    assert not sim.success()  # lying
     half = float(env.peg_half_length)
+    coaster = sim.body_poses()["coaster"].translation
     # tilted on end from how it lies (turned a quarter about x): its length along z
     tilt = euler2mat(0, -np.pi / 2, 0) @ euler2mat(np.pi / 2, 0, 0)
     standing = torch.tensor(np.array([mat2quat(tilt)]), dtype=torch.float32)
-    env.peg.set_pose(Pose.create_from_pq(p=torch.tensor([[0.0, 0.0, half]]), q=standing))
-    assert sim.success()
-    env.peg.set_pose(Pose.create_from_pq(p=torch.tensor([[0.0, 0.0, half + 0.05]]), q=standing))
-    assert not sim.success()  # upright, but held in the air
+
+    def stand(x, y, z):
+        env.peg.set_pose(Pose.create_from_pq(p=torch.tensor([[x, y, z]], dtype=torch.float32), q=standing))
+        return sim.success()
+
+    top = 2 * COASTER_HALF_HEIGHT
+    assert stand(coaster[0], coaster[1], top + half)
+    assert not stand(coaster[0], coaster[1], top + half + 0.05)  # upright, but held in the air
+    assert not stand(coaster[0] + 0.05, coaster[1], half)  # upright on the table beside the coaster
 
 
 def _model_points(sim, task, name, pose):

@@ -13,6 +13,9 @@ Panda's hand. What changes is where things start:
   (`foci_core.markers`). So here the goal T lies with its stem along world +y at a place drawn
   per episode, and the T starts turned as the goal, 24-29 cm short of it along -y (clear of
   the goal's drawing, which the camera must see whole) and up to 5 mm to either side.
+- The goal T is drawn green, not grey: a grey drawing on PushT's white table has no colour of
+  its own, and a camera-only grounding finds a drawn goal as a patch of the table whose colour
+  is not the table's (the `model-search` grounding's markers).
 - The hand starts where ManiSkill's Panda tasks start it (not the stick's pose), and the
   grey disc marking the stick's start and end zone is put out of sight below the table: its
   zone is not part of the shipped success either.
@@ -24,6 +27,7 @@ episode's goal.
 from __future__ import annotations
 
 import numpy as np
+import sapien
 import torch
 from transforms3d.euler import euler2quat
 
@@ -36,6 +40,7 @@ GOAL_Y = (0.07, 0.11)
 PUSH_DISTANCE = (0.24, 0.29)  # the T starts this far short of the goal along -y
 LATERAL = 0.005  # and up to this far to either side (x)
 GOAL_YAW = 0.0  # the stem along world +y, the bar on the -y side
+GOAL_COLOR = [0.2, 0.65, 0.3, 1.0]
 
 
 def goal_outline() -> np.ndarray:
@@ -52,6 +57,14 @@ class FociPushTEnv(PushTEnv):
 
     def __init__(self, *args, robot_uids="panda", **kwargs):
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    def _load_scene(self, options: dict):
+        super()._load_scene(options)
+        for obj in self.goal_tee._objs:
+            body = obj.find_component_by_type(sapien.render.RenderBodyComponent)
+            for shape in body.render_shapes:
+                for material in [p.material for p in getattr(shape, "parts", [])] or [shape.material]:
+                    material.set_base_color(GOAL_COLOR)
 
     def _uniform(self, low: float, high: float) -> float:
         """One draw from the episode RNG (seeded by reset(seed)); the env is single and on CPU."""

@@ -1,21 +1,25 @@
-"""`lift-peg-upright`: ManiSkill's LiftPegUpright-v1, a peg lying on the table stood on its end.
+"""`lift-peg-upright`: ManiSkill's LiftPegUpright-v1 (as `FociLiftPegUpright-v1`,
+plugins/foci_maniskill/lift_peg.py: with a coaster), a peg lying on the table stood on its end.
 
 A reorientation: the peg (24 cm long, 5 cm square, two colours) lies along world x; it must end
-standing upright on the table (its long axis within 0.08 rad of vertical, its centre within
-5 mm of its half-length above the table). The only object is the peg, so the second subtask
-relates the peg to itself: its path and end pose in the frame of where it lay, which the
-policy sees before it moves (open loop, the first estimate stays). ManiSkill's check reads the
-peg's XYZ Euler angles, so it also depends on how the peg is rolled about its length: it counts
-a peg tilted on end from how it lies (as every reset lays it), not one rolled a quarter turn
-first; the peg looks the same either way, but every episode starts it lying the same way.
+standing upright on the coaster beside it (its long axis within 0.08 rad of vertical as
+ManiSkill checks it, its centre within 5 mm of its half-length above the coaster and within
+2.5 cm of the coaster's centre). The coaster is there because a Foci subtask relates its source
+to another object: the peg's path relative to itself is no motion (the training stage says so,
+"a label of zero motion"), and LiftPegUpright-v1 has nothing else on the table. ManiSkill's
+check reads the peg's XYZ Euler angles, so it also depends on how the peg is rolled about its
+length: it counts a peg tilted on end from how it lies (as every reset lays it), not one rolled
+a quarter turn first; the peg looks the same either way, but every episode starts it lying the
+same way.
 
 The expert grasps the peg top-down on one half, lifts it, turns it about the horizontal axis
 across it so that the held half is on top and the fingers point away from the robot, sets it
-down on its end and backs the open hand out. Which half it takes, how far from the centre and
-how high it lifts follow the peg's place (deterministic per seed): the half nearer the robot's
-side of the table's centre line, 2-4.5 cm out (a horizontal hand reaches no higher than about
-20 cm above the table's middle), set on end from 2-4 cm above the table. Taking
-the far half means turning the peg end for end about the vertical while lifted.
+down on its end on the coaster and backs the open hand out. Which half it takes, how far from
+the centre and how high it lifts follow the peg's place (deterministic per seed): the half on
+the robot's left or right by the side of the table's centre line it lies on, 2-4.5 cm out (a
+horizontal hand reaches no higher than about 20 cm above the table's middle), set on end from
+2-4 cm above the coaster. Taking the far half means turning the peg end for end about the
+vertical while lifted.
 """
 
 from __future__ import annotations
@@ -74,7 +78,11 @@ def lift_peg_upright(mv: Mover) -> None:
     up_axis = now[:3, 0] if now[:3, 0] @ (held[:3, 3] - now[:3, 3]) > 0 else -now[:3, 0]
     standing = np.eye(4)
     standing[:3, :3] = _turning(up_axis, np.array([0.0, 0.0, 1.0])) @ now[:3, :3]
-    standing[:3, 3] = [now[0, 3], now[1, 3], half_len + DROP + lift_extra]
+    from ..lift_peg import COASTER_HALF_HEIGHT  # here: that module loads SAPIEN
+
+    coaster = matrix(mv.sim.body_poses()["coaster"])
+    top = 2 * COASTER_HALF_HEIGHT
+    standing[:3, 3] = [coaster[0, 3], coaster[1, 3], top + half_len + DROP + lift_extra]
     hover = tcp_for_object(mv, "peg", standing)
     mv.move_free(hover, settle=3)
     mv.move(translated(hover, [0, 0, -lift_extra]), speed=0.06, settle=4)
@@ -85,10 +93,11 @@ def lift_peg_upright(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "lift-peg-upright", "LiftPegUpright-v1", "Stand the peg lying on the table upright on its end.",
+    "lift-peg-upright", "FociLiftPegUpright-v1", "Stand the peg lying on the table upright on the coaster.",
     [grasp_subtask("peg", "peg"),
-     # the peg's path relative to where it lay: lifted, turned on end, set down
-     SubtaskSpec(OOI, "peg", "peg", "stand the peg upright on the table", "open")],
-    objects={"peg": "peg"}, expert=lift_peg_upright,
+     # the peg's path relative to the coaster: lifted, turned on end, set down on it
+     SubtaskSpec(OOI, "peg", "coaster", "stand the peg upright on the coaster", "open")],
+    objects={"peg": "peg", "coaster": "coaster"}, expert=lift_peg_upright,
+    env_modules=("foci_maniskill.lift_peg",),
     # a two-colour square prism: turning it a quarter about its length changes nothing seen
     symmetries={"peg": "quarter-turns-x"})
