@@ -22,9 +22,9 @@ from pathlib import Path
 
 import torch
 
-from foci_model import synthetic
-from foci_model.inference import load
-from foci_model.training import train_interactions
+from foci_policies.model import synthetic
+from foci_policies.model.inference import load
+from foci_policies.model.training import train_interactions
 
 TRAIN_GOAL_S = 300.0
 PREDICT_GOAL_MS = 50.0

@@ -10,11 +10,11 @@ import pytest
 
 from foci_core.errors import FociError
 from foci_core.se3 import Pose
-from foci_model import synthetic
-from foci_model.config import ModelConfig
-from foci_model.horizon import auto_horizon, path_length, segment_horizon
-from foci_model.inference import load
-from foci_model.training import train_interactions
+from foci_policies.model import synthetic
+from foci_policies.model.config import ModelConfig
+from foci_policies.model.horizon import auto_horizon, path_length, segment_horizon
+from foci_policies.model.inference import load
+from foci_policies.model.training import train_interactions
 
 SMALL_MODEL = {"width": 32, "heads": 4, "num_points": 128, "pointcloud_encoder": {"name": "pointnet2"},
                "text_encoder": {"name": "hash"}, "goal_head": {"name": "gmm", "params": {"hidden": 64}}}
@@ -62,7 +62,7 @@ def test_auto_gives_each_kind_the_horizon_of_its_longest_segment(tmp_path):
 
 
 def test_the_horizon_is_a_count_or_auto():
-    from foci_model.training import parse_config
+    from foci_policies.model.training import parse_config
 
     with pytest.raises(FociError, match="model.horizon"):
         parse_config(ModelConfig, {"horizon": "many"}, "model")

@@ -14,12 +14,12 @@ from foci_core.registry import get_registry
 from foci_core.se3 import Pose, matrix_to_rot6d, rot6d_to_matrix
 from foci_core.se3_torch import rot6d_to_matrix as rot6d_to_matrix_t
 from foci_core.types import InteractionKind, TrainingSample
-from foci_model import synthetic
-from foci_model.config import GMMHeadConfig, MaskedPointNetConfig, PointNet2Config
-from foci_model.heads import GMMHeadModule, gmm_log_prob
-from foci_model.inference import load
-from foci_model.pointcloud import MaskedPointNetModule, PointNet2Module, farthest_point_sample
-from foci_model.training import train, train_interactions
+from foci_policies.model import synthetic
+from foci_policies.model.config import GMMHeadConfig, MaskedPointNetConfig, PointNet2Config
+from foci_policies.model.heads import GMMHeadModule, gmm_log_prob
+from foci_policies.model.inference import load
+from foci_policies.model.pointcloud import MaskedPointNetModule, PointNet2Module, farthest_point_sample
+from foci_policies.model.training import train, train_interactions
 
 SMALL_MODEL = {
     "width": 64, "heads": 4, "num_points": 256,
@@ -191,8 +191,8 @@ def test_instruction_selects_the_goal_across_tasks(tmp_path):
 
 
 def test_augmentation_keeps_size_and_perturbs_clouds_slightly():
-    from foci_model.config import AugmentationConfig
-    from foci_model.dataset import augment_cloud, sample_points
+    from foci_policies.model.config import AugmentationConfig
+    from foci_policies.model.dataset import augment_cloud, sample_points
 
     rng = np.random.default_rng(0)
     cloud = synthetic.box_surface(np.array([0.1, 0.06, 0.04]), 300, rng)

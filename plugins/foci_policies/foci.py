@@ -109,7 +109,7 @@ class FociPolicy(PlanningPolicy):
     def train_tasks(self, demos: dict[str, list[Demo]], tasks: list[TaskSpec], out_dir: Path,
                     progress: Callable[[dict[str, float]], None] | None = None) -> Path:
         """One GOI and one OOI model over every task's samples: the instruction tells them apart."""
-        from foci_model.training import train_interactions
+        from foci_policies.model.training import train_interactions
 
         samples, pushes = [], {}
         for task in tasks:
@@ -143,7 +143,7 @@ class FociPolicy(PlanningPolicy):
         return (Path(folder) / MANIFEST).is_file()
 
     def load(self, checkpoint: Path) -> None:
-        from foci_model.inference import load
+        from foci_policies.model.inference import load
 
         checkpoint = Path(checkpoint)
         manifest_path = checkpoint / MANIFEST

@@ -142,7 +142,7 @@ class KeyframeBCPolicy(PlanningPolicy):
         """One training scene: each object's cloud with Foci's per-cloud augmentation (rigid
         jitter, point dropout, noise), then scene and keyposes moved together by a planar rigid
         motion (yaw about the scene's centre, a shift on the table)."""
-        from foci_model.dataset import augment_cloud
+        from foci_policies.model.dataset import augment_cloud
 
         c = self.config
         per_object = max(1, c.num_points // max(1, len(clouds)))

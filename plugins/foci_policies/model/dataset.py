@@ -78,7 +78,7 @@ class InteractionDataset:
         kinds = {InteractionKind(s.kind) for s in samples}
         if len(kinds) > 1:
             raise FociError("training samples mix GOI and OOI; train one model per kind "
-                            "(foci_model.training.train_interactions splits them)")
+                            "(foci_policies.model.training.train_interactions splits them)")
         self.kind = kinds.pop()
         self.samples = list(samples)
         self.horizon = horizon

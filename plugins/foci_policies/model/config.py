@@ -115,7 +115,7 @@ class ModelConfig(_Strict):
     horizon: Annotated[int, Field(ge=1)] | Literal["auto"] = Field(
         3, description="n: poses per interaction segment; auto: as many as the longest training segment needs "
                        "for its poses to lie at most waypoint_spacing m and waypoint_turn_deg apart "
-                       "(foci_model.horizon), fixed when training starts")
+                       "(foci_policies.model.horizon), fixed when training starts")
     waypoint_spacing: float = Field(0.03, gt=0, description="horizon auto: metres between poses along the "
                                                              "source's path in the target's frame")
     waypoint_turn_deg: float = Field(30.0, gt=0, description="horizon auto: degrees the source turns between poses")
