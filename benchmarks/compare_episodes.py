@@ -34,10 +34,16 @@ def episodes(folder: Path) -> dict[tuple[str, int], dict]:
 def compare(a: Path, b: Path) -> dict:
     left, right = episodes(a), episodes(b)
     common = sorted(set(left) & set(right))
-    differ = [{"task": t, "seed": s, "first": [left[t, s]["success"], left[t, s]["failure"]],
-               "second": [right[t, s]["success"], right[t, s]["failure"]]}
-              for t, s in common if (left[t, s]["success"], left[t, s]["failure"])
-              != (right[t, s]["success"], right[t, s]["failure"])]
+    differ = [
+        {
+            "task": t,
+            "seed": s,
+            "first": [left[t, s]["success"], left[t, s]["failure"]],
+            "second": [right[t, s]["success"], right[t, s]["failure"]],
+        }
+        for t, s in common
+        if (left[t, s]["success"], left[t, s]["failure"]) != (right[t, s]["success"], right[t, s]["failure"])
+    ]
     return {"common": len(common), "per_task": dict(Counter(t for t, _ in common)), "differ": differ}
 
 
@@ -52,8 +58,10 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(result, indent=2))
     else:
         tasks = ", ".join(f"{t} {n}" for t, n in result["per_task"].items())
-        print(f"{result['common']} episodes in both ({tasks}); "
-              f"{result['common'] - len(result['differ'])} alike in success and failure category")
+        print(
+            f"{result['common']} episodes in both ({tasks}); "
+            f"{result['common'] - len(result['differ'])} alike in success and failure category"
+        )
         for row in result["differ"]:
             print(f"  {row['task']} seed {row['seed']}: {row['first']} against {row['second']}")
     return 1 if result["differ"] else 0

@@ -9,7 +9,7 @@ finished checkpoint is not trained again.
     python benchmarks/cross_embodiment.py run [--root runs/fetch] [--tasks stack-cube,...]
     python benchmarks/cross_embodiment.py table [--root runs/fetch]     # markdown, from the folders
     python benchmarks/cross_embodiment.py table --ablation runs/fetch-main [--fetch Fetch ...]
-        [--into docs/results/cross-embodiment.md --section TITLE]   # an ablation's base (Panda) against its Fetch variant
+        [--into docs/results/cross-embodiment.md --section TITLE]   # an ablation's base (Panda) vs its Fetch variant
     python benchmarks/cross_embodiment.py reach [--torsos 0.2,0] [--tilts 20,-20]
         [--into docs/results/cross-embodiment.md --section TITLE]   # where each robot reaches a top-down grasp
 
@@ -35,8 +35,7 @@ from foci_core.success import mean_and_spread, per_run_rates
 TASKS = ["stack-cube", "stack-pyramid", "place-sphere", "poke-cube", "pull-cube-tool"]
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 # a small model that trains in about a minute on one CPU core; poses by registration
-SETTINGS = ["pose_estimator.type=registration", "policy.width=64", "policy.num_points=512",
-            "policy.training.steps=600"]
+SETTINGS = ["pose_estimator.type=registration", "policy.width=64", "policy.num_points=512", "policy.training.steps=600"]
 FETCH = ["simulator.robot=fetch", "embodiment.type=fetch"]
 
 
@@ -53,8 +52,7 @@ def commands(root: Path, task: str) -> list[list[str]]:
     return [
         [_foci(), "train", recipe, "--out", str(run), *_sets(SETTINGS)],
         [_foci(), "eval", recipe, "--checkpoint", str(run), "--out", str(run / "eval-panda"), *_sets(SETTINGS)],
-        [_foci(), "eval", recipe, "--checkpoint", str(run), "--out", str(run / "eval-fetch"),
-         *_sets(SETTINGS + FETCH)],
+        [_foci(), "eval", recipe, "--checkpoint", str(run), "--out", str(run / "eval-fetch"), *_sets(SETTINGS + FETCH)],
     ]
 
 
@@ -92,8 +90,14 @@ def _unfollowable(rows: list[dict]) -> str:
     looked = [r for r in rows if r.get("info", {}).get("grasps_followed")]
     if not looked:
         return "-"
-    return str(sum(1 for r in looked if not r["success"] and any(
-        not any(m == 1 for ways in marks for m in ways) for marks in r["info"]["grasps_followed"].values())))
+    return str(
+        sum(
+            1
+            for r in looked
+            if not r["success"]
+            and any(not any(m == 1 for ways in marks for m in ways) for marks in r["info"]["grasps_followed"].values())
+        )
+    )
 
 
 def _cut_short(rows: list[dict]) -> str:
@@ -107,15 +111,15 @@ def _task_rows(folder: Path, task: str) -> list[dict]:
     return [r for r in _rows(folder) if r.get("task") == task]
 
 
-def folder_pairs(root: Path, tasks: list[str], ablation: bool,
-                 fetch_folders: list[str]) -> dict[str, tuple[list, dict[str, list]]]:
+def folder_pairs(
+    root: Path, tasks: list[str], ablation: bool, fetch_folders: list[str]
+) -> dict[str, tuple[list, dict[str, list]]]:
     """Per task the Panda's episodes and, per Fetch variant, the Fetch's: from
     `ROOT/<task>/eval-panda|eval-fetch`, or, for an ablation (`foci ablate ... --eval-variant
     'Fetch: simulator.robot=fetch; embodiment.type=fetch'`), from its base folder and each Fetch
     variant's folder."""
     if ablation:
-        return {t: (_task_rows(root / "base", t), {f: _task_rows(root / f, t) for f in fetch_folders})
-                for t in tasks}
+        return {t: (_task_rows(root / "base", t), {f: _task_rows(root / f, t) for f in fetch_folders}) for t in tasks}
     return {t: (_rows(root / t / "eval-panda"), {"Fetch": _rows(root / t / "eval-fetch")}) for t in tasks}
 
 
@@ -124,11 +128,13 @@ def table(pairs: dict[str, tuple[list, dict[str, list]]]) -> str:
     variants = sorted({v for _, fetches in pairs.values() for v in fetches}, key=lambda v: (len(v), v))
     several = len(variants) > 1
     head = "| task | " + ("Fetch variant | " if several else "")
-    lines = [head + "episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
-             "of them out of the Fetch's reach | of them a joint at its limit | "
-             "of them with no grasp the look-ahead could follow | Fetch pushes cut short (succeeded) | "
-             "Panda failures | Panda pushes cut short (succeeded) |",
-             "|---|" + ("---|" if several else "") + "---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        head + "episodes | Panda success % | Fetch success % | Fetch / Panda | Fetch failures | "
+        "of them out of the Fetch's reach | of them a joint at its limit | "
+        "of them with no grasp the look-ahead could follow | Fetch pushes cut short (succeeded) | "
+        "Panda failures | Panda pushes cut short (succeeded) |",
+        "|---|" + ("---|" if several else "") + "---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for task, (panda_all, fetches) in pairs.items():
         for variant in variants:
             fetch = fetches.get(variant, [])
@@ -146,10 +152,12 @@ def table(pairs: dict[str, tuple[list, dict[str, list]]]) -> str:
             unreachable = sum(1 for r in fetch if not r["success"] and "no_ik" in r.get("reason", ""))
             # the planner names a joint at its limit where a tracked path left the workspace
             at_limit = sum(1 for r in fetch if not r["success"] and "at its limit" in r.get("reason", ""))
-            lines.append(cell + f"{len(common) // max(runs, 1)} x {runs} | {pm:.1f} ± {ps:.1f} | "
-                         f"{fm:.1f} ± {fs:.1f} | {ratio} | {_failures(fetch)} | {unreachable} | "
-                         f"{at_limit} | {_unfollowable(fetch)} | {_cut_short(fetch)} | {_failures(panda)} | "
-                         f"{_cut_short(panda)} |")
+            lines.append(
+                cell + f"{len(common) // max(runs, 1)} x {runs} | {pm:.1f} ± {ps:.1f} | "
+                f"{fm:.1f} ± {fs:.1f} | {ratio} | {_failures(fetch)} | {unreachable} | "
+                f"{at_limit} | {_unfollowable(fetch)} | {_cut_short(fetch)} | {_failures(panda)} | "
+                f"{_cut_short(panda)} |"
+            )
     return "\n".join(lines)
 
 
@@ -164,14 +172,16 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=(), tilts=()) -> str
     import numpy as np
 
     from foci_core.registry import get_registry
+    from foci_core.robot.descriptions import robot_description
+    from foci_core.robot.kinematics import RobotKinematics
     from foci_core.se3 import Pose
     from foci_maniskill.robots import ROBOTS
-    from foci_core.robot.kinematics import RobotKinematics
-    from foci_core.robot.descriptions import robot_description
 
     down = np.diag([1.0, -1.0, -1.0])  # canonical x along the table's x: tipping moves the reach in x
-    lines = ["| robot | " + " | ".join(f"z = {z:.3f}, y = {y:.1f}" for z in heights for y in ys) + " |",
-             "|---|" + "---|" * (len(heights) * len(ys))]
+    lines = [
+        "| robot | " + " | ".join(f"z = {z:.3f}, y = {y:.1f}" for z in heights for y in ys) + " |",
+        "|---|" + "---|" * (len(heights) * len(ys)),
+    ]
     bases = {"panda": (-0.615, 0.0, 0.0), "fetch": ROBOTS["fetch"].base_position}  # panda: ManiSkill's
     rows = [("panda", "panda", None, 0.0), ("fetch, grasp as learned", "fetch", None, 0.0)]
     rows += [(f"fetch, torso at {t:g} m", "fetch", t, 0.0) for t in torsos]
@@ -186,7 +196,7 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=(), tilts=()) -> str
         gripper = get_registry().build("embodiment", name, {"grasp_tilt_deg": tilt} if name == "fetch" else {})
         seed = np.array(ROBOTS[name].ready) if ROBOTS[name].ready else 0.5 * (kin.lower + kin.upper)
 
-        def reaches(x, y, z) -> bool:
+        def reaches(x, y, z, gripper=gripper, base=base, kin=kin, seed=seed) -> bool:
             grasp = gripper.grasps(Pose.from_rt(down, [x, y, z]), base)[0]
             return kin.ik(gripper.to_robot(grasp), seed, restarts=30, rng=0) is not None
 
@@ -219,10 +229,17 @@ def main() -> None:
     parser.add_argument("--root", type=Path, default=Path("runs/fetch"))
     parser.add_argument("--tasks", default=",".join(TASKS), help="comma-separated")
     parser.add_argument("--ablation", type=Path, help="table: an ablation folder instead of --root's layout")
-    parser.add_argument("--torsos", default="", help="reach: also the Fetch with its torso at these heights (m), comma-separated")
-    parser.add_argument("--tilts", default="", help="reach: also the Fetch with its grasps tipped by these angles (degrees), comma-separated")
-    parser.add_argument("--fetch", action="append", help="table: an ablation's Fetch variant folder "
-                        "(repeatable; default Fetch)")
+    parser.add_argument(
+        "--torsos", default="", help="reach: also the Fetch with its torso at these heights (m), comma-separated"
+    )
+    parser.add_argument(
+        "--tilts",
+        default="",
+        help="reach: also the Fetch with its grasps tipped by these angles (degrees), comma-separated",
+    )
+    parser.add_argument(
+        "--fetch", action="append", help="table: an ablation's Fetch variant folder (repeatable; default Fetch)"
+    )
     add_section_options(parser, "the table (modes table and reach)")
     args = parser.parse_args()
     into_page = section_wanted(parser, args)
@@ -231,8 +248,9 @@ def main() -> None:
         run(args.root, tasks)
         return
     if args.mode == "reach":
-        text = reach(torsos=[float(t) for t in args.torsos.split(",") if t],
-                     tilts=[float(t) for t in args.tilts.split(",") if t])
+        text = reach(
+            torsos=[float(t) for t in args.torsos.split(",") if t], tilts=[float(t) for t in args.tilts.split(",") if t]
+        )
     else:
         root = args.ablation or args.root
         text = table(folder_pairs(root, tasks, args.ablation is not None, args.fetch or ["Fetch"]))

@@ -51,8 +51,11 @@ def main() -> None:
             samples, _ = parts.policy._samples(demos, task)
             rows.append({"task": name, "demos": len(demos), "samples": len(samples), **tally})
             if not args.json:
-                print(f"{name}: {len(demos)} demos, {len(samples)} samples, "
-                      f"{tally['turned']} of {tally['checked']} turned", flush=True)
+                print(
+                    f"{name}: {len(demos)} demos, {len(samples)} samples, "
+                    f"{tally['turned']} of {tally['checked']} turned",
+                    flush=True,
+                )
     finally:
         parts.close()
     if args.json:

@@ -30,15 +30,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("demo_file")
     parser.add_argument("task")
-    parser.add_argument("--params", action="append", default=None,
-                        help="JSON parameters of the registration estimator (repeat to compare)")
+    parser.add_argument(
+        "--params",
+        action="append",
+        default=None,
+        help="JSON parameters of the registration estimator (repeat to compare)",
+    )
     args = parser.parse_args()
 
     from foci_core.demofile import read_demos
+    from foci_core.perception.tracking import demo_tracks
     from foci_core.privileged import LABELS, granted, privileged
     from foci_core.registry import get_registry
     from foci_core.symmetry import fold_pose
-    from foci_core.perception.tracking import demo_tracks
 
     registry = get_registry()
     task = registry.task(args.task).spec
@@ -62,10 +66,12 @@ def main() -> None:
                 t = int(demo.subtask_ends[index])
                 target = folded(sub.target, truth[sub.target][t], tracks[sub.target].poses[t])
                 label = target.inv() @ tracks[sub.source].poses[t]
-                print(f"| {demo.seed} | {index} ({sub.source} -> {sub.target}) | "
-                      f"{_error(truth[sub.target][t].inv() @ truth[sub.source][t], label)} | "
-                      f"{_error(truth[sub.source][t], tracks[sub.source].poses[t])} | "
-                      f"{_error(truth[sub.target][t], target)} |")
+                print(
+                    f"| {demo.seed} | {index} ({sub.source} -> {sub.target}) | "
+                    f"{_error(truth[sub.target][t].inv() @ truth[sub.source][t], label)} | "
+                    f"{_error(truth[sub.source][t], tracks[sub.source].poses[t])} | "
+                    f"{_error(truth[sub.target][t], target)} |"
+                )
         print("\n| demo seed | step | object | points | estimate | confidence |")
         print("|---|---|---|---|---|---|")
         for demo in demos:
@@ -76,9 +82,11 @@ def main() -> None:
                     if name in task.markers or not len(obs.clouds.get(name, ())):
                         continue
                     est = estimator.estimate(obs, name, demo.meshes.get(name))
-                    print(f"| {demo.seed} | {step} | {name} | {len(obs.clouds[name])} | "
-                          f"{_error(truth[name][step], folded(name, truth[name][step], est.pose))} | "
-                          f"{est.confidence:.2f} |")
+                    print(
+                        f"| {demo.seed} | {step} | {name} | {len(obs.clouds[name])} | "
+                        f"{_error(truth[name][step], folded(name, truth[name][step], est.pose))} | "
+                        f"{est.confidence:.2f} |"
+                    )
 
 
 if __name__ == "__main__":

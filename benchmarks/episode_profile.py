@@ -64,16 +64,47 @@ def train(task: str, work: Path) -> Path:
     """A quickstart-sized checkpoint for `task` (reused when `work` already holds one)."""
     out = work / "checkpoints" / task
     if not (out / "checkpoints").is_dir():
-        _run([FOCI, "run", str(HERE / "recipes" / "quickstart.yaml"), "--out", str(out),
-              "--set", f"tasks=[{task}]", "--stage", "demos", "--stage", "segments", "--stage", "train"],
-             _env(HERE), HERE)
+        _run(
+            [
+                FOCI,
+                "run",
+                str(HERE / "recipes" / "quickstart.yaml"),
+                "--out",
+                str(out),
+                "--set",
+                f"tasks=[{task}]",
+                "--stage",
+                "demos",
+                "--stage",
+                "segments",
+                "--stage",
+                "train",
+            ],
+            _env(HERE),
+            HERE,
+        )
     return out
 
 
 def evaluate(tree: Path, checkpoint: Path, recipe: Path, episodes: int, out: Path, sets: list[str]) -> dict:
-    args = [FOCI, "eval", str(recipe), "--checkpoint", str(checkpoint), "--episodes", str(episodes),
-            "--runs", "1", "--out", str(out), "--fresh", "--executor", "serial",
-            "--set", "evaluation.plot_episodes=[]"]
+    args = [
+        FOCI,
+        "eval",
+        str(recipe),
+        "--checkpoint",
+        str(checkpoint),
+        "--episodes",
+        str(episodes),
+        "--runs",
+        "1",
+        "--out",
+        str(out),
+        "--fresh",
+        "--executor",
+        "serial",
+        "--set",
+        "evaluation.plot_episodes=[]",
+    ]
     for s in sets:
         args += ["--set", s]
     wall = _run(args, _env(tree), tree)
@@ -87,8 +118,7 @@ def task_figures(rows: list[dict]) -> dict:
     med = {c: statistics.median(p.get(c, 0.0) for p in profiles) for c in COLUMNS}
     med["episode"] = statistics.median(p["total"] for p in profiles)
     med["compute"] = statistics.median(sum(p.get(c, 0.0) for c in COMPUTE) for p in profiles)
-    med["ratio"] = statistics.median(p["total"] / max(sum(p.get(c, 0.0) for c in COMPUTE), 1e-9)
-                                     for p in profiles)
+    med["ratio"] = statistics.median(p["total"] / max(sum(p.get(c, 0.0) for c in COMPUTE), 1e-9) for p in profiles)
     med["success"] = sum(bool(r["success"]) for r in rows) / len(rows)
     return {k: round(v, 3) for k, v in med.items()}
 
@@ -100,8 +130,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--work", type=Path, default=Path("/tmp/foci-episode-profile"))
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--repeats", type=int, default=1, help="evaluations per task and tree, rows pooled")
-    parser.add_argument("--tree", action="append", default=[], metavar="NAME=PATH",
-                        help="a Foci source tree to profile (repeatable; default: this one)")
+    parser.add_argument(
+        "--tree",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="a Foci source tree to profile (repeatable; default: this one)",
+    )
     parser.add_argument("--set", action="append", default=[], dest="sets", help="passed to foci eval")
     parser.add_argument("--json", action="store_true")
     add_section_options(parser, "the table")
@@ -111,8 +146,11 @@ def main(argv: list[str] | None = None) -> int:
     trees = {name: Path(path).resolve() for name, path in trees.items()}
     if args.checkpoint:
         recipe = args.checkpoint / "recipe.yaml"
-        tasks = {t: args.checkpoint for t in json.loads((args.checkpoint / "seeds.json").read_text())["tasks"]} \
-            if (args.checkpoint / "seeds.json").is_file() else {"": args.checkpoint}
+        tasks = (
+            {t: args.checkpoint for t in json.loads((args.checkpoint / "seeds.json").read_text())["tasks"]}
+            if (args.checkpoint / "seeds.json").is_file()
+            else {"": args.checkpoint}
+        )
     else:
         recipe = None
         tasks = {t: train(t, args.work) for t in args.tasks.split(",") if t}
@@ -123,20 +161,31 @@ def main(argv: list[str] | None = None) -> int:
             reference = None
             for name, tree in trees.items():  # interleaved: the machine's load hits every tree alike
                 sets = args.sets + ([f"tasks=[{task}]"] if task and args.checkpoint else [])
-                result = evaluate(tree, checkpoint, recipe or checkpoint / "recipe.yaml", args.episodes,
-                                  args.work / "eval" / name.replace(" ", "_") / (task or "all"), sets)
+                result = evaluate(
+                    tree,
+                    checkpoint,
+                    recipe or checkpoint / "recipe.yaml",
+                    args.episodes,
+                    args.work / "eval" / name.replace(" ", "_") / (task or "all"),
+                    sets,
+                )
                 rows[name][task].extend(result["rows"])
                 reference = reference or result["episodes"]
                 same[task] = same.get(task, True) and result["episodes"] == reference
-                print(f"[{repeat + 1}/{args.repeats}] {task or 'all'} {name}: {result['wall_s']:.1f} s",
-                      file=sys.stderr)
+                print(
+                    f"[{repeat + 1}/{args.repeats}] {task or 'all'} {name}: {result['wall_s']:.1f} s", file=sys.stderr
+                )
     for name in trees:  # a checkpoint of several tasks: its rows split by task
         pooled = [r for rs in rows[name].values() for r in rs]
         rows[name] = {t: [r for r in pooled if r["task"] == t] for t in sorted({r["task"] for r in pooled})}
-    report = {"episodes": args.episodes, "repeats": args.repeats, "cpu_count": os.cpu_count(),
-              "load_average_after": [round(x, 2) for x in os.getloadavg()],
-              "same_episodes": same if len(trees) > 1 else None,
-              "trees": {n: {t: task_figures(rs) for t, rs in rows[n].items()} for n in trees}}
+    report = {
+        "episodes": args.episodes,
+        "repeats": args.repeats,
+        "cpu_count": os.cpu_count(),
+        "load_average_after": [round(x, 2) for x in os.getloadavg()],
+        "same_episodes": same if len(trees) > 1 else None,
+        "trees": {n: {t: task_figures(rs) for t, rs in rows[n].items()} for n in trees},
+    }
     table = markdown_table(report)
     print(json.dumps(report, indent=2) if args.json else table)
     if into_page:
@@ -146,25 +195,37 @@ def main(argv: list[str] | None = None) -> int:
 
 def markdown_table(report: dict) -> str:
     trees = report["trees"]
-    lines = [f"Median seconds per episode over {report['episodes']} episodes x {report['repeats']} "
-             f"evaluation(s) per task (`foci eval --executor serial`, FOCI_PROFILE=1), "
-             f"{report['cpu_count']} cores (load average after: "
-             f"{', '.join(str(x) for x in report['load_average_after'])}). Each part's median is "
-             "taken on its own, so the parts need not add up to the median episode; compute is "
-             "perception + inference + planning, ratio the episode over it (median of the "
-             "episodes' ratios), physics the floor.", ""]
+    lines = [
+        f"Median seconds per episode over {report['episodes']} episodes x {report['repeats']} "
+        f"evaluation(s) per task (`foci eval --executor serial`, FOCI_PROFILE=1), "
+        f"{report['cpu_count']} cores (load average after: "
+        f"{', '.join(str(x) for x in report['load_average_after'])}). Each part's median is "
+        "taken on its own, so the parts need not add up to the median episode; compute is "
+        "perception + inference + planning, ratio the episode over it (median of the "
+        "episodes' ratios), physics the floor.",
+        "",
+    ]
     head = ["tree"] if len(trees) > 1 else []
     head += ["task", "success", "episode", *COLUMNS, "compute", "ratio"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, tasks in trees.items():
         for task, f in tasks.items():
             cells = [name] if len(trees) > 1 else []
-            cells += [task, f"{f['success']:.2f}", f"{f['episode']:.2f}", *(f"{f[c]:.2f}" for c in COLUMNS),
-                      f"{f['compute']:.2f}", f"{f['ratio']:.1f}x"]
+            cells += [
+                task,
+                f"{f['success']:.2f}",
+                f"{f['episode']:.2f}",
+                *(f"{f[c]:.2f}" for c in COLUMNS),
+                f"{f['compute']:.2f}",
+                f"{f['ratio']:.1f}x",
+            ]
             lines.append("| " + " | ".join(cells) + " |")
     if report["same_episodes"] is not None:
-        lines += ["", "Episodes equal in every tree (rows less timings): " + ", ".join(
-            f"{t or 'all'} {'yes' if ok else 'NO'}" for t, ok in report["same_episodes"].items())]
+        lines += [
+            "",
+            "Episodes equal in every tree (rows less timings): "
+            + ", ".join(f"{t or 'all'} {'yes' if ok else 'NO'}" for t, ok in report["same_episodes"].items()),
+        ]
     return "\n".join(lines)
 
 

@@ -32,19 +32,40 @@ FOCI = str(Path(sys.executable).with_name("foci"))
 
 
 def one_eval(recipe: Path, checkpoint: Path, executor: str, episodes: int, workers: int, out: Path) -> dict:
-    args = [FOCI, "eval", str(recipe), "--checkpoint", str(checkpoint), "--episodes", str(episodes), "--runs", "1",
-            "--out", str(out), "--fresh", "--executor", executor, "--set", f"executor.workers={workers}",
-            "--set", "evaluation.plot_episodes=[]"]
+    args = [
+        FOCI,
+        "eval",
+        str(recipe),
+        "--checkpoint",
+        str(checkpoint),
+        "--episodes",
+        str(episodes),
+        "--runs",
+        "1",
+        "--out",
+        str(out),
+        "--fresh",
+        "--executor",
+        executor,
+        "--set",
+        f"executor.workers={workers}",
+        "--set",
+        "evaluation.plot_episodes=[]",
+    ]
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # ray: a local instance
     started = time.perf_counter()
     proc = subprocess.run(args, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - started
     if proc.returncode != 0:
         raise SystemExit(f"{executor}: foci eval failed:\n{proc.stderr[-3000:]}")
-    warmups = [json.loads(l)["seconds"] for l in (out / "warmups.jsonl").read_text().splitlines()]
-    seconds = [json.loads(l)["seconds"] for l in (out / "results.jsonl").read_text().splitlines()]
-    return {"wall_s": wall, "warmups_s": warmups, "episode_s_median": statistics.median(seconds),
-            "episodes": comparable_episodes(out / "results.jsonl")}
+    warmups = [json.loads(text_line)["seconds"] for text_line in (out / "warmups.jsonl").read_text().splitlines()]
+    seconds = [json.loads(text_line)["seconds"] for text_line in (out / "results.jsonl").read_text().splitlines()]
+    return {
+        "wall_s": wall,
+        "warmups_s": warmups,
+        "episode_s_median": statistics.median(seconds),
+        "episodes": comparable_episodes(out / "results.jsonl"),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,8 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for repeat in range(args.repeats):  # interleaved, so a change in the machine's load hits all alike
             for executor in executors:
-                result = one_eval(recipe, args.checkpoint, executor, args.episodes, args.workers,
-                                  Path(tmp) / executor)
+                result = one_eval(recipe, args.checkpoint, executor, args.episodes, args.workers, Path(tmp) / executor)
                 runs[executor].append(result)
                 print(f"[{repeat + 1}/{args.repeats}] {executor}: {result['wall_s']:.1f} s", file=sys.stderr)
     reference = runs[executors[0]][0]["episodes"]
@@ -74,42 +94,60 @@ def main(argv: list[str] | None = None) -> int:
     for executor, results in runs.items():
         wall = statistics.median(r["wall_s"] for r in results)
         figures[executor] = {
-            "wall_s_median": round(wall, 1), "wall_s": [round(r["wall_s"], 1) for r in results],
+            "wall_s_median": round(wall, 1),
+            "wall_s": [round(r["wall_s"], 1) for r in results],
             "workers": len(results[0]["warmups_s"]),
             "warmup_s_median": round(statistics.median(w for r in results for w in r["warmups_s"]), 1),
             "episode_s_median": round(statistics.median(r["episode_s_median"] for r in results), 2),
-            "same_episodes_as_first": all(r["episodes"] == reference for r in results)}
+            "same_episodes_as_first": all(r["episodes"] == reference for r in results),
+        }
     base = figures[executors[0]]["wall_s_median"]
     for executor in figures:
         figures[executor]["ratio_to_" + executors[0]] = round(figures[executor]["wall_s_median"] / base, 2)
-    report = {"episodes": args.episodes, "repeats": args.repeats, "cpu_count": os.cpu_count(),
-              "load_average_after": [round(x, 2) for x in os.getloadavg()], "executors": figures}
+    report = {
+        "episodes": args.episodes,
+        "repeats": args.repeats,
+        "cpu_count": os.cpu_count(),
+        "load_average_after": [round(x, 2) for x in os.getloadavg()],
+        "executors": figures,
+    }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"{args.episodes} episodes, median of {args.repeats}, {os.cpu_count()} cores "
-              f"(load average after: {report['load_average_after']})")
+        print(
+            f"{args.episodes} episodes, median of {args.repeats}, {os.cpu_count()} cores "
+            f"(load average after: {report['load_average_after']})"
+        )
         print(f"{'executor':<8} {'wall s':>8} {'ratio':>6} {'workers':>7} {'warm-up s':>9} {'episode s':>9}  same")
         for executor, f in figures.items():
-            print(f"{executor:<8} {f['wall_s_median']:>8.1f} {f['ratio_to_' + executors[0]]:>6.2f} {f['workers']:>7} "
-                  f"{f['warmup_s_median']:>9.1f} {f['episode_s_median']:>9.2f}  {f['same_episodes_as_first']}")
+            print(
+                f"{executor:<8} {f['wall_s_median']:>8.1f} {f['ratio_to_' + executors[0]]:>6.2f} {f['workers']:>7} "
+                f"{f['warmup_s_median']:>9.1f} {f['episode_s_median']:>9.2f}  {f['same_episodes_as_first']}"
+            )
     if into_page:
-        write_script_section(args.into, args.section, [sys.argv[0], *(argv or sys.argv[1:])],
-                             markdown_table(report, executors[0]))
+        write_script_section(
+            args.into, args.section, [sys.argv[0], *(argv or sys.argv[1:])], markdown_table(report, executors[0])
+        )
     return 0
 
 
 def markdown_table(report: dict, reference: str) -> str:
     """The figures as a results-page table: one row per executor, its wall time against the first's."""
-    lines = [f"`foci eval` of {report['episodes']} episodes, median of {report['repeats']} runs each, "
-             f"{report['cpu_count']} cores (load average after: "
-             f"{', '.join(str(x) for x in report['load_average_after'])}).", "",
-             f"| executor | wall s (median) | wall s (runs) | ratio to {reference} | workers | warm-up s | "
-             "episode s | same episodes |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"`foci eval` of {report['episodes']} episodes, median of {report['repeats']} runs each, "
+        f"{report['cpu_count']} cores (load average after: "
+        f"{', '.join(str(x) for x in report['load_average_after'])}).",
+        "",
+        f"| executor | wall s (median) | wall s (runs) | ratio to {reference} | workers | warm-up s | "
+        "episode s | same episodes |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for executor, f in report["executors"].items():
-        lines.append(f"| {executor} | {f['wall_s_median']:.1f} | {', '.join(f'{w:.1f}' for w in f['wall_s'])} | "
-                     f"{f['ratio_to_' + reference]:.2f} | {f['workers']} | {f['warmup_s_median']:.1f} | "
-                     f"{f['episode_s_median']:.2f} | {'yes' if f['same_episodes_as_first'] else 'NO'} |")
+        lines.append(
+            f"| {executor} | {f['wall_s_median']:.1f} | {', '.join(f'{w:.1f}' for w in f['wall_s'])} | "
+            f"{f['ratio_to_' + reference]:.2f} | {f['workers']} | {f['warmup_s_median']:.1f} | "
+            f"{f['episode_s_median']:.2f} | {'yes' if f['same_episodes_as_first'] else 'NO'} |"
+        )
     return "\n".join(lines)
 
 

@@ -31,8 +31,9 @@ from foci_core.ablation import add_section_options, section_wanted, write_script
 
 GOAL_IOU, GOAL_S = 0.9, 0.3
 FIRST_SEED = 10_000  # the suite's evaluation seeds (recipes/suite.yaml)
-ALL_TASKS = ("peg-insertion,plug-charger,stack-cube,place-sphere,pull-cube-tool,poke-cube,stack-pyramid,"
-             "open-drawer,turn-tap")
+ALL_TASKS = (
+    "peg-insertion,plug-charger,stack-cube,place-sphere,pull-cube-tool,poke-cube,stack-pyramid,open-drawer,turn-tap"
+)
 
 
 def _truth(frame):
@@ -57,8 +58,9 @@ def _iou(found: np.ndarray, truth: np.ndarray) -> float:
     return len(np.intersect1d(found, truth)) / union if union else 1.0
 
 
-def measure(task_names: list[str], scenes: int, grounding_name: str, params: dict, pose: bool,
-            perturbations: dict | None = None) -> dict:
+def measure(
+    task_names: list[str], scenes: int, grounding_name: str, params: dict, pose: bool, perturbations: dict | None = None
+) -> dict:
     from dataclasses import replace
 
     from scipy.spatial import cKDTree
@@ -76,15 +78,21 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
     try:
         for task_name in task_names:
             task = registry.task(task_name).spec
-            timing = tasks.setdefault(task_name, {"task": task_name, "seconds": [], "cpu_seconds": [],
-                                                  "robot_recall": []})
+            timing = tasks.setdefault(
+                task_name, {"task": task_name, "seconds": [], "cpu_seconds": [], "robot_recall": []}
+            )
             for seed in range(FIRST_SEED, FIRST_SEED + scenes):
                 obs = simulator.reset(task, seed)
                 frame = obs.frame
                 if frame is None:
                     raise SystemExit("the simulator gives no camera frame (Observation.frame)")
-                robot = RobotState(obs.qpos, obs.tcp_pose, obs.gripper_closed, simulator.robot_description(),
-                                   simulator.robot_base_pose())
+                robot = RobotState(
+                    obs.qpos,
+                    obs.tcp_pose,
+                    obs.gripper_closed,
+                    simulator.robot_description(),
+                    simulator.robot_base_pose(),
+                )
                 models = {n: None if n in task.markers else simulator.object_mesh(n) for n in task.objects}
                 if not timing["seconds"]:  # set-up, as a robot does at start: its model, the object models
                     grounding.begin_episode(seed)
@@ -99,11 +107,18 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
                 if robot_truth is not None and len(robot_truth) and found.robot_cloud is not None:
                     taken = _indices(tree, found.robot_cloud)
                     timing["robot_recall"].append(len(np.intersect1d(taken, robot_truth)) / len(robot_truth))
-                grounded = replace(obs, clouds=found.clouds, colors=found.colors, robot_cloud=found.robot_cloud,
-                                   scene_cloud=found.scene_cloud)
+                grounded = replace(
+                    obs,
+                    clouds=found.clouds,
+                    colors=found.colors,
+                    robot_cloud=found.robot_cloud,
+                    scene_cloud=found.scene_cloud,
+                )
                 for name in task.objects:
-                    row = rows.setdefault((task_name, name), {"task": task_name, "object": name, "iou": [],
-                                                              "missed": 0, "trans_mm": [], "rot_deg": []})
+                    row = rows.setdefault(
+                        (task_name, name),
+                        {"task": task_name, "object": name, "iou": [], "missed": 0, "trans_mm": [], "rot_deg": []},
+                    )
                     index = _indices(tree, found.clouds.get(name, np.zeros((0, 3))))
                     row["iou"].append(_iou(index, truth.get(name, np.zeros(0, np.int64))))
                     if not len(index):
@@ -119,9 +134,15 @@ def measure(task_names: list[str], scenes: int, grounding_name: str, params: dic
                     row["rot_deg"].append(float(np.asarray(r).reshape(-1)[0]))
     finally:
         simulator.close()
-    return {"scenes": scenes, "grounding": grounding_name, "params": params, "first_seed": FIRST_SEED,
-            "perturbations": perturbations or {},
-            "objects": list(rows.values()), "tasks": list(tasks.values())}
+    return {
+        "scenes": scenes,
+        "grounding": grounding_name,
+        "params": params,
+        "first_seed": FIRST_SEED,
+        "perturbations": perturbations or {},
+        "objects": list(rows.values()),
+        "tasks": list(tasks.values()),
+    }
 
 
 def _median(values: list[float]) -> float | None:
@@ -133,25 +154,36 @@ def _cell(value: float | None, digits: int) -> str:
 
 
 def tables(result: dict) -> str:
-    lines = ["| task | object | median IoU | 10th pct IoU | scenes missed | median t (mm) | median r (deg) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| task | object | median IoU | 10th pct IoU | scenes missed | median t (mm) | median r (deg) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for row in result["objects"]:
         iou = row["iou"]
         mark = "" if not iou or statistics.median(iou) >= GOAL_IOU else " (below goal)"
-        lines.append(f"| {row['task']} | {row['object']} | {_cell(_median(iou), 3)}{mark} | "
-                     f"{_cell(float(np.percentile(iou, 10)) if iou else None, 3)} | {row['missed']}/{len(iou)} | "
-                     f"{_cell(_median(row['trans_mm']), 1)} | {_cell(_median(row['rot_deg']), 1)} |")
-    lines += ["", "| task | median s / observation | 90th pct s | median CPU s | robot points taken (median) |",
-              "|---|---|---|---|---|"]
+        lines.append(
+            f"| {row['task']} | {row['object']} | {_cell(_median(iou), 3)}{mark} | "
+            f"{_cell(float(np.percentile(iou, 10)) if iou else None, 3)} | {row['missed']}/{len(iou)} | "
+            f"{_cell(_median(row['trans_mm']), 1)} | {_cell(_median(row['rot_deg']), 1)} |"
+        )
+    lines += [
+        "",
+        "| task | median s / observation | 90th pct s | median CPU s | robot points taken (median) |",
+        "|---|---|---|---|---|",
+    ]
     for task in result["tasks"]:
         s = task["seconds"]
-        lines.append(f"| {task['task']} | {_cell(_median(s), 3)} | "
-                     f"{_cell(float(np.percentile(s, 90)) if s else None, 3)} | {_cell(_median(task['cpu_seconds']), 3)} | "
-                     f"{_cell(_median(task['robot_recall']), 4)} |")
+        lines.append(
+            f"| {task['task']} | {_cell(_median(s), 3)} | "
+            f"{_cell(float(np.percentile(s, 90)) if s else None, 3)} | {_cell(_median(task['cpu_seconds']), 3)} | "
+            f"{_cell(_median(task['robot_recall']), 4)} |"
+        )
     every = [x for task in result["tasks"] for x in task["seconds"]]
     cpu = [x for task in result["tasks"] for x in task["cpu_seconds"]]
-    lines.append(f"| **all** | **{_cell(_median(every), 3)}** | "
-                 f"{_cell(float(np.percentile(every, 90)) if every else None, 3)} | {_cell(_median(cpu), 3)} | |")
+    lines.append(
+        f"| **all** | **{_cell(_median(every), 3)}** | "
+        f"{_cell(float(np.percentile(every, 90)) if every else None, 3)} | {_cell(_median(cpu), 3)} | |"
+    )
     return "\n".join(lines)
 
 
@@ -162,8 +194,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--grounding", default="model-search", help="the grounding to measure")
     parser.add_argument("--params", default="{}", help="JSON parameters of the grounding")
     parser.add_argument("--no-pose", action="store_true", help="skip the registration on the found points")
-    parser.add_argument("--perturbations", default="{}", help="JSON simulator.perturbations, e.g. "
-                                                                 "'{\"distractors\": 3, \"lighting\": true}'")
+    parser.add_argument(
+        "--perturbations",
+        default="{}",
+        help='JSON simulator.perturbations, e.g. \'{"distractors": 3, "lighting": true}\'',
+    )
     parser.add_argument("--workers", type=int, default=1, help="processes the tasks are spread over")
     parser.add_argument("--json", action="store_true")
     add_section_options(parser, "the tables")
@@ -174,13 +209,18 @@ def main(argv: list[str] | None = None) -> dict:
     if args.workers > 1:  # tasks spread over processes, each with its own simulator
         import multiprocessing
 
-        shares = [names[i:: args.workers] for i in range(min(args.workers, len(names)))]
+        shares = [names[i :: args.workers] for i in range(min(args.workers, len(names)))]
         with multiprocessing.get_context("spawn").Pool(len(shares)) as pool:
-            parts = pool.starmap(measure, [(share, args.scenes, args.grounding, params, not args.no_pose,
-                                            perturbations) for share in shares])
+            parts = pool.starmap(
+                measure,
+                [(share, args.scenes, args.grounding, params, not args.no_pose, perturbations) for share in shares],
+            )
         order = {name: i for i, name in enumerate(names)}
-        result = {**parts[0], "objects": sorted((r for p in parts for r in p["objects"]), key=lambda r: order[r["task"]]),
-                  "tasks": sorted((t for p in parts for t in p["tasks"]), key=lambda t: order[t["task"]])}
+        result = {
+            **parts[0],
+            "objects": sorted((r for p in parts for r in p["objects"]), key=lambda r: order[r["task"]]),
+            "tasks": sorted((t for p in parts for t in p["tasks"]), key=lambda t: order[t["task"]]),
+        }
     else:
         result = measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations)
     body = tables(result)
@@ -189,10 +229,14 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         print(body)
     if into_page:
-        write_script_section(args.into, args.section, ["benchmarks/grounding.py", *(argv or sys.argv[1:])],
-                             f"{args.scenes} scenes per task, seeds {FIRST_SEED} on, grounding "
-                             f"`{args.grounding}`, perturbations {json.dumps(perturbations) if perturbations else 'none'}."
-                             f"\n\n{body}")
+        write_script_section(
+            args.into,
+            args.section,
+            ["benchmarks/grounding.py", *(argv or sys.argv[1:])],
+            f"{args.scenes} scenes per task, seeds {FIRST_SEED} on, grounding "
+            f"`{args.grounding}`, perturbations {json.dumps(perturbations) if perturbations else 'none'}."
+            f"\n\n{body}",
+        )
     return result
 
 

@@ -51,8 +51,10 @@ def main() -> None:
         for key in path[:-1]:
             node = node.setdefault(key, {})
         node[path[-1]] = value
-    recipe = build_recipe({"name": "own-segments", "tasks": [args.task], "pose_estimator": {"type": "gt"},
-                           "policy": policy_config}, "<own-segments>")
+    recipe = build_recipe(
+        {"name": "own-segments", "tasks": [args.task], "pose_estimator": {"type": "gt"}, "policy": policy_config},
+        "<own-segments>",
+    )
     parts = Parts(recipe)
     try:
         policy = parts.policy
@@ -68,7 +70,10 @@ def main() -> None:
                 raise SystemExit(f"task '{args.task}' has two {kind} subtasks: one model per kind cannot replay both")
             by_kind[kind] = DemoSegments(sample.rel_traj)
         policy.predictors = by_kind
-        print(f"{args.task}, the demo of seed {demo.seed}'s own segments, gt poses, settings {args.settings or 'as default'}")
+        print(
+            f"{args.task}, the demo of seed {demo.seed}'s own segments, gt poses, "
+            f"settings {args.settings or 'as default'}"
+        )
         print()
         print("| seed | success | failure | reason | compliant stop |")
         print("|---|---|---|---|---|")

@@ -45,8 +45,10 @@ def main() -> None:
     registry = get_registry()
     sim = registry.build("simulator", "maniskill")
     task = registry.task("peg-insertion").spec
-    print("| grasp behind middle (m) | head past hole centre (m) | success | arm-box separation min (m) "
-          "| median (m) | seeds with the arm on the box |")
+    print(
+        "| grasp behind middle (m) | head past hole centre (m) | success | arm-box separation min (m) "
+        "| median (m) | seeds with the arm on the box |"
+    )
     print("|---|---|---|---|---|---|")
     for behind in (float(x) for x in args.grasp_behind.split(",")):
         for past in (float(x) for x in args.head_past.split(",")):
@@ -57,8 +59,11 @@ def main() -> None:
                 successes += bool(sim.success())
                 separations.append(min(arm_box_separation(sim.env)[0], 1.0))
             on_box = sum(s < 1e-4 for s in separations)
-            print(f"| {behind} | {past} | {successes}/{args.seeds} | {min(separations):.4f} "
-                  f"| {np.median(separations):.4f} | {on_box} |", flush=True)
+            print(
+                f"| {behind} | {past} | {successes}/{args.seeds} | {min(separations):.4f} "
+                f"| {np.median(separations):.4f} | {on_box} |",
+                flush=True,
+            )
     sim.close()
 
 

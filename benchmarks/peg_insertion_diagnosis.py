@@ -29,8 +29,10 @@ def main() -> None:
     from foci_core.replay_runs import open_run
 
     run = open_run(args.run, replace_parts={"pose_estimator": "gt"} if args.gt else None)
-    print("| seed | success | failure | peg half length (m) | head in hole frame (m) | hole radius (m) "
-          "| peg axis vs hole axis (deg) | TCP to last predicted (mm) | head to TCP (m) |")
+    print(
+        "| seed | success | failure | peg half length (m) | head in hole frame (m) | hole radius (m) "
+        "| peg axis vs hole axis (deg) | TCP to last predicted (mm) | head to TCP (m) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     try:
         for seed in (int(s) for s in args.seeds.split(",")):
@@ -44,9 +46,11 @@ def main() -> None:
             gap = "-" if predicted is None else f"{np.linalg.norm(predicted - sim.tcp_pose().translation) * 1000:.1f}"
             in_hand = np.linalg.norm((sim.tcp_pose().inv() @ poses["peg"]).translation)
             failure = result.failure.value if result.failure is not None else "-"
-            print(f"| {seed} | {result.success} | {failure} | {float(env.peg_half_sizes[0, 0]):.4f} "
-                  f"| {', '.join(f'{v:+.4f}' for v in head[0].numpy())} | {float(env.box_hole_radii[0]):.4f} "
-                  f"| {np.degrees(np.arccos(np.clip(axis, -1, 1))):.2f} | {gap} | {in_hand:.4f} |")
+            print(
+                f"| {seed} | {result.success} | {failure} | {float(env.peg_half_sizes[0, 0]):.4f} "
+                f"| {', '.join(f'{v:+.4f}' for v in head[0].numpy())} | {float(env.box_hole_radii[0]):.4f} "
+                f"| {np.degrees(np.arccos(np.clip(axis, -1, 1))):.2f} | {gap} | {in_hand:.4f} |"
+            )
     finally:
         run.close()
 

@@ -1,6 +1,7 @@
 """Planning benchmark: `fcl-rrt` on random reachable tabletop queries.
 
-Each query is a random cluttered table (4 boxes up to 30 cm tall by default), a random collision-free start configuration and
+Each query is a random cluttered table (4 boxes up to 30 cm tall by default), a random collision-free start
+configuration and
 a random downward TCP goal that has a collision-free IK solution. Every returned trajectory is
 re-checked by `foci_planning.verify.IndependentChecker` (Pinocchio + coal on the URDF's exact
 meshes) every 0.005 rad. The `straight` baseline runs on the same queries for comparison.
@@ -21,8 +22,8 @@ import numpy as np
 
 
 def make_queries(n: int, seed: int, boxes: int = 4, max_height: float = 0.3):
-    from foci_planning.collision import CollisionChecker, RobotCollisionModel
     from foci_core.robot.kinematics import PandaKinematics, default_panda_paths
+    from foci_planning.collision import CollisionChecker, RobotCollisionModel
     from foci_planning.scenes import ROBOT_BASE, random_clutter, random_tcp_goal
 
     rng = np.random.default_rng(seed)
@@ -41,8 +42,9 @@ def make_queries(n: int, seed: int, boxes: int = 4, max_height: float = 0.3):
         if start is None:
             continue
         goal = random_tcp_goal(rng)
-        sols = kin.ik_solutions(goal, start, count=1, restarts=20, rng=rng,
-                                accept=lambda q: not checker.in_collision(q))
+        sols = kin.ik_solutions(
+            goal, start, count=1, restarts=20, rng=rng, accept=lambda q, checker=checker: not checker.in_collision(q)
+        )
         if sols:
             queries.append((scene, start, goal))
     return kin, queries
@@ -96,8 +98,13 @@ def main(argv=None) -> int:
     kin, queries = make_queries(args.queries, args.seed, args.boxes, args.max_height)
     srdf = default_panda_paths()["srdf"]
     reg = get_registry()
-    report = {"queries": len(queries), "seed": args.seed, "boxes": args.boxes,
-              "max_height_m": args.max_height, "planners": {}}
+    report = {
+        "queries": len(queries),
+        "seed": args.seed,
+        "boxes": args.boxes,
+        "max_height_m": args.max_height,
+        "planners": {},
+    }
     for name in ("fcl-rrt", "straight"):
         planner = reg.build("planner", name, {"seed": args.seed})
         planner.setup({}, 0.05, ROBOT_BASE)
@@ -142,15 +149,20 @@ def main(argv=None) -> int:
     else:
         print(f"{report['queries']} random tabletop queries (seed {args.seed})")
         for name, r in report["planners"].items():
-            print(f"{name:9s} success {100 * r['success_rate']:.1f}%  median {r['median_s']:.3f} s  "
-                  f"p95 {r['p95_s']:.3f} s  (CPU median {r['median_cpu_s']:.3f} s)  colliding paths {r['colliding_paths']}  "
-                  f"searched {r['needed_rrt_search']}  "
-                  f"trajectory median {r['median_trajectory_s']:.2f} s  "
-                  f"failures {r['failures']}")
+            print(
+                f"{name:9s} success {100 * r['success_rate']:.1f}%  median {r['median_s']:.3f} s  "
+                f"p95 {r['p95_s']:.3f} s  (CPU median {r['median_cpu_s']:.3f} s)  colliding paths "
+                f"{r['colliding_paths']}  "
+                f"searched {r['needed_rrt_search']}  "
+                f"trajectory median {r['median_trajectory_s']:.2f} s  "
+                f"failures {r['failures']}"
+            )
         o = report["obstacle_study"]
-        print(f"obstacle study ({o['runs']} planner seeds): fcl-rrt success {o['fcl_rrt_success']}, "
-              f"colliding {o['fcl_rrt_colliding']}, median {o['fcl_rrt_median_s']:.3f} s; "
-              f"straight colliding {o['straight_colliding']}/{o['runs']}")
+        print(
+            f"obstacle study ({o['runs']} planner seeds): fcl-rrt success {o['fcl_rrt_success']}, "
+            f"colliding {o['fcl_rrt_colliding']}, median {o['fcl_rrt_median_s']:.3f} s; "
+            f"straight colliding {o['straight_colliding']}/{o['runs']}"
+        )
     return 0
 
 

@@ -36,8 +36,10 @@ def main() -> None:
     from foci_core.replay_runs import open_run
 
     run = open_run(args.run, args.overrides)
-    print("| seed | success | failure | charger in goal frame x, y, z (mm) | rotation off goal (deg) "
-          "| searches | stopped short (mm) | peak force (N) |")
+    print(
+        "| seed | success | failure | charger in goal frame x, y, z (mm) | rotation off goal (deg) "
+        "| searches | stopped short (mm) | peak force (N) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     try:
         for seed in (int(s) for s in args.seeds.split(",")):
@@ -48,9 +50,12 @@ def main() -> None:
             stretch = next(iter(result.info.get("compliance", {}).values()), {})
             left = stretch.get("left_m")
             failure = result.failure.value if result.failure is not None else "-"
-            print(f"| {seed} | {result.success} | {failure} | {', '.join(f'{v:+.2f}' for v in rel[:3, 3] * 1000)} "
-                  f"| {angle:.2f} | {stretch.get('searches', '-')} | {'-' if left is None else f'{left * 1000:.1f}'} "
-                  f"| {stretch.get('peak_force', '-')} |", flush=True)
+            print(
+                f"| {seed} | {result.success} | {failure} | {', '.join(f'{v:+.2f}' for v in rel[:3, 3] * 1000)} "
+                f"| {angle:.2f} | {stretch.get('searches', '-')} | {'-' if left is None else f'{left * 1000:.1f}'} "
+                f"| {stretch.get('peak_force', '-')} |",
+                flush=True,
+            )
     finally:
         run.close()
 

@@ -25,7 +25,7 @@ import json
 import statistics
 import sys
 import time
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -33,7 +33,9 @@ GOAL_MM, GOAL_DEG, GOAL_S = 5.0, 3.0, 0.5
 DEFAULT_TASKS = "peg-insertion,plug-charger,pull-cube-tool,stack-cube,place-sphere"
 
 
-def _rendered(task_names: list[str], scenes: int, camera: dict | None) -> Iterator[tuple[str, str, str, object, object, object]]:
+def _rendered(
+    task_names: list[str], scenes: int, camera: dict | None
+) -> Iterator[tuple[str, str, str, object, object, object]]:
     """(task, object, declared symmetry, observation, mesh, true pose) from simulator resets."""
     from foci_core.registry import get_registry
 
@@ -47,8 +49,14 @@ def _rendered(task_names: list[str], scenes: int, camera: dict | None) -> Iterat
                 for name in task.objects:
                     if name in task.markers:  # drawn on the table, no body: nothing to register
                         continue
-                    yield (task_name, name, task.symmetries.get(name, "none"), obs, simulator.object_mesh(name),
-                           obs.object_poses[name])
+                    yield (
+                        task_name,
+                        name,
+                        task.symmetries.get(name, "none"),
+                        obs,
+                        simulator.object_mesh(name),
+                        obs.object_poses[name],
+                    )
     finally:
         simulator.close()
 
@@ -62,8 +70,14 @@ def _synthetic(scenes: int) -> Iterator[tuple[str, str, str, object, object, obj
         obj = shape(name)
         for _ in range(scenes):
             pose = random_resting_pose(obj, rng)
-            yield "synthetic", name, obj.symmetry, synthetic_observation({name: (obj.mesh, pose)}, camera, 0.001, rng), \
-                obj.mesh, pose
+            yield (
+                "synthetic",
+                name,
+                obj.symmetry,
+                synthetic_observation({name: (obj.mesh, pose)}, camera, 0.001, rng),
+                obj.mesh,
+                pose,
+            )
 
 
 def _color_symmetry(mesh, geometric: str):
@@ -98,10 +112,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--source", choices=["auto", "rendered", "synthetic"], default="auto")
     parser.add_argument("--tasks", default=DEFAULT_TASKS, help="comma-separated tasks (rendered scenes)")
     parser.add_argument("--estimator", default="registration", help="pose estimator to compare with gt")
-    parser.add_argument("--params", default="{}", help="JSON parameters of the estimator, e.g. "
-                                                       "'{\"use_color\": false}'")
-    parser.add_argument("--camera", default=None, metavar="WxH",
-                        help="render at this resolution instead of the simulator's default")
+    parser.add_argument(
+        "--params", default="{}", help="JSON parameters of the estimator, e.g. '{\"use_color\": false}'"
+    )
+    parser.add_argument(
+        "--camera", default=None, metavar="WxH", help="render at this resolution instead of the simulator's default"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
@@ -133,11 +149,23 @@ def main(argv: list[str] | None = None) -> dict:
             # axis-aligned detection can find.
             geometric[key] = declared if declared != "none" else detect_symmetry(mesh)
             colored[key] = _color_symmetry(mesh, geometric[key])
-        row = rows.setdefault((task, name), {"task": task, "object": name, "symmetry": declared,
-                                             "geometric_symmetry": geometric[key], "trans_mm": [],
-                                             "rot_deg": [], "rot_geometric_deg": [], "rot_color_deg": [],
-                                             "seconds": [],
-                                             "confidence": [], "unseen": 0, "points": []})
+        row = rows.setdefault(
+            (task, name),
+            {
+                "task": task,
+                "object": name,
+                "symmetry": declared,
+                "geometric_symmetry": geometric[key],
+                "trans_mm": [],
+                "rot_deg": [],
+                "rot_geometric_deg": [],
+                "rot_color_deg": [],
+                "seconds": [],
+                "confidence": [],
+                "unseen": 0,
+                "points": [],
+            },
+        )
         if geometric[key] != row["geometric_symmetry"]:
             row["geometric_symmetry"] += "/" + geometric[key]  # sizes vary between seeds
         start = time.perf_counter()
@@ -162,10 +190,15 @@ def main(argv: list[str] | None = None) -> dict:
         if len(trans) == 0:
             trans = rot = np.array([np.nan])
         summary = {
-            "task": row["task"], "object": row["object"], "symmetry": row["symmetry"],
-            "geometric_symmetry": row["geometric_symmetry"], "scenes": len(row["seconds"]),
-            "unseen": row["unseen"], "median_points": float(np.median(row["points"])),
-            "median_trans_mm": float(np.median(trans)), "median_rot_deg": float(np.median(rot)),
+            "task": row["task"],
+            "object": row["object"],
+            "symmetry": row["symmetry"],
+            "geometric_symmetry": row["geometric_symmetry"],
+            "scenes": len(row["seconds"]),
+            "unseen": row["unseen"],
+            "median_points": float(np.median(row["points"])),
+            "median_trans_mm": float(np.median(trans)),
+            "median_rot_deg": float(np.median(rot)),
             "median_rot_geometric_deg": float(np.median(row["rot_geometric_deg"] or [np.nan])),
             "median_rot_color_deg": float(np.median(row["rot_color_deg"] or [np.nan])),
             # share of estimates more than 90 deg off beyond what the colours leave symmetric
@@ -175,28 +208,61 @@ def main(argv: list[str] | None = None) -> dict:
             "median_confidence": float(np.median(row["confidence"])),
         }
         checked = row["symmetry"] == "none"
-        summary["goal_met"] = (summary["median_seconds"] < GOAL_S and
-                               (not checked or (summary["median_trans_mm"] <= GOAL_MM
-                                                and summary["median_rot_deg"] <= GOAL_DEG)))
+        summary["goal_met"] = summary["median_seconds"] < GOAL_S and (
+            not checked or (summary["median_trans_mm"] <= GOAL_MM and summary["median_rot_deg"] <= GOAL_DEG)
+        )
         results.append(summary)
-    report = {"source": source, "estimator": args.estimator, "params": json.loads(args.params),
-              "scenes": args.scenes,
-              "goals": {"median_trans_mm": GOAL_MM, "median_rot_deg": GOAL_DEG, "seconds": GOAL_S},
-              "objects": results}
+    report = {
+        "source": source,
+        "estimator": args.estimator,
+        "params": json.loads(args.params),
+        "scenes": args.scenes,
+        "goals": {"median_trans_mm": GOAL_MM, "median_rot_deg": GOAL_DEG, "seconds": GOAL_S},
+        "objects": results,
+    }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
         from foci_core.cli import print_table
 
-        print_table(f"{args.estimator} vs gt, {source} scenes",
-                    ["task", "object", "sym (task/geom)", "n", "unseen", "pts", "trans mm", "rot deg", "rot deg geom",
-                     "rot deg geom+col", "flipped", "gross", "s/est", "goal"],
-                    [[r["task"], r["object"], f"{r['symmetry']}/{r['geometric_symmetry']}", r["scenes"], r["unseen"],
-                      int(r["median_points"]),
-                      f"{r['median_trans_mm']:.2f}", f"{r['median_rot_deg']:.2f}",
-                      f"{r['median_rot_geometric_deg']:.2f}", f"{r['median_rot_color_deg']:.2f}",
-                      f"{r['flipped']:.0%}", f"{r['gross_failures']:.0%}",
-                      f"{r['median_seconds']:.3f}", "yes" if r["goal_met"] else "NO"] for r in results])
+        print_table(
+            f"{args.estimator} vs gt, {source} scenes",
+            [
+                "task",
+                "object",
+                "sym (task/geom)",
+                "n",
+                "unseen",
+                "pts",
+                "trans mm",
+                "rot deg",
+                "rot deg geom",
+                "rot deg geom+col",
+                "flipped",
+                "gross",
+                "s/est",
+                "goal",
+            ],
+            [
+                [
+                    r["task"],
+                    r["object"],
+                    f"{r['symmetry']}/{r['geometric_symmetry']}",
+                    r["scenes"],
+                    r["unseen"],
+                    int(r["median_points"]),
+                    f"{r['median_trans_mm']:.2f}",
+                    f"{r['median_rot_deg']:.2f}",
+                    f"{r['median_rot_geometric_deg']:.2f}",
+                    f"{r['median_rot_color_deg']:.2f}",
+                    f"{r['flipped']:.0%}",
+                    f"{r['gross_failures']:.0%}",
+                    f"{r['median_seconds']:.3f}",
+                    "yes" if r["goal_met"] else "NO",
+                ]
+                for r in results
+            ],
+        )
     return report
 
 

@@ -44,8 +44,11 @@ def _mean(values: list[float | None]) -> float | None:
 
 
 def variability_table(reports: list[dict]) -> list[str]:
-    lines = ["| task | demos | full t (cm) | full r (deg) | GOI t (cm) | GOI r (deg) | GOI t / r reduction (%) "
-             "| OOI t (cm) | OOI r (deg) | OOI t / r reduction (%) |", "|---" * 10 + "|"]
+    lines = [
+        "| task | demos | full t (cm) | full r (deg) | GOI t (cm) | GOI r (deg) | GOI t / r reduction (%) "
+        "| OOI t (cm) | OOI r (deg) | OOI t / r reduction (%) |",
+        "|---" * 10 + "|",
+    ]
     reductions: dict[str, list[list[float | None]]] = {"GOI": [[], []], "OOI": [[], []]}
     for r in reports:
         cells = [r["task"], str(r["demos"]), _cell(r["full"]["translation_cm"]), _cell(r["full"]["rotation_deg"])]
@@ -56,8 +59,11 @@ def variability_table(reports: list[dict]) -> list[str]:
                 continue
             reductions[kind][0].append(k["translation_reduction_pct"])
             reductions[kind][1].append(k["rotation_reduction_pct"])
-            cells += [_cell(k["translation_cm"]), _cell(k["rotation_deg"]),
-                      f"{_cell(k['translation_reduction_pct'], 1)} / {_cell(k['rotation_reduction_pct'], 1)}"]
+            cells += [
+                _cell(k["translation_cm"]),
+                _cell(k["rotation_deg"]),
+                f"{_cell(k['translation_reduction_pct'], 1)} / {_cell(k['rotation_reduction_pct'], 1)}",
+            ]
         lines.append("| " + " | ".join(cells) + " |")
     mean = ["**mean**", "", "", ""]
     paper = ["paper (RLBench-18)", "30", "", ""]
@@ -71,12 +77,13 @@ def variability_table(reports: list[dict]) -> list[str]:
 
 
 def intervals_table(reports: list[dict]) -> list[str]:
-    lines = ["| task | kind | segments | mean (frames) | std | min | max | of its subtask (mean) |",
-             "|---" * 8 + "|"]
+    lines = ["| task | kind | segments | mean (frames) | std | min | max | of its subtask (mean) |", "|---" * 8 + "|"]
     for r in reports:
         for kind, v in r["kinds"].items():
-            lines.append(f"| {r['task']} | {kind} | {v['count']} | {v['mean']:.1f} | {v['std']:.1f} | "
-                         f"{v['min']} | {v['max']} | {v['fraction_mean']:.2f} |")
+            lines.append(
+                f"| {r['task']} | {kind} | {v['count']} | {v['mean']:.1f} | {v['std']:.1f} | "
+                f"{v['min']} | {v['max']} | {v['fraction_mean']:.2f} |"
+            )
     return lines
 
 
@@ -87,9 +94,11 @@ def calibration_table(result: dict) -> list[str]:
         mark = " (best)" if value == result["best_value"] else ""
         if "in_use" in result and value == result["in_use"]["value"]:
             mark += " (in use)"
-        cells = [f"{value}{mark}", f"{result['mean_score'][i]:.3f}",
-                 *[f"{t['sweep'][i]['score']:.2f} ({t['sweep'][i]['interval_frames']:.0f} fr)"
-                   for t in result["tasks"]]]
+        cells = [
+            f"{value}{mark}",
+            f"{result['mean_score'][i]:.3f}",
+            *[f"{t['sweep'][i]['score']:.2f} ({t['sweep'][i]['interval_frames']:.0f} fr)" for t in result["tasks"]],
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -97,11 +106,19 @@ def calibration_table(result: dict) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("files", nargs="+", type=Path, help="demo files, one per task")
-    parser.add_argument("--recipe", type=Path, default=Path(__file__).resolve().parents[1] / "recipes" / "suite.yaml",
-                        help="the recipe whose PELT penalty tables 1 and 2 use and the figure marks as in use")
+    parser.add_argument(
+        "--recipe",
+        type=Path,
+        default=Path(__file__).resolve().parents[1] / "recipes" / "suite.yaml",
+        help="the recipe whose PELT penalty tables 1 and 2 use and the figure marks as in use",
+    )
     parser.add_argument("--penalty", type=float, help="PELT penalty of tables 1 and 2 (default: the recipe's)")
-    parser.add_argument("--calibration-demos", type=int, default=10,
-                        help="the last this many demos of each file are the calibration's development set")
+    parser.add_argument(
+        "--calibration-demos",
+        type=int,
+        default=10,
+        help="the last this many demos of each file are the calibration's development set",
+    )
     parser.add_argument("--waypoints", type=int, default=50)
     parser.add_argument("--plot", type=Path, help="write the calibration figure here (PNG)")
     add_section_options(parser)
@@ -123,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     segmenter = build_part("segmenter", "pelt", [f"penalty={args.penalty}"])
     spread = [variability(demos, task, segmenter, args.waypoints) for task, demos in groups]
     lengths = [intervals(demos, task, segmenter) for task, demos in groups]
-    development = [(task, demos[-args.calibration_demos:]) for task, demos in groups]
+    development = [(task, demos[-args.calibration_demos :]) for task, demos in groups]
     at = {beta: build_part("segmenter", "pelt", [f"penalty={beta}"]) for beta in DEFAULT_BETAS}
     result = calibrate(development, DEFAULT_BETAS, at.__getitem__, args.waypoints)
     result["in_use"] = in_use
@@ -132,14 +149,22 @@ def main(argv: list[str] | None = None) -> int:
 
     seeds = {task.name: (int(demos[0].seed), int(demos[-1].seed)) for task, demos in groups}
     first, last = min(s[0] for s in seeds.values()), max(s[1] for s in seeds.values())
-    out = [f"**Cross-demo trajectory variability** (PELT, penalty {args.penalty}; demo seeds {first}-{last}; "
-           "t = translation std, r = rotation std; — where a symmetry leaves it undefined):", "",
-           *variability_table(spread), "",
-           "**Interaction interval lengths** (same demos and segmenter):", "", *intervals_table(lengths), "",
-           f"**Penalty calibration** on the last {args.calibration_demos} demos of each task "
-           f"(cells: the task's score, and its mean interval): best beta **{result['best_value']}** "
-           f"(paper: {PAPER_BETA} on RLBench-18; {in_use['from']} uses {in_use['value']}).", "",
-           *calibration_table(result)]
+    out = [
+        f"**Cross-demo trajectory variability** (PELT, penalty {args.penalty}; demo seeds {first}-{last}; "
+        "t = translation std, r = rotation std; — where a symmetry leaves it undefined):",
+        "",
+        *variability_table(spread),
+        "",
+        "**Interaction interval lengths** (same demos and segmenter):",
+        "",
+        *intervals_table(lengths),
+        "",
+        f"**Penalty calibration** on the last {args.calibration_demos} demos of each task "
+        f"(cells: the task's score, and its mean interval): best beta **{result['best_value']}** "
+        f"(paper: {PAPER_BETA} on RLBench-18; {in_use['from']} uses {in_use['value']}).",
+        "",
+        *calibration_table(result),
+    ]
     text = "\n".join(out)
     print(text)
     if into_page:

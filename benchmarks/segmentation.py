@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> dict:
     timings = {}
     for backend in ("exact", "kernelcpd", "pelt"):
         segmenter = PeltSegmenter(PeltConfig(backend=backend))
-        timings[backend] = _time(lambda: segmenter.segment(demo, TASK), args.repeats) * 1000.0
+        timings[backend] = _time(lambda segmenter=segmenter: segmenter.segment(demo, TASK), args.repeats) * 1000.0
 
     groups = [("synthetic", TASK, synthetic_demos(args.agreement_demos, seed=12)[0])]
     if args.demos:
@@ -70,6 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
         def total(cps):
             pts = [0, *cps, len(x)]
             return sum(cost.error(s, e) for s, e in zip(pts, pts[1:])) + pen * (len(cps) + 1)
+
         return round(float(total(a) - total(b)), 6)
 
     agreement = []
@@ -84,19 +85,42 @@ def main(argv: list[str] | None = None) -> dict:
                     ref = detect_change_points(x, beta, backend="pelt")
                     total += 1
                     same_exact += detect_change_points(x, beta, backend="exact") == ref
-                    same_exact5 += detect_change_points(x, beta, jump=5, backend="exact") == \
-                        detect_change_points(x, beta, jump=5, backend="pelt")
+                    same_exact5 += detect_change_points(x, beta, jump=5, backend="exact") == detect_change_points(
+                        x, beta, jump=5, backend="pelt"
+                    )
                     kcpd = detect_change_points(x, beta, backend="kernelcpd")
                     same_kcpd += kcpd == ref
                     if kcpd != ref and len(mismatches) < 8:
-                        mismatches.append({"seed": d.seed, "subtask": w.index, "beta": beta, "kernelcpd": kcpd,
-                                           "pelt": ref, "objective_gap": objective_gap(x, beta, kcpd, ref)})
-        agreement.append({"demos": label, "task": task.name, "windows_x_betas": total,
-                          "exact_identical": same_exact, "exact_jump5_identical": same_exact5,
-                          "kernelcpd_identical": same_kcpd, "kernelcpd_mismatches": mismatches})
-    result = {"demo_length": demo.length, "subtasks": len(TASK.subtasks), "repeats": args.repeats,
-              "median_ms": {k: round(v, 3) for k, v in timings.items()},
-              "goal_ms": 50.0, "meets_goal": timings["exact"] < 50.0, "agreement": agreement}
+                        mismatches.append(
+                            {
+                                "seed": d.seed,
+                                "subtask": w.index,
+                                "beta": beta,
+                                "kernelcpd": kcpd,
+                                "pelt": ref,
+                                "objective_gap": objective_gap(x, beta, kcpd, ref),
+                            }
+                        )
+        agreement.append(
+            {
+                "demos": label,
+                "task": task.name,
+                "windows_x_betas": total,
+                "exact_identical": same_exact,
+                "exact_jump5_identical": same_exact5,
+                "kernelcpd_identical": same_kcpd,
+                "kernelcpd_mismatches": mismatches,
+            }
+        )
+    result = {
+        "demo_length": demo.length,
+        "subtasks": len(TASK.subtasks),
+        "repeats": args.repeats,
+        "median_ms": {k: round(v, 3) for k, v in timings.items()},
+        "goal_ms": 50.0,
+        "meets_goal": timings["exact"] < 50.0,
+        "agreement": agreement,
+    }
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -107,9 +131,11 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"  goal < 50 ms with the default backend: {'met' if result['meets_goal'] else 'NOT met'}")
         for a in agreement:
             n = a["windows_x_betas"]
-            print(f"{a['task']} ({a['demos']}), {n} windows x penalties: same change points as Pelt: "
-                  f"exact {a['exact_identical']}/{n}, exact jump 5 {a['exact_jump5_identical']}/{n}, "
-                  f"KernelCPD {a['kernelcpd_identical']}/{n}")
+            print(
+                f"{a['task']} ({a['demos']}), {n} windows x penalties: same change points as Pelt: "
+                f"exact {a['exact_identical']}/{n}, exact jump 5 {a['exact_jump5_identical']}/{n}, "
+                f"KernelCPD {a['kernelcpd_identical']}/{n}"
+            )
             for m in a["kernelcpd_mismatches"]:
                 print(f"  KernelCPD differs: {m}")
     return result

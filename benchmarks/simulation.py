@@ -36,8 +36,9 @@ def main() -> None:
     from foci_maniskill.simulator import ManiSkillSimulator
 
     registry = get_registry()
-    names = [t for t in args.tasks.split(",") if t] or sorted(n for n, e in registry.tasks.items()
-                                                             if e.simulator == "maniskill")
+    names = [t for t in args.tasks.split(",") if t] or sorted(
+        n for n, e in registry.tasks.items() if e.simulator == "maniskill"
+    )
     sim = ManiSkillSimulator(ManiSkillConfig(perturbations={"object_scale": scale[0] if len(scale) == 1 else scale}))
     t0 = time.perf_counter()
     sim.reset(registry.task(names[0]).spec, 0)
@@ -49,8 +50,9 @@ def main() -> None:
         sim.observe()
         frame_times.append(time.perf_counter() - t)
     hold = sim.commanded_qpos()
-    from foci_core.types import JointTrajectory
     import numpy as np
+
+    from foci_core.types import JointTrajectory
 
     steps = 200
     t = time.perf_counter()
@@ -69,27 +71,49 @@ def main() -> None:
             if not demo.success:
                 failures.append(seed)
             if not args.json:
-                print(f"{name} seed {seed}: {'ok' if demo.success else 'FAIL'} {seconds[-1]:.2f}s",
-                      file=sys.stderr, flush=True)
-        rows.append({"task": name, "seeds": args.seeds, "successes": ok,
-                     "success_rate": ok / args.seeds, "failed_seeds": failures,
-                     "median_s_per_demo": statistics.median(seconds), "max_s_per_demo": max(seconds)})
+                print(
+                    f"{name} seed {seed}: {'ok' if demo.success else 'FAIL'} {seconds[-1]:.2f}s",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        rows.append(
+            {
+                "task": name,
+                "seeds": args.seeds,
+                "successes": ok,
+                "success_rate": ok / args.seeds,
+                "failed_seeds": failures,
+                "median_s_per_demo": statistics.median(seconds),
+                "max_s_per_demo": max(seconds),
+            }
+        )
     sim.close()
-    result = {"object_scale": scale, "warmup_s": warmup, "camera": {"width": sim.config.camera.width,
-                                              "height": sim.config.camera.height,
-                                              "median_frame_s": statistics.median(frame_times)},
-              "sim_steps_per_s": steps_per_s, "tasks": rows}
+    result = {
+        "object_scale": scale,
+        "warmup_s": warmup,
+        "camera": {
+            "width": sim.config.camera.width,
+            "height": sim.config.camera.height,
+            "median_frame_s": statistics.median(frame_times),
+        },
+        "sim_steps_per_s": steps_per_s,
+        "tasks": rows,
+    }
     if args.json:
         print(json.dumps(result, indent=2))
         return
     print(f"warm-up (first frame, shaders): {warmup:.1f} s")
-    print(f"camera {result['camera']['width']}x{result['camera']['height']}: "
-          f"{result['camera']['median_frame_s'] * 1000:.0f} ms per frame (median)")
+    print(
+        f"camera {result['camera']['width']}x{result['camera']['height']}: "
+        f"{result['camera']['median_frame_s'] * 1000:.0f} ms per frame (median)"
+    )
     print(f"control steps per second (holding still): {steps_per_s:.0f}")
     print(f"{'task':16} {'success':>10} {'s/demo':>8} {'max s':>7}  failed seeds")
     for r in rows:
-        print(f"{r['task']:16} {r['successes']:>4}/{r['seeds']:<5} {r['median_s_per_demo']:8.2f} "
-              f"{r['max_s_per_demo']:7.2f}  {r['failed_seeds']}")
+        print(
+            f"{r['task']:16} {r['successes']:>4}/{r['seeds']:<5} {r['median_s_per_demo']:8.2f} "
+            f"{r['max_s_per_demo']:7.2f}  {r['failed_seeds']}"
+        )
 
 
 if __name__ == "__main__":

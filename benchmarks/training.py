@@ -63,8 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     samples = one_demo(args.observations, seed=0)
-    model_cfg = {"text_encoder": {"name": args.text_encoder},  # everything else: the defaults
-                 "pointcloud_encoder": {"name": args.encoder}}
+    model_cfg = {
+        "text_encoder": {"name": args.text_encoder},  # everything else: the defaults
+        "pointcloud_encoder": {"name": args.encoder},
+    }
     train_cfg = {"epochs": args.epochs, "threads": args.threads, "seed": 0}
     runs = []
     with tempfile.TemporaryDirectory(prefix="foci-bench-") as tmp:
@@ -85,12 +87,22 @@ def main(argv: list[str] | None = None) -> int:
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux reports KiB
     result = {
         "machine": {"threads": args.threads, "torch": torch.__version__},
-        "setup": {"observations_per_subtask": args.observations, "epochs": args.epochs,
-                  "text_encoder": args.text_encoder, "encoder": args.encoder, "repeats": args.repeats},
+        "setup": {
+            "observations_per_subtask": args.observations,
+            "epochs": args.epochs,
+            "text_encoder": args.text_encoder,
+            "encoder": args.encoder,
+            "repeats": args.repeats,
+        },
         "train_seconds_goi_plus_ooi": round(total_s, 1),
         "train_goal_seconds": TRAIN_GOAL_S,
-        "per_model": {k: {key: m[key] for key in ("steps", "seconds", "final_loss", "goal_translation_error_m",
-                                                  "goal_rotation_error_deg")} for k, m in metrics.items()},
+        "per_model": {
+            k: {
+                key: m[key]
+                for key in ("steps", "seconds", "final_loss", "goal_translation_error_m", "goal_rotation_error_deg")
+            }
+            for k, m in metrics.items()
+        },
         "predict_ms_1_sample": predict_1,
         "predict_ms_5_samples": predict_5,
         "predict_goal_ms": PREDICT_GOAL_MS,
@@ -102,10 +114,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"train GOI+OOI: {result['train_seconds_goi_plus_ooi']} s (goal < {TRAIN_GOAL_S:.0f} s)")
         for kind, m in result["per_model"].items():
-            print(f"  {kind}: {m['steps']} steps, {m['seconds']} s, final loss {m['final_loss']:.3f}, "
-                  f"goal error {m['goal_translation_error_m'] * 1000:.1f} mm / {m['goal_rotation_error_deg']:.2f} deg")
-        print(f"predict: {predict_1['median_ms']} ms (1 sample), {predict_5['median_ms']} ms (5 samples); "
-              f"goal < {PREDICT_GOAL_MS:.0f} ms")
+            print(
+                f"  {kind}: {m['steps']} steps, {m['seconds']} s, final loss {m['final_loss']:.3f}, "
+                f"goal error {m['goal_translation_error_m'] * 1000:.1f} mm / {m['goal_rotation_error_deg']:.2f} deg"
+            )
+        print(
+            f"predict: {predict_1['median_ms']} ms (1 sample), {predict_5['median_ms']} ms (5 samples); "
+            f"goal < {PREDICT_GOAL_MS:.0f} ms"
+        )
         print(f"peak memory: {result['peak_rss_mb']} MB")
     return 0 if result["meets_goals"] else 1
 

@@ -7,15 +7,13 @@ import importlib
 import os
 import pkgutil
 import sys
-from typing import Optional
 
 import typer
 
 import foci_core
+from foci_core.cli import FociTyper, warn
 
 from . import commands
-from foci_core.cli import FociTyper
-from foci_core.cli import warn
 
 app = FociTyper(help="Foci: interaction-centric manipulation policies from one demonstration.")
 
@@ -28,8 +26,9 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _root(
-    version: Optional[bool] = typer.Option(None, "--version", callback=_version, is_eager=True,
-                                           help="Print the version and exit."),
+    version: bool | None = typer.Option(
+        None, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
     debug: bool = typer.Option(False, "--debug", help="Show the traceback of a plugin's fault (or set FOCI_DEBUG=1)."),
 ) -> None:
     """Foci: interaction-centric manipulation policies from one demonstration."""
@@ -58,7 +57,7 @@ def attach_plugin_commands(target: typer.Typer) -> None:
         commands_before, groups_before = list(target.registered_commands), list(target.registered_groups)
         taken = {_command_name(c) for c in [*commands_before, *groups_before]}
         ok, _ = registry.call_plugin(info, "foci_register_commands", app=target)
-        added = [*target.registered_commands[len(commands_before):], *target.registered_groups[len(groups_before):]]
+        added = [*target.registered_commands[len(commands_before) :], *target.registered_groups[len(groups_before) :]]
         clashes = [_command_name(c) for c in added if _command_name(c) in taken]
         if ok and not clashes:
             continue
@@ -78,9 +77,13 @@ def main() -> None:
     interrupts.install()  # Ctrl-C and SIGTERM stop the whole command, workers included
     command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
     for name in get_registry().unknown_selected:
-        warn(f"FOCI_PLUGINS names '{name}', which no installed plugin is called; installed: "
-             f"{', '.join(sorted(get_registry().entry_point_names)) or 'none'}")
+        warn(
+            f"FOCI_PLUGINS names '{name}', which no installed plugin is called; installed: "
+            f"{', '.join(sorted(get_registry().entry_point_names)) or 'none'}"
+        )
     for info in get_registry().broken if command != "plugins" else []:  # `foci plugins` lists them
-        warn(f"{info.error}; its parts and commands are missing (FOCI_PLUGINS=no:{info.name.split(' ')[0]} "
-             "skips it; `foci plugins` lists what loaded)")
+        warn(
+            f"{info.error}; its parts and commands are missing (FOCI_PLUGINS=no:{info.name.split(' ')[0]} "
+            "skips it; `foci plugins` lists what loaded)"
+        )
     app()

@@ -11,9 +11,10 @@ demos folder. Each variant has its run folder under the ablation's root; the roo
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 from .errors import FociError
 from .recipe import Recipe, load_recipe
@@ -41,14 +42,18 @@ def parse_variant(text: str, option: str) -> tuple[str, list[str]]:
     label, sep, rest = text.partition(":")
     settings = [s.strip() for s in rest.split(";") if s.strip()]
     if not sep or not label.strip() or not settings or any("=" not in s for s in settings):
-        raise FociError(f"{option} {text!r}: expected 'LABEL: key=value; key=value', e.g. "
-                        f"'5 demos: demos.count=5'")
+        raise FociError(f"{option} {text!r}: expected 'LABEL: key=value; key=value', e.g. '5 demos: demos.count=5'")
     return label.strip(), settings
 
 
-def build_variants(recipe_file: Path, overrides: list[str], swaps: Mapping[str, Iterable[str]],
-                   variants: Iterable[str] = (), eval_variants: Iterable[str] = (),
-                   include_base: bool = False) -> list[Variant]:
+def build_variants(
+    recipe_file: Path,
+    overrides: list[str],
+    swaps: Mapping[str, Iterable[str]],
+    variants: Iterable[str] = (),
+    eval_variants: Iterable[str] = (),
+    include_base: bool = False,
+) -> list[Variant]:
     """Every variant, validated before any runs (a typo fails in a second, not an hour)."""
     base = load_recipe(recipe_file, overrides)
     out: list[Variant] = []
@@ -60,8 +65,9 @@ def build_variants(recipe_file: Path, overrides: list[str], swaps: Mapping[str, 
         for name in names:
             recipe = load_recipe(recipe_file, overrides, replace_parts={kind: name})
             dropped = recipe.dropped.get(kind, [])
-            changes = [f"{kind}={name}"] + ([f"{kind} settings it does not accept dropped: {', '.join(dropped)}"]
-                                            if dropped else [])
+            changes = [f"{kind}={name}"] + (
+                [f"{kind} settings it does not accept dropped: {', '.join(dropped)}"] if dropped else []
+            )
             out.append(Variant(f"{kind}={name}", recipe, changes=changes))
     for text, eval_only in [(t, False) for t in variants] + [(t, True) for t in eval_variants]:
         label, settings = parse_variant(text, "--eval-variant" if eval_only else "--variant")
@@ -75,8 +81,9 @@ def build_variants(recipe_file: Path, overrides: list[str], swaps: Mapping[str, 
             else:
                 rest.append(setting)
         recipe = load_recipe(recipe_file, overrides, replace_parts=swap, overrides_after=rest)
-        changes = list(settings) + [f"{k} settings it does not accept dropped: {', '.join(v)}"
-                                    for k, v in recipe.dropped.items()]
+        changes = list(settings) + [
+            f"{k} settings it does not accept dropped: {', '.join(v)}" for k, v in recipe.dropped.items()
+        ]
         if eval_only:
             changes.append("evaluation only: the base's checkpoints")
         out.append(Variant(label, recipe, eval_only=eval_only, changes=changes))
@@ -101,17 +108,22 @@ def check_folders(variants: list[Variant]) -> None:
     for variant in variants:
         folder = variant.folder
         if folder in ROOT_ENTRIES or folder.startswith("demos-"):
-            raise FociError(f"variant '{variant.label}' would be run in the folder {folder}/, which the "
-                            "ablation itself uses; give it another label")
+            raise FociError(
+                f"variant '{variant.label}' would be run in the folder {folder}/, which the "
+                "ablation itself uses; give it another label"
+            )
         if folder.lower() in owner:
-            raise FociError(f"variants '{owner[folder.lower()]}' and '{variant.label}' would both be run in the "
-                            f"folder {folder}/ (a folder name keeps only letters, digits and _.=+-); give them "
-                            "labels that differ there")
+            raise FociError(
+                f"variants '{owner[folder.lower()]}' and '{variant.label}' would both be run in the "
+                f"folder {folder}/ (a folder name keeps only letters, digits and _.=+-); give them "
+                "labels that differ there"
+            )
         owner[folder.lower()] = variant.label
 
 
-def run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool = False,
-                 command: str = "") -> list[tuple[Variant, dict[str, Any]]]:
+def run_variants(
+    variants: list[Variant], root: Path, console: Any, fresh: bool = False, command: str = ""
+) -> list[tuple[Variant, dict[str, Any]]]:
     """Run each variant into root/<folder>: every trained variant's demos, segments and training
     first (variants that would collect the same demos share them), then every evaluation
     together on the recipe's executor (so a parallel executor keeps its workers busy across
@@ -127,8 +139,9 @@ def run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool 
         return _run_variants(variants, root, console, fresh, command, base_dir)
 
 
-def _run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool, command: str,
-                  base_dir: Path) -> list[tuple[Variant, dict[str, Any]]]:
+def _run_variants(
+    variants: list[Variant], root: Path, console: Any, fresh: bool, command: str, base_dir: Path
+) -> list[tuple[Variant, dict[str, Any]]]:
     from .evaluation import FolderEvaluation, evaluate_folders
     from .pipeline import FAILED_FILE, Pipeline, checkpoints_in
     from .runfolder import prepare_run_dir
@@ -137,8 +150,13 @@ def _run_variants(variants: list[Variant], root: Path, console: Any, fresh: bool
     folders: list[Any] = []
     for variant in variants:
         console.rule(variant.label)
-        pipeline = Pipeline(variant.recipe, root / variant.folder, fresh=fresh, console=console,
-                            demos_dir=root / demos_folder(variant.recipe))
+        pipeline = Pipeline(
+            variant.recipe,
+            root / variant.folder,
+            fresh=fresh,
+            console=console,
+            demos_dir=root / demos_folder(variant.recipe),
+        )
         if variant.eval_only:  # the base's checkpoints; its failed tasks fail here too
             prepare_run_dir(variant.recipe, pipeline.run_dir, fresh=fresh)
             failed = pipelines[0].failed_tasks()
@@ -169,9 +187,10 @@ def demos_folder(recipe: Recipe) -> str:
     sim = recipe.demo_simulator_choice
     # `demos.simulator` is in the simulator's settings already; left out so that folders named
     # before the key existed keep their names
-    key = json.dumps({"simulator": sim.to_dict(), "demos": recipe.model.demos.model_dump(mode="json",
-                                                                                      exclude={"simulator"})},
-                     sort_keys=True)
+    key = json.dumps(
+        {"simulator": sim.to_dict(), "demos": recipe.model.demos.model_dump(mode="json", exclude={"simulator"})},
+        sort_keys=True,
+    )
     return f"demos-{sim.name}-{hashlib.sha1(key.encode()).hexdigest()[:8]}"
 
 
@@ -199,11 +218,17 @@ def write_ablation(root: Path, done: list[tuple[Variant, dict[str, Any]]], comma
             s = summary["tasks"].get(task, {})
             seconds = None if variant.eval_only else training_seconds(root / variant.folder, task)
             per_task[task] = {**s, "training_seconds": seconds}
-        rows.append({"variant": variant.label, "folder": variant.folder, "eval_only": variant.eval_only,
-                     "changes": variant.changes, "results": {**summary, "tasks": per_task}})
+        rows.append(
+            {
+                "variant": variant.label,
+                "folder": variant.folder,
+                "eval_only": variant.eval_only,
+                "changes": variant.changes,
+                "results": {**summary, "tasks": per_task},
+            }
+        )
     grounding = grounding_of(tasks)
-    write_json(root / "ablation.json", {"command": command, "tasks": tasks, "grounding": grounding,
-                                        "variants": rows})
+    write_json(root / "ablation.json", {"command": command, "tasks": tasks, "grounding": grounding, "variants": rows})
     (root / "ablation.md").write_text(ablation_markdown(rows, tasks, command, grounding))
     if rows and tasks:
         ablation_plot(root / "ablation.png", rows, tasks)
@@ -241,14 +266,18 @@ def group_means(row: Mapping[str, Any], grounding: Mapping[str, str]) -> dict[st
     for group in GROUNDING_DIFFICULTIES:
         members = [t for t, g in grounding.items() if g == group and t in row["results"]["tasks"]]
         if members:
-            means = [row["results"]["tasks"][t]["success_mean"] for t in members
-                     if row["results"]["tasks"][t].get("episodes")]
+            means = [
+                row["results"]["tasks"][t]["success_mean"]
+                for t in members
+                if row["results"]["tasks"][t].get("episodes")
+            ]
             out[group] = sum(means) / len(means) if means else None
     return out
 
 
-def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str = "",
-                      grounding: Mapping[str, str] | None = None) -> str:
+def ablation_markdown(
+    rows: list[dict[str, Any]], tasks: list[str], command: str = "", grounding: Mapping[str, str] | None = None
+) -> str:
     """The ablation's tables; with `grounding` (task -> easy | hard), each group's average
     follows the suite's."""
     lines = ["# Ablation", ""]
@@ -259,28 +288,48 @@ def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str
     relative = ["vs base"] if base else []
     grounding = {t: g for t, g in (grounding or {}).items() if t in tasks}
     groups = list(group_means({"results": {"tasks": dict.fromkeys(tasks, {})}}, grounding))
-    lines += ["Success % (mean ± std over runs):", "",
-              "| variant | " + " | ".join(tasks + ["average"] + [f"{g} average" for g in groups] + relative) + " |",
-              "|---" * (len(tasks) + 2 + len(groups) + len(relative)) + "|"]
+    lines += [
+        "Success % (mean ± std over runs):",
+        "",
+        "| variant | " + " | ".join(tasks + ["average"] + [f"{g} average" for g in groups] + relative) + " |",
+        "|---" * (len(tasks) + 2 + len(groups) + len(relative)) + "|",
+    ]
     for row in rows:
         mean = suite_mean(row)
         by_group = group_means(row, grounding)
         cells = [_cell(row["results"]["tasks"][t]) for t in tasks] + ["-" if mean is None else f"{100 * mean:.1f}"]
         cells += ["-" if (g_mean := by_group.get(g)) is None else f"{100 * g_mean:.1f}" for g in groups]
         if relative:
-            cells.append("-" if mean is None or base is None or row["folder"] == BASE
-                         else f"{100 * (mean - base) / base:+.1f} %")
+            cells.append(
+                "-" if mean is None or base is None or row["folder"] == BASE else f"{100 * (mean - base) / base:+.1f} %"
+            )
         lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
-    lines += ["", "Failure categories, % of each variant's episodes:", "",
-              "| variant | episodes | success | " + " | ".join(FAILURES) + " |", "|---" * (len(FAILURES) + 3) + "|"]
+    lines += [
+        "",
+        "Failure categories, % of each variant's episodes:",
+        "",
+        "| variant | episodes | success | " + " | ".join(FAILURES) + " |",
+        "|---" * (len(FAILURES) + 3) + "|",
+    ]
     for row in rows:
         stats = row["results"]["tasks"].values()
         episodes = sum(s.get("episodes", 0) for s in stats)
         counts = {f: sum(s.get("failures", {}).get(f, 0) for s in stats) for f in FAILURES}
         wins = sum(round(s.get("success_mean", 0) * s.get("episodes", 0)) for s in stats if s.get("episodes"))
-        pct = (lambda n: f"{100 * n / episodes:.1f}") if episodes else (lambda n: "-")
-        lines.append(f"| {row['variant']} | {episodes} | {pct(wins)} | " + " | ".join(pct(counts[f]) for f in FAILURES) + " |")
-    lines += ["", "Training time (s) per task:", "", "| variant | " + " | ".join(tasks) + " |", "|---" * (len(tasks) + 1) + "|"]
+
+        def pct(n: int, episodes: int = episodes) -> str:
+            return f"{100 * n / episodes:.1f}" if episodes else "-"
+
+        lines.append(
+            f"| {row['variant']} | {episodes} | {pct(wins)} | " + " | ".join(pct(counts[f]) for f in FAILURES) + " |"
+        )
+    lines += [
+        "",
+        "Training time (s) per task:",
+        "",
+        "| variant | " + " | ".join(tasks) + " |",
+        "|---" * (len(tasks) + 1) + "|",
+    ]
     for row in rows:
         cells = []
         for t in tasks:
@@ -288,9 +337,13 @@ def ablation_markdown(rows: list[dict[str, Any]], tasks: list[str], command: str
             cells.append("reused" if row["eval_only"] else ("-" if sec is None else f"{sec:.0f}"))
         lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
     lines += ["", "Variants:", ""]
-    lines += [f"- **{row['variant']}** (`{row['folder']}/`): " + ("; ".join(row["changes"]) or "the recipe as it is")
-              for row in rows]
-    failed = [(row["variant"], t, s["failed"]) for row in rows for t, s in row["results"]["tasks"].items() if s.get("failed")]
+    lines += [
+        f"- **{row['variant']}** (`{row['folder']}/`): " + ("; ".join(row["changes"]) or "the recipe as it is")
+        for row in rows
+    ]
+    failed = [
+        (row["variant"], t, s["failed"]) for row in rows for t, s in row["results"]["tasks"].items() if s.get("failed")
+    ]
     if failed:
         lines += ["", "Failed tasks:", ""] + [f"- {v} / {t}: {why}" for v, t, why in failed]
     lines += ["", "![ablation](ablation.png)", ""]
@@ -353,8 +406,10 @@ def read_results_page(document: Path) -> str:
 
     document = Path(document)
     if document.suffix.lower() not in PAGE_SUFFIXES:
-        raise DataFileError(f"--into {document}: not a results page (expected a Markdown file ending in "
-                            f"{' or '.join(PAGE_SUFFIXES)}, e.g. docs/RESULTS.md)")
+        raise DataFileError(
+            f"--into {document}: not a results page (expected a Markdown file ending in "
+            f"{' or '.join(PAGE_SUFFIXES)}, e.g. docs/RESULTS.md)"
+        )
     if not document.exists():
         return ""
     if not document.is_file():
@@ -365,8 +420,10 @@ def read_results_page(document: Path) -> str:
         raise DataFileError(f"--into {document}: not a results page (not UTF-8 text: {exc.reason})") from None
     starts, ends = text.count("<!-- foci:section "), text.count("<!-- /foci:section ")
     if starts != ends:
-        raise DataFileError(f"--into {document}: its section markers do not pair up ({starts} openings, {ends} "
-                            "closings); mend the page before a section is written into it")
+        raise DataFileError(
+            f"--into {document}: its section markers do not pair up ({starts} openings, {ends} "
+            "closings); mend the page before a section is written into it"
+        )
     return text
 
 
@@ -405,12 +462,14 @@ def read_ablation(root: Path) -> dict[str, Any]:
     try:
         data = json.loads(record.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise DataFileError(f"{record}: not readable JSON ({type(exc).__name__}); run the ablation again "
-                            "to write it") from None
+        raise DataFileError(
+            f"{record}: not readable JSON ({type(exc).__name__}); run the ablation again to write it"
+        ) from None
     problem = _ablation_problem(data)
     if problem:
-        raise DataFileError(f"{record}: {problem}; expected the record `foci ablate` writes (run the "
-                            "ablation again to write it)")
+        raise DataFileError(
+            f"{record}: {problem}; expected the record `foci ablate` writes (run the ablation again to write it)"
+        )
     return data
 
 

@@ -61,19 +61,29 @@ def model_settings(recipe: Recipe) -> dict[str, Any]:
     return settings
 
 
-def write_record(checkpoint_dir: Path, recipe: Recipe, tasks: list[str], run_dir: Path,
-                 made_from: dict[str, str] | None = None) -> None:
+def write_record(
+    checkpoint_dir: Path, recipe: Recipe, tasks: list[str], run_dir: Path, made_from: dict[str, str] | None = None
+) -> None:
     """Before training: what this checkpoint is (the pipeline calls it for every policy); `tasks`
     are the tasks it learns (one, or all of a multi-task policy's), `made_from` the content
     digest of each task's demos."""
     resolved = recipe.resolved()
-    write_json_atomic(checkpoint_dir / RECORD, {
-        "format": RECORD_FORMAT, "tasks": list(tasks), "policy": recipe.parts["policy"].canonical,
-        "model": model_settings(recipe),
-        "run": {"recipe": recipe.name, "folder": Path(run_dir).name, "demos": resolved["demos"],
-                **{k: resolved[k] for k in TRAINING_DATA}},
-        **({"made_from": dict(made_from)} if made_from is not None else {}),
-    })
+    write_json_atomic(
+        checkpoint_dir / RECORD,
+        {
+            "format": RECORD_FORMAT,
+            "tasks": list(tasks),
+            "policy": recipe.parts["policy"].canonical,
+            "model": model_settings(recipe),
+            "run": {
+                "recipe": recipe.name,
+                "folder": Path(run_dir).name,
+                "demos": resolved["demos"],
+                **{k: resolved[k] for k in TRAINING_DATA},
+            },
+            **({"made_from": dict(made_from)} if made_from is not None else {}),
+        },
+    )
 
 
 def clear_for_training(checkpoint_dir: Path, made_from: dict[str, str], fresh: bool = False) -> bool:
@@ -118,8 +128,12 @@ def file_digests(folder: Path) -> dict[str, str]:
     """Relative path -> sha256 of every file the checkpoint in `folder` is made of."""
     folder = Path(folder)
     # a folder inside with a recipe of its own is a run folder (an evaluation's), not the checkpoint
-    evaluations = {p.parent for name in ("recipe.yaml", "results.jsonl", "seeds.json", ".foci-lock")
-                   for p in folder.rglob(name) if p.parent != folder}
+    evaluations = {
+        p.parent
+        for name in ("recipe.yaml", "results.jsonl", "seeds.json", ".foci-lock")
+        for p in folder.rglob(name)
+        if p.parent != folder
+    }
     out: dict[str, str] = {}
     for path in sorted(folder.rglob("*")):
         relative = path.relative_to(folder)
@@ -178,8 +192,10 @@ def mark_done(checkpoint_dir: Path, path: Path) -> str:
     if record is not None:
         bad = non_finite_number(checkpoint_dir)
         if bad is not None:
-            raise FociError(f"training gave a checkpoint with {bad}; it is not marked done: look for NaN or "
-                            "infinite values in the demos, or lower the learning rate")
+            raise FociError(
+                f"training gave a checkpoint with {bad}; it is not marked done: look for NaN or "
+                "infinite values in the demos, or lower the learning rate"
+            )
         write_json_atomic(checkpoint_dir / RECORD, {**record, FILES: file_digests(checkpoint_dir)})
     relative = Path(os.path.relpath(path.resolve(), checkpoint_dir.resolve())).as_posix()
     write_text_atomic(checkpoint_dir / MARKER, relative + "\n")
@@ -195,19 +211,25 @@ def verify_files(checkpoint_dir: Path) -> None:
     if recorded is None:
         return  # trained before checkpoints recorded their files
     if not isinstance(recorded, dict) or not all(isinstance(v, str) for v in recorded.values()):
-        raise DataFileError(f"{checkpoint_dir / RECORD}: '{FILES}' is not a mapping of file to digest; the "
-                            "record is damaged: train again with --fresh")
+        raise DataFileError(
+            f"{checkpoint_dir / RECORD}: '{FILES}' is not a mapping of file to digest; the "
+            "record is damaged: train again with --fresh"
+        )
     now = file_digests(checkpoint_dir)
     for name, digest in sorted(recorded.items()):
         if name not in now:
-            raise DataFileError(f"checkpoint {checkpoint_dir}: {name} is missing, and the checkpoint was "
-                                "trained with it: restore it, or train again with --fresh")
+            raise DataFileError(
+                f"checkpoint {checkpoint_dir}: {name} is missing, and the checkpoint was "
+                "trained with it: restore it, or train again with --fresh"
+            )
         if now[name] != digest:
             twin = next((other for other, d in recorded.items() if d == now[name] and other != name), None)
             how = f"it holds what {twin} held" if twin else "its content differs"
-            raise DataFileError(f"checkpoint {checkpoint_dir}: {name} is not the file it was trained with "
-                                f"({how}; content digest {now[name][:12]}, recorded {digest[:12]}): "
-                                "restore it, or train again with --fresh")
+            raise DataFileError(
+                f"checkpoint {checkpoint_dir}: {name} is not the file it was trained with "
+                f"({how}; content digest {now[name][:12]}, recorded {digest[:12]}): "
+                "restore it, or train again with --fresh"
+            )
 
 
 def checkpoint_digest(checkpoint: Path) -> str:
@@ -251,18 +273,25 @@ def read_record(checkpoint_dir: Path) -> dict[str, Any] | None:
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise DataFileError(f"{path}: not readable JSON ({type(exc).__name__}); the checkpoint's "
-                            "record is damaged: train again with --fresh") from None
+        raise DataFileError(
+            f"{path}: not readable JSON ({type(exc).__name__}); the checkpoint's "
+            "record is damaged: train again with --fresh"
+        ) from None
     if not isinstance(record, dict) or record.get("format") != RECORD_FORMAT:
-        raise DataFileError(f"{path}: not a Foci checkpoint record (expected a JSON object with "
-                            f"format '{RECORD_FORMAT}')")
+        raise DataFileError(
+            f"{path}: not a Foci checkpoint record (expected a JSON object with format '{RECORD_FORMAT}')"
+        )
     for key, kind, expected in (("tasks", list, "a list of task names"), ("model", dict, "a mapping of settings")):
         if key in record and not isinstance(record[key], kind):
-            raise DataFileError(f"{path}: '{key}' is {type(record[key]).__name__}, expected {expected}; the "
-                                "checkpoint's record is damaged: train again with --fresh")
+            raise DataFileError(
+                f"{path}: '{key}' is {type(record[key]).__name__}, expected {expected}; the "
+                "checkpoint's record is damaged: train again with --fresh"
+            )
     if not all(isinstance(t, str) for t in record.get("tasks") or []):
-        raise DataFileError(f"{path}: 'tasks' holds something other than task names; the checkpoint's record "
-                            "is damaged: train again with --fresh")
+        raise DataFileError(
+            f"{path}: 'tasks' holds something other than task names; the checkpoint's record "
+            "is damaged: train again with --fresh"
+        )
     return record
 
 
@@ -315,12 +344,16 @@ def check_checkpoint(checkpoint_dir: Path, recipe: Recipe, task: str) -> None:
     trained_on = list(record.get("tasks") or [])
     if task not in trained_on:
         learnt = ", ".join(f"'{t}'" for t in trained_on) or "no task"
-        raise FociError(f"checkpoint {checkpoint_dir} was trained on task {learnt}; the recipe "
-                        f"evaluates it on '{task}': give the checkpoint of '{task}'")
+        raise FociError(
+            f"checkpoint {checkpoint_dir} was trained on task {learnt}; the recipe "
+            f"evaluates it on '{task}': give the checkpoint of '{task}'"
+        )
     differing = _first_difference(record.get("model", {}), model_settings(recipe), default=_default_settings(recipe))
     if differing:
         ours = _value_at(model_settings(recipe), differing)
         theirs = _value_at(record.get("model", {}), differing)
-        raise FociError(f"checkpoint {checkpoint_dir} was trained with {differing}={theirs!r}, the recipe "
-                        f"says {ours!r}: evaluate it with the recipe it was trained with "
-                        f"({Path(checkpoint_dir) / 'recipe.yaml'}), or train again")
+        raise FociError(
+            f"checkpoint {checkpoint_dir} was trained with {differing}={theirs!r}, the recipe "
+            f"says {ours!r}: evaluate it with the recipe it was trained with "
+            f"({Path(checkpoint_dir) / 'recipe.yaml'}), or train again"
+        )

@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from .demofile import read_demos, write_demos
 from .errors import DataFileError, FociError
@@ -63,7 +64,7 @@ class _Progress:
         self.attempts: list[dict[str, Any]] = []  # {"seed", "success", "file" (kept) or None}
 
     @classmethod
-    def open(cls, folder: Path, identity: dict[str, Any], target: Path) -> "_Progress":
+    def open(cls, folder: Path, identity: dict[str, Any], target: Path) -> _Progress:
         progress = cls(folder, identity)
         record_path = folder / PROGRESS
         if not record_path.is_file():
@@ -71,19 +72,24 @@ class _Progress:
         try:
             record = json.loads(record_path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
-            raise DataFileError(f"{record_path}: unreadable record of an interrupted collection "
-                                f"({type(exc).__name__}); pass --fresh to discard it") from None
+            raise DataFileError(
+                f"{record_path}: unreadable record of an interrupted collection "
+                f"({type(exc).__name__}); pass --fresh to discard it"
+            ) from None
         problem = _progress_problem(record)
         if problem:
-            raise DataFileError(f"{record_path}: {problem}, in the record of an interrupted collection; "
-                                "pass --fresh to discard it")
+            raise DataFileError(
+                f"{record_path}: {problem}, in the record of an interrupted collection; pass --fresh to discard it"
+            )
         stored = record["identity"]
         attempts = [dict(a) for a in record["attempts"]]
         if stored != identity:
             changed = sorted(k for k in set(stored) | set(identity) if stored.get(k) != identity.get(k))
             then = ", ".join(f"{k}={stored.get(k)!r} (now {identity.get(k)!r})" for k in changed)
-            raise FociError(f"{folder} holds an interrupted collection into {target} started with {then}; "
-                            "run that command again to resume it, or pass --fresh to discard it")
+            raise FociError(
+                f"{folder} holds an interrupted collection into {target} started with {then}; "
+                "run that command again to resume it, or pass --fresh to discard it"
+            )
         for attempt in attempts:  # a kept demo whose file is gone (or half-copied) is tried again
             name = attempt.get("file")
             if name is None or _readable(folder / name):
@@ -91,8 +97,9 @@ class _Progress:
         return progress
 
     def save(self) -> None:
-        write_json_atomic(self.folder / PROGRESS, {"format": PROGRESS_FORMAT, "identity": self.identity,
-                                                   "attempts": self.attempts})
+        write_json_atomic(
+            self.folder / PROGRESS, {"format": PROGRESS_FORMAT, "identity": self.identity, "attempts": self.attempts}
+        )
 
     @property
     def tried_seeds(self) -> set[int]:
@@ -130,11 +137,19 @@ def _readable(path: Path) -> bool:
         return False
 
 
-def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int, seed: int,
-                    max_attempts: int, keep_failures: bool = False,
-                    on_attempt: Callable[[Collection, int], None] | None = None,
-                    settings: dict[str, Any] | None = None, fresh: bool = False,
-                    require_all: bool = False) -> Collection:
+def collect_to_file(
+    simulator: Simulator,
+    task: TaskSpec,
+    path: Path,
+    count: int,
+    seed: int,
+    max_attempts: int,
+    keep_failures: bool = False,
+    on_attempt: Callable[[Collection, int], None] | None = None,
+    settings: dict[str, Any] | None = None,
+    fresh: bool = False,
+    require_all: bool = False,
+) -> Collection:
     """Run the task's expert from seeds seed, seed+1, ... until `count` demos are kept or
     `max_attempts` seeds were tried (failed demos are kept only with `keep_failures`), into
     the demo file `path`, resuming an interrupted collection into it (same
@@ -154,22 +169,35 @@ def collect_to_file(simulator: Simulator, task: TaskSpec, path: Path, count: int
             for entry in folder.iterdir():
                 if entry.name != LOCK_FILE:
                     shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
-        return _collect(simulator, task, path, folder, count, seed, max_attempts, keep_failures, on_attempt,
-                        settings, require_all)
+        return _collect(
+            simulator, task, path, folder, count, seed, max_attempts, keep_failures, on_attempt, settings, require_all
+        )
 
 
-def _collect(simulator: Simulator, task: TaskSpec, path: Path, folder: Path, count: int, seed: int,
-             max_attempts: int, keep_failures: bool, on_attempt: Callable[[Collection, int], None] | None,
-             settings: dict[str, Any] | None, require_all: bool) -> Collection:
+def _collect(
+    simulator: Simulator,
+    task: TaskSpec,
+    path: Path,
+    folder: Path,
+    count: int,
+    seed: int,
+    max_attempts: int,
+    keep_failures: bool,
+    on_attempt: Callable[[Collection, int], None] | None,
+    settings: dict[str, Any] | None,
+    require_all: bool,
+) -> Collection:
     from . import interrupts
     from .runfolder import release_run_folder
 
-    identity = {"task": task.name, "seed": int(seed), "keep_failures": bool(keep_failures),
-                "settings": settings or {}}
+    identity = {"task": task.name, "seed": int(seed), "keep_failures": bool(keep_failures), "settings": settings or {}}
     progress = _Progress.open(folder, identity, path)
-    out = Collection(kept=len(progress.kept_files()), tried=len(progress.attempts),
-                     resumed=len(progress.attempts),
-                     failed_seeds=sorted(int(a["seed"]) for a in progress.attempts if not a["success"]))
+    out = Collection(
+        kept=len(progress.kept_files()),
+        tried=len(progress.attempts),
+        resumed=len(progress.attempts),
+        failed_seeds=sorted(int(a["seed"]) for a in progress.attempts if not a["success"]),
+    )
     if out.resumed and on_attempt is not None:  # show where the interrupted collection got to
         on_attempt(out, max(progress.tried_seeds))
     current = seed
@@ -200,12 +228,16 @@ def _collect(simulator: Simulator, task: TaskSpec, path: Path, folder: Path, cou
         unseen = ""
         if out.unseen:
             first = min(out.unseen)
-            unseen = (f"; on {len(out.unseen)} of them the camera does not see "
-                      f"{', '.join(repr(n) for n in out.unseen[first])} (seed {first}): place the camera "
-                      f"where it sees every task object")
-        raise FociError(f"the expert of task '{task.name}' succeeded on only {out.kept} of {out.tried} seeds "
-                        f"(from seed {seed}){unseen}; raise the attempts to try more seeds: the collection "
-                        f"resumes from {folder}")
+            unseen = (
+                f"; on {len(out.unseen)} of them the camera does not see "
+                f"{', '.join(repr(n) for n in out.unseen[first])} (seed {first}): place the camera "
+                f"where it sees every task object"
+            )
+        raise FociError(
+            f"the expert of task '{task.name}' succeeded on only {out.kept} of {out.tried} seeds "
+            f"(from seed {seed}){unseen}; raise the attempts to try more seeds: the collection "
+            f"resumes from {folder}"
+        )
     out.demos = [d for f in progress.kept_files() for d in read_demos(f)]
     save_collection(path, task, out.demos)
     release_run_folder(folder)
@@ -221,9 +253,14 @@ def file_info(task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], dict[s
     versions = {str(k): str(v) for k, v in (meta.get("versions") or {}).items()}  # the simulator's libraries
     kwargs = [d.meta.get("env_kwargs", {}) for d in demos]
     shared = {k: v for k, v in (kwargs[0] if kwargs else {}).items() if all(kw.get(k) == v for kw in kwargs)}
-    env_info = {"env_id": meta.get("env_id", task.env_id), "task": task.name, "robot": task.robot,
-                "control_mode": meta.get("control_mode", ""), "max_episode_steps": meta.get("max_episode_steps", 0),
-                "env_kwargs": {**meta.get("make_kwargs", {}), **shared}}
+    env_info = {
+        "env_id": meta.get("env_id", task.env_id),
+        "task": task.name,
+        "robot": task.robot,
+        "control_mode": meta.get("control_mode", ""),
+        "max_episode_steps": meta.get("max_episode_steps", 0),
+        "env_kwargs": {**meta.get("make_kwargs", {}), **shared},
+    }
     return env_info, versions
 
 
@@ -239,8 +276,10 @@ def stale_frames(demos: list[Demo], task: TaskSpec) -> str | None:
     for demo in demos:
         had = dict(demo.meta.get(FRAMES_KEY, {}))
         if had != want:
-            return (f"seed {demo.seed} was recorded with the object frames {had or 'none'}, "
-                    f"and task '{task.name}' now has {want or 'none'}")
+            return (
+                f"seed {demo.seed} was recorded with the object frames {had or 'none'}, "
+                f"and task '{task.name}' now has {want or 'none'}"
+            )
     return None
 
 

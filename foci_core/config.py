@@ -43,8 +43,11 @@ def _check_number(value: Any, accepted: set[type]) -> None:
     if isinstance(value, bool):
         if accepted and bool not in accepted:
             raise ValueError(f"expected a number, got the boolean {str(value).lower()}")
-    elif (isinstance(value, int) or (isinstance(value, float) and float not in accepted)) \
-            and int in accepted and abs(value) > LARGEST_INT:
+    elif (
+        (isinstance(value, int) or (isinstance(value, float) and float not in accepted))
+        and int in accepted
+        and abs(value) > LARGEST_INT
+    ):
         raise ValueError(f"{value} is beyond {LARGEST_INT} (2^31 - 1): not a value that can be meant")
 
 

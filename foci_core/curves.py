@@ -68,9 +68,12 @@ def curve_points(root: Path, data: dict[str, Any], key: str) -> dict[str, list[t
 
 def curve_markdown(lines: dict[str, list[tuple[float, float, str]]], key: str) -> str:
     xs = sorted({x for points in lines.values() for x, _, _ in points})
-    label = (lambda x: f"{x:g}")
-    out = [f"Suite average success % against `{key}`:", "",
-           "| line | " + " | ".join(f"{key} = {label(x)}" for x in xs) + " |", "|---" * (len(xs) + 1) + "|"]
+    out = [
+        f"Suite average success % against `{key}`:",
+        "",
+        "| line | " + " | ".join(f"{key} = {x:g}" for x in xs) + " |",
+        "|---" * (len(xs) + 1) + "|",
+    ]
     for name, points in lines.items():
         at = {x: y for x, y, _ in points}
         out.append(f"| {name} | " + " | ".join(f"{at[x]:.1f}" if x in at else "-" for x in xs) + " |")

@@ -27,15 +27,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
 from .errors import DataFileError
 from .files import atomic_output, write_text_atomic
-from .se3 import Pose
 from .privileged import GuardedSegmentation
+from .se3 import Pose
 from .types import CameraFrame, CameraInfo, Demo, Mesh, Observation
 
 FORMAT = "foci-demos"
@@ -93,8 +94,9 @@ def _write_observation(group, obs: Observation) -> None:
     if obs.rgb is not None:
         group.create_dataset("rgb", data=obs.rgb, compression="gzip")
     if obs.robot_cloud is not None:
-        group.create_dataset("robot_cloud", data=np.asarray(obs.robot_cloud, np.float32).reshape(-1, 3),
-                             compression="gzip")
+        group.create_dataset(
+            "robot_cloud", data=np.asarray(obs.robot_cloud, np.float32).reshape(-1, 3), compression="gzip"
+        )
     if obs.frame is not None:
         _write_frame(group.create_group("frame"), obs.frame)
 
@@ -103,8 +105,9 @@ def _write_frame(group, frame: CameraFrame) -> None:
     group.create_dataset("points", data=np.asarray(frame.points, np.float32).reshape(-1, 3), compression="gzip")
     if frame.colors is not None:
         group.create_dataset("colors", data=np.asarray(frame.colors, np.uint8).reshape(-1, 3), compression="gzip")
-    group.create_dataset("pixels", data=np.asarray(frame.pixels, np.int32).reshape(-1, 2), compression="gzip",
-                         shuffle=True)
+    group.create_dataset(
+        "pixels", data=np.asarray(frame.pixels, np.int32).reshape(-1, 2), compression="gzip", shuffle=True
+    )
     if isinstance(frame.segmentation, GuardedSegmentation):
         objects, robot, scene = frame.segmentation.unguarded()
         seg = group.create_group("segmentation")
@@ -125,18 +128,27 @@ def _read_frame(group, camera: CameraInfo | None) -> CameraFrame:
         segmentation = GuardedSegmentation(
             {n: np.asarray(d, np.int64) for n, d in seg["objects"].items()},
             np.asarray(seg["robot"], np.int64) if "robot" in seg else None,
-            np.asarray(seg["scene"], np.int64) if "scene" in seg else None)
-    return CameraFrame(points=np.asarray(group["points"], np.float64),
-                       colors=np.asarray(group["colors"], np.uint8) if "colors" in group else None,
-                       pixels=np.asarray(group["pixels"], np.int32), info=camera, segmentation=segmentation)
+            np.asarray(seg["scene"], np.int64) if "scene" in seg else None,
+        )
+    return CameraFrame(
+        points=np.asarray(group["points"], np.float64),
+        colors=np.asarray(group["colors"], np.uint8) if "colors" in group else None,
+        pixels=np.asarray(group["pixels"], np.int32),
+        info=camera,
+        segmentation=segmentation,
+    )
 
 
 def _read_observation(group) -> Observation:
     camera = None
     if "camera" in group:
         c = group["camera"]
-        camera = CameraInfo(np.asarray(c["intrinsics"]), Pose(np.asarray(c["extrinsics"])),
-                            int(c.attrs["width"]), int(c.attrs["height"]))
+        camera = CameraInfo(
+            np.asarray(c["intrinsics"]),
+            Pose(np.asarray(c["extrinsics"])),
+            int(c.attrs["width"]),
+            int(c.attrs["height"]),
+        )
     return Observation(
         step=int(group.attrs["step"]),
         clouds={n: np.asarray(d, np.float64) for n, d in group["clouds"].items()},
@@ -156,8 +168,9 @@ def _read_env_states(group) -> dict[str, np.ndarray] | None:
     """`traj_N/env_states/<kind>/<name>` as {"<kind>/<name>": (T, D)}; None in a file without them."""
     if "env_states" not in group:
         return None
-    return {f"{kind}/{name}": np.asarray(data) for kind, sub in group["env_states"].items()
-            for name, data in sub.items()}
+    return {
+        f"{kind}/{name}": np.asarray(data) for kind, sub in group["env_states"].items() for name, data in sub.items()
+    }
 
 
 def _read_mesh(group) -> Mesh:
@@ -201,11 +214,15 @@ def _file_items(path: str | Path) -> dict[str, Any]:
                 try:
                     meta = json.loads(value)
                 except (TypeError, ValueError) as exc:
-                    raise DataFileError(f"{path}: {name}: attribute 'meta' is not JSON ({type(exc).__name__}), "
-                                        "expected a JSON object; the file is damaged") from None
+                    raise DataFileError(
+                        f"{path}: {name}: attribute 'meta' is not JSON ({type(exc).__name__}), "
+                        "expected a JSON object; the file is damaged"
+                    ) from None
                 if not isinstance(meta, dict):
-                    raise DataFileError(f"{path}: {name}: attribute 'meta' is a JSON {type(meta).__name__}, "
-                                        "expected an object; the file is damaged")
+                    raise DataFileError(
+                        f"{path}: {name}: attribute 'meta' is a JSON {type(meta).__name__}, "
+                        "expected an object; the file is damaged"
+                    )
                 for k, v in meta.items():
                     if k not in RECORDING_ONLY:
                         out[f"{name}@meta.{k}"] = v
@@ -247,8 +264,7 @@ def compare_files(a: str | Path, b: str | Path) -> list[dict[str, Any]]:
     return rows
 
 
-def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any],
-                versions: dict[str, str]) -> int:
+def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any], versions: dict[str, str]) -> int:
     """Write `demos` to a new HDF5 file at `path` (and its JSON sidecar); return how many.
 
     `env_info`: env_id, task, robot, control_mode, and the env kwargs ManiSkill's replay needs.
@@ -313,19 +329,33 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
             obs_group = fg.create_group("observations")
             for step, obs in sorted(demo.observations.items()):
                 _write_observation(obs_group.create_group(str(int(step))), obs)
-            episodes.append({"episode_id": i, "episode_seed": int(demo.seed), "reset_kwargs": {"seed": int(demo.seed)},
-                             "control_mode": env_info.get("control_mode", ""), "elapsed_steps": n_act,
-                             "success": bool(demo.success),
-                             # the env kwargs of this episode (a per-episode object scale): ManiSkill's
-                             # replay takes one set for the file, from env_info
-                             "info": {"task": demo.task, **({"env_kwargs": demo.meta["env_kwargs"]}
-                                                            if demo.meta.get("env_kwargs") else {})}})
+            episodes.append(
+                {
+                    "episode_id": i,
+                    "episode_seed": int(demo.seed),
+                    "reset_kwargs": {"seed": int(demo.seed)},
+                    "control_mode": env_info.get("control_mode", ""),
+                    "elapsed_steps": n_act,
+                    "success": bool(demo.success),
+                    # the env kwargs of this episode (a per-episode object scale): ManiSkill's
+                    # replay takes one set for the file, from env_info
+                    "info": {
+                        "task": demo.task,
+                        **({"env_kwargs": demo.meta["env_kwargs"]} if demo.meta.get("env_kwargs") else {}),
+                    },
+                }
+            )
             count += 1
-    sidecar = {"env_info": {"env_id": env_info.get("env_id", ""),
-                            "max_episode_steps": int(env_info.get("max_episode_steps", 0)),
-                            "env_kwargs": dict(env_info.get("env_kwargs", {}))},
-               "source_type": "motionplanning", "source_desc": "Foci scripted expert (privileged state)",
-               "episodes": episodes}
+    sidecar = {
+        "env_info": {
+            "env_id": env_info.get("env_id", ""),
+            "max_episode_steps": int(env_info.get("max_episode_steps", 0)),
+            "env_kwargs": dict(env_info.get("env_kwargs", {})),
+        },
+        "source_type": "motionplanning",
+        "source_desc": "Foci scripted expert (privileged state)",
+        "episodes": episodes,
+    }
     write_text_atomic(path.with_suffix(".json"), json.dumps(sidecar, indent=2))
     return count
 
@@ -334,7 +364,7 @@ def _problem(exc: Exception) -> str:
     """h5py's KeyError text, shortened: "object 'foci' doesn't exist"."""
     text = str(exc).strip("'\" ")
     if "(" in text and text.endswith(")"):
-        text = text[text.rindex("(") + 1:-1]
+        text = text[text.rindex("(") + 1 : -1]
     return text or type(exc).__name__
 
 
@@ -354,8 +384,10 @@ class DemoFile:
         try:
             self._file = h5py.File(self.path, "r")
         except OSError as exc:
-            raise DataFileError(f"{self.path} is not a readable HDF5 file ({exc.__class__.__name__}: "
-                                f"{str(exc).splitlines()[0]}); expected a file written by `foci demos collect`") from None
+            raise DataFileError(
+                f"{self.path} is not a readable HDF5 file ({exc.__class__.__name__}: "
+                f"{str(exc).splitlines()[0]}); expected a file written by `foci demos collect`"
+            ) from None
         try:
             self._check_layout()
         except DataFileError:
@@ -368,32 +400,40 @@ class DemoFile:
             fmt = fmt.decode(errors="replace")
         if not isinstance(fmt, str) or fmt != FORMAT:  # an array attribute compares element-wise
             fmt = _plain(fmt)
-            raise DataFileError(f"{self.path} is an HDF5 file but not a Foci demo file (attribute "
-                                f"'format' is {fmt!r}, expected {FORMAT!r}); write one with `foci demos collect`")
+            raise DataFileError(
+                f"{self.path} is an HDF5 file but not a Foci demo file (attribute "
+                f"'format' is {fmt!r}, expected {FORMAT!r}); write one with `foci demos collect`"
+            )
         raw_version = self._file.attrs.get("format_version", 0)
         try:
             version = int(raw_version)
             if version != raw_version:
                 raise ValueError
         except (TypeError, ValueError):
-            raise DataFileError(f"{self.path}: attribute 'format_version' is {_plain(raw_version)!r}, expected an "
-                                f"integer (this Foci writes {FORMAT_VERSION})") from None
+            raise DataFileError(
+                f"{self.path}: attribute 'format_version' is {_plain(raw_version)!r}, expected an "
+                f"integer (this Foci writes {FORMAT_VERSION})"
+            ) from None
         if version > FORMAT_VERSION:
-            raise DataFileError(f"{self.path} has demo format version {version}; this Foci reads up to "
-                                f"{FORMAT_VERSION}: upgrade Foci")
-        self.attrs = {k: (v.decode(errors="replace") if isinstance(v, bytes) else v)
-                      for k, v in self._file.attrs.items()}
+            raise DataFileError(
+                f"{self.path} has demo format version {version}; this Foci reads up to {FORMAT_VERSION}: upgrade Foci"
+            )
+        self.attrs = {
+            k: (v.decode(errors="replace") if isinstance(v, bytes) else v) for k, v in self._file.attrs.items()
+        }
         keys = [k for k in self._file if k.startswith("traj_")]
         odd = [k for k in keys if not k[5:].isdigit()]
         if odd:
-            raise DataFileError(f"{self.path}: group '{odd[0]}' is not a demo group (expected traj_0, "
-                                "traj_1, ...); the file was not written by `foci demos collect`")
+            raise DataFileError(
+                f"{self.path}: group '{odd[0]}' is not a demo group (expected traj_0, "
+                "traj_1, ...); the file was not written by `foci demos collect`"
+            )
         self._keys = sorted(keys, key=lambda k: int(k[5:]))
 
     def __len__(self) -> int:
         return len(self._keys)
 
-    def __enter__(self) -> "DemoFile":
+    def __enter__(self) -> DemoFile:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -417,8 +457,10 @@ class DemoFile:
         demo = self._load(k)
         problem = demo_problem(demo)
         if problem:
-            raise DataFileError(f"{self.path}: demo {k} ({self._keys[k]}): {problem}; the file is damaged: "
-                                "record the demos again (`foci demos collect`)")
+            raise DataFileError(
+                f"{self.path}: demo {k} ({self._keys[k]}): {problem}; the file is damaged: "
+                "record the demos again (`foci demos collect`)"
+            )
         return demo
 
     def _load(self, k: int) -> Demo:
@@ -429,14 +471,17 @@ class DemoFile:
             meshes = {n: _read_mesh(self._file["meshes"][key]) for n, key in refs.items()}
             observations = {int(s): _read_observation(og) for s, og in fg["observations"].items()}
             return Demo(
-                task=str(fg.attrs["task"]), seed=int(fg.attrs["seed"]),
+                task=str(fg.attrs["task"]),
+                seed=int(fg.attrs["seed"]),
                 tcp_poses=Pose(np.asarray(fg["tcp_poses"])),
                 gripper_closed=np.asarray(fg["gripper_closed"], bool),
                 qpos=np.asarray(fg["qpos"]),
                 object_poses={n: Pose(np.asarray(d)) for n, d in fg["objects"].items()},
                 subtask_ends=[int(t) for t in fg.attrs["subtask_ends"]],
-                observations=observations, success=bool(fg.attrs["success"]),
-                meta=json.loads(fg.attrs["meta"]), meshes=meshes,
+                observations=observations,
+                success=bool(fg.attrs["success"]),
+                meta=json.loads(fg.attrs["meta"]),
+                meshes=meshes,
                 actions=np.asarray(g["actions"]),
                 env_states=_read_env_states(g),
             )
@@ -451,15 +496,26 @@ class DemoFile:
         for k, key in enumerate(self._keys):
             try:
                 fg = self._file[key]["foci"]
-                rows.append({"demo": k, "seed": int(fg.attrs["seed"]), "success": bool(fg.attrs["success"]),
-                             "steps": int(fg["tcp_poses"].shape[0]),
-                             "subtask_ends": [int(t) for t in fg.attrs["subtask_ends"]],
-                             "observations": sorted(int(s) for s in fg["observations"])})
+                rows.append(
+                    {
+                        "demo": k,
+                        "seed": int(fg.attrs["seed"]),
+                        "success": bool(fg.attrs["success"]),
+                        "steps": int(fg["tcp_poses"].shape[0]),
+                        "subtask_ends": [int(t) for t in fg.attrs["subtask_ends"]],
+                        "observations": sorted(int(s) for s in fg["observations"]),
+                    }
+                )
             except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError) as exc:
                 raise self._corrupt(k, exc) from None
         head = {k: _plain(v) for k, v in self.attrs.items()}
-        return {"path": str(self.path), **head, "demos": len(rows),
-                "successes": sum(r["success"] for r in rows), "episodes": rows}
+        return {
+            "path": str(self.path),
+            **head,
+            "demos": len(rows),
+            "successes": sum(r["success"] for r in rows),
+            "episodes": rows,
+        }
 
 
 def _finite_poses(what: str, pose: Any, steps: int | None) -> str | None:
@@ -482,7 +538,9 @@ def _observation_problem(step: int, obs: Observation) -> str | None:
         if not np.isfinite(cloud).all():
             return f"{where}: cloud '{name}' holds NaN or infinite points"
         if obs.colors is not None and name in obs.colors and np.asarray(obs.colors[name]).shape != cloud.shape:
-            return f"{where}: colours of '{name}' have shape {np.asarray(obs.colors[name]).shape}, expected {cloud.shape}"
+            return (
+                f"{where}: colours of '{name}' have shape {np.asarray(obs.colors[name]).shape}, expected {cloud.shape}"
+            )
     if obs.robot_cloud is not None:
         robot = np.asarray(obs.robot_cloud)
         if robot.ndim != 2 or robot.shape[1] != 3 or not np.isfinite(robot).all():
@@ -537,11 +595,20 @@ def demo_problem(demo: Demo) -> str | None:
     for name, mesh in demo.meshes.items():
         vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
         if vertices.ndim != 2 or vertices.shape[1:] != (3,) or not np.isfinite(vertices).all():
-            return f"the mesh of '{name}' has vertices of shape {vertices.shape} (or non-finite), expected finite (N, 3)"
-        if faces.size and (faces.ndim != 2 or faces.shape[1] != 3 or faces.dtype.kind not in "iu"
-                           or faces.min() < 0 or faces.max() >= len(vertices)):
-            return (f"the mesh of '{name}' has faces of shape {faces.shape} naming vertices outside 0.."
-                    f"{len(vertices) - 1}, expected (M, 3) vertex indices")
+            return (
+                f"the mesh of '{name}' has vertices of shape {vertices.shape} (or non-finite), expected finite (N, 3)"
+            )
+        if faces.size and (
+            faces.ndim != 2
+            or faces.shape[1] != 3
+            or faces.dtype.kind not in "iu"
+            or faces.min() < 0
+            or faces.max() >= len(vertices)
+        ):
+            return (
+                f"the mesh of '{name}' has faces of shape {faces.shape} naming vertices outside 0.."
+                f"{len(vertices) - 1}, expected (M, 3) vertex indices"
+            )
     for step, obs in sorted(demo.observations.items()):
         if not 0 <= step < steps:
             return f"observation {step} lies outside the demo's steps 0..{steps - 1}"

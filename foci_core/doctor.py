@@ -11,9 +11,10 @@ import importlib
 import platform
 import sys
 import warnings
+from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib import metadata
-from typing import TYPE_CHECKING, Iterable
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from .registry import Registry
@@ -57,27 +58,41 @@ def versions_of(names: Iterable[str]) -> dict[str, str | None]:
     return out
 
 
-def run_checks(probe_devices: bool = True, registry: "Registry | None" = None) -> list[Check]:
+def run_checks(probe_devices: bool = True, registry: Registry | None = None) -> list[Check]:
     from .registry import get_registry
 
     registry = registry or get_registry()
-    checks = [Check("python", sys.version_info >= (3, 10), platform.python_version(),
-                    "Foci needs Python 3.10 or newer")]
-    checks += [package_check(name, "yaml" if name == "pyyaml" else name, name) for name in
-               ("numpy", "pydantic", "pluggy", "pyyaml")]
+    checks = [
+        Check("python", sys.version_info >= (3, 10), platform.python_version(), "Foci needs Python 3.10 or newer")
+    ]
+    checks += [
+        package_check(name, "yaml" if name == "pyyaml" else name, name)
+        for name in ("numpy", "pydantic", "pluggy", "pyyaml")
+    ]
     for info, answer in registry.call_each("foci_doctor_checks", probe_devices=probe_devices):
         answer = [] if answer is None else answer
         if not isinstance(answer, (list, tuple)) or not all(isinstance(c, Check) for c in answer):
-            checks.append(Check(f"plugin {info.name}", False,
-                                f"its foci_doctor_checks returned {type(answer).__name__}, not a list of "
-                                "foci_core.doctor.Check", f"a fault of {info.distribution}: report it to its authors",
-                                source=info.name))
+            checks.append(
+                Check(
+                    f"plugin {info.name}",
+                    False,
+                    f"its foci_doctor_checks returned {type(answer).__name__}, not a list of foci_core.doctor.Check",
+                    f"a fault of {info.distribution}: report it to its authors",
+                    source=info.name,
+                )
+            )
             continue
         for check in answer:
             check.source = info.name
             checks.append(check)
     for info in registry.broken:  # includes plugins whose doctor hook itself raised
-        checks.append(Check(f"plugin {info.name}", False, info.error,
-                            f"reinstall {info.distribution}, or skip it with FOCI_PLUGINS=no:{info.name}",
-                            source=info.name))
+        checks.append(
+            Check(
+                f"plugin {info.name}",
+                False,
+                info.error,
+                f"reinstall {info.distribution}, or skip it with FOCI_PLUGINS=no:{info.name}",
+                source=info.name,
+            )
+        )
     return checks

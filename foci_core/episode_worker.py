@@ -36,7 +36,7 @@ class PackedFolder:
     data: bytes
 
     @classmethod
-    def of(cls, folder: Path) -> "PackedFolder":
+    def of(cls, folder: Path) -> PackedFolder:
         buffer = io.BytesIO()
         with tarfile.open(fileobj=buffer, mode="w:gz") as tar:
             tar.add(str(folder), arcname=".")
@@ -138,8 +138,11 @@ class EpisodeWorker:
             parts.begin_episode(job.seed)
             parts.policy.run_episode(sim, task, job.seed)
             _freeze_heap()
-            outcome.warmup = {"worker": self.label, "task": job.task,
-                              "seconds": round(time.perf_counter() - started, 3)}
+            outcome.warmup = {
+                "worker": self.label,
+                "task": job.task,
+                "seconds": round(time.perf_counter() - started, 3),
+            }
             self._warm.add((id(sim), job.task))
         # FOCI_PROFILE: the episode timed part by part (foci_core.stopwatch), into its row
         with stopwatch.recording() if stopwatch.wanted() else _not_timed() as timing:
@@ -158,8 +161,12 @@ class EpisodeWorker:
             finally:
                 truth.record_video(False)
             # what the episode knew of the simulator's true state, and why (foci_core.privileged)
-            outcome.row = {"run": job.run, "episode": job.episode, **result.to_dict(),
-                           "privileged_reads": dict(sorted(reads.items()))}
+            outcome.row = {
+                "run": job.run,
+                "episode": job.episode,
+                **result.to_dict(),
+                "privileged_reads": dict(sorted(reads.items())),
+            }
             notes = truth.episode_notes()  # what the simulator did to the episode (a disturbance)
             if notes:
                 outcome.row["simulator"] = notes
@@ -212,8 +219,13 @@ def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:
     verdict = "success" if result.success else f"failure: {result.failure.value if result.failure else '?'}"
     with tempfile.TemporaryDirectory() as folder:  # rendered here, written by the driver
         path = Path(folder) / "episode.png"
-        episode_plot(path, first.clouds, record.tcp_poses.translation, result.info.get("predicted_tcp", []),
-                     f"{task.name} seed {job.seed} ({verdict})")
+        episode_plot(
+            path,
+            first.clouds,
+            record.tcp_poses.translation,
+            result.info.get("predicted_tcp", []),
+            f"{task.name} seed {job.seed} ({verdict})",
+        )
         return path.read_bytes()
 
 

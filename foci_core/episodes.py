@@ -16,9 +16,10 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from .errors import DataFileError, RecipeError
 from .files import write_json_atomic
@@ -27,8 +28,13 @@ RUN_SEED_STRIDE = 100_000  # seeds per run: the most episodes a run may have
 SEEDS_FILE = "seeds.json"
 RESULTS_FILE = "results.jsonl"
 # key -> accepted type(s) of a results line (bool is not accepted where an int is meant)
-ROW_FIELDS: dict[str, tuple[type, ...]] = {"task": (str,), "run": (int,), "episode": (int,), "seed": (int,),
-                                           "success": (bool,)}
+ROW_FIELDS: dict[str, tuple[type, ...]] = {
+    "task": (str,),
+    "run": (int,),
+    "episode": (int,),
+    "seed": (int,),
+    "success": (bool,),
+}
 # key -> (accepted types, what is expected) of the other keys an episode's line may have
 OPTIONAL_FIELDS: dict[str, tuple[tuple[type, ...], str]] = {
     "seconds": ((int, float, type(None)), "a number of seconds"),
@@ -37,8 +43,10 @@ OPTIONAL_FIELDS: dict[str, tuple[tuple[type, ...], str]] = {
     "info": ((dict,), "a JSON object"),
     "privileged_reads": ((dict,), "a JSON object"),
 }
-ROW_HINT = ("each line is one episode's JSON object with task, run, episode, seed and success; "
-            "delete the line to run that episode again, or pass --fresh to start over")
+ROW_HINT = (
+    "each line is one episode's JSON object with task, run, episode, seed and success; "
+    "delete the line to run that episode again, or pass --fresh to start over"
+)
 
 
 def episode_seed(first_seed: int, run: int, episode: int) -> int:
@@ -64,6 +72,7 @@ class Episode:
 
 
 # ---------------------------------------------------------------------------- results.jsonl
+
 
 def _row_problem(row: Any) -> str | None:
     if not isinstance(row, dict):
@@ -114,12 +123,13 @@ def read_rows(path: Path) -> list[tuple[int, dict[str, Any]]]:
             raise DataFileError(f"{path}:{number}: {problem}; {ROW_HINT}")
         key = (row["task"], row["run"], row["episode"])
         if key in seen:
-            raise DataFileError(f"{path}:{number}: task '{key[0]}' run {key[1]} episode {key[2]} is already on "
-                                f"line {seen[key]}; {ROW_HINT}")
+            raise DataFileError(
+                f"{path}:{number}: task '{key[0]}' run {key[1]} episode {key[2]} is already on "
+                f"line {seen[key]}; {ROW_HINT}"
+            )
         seen[key] = number
         rows.append((number, row))
     return rows
-
 
 
 def comparable_episodes(path: Path) -> dict[tuple[str, int, int], dict[str, Any]]:
@@ -135,6 +145,7 @@ def comparable_episodes(path: Path) -> dict[tuple[str, int, int], dict[str, Any]
             row["info"] = {k: v for k, v in row["info"].items() if k != "plan_seconds"}
         out[(row["task"], row["run"], row["episode"])] = row
     return out
+
 
 def drop_partial_line(path: Path) -> None:
     """A run killed mid-write can leave half a line; cut it so the next line starts clean."""
@@ -175,6 +186,7 @@ class ResultsSink:
 
 # ---------------------------------------------------------------------------- the seed list
 
+
 def _recorded_shape(run_dir: Path) -> tuple[int, int] | None:
     path = run_dir / SEEDS_FILE
     if not path.is_file():
@@ -186,8 +198,15 @@ def _recorded_shape(run_dir: Path) -> tuple[int, int] | None:
         return None  # unreadable: the rows on disk are checked against the new list anyway
 
 
-def plan_episodes(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes: int, runs: int,
-                  rows: list[tuple[int, dict[str, Any]]], say: Callable[[str], None]) -> list[Episode]:
+def plan_episodes(
+    run_dir: Path,
+    tasks: Iterable[str],
+    first_seed: int,
+    episodes: int,
+    runs: int,
+    rows: list[tuple[int, dict[str, Any]]],
+    say: Callable[[str], None],
+) -> list[Episode]:
     """Every episode of the seed list `episodes` x `runs` per task, after checking that the
     results already in `run_dir` belong to it; writes seeds.json. Refuses (RecipeError) when a
     result on disk lies outside the list or has another seed than the list gives it."""
@@ -197,19 +216,38 @@ def plan_episodes(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes
     if before is None and rows:
         before = (max(r["episode"] for _, r in rows) + 1, max(r["run"] for _, r in rows) + 1)
     if before is not None and before != (episodes, runs):
-        change = ("extending" if episodes >= before[0] and runs >= before[1] else "changing")
-        say(f"{change} the seed list of {run_dir}: {before[0]} episodes x {before[1]} runs -> {episodes} x "
-            f"{runs} (the same seeds; {len(rows)} episodes already done)")
-    write_json_atomic(run_dir / SEEDS_FILE, {
-        "rule": f"seed of episode i in run r = {first_seed} + {RUN_SEED_STRIDE} * r + i",
-        "first_seed": first_seed, "episodes": episodes, "runs": runs, "tasks": tasks,
-        "seeds": seed_lists(first_seed, episodes, runs)})
-    return [Episode(task, run, index, seed) for task in tasks
-            for run, seeds in enumerate(seed_lists(first_seed, episodes, runs)) for index, seed in enumerate(seeds)]
+        change = "extending" if episodes >= before[0] and runs >= before[1] else "changing"
+        say(
+            f"{change} the seed list of {run_dir}: {before[0]} episodes x {before[1]} runs -> {episodes} x "
+            f"{runs} (the same seeds; {len(rows)} episodes already done)"
+        )
+    write_json_atomic(
+        run_dir / SEEDS_FILE,
+        {
+            "rule": f"seed of episode i in run r = {first_seed} + {RUN_SEED_STRIDE} * r + i",
+            "first_seed": first_seed,
+            "episodes": episodes,
+            "runs": runs,
+            "tasks": tasks,
+            "seeds": seed_lists(first_seed, episodes, runs),
+        },
+    )
+    return [
+        Episode(task, run, index, seed)
+        for task in tasks
+        for run, seeds in enumerate(seed_lists(first_seed, episodes, runs))
+        for index, seed in enumerate(seeds)
+    ]
 
 
-def check_rows(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes: int, runs: int,
-               rows: list[tuple[int, dict[str, Any]]]) -> None:
+def check_rows(
+    run_dir: Path,
+    tasks: Iterable[str],
+    first_seed: int,
+    episodes: int,
+    runs: int,
+    rows: list[tuple[int, dict[str, Any]]],
+) -> None:
     """Refuse (RecipeError) results of `run_dir` that the seed list `episodes` x `runs` from
     `first_seed` does not hold: beyond it, of another task, or played with another seed. What
     an evaluation refuses to resume, a report refuses to summarise."""
@@ -219,16 +257,22 @@ def check_rows(run_dir: Path, tasks: Iterable[str], first_seed: int, episodes: i
     if beyond:
         most_runs = max(r["run"] for _, r in rows) + 1
         most_episodes = max(r["episode"] for _, r in rows) + 1
-        raise RecipeError(f"{run_dir} holds results of {most_episodes} episodes x {most_runs} runs; "
-                          f"{episodes} x {runs} would leave {len(beyond)} of them out of the summary: pass "
-                          f"--episodes {max(episodes, most_episodes)} --runs {max(runs, most_runs)} (or more), "
-                          "or --fresh to discard them, or --out for another folder")
+        raise RecipeError(
+            f"{run_dir} holds results of {most_episodes} episodes x {most_runs} runs; "
+            f"{episodes} x {runs} would leave {len(beyond)} of them out of the summary: pass "
+            f"--episodes {max(episodes, most_episodes)} --runs {max(runs, most_runs)} (or more), "
+            "or --fresh to discard them, or --out for another folder"
+        )
     for number, row in rows:
         expected = episode_seed(first_seed, row["run"], row["episode"])
         if row["task"] not in tasks:
-            raise RecipeError(f"{results}:{number}: an episode of task '{row['task']}', which this recipe "
-                              "does not evaluate; pass --fresh to discard these results")
+            raise RecipeError(
+                f"{results}:{number}: an episode of task '{row['task']}', which this recipe "
+                "does not evaluate; pass --fresh to discard these results"
+            )
         if row["seed"] != expected:
-            raise RecipeError(f"{results}:{number}: run {row['run']} episode {row['episode']} was played with "
-                              f"seed {row['seed']}, but the seed list gives it {expected} (results of an "
-                              "older Foci, whose runs could share seeds); pass --fresh to discard them")
+            raise RecipeError(
+                f"{results}:{number}: run {row['run']} episode {row['episode']} was played with "
+                f"seed {row['seed']}, but the seed list gives it {expected} (results of an "
+                "older Foci, whose runs could share seeds); pass --fresh to discard them"
+            )

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Iterable, Mapping
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from pydantic import ValidationError
@@ -34,8 +35,9 @@ class EnvironmentProblem(FociError):
     """Something about the machine (no Vulkan device, missing package); names the fix."""
 
 
-def validation_problem(exc: "ValidationError", accepted_keys: Iterable[str] | None = None,
-                       given: Mapping[str, Any] | None = None) -> tuple[list[Any], str]:
+def validation_problem(
+    exc: ValidationError, accepted_keys: Iterable[str] | None = None, given: Mapping[str, Any] | None = None
+) -> tuple[list[Any], str]:
     """The first error of a pydantic ValidationError as (location, one-line message): the one
     formatter behind every config and recipe message. `accepted_keys` are listed for an unknown
     key; `given` (the parameters as passed) supplies the value when pydantic has none to show."""

@@ -18,12 +18,12 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from . import interrupts
+from .episode_worker import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
 from .episodes import RESULTS_FILE, SEEDS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
 from .errors import PluginError
-from .files import atomic_output
-from .episode_worker import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
 from .executor import auto_executor, make_executor
-from . import interrupts
+from .files import atomic_output
 
 WARMUPS_FILE = "warmups.jsonl"
 
@@ -54,8 +54,15 @@ def read_warmups(run_dir: Path) -> list[dict[str, Any]]:
 
 # What an evaluation leaves in its folder, and --fresh discards together: never some of it.
 EVALUATED_FILE = "evaluated.json"  # which checkpoint (by content) played the rows of each task
-EVALUATION_OUTPUTS = (RESULTS_FILE, SEEDS_FILE, WARMUPS_FILE, EVALUATED_FILE, "results.json", "report.md",
-                      "success.png")
+EVALUATION_OUTPUTS = (
+    RESULTS_FILE,
+    SEEDS_FILE,
+    WARMUPS_FILE,
+    EVALUATED_FILE,
+    "results.json",
+    "report.md",
+    "success.png",
+)
 
 
 def holds_results(run_dir: Path) -> bool:
@@ -82,18 +89,23 @@ def read_evaluated(run_dir: Path) -> dict[str, dict[str, str]]:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
-        raise DataFileError(f"{path}: not readable JSON ({type(exc).__name__}); pass --fresh to discard "
-                            "the folder's results") from None
+        raise DataFileError(
+            f"{path}: not readable JSON ({type(exc).__name__}); pass --fresh to discard the folder's results"
+        ) from None
     tasks = data.get("tasks") if isinstance(data, dict) else None
-    if not isinstance(tasks, dict) or not all(isinstance(v, dict) and isinstance(v.get("digest"), str)
-                                              for v in tasks.values()):
-        raise DataFileError(f"{path}: expected {{\"tasks\": {{TASK: {{\"checkpoint\": ..., \"digest\": ...}}}}}}; "
-                            "pass --fresh to discard the folder's results")
+    if not isinstance(tasks, dict) or not all(
+        isinstance(v, dict) and isinstance(v.get("digest"), str) for v in tasks.values()
+    ):
+        raise DataFileError(
+            f'{path}: expected {{"tasks": {{TASK: {{"checkpoint": ..., "digest": ...}}}}}}; '
+            "pass --fresh to discard the folder's results"
+        )
     return tasks
 
 
-def check_same_checkpoints(run_dir: Path, checkpoints: dict[str, Path], rows: list[tuple[int, dict[str, Any]]],
-                           record: bool = True) -> None:
+def check_same_checkpoints(
+    run_dir: Path, checkpoints: dict[str, Path], rows: list[tuple[int, dict[str, Any]]], record: bool = True
+) -> None:
     """Refuse to add rows of one checkpoint to a folder whose rows another played (compared by
     content, so a copied or moved checkpoint is the same one); then (with `record`) record the
     checkpoints."""
@@ -107,14 +119,16 @@ def check_same_checkpoints(run_dir: Path, checkpoints: dict[str, Path], rows: li
     for task, entry in sorted(now.items()):
         then = recorded.get(task)
         if task in played and then is not None and then["digest"] != entry["digest"]:
-            raise RecipeError(f"{run_dir} holds results of task '{task}' played by another checkpoint "
-                              f"({then.get('checkpoint')}, content digest {then['digest']}); {entry['checkpoint']} "
-                              f"is {entry['digest']}: pass --fresh to discard them, or --out for another folder")
+            raise RecipeError(
+                f"{run_dir} holds results of task '{task}' played by another checkpoint "
+                f"({then.get('checkpoint')}, content digest {then['digest']}); {entry['checkpoint']} "
+                f"is {entry['digest']}: pass --fresh to discard them, or --out for another folder"
+            )
     if record:
         write_json_atomic(run_dir / EVALUATED_FILE, {"format": "foci-evaluated", "tasks": {**recorded, **now}})
 
 
-def _loads(folder: "FolderEvaluation") -> None:
+def _loads(folder: FolderEvaluation) -> None:
     """Load every checkpoint of `folder` with its policy: what --fresh checks before it
     discards a folder's results (a checkpoint that cannot load leaves them as they were)."""
     policy = folder.pipeline.parts.policy
@@ -139,17 +153,34 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
         rows = read_rows(results)
         check_same_checkpoints(run_dir, folder.checkpoints, rows)
         ev = recipe.model.evaluation
-        plan = plan_episodes(run_dir, recipe.model.tasks, ev.seed, ev.episodes, ev.runs, rows,
-                             lambda text: console.print(text, highlight=False, markup=False))
+        plan = plan_episodes(
+            run_dir,
+            recipe.model.tasks,
+            ev.seed,
+            ev.episodes,
+            ev.runs,
+            rows,
+            lambda text: console.print(text, highlight=False, markup=False),
+        )
         done = {(r["task"], r["run"], r["episode"]) for _, r in rows}
         resolved = recipe.resolved()
         for episode in plan:
             if episode.key in done or episode.task not in folder.checkpoints:
                 continue  # done already, or a task that failed before evaluation (no checkpoint)
-            jobs.append(EpisodeJob(index, resolved, recipe.source, episode.task, episode.run, episode.episode,
-                                   episode.seed, str(folder.checkpoints[episode.task]),
-                                   plot=episode.episode in ev.plot_episodes,
-                                   film=episode.episode in ev.video_episodes))
+            jobs.append(
+                EpisodeJob(
+                    index,
+                    resolved,
+                    recipe.source,
+                    episode.task,
+                    episode.run,
+                    episode.episode,
+                    episode.seed,
+                    str(folder.checkpoints[episode.task]),
+                    plot=episode.episode in ev.plot_episodes,
+                    film=episode.episode in ev.video_episodes,
+                )
+            )
     settings = folders[0].pipeline.recipe.model.executor
     first = folders[0].pipeline
     # serial: the pipelines' own parts, so a simulator warmed by an earlier stage stays warm
@@ -157,14 +188,24 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
     kind, workers = settings.type, settings.workers
     if kind == "auto":  # the cores where the episodes are enough to pay each worker's warm-up
         kind, workers = auto_executor(len(jobs), settings.workers)
-    executor = make_executor(kind, workers, settings.address, registry=first.registry,
-                             adopted=adopted, notice=lambda text: console.print(text, style="yellow",
-                                                                                highlight=False, markup=False))
+    executor = make_executor(
+        kind,
+        workers,
+        settings.address,
+        registry=first.registry,
+        adopted=adopted,
+        notice=lambda text: console.print(text, style="yellow", highlight=False, markup=False),
+    )
     sinks = [ResultsSink(f.pipeline.run_dir / RESULTS_FILE) for f in folders]
     warmups: list[float] = []
-    progress = Progress(TextColumn("{task.description}", style="bold", markup=False), BarColumn(),
-                        MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("{task.fields[status]}", markup=False),
-                        console=console)
+    progress = Progress(
+        TextColumn("{task.description}", style="bold", markup=False),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[status]}", markup=False),
+        console=console,
+    )
     bars: dict[tuple[int, str], Any] = {}
     successes: dict[tuple[int, str], int] = {}
     label = len(folders) > 1
@@ -178,12 +219,14 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                         continue
                     left = sum(1 for j in jobs if j.folder == index and j.task == task)
                     name = f"{folder.pipeline.run_dir.name}: {task}" if label else task
-                    bars[(index, task)] = progress.add_task(f"eval {name}", total=ev.runs * ev.episodes,
-                                                            completed=ev.runs * ev.episodes - left, status="")
+                    bars[(index, task)] = progress.add_task(
+                        f"eval {name}", total=ev.runs * ev.episodes, completed=ev.runs * ev.episodes - left, status=""
+                    )
                     successes[(index, task)] = 0
             if jobs:
-                console.print(f"evaluating {len(jobs)} episodes on {executor.describe()}", highlight=False,
-                              markup=False)
+                console.print(
+                    f"evaluating {len(jobs)} episodes on {executor.describe()}", highlight=False, markup=False
+                )
 
             def arrived(outcome: EpisodeOutcome) -> None:
                 interrupts.raise_if_interrupted()  # a signal a destructor swallowed stops here
@@ -197,11 +240,15 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
                         log.write(json.dumps({**outcome.warmup, "executor": kind}) + "\n")
                 if outcome.plot_png is not None:
                     (run_dir / "episodes").mkdir(exist_ok=True)
-                    with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png") as tmp:
+                    with atomic_output(
+                        run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}.png"
+                    ) as tmp:
                         Path(tmp).write_bytes(outcome.plot_png)
                 for suffix, data in (outcome.video or {}).items():  # the MP4 and its GIF preview
                     (run_dir / "episodes").mkdir(exist_ok=True)
-                    with atomic_output(run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}{suffix}") as tmp:
+                    with atomic_output(
+                        run_dir / "episodes" / f"{job.task}-run{job.run}-episode{job.episode}{suffix}"
+                    ) as tmp:
                         Path(tmp).write_bytes(data)
                 row = outcome.row
                 if row is None:  # an outcome without a row or an error is a worker's bug
@@ -217,5 +264,9 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
             sink.close()
         executor.close()
     if warmups:
-        console.print(f"simulator warm-up: {statistics.median(warmups):.1f} s median over {len(warmups)} "
-                      "worker(s), paid once per worker and in no episode's seconds", highlight=False, markup=False)
+        console.print(
+            f"simulator warm-up: {statistics.median(warmups):.1f} s median over {len(warmups)} "
+            "worker(s), paid once per worker and in no episode's seconds",
+            highlight=False,
+            markup=False,
+        )

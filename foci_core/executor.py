@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import abc
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
-from .episode_worker import EpisodeJob, EpisodeOutcome, EpisodeWorker, PackedFolder
 from . import interrupts
+from .episode_worker import EpisodeJob, EpisodeOutcome, EpisodeWorker, PackedFolder
 from .errors import EnvironmentProblem, FociError
 
 EXECUTORS = ("auto", "serial", "local", "ray")
@@ -135,9 +136,11 @@ class WorkerDeaths:
         if self.counts[key] >= MAX_WORKER_DEATHS:
             raise EnvironmentProblem(
                 f"episode {job.task} seed {job.seed} (run {job.run}) killed its worker process "
-                f"{self.counts[key]} times ({how}); the rows before it are saved, and the same command resumes")
-        self.notice(f"a worker process died ({how}) while running {job.task} seed {job.seed}; "
-                    "running it again in a new worker")
+                f"{self.counts[key]} times ({how}); the rows before it are saved, and the same command resumes"
+            )
+        self.notice(
+            f"a worker process died ({how}) while running {job.task} seed {job.seed}; running it again in a new worker"
+        )
 
 
 def _death_of(processes: list[Any]) -> str:
@@ -180,8 +183,9 @@ class LocalExecutor(Executor):
 
         if self._pool is None:
             # spawned, not forked: a fork would copy this process's SAPIEN and torch state
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_pool_init)
+            self._pool = ProcessPoolExecutor(
+                self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=_pool_init
+            )
         return self._pool
 
     def run(self, jobs: list[EpisodeJob], done: Done) -> None:
@@ -285,8 +289,9 @@ def _import_ray():
     try:
         import ray
     except ImportError:
-        raise EnvironmentProblem("executor 'ray' needs Ray, which is not installed: pip install 'foci[ray]' "
-                                 "(scripts/install.sh installs it)") from None
+        raise EnvironmentProblem(
+            "executor 'ray' needs Ray, which is not installed: pip install 'foci[ray]' (scripts/install.sh installs it)"
+        ) from None
     return ray
 
 
@@ -297,8 +302,9 @@ class RayExecutor(Executor):
 
     name = "ray"
 
-    def __init__(self, workers: int = 0, address: str | None = None,
-                 runner: Callable[[EpisodeJob], EpisodeOutcome] | None = None):
+    def __init__(
+        self, workers: int = 0, address: str | None = None, runner: Callable[[EpisodeJob], EpisodeOutcome] | None = None
+    ):
         self.ray = _import_ray()
         self.runner = runner
         self.address = os.environ.get("RAY_ADDRESS") or address or None
@@ -312,8 +318,7 @@ class RayExecutor(Executor):
             return
         import logging
 
-        options: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False,
-                                   "include_dashboard": False}
+        options: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False, "include_dashboard": False}
         try:
             if self.address:
                 ray.init(address=self.address, **options)
@@ -323,8 +328,9 @@ class RayExecutor(Executor):
                 # test) they then get a fraction of a core, and a simulator's warm-up took 10x as
                 # long as in a local pool's worker. The episodes are this instance's whole work.
                 os.environ.setdefault("RAY_worker_niceness", "0")
-                ray.init(num_cpus=self.requested or os.cpu_count() or 1,
-                         object_store_memory=200 * 1024 * 1024, **options)
+                ray.init(
+                    num_cpus=self.requested or os.cpu_count() or 1, object_store_memory=200 * 1024 * 1024, **options
+                )
                 self._started_here = True
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = f"the Ray cluster at {self.address}" if self.address else "a local Ray instance"
@@ -395,8 +401,14 @@ class RayExecutor(Executor):
             self._started_here = False
 
 
-def make_executor(kind: str, workers: int = 0, address: str | None = None, registry=None,
-                  adopted: dict[str, Any] | None = None, notice: Callable[[str], None] | None = None) -> Executor:
+def make_executor(
+    kind: str,
+    workers: int = 0,
+    address: str | None = None,
+    registry=None,
+    adopted: dict[str, Any] | None = None,
+    notice: Callable[[str], None] | None = None,
+) -> Executor:
     executor: Executor
     if kind == "auto":  # resolved by the caller, who knows how many episodes there are
         raise FociError("executor 'auto' must be resolved with auto_executor(episodes) first")

@@ -16,9 +16,10 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any
 
 from .errors import FociError
 
@@ -66,8 +67,7 @@ def _check_parents(path: Path, label: str) -> None:
     _probe_writable(anchor, label)
 
 
-def check_output_file(path: str | Path, option: str | None = "--out",
-                      suffixes: Sequence[str] | None = None) -> Path:
+def check_output_file(path: str | Path, option: str | None = "--out", suffixes: Sequence[str] | None = None) -> Path:
     """Refuse, before the work, a file output that cannot be written: a folder already there,
     a file where one of its folders goes, a place the system refuses, or a wrong suffix."""
     path = Path(path)
@@ -167,8 +167,13 @@ def read_json_object(path: str | Path) -> dict[str, Any] | None:
 
 # What libraries raise for a file whose bytes are not what they read (JSON, text, pickles, zip
 # archives such as torch's checkpoints), when a plugin reads one.
-_DAMAGED_TEXTS = ("pytorchstreamreader failed", "failed finding central directory", "invalid load key",
-                  "unpickling", "truncated")
+_DAMAGED_TEXTS = (
+    "pytorchstreamreader failed",
+    "failed finding central directory",
+    "invalid load key",
+    "unpickling",
+    "truncated",
+)
 
 
 def damaged_file(exc: BaseException) -> bool:
@@ -177,10 +182,12 @@ def damaged_file(exc: BaseException) -> bool:
     import pickle
     import zipfile
 
-    if isinstance(exc, (json.JSONDecodeError, UnicodeDecodeError, EOFError, zipfile.BadZipFile,
-                        pickle.UnpicklingError)):
+    if isinstance(
+        exc, (json.JSONDecodeError, UnicodeDecodeError, EOFError, zipfile.BadZipFile, pickle.UnpicklingError)
+    ):
         return True
     return isinstance(exc, RuntimeError) and any(t in str(exc).lower() for t in _DAMAGED_TEXTS)
+
 
 # Output folders the command writes to: where a failure to write is looked for first.
 _OUTPUTS: set[Path] = set()

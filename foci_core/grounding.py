@@ -56,12 +56,16 @@ def description_from_record(record: Mapping[str, Any]) -> RobotDescription | dic
     if set(record) >= {"name", "urdf", "arm_joints", "tcp_frame"} and set(record) <= names:
         srdf = record.get("srdf")
         return RobotDescription(
-            name=str(record["name"]), urdf=Path(record["urdf"]), srdf=Path(srdf) if srdf else None,
-            arm_joints=tuple(record["arm_joints"]), tcp_frame=str(record["tcp_frame"]),
+            name=str(record["name"]),
+            urdf=Path(record["urdf"]),
+            srdf=Path(srdf) if srdf else None,
+            arm_joints=tuple(record["arm_joints"]),
+            tcp_frame=str(record["tcp_frame"]),
             gripper_links=tuple(record.get("gripper_links", ())),
             acceleration_limits=tuple(float(a) for a in record.get("acceleration_limits", ())),
             finger_joints=tuple(record.get("finger_joints", ())),
-            joint_positions=tuple((str(j), float(v)) for j, v in record.get("joint_positions", ())))
+            joint_positions=tuple((str(j), float(v)) for j, v in record.get("joint_positions", ())),
+        )
     return {k: Path(v) for k, v in record.items() if v}
 
 
@@ -79,8 +83,10 @@ def frames_missing(demos: list[Demo], grounding: Any) -> str | None:
     frameless = sum(o.frame is None for d in demos for o in d.observations.values())
     if not frameless:
         return None
-    return (f"{frameless} recorded observations keep no camera frame (recorded before demo format 2), "
-            f"which grounding '{type(grounding).__name__}' needs")
+    return (
+        f"{frameless} recorded observations keep no camera frame (recorded before demo format 2), "
+        f"which grounding '{type(grounding).__name__}' needs"
+    )
 
 
 class Grounder:
@@ -115,27 +121,44 @@ class Grounder:
         if frameless:
             if reads_render_ids(self.grounding):
                 return demo  # recorded before frames were kept: its clouds are the render-id cut
-            raise DataFileError(f"{where}: demo {demo.seed} of '{demo.task}' was recorded without camera frames "
-                                f"(observations {sorted(frameless)}), which grounding "
-                                f"'{type(self.grounding).__name__}' needs; record the demos again")
+            raise DataFileError(
+                f"{where}: demo {demo.seed} of '{demo.task}' was recorded without camera frames "
+                f"(observations {sorted(frameless)}), which grounding "
+                f"'{type(self.grounding).__name__}' needs; record the demos again"
+            )
         models: dict[str, Mesh | None] = {n: (None if n in task.markers else demo.meshes.get(n)) for n in task.objects}
         record = demo.meta.get("robot_description")
         description = description_from_record(record) if record else {}
         base = Pose(demo.meta["robot_base_pose"]) if "robot_base_pose" in demo.meta else Pose()
         self.grounding.begin_episode(int(demo.seed))
-        observations = {step: self._grounded(demo.observations[step], task, models, description, base)
-                        for step in sorted(demo.observations)}
+        observations = {
+            step: self._grounded(demo.observations[step], task, models, description, base)
+            for step in sorted(demo.observations)
+        }
         return dataclasses.replace(demo, observations=observations)
 
-    def _grounded(self, observation: Observation, task: TaskSpec, models: Mapping[str, Mesh | None],
-                  description: Any, base: Pose) -> Observation:
+    def _grounded(
+        self, observation: Observation, task: TaskSpec, models: Mapping[str, Mesh | None], description: Any, base: Pose
+    ) -> Observation:
         if observation.frame is None:
             raise PluginError("grounding: the simulator gives no camera frame (Observation.frame) to ground")
-        robot = RobotState(qpos=observation.qpos, tcp_pose=observation.tcp_pose,
-                           gripper_closed=observation.gripper_closed, description=description, base_pose=base)
+        robot = RobotState(
+            qpos=observation.qpos,
+            tcp_pose=observation.tcp_pose,
+            gripper_closed=observation.gripper_closed,
+            description=description,
+            base_pose=base,
+        )
         found = self.grounding.ground(observation.frame, robot, task, models)
         if not isinstance(found, Grounded):
-            raise PluginError(f"grounding '{type(self.grounding).__name__}' returned {type(found).__name__}, "
-                              "not foci_core.types.Grounded")
-        return dataclasses.replace(observation, clouds=dict(found.clouds), colors=found.colors,
-                                   robot_cloud=found.robot_cloud, scene_cloud=found.scene_cloud)
+            raise PluginError(
+                f"grounding '{type(self.grounding).__name__}' returned {type(found).__name__}, "
+                "not foci_core.types.Grounded"
+            )
+        return dataclasses.replace(
+            observation,
+            clouds=dict(found.clouds),
+            colors=found.colors,
+            robot_cloud=found.robot_cloud,
+            scene_cloud=found.scene_cloud,
+        )

@@ -5,8 +5,9 @@ Each mistake raises a `FociError` naming the file, option or value."""
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import yaml
 
@@ -33,8 +34,9 @@ def task_of(name: str, registry: Registry | None = None) -> TaskSpec:
     return (registry or get_registry()).task(name).spec
 
 
-def group_by_task(demos: Sequence[Demo], min_demos: int = 1, why: str = "", source: Path | str = "",
-                  registry: Registry | None = None) -> list[tuple[TaskSpec, list[Demo]]]:
+def group_by_task(
+    demos: Sequence[Demo], min_demos: int = 1, why: str = "", source: Path | str = "", registry: Registry | None = None
+) -> list[tuple[TaskSpec, list[Demo]]]:
     """The demos grouped by task, in the order the tasks first appear; `min_demos` per task
     (cross-demo statistics need two at least), else one DataFileError naming the task, the file
     and `why`."""
@@ -43,8 +45,10 @@ def group_by_task(demos: Sequence[Demo], min_demos: int = 1, why: str = "", sour
         groups.setdefault(d.task, []).append(d)
     for name, ds in groups.items():
         if len(ds) < min_demos:
-            raise DataFileError(f"{source or 'the demo file'} holds {len(ds)} demo(s) of task '{name}'; "
-                                f"{why or 'this'} needs at least {min_demos} per task")
+            raise DataFileError(
+                f"{source or 'the demo file'} holds {len(ds)} demo(s) of task '{name}'; "
+                f"{why or 'this'} needs at least {min_demos} per task"
+            )
     return [(task_of(name, registry), ds) for name, ds in groups.items()]
 
 

@@ -8,8 +8,9 @@ Every part is built as `Factory(config)` where `config` is an instance of the pa
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, ClassVar, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -68,8 +69,9 @@ class Part(abc.ABC):
         """Receive the parts named in `uses`, as keyword arguments of those names, once, right
         after the pipeline built this part. Most parts use none; the default takes none."""
         if parts:
-            raise PluginError(f"{type(self).__name__} declares `uses` but not `connect` to take "
-                              f"{', '.join(sorted(parts))}")
+            raise PluginError(
+                f"{type(self).__name__} declares `uses` but not `connect` to take {', '.join(sorted(parts))}"
+            )
 
     def begin_episode(self, seed: int) -> None:
         """Called before every evaluation episode with its seed. A part that keeps random state
@@ -212,8 +214,7 @@ class Grounding(Part):
     config_class = GroundingConfig
 
     @abc.abstractmethod
-    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec,
-               models: dict[str, Mesh | None]) -> Grounded:
+    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec, models: dict[str, Mesh | None]) -> Grounded:
         """Each task object's points and colours, the robot's points and the scene's, in `frame`."""
 
 
@@ -304,23 +305,26 @@ class MotionPlanner(Part):
         """Arm joint positions reaching `pose` with the TCP, nearest `seed`; None if none."""
 
     @abc.abstractmethod
-    def plan_to_joints(self, start: np.ndarray, goal: np.ndarray, scene: PlanningScene,
-                       gripper_closed: bool = False) -> PlanResult:
+    def plan_to_joints(
+        self, start: np.ndarray, goal: np.ndarray, scene: PlanningScene, gripper_closed: bool = False
+    ) -> PlanResult:
         """A collision-free, time-parameterised path from joint state `start` to joint state `goal`."""
 
     @abc.abstractmethod
-    def plan_to_pose(self, start: np.ndarray, goal: Pose, scene: PlanningScene,
-                     gripper_closed: bool = False) -> PlanResult:
+    def plan_to_pose(
+        self, start: np.ndarray, goal: Pose, scene: PlanningScene, gripper_closed: bool = False
+    ) -> PlanResult:
         """A collision-free, time-parameterised path from joint state `start` to TCP `goal`."""
 
     @abc.abstractmethod
-    def track(self, start: np.ndarray, waypoints: Pose, scene: PlanningScene,
-              gripper_closed: bool = False) -> PlanResult:
+    def track(
+        self, start: np.ndarray, waypoints: Pose, scene: PlanningScene, gripper_closed: bool = False
+    ) -> PlanResult:
         """A joint path through the TCP waypoints (Cartesian tracking), collision checked. A
         failure may say how many waypoints, from the first, could be followed before it
         (`PlanResult.followed`); a push is then carried that far (`execution.partial_push`)."""
 
-    def set_embodiment(self, embodiment: "Embodiment | None") -> None:
+    def set_embodiment(self, embodiment: Embodiment | None) -> None:
         """The gripper mounted on the arm, whose geometry collision checks should use (after
         `setup`). The default ignores it: the planner checks the robot model's own hand."""
 
@@ -381,8 +385,13 @@ class Policy(Part):
         return False
 
     @abc.abstractmethod
-    def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
-              progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+    def train(
+        self,
+        demos: list[Demo],
+        task: TaskSpec,
+        out_dir: Path,
+        progress: Callable[[dict[str, float]], None] | None = None,
+    ) -> Path:
         """Fit to `demos`; write a checkpoint under `out_dir`; return its path."""
 
     def multitask(self) -> bool:
@@ -390,8 +399,13 @@ class Policy(Part):
         (`train_tasks`) instead of one model per task (`train`)."""
         return False
 
-    def train_tasks(self, demos: dict[str, list[Demo]], tasks: list[TaskSpec], out_dir: Path,
-                    progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+    def train_tasks(
+        self,
+        demos: dict[str, list[Demo]],
+        tasks: list[TaskSpec],
+        out_dir: Path,
+        progress: Callable[[dict[str, float]], None] | None = None,
+    ) -> Path:
         """Fit one model to the demos of several tasks (an instruction selects the task); write
         one checkpoint under `out_dir` that `load` restores for any of them."""
         raise PluginError(f"policy {type(self).__name__} learns one task at a time")

@@ -76,8 +76,9 @@ def _handler(signum: int, frame: Any) -> None:
     if _received is not None:  # a second signal: stop now, quietly
         _terminate_children()
         try:
-            sys.stderr.write("error: interrupted again; stopped at once (finished files are whole, "
-                             "temporary ones may remain)\n")
+            sys.stderr.write(
+                "error: interrupted again; stopped at once (finished files are whole, temporary ones may remain)\n"
+            )
             sys.stderr.flush()
         finally:
             os._exit(EXIT_CODES.get(signum, 130))

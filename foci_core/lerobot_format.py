@@ -36,27 +36,40 @@ FOCI_SIDECAR = "meta/foci/demos.h5"
 DATA_FILE = "data/chunk-000/file-000.parquet"
 EPISODES_FILE = "meta/episodes/chunk-000/file-000.parquet"
 VIDEO_FILE = f"videos/{IMAGE_KEY}/chunk-000/file-000.mp4"
-_INDEX_FEATURES = {name: {"dtype": "int64", "shape": [1], "names": None}
-                   for name in ("frame_index", "episode_index", "index", "task_index")}
+_INDEX_FEATURES = {
+    name: {"dtype": "int64", "shape": [1], "names": None}
+    for name in ("frame_index", "episode_index", "index", "task_index")
+}
 
 
 def state_names(dof: int) -> list[str]:
-    return ([f"joint_{j}" for j in range(dof)] + ["tcp_x", "tcp_y", "tcp_z", "tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz"]
-            + ["gripper_closed"])
+    return (
+        [f"joint_{j}" for j in range(dof)]
+        + ["tcp_x", "tcp_y", "tcp_z", "tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz"]
+        + ["gripper_closed"]
+    )
 
 
 def demo_state(demo: Demo) -> np.ndarray:
     """(T, dof + 8): joint positions, TCP position and quaternion (w, x, y, z), gripper closed (0/1)."""
-    return np.concatenate([np.asarray(demo.qpos, np.float64), demo.tcp_poses.pos_quat("wxyz"),
-                           np.asarray(demo.gripper_closed, np.float64)[:, None]], 1).astype(np.float32)
+    return np.concatenate(
+        [
+            np.asarray(demo.qpos, np.float64),
+            demo.tcp_poses.pos_quat("wxyz"),
+            np.asarray(demo.gripper_closed, np.float64)[:, None],
+        ],
+        1,
+    ).astype(np.float32)
 
 
 def demo_actions(demo: Demo) -> np.ndarray:
     """(T, A): the controller's actions; the last step, which no action follows, repeats the last one."""
     actions = np.asarray(demo.actions, np.float32)
     if len(actions) != demo.length - 1 or actions.ndim != 2 or actions.shape[1] == 0:
-        raise DataFileError(f"demo of seed {demo.seed}: {actions.shape} actions for {demo.length} steps; "
-                            "a LeRobot export needs one controller action per step (record the demos again)")
+        raise DataFileError(
+            f"demo of seed {demo.seed}: {actions.shape} actions for {demo.length} steps; "
+            "a LeRobot export needs one controller action per step (record the demos again)"
+        )
     return np.concatenate([actions, actions[-1:]], 0)
 
 
@@ -65,8 +78,10 @@ def key_frame_picture(obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     each pixel with a valid depth gets its point's colour and camera-frame z; the others 0."""
     frame, camera = obs.frame, obs.camera
     if frame is None or camera is None or frame.colors is None:
-        raise DataFileError(f"observation at step {obs.step} has no coloured camera frame; a LeRobot export needs "
-                            "demos recorded with frames (demo format version 2: `foci demos collect`)")
+        raise DataFileError(
+            f"observation at step {obs.step} has no coloured camera frame; a LeRobot export needs "
+            "demos recorded with frames (demo format version 2: `foci demos collect`)"
+        )
     rgb = np.zeros((camera.height, camera.width, 3), np.uint8)
     depth = np.zeros((camera.height, camera.width), np.uint16)
     rows, cols = frame.pixels[:, 0], frame.pixels[:, 1]
@@ -89,8 +104,13 @@ def held_pictures(demo: Demo) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def _stats(values: np.ndarray, keep: tuple[int, ...] = ()) -> dict[str, list]:
     axes = tuple(a for a in range(values.ndim) if a not in keep)
     v = values.astype(np.float64)
-    return {"min": np.min(v, axis=axes).tolist(), "max": np.max(v, axis=axes).tolist(),
-            "mean": np.mean(v, axis=axes).tolist(), "std": np.std(v, axis=axes).tolist(), "count": [len(values)]}
+    return {
+        "min": np.min(v, axis=axes).tolist(),
+        "max": np.max(v, axis=axes).tolist(),
+        "mean": np.mean(v, axis=axes).tolist(),
+        "std": np.std(v, axis=axes).tolist(),
+        "count": [len(values)],
+    }
 
 
 def _image_stats(images: np.ndarray) -> dict[str, list]:
@@ -104,13 +124,22 @@ def _write_video(path: Path, frames: np.ndarray, fps: int) -> None:
 
     path.parent.mkdir(parents=True, exist_ok=True)
     # every frame a key frame (-g 1): a reader seeking to any timestamp decodes it alone
-    with imageio.get_writer(path, fps=fps, codec="libx264", pixelformat="yuv420p", macro_block_size=1,
-                            ffmpeg_params=["-g", "1", "-crf", "18"], ffmpeg_log_level="error") as writer:
+    with imageio.get_writer(
+        path,
+        fps=fps,
+        codec="libx264",
+        pixelformat="yuv420p",
+        macro_block_size=1,
+        ffmpeg_params=["-g", "1", "-crf", "18"],
+        ffmpeg_log_level="error",
+    ) as writer:
         for frame in frames:
             writer.append_data(frame)
 
 
-def export_lerobot(demo_path: str | Path, out: str | Path, *, instruction: str, fps: int | None = None) -> dict[str, Any]:
+def export_lerobot(
+    demo_path: str | Path, out: str | Path, *, instruction: str, fps: int | None = None
+) -> dict[str, Any]:
     """Write the demos of `demo_path` as a LeRobot dataset in the folder `out`; return its info."""
     import pandas as pd
     import pyarrow as pa
@@ -125,8 +154,20 @@ def export_lerobot(demo_path: str | Path, out: str | Path, *, instruction: str, 
     fps = int(fps or demos[0].meta.get("control_freq") or 0)
     if fps <= 0:
         raise DataFileError(f"{demo_path}: the demos name no control_freq; give --fps")
-    columns: dict[str, list] = {k: [] for k in ("observation.state", "action", DEPTH_KEY, "observation.image_step",
-                                                 "timestamp", "frame_index", "episode_index", "index", "task_index")}
+    columns: dict[str, list] = {
+        k: []
+        for k in (
+            "observation.state",
+            "action",
+            DEPTH_KEY,
+            "observation.image_step",
+            "timestamp",
+            "frame_index",
+            "episode_index",
+            "index",
+            "task_index",
+        )
+    }
     frames, episodes, total = [], [], 0
     for i, demo in enumerate(demos):
         state, actions = demo_state(demo), demo_actions(demo)
@@ -143,43 +184,72 @@ def export_lerobot(demo_path: str | Path, out: str | Path, *, instruction: str, 
         columns["task_index"] += [0] * n
         frames.append(rgb)
         start = total / fps
-        episodes.append({"episode_index": i, "tasks": [instruction], "length": n,
-                         "data/chunk_index": 0, "data/file_index": 0,
-                         "dataset_from_index": total, "dataset_to_index": total + n,
-                         f"videos/{IMAGE_KEY}/chunk_index": 0, f"videos/{IMAGE_KEY}/file_index": 0,
-                         f"videos/{IMAGE_KEY}/from_timestamp": start,
-                         f"videos/{IMAGE_KEY}/to_timestamp": (total + n) / fps,
-                         "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0})
+        episodes.append(
+            {
+                "episode_index": i,
+                "tasks": [instruction],
+                "length": n,
+                "data/chunk_index": 0,
+                "data/file_index": 0,
+                "dataset_from_index": total,
+                "dataset_to_index": total + n,
+                f"videos/{IMAGE_KEY}/chunk_index": 0,
+                f"videos/{IMAGE_KEY}/file_index": 0,
+                f"videos/{IMAGE_KEY}/from_timestamp": start,
+                f"videos/{IMAGE_KEY}/to_timestamp": (total + n) / fps,
+                "meta/episodes/chunk_index": 0,
+                "meta/episodes/file_index": 0,
+            }
+        )
         total += n
     images = np.concatenate(frames, 0)
     height, width = images.shape[1:3]
     dof, act = demos[0].qpos.shape[1], columns["action"][0].shape[0]
     features = {
-        IMAGE_KEY: {"dtype": "video", "shape": [height, width, 3], "names": ["height", "width", "channels"],
-                    "info": {"video.height": height, "video.width": width, "video.codec": "h264",
-                             "video.pix_fmt": "yuv420p", "video.is_depth_map": False, "video.fps": fps,
-                             "video.channels": 3, "has_audio": False}},
+        IMAGE_KEY: {
+            "dtype": "video",
+            "shape": [height, width, 3],
+            "names": ["height", "width", "channels"],
+            "info": {
+                "video.height": height,
+                "video.width": width,
+                "video.codec": "h264",
+                "video.pix_fmt": "yuv420p",
+                "video.is_depth_map": False,
+                "video.fps": fps,
+                "video.channels": 3,
+                "has_audio": False,
+            },
+        },
         "observation.state": {"dtype": "float32", "shape": [dof + 8], "names": state_names(dof)},
-        "action": {"dtype": "float32", "shape": [act],
-                   "names": [f"joint_{j}_target" for j in range(act - 1)] + ["gripper"]},
+        "action": {
+            "dtype": "float32",
+            "shape": [act],
+            "names": [f"joint_{j}_target" for j in range(act - 1)] + ["gripper"],
+        },
         # row-major (height, width) in millimetres, flat: a list column every LeRobot version reads
         DEPTH_KEY: {"dtype": "uint16", "shape": [height * width], "names": [f"depth_mm_{height}x{width}"]},
         "observation.image_step": {"dtype": "int64", "shape": [1], "names": None},
-        "timestamp": {"dtype": "float32", "shape": [1], "names": None}, **_INDEX_FEATURES,
+        "timestamp": {"dtype": "float32", "shape": [1], "names": None},
+        **_INDEX_FEATURES,
     }
     if out.exists() and any(out.iterdir()):
         raise DataFileError(f"{out}: not empty; a LeRobot export writes a new folder")
-    table = pa.table({
-        "observation.state": pa.array([list(map(float, r)) for r in columns["observation.state"]],
-                                      pa.list_(pa.float32(), dof + 8)),
-        "action": pa.array([list(map(float, r)) for r in columns["action"]], pa.list_(pa.float32(), act)),
-        DEPTH_KEY: pa.FixedSizeListArray.from_arrays(pa.array(np.concatenate(columns[DEPTH_KEY]), pa.uint16()),
-                                                     height * width),
-        # a shape (1,) feature is a plain column to LeRobot, like the index columns
-        "observation.image_step": pa.array(columns["observation.image_step"], pa.int64()),
-        "timestamp": pa.array(columns["timestamp"], pa.float32()),
-        **{k: pa.array(columns[k], pa.int64()) for k in ("frame_index", "episode_index", "index", "task_index")},
-    })
+    table = pa.table(
+        {
+            "observation.state": pa.array(
+                [list(map(float, r)) for r in columns["observation.state"]], pa.list_(pa.float32(), dof + 8)
+            ),
+            "action": pa.array([list(map(float, r)) for r in columns["action"]], pa.list_(pa.float32(), act)),
+            DEPTH_KEY: pa.FixedSizeListArray.from_arrays(
+                pa.array(np.concatenate(columns[DEPTH_KEY]), pa.uint16()), height * width
+            ),
+            # a shape (1,) feature is a plain column to LeRobot, like the index columns
+            "observation.image_step": pa.array(columns["observation.image_step"], pa.int64()),
+            "timestamp": pa.array(columns["timestamp"], pa.float32()),
+            **{k: pa.array(columns[k], pa.int64()) for k in ("frame_index", "episode_index", "index", "task_index")},
+        }
+    )
     for rel in (DATA_FILE, EPISODES_FILE, VIDEO_FILE, FOCI_SIDECAR):
         (out / rel).parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(table, out / DATA_FILE, compression="zstd")
@@ -189,21 +259,31 @@ def export_lerobot(demo_path: str | Path, out: str | Path, *, instruction: str, 
     shutil.copyfile(demo_path, out / FOCI_SIDECAR)
     if Path(demo_path).with_suffix(".json").is_file():  # the ManiSkill-style sidecar, for an exact round trip
         shutil.copyfile(Path(demo_path).with_suffix(".json"), (out / FOCI_SIDECAR).with_suffix(".json"))
-    stats = {"observation.state": _stats(np.stack(columns["observation.state"])),
-             "action": _stats(np.stack(columns["action"])),
-             IMAGE_KEY: _image_stats(images),
-             DEPTH_KEY: _stats(np.stack(columns[DEPTH_KEY]).reshape(-1, 1)),
-             "observation.image_step": _stats(np.asarray(columns["observation.image_step"])[:, None])}
+    stats = {
+        "observation.state": _stats(np.stack(columns["observation.state"])),
+        "action": _stats(np.stack(columns["action"])),
+        IMAGE_KEY: _image_stats(images),
+        DEPTH_KEY: _stats(np.stack(columns[DEPTH_KEY]).reshape(-1, 1)),
+        "observation.image_step": _stats(np.asarray(columns["observation.image_step"])[:, None]),
+    }
     for key in ("timestamp", "frame_index", "episode_index", "index", "task_index"):
         stats[key] = _stats(np.asarray(columns[key], np.float64)[:, None])
     (out / "meta/stats.json").write_text(json.dumps(stats, indent=1))
-    info = {"codebase_version": CODEBASE_VERSION, "robot_type": str(attrs.get("robot", "panda")),
-            "total_episodes": len(demos), "total_frames": total, "total_tasks": 1,
-            "chunks_size": 1000, "data_files_size_in_mb": 100, "video_files_size_in_mb": 200, "fps": fps,
-            "splits": {"train": f"0:{len(demos)}"},
-            "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-            "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
-            "features": features}
+    info = {
+        "codebase_version": CODEBASE_VERSION,
+        "robot_type": str(attrs.get("robot", "panda")),
+        "total_episodes": len(demos),
+        "total_frames": total,
+        "total_tasks": 1,
+        "chunks_size": 1000,
+        "data_files_size_in_mb": 100,
+        "video_files_size_in_mb": 200,
+        "fps": fps,
+        "splits": {"train": f"0:{len(demos)}"},
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
+        "features": features,
+    }
     (out / "meta/info.json").write_text(json.dumps(info, indent=2))
     return info
 
@@ -215,8 +295,11 @@ def foreign_gaps(root: Path, info: dict[str, Any]) -> list[str]:
     if not any("depth" in k for k in features):
         gaps.append("depth (a depth feature)")
     if not (root / FOCI_SIDECAR).is_file():
-        gaps += ["camera pose and intrinsics", "object models (meshes)",
-                 "object poses per step and key-frame observations (meta/foci/demos.h5)"]
+        gaps += [
+            "camera pose and intrinsics",
+            "object models (meshes)",
+            "object poses per step and key-frame observations (meta/foci/demos.h5)",
+        ]
     return gaps
 
 
@@ -232,8 +315,10 @@ def import_lerobot(root: str | Path) -> tuple[Path, list[Demo]]:
     except (OSError, ValueError) as exc:
         raise DataFileError(f"{info_path}: not a LeRobot dataset's info ({exc})") from None
     if info.get("codebase_version") != CODEBASE_VERSION:
-        raise DataFileError(f"{info_path}: codebase_version {info.get('codebase_version')!r}; "
-                            f"Foci reads LeRobot's {CODEBASE_VERSION} datasets")
+        raise DataFileError(
+            f"{info_path}: codebase_version {info.get('codebase_version')!r}; "
+            f"Foci reads LeRobot's {CODEBASE_VERSION} datasets"
+        )
     gaps = foreign_gaps(root, info)
     if gaps:
         raise DataFileError(f"{root}: this LeRobot dataset lacks what Foci's demos need: {', '.join(gaps)}")
@@ -247,8 +332,10 @@ def import_lerobot(root: str | Path) -> tuple[Path, list[Demo]]:
     for i, demo in enumerate(demos):
         rows = episode == i
         if not (np.array_equal(state[rows], demo_state(demo)) and np.array_equal(action[rows], demo_actions(demo))):
-            raise DataFileError(f"{root / DATA_FILE}: episode {i}'s state or action columns differ from "
-                                f"{sidecar}: the dataset was edited after export")
+            raise DataFileError(
+                f"{root / DATA_FILE}: episode {i}'s state or action columns differ from "
+                f"{sidecar}: the dataset was edited after export"
+            )
     if len(demos) != len(np.unique(episode)):
         raise DataFileError(f"{root / DATA_FILE}: {len(np.unique(episode))} episodes, {sidecar}: {len(demos)} demos")
     return sidecar, demos

@@ -21,21 +21,22 @@ from __future__ import annotations
 import contextlib
 import json
 import time
+from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Collection, Iterable, Iterator
+from typing import Any
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.text import Text
 
+from .episodes import read_rows
 from .errors import DataFileError, FociError, MissingStageError, PluginError
+from .files import write_text_atomic
 from .grounding import Grounder, frames_missing
 from .privileged import GuardedSimulator, grant_part, guard_demo
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
-from .episodes import read_rows
-from .files import write_text_atomic
 from .runfolder import prepare_run_dir, released_after, write_json
 from .success import mean_and_spread, per_run_rates
 from .types import Demo, TaskSpec
@@ -82,8 +83,10 @@ class Parts:
         if name in PART_KINDS and name != kind:
             return self.get(name)
         accepted = ", ".join([k for k in PART_KINDS if k != kind] + ["choices", "registry"])
-        raise PluginError(f"{kind} '{self.recipe.parts[kind].name}' uses '{name}', which is not a part it "
-                          f"can be given; accepted: {accepted}")
+        raise PluginError(
+            f"{kind} '{self.recipe.parts[kind].name}' uses '{name}', which is not a part it "
+            f"can be given; accepted: {accepted}"
+        )
 
     @property
     def simulator(self) -> GuardedSimulator:
@@ -137,12 +140,15 @@ class Parts:
 
 
 def _progress(console: Console) -> Progress:
-    return Progress(TextColumn("{task.description}", style="bold", markup=False), BarColumn(),
-                    MofNCompleteColumn(), TimeElapsedColumn(),
-                    TextColumn("{task.fields[status]}", markup=False), console=console,
-                    transient=False)
-
-
+    return Progress(
+        TextColumn("{task.description}", style="bold", markup=False),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[status]}", markup=False),
+        console=console,
+        transient=False,
+    )
 
 
 @dataclass
@@ -226,14 +232,18 @@ class Pipeline:
             return False
         data = read_json_object(record)
         if data is None or not isinstance(data.get("made_from") or {}, dict):  # damaged: made again
-            self._say(f"{what} {task.name}: {record} is damaged (expected a JSON object naming its demos); "
-                      "making it again", "yellow")
+            self._say(
+                f"{what} {task.name}: {record} is damaged (expected a JSON object naming its demos); making it again",
+                "yellow",
+            )
             return True
         made_from = (data.get("made_from") or {}).get(task.name)
         if made_from is None or made_from in (self.demos_digest(task), self._file_digest(task)):
             return False
-        self._say(f"{what} {task.name}: made from other demos than {self.demo_file(task)} holds now; "
-                  "making it again", "yellow")
+        self._say(
+            f"{what} {task.name}: made from other demos than {self.demo_file(task)} holds now; making it again",
+            "yellow",
+        )
         return True
 
     def training_demos(self, task: TaskSpec) -> list[Demo]:
@@ -243,8 +253,10 @@ class Pipeline:
         demos = self.load_demos(task)
         stale = stale_frames(demos, task)
         if stale is not None:
-            raise DataFileError(f"{self.demo_file(task)}: {stale}; record the demos again (the 'demos' stage "
-                                "does, with --fresh or once the file is removed)")
+            raise DataFileError(
+                f"{self.demo_file(task)}: {stale}; record the demos again (the 'demos' stage "
+                "does, with --fresh or once the file is removed)"
+            )
         return demos
 
     def _say(self, text: str, style: str = "") -> None:
@@ -299,13 +311,26 @@ class Pipeline:
                     bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
 
                     def shown(collection, seed, bar=bar, progress=progress):
-                        progress.update(bar, completed=collection.kept,
-                                        status=f"seed {seed}, {len(collection.failed_seeds)} expert failures")
+                        progress.update(
+                            bar,
+                            completed=collection.kept,
+                            status=f"seed {seed}, {len(collection.failed_seeds)} expert failures",
+                        )
 
                     # each finished demo is kept at once: an interrupted run resumes with the next seed
-                    collect_to_file(self.parts.demo_simulator(), task, path, cfg.count, cfg.seed, attempts,
-                                    cfg.keep_failures, shown, fresh=fresh, require_all=True,
-                                    settings={"simulator": self.recipe.demo_simulator_choice.to_dict()})
+                    collect_to_file(
+                        self.parts.demo_simulator(),
+                        task,
+                        path,
+                        cfg.count,
+                        cfg.seed,
+                        attempts,
+                        cfg.keep_failures,
+                        shown,
+                        fresh=fresh,
+                        require_all=True,
+                        settings={"simulator": self.recipe.demo_simulator_choice.to_dict()},
+                    )
         return out
 
     def stage_segments(self) -> dict[str, Any]:
@@ -320,10 +345,13 @@ class Pipeline:
                     summary[task.name] = json.loads(path.read_text())
                     continue
                 demos = self.load_demos(task)
-                record = {"segmenter": self.recipe.parts["segmenter"].to_dict(),
-                          "made_from": {task.name: self.demos_digest(task)},
-                          "demos": [{"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]}
-                                    for d in demos]}
+                record = {
+                    "segmenter": self.recipe.parts["segmenter"].to_dict(),
+                    "made_from": {task.name: self.demos_digest(task)},
+                    "demos": [
+                        {"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]} for d in demos
+                    ],
+                }
                 write_json(path, record)
                 summary[task.name] = record
         return summary
@@ -341,8 +369,11 @@ class Pipeline:
         for task in self.tasks():
             with self._task_stage(task, "train"):
                 ckpt_dir = self.checkpoint_dir(task)
-                if ((ckpt_dir / MARKER).exists() and not self.fresh
-                        and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")):
+                if (
+                    (ckpt_dir / MARKER).exists()
+                    and not self.fresh
+                    and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")
+                ):
                     out[task.name] = str(resolve_marker(ckpt_dir))
                     self._say(f"training {task.name}: reusing {out[task.name]}")
                     continue
@@ -370,9 +401,14 @@ class Pipeline:
     def _finish_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float) -> None:
         from .checkpoints import mark_done
 
-        write_json(ckpt_dir / "training.json", {"tasks": [t.name for t in tasks],
-                                                "seconds": round(time.perf_counter() - started, 2),
-                                                "made_from": {t.name: self.demos_digest(t) for t in tasks}})
+        write_json(
+            ckpt_dir / "training.json",
+            {
+                "tasks": [t.name for t in tasks],
+                "seconds": round(time.perf_counter() - started, 2),
+                "made_from": {t.name: self.demos_digest(t) for t in tasks},
+            },
+        )
         mark_done(ckpt_dir, path)
 
     def _train_together(self, policy: Any) -> dict[str, str]:
@@ -381,20 +417,29 @@ class Pipeline:
 
         tasks = self.tasks()
         shared = self.run_dir / "checkpoints" / MULTITASK_DIR
-        if (shared / MARKER).exists() and not self.fresh and not any(
-                self._made_from_other_demos(shared / "training.json", t, "training") for t in tasks):
+        if (
+            (shared / MARKER).exists()
+            and not self.fresh
+            and not any(self._made_from_other_demos(shared / "training.json", t, "training") for t in tasks)
+        ):
             self._say(f"training {', '.join(t.name for t in tasks)} together: reusing {shared}")
         else:
             self._start_checkpoint(shared, tasks)
             started = time.perf_counter()
             try:
-                demos = {t.name: [guard_demo(d) for d in self.parts.grounded_demos(self.training_demos(t), t,
-                                                                                   str(self.demo_file(t)))]
-                         for t in tasks}
+                demos = {
+                    t.name: [
+                        guard_demo(d)
+                        for d in self.parts.grounded_demos(self.training_demos(t), t, str(self.demo_file(t)))
+                    ]
+                    for t in tasks
+                }
                 self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
             except FociError as exc:  # one model for all: it fails for all, the run still reports
-                write_json(self.run_dir / FAILED_FILE, {**self.failed_tasks(),
-                                                        **{t.name: f"train (together): {exc}" for t in tasks}})
+                write_json(
+                    self.run_dir / FAILED_FILE,
+                    {**self.failed_tasks(), **{t.name: f"train (together): {exc}" for t in tasks}},
+                )
                 self._say(f"training the tasks together failed: {exc}", "red")
                 return {}
         path = resolve_marker(shared)
@@ -409,8 +454,9 @@ class Pipeline:
 
         folder = self.checkpoint_dir(task)
         if not (folder / MARKER).exists():
-            raise MissingStageError(f"no trained checkpoint for task '{task.name}' in {folder}: "
-                                    "run the 'train' stage first")
+            raise MissingStageError(
+                f"no trained checkpoint for task '{task.name}' in {folder}: run the 'train' stage first"
+            )
         check_checkpoint(folder, self.recipe, task.name)
         return resolve_marker(folder)
 
@@ -425,16 +471,18 @@ class Pipeline:
     def stage_evaluate(self, checkpoints: dict[str, Path] | None = None) -> list[dict[str, Any]]:
         from .evaluation import FolderEvaluation, evaluate_folders
 
-        ckpts = {task.name: Path((checkpoints or {}).get(task.name) or self.trained_checkpoint(task))
-                 for task in self.tasks() if task.name in (checkpoints or {}) or checkpoints is None}
+        ckpts = {
+            task.name: Path((checkpoints or {}).get(task.name) or self.trained_checkpoint(task))
+            for task in self.tasks()
+            if task.name in (checkpoints or {}) or checkpoints is None
+        }
         evaluate_folders([FolderEvaluation(self, ckpts, adopt_parts=True)], self.console)
         return self.read_results()
 
     def stage_report(self) -> dict[str, Any]:
         from .episodes import check_rows
-        from .report import write_report
-
         from .evaluation import read_warmups
+        from .report import write_report
 
         numbered = read_rows(self.results_path())
         ev = self.recipe.model.evaluation
@@ -446,8 +494,12 @@ class Pipeline:
         return summary
 
 
-def summarise(rows: list[dict[str, Any]], recipe: Recipe, warmups: list[dict[str, Any]] | None = None,
-              failed: dict[str, str] | None = None) -> dict[str, Any]:
+def summarise(
+    rows: list[dict[str, Any]],
+    recipe: Recipe,
+    warmups: list[dict[str, Any]] | None = None,
+    failed: dict[str, str] | None = None,
+) -> dict[str, Any]:
     """Success mean and std over runs, per task, failure counts by category, and the seconds
     of the episodes and of the simulator warm-ups (kept apart)."""
     tasks: dict[str, Any] = {}
@@ -462,10 +514,17 @@ def summarise(rows: list[dict[str, Any]], recipe: Recipe, warmups: list[dict[str
                 failures[key] = failures.get(key, 0) + 1
         seconds = sorted(float(r.get("seconds", 0.0)) for r in mine)
         warm = [float(w["seconds"]) for w in warmups or [] if w.get("task") == name]
-        tasks[name] = {"episodes": len(mine), "runs": len(per_run), "success_per_run": per_run,
-                       "success_mean": mean, "success_std": std, "failures": failures,
-                       "episode_seconds_median": seconds[len(seconds) // 2] if seconds else None,
-                       "warmup_seconds": warm, **({"failed": failed[name]} if failed and name in failed else {})}
+        tasks[name] = {
+            "episodes": len(mine),
+            "runs": len(per_run),
+            "success_per_run": per_run,
+            "success_mean": mean,
+            "success_std": std,
+            "failures": failures,
+            "episode_seconds_median": seconds[len(seconds) // 2] if seconds else None,
+            "warmup_seconds": warm,
+            **({"failed": failed[name]} if failed and name in failed else {}),
+        }
     return {"recipe": recipe.name, "tasks": tasks}
 
 
@@ -484,27 +543,33 @@ def checkpoints_in(root: Path, recipe: Recipe, skip: Collection[str] = frozenset
                 out[task] = resolve_marker(base)
                 break
         else:
-            if len(tasks) == 1 and ((root / MARKER).is_file() or (root / RECORD).is_file()
-                                    or Parts(recipe).policy.is_checkpoint(root)):
+            if len(tasks) == 1 and (
+                (root / MARKER).is_file() or (root / RECORD).is_file() or Parts(recipe).policy.is_checkpoint(root)
+            ):
                 check_checkpoint(root, recipe, task)
                 out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
             else:
-                raise DataFileError(f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
-                                    f"{task}/DONE, {root}/{task}/DONE, or a checkpoint folder of the "
-                                    f"recipe's policy)")
+                raise DataFileError(
+                    f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
+                    f"{task}/DONE, {root}/{task}/DONE, or a checkpoint folder of the "
+                    f"recipe's policy)"
+                )
     return out
 
 
-def evaluate_run(recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh: bool = False,
-                 console: Console | None = None) -> dict[str, Any]:
+def evaluate_run(
+    recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh: bool = False, console: Console | None = None
+) -> dict[str, Any]:
     """Evaluate trained `checkpoints` with `recipe` into the run folder `out`, then report; no
     training (`foci eval`, and ablation variants that differ at evaluation only)."""
     from .evaluation import FolderEvaluation, _loads, check_same_checkpoints, holds_results
 
     for task, path in checkpoints.items():  # its recipe.yaml and versions.json would be overwritten
         if Path(path).resolve() == Path(out).resolve():
-            raise FociError(f"--out {out} is the checkpoint of '{task}' itself: its results would overwrite the "
-                            "checkpoint's own files; give another --out (the default is <checkpoint>/eval)")
+            raise FociError(
+                f"--out {out} is the checkpoint of '{task}' itself: its results would overwrite the "
+                "checkpoint's own files; give another --out (the default is <checkpoint>/eval)"
+            )
     pipeline = Pipeline(recipe, out, fresh=fresh, console=console or Console())
     with released_after(out):
         if fresh and holds_results(out):  # the old results go only once the checkpoints load
@@ -519,8 +584,14 @@ def evaluate_run(recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh:
         return pipeline.stage_report()
 
 
-def run_recipe(recipe: Recipe, out: Path, fresh: bool = False, stages: Iterable[str] = STAGES,
-               console: Console | None = None, demos_dir: Path | None = None) -> dict[str, Any]:
+def run_recipe(
+    recipe: Recipe,
+    out: Path,
+    fresh: bool = False,
+    stages: Iterable[str] = STAGES,
+    console: Console | None = None,
+    demos_dir: Path | None = None,
+) -> dict[str, Any]:
     pipeline = Pipeline(recipe, out, fresh=fresh, demos_dir=demos_dir or out / "demos", console=console or Console())
     return pipeline.run(stages)
 

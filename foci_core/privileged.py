@@ -50,7 +50,7 @@ REASONS = HONEST_REASONS | {GT_POSE, PLANNING_SCENE, LABELS, GT_MASKS}
 _reason: ContextVar[str | None] = ContextVar("foci_privileged_reason", default=None)
 _reads: ContextVar[Counter | None] = ContextVar("foci_privileged_reads", default=None)
 _granted: ContextVar[frozenset[str]] = ContextVar("foci_privileged_granted", default=frozenset())
-_part_grants: "weakref.WeakKeyDictionary[Any, frozenset[str]]" = weakref.WeakKeyDictionary()
+_part_grants: weakref.WeakKeyDictionary[Any, frozenset[str]] = weakref.WeakKeyDictionary()
 _unhashable_grants: dict[int, tuple[Any, frozenset[str]]] = {}  # a part that defines __eq__ only
 
 
@@ -63,8 +63,11 @@ def _plugin_packages() -> frozenset[str]:
     """The top-level packages of every installed Foci plugin (entry-point group `foci`)."""
     from importlib import metadata
 
-    return frozenset(ep.value.split(":")[0].split(".")[0] for ep in metadata.entry_points(group="foci")
-                     if ep.value.split(".")[0] != "foci_core")
+    return frozenset(
+        ep.value.split(":")[0].split(".")[0]
+        for ep in metadata.entry_points(group="foci")
+        if ep.value.split(".")[0] != "foci_core"
+    )
 
 
 def _caller(depth: int) -> Any:
@@ -78,8 +81,10 @@ def _caller(depth: int) -> Any:
 def _refuse_plugin_caller(frame: Any, what: str) -> None:
     module = "" if frame is None else str(frame.f_globals.get("__name__", ""))
     if module.split(".")[0] in _plugin_packages():
-        raise PrivilegedAccessError(f"{module} tried to {what}: only the pipeline grants privileged reads, "
-                                    "for the reasons the recipe's parts declare")
+        raise PrivilegedAccessError(
+            f"{module} tried to {what}: only the pipeline grants privileged reads, "
+            "for the reasons the recipe's parts declare"
+        )
 
 
 def _check_reasons(reasons: frozenset[str]) -> None:
@@ -140,10 +145,12 @@ def privileged(reason: str) -> Iterator[None]:
     if reason not in REASONS:
         raise ValueError(f"unknown reason {reason!r} for a privileged read; reasons: {sorted(REASONS)}")
     if not _granted_here(reason, _caller(1)):
-        raise PrivilegedAccessError(f"a privileged read for '{reason}' was not granted here: a part reads "
-                                    "privileged state only for a reason it declares (Part.privileged_reasons: "
-                                    "the gt estimator, planning_scene: privileged, labels: privileged, grounding: "
-                                    "render-ids) and the pipeline granted it when it built the recipe's parts")
+        raise PrivilegedAccessError(
+            f"a privileged read for '{reason}' was not granted here: a part reads "
+            "privileged state only for a reason it declares (Part.privileged_reasons: "
+            "the gt estimator, planning_scene: privileged, labels: privileged, grounding: "
+            "render-ids) and the pipeline granted it when it built the recipe's parts"
+        )
     token = _reason.set(reason)
     try:
         yield
@@ -158,7 +165,8 @@ def check_read(what: str, only: str | None = None) -> None:
     if reason is None:
         raise PrivilegedAccessError(
             f"{what} is privileged simulator state: a policy may read it only for scoring or "
-            "failure labels (inside `with privileged(...)`), or in a variant named as privileged")
+            "failure labels (inside `with privileged(...)`), or in a variant named as privileged"
+        )
     if only is not None and reason != only:
         raise PrivilegedAccessError(f"{what} is read only under the privileged reason '{only}', not '{reason}'")
     counter = _reads.get()
@@ -213,8 +221,7 @@ class GuardedSegmentation:
     picture's points (indices into `CameraFrame.points`) lie on each task object, on the robot
     and on the rest of the scene, as the simulator's render ids say."""
 
-    def __init__(self, objects: Mapping[str, np.ndarray], robot: np.ndarray | None,
-                 scene: np.ndarray | None):
+    def __init__(self, objects: Mapping[str, np.ndarray], robot: np.ndarray | None, scene: np.ndarray | None):
         self._objects = {name: np.asarray(idx, np.int64) for name, idx in objects.items()}
         self._robot = None if robot is None else np.asarray(robot, np.int64)
         self._scene = None if scene is None else np.asarray(scene, np.int64)
@@ -238,8 +245,9 @@ def guard_observation(observation: Any) -> Any:
     """The observation with its true object poses behind the guard."""
     if observation is None or isinstance(observation.object_poses, GuardedPoses):
         return observation
-    return dataclasses.replace(observation, object_poses=GuardedPoses(observation.object_poses,
-                                                                      "observation.object_poses"))
+    return dataclasses.replace(
+        observation, object_poses=GuardedPoses(observation.object_poses, "observation.object_poses")
+    )
 
 
 def guard_demo(demo: Any) -> Any:
@@ -248,9 +256,11 @@ def guard_demo(demo: Any) -> Any:
         return demo
     states = getattr(demo, "env_states", None)
     return dataclasses.replace(
-        demo, object_poses=GuardedPoses(demo.object_poses, "demo.object_poses (recorded tracks)"),
+        demo,
+        object_poses=GuardedPoses(demo.object_poses, "demo.object_poses (recorded tracks)"),
         observations={k: guard_observation(o) for k, o in demo.observations.items()},
-        **({"env_states": GuardedPoses(states, "demo.env_states (the simulator's state)")} if states else {}))
+        **({"env_states": GuardedPoses(states, "demo.env_states (the simulator's state)")} if states else {}),
+    )
 
 
 def unguarded(poses: Mapping[str, Any]) -> dict[str, Any]:
@@ -271,19 +281,37 @@ class GuardedSimulator:
     """
 
     # proprioception, the camera, commands, and the object models (the known-model assumption)
-    _OPEN = frozenset({"reset", "observe", "object_mesh", "qpos", "tcp_pose", "gripper_closed",
-                       "set_gripper", "robot_description", "robot_base_pose", "dt", "commanded_qpos",
-                       "joint_limits", "task_objects", "wrist_force", "gripper_width"})
+    _OPEN = frozenset(
+        {
+            "reset",
+            "observe",
+            "object_mesh",
+            "qpos",
+            "tcp_pose",
+            "gripper_closed",
+            "set_gripper",
+            "robot_description",
+            "robot_base_pose",
+            "dt",
+            "commanded_qpos",
+            "joint_limits",
+            "task_objects",
+            "wrist_force",
+            "gripper_width",
+        }
+    )
 
     __slots__ = ("_attribute",)
 
     def __init__(self, simulator: Any, grounder: Any = None):
         def attribute(name: str) -> Any:
             if name == "reset" and grounder is not None:
+
                 def reset(task: Any, seed: int) -> Any:
                     observation = simulator.reset(task, seed)
                     grounder.start(simulator, task)
                     return grounder.observation(observation)
+
                 return reset
             if name == "observe" and grounder is not None:
                 return lambda *args, **kwargs: grounder.observation(simulator.observe(*args, **kwargs))
@@ -299,12 +327,16 @@ class GuardedSimulator:
             raise AttributeError(f"'{name}' of the simulator is not available to a policy")
         value = self._attribute(name)
         if name in ("reset", "observe"):
+
             def observed(*args: Any, **kwargs: Any) -> Any:
                 return guard_observation(value(*args, **kwargs))
+
             return observed
         if name == "set_gripper":
+
             def gripper(*args: Any, **kwargs: Any) -> Any:
                 return _guard_records(value(*args, **kwargs))
+
             return gripper
         return value
 

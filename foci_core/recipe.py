@@ -20,9 +20,10 @@ value came from the command line).
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Literal, Mapping, Optional
+from typing import Any, Literal
 
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
@@ -65,8 +66,9 @@ class DemosSection(_Section):
     simulator: dict[str, Any] = Field(
         default_factory=dict,
         description="simulator settings that differ while the demos are recorded, merged over the "
-                    "simulator's own: e.g. {perturbations: {object_scale: [0.8, 1.0]}} records objects "
-                    "of sizes the evaluation does not draw")
+        "simulator's own: e.g. {perturbations: {object_scale: [0.8, 1.0]}} records objects "
+        "of sizes the evaluation does not draw",
+    )
 
 
 class EvaluationSection(_Section):
@@ -75,23 +77,31 @@ class EvaluationSection(_Section):
     episodes: int = Field(25, ge=1, le=RUN_SEED_STRIDE, description="unseen episodes per run")
     runs: int = Field(3, ge=1, le=1000, description="independent runs (different seeds) for mean and std")
     seed: int = Field(10_000, ge=0, le=LARGEST_INT, description="first episode seed; disjoint from the demo seeds")
-    plot_episodes: list[int] = Field(default_factory=list,
-                                     description="episode indices whose predicted and executed TCP paths are plotted")
-    video_episodes: list[int] = Field(default_factory=list,
-                                      description="episode indices filmed by the simulator's render camera (MP4 + GIF)")
+    plot_episodes: list[int] = Field(
+        default_factory=list, description="episode indices whose predicted and executed TCP paths are plotted"
+    )
+    video_episodes: list[int] = Field(
+        default_factory=list, description="episode indices filmed by the simulator's render camera (MP4 + GIF)"
+    )
 
 
 class ExecutorSection(_Section):
     """Where evaluation episodes run; results are the same on each (docs/scaling.md)."""
 
     type: Literal["auto", "serial", "local", "ray"] = Field(
-        "auto", description="auto: local where each of two or more workers gets 48 episodes or more, "
-                            "else serial; serial: one after another here; local: a process pool over "
-                            "this machine's cores; ray: Ray actors on a cluster (pip install 'foci[ray]')")
-    workers: int = Field(0, ge=0, le=100_000, description="parallel workers; 0: one per core (local) or per "
-                                                          "CPU of the Ray cluster")
-    address: Optional[str] = Field(None, description="ray: the cluster to join (RAY_ADDRESS, when set, wins); "
-                                                     "none: a Ray instance started on this machine")
+        "auto",
+        description="auto: local where each of two or more workers gets 48 episodes or more, "
+        "else serial; serial: one after another here; local: a process pool over "
+        "this machine's cores; ray: Ray actors on a cluster (pip install 'foci[ray]')",
+    )
+    workers: int = Field(
+        0, ge=0, le=100_000, description="parallel workers; 0: one per core (local) or per CPU of the Ray cluster"
+    )
+    address: str | None = Field(
+        None,
+        description="ray: the cluster to join (RAY_ADDRESS, when set, wins); "
+        "none: a Ray instance started on this machine",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -111,8 +121,10 @@ class RecipeModel(_Section):
     @classmethod
     def _plain_folder_name(cls, name: str) -> str:
         if not NAME_PATTERN.match(name) or name in (".", ".."):
-            raise ValueError(f"{name!r} is not a plain folder name (the run folder is runs/<name>/): "
-                             "use up to 100 letters, digits, '.', '_', '+' or '-', starting with a letter or digit")
+            raise ValueError(
+                f"{name!r} is not a plain folder name (the run folder is runs/<name>/): "
+                "use up to 100 letters, digits, '.', '_', '+' or '-', starting with a letter or digit"
+            )
         return name
 
 
@@ -173,8 +185,12 @@ class Recipe:
                 out[_dotted(path)] = str(origin)
                 return
             choice = self.parts.get(path[0]) if path else None
-            if choice is not None and len(path) == 2 and choice.name != choice.canonical \
-                    and path[1] in (choice.preset or {}):
+            if (
+                choice is not None
+                and len(path) == 2
+                and choice.name != choice.canonical
+                and path[1] in (choice.preset or {})
+            ):
                 out[_dotted(path)] = f"alias '{choice.name}' of {choice.kind} '{choice.canonical}'"
             else:
                 out[_dotted(path)] = "default"
@@ -193,11 +209,14 @@ class Recipe:
         return yaml.safe_dump(self.resolved(), sort_keys=False)
 
     def plugin_versions(self) -> dict[str, dict[str, str]]:
-        return {k: {"name": p.canonical, "distribution": p.distribution, "version": p.version}
-                for k, p in self.parts.items()}
+        return {
+            k: {"name": p.canonical, "distribution": p.distribution, "version": p.version}
+            for k, p in self.parts.items()
+        }
 
 
 # ---------------------------------------------------------------------------- locations
+
 
 def _dotted(path: Iterable[Any]) -> str:
     out = ""
@@ -219,6 +238,7 @@ class _Locator:
 
 # ---------------------------------------------------------------------------- overrides
 
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     """'a.b=value' -> (['a', 'b'], value parsed as a YAML scalar)."""
     if "=" not in text:
@@ -239,10 +259,16 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return [p.strip() for p in path], value
 
 
-def _apply_overrides(raw: RawRecipe, overrides: Iterable[str], replace_parts: Mapping[str, str] | None,
-                     registry: Registry, overrides_after: Iterable[str] = ()) -> dict[str, list[str]]:
+def _apply_overrides(
+    raw: RawRecipe,
+    overrides: Iterable[str],
+    replace_parts: Mapping[str, str] | None,
+    registry: Registry,
+    overrides_after: Iterable[str] = (),
+) -> dict[str, list[str]]:
     """Apply `--set`s, then part swaps (keeping the old part's parameters the new one accepts),
     then `overrides_after`; returns what each swap dropped."""
+
     def apply(texts: Iterable[str]) -> None:
         for text in texts:
             keys, value = parse_override(text)
@@ -283,8 +309,14 @@ def _swapped_part(registry: Registry, kind: str, name: str, old: Any) -> tuple[d
 
 # ---------------------------------------------------------------------------- loading
 
-def load_recipe(path: str | Path, overrides: Iterable[str] = (), registry: Registry | None = None,
-                replace_parts: Mapping[str, str] | None = None, overrides_after: Iterable[str] = ()) -> Recipe:
+
+def load_recipe(
+    path: str | Path,
+    overrides: Iterable[str] = (),
+    registry: Registry | None = None,
+    replace_parts: Mapping[str, str] | None = None,
+    overrides_after: Iterable[str] = (),
+) -> Recipe:
     """Read (with its bases), override and validate a recipe file.
 
     `overrides` are `--set a.b=value` strings; `replace_parts` swaps a part's plugin
@@ -306,9 +338,13 @@ def read_raw(path: str | Path) -> RawRecipe:
     return raw
 
 
-def build_recipe(data: Mapping[str, Any], source: str, overrides: Iterable[str] = (),
-                 registry: Registry | None = None,
-                 replace_parts: Mapping[str, str] | None = None) -> Recipe:
+def build_recipe(
+    data: Mapping[str, Any],
+    source: str,
+    overrides: Iterable[str] = (),
+    registry: Registry | None = None,
+    replace_parts: Mapping[str, str] | None = None,
+) -> Recipe:
     """A recipe from data already in memory (a template, a test); `source` names it in errors."""
     import copy
 
@@ -316,8 +352,14 @@ def build_recipe(data: Mapping[str, Any], source: str, overrides: Iterable[str] 
     return _build(raw, source, overrides, registry, replace_parts)
 
 
-def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Registry | None,
-           replace_parts: Mapping[str, str] | None, overrides_after: Iterable[str] = ()) -> Recipe:
+def _build(
+    raw: RawRecipe,
+    source: str,
+    overrides: Iterable[str],
+    registry: Registry | None,
+    replace_parts: Mapping[str, str] | None,
+    overrides_after: Iterable[str] = (),
+) -> Recipe:
     registry = registry or get_registry()
     overrides_after = list(overrides_after)
     dropped = _apply_overrides(raw, overrides, replace_parts, registry, overrides_after)
@@ -373,8 +415,9 @@ def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Regi
         except PluginError as exc:
             if kind not in data:
                 available = ", ".join(registry.all_names(kind)) or "none installed"
-                raise where.error([kind], f"not given, and the default {kind} '{name}' is not "
-                                          f"installed; available: {available}") from None
+                raise where.error(
+                    [kind], f"not given, and the default {kind} '{name}' is not installed; available: {available}"
+                ) from None
             raise where.error([kind, "type"], str(exc)) from None
         try:
             config = spec.config_class(**{**preset, **params})
@@ -383,8 +426,15 @@ def _build(raw: RawRecipe, source: str, overrides: Iterable[str], registry: Regi
             raise where.error([kind, *loc], message) from None
         parts[kind] = PartChoice(kind, name, spec.name, config, spec.distribution, spec.version, preset)
     parts = {k: parts[k] for k in PART_KINDS}
-    return Recipe(model, parts, source, overrides, raw, dropped,
-                  _demo_simulator(parts["simulator"], model.demos.simulator, registry, where))
+    return Recipe(
+        model,
+        parts,
+        source,
+        overrides,
+        raw,
+        dropped,
+        _demo_simulator(parts["simulator"], model.demos.simulator, registry, where),
+    )
 
 
 def _part_problem(exc: ValidationError, config_class: type, kind: str, name: str) -> tuple[list[Any], str]:
@@ -404,14 +454,16 @@ def _merged(base: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, An
     return out
 
 
-def _demo_simulator(sim: PartChoice, changes: Mapping[str, Any], registry: Registry,
-                    where: "_Locator") -> PartChoice | None:
+def _demo_simulator(
+    sim: PartChoice, changes: Mapping[str, Any], registry: Registry, where: _Locator
+) -> PartChoice | None:
     """The simulator part with `demos.simulator` merged over its settings (None: no change)."""
     if not changes:
         return None
     if "type" in changes:
-        raise where.error(["demos", "simulator", "type"],
-                          "the demos are recorded on the recipe's simulator; change its settings only")
+        raise where.error(
+            ["demos", "simulator", "type"], "the demos are recorded on the recipe's simulator; change its settings only"
+        )
     spec, _ = registry.resolve("simulator", sim.name)
     try:
         config = spec.config_class(**_merged(sim.config.model_dump(), changes))
@@ -449,9 +501,11 @@ def _check_sections(model: RecipeModel, where: _Locator) -> None:
         shown: set[int] = set()
         for i, index in enumerate(getattr(ev, key)):
             if not 0 <= index < ev.episodes:
-                raise where.error(["evaluation", key, i],
-                                  f"episode {index} does not exist: evaluation.episodes is {ev.episodes}, "
-                                  f"so indices go from 0 to {ev.episodes - 1}")
+                raise where.error(
+                    ["evaluation", key, i],
+                    f"episode {index} does not exist: evaluation.episodes is {ev.episodes}, "
+                    f"so indices go from 0 to {ev.episodes - 1}",
+                )
             if index in shown:
                 raise where.error(["evaluation", key, i], f"episode {index} is listed twice")
             shown.add(index)
@@ -465,12 +519,14 @@ def _check_sections(model: RecipeModel, where: _Locator) -> None:
     for run in range(ev.runs):
         first = ev.seed + RUN_SEED_STRIDE * run
         if first <= last_demo_seed and first + ev.episodes - 1 >= demos.seed:
-            raise where.error(["evaluation", "seed"],
-                              f"{ev.seed} overlaps the demo seeds {demos.seed}..{last_demo_seed} (demos.seed + "
-                              f"demos.count x demos.max_attempts): run {run} plays seeds {first}.."
-                              f"{first + ev.episodes - 1} (evaluation.seed + {RUN_SEED_STRIDE} x run + episode); use an "
-                              f"evaluation.seed of at least {last_demo_seed + 1}, or a demos.seed above "
-                              f"{last_seed}")
+            raise where.error(
+                ["evaluation", "seed"],
+                f"{ev.seed} overlaps the demo seeds {demos.seed}..{last_demo_seed} (demos.seed + "
+                f"demos.count x demos.max_attempts): run {run} plays seeds {first}.."
+                f"{first + ev.episodes - 1} (evaluation.seed + {RUN_SEED_STRIDE} x run + episode); use an "
+                f"evaluation.seed of at least {last_demo_seed + 1}, or a demos.seed above "
+                f"{last_seed}",
+            )
 
 
 def template(registry: Registry | None = None) -> dict[str, Any]:

@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import yaml
 
@@ -76,8 +77,9 @@ class RawRecipe:
                 self.origins[tuple(path[: i + 1])] = origin
             elif not isinstance(child, dict):
                 parent = ".".join(map(str, path[: i + 1]))
-                raise RecipeError(f"{origin}: '{parent}' is "
-                                  f"{_kind_of(child)}, not a mapping, so it has no key '{path[i + 1]}'")
+                raise RecipeError(
+                    f"{origin}: '{parent}' is {_kind_of(child)}, not a mapping, so it has no key '{path[i + 1]}'"
+                )
             node = child
         node[path[-1]] = value
         self.origins = {k: o for k, o in self.origins.items() if k[: len(path)] != tuple(path)}
@@ -92,8 +94,14 @@ class RawRecipe:
 
 
 def _kind_of(value: Any) -> str:
-    return {bool: "a boolean", int: "a number", float: "a number", str: "a string", list: "a list",
-            type(None): "empty"}.get(type(value), type(value).__name__)
+    return {
+        bool: "a boolean",
+        int: "a number",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        type(None): "empty",
+    }.get(type(value), type(value).__name__)
 
 
 # ---------------------------------------------------------------------------- bounded YAML
@@ -125,8 +133,10 @@ class _BoundedLoader(yaml.SafeLoader):
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
-                raise YamlTooLarge(f"nested more than {MAX_DEPTH} levels deep; a recipe is a few levels deep",
-                                   self.peek_event().start_mark)
+                raise YamlTooLarge(
+                    f"nested more than {MAX_DEPTH} levels deep; a recipe is a few levels deep",
+                    self.peek_event().start_mark,
+                )
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
@@ -141,26 +151,34 @@ def _expanded_size(root: yaml.Node) -> None:
     while stack:
         node, done = stack.pop()
         key = id(node)
-        children = [] if isinstance(node, yaml.ScalarNode) else (
-            [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else list(node.value))
+        children = (
+            []
+            if isinstance(node, yaml.ScalarNode)
+            else ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else list(node.value))
+        )
         if done:
             on_path.discard(key)
             sizes[key] = min(MAX_VALUES + 1, 1 + sum(sizes[id(c)] for c in children))
             if sizes[key] > MAX_VALUES:
-                raise YamlTooLarge(f"its aliases (*name) expand to more than {MAX_VALUES} values; a recipe "
-                                   "has a few hundred: write the values out, or use fewer aliases", node.start_mark)
+                raise YamlTooLarge(
+                    f"its aliases (*name) expand to more than {MAX_VALUES} values; a recipe "
+                    "has a few hundred: write the values out, or use fewer aliases",
+                    node.start_mark,
+                )
             continue
         if key in sizes:
             continue
         if key in on_path:
-            raise YamlTooLarge("an alias (*name) inside the value it names: that value would contain itself",
-                               node.start_mark)
+            raise YamlTooLarge(
+                "an alias (*name) inside the value it names: that value would contain itself", node.start_mark
+            )
         on_path.add(key)
         stack.append((node, True))
         for child in children:
             if id(child) in on_path:
-                raise YamlTooLarge("an alias (*name) inside the value it names: that value would contain itself",
-                                   child.start_mark)
+                raise YamlTooLarge(
+                    "an alias (*name) inside the value it names: that value would contain itself", child.start_mark
+                )
             if id(child) not in sizes:
                 stack.append((child, False))
 
@@ -186,14 +204,16 @@ def safe_load_bounded(text: str) -> Any:
 
 # ---------------------------------------------------------------------------- one file
 
+
 def _decode(path: Path, raw: bytes) -> str:
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
-        byte = raw[exc.start: exc.start + 1].hex()
-        raise RecipeError(f"{path}:{line}: not UTF-8 text (byte 0x{byte} at offset {exc.start}); "
-                          "save the recipe as UTF-8") from None
+        byte = raw[exc.start : exc.start + 1].hex()
+        raise RecipeError(
+            f"{path}:{line}: not UTF-8 text (byte 0x{byte} at offset {exc.start}); save the recipe as UTF-8"
+        ) from None
 
 
 def _walk(node: yaml.Node, path: Key, origins: dict[Key, Origin], source: str) -> None:
@@ -208,8 +228,10 @@ def _walk(node: yaml.Node, path: Key, origins: dict[Key, Origin], source: str) -
             line = k_node.start_mark.line + 1
             if name in seen:
                 where = ".".join(map(str, path + (name,)))
-                raise RecipeError(f"{source}:{line}: {where}: key given twice (first on line "
-                                  f"{seen[name]}); YAML would keep only the last, so remove one")
+                raise RecipeError(
+                    f"{source}:{line}: {where}: key given twice (first on line "
+                    f"{seen[name]}); YAML would keep only the last, so remove one"
+                )
             seen[name] = line
             origins[path + (name,)] = Origin(source, line)
             _walk(v_node, path + (name,), origins, source)
@@ -266,6 +288,7 @@ def read_recipe_file(path: str | Path) -> RawRecipe:
 
 # ---------------------------------------------------------------------------- composition
 
+
 def short_forms_expanded(raw: RawRecipe, part_kinds: Iterable[str]) -> RawRecipe:
     """`segmenter: pelt` -> `segmenter: {type: pelt}`, so merging and overrides see one form."""
     for kind in part_kinds:
@@ -284,8 +307,12 @@ def merged(base: RawRecipe, child: RawRecipe, part_kinds: Iterable[str]) -> RawR
 
     def merge(old: Any, new: Any, path: Key) -> Any:
         if isinstance(old, dict) and isinstance(new, dict):
-            if len(path) == 1 and path[0] in part_kinds and "type" in new \
-                    and old.get("type") not in (None, new["type"]):
+            if (
+                len(path) == 1
+                and path[0] in part_kinds
+                and "type" in new
+                and old.get("type") not in (None, new["type"])
+            ):
                 replaced.append(path)
                 return copy.deepcopy(new)
             out = copy.deepcopy(old)
@@ -313,8 +340,7 @@ def compose_recipe(path: str | Path, part_kinds: Iterable[str], _chain: tuple[Pa
         return raw
     names = [bases] if isinstance(bases, str) else bases
     if not isinstance(names, list) or not names or not all(isinstance(n, str) and n.strip() for n in names):
-        raise RecipeError(f"{base_origin}: base: expected a recipe file name or a list of them, "
-                          f"got {bases!r}")
+        raise RecipeError(f"{base_origin}: base: expected a recipe file name or a list of them, got {bases!r}")
     combined: RawRecipe | None = None
     for name in names:
         base_path = Path(os.path.normpath(Path(name) if Path(name).is_absolute() else path.parent / name))

@@ -22,9 +22,10 @@ import os
 import re
 import sys
 import weakref
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any
 
 import pluggy
 from pydantic import ValidationError
@@ -83,7 +84,7 @@ class PluginInfo:
 
     @property
     def source(self) -> str:
-        """"plugin 'x' from dist 1.0": where a part comes from, as messages say it."""
+        """ "plugin 'x' from dist 1.0": where a part comes from, as messages say it."""
         version = f" {self.version}" if self.version else ""
         return f"plugin '{self.name}' from {self.distribution}{version}"
 
@@ -94,8 +95,14 @@ class PluginInfo:
         return self.module if self.distribution == LOCAL_DIST else self.module.split(".", 1)[0]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "distribution": self.distribution, "version": self.version,
-                "module": self.module, "status": self.status, "error": self.error}
+        return {
+            "name": self.name,
+            "distribution": self.distribution,
+            "version": self.version,
+            "module": self.module,
+            "status": self.status,
+            "error": self.error,
+        }
 
 
 @dataclass
@@ -146,8 +153,13 @@ class TaskEntry:
     plugin: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return {**self.spec.to_dict(), "simulator": self.simulator, "plugin": self.plugin,
-                "distribution": self.distribution, "version": self.version}
+        return {
+            **self.spec.to_dict(),
+            "simulator": self.simulator,
+            "plugin": self.plugin,
+            "distribution": self.distribution,
+            "version": self.version,
+        }
 
 
 def _summary_of(factory: Any) -> str:
@@ -186,6 +198,7 @@ def _new_manager() -> pluggy.PluginManager:
     manager = _PluginManager(hookspecs.PROJECT)
     manager.add_hookspecs(hookspecs)
     if os.environ.get("FOCI_TRACE_PLUGINS", "").strip() not in ("", "0"):
+
         def before(hook_name, impls, kwargs):
             answering = ", ".join(impl.plugin_name for impl in reversed(impls)) or "no plugin"
             sys.stderr.write(f"[foci plugins] {hook_name}({', '.join(kwargs)}) -> {answering}\n")
@@ -220,8 +233,9 @@ class Registry:
     def blocked(self) -> list[PluginInfo]:
         return [i for i in self.sources.values() if i.status == "blocked"]
 
-    def add_plugin(self, module: Any, distribution: str = LOCAL_DIST, version: str = "",
-                   name: str | None = None) -> PluginInfo:
+    def add_plugin(
+        self, module: Any, distribution: str = LOCAL_DIST, version: str = "", name: str | None = None
+    ) -> PluginInfo:
         """Register one plugin object (a module, or an object with hook implementations) and call
         its registration hooks. A mistake raises: use this for plugins you control (tests)."""
         if inspect.ismodule(module):
@@ -235,8 +249,10 @@ class Registry:
                 name = f"{module_name}#{n}"
         info = PluginInfo(name, distribution, version, module_name)
         if info.name in self.sources and self.sources[info.name].status == "loaded":
-            raise PluginError(f"two plugins are named '{info.name}': {self.sources[info.name].distribution} "
-                              f"and {distribution}; uninstall one, or skip one with FOCI_PLUGINS=no:{info.name}")
+            raise PluginError(
+                f"two plugins are named '{info.name}': {self.sources[info.name].distribution} "
+                f"and {distribution}; uninstall one, or skip one with FOCI_PLUGINS=no:{info.name}"
+            )
         try:
             self.manager.register(module, name=info.name)
             self.manager.check_pending()  # a misspelt hook would otherwise be ignored without a word
@@ -336,12 +352,19 @@ class Registry:
     def _register_part(self, kind: str, info: PluginInfo):
         dist, version = info.distribution, info.version
 
-        def register(name: str, factory: Any, *, config: type[PartConfig] | None = None,
-                     aliases: Mapping[str, Mapping[str, Any]] | Iterable[str] | None = None,
-                     summary: str | None = None) -> None:
+        def register(
+            name: str,
+            factory: Any,
+            *,
+            config: type[PartConfig] | None = None,
+            aliases: Mapping[str, Mapping[str, Any]] | Iterable[str] | None = None,
+            summary: str | None = None,
+        ) -> None:
             if not isinstance(name, str) or not NAME_PATTERN.match(name):
-                raise PluginError(f"{dist} registers a {kind} with an invalid name {name!r}: use "
-                                  "lower-case letters, digits, '-' and '.'")
+                raise PluginError(
+                    f"{dist} registers a {kind} with an invalid name {name!r}: use "
+                    "lower-case letters, digits, '-' and '.'"
+                )
             config_class = config or getattr(factory, "config_class", None) or PartConfig
             if not (isinstance(config_class, type) and issubclass(config_class, PartConfig)):
                 raise PluginError(f"{dist}: the config of {kind} '{name}' must subclass foci_core.config.PartConfig")
@@ -352,32 +375,41 @@ class Registry:
                     raise PluginError(
                         f"duplicate {kind} name '{candidate}': registered by {owner.distribution} "
                         f"and by {dist}; uninstall one of them, rename the part, or skip a plugin with "
-                        f"FOCI_PLUGINS=no:<name>")
+                        f"FOCI_PLUGINS=no:<name>"
+                    )
             for alias, preset in alias_map.items():
                 unknown = set(preset) - set(config_class.model_fields)
                 if unknown:
-                    raise PluginError(f"{dist}: alias '{alias}' of {kind} '{name}' presets unknown "
-                                      f"parameter(s) {sorted(unknown)}")
-            spec = PluginSpec(kind, name, factory, config_class, summary or _summary_of(factory),
-                              alias_map, dist, version, info.name)
+                    raise PluginError(
+                        f"{dist}: alias '{alias}' of {kind} '{name}' presets unknown parameter(s) {sorted(unknown)}"
+                    )
+            spec = PluginSpec(
+                kind, name, factory, config_class, summary or _summary_of(factory), alias_map, dist, version, info.name
+            )
             self.plugins[kind][name] = spec
             for alias in alias_map:
                 self.aliases[kind][alias] = name
+
         return register
 
     def _register_task(self, info: PluginInfo):
         def register(spec: TaskSpec, simulator: str = "maniskill") -> None:
             if not isinstance(spec, TaskSpec):
-                raise PluginError(f"{info.source}: foci_register_task must register TaskSpec objects, "
-                                  f"not {type(spec).__name__}")
+                raise PluginError(
+                    f"{info.source}: foci_register_task must register TaskSpec objects, not {type(spec).__name__}"
+                )
             if spec.grounding_difficulty not in GROUNDING_DIFFICULTIES:
-                raise PluginError(f"{info.source}: task '{spec.name}' has grounding_difficulty "
-                                  f"{spec.grounding_difficulty!r}; accepted: {', '.join(GROUNDING_DIFFICULTIES)}")
+                raise PluginError(
+                    f"{info.source}: task '{spec.name}' has grounding_difficulty "
+                    f"{spec.grounding_difficulty!r}; accepted: {', '.join(GROUNDING_DIFFICULTIES)}"
+                )
             if spec.name in self.tasks:
                 other = self.tasks[spec.name].distribution
-                raise PluginError(f"duplicate task name '{spec.name}': registered by {other} and by "
-                                  f"{info.distribution}")
+                raise PluginError(
+                    f"duplicate task name '{spec.name}': registered by {other} and by {info.distribution}"
+                )
             self.tasks[spec.name] = TaskEntry(spec, simulator, info.distribution, info.version, info.name)
+
         return register
 
     def _owner(self, kind: str, name: str) -> PluginSpec | None:
@@ -446,8 +478,9 @@ class Registry:
             raise PluginFault(f"{spec.label} failed to build: {_one_line(exc)}") from exc
         expected = INTERFACES[kind]
         if not isinstance(part, expected):
-            raise PluginFault(f"{spec.label} built a {type(part).__name__}, not a "
-                              f"{expected.__module__}.{expected.__name__}")
+            raise PluginFault(
+                f"{spec.label} built a {type(part).__name__}, not a {expected.__module__}.{expected.__name__}"
+            )
         self._remember(part, spec)
         return part
 
@@ -492,8 +525,11 @@ class Registry:
                 break
             info = plugin_of(frame)
             if info is not None:
-                outer = [self.spec_of(f.f_locals.get("self")) for f in reversed(frames[:len(frames) - depth - 1])
-                         if f.f_locals.get("self") is not None]
+                outer = [
+                    self.spec_of(f.f_locals.get("self"))
+                    for f in reversed(frames[: len(frames) - depth - 1])
+                    if f.f_locals.get("self") is not None
+                ]
                 part = next((s for s in outer if s is not None), None)
                 found = part.label if part is not None and part.plugin == info.name else info.source
                 break
@@ -529,7 +565,7 @@ class PluginSelection:
     skip: set[str] = field(default_factory=set)
 
     @classmethod
-    def from_environment(cls) -> "PluginSelection":
+    def from_environment(cls) -> PluginSelection:
         autoload = os.environ.get("FOCI_DISABLE_PLUGIN_AUTOLOAD", "").strip() in ("", "0")
         raw = os.environ.get("FOCI_PLUGINS")
         if raw is None:
@@ -565,8 +601,7 @@ def load_registry(extra_plugins: Iterable[Any] = ()) -> Registry:
     if selection.autoload:
         registry.entry_point_names = {ep.name for ep in _entry_points()}
         # a name FOCI_PLUGINS gives that no plugin has is said (foci_cli warns), not ignored
-        registry.unknown_selected = sorted(((selection.only or set()) | selection.skip)
-                                           - registry.entry_point_names)
+        registry.unknown_selected = sorted(((selection.only or set()) | selection.skip) - registry.entry_point_names)
         for ep in _entry_points():
             dist = ep.dist.name if ep.dist else LOCAL_DIST
             info = PluginInfo(ep.name, dist, ep.dist.version if ep.dist else "", ep.value)
@@ -579,8 +614,11 @@ def load_registry(extra_plugins: Iterable[Any] = ()) -> Registry:
             if ep.name in registry.sources:
                 other = registry.sources[ep.name]
                 info.name = f"{ep.name} ({dist})"
-                registry.set_aside(info, f"two plugins are named '{ep.name}': {other.distribution} and "
-                                     f"{dist}; uninstall one of them", PluginError(ep.name))
+                registry.set_aside(
+                    info,
+                    f"two plugins are named '{ep.name}': {other.distribution} and {dist}; uninstall one of them",
+                    PluginError(ep.name),
+                )
                 continue
             try:
                 module = ep.load()

@@ -22,6 +22,7 @@ def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
     import matplotlib.pyplot as plt
 
     names = list(summary["tasks"])
+
     def percent(value: float | None) -> float:
         return float("nan") if value is None else 100 * value  # no episodes: no bar
 
@@ -42,7 +43,7 @@ def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
 def group_rows(summary: dict[str, Any]) -> list[str]:
     """Rows of the report's table under its tasks: each grounding group's average success
     (`TaskSpec.grounding_difficulty`, equal weight per task), where the run has tasks of both."""
-    from .ablation import group_means, grounding_of
+    from .ablation import grounding_of, group_means
 
     grounding = grounding_of(summary["tasks"])
     means = group_means({"results": summary}, grounding)
@@ -71,8 +72,11 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
     warm = [w for t in summary["tasks"].values() for w in t.get("warmup_seconds") or []]
     if warm:
         mid = sorted(warm)[len(warm) // 2]
-        lines += ["", f"Simulator warm-up: {mid:.1f} s median over {len(warm)} evaluation worker(s) "
-                      "(`warmups.jsonl`), paid once per worker and counted in no episode's seconds."]
+        lines += [
+            "",
+            f"Simulator warm-up: {mid:.1f} s median over {len(warm)} evaluation worker(s) "
+            "(`warmups.jsonl`), paid once per worker and counted in no episode's seconds.",
+        ]
     lines += ["", "## Parts", "", "| part | plugin | distribution | version |", "|---|---|---|---|"]
     for kind, p in recipe.parts.items():
         lines.append(f"| {kind} | {p.name} | {p.distribution} | {p.version} |")
@@ -86,10 +90,17 @@ def write_report(run_dir: Path, recipe: Recipe, summary: dict[str, Any]) -> Path
     videos = sorted((run_dir / "episodes").glob("*.mp4")) if (run_dir / "episodes").is_dir() else []
     if videos:
         lines += ["", "## Episode videos (click a preview for the MP4)", ""]
-        lines += [f"[![{v.stem}](episodes/{v.stem}.gif)](episodes/{v.name})" if v.with_suffix(".gif").is_file()
-                  else f"[{v.stem}](episodes/{v.name})" for v in videos]
-    lines += ["", "The resolved recipe is in `recipe.yaml`, versions in `versions.json`, one line per "
-              "episode in `results.jsonl`."]
+        lines += [
+            f"[![{v.stem}](episodes/{v.stem}.gif)](episodes/{v.name})"
+            if v.with_suffix(".gif").is_file()
+            else f"[{v.stem}](episodes/{v.name})"
+            for v in videos
+        ]
+    lines += [
+        "",
+        "The resolved recipe is in `recipe.yaml`, versions in `versions.json`, one line per "
+        "episode in `results.jsonl`.",
+    ]
     path = run_dir / "report.md"
     write_text_atomic(path, "\n".join(lines) + "\n")
     return path
@@ -137,8 +148,9 @@ def write_video(stem: Path, frames: list[Any], fps: float) -> list[Path]:
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     mp4, gif = stem.with_suffix(".mp4"), stem.with_suffix(".gif")
-    with imageio.get_writer(mp4, fps=fps, codec="libx264", quality=7, macro_block_size=16,
-                            ffmpeg_log_level="error") as writer:
+    with imageio.get_writer(
+        mp4, fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error"
+    ) as writer:
         for frame in frames:
             writer.append_data(np.asarray(frame, np.uint8))
     step = max(1, int(round(fps / 8.0)))

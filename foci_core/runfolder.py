@@ -1,9 +1,9 @@
 """Run folders: every run writes its resolved recipe and the versions of what it used.
 
-    runs/<recipe-name>/
-      recipe.yaml        the resolved recipe (every default filled in)
-      versions.json      Foci, Python, key libraries, and each part's plugin distribution/version
-      ...                stage outputs (demos/, segments/, checkpoints/, results.jsonl, report.md)
+runs/<recipe-name>/
+  recipe.yaml        the resolved recipe (every default filled in)
+  versions.json      Foci, Python, key libraries, and each part's plugin distribution/version
+  ...                stage outputs (demos/, segments/, checkpoints/, results.jsonl, report.md)
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ import platform
 import shutil
 import socket
 import sys
-from datetime import datetime, timezone
+from collections.abc import Iterator
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from .doctor import CORE_LIBRARIES, versions_of
 from .errors import FociError
@@ -50,7 +51,7 @@ def versions_record(recipe: Recipe) -> dict[str, Any]:
         "libraries": library_versions(),
         "plugins": recipe.plugin_versions(),
         "tasks": task_versions(recipe),
-        "written": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "written": datetime.now(UTC).isoformat(timespec="seconds"),
     }
 
 
@@ -60,8 +61,11 @@ def task_versions(recipe: Recipe) -> dict[str, dict[str, str]]:
     from .registry import get_registry
 
     tasks = get_registry().tasks
-    return {name: {"distribution": tasks[name].distribution, "version": tasks[name].version}
-            for name in recipe.model.tasks if name in tasks}
+    return {
+        name: {"distribution": tasks[name].distribution, "version": tasks[name].version}
+        for name in recipe.model.tasks
+        if name in tasks
+    }
 
 
 def default_run_dir(recipe: Recipe, root: Path = Path("runs")) -> Path:
@@ -71,8 +75,7 @@ def default_run_dir(recipe: Recipe, root: Path = Path("runs")) -> Path:
 # Recipe keys a run may change and still resume: more episodes or runs extend the results
 # (along the same seed list, foci_core.episodes); the executor changes where episodes run, not
 # what they give.
-RESUMABLE_KEYS = ("evaluation.episodes", "evaluation.runs", "evaluation.plot_episodes",
-                  "evaluation.video_episodes")
+RESUMABLE_KEYS = ("evaluation.episodes", "evaluation.runs", "evaluation.plot_episodes", "evaluation.video_episodes")
 RESUMABLE_SECTIONS = ("executor",)
 # What a run folder holds that a resume would reuse.
 STAGE_OUTPUTS = ("results.jsonl", "checkpoints", "demos", "segments")
@@ -110,12 +113,17 @@ def check_resumable(recipe: Recipe, out: Path) -> None:
         old = safe_load_bounded(stored.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError):
         old = None
-    changed = [k for k in recipe_differences(old if isinstance(old, dict) else {}, yaml.safe_load(recipe.to_yaml()))
-               if k not in RESUMABLE_KEYS and k.split(".")[0] not in RESUMABLE_SECTIONS]
+    changed = [
+        k
+        for k in recipe_differences(old if isinstance(old, dict) else {}, yaml.safe_load(recipe.to_yaml()))
+        if k not in RESUMABLE_KEYS and k.split(".")[0] not in RESUMABLE_SECTIONS
+    ]
     if changed:
         more = f" (and {len(changed) - 1} more)" if len(changed) > 1 else ""
-        raise RecipeError(f"{out} holds results of another recipe: '{changed[0]}' differs{more}; "
-                          f"pass --fresh to discard them, or --out for another folder")
+        raise RecipeError(
+            f"{out} holds results of another recipe: '{changed[0]}' differs{more}; "
+            f"pass --fresh to discard them, or --out for another folder"
+        )
 
 
 # ---------------------------------------------------------------------------- one writer
@@ -151,8 +159,10 @@ def _alive(pid: Any) -> bool:
 def _busy(out: Path, holder: dict[str, Any]) -> RunFolderBusy:
     who = f"pid {holder.get('pid', '?')} on {holder.get('host', '?')}"
     command = f" ({holder['command']}, since {holder.get('since', '?')})" if holder.get("command") else ""
-    return RunFolderBusy(f"{out} is in use by {who}{command}: wait for it to end, or give another --out "
-                         f"(if that process is gone, remove {out / LOCK_FILE})")
+    return RunFolderBusy(
+        f"{out} is in use by {who}{command}: wait for it to end, or give another --out "
+        f"(if that process is gone, remove {out / LOCK_FILE})"
+    )
 
 
 def lock_run_folder(out: Path) -> bool:
@@ -178,8 +188,11 @@ def lock_run_folder(out: Path) -> bool:
             raise _busy(out, _holder(path)) from None
         except OSError:  # no flock here (some network file systems): the pid in the file decides
             holder = _holder(path)
-            if holder and (holder.get("host") != socket.gethostname() or _alive(holder.get("pid"))) \
-                    and holder.get("pid") != os.getpid():
+            if (
+                holder
+                and (holder.get("host") != socket.gethostname() or _alive(holder.get("pid")))
+                and holder.get("pid") != os.getpid()
+            ):
                 os.close(fd)
                 raise _busy(out, holder) from None
         try:  # the file may have been removed (and made again) by its last holder meanwhile
@@ -188,8 +201,12 @@ def lock_run_folder(out: Path) -> bool:
         except FileNotFoundError:
             pass
         os.close(fd)
-    record = {"pid": os.getpid(), "host": socket.gethostname(), "command": " ".join(sys.argv[:3]),
-              "since": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+    record = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "command": " ".join(sys.argv[:3]),
+        "since": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
     os.ftruncate(fd, 0)
     os.write(fd, (json.dumps(record) + "\n").encode())
     _HELD[key] = (fd, path)

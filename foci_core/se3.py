@@ -10,7 +10,8 @@ torch.
 
 from __future__ import annotations
 
-from typing import Iterable, Literal, Sequence
+from collections.abc import Iterable, Sequence
+from typing import Literal
 
 import numpy as np
 
@@ -24,6 +25,7 @@ def _check_order(order: str) -> None:
 
 
 # --------------------------------------------------------------------------- rotations
+
 
 def quat_to_matrix(q: np.ndarray, order: QuatOrder) -> np.ndarray:
     """(..., 4) quaternion -> (..., 3, 3) rotation matrix. The quaternion is normalised first."""
@@ -142,6 +144,7 @@ def slerp_quat(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndar
 
 # --------------------------------------------------------------------------- Pose
 
+
 class Pose:
     """A batch of rigid transforms, stored as (..., 4, 4) float64 homogeneous matrices.
 
@@ -162,11 +165,11 @@ class Pose:
 
     # constructors --------------------------------------------------------------
     @classmethod
-    def identity(cls, shape: Sequence[int] = ()) -> "Pose":
+    def identity(cls, shape: Sequence[int] = ()) -> Pose:
         return cls(np.broadcast_to(np.eye(4), tuple(shape) + (4, 4)).copy())
 
     @classmethod
-    def from_rt(cls, rotation: np.ndarray | None = None, translation: np.ndarray | None = None) -> "Pose":
+    def from_rt(cls, rotation: np.ndarray | None = None, translation: np.ndarray | None = None) -> Pose:
         if rotation is None and translation is None:
             return cls()
         if rotation is None:
@@ -184,25 +187,25 @@ class Pose:
         return cls(m)
 
     @classmethod
-    def from_pos_quat(cls, position: np.ndarray, quat: np.ndarray, order: QuatOrder) -> "Pose":
+    def from_pos_quat(cls, position: np.ndarray, quat: np.ndarray, order: QuatOrder) -> Pose:
         return cls.from_rt(quat_to_matrix(quat, order), position)
 
     @classmethod
-    def from_pos_rot6d(cls, position: np.ndarray, rot6d: np.ndarray) -> "Pose":
+    def from_pos_rot6d(cls, position: np.ndarray, rot6d: np.ndarray) -> Pose:
         return cls.from_rt(rot6d_to_matrix(rot6d), position)
 
     @classmethod
-    def from_vector9(cls, vec: np.ndarray) -> "Pose":
+    def from_vector9(cls, vec: np.ndarray) -> Pose:
         """(..., 9) = xyz + 6D rotation, the model's pose encoding."""
         vec = np.asarray(vec, dtype=np.float64)
         return cls.from_pos_rot6d(vec[..., :3], vec[..., 3:9])
 
     @classmethod
-    def from_axis_angle(cls, rotvec: np.ndarray, translation: np.ndarray | None = None) -> "Pose":
+    def from_axis_angle(cls, rotvec: np.ndarray, translation: np.ndarray | None = None) -> Pose:
         return cls.from_rt(axis_angle_to_matrix(rotvec), translation)
 
     @classmethod
-    def stack(cls, poses: Iterable["Pose"]) -> "Pose":
+    def stack(cls, poses: Iterable[Pose]) -> Pose:
         return cls(np.stack([p.matrix for p in poses]))
 
     # views ---------------------------------------------------------------------
@@ -235,7 +238,7 @@ class Pose:
         return matrix_to_axis_angle(self.rotation)
 
     # algebra -------------------------------------------------------------------
-    def inv(self) -> "Pose":
+    def inv(self) -> Pose:
         r = self.rotation
         rt = np.swapaxes(r, -1, -2)
         t = -np.einsum("...ij,...j->...i", rt, self.translation)
@@ -251,14 +254,14 @@ class Pose:
         p = np.asarray(points, dtype=np.float64)
         return np.einsum("...ij,...nj->...ni", self.rotation, p) + self.translation[..., None, :]
 
-    def interpolate(self, other: "Pose", t: np.ndarray | float) -> "Pose":
+    def interpolate(self, other: Pose, t: np.ndarray | float) -> Pose:
         """Geodesic-per-part interpolation: linear in translation, slerp in rotation (t in [0, 1])."""
         t_arr = np.asarray(t, dtype=np.float64)
         q = slerp_quat(self.quat("wxyz"), other.quat("wxyz"), t_arr)
         p = (1 - t_arr)[..., None] * self.translation + t_arr[..., None] * other.translation
         return Pose.from_pos_quat(p, q, "wxyz")
 
-    def distance(self, other: "Pose") -> tuple[np.ndarray, np.ndarray]:
+    def distance(self, other: Pose) -> tuple[np.ndarray, np.ndarray]:
         """(translation distance in metres, rotation angle in radians) between poses."""
         d = self.inv() @ other
         return np.linalg.norm(d.translation, axis=-1), rotation_angle(d.rotation)
@@ -269,7 +272,7 @@ class Pose:
             raise TypeError("a single Pose has no length")
         return self.shape[0]
 
-    def __getitem__(self, idx) -> "Pose":
+    def __getitem__(self, idx) -> Pose:
         if not self.shape:
             raise TypeError("a single Pose cannot be indexed")
         return Pose(self.matrix[idx])
@@ -278,10 +281,10 @@ class Pose:
         for i in range(len(self)):
             yield self[i]
 
-    def copy(self) -> "Pose":
+    def copy(self) -> Pose:
         return Pose(self.matrix.copy())
 
-    def allclose(self, other: "Pose", atol: float = 1e-8) -> bool:
+    def allclose(self, other: Pose, atol: float = 1e-8) -> bool:
         return bool(np.allclose(self.matrix, other.matrix, atol=atol))
 
     def __repr__(self) -> str:

@@ -19,8 +19,9 @@ def object_track(demo: Demo, name: str) -> Pose:
     """The per-step world poses of `name` (GRIPPER: the TCP), with a clear error when absent."""
     if name != GRIPPER and name not in demo.object_poses:
         known = ", ".join(sorted(demo.object_poses)) or "none"
-        raise DataFileError(f"demo {demo.task} seed {demo.seed} records no poses of '{name}'; "
-                            f"objects recorded: {known}")
+        raise DataFileError(
+            f"demo {demo.task} seed {demo.seed} records no poses of '{name}'; objects recorded: {known}"
+        )
     return demo.source_poses(name)
 
 
@@ -38,9 +39,11 @@ def relative_waypoints(demo: Demo, segment: InteractionSegment, n: int) -> Pose:
     if n < 1:
         raise ValueError(f"need at least one waypoint, got n={n}")
     if not 0 <= segment.t_start <= segment.t_goal < demo.length:
-        raise DataFileError(f"segment [{segment.t_start}, {segment.t_goal}] of subtask "
-                            f"{segment.subtask_index} lies outside demo {demo.task} seed {demo.seed} "
-                            f"(0..{demo.length - 1})")
+        raise DataFileError(
+            f"segment [{segment.t_start}, {segment.t_goal}] of subtask "
+            f"{segment.subtask_index} lies outside demo {demo.task} seed {demo.seed} "
+            f"(0..{demo.length - 1})"
+        )
     track = relative_track(demo, segment.source, segment.target)
     return resample_poses(track, n, segment.t_start, segment.t_goal)
 

@@ -22,14 +22,24 @@ from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 # What an episode spends its time on, in the order of a profile table.
-PARTS = ("reset", "camera set-up", "render", "perception", "inference", "planning", "tracking",
-         "physics", "scoring", "garbage collection")
+PARTS = (
+    "reset",
+    "camera set-up",
+    "render",
+    "perception",
+    "inference",
+    "planning",
+    "tracking",
+    "physics",
+    "scoring",
+    "garbage collection",
+)
 # Set (to anything but "" or "0") in a process's environment, its evaluation episodes are timed
 # part by part and each results row gets a `profile` (benchmarks/episode_profile.py).
 ENV_VAR = "FOCI_PROFILE"
 
 _clock = time.perf_counter
-_active: "Recording | None" = None
+_active: Recording | None = None
 
 
 class Recording:
@@ -149,8 +159,13 @@ class TimedSimulator:
     """A simulator (or its policy guard) whose camera, reset and motion calls are timed: what a
     policy calls it for, seen from outside, whatever simulator plugin it is."""
 
-    _PARTS = {"reset": "reset", "observe": "render", "execute": "tracking", "set_gripper": "tracking",
-              "success": "scoring"}
+    _PARTS = {
+        "reset": "reset",
+        "observe": "render",
+        "execute": "tracking",
+        "set_gripper": "tracking",
+        "success": "scoring",
+    }
 
     def __init__(self, simulator: Any):
         self._inner = simulator

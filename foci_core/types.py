@@ -8,9 +8,10 @@ control steps of the simulator (its `control_freq`); a pose "of the gripper" is 
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -186,7 +187,7 @@ class RobotState:
     gripper_closed: bool
     # the robot's model as `Simulator.robot_description()` gives it: a `RobotDescription`
     # (urdf, srdf, the joints held still at their values) or {"urdf": ..., "srdf": ...}
-    description: "RobotDescription | dict[str, Path]"
+    description: RobotDescription | dict[str, Path]
     base_pose: Pose
 
 
@@ -310,7 +311,7 @@ class RobotDescription:
     def held(self) -> dict[str, float]:
         return dict(self.joint_positions)
 
-    def with_joint_positions(self, positions: dict[str, float]) -> "RobotDescription":
+    def with_joint_positions(self, positions: dict[str, float]) -> RobotDescription:
         merged = {**self.held(), **{k: float(v) for k, v in positions.items()}}
         return replace(self, joint_positions=tuple(sorted(merged.items())))
 
@@ -349,8 +350,7 @@ class PlanResult:
     followed: int = 0
 
     @classmethod
-    def fail(cls, failure: PlanFailure, message: str = "", planning_time: float = 0.0,
-             followed: int = 0) -> "PlanResult":
+    def fail(cls, failure: PlanFailure, message: str = "", planning_time: float = 0.0, followed: int = 0) -> PlanResult:
         return cls(False, None, failure, message, planning_time, followed)
 
 

@@ -32,10 +32,12 @@ def main() -> None:
         k = args.frame if args.frame >= 0 else len(ds) - 1
         item = ds[k]
         image = item["observation.images.front"]
-        print(f"lerobot {lerobot.__version__}  {root.name}: {len(ds)} frames, {ds.num_episodes} episodes, fps {ds.fps}; "
-              f"frame {k}: image {tuple(image.shape)}, state {tuple(item['observation.state'].shape)}, "
-              f"action {tuple(item['action'].shape)}, depth {tuple(item['observation.depth'].shape)}, "
-              f"shows step {int(item['observation.image_step'])}, task {item['task']!r}")
+        print(
+            f"lerobot {lerobot.__version__}  {root.name}: {len(ds)} frames, {ds.num_episodes} episodes, fps {ds.fps}; "
+            f"frame {k}: image {tuple(image.shape)}, state {tuple(item['observation.state'].shape)}, "
+            f"action {tuple(item['action'].shape)}, depth {tuple(item['observation.depth'].shape)}, "
+            f"shows step {int(item['observation.image_step'])}, task {item['task']!r}"
+        )
         if args.png is not None and i == 0:
             pixels = (image.permute(1, 2, 0).numpy() * 255).round().clip(0, 255).astype(np.uint8)
             args.png.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 import os
-from dataclasses import dataclass
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -137,8 +137,14 @@ SMALL_GT_STACK_CUBE = {
     "goal_head": {"type": "gmm", "components": 2, "hidden": 64},
     "planner": {"type": "fcl-rrt"},
     "embodiment": {"type": "panda"},
-    "policy": {"type": "foci", "width": 32, "heads": 2, "num_points": 256, "samples": 2,
-               "training": {"steps": 600, "batch_size": 4, "threads": 1}},
+    "policy": {
+        "type": "foci",
+        "width": 32,
+        "heads": 2,
+        "num_points": 256,
+        "samples": 2,
+        "training": {"steps": 600, "batch_size": 4, "threads": 1},
+    },
 }
 
 

@@ -10,17 +10,33 @@ from foci_core.errors import FociError
 
 def test_variant_text_is_label_then_settings():
     assert parse_variant("5 demos: demos.count=5; simulator.perturbations.object_scale=[0.8, 1.2]", "--variant") == (
-        "5 demos", ["demos.count=5", "simulator.perturbations.object_scale=[0.8, 1.2]"])
+        "5 demos",
+        ["demos.count=5", "simulator.perturbations.object_scale=[0.8, 1.2]"],
+    )
     for bad in ("no colon", ": demos.count=5", "label:", "label: demos.count"):
         with pytest.raises(FociError, match="expected 'LABEL: key=value"):
             parse_variant(bad, "--variant")
 
 
 def _row(label, per_task, eval_only=False):
-    return {"variant": label, "folder": label, "eval_only": eval_only, "changes": [],
-            "results": {"tasks": {t: {"episodes": 4, "success_mean": m, "success_std": 0.0,
-                                      "failures": {"planning": round(4 * (1 - m))}, "training_seconds": 12.0}
-                                  for t, m in per_task.items()}}}
+    return {
+        "variant": label,
+        "folder": label,
+        "eval_only": eval_only,
+        "changes": [],
+        "results": {
+            "tasks": {
+                t: {
+                    "episodes": 4,
+                    "success_mean": m,
+                    "success_std": 0.0,
+                    "failures": {"planning": round(4 * (1 - m))},
+                    "training_seconds": 12.0,
+                }
+                for t, m in per_task.items()
+            }
+        },
+    }
 
 
 def test_ablation_table_averages_tasks_and_counts_failures():
@@ -62,17 +78,21 @@ def test_demos_can_be_recorded_with_other_simulator_settings_than_the_evaluation
     suite = Path(__file__).resolve().parents[1] / "recipes" / "suite.yaml"
     plain = load_recipe(suite)
     assert plain.demo_simulator is None and plain.demo_simulator_choice is plain.parts["simulator"]
-    sizes = load_recipe(suite, ["demos.simulator.perturbations.object_scale=[0.8,1.0]",
-                                "simulator.perturbations.object_scale=[1.05,1.25]"])
+    sizes = load_recipe(
+        suite,
+        ["demos.simulator.perturbations.object_scale=[0.8,1.0]", "simulator.perturbations.object_scale=[1.05,1.25]"],
+    )
     demo_sim, sim = sizes.demo_simulator.config, sizes.parts["simulator"].config
     assert demo_sim.perturbations.object_scale == (0.8, 1.0) and sim.perturbations.object_scale == (1.05, 1.25)
     assert demo_sim.camera == sim.camera  # merged over the simulator's settings, not in their place
     # the demos' folder follows the simulator they are recorded on, not the evaluation's
     same_demos = load_recipe(suite, ["demos.simulator.perturbations.object_scale=[0.8,1.0]"])
     assert demos_folder(sizes) == demos_folder(same_demos) != demos_folder(plain)
-    for bad, said in (("demos.simulator.perturbations.object_scale=2", "within 0.7..1.3"),
-                      ("demos.simulator.perturbationz=1", "accepted: camera"),
-                      ("demos.simulator.type=other", "change its settings only")):
+    for bad, said in (
+        ("demos.simulator.perturbations.object_scale=2", "within 0.7..1.3"),
+        ("demos.simulator.perturbationz=1", "accepted: camera"),
+        ("demos.simulator.type=other", "change its settings only"),
+    ):
         with pytest.raises(RecipeError, match=f"demos.simulator.*{said}"):
             load_recipe(suite, [bad])
 
@@ -84,20 +104,30 @@ def _demo_count_ablation(root):
 
     import yaml
 
-    variants = [("base", [], 1, "foci", 0.4), ("3 demos", ["demos.count=3"], 3, "foci", 0.6),
-                ("keyframe-bc", ["policy=keyframe-bc", "policy settings it does not accept dropped: horizon"],
-                 1, "keyframe-bc", 0.1),
-                ("keyframe-bc, 3 demos", ["policy.type=keyframe-bc", "demos.count=3"], 3, "keyframe-bc", 0.2)]
+    variants = [
+        ("base", [], 1, "foci", 0.4),
+        ("3 demos", ["demos.count=3"], 3, "foci", 0.6),
+        (
+            "keyframe-bc",
+            ["policy=keyframe-bc", "policy settings it does not accept dropped: horizon"],
+            1,
+            "keyframe-bc",
+            0.1,
+        ),
+        ("keyframe-bc, 3 demos", ["policy.type=keyframe-bc", "demos.count=3"], 3, "keyframe-bc", 0.2),
+    ]
     rows = []
     for label, changes, count, policy, success in variants:
         folder = label.replace(" ", "-").replace(",", "")
         (root / folder).mkdir(parents=True)
-        (root / folder / "recipe.yaml").write_text(yaml.safe_dump({"demos": {"count": count},
-                                                                    "policy": {"type": policy}}))
+        (root / folder / "recipe.yaml").write_text(
+            yaml.safe_dump({"demos": {"count": count}, "policy": {"type": policy}})
+        )
         row = _row(label, {"a": success, "b": success})
         rows.append({**row, "folder": folder, "changes": changes})
-    (root / "ablation.json").write_text(json.dumps({"command": "foci ablate x.yaml", "tasks": ["a", "b"],
-                                                    "variants": rows}))
+    (root / "ablation.json").write_text(
+        json.dumps({"command": "foci ablate x.yaml", "tasks": ["a", "b"], "variants": rows})
+    )
 
 
 def test_the_data_efficiency_curve_has_one_line_per_policy(tmp_path):
@@ -115,7 +145,10 @@ def test_the_data_efficiency_curve_has_one_line_per_policy(tmp_path):
     assert ran.returncode == 0, ran.stdout + ran.stderr
     text = page.read_text()
     assert "| line | demos.count = 1 | demos.count = 3 |" in text
-    assert "(results/demos-curve-demos-count.png)" in text and (tmp_path / "results" / "demos-curve-demos-count.png").is_file()
+    assert (
+        "(results/demos-curve-demos-count.png)" in text
+        and (tmp_path / "results" / "demos-curve-demos-count.png").is_file()
+    )
     ran = foci_here("report", root, "--curve", "policy.type")
     assert ran.returncode != 0 and "'policy.type' is 'foci', not a number" in ran.stdout + ran.stderr
 
@@ -134,7 +167,6 @@ def test_the_table_gives_each_grounding_group_its_average_beside_the_tasks():
     assert "hard average" not in ablation_markdown(rows, ["a"], grounding=grounding)
 
 
-
 def test_a_run_report_gives_the_grounding_groups_their_averages(tmp_path):
     from foci_core.report import group_rows
 
@@ -142,6 +174,8 @@ def test_a_run_report_gives_the_grounding_groups_their_averages(tmp_path):
         return {"episodes": episodes, "success_mean": mean, "success_std": 0.0, "failures": {}}
 
     summary = {"tasks": {"stack-cube": task(1.0), "open-drawer": task(0.5), "peg-insertion": task(0.25)}}
-    assert group_rows(summary) == ["| *easy average* (2 tasks) | 75.0 | 8 | |",
-                                   "| *hard average* (1 task) | 25.0 | 4 | |"]
+    assert group_rows(summary) == [
+        "| *easy average* (2 tasks) | 75.0 | 8 | |",
+        "| *hard average* (1 task) | 25.0 | 4 | |",
+    ]
     assert group_rows({"tasks": {"stack-cube": task(1.0)}}) == []  # one group: the task rows say it

@@ -11,9 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.se3 import Pose
 from foci_core.types import PlanningScene
-
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, box, down_pose, table
 
 HOVER = 0.007
@@ -46,8 +44,9 @@ def _executor(planner, q, **settings):
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor
 
-    return Executor(ArmAt(planner, q), planner, get_registry().build("embodiment", "panda", {}),
-                    ExecutionSettings(**settings))
+    return Executor(
+        ArmAt(planner, q), planner, get_registry().build("embodiment", "panda", {}), ExecutionSettings(**settings)
+    )
 
 
 def _scene(held: bool = True) -> PlanningScene:

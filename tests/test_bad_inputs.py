@@ -51,12 +51,19 @@ MARKUP = [
     recipe("set-key-tag", OK, "--set [/red]=1: [/red]: unknown section", "--set", "[/red]=1"),
     recipe("set-value-tag", OK, "--set seed=[b]: seed:", "--set", "seed=[b]"),
     Case("recipe-path-tag", ["recipe", "validate", "[/red].yaml"], "[/red].yaml: no such recipe file"),
-    Case("recipe-folder-tag", ["recipe", "validate", "[b]dir/r.yaml"], "[b]dir/r.yaml:2: seed:",
-         {"[b]dir/r.yaml": "name: x\nseed: [1]\n"}),
+    Case(
+        "recipe-folder-tag",
+        ["recipe", "validate", "[b]dir/r.yaml"],
+        "[b]dir/r.yaml:2: seed:",
+        {"[b]dir/r.yaml": "name: x\nseed: [1]\n"},
+    ),
     Case("demo-path-tag", ["demos", "info", "[/x].h5"], "demo file [/x].h5 does not exist"),
     Case("demo-format-tag", ["demos", "info", "{in}/markup.h5"], "attribute 'format' is '[/red]'"),
-    Case("collect-task-tag", ["demos", "collect", "--task", "[/red]", "-n", "1", "--out", "x.h5"],
-         "unknown task '[/red]'"),
+    Case(
+        "collect-task-tag",
+        ["demos", "collect", "--task", "[/red]", "-n", "1", "--out", "x.h5"],
+        "unknown task '[/red]'",
+    ),
     Case("plugins-kind-tag", ["plugins", "--kind", "[/red]"], "unknown kind '[/red]'"),
     Case("segmenter-tag", ["segment", "{in}/good.h5", "--segmenter", "[/b]"], "unknown segmenter '[/b]'"),
     Case("checkpoint-tag", ["eval", "{in}/ok.yaml", "--checkpoint", "[/x]"], "--checkpoint [/x]: no such folder"),
@@ -66,36 +73,64 @@ MARKUP = [
 
 # ---------------------------------------------------------------------------- 2. output paths
 OUTPUTS = [
-    Case("template-unwritable", ["recipe", "template", "--out", "/proc/x/y.yaml"], "--out /proc/x/y.yaml: cannot write"),
+    Case(
+        "template-unwritable", ["recipe", "template", "--out", "/proc/x/y.yaml"], "--out /proc/x/y.yaml: cannot write"
+    ),
     Case("template-folder", ["recipe", "template", "--out", "{in}/adir"], "is a folder; give a file name"),
     Case("template-under-file", ["recipe", "template", "--out", "{in}/afile/t.yaml"], "afile is a file, not a folder"),
-    Case("collect-unwritable", ["demos", "collect", "--task", "stack-cube", "-n", "1", "--out", "/proc/x/y.h5"],
-         "--out /proc/x/y.h5: cannot write"),
+    Case(
+        "collect-unwritable",
+        ["demos", "collect", "--task", "stack-cube", "-n", "1", "--out", "/proc/x/y.h5"],
+        "--out /proc/x/y.h5: cannot write",
+    ),
     Case("collect-folder", ["demos", "collect", "--task", "stack-cube", "--out", "{in}/adir"], "is a folder"),
-    Case("collect-under-file", ["demos", "collect", "--task", "stack-cube", "--out", "{in}/afile/x.h5"],
-         "afile is a file, not a folder"),
+    Case(
+        "collect-under-file",
+        ["demos", "collect", "--task", "stack-cube", "--out", "{in}/afile/x.h5"],
+        "afile is a file, not a folder",
+    ),
     Case("collect-suffix", ["demos", "collect", "--task", "stack-cube", "--out", "x.txt"], "ending in .h5 or .hdf5"),
-    Case("collect-exists", ["demos", "collect", "--task", "stack-cube", "--out", "{in}/good.h5"],
-         "exists; pass --fresh to replace it"),
-    Case("collect-partial-is-file", ["demos", "collect", "--task", "stack-cube", "--out", "y.h5"],
-         "y.h5.partial is a file, not a folder", {"y.h5.partial": "x"}),
-    Case("show-unwritable", ["demos", "show", "{in}/good.h5", "--out", "/proc/x.png"], "--out /proc/x.png: cannot write"),
+    Case(
+        "collect-exists",
+        ["demos", "collect", "--task", "stack-cube", "--out", "{in}/good.h5"],
+        "exists; pass --fresh to replace it",
+    ),
+    Case(
+        "collect-partial-is-file",
+        ["demos", "collect", "--task", "stack-cube", "--out", "y.h5"],
+        "y.h5.partial is a file, not a folder",
+        {"y.h5.partial": "x"},
+    ),
+    Case(
+        "show-unwritable", ["demos", "show", "{in}/good.h5", "--out", "/proc/x.png"], "--out /proc/x.png: cannot write"
+    ),
     Case("show-folder", ["demos", "show", "{in}/good.h5", "--out", "{in}/adir"], "is a folder; give a file name"),
     Case("show-under-file", ["demos", "show", "{in}/good.h5", "--out", "{in}/afile/x.png"], "is a file, not a folder"),
     Case("show-suffix", ["demos", "show", "{in}/good.h5", "--out", "x"], "ending in .png"),
-    Case("segment-plot-unwritable", ["segment", "{in}/good.h5", "--plot", "/proc/x.png"], "--plot /proc/x.png: cannot write"),
+    Case(
+        "segment-plot-unwritable",
+        ["segment", "{in}/good.h5", "--plot", "/proc/x.png"],
+        "--plot /proc/x.png: cannot write",
+    ),
     Case("segment-plot-folder", ["segment", "{in}/good.h5", "--plot", "{in}/adir"], "--plot"),
     Case("segment-plot-suffix", ["segment", "{in}/good.h5", "--plot", "s.pdf"], "ending in .png"),
-    Case("calibrate-plot-unwritable", ["calibrate", "penalty", "{in}/good.h5", "--plot", "/proc/c.png"], "cannot write"),
+    Case(
+        "calibrate-plot-unwritable", ["calibrate", "penalty", "{in}/good.h5", "--plot", "/proc/c.png"], "cannot write"
+    ),
     Case("calibrate-plot-folder", ["calibrate", "penalty", "{in}/good.h5", "--plot", "{in}/adir"], "is a folder"),
     Case("run-out-file", ["run", "{in}/ok.yaml", "--out", "{in}/afile"], "--out {in}/afile is a file, not a folder"),
     Case("run-out-unwritable", ["run", "{in}/ok.yaml", "--out", "/proc/run"], "--out /proc/run: cannot write"),
     Case("run-out-under-file", ["run", "{in}/ok.yaml", "--out", "{in}/afile/run"], "afile is a file, not a folder"),
     Case("train-out-file", ["train", "{in}/ok.yaml", "--out", "{in}/afile"], "is a file, not a folder"),
     Case("train-out-unwritable", ["train", "{in}/ok.yaml", "--out", "/proc/run"], "cannot write"),
-    Case("eval-out-file", ["eval", "{in}/ok.yaml", "--checkpoint", "{in}/adir", "--out", "{in}/afile"],
-         "--out {in}/afile is a file"),
-    Case("eval-out-unwritable", ["eval", "{in}/ok.yaml", "--checkpoint", "{in}/adir", "--out", "/proc/e"], "cannot write"),
+    Case(
+        "eval-out-file",
+        ["eval", "{in}/ok.yaml", "--checkpoint", "{in}/adir", "--out", "{in}/afile"],
+        "--out {in}/afile is a file",
+    ),
+    Case(
+        "eval-out-unwritable", ["eval", "{in}/ok.yaml", "--checkpoint", "{in}/adir", "--out", "/proc/e"], "cannot write"
+    ),
     Case("ablate-out-file", ["ablate", "{in}/ok.yaml", "--segmenter", "fixed20", "--out", "{in}/afile"], "is a file"),
 ]
 
@@ -112,8 +147,12 @@ NAMES = [
     recipe("name-number", "name: 5\n", "name: Input should be a valid string"),
     recipe("name-list", "name: [a]\n", "name: Input should be a valid string"),
     recipe("name-newline", 'name: "a\\nb"\n', "is not a plain folder name"),
-    Case("name-from-file", ["recipe", "validate", "my recipe.yaml"], "'my recipe' is not a plain folder name",
-         {"my recipe.yaml": "tasks: [stack-cube]\n"}),
+    Case(
+        "name-from-file",
+        ["recipe", "validate", "my recipe.yaml"],
+        "'my recipe' is not a plain folder name",
+        {"my recipe.yaml": "tasks: [stack-cube]\n"},
+    ),
 ]
 ENCODING = [
     recipe("latin-1", b"name: caf\xe9\n", "r.yaml:1: not UTF-8 text (byte 0xe9"),
@@ -130,7 +169,9 @@ KEYS = [
     recipe("int-key-nested", "name: x\npolicy: {training: {3: 1}}\n", "policy.training.3: the key 3"),
     recipe("duplicate-top", "name: x\nseed: 1\nseed: 2\n", "r.yaml:3: seed: key given twice (first on line 2)"),
     recipe("duplicate-part", "name: x\nsegmenter:\n  penalty: 1\n  penalty: 2\n", "segmenter.penalty: key given twice"),
-    recipe("duplicate-nested", "name: x\nevaluation: {episodes: 2, episodes: 3}\n", "evaluation.episodes: key given twice"),
+    recipe(
+        "duplicate-nested", "name: x\nevaluation: {episodes: 2, episodes: 3}\n", "evaluation.episodes: key given twice"
+    ),
     recipe("duplicate-section", "name: x\ndemos: {}\ndemos: {count: 2}\n", "demos: key given twice"),
 ]
 COUNTS = [
@@ -143,46 +184,77 @@ COUNTS = [
     recipe("episodes-negative", "name: x\nevaluation: {episodes: -5}\n", "greater than or equal to 1"),
     recipe("episodes-fraction", "name: x\nevaluation: {episodes: 2.5}\n", "fractional part"),
     recipe("episodes-text", "name: x\nevaluation: {episodes: many}\n", "valid integer"),
-    recipe("runs-zero", "name: x\nevaluation: {runs: 0}\n", "evaluation.runs: Input should be greater than or equal to 1"),
+    recipe(
+        "runs-zero", "name: x\nevaluation: {runs: 0}\n", "evaluation.runs: Input should be greater than or equal to 1"
+    ),
     recipe("runs-absurd", "name: x\nevaluation: {runs: 100000}\n", "less than or equal to 1000"),
     recipe("demo-count-zero", "name: x\ndemos: {count: 0}\n", "demos.count"),
     recipe("demo-count-absurd", "name: x\ndemos: {count: 1000000}\n", "less than or equal to 1000"),
     recipe("attempts-zero", "name: x\ndemos: {max_attempts: 0}\n", "demos.max_attempts"),
-    recipe("training-steps-huge", "name: x\npolicy: {training: {steps: 10000000000000}}\n",
-           "policy.training.steps: 10000000000000 is beyond"),
+    recipe(
+        "training-steps-huge",
+        "name: x\npolicy: {training: {steps: 10000000000000}}\n",
+        "policy.training.steps: 10000000000000 is beyond",
+    ),
     recipe("penalty-inf", "name: x\nsegmenter: {penalty: .inf}\n", "segmenter.penalty: expected a finite number"),
     recipe("penalty-nan", "name: x\nsegmenter: {penalty: .nan}\n", "expected a finite number"),
-    recipe("distractors-absurd", "name: x\nsimulator: {perturbations: {distractors: 99}}\n",
-           "simulator.perturbations.distractors"),
+    recipe(
+        "distractors-absurd",
+        "name: x\nsimulator: {perturbations: {distractors: 99}}\n",
+        "simulator.perturbations.distractors",
+    ),
 ]
 BOOLEANS = [
-    recipe("episodes-true", "name: x\nevaluation: {episodes: true}\n", "evaluation.episodes: expected a number, got the boolean true"),
+    recipe(
+        "episodes-true",
+        "name: x\nevaluation: {episodes: true}\n",
+        "evaluation.episodes: expected a number, got the boolean true",
+    ),
     recipe("runs-false", "name: x\nevaluation: {runs: false}\n", "got the boolean false"),
     recipe("count-yes", "name: x\ndemos: {count: yes}\n", "demos.count: expected a number, got the boolean true"),
     recipe("seed-true", "name: x\nseed: true\n", "seed: expected a number"),
     recipe("eval-seed-true", "name: x\nevaluation: {seed: true}\n", "evaluation.seed: expected a number"),
     recipe("width-true", "name: x\npolicy: {width: true}\n", "policy.width: expected a number"),
     recipe("penalty-true", "name: x\nsegmenter: {penalty: true}\n", "segmenter.penalty: expected a number"),
-    recipe("plot-episode-true", "name: x\nevaluation: {plot_episodes: [true]}\n", "evaluation.plot_episodes: expected a number"),
+    recipe(
+        "plot-episode-true",
+        "name: x\nevaluation: {plot_episodes: [true]}\n",
+        "evaluation.plot_episodes: expected a number",
+    ),
     recipe("steps-false", "name: x\npolicy: {training: {steps: false}}\n", "policy.training.steps: expected a number"),
 ]
 RANGES = [
-    recipe("plot-beyond", "name: x\nevaluation: {episodes: 3, plot_episodes: [5]}\n",
-           "evaluation.plot_episodes[0]: episode 5 does not exist: evaluation.episodes is 3"),
+    recipe(
+        "plot-beyond",
+        "name: x\nevaluation: {episodes: 3, plot_episodes: [5]}\n",
+        "evaluation.plot_episodes[0]: episode 5 does not exist: evaluation.episodes is 3",
+    ),
     recipe("plot-negative", "name: x\nevaluation: {plot_episodes: [-1]}\n", "episode -1 does not exist"),
-    recipe("plot-twice", "name: x\nevaluation: {plot_episodes: [0, 0]}\n", "plot_episodes[1]: episode 0 is listed twice"),
+    recipe(
+        "plot-twice", "name: x\nevaluation: {plot_episodes: [0, 0]}\n", "plot_episodes[1]: episode 0 is listed twice"
+    ),
     recipe("plot-text", "name: x\nevaluation: {plot_episodes: all}\n", "plot_episodes: Input should be a valid list"),
-    recipe("plot-beyond-by-set", "name: x\nevaluation: {plot_episodes: [10]}\n", "evaluation.episodes is 4",
-           "--set", "evaluation.episodes=4"),
-    recipe("eval-seed-overlap", "name: x\nevaluation: {seed: 5}\n",
-           "evaluation.seed: 5 overlaps the demo seeds 0..19"),
-    recipe("eval-seed-overlap-attempts", "name: x\ndemos: {max_attempts: 200}\nevaluation: {seed: 150}\n",
-           "overlaps the demo seeds 0..199"),
+    recipe(
+        "plot-beyond-by-set",
+        "name: x\nevaluation: {plot_episodes: [10]}\n",
+        "evaluation.episodes is 4",
+        "--set",
+        "evaluation.episodes=4",
+    ),
+    recipe("eval-seed-overlap", "name: x\nevaluation: {seed: 5}\n", "evaluation.seed: 5 overlaps the demo seeds 0..19"),
+    recipe(
+        "eval-seed-overlap-attempts",
+        "name: x\ndemos: {max_attempts: 200}\nevaluation: {seed: 150}\n",
+        "overlaps the demo seeds 0..199",
+    ),
     recipe("eval-seed-negative", "name: x\nevaluation: {seed: -1}\n", "evaluation.seed"),
     recipe("seed-negative", "name: x\nseed: -1\n", "seed: Input should be greater than or equal to 0"),
     recipe("demo-seed-negative", "name: x\ndemos: {seed: -3}\n", "demos.seed"),
-    recipe("eval-seeds-overflow", "name: x\nevaluation: {seed: 2147483000, episodes: 1000, runs: 3}\n",
-           "the episode seeds would run to"),
+    recipe(
+        "eval-seeds-overflow",
+        "name: x\nevaluation: {seed: 2147483000, episodes: 1000, runs: 3}\n",
+        "the episode seeds would run to",
+    ),
     recipe("tasks-empty", "name: x\ntasks: []\n", "tasks: List should have at least 1 item"),
     recipe("tasks-twice", "name: x\ntasks: [stack-cube, stack-cube]\n", "tasks[1]: 'stack-cube' is listed twice"),
     recipe("tasks-string", "name: x\ntasks: stack-cube\n", "tasks: Input should be a valid list"),
@@ -205,7 +277,9 @@ SHAPES = [
     recipe("policy-lr-negative", "name: x\npolicy: {training: {lr: -1}}\n", "policy.training.lr"),
     recipe("nested-unknown", "name: x\npolicy: {training: {stpes: 3}}\n", "policy.training.stpes: unknown key"),
     recipe("heads-width", "name: x\npolicy: {width: 64, heads: 3}\n", "policy: width 64 is not divisible by heads 3"),
-    recipe("literal-value", "name: x\npolicy: {sampling: best}\n", "policy.sampling: Input should be 'fps' or 'random'"),
+    recipe(
+        "literal-value", "name: x\npolicy: {sampling: best}\n", "policy.sampling: Input should be 'fps' or 'random'"
+    ),
     Case("recipe-missing", ["recipe", "validate", "nope.yaml"], "nope.yaml: no such recipe file"),
     Case("recipe-is-folder", ["recipe", "validate", "{in}/adir"], "is a folder, not a recipe file"),
 ]
@@ -216,15 +290,29 @@ OVERRIDES = [
     recipe("set-no-key", OK, "the key is empty", "--set", "=1"),
     recipe("set-no-equals", OK, "expected KEY.PATH=VALUE", "--set", "seed"),
     recipe("set-empty-value", OK, "the value is empty", "--set", "segmenter.penalty="),
-    recipe("set-bad-value", OK, "--set segmenter.penalty=abc: segmenter.penalty: Input should be a valid number",
-           "--set", "segmenter.penalty=abc"),
-    recipe("set-out-of-range", OK, "--set evaluation.episodes=0: evaluation.episodes:", "--set", "evaluation.episodes=0"),
+    recipe(
+        "set-bad-value",
+        OK,
+        "--set segmenter.penalty=abc: segmenter.penalty: Input should be a valid number",
+        "--set",
+        "segmenter.penalty=abc",
+    ),
+    recipe(
+        "set-out-of-range", OK, "--set evaluation.episodes=0: evaluation.episodes:", "--set", "evaluation.episodes=0"
+    ),
     recipe("set-into-scalar", "name: x\nseed: 3\n", "'seed' is a number, not a mapping", "--set", "seed.x=1"),
     recipe("set-creates-mapping", OK, "--set seed.x=1: seed: Input should be a valid integer", "--set", "seed.x=1"),
     recipe("set-section-scalar", OK, "--set evaluation=3: evaluation: expected a mapping", "--set", "evaluation=3"),
-    recipe("set-bool-count", OK, "--set policy.training.steps=true: policy.training.steps: expected a number",
-           "--set", "policy.training.steps=true"),
-    recipe("set-unknown-part", OK, "--set segmenter=pelz: segmenter.type: unknown segmenter", "--set", "segmenter=pelz"),
+    recipe(
+        "set-bool-count",
+        OK,
+        "--set policy.training.steps=true: policy.training.steps: expected a number",
+        "--set",
+        "policy.training.steps=true",
+    ),
+    recipe(
+        "set-unknown-part", OK, "--set segmenter=pelz: segmenter.type: unknown segmenter", "--set", "segmenter=pelz"
+    ),
     recipe("set-unknown-key", OK, "--set demos.cuont=1: demos.cuont: unknown key", "--set", "demos.cuont=1"),
     recipe("set-name", OK, "--set name=../up: name:", "--set", "name=../up"),
 ]
@@ -233,23 +321,49 @@ COMPOSITION = [
     recipe("base-self", "base: r.yaml\nname: x\n", "base: r.yaml includes itself"),
     recipe("base-number", "base: 5\nname: x\n", "base: expected a recipe file name or a list"),
     recipe("base-empty-list", "base: []\nname: x\n", "base: expected a recipe file name or a list"),
-    Case("base-error-inside", ["recipe", "validate", "r.yaml"], "b.yaml:2: evaluation.episodes:",
-         {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": "tasks: [stack-cube]\nevaluation: {episodes: 0}\n"}),
-    Case("base-not-utf8", ["recipe", "validate", "r.yaml"], "b.yaml:1: not UTF-8 text",
-         {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": b"seed: \xe9\n"}),
-    Case("base-cycle", ["recipe", "validate", "r.yaml"], "includes itself (r.yaml -> b.yaml -> r.yaml)",
-         {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": "base: r.yaml\n"}),
-    recipe("base-by-set", OK, "--set base=b.yaml: base: a base is read from a recipe file only", "--set", "base=b.yaml"),
+    Case(
+        "base-error-inside",
+        ["recipe", "validate", "r.yaml"],
+        "b.yaml:2: evaluation.episodes:",
+        {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": "tasks: [stack-cube]\nevaluation: {episodes: 0}\n"},
+    ),
+    Case(
+        "base-not-utf8",
+        ["recipe", "validate", "r.yaml"],
+        "b.yaml:1: not UTF-8 text",
+        {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": b"seed: \xe9\n"},
+    ),
+    Case(
+        "base-cycle",
+        ["recipe", "validate", "r.yaml"],
+        "includes itself (r.yaml -> b.yaml -> r.yaml)",
+        {"r.yaml": "base: b.yaml\nname: x\n", "b.yaml": "base: r.yaml\n"},
+    ),
+    recipe(
+        "base-by-set", OK, "--set base=b.yaml: base: a base is read from a recipe file only", "--set", "base=b.yaml"
+    ),
     Case("show-bad", ["recipe", "show", "r.yaml"], "r.yaml:2: seed:", {"r.yaml": "name: x\nseed: -4\n"}),
 ]
 # `recipe validate` applies every check `run` applies, and `run`, `train`, `eval`, `ablate` the same
 SAME_CHECKS = [
-    Case("run-bad-recipe", ["run", "r.yaml"], "evaluation.seed: 5 overlaps", {"r.yaml": "name: x\nevaluation: {seed: 5}\n"}),
+    Case(
+        "run-bad-recipe",
+        ["run", "r.yaml"],
+        "evaluation.seed: 5 overlaps",
+        {"r.yaml": "name: x\nevaluation: {seed: 5}\n"},
+    ),
     Case("train-bad-recipe", ["train", "r.yaml"], "name: '../x' is not", {"r.yaml": "name: ../x\n"}),
-    Case("eval-bad-recipe", ["eval", "r.yaml", "--checkpoint", "{in}/adir"], "seed: key given twice",
-         {"r.yaml": "name: x\nseed: 1\nseed: 2\n"}),
-    Case("ablate-bad-variant", ["ablate", "{in}/ok.yaml", "--segmenter", "fixed20", "--segmenter", "pelz"],
-         "--segmenter pelz: segmenter.type: unknown segmenter 'pelz'"),
+    Case(
+        "eval-bad-recipe",
+        ["eval", "r.yaml", "--checkpoint", "{in}/adir"],
+        "seed: key given twice",
+        {"r.yaml": "name: x\nseed: 1\nseed: 2\n"},
+    ),
+    Case(
+        "ablate-bad-variant",
+        ["ablate", "{in}/ok.yaml", "--segmenter", "fixed20", "--segmenter", "pelz"],
+        "--segmenter pelz: segmenter.type: unknown segmenter 'pelz'",
+    ),
     Case("ablate-bad-policy", ["ablate", "{in}/ok.yaml", "--policy", "nope"], "unknown policy 'nope'"),
     Case("run-bad-stage", ["run", "{in}/ok.yaml", "--stage", "trian", "--out", "r"], "unknown stage(s) ['trian']"),
 ]
@@ -257,11 +371,21 @@ SAME_CHECKS = [
 # ---------------------------------------------------------------------------- 6. demo files
 DEMO_FILES = [
     Case("info-traj-abc", ["demos", "info", "{in}/abc.h5"], "group 'traj_abc' is not a demo group"),
-    Case("info-version-text", ["demos", "info", "{in}/fv.h5"], "attribute 'format_version' is 'one', expected an integer"),
+    Case(
+        "info-version-text", ["demos", "info", "{in}/fv.h5"], "attribute 'format_version' is 'one', expected an integer"
+    ),
     Case("info-version-fraction", ["demos", "info", "{in}/fv2.h5"], "'format_version' is 2.5"),
     Case("info-version-newer", ["demos", "info", "{in}/fv99.h5"], "demo format version 99"),
-    Case("info-no-foci-group", ["demos", "info", "{in}/nofoci.h5"], "demo 0 (traj_0) is incomplete or corrupt: object 'foci'"),
-    Case("info-no-tcp", ["demos", "info", "{in}/nottcp.h5"], "demo 1 (traj_1) is incomplete or corrupt: object 'tcp_poses'"),
+    Case(
+        "info-no-foci-group",
+        ["demos", "info", "{in}/nofoci.h5"],
+        "demo 0 (traj_0) is incomplete or corrupt: object 'foci'",
+    ),
+    Case(
+        "info-no-tcp",
+        ["demos", "info", "{in}/nottcp.h5"],
+        "demo 1 (traj_1) is incomplete or corrupt: object 'tcp_poses'",
+    ),
     Case("info-no-observations", ["demos", "info", "{in}/noobs.h5"], "object 'observations' doesn't exist"),
     Case("info-not-hdf5", ["demos", "info", "{in}/junk.h5"], "is not a readable HDF5 file"),
     Case("info-empty-file", ["demos", "info", "{in}/empty.h5"], "is not a readable HDF5 file"),
@@ -293,9 +417,11 @@ ARGUMENTS = [
     Case("eval-checkpoint-file", ["eval", "{in}/ok.yaml", "-c", "{in}/afile"], "a file; give the run folder"),
     Case("eval-checkpoint-empty", ["eval", "{in}/ok.yaml", "-c", "{in}/adir"], "no checkpoint for task 'stack-cube'"),
     Case("eval-recipe-missing", ["eval", "nope.yaml", "-c", "{in}/adir"], "nope.yaml: no such recipe file"),
-    Case("eval-plot-beyond-episodes", ["eval", "{in}/ok.yaml", "-c", "{in}/adir", "--episodes", "2",
-                                       "--set", "evaluation.plot_episodes=[3]"],
-         "plot_episodes[0]: episode 3 does not exist: evaluation.episodes is 2"),
+    Case(
+        "eval-plot-beyond-episodes",
+        ["eval", "{in}/ok.yaml", "-c", "{in}/adir", "--episodes", "2", "--set", "evaluation.plot_episodes=[3]"],
+        "plot_episodes[0]: episode 3 does not exist: evaluation.episodes is 2",
+    ),
     Case("report-missing", ["report", "nope"], "nope: no such folder"),
     Case("report-file", ["report", "{in}/afile"], "a file, not a run folder"),
     Case("report-no-recipe", ["report", "{in}/adir"], "not a run folder (no recipe.yaml)"),
@@ -304,13 +430,27 @@ ARGUMENTS = [
     Case("report-no-results", ["report", "{in}/run"], "no results.jsonl yet"),
     Case("collect-no-task", ["demos", "collect", "--out", "x.h5"], "Missing option '--task'"),
     Case("collect-n-zero", ["demos", "collect", "--task", "stack-cube", "-n", "0", "--out", "x.h5"], "'-n' / '--num'"),
-    Case("collect-attempts-zero", ["demos", "collect", "-t", "stack-cube", "--max-attempts", "0", "--out", "x.h5"],
-         "'--max-attempts'"),
-    Case("collect-seed-negative", ["demos", "collect", "-t", "stack-cube", "--seed", "-1", "--out", "x.h5"], "'--seed'"),
-    Case("collect-seed-huge", ["demos", "collect", "-t", "stack-cube", "--seed", "99999999999", "--out", "x.h5"], "'--seed'"),
-    Case("collect-unknown-task", ["demos", "collect", "-t", "stack-cubes", "--out", "x.h5"], "unknown task 'stack-cubes'"),
-    Case("collect-unknown-simulator", ["demos", "collect", "-t", "stack-cube", "--simulator", "nope", "--out", "x.h5"],
-         "unknown simulator 'nope'"),
+    Case(
+        "collect-attempts-zero",
+        ["demos", "collect", "-t", "stack-cube", "--max-attempts", "0", "--out", "x.h5"],
+        "'--max-attempts'",
+    ),
+    Case(
+        "collect-seed-negative", ["demos", "collect", "-t", "stack-cube", "--seed", "-1", "--out", "x.h5"], "'--seed'"
+    ),
+    Case(
+        "collect-seed-huge",
+        ["demos", "collect", "-t", "stack-cube", "--seed", "99999999999", "--out", "x.h5"],
+        "'--seed'",
+    ),
+    Case(
+        "collect-unknown-task", ["demos", "collect", "-t", "stack-cubes", "--out", "x.h5"], "unknown task 'stack-cubes'"
+    ),
+    Case(
+        "collect-unknown-simulator",
+        ["demos", "collect", "-t", "stack-cube", "--simulator", "nope", "--out", "x.h5"],
+        "unknown simulator 'nope'",
+    ),
     Case("unknown-command", ["trian"], "No such command 'trian'"),
     Case("unknown-subcommand", ["recipe", "vaildate"], "No such command 'vaildate'"),
     Case("unknown-option", ["run", "--bogus"], "No such option: --bogus"),
@@ -322,7 +462,8 @@ ARGUMENTS = [
 
 # ---------------------------------------------------------------------------- hostile files
 BOMB = "name: x\na: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
-    f"{b}: &{b} [{', '.join(['*' + a] * 9)}]\n" for a, b in zip("abcdef", "bcdefg"))
+    f"{b}: &{b} [{', '.join(['*' + a] * 9)}]\n" for a, b in zip("abcdef", "bcdefg")
+)
 DEEP_MAPPING = "name: x\n" + "".join("  " * i + f"k{i}:\n" for i in range(200)) + "  " * 200 + "v: 1\n"
 HOSTILE = [
     recipe("alias-bomb", BOMB, "its aliases (*name) expand to more than 100000 values"),
@@ -330,31 +471,57 @@ HOSTILE = [
     recipe("alias-recursive-map", "name: x\nsegmenter: &s {type: pelt, again: *s}\n", "inside the value it names"),
     recipe("nesting-deep-flow", "name: x\nseed: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than 64 levels"),
     recipe("nesting-deep-block", DEEP_MAPPING, "nested more than 64 levels"),
-    recipe("seed-overlap-later-run", "name: x\ndemos: {seed: 100000}\nevaluation: {seed: 0, runs: 2}\n",
-           "overlaps the demo seeds 100000..100019 (demos.seed + demos.count x demos.max_attempts): run 1 plays"),
-    recipe("seed-overlap-third-run", "name: x\ndemos: {seed: 200010, count: 2}\nevaluation: {seed: 5, runs: 3}\n",
-           "run 2 plays seeds 200005..200029"),
-    Case("demo-format-array", ["demos", "info", "{in}/fmtarray.h5"], "attribute 'format' is [1, 2], expected 'foci-demos'"),
+    recipe(
+        "seed-overlap-later-run",
+        "name: x\ndemos: {seed: 100000}\nevaluation: {seed: 0, runs: 2}\n",
+        "overlaps the demo seeds 100000..100019 (demos.seed + demos.count x demos.max_attempts): run 1 plays",
+    ),
+    recipe(
+        "seed-overlap-third-run",
+        "name: x\ndemos: {seed: 200010, count: 2}\nevaluation: {seed: 5, runs: 3}\n",
+        "run 2 plays seeds 200005..200029",
+    ),
+    Case(
+        "demo-format-array",
+        ["demos", "info", "{in}/fmtarray.h5"],
+        "attribute 'format' is [1, 2], expected 'foci-demos'",
+    ),
     Case("demo-cloud-2-columns", ["segment", "{in}/cloud2.h5"], "cloud 'cube_a' has shape (50, 2), expected (N, 3)"),
     Case("demo-ends-past-end", ["segment", "{in}/ends.h5"], "subtask_ends [10, 999] run outside the demo's steps"),
     Case("demo-ends-backwards", ["segment", "{in}/backwards.h5"], "subtask_ends [20, 10] are not in order"),
     Case("demo-nan-tcp", ["segment", "{in}/nantcp.h5"], "tcp_poses holds NaN or infinite values"),
     Case("demo-nan-object", ["segment", "{in}/nanobj.h5"], "the poses of object 'cube_a' holds NaN"),
     Case("demo-nan-cloud", ["segment", "{in}/nancloud.h5"], "cloud 'cube_a' holds NaN or infinite points"),
-    Case("demo-meta-not-json", ["demos", "compare", "{in}/good.h5", "{in}/metatext.h5"], "attribute 'meta' is not JSON"),
+    Case(
+        "demo-meta-not-json", ["demos", "compare", "{in}/good.h5", "{in}/metatext.h5"], "attribute 'meta' is not JSON"
+    ),
     Case("demo-mesh-faces", ["segment", "{in}/meshbad.h5"], "has faces of shape (1, 3) naming vertices outside"),
     Case("demo-camera-nan", ["segment", "{in}/camnan.h5"], "camera extrinsics holds NaN"),
     Case("demo-meta-list", ["demos", "compare", "{in}/good.h5", "{in}/metalist.h5"], "attribute 'meta' is a JSON list"),
 ]
 
-GROUPS = {"markup": MARKUP, "outputs": OUTPUTS, "names": NAMES, "encoding": ENCODING, "keys": KEYS,
-          "counts": COUNTS, "booleans": BOOLEANS, "ranges": RANGES, "shapes": SHAPES, "overrides": OVERRIDES,
-          "composition": COMPOSITION, "same-checks": SAME_CHECKS, "demo-files": DEMO_FILES,
-          "arguments": ARGUMENTS, "hostile": HOSTILE}
+GROUPS = {
+    "markup": MARKUP,
+    "outputs": OUTPUTS,
+    "names": NAMES,
+    "encoding": ENCODING,
+    "keys": KEYS,
+    "counts": COUNTS,
+    "booleans": BOOLEANS,
+    "ranges": RANGES,
+    "shapes": SHAPES,
+    "overrides": OVERRIDES,
+    "composition": COMPOSITION,
+    "same-checks": SAME_CHECKS,
+    "demo-files": DEMO_FILES,
+    "arguments": ARGUMENTS,
+    "hostile": HOSTILE,
+}
 ALL = [pytest.param(case, id=f"{group}:{case.id}") for group, cases in GROUPS.items() for case in cases]
 
 
 # ---------------------------------------------------------------------------- inputs and checks
+
 
 def _replace(f, name: str, data) -> None:
     del f[name]
@@ -459,9 +626,16 @@ def test_bad_input_gets_one_line_exit_2_and_writes_nothing(case, inputs, tmp_pat
 
 
 # one case of each class through the installed `foci` executable, as a user runs it
-SUBPROCESS = ["markup:seed-closing-tag", "markup:demo-format-tag", "outputs:collect-unwritable",
-              "outputs:run-out-file", "keys:duplicate-top", "overrides:set-double-dot",
-              "demo-files:calibrate-one-demo", "arguments:eval-episodes-zero"]
+SUBPROCESS = [
+    "markup:seed-closing-tag",
+    "markup:demo-format-tag",
+    "outputs:collect-unwritable",
+    "outputs:run-out-file",
+    "keys:duplicate-top",
+    "overrides:set-double-dot",
+    "demo-files:calibrate-one-demo",
+    "arguments:eval-episodes-zero",
+]
 
 
 @pytest.mark.parametrize("case", [p for p in ALL if p.id in SUBPROCESS])

@@ -13,8 +13,19 @@ from tests.conftest import simulator_or_skip
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
-TASKS = ["stack-cube", "place-sphere", "stack-pyramid", "peg-insertion", "plug-charger", "pull-cube-tool",
-         "poke-cube", "open-drawer", "turn-tap", "crank-turn", "drawer-put"]
+TASKS = [
+    "stack-cube",
+    "place-sphere",
+    "stack-pyramid",
+    "peg-insertion",
+    "plug-charger",
+    "pull-cube-tool",
+    "poke-cube",
+    "open-drawer",
+    "turn-tap",
+    "crank-turn",
+    "drawer-put",
+]
 SEEDS = list(range(25)) + list(range(10000, 10075))  # demos, then the 25 x 3 evaluation episodes
 PLACED = {"peg-insertion", "plug-charger", "poke-cube", "crank-turn"}  # their own camera placements
 MIN_POINTS = 20
@@ -46,8 +57,9 @@ def test_every_task_object_is_seen_on_100_seeds(sim, task_name):
         for name in task.objects:
             local = cam.extrinsics.inv().apply(_model_points(sim, task, name, obs.object_poses[name]))
             uv = local[:, :2] / local[:, 2:] * np.diag(cam.intrinsics)[:2] + cam.intrinsics[:2, 2]
-            inside = np.mean((local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width)
-                             & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height))
+            inside = np.mean(
+                (local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+            )
             points = len(obs.clouds.get(name, ()))
             if points < MIN_POINTS or inside < MIN_INSIDE:
                 missed.append(f"seed {seed}: {name} ({points} points, {100 * inside:.0f}% in view)")

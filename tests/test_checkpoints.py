@@ -17,8 +17,8 @@ from typer.testing import CliRunner
 
 import foci_core.registry as registry_module
 from foci_core import hookimpl
-from foci_core.config import PolicyConfig
 from foci_core.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
+from foci_core.config import PolicyConfig
 from foci_core.demofile import write_demos
 from foci_core.errors import FociError
 from foci_core.interfaces import Policy
@@ -82,12 +82,15 @@ def registry(monkeypatch):
 
 def _framed(demo):
     """The demo with a camera frame at each observation (what the recipe's grounding reads)."""
+
     def framed(obs):
         points = np.vstack([c for c in obs.clouds.values()])
         frame = CameraFrame(points, None, np.zeros((len(points), 2), np.int32), obs.camera)
         return dataclasses.replace(obs, frame=frame)
 
-    return dataclasses.replace(demo, task="toy-stack", observations={t: framed(o) for t, o in demo.observations.items()})
+    return dataclasses.replace(
+        demo, task="toy-stack", observations={t: framed(o) for t, o in demo.observations.items()}
+    )
 
 
 def trained_run(tmp_path, registry, name="run"):
@@ -198,10 +201,13 @@ def test_a_setting_added_since_training_is_refused_only_off_its_default(tmp_path
         check_checkpoint(folder, build_recipe(RECIPE, "<t>", ["policy.width=8"], registry=registry), "toy-stack")
 
 
-@pytest.mark.parametrize("change, expected", [
-    ({"tasks": ["toy-other"]}, "trained on task 'toy-stack'; the recipe evaluates it on 'toy-other'"),
-    ({"policy": {"type": "toy-mean", "width": 16}}, "trained with policy.width=4, the recipe says 16"),
-])
+@pytest.mark.parametrize(
+    "change, expected",
+    [
+        ({"tasks": ["toy-other"]}, "trained on task 'toy-stack'; the recipe evaluates it on 'toy-other'"),
+        ({"policy": {"type": "toy-mean", "width": 16}}, "trained with policy.width=4, the recipe says 16"),
+    ],
+)
 def test_foci_eval_refuses_before_writing_anything(tmp_path, registry, change, expected):
     from foci_cli.app import app
 
@@ -209,8 +215,10 @@ def test_foci_eval_refuses_before_writing_anything(tmp_path, registry, change, e
     path = tmp_path / "eval.yaml"
     path.write_text(yaml.safe_dump(dict(RECIPE, **change)))
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
-    result = CliRunner().invoke(app, ["eval", str(path), "--checkpoint", str(run / "checkpoints" / "toy-stack"),
-                                      "--out", str(tmp_path / "eval")])
+    result = CliRunner().invoke(
+        app,
+        ["eval", str(path), "--checkpoint", str(run / "checkpoints" / "toy-stack"), "--out", str(tmp_path / "eval")],
+    )
     assert result.exit_code == 2, result.output
     assert result.stderr.count("\n") == 1 and expected in result.stderr
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before
@@ -232,4 +240,6 @@ def test_one_task_failing_does_not_stop_the_others(tmp_path, registry):
     assert list(failed) == ["toy-other"] and failed["toy-other"].startswith("train: ")
     assert [t.name for t in pipeline.tasks()] == ["toy-stack"]
     summary = summarise([], recipe, failed=pipeline.failed_tasks())
-    assert summary["tasks"]["toy-other"]["failed"].startswith("train:") and "failed" not in summary["tasks"]["toy-stack"]
+    assert (
+        summary["tasks"]["toy-other"]["failed"].startswith("train:") and "failed" not in summary["tasks"]["toy-stack"]
+    )

@@ -60,8 +60,9 @@ def test_recipe_validate_and_template(toy_cli, tmp_path):
     path = tmp_path / "toy.yaml"
     path.write_text(yaml.safe_dump(TOY_RECIPE))
     # the toy registry's encoder, head, planner and policy are listed, not buildable: --no-build
-    result = runner.invoke(app, ["recipe", "validate", str(path), "--set", "segmenter.frames=3", "--json",
-                                 "--no-build"])
+    result = runner.invoke(
+        app, ["recipe", "validate", str(path), "--set", "segmenter.frames=3", "--json", "--no-build"]
+    )
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["recipe"]["segmenter"] == {"type": "window", "frames": 3}
     built = runner.invoke(app, ["recipe", "validate", str(path)])  # building finds the unbuildable part
@@ -99,8 +100,9 @@ def test_run_writes_the_run_folder_even_when_a_stage_cannot_run(toy_cli, tmp_pat
 def test_ablate_validates_every_variant_first(toy_cli, tmp_path):
     path = tmp_path / "toy.yaml"
     path.write_text(yaml.safe_dump(TOY_RECIPE))
-    result = runner.invoke(app, ["ablate", str(path), "--segmenter", "window5", "--segmenter", "nope",
-                                 "--out", str(tmp_path / "abl")])
+    result = runner.invoke(
+        app, ["ablate", str(path), "--segmenter", "window5", "--segmenter", "nope", "--out", str(tmp_path / "abl")]
+    )
     assert result.exit_code == 2 and "unknown segmenter 'nope'" in result.output
     assert not (tmp_path / "abl").exists()
 
@@ -113,6 +115,7 @@ def test_overlapping_seeds_are_rejected(toy_cli, tmp_path):
 
 
 # ------------------------------------------------------------------ real subprocesses
+
 
 def run_foci(*args, env=None, check=False):
     proc = subprocess.run([FOCI, *args], capture_output=True, text=True, env=env, timeout=300)
@@ -134,7 +137,7 @@ def test_installed_foci_rejects_misspelt_plugin(tmp_path):
     path.write_text("name: bad\nsegmenter:\n  type: pelr\n")
     proc = run_foci("recipe", "validate", str(path))
     assert proc.returncode == 2
-    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    lines = [text_line for text_line in proc.stderr.splitlines() if text_line.strip()]
     assert len(lines) == 1, proc.stderr
     assert str(path) in lines[0] and "unknown segmenter 'pelr'; available:" in lines[0]
     assert "Traceback" not in proc.stderr + proc.stdout

@@ -12,8 +12,11 @@ def _parts(recipe: dict, disturbance: dict):
     from foci_core.pipeline import Parts
     from foci_core.recipe import build_recipe
 
-    return Parts(build_recipe(dict(recipe, simulator={"type": "maniskill",
-                                                      "perturbations": {"disturbance": disturbance}}), "<test>"))
+    return Parts(
+        build_recipe(
+            dict(recipe, simulator={"type": "maniskill", "perturbations": {"disturbance": disturbance}}), "<test>"
+        )
+    )
 
 
 def _play(parts, run, seed: int, closed: bool, every: int = 0):
@@ -39,7 +42,9 @@ def test_the_target_moved_after_the_grasp_is_seen_again_and_stacked_on(panda_sta
         assert parts.true_simulator().episode_notes()["disturbance"] == moved  # the same disturbance
         assert closed_loop.success, closed_loop.to_dict()
         seen = closed_loop.info["regrounded"]
-        assert [s["object"] for s in seen] == ["cube_b"] and seen[0]["moved_m"] == pytest.approx(moved["moved_m"], abs=0.01)
+        assert [s["object"] for s in seen] == ["cube_b"] and seen[0]["moved_m"] == pytest.approx(
+            moved["moved_m"], abs=0.01
+        )
     finally:
         parts.close()
 
@@ -48,8 +53,7 @@ def test_a_move_while_tracking_is_replanned_along_a_collision_free_path(panda_st
     from foci_planning.verify import IndependentChecker
 
     recipe, run = panda_stack_cube_run
-    parts = _parts(recipe, {"when": "step", "step": 70, "object": "cube_b", "shift": [0.05, 0.08],
-                            "yaw_deg": [10, 30]})
+    parts = _parts(recipe, {"when": "step", "step": 70, "object": "cube_b", "shift": [0.05, 0.08], "yaw_deg": [10, 30]})
     try:
         assert not _play(parts, run, 10001, closed=True, every=0).success  # seen only at the segment's start
         result = _play(parts, run, 10001, closed=True, every=10)

@@ -27,8 +27,14 @@ def test_interrupted_collect_resumes_from_the_next_seed(tmp_path):
     first_kept = partial_folder(out) / "seed-0000000000.h5"
     # Ctrl-C as a terminal sends it, even where this test runs as a background job (which starts
     # with SIGINT ignored, and a child inherits that)
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    proc = subprocess.Popen(
+        args,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None and not first_kept.exists():
         time.sleep(0.2)
@@ -55,9 +61,13 @@ def test_interrupted_collect_resumes_from_the_next_seed(tmp_path):
     if not gpu_icd_files() and swiftshader_icd() is not None:
         env["VK_ICD_FILENAMES"] = str(swiftshader_icd())
     for how in (["--use-env-states"], []):
-        replay = subprocess.run([sys.executable, "-m", "mani_skill.trajectory.replay_trajectory",
-                                 "--traj-path", str(out), *how], capture_output=True, text=True, env=env,
-                                timeout=600)
+        replay = subprocess.run(
+            [sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(out), *how],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=600,
+        )
         said = replay.stdout + replay.stderr
         assert replay.returncode == 0, said[-2000:]
         assert "Replayed 2 episodes, 2/2=100.00% demos saved" in said, said[-2000:]

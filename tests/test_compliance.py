@@ -61,11 +61,11 @@ def test_a_policy_may_read_the_wrist_force():
 def test_compliant_tracking_stops_at_its_force_limit_on_a_blocked_path():
     """Down through the table where the planning scene knows of none: position tracking presses
     on with hundreds of newtons, the compliant tracker stops near its limit and says so."""
-    from tests.conftest import simulator_or_skip
     from foci_core.registry import get_registry
     from foci_core.types import PlanningScene
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor
+    from tests.conftest import simulator_or_skip
 
     sim = simulator_or_skip(["stack-cube"])
     registry = get_registry()
@@ -74,8 +74,12 @@ def test_compliant_tracking_stops_at_its_force_limit_on_a_blocked_path():
     pressed = {}
     for mode in ("position", "compliant"):
         sim.reset(task, 0)
-        executor = Executor(sim, registry.build("planner", "fcl-rrt", {}), registry.build("embodiment", "panda", {}),
-                            ExecutionSettings(tracking=mode, compliance={"final_distance": 0.15, "force_limit": limit}))
+        executor = Executor(
+            sim,
+            registry.build("planner", "fcl-rrt", {}),
+            registry.build("embodiment", "panda", {}),
+            ExecutionSettings(tracking=mode, compliance={"final_distance": 0.15, "force_limit": limit}),
+        )
         executor.prepare()
         sim.set_gripper(False, steps=5)
         assert np.linalg.norm(sim.wrist_force()) < 2.0  # at rest, touching nothing

@@ -33,8 +33,15 @@ CRANK = {
     "goal_head": {"type": "gmm", "components": 2, "hidden": 64},
     "planner": {"type": "fcl-rrt"},
     "embodiment": {"type": "panda"},
-    "policy": {"type": "foci", "horizon": "auto", "width": 32, "heads": 2, "num_points": 256, "samples": 2,
-               "training": {"steps": 300, "batch_size": 4, "lr": 0.001, "threads": 1}},
+    "policy": {
+        "type": "foci",
+        "horizon": "auto",
+        "width": 32,
+        "heads": 2,
+        "num_points": 256,
+        "samples": 2,
+        "training": {"steps": 300, "batch_size": 4, "lr": 0.001, "threads": 1},
+    },
 }
 
 
@@ -48,8 +55,7 @@ def test_foci_from_one_demo_carries_the_crank_round_on_the_demo_seed(tmp_path: P
     recipe_file = tmp_path / "crank.yaml"
     recipe_file.write_text(yaml.safe_dump(CRANK, sort_keys=False))
     out = tmp_path / "run"
-    ran = foci_here("run", recipe_file, "--out", out, "--stage", "demos", "--stage", "segments",
-                    "--stage", "train")
+    ran = foci_here("run", recipe_file, "--out", out, "--stage", "demos", "--stage", "segments", "--stage", "train")
     assert ran.returncode == 0, ran.stdout[-3000:] + ran.stderr[-3000:]
     checkpoint = out / "checkpoints" / "crank-turn"
     manifest = json.loads((checkpoint / "policy.json").read_text())

@@ -27,20 +27,43 @@ def _demo(seed: int, success: bool = True) -> Demo:
     tcp = _random_poses(rng, steps)
     objects = {"cube_a": _random_poses(rng, steps), "cube_b": _random_poses(rng, steps)}
     cam = CameraInfo(np.array([[100.0, 0, 80], [0, 100, 60], [0, 0, 1]]), _random_poses(rng, 1)[0], 160, 120)
-    obs = {t: Observation(step=t, clouds={"cube_a": rng.normal(size=(50, 3)), "cube_b": np.zeros((0, 3))},
-                          camera=cam, tcp_pose=tcp[t], gripper_closed=t > 10, qpos=rng.normal(size=7),
-                          object_poses={k: v[t] for k, v in objects.items()},
-                          robot_cloud=rng.normal(size=(20, 3)) if t == 0 else None)
-           for t in (0, 12)}
+    obs = {
+        t: Observation(
+            step=t,
+            clouds={"cube_a": rng.normal(size=(50, 3)), "cube_b": np.zeros((0, 3))},
+            camera=cam,
+            tcp_pose=tcp[t],
+            gripper_closed=t > 10,
+            qpos=rng.normal(size=7),
+            object_poses={k: v[t] for k, v in objects.items()},
+            robot_cloud=rng.normal(size=(20, 3)) if t == 0 else None,
+        )
+        for t in (0, 12)
+    }
     box = Mesh(rng.normal(size=(8, 3)), rng.integers(0, 8, size=(12, 3)))
-    return Demo(task="stack-cube", seed=seed, tcp_poses=tcp, gripper_closed=np.arange(steps) > 10,
-                qpos=rng.normal(size=(steps, 7)), object_poses=objects, subtask_ends=[10, steps - 5],
-                observations=obs, success=success, meta={"env_id": "StackCube-v1", "events": [[10, "close"]]},
-                meshes={"cube_a": box, "cube_b": box}, actions=rng.normal(size=(steps - 1, 8)).astype(np.float32))
+    return Demo(
+        task="stack-cube",
+        seed=seed,
+        tcp_poses=tcp,
+        gripper_closed=np.arange(steps) > 10,
+        qpos=rng.normal(size=(steps, 7)),
+        object_poses=objects,
+        subtask_ends=[10, steps - 5],
+        observations=obs,
+        success=success,
+        meta={"env_id": "StackCube-v1", "events": [[10, "close"]]},
+        meshes={"cube_a": box, "cube_b": box},
+        actions=rng.normal(size=(steps - 1, 8)).astype(np.float32),
+    )
 
 
-ENV = {"env_id": "StackCube-v1", "task": "stack-cube", "robot": "panda", "control_mode": "pd_joint_pos",
-       "env_kwargs": {"control_mode": "pd_joint_pos"}}
+ENV = {
+    "env_id": "StackCube-v1",
+    "task": "stack-cube",
+    "robot": "panda",
+    "control_mode": "pd_joint_pos",
+    "env_kwargs": {"control_mode": "pd_joint_pos"},
+}
 
 
 def test_round_trip(tmp_path):
@@ -124,7 +147,6 @@ def test_cli_info_and_show(tmp_path):
     assert result.exit_code == 2
 
 
-
 def test_show_draws_with_equal_axes():
     """A demo spread far more along one axis than the others is drawn in a cube of space: the
     three axes span the same length and the box is as deep as it is wide and high."""
@@ -136,8 +158,9 @@ def test_show_draws_with_equal_axes():
     from foci_cli.commands.demos import demo_figure
 
     demo = _demo(0)
-    demo.tcp_poses = Pose.from_rt(None, np.stack([np.linspace(0, 2.0, demo.length),
-                                                  np.zeros(demo.length), np.zeros(demo.length)], axis=1))
+    demo.tcp_poses = Pose.from_rt(
+        None, np.stack([np.linspace(0, 2.0, demo.length), np.zeros(demo.length), np.zeros(demo.length)], axis=1)
+    )
     fig = demo_figure(demo, plt)
     ax = fig.axes[0]
     spans = [np.diff(lim)[0] for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
@@ -145,11 +168,13 @@ def test_show_draws_with_equal_axes():
     assert np.allclose(ax.get_box_aspect() / ax.get_box_aspect()[0], 1.0)
     plt.close(fig)
 
+
 def test_collect_unknown_task_lists_the_tasks(tmp_path):
     from foci_cli.app import app
 
-    result = CliRunner().invoke(app, ["demos", "collect", "--task", "stack-cubes", "-n", "1",
-                                      "--out", str(tmp_path / "x.h5")])
+    result = CliRunner().invoke(
+        app, ["demos", "collect", "--task", "stack-cubes", "-n", "1", "--out", str(tmp_path / "x.h5")]
+    )
     assert result.exit_code == 2
     assert "unknown task 'stack-cubes'" in result.output and "stack-cube" in result.output
 
@@ -162,12 +187,18 @@ def test_compare_tells_the_same_demos_recorded_again_from_other_ones(tmp_path):
 
     first, again, other = tmp_path / "a.h5", tmp_path / "b.h5", tmp_path / "c.h5"
     write_demos(first, [_demo(0)], env_info=ENV, versions={})
-    write_demos(again, [dataclasses.replace(_demo(0), meta={**_demo(0).meta, "seconds": 12.5})], env_info=ENV, versions={})
+    write_demos(
+        again, [dataclasses.replace(_demo(0), meta={**_demo(0).meta, "seconds": 12.5})], env_info=ENV, versions={}
+    )
     moved = _demo(0)
     shifted = moved.object_poses["cube_b"].matrix.copy()
     shifted[:, 0, 3] += 0.002
-    write_demos(other, [dataclasses.replace(moved, object_poses={**moved.object_poses, "cube_b": Pose(shifted)})],
-                env_info=ENV, versions={})
+    write_demos(
+        other,
+        [dataclasses.replace(moved, object_poses={**moved.object_poses, "cube_b": Pose(shifted)})],
+        env_info=ENV,
+        versions={},
+    )
     assert compare_files(first, again) == [] and content_digest(first) == content_digest(again)
     rows = compare_files(first, other)
     assert [r["item"] for r in rows] == ["traj_0/foci/objects/cube_b"] and "up to 0.002" in rows[0]["difference"]
@@ -183,8 +214,10 @@ def test_env_states_are_kept_in_maniskills_layout(tmp_path):
     (`traj_N/env_states/<kind>/<name>`, one row per step) and comes back with the demo."""
     demo = _demo(0)
     rng = np.random.default_rng(1)
-    states = {"actors/cube_a": rng.normal(size=(demo.length, 13)).astype(np.float32),
-              "articulations/panda": rng.normal(size=(demo.length, 31)).astype(np.float32)}
+    states = {
+        "actors/cube_a": rng.normal(size=(demo.length, 13)).astype(np.float32),
+        "articulations/panda": rng.normal(size=(demo.length, 31)).astype(np.float32),
+    }
     demo.env_states = states
     path = tmp_path / "d.h5"
     write_demos(path, [demo, _demo(2)], env_info=ENV, versions={})

@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 
 from foci_core.registry import get_registry
+from foci_core.robot.kinematics import PandaKinematics
 from foci_core.se3 import Pose
 from foci_core.types import PlanningScene
-
-from foci_embodiments.grippers import PandaGripper, RobotiqGripper
 from foci_embodiments.config import RobotiqGripperConfig
+from foci_embodiments.grippers import PandaGripper, RobotiqGripper
 from foci_planning.collision import CollisionChecker
 from foci_planning.config import FclRrtConfig
-from foci_core.robot.kinematics import PandaKinematics
 from foci_planning.planners import FclRrtPlanner
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, box, down_pose, table
 
@@ -52,8 +51,9 @@ def test_panda_demo_executes_through_robotiq_at_the_same_object_relative_poses()
     panda, robotiq = PandaGripper(), RobotiqGripper(RobotiqGripperConfig(mount_yaw_deg=90))
     cube_a = yawed([0.0, 0.05, 0.02], 0.4)
     approach = [cube_a @ Pose.from_rt(np.diag([1.0, -1.0, -1.0]), [0, 0, h]) for h in (0.2, 0.12, 0.06, 0.0)]
-    scene_a = PlanningScene([table(), box("cube", cube_a.translation, [0.02] * 3)],
-                            allowed_contacts={("gripper", "cube")})
+    scene_a = PlanningScene(
+        [table(), box("cube", cube_a.translation, [0.02] * 3)], allowed_contacts={("gripper", "cube")}
+    )
     start = kin.ik(down_pose([-0.1, -0.1, 0.3]), HOME_Q)
     demo = planner_with(panda).track(start, Pose.stack(approach), scene_a)
     assert demo.success, demo.message
@@ -62,13 +62,13 @@ def test_panda_demo_executes_through_robotiq_at_the_same_object_relative_poses()
     rel = cube_a.inv() @ demo_tcp[keyframes]  # T_rel of the demo's TCP in the cube frame
 
     cube_b = yawed([-0.1, -0.15, 0.02], -0.5)
-    scene_b = PlanningScene([table(), box("cube", cube_b.translation, [0.02] * 3)],
-                            allowed_contacts={("gripper", "cube")})
+    scene_b = PlanningScene(
+        [table(), box("cube", cube_b.translation, [0.02] * 3)], allowed_contacts={("gripper", "cube")}
+    )
     planner = planner_with(robotiq)
     robot_goals = robotiq.to_robot(cube_b @ rel)
     # the arm's TCP must stop short of the canonical point by the offset (4.66 cm)
-    assert np.allclose(np.linalg.norm(robot_goals.translation - (cube_b @ rel).translation, axis=1),
-                       0.0466, atol=1e-9)
+    assert np.allclose(np.linalg.norm(robot_goals.translation - (cube_b @ rel).translation, axis=1), 0.0466, atol=1e-9)
     seed = start
     for k in range(len(rel)):
         q = planner.inverse_kinematics(robot_goals[k], seed)

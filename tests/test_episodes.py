@@ -21,8 +21,20 @@ def _rows(path: Path, first_seed: int, episodes: int, runs: int, task: str = "st
     with path.open("a") as f:
         for run, seeds in enumerate(seed_lists(first_seed, episodes, runs)):
             for index, seed in enumerate(seeds):
-                f.write(json.dumps({"run": run, "episode": index, "task": task, "seed": seed,
-                                    "success": True, "failure": None, "seconds": 1.0}) + "\n")
+                f.write(
+                    json.dumps(
+                        {
+                            "run": run,
+                            "episode": index,
+                            "task": task,
+                            "seed": seed,
+                            "success": True,
+                            "failure": None,
+                            "seconds": 1.0,
+                        }
+                    )
+                    + "\n"
+                )
     return read_rows(path)
 
 
@@ -66,14 +78,17 @@ def test_results_of_the_old_overlapping_seeds_are_refused_by_line(tmp_path):
         plan_episodes(tmp_path, ["stack-cube"], 10_000, 2, 2, read_rows(path), print)
 
 
-@pytest.mark.parametrize("line, problem", [
-    ('{"run": 0, "episode": 1, "task": "stack-cube", "seed": 10001}', "no 'success'"),
-    ('{"run": "0", "episode": 1, "task": "stack-cube", "seed": 10001, "success": true}', "'run' is '0'"),
-    ('{"run": true, "episode": 1, "task": "stack-cube", "seed": 10001, "success": true}', "'run' is True"),
-    ('[1, 2]', "expected a JSON object, got list"),
-    ('{"run": 0, "episode": 1, "task"', "not JSON"),
-    ('{"run": 0, "episode": 0, "task": "stack-cube", "seed": 10000, "success": true}', "already on line 1"),
-])
+@pytest.mark.parametrize(
+    "line, problem",
+    [
+        ('{"run": 0, "episode": 1, "task": "stack-cube", "seed": 10001}', "no 'success'"),
+        ('{"run": "0", "episode": 1, "task": "stack-cube", "seed": 10001, "success": true}', "'run' is '0'"),
+        ('{"run": true, "episode": 1, "task": "stack-cube", "seed": 10001, "success": true}', "'run' is True"),
+        ("[1, 2]", "expected a JSON object, got list"),
+        ('{"run": 0, "episode": 1, "task"', "not JSON"),
+        ('{"run": 0, "episode": 0, "task": "stack-cube", "seed": 10000, "success": true}', "already on line 1"),
+    ],
+)
 def test_a_results_line_of_the_wrong_shape_is_named_by_its_number(tmp_path, line, problem):
     path = tmp_path / "results.jsonl"
     _rows(path, 10_000, 1, 1)
@@ -103,7 +118,7 @@ def test_report_names_a_bad_results_line_in_one_line(tmp_path):
         f.write('{"run": 0, "episode": 5, "task": "stack-cube", "seed": 10005}\n')
     proc = subprocess.run([FOCI, "report", str(run)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    lines = [l for l in (proc.stdout + proc.stderr).splitlines() if l.strip()]
+    lines = [text_line for text_line in (proc.stdout + proc.stderr).splitlines() if text_line.strip()]
     assert len(lines) == 1 and "results.jsonl:3: no 'success'" in lines[0], lines
     assert "Traceback" not in proc.stderr
     assert not (run / "results.json").exists()
@@ -136,10 +151,14 @@ def test_the_executor_may_change_between_resumes(tmp_path):
 
 
 def test_unknown_executor_is_one_line(tmp_path):
-    proc = subprocess.run([FOCI, "eval", str(ROOT / "recipes" / "quickstart.yaml"), "-c", str(tmp_path),
-                           "--executor", "dask"], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [FOCI, "eval", str(ROOT / "recipes" / "quickstart.yaml"), "-c", str(tmp_path), "--executor", "dask"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 2
-    lines = [l for l in (proc.stdout + proc.stderr).splitlines() if l.strip()]
+    lines = [text_line for text_line in (proc.stdout + proc.stderr).splitlines() if text_line.strip()]
     assert len(lines) == 1 and "--executor 'dask'" in lines[0] and "serial, local, ray" in lines[0], lines
 
 
@@ -147,9 +166,22 @@ def test_comparable_episodes_leave_out_only_the_timings(tmp_path):
     from foci_core.episodes import comparable_episodes
 
     def row(seconds, plan, success):
-        return json.dumps({"run": 0, "episode": 0, "task": "stack-cube", "seed": 10000, "success": success,
-                           "failure": None, "reason": "", "seconds": seconds,
-                           "info": {"plan_seconds": plan, "obstacles": 1}}) + "\n"
+        return (
+            json.dumps(
+                {
+                    "run": 0,
+                    "episode": 0,
+                    "task": "stack-cube",
+                    "seed": 10000,
+                    "success": success,
+                    "failure": None,
+                    "reason": "",
+                    "seconds": seconds,
+                    "info": {"plan_seconds": plan, "obstacles": 1},
+                }
+            )
+            + "\n"
+        )
 
     a, b, c = tmp_path / "a.jsonl", tmp_path / "b.jsonl", tmp_path / "c.jsonl"
     a.write_text(row(1.0, 0.1, True))

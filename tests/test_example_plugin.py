@@ -24,8 +24,23 @@ EXAMPLE = ROOT / "examples" / "foci-plugin-example"
 @pytest.fixture(scope="module")
 def installed_example(tmp_path_factory):
     target = tmp_path_factory.mktemp("site")
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(EXAMPLE)], check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(EXAMPLE),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     return target
 
 
@@ -59,9 +74,17 @@ def test_example_segmenter_segments_a_demo(installed_example, monkeypatch):
     registry = load_registry()
     segmenter = registry.build("segmenter", "last-half")
     steps = 40
-    demo = Demo(task="toy-stack", seed=0, tcp_poses=Pose.identity((steps,)),
-                gripper_closed=np.zeros(steps, bool), qpos=np.zeros((steps, 7)),
-                object_poses={}, subtask_ends=[20, 39], observations={}, success=True)
+    demo = Demo(
+        task="toy-stack",
+        seed=0,
+        tcp_poses=Pose.identity((steps,)),
+        gripper_closed=np.zeros(steps, bool),
+        qpos=np.zeros((steps, 7)),
+        object_poses={},
+        subtask_ends=[20, 39],
+        observations={},
+        success=True,
+    )
     segments = segmenter.segment(demo, TOY_TASK)
     assert [(s.t_start, s.t_goal) for s in segments] == [(10, 20), (30, 39)]
 
@@ -95,12 +118,25 @@ def test_the_example_task_works_as_shipped(installed_example, tmp_path, monkeypa
     recipe = tmp_path / "push.yaml"
     # the suite's settings (as the example's push-cube.yaml), the model made small: the hash
     # text encoder, a 2-component head, 32 wide, 256 points, 150 training steps
-    recipe.write_text(yaml.safe_dump({
-        "base": str(ROOT / "recipes" / "suite.yaml"), "name": "push", "tasks": ["push-cube"],
-        "evaluation": {"episodes": 10, "runs": 1, "seed": 10000},
-        "text_encoder": {"type": "hash"}, "goal_head": {"type": "gmm", "components": 2, "hidden": 64},
-        "policy": {"width": 32, "heads": 2, "num_points": 256, "samples": 2,
-                   "training": {"steps": 150, "batch_size": 4, "threads": 1}}}))
+    recipe.write_text(
+        yaml.safe_dump(
+            {
+                "base": str(ROOT / "recipes" / "suite.yaml"),
+                "name": "push",
+                "tasks": ["push-cube"],
+                "evaluation": {"episodes": 10, "runs": 1, "seed": 10000},
+                "text_encoder": {"type": "hash"},
+                "goal_head": {"type": "gmm", "components": 2, "hidden": 64},
+                "policy": {
+                    "width": 32,
+                    "heads": 2,
+                    "num_points": 256,
+                    "samples": 2,
+                    "training": {"steps": 150, "batch_size": 4, "threads": 1},
+                },
+            }
+        )
+    )
     out = tmp_path / "run"
     proc = foci_here("run", recipe, "--out", out, "--json")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -126,6 +162,7 @@ def test_the_example_task_works_as_shipped(installed_example, tmp_path, monkeypa
     assert versions["plugins"]["policy"]["distribution"] == "foci"
     assert versions["tasks"]["push-cube"]["distribution"] == "foci-plugin-example"
 
+
 def test_a_run_folder_names_its_tasks_distribution(installed_example, tmp_path):
     """versions.json records which distribution gave each task; with that package gone, `foci
     report` says in one line which task it was and what to install again."""
@@ -139,12 +176,21 @@ def test_a_run_folder_names_its_tasks_distribution(installed_example, tmp_path):
     assert made.returncode == 0, made.stderr
     versions = json.loads((out / "versions.json").read_text())
     assert versions["tasks"] == {"push-cube": {"distribution": "foci-plugin-example", "version": "0.1.0"}}
-    episode = {"run": 0, "episode": 0, "task": "push-cube", "seed": 10000, "success": True, "failure": None,
-               "reason": "", "seconds": 1.0}
+    episode = {
+        "run": 0,
+        "episode": 0,
+        "task": "push-cube",
+        "seed": 10000,
+        "success": True,
+        "failure": None,
+        "reason": "",
+        "seconds": 1.0,
+    }
     (out / "results.jsonl").write_text(json.dumps(episode) + "\n")
     gone = run_foci("report", str(out))  # the example uninstalled
     lines = [line for line in gone.stderr.splitlines() if line.strip()]
     assert gone.returncode == 2 and len(lines) == 1, gone.stderr
-    assert "this run used task 'push-cube' (foci-plugin-example 0.1.0), which is not installed now" \
-        in " ".join(gone.stderr.split())
+    assert "this run used task 'push-cube' (foci-plugin-example 0.1.0), which is not installed now" in " ".join(
+        gone.stderr.split()
+    )
     assert run_foci("report", str(out), env=env).returncode == 0

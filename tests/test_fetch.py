@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 from foci_core.registry import get_registry
+from foci_core.robot.descriptions import fetch_description
+from foci_core.robot.kinematics import PandaKinematics, RobotKinematics
 from foci_core.se3 import Pose
 from foci_embodiments.grippers import FetchGripper
 from foci_maniskill.robots import ROBOTS
 from foci_planning.collision import CollisionChecker
 from foci_planning.config import FclRrtConfig, StraightConfig
 from foci_planning.geometry import urdf_link_shapes
-from foci_core.robot.kinematics import PandaKinematics, RobotKinematics
 from foci_planning.planners import FclRrtPlanner, StraightPlanner
-from foci_core.robot.descriptions import fetch_description
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, obstacle_scene
 from foci_planning.verify import IndependentChecker
 
@@ -69,8 +69,9 @@ def test_fetch_gripper_maps_the_canonical_tcp_to_its_own_tool_frame(fetch):
     panda = PandaKinematics(base_pose=ROBOT_BASE)
     panda_depth = _fingertip_depth(panda, HOME_Q, panda.fk(HOME_Q), ["panda_leftfinger", "panda_rightfinger"])
     q = np.array(ROBOTS["fetch"].ready)
-    fetch_depth = _fingertip_depth(fetch, q, gripper.from_robot(fetch.fk(q)),
-                                   ["l_gripper_finger_link", "r_gripper_finger_link"])
+    fetch_depth = _fingertip_depth(
+        fetch, q, gripper.from_robot(fetch.fk(q)), ["l_gripper_finger_link", "r_gripper_finger_link"]
+    )
     assert abs(panda_depth - fetch_depth) < 1e-3
     # the same canonical cloud stands for either gripper in a gripper-object interaction
     assert np.array_equal(gripper.gripper_cloud(64), get_registry().build("embodiment", "panda", {}).gripper_cloud(64))
@@ -129,5 +130,4 @@ def test_fetch_plan_around_the_wall_passes_the_independent_check(fetch):
     straight.setup(fetch_description(), 0.05, FETCH_BASE)
     line = straight.plan_to_pose(start, gripper.to_robot(study.goal_tcp), study.scene)
     assert line.success
-    assert any("wall" in pair for _, pairs in exact.path_contacts(line.trajectory.positions, 0.005)
-               for pair in pairs)
+    assert any("wall" in pair for _, pairs in exact.path_contacts(line.trajectory.positions, 0.005) for pair in pairs)

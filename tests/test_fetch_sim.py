@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.sim,
-              pytest.mark.filterwarnings("ignore::DeprecationWarning")]  # ManiSkill on numpy 2
+pytestmark = [pytest.mark.sim, pytest.mark.filterwarnings("ignore::DeprecationWarning")]  # ManiSkill on numpy 2
 
 
 def _task(name: str):
@@ -72,8 +71,9 @@ def test_fetch_refuses_what_it_cannot_do(fetch_simulator):
         sim.expert_demo(_task("stack-cube"), 0)
     sim.reset(_task("stack-cube"), 0)
     registry = get_registry()
-    executor = Executor(sim, registry.build("planner", "fcl-rrt", {}), registry.build("embodiment", "panda", {}),
-                        ExecutionSettings())
+    executor = Executor(
+        sim, registry.build("planner", "fcl-rrt", {}), registry.build("embodiment", "panda", {}), ExecutionSettings()
+    )
     with pytest.raises(PluginError, match="embodiment.type=fetch"):
         executor.prepare()
 
@@ -84,8 +84,9 @@ def test_panda_trained_checkpoint_stacks_the_cube_with_the_fetch(fetch_simulator
     from foci_core.recipe import build_recipe
 
     recipe, run = panda_stack_cube_run
-    fetch_recipe = build_recipe(dict(recipe, simulator={"type": "maniskill", "robot": "fetch"},
-                                     embodiment={"type": "fetch"}), "<test>")
+    fetch_recipe = build_recipe(
+        dict(recipe, simulator={"type": "maniskill", "robot": "fetch"}, embodiment={"type": "fetch"}), "<test>"
+    )
     parts = Parts(fetch_recipe)
     parts._built["simulator"] = fetch_simulator  # the session's warm Fetch
     policy = parts.policy

@@ -13,17 +13,33 @@ from foci_core.types import Mesh
 
 def _box(centre, half) -> tuple[np.ndarray, np.ndarray]:
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
-    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    faces = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     return np.asarray(centre) + corners * np.asarray(half), faces
 
 
 def _box_with_hole(hole_y: float, hole_z: float, inner: float = 0.02, outer: float = 0.1) -> Mesh:
     """Four slabs around a square hole along x, like ManiSkill's PegInsertionSide box."""
-    parts = [((0, (hole_y + inner + outer) / 2, 0), (0.05, (outer - hole_y - inner) / 2, outer)),
-             ((0, (hole_y - inner - outer) / 2, 0), (0.05, (outer + hole_y - inner) / 2, outer)),
-             ((0, hole_y, (hole_z + inner + outer) / 2), (0.05, inner, (outer - hole_z - inner) / 2)),
-             ((0, hole_y, (hole_z - inner - outer) / 2), (0.05, inner, (outer + hole_z - inner) / 2))]
+    parts = [
+        ((0, (hole_y + inner + outer) / 2, 0), (0.05, (outer - hole_y - inner) / 2, outer)),
+        ((0, (hole_y - inner - outer) / 2, 0), (0.05, (outer + hole_y - inner) / 2, outer)),
+        ((0, hole_y, (hole_z + inner + outer) / 2), (0.05, inner, (outer - hole_z - inner) / 2)),
+        ((0, hole_y, (hole_z - inner - outer) / 2), (0.05, inner, (outer + hole_z - inner) / 2)),
+    ]
     vertices, faces = [], []
     for centre, half in parts:
         v, f = _box(centre, half)
@@ -102,7 +118,10 @@ def test_peg_insertions_hole_and_head_agree_with_the_simulators_own():
         env = sim.env
         hole = env.box_hole_pose
         half_depth = float(env.peg_half_sizes[0, 0])
-        mouth = hole.p[0].numpy() - half_depth * Pose.from_pos_quat(hole.p[0].numpy(), hole.q[0].numpy(), "wxyz").rotation[:, 0]
+        mouth = (
+            hole.p[0].numpy()
+            - half_depth * Pose.from_pos_quat(hole.p[0].numpy(), hole.q[0].numpy(), "wxyz").rotation[:, 0]
+        )
         for name, truth in (("box", mouth), ("peg", env.peg.pose.p[0].numpy())):
             found = sim.object_poses()[name]
             assert np.linalg.norm(found.translation - truth) < 1e-3, (seed, name)

@@ -8,8 +8,14 @@ import pytest
 
 from foci_core.errors import DataFileError, RecipeError
 from foci_core.grounding import Grounder, frames_missing
-from foci_core.privileged import (GuardedSegmentation, GuardedSimulator, PrivilegedAccessError, grant_part,
-                                  granted, privileged)
+from foci_core.privileged import (
+    GuardedSegmentation,
+    GuardedSimulator,
+    PrivilegedAccessError,
+    grant_part,
+    granted,
+    privileged,
+)
 from foci_core.se3 import Pose
 from foci_core.types import CameraFrame, CameraInfo, Demo, Observation, RobotState
 
@@ -22,14 +28,27 @@ def _frame(segmented: bool = True) -> CameraFrame:
     points = np.column_stack([cols * 0.01, rows * 0.01, np.where(np.arange(20) < 6, 0.05, 0.0)])
     colors = np.tile(np.array([[200, 30, 30]], np.uint8), (20, 1))
     info = CameraInfo(np.eye(3), Pose(), 5, 4)
-    seg = GuardedSegmentation({"cube_a": np.arange(6), "cube_b": np.zeros(0, np.int64)},
-                              np.array([6, 7]), np.arange(8, 20)) if segmented else None
+    seg = (
+        GuardedSegmentation(
+            {"cube_a": np.arange(6), "cube_b": np.zeros(0, np.int64)}, np.array([6, 7]), np.arange(8, 20)
+        )
+        if segmented
+        else None
+    )
     return CameraFrame(points, colors, np.column_stack([rows, cols]).astype(np.int32), info, segmentation=seg)
 
 
 def _observation(frame: CameraFrame | None) -> Observation:
-    return Observation(step=0, clouds={"cube_a": np.ones((3, 3))}, camera=None, tcp_pose=Pose(),
-                       gripper_closed=False, qpos=np.zeros(7), object_poses={"cube_a": Pose()}, frame=frame)
+    return Observation(
+        step=0,
+        clouds={"cube_a": np.ones((3, 3))},
+        camera=None,
+        tcp_pose=Pose(),
+        gripper_closed=False,
+        qpos=np.zeros(7),
+        object_poses={"cube_a": Pose()},
+        frame=frame,
+    )
 
 
 def _robot() -> RobotState:
@@ -37,6 +56,7 @@ def _robot() -> RobotState:
 
 
 # ------------------------------------------------------------------ the part kind
+
 
 def test_the_grounding_kind_registers_and_resolves():
     from foci_core.interfaces import Grounding
@@ -64,6 +84,7 @@ def test_a_bad_grounding_type_is_one_line(toy_registry):
 
 
 # ------------------------------------------------------------------ render-ids and the guard
+
 
 def test_render_ids_cuts_the_frame_by_its_segmentation_only_where_granted():
     from foci_core.registry import get_registry
@@ -114,6 +135,7 @@ def test_the_grounder_replaces_the_simulators_cut_with_the_groundings():
 def test_the_escape_hatches_are_closed():
     """A policy holds the guarded simulator and may import foci_core: neither the simulator behind
     the guard nor a privileged read of its own choosing is within its reach."""
+
     class Sim:
         def object_poses(self):
             return {"cube": Pose()}
@@ -150,9 +172,17 @@ def test_demo_frames_round_trip_and_old_files_load(tmp_path):
     frame = _frame()
     observation = _observation(frame)
     observation.camera = frame.info
-    demo = Demo(task=CUBE_TASK, seed=4, tcp_poses=Pose.identity((2,)), gripper_closed=np.zeros(2, bool),
-                qpos=np.zeros((2, 7)), object_poses={"cube_a": Pose.identity((2,))}, subtask_ends=[1],
-                observations={0: observation}, success=True)
+    demo = Demo(
+        task=CUBE_TASK,
+        seed=4,
+        tcp_poses=Pose.identity((2,)),
+        gripper_closed=np.zeros(2, bool),
+        qpos=np.zeros((2, 7)),
+        object_poses={"cube_a": Pose.identity((2,))},
+        subtask_ends=[1],
+        observations={0: observation},
+        success=True,
+    )
     path = tmp_path / "demos.h5"
     write_demos(path, [demo], env_info={}, versions={})
     back = read_demos(path)[0].observations[0].frame
@@ -180,14 +210,16 @@ def test_demo_frames_round_trip_and_old_files_load(tmp_path):
 
 # ------------------------------------------------------------------ on the simulator
 
+
 def _parts(grounding: str):
     from foci_core.pipeline import Parts
     from foci_core.recipe import build_recipe
     from tests.conftest import simulator_or_skip
     from tests.test_pipeline_sim import SMALL
 
-    recipe = build_recipe(dict(SMALL, tasks=[CUBE_TASK], grounding={"type": grounding},
-                               pose_estimator={"type": "registration"}), "<test>")
+    recipe = build_recipe(
+        dict(SMALL, tasks=[CUBE_TASK], grounding={"type": grounding}, pose_estimator={"type": "registration"}), "<test>"
+    )
     return Parts(recipe, shared={"simulator": simulator_or_skip([CUBE_TASK])})
 
 
@@ -262,9 +294,16 @@ def test_every_builtin_policy_trains_and_runs_through_the_guard_on_the_camera_al
     demo = simulator.expert_demo(task, 0)
     assert demo.success and all(o.frame is not None for o in demo.observations.values())
     for name, params in TINY_POLICIES.items():
-        recipe = build_recipe(dict(SMALL, tasks=[CUBE_TASK], grounding={"type": "model-search"},
-                                   pose_estimator={"type": "registration"}, policy={"type": name, **params}),
-                              "<test>")
+        recipe = build_recipe(
+            dict(
+                SMALL,
+                tasks=[CUBE_TASK],
+                grounding={"type": "model-search"},
+                pose_estimator={"type": "registration"},
+                policy={"type": name, **params},
+            ),
+            "<test>",
+        )
         parts = Parts(recipe, shared={"simulator": simulator})
         with counting_reads() as reads:
             demos = [guard_demo(d) for d in parts.grounded_demos([demo], task)]

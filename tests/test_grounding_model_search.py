@@ -9,6 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
+
+from foci_core.se3 import Pose
+from foci_core.types import CameraFrame, Mesh, RobotState, TaskSpec
 from foci_perception.grounding.clusters import voxel_clusters
 from foci_perception.grounding.search import (
     cluster_extents,
@@ -18,10 +22,6 @@ from foci_perception.grounding.search import (
 )
 from foci_perception.grounding.table import fit_plane
 from foci_perception.synthetic import _box, look_at_camera, render_clouds
-from scipy.spatial import cKDTree
-
-from foci_core.se3 import Pose
-from foci_core.types import CameraFrame, Mesh, RobotState, TaskSpec
 
 RED, GREEN, BLUE, WOOD = (200, 30, 25), (30, 180, 40), (30, 40, 200), (160, 120, 80)
 
@@ -47,8 +47,9 @@ def _cube_surface(centre, half=0.02, spacing=0.003) -> np.ndarray:
 @pytest.mark.parametrize("height", [-0.05, 0.0, 0.07])
 def test_table_plane_found_at_any_height(height):
     rng = np.random.default_rng(0)
-    table = np.column_stack([rng.uniform(-0.5, 0.5, 20000), rng.uniform(-0.5, 0.5, 20000),
-                             height + rng.normal(0, 0.0005, 20000)])
+    table = np.column_stack(
+        [rng.uniform(-0.5, 0.5, 20000), rng.uniform(-0.5, 0.5, 20000), height + rng.normal(0, 0.0005, 20000)]
+    )
     clutter = _cube_surface([0.1, 0.0, height + 0.02])
     wall = np.column_stack([np.full(8000, 0.45), rng.uniform(-0.5, 0.5, 8000), rng.uniform(height, height + 0.5, 8000)])
     plane = fit_plane(np.vstack([table, clutter, wall]), 0.004, seed=0)
@@ -152,8 +153,9 @@ def test_whole_picture_finds_objects_and_passes_over_lookalikes(tmp_path):
     }
     camera = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 320, 240, np.radians(55))
     frame, truth = _frame(objects, camera)
-    task = TaskSpec(name="two-cubes", suite="test", env_id="none", description="", subtasks=(),
-                    objects=("cube_a", "cube_b"))
+    task = TaskSpec(
+        name="two-cubes", suite="test", env_id="none", description="", subtasks=(), objects=("cube_a", "cube_b")
+    )
     robot = RobotState(np.array([swing]), Pose.from_rt(None, [0.0, 0.0, 1.0]), False, {"urdf": urdf}, base)
     grounding = ModelSearchGrounding()
     grounding.begin_episode(0)
@@ -171,8 +173,17 @@ def test_whole_picture_finds_objects_and_passes_over_lookalikes(tmp_path):
 
 
 # ---------------------------------------------------------------------------------- rendered scenes
-ALL_TASKS = ["peg-insertion", "plug-charger", "stack-cube", "place-sphere", "pull-cube-tool", "poke-cube",
-             "stack-pyramid", "open-drawer", "turn-tap"]
+ALL_TASKS = [
+    "peg-insertion",
+    "plug-charger",
+    "stack-cube",
+    "place-sphere",
+    "pull-cube-tool",
+    "poke-cube",
+    "stack-pyramid",
+    "open-drawer",
+    "turn-tap",
+]
 
 
 def _rendered(simulator, task, seed):
@@ -183,8 +194,9 @@ def _rendered(simulator, task, seed):
         pytest.skip("the simulator gives no camera frame")
     with granted({GT_MASKS}), privileged(GT_MASKS):  # scoring only
         truth, robot_truth, _ = obs.frame.segmentation.read()
-    robot = RobotState(obs.qpos, obs.tcp_pose, obs.gripper_closed, simulator.robot_description(),
-                       simulator.robot_base_pose())
+    robot = RobotState(
+        obs.qpos, obs.tcp_pose, obs.gripper_closed, simulator.robot_description(), simulator.robot_base_pose()
+    )
     models = {n: None if n in task.markers else simulator.object_mesh(n) for n in task.objects}
     return obs.frame, robot, models, truth, robot_truth
 
@@ -288,9 +300,11 @@ def test_empty_picture_gives_empty_clouds(tmp_path):
     urdf.write_text(_URDF)
     camera = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 32, 24)
     frame = CameraFrame(np.zeros((0, 3)), np.zeros((0, 3), np.uint8), np.zeros((0, 2), np.int32), camera)
-    task = TaskSpec(name="one-cube", suite="test", env_id="none", description="", subtasks=(), objects=("cube",),
-                    markers=())
-    found = ModelSearchGrounding().ground(frame, RobotState(np.zeros(1), Pose(), False, {"urdf": urdf}, Pose()), task,
-                                          {"cube": _box((0.02, 0.02, 0.02))})
+    task = TaskSpec(
+        name="one-cube", suite="test", env_id="none", description="", subtasks=(), objects=("cube",), markers=()
+    )
+    found = ModelSearchGrounding().ground(
+        frame, RobotState(np.zeros(1), Pose(), False, {"urdf": urdf}, Pose()), task, {"cube": _box((0.02, 0.02, 0.02))}
+    )
     assert found.clouds["cube"].shape == (0, 3) and found.colors["cube"].shape == (0, 3)
     assert len(found.robot_cloud) == 0 and len(found.scene_cloud) == 0

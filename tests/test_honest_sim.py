@@ -23,8 +23,9 @@ def _parts(tasks: list[str], **simulator):
     from foci_core.pipeline import Parts
     from foci_core.recipe import build_recipe
 
-    data = dict(SMALL, tasks=tasks, pose_estimator={"type": "registration"},
-                simulator={"type": "maniskill", **simulator})
+    data = dict(
+        SMALL, tasks=tasks, pose_estimator={"type": "registration"}, simulator={"type": "maniskill", **simulator}
+    )
     recipe = build_recipe(data, "<test>")
     if not simulator:
         yield Parts(recipe, shared={"simulator": simulator_or_skip(tasks)})
@@ -55,8 +56,8 @@ def _oracle(policy, demo, task):
 
 def test_policy_plans_around_a_barrier_it_only_sees():
     """A wall stands between the two cubes; nothing but the camera tells the policy of it."""
-    from foci_core.registry import get_registry
     from foci_core.perception.obstacles import TABLE, observed_obstacles
+    from foci_core.registry import get_registry
 
     barrier = {"between": ["cube_a", "cube_b"], "half_size": [0.01, 0.07, 0.1]}
     with _parts(["stack-cube"], perturbations={"barriers": [barrier]}) as parts:
@@ -70,8 +71,10 @@ def test_policy_plans_around_a_barrier_it_only_sees():
         wall_pose = next(o.pose for o in sim.collision_objects() if o.name == "foci_barrier_0")
         seen = [o for o in observed_obstacles(obs.scene_cloud, sim.robot_base_pose()) if o.name != TABLE]
         top = wall_pose.translation + [0.0, 0.0, 0.09]
-        assert any(np.all(np.abs((np.linalg.inv(o.pose.matrix) @ np.r_[top, 1])[:3]) <= o.box_half_extents + 0.01)
-                   for o in seen), "the wall's top is not among the observed obstacles"
+        assert any(
+            np.all(np.abs((np.linalg.inv(o.pose.matrix) @ np.r_[top, 1])[:3]) <= o.box_half_extents + 0.01)
+            for o in seen
+        ), "the wall's top is not among the observed obstacles"
         with counting_reads() as reads:
             result = policy.run_episode(parts.simulator, task, 3)
         assert result.success, result.to_dict()
@@ -139,8 +142,7 @@ def test_multitask_model_predicts_each_tasks_goal(tmp_path):
     from foci_policies.samples import training_demos
 
     data = dict(SMALL, tasks=["stack-cube", "place-sphere"], pose_estimator={"type": "registration"})
-    data["policy"] = {**SMALL["policy"], "multitask": True,
-                      "training": {**SMALL["policy"]["training"], "steps": 250}}
+    data["policy"] = {**SMALL["policy"], "multitask": True, "training": {**SMALL["policy"]["training"], "steps": 250}}
     pipeline = Pipeline(build_recipe(data, "<test>"), tmp_path / "run")
     pipeline.run(["demos", "train"])
     shared = tmp_path / "run" / "checkpoints" / "all-tasks"

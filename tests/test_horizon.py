@@ -16,8 +16,14 @@ from foci_policies.model.horizon import auto_horizon, path_length, segment_horiz
 from foci_policies.model.inference import load
 from foci_policies.model.training import train_interactions
 
-SMALL_MODEL = {"width": 32, "heads": 4, "num_points": 128, "pointcloud_encoder": {"name": "pointnet2"},
-               "text_encoder": {"name": "hash"}, "goal_head": {"name": "gmm", "params": {"hidden": 64}}}
+SMALL_MODEL = {
+    "width": 32,
+    "heads": 4,
+    "num_points": 128,
+    "pointcloud_encoder": {"name": "pointnet2"},
+    "text_encoder": {"name": "hash"},
+    "goal_head": {"name": "gmm", "params": {"hidden": 64}},
+}
 
 
 def circle(radius: float, turns: float = 1.0, poses: int = 64) -> Pose:
@@ -52,8 +58,9 @@ def test_auto_gives_each_kind_the_horizon_of_its_longest_segment(tmp_path):
     places = [dataclasses.replace(s, rel_traj=circle(0.08) if i == 0 else s.rel_traj) for i, s in enumerate(places)]
     model = {**SMALL_MODEL, "horizon": "auto"}
     assert auto_horizon(places, ModelConfig(**model)) == 18
-    paths = train_interactions(grasps + places, model, {"steps": 2, "batch_size": 2, "threads": 1}, tmp_path,
-                               show_progress=False)
+    paths = train_interactions(
+        grasps + places, model, {"steps": 2, "batch_size": 2, "threads": 1}, tmp_path, show_progress=False
+    )
     goi, ooi = load(paths["GOI"]), load(paths["OOI"])
     assert ooi.horizon == 18 and goi.horizon == auto_horizon(grasps, ModelConfig(**model)) < 18
     source, target = places[0].source_cloud, places[0].target_cloud

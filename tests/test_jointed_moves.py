@@ -13,7 +13,6 @@ import pytest
 
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, Mesh, PlanningScene
-
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, down_pose, table
 
 PIVOT = np.array([0.05, 0.085, 0.12])  # the lever's axis, 8.5 cm from the grasp
@@ -74,9 +73,11 @@ def test_a_held_jointed_object_goes_straight_to_its_segment_without_backing_out(
     embodiment = get_registry().build("embodiment", "panda", {})
     executor = Executor(arm, planner, embodiment, ExecutionSettings())
     # the lever, held below the TCP (whose z points down), sits inside the hub it turns in
-    scene = PlanningScene([table(), _mesh_box("hub", [0.05, 0.0, 0.07], [0.03, 0.03, 0.03])],
-                          attached=_mesh_box("lever", [0.0, 0.0, 0.02], [0.01, 0.01, 0.02]),
-                          allowed_contacts={("lever", "hub")})
+    scene = PlanningScene(
+        [table(), _mesh_box("hub", [0.05, 0.0, 0.07], [0.03, 0.03, 0.03])],
+        attached=_mesh_box("lever", [0.0, 0.0, 0.02], [0.01, 0.01, 0.02]),
+        allowed_contacts={("lever", "hub")},
+    )
     robot = Pose(np.stack([_turned(grasp, 70.0 + d).matrix for d in (5.0, 40.0, 80.0)]))
     segment = embodiment.from_robot(robot)
     assert len(executor.way_in(segment, scene, "hub").matrix) == 4  # a carried object would back out

@@ -46,20 +46,40 @@ def _demo(seed: int) -> tuple[Demo, dict]:
     steps = 12 + seed
     tcp = Pose.from_pos_quat(rng.normal(size=(steps, 3)), np.tile([1.0, 0, 0, 0], (steps, 1)), order="wxyz")
     cube = Pose.from_pos_quat(rng.normal(size=(steps, 3)), np.tile([1.0, 0, 0, 0], (steps, 1)), order="wxyz")
-    camera = CameraInfo(np.array([[60.0, 0, W / 2], [0, 60, H / 2], [0, 0, 1]]),
-                        Pose.from_pos_quat(np.array([0.5, 0, 0.6]), np.array([0.0, 1, 0, 0]), order="wxyz"), W, H)
+    camera = CameraInfo(
+        np.array([[60.0, 0, W / 2], [0, 60, H / 2], [0, 0, 1]]),
+        Pose.from_pos_quat(np.array([0.5, 0, 0.6]), np.array([0.0, 1, 0, 0]), order="wxyz"),
+        W,
+        H,
+    )
     truth, obs = {}, {}
     for t in (0, 5):
         frame, rgb, depth = _frame(rng, camera, t)
         truth[t] = (rgb, depth)
-        obs[t] = Observation(step=t, clouds={"cube": frame.points[:10]}, camera=camera, tcp_pose=tcp[t],
-                             gripper_closed=t >= 5, qpos=rng.normal(size=7), object_poses={"cube": cube[t]},
-                             frame=frame)
-    demo = Demo(task="stack-cube", seed=seed, tcp_poses=tcp, gripper_closed=np.arange(steps) >= 5,
-                qpos=rng.normal(size=(steps, 7)), object_poses={"cube": cube}, subtask_ends=[5, steps - 1],
-                observations=obs, success=True, meta={"control_freq": FPS},
-                meshes={"cube": Mesh(rng.normal(size=(8, 3)), rng.integers(0, 8, size=(12, 3)))},
-                actions=rng.normal(size=(steps - 1, 8)).astype(np.float32))
+        obs[t] = Observation(
+            step=t,
+            clouds={"cube": frame.points[:10]},
+            camera=camera,
+            tcp_pose=tcp[t],
+            gripper_closed=t >= 5,
+            qpos=rng.normal(size=7),
+            object_poses={"cube": cube[t]},
+            frame=frame,
+        )
+    demo = Demo(
+        task="stack-cube",
+        seed=seed,
+        tcp_poses=tcp,
+        gripper_closed=np.arange(steps) >= 5,
+        qpos=rng.normal(size=(steps, 7)),
+        object_poses={"cube": cube},
+        subtask_ends=[5, steps - 1],
+        observations=obs,
+        success=True,
+        meta={"control_freq": FPS},
+        meshes={"cube": Mesh(rng.normal(size=(8, 3)), rng.integers(0, 8, size=(12, 3)))},
+        actions=rng.normal(size=(steps - 1, 8)).astype(np.float32),
+    )
     return demo, truth
 
 
@@ -124,7 +144,7 @@ def test_export_writes_lerobots_layout_and_import_gives_the_demos_back(tmp_path)
     shown = video[lengths[0] + 7].astype(int)
     right, wrong = (np.abs(shown - pairs[1][1][step][0]).mean() for step in (5, 0))
     assert right < 12 and right < wrong / 2, (right, wrong)  # h264 and 4:2:0 colour blur the holes
-    assert data["observation.image_step"].to_pylist()[lengths[0]:][:7] == [0] * 5 + [5] * 2
+    assert data["observation.image_step"].to_pylist()[lengths[0] :][:7] == [0] * 5 + [5] * 2
     depth = np.asarray(data["observation.depth"][lengths[0] + 7].as_py(), np.uint16).reshape(H, W)
     assert np.array_equal(depth, key_frame_picture(pairs[1][0].observations[5])[1])
 
@@ -158,8 +178,9 @@ def test_import_names_what_a_foreign_or_edited_dataset_lacks(tmp_path):
     table = pq.read_table(edited / DATA_FILE)
     actions = np.asarray(table["action"].to_pylist(), np.float32)
     actions[3, 0] += 1.0
-    table = table.set_column(table.schema.get_field_index("action"), "action",
-                             pa.array(actions.tolist(), pa.list_(pa.float32(), 8)))
+    table = table.set_column(
+        table.schema.get_field_index("action"), "action", pa.array(actions.tolist(), pa.list_(pa.float32(), 8))
+    )
     pq.write_table(table, edited / DATA_FILE)
     result = CliRunner().invoke(app, ["demos", "import", str(edited), "--out", str(tmp_path / "y.h5")])
     assert result.exit_code != 0 and "episode 0's state or action columns differ" in result.output
@@ -169,15 +190,21 @@ LEROBOT_PYTHON = os.environ.get("FOCI_LEROBOT_PYTHON", "")
 CHECK = Path(__file__).resolve().parents[1] / "scripts" / "lerobot_load_check.py"
 
 
-@pytest.mark.skipif(not LEROBOT_PYTHON, reason="FOCI_LEROBOT_PYTHON names no Python with lerobot "
-                                               "(docs/lerobot.md: how to make one)")
+@pytest.mark.skipif(
+    not LEROBOT_PYTHON, reason="FOCI_LEROBOT_PYTHON names no Python with lerobot (docs/lerobot.md: how to make one)"
+)
 def test_lerobots_own_dataset_class_loads_the_export(tmp_path):
     path, pairs = _file(tmp_path)
     out = tmp_path / "ds"
     export_lerobot(path, out, instruction="stack the cube")
-    run = subprocess.run([LEROBOT_PYTHON, str(CHECK), str(out), "--png", str(tmp_path / "f.png")],
-                         capture_output=True, text=True, timeout=300, check=False,
-                         env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    run = subprocess.run(
+        [LEROBOT_PYTHON, str(CHECK), str(out), "--png", str(tmp_path / "f.png")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+        env={**os.environ, "HF_HUB_OFFLINE": "1"},
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     total = sum(d.length for d, _ in pairs)
     assert f"ds: {total} frames, 2 episodes, fps {FPS}" in run.stdout, run.stdout

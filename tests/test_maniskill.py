@@ -7,9 +7,17 @@ import pytest
 
 pytestmark = pytest.mark.sim
 
-EXPERT_SEEDS = {"stack-cube": [11], "place-sphere": [12], "stack-pyramid": [13], "peg-insertion": [14],
-                "pull-cube-tool": [18], "poke-cube": [16], "plug-charger": [17],
-                "open-drawer": [19], "turn-tap": [20]}
+EXPERT_SEEDS = {
+    "stack-cube": [11],
+    "place-sphere": [12],
+    "stack-pyramid": [13],
+    "peg-insertion": [14],
+    "pull-cube-tool": [18],
+    "poke-cube": [16],
+    "plug-charger": [17],
+    "open-drawer": [19],
+    "turn-tap": [20],
+}
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +43,9 @@ def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)), o3d.core.Tensor(mesh.faces.astype(np.uint32))
+    )
     ans = scene.compute_closest_points(o3d.core.Tensor(points_obj.astype(np.float32)))
     closest = ans["points"].numpy().astype(float)
     dist = np.linalg.norm(points_obj - closest, axis=1)
@@ -51,9 +60,20 @@ def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):
     return dist, facing
 
 
-@pytest.mark.parametrize("task", ["stack-cube", "place-sphere", "stack-pyramid", "peg-insertion",
-                                  "plug-charger", "pull-cube-tool", "poke-cube", "open-drawer",
-                                  "turn-tap"])
+@pytest.mark.parametrize(
+    "task",
+    [
+        "stack-cube",
+        "place-sphere",
+        "stack-pyramid",
+        "peg-insertion",
+        "plug-charger",
+        "pull-cube-tool",
+        "poke-cube",
+        "open-drawer",
+        "turn-tap",
+    ],
+)
 def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
     spec = _spec(task)
     obs = sim.reset(spec, seed=3)
@@ -174,10 +194,16 @@ def test_no_vulkan_device_names_the_fix(tmp_path):
     import subprocess
     import sys
 
-    code = ("from foci_maniskill.backend import open_env\n"
-            "from foci_core.errors import EnvironmentProblem\n"
-            "try:\n    open_env('StackCube-v1')\n"
-            "except EnvironmentProblem as e:\n    print('MSG', e)\n")
-    env = {**os.environ, "VK_ICD_FILENAMES": str(tmp_path / "none.json"), "VK_DRIVER_FILES": str(tmp_path / "none.json")}
+    code = (
+        "from foci_maniskill.backend import open_env\n"
+        "from foci_core.errors import EnvironmentProblem\n"
+        "try:\n    open_env('StackCube-v1')\n"
+        "except EnvironmentProblem as e:\n    print('MSG', e)\n"
+    )
+    env = {
+        **os.environ,
+        "VK_ICD_FILENAMES": str(tmp_path / "none.json"),
+        "VK_DRIVER_FILES": str(tmp_path / "none.json"),
+    }
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert "MSG no Vulkan rendering device" in out.stdout and "foci doctor" in out.stdout

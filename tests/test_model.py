@@ -22,7 +22,9 @@ from foci_policies.model.pointcloud import MaskedPointNetModule, PointNet2Module
 from foci_policies.model.training import train, train_interactions
 
 SMALL_MODEL = {
-    "width": 64, "heads": 4, "num_points": 256,
+    "width": 64,
+    "heads": 4,
+    "num_points": 256,
     "pointcloud_encoder": {"name": "pointnet2", "params": {"group_size": 32}},
     "text_encoder": {"name": "hash"},
     "goal_head": {"name": "gmm", "params": {"hidden": 128}},
@@ -37,6 +39,7 @@ def random_rotations(count: int, rng: np.random.Generator) -> np.ndarray:
 
 # --------------------------------------------------------------------------- losses and rotations
 
+
 def test_gmm_nll_equals_closed_form_gaussian_mixture():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(4, 9))
@@ -44,8 +47,10 @@ def test_gmm_nll_equals_closed_form_gaussian_mixture():
     std = rng.uniform(0.2, 1.5, size=(4, 3, 9))
     pi = rng.dirichlet(np.ones(3), size=4)
     got = gmm_log_prob(torch.tensor(x), torch.tensor(np.log(pi)), torch.tensor(mu), torch.tensor(std)).numpy()
-    want = [np.log(sum(pi[b, m] * multivariate_normal(mu[b, m], np.diag(std[b, m] ** 2)).pdf(x[b])
-                       for m in range(3))) for b in range(4)]
+    want = [
+        np.log(sum(pi[b, m] * multivariate_normal(mu[b, m], np.diag(std[b, m] ** 2)).pdf(x[b]) for m in range(3)))
+        for b in range(4)
+    ]
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
     # The head's goal loss is that NLL of the last pose under its own mixture.
@@ -54,8 +59,12 @@ def test_gmm_nll_equals_closed_form_gaussian_mixture():
     h = torch.randn(5, 16, dtype=torch.float64)
     target = torch.randn(5, 3, 9, dtype=torch.float64)
     log_pi, mu_t, std_t = head.mixture(h)
-    single = [-multivariate_normal(mu_t[b, 0].detach().numpy(), np.diag(std_t[b, 0].detach().numpy() ** 2)
-                                   ).logpdf(target[b, -1].numpy()) for b in range(5)]
+    single = [
+        -multivariate_normal(mu_t[b, 0].detach().numpy(), np.diag(std_t[b, 0].detach().numpy() ** 2)).logpdf(
+            target[b, -1].numpy()
+        )
+        for b in range(5)
+    ]
     assert float(head.loss(h, target)["goal"].detach()) == pytest.approx(np.mean(single), rel=1e-9)
     assert float(log_pi.detach().exp().sum()) == pytest.approx(5.0)
 
@@ -76,8 +85,14 @@ def test_rot6d_round_trip_and_gram_schmidt():
 
 # --------------------------------------------------------------------------- encoders
 
-@pytest.mark.parametrize("module", [PointNet2Module(PointNet2Config(group_size=16), 32),
-                                    MaskedPointNetModule(MaskedPointNetConfig(group_size=16, hidden=16), 32)])
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        PointNet2Module(PointNet2Config(group_size=16), 32),
+        MaskedPointNetModule(MaskedPointNetConfig(group_size=16, hidden=16), 32),
+    ],
+)
 def test_encoders_tokens_masking_and_point_order(module):
     rng = np.random.default_rng(2)
     pts = torch.tensor(rng.normal(size=(3, 200, 3)), dtype=torch.float32)
@@ -102,6 +117,7 @@ def test_farthest_point_sampling_spreads_centres():
 
 
 # --------------------------------------------------------------------------- text encoders
+
 
 def test_hash_text_encoder_is_deterministic_and_separates_instructions():
     enc = get_registry().build("text_encoder", "hash", {"dim": 32})
@@ -128,11 +144,11 @@ def test_clip_without_local_weights_is_a_clear_error(tmp_path):
 
 # --------------------------------------------------------------------------- training and inference
 
+
 def test_model_overfits_geometry_dependent_goals(tmp_path):
     samples = synthetic.place_on_top(12, 2, seed=0, points=384)
     calls = []
-    path = train(samples, SMALL_MODEL, {**FAST, "steps": 800}, tmp_path, progress=calls.append,
-                 show_progress=False)
+    path = train(samples, SMALL_MODEL, {**FAST, "steps": 800}, tmp_path, progress=calls.append, show_progress=False)
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert (tmp_path / "loss_curve.png").stat().st_size > 1000 and len(calls) == 800
     assert calls[-1]["step"] == 800 and calls[0]["lr"] == pytest.approx(1e-3)
@@ -160,8 +176,15 @@ def test_gmm_covers_two_goal_modes_where_one_stage_collapses(tmp_path):
     samples = synthetic.two_goal_modes(16, seed=0, offset=0.06)
     modes = np.array([[0.06, 0.0, 0.0], [-0.06, 0.0, 0.0]])
     gmm = load(train(samples, SMALL_MODEL, {**FAST, "steps": 300}, tmp_path / "gmm", show_progress=False))
-    one = load(train(samples, {**SMALL_MODEL, "goal_head": {"name": "one-stage", "params": {"hidden": 128}}},
-                     {**FAST, "steps": 300}, tmp_path / "one", show_progress=False))
+    one = load(
+        train(
+            samples,
+            {**SMALL_MODEL, "goal_head": {"name": "one-stage", "params": {"hidden": 128}}},
+            {**FAST, "steps": 300},
+            tmp_path / "one",
+            show_progress=False,
+        )
+    )
     s = samples[0]
     draws = gmm.predict(s.source_cloud, s.target_cloud, s.instruction, samples=32, seed=0)
     goals = draws[:, -1].translation
@@ -201,10 +224,14 @@ def test_augmentation_keeps_size_and_perturbs_clouds_slightly():
     assert out.shape == (512, 3)
     # A rigid jitter of at most 5 mm per axis and 2 degrees moves the centroid by under ~1 cm.
     assert 0 < np.linalg.norm(out.mean(0) - cloud.mean(0)) < 0.012
-    assert np.allclose(sorted(np.linalg.norm(out - out.mean(0), axis=1))[-1],
-                       np.linalg.norm(cloud - cloud.mean(0), axis=1).max(), atol=0.02)
-    np.testing.assert_array_equal(sample_points(cloud, 100, np.random.default_rng(1)),
-                                  sample_points(cloud, 100, np.random.default_rng(1)))
+    assert np.allclose(
+        sorted(np.linalg.norm(out - out.mean(0), axis=1))[-1],
+        np.linalg.norm(cloud - cloud.mean(0), axis=1).max(),
+        atol=0.02,
+    )
+    np.testing.assert_array_equal(
+        sample_points(cloud, 100, np.random.default_rng(1)), sample_points(cloud, 100, np.random.default_rng(1))
+    )
     assert len(np.unique(sample_points(cloud, 300, rng), axis=0)) == 300  # no repeats when enough points
 
 
@@ -225,8 +252,9 @@ def test_resume_continues_to_the_same_weights(tmp_path):
         train(samples, SMALL_MODEL, cfg, tmp_path / "cut", progress=stop_after_snapshot, show_progress=False)
     assert (tmp_path / "cut" / "last.pt").is_file() and not (tmp_path / "cut" / "model.pt").exists()
     steps = []
-    resumed = train(samples, SMALL_MODEL, cfg, tmp_path / "cut", progress=lambda r: steps.append(r["step"]),
-                    show_progress=False)
+    resumed = train(
+        samples, SMALL_MODEL, cfg, tmp_path / "cut", progress=lambda r: steps.append(r["step"]), show_progress=False
+    )
     assert steps[0] == 21 and steps[-1] == 40
     a, b = torch.load(whole, weights_only=True), torch.load(resumed, weights_only=True)
     for key, value in a["state_dict"].items():
@@ -238,19 +266,25 @@ def test_resume_continues_to_the_same_weights(tmp_path):
 
 def test_goi_and_ooi_models_with_pose_features(tmp_path):
     samples = synthetic.grasp_from_above(3, 2, seed=4, points=256) + synthetic.place_on_top(3, 2, seed=5, points=256)
-    model = {**SMALL_MODEL, "pose_features": True, "horizon": 4,
-             "pointcloud_encoder": {"name": "masked-pointnet", "params": {"group_size": 16, "hidden": 16}}}
+    model = {
+        **SMALL_MODEL,
+        "pose_features": True,
+        "horizon": 4,
+        "pointcloud_encoder": {"name": "masked-pointnet", "params": {"group_size": 16, "hidden": 16}},
+    }
     seen = []
-    paths = train_interactions(samples, model, {**FAST, "steps": 10}, tmp_path, progress=seen.append,
-                               show_progress=True)
+    paths = train_interactions(
+        samples, model, {**FAST, "steps": 10}, tmp_path, progress=seen.append, show_progress=True
+    )
     assert [r["kind"] for r in seen] == ["GOI"] * 10 + ["OOI"] * 10
     assert torch.load(paths["GOI"], weights_only=True)["resolved"]["pointcloud_encoder"]["params"]["num_tokens"] == 10
     assert set(paths) == {"GOI", "OOI"} and paths["GOI"].parent.name == "goi"
     predictor = load(paths["OOI"].parent)  # the folder works as well as the file
     assert predictor.kind is InteractionKind.OOI and predictor.horizon == 4
     s = samples[-1]
-    out = predictor.predict(s.source_cloud, s.target_cloud, "an instruction never seen", samples=3,
-                            source_in_target=s.source_in_target)
+    out = predictor.predict(
+        s.source_cloud, s.target_cloud, "an instruction never seen", samples=3, source_in_target=s.source_in_target
+    )
     assert out.shape == (3, 4)
     np.testing.assert_allclose(np.linalg.det(out.rotation), 1.0, atol=1e-5)
     with pytest.raises(FociError, match="source_in_target"):
@@ -262,8 +296,13 @@ def test_user_mistakes_are_one_line_errors(tmp_path):
     with pytest.raises(PluginError, match="unknown goal_head 'gmmm'"):
         train(samples, {**SMALL_MODEL, "goal_head": {"name": "gmmm"}}, {"steps": 1}, tmp_path, show_progress=False)
     with pytest.raises(FociError, match="components"):
-        train(samples, {**SMALL_MODEL, "goal_head": {"name": "gmm", "params": {"components": 0}}},
-              {"steps": 1}, tmp_path, show_progress=False)
+        train(
+            samples,
+            {**SMALL_MODEL, "goal_head": {"name": "gmm", "params": {"components": 0}}},
+            {"steps": 1},
+            tmp_path,
+            show_progress=False,
+        )
     with pytest.raises(FociError, match=r"training\.batch_sise"):
         train(samples, SMALL_MODEL, {"batch_sise": 4}, tmp_path, show_progress=False)
     with pytest.raises(FociError, match="empty"):

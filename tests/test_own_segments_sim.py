@@ -31,8 +31,15 @@ def test_gt_foci_executing_the_demos_own_segments_inserts_the_peg_on_the_demos_s
     from tests.conftest import simulator_or_skip
 
     sim = simulator_or_skip(["peg-insertion"])
-    recipe = build_recipe({"name": "own-segments", "tasks": ["peg-insertion"], "pose_estimator": {"type": "gt"},
-                           "policy": {"type": "foci", "labels": "privileged"}}, "<test>")
+    recipe = build_recipe(
+        {
+            "name": "own-segments",
+            "tasks": ["peg-insertion"],
+            "pose_estimator": {"type": "gt"},
+            "policy": {"type": "foci", "labels": "privileged"},
+        },
+        "<test>",
+    )
     parts = Parts(recipe, shared={"simulator": sim})
     policy = parts.policy
     task = parts.registry.task("peg-insertion").spec

@@ -12,16 +12,22 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from foci_core.errors import FociError
+from foci_core.perception.canonical import canonicalize, canonicalize_observation
+from foci_core.perception.tracking import (
+    AT_REST,
+    CARRIED,
+    OBSERVED,
+    grasp_intervals,
+    mean_pose,
+    still_track,
+    track_object,
+)
 from foci_core.privileged import PrivilegedAccessError, grant_part
 from foci_core.registry import get_registry
 from foci_core.se3 import Pose
-from foci_core.symmetry import (SYMMETRIES, SYMMETRY_NAMES, equivalent_nearest, get_symmetry, pose_error,
-                                rotation_error)
+from foci_core.symmetry import SYMMETRIES, SYMMETRY_NAMES, equivalent_nearest, get_symmetry, pose_error, rotation_error
 from foci_core.types import GRIPPER, Demo, InteractionKind, Observation, PoseEstimate, SubtaskSpec, TaskSpec
-from foci_core.perception.canonical import canonicalize, canonicalize_observation
 from foci_perception.synthetic import look_at_camera, random_resting_pose, shape, synthetic_observation
-from foci_core.perception.tracking import (AT_REST, CARRIED, OBSERVED, grasp_intervals, mean_pose, still_track,
-                                      track_object)
 
 CAMERA = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 200, 150, np.radians(55))
 
@@ -32,13 +38,23 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
 
 
 def observation_with(poses: dict[str, Pose], clouds: dict[str, np.ndarray] | None = None) -> Observation:
-    return Observation(step=3, clouds=clouds or {}, camera=None, tcp_pose=Pose.from_rt(None, [0.1, 0.2, 0.3]),
-                       gripper_closed=False, qpos=np.zeros(7), object_poses=poses)
+    return Observation(
+        step=3,
+        clouds=clouds or {},
+        camera=None,
+        tcp_pose=Pose.from_rt(None, [0.1, 0.2, 0.3]),
+        gripper_closed=False,
+        qpos=np.zeros(7),
+        object_poses=poses,
+    )
 
 
 # ----------------------------------------------------------------------------- symmetry
 
-@pytest.mark.parametrize("name,size", [("cube", 24), ("box", 4), ("square-prism-x", 8), ("quarter-turns-x", 4), ("flip-z", 2), ("none", 1)])
+
+@pytest.mark.parametrize(
+    "name,size", [("cube", 24), ("box", 4), ("square-prism-x", 8), ("quarter-turns-x", 4), ("flip-z", 2), ("none", 1)]
+)
 def test_discrete_symmetries_fold_to_zero_and_have_the_right_size(name, size):
     sym = get_symmetry(name)
     assert len(sym.rotations) == size
@@ -118,6 +134,7 @@ def test_unknown_symmetry_is_a_one_line_error():
 
 # ----------------------------------------------------------------------------- gt and noisy
 
+
 def test_gt_reads_privileged_poses_and_names_missing_objects():
     registry = get_registry()
     gt = registry.build("pose_estimator", "gt")
@@ -132,8 +149,9 @@ def test_gt_reads_privileged_poses_and_names_missing_objects():
         gt.estimate(observation_with({"cube": pose}), "peg")
 
 
-@pytest.mark.parametrize("alias,bound_m,bound_deg", [("noisy-mild", 0.005, 2.0), ("noisy-medium", 0.01, 5.0),
-                                                      ("noisy-hard", 0.02, 10.0)])
+@pytest.mark.parametrize(
+    "alias,bound_m,bound_deg", [("noisy-mild", 0.005, 2.0), ("noisy-medium", 0.01, 5.0), ("noisy-hard", 0.02, 10.0)]
+)
 def test_noise_stays_in_its_bounds_and_fills_them(alias, bound_m, bound_deg):
     noisy = get_registry().build("pose_estimator", alias, {"seed": 4})
     grant_part(noisy)  # its base is `gt`: granted as the pipeline grants the recipe's parts
@@ -182,6 +200,7 @@ def test_noisy_rejects_unknown_base_and_keys():
 
 
 # ----------------------------------------------------------------------------- registration
+
 
 @pytest.fixture(scope="module")
 def registration():
@@ -239,7 +258,9 @@ def test_registration_is_deterministic_and_reports_missing_views(registration):
 
 
 def test_registration_point_to_plane_refinement_and_fgr(registration):
-    gicp = get_registry().build("pose_estimator", "registration", {"refinement": "point-to-plane", "global_method": "fgr"})
+    gicp = get_registry().build(
+        "pose_estimator", "registration", {"refinement": "point-to-plane", "global_method": "fgr"}
+    )
     obj = shape("peg")
     rng = np.random.default_rng(13)
     truth = random_resting_pose(obj, rng)
@@ -249,6 +270,7 @@ def test_registration_point_to_plane_refinement_and_fgr(registration):
 
 
 # ----------------------------------------------------------------------------- canonicalisation
+
 
 def test_canonical_clouds_do_not_depend_on_the_scene_pose():
     rng = np.random.default_rng(20)
@@ -272,8 +294,7 @@ def test_voxelisation_and_sampling_methods():
     rng = np.random.default_rng(21)
     dense = rng.uniform(-0.05, 0.05, size=(20000, 3))
     fps = canonicalize(dense, Pose(), voxel_size=0.004, num_points=256, sampling="fps", rng=np.random.default_rng(1))
-    rnd = canonicalize(dense, Pose(), voxel_size=0.004, num_points=256, sampling="random",
-                       rng=np.random.default_rng(1))
+    rnd = canonicalize(dense, Pose(), voxel_size=0.004, num_points=256, sampling="random", rng=np.random.default_rng(1))
 
     def min_gap(p):
         d = np.linalg.norm(p[:, None] - p[None], axis=2)
@@ -303,6 +324,7 @@ def test_canonicalisation_errors_name_the_object():
 
 # ----------------------------------------------------------------------------- tracking along a demo
 
+
 def _pick_place_demo(rng: np.random.Generator, length: int = 40, close: int = 12, release: int = 30):
     """TCP moving along a curve; the cube sits still, is carried rigidly from `close` to `release`
     with a fixed grasp offset, then stays where it was released."""
@@ -312,15 +334,32 @@ def _pick_place_demo(rng: np.random.Generator, length: int = 40, close: int = 12
     offset = Pose.from_axis_angle(np.array([np.pi, 0.0, 0.2]), [0.0, 0.0, 0.01])
     cube = np.empty((length, 4, 4))
     cube[:close] = (tcp[close] @ offset).matrix
-    cube[close:release + 1] = (tcp[close:release + 1] @ offset).matrix
-    cube[release + 1:] = cube[release]
-    task = TaskSpec("pick-place", "test", "none", "", (
-        SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "pick", "close"),
-        SubtaskSpec(InteractionKind.OOI, "cube", "bin", "place", "open"),
-        SubtaskSpec(InteractionKind.GOI, GRIPPER, "bin", "retreat", "none")), ("cube", "bin"),
-        symmetries={"cube": "cube"})
-    demo = Demo("pick-place", 0, tcp, np.arange(length) >= close, np.zeros((length, 7)),
-                {"cube": Pose(cube), "bin": Pose.identity((length,))}, [close, release, length - 1], {}, True)
+    cube[close : release + 1] = (tcp[close : release + 1] @ offset).matrix
+    cube[release + 1 :] = cube[release]
+    task = TaskSpec(
+        "pick-place",
+        "test",
+        "none",
+        "",
+        (
+            SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "pick", "close"),
+            SubtaskSpec(InteractionKind.OOI, "cube", "bin", "place", "open"),
+            SubtaskSpec(InteractionKind.GOI, GRIPPER, "bin", "retreat", "none"),
+        ),
+        ("cube", "bin"),
+        symmetries={"cube": "cube"},
+    )
+    demo = Demo(
+        "pick-place",
+        0,
+        tcp,
+        np.arange(length) >= close,
+        np.zeros((length, 7)),
+        {"cube": Pose(cube), "bin": Pose.identity((length,))},
+        [close, release, length - 1],
+        {},
+        True,
+    )
     return task, demo, offset
 
 
@@ -345,10 +384,19 @@ def test_grasped_object_is_carried_with_the_gripper_and_noise_averages_out():
         # A symmetric cube: the estimator may return any of its 24 equivalent frames.
         flipped = Pose.from_rt(noisy_pose.rotation @ cube_syms[rng.integers(24)], noisy_pose.translation)
         estimates[step] = PoseEstimate(flipped, 0.9)
-    track = track_object("cube", demo.length, estimates, demo.tcp_poses, grasp_intervals(task, demo)["cube"],
-                         symmetry="cube")
-    assert list(track.origin[[0, 5, 12, 20, 30, 31, 35, 39]]) == [OBSERVED, AT_REST, CARRIED, CARRIED, CARRIED,
-                                                                  AT_REST, OBSERVED, AT_REST]
+    track = track_object(
+        "cube", demo.length, estimates, demo.tcp_poses, grasp_intervals(task, demo)["cube"], symmetry="cube"
+    )
+    assert list(track.origin[[0, 5, 12, 20, 30, 31, 35, 39]]) == [
+        OBSERVED,
+        AT_REST,
+        CARRIED,
+        CARRIED,
+        CARRIED,
+        AT_REST,
+        OBSERVED,
+        AT_REST,
+    ]
     # Carried: exactly the TCP composed with one offset, so the relative pose never jitters.
     rel = track.poses[12:31].inv() @ demo.tcp_poses[12:31]
     assert np.allclose(rel.matrix, rel[0].matrix, atol=1e-9)
@@ -365,8 +413,13 @@ def test_grasped_object_is_carried_with_the_gripper_and_noise_averages_out():
 def test_unobserved_grasp_uses_the_pose_before_it():
     task, demo, offset = _pick_place_demo(np.random.default_rng(31))
     truth = demo.object_poses["cube"]
-    track = track_object("cube", demo.length, {3: PoseEstimate(truth[3], 1.0), 20: PoseEstimate(truth[20], 0.1)},
-                         demo.tcp_poses, [(12, 30)])
+    track = track_object(
+        "cube",
+        demo.length,
+        {3: PoseEstimate(truth[3], 1.0), 20: PoseEstimate(truth[20], 0.1)},
+        demo.tcp_poses,
+        [(12, 30)],
+    )
     assert np.allclose(track.poses.matrix, truth.matrix, atol=1e-9)  # the low-confidence one is ignored
     assert track.grasp_offset[0].allclose(offset, atol=1e-9)
     with pytest.raises(FociError, match="no pose estimate of 'cube' with confidence >= 0.3"):
@@ -379,8 +432,11 @@ def test_an_object_no_subtask_moves_keeps_one_pose_through_a_bad_view():
     rng = np.random.default_rng(33)
     truth = Pose.from_rt(random_rotation(rng), [0.3, -0.1, 0.2])
     quarter = Pose.from_rt(np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), np.array([0.01, 0.0, 0.0]))
-    estimates = {0: PoseEstimate(truth, 0.9), 47: PoseEstimate(truth @ quarter, 0.6),
-                 119: PoseEstimate(Pose.from_rt(truth.rotation, truth.translation + [0.002, 0, 0]), 0.9)}
+    estimates = {
+        0: PoseEstimate(truth, 0.9),
+        47: PoseEstimate(truth @ quarter, 0.6),
+        119: PoseEstimate(Pose.from_rt(truth.rotation, truth.translation + [0.002, 0, 0]), 0.9),
+    }
     track = still_track("cabinet", 120, estimates)
     assert np.allclose(track.poses.matrix, track.poses[0].matrix)
     assert np.linalg.norm(track.poses[60].translation - truth.translation) < 0.0015
@@ -394,8 +450,9 @@ def test_an_in_grasp_view_far_from_the_pose_before_the_grasp_is_left_out():
     task, demo, offset = _pick_place_demo(np.random.default_rng(34))
     truth = demo.object_poses["cube"]
     wrong = Pose.from_rt(truth[20].rotation, truth[20].translation + [0.1, 0, 0])  # the hand over it
-    track = track_object("cube", demo.length, {3: PoseEstimate(truth[3], 1.0), 20: PoseEstimate(wrong, 0.9)},
-                         demo.tcp_poses, [(12, 30)])
+    track = track_object(
+        "cube", demo.length, {3: PoseEstimate(truth[3], 1.0), 20: PoseEstimate(wrong, 0.9)}, demo.tcp_poses, [(12, 30)]
+    )
     assert track.grasp_offset[0].allclose(offset, atol=1e-9)
     assert np.allclose(track.poses.matrix[12:31], truth.matrix[12:31], atol=1e-9)
 
@@ -408,6 +465,7 @@ def test_mean_pose_of_close_poses():
 
 
 # ----------------------------------------------------------------------------- registration internals
+
 
 @pytest.mark.parametrize("shape_name", ["cube", "peg", "l-tool", "charger", "holed-box"])
 def test_detected_symmetry_matches_the_shape(shape_name):
@@ -433,9 +491,9 @@ def test_internal_faces_of_overlapping_parts_are_dropped():
 
 
 def test_batched_point_to_plane_converges_from_rough_starts():
+    from foci_core.perception.pointcloud import sample_surface
     from foci_perception.registration.icp import NearestGrid, batched_point_to_plane
     from foci_perception.registration.levels import build_level
-    from foci_core.perception.pointcloud import sample_surface
 
     obj = shape("l-tool")
     points, normals = sample_surface(obj.mesh, 6000, np.random.default_rng(1))
@@ -443,8 +501,9 @@ def test_batched_point_to_plane_converges_from_rough_starts():
     grid = NearestGrid(model.points, 0.05, 0.003)
     rng = np.random.default_rng(2)
     observed = points[rng.choice(len(points), 300, replace=False)]
-    starts = np.stack([Pose.from_axis_angle(rng.uniform(-0.25, 0.25, 3), rng.uniform(-0.01, 0.01, 3)).matrix
-                       for _ in range(6)])
+    starts = np.stack(
+        [Pose.from_axis_angle(rng.uniform(-0.25, 0.25, 3), rng.uniform(-0.01, 0.01, 3)).matrix for _ in range(6)]
+    )
 
     def exact(moved):
         _, index = model.tree.query(moved.reshape(-1, 3))
@@ -497,8 +556,9 @@ def test_the_arm_hides_surface_without_costing_the_pose_and_lowers_the_confidenc
     # A plate between the camera and the box, as a hand over it would be: it hides about half.
     plate = Pose.from_rt(None, [0.13, 0.0, 0.22])
     rng = np.random.default_rng(13)
-    both = synthetic_observation({"box": (obj.mesh, truth), "hand": (_box((0.01, 0.07, 0.05)), plate)},
-                                 CAMERA, 0.001, rng)
+    both = synthetic_observation(
+        {"box": (obj.mesh, truth), "hand": (_box((0.01, 0.07, 0.05)), plate)}, CAMERA, 0.001, rng
+    )
     hidden = dataclasses.replace(both, clouds={"box": both.clouds["box"]}, robot_cloud=both.clouds["hand"])
     clear = synthetic_observation({"box": (obj.mesh, truth)}, CAMERA, 0.001, rng)
 

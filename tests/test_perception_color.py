@@ -9,8 +9,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.conftest import simulator_or_skip
-
 from foci_core.se3 import Pose, axis_angle_to_matrix
 from foci_core.symmetry import Symmetry, pose_error
 from foci_core.types import Mesh
@@ -19,12 +17,14 @@ from foci_perception.registration import RegistrationEstimator
 from foci_perception.registration.colour import chromaticity, classify_colors, color_palette, surface_labels
 from foci_perception.registration.levels import require_open3d
 from foci_perception.synthetic import look_at_camera, peg, synthetic_observation
+from tests.conftest import simulator_or_skip
 
 HEAD, TAIL = np.array([137, 67, 50], np.uint8), np.array([137, 142, 144], np.uint8)  # as rendered
 # What neither geometry nor colour can tell apart on the peg: quarter turns about its long axis
 # (its four sides look alike). Head/tail flips are NOT folded: they count as errors here.
-QUARTER_TURNS_X = Symmetry("quarter-turns-x", np.stack(
-    [axis_angle_to_matrix(np.array([k * np.pi / 2, 0.0, 0.0])) for k in range(4)]))
+QUARTER_TURNS_X = Symmetry(
+    "quarter-turns-x", np.stack([axis_angle_to_matrix(np.array([k * np.pi / 2, 0.0, 0.0])) for k in range(4)])
+)
 
 
 def _two_colour_peg() -> Mesh:
@@ -116,13 +116,29 @@ def test_demo_file_keeps_colours(tmp_path):
 
     mesh = _two_colour_peg()
     cloud = np.random.default_rng(0).normal(size=(5, 3))
-    obs = Observation(step=0, clouds={"peg": cloud}, camera=CameraInfo(np.eye(3), Pose(), 4, 3), tcp_pose=Pose(),
-                      gripper_closed=False, qpos=np.zeros(7), object_poses={"peg": Pose()},
-                      colors={"peg": np.tile(HEAD, (5, 1))})
-    demo = Demo(task="peg-insertion", seed=0, tcp_poses=Pose.identity((2,)), gripper_closed=np.zeros(2, bool),
-                qpos=np.zeros((2, 7)), object_poses={"peg": Pose.identity((2,))}, subtask_ends=[1, 1],
-                observations={0: obs}, success=True, meshes={"peg": mesh, "plain": peg().mesh},
-                actions=np.zeros((1, 8), np.float32))
+    obs = Observation(
+        step=0,
+        clouds={"peg": cloud},
+        camera=CameraInfo(np.eye(3), Pose(), 4, 3),
+        tcp_pose=Pose(),
+        gripper_closed=False,
+        qpos=np.zeros(7),
+        object_poses={"peg": Pose()},
+        colors={"peg": np.tile(HEAD, (5, 1))},
+    )
+    demo = Demo(
+        task="peg-insertion",
+        seed=0,
+        tcp_poses=Pose.identity((2,)),
+        gripper_closed=np.zeros(2, bool),
+        qpos=np.zeros((2, 7)),
+        object_poses={"peg": Pose.identity((2,))},
+        subtask_ends=[1, 1],
+        observations={0: obs},
+        success=True,
+        meshes={"peg": mesh, "plain": peg().mesh},
+        actions=np.zeros((1, 8), np.float32),
+    )
     write_demos(tmp_path / "d.h5", [demo], env_info={"env_id": "PegInsertionSide-v1"}, versions={})
     back = read_demos(tmp_path / "d.h5")[0]
     np.testing.assert_array_equal(back.meshes["peg"].vertex_colors, mesh.vertex_colors)

@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from tests.conftest import simulator_or_skip
 from scipy.spatial import cKDTree
 
-from foci_core.symmetry import pose_error
 from foci_core.perception.canonical import canonicalize
 from foci_core.perception.pointcloud import sample_surface
+from foci_core.symmetry import pose_error
 from foci_perception.symmetry_detect import detect_symmetry
+from tests.conftest import simulator_or_skip
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
@@ -73,8 +72,7 @@ def test_canonical_rendered_cloud_lies_on_the_mesh(simulator):
     task = get_registry().task("pull-cube-tool").spec
     obs = simulator.reset(task, 3)
     mesh = simulator.object_mesh("tool")
-    canonical = canonicalize(obs.clouds["tool"], obs.object_poses["tool"], num_points=512,
-                             rng=np.random.default_rng(0))
+    canonical = canonicalize(obs.clouds["tool"], obs.object_poses["tool"], num_points=512, rng=np.random.default_rng(0))
     surface, _ = sample_surface(mesh, 20000, np.random.default_rng(1))
     distance, _ = cKDTree(surface).query(canonical)
     assert canonical.shape == (512, 3)

@@ -1,5 +1,6 @@
 """Robustness perturbations of the `maniskill` simulator: distractors, table height, object
-scale, camera pose, depth noise, object colour, table texture, lighting. Each must change the scene the way it says, the same way for the same seed, and
+scale, camera pose, depth noise, object colour, table texture, lighting. Each must change the scene the way it
+says, the same way for the same seed, and
 leave the task solvable."""
 
 from __future__ import annotations
@@ -29,8 +30,11 @@ def _spec(name):
 def _distractor_poses(sim):
     from foci_maniskill.perturbations import DISTRACTOR_PREFIX
 
-    return {n: a.pose.raw_pose[0, :3].numpy().copy() for n, a in sim.env.scene.actors.items()
-            if n.startswith(DISTRACTOR_PREFIX)}
+    return {
+        n: a.pose.raw_pose[0, :3].numpy().copy()
+        for n, a in sim.env.scene.actors.items()
+        if n.startswith(DISTRACTOR_PREFIX)
+    }
 
 
 @pytest.fixture(scope="module")
@@ -98,16 +102,16 @@ def test_appearance_changes_by_seed_and_the_object_models_keep_their_shipped_col
 
 def test_camera_offset_moves_the_view_not_the_points():
     spec = _spec("stack-cube")
-    plain, shifted = _sim(), _sim(camera_position_offset=(0.0, 0.05, 0.03),
-                                  camera_rotation_offset_deg=(0.0, 0.0, 4.0))
+    plain, shifted = _sim(), _sim(camera_position_offset=(0.0, 0.05, 0.03), camera_rotation_offset_deg=(0.0, 0.0, 4.0))
     try:
         a, b = plain.reset(spec, seed=1), shifted.reset(spec, seed=1)
         offset = b.camera.extrinsics.translation - a.camera.extrinsics.translation
         np.testing.assert_allclose(offset, [0.0, 0.05, 0.03], atol=1e-6)
         for name in spec.objects:
             # a different view of the same object: other pixels, the same surface in the world
-            assert not np.array_equal(a.clouds[name].shape, b.clouds[name].shape) or \
-                not np.allclose(a.clouds[name], b.clouds[name])
+            assert not np.array_equal(a.clouds[name].shape, b.clouds[name].shape) or not np.allclose(
+                a.clouds[name], b.clouds[name]
+            )
             np.testing.assert_allclose(a.clouds[name].mean(0), b.clouds[name].mean(0), atol=0.01)
     finally:
         plain.close()
@@ -205,8 +209,10 @@ def test_object_scale_range_draws_per_episode_and_repeats_by_seed():
             poses = sim.object_poses()
             handle = sim.body_poses()["drawer"].matrix @ np.append(sim.env.handle_center_local, 1.0)
             opened = float(sim.env.drawer_opening[0]) * sim.env.drawer_axis_local  # reset draws an opening
-            handles[seed] = ((poses["drawer"].inv().matrix @ handle)[:3],
-                             (poses["cabinet"].inv().matrix @ handle)[:3] - opened)
+            handles[seed] = (
+                (poses["drawer"].inv().matrix @ handle)[:3],
+                (poses["cabinet"].inv().matrix @ handle)[:3] - opened,
+            )
         assert scales[0] != scales[1]
         for in_drawer, in_cabinet in zip(handles[0], handles[1]):
             np.testing.assert_allclose(in_drawer, in_cabinet, atol=1e-3)  # the same place at both sizes
@@ -237,8 +243,9 @@ def test_scaled_variant_at_scale_one_is_the_shipped_task(env_id):
             env.reset(seed=5)
         a, b = shipped.unwrapped, variant.unwrapped
         for name, actor in a.scene.actors.items():
-            np.testing.assert_allclose(b.scene.actors[name].pose.raw_pose.numpy(), actor.pose.raw_pose.numpy(),
-                                       atol=1e-6, err_msg=name)
+            np.testing.assert_allclose(
+                b.scene.actors[name].pose.raw_pose.numpy(), actor.pose.raw_pose.numpy(), atol=1e-6, err_msg=name
+            )
         if env_id.startswith("Peg"):
             np.testing.assert_allclose(b.peg_half_sizes.numpy(), a.peg_half_sizes.numpy())
             np.testing.assert_allclose(b.box_hole_offsets.p.numpy(), a.box_hole_offsets.p.numpy())
@@ -252,10 +259,16 @@ def test_demos_are_recorded_at_the_sizes_demos_simulator_names(tmp_path):
     from foci_core.pipeline import Pipeline
     from foci_core.recipe import build_recipe
 
-    recipe = build_recipe({"name": "sizes", "tasks": ["stack-cube"], "pose_estimator": "gt",
-                           "demos": {"count": 1, "simulator": {"perturbations": {"object_scale": 0.8}}},
-                           "simulator": {"type": "maniskill", "perturbations": {"object_scale": 1.2}}},
-                          "<test>")
+    recipe = build_recipe(
+        {
+            "name": "sizes",
+            "tasks": ["stack-cube"],
+            "pose_estimator": "gt",
+            "demos": {"count": 1, "simulator": {"perturbations": {"object_scale": 0.8}}},
+            "simulator": {"type": "maniskill", "perturbations": {"object_scale": 1.2}},
+        },
+        "<test>",
+    )
     pipeline = Pipeline(recipe, tmp_path / "run")
     pipeline.run(("demos",))
     (demo,) = pipeline.load_demos(_spec("stack-cube"))

@@ -37,8 +37,14 @@ SMALL = {
     "goal_head": {"type": "gmm", "components": 2, "hidden": 64},
     "planner": {"type": "fcl-rrt"},
     "embodiment": {"type": "panda"},
-    "policy": {"type": "foci", "width": 32, "heads": 2, "num_points": 128, "samples": 2,
-               "training": {"steps": 30, "batch_size": 4, "checkpoint_every": 10, "threads": 1}},
+    "policy": {
+        "type": "foci",
+        "width": 32,
+        "heads": 2,
+        "num_points": 128,
+        "samples": 2,
+        "training": {"steps": 30, "batch_size": 4, "checkpoint_every": 10, "threads": 1},
+    },
 }
 
 
@@ -60,10 +66,19 @@ def tiny_run(tmp_path_factory):
 
 def test_foci_run_end_to_end(tiny_run):
     recipe, out, proc = tiny_run
-    for name in ("recipe.yaml", "versions.json", "demos/stack-cube.h5", "segments/stack-cube.json",
-                 "checkpoints/stack-cube/DONE", "results.jsonl", "results.json", "report.md",
-                 "episodes/stack-cube-run0-episode0.png", "episodes/stack-cube-run0-episode1.mp4",
-                 "episodes/stack-cube-run0-episode1.gif"):
+    for name in (
+        "recipe.yaml",
+        "versions.json",
+        "demos/stack-cube.h5",
+        "segments/stack-cube.json",
+        "checkpoints/stack-cube/DONE",
+        "results.jsonl",
+        "results.json",
+        "report.md",
+        "episodes/stack-cube-run0-episode0.png",
+        "episodes/stack-cube-run0-episode1.mp4",
+        "episodes/stack-cube-run0-episode1.gif",
+    ):
         assert (out / name).exists(), name
     import imageio.v2 as imageio
 
@@ -71,7 +86,9 @@ def test_foci_run_end_to_end(tiny_run):
     assert frames and frames[0].shape == (240, 320, 3)  # (how many: as long as the episode moved)
     assert frames[0].std() > 10  # a picture of the scene, not a blank
     assert "(episodes/stack-cube-run0-episode1.mp4)" in (out / "report.md").read_text()
-    rows = [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines() if l.strip()]
+    rows = [
+        json.loads(text_line) for text_line in (out / "results.jsonl").read_text().splitlines() if text_line.strip()
+    ]
     assert [(r["run"], r["episode"]) for r in rows] == [(0, 0), (0, 1)]
     assert all(r["seed"] >= 10000 for r in rows)
     assert all(r["success"] or r["failure"] in ("pose_estimate", "planning", "grasp", "execution") for r in rows)
@@ -145,10 +162,28 @@ def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episo
     recipe, out, _ = tiny_run
     eval_dir = tmp_path / "eval"
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # a Ray instance of its own
-    args = [FOCI, "eval", str(recipe), "--checkpoint", str(out), "--episodes", "2", "--runs", "2",
-            "--out", str(eval_dir), "--set", "executor.workers=2"]
-    proc = subprocess.Popen([*args, "--executor", "local"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True, env=env)
+    args = [
+        FOCI,
+        "eval",
+        str(recipe),
+        "--checkpoint",
+        str(out),
+        "--episodes",
+        "2",
+        "--runs",
+        "2",
+        "--out",
+        str(eval_dir),
+        "--set",
+        "executor.workers=2",
+    ]
+    proc = subprocess.Popen(
+        [*args, "--executor", "local"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+        env=env,
+    )
     results = eval_dir / "results.jsonl"
     deadline = time.time() + 900
     while time.time() < deadline and proc.poll() is None:
@@ -158,12 +193,12 @@ def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episo
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    first = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
+    first = [json.loads(text_line) for text_line in results.read_text().splitlines() if text_line.strip()]
     assert 1 <= len(first) < 4, "the pool was to be killed halfway"
     done = subprocess.run([*args, "--executor", "ray"], capture_output=True, text=True, timeout=900, env=env)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "on ray (2 actors" in done.stdout
-    rows = [json.loads(l) for l in results.read_text().splitlines() if l.strip()]
+    rows = [json.loads(text_line) for text_line in results.read_text().splitlines() if text_line.strip()]
     assert sorted((r["run"], r["episode"]) for r in rows) == [(0, 0), (0, 1), (1, 0), (1, 1)]
     assert rows[: len(first)] == first  # what was written before the kill is kept as it was
     serial = comparable_episodes(out / "results.jsonl")
@@ -171,7 +206,7 @@ def test_killed_parallel_eval_resumes_on_ray_and_matches_serial_episode_by_episo
     assert {k: v for k, v in comparable_episodes(results).items() if k[1] == 0} == serial
     assert {r["seed"] for r in rows} == {10000, 10001, 110000, 110001}  # runs never share a seed
     assert (eval_dir / "episodes" / "stack-cube-run1-episode0.png").is_file()  # plotted by a worker
-    warmups = [json.loads(l) for l in (eval_dir / "warmups.jsonl").read_text().splitlines()]
+    warmups = [json.loads(text_line) for text_line in (eval_dir / "warmups.jsonl").read_text().splitlines()]
     assert {w["executor"] for w in warmups} <= {"local", "ray"} and all(w["seconds"] > 0 for w in warmups)
     assert sum(w["executor"] == "ray" for w in warmups) == min(2, 4 - len(first))  # once per Ray actor used
 
@@ -189,23 +224,54 @@ def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):
     shared = root / demos_folder(load_recipe(recipe))  # the variants' demos: the same simulator and demos
     shared.mkdir(parents=True)
     shutil.copy(out / "demos" / "stack-cube.h5", shared / "stack-cube.h5")
-    proc = foci_here("ablate", recipe, "--segmenter", "fixed10", "--head", "one-stage",
-                     "--policy", "goal-only", "--policy", "replay",
-                     "--variant", "kbc: policy.type=keyframe-bc; policy.steps=60; policy.validate_every=20",
-                     "--eval-variant", "noisy: pose_estimator.type=noisy-mild",
-                     "--set", "evaluation.episodes=1", "--set", "evaluation.plot_episodes=[]",
-                     "--set", "evaluation.video_episodes=[]",
-                     "--set", "pose_estimator.type=registration", "--out", root, "--json")
+    proc = foci_here(
+        "ablate",
+        recipe,
+        "--segmenter",
+        "fixed10",
+        "--head",
+        "one-stage",
+        "--policy",
+        "goal-only",
+        "--policy",
+        "replay",
+        "--variant",
+        "kbc: policy.type=keyframe-bc; policy.steps=60; policy.validate_every=20",
+        "--eval-variant",
+        "noisy: pose_estimator.type=noisy-mild",
+        "--set",
+        "evaluation.episodes=1",
+        "--set",
+        "evaluation.plot_episodes=[]",
+        "--set",
+        "evaluation.video_episodes=[]",
+        "--set",
+        "pose_estimator.type=registration",
+        "--out",
+        root,
+        "--json",
+    )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     data = json.loads(proc.stdout)
     labels = [v["variant"] for v in data["variants"]]
-    assert labels == ["base", "segmenter=fixed10", "goal_head=one-stage", "policy=goal-only", "policy=replay",
-                      "kbc", "noisy"]
+    assert labels == [
+        "base",
+        "segmenter=fixed10",
+        "goal_head=one-stage",
+        "policy=goal-only",
+        "policy=replay",
+        "kbc",
+        "noisy",
+    ]
     for v in data["variants"]:
         assert v["results"]["tasks"]["stack-cube"]["episodes"] == 1
     honest = {"scoring", "failure-label"}
     for label in ("base", "policy-goal-only", "policy-replay", "kbc", "noisy"):
-        rows = [json.loads(l) for l in (root / label / "results.jsonl").read_text().splitlines() if l.strip()]
+        rows = [
+            json.loads(text_line)
+            for text_line in (root / label / "results.jsonl").read_text().splitlines()
+            if text_line.strip()
+        ]
         # the paper's pose-noise study perturbs true poses: a named privileged variant
         allowed = honest | {"gt-pose"} if label == "noisy" else honest
         assert rows and all(set(r["privileged_reads"]) <= allowed for r in rows), label
@@ -229,10 +295,18 @@ def test_a_real_checkpoint_is_refused_for_another_task_or_other_model_settings(t
     assert record["tasks"] == ["stack-cube"] and record["model"]["policy"]["width"] == SMALL["policy"]["width"]
     assert (checkpoint / "DONE").read_text().strip() == "."
     for extra, expected in (
-            (["--set", "tasks=[peg-insertion]"], "trained on task 'stack-cube'; the recipe evaluates it on 'peg-insertion'"),
-            (["--set", "policy.width=64"], "trained with policy.width=32, the recipe says 64")):
-        proc = subprocess.run([FOCI, "eval", str(recipe), "--checkpoint", str(checkpoint), "--out",
-                               str(tmp_path / "eval"), *extra], capture_output=True, text=True, timeout=300)
+        (
+            ["--set", "tasks=[peg-insertion]"],
+            "trained on task 'stack-cube'; the recipe evaluates it on 'peg-insertion'",
+        ),
+        (["--set", "policy.width=64"], "trained with policy.width=32, the recipe says 64"),
+    ):
+        proc = subprocess.run(
+            [FOCI, "eval", str(recipe), "--checkpoint", str(checkpoint), "--out", str(tmp_path / "eval"), *extra],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert proc.returncode == 2, proc.stderr[-2000:]
         assert proc.stderr.count("\n") == 1 and expected in proc.stderr
         assert not (tmp_path / "eval").exists()
@@ -245,8 +319,20 @@ def test_a_moved_run_folder_still_evaluates(tiny_run, tmp_path, monkeypatch):
     moved = tmp_path / "moved" / "run"
     shutil.copytree(out, moved, ignore=shutil.ignore_patterns("eval"))
     monkeypatch.chdir(tmp_path)
-    proc = foci_here("eval", recipe, "--checkpoint", moved, "--episodes", "1", "--set", "evaluation.plot_episodes=[]",
-                     "--set", "evaluation.video_episodes=[]",
-                     "--out", tmp_path / "eval", "--json")
+    proc = foci_here(
+        "eval",
+        recipe,
+        "--checkpoint",
+        moved,
+        "--episodes",
+        "1",
+        "--set",
+        "evaluation.plot_episodes=[]",
+        "--set",
+        "evaluation.video_episodes=[]",
+        "--out",
+        tmp_path / "eval",
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout)["tasks"]["stack-cube"]["episodes"] == 1

@@ -9,12 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from foci_core.robot.kinematics import PandaKinematics, default_panda_paths
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanFailure, PlanningScene
-
 from foci_planning.collision import CollisionChecker, RobotCollisionModel
 from foci_planning.config import FclRrtConfig, StraightConfig
-from foci_core.robot.kinematics import PandaKinematics, default_panda_paths
 from foci_planning.planners import FclRrtPlanner, StraightPlanner
 from foci_planning.rrt import path_length, rrt_connect, shortcut
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, box, down_pose, obstacle_scene, table
@@ -48,8 +47,9 @@ def dh_panda_tcp(q: np.ndarray) -> np.ndarray:
     t = np.eye(4)
     for i in range(7):
         ca, sa, ct, st = np.cos(alpha[i]), np.sin(alpha[i]), np.cos(q[i]), np.sin(q[i])
-        t = t @ np.array([[ct, -st, 0, a[i]], [st * ca, ct * ca, -sa, -d[i] * sa],
-                          [st * sa, ct * sa, ca, d[i] * ca], [0, 0, 0, 1]])
+        t = t @ np.array(
+            [[ct, -st, 0, a[i]], [st * ca, ct * ca, -sa, -d[i] * sa], [st * sa, ct * sa, ca, d[i] * ca], [0, 0, 0, 1]]
+        )
     flange = np.eye(4)
     flange[2, 3] = 0.107
     c, s = np.cos(-np.pi / 4), np.sin(-np.pi / 4)
@@ -58,6 +58,7 @@ def dh_panda_tcp(q: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- kinematics
+
 
 def test_fk_matches_franka_dh_and_base_pose():
     kin0 = PandaKinematics()
@@ -129,10 +130,10 @@ def test_ik_unreachable_is_none_and_deterministic(kin):
 
 # --------------------------------------------------------------------------- collision
 
+
 def test_fcl_model_is_conservative_against_exact_meshes(kin, model):
     held = box("peg", [0.0, 0.0, 0.05], [0.01, 0.01, 0.06])
-    scene = PlanningScene([table(), box("post", [-0.2, 0.2, 0.1], [0.03, 0.03, 0.1]), held],
-                          attached=held)
+    scene = PlanningScene([table(), box("post", [-0.2, 0.2, 0.1], [0.03, 0.03, 0.1]), held], attached=held)
     fast, exact = CollisionChecker(model, scene), IndependentChecker(kin, SRDF, scene)
     rng = np.random.default_rng(0)
     qs = [kin.random_configuration(rng) for _ in range(400)]
@@ -169,8 +170,10 @@ def test_collision_pairs_table_self_and_attached(kin, model):
 
 # --------------------------------------------------------------------------- RRT + smoothing
 
+
 def _slot_world():
     """Unit square with a wall at x = 0.5 open only for 0.45 < y < 0.55."""
+
     def free(p):
         return not (0.48 < p[0] < 0.52 and not (0.45 < p[1] < 0.55)) and np.all((p >= 0) & (p <= 1))
 
@@ -194,9 +197,11 @@ def test_rrt_connect_and_shortcut_on_a_slot():
     assert all(edge_free(a, b) for a, b in zip(short[:-1], short[1:]))
     assert path_length(short) <= path_length(path) + 1e-9
     assert path_length(short) < 1.25 * (np.linalg.norm([0.4, 0.4]) * 2)  # near the optimum
+
     # a closed wall: no path, reported as such
     def blocked(a, b):
         return edge_free(a, b) and not (min(a[0], b[0]) < 0.5 < max(a[0], b[0]))
+
     out = rrt_connect(start, [goal], lambda: rng.uniform(0, 1, 2), blocked, 0.05, 300)
     assert out.path is None and out.iterations == 300
 
@@ -213,18 +218,22 @@ def test_timing_respects_limits_and_endpoints():
     fast, exact = toppra_retime(crowded, vmax, amax, dt), stop_at_corners_retime(crowded, vmax, amax, dt)
     assert len(fast) < 1.5 * len(exact) and len(exact) < 200
     planner = make_rrt(velocity_scale=1.0, acceleration_scale=1.0)
-    assert len(planner._retime(crowded)) <= len(stop_at_corners_retime(
-        crowded, planner.kin.velocity_limits, planner.kin.acceleration_limits, planner.dt))
+    assert len(planner._retime(crowded)) <= len(
+        stop_at_corners_retime(crowded, planner.kin.velocity_limits, planner.kin.acceleration_limits, planner.dt)
+    )
     exact = stop_at_corners_retime(path, vmax, amax, dt)
     # the exact profile stays on the polyline: every sample lies on one of its segments
     for q in exact:
-        d = min(np.linalg.norm(np.cross(*(np.stack([q - a, b - a])[:, :3]))) +
-                np.linalg.norm(np.cross(*(np.stack([q - a, b - a])[:, 3:6])))
-                for a, b in zip(path[:-1], path[1:]))
+        d = min(
+            np.linalg.norm(np.cross(*(np.stack([q - a, b - a])[:, :3])))
+            + np.linalg.norm(np.cross(*(np.stack([q - a, b - a])[:, 3:6])))
+            for a, b in zip(path[:-1], path[1:])
+        )
         assert d < 1e-9
 
 
 # --------------------------------------------------------------------------- planners
+
 
 def test_obstacle_scene_rrt_avoids_and_straight_collides(kin):
     study = obstacle_scene()
@@ -335,13 +344,13 @@ def test_a_failed_track_says_how_many_waypoints_can_be_followed(kin):
     r = rrt.track(start, out, PlanningScene([table()]))
     assert not r.success and r.failure in (PlanFailure.NO_IK, PlanFailure.TRACKING_DISCONTINUITY)
     assert 3 <= r.followed < len(out), r.followed
-    assert rrt.track(start, out[:r.followed], PlanningScene([table()])).success
-    assert not rrt.track(start, out[:r.followed + 1], PlanningScene([table()])).success
+    assert rrt.track(start, out[: r.followed], PlanningScene([table()])).success
+    assert not rrt.track(start, out[: r.followed + 1], PlanningScene([table()])).success
     # a collision: the waypoints before the wall
     wall = box("wall", [0.17, 0.0, 0.2], [0.01, 0.2, 0.2])  # the hand meets it past x = 0.1
-    r = rrt.track(start, out[:r.followed], PlanningScene([table(), wall]))
+    r = rrt.track(start, out[: r.followed], PlanningScene([table(), wall]))
     assert r.failure == PlanFailure.PATH_IN_COLLISION and 1 <= r.followed <= 2, (r.message, r.followed)
-    assert rrt.track(start, out[:r.followed], PlanningScene([table(), wall])).success
+    assert rrt.track(start, out[: r.followed], PlanningScene([table(), wall])).success
 
 
 def test_plan_to_joints_and_registry():
@@ -364,10 +373,14 @@ def test_obstacles_from_meshes_and_point_clouds(kin, model):
     from foci_planning.geometry import object_from_point_cloud
 
     # a square frame (a nonconvex mesh with a 4 cm hole) around a held 2 cm peg
-    parts = [trimesh.creation.box([0.10, 0.03, 0.04], trimesh.transformations.translation_matrix(t))
-             for t in ([0, 0.035, 0], [0, -0.035, 0])]
-    parts += [trimesh.creation.box([0.03, 0.04, 0.04], trimesh.transformations.translation_matrix(t))
-              for t in ([0.035, 0, 0], [-0.035, 0, 0])]
+    parts = [
+        trimesh.creation.box([0.10, 0.03, 0.04], trimesh.transformations.translation_matrix(t))
+        for t in ([0, 0.035, 0], [0, -0.035, 0])
+    ]
+    parts += [
+        trimesh.creation.box([0.03, 0.04, 0.04], trimesh.transformations.translation_matrix(t))
+        for t in ([0.035, 0, 0], [-0.035, 0, 0])
+    ]
     frame = trimesh.util.concatenate(parts)
     q = kin.ik(down_pose([0.0, 0.0, 0.2]), HOME_Q)
     tip = kin.fk(q).translation + [0.0, 0.0, -0.06]  # the peg's lower end
@@ -399,8 +412,7 @@ def test_start_contacts_of_the_hand_can_be_left(kin):
     """A grasped cube still resting on the table: the lift may leave that contact, but no other."""
     q = kin.ik(down_pose([0.0, 0.1, 0.02]), HOME_Q)
     cube = box("cube", [0.0, 0.0, 0.0], [0.02, 0.02, 0.0205])  # 0.5 mm into the table
-    scene = PlanningScene([table(), box("other", [0.2, -0.2, 0.05], [0.03, 0.03, 0.05])],
-                          attached=cube)
+    scene = PlanningScene([table(), box("other", [0.2, -0.2, 0.05], [0.03, 0.03, 0.05])], attached=cube)
     lift = Pose(down_pose([0.0, 0.1, 0.15]).matrix[None])
     strict = make_rrt(contact_escape=0.0).track(q, lift, scene, gripper_closed=True)
     assert strict.failure == PlanFailure.START_IN_COLLISION and "table" in strict.message

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.sim,
-              pytest.mark.filterwarnings("ignore::DeprecationWarning")]  # ManiSkill on numpy 2
+pytestmark = [pytest.mark.sim, pytest.mark.filterwarnings("ignore::DeprecationWarning")]  # ManiSkill on numpy 2
 
 
 @pytest.fixture(scope="module")
@@ -88,11 +87,9 @@ def test_pick_with_plan_track_and_attached_lift(env):
         env.step(np.append(q, -1.0).astype(np.float32))  # close on the cube
     assert bool(agent.is_grasping(u.cube)[0])
     tcp = _pose(agent.tcp.pose.raw_pose)
-    held = CollisionObject("cube", tcp.inv() @ _pose(u.cube.pose.raw_pose),
-                           box_half_extents=np.array([half] * 3))
+    held = CollisionObject("cube", tcp.inv() @ _pose(u.cube.pose.raw_pose), box_half_extents=np.array([half] * 3))
     carried = PlanningScene([table(), held], attached=held)
     q = np.asarray(agent.robot.get_qpos()).reshape(-1)[:7]
-    run(planner.track(q, Pose(down_pose(centre + [0, 0, 0.15], yaw).matrix[None]), carried,
-                      gripper_closed=True), -1.0)
+    run(planner.track(q, Pose(down_pose(centre + [0, 0, 0.15], yaw).matrix[None]), carried, gripper_closed=True), -1.0)
     assert bool(agent.is_grasping(u.cube)[0])
     assert _pose(u.cube.pose.raw_pose).translation[2] > centre[2] + 0.1

@@ -14,7 +14,7 @@ import pytest
 from tests.test_cli import run_foci
 
 EXITS_AT_IMPORT = "import sys\nsys.exit(3)  # what a plugin's module-level `main()` guard gone wrong does\n"
-EXITS_IN_HOOK = '''
+EXITS_IN_HOOK = """
 import sys
 from foci_core import hookimpl
 
@@ -22,7 +22,7 @@ from foci_core import hookimpl
 @hookimpl
 def foci_register_segmenter(register):
     sys.exit("no licence")
-'''
+"""
 
 
 def _site(folder: Path, modules: dict[str, str]) -> Path:
@@ -84,7 +84,7 @@ def test_a_full_disk_is_the_machines_fault():
     assert "out of memory" in environment_fault(MemoryError())
 
 
-THIRD_PARTY_TASKS = '''
+THIRD_PARTY_TASKS = """
 from foci_core import hookimpl
 from foci_core.types import GRIPPER, InteractionKind, SubtaskSpec
 from foci_maniskill import maniskill_task
@@ -104,7 +104,7 @@ def _task(name, env_id):
 def foci_register_task(register):
     register(_task("misspelt-push", "PushCubee-v1"), simulator="maniskill")
     register(_task("buggy-push", "PushCube-v1"), simulator="maniskill")
-'''
+"""
 
 
 @pytest.fixture(scope="module")
@@ -120,14 +120,21 @@ def third_party_tasks(tmp_path_factory) -> Path:
 
 
 @pytest.mark.sim
-@pytest.mark.parametrize("task, expected", [
-    ("misspelt-push", "task 'misspelt-push' (plugin 'badtask' from foci-badtask 0.1, its env id 'PushCubee-v1') "
-                      "failed: NameNotFound"),
-    ("buggy-push", "plugin 'badtask' from foci-badtask 0.1 failed: KeyError"),
-])
+@pytest.mark.parametrize(
+    "task, expected",
+    [
+        (
+            "misspelt-push",
+            "task 'misspelt-push' (plugin 'badtask' from foci-badtask 0.1, its env id 'PushCubee-v1') "
+            "failed: NameNotFound",
+        ),
+        ("buggy-push", "plugin 'badtask' from foci-badtask 0.1 failed: KeyError"),
+    ],
+)
 def test_a_third_party_tasks_fault_is_its_distributions(third_party_tasks, tmp_path, task, expected):
-    proc = run_foci("demos", "collect", "-t", task, "-n", "1", "--out", str(tmp_path / "d.h5"),
-                    env=_env(third_party_tasks))
+    proc = run_foci(
+        "demos", "collect", "-t", task, "-n", "1", "--out", str(tmp_path / "d.h5"), env=_env(third_party_tasks)
+    )
     assert proc.returncode == 1, proc.stderr
     line = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
     assert len(line) == 1 and expected in " ".join(line[0].split()), proc.stderr

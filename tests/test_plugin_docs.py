@@ -26,7 +26,7 @@ def _blocks() -> list[tuple[str, str, str]]:
     text = GUIDE.read_text()
     out, last_end = [], 0
     for match in re.finditer(r"```(\w+)\n(.*?)```", text, re.S):
-        before = text[last_end:match.start()]
+        before = text[last_end : match.start()]
         named = re.findall(r"File `([^`]+)`", before)
         out.append((match.group(1), named[-1] if named else "", match.group(2)))
         last_end = match.end()
@@ -45,8 +45,23 @@ def tail_package(tmp_path_factory) -> Path:
         elif language == "toml" and name == "pyproject.toml":
             (source / name).write_text(code)
     site = tmp_path_factory.mktemp("site")
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                    "--target", str(site), str(source)], check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(site),
+            str(source),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     return site
 
 
@@ -58,8 +73,13 @@ def _env(site: Path) -> dict[str, str]:
 def test_every_python_block_is_a_file_of_the_package_or_the_example_task():
     blocks = [(name, code) for language, name, code in _blocks() if language == "python"]
     files = {name for name, _ in blocks if name}
-    assert files == {"foci_tail/segmenter.py", "foci_tail/estimator.py", "foci_tail/commands.py",
-                     "foci_tail/__init__.py", str(EXAMPLE_TASK.relative_to(ROOT))}
+    assert files == {
+        "foci_tail/segmenter.py",
+        "foci_tail/estimator.py",
+        "foci_tail/commands.py",
+        "foci_tail/__init__.py",
+        str(EXAMPLE_TASK.relative_to(ROOT)),
+    }
     (task,) = [code for name, code in blocks if name == str(EXAMPLE_TASK.relative_to(ROOT))]
     assert task == EXAMPLE_TASK.read_text(), "docs/plugins.md's task block differs from the example's file"
 
@@ -115,8 +135,16 @@ def test_a_run_folder_outlives_its_plugin(tail_package, tmp_path):
     assert made.returncode == 0, made.stderr
     versions = json.loads((out / "versions.json").read_text())
     assert versions["plugins"]["segmenter"] == {"name": "tail", "distribution": "foci-tail", "version": "0.1.0"}
-    episode = {"run": 0, "episode": 0, "task": "stack-cube", "seed": 10000, "success": True, "failure": None,
-               "reason": "", "seconds": 1.0}  # as an evaluation writes it
+    episode = {
+        "run": 0,
+        "episode": 0,
+        "task": "stack-cube",
+        "seed": 10000,
+        "success": True,
+        "failure": None,
+        "reason": "",
+        "seconds": 1.0,
+    }  # as an evaluation writes it
     (out / "results.jsonl").write_text(json.dumps(episode) + "\n")
 
     gone = run_foci("report", str(out), env=_env(Path("/nonexistent")))  # the plugin uninstalled
@@ -124,7 +152,9 @@ def test_a_run_folder_outlives_its_plugin(tail_package, tmp_path):
     lines = [line for line in gone.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "Traceback" not in gone.stderr
     assert "unknown segmenter 'tail'" in lines[0]
-    assert "this run used segmenter 'tail' (foci-tail 0.1.0), which is not installed now" in " ".join(gone.stderr.split())
+    assert "this run used segmenter 'tail' (foci-tail 0.1.0), which is not installed now" in " ".join(
+        gone.stderr.split()
+    )
     assert (out / "report.md").is_file()  # what was written stays
 
     again = run_foci("report", str(out), "--json", env=_env(tail_package))  # installed again
@@ -144,5 +174,7 @@ def test_the_expert_helpers_are_public_and_documented():
         assert f"`{name}" in table, f"{name} is not in docs/plugins.md's expert helpers"
         assert name in foci_maniskill.__all__
     imports = [line for line in EXAMPLE_TASK.read_text().splitlines() if line.startswith(("from ", "import "))]
-    assert all(line.startswith(("from foci_core", "from foci_maniskill import", "from __future__", "import numpy"))
-               for line in imports), imports
+    assert all(
+        line.startswith(("from foci_core", "from foci_maniskill import", "from __future__", "import numpy"))
+        for line in imports
+    ), imports

@@ -62,8 +62,10 @@ def test_a_plugin_that_fails_to_import_leaves_the_others_working(fake_plugins):
     assert proc.returncode == 0, proc.stderr
     assert "pelt" in proc.stdout and "divider" in proc.stdout  # the others loaded
     assert proc.stderr.strip() == ""  # `foci plugins` lists the broken one instead of warning
-    assert "broken: plugin 'broken' from foci-fake 0.2 failed to import: " \
-           "ModuleNotFoundError: No module named 'foci_no_such_module_anywhere'" in " ".join(proc.stdout.split())
+    assert (
+        "broken: plugin 'broken' from foci-fake 0.2 failed to import: "
+        "ModuleNotFoundError: No module named 'foci_no_such_module_anywhere'" in " ".join(proc.stdout.split())
+    )
     assert "FOCI_PLUGINS=no:broken" in proc.stdout
     data = json.loads(run_foci("plugins", "--json", env=_env(fake_plugins), check=True).stdout)
     status = {s["name"]: s["status"] for s in data["sources"]}
@@ -92,9 +94,10 @@ def test_a_part_that_raises_is_named_with_its_distribution(fake_plugins, tmp_pat
     assert proc.returncode == 1
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, proc.stderr
-    assert ("segmenter 'divider' (plugin 'faulty' from foci-fake 0.2) failed: ZeroDivisionError: division by "
-            "zero; a fault of that plugin, not of your input (--debug or FOCI_DEBUG=1 shows the traceback)") \
-        in " ".join(proc.stderr.split())
+    assert (
+        "segmenter 'divider' (plugin 'faulty' from foci-fake 0.2) failed: ZeroDivisionError: division by "
+        "zero; a fault of that plugin, not of your input (--debug or FOCI_DEBUG=1 shows the traceback)"
+    ) in " ".join(proc.stderr.split())
 
     debug = run_foci("--debug", "segment", str(path), "--segmenter", "divider", env=env)
     assert debug.returncode == 1 and "Traceback" in debug.stderr and "1 / 0" in debug.stderr

@@ -27,9 +27,12 @@ def _imported_roots(path: Path) -> list[tuple[int, str]]:
 
 @pytest.mark.parametrize("package", PACKAGES)
 def test_a_plugin_imports_only_the_core_and_itself(package):
-    wrong = [f"{path.relative_to(PLUGINS)}:{line} imports {root}"
-             for path in sorted((PLUGINS / package).rglob("*.py"))
-             for line, root in _imported_roots(path) if root in FORBIDDEN_ROOTS - {package}]
+    wrong = [
+        f"{path.relative_to(PLUGINS)}:{line} imports {root}"
+        for path in sorted((PLUGINS / package).rglob("*.py"))
+        for line, root in _imported_roots(path)
+        if root in FORBIDDEN_ROOTS - {package}
+    ]
     assert not wrong, "\n".join(wrong)
 
 

@@ -5,15 +5,30 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.privileged import (GuardedPoses, GuardedSimulator, PrivilegedAccessError, counting_reads,
-                                  guard_demo, guard_observation, granted, privileged)
+from foci_core.privileged import (
+    GuardedPoses,
+    GuardedSimulator,
+    PrivilegedAccessError,
+    counting_reads,
+    granted,
+    guard_demo,
+    guard_observation,
+    privileged,
+)
 from foci_core.se3 import Pose
 from foci_core.types import Observation
 
 
 def _observation() -> Observation:
-    return Observation(step=0, clouds={"cube": np.zeros((20, 3))}, camera=None, tcp_pose=Pose(),
-                       gripper_closed=False, qpos=np.zeros(7), object_poses={"cube": Pose()})
+    return Observation(
+        step=0,
+        clouds={"cube": np.zeros((20, 3))},
+        camera=None,
+        tcp_pose=Pose(),
+        gripper_closed=False,
+        qpos=np.zeros(7),
+        object_poses={"cube": Pose()},
+    )
 
 
 class _Sim:
@@ -42,7 +57,7 @@ def test_guarded_poses_refuse_reads_outside_a_privileged_block_and_count_those_i
     with pytest.raises(PrivilegedAccessError):
         list(poses.items())
     with pytest.raises(PrivilegedAccessError):
-        "cube" in poses
+        _ = "cube" in poses
     with counting_reads() as reads:
         with privileged("scoring"):
             assert poses["cube"].translation.tolist() == [0, 0, 0]
@@ -66,7 +81,7 @@ def test_guarded_simulator_hides_true_state_and_the_backend():
         with pytest.raises(PrivilegedAccessError):
             read()
     with pytest.raises(AttributeError, match="not available to a policy"):
-        sim.env
+        _ = sim.env
     with counting_reads() as reads, privileged("failure-label"):
         assert sim.success()
     assert reads == {"failure-label": 1}
@@ -75,9 +90,17 @@ def test_guarded_simulator_hides_true_state_and_the_backend():
 def test_guarded_demo_keeps_recorded_tracks_behind_the_guard():
     from foci_core.types import Demo
 
-    demo = Demo(task="t", seed=0, tcp_poses=Pose.identity((3,)), gripper_closed=np.zeros(3, bool),
-                qpos=np.zeros((3, 7)), object_poses={"cube": Pose.identity((3,))}, subtask_ends=[2],
-                observations={0: _observation()}, success=True)
+    demo = Demo(
+        task="t",
+        seed=0,
+        tcp_poses=Pose.identity((3,)),
+        gripper_closed=np.zeros(3, bool),
+        qpos=np.zeros((3, 7)),
+        object_poses={"cube": Pose.identity((3,))},
+        subtask_ends=[2],
+        observations={0: _observation()},
+        success=True,
+    )
     guarded = guard_demo(demo)
     with pytest.raises(PrivilegedAccessError):
         guarded.object_poses["cube"]
@@ -114,8 +137,10 @@ def test_observed_obstacles_find_the_table_where_it_is_and_cover_a_box_on_it():
     assert 1 <= len(boxes) <= 12  # a few merged columns, not one per cell
 
     def covered(point):
-        return any(np.all(np.abs((np.linalg.inv(b.pose.matrix) @ np.r_[point, 1])[:3]) <= b.box_half_extents + 1e-6)
-                   for b in boxes)
+        return any(
+            np.all(np.abs((np.linalg.inv(b.pose.matrix) @ np.r_[point, 1])[:3]) <= b.box_half_extents + 1e-6)
+            for b in boxes
+        )
 
     assert covered(box_centre)  # the box's inside, unseen, is filled from its top down
     assert covered(box_centre + [0.02, 0.015, 0.025])

@@ -28,8 +28,14 @@ from foci_core.episode_worker import EpisodeJob, EpisodeOutcome, PackedFolder  #
 from foci_core.executor import RayExecutor  # noqa: E402
 
 RAY = str(Path(sys.executable).with_name("ray"))
-PORT_NAMES = ("node-manager-port", "object-manager-port", "dashboard-agent-listen-port",
-              "dashboard-agent-grpc-port", "metrics-export-port", "runtime-env-agent-port")
+PORT_NAMES = (
+    "node-manager-port",
+    "object-manager-port",
+    "dashboard-agent-listen-port",
+    "dashboard-agent-grpc-port",
+    "metrics-export-port",
+    "runtime-env-agent-port",
+)
 
 
 def _free_ports(count: int) -> list[int]:
@@ -45,17 +51,25 @@ def _free_ports(count: int) -> list[int]:
 def _node_args(temp: Path) -> list[str]:
     ports = _free_ports(len(PORT_NAMES) + 1)
     low = 20000 + ports[-1] % 20000  # a worker port range of its own
-    return [*(f"--{name}={port}" for name, port in zip(PORT_NAMES, ports)),
-            f"--min-worker-port={low}", f"--max-worker-port={low + 40}",
-            "--node-ip-address=127.0.0.1", "--num-cpus=1", f"--object-store-memory={100 * 1024 * 1024}",
-            f"--temp-dir={temp}", "--disable-usage-stats", "--block"]
+    return [
+        *(f"--{name}={port}" for name, port in zip(PORT_NAMES, ports)),
+        f"--min-worker-port={low}",
+        f"--max-worker-port={low + 40}",
+        "--node-ip-address=127.0.0.1",
+        "--num-cpus=1",
+        f"--object-store-memory={100 * 1024 * 1024}",
+        f"--temp-dir={temp}",
+        "--disable-usage-stats",
+        "--block",
+    ]
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("RAY_ADDRESS", None)
-    return subprocess.Popen([RAY, "start", *args], stdout=log.open("w"), stderr=subprocess.STDOUT, env=env,
-                            start_new_session=True)  # its own process group: stopped whole, by its id
+    return subprocess.Popen(
+        [RAY, "start", *args], stdout=log.open("w"), stderr=subprocess.STDOUT, env=env, start_new_session=True
+    )  # its own process group: stopped whole, by its id
 
 
 def _stop(process: subprocess.Popen) -> None:
@@ -82,8 +96,9 @@ def two_nodes(tmp_path_factory):
     root = tmp_path_factory.mktemp("ray")  # short: Ray's socket paths must stay under 108 bytes
     (head_port,) = _free_ports(1)
     address = f"127.0.0.1:{head_port}"
-    head = _start(["--head", f"--port={head_port}", "--include-dashboard=false", *_node_args(root / "h")],
-                  root / "head.log")
+    head = _start(
+        ["--head", f"--port={head_port}", "--include-dashboard=false", *_node_args(root / "h")], root / "head.log"
+    )
     second = None
     try:
         _wait_started(head, root / "head.log")
@@ -112,8 +127,17 @@ def _job_result(job: EpisodeJob) -> EpisodeOutcome:
     checkpoint = job.checkpoint.unpack() if isinstance(job.checkpoint, PackedFolder) else Path(job.checkpoint)
     weight = float((checkpoint / "weights.txt").read_text())
     value = float(np.random.default_rng(job.seed).normal() * weight)
-    outcome = EpisodeOutcome(job, row={"task": job.task, "run": job.run, "episode": job.episode,
-                                       "seed": job.seed, "success": value > 0, "value": value})
+    outcome = EpisodeOutcome(
+        job,
+        row={
+            "task": job.task,
+            "run": job.run,
+            "episode": job.episode,
+            "seed": job.seed,
+            "success": value > 0,
+            "value": value,
+        },
+    )
     if ray.is_initialized():
         outcome.warmup = {"worker": ray.get_runtime_context().get_node_id()}
     return outcome

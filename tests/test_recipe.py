@@ -14,8 +14,11 @@ def write(tmp_path, data, name="r.yaml"):
     path = tmp_path / name
     if isinstance(data, str):
         given = yaml.safe_load(data) if data.strip() else {}
-        rest = {k: v for k, v in TOY_RECIPE.items()
-                if isinstance(given, dict) and k not in given and k not in ("name", "tasks")}
+        rest = {
+            k: v
+            for k, v in TOY_RECIPE.items()
+            if isinstance(given, dict) and k not in given and k not in ("name", "tasks")
+        }
         text = data + (yaml.safe_dump(rest, sort_keys=False) if rest else "")
     else:
         text = yaml.safe_dump(data, sort_keys=False)
@@ -51,8 +54,7 @@ def test_misspelt_plugin_names_file_key_line_and_choices(tmp_path, toy_registry)
         """)
     path = write(tmp_path, text)
     message = error_of(path, toy_registry)
-    assert message == (f"{path}:4: segmenter.type: unknown segmenter 'windw'; "
-                       "available: w, window, window5")
+    assert message == (f"{path}:4: segmenter.type: unknown segmenter 'windw'; available: w, window, window5")
 
 
 def test_unknown_parameter_names_the_accepted_keys(tmp_path, toy_registry):
@@ -72,8 +74,9 @@ def test_unknown_section_and_section_key(tmp_path, toy_registry):
     path = write(tmp_path, "tasks: [toy-stack]\nsegmentor: window\n")
     assert error_of(path, toy_registry).startswith(f"{path}:2: segmentor: unknown section; accepted: ")
     path = write(tmp_path, "tasks: [toy-stack]\ndemos:\n  count: 1\n  cuont: 2\n")
-    assert error_of(path, toy_registry) == (f"{path}:4: demos.cuont: unknown key; "
-                                           "accepted: count, keep_failures, max_attempts, seed, simulator")
+    assert error_of(path, toy_registry) == (
+        f"{path}:4: demos.cuont: unknown key; accepted: count, keep_failures, max_attempts, seed, simulator"
+    )
 
 
 def test_unknown_task_lists_tasks(tmp_path, toy_registry):
@@ -122,8 +125,9 @@ def test_missing_default_part_is_explained(tmp_path, toy_registry):
     data = dict(TOY_RECIPE)
     del data["planner"]
     message = error_of(write(tmp_path, data), toy_registry)
-    assert message.endswith("planner: not given, and the default planner 'fcl-rrt' is not installed; "
-                            "available: toy-planner")
+    assert message.endswith(
+        "planner: not given, and the default planner 'fcl-rrt' is not installed; available: toy-planner"
+    )
 
 
 def test_a_run_folder_resumes_only_the_recipe_that_filled_it(tmp_path, toy_registry):

@@ -50,11 +50,15 @@ def suite(tmp_path):
 
 
 def test_a_task_recipe_states_only_what_differs(tmp_path, suite, toy_registry):
-    task = write(tmp_path, "stack.yaml", """\
+    task = write(
+        tmp_path,
+        "stack.yaml",
+        """\
         base: suite.yaml
         evaluation: {episodes: 6}
         segmenter: {frames: 12}
-        """)
+        """,
+    )
     recipe = load_recipe(task, registry=toy_registry)
     assert recipe.name == "stack"  # a base's name is not inherited: the file names the recipe
     assert recipe.model.seed == 3 and recipe.model.evaluation.episodes == 6
@@ -74,10 +78,14 @@ def test_a_task_recipe_states_only_what_differs(tmp_path, suite, toy_registry):
 
 def test_bases_apply_in_order_and_a_changed_part_type_starts_afresh(tmp_path, suite, toy_registry):
     write(tmp_path, "fast.yaml", "evaluation: {episodes: 2}\nsegmenter: window5\n")
-    task = write(tmp_path, "sub/task.yaml", """\
+    task = write(
+        tmp_path,
+        "sub/task.yaml",
+        """\
         base: [../suite.yaml, ../fast.yaml]
         name: task
-        """)
+        """,
+    )
     recipe = load_recipe(task, ["evaluation.runs=1"], registry=toy_registry)
     assert recipe.model.evaluation.episodes == 2 and recipe.model.evaluation.runs == 1
     # fast.yaml names another segmenter: suite's `frames: 10` belonged to `window`, not `window5`

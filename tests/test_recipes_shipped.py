@@ -21,7 +21,10 @@ def test_there_is_a_quickstart_and_a_recipe_per_task():
 def test_recipe_validates(path):
     recipe = load_recipe(path)
     assert recipe.model.tasks
-    assert recipe.model.evaluation.seed >= recipe.model.demos.seed + recipe.model.demos.count * recipe.model.demos.max_attempts
+    assert (
+        recipe.model.evaluation.seed
+        >= recipe.model.demos.seed + recipe.model.demos.count * recipe.model.demos.max_attempts
+    )
 
 
 def test_each_task_recipe_is_the_suite_with_its_own_task():
@@ -57,8 +60,9 @@ def test_the_suites_split_the_tasks_and_all_holds_both():
     assert everything.model.tasks == main.model.tasks + path.model.tasks
     flat = _flat(main.resolved())
     for recipe in (path, everything):
-        assert {k: v for k, v in _flat(recipe.resolved()).items() if k not in ("name", "tasks")} == \
-            {k: v for k, v in flat.items() if k not in ("name", "tasks")}
+        assert {k: v for k, v in _flat(recipe.resolved()).items() if k not in ("name", "tasks")} == {
+            k: v for k, v in flat.items() if k not in ("name", "tasks")
+        }
 
 
 def _flat(data, prefix=""):

@@ -9,8 +9,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.conftest import simulator_or_skip
-
 from foci_core.registry import get_registry
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error
@@ -19,6 +17,7 @@ from foci_perception.registration import RegistrationEstimator
 from foci_perception.registration.levels import build_level
 from foci_perception.registration.planes import model_faces, scene_planes
 from foci_perception.synthetic import _box, look_at_camera, merge_meshes, synthetic_observation
+from tests.conftest import simulator_or_skip
 
 CAMERA = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 320, 240, np.radians(55))
 
@@ -28,10 +27,15 @@ D, W, H, T, GAP = 0.12, 0.13, 0.14, 0.012, 0.005
 
 
 def cabinet_mesh():
-    return merge_meshes([
-        _box((D, W, T / 2), (0, 0, T / 2)), _box((D, W, T / 2), (0, 0, H - T / 2)),
-        _box((D, T / 2, H / 2 - T), (0, W - T / 2, H / 2)), _box((D, T / 2, H / 2 - T), (0, -(W - T / 2), H / 2)),
-        _box((T / 2, W - T, H / 2 - T), (-D + T / 2, 0, H / 2))])
+    return merge_meshes(
+        [
+            _box((D, W, T / 2), (0, 0, T / 2)),
+            _box((D, W, T / 2), (0, 0, H - T / 2)),
+            _box((D, T / 2, H / 2 - T), (0, W - T / 2, H / 2)),
+            _box((D, T / 2, H / 2 - T), (0, -(W - T / 2), H / 2)),
+            _box((T / 2, W - T, H / 2 - T), (-D + T / 2, 0, H / 2)),
+        ]
+    )
 
 
 def drawer_mesh():
@@ -39,9 +43,11 @@ def drawer_mesh():
     tray_h, mid, half_len = 0.7 * (z1 - z0), (back + D - front) / 2, (D - front - back) / 2
     parts = [_box((half_len, inner, 0.004), (mid, 0, z0 + 0.004))]
     parts += [_box((half_len, 0.004, tray_h / 2), (mid, s * (inner - 0.004), z0 + tray_h / 2)) for s in (1, -1)]
-    parts += [_box((0.004, inner - 0.008, tray_h / 2), (back + 0.004, 0, z0 + tray_h / 2)),
-              _box((front / 2, inner, (z1 - z0) / 2), (D - front / 2, 0, (z0 + z1) / 2)),
-              _box((0.01, 0.065, 0.01), (D + 0.075, 0, H - 0.02))]
+    parts += [
+        _box((0.004, inner - 0.008, tray_h / 2), (back + 0.004, 0, z0 + tray_h / 2)),
+        _box((front / 2, inner, (z1 - z0) / 2), (D - front / 2, 0, (z0 + z1) / 2)),
+        _box((0.01, 0.065, 0.01), (D + 0.075, 0, H - 0.02)),
+    ]
     parts += [_box((0.0325, 0.007, 0.007), (D + 0.0325, s * 0.05, H - 0.02)) for s in (1, -1)]
     return merge_meshes(parts)
 
@@ -55,8 +61,9 @@ def drawer_scene(seed: int):
     cabinet = Pose.from_rt(Pose.from_axis_angle(np.array([0.0, 0.0, yaw])).rotation, [x, y, 0.0])
     drawer = cabinet @ Pose.from_rt(None, [rng.uniform(0.0, 0.015), 0.0, 0.0])
     meshes = {"cabinet": cabinet_mesh(), "drawer": drawer_mesh()}
-    obs = synthetic_observation({"cabinet": (meshes["cabinet"], cabinet), "drawer": (meshes["drawer"], drawer)},
-                                CAMERA, 0.001, rng)
+    obs = synthetic_observation(
+        {"cabinet": (meshes["cabinet"], cabinet), "drawer": (meshes["drawer"], drawer)}, CAMERA, 0.001, rng
+    )
     return obs, meshes
 
 

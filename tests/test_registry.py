@@ -1,4 +1,5 @@
 import pytest
+from pydantic import ValidationError
 
 from foci_core import hookimpl, hookspecs
 from foci_core.config import SegmenterConfig
@@ -71,7 +72,9 @@ def test_duplicate_name_names_both_distributions(monkeypatch):
         def foci_register_segmenter(register):
             register("window5", toy_plugins.WindowSegmenter, config=toy_plugins.WindowConfig)
 
-    with pytest.raises(PluginError, match=r"duplicate segmenter name 'window5': registered by foci-first and by foci-second"):
+    with pytest.raises(
+        PluginError, match=r"duplicate segmenter name 'window5': registered by foci-first and by foci-second"
+    ):
         registry.add_plugin(Clash, "foci-second", "2.0")
 
 
@@ -82,8 +85,9 @@ def test_alias_presetting_unknown_parameter_is_rejected(monkeypatch):
     class Bad:
         @staticmethod
         def foci_register_segmenter(register):
-            register("bad", toy_plugins.WindowSegmenter, config=toy_plugins.WindowConfig,
-                     aliases={"bad3": {"frame": 3}})
+            register(
+                "bad", toy_plugins.WindowSegmenter, config=toy_plugins.WindowConfig, aliases={"bad3": {"frame": 3}}
+            )
 
     with pytest.raises(PluginError, match="presets unknown parameter"):
         registry.add_plugin(Bad, "x", "1")
@@ -157,7 +161,7 @@ def test_config_base_forbids_extra():
     class C(SegmenterConfig):
         a: int = 1
 
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         C(b=2)
 
 
@@ -175,17 +179,20 @@ def test_every_hook_is_documented_with_its_signature_and_tested():
     for name in _hookspec_names():
         params = ", ".join(inspect.signature(getattr(hookspecs, name)).parameters)
         assert name in documented, f"{name} missing from docs/plugins.md"
-        assert documented[name] == params, f"docs/plugins.md gives {name}({documented[name]}), the hook is {name}({params})"
+        assert documented[name] == params, (
+            f"docs/plugins.md gives {name}({documented[name]}), the hook is {name}({params})"
+        )
         assert f"def {name}(" in toy, f"{name} has no toy implementation under test"
     assert set(documented) <= _hookspec_names(), "docs/plugins.md documents hooks that do not exist"
 
 
 # ------------------------------------------------------------------ pluggy: order, blocking, tracing
 
+
 def test_contribution_hooks_are_called_through_pluggy(toy_registry):
     results = toy_registry.call_each("foci_run_versions")
     assert [(info.name, r) for info, r in results] == [("tests.toy_plugins", {"toy-lib": "1.0"})]
-    (info, checks), = toy_registry.call_each("foci_doctor_checks", probe_devices=False)
+    ((info, checks),) = toy_registry.call_each("foci_doctor_checks", probe_devices=False)
     assert checks[0].detail == "not probed"
 
 
@@ -233,6 +240,7 @@ def test_trace_names_each_hook_and_who_answers(monkeypatch, capsys):
 
 # ------------------------------------------------------------------ a plugin's faults are its own
 
+
 def test_a_hook_that_raises_sets_only_that_plugin_aside(monkeypatch):
     monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
     registry = load_registry(extra_plugins=[toy_plugins])
@@ -253,8 +261,10 @@ def test_a_hook_that_raises_sets_only_that_plugin_aside(monkeypatch):
     registry._load_isolated(Boom, PluginInfo("boom", "foci-boom", "0.3", Boom.__module__))
     (broken,) = registry.broken
     assert broken.name == "boom" and broken.status == "broken"
-    assert "plugin 'boom' from foci-boom 0.3 failed in foci_register_planner: RuntimeError: no planner today" \
+    assert (
+        "plugin 'boom' from foci-boom 0.3 failed in foci_register_planner: RuntimeError: no planner today"
         in broken.error
+    )
     assert "half-done" not in registry.plugins["segmenter"]  # what it registered before is forgotten
     assert "window" in registry.plugins["segmenter"]  # the others keep theirs
     assert not registry.manager.has_plugin("boom")
@@ -263,8 +273,11 @@ def test_a_hook_that_raises_sets_only_that_plugin_aside(monkeypatch):
 def test_a_part_built_as_the_wrong_type_is_its_plugins_fault(toy_registry):
     from foci_core.errors import PluginFault
 
-    with pytest.raises(PluginFault, match=r"policy 'toy-policy' \(plugin 'tests.toy_plugins' from \(local\)\) "
-                                          r"built a _Unbuildable, not a foci_core.interfaces.Policy"):
+    with pytest.raises(
+        PluginFault,
+        match=r"policy 'toy-policy' \(plugin 'tests.toy_plugins' from \(local\)\) "
+        r"built a _Unbuildable, not a foci_core.interfaces.Policy",
+    ):
         toy_registry.build("policy", "toy-policy")
 
 
@@ -315,8 +328,11 @@ def test_every_built_in_part_connect_takes_exactly_what_it_uses():
                 continue
             uses = set(cls.uses)
             assert uses <= (set(PART_KINDS) - {kind}) | {"choices", "registry"}, (kind, name, uses)
-            params = {p for p, v in inspect.signature(cls.connect).parameters.items()
-                      if v.kind == inspect.Parameter.KEYWORD_ONLY}
+            params = {
+                p
+                for p, v in inspect.signature(cls.connect).parameters.items()
+                if v.kind == inspect.Parameter.KEYWORD_ONLY
+            }
             if uses:
                 assert params == uses, (kind, name, uses, params)
 

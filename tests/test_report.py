@@ -12,7 +12,7 @@ def _frames(count: int = 24, height: int = 48, width: int = 64) -> list[np.ndarr
     out = []
     for k in range(count):
         frame = np.zeros((height, width, 3), np.uint8)
-        frame[10:20, 2 * k:2 * k + 10] = 255
+        frame[10:20, 2 * k : 2 * k + 10] = 255
         out.append(frame)
     return out
 
@@ -43,8 +43,21 @@ def test_report_links_each_video_preview(tmp_path):
     registry = load_registry(extra_plugins=[toy_plugins])
     recipe = build_recipe(toy_plugins.TOY_RECIPE, "<test>", registry=registry)
     write_video(tmp_path / "episodes" / "toy-stack-run0-episode0", _frames(8), fps=10.0)
-    summary = {"recipe": "toy", "tasks": {"toy-stack": {"episodes": 0, "runs": 0, "success_per_run": [],
-                                                        "success_mean": float("nan"), "success_std": float("nan"),
-                                                        "failures": {}}}}
+    summary = {
+        "recipe": "toy",
+        "tasks": {
+            "toy-stack": {
+                "episodes": 0,
+                "runs": 0,
+                "success_per_run": [],
+                "success_mean": float("nan"),
+                "success_std": float("nan"),
+                "failures": {},
+            }
+        },
+    }
     text = write_report(tmp_path, recipe, summary).read_text()
-    assert "[![toy-stack-run0-episode0](episodes/toy-stack-run0-episode0.gif)](episodes/toy-stack-run0-episode0.mp4)" in text
+    assert (
+        "[![toy-stack-run0-episode0](episodes/toy-stack-run0-episode0.gif)](episodes/toy-stack-run0-episode0.mp4)"
+        in text
+    )

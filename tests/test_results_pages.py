@@ -52,8 +52,13 @@ def test_a_topic_page_gets_its_figure_beside_it(tmp_path):
 
     run = tmp_path / "ablate"
     run.mkdir()
-    row = {"variant": "base", "folder": "base", "eval_only": False, "changes": [], "results": {"tasks": {"a": {"episodes": 3, "success_mean": 1.0,
-                                                                        "success_std": 0.0}}}}
+    row = {
+        "variant": "base",
+        "folder": "base",
+        "eval_only": False,
+        "changes": [],
+        "results": {"tasks": {"a": {"episodes": 3, "success_mean": 1.0, "success_std": 0.0}}},
+    }
     (run / "ablation.json").write_text(json.dumps({"tasks": ["a"], "variants": [row], "grounding": {"a": "easy"}}))
     (run / "ablation.png").write_bytes(b"\x89PNG fake but copied as it is")
     topic = tmp_path / "docs" / "results" / "topic.md"

@@ -34,8 +34,12 @@ def _teleport(actor, pose: np.ndarray) -> None:
     from mani_skill.utils.structs.pose import Pose
     from transforms3d.quaternions import mat2quat
 
-    actor.set_pose(Pose.create_from_pq(p=torch.tensor(pose[None, :3, 3], dtype=torch.float32),
-                                       q=torch.tensor(mat2quat(pose[:3, :3])[None], dtype=torch.float32)))
+    actor.set_pose(
+        Pose.create_from_pq(
+            p=torch.tensor(pose[None, :3, 3], dtype=torch.float32),
+            q=torch.tensor(mat2quat(pose[:3, :3])[None], dtype=torch.float32),
+        )
+    )
     actor.set_linear_velocity(torch.zeros((1, 3)))
     actor.set_angular_velocity(torch.zeros((1, 3)))
 
@@ -58,18 +62,18 @@ def test_the_camera_sees_every_object(sim, task):
         for name in spec.objects:
             local = cam.extrinsics.inv().apply(obs.object_poses[name].apply(sim.object_mesh(name).vertices))
             uv = local[:, :2] / local[:, 2:] * np.diag(cam.intrinsics)[:2] + cam.intrinsics[:2, 2]
-            inside = np.mean((local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width)
-                             & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height))
+            inside = np.mean(
+                (local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+            )
             if len(obs.clouds.get(name, ())) < MIN_POINTS or inside < MIN_INSIDE:
                 missed.append(f"seed {seed}: {name}")
     assert not missed, missed
 
 
 def _fcl(mesh, pose: np.ndarray) -> fcl.CollisionObject:
-    from foci_planning.geometry import obstacle_shape
-
     from foci_core.se3 import Pose
     from foci_core.types import CollisionObject
+    from foci_planning.geometry import obstacle_shape
 
     shape = obstacle_shape(CollisionObject("x", Pose(pose), mesh))
     obj = shape.make_object()
@@ -87,8 +91,7 @@ def _straight(start: np.ndarray, end: np.ndarray, step: float = 0.001) -> list[n
 
 
 def _hits(ring_mesh, hook: fcl.CollisionObject, poses: list[np.ndarray]) -> int:
-    return sum(fcl.collide(_fcl(ring_mesh, p), hook, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
-               for p in poses)
+    return sum(fcl.collide(_fcl(ring_mesh, p), hook, fcl.CollisionRequest(), fcl.CollisionResult()) > 0 for p in poses)
 
 
 def test_a_straight_move_to_the_hanging_pose_meets_the_hook(sim):
@@ -112,9 +115,11 @@ def test_a_straight_move_to_the_hanging_pose_meets_the_hook(sim):
         hang = at(rh.hanging_center_local() + [0, 0, 0.001], upright)
         lifted = obs.object_poses["ring"].matrix.copy()
         lifted[2, 3] += 0.12
-        starts = {"from where the hand lifts it": lifted,
-                  "from above": at(rh.hanging_center_local() + [0, 0, 0.15], upright),
-                  "along the arm, from beyond the tip": at(rh.hanging_center_local() + [0.1, 0, 0.001], upright)}
+        starts = {
+            "from where the hand lifts it": lifted,
+            "from above": at(rh.hanging_center_local() + [0, 0, 0.15], upright),
+            "along the arm, from beyond the tip": at(rh.hanging_center_local() + [0.1, 0, 0.001], upright),
+        }
         assert _hits(ring_mesh, hook, [hang]) == 0, "the hanging pose itself collides"
         for what, start in starts.items():
             assert _hits(ring_mesh, hook, [start]) == 0, what
@@ -157,8 +162,11 @@ def test_either_slot_success_and_the_middle_between_the_slots(sim):
     env = sim.env
     assert not sim.success()
     slots = env.slots.pose.to_transformation_matrix()[0].numpy()
-    for local, inside in ((ts.slot_centres_local()[0], True), (ts.slot_centres_local()[1], True),
-                          (np.zeros(3), False)):  # the average of the two: on the wall between them
+    for local, inside in (
+        (ts.slot_centres_local()[0], True),
+        (ts.slot_centres_local()[1], True),
+        (np.zeros(3), False),
+    ):  # the average of the two: on the wall between them
         goal = slots.copy()
         goal[:3, 3] = (slots @ np.append(local + [0, 0, ts.BLOCK_HALF[2] + (0 if inside else ts.WALL_HEIGHT)], 1.0))[:3]
         _teleport(env.block, goal)

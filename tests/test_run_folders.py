@@ -32,9 +32,13 @@ from tests.test_cli import FOCI
 from tests.test_demofile import _demo
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPE = {"name": "play", "tasks": ["stack-cube"], "policy": {"type": "toy-play"},
-          "evaluation": {"episodes": 3, "runs": 1, "plot_episodes": [], "video_episodes": []},
-          "executor": {"type": "serial"}}
+RECIPE = {
+    "name": "play",
+    "tasks": ["stack-cube"],
+    "policy": {"type": "toy-play"},
+    "evaluation": {"episodes": 3, "runs": 1, "plot_episodes": [], "video_episodes": []},
+    "executor": {"type": "serial"},
+}
 _REGISTRY: dict[str, object] = {}
 
 
@@ -94,6 +98,7 @@ def strict_json(text: str):
 
 # ---------------------------------------------------------------------------- which checkpoint
 
+
 def test_results_of_another_checkpoint_are_refused_and_a_copy_of_the_same_is_not(play, tmp_path):
     recipe = recipe_file(tmp_path)
     run_a, run_b = trained(tmp_path / "runA", play, (0, 1)), trained(tmp_path / "runB", play, (0, 2))
@@ -116,14 +121,25 @@ def test_results_of_another_checkpoint_are_refused_and_a_copy_of_the_same_is_not
     assert recorded["checkpoint"].startswith(str(tmp_path / "copyA"))
 
 
-@pytest.mark.parametrize("damage, expected", [
-    (lambda f: (f / "weights.json").write_text('{"task": "stack-cube", "learnt": 99}'),
-     "weights.json is not the file it was trained with (its content differs"),
-    (lambda f: (f / "weights.json").unlink(), "weights.json is missing"),
-    # what swapping the GOI and OOI models of a Foci checkpoint is: two files' contents exchanged
-    (lambda f: [(f / "goi.json").rename(f / "tmp"), (f / "ooi.json").rename(f / "goi.json"),
-                (f / "tmp").rename(f / "ooi.json")], "goi.json is not the file it was trained with (it holds what ooi.json held"),
-])
+@pytest.mark.parametrize(
+    "damage, expected",
+    [
+        (
+            lambda f: (f / "weights.json").write_text('{"task": "stack-cube", "learnt": 99}'),
+            "weights.json is not the file it was trained with (its content differs",
+        ),
+        (lambda f: (f / "weights.json").unlink(), "weights.json is missing"),
+        # what swapping the GOI and OOI models of a Foci checkpoint is: two files' contents exchanged
+        (
+            lambda f: [
+                (f / "goi.json").rename(f / "tmp"),
+                (f / "ooi.json").rename(f / "goi.json"),
+                (f / "tmp").rename(f / "ooi.json"),
+            ],
+            "goi.json is not the file it was trained with (it holds what ooi.json held",
+        ),
+    ],
+)
 def test_a_checkpoint_whose_files_changed_is_refused_before_it_loads(play, tmp_path, damage, expected):
     run = trained(tmp_path / "run", play, extra={"goi.json": '{"model": "goi"}', "ooi.json": '{"model": "ooi"}'})
     damage(run / "checkpoints" / "stack-cube")
@@ -153,19 +169,23 @@ def test_fresh_discards_every_output_of_the_evaluation(play, tmp_path):
     recipe = recipe_file(tmp_path)
     out = tmp_path / "e"
     assert foci_here("eval", recipe, "-c", trained(tmp_path / "runA", play), "--out", out).returncode == 0
-    assert {"results.jsonl", "results.json", "report.md", "seeds.json", "evaluated.json"} <= {p.name for p in out.iterdir()}
+    assert {"results.jsonl", "results.json", "report.md", "seeds.json", "evaluated.json"} <= {
+        p.name for p in out.iterdir()
+    }
     discard_results(out)
     assert not [name for name in EVALUATION_OUTPUTS if (out / name).exists()]
     assert (out / "recipe.yaml").is_file()  # what made the folder stays
     # and `eval --fresh` with another checkpoint starts the folder over, its report included
-    result = foci_here("eval", recipe, "-c", trained(tmp_path / "runB", play, (0, 2)), "--out", out, "--fresh",
-                       "--episodes", "1")
+    result = foci_here(
+        "eval", recipe, "-c", trained(tmp_path / "runB", play, (0, 2)), "--out", out, "--fresh", "--episodes", "1"
+    )
     assert result.returncode == 0, result.stderr
     assert len(rows(out / "results.jsonl")) == 1
     assert strict_json((out / "results.json").read_text())["tasks"]["stack-cube"]["episodes"] == 1
 
 
 # ---------------------------------------------------------------------------- reports
+
 
 def _run_folder_with_rows(tmp_path: Path, lines: list[dict], tasks=("stack-cube",)) -> Path:
     run = tmp_path / "run"
@@ -176,8 +196,17 @@ def _run_folder_with_rows(tmp_path: Path, lines: list[dict], tasks=("stack-cube"
 
 
 def _row(episode: int, **changes) -> dict:
-    return {"run": 0, "episode": episode, "task": "stack-cube", "seed": 10_000 + episode, "success": True,
-            "failure": None, "reason": "", "seconds": 1.0, **changes}
+    return {
+        "run": 0,
+        "episode": episode,
+        "task": "stack-cube",
+        "seed": 10_000 + episode,
+        "success": True,
+        "failure": None,
+        "reason": "",
+        "seconds": 1.0,
+        **changes,
+    }
 
 
 def test_report_json_and_results_json_hold_no_nan(play, tmp_path):
@@ -191,15 +220,18 @@ def test_report_json_and_results_json_hold_no_nan(play, tmp_path):
     strict_json((run / "results.json").read_text())
 
 
-@pytest.mark.parametrize("line, expected", [
-    (_row(1, task="pick-cube"), "an episode of task 'pick-cube', which this recipe does not evaluate"),
-    (_row(1, seed=777), "was played with seed 777, but the seed list gives it 10001"),
-    (_row(7), "holds results of 8 episodes x 1 runs"),
-    (_row(1, seconds="slow"), "'seconds' is 'slow', expected a number of seconds"),
-    (_row(1, success=False, failure=["grasp"]), "'failure' is ['grasp'], expected a failure category"),
-    (_row(1, seconds=float("nan")), "'seconds' is nan, expected a finite number"),
-    (_row(1, info=[1]), "'info' is [1], expected a JSON object"),
-])
+@pytest.mark.parametrize(
+    "line, expected",
+    [
+        (_row(1, task="pick-cube"), "an episode of task 'pick-cube', which this recipe does not evaluate"),
+        (_row(1, seed=777), "was played with seed 777, but the seed list gives it 10001"),
+        (_row(7), "holds results of 8 episodes x 1 runs"),
+        (_row(1, seconds="slow"), "'seconds' is 'slow', expected a number of seconds"),
+        (_row(1, success=False, failure=["grasp"]), "'failure' is ['grasp'], expected a failure category"),
+        (_row(1, seconds=float("nan")), "'seconds' is nan, expected a finite number"),
+        (_row(1, info=[1]), "'info' is [1], expected a JSON object"),
+    ],
+)
 def test_report_refuses_rows_that_eval_refuses(play, tmp_path, line, expected):
     run = _run_folder_with_rows(tmp_path, [_row(0), line])
     result = foci_here("report", run)
@@ -214,11 +246,32 @@ def _ablation(root: Path, record) -> Path:
     return root
 
 
-GOOD_ABLATION = {"command": "foci ablate x.yaml", "tasks": ["stack-cube"], "variants": [
-    {"variant": "base", "folder": "base", "eval_only": False, "changes": [],
-     "results": {"recipe": "x", "tasks": {"stack-cube": {"episodes": 2, "runs": 1, "success_per_run": [0.5],
-                                                         "success_mean": 0.5, "success_std": 0.0,
-                                                         "failures": {"grasp": 1}, "training_seconds": 3.0}}}}]}
+GOOD_ABLATION = {
+    "command": "foci ablate x.yaml",
+    "tasks": ["stack-cube"],
+    "variants": [
+        {
+            "variant": "base",
+            "folder": "base",
+            "eval_only": False,
+            "changes": [],
+            "results": {
+                "recipe": "x",
+                "tasks": {
+                    "stack-cube": {
+                        "episodes": 2,
+                        "runs": 1,
+                        "success_per_run": [0.5],
+                        "success_mean": 0.5,
+                        "success_std": 0.0,
+                        "failures": {"grasp": 1},
+                        "training_seconds": 3.0,
+                    }
+                },
+            },
+        }
+    ],
+}
 
 
 @pytest.mark.parametrize("into", ["ablation.json", "notes.txt", "page.md"])
@@ -238,12 +291,25 @@ def test_report_into_writes_only_into_a_results_page(play, tmp_path, into):
     assert "<!-- foci:section Main -->" in page.read_text() and "50.0 ± 0.0" in page.read_text()
 
 
-@pytest.mark.parametrize("record, expected", [
-    ([1, 2], "a JSON list, not an object"),
-    ({}, "'tasks' is missing"),
-    ({**GOOD_ABLATION, "variants": [{**GOOD_ABLATION["variants"][0], "results": {"tasks": {"stack-cube": {
-        "episodes": 2, "success_mean": "half"}}}}]}, "success_mean is 'half', not a number"),
-])
+@pytest.mark.parametrize(
+    "record, expected",
+    [
+        ([1, 2], "a JSON list, not an object"),
+        ({}, "'tasks' is missing"),
+        (
+            {
+                **GOOD_ABLATION,
+                "variants": [
+                    {
+                        **GOOD_ABLATION["variants"][0],
+                        "results": {"tasks": {"stack-cube": {"episodes": 2, "success_mean": "half"}}},
+                    }
+                ],
+            },
+            "success_mean is 'half', not a number",
+        ),
+    ],
+)
 def test_a_damaged_ablation_record_gets_one_line(play, tmp_path, record, expected):
     root = _ablation(tmp_path / "abl", record)
     result = foci_here("report", root, "--into", tmp_path / "RESULTS.md", "--section", "Main")
@@ -264,8 +330,10 @@ def test_ablate_refuses_variants_sharing_a_folder_before_any_work(play, tmp_path
 
 # ---------------------------------------------------------------------------- one writer
 
-HOLD = ("import sys, time; from pathlib import Path; from foci_core.runfolder import lock_run_folder; "
-        "lock_run_folder(Path(sys.argv[1])); print('held', flush=True); time.sleep(120)")
+HOLD = (
+    "import sys, time; from pathlib import Path; from foci_core.runfolder import lock_run_folder; "
+    "lock_run_folder(Path(sys.argv[1])); print('held', flush=True); time.sleep(120)"
+)
 
 
 def test_a_folder_in_use_is_refused_naming_its_holder_and_a_dead_holders_lock_is_taken_over(play, tmp_path):
@@ -325,6 +393,7 @@ def test_two_evaluations_into_one_folder_at_once_write_each_episode_once(play, p
 
 # ---------------------------------------------------------------------------- signals
 
+
 def _children(pid: int) -> list[int]:
     """The evaluation's worker processes (spawned by multiprocessing; not its resource tracker)."""
     import psutil
@@ -358,12 +427,16 @@ def _alive(pids: list[int]) -> list[int]:
 @pytest.mark.parametrize("signals, code", [((signal.SIGTERM,), 143), ((signal.SIGINT, signal.SIGINT), 130)])
 def test_a_signal_stops_eval_and_its_local_workers(play, play_env, tmp_path, signals, code):
     pytest.importorskip("psutil")
-    recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 30.0},
-                         executor={"type": "local", "workers": 2})
+    recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 30.0}, executor={"type": "local", "workers": 2})
     run = trained(tmp_path / "run", play)
     out = tmp_path / "e"
-    proc = subprocess.Popen([FOCI, "eval", str(recipe), "-c", str(run), "--out", str(out)], env=play_env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [FOCI, "eval", str(recipe), "-c", str(run), "--out", str(out)],
+        env=play_env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         # both workers are up and playing (each takes its first episode's 30 s pause)
         assert _wait_for(lambda: len(_children(proc.pid)) >= 2 and (out / "seeds.json").is_file(), 240)
@@ -418,14 +491,20 @@ app()
 def test_a_ctrl_c_swallowed_by_a_destructor_still_stops_the_command(tmp_path):
     script = tmp_path / "swallow.py"
     script.write_text(SWALLOWED)
-    proc = subprocess.run([sys.executable, str(script), "collect"], capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    proc = subprocess.run(
+        [sys.executable, str(script), "collect"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert "Exception ignored" in proc.stderr  # Python did swallow it
     assert proc.returncode == 130, proc.stdout + proc.stderr
     assert proc.stderr.strip().splitlines()[-1].startswith("error: interrupted")
 
 
 # ---------------------------------------------------------------------------- training's end
+
 
 def test_a_checkpoint_with_a_nan_metric_is_not_marked_done(play, tmp_path):
     from foci_core.errors import FociError
@@ -481,8 +560,12 @@ def test_a_damaged_stage_record_is_made_again_not_a_traceback(tmp_path, monkeypa
     monkeypatch.setattr(registry_module, "_CACHED", registry)
     recipe = build_recipe(toy_plugins.TOY_RECIPE, "<test>", registry=registry)
     run = tmp_path / "run"
-    write_demos(run / "demos" / "toy-stack.h5", [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)],
-                env_info=ENV, versions={})
+    write_demos(
+        run / "demos" / "toy-stack.h5",
+        [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)],
+        env_info=ENV,
+        versions={},
+    )
     Pipeline(recipe, run, console=Console(quiet=True), registry=registry).run(["segments"])
     record = run / "segments" / "toy-stack.json"
     whole = json.loads(record.read_text())

@@ -1,8 +1,16 @@
 import numpy as np
 import pytest
 
-from foci_core.se3 import (Pose, matrix_to_quat, matrix_to_rot6d, quat_to_matrix, resample_poses,
-                           rot6d_to_matrix, rotation_angle, slerp_quat)
+from foci_core.se3 import (
+    Pose,
+    matrix_to_quat,
+    matrix_to_rot6d,
+    quat_to_matrix,
+    resample_poses,
+    rot6d_to_matrix,
+    rotation_angle,
+    slerp_quat,
+)
 
 
 def random_poses(n, seed=0):

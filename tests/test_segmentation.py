@@ -36,6 +36,7 @@ def segmentation_registry(monkeypatch):
 
 # ----------------------------------------------------------------------------- signals
 
+
 def test_speeds_match_a_known_screw_motion():
     rng = np.random.default_rng(0)
     axis = rng.normal(size=3)
@@ -75,6 +76,7 @@ def test_normalised_signals_and_distance(demos_and_truth):
 
 # ----------------------------------------------------------------------------- subtask ends
 
+
 def test_goals_from_gripper_events_match_the_recorded_ends(demos_and_truth):
     for demo, truth in zip(*demos_and_truth):
         assert goals_from_gripper(demo, TASK) == list(truth.goals)
@@ -95,6 +97,7 @@ def test_goals_fall_back_to_the_gripper_and_fail_clearly(demos_and_truth):
 
 # ----------------------------------------------------------------------------- change points
 
+
 def test_penalty_scaling():
     assert penalty_value(0.6, 100, 3) == pytest.approx(0.6 * np.log(100) * 3)
     assert penalty_value(0.6, 40, 3) == pytest.approx(0.5 * 0.6 * np.log(40) * 3)
@@ -113,14 +116,14 @@ def test_pelt_recovers_known_onsets_within_two_frames(demos_and_truth, backend):
 
 def test_exact_and_kernelcpd_find_the_same_change_points_as_pelt(demos_and_truth):
     rng = np.random.default_rng(7)
-    signals = [subtask_signals(d, TASK, w).stacked for d in demos_and_truth[0][:6]
-               for w in subtask_windows(d, TASK)]
+    signals = [subtask_signals(d, TASK, w).stacked for d in demos_and_truth[0][:6] for w in subtask_windows(d, TASK)]
     # piecewise-constant random signals with noise as well
     for _ in range(6):
         cuts = np.sort(rng.choice(np.arange(10, 110), 3, replace=False))
         levels = rng.uniform(0, 1, (4, 3))
-        x = np.concatenate([np.repeat(levels[i:i + 1], n, 0) for i, n in
-                            enumerate(np.diff(np.r_[0, cuts, 120]))]) + rng.normal(0, 0.05, (120, 3))
+        x = np.concatenate(
+            [np.repeat(levels[i : i + 1], n, 0) for i, n in enumerate(np.diff(np.r_[0, cuts, 120]))]
+        ) + rng.normal(0, 0.05, (120, 3))
         signals.append(x)
     for beta in (0.2, 0.6, 1.0):
         for x in signals:
@@ -129,7 +132,8 @@ def test_exact_and_kernelcpd_find_the_same_change_points_as_pelt(demos_and_truth
             assert detect_change_points(x, beta, backend="kernelcpd") == p
     for x in signals[::3]:  # with candidates every 5 frames (ruptures' default jump)
         assert detect_change_points(x, 0.6, jump=5, backend="exact") == detect_change_points(
-            x, 0.6, jump=5, backend="pelt")
+            x, 0.6, jump=5, backend="pelt"
+        )
 
 
 def test_exact_solver_beats_or_ties_every_other_segmentation():
@@ -181,13 +185,15 @@ def test_retry_at_a_lower_penalty_finds_a_weak_change():
     rng = np.random.default_rng(2)
     x = np.r_[np.zeros(60), np.full(60, 0.3)][:, None] + rng.normal(0, 0.2, (120, 1))
     x = np.repeat(x, 3, axis=1)
-    beta = next(b for b in np.arange(0.1, 20, 0.1)
-                if not detect_change_points(x, b, retry_factor=1.0))  # the first beta finding nothing
+    beta = next(
+        b for b in np.arange(0.1, 20, 0.1) if not detect_change_points(x, b, retry_factor=1.0)
+    )  # the first beta finding nothing
     assert detect_change_points(x, beta, retry_factor=0.3), "the retry at 0.3x should find the change"
     assert detect_change_points(x, beta, retry_factor=0.3, retry_min_frames=500) == []
 
 
 # ----------------------------------------------------------------------------- fixed / none
+
 
 @pytest.mark.parametrize("alias,frames", [("fixed10", 10), ("fixed15", 15), ("fixed20", 20)])
 def test_fixed_segments_span_n_frames(segmentation_registry, demos_and_truth, alias, frames):
@@ -237,6 +243,7 @@ def test_pelt_with_jump_uses_python_pelt(demos_and_truth):
 
 # ----------------------------------------------------------------------------- waypoints
 
+
 def test_relative_waypoints(demos_and_truth):
     demo = demos_and_truth[0][0]
     segs = with_waypoints(demo, PeltSegmenter().segment(demo, TASK), 7)
@@ -274,6 +281,7 @@ def test_waypoints_outside_the_demo_fail(demos_and_truth):
 
 # ----------------------------------------------------------------------------- spread
 
+
 def test_spread_of_known_offsets():
     base = Pose.from_rt(np.eye(3), np.zeros((5, 3)))
     shifted = [Pose.from_rt(np.eye(3), np.tile([s * 0.01, 0.0, 0.0], (5, 1))) for s in (-1, 1)]
@@ -297,6 +305,7 @@ def test_symmetric_targets_are_folded():
 
 
 # ----------------------------------------------------------------------------- analyses
+
 
 def test_segments_vary_less_than_full_trajectories(demos_and_truth):
     demos = demos_and_truth[0]

@@ -67,10 +67,12 @@ def test_segment_table_fixed_and_settings(cli, demo_file):
 
 def test_user_mistakes_exit_2(cli, demo_file, tmp_path):
     path, _ = demo_file
-    for args, words in [((str(tmp_path / "missing.h5"),), "no such demo file"),
-                        ((str(path), "--segmenter", "pelt", "--set", "penalty=-2"), "parameter penalty"),
-                        ((str(path), "--segmenter", "fixed5"), "unknown segmenter 'fixed5'"),
-                        ((str(path), "--demo", "99"), "--demo 99")]:
+    for args, words in [
+        ((str(tmp_path / "missing.h5"),), "no such demo file"),
+        ((str(path), "--segmenter", "pelt", "--set", "penalty=-2"), "parameter penalty"),
+        ((str(path), "--segmenter", "fixed5"), "unknown segmenter 'fixed5'"),
+        ((str(path), "--demo", "99"), "--demo 99"),
+    ]:
         result = cli("segment", *args)
         assert result.exit_code == 2, (args, result.output)
         assert words in result.output
@@ -130,16 +132,19 @@ def test_calibrate_marks_the_penalty_a_recipe_uses(demo_file, tmp_path, monkeypa
 
 def test_calibrate_sweeps_any_segmenters_parameter(cli, demo_file):
     path, _ = demo_file
-    result = cli("calibrate", "sweep", str(path), "--segmenter", "fixed", "--param", "frames",
-                 "--values", "5,20,40", "--json")
+    result = cli(
+        "calibrate", "sweep", str(path), "--segmenter", "fixed", "--param", "frames", "--values", "5,20,40", "--json"
+    )
     assert result.exit_code == 0, result.output
     data = json.loads(result.output)
     assert data["values"] == [5, 20, 40] and data["best_value"] in (5, 20, 40)
     rows = data["tasks"][0]["sweep"]
     assert [round(r["interval_frames"]) for r in rows] == [5, 20, 40]
-    for args, words in [(("--segmenter", "fixed", "--param", "penalty", "--values", "1,2"), "has no such parameter"),
-                        (("--segmenter", "pelt", "--param", "penalty", "--values", "0.5"), "at least two values"),
-                        (("--segmenter", "pelt", "--param", "penalty", "--values", "a,b"), "give numbers"),
-                        (("--segmenter", "fixed", "--param", "frames", "--values", "0,5"), "parameter frames")]:
+    for args, words in [
+        (("--segmenter", "fixed", "--param", "penalty", "--values", "1,2"), "has no such parameter"),
+        (("--segmenter", "pelt", "--param", "penalty", "--values", "0.5"), "at least two values"),
+        (("--segmenter", "pelt", "--param", "penalty", "--values", "a,b"), "give numbers"),
+        (("--segmenter", "fixed", "--param", "frames", "--values", "0,5"), "parameter frames"),
+    ]:
         bad = cli("calibrate", "sweep", str(path), *args)
         assert bad.exit_code == 2 and words in bad.output, (args, bad.output)

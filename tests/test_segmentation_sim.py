@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import simulator_or_skip
-
 from foci_segmentation.analysis import variability
 from foci_segmentation.segmenters import PeltSegmenter
+from tests.conftest import simulator_or_skip
 
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 

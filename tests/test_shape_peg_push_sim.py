@@ -30,8 +30,11 @@ def _set_pose(actor, xyz, yaw=0.0):
     from mani_skill.utils.structs.pose import Pose
     from transforms3d.euler import euler2quat
 
-    actor.set_pose(Pose.create_from_pq(p=torch.tensor([xyz], dtype=torch.float32),
-                                       q=torch.tensor([euler2quat(0, 0, yaw)], dtype=torch.float32)))
+    actor.set_pose(
+        Pose.create_from_pq(
+            p=torch.tensor([xyz], dtype=torch.float32), q=torch.tensor([euler2quat(0, 0, yaw)], dtype=torch.float32)
+        )
+    )
 
 
 def test_the_piece_counts_only_inside_the_sorter(sim):
@@ -79,10 +82,11 @@ def test_the_t_counts_over_its_goal_only(sim):
 
 
 def test_the_peg_counts_standing_on_the_coaster_only(sim):
-    from foci_maniskill.lift_peg import COASTER_HALF_HEIGHT
     from mani_skill.utils.structs.pose import Pose
     from transforms3d.euler import euler2mat
     from transforms3d.quaternions import mat2quat
+
+    from foci_maniskill.lift_peg import COASTER_HALF_HEIGHT
 
     sim.reset(_spec("lift-peg-upright"), seed=3)
     env = sim.env
@@ -121,8 +125,9 @@ def test_the_camera_sees_every_object(sim, task):
         for name in spec.objects:
             local = cam.extrinsics.inv().apply(_model_points(sim, spec, name, sim.body_poses()[name]))
             uv = local[:, :2] / local[:, 2:] * np.diag(cam.intrinsics)[:2] + cam.intrinsics[:2, 2]
-            inside = np.mean((local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width)
-                             & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height))
+            inside = np.mean(
+                (local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+            )
             points = len(obs.clouds.get(name, ()))
             if points < MIN_POINTS or inside < MIN_INSIDE:
                 missed.append(f"seed {seed}: {name} ({points} points, {100 * inside:.0f}% in view)")

@@ -29,8 +29,18 @@ def test_the_cross_embodiment_table_rates_as_the_report_does(tmp_path):
     spec.loader.exec_module(module)
     folder = tmp_path / "eval"
     folder.mkdir()
-    lines = [{"task": "a", "seed": 10 + i, "run": r["run"], "episode": i, "success": r["success"], "failure": None if r["success"]
-              else "planning", "seconds": 1.0} for i, r in enumerate(ROWS)]
+    lines = [
+        {
+            "task": "a",
+            "seed": 10 + i,
+            "run": r["run"],
+            "episode": i,
+            "success": r["success"],
+            "failure": None if r["success"] else "planning",
+            "seconds": 1.0,
+        }
+        for i, r in enumerate(ROWS)
+    ]
     (folder / "results.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
     mean, spread = module._rate(module._rows(folder))
     assert (mean, spread) == pytest.approx((50.0, 100 * (2 * 0.25 / 3) ** 0.5))

@@ -1,6 +1,7 @@
 """A grasp of a symmetric object that cannot be followed is taken from the object's other sides
 (`ExecutionSettings.symmetry_turns`): a cube's quarter turns about the vertical, tried before
-anything moves; so is the place of a held symmetric object, the hand going round it (`Executor.move(check_whole=True)`, `move_first_that_plans`)."""
+anything moves; so is the place of a held symmetric object, the hand going round it
+(`Executor.move(check_whole=True)`, `move_first_that_plans`)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ import pytest
 from foci_core.privileged import grant_part
 from foci_core.se3 import Pose
 from foci_core.symmetry import get_symmetry, upright_turns
-
 from tests.conftest import simulator_or_skip
 
 
@@ -18,9 +18,18 @@ def _angle(rotation: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1, 1))))
 
 
-@pytest.mark.parametrize("name, turns", [("cube", [0, 90, 90, 180]), ("box", [0, 180]), ("none", [0]),
-                                         ("square-prism-z", [0, 90, 90, 180]), ("flip-x", [0]),
-                                         ("axial-z", [0, 90, 90, 180]), ("sphere", [0, 90, 90, 180])])
+@pytest.mark.parametrize(
+    "name, turns",
+    [
+        ("cube", [0, 90, 90, 180]),
+        ("box", [0, 180]),
+        ("none", [0]),
+        ("square-prism-z", [0, 90, 90, 180]),
+        ("flip-x", [0]),
+        ("axial-z", [0, 90, 90, 180]),
+        ("sphere", [0, 90, 90, 180]),
+    ],
+)
 def test_upright_turns_carry_the_object_onto_itself_about_the_vertical(name, turns):
     rng = np.random.default_rng(3)
     pose = Pose.from_axis_angle(np.array([0.0, 0.0, rng.uniform(-3, 3)]), rng.uniform(-0.3, 0.3, 3))
@@ -57,8 +66,9 @@ def test_a_held_cubes_place_turned_keeps_the_cube_where_it_was_and_moves_the_han
     place = task.subtasks[1]
     episode = EpisodeState(None, task, 0, None, ExecutionSettings())
     rng = np.random.default_rng(0)
-    episode.estimates = {n: Pose.from_axis_angle(np.array([0, 0, rng.uniform(-3, 3)]), rng.uniform(-0.2, 0.2, 3))
-                         for n in task.objects}
+    episode.estimates = {
+        n: Pose.from_axis_angle(np.array([0, 0, rng.uniform(-3, 3)]), rng.uniform(-0.2, 0.2, 3)) for n in task.objects
+    }
     episode.grasp_offset = Pose.from_rt(np.diag([1.0, -1.0, -1.0]), np.array([0.004, 0.0, 0.01]))  # a bit off-centre
     goal = episode.estimates[place.target] @ Pose.from_rt(None, np.array([0, 0, 0.04]))
     held = Pose(np.stack([(goal @ Pose.from_rt(None, np.array([0, 0, z]))).matrix for z in (0.06, 0.02, 0.0)]))
@@ -90,8 +100,9 @@ def test_a_grasp_blocked_by_a_wall_is_taken_from_the_cubes_other_side():
     sim = simulator_or_skip(["stack-cube"])
     observation = sim.reset(task, 3)
     settings = ExecutionSettings()
-    executor = Executor(sim, registry.build("planner", "fcl-rrt", {}), registry.build("embodiment", "panda", {}),
-                        settings)
+    executor = Executor(
+        sim, registry.build("planner", "fcl-rrt", {}), registry.build("embodiment", "panda", {}), settings
+    )
     executor.prepare()
     episode = EpisodeState(sim, task, 3, executor, settings)
     episode.begin(observation)
@@ -104,8 +115,11 @@ def test_a_grasp_blocked_by_a_wall_is_taken_from_the_cubes_other_side():
     # down at the cube, the fingers opening along the cube's y axis; a wall 5 cm out along it
     down = cube.rotation @ np.diag([1.0, -1.0, -1.0])
     waypoints = Pose(np.stack([Pose.from_rt(down, cube.translation + [0, 0, z]).matrix for z in (0.10, 0.05, 0.0)]))
-    wall = CollisionObject("wall", Pose.from_rt(cube.rotation, cube.translation + cube.rotation @ [0, 0.05, 0.01]),
-                           box_half_extents=np.array([0.03, 0.005, 0.03]))
+    wall = CollisionObject(
+        "wall",
+        Pose.from_rt(cube.rotation, cube.translation + cube.rotation @ [0, 0.05, 0.01]),
+        box_half_extents=np.array([0.03, 0.005, 0.03]),
+    )
     scene = episode.scene(0, grasp)
     scene.obstacles.append(wall)
     approach = episode.approach_scene(0, grasp)

@@ -25,5 +25,12 @@ def test_a_task_with_an_unknown_grounding_difficulty_is_refused_in_one_line():
     from foci_maniskill.taskdef import grasp_subtask
 
     with pytest.raises(PluginError, match=r"task 'x': grounding_difficulty 'medium'; accepted: easy, hard"):
-        maniskill_task("x", "PickCube-v1", "x", [grasp_subtask("cube", "cube")], objects={"cube": "cube"},
-                       expert="m:f", grounding_difficulty="medium")
+        maniskill_task(
+            "x",
+            "PickCube-v1",
+            "x",
+            [grasp_subtask("cube", "cube")],
+            objects={"cube": "cube"},
+            expert="m:f",
+            grounding_difficulty="medium",
+        )

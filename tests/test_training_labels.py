@@ -17,9 +17,14 @@ from foci_core.types import GRIPPER, Demo, InteractionKind, SubtaskSpec, TaskSpe
 from foci_perception.synthetic import cube, look_at_camera, synthetic_observation
 from foci_policies.samples import SampleBuilder
 
-TASK = TaskSpec(name="toy-reach", suite="toy", env_id="Toy-v0", description="reach the cube",
-                subtasks=(SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "reach the cube", "none"),),
-                objects=("cube",))
+TASK = TaskSpec(
+    name="toy-reach",
+    suite="toy",
+    env_id="Toy-v0",
+    description="reach the cube",
+    subtasks=(SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "reach the cube", "none"),),
+    objects=("cube",),
+)
 STEPS = 30
 
 
@@ -29,21 +34,35 @@ def _demo(tcp_heights: np.ndarray, seen: bool = True) -> Demo:
     camera = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 160, 120, np.radians(55))
     tcp = Pose.from_rt(None, np.stack([np.zeros(STEPS), np.zeros(STEPS), tcp_heights], axis=1))
     observation = synthetic_observation({"cube": (obj.mesh, at)}, camera, 0.0, rng)
-    observation = dataclasses.replace(observation, step=0, tcp_pose=tcp[0], gripper_closed=False,
-                                      qpos=np.zeros(7))
+    observation = dataclasses.replace(observation, step=0, tcp_pose=tcp[0], gripper_closed=False, qpos=np.zeros(7))
     if not seen:  # the hand between camera and cube: no points of it
         observation = dataclasses.replace(observation, clouds={"cube": np.zeros((0, 3))})
-    return Demo(task=TASK.name, seed=3, tcp_poses=tcp, gripper_closed=np.zeros(STEPS, bool),
-                qpos=np.zeros((STEPS, 7)), object_poses={"cube": Pose(np.repeat(at.matrix[None], STEPS, 0))},
-                subtask_ends=[STEPS - 1], observations={0: observation}, success=True,
-                meshes={"cube": obj.mesh})
+    return Demo(
+        task=TASK.name,
+        seed=3,
+        tcp_poses=tcp,
+        gripper_closed=np.zeros(STEPS, bool),
+        qpos=np.zeros((STEPS, 7)),
+        object_poses={"cube": Pose(np.repeat(at.matrix[None], STEPS, 0))},
+        subtask_ends=[STEPS - 1],
+        observations={0: observation},
+        success=True,
+        meshes={"cube": obj.mesh},
+    )
 
 
 def _samples(demo: Demo):
     registry = get_registry()
-    builder = SampleBuilder(registry.build("segmenter", "fixed10"), registry.build("pose_estimator", "gt"),
-                            lambda name: None, horizon=3, num_points=64, voxel_size=0.004, sampling="fps",
-                            gripper_points=64)
+    builder = SampleBuilder(
+        registry.build("segmenter", "fixed10"),
+        registry.build("pose_estimator", "gt"),
+        lambda name: None,
+        horizon=3,
+        num_points=64,
+        voxel_size=0.004,
+        sampling="fps",
+        gripper_points=64,
+    )
     with granted({GT_POSE}):
         return builder.for_demo(demo, TASK)
 

@@ -13,8 +13,22 @@ from foci_core.types import CollisionObject, Mesh, PlanningScene
 
 def _box_mesh(half) -> Mesh:
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * np.asarray(half)
-    faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                      [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    faces = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ]
+    )
     return Mesh(corners, faces)
 
 
@@ -37,8 +51,9 @@ def _scene(executor, held: bool = True) -> PlanningScene:
     # the target: a 10 cm cube centred at (0.1, 0, 0.1), its near face at x = 0.05; the held
     # object: a 4 cm long bar reaching 4 cm ahead of the TCP along +x
     target = CollisionObject("box", Pose.from_rt(None, np.array([0.1, 0.0, 0.1])), _box_mesh([0.05, 0.05, 0.05]))
-    bar = CollisionObject("peg", Pose.from_rt(np.diag([1.0, -1.0, -1.0]), np.array([0.02, 0.0, 0.0])),
-                          _box_mesh([0.02, 0.005, 0.005]))
+    bar = CollisionObject(
+        "peg", Pose.from_rt(np.diag([1.0, -1.0, -1.0]), np.array([0.02, 0.0, 0.0])), _box_mesh([0.02, 0.005, 0.005])
+    )
     robot_tcp_to_bar = executor.embodiment.to_robot(Pose.from_rt(None, np.zeros(3)))  # panda: the TCP itself
     assert np.allclose(robot_tcp_to_bar.matrix, np.eye(4))
     return PlanningScene([target], bar if held else None, set())
@@ -93,6 +108,11 @@ def test_what_else_a_subtask_touches_is_an_allowed_contact_and_must_be_a_task_ob
     # the hand holds the red cube: it may touch that cube, never the green one it goes next to
     assert ("gripper", "cube_a") in allowed_contacts(first) and ("gripper", "cube_b") not in allowed_contacts(first)
     with pytest.raises(PluginError, match="subtask 0 names touches 'lid', which is not one of its objects"):
-        maniskill_task("t", "StackCube-v1", "d",
-                       [SubtaskSpec(InteractionKind.OOI, "a", "b", "put a on b", "open", touches=("lid",))],
-                       {"a": "cubeA", "b": "cubeB"}, expert="x")
+        maniskill_task(
+            "t",
+            "StackCube-v1",
+            "d",
+            [SubtaskSpec(InteractionKind.OOI, "a", "b", "put a on b", "open", touches=("lid",))],
+            {"a": "cubeA", "b": "cubeB"},
+            expert="x",
+        )

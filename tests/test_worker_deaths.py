@@ -30,8 +30,10 @@ def _dies_on_cue(job: EpisodeJob) -> EpisodeOutcome:
 def _jobs(tmp_path: Path, tasks: list[str]) -> list[EpisodeJob]:
     checkpoint = tmp_path / "checkpoint"
     checkpoint.mkdir(exist_ok=True)
-    return [EpisodeJob(0, {}, str(tmp_path), task, 0, episode, 100 + episode, str(checkpoint))
-            for episode, task in enumerate(tasks)]
+    return [
+        EpisodeJob(0, {}, str(tmp_path), task, 0, episode, 100 + episode, str(checkpoint))
+        for episode, task in enumerate(tasks)
+    ]
 
 
 def _run(tmp_path: Path, tasks: list[str]):

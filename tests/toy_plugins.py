@@ -10,13 +10,20 @@ import numpy as np
 from pydantic import Field
 
 from foci_core import hookimpl, interfaces
-from foci_core.config import (EmbodimentConfig, GoalHeadConfig, GroundingConfig, PlannerConfig,
-                              PointCloudEncoderConfig,
-                              PolicyConfig, PoseEstimatorConfig, SegmenterConfig, SimulatorConfig,
-                              TextEncoderConfig)
+from foci_core.config import (
+    EmbodimentConfig,
+    GoalHeadConfig,
+    GroundingConfig,
+    PlannerConfig,
+    PointCloudEncoderConfig,
+    PolicyConfig,
+    PoseEstimatorConfig,
+    SegmenterConfig,
+    SimulatorConfig,
+    TextEncoderConfig,
+)
 from foci_core.se3 import Pose
-from foci_core.types import (GRIPPER, Grounded, InteractionKind, InteractionSegment, PoseEstimate, SubtaskSpec,
-                             TaskSpec)
+from foci_core.types import GRIPPER, Grounded, InteractionKind, InteractionSegment, PoseEstimate, SubtaskSpec, TaskSpec
 
 
 class WindowConfig(SegmenterConfig):
@@ -31,8 +38,19 @@ class WindowSegmenter(interfaces.Segmenter):
     def segment(self, demo, task):
         out, prev = [], 0
         for i, (spec, t_g) in enumerate(zip(task.subtasks, demo.subtask_ends)):
-            out.append(InteractionSegment(i, spec.kind, spec.source, spec.target, spec.instruction,
-                                          max(prev, t_g - self.config.frames), t_g, [], "window"))
+            out.append(
+                InteractionSegment(
+                    i,
+                    spec.kind,
+                    spec.source,
+                    spec.target,
+                    spec.instruction,
+                    max(prev, t_g - self.config.frames),
+                    t_g,
+                    [],
+                    "window",
+                )
+            )
             prev = t_g
         return out
 
@@ -47,8 +65,9 @@ class ToyGrounding(interfaces.Grounding):
     def ground(self, frame, robot, task, models):
         above = frame.points[:, 2] > self.config.height
         first = task.objects[0]
-        return Grounded(clouds={first: frame.points[above]}, colors=None, robot_cloud=None,
-                        scene_cloud=frame.points[~above])
+        return Grounded(
+            clouds={first: frame.points[above]}, colors=None, robot_cloud=None, scene_cloud=frame.points[~above]
+        )
 
 
 class ToyEstimatorConfig(PoseEstimatorConfig):
@@ -94,10 +113,16 @@ class ToyEmbodiment(interfaces.Embodiment):
 
 
 TOY_TASK = TaskSpec(
-    name="toy-stack", suite="toy", env_id="Toy-v0", description="stack a toy cube",
-    subtasks=(SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "grasp the cube", "close"),
-              SubtaskSpec(InteractionKind.OOI, "cube", "base", "put the cube on the base", "open")),
-    objects=("cube", "base"))
+    name="toy-stack",
+    suite="toy",
+    env_id="Toy-v0",
+    description="stack a toy cube",
+    subtasks=(
+        SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "grasp the cube", "close"),
+        SubtaskSpec(InteractionKind.OOI, "cube", "base", "put the cube on the base", "open"),
+    ),
+    objects=("cube", "base"),
+)
 
 
 class _Unbuildable:
@@ -124,8 +149,7 @@ def foci_register_grounding(register):
 
 @hookimpl
 def foci_register_segmenter(register):
-    register("window", WindowSegmenter, config=WindowConfig,
-             aliases={"window5": {"frames": 5}, "w": {}})
+    register("window", WindowSegmenter, config=WindowConfig, aliases={"window5": {"frames": 5}, "w": {}})
 
 
 @hookimpl

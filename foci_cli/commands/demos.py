@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
-from foci_core.cli import FociTyper
+from foci_core.cli import FociTyper, console, print_json, print_table, say, styled
 from foci_core.config import LARGEST_INT
-
-from foci_core.cli import console, print_json, print_table, say, styled
 
 
 def attach(app: typer.Typer) -> None:
@@ -20,19 +17,25 @@ def attach(app: typer.Typer) -> None:
 
     attach_lerobot(demos)
 
-    @demos.command("collect", interrupted="interrupted; the demos finished so far are kept in "
-                                          "<out>.partial/: run the same command to resume")
+    @demos.command(
+        "collect",
+        interrupted="interrupted; the demos finished so far are kept in <out>.partial/: run the same command to resume",
+    )
     def collect(
         task: str = typer.Option(..., "--task", "-t", help="Task name (see `foci tasks`)."),
         n: int = typer.Option(10, "-n", "--num", min=1, max=1000, help="Demos to keep."),
-        seed: int = typer.Option(0, "--seed", min=0, max=LARGEST_INT,
-                                 help="First episode seed; later demos use the next seeds."),
+        seed: int = typer.Option(
+            0, "--seed", min=0, max=LARGEST_INT, help="First episode seed; later demos use the next seeds."
+        ),
         out: Path = typer.Option(..., "--out", "-o", help="HDF5 file to write (a .json sidecar goes beside it)."),
         keep_failures: bool = typer.Option(False, "--keep-failures", help="Also keep demos whose expert failed."),
-        max_attempts: Optional[int] = typer.Option(None, "--max-attempts", min=1, max=100_000,
-                                                   help="Seeds to try at most (default 3n)."),
-        simulator: Optional[str] = typer.Option(None, "--simulator", help="Simulator part (default: the task's own)."),
-        fresh: bool = typer.Option(False, "--fresh", help="Replace OUT, and discard an interrupted collection into it."),
+        max_attempts: int | None = typer.Option(
+            None, "--max-attempts", min=1, max=100_000, help="Seeds to try at most (default 3n)."
+        ),
+        simulator: str | None = typer.Option(None, "--simulator", help="Simulator part (default: the task's own)."),
+        fresh: bool = typer.Option(
+            False, "--fresh", help="Replace OUT, and discard an interrupted collection into it."
+        ),
         as_json: bool = typer.Option(False, "--json", help="Print a JSON summary."),
     ) -> None:
         """Run the task's scripted expert from consecutive seeds and write the demos to OUT.
@@ -55,34 +58,54 @@ def attach(app: typer.Typer) -> None:
         sim_name = simulator or entry.simulator
         sim = registry.build("simulator", sim_name)
         attempts = max_attempts if max_attempts is not None else 3 * n
-        settings = {"simulator": sim_name, "config": sim.config.model_dump(mode="json")
-                    if hasattr(getattr(sim, "config", None), "model_dump") else {}}
+        settings = {
+            "simulator": sim_name,
+            "config": sim.config.model_dump(mode="json") if hasattr(getattr(sim, "config", None), "model_dump") else {},
+        }
         try:
-            with Progress(TextColumn("{task.description}", style="bold", markup=False), BarColumn(),
-                          MofNCompleteColumn(), TextColumn("{task.fields[note]}", markup=False),
-                          TimeElapsedColumn(), console=console, disable=as_json, transient=False) as progress:
+            with Progress(
+                TextColumn("{task.description}", style="bold", markup=False),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[note]}", markup=False),
+                TimeElapsedColumn(),
+                console=console,
+                disable=as_json,
+                transient=False,
+            ) as progress:
                 bar = progress.add_task(f"collect {task}", total=n, note="")
 
                 def shown(collection, seed):
-                    progress.update(bar, completed=collection.kept,
-                                    note=f"seed {seed}, {len(collection.failed_seeds)} failed")
+                    progress.update(
+                        bar, completed=collection.kept, note=f"seed {seed}, {len(collection.failed_seeds)} failed"
+                    )
 
-                collection = collect_to_file(sim, entry.spec, out, n, seed, attempts, keep_failures, shown,
-                                             settings=settings, fresh=fresh)
+                collection = collect_to_file(
+                    sim, entry.spec, out, n, seed, attempts, keep_failures, shown, settings=settings, fresh=fresh
+                )
         finally:
             sim.close()
         written, tried, failed = collection.kept, collection.tried, collection.failed_seeds
-        summary = {"file": str(out), "task": task, "kept": written, "tried": tried, "failed_seeds": failed,
-                   "resumed": collection.resumed}
+        summary = {
+            "file": str(out),
+            "task": task,
+            "kept": written,
+            "tried": tried,
+            "failed_seeds": failed,
+            "resumed": collection.resumed,
+        }
         if as_json:
             print_json(summary)
         else:
             resumed = f", {collection.resumed} of them before an interruption" if collection.resumed else ""
-            say(f"wrote {written} demos of {task} to {out} ({tried} seeds tried{resumed}, "
-                f"{len(failed)} expert failures)")
+            say(
+                f"wrote {written} demos of {task} to {out} ({tried} seeds tried{resumed}, "
+                f"{len(failed)} expert failures)"
+            )
         if written < n:
-            raise FociError(f"only {written} of {n} demos succeeded in {tried} seeds; "
-                            "raise --max-attempts or pass --keep-failures")
+            raise FociError(
+                f"only {written} of {n} demos succeeded in {tried} seeds; raise --max-attempts or pass --keep-failures"
+            )
 
     @demos.command("info")
     def info(
@@ -102,9 +125,14 @@ def attach(app: typer.Typer) -> None:
         for k, v in head.items():
             pieces += [styled(k, "bold"), f"={v}  "]
         say(*pieces)
-        print_table(f"demos in {file}", ["demo", "seed", "success", "steps", "subtask ends", "observed at"],
-                    [[r["demo"], r["seed"], r["success"], r["steps"], r["subtask_ends"], r["observations"]]
-                     for r in summary["episodes"]])
+        print_table(
+            f"demos in {file}",
+            ["demo", "seed", "success", "steps", "subtask ends", "observed at"],
+            [
+                [r["demo"], r["seed"], r["success"], r["steps"], r["subtask_ends"], r["observations"]]
+                for r in summary["episodes"]
+            ],
+        )
 
     @demos.command("compare")
     def compare(
@@ -122,7 +150,9 @@ def attach(app: typer.Typer) -> None:
         elif not rows:
             say(f"{first} and {second} hold the same demonstrations")
         else:
-            print_table(f"{len(rows)} differences", ["item", "difference"], [[r["item"], r["difference"]] for r in rows])
+            print_table(
+                f"{len(rows)} differences", ["item", "difference"], [[r["item"], r["difference"]] for r in rows]
+            )
 
     @demos.command("show")
     def show(

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -28,8 +27,9 @@ def attach(demos: typer.Typer) -> None:
         demo_file: Path = typer.Argument(..., help="Demo file (.h5)."),
         fmt: str = typer.Option("lerobot", "--format", help="Dataset format: lerobot (LeRobot's v3.0 layout)."),
         out: Path = typer.Option(..., "--out", "-o", help="New folder for the dataset."),
-        fps: int | None = typer.Option(None, "--fps", min=1, max=1000,
-                                          help="Frames per second (default: the demos' controller rate)."),
+        fps: int | None = typer.Option(
+            None, "--fps", min=1, max=1000, help="Frames per second (default: the demos' controller rate)."
+        ),
         as_json: bool = typer.Option(False, "--json", help="Print the dataset's info as JSON."),
     ) -> None:
         """Write the demos as a LeRobot dataset: the camera's colour as video, depth, joint

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List, Optional
 
 import typer
 
+from foci_core.cli import console, err_console, print_json, print_table
 from foci_core.errors import DataFileError, FociError
 from foci_core.executor import EXECUTORS
 from foci_core.files import check_output_folder
@@ -14,18 +14,18 @@ from foci_core.pipeline import Pipeline, checkpoints_in, evaluate_run
 from foci_core.recipe import load_recipe
 from foci_core.runfolder import default_run_dir, lock_run_folder
 
-from foci_core.cli import console, err_console, print_json, print_table
 from .recipe import SET_HELP
 
-RESUMABLE = ("interrupted; the demos, checkpoints and episodes finished so far are kept: "
-             "run the same command to resume")
-EXECUTOR_HELP = ("Where evaluation episodes run: auto (local where there are enough episodes to pay "
-                 "each worker's warm-up, else serial), serial, local (a process pool over the cores) or ray "
-                 "(RAY_ADDRESS's cluster, else a local Ray instance); default: the recipe's executor. "
-                 "Results are the same on each.")
+RESUMABLE = "interrupted; the demos, checkpoints and episodes finished so far are kept: run the same command to resume"
+EXECUTOR_HELP = (
+    "Where evaluation episodes run: auto (local where there are enough episodes to pay "
+    "each worker's warm-up, else serial), serial, local (a process pool over the cores) or ray "
+    "(RAY_ADDRESS's cluster, else a local Ray instance); default: the recipe's executor. "
+    "Results are the same on each."
+)
 
 
-def executor_overrides(executor: Optional[str]) -> list[str]:
+def executor_overrides(executor: str | None) -> list[str]:
     """`--executor NAME` as the recipe override it stands for."""
     if executor is None:
         return []
@@ -47,8 +47,8 @@ def attach(app: typer.Typer) -> None:
     @app.command("train", interrupted=RESUMABLE)
     def train(
         recipe_file: Path = typer.Argument(..., help="Recipe YAML file."),
-        out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run folder (default runs/<recipe name>)."),
-        set_: List[str] = typer.Option([], "--set", help=SET_HELP),
+        out: Path | None = typer.Option(None, "--out", "-o", help="Run folder (default runs/<recipe name>)."),
+        set_: list[str] = typer.Option([], "--set", help=SET_HELP),
         fresh: bool = typer.Option(False, "--fresh", help="Collect, segment and train again."),
     ) -> None:
         """Collect demos (if missing), segment them and train the policy; resumable."""
@@ -62,13 +62,14 @@ def attach(app: typer.Typer) -> None:
     def evaluate(
         recipe_file: Path = typer.Argument(..., help="Recipe YAML file."),
         checkpoint: Path = typer.Option(..., "--checkpoint", "-c", help="Run folder or checkpoint folder."),
-        episodes: Optional[int] = typer.Option(None, "--episodes", min=1, max=100_000,
-                                               help="Episodes per run (default: the recipe's)."),
-        runs: Optional[int] = typer.Option(None, "--runs", min=1, max=1000, help="Runs (default: the recipe's)."),
-        out: Optional[Path] = typer.Option(None, "--out", "-o", help="Where results go (default: <checkpoint>/eval)."),
-        set_: List[str] = typer.Option([], "--set", help=SET_HELP),
+        episodes: int | None = typer.Option(
+            None, "--episodes", min=1, max=100_000, help="Episodes per run (default: the recipe's)."
+        ),
+        runs: int | None = typer.Option(None, "--runs", min=1, max=1000, help="Runs (default: the recipe's)."),
+        out: Path | None = typer.Option(None, "--out", "-o", help="Where results go (default: <checkpoint>/eval)."),
+        set_: list[str] = typer.Option([], "--set", help=SET_HELP),
         fresh: bool = typer.Option(False, "--fresh", help="Discard earlier results instead of resuming."),
-        executor: Optional[str] = typer.Option(None, "--executor", help=EXECUTOR_HELP),
+        executor: str | None = typer.Option(None, "--executor", help=EXECUTOR_HELP),
         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
     ) -> None:
         """Evaluate a trained policy on unseen episodes; one JSONL line per episode, resumable."""
@@ -79,8 +80,10 @@ def attach(app: typer.Typer) -> None:
             overrides.append(f"evaluation.runs={runs}")
         recipe = load_recipe(recipe_file, overrides)
         if not checkpoint.is_dir():
-            raise DataFileError(f"--checkpoint {checkpoint}: " + ("a file; give the run folder or checkpoint "
-                                "folder" if checkpoint.exists() else "no such folder"))
+            raise DataFileError(
+                f"--checkpoint {checkpoint}: "
+                + ("a file; give the run folder or checkpoint folder" if checkpoint.exists() else "no such folder")
+            )
         out = check_output_folder(out or checkpoint / "eval", "--out")
         ckpts = checkpoints_in(checkpoint, recipe)
         summary = evaluate_run(recipe, out, ckpts, fresh=fresh, console=err_console if as_json else console)
@@ -92,15 +95,25 @@ def attach(app: typer.Typer) -> None:
 
     @app.command("report")
     def report(
-        run_dir: Path = typer.Argument(..., help="A run folder (with recipe.yaml and results.jsonl), or an "
-                                       "ablation folder (with ablation.json)."),
+        run_dir: Path = typer.Argument(
+            ..., help="A run folder (with recipe.yaml and results.jsonl), or an ablation folder (with ablation.json)."
+        ),
         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
-        into: Optional[Path] = typer.Option(None, "--into", help="An ablation's tables go into this Markdown "
-                                            "page (e.g. docs/results/<topic>.md, or the index docs/RESULTS.md for the main table), as the section --section."),
-        section: Optional[str] = typer.Option(None, "--section", help="Title of that section."),
-        curve: Optional[str] = typer.Option(None, "--curve", help="An ablation's suite average against this "
-                                            "numeric recipe setting, one line per other change (e.g. "
-                                            "demos.count: the data-efficiency curve); a PNG in the folder."),
+        into: Path | None = typer.Option(
+            None,
+            "--into",
+            help="An ablation's tables go into this Markdown "
+            "page (e.g. docs/results/<topic>.md, or the index docs/RESULTS.md for the main table), as the "
+            "section --section.",
+        ),
+        section: str | None = typer.Option(None, "--section", help="Title of that section."),
+        curve: str | None = typer.Option(
+            None,
+            "--curve",
+            help="An ablation's suite average against this "
+            "numeric recipe setting, one line per other change (e.g. "
+            "demos.count: the data-efficiency curve); a PNG in the folder.",
+        ),
     ) -> None:
         """Rebuild results.json and report.md of a run folder from its results.jsonl; or put an
         ablation's tables into a results page."""
@@ -139,8 +152,10 @@ def attach(app: typer.Typer) -> None:
             missing = missing_parts(run_dir)
             if not missing:
                 raise
-            raise type(exc)(f"{exc}; this run used {', '.join(missing)}, which is not installed now: "
-                            "install it again to use the folder") from None
+            raise type(exc)(
+                f"{exc}; this run used {', '.join(missing)}, which is not installed now: "
+                "install it again to use the folder"
+            ) from None
         pipeline = Pipeline(recipe, run_dir, console=console)
         if not pipeline.results_path().is_file():
             raise FociError(f"{run_dir}: no results.jsonl yet: run `foci eval` or `foci run` first")

@@ -4,8 +4,35 @@ line (`FociTyper`), and the output helpers (rich tables for people, JSON for scr
 errors). The `foci` command itself (`foci_cli`) is built from these."""
 
 from .app_base import NOT_RESUMABLE, FociGroup, FociTyper, debugging, os_error_line
-from .console import (console, err_console, fail, line, natural_width, one_line, print_json, print_table, say,
-                      styled, warn)
+from .console import (
+    console,
+    err_console,
+    fail,
+    line,
+    natural_width,
+    one_line,
+    print_json,
+    print_table,
+    say,
+    styled,
+    warn,
+)
 
-__all__ = ["NOT_RESUMABLE", "FociGroup", "FociTyper", "console", "debugging", "err_console", "fail", "line",
-           "natural_width", "one_line", "os_error_line", "print_json", "print_table", "say", "styled", "warn"]
+__all__ = [
+    "NOT_RESUMABLE",
+    "FociGroup",
+    "FociTyper",
+    "console",
+    "debugging",
+    "err_console",
+    "fail",
+    "line",
+    "natural_width",
+    "one_line",
+    "os_error_line",
+    "print_json",
+    "print_table",
+    "say",
+    "styled",
+    "warn",
+]

@@ -9,7 +9,8 @@ from __future__ import annotations
 import functools
 import os
 import signal
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import typer
 from typer.core import TyperGroup
@@ -36,24 +37,32 @@ def _plugin_fault(exc: BaseException) -> None:
     """A plugin's code raised: one line naming the part and its distribution (the traceback
     under --debug / FOCI_DEBUG=1); an error outside any plugin is Foci's own and keeps it."""
     from foci_core import registry as registry_module
-
     from foci_core.files import damaged_file, environment_fault
 
     environment = environment_fault(exc)
     if environment is not None and not debugging():  # the machine's, not the plugin's nor the user's
-        fail(f"{environment}; a fault of this machine's resources, not of a plugin or of your input "
-             f"({registry_module.DEBUG_HINT})", 2)
+        fail(
+            f"{environment}; a fault of this machine's resources, not of a plugin or of your input "
+            f"({registry_module.DEBUG_HINT})",
+            2,
+        )
     loaded = registry_module._CACHED
     who = loaded.blame(exc) if loaded is not None else None
     if who is None or debugging():
         raise exc
     text = str(exc).strip().splitlines()
     if damaged_file(exc):  # the plugin read a file that is not what it wrote: the input's fault
-        fail(f"{who} could not read a file it was given: {type(exc).__name__}{': ' + text[0] if text else ''}; "
-             f"the file is damaged or not the plugin's (a fault of the input, not of the plugin; "
-             f"{registry_module.DEBUG_HINT})", 2)
-    fail(f"{who} failed: {type(exc).__name__}{': ' + text[0] if text else ''}; a fault of that plugin, "
-         f"not of your input ({registry_module.DEBUG_HINT})", 1)
+        fail(
+            f"{who} could not read a file it was given: {type(exc).__name__}{': ' + text[0] if text else ''}; "
+            f"the file is damaged or not the plugin's (a fault of the input, not of the plugin; "
+            f"{registry_module.DEBUG_HINT})",
+            2,
+        )
+    fail(
+        f"{who} failed: {type(exc).__name__}{': ' + text[0] if text else ''}; a fault of that plugin, "
+        f"not of your input ({registry_module.DEBUG_HINT})",
+        1,
+    )
 
 
 def os_error_line(exc: OSError) -> str:
@@ -68,8 +77,10 @@ def _stopped(interrupted: str, exc: BaseException | None = None) -> None:
     from foci_core import interrupts
 
     terminated = isinstance(exc, interrupts.Terminated) or interrupts.received() == signal.SIGTERM
-    fail(("terminated" + interrupted.removeprefix("interrupted")) if terminated else interrupted,
-         143 if terminated else 130)
+    fail(
+        ("terminated" + interrupted.removeprefix("interrupted")) if terminated else interrupted,
+        143 if terminated else 130,
+    )
 
 
 def _plugin_exit(exc: SystemExit) -> None:
@@ -80,15 +91,17 @@ def _plugin_exit(exc: SystemExit) -> None:
     who = loaded.blame(exc) if loaded is not None else None
     if who is None or debugging() or exc.code in (0, None):  # a plugin command may end itself
         raise exc
-    fail(f"{who} called sys.exit({exc.code!r}); a fault of that plugin, not of your input "
-         f"({registry_module.DEBUG_HINT})", 1)
+    fail(
+        f"{who} called sys.exit({exc.code!r}); a fault of that plugin, not of your input "
+        f"({registry_module.DEBUG_HINT})",
+        1,
+    )
 
 
 def _user_errors(func: Callable, interrupted: str) -> Callable:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any):
         from foci_core import interrupts
-
         from foci_core.runfolder import release_run_folders
 
         try:
@@ -98,8 +111,10 @@ def _user_errors(func: Callable, interrupted: str) -> Callable:
         except PluginFault as exc:
             if debugging():
                 raise
-            fail(f"{exc}; a fault of that plugin, not of your input (--debug or FOCI_DEBUG=1 shows the "
-                 "traceback)", exc.exit_code)
+            fail(
+                f"{exc}; a fault of that plugin, not of your input (--debug or FOCI_DEBUG=1 shows the traceback)",
+                exc.exit_code,
+            )
         except FociError as exc:
             if debugging():
                 raise
@@ -132,12 +147,24 @@ class FociGroup(TyperGroup):
     """The root command group: click's usage errors (a missing option, a value out of range)
     become one line like every other mistake, instead of a usage box."""
 
-    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None,
-             complete_var: str | None = None, standalone_mode: bool = True, windows_expand_args: bool = True,
-             **extra: Any) -> Any:
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        windows_expand_args: bool = True,
+        **extra: Any,
+    ) -> Any:
         try:
-            code = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
-                                standalone_mode=False, windows_expand_args=windows_expand_args, **extra)
+            code = super().main(
+                args=args,
+                prog_name=prog_name,
+                complete_var=complete_var,
+                standalone_mode=False,
+                windows_expand_args=windows_expand_args,
+                **extra,
+            )
         except click_errors.NoArgsIsHelpError as exc:  # `foci recipe` alone: its help
             exc.show()
             code = exc.exit_code

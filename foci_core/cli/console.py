@@ -8,7 +8,8 @@ written instead of crashing the command or vanishing. Styling is explicit, throu
 from __future__ import annotations
 
 import sys
-from typing import Any, Iterable, Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 from rich.console import Console
 from rich.measure import Measurement
@@ -86,6 +87,5 @@ def warn(message: str) -> None:
 
 def fail(message: str, code: int = 2) -> None:
     """Print one line to stderr and exit; for user mistakes, never a traceback."""
-    err_console.print(line(styled("error:", "bold red"), " ", one_line(message)), highlight=False,
-                      soft_wrap=True)
+    err_console.print(line(styled("error:", "bold red"), " ", one_line(message)), highlight=False, soft_wrap=True)
     raise SystemExit(code)

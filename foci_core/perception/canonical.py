@@ -10,7 +10,7 @@ Defaults follow the reference training set-up: 4 mm voxels, 2048 points, farthes
 
 from __future__ import annotations
 
-from typing import Iterable, Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -25,9 +25,15 @@ DEFAULT_POINTS = 2048
 SAMPLING_METHODS = ("fps", "random")
 
 
-def canonicalize(points: np.ndarray, object_pose: Pose, voxel_size: float = DEFAULT_VOXEL,
-                 num_points: int = DEFAULT_POINTS, sampling: str = "fps",
-                 rng: np.random.Generator | None = None, name: str = "object") -> np.ndarray:
+def canonicalize(
+    points: np.ndarray,
+    object_pose: Pose,
+    voxel_size: float = DEFAULT_VOXEL,
+    num_points: int = DEFAULT_POINTS,
+    sampling: str = "fps",
+    rng: np.random.Generator | None = None,
+    name: str = "object",
+) -> np.ndarray:
     """(num_points, 3) float32: `points` (world frame, (N, 3)) moved into the frame of
     `object_pose` (the object's world pose), averaged per `voxel_size` voxel (0 or None: no
     voxelisation) and resampled to exactly `num_points` by `sampling` ("fps": farthest-point,
@@ -37,8 +43,9 @@ def canonicalize(points: np.ndarray, object_pose: Pose, voxel_size: float = DEFA
     Raises FociError for an empty cloud or an unknown sampling method; `name` goes in the message.
     """
     if sampling not in SAMPLING_METHODS:
-        raise FociError(f"canonicalisation of '{name}': unknown sampling {sampling!r}; accepted: "
-                        f"{', '.join(SAMPLING_METHODS)}")
+        raise FociError(
+            f"canonicalisation of '{name}': unknown sampling {sampling!r}; accepted: {', '.join(SAMPLING_METHODS)}"
+        )
     if num_points < 1:
         raise FociError(f"canonicalisation of '{name}': num_points must be at least 1, got {num_points}")
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -53,16 +60,24 @@ def canonicalize(points: np.ndarray, object_pose: Pose, voxel_size: float = DEFA
     return resample(local, num_points, sampling, rng).astype(np.float32)
 
 
-def canonicalize_observation(observation: Observation, poses: Mapping[str, Pose], names: Iterable[str] | None = None,
-                             voxel_size: float = DEFAULT_VOXEL, num_points: int = DEFAULT_POINTS,
-                             sampling: str = "fps", rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
+def canonicalize_observation(
+    observation: Observation,
+    poses: Mapping[str, Pose],
+    names: Iterable[str] | None = None,
+    voxel_size: float = DEFAULT_VOXEL,
+    num_points: int = DEFAULT_POINTS,
+    sampling: str = "fps",
+    rng: np.random.Generator | None = None,
+) -> dict[str, np.ndarray]:
     """`canonicalize` for several objects of one observation (default: every object in `poses`)."""
     rng = np.random.default_rng(0) if rng is None else rng
     out = {}
-    for name in (list(poses) if names is None else list(names)):
+    for name in list(poses) if names is None else list(names):
         if name not in observation.clouds:
-            raise FociError(f"canonicalisation: the observation at step {observation.step} has no cloud "
-                            f"of '{name}'; clouds: {', '.join(sorted(observation.clouds)) or 'none'}")
+            raise FociError(
+                f"canonicalisation: the observation at step {observation.step} has no cloud "
+                f"of '{name}'; clouds: {', '.join(sorted(observation.clouds)) or 'none'}"
+            )
         if name not in poses:
             raise FociError(f"canonicalisation: no pose given for '{name}'")
         out[name] = canonicalize(observation.clouds[name], poses[name], voxel_size, num_points, sampling, rng, name)

@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from foci_core.se3 import Pose
@@ -59,8 +58,9 @@ class TablePlane:
         return points @ self.normal - self.offset
 
 
-def fit_table_plane(points: np.ndarray, settings: ObservedSceneConfig = ObservedSceneConfig(),
-                    seed: int = 0) -> TablePlane | None:
+def fit_table_plane(
+    points: np.ndarray, settings: ObservedSceneConfig = ObservedSceneConfig(), seed: int = 0
+) -> TablePlane | None:
     """The largest near-horizontal plane among `points` (RANSAC, then a least-squares refit on
     its inliers); None when there is no such plane."""
     points = np.asarray(points, dtype=np.float64)
@@ -107,8 +107,9 @@ def _plane_frame(plane: TablePlane) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
-def observed_obstacles(scene_cloud: np.ndarray | None, robot_base: Pose,
-                       settings: ObservedSceneConfig = ObservedSceneConfig()) -> list[CollisionObject]:
+def observed_obstacles(
+    scene_cloud: np.ndarray | None, robot_base: Pose, settings: ObservedSceneConfig = ObservedSceneConfig()
+) -> list[CollisionObject]:
     """The table slab and the clutter boxes seen in `scene_cloud` (world frame)."""
     if scene_cloud is None or len(scene_cloud) == 0:
         return []
@@ -129,8 +130,7 @@ def observed_obstacles(scene_cloud: np.ndarray | None, robot_base: Pose,
     return [table, *_columns(points, plane, settings)]
 
 
-def _columns(points: np.ndarray, plane: TablePlane | None,
-             settings: ObservedSceneConfig) -> list[CollisionObject]:
+def _columns(points: np.ndarray, plane: TablePlane | None, settings: ObservedSceneConfig) -> list[CollisionObject]:
     if plane is None:  # no table seen: columns stand on the lowest point seen
         rot, origin = np.eye(3), np.array([0.0, 0.0, points[:, 2].min() if len(points) else 0.0])
         threshold = settings.min_height
@@ -154,9 +154,13 @@ def _columns(points: np.ndarray, plane: TablePlane | None,
     keys, tops = keys[order], tops[order]
     start = 0
     for i in range(1, len(keys) + 1):
-        run_ends = (i == len(keys) or keys[i, 1] != keys[i - 1, 1] or keys[i, 0] != keys[i - 1, 0] + 1
-                    or abs(tops[i] - tops[start:i].min()) > settings.merge_tolerance
-                    or abs(tops[i] - tops[start:i].max()) > settings.merge_tolerance)
+        run_ends = (
+            i == len(keys)
+            or keys[i, 1] != keys[i - 1, 1]
+            or keys[i, 0] != keys[i - 1, 0] + 1
+            or abs(tops[i] - tops[start:i].min()) > settings.merge_tolerance
+            or abs(tops[i] - tops[start:i].max()) > settings.merge_tolerance
+        )
         if not run_ends:
             continue
         x0, x1 = keys[start, 0] * settings.cell, (keys[i - 1, 0] + 1) * settings.cell
@@ -164,7 +168,10 @@ def _columns(points: np.ndarray, plane: TablePlane | None,
         top = float(tops[start:i].max())
         centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2, top / 2])
         half = np.array([(x1 - x0) / 2, (y1 - y0) / 2, top / 2])
-        boxes.append(CollisionObject(f"{CLUTTER_PREFIX}{len(boxes)}", Pose.from_rt(rot, origin + rot @ centre),
-                                     box_half_extents=half))
+        boxes.append(
+            CollisionObject(
+                f"{CLUTTER_PREFIX}{len(boxes)}", Pose.from_rt(rot, origin + rot @ centre), box_half_extents=half
+            )
+        )
         start = i
     return boxes

@@ -22,8 +22,8 @@ previous known pose, so that the object's frame does not jump between equivalent
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -55,8 +55,10 @@ def grasp_intervals(task: TaskSpec, demo: Demo) -> dict[str, list[tuple[int, int
     a GOI subtask ending in "close" grasps its target; the next subtask ending in "open" (or the
     demo's end) releases it."""
     if len(demo.subtask_ends) != len(task.subtasks):
-        raise FociError(f"demo of '{demo.task}' (seed {demo.seed}) has {len(demo.subtask_ends)} subtask ends "
-                        f"but task '{task.name}' has {len(task.subtasks)} subtasks")
+        raise FociError(
+            f"demo of '{demo.task}' (seed {demo.seed}) has {len(demo.subtask_ends)} subtask ends "
+            f"but task '{task.name}' has {len(task.subtasks)} subtasks"
+        )
     out: dict[str, list[tuple[int, int]]] = {}
     last = demo.length - 1
     for i, sub in enumerate(task.subtasks):
@@ -83,22 +85,31 @@ def mean_pose(poses: Sequence[Pose], weights: Sequence[float] | None = None) -> 
     return Pose.from_rt(rot, np.einsum("k,ki->i", w, mats[:, :3, 3]))
 
 
-def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], tcp_poses: Pose | None = None,
-                 grasps: Sequence[tuple[int, int]] = (), symmetry: str | None = None,
-                 min_confidence: float = 0.3) -> PoseTrack:
+def track_object(
+    name: str,
+    length: int,
+    estimates: Mapping[int, PoseEstimate],
+    tcp_poses: Pose | None = None,
+    grasps: Sequence[tuple[int, int]] = (),
+    symmetry: str | None = None,
+    min_confidence: float = 0.3,
+) -> PoseTrack:
     """The pose of `name` at each of `length` steps from `estimates` (step -> estimate), the TCP
     poses (T,) and the steps [t_close, t_open] it is held (see the module's docstring).
     Estimates below `min_confidence` are ignored; with none left, a FociError."""
     sym = get_symmetry(symmetry, where=f"symmetry of '{name}'")
     usable = {int(t): e for t, e in sorted(estimates.items()) if e.confidence >= min_confidence and 0 <= t < length}
     if not usable:
-        raise FociError(f"no pose estimate of '{name}' with confidence >= {min_confidence} "
-                        f"(steps tried: {sorted(estimates) or 'none'})")
+        raise FociError(
+            f"no pose estimate of '{name}' with confidence >= {min_confidence} "
+            f"(steps tried: {sorted(estimates) or 'none'})"
+        )
     if grasps and tcp_poses is None:
         raise ValueError("carrying a grasped object needs the TCP poses")
+    hand: Pose = tcp_poses if tcp_poses is not None else Pose.identity((length,))  # read only within grasps
     held = np.zeros(length, dtype=bool)
     for start, end in grasps:
-        held[start:end + 1] = True
+        held[start : end + 1] = True
 
     poses = np.zeros((length, 4, 4))
     known = np.zeros(length, dtype=bool)
@@ -120,12 +131,12 @@ def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], 
         if next_grasp is not None and t >= next_grasp[0]:
             start, end = next_grasp
             inside = [(s, e) for s, e in usable.items() if start <= s <= end]
-            reference = None if previous is None else tcp_poses[start].inv() @ previous
-            candidates = [(tcp_poses[s].inv() @ e.pose, e.confidence) for s, e in inside]
+            reference = None if previous is None else hand[start].inv() @ previous
+            candidates = [(hand[s].inv() @ e.pose, e.confidence) for s, e in inside]
             if reference is None and candidates:
                 reference = candidates[0][0]
             elif candidates:  # a view with the hand over the object can be far off: keep those that agree
-                candidates = [(o, c) for o, c in candidates if _agrees(folded(o, reference), reference)]
+                candidates = [(o, c) for o, c in candidates if _agrees(folded(o, reference), reference)]  # type: ignore[arg-type]
             if candidates:
                 offset = mean_pose([folded(o, reference) for o, _ in candidates], [c for _, c in candidates])
                 conf = float(np.mean([c for _, c in candidates]))
@@ -135,10 +146,10 @@ def track_object(name: str, length: int, estimates: Mapping[int, PoseEstimate], 
                 offset = None
             if offset is not None:
                 offsets.append(offset)
-                poses[start:end + 1] = (tcp_poses[start:end + 1] @ offset).matrix
-                known[start:end + 1] = True
-                origin[start:end + 1] = CARRIED
-                confidence[start:end + 1] = conf
+                poses[start : end + 1] = (hand[start : end + 1] @ offset).matrix
+                known[start : end + 1] = True
+                origin[start : end + 1] = CARRIED
+                confidence[start : end + 1] = conf
                 previous, current_conf = Pose(poses[end]), conf
             next_grasp = next(grasp_iter, None)
             t = end + 1
@@ -164,8 +175,15 @@ def _agrees(pose: Pose, reference: Pose, within_m: float = 0.02, within_deg: flo
     return bool(np.linalg.norm(pose.translation - reference.translation) <= within_m and angle <= within_deg)
 
 
-def still_track(name: str, length: int, estimates: Mapping[int, PoseEstimate], symmetry: str | None = None,
-                min_confidence: float = 0.3, agree_m: float = 0.02, agree_deg: float = 10.0) -> PoseTrack:
+def still_track(
+    name: str,
+    length: int,
+    estimates: Mapping[int, PoseEstimate],
+    symmetry: str | None = None,
+    min_confidence: float = 0.3,
+    agree_m: float = 0.02,
+    agree_deg: float = 10.0,
+) -> PoseTrack:
     """The track of an object that no subtask moves (a target at rest, a cabinet, a marker): one
     pose for the whole demo, the confidence-weighted mean of the estimates that agree with the
     most confident one. A view in which the hand hides most of it may get it wrong (a box turned
@@ -173,26 +191,36 @@ def still_track(name: str, length: int, estimates: Mapping[int, PoseEstimate], s
     sym = get_symmetry(symmetry, where=f"symmetry of '{name}'")
     usable = [(int(t), e) for t, e in sorted(estimates.items()) if e.confidence >= min_confidence and 0 <= t < length]
     if not usable:
-        raise FociError(f"no pose estimate of '{name}' with confidence >= {min_confidence} "
-                        f"(steps tried: {sorted(estimates) or 'none'})")
+        raise FociError(
+            f"no pose estimate of '{name}' with confidence >= {min_confidence} "
+            f"(steps tried: {sorted(estimates) or 'none'})"
+        )
     best = max(usable, key=lambda item: item[1].confidence)[1].pose
     agreeing = []
     for t, e in usable:
-        pose = e.pose if sym.is_trivial else Pose.from_rt(equivalent_nearest(e.pose.rotation, best.rotation, sym),
-                                                          e.pose.translation)
+        pose = (
+            e.pose
+            if sym.is_trivial
+            else Pose.from_rt(equivalent_nearest(e.pose.rotation, best.rotation, sym), e.pose.translation)
+        )
         if _agrees(pose, best, agree_m, agree_deg):
             agreeing.append((t, pose, e.confidence))
     pose = mean_pose([p for _, p, _ in agreeing], [c for _, _, c in agreeing])
     origin = np.full(length, AT_REST, dtype=object)
     origin[[t for t, _, _ in agreeing]] = OBSERVED
     conf = float(np.mean([c for _, _, c in agreeing]))
-    return PoseTrack(name, Pose(np.repeat(pose.matrix[None], length, axis=0)), origin.astype(str),
-                     np.full(length, conf), [])
+    return PoseTrack(
+        name, Pose(np.repeat(pose.matrix[None], length, axis=0)), origin.astype(str), np.full(length, conf), []
+    )
 
 
-def demo_estimates(demo: Demo, estimator: PoseEstimator, names: Sequence[str],
-                   meshes: Mapping[str, Mesh] | None = None,
-                   markers: Sequence[str] = ()) -> dict[str, dict[int, PoseEstimate]]:
+def demo_estimates(
+    demo: Demo,
+    estimator: PoseEstimator,
+    names: Sequence[str],
+    meshes: Mapping[str, Mesh] | None = None,
+    markers: Sequence[str] = (),
+) -> dict[str, dict[int, PoseEstimate]]:
     """`estimator` run on every observation stored in the demo: name -> step -> estimate.
     Markers (no body) are placed at the centre of their points instead."""
     from foci_core.markers import marker_estimate
@@ -203,25 +231,42 @@ def demo_estimates(demo: Demo, estimator: PoseEstimator, names: Sequence[str],
         for name in names:
             if not len(obs.clouds.get(name, ())):  # only where the camera saw it
                 continue
-            estimate = marker_estimate(obs, name) if name in markers else estimator.estimate(obs, name, meshes.get(name))
+            estimate = (
+                marker_estimate(obs, name) if name in markers else estimator.estimate(obs, name, meshes.get(name))
+            )
             if estimate is not None:
                 out[name][int(step)] = estimate
     return out
 
 
-def demo_tracks(demo: Demo, task: TaskSpec, estimator: PoseEstimator, meshes: Mapping[str, Mesh] | None = None,
-                names: Sequence[str] | None = None, min_confidence: float = 0.3) -> dict[str, PoseTrack]:
+def demo_tracks(
+    demo: Demo,
+    task: TaskSpec,
+    estimator: PoseEstimator,
+    meshes: Mapping[str, Mesh] | None = None,
+    names: Sequence[str] | None = None,
+    min_confidence: float = 0.3,
+) -> dict[str, PoseTrack]:
     """Poses of the task's objects (or `names`) at every step of `demo`, estimated by `estimator`
     on the demo's stored observations and carried with the gripper while grasped."""
     names = list(task.objects if names is None else names)
     estimates = demo_estimates(demo, estimator, names, meshes, task.markers)
     grasps = grasp_intervals(task, demo)
     moved = set(grasps) | {s.source for s in task.subtasks} | {s.moves for s in task.subtasks if s.moves}
-    tracks = {name: still_track(name, demo.length, estimates[name], task.symmetries.get(name), min_confidence)
-              if name not in moved else
-              track_object(name, demo.length, estimates[name], demo.tcp_poses, grasps.get(name, ()),
-                           task.symmetries.get(name), min_confidence)
-              for name in names}
+    tracks = {
+        name: still_track(name, demo.length, estimates[name], task.symmetries.get(name), min_confidence)
+        if name not in moved
+        else track_object(
+            name,
+            demo.length,
+            estimates[name],
+            demo.tcp_poses,
+            grasps.get(name, ()),
+            task.symmetries.get(name),
+            min_confidence,
+        )
+        for name in names
+    }
     for index, sub in enumerate(task.subtasks):
         if sub.moves and sub.moves in tracks and (sub.source in tracks or sub.source == GRIPPER):
             pusher = demo.tcp_poses if sub.source == GRIPPER else tracks[sub.source].poses
@@ -240,12 +285,12 @@ def carry_pushed(track: PoseTrack, pusher: Pose, start: int, end: int) -> PoseTr
         return track  # never seen after the push: it stays where it was seen
     seen = after[0]
     offset = pusher[seen].inv() @ track.poses[seen]  # the source-to-object contact offset
-    carried = pusher[start:seen + 1] @ offset
+    carried = pusher[start : seen + 1] @ offset
     rest = track.poses[start].translation
     contact = start + int(np.argmin(np.linalg.norm(carried.translation - rest, axis=1)))
     mats = track.poses.matrix.copy()
-    mats[contact:seen + 1] = carried.matrix[contact - start:]
+    mats[contact : seen + 1] = carried.matrix[contact - start :]
     origin = track.origin.copy()
-    origin[contact:seen + 1] = CARRIED
+    origin[contact : seen + 1] = CARRIED
     track.poses, track.origin = Pose(mats), origin
     return track

@@ -21,12 +21,26 @@ PANDA_ACCELERATION_LIMITS = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
 # Fetch's own MoveIt configuration (fetch_moveit_config/config/joint_limits.yaml), rad/s^2.
 FETCH_ACCELERATION_LIMITS = (1.5, 1.0, 1.5, 1.5, 1.5, 2.5, 2.5)
 
-FETCH_ARM_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "upperarm_roll_joint",
-                    "elbow_flex_joint", "forearm_roll_joint", "wrist_flex_joint", "wrist_roll_joint")
+FETCH_ARM_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "upperarm_roll_joint",
+    "elbow_flex_joint",
+    "forearm_roll_joint",
+    "wrist_flex_joint",
+    "wrist_roll_joint",
+)
 # ManiSkill's Fetch reset (TableSceneBuilder), fingers open as the first action leaves them
-FETCH_HELD = {"torso_lift_joint": 0.386, "head_pan_joint": 0.0, "head_tilt_joint": 0.0,
-              "root_x_axis_joint": 0.0, "root_y_axis_joint": 0.0, "root_z_rotation_joint": 0.0,
-              "l_gripper_finger_joint": 0.05, "r_gripper_finger_joint": 0.05}
+FETCH_HELD = {
+    "torso_lift_joint": 0.386,
+    "head_pan_joint": 0.0,
+    "head_tilt_joint": 0.0,
+    "root_x_axis_joint": 0.0,
+    "root_y_axis_joint": 0.0,
+    "root_z_rotation_joint": 0.0,
+    "l_gripper_finger_joint": 0.05,
+    "r_gripper_finger_joint": 0.05,
+}
 
 
 def maniskill_robot_dir(name: str) -> Path:
@@ -34,8 +48,7 @@ def maniskill_robot_dir(name: str) -> Path:
     spec = importlib.util.find_spec("mani_skill")
     if spec is None or not spec.submodule_search_locations:
         raise EnvironmentProblem(
-            f"the {name} URDF comes from the mani_skill package, which is not installed: "
-            "pip install mani-skill==3.0.1"
+            f"the {name} URDF comes from the mani_skill package, which is not installed: pip install mani-skill==3.0.1"
         )
     return Path(next(iter(spec.submodule_search_locations))) / "assets" / "robots" / name
 
@@ -51,21 +64,31 @@ def _files(name: str, stem: str) -> tuple[Path, Path]:
 def panda_description(finger_opening: float = 0.04) -> RobotDescription:
     urdf, srdf = _files("panda", "panda_v2")
     return RobotDescription(
-        name="panda", urdf=urdf, srdf=srdf,
-        arm_joints=tuple(f"panda_joint{i}" for i in range(1, 8)), tcp_frame="panda_hand_tcp",
+        name="panda",
+        urdf=urdf,
+        srdf=srdf,
+        arm_joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
+        tcp_frame="panda_hand_tcp",
         gripper_links=("panda_hand", "panda_leftfinger", "panda_rightfinger"),
         acceleration_limits=PANDA_ACCELERATION_LIMITS,
         finger_joints=("panda_finger_joint1", "panda_finger_joint2"),
-        joint_positions=(("panda_finger_joint1", finger_opening), ("panda_finger_joint2", finger_opening)))
+        joint_positions=(("panda_finger_joint1", finger_opening), ("panda_finger_joint2", finger_opening)),
+    )
 
 
 def fetch_description() -> RobotDescription:
     urdf, srdf = _files("fetch", "fetch")
     return RobotDescription(
-        name="fetch", urdf=urdf, srdf=srdf, arm_joints=FETCH_ARM_JOINTS, tcp_frame="gripper_link",
+        name="fetch",
+        urdf=urdf,
+        srdf=srdf,
+        arm_joints=FETCH_ARM_JOINTS,
+        tcp_frame="gripper_link",
         gripper_links=("gripper_link", "l_gripper_finger_link", "r_gripper_finger_link"),
         acceleration_limits=FETCH_ACCELERATION_LIMITS,
-        finger_joints=("l_gripper_finger_joint", "r_gripper_finger_joint"), joint_positions=tuple(sorted(FETCH_HELD.items())))
+        finger_joints=("l_gripper_finger_joint", "r_gripper_finger_joint"),
+        joint_positions=tuple(sorted(FETCH_HELD.items())),
+    )
 
 
 DESCRIPTIONS = {"panda": panda_description, "fetch": fetch_description}

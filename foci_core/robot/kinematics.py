@@ -70,8 +70,9 @@ def reduced_model(description: RobotDescription) -> tuple[pin.Model, pin.Model]:
     full = pin.buildModelFromXML(urdf_xml(description.urdf))
     missing = [n for n in description.arm_joints if not full.existJointName(n)]
     if missing:
-        raise EnvironmentProblem(f"{description.urdf} has no joint {missing[0]!r} "
-                                 f"(arm joints of robot '{description.name}')")
+        raise EnvironmentProblem(
+            f"{description.urdf} has no joint {missing[0]!r} (arm joints of robot '{description.name}')"
+        )
     held = description.held()
     q_ref = pin.neutral(full)
     lock_ids = []
@@ -85,8 +86,9 @@ def reduced_model(description: RobotDescription) -> tuple[pin.Model, pin.Model]:
     reduced = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
     # the reduced model keeps the URDF's joint order; the description's order is the arm's
     if [reduced.names[i] for i in range(1, reduced.njoints)] != list(description.arm_joints):
-        raise EnvironmentProblem(f"robot '{description.name}': arm joints {list(description.arm_joints)} "
-                                 f"are not in the URDF's chain order")
+        raise EnvironmentProblem(
+            f"robot '{description.name}': arm joints {list(description.arm_joints)} are not in the URDF's chain order"
+        )
     return full, reduced
 
 
@@ -127,8 +129,10 @@ class RobotKinematics:
         self.velocity_limits = np.array(self.model.velocityLimit, dtype=np.float64)
         self.acceleration_limits = np.array(description.acceleration_limits, dtype=np.float64)
         if self.acceleration_limits.shape != (self.arm_dof,):
-            raise EnvironmentProblem(f"robot '{description.name}' gives {len(self.acceleration_limits)} "
-                                     f"acceleration limits for {self.arm_dof} arm joints")
+            raise EnvironmentProblem(
+                f"robot '{description.name}' gives {len(self.acceleration_limits)} "
+                f"acceleration limits for {self.arm_dof} arm joints"
+            )
         self.base_pose = base_pose if base_pose is not None else Pose()
         self._base_inv = self.base_pose.inv()
 
@@ -173,8 +177,7 @@ class RobotKinematics:
         q = self._check_q(q)
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
-        j = pin.getFrameJacobian(self.model, self.data, self.tcp_frame_id,
-                                 pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        j = pin.getFrameJacobian(self.model, self.data, self.tcp_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         r = self.base_pose.rotation
         return np.vstack([r @ j[:3], r @ j[3:]])
 
@@ -186,9 +189,17 @@ class RobotKinematics:
         return rng.uniform(self.lower, self.upper)
 
     # ------------------------------------------------------------------ inverse
-    def _solve_from(self, goal_base: np.ndarray, q0: np.ndarray, max_iters: int, pos_tol: float,
-                    rot_tol: float, damping: float, max_step: float,
-                    stall_window: int = 0) -> np.ndarray | None:
+    def _solve_from(
+        self,
+        goal_base: np.ndarray,
+        q0: np.ndarray,
+        max_iters: int,
+        pos_tol: float,
+        rot_tol: float,
+        damping: float,
+        max_step: float,
+        stall_window: int = 0,
+    ) -> np.ndarray | None:
         """Damped least squares from q0, clamped to the joint limits; None if it does not converge.
 
         With `stall_window` > 0 the attempt is abandoned once the error has shrunk by less than
@@ -210,19 +221,28 @@ class RobotKinematics:
                 history.append(float(np.linalg.norm(err)))
                 if it >= stall_window and history[-1] > 0.95 * history[-1 - stall_window]:
                     return None
-            j = pin.getFrameJacobian(self.model, self.data, self.tcp_frame_id,
-                                     pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            dq = j.T @ np.linalg.solve(j @ j.T + (damping ** 2) * eye6, err)
+            j = pin.getFrameJacobian(self.model, self.data, self.tcp_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            dq = j.T @ np.linalg.solve(j @ j.T + (damping**2) * eye6, err)
             step = np.max(np.abs(dq))
             if step > max_step:  # keep each update inside the linearisation's validity
                 dq *= max_step / step
             q = np.clip(q + dq, self.lower, self.upper)
         return None
 
-    def ik(self, pose: Pose, seed_q: np.ndarray | None = None, *, restarts: int = 30,
-           max_solutions: int = 3, max_iters: int = 150, pos_tol: float = 1e-4,
-           rot_tol: float = 1e-3, damping: float = 1e-2, max_step: float = 0.3,
-           rng: np.random.Generator | int | None = 0) -> np.ndarray | None:
+    def ik(
+        self,
+        pose: Pose,
+        seed_q: np.ndarray | None = None,
+        *,
+        restarts: int = 30,
+        max_solutions: int = 3,
+        max_iters: int = 150,
+        pos_tol: float = 1e-4,
+        rot_tol: float = 1e-3,
+        damping: float = 1e-2,
+        max_step: float = 0.3,
+        rng: np.random.Generator | int | None = 0,
+    ) -> np.ndarray | None:
         """Arm joint positions putting the TCP at world `pose` within the joint limits, or None.
 
         The first attempt starts at `seed_q` (the middle of the limits if None); when it converges
@@ -243,8 +263,7 @@ class RobotKinematics:
         gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         found: list[np.ndarray] = []
         for _ in range(restarts):
-            q = self._solve_from(goal_base, gen.uniform(self.lower, self.upper), *args,
-                                 stall_window=self.stall_window)
+            q = self._solve_from(goal_base, gen.uniform(self.lower, self.upper), *args, stall_window=self.stall_window)
             if q is not None:
                 found.append(q)
                 if len(found) >= max_solutions:
@@ -253,11 +272,22 @@ class RobotKinematics:
             return None
         return min(found, key=lambda s: float(np.linalg.norm(s - seed)))
 
-    def ik_solutions(self, pose: Pose, seed_q: np.ndarray | None = None, *, count: int = 6,
-                     restarts: int = 30, accept=None, max_iters: int = 150, pos_tol: float = 1e-4,
-                     rot_tol: float = 1e-3, damping: float = 1e-2, max_step: float = 0.3,
-                     rng: np.random.Generator | int | None = 0,
-                     distinct: float = 1e-2) -> list[np.ndarray]:
+    def ik_solutions(
+        self,
+        pose: Pose,
+        seed_q: np.ndarray | None = None,
+        *,
+        count: int = 6,
+        restarts: int = 30,
+        accept=None,
+        max_iters: int = 150,
+        pos_tol: float = 1e-4,
+        rot_tol: float = 1e-3,
+        damping: float = 1e-2,
+        max_step: float = 0.3,
+        rng: np.random.Generator | int | None = 0,
+        distinct: float = 1e-2,
+    ) -> list[np.ndarray]:
         """Up to `count` distinct IK solutions (the seeded one first, then by distance to the seed).
 
         `accept(q) -> bool` filters solutions (e.g. collision-free ones) as they are found, so
@@ -275,8 +305,7 @@ class RobotKinematics:
         seeded_first = False
         for attempt in range(restarts + 1):
             q0 = seed if attempt == 0 else gen.uniform(self.lower, self.upper)
-            q = self._solve_from(goal_base, q0, *args,
-                                 stall_window=0 if attempt == 0 else self.stall_window)
+            q = self._solve_from(goal_base, q0, *args, stall_window=0 if attempt == 0 else self.stall_window)
             if q is None or any(np.max(np.abs(q - k)) < distinct for k in kept):
                 continue
             if accept is not None and not accept(q):
@@ -293,8 +322,13 @@ class PandaKinematics(RobotKinematics):
     """ManiSkill's Panda (`panda_v2.urdf`, another URDF of it with `urdf_path`), fingers locked
     at `finger_opening`."""
 
-    def __init__(self, urdf_path: str | Path | None = None, base_pose: Pose | None = None,
-                 finger_opening: float = 0.04, tcp_frame: str = TCP_FRAME):
+    def __init__(
+        self,
+        urdf_path: str | Path | None = None,
+        base_pose: Pose | None = None,
+        finger_opening: float = 0.04,
+        tcp_frame: str = TCP_FRAME,
+    ):
         d = panda_description(finger_opening)
         if urdf_path is not None:
             d = replace(d, urdf=Path(urdf_path))

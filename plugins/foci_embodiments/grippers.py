@@ -44,8 +44,7 @@ class RobotiqGripper(Embodiment):
     def tcp_offset(self) -> Pose:
         c = self.config
         yaw = np.deg2rad(c.mount_yaw_deg)
-        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0],
-                        [0.0, 0.0, 1.0]])
+        rot = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
         return Pose.from_rt(rot, [0.0, 0.0, c.tcp_length - PANDA_HAND_TCP_LENGTH])
 
     def finger_geometry(self) -> list[CollisionObject]:
@@ -64,10 +63,12 @@ class RobotiqGripper(Embodiment):
             box("robotiq_housing", [0.0, 0.0, flange_z + 0.045], [0.0325, 0.0425, 0.045]),
         ]
         for side, sign in (("left", 1.0), ("right", -1.0)):
-            shapes.append(box(f"robotiq_{side}_knuckle",
-                              [0.0, sign * (half_gap + 0.018), -0.058], [0.011, 0.018, 0.014]))
-            shapes.append(box(f"robotiq_{side}_finger",
-                              [0.0, sign * (half_gap + 0.006), -0.0215], [0.011, 0.006, 0.0325]))
+            shapes.append(
+                box(f"robotiq_{side}_knuckle", [0.0, sign * (half_gap + 0.018), -0.058], [0.011, 0.018, 0.014])
+            )
+            shapes.append(
+                box(f"robotiq_{side}_finger", [0.0, sign * (half_gap + 0.006), -0.0215], [0.011, 0.006, 0.0325])
+            )
         return shapes
 
 
@@ -96,10 +97,13 @@ class FetchGripper(Embodiment):
         tilt = np.deg2rad(self.config.grasp_tilt_deg)
         if tilt == 0.0:
             return [canonical_tcp]
-        return [tip_about_closing_axis(canonical_tcp, base, tilt),
-                tip_about_closing_axis(canonical_tcp, base, 0.5 * tilt), canonical_tcp,
-                tip_about_closing_axis(canonical_tcp, base, -0.5 * tilt),
-                tip_about_closing_axis(canonical_tcp, base, -tilt)]
+        return [
+            tip_about_closing_axis(canonical_tcp, base, tilt),
+            tip_about_closing_axis(canonical_tcp, base, 0.5 * tilt),
+            canonical_tcp,
+            tip_about_closing_axis(canonical_tcp, base, -0.5 * tilt),
+            tip_about_closing_axis(canonical_tcp, base, -tilt),
+        ]
 
 
 def tip_about_closing_axis(canonical_tcp: Pose, base: Pose, tilt: float) -> Pose:

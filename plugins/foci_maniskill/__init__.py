@@ -19,9 +19,25 @@ from typing import Any
 
 from .taskdef import ManiSkillTask, maniskill_task
 
-EXPERT_HELPERS = ("ExpertFailure", "Mover", "top_down_grasp", "translated", "matrix", "grasp_and_lift",
-                  "reach_down_and_close", "release_and_lift", "place", "tcp_for_object", "cube_grasp",
-                  "yaw_aligned", "servo", "shift_with_object", "world_yaw", "tilted", "lean_for_reach")
+EXPERT_HELPERS = (
+    "ExpertFailure",
+    "Mover",
+    "top_down_grasp",
+    "translated",
+    "matrix",
+    "grasp_and_lift",
+    "reach_down_and_close",
+    "release_and_lift",
+    "place",
+    "tcp_for_object",
+    "cube_grasp",
+    "yaw_aligned",
+    "servo",
+    "shift_with_object",
+    "world_yaw",
+    "tilted",
+    "lean_for_reach",
+)
 
 __all__ = ["ManiSkillTask", "maniskill_task", *EXPERT_HELPERS]
 

@@ -122,9 +122,14 @@ class Appearance:
         for sub_scene in scene.sub_scenes:
             for entity in sub_scene.entities:
                 for light in entity.components:
-                    if not isinstance(light, (sapien.render.RenderDirectionalLightComponent,
-                                              sapien.render.RenderPointLightComponent,
-                                              sapien.render.RenderSpotLightComponent)):
+                    if not isinstance(
+                        light,
+                        (
+                            sapien.render.RenderDirectionalLightComponent,
+                            sapien.render.RenderPointLightComponent,
+                            sapien.render.RenderSpotLightComponent,
+                        ),
+                    ):
                         continue
                     if id(light) not in self._lights:
                         self._lights[id(light)] = (light, list(light.color))

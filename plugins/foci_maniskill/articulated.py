@@ -26,8 +26,6 @@ import numpy as np
 import sapien
 import sapien.physx as physx
 import torch
-from transforms3d.euler import euler2quat
-
 from mani_skill.agents.robots import Panda
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import CameraConfig
@@ -35,6 +33,7 @@ from mani_skill.utils import sapien_utils
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.pose import Pose
+from transforms3d.euler import euler2quat
 
 from .scaled import ObjectScale
 
@@ -86,8 +85,9 @@ def _add_box(link, center, half_size, color, friction: float | None = None) -> N
 
 
 def _yaw_pose(x: float, y: float, yaw: float) -> Pose:
-    return Pose.create_from_pq(p=torch.tensor([[x, y, 0.0]]),
-                               q=torch.tensor(np.array([euler2quat(0, 0, yaw)]), dtype=torch.float32))
+    return Pose.create_from_pq(
+        p=torch.tensor([[x, y, 0.0]]), q=torch.tensor(np.array([euler2quat(0, 0, yaw)]), dtype=torch.float32)
+    )
 
 
 class _TableArticulationEnv(ObjectScale, BaseEnv):
@@ -165,25 +165,47 @@ class OpenDrawerEnv(_TableArticulationEnv):
         front_t = 0.012
         back_x = -d + t + GAP
         tray_h = 0.7 * (z1 - z0)  # the tray's walls are lower than the front
-        _add_box(drawer, [(back_x + d - front_t) / 2, 0, z0 + 0.004], [(d - front_t - back_x) / 2, inner_w, 0.004],
-                 DRAWER_COLOR)  # tray floor
+        _add_box(
+            drawer,
+            [(back_x + d - front_t) / 2, 0, z0 + 0.004],
+            [(d - front_t - back_x) / 2, inner_w, 0.004],
+            DRAWER_COLOR,
+        )  # tray floor
         for side in (1, -1):
-            _add_box(drawer, [(back_x + d - front_t) / 2, side * (inner_w - 0.004), z0 + tray_h / 2],
-                     [(d - front_t - back_x) / 2, 0.004, tray_h / 2], DRAWER_COLOR)
+            _add_box(
+                drawer,
+                [(back_x + d - front_t) / 2, side * (inner_w - 0.004), z0 + tray_h / 2],
+                [(d - front_t - back_x) / 2, 0.004, tray_h / 2],
+                DRAWER_COLOR,
+            )
         _add_box(drawer, [back_x + 0.004, 0, z0 + tray_h / 2], [0.004, inner_w - 0.008, tray_h / 2], DRAWER_COLOR)
         _add_box(drawer, [d - front_t / 2, 0, (z0 + z1) / 2], [front_t / 2, inner_w, (z1 - z0) / 2], DRAWER_COLOR)
         # Bar handle fused into the drawer link: a bar along y on two posts, with grippy contact.
         bar_x = d + HANDLE_STANDOFF
-        _add_box(drawer, [bar_x, 0, handle_height], [HANDLE_THICKNESS / 2, HANDLE_LENGTH / 2, HANDLE_THICKNESS / 2],
-                 METAL, friction=1.0)
+        _add_box(
+            drawer,
+            [bar_x, 0, handle_height],
+            [HANDLE_THICKNESS / 2, HANDLE_LENGTH / 2, HANDLE_THICKNESS / 2],
+            METAL,
+            friction=1.0,
+        )
         post_len = HANDLE_STANDOFF - HANDLE_THICKNESS / 2
         for side in (1, -1):
-            _add_box(drawer, [d + post_len / 2, side * HANDLE_POST_Y, handle_height],
-                     [post_len / 2, HANDLE_POST / 2, HANDLE_POST / 2], METAL)
+            _add_box(
+                drawer,
+                [d + post_len / 2, side * HANDLE_POST_Y, handle_height],
+                [post_len / 2, HANDLE_POST / 2, HANDLE_POST / 2],
+                METAL,
+            )
         drawer.set_joint_name("drawer_slide")
-        drawer.set_joint_properties(type="prismatic", limits=[[0.0, self.drawer_travel]],
-                                    pose_in_parent=sapien.Pose(), pose_in_child=sapien.Pose(),
-                                    friction=0.3, damping=8.0)
+        drawer.set_joint_properties(
+            type="prismatic",
+            limits=[[0.0, self.drawer_travel]],
+            pose_in_parent=sapien.Pose(),
+            pose_in_child=sapien.Pose(),
+            friction=0.3,
+            damping=8.0,
+        )
 
         self.cabinet_articulation = builder.build(name="cabinet", fix_root_link=True)
         self.cabinet = self.cabinet_articulation.links_map["cabinet"]
@@ -208,8 +230,11 @@ class OpenDrawerEnv(_TableArticulationEnv):
         free of distractor objects)."""
         pose = self.drawer.pose.to_transformation_matrix()[0].cpu().numpy()
         front = self.cabinet_half_depth + HANDLE_STANDOFF
-        return [(pose @ np.array([front + s, y, 0.0, 1.0]))[:2]
-                for s in np.linspace(0.0, self.drawer_travel, 5) for y in (-HANDLE_LENGTH / 2, HANDLE_LENGTH / 2)]
+        return [
+            (pose @ np.array([front + s, y, 0.0, 1.0]))[:2]
+            for s in np.linspace(0.0, self.drawer_travel, 5)
+            for y in (-HANDLE_LENGTH / 2, HANDLE_LENGTH / 2)
+        ]
 
     @property
     def drawer_opening(self) -> torch.Tensor:
@@ -256,14 +281,24 @@ class TurnTapEnv(_TableArticulationEnv):
         handle.set_name("tap_handle")
         self.lever_length = k * LEVER_LENGTH
         _add_box(handle, [0, 0, 0], [k * TAP_HUB_HALF_WIDTH] * 2 + [k * TAP_HUB_HEIGHT / 2], RED)
-        _add_box(handle, [self.lever_length / 2, 0, 0], [self.lever_length / 2, LEVER_WIDTH / 2, LEVER_HEIGHT / 2],
-                 RED, friction=1.0)
+        _add_box(
+            handle,
+            [self.lever_length / 2, 0, 0],
+            [self.lever_length / 2, LEVER_WIDTH / 2, LEVER_HEIGHT / 2],
+            RED,
+            friction=1.0,
+        )
         # SAPIEN revolute joints turn about the joint frame's x axis: put that axis on +z.
         x_to_z = euler2quat(0, -np.pi / 2, 0)
         handle.set_joint_name("tap_hinge")
-        handle.set_joint_properties(type="revolute", limits=[list(TAP_LIMITS)],
-                                    pose_in_parent=sapien.Pose(p=[0, 0, pivot_height], q=x_to_z),
-                                    pose_in_child=sapien.Pose(q=x_to_z), friction=0.05, damping=0.5)
+        handle.set_joint_properties(
+            type="revolute",
+            limits=[list(TAP_LIMITS)],
+            pose_in_parent=sapien.Pose(p=[0, 0, pivot_height], q=x_to_z),
+            pose_in_child=sapien.Pose(q=x_to_z),
+            friction=0.05,
+            damping=0.5,
+        )
 
         self.tap = builder.build(name="tap", fix_root_link=True)
         self.tap_base = self.tap.links_map["tap_base"]
@@ -287,8 +322,10 @@ class TurnTapEnv(_TableArticulationEnv):
     def foci_swept_xy(self) -> list[np.ndarray]:
         """World xy points the lever's tip passes through over its whole range."""
         pose = self.tap_base.pose.to_transformation_matrix()[0].cpu().numpy()
-        return [(pose @ np.array([self.lever_length * np.cos(a), self.lever_length * np.sin(a), 0.0, 1.0]))[:2]
-                for a in np.linspace(TAP_LIMITS[0], TAP_LIMITS[1], 8)]
+        return [
+            (pose @ np.array([self.lever_length * np.cos(a), self.lever_length * np.sin(a), 0.0, 1.0]))[:2]
+            for a in np.linspace(TAP_LIMITS[0], TAP_LIMITS[1], 8)
+        ]
 
     @property
     def tap_angle(self) -> torch.Tensor:

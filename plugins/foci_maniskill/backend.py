@@ -29,8 +29,10 @@ quiet_maniskill_logger()
 import mani_skill.envs.sapien_env as _sapien_env  # noqa: E402
 from mani_skill.envs.utils.system.backend import parse_sim_and_render_backend as _ms_parse  # noqa: E402
 
-NO_DEVICE_HINT = ("no Vulkan rendering device found (SAPIEN needs one even for physics); "
-                  "run `foci doctor` to install the SwiftShader driver")
+NO_DEVICE_HINT = (
+    "no Vulkan rendering device found (SAPIEN needs one even for physics); "
+    "run `foci doctor` to install the SwiftShader driver"
+)
 
 
 def _parse_with_pci(sim_backend: str, render_backend: str):
@@ -45,7 +47,7 @@ def _parse_with_pci(sim_backend: str, render_backend: str):
 _sapien_env.parse_sim_and_render_backend = _parse_with_pci
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def pick_render_device(preference: str = "auto") -> str:
     """A render backend string ManiSkill accepts: a CUDA GPU first, else a PCI Vulkan device."""
     candidates = ["cuda", "pci:0"] if preference == "auto" else [preference]
@@ -58,15 +60,13 @@ def pick_render_device(preference: str = "auto") -> str:
         if device.can_render():
             return "sapien_cuda" if name == "cuda" else f"pci:{device.pci_string}"
     if preference != "auto":
-        raise EnvironmentProblem(f"render device '{preference}' is not available; use 'auto'. "
-                                 + NO_DEVICE_HINT)
+        raise EnvironmentProblem(f"render device '{preference}' is not available; use 'auto'. " + NO_DEVICE_HINT)
     raise EnvironmentProblem(NO_DEVICE_HINT)
 
 
 # reward_mode "none": nothing here reads rewards, and a dense reward costs up to half of every
 # step (PegInsertionSide's pose algebra); success comes from evaluate() regardless
-MAKE_KWARGS = {"obs_mode": "none", "reward_mode": "none", "control_mode": "pd_joint_pos",
-               "sim_backend": "physx_cpu"}
+MAKE_KWARGS = {"obs_mode": "none", "reward_mode": "none", "control_mode": "pd_joint_pos", "sim_backend": "physx_cpu"}
 
 
 def open_env(env_id: str, render_device: str = "auto", **kwargs: Any):

@@ -98,12 +98,21 @@ class FrontCamera:
     def info(self) -> CameraInfo:
         extr = self.pose_sapien.copy()
         extr[:3, :3] = extr[:3, :3] @ _CV_IN_SAPIEN
-        return CameraInfo(intrinsics=np.asarray(self.component.get_intrinsic_matrix(), float),
-                          extrinsics=Pose(extr), width=self.config.width, height=self.config.height)
+        return CameraInfo(
+            intrinsics=np.asarray(self.component.get_intrinsic_matrix(), float),
+            extrinsics=Pose(extr),
+            width=self.config.width,
+            height=self.config.height,
+        )
 
-    def capture(self, ids_by_name: dict[str, list[int]], rng: np.random.Generator,
-                with_rgb: bool = False, not_scene_ids: list[int] | None = None,
-                robot_ids: list[int] | None = None) -> "Capture":
+    def capture(
+        self,
+        ids_by_name: dict[str, list[int]],
+        rng: np.random.Generator,
+        with_rgb: bool = False,
+        not_scene_ids: list[int] | None = None,
+        robot_ids: list[int] | None = None,
+    ) -> Capture:
         """Per-object world clouds (and colours, row by row with them, when the config's `colors`
         is on), the RGB image when `with_rgb`, when `not_scene_ids` is given the scene cloud
         (every other valid point whose render id is not among those ids nor the objects'), and
@@ -152,10 +161,13 @@ class FrontCamera:
             on_robot = valid & np.isin(seg, robot_ids)
             robot, robot_cut = pos[on_robot] @ model[:3, :3].T + model[:3, 3], index[on_robot]
         rows, cols = np.nonzero(valid)  # row by row, as boolean indexing orders the points
-        frame = CameraFrame(points=pos[valid] @ model[:3, :3].T + model[:3, 3],
-                            colors=image[valid] if colors is not None else None,
-                            pixels=np.stack([rows, cols], axis=1).astype(np.int32), info=self.info(),
-                            segmentation=GuardedSegmentation(cut, robot_cut, scene_cut))
+        frame = CameraFrame(
+            points=pos[valid] @ model[:3, :3].T + model[:3, 3],
+            colors=image[valid] if colors is not None else None,
+            pixels=np.stack([rows, cols], axis=1).astype(np.int32),
+            info=self.info(),
+            segmentation=GuardedSegmentation(cut, robot_cut, scene_cut),
+        )
         return Capture(clouds, image if with_rgb else None, colors, scene, robot, frame)
 
     def _color_image(self) -> np.ndarray:
@@ -193,16 +205,17 @@ def _linear_to_srgb8(linear: np.ndarray) -> np.ndarray:
     return np.round(srgb * 255.0).astype(np.uint8)
 
 
-def render_body_colors(entity: sapien.Entity, points: np.ndarray, look=None,
-                       samples_per_shape: int = 2000) -> np.ndarray | None:
+def render_body_colors(
+    entity: sapien.Entity, points: np.ndarray, look=None, samples_per_shape: int = 2000
+) -> np.ndarray | None:
     """(N, 3) uint8 sRGB colour of each of `points` (entity frame, e.g. collision-mesh vertices):
     the base colour of the nearest visual shape of the entity's render body. None when the body
     has no shapes or any of its materials is textured (its colour then varies over the surface).
     `look(material)` gives a material's (base colour, texture); default: as it is now."""
     look = look or (lambda material: (material.base_color, material.base_color_texture))
+    import trimesh
     from mani_skill.utils.geometry.trimesh_utils import get_render_shape_meshes
     from scipy.spatial import cKDTree
-    import trimesh
 
     body = entity.find_component_by_type(sapien.render.RenderBodyComponent)
     if body is None:
@@ -211,8 +224,11 @@ def render_body_colors(entity: sapien.Entity, points: np.ndarray, look=None,
     rng = np.random.default_rng(0)  # fixed: the same object always gets the same colours
     for shape in body.render_shapes:
         meshes = get_render_shape_meshes(shape)  # entity frame, one per part of a triangle mesh
-        materials = ([p.material for p in shape.parts] if isinstance(shape, sapien.render.RenderShapeTriangleMesh)
-                     else [shape.material] * len(meshes))
+        materials = (
+            [p.material for p in shape.parts]
+            if isinstance(shape, sapien.render.RenderShapeTriangleMesh)
+            else [shape.material] * len(meshes)
+        )
         for mesh, material in zip(meshes, materials):
             base_color, texture = look(material)
             if texture is not None:

@@ -94,8 +94,10 @@ class PerturbationConfig(SimulatorConfig):
     def _scale_range(cls, v: float | tuple[float, float]) -> float | tuple[float, float]:
         lo, hi = (v, v) if isinstance(v, (int, float)) else v
         if not OBJECT_SCALE_LIMITS[0] <= lo <= hi <= OBJECT_SCALE_LIMITS[1]:
-            raise ValueError(f"object_scale must be a factor or [min, max] within "
-                             f"{OBJECT_SCALE_LIMITS[0]}..{OBJECT_SCALE_LIMITS[1]} (min <= max)")
+            raise ValueError(
+                f"object_scale must be a factor or [min, max] within "
+                f"{OBJECT_SCALE_LIMITS[0]}..{OBJECT_SCALE_LIMITS[1]} (min <= max)"
+            )
         return v
 
     @field_validator("distractor_half_size")
@@ -128,11 +130,15 @@ class ManiSkillConfig(SimulatorConfig):
     perturbations: PerturbationConfig = Field(default_factory=PerturbationConfig)
     gripper_steps: int = Field(12, ge=1)  # control steps to close or open the gripper
     expert_planner: str = "fcl-rrt"  # planner the scripted experts use for free-space moves
-    fresh_scene: bool = Field(True, description=(
-        "rebuild the scene at every reset, so an episode depends on its seed alone (PhysX keeps "
-        "contact and sleep state across a plain reset, and PegInsertionSide draws its peg at the "
-        "last rebuild); off saves about 0.5 s per episode, but an episode then depends on the "
-        "episodes run before it in the same process"))
+    fresh_scene: bool = Field(
+        True,
+        description=(
+            "rebuild the scene at every reset, so an episode depends on its seed alone (PhysX keeps "
+            "contact and sleep state across a plain reset, and PegInsertionSide draws its peg at the "
+            "last rebuild); off saves about 0.5 s per episode, but an episode then depends on the "
+            "episodes run before it in the same process"
+        ),
+    )
 
     @field_validator("render_device")
     @classmethod

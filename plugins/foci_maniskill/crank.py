@@ -17,9 +17,8 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-from transforms3d.euler import euler2quat
-
 from mani_skill.utils.registration import register_env
+from transforms3d.euler import euler2quat
 
 from .articulated import METAL, RED, WOOD, _add_box, _TableArticulationEnv, _yaw_pose
 
@@ -73,22 +72,37 @@ class CrankTurnEnv(_TableArticulationEnv):
         self.crank_radius = k * CRANK_RADIUS
         t = CRANK_ARM_HALF_THICKNESS
         _add_box(arm, [0, 0, 0], [k * CRANK_HUB_HALF_WIDTH] * 2 + [t], RED)
-        _add_box(arm, [self.crank_radius / 2, 0, 0], [self.crank_radius / 2 + CRANK_ARM_HALF_WIDTH,
-                                                      CRANK_ARM_HALF_WIDTH, t], RED)
+        _add_box(
+            arm,
+            [self.crank_radius / 2, 0, 0],
+            [self.crank_radius / 2 + CRANK_ARM_HALF_WIDTH, CRANK_ARM_HALF_WIDTH, t],
+            RED,
+        )
         axle_height = column_top + t
         arm.set_joint_name("crank_axle")
-        arm.set_joint_properties(type="revolute_unwrapped", limits=[[-np.inf, np.inf]],
-                                 pose_in_parent=sapien.Pose(p=[0, 0, axle_height], q=_x_to_z()),
-                                 pose_in_child=sapien.Pose(q=_x_to_z()), friction=0.02, damping=0.3)
+        arm.set_joint_properties(
+            type="revolute_unwrapped",
+            limits=[[-np.inf, np.inf]],
+            pose_in_parent=sapien.Pose(p=[0, 0, axle_height], q=_x_to_z()),
+            pose_in_child=sapien.Pose(q=_x_to_z()),
+            friction=0.02,
+            damping=0.3,
+        )
 
         knob = builder.create_link_builder(arm)
         knob.set_name("crank_knob")
-        _add_box(knob, [0, 0, KNOB_HEIGHT / 2], [KNOB_HALF_WIDTH, KNOB_HALF_WIDTH, KNOB_HEIGHT / 2], KNOB_COLOR,
-                 friction=1.0)
+        _add_box(
+            knob, [0, 0, KNOB_HEIGHT / 2], [KNOB_HALF_WIDTH, KNOB_HALF_WIDTH, KNOB_HEIGHT / 2], KNOB_COLOR, friction=1.0
+        )
         knob.set_joint_name("crank_knob_spin")
-        knob.set_joint_properties(type="revolute_unwrapped", limits=[[-np.inf, np.inf]],
-                                  pose_in_parent=sapien.Pose(p=[self.crank_radius, 0, t + KNOB_GAP], q=_x_to_z()),
-                                  pose_in_child=sapien.Pose(q=_x_to_z()), friction=0.0, damping=0.002)
+        knob.set_joint_properties(
+            type="revolute_unwrapped",
+            limits=[[-np.inf, np.inf]],
+            pose_in_parent=sapien.Pose(p=[self.crank_radius, 0, t + KNOB_GAP], q=_x_to_z()),
+            pose_in_child=sapien.Pose(q=_x_to_z()),
+            friction=0.0,
+            damping=0.002,
+        )
 
         self.crank = builder.build(name="crank", fix_root_link=True)
         self.crank_base = self.crank.links_map["crank_base"]
@@ -124,8 +138,10 @@ class CrankTurnEnv(_TableArticulationEnv):
         """World xy points the knob passes through in a turn (kept free of distractor objects)."""
         pose = self.crank_base.pose.to_transformation_matrix()[0].cpu().numpy()
         r = self.crank_radius + KNOB_HALF_WIDTH
-        return [(pose @ np.array([r * np.cos(a), r * np.sin(a), 0.0, 1.0]))[:2]
-                for a in np.linspace(0.0, 2 * np.pi, 12, endpoint=False)]
+        return [
+            (pose @ np.array([r * np.cos(a), r * np.sin(a), 0.0, 1.0]))[:2]
+            for a in np.linspace(0.0, 2 * np.pi, 12, endpoint=False)
+        ]
 
     @property
     def crank_angle(self) -> torch.Tensor:

@@ -9,7 +9,8 @@ gets the same disturbance, and what was done is kept for the episode's row.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -61,8 +62,10 @@ class Disturber:
         self._closes = self._events = 0
         self.record = None
         if self.active and self.config.object not in ("target", "source") and self.config.object not in task.objects:
-            raise PluginError(f"perturbations.disturbance.object: task '{task.name}' has no object "
-                              f"'{self.config.object}'; use target, source or one of: {', '.join(task.objects)}")
+            raise PluginError(
+                f"perturbations.disturbance.object: task '{task.name}' has no object "
+                f"'{self.config.object}'; use target, source or one of: {', '.join(task.objects)}"
+            )
 
     def _under_way(self) -> int:
         """The index of the subtask under way: the first whose gripper event has not happened."""
@@ -90,8 +93,15 @@ class Disturber:
         # segment_start: subtask `step` starts when the gripper event before it has finished
         return event is not None and self._under_way() == c.step
 
-    def apply(self, step: int, actor_of: Callable[[str], Any], pose_of: Callable[[str], Pose],
-              held: Callable[[str], bool], tcp: Pose, others: dict[str, Pose]) -> None:
+    def apply(
+        self,
+        step: int,
+        actor_of: Callable[[str], Any],
+        pose_of: Callable[[str], Pose],
+        held: Callable[[str], bool],
+        tcp: Pose,
+        others: dict[str, Pose],
+    ) -> None:
         """Move (or, held, turn in the grasp) the named object now."""
         c = self.config
         index = self._under_way()
@@ -119,11 +129,18 @@ class Disturber:
                 m[:3, :3] = _yaw(np.radians(yaw)) @ m[:3, :3]
                 m[:2, 3] += distance * np.array([np.cos(heading), np.sin(heading)])
                 after = Pose(m)
-                if all(np.linalg.norm(after.translation[:2] - p.translation[:2]) > _CLEARANCE + 0.03
-                       for n, p in others.items() if n != name):
+                if all(
+                    np.linalg.norm(after.translation[:2] - p.translation[:2]) > _CLEARANCE + 0.03
+                    for n, p in others.items()
+                    if n != name
+                ):
                     break
-            record.update(done="moved", shift_m=round(distance, 4), heading_deg=round(float(np.degrees(heading)), 2),
-                          yaw_deg=round(yaw, 3))
+            record.update(
+                done="moved",
+                shift_m=round(distance, 4),
+                heading_deg=round(float(np.degrees(heading)), 2),
+                yaw_deg=round(yaw, 3),
+            )
         _set_pose(actor_of(name), after @ before.inv())
         moved = after.translation - before.translation
         record["moved_m"] = round(float(np.linalg.norm(moved)), 4)

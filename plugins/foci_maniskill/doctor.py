@@ -21,11 +21,18 @@ print(json.dumps(names))
 def render_device_check(timeout: float = 120.0) -> Check:
     """Ask SAPIEN for its render devices in a child process (a broken driver can abort it)."""
     driver = configure_vulkan()
-    fix = ("no Vulkan driver: run `bash scripts/install.sh` (installs SwiftShader into .venv) or "
-           "install your GPU's Vulkan driver")
+    fix = (
+        "no Vulkan driver: run `bash scripts/install.sh` (installs SwiftShader into .venv) or "
+        "install your GPU's Vulkan driver"
+    )
     try:
-        proc = subprocess.run([sys.executable, "-W", "ignore", "-c", _RENDER_PROBE], capture_output=True, text=True,
-                              timeout=timeout, env=dict(os.environ))
+        proc = subprocess.run(
+            [sys.executable, "-W", "ignore", "-c", _RENDER_PROBE],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=dict(os.environ),
+        )
     except subprocess.TimeoutExpired:
         return Check("render device", False, f"SAPIEN did not answer in {timeout:.0f} s", fix)
     names: list[str] = []

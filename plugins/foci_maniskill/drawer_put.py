@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-
 from mani_skill.utils.building import actors
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose
@@ -38,8 +37,13 @@ class DrawerPutEnv(OpenDrawerEnv):
     def _load_scene(self, options: dict):
         super()._load_scene(options)
         self.cube_half_size = torch.tensor([self.object_scale * CUBE_HALF_SIZE] * 3)
-        self.cube = actors.build_cube(self.scene, half_size=self.object_scale * CUBE_HALF_SIZE, color=CUBE_COLOR,
-                                      name="cube", initial_pose=sapien.Pose(p=[-0.1, -0.15, CUBE_HALF_SIZE]))
+        self.cube = actors.build_cube(
+            self.scene,
+            half_size=self.object_scale * CUBE_HALF_SIZE,
+            color=CUBE_COLOR,
+            name="cube",
+            initial_pose=sapien.Pose(p=[-0.1, -0.15, CUBE_HALF_SIZE]),
+        )
         self.expert_place_along = 0.5
         self.expert_place_across = 0.0
 
@@ -50,9 +54,12 @@ class DrawerPutEnv(OpenDrawerEnv):
             y = self._uniform(-0.20, -0.12)
             yaw = self._uniform(0.0, np.pi / 2)
             half = float(self.cube_half_size[0])
-            self.cube.set_pose(Pose.create_from_pq(
-                p=torch.tensor([[x, y, half]]),
-                q=torch.tensor([[np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]], dtype=torch.float32)))
+            self.cube.set_pose(
+                Pose.create_from_pq(
+                    p=torch.tensor([[x, y, half]]),
+                    q=torch.tensor([[np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]], dtype=torch.float32),
+                )
+            )
             # of the floor the open drawer shows outside the cabinet: how far from its front
             self.expert_place_along = self._uniform(0.4, 0.6)
             self.expert_place_across = self._uniform(-0.03, 0.03)  # m, off the drawer's middle

@@ -16,10 +16,27 @@ from foci_core.types import TaskSpec
 from .motion import ExpertFailure, Mover, best_box_axis, top_down_grasp, translated
 from .taskdef import runtime_of
 
-__all__ = ["ExpertFailure", "Mover", "top_down_grasp", "translated", "matrix", "grasp_and_lift",
-           "tcp_for_object", "cube_grasp", "yaw_aligned", "place", "cube_edge", "servo",
-           "shift_with_object", "world_yaw", "tilted", "lean_for_reach", "reach_down_and_close",
-           "release_and_lift", "run_expert"]
+__all__ = [
+    "ExpertFailure",
+    "Mover",
+    "top_down_grasp",
+    "translated",
+    "matrix",
+    "grasp_and_lift",
+    "tcp_for_object",
+    "cube_grasp",
+    "yaw_aligned",
+    "place",
+    "cube_edge",
+    "servo",
+    "shift_with_object",
+    "world_yaw",
+    "tilted",
+    "lean_for_reach",
+    "reach_down_and_close",
+    "release_and_lift",
+    "run_expert",
+]
 
 
 def matrix(pose: Pose) -> np.ndarray:
@@ -27,8 +44,7 @@ def matrix(pose: Pose) -> np.ndarray:
     return np.asarray(pose.matrix, float)
 
 
-def grasp_and_lift(mv: Mover, grasp: np.ndarray, approach_height: float = 0.08,
-                    lift: float = 0.1) -> None:
+def grasp_and_lift(mv: Mover, grasp: np.ndarray, approach_height: float = 0.08, lift: float = 0.1) -> None:
     """A free move to `approach_height` above the 4x4 TCP pose `grasp`, straight down to it, close
     the gripper (the next subtask starts here) and lift `lift` straight up."""
     mv.move_free(translated(grasp, [0, 0, approach_height]))
@@ -65,19 +81,28 @@ def cube_grasp(mv: Mover, name: str) -> np.ndarray:
 
 def yaw_aligned(held: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """`held`'s rotation turned about z so that its faces are parallel to `reference`'s."""
+
     def yaw(r):
         return np.arctan2(r[1, 0], r[0, 0])
+
     d = (yaw(reference) - yaw(held) + np.pi / 4) % (np.pi / 2) - np.pi / 4
     c, s = np.cos(d), np.sin(d)
     rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
     return rz @ held[:3, :3]
 
 
-def place(mv: Mover, obj: str, goal_pos: np.ndarray, align_to: np.ndarray | None = None,
-           drop: float = 0.003, hover: float = 0.06) -> None:
+def place(
+    mv: Mover,
+    obj: str,
+    goal_pos: np.ndarray,
+    align_to: np.ndarray | None = None,
+    drop: float = 0.003,
+    hover: float = 0.06,
+) -> None:
     """Put the held object `obj` with its origin `drop` above `goal_pos` (world xyz), its rotation
     as held (or turned about z to be square with the rotation `align_to`): a free move to `hover`
     above, straight down, open the gripper and lift the hand 6 cm."""
+
     def tcp_goal() -> np.ndarray:
         # From the object's pose in the hand now: it may have slipped or rolled since the grasp.
         held = matrix(mv.sim.body_poses()[obj])
@@ -105,8 +130,7 @@ def servo(mv: Mover, obj: str, desired: np.ndarray, iterations: int = 3) -> None
         mv.move(delta @ mv.commanded_tcp(), speed=0.04, settle=3)
 
 
-def shift_with_object(mv: Mover, obj: str, current: np.ndarray, desired: np.ndarray,
-                       speed: float) -> None:
+def shift_with_object(mv: Mover, obj: str, current: np.ndarray, desired: np.ndarray, speed: float) -> None:
     """Move the commanded TCP by the motion that takes the held object from `current` to `desired`."""
     mv.move(desired @ np.linalg.inv(current) @ mv.commanded_tcp(), speed=speed, settle=5)
 
@@ -129,8 +153,9 @@ def tilted(grasp: np.ndarray, angle: float) -> np.ndarray:
     return grasp @ turn
 
 
-def lean_for_reach(mv: Mover, top_down: np.ndarray, obj: np.ndarray, forward: np.ndarray,
-                    object_goals: list[np.ndarray]) -> np.ndarray:
+def lean_for_reach(
+    mv: Mover, top_down: np.ndarray, obj: np.ndarray, forward: np.ndarray, object_goals: list[np.ndarray]
+) -> np.ndarray:
     """The grasp of the object now at pose `obj` that reaches every one of `object_goals` (poses
     the object must take while held): `top_down` itself, else `top_down` leaning the fingers
     towards the world direction `forward` as little as needed. Leaning keeps the wrist nearer the robot,

@@ -17,7 +17,6 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-
 from mani_skill.envs.tasks.tabletop.lift_peg_upright import LiftPegUprightEnv
 from mani_skill.utils.geometry import rotation_conversions
 from mani_skill.utils.registration import register_env

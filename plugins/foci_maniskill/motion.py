@@ -17,7 +17,6 @@ from foci_core.interfaces import MotionPlanner
 from foci_core.se3 import Pose
 from foci_core.types import GRIPPER, CollisionObject, JointTrajectory, PlanningScene
 
-
 JOINT_LIMIT_MARGIN = 0.25  # rad a free move's goal configuration keeps from every joint limit
 
 
@@ -41,8 +40,14 @@ class Mover:
     control step), `move_free` (a collision-free path), `gripper`, `commanded_tcp`. Poses are
     4x4 world matrices. A move that cannot be made raises `ExpertFailure`: the demo fails."""
 
-    def __init__(self, sim, planner: MotionPlanner | None = None, linear_speed: float = 0.25,
-                 angular_speed: float = 1.5, max_joint_step: float = 0.15):
+    def __init__(
+        self,
+        sim,
+        planner: MotionPlanner | None = None,
+        linear_speed: float = 0.25,
+        angular_speed: float = 1.5,
+        max_joint_step: float = 0.15,
+    ):
         self.sim = sim
         self.planner = planner if planner is not None else expert_planner(sim)
         self.linear_speed = linear_speed
@@ -56,8 +61,7 @@ class Mover:
     def commanded_tcp(self) -> np.ndarray:
         return np.asarray(self.planner.forward_kinematics(self.q).matrix, float)
 
-    def move(self, goal: np.ndarray, speed: float | None = None, settle: int = 2,
-             closed: bool | None = None) -> None:
+    def move(self, goal: np.ndarray, speed: float | None = None, settle: int = 2, closed: bool | None = None) -> None:
         """Move the TCP along a straight line (slerp for rotation) to the 4x4 world pose `goal`."""
         closed = self.sim.gripper_closed() if closed is None else closed
         start = Pose(self.commanded_tcp())
@@ -88,10 +92,10 @@ class Mover:
         if held is None:
             return PlanningScene(obstacles=objects)
         obj = next(o for o in objects if o.name == held)
-        attached = CollisionObject(held, self.sim.tcp_pose().inv() @ obj.pose, obj.mesh,
-                                   obj.box_half_extents)
-        return PlanningScene(obstacles=[o for o in objects if o.name != held], attached=attached,
-                             allowed_contacts={(GRIPPER, held)})
+        attached = CollisionObject(held, self.sim.tcp_pose().inv() @ obj.pose, obj.mesh, obj.box_half_extents)
+        return PlanningScene(
+            obstacles=[o for o in objects if o.name != held], attached=attached, allowed_contacts={(GRIPPER, held)}
+        )
 
     def move_free(self, goal: np.ndarray, settle: int = 2, closed: bool | None = None) -> None:
         """A collision-free joint-space path to the 4x4 TCP pose `goal`, for moves through free
@@ -120,8 +124,10 @@ class Mover:
         if result is None or not result.success:  # that one collides: let the planner choose
             result = self.planner.plan_to_pose(q0, target, scene, gripper_closed=closed)
         if not result.success:
-            raise ExpertFailure(f"no free path to {np.round(np.asarray(goal)[:3, 3], 3)}: "
-                                f"{result.failure.value} {result.message}".strip())
+            raise ExpertFailure(
+                f"no free path to {np.round(np.asarray(goal)[:3, 3], 3)}: "
+                f"{result.failure.value} {result.message}".strip()
+            )
         traj = result.trajectory
         positions = np.vstack([traj.positions, np.repeat(traj.positions[-1:], settle, 0)])
         self.sim.execute(JointTrajectory(positions, np.full(len(positions), closed), traj.dt))

@@ -35,8 +35,13 @@ class Perturber:
 
     @property
     def active(self) -> bool:
-        return (self.config.distractors > 0 or self.config.table_height_offset != 0.0 or self.scales
-                or bool(self.config.barriers) or self.appearance.active)
+        return (
+            self.config.distractors > 0
+            or self.config.table_height_offset != 0.0
+            or self.scales
+            or bool(self.config.barriers)
+            or self.appearance.active
+        )
 
     @property
     def scales(self) -> bool:
@@ -51,8 +56,14 @@ class Perturber:
             return float(scale)
         return round(float(np.random.default_rng([int(seed), _SCALE_STREAM]).uniform(*scale)), 3)
 
-    def apply(self, env, seed: int, keep_away: list[tuple[np.ndarray, float]],
-              objects_xy: dict[str, np.ndarray] | None = None, task_objects: list | None = None) -> None:
+    def apply(
+        self,
+        env,
+        seed: int,
+        keep_away: list[tuple[np.ndarray, float]],
+        objects_xy: dict[str, np.ndarray] | None = None,
+        task_objects: list | None = None,
+    ) -> None:
         """Perturb the freshly reset `env`; `keep_away` are (world xy, radius) discs to leave free
         (each also gets the clearance); `objects_xy` places the barriers; `task_objects` (actors
         or links) are recoloured."""
@@ -98,8 +109,9 @@ class Perturber:
         for i, barrier in enumerate(self.config.barriers):
             builder = env.scene.create_actor_builder()
             builder.add_box_collision(half_size=barrier.half_size)
-            builder.add_box_visual(half_size=barrier.half_size,
-                                   material=sapien.render.RenderMaterial(base_color=[0.55, 0.45, 0.35, 1.0]))
+            builder.add_box_visual(
+                half_size=barrier.half_size, material=sapien.render.RenderMaterial(base_color=[0.55, 0.45, 0.35, 1.0])
+            )
             builder.initial_pose = sapien.Pose(p=[0.3, -0.6 - 0.1 * i, barrier.half_size[2]])
             self._barriers.append(builder.build(name=f"{BARRIER_PREFIX}{i}"))
 
@@ -109,8 +121,10 @@ class Perturber:
         for actor, barrier in zip(self._barriers, self.config.barriers):
             missing = [n for n in barrier.between if n not in objects_xy]
             if missing:
-                raise PluginError(f"perturbations.barriers: the task has no object '{missing[0]}'; "
-                                  f"objects: {', '.join(sorted(objects_xy))}")
+                raise PluginError(
+                    f"perturbations.barriers: the task has no object '{missing[0]}'; "
+                    f"objects: {', '.join(sorted(objects_xy))}"
+                )
             a, b = (np.asarray(objects_xy[n], float)[:2] for n in barrier.between)
             xy = a + barrier.fraction * (b - a)
             yaw = float(np.arctan2(*(b - a)[::-1]))  # thickness along the line, width across it
@@ -126,8 +140,7 @@ class Perturber:
             footprint = float(np.linalg.norm(half[:2]))
             for _ in range(200):
                 xy = rng.uniform([x0, y0], [x1, y1])
-                if all(np.linalg.norm(xy - t) >= self.config.distractor_clearance + footprint + r
-                       for t, r in taken):
+                if all(np.linalg.norm(xy - t) >= self.config.distractor_clearance + footprint + r for t, r in taken):
                     break
             else:  # no free spot: leave it off the work area rather than on a task object
                 xy = np.array([0.0, 0.6 + 0.1 * i])  # where it was built, apart from the others
@@ -142,4 +155,3 @@ class Perturber:
     @property
     def names(self) -> list[str]:
         return [a.name for a, _ in self._distractors] + [a.name for a in self._barriers]
-

@@ -12,8 +12,12 @@ from .tasks import TASKS
 
 @hookimpl
 def foci_register_simulator(register):
-    register("maniskill", "foci_maniskill.simulator:ManiSkillSimulator", config=ManiSkillConfig,
-             summary="ManiSkill3/SAPIEN, CPU physics, Panda (pd_joint_pos), one front RGB-D camera")
+    register(
+        "maniskill",
+        "foci_maniskill.simulator:ManiSkillSimulator",
+        config=ManiSkillConfig,
+        summary="ManiSkill3/SAPIEN, CPU physics, Panda (pd_joint_pos), one front RGB-D camera",
+    )
 
 
 @hookimpl

@@ -29,11 +29,10 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-from transforms3d.euler import euler2quat
-
 from mani_skill.envs.tasks.tabletop.push_t import PushTEnv
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Pose
+from transforms3d.euler import euler2quat
 
 GOAL_X = (-0.08, 0.0)  # the goal T's origin (its centre of mass), world x range, m
 GOAL_Y = (0.07, 0.11)
@@ -80,13 +79,19 @@ class FociPushTEnv(PushTEnv):
         with torch.device(self.device):
             self.table_scene.initialize(env_idx)
             gx, gy = self._uniform(*GOAL_X), self._uniform(*GOAL_Y)
-            self.goal_tee.set_pose(Pose.create_from_pq(p=torch.tensor([[gx, gy, 1e-3]]),
-                                                       q=torch.tensor([euler2quat(0, 0, GOAL_YAW)], dtype=torch.float32)))
+            self.goal_tee.set_pose(
+                Pose.create_from_pq(
+                    p=torch.tensor([[gx, gy, 1e-3]]), q=torch.tensor([euler2quat(0, 0, GOAL_YAW)], dtype=torch.float32)
+                )
+            )
             self._set_goal_frame(gx, gy, GOAL_YAW)
             self.goal_xy = np.array([gx, gy])
             start = [gx + self._uniform(-LATERAL, LATERAL), gy - self._uniform(*PUSH_DISTANCE), 0.04 / 2 + 1e-3]
-            self.tee.set_pose(Pose.create_from_pq(p=torch.tensor([start]),
-                                                  q=torch.tensor([euler2quat(0, 0, GOAL_YAW)], dtype=torch.float32)))
+            self.tee.set_pose(
+                Pose.create_from_pq(
+                    p=torch.tensor([start]), q=torch.tensor([euler2quat(0, 0, GOAL_YAW)], dtype=torch.float32)
+                )
+            )
             self.ee_goal_pos.set_pose(Pose.create_from_pq(p=torch.tensor([[0.0, 0.0, -1.0]])))
 
     def foci_swept_xy(self) -> list[np.ndarray]:

@@ -11,7 +11,7 @@ import os
 import re
 import sys
 import tempfile
-from typing import Iterator
+from collections.abc import Iterator
 
 DRIVER_NOISE = re.compile(rb"WARNING: UNSUPPORTED")
 

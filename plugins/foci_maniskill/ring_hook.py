@@ -56,15 +56,19 @@ def _box(builder, center, half_size, color, friction: float = 0.8) -> None:
     pose = sapien.Pose(p=list(center))
     mat = physx.PhysxMaterial(friction, friction, 0.0)
     builder.add_box_collision(pose=pose, half_size=list(half_size), material=mat)
-    builder.add_box_visual(pose=pose, half_size=list(half_size),
-                           material=sapien.render.RenderMaterial(base_color=color, roughness=0.6, specular=0.3))
+    builder.add_box_visual(
+        pose=pose,
+        half_size=list(half_size),
+        material=sapien.render.RenderMaterial(base_color=color, roughness=0.6, specular=0.3),
+    )
 
 
 def ring_boxes() -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
     """(centre, half size) of the ring's four bars in its frame (ring in local x-y, axis z)."""
     m, o, i, d = RING_BAR_MID, RING_OUTER_HALF, RING_INNER_HALF, RING_DEPTH / 2
-    return [((0.0, s * m, 0.0), (o, RING_BAR / 2, d)) for s in (1, -1)] + \
-           [((s * m, 0.0, 0.0), (RING_BAR / 2, i, d)) for s in (1, -1)]
+    return [((0.0, s * m, 0.0), (o, RING_BAR / 2, d)) for s in (1, -1)] + [
+        ((s * m, 0.0, 0.0), (RING_BAR / 2, i, d)) for s in (1, -1)
+    ]
 
 
 def hook_boxes() -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
@@ -74,10 +78,12 @@ def hook_boxes() -> list[tuple[tuple[float, float, float], tuple[float, float, f
     h, a, length = HOOK_ARM_HEIGHT, HOOK_ARM_HALF, HOOK_ARM_LENGTH
     post_top = h + a
     arm_end = length + a
-    return [((0.0, 0.0, fz), (fx, fy, fz)),
-            ((0.0, 0.0, (2 * fz + post_top) / 2), (HOOK_POST_HALF, HOOK_POST_HALF, (post_top - 2 * fz) / 2)),
-            ((arm_end / 2, 0.0, h), (arm_end / 2, a, a)),
-            ((length, 0.0, h + a + HOOK_TIP_RISE / 2), (a, a, HOOK_TIP_RISE / 2))]
+    return [
+        ((0.0, 0.0, fz), (fx, fy, fz)),
+        ((0.0, 0.0, (2 * fz + post_top) / 2), (HOOK_POST_HALF, HOOK_POST_HALF, (post_top - 2 * fz) / 2)),
+        ((arm_end / 2, 0.0, h), (arm_end / 2, a, a)),
+        ((length, 0.0, h + a + HOOK_TIP_RISE / 2), (a, a, HOOK_TIP_RISE / 2)),
+    ]
 
 
 def hanging_center_local() -> np.ndarray:
@@ -101,8 +107,10 @@ def encircles_arm(ring: np.ndarray, hook: np.ndarray) -> bool:
 
 
 def _pose(x: float, y: float, z: float, yaw: float) -> Pose:
-    return Pose.create_from_pq(p=torch.tensor([[x, y, z]], dtype=torch.float32),
-                               q=torch.tensor(np.array([euler2quat(0, 0, yaw)]), dtype=torch.float32))
+    return Pose.create_from_pq(
+        p=torch.tensor([[x, y, z]], dtype=torch.float32),
+        q=torch.tensor(np.array([euler2quat(0, 0, yaw)]), dtype=torch.float32),
+    )
 
 
 @register_env("FociRingOnHook-v1", max_episode_steps=500)
@@ -158,7 +166,9 @@ class RingOnHookEnv(_TableArticulationEnv):
         ring = self.ring.pose.to_transformation_matrix()[0].cpu().numpy()
         hook = self.hook.pose.to_transformation_matrix()[0].cpu().numpy()
         on_arm = encircles_arm(ring, hook) and ring[2, 3] < HOOK_ARM_HEIGHT
-        still = bool(torch.linalg.norm(self.ring.linear_velocity[0]) <= REST_LINEAR
-                     and torch.linalg.norm(self.ring.angular_velocity[0]) <= REST_ANGULAR)
+        still = bool(
+            torch.linalg.norm(self.ring.linear_velocity[0]) <= REST_LINEAR
+            and torch.linalg.norm(self.ring.angular_velocity[0]) <= REST_ANGULAR
+        )
         held = bool(self.agent.is_grasping(self.ring)[0])
         return {"on_arm": torch.tensor([on_arm]), "success": torch.tensor([on_arm and still and not held])}

@@ -39,16 +39,30 @@ class SimRobot:
 ROBOTS: dict[str, SimRobot] = {
     "panda": SimRobot("panda", None),
     "fetch": SimRobot(
-        "fetch", "fetch",
+        "fetch",
+        "fetch",
         # ManiSkill's (-1.05, 0, -0.9196), 0.36 m forward and 0.15 m up
         base_position=(-0.69, 0.0, -0.7696),
         # the arm in its vertical plane, elbow up, fingers closing across y: the IK solution for
         # the Panda's start TCP (tests/test_fetch.py checks that the canonical TCP lands there)
         ready=(0.0, -0.75956, 0.0, 1.23993, 0.0, 1.09043, 3.14159),
-        knee_space=("base_link", "r_wheel_link", "l_wheel_link", "torso_fixed_link", "bellows_link2",
-                    "estop_link", "laser_link"),
-        anchored=("root_x_axis_joint", "root_y_axis_joint", "root_z_rotation_joint",
-                  "torso_lift_joint", "head_pan_joint", "head_tilt_joint"),
+        knee_space=(
+            "base_link",
+            "r_wheel_link",
+            "l_wheel_link",
+            "torso_fixed_link",
+            "bellows_link2",
+            "estop_link",
+            "laser_link",
+        ),
+        anchored=(
+            "root_x_axis_joint",
+            "root_y_axis_joint",
+            "root_z_rotation_joint",
+            "torso_lift_joint",
+            "head_pan_joint",
+            "head_tilt_joint",
+        ),
     ),
 }
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-
 from mani_skill.envs.tasks.tabletop.peg_insertion_side import PegInsertionSideEnv, _build_box_with_hole
 from mani_skill.envs.tasks.tabletop.place_sphere import PlaceSphereEnv
 from mani_skill.envs.tasks.tabletop.plug_charger import PlugChargerEnv
@@ -74,13 +73,18 @@ class ObjectScale:
         s = self.object_scale
         robot = self.agent.robot
         bodies = [b for a in self.scene.actors.values() for b in a._bodies]
-        bodies += [b for art in self.scene.articulations.values() if art is not robot
-                   for link in art.links for b in link._bodies]
+        bodies += [
+            b
+            for art in self.scene.articulations.values()
+            if art is not robot
+            for link in art.links
+            for b in link._bodies
+        ]
         for body in bodies:
             if not hasattr(body, "set_mass") or getattr(body, "kinematic", False):
                 continue  # static and kinematic bodies have no weight to keep
-            body.set_mass(body.mass / s ** 3)
-            body.set_inertia(body.inertia / s ** 5)
+            body.set_mass(body.mass / s**3)
+            body.set_inertia(body.inertia / s**5)
 
 
 def _set_down_and_spread(cubes: list, half: float, scale: float) -> None:
@@ -103,13 +107,19 @@ class _ScaledCubes(ObjectScale):
         self.table_scene = TableSceneBuilder(env=self, robot_init_qpos_noise=self.robot_init_qpos_noise)
         self.table_scene.build()
         for name, colour, position in self._cubes:
-            setattr(self, name, actors.build_cube(self.scene, half_size=half, color=colour, name=name,
-                                                  initial_pose=sapien.Pose(p=position)))
+            setattr(
+                self,
+                name,
+                actors.build_cube(
+                    self.scene, half_size=half, color=colour, name=name, initial_pose=sapien.Pose(p=position)
+                ),
+            )
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         super()._initialize_episode(env_idx, options)  # the task's own draws, for shipped-size cubes
-        _set_down_and_spread([getattr(self, n) for n, _, _ in self._cubes], CUBE_HALF * self.object_scale,
-                             self.object_scale)
+        _set_down_and_spread(
+            [getattr(self, n) for n, _, _ in self._cubes], CUBE_HALF * self.object_scale, self.object_scale
+        )
 
 
 @register_env("FociScaledStackCube-v1", max_episode_steps=50)
@@ -119,20 +129,27 @@ class ScaledStackCubeEnv(_ScaledCubes, StackCubeEnv):
 
 @register_env("FociScaledStackPyramid-v1", max_episode_steps=250)
 class ScaledStackPyramidEnv(_ScaledCubes, StackPyramidEnv):
-    _cubes = (("cubeA", [1, 0, 0, 1], [0, 0, 0.2]), ("cubeB", [0, 1, 0, 1], [1, 0, 0.2]),
-              ("cubeC", [0, 0, 1, 1], [-1, 0, 0.2]))
+    _cubes = (
+        ("cubeA", [1, 0, 0, 1], [0, 0, 0.2]),
+        ("cubeB", [0, 1, 0, 1], [1, 0, 0.2]),
+        ("cubeC", [0, 0, 1, 1], [-1, 0, 0.2]),
+    )
 
 
 @register_env("FociScaledPlaceSphere-v1", max_episode_steps=50)
 class ScaledPlaceSphereEnv(ObjectScale, PlaceSphereEnv):
-    _scaled_attributes = ("radius", "inner_side_half_len", "short_side_half_size", "block_half_size",
-                          "edge_block_half_size")
+    _scaled_attributes = (
+        "radius",
+        "inner_side_half_len",
+        "short_side_half_size",
+        "block_half_size",
+        "edge_block_half_size",
+    )
 
 
 @register_env("FociScaledPullCubeTool-v1", max_episode_steps=100)
 class ScaledPullCubeToolEnv(ObjectScale, PullCubeToolEnv):
     _scaled_attributes = ("cube_half_size", "cube_size", "handle_length", "hook_length", "width", "height")
-
 
 
 @register_env("FociScaledPokeCube-v1", max_episode_steps=50)
@@ -175,16 +192,19 @@ class ScaledPegInsertionSideEnv(ObjectScale, PegInsertionSideEnv):
                 builder = self.scene.create_actor_builder()
                 builder.add_box_collision(half_size=[length, radius, radius])
                 for side, colour in ((1, "#EC7357"), (-1, "#EDF6F9")):  # head, tail: as the task paints them
-                    material = sapien.render.RenderMaterial(base_color=sapien_utils.hex2rgba(colour),
-                                                            roughness=0.5, specular=0.5)
-                    builder.add_box_visual(sapien.Pose([side * length / 2, 0, 0]),
-                                           half_size=[length / 2, radius, radius], material=material)
+                    material = sapien.render.RenderMaterial(
+                        base_color=sapien_utils.hex2rgba(colour), roughness=0.5, specular=0.5
+                    )
+                    builder.add_box_visual(
+                        sapien.Pose([side * length / 2, 0, 0]),
+                        half_size=[length / 2, radius, radius],
+                        material=material,
+                    )
                 builder.initial_pose = sapien.Pose(p=[0, 0, 0.1])
                 builder.set_scene_idxs([i])
                 peg = builder.build(f"peg_{i}")
                 self.remove_from_state_dict_registry(peg)
-                builder = _build_box_with_hole(self.scene, radius + self._clearance, length, length,
-                                               center=centers[i])
+                builder = _build_box_with_hole(self.scene, radius + self._clearance, length, length, center=centers[i])
                 builder.initial_pose = sapien.Pose(p=[0, 1, 0.1])
                 builder.set_scene_idxs([i])
                 box = builder.build_kinematic(f"box_with_hole_{i}")

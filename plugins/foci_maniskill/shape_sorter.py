@@ -23,10 +23,9 @@ from __future__ import annotations
 import numpy as np
 import sapien
 import torch
-from transforms3d.euler import euler2quat
-
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose
+from transforms3d.euler import euler2quat
 
 from .articulated import _TableArticulationEnv, _yaw_pose
 
@@ -50,8 +49,11 @@ def _box(builder, center, half_size, color, density: float | None = None) -> Non
         builder.add_box_collision(pose=pose, half_size=list(half_size))
     else:
         builder.add_box_collision(pose=pose, half_size=list(half_size), density=density)
-    builder.add_box_visual(pose=pose, half_size=list(half_size),
-                           material=sapien.render.RenderMaterial(base_color=color, roughness=0.6, specular=0.3))
+    builder.add_box_visual(
+        pose=pose,
+        half_size=list(half_size),
+        material=sapien.render.RenderMaterial(base_color=color, roughness=0.6, specular=0.3),
+    )
 
 
 def lid_boxes() -> list[tuple[list[float], list[float]]]:
@@ -100,9 +102,13 @@ class ShapeSortEnv(_TableArticulationEnv):
         piece = self.scene.create_actor_builder()
         _box(piece, [0, 0, 0], [ARM_HALF_LENGTH, ARM_HALF_WIDTH, PIECE_HALF_THICKNESS], PIECE_COLOR, density=600)
         for sy in (1, -1):  # the y-arm, either side of the x-arm (no overlapping shapes)
-            _box(piece, [0, sy * (ARM_HALF_WIDTH + ARM_HALF_LENGTH) / 2, 0],
-                 [ARM_HALF_WIDTH, (ARM_HALF_LENGTH - ARM_HALF_WIDTH) / 2, PIECE_HALF_THICKNESS], PIECE_COLOR,
-                 density=600)
+            _box(
+                piece,
+                [0, sy * (ARM_HALF_WIDTH + ARM_HALF_LENGTH) / 2, 0],
+                [ARM_HALF_WIDTH, (ARM_HALF_LENGTH - ARM_HALF_WIDTH) / 2, PIECE_HALF_THICKNESS],
+                PIECE_COLOR,
+                density=600,
+            )
         piece.initial_pose = sapien.Pose(p=[-0.07, -0.12, PIECE_HALF_THICKNESS])
         self.piece = piece.build(name="cross")
         # privileged geometry for the scripted expert, in the sorter's frame
@@ -115,8 +121,12 @@ class ShapeSortEnv(_TableArticulationEnv):
             self.sorter.set_pose(_yaw_pose(x, y, np.deg2rad(self._uniform(-30.0, 30.0))))
             px, py = self._uniform(-0.12, -0.02), self._uniform(-0.16, -0.08)
             yaw = np.deg2rad(self._uniform(0.0, 90.0))
-            self.piece.set_pose(Pose.create_from_pq(p=torch.tensor([[px, py, PIECE_HALF_THICKNESS]]),
-                                                    q=torch.tensor([euler2quat(0, 0, yaw)], dtype=torch.float32)))
+            self.piece.set_pose(
+                Pose.create_from_pq(
+                    p=torch.tensor([[px, py, PIECE_HALF_THICKNESS]]),
+                    q=torch.tensor([euler2quat(0, 0, yaw)], dtype=torch.float32),
+                )
+            )
             self.piece.set_linear_velocity(torch.zeros((1, 3)))
             self.piece.set_angular_velocity(torch.zeros((1, 3)))
 

@@ -11,10 +11,10 @@ import numpy as np
 
 from foci_core import stopwatch
 from foci_core.errors import PluginError
-from foci_core.interfaces import Simulator
-from foci_core.se3 import Pose
 from foci_core.frames import express_in, frame_offset
 from foci_core.grounding import description_record
+from foci_core.interfaces import Simulator
+from foci_core.se3 import Pose
 from foci_core.types import (
     CollisionObject,
     Demo,
@@ -106,8 +106,10 @@ class ManiSkillSimulator(Simulator):
             return task.env_id
         scaled = runtime_of(task).scaled_env_id
         if scaled is None:
-            raise PluginError(f"task '{task.name}' ({task.env_id}) has no scaled variant, so "
-                              "perturbations.object_scale must be 1 for it")
+            raise PluginError(
+                f"task '{task.name}' ({task.env_id}) has no scaled variant, so "
+                "perturbations.object_scale must be 1 for it"
+            )
         return scaled
 
     def _robot_uid(self, task: TaskSpec) -> str:
@@ -118,8 +120,10 @@ class ManiSkillSimulator(Simulator):
             return runtime_of(task).robot_uid
         supported = backend.supported_robots(self._env_id(task))
         if supported is not None and uid not in supported:
-            raise PluginError(f"task '{task.name}' ({task.env_id}) does not run with "
-                              f"simulator.robot={self._robot.name}; its env supports: {', '.join(supported)}")
+            raise PluginError(
+                f"task '{task.name}' ({task.env_id}) does not run with "
+                f"simulator.robot={self._robot.name}; its env supports: {', '.join(supported)}"
+            )
         return uid
 
     def _open(self, task: TaskSpec, scale: float) -> None:
@@ -130,8 +134,13 @@ class ManiSkillSimulator(Simulator):
         runtime.register_envs(task.name)
         kwargs = {"object_scale": scale} if self._perturber.scales else {}
         uid = self._robot_uid(task)
-        self._env = backend.open_env(self._env_id(task), render_device=self.config.render_device,
-                                     robot_uids=uid, max_episode_steps=MAX_EPISODE_STEPS, **kwargs)
+        self._env = backend.open_env(
+            self._env_id(task),
+            render_device=self.config.render_device,
+            robot_uids=uid,
+            max_episode_steps=MAX_EPISODE_STEPS,
+            **kwargs,
+        )
         self._task, self._runtime = task, runtime
         self._uid = uid
         self._heap_settled = False  # until this env's first scene stands (backend.settle_heap)
@@ -146,8 +155,9 @@ class ManiSkillSimulator(Simulator):
         self._arm = [names.index(n) for n in arm]
         parts = agent.controller.controllers
         if list(parts)[:2] != ["arm", "gripper"]:
-            raise PluginError(f"robot '{self._uid}': pd_joint_pos has parts {list(parts)}, "
-                              "expected arm and gripper first")
+            raise PluginError(
+                f"robot '{self._uid}': pd_joint_pos has parts {list(parts)}, expected arm and gripper first"
+            )
         self._still_parts = [c for name, c in parts.items() if name not in ("arm", "gripper")]
 
     @property
@@ -164,13 +174,16 @@ class ManiSkillSimulator(Simulator):
         try:
             attribute = self._runtime.objects[name]
         except KeyError:
-            raise PluginError(f"task '{self._task.name}' has no object '{name}'; "
-                              f"objects: {', '.join(self._runtime.objects)}") from None
+            raise PluginError(
+                f"task '{self._task.name}' has no object '{name}'; objects: {', '.join(self._runtime.objects)}"
+            ) from None
         try:
             return getattr(self.env, attribute)
         except AttributeError:
-            raise PluginError(f"task '{self._task.name}': its object '{name}' names the env attribute "
-                              f"'{attribute}', which {self._task.env_id} does not have") from None
+            raise PluginError(
+                f"task '{self._task.name}': its object '{name}' names the env attribute "
+                f"'{attribute}', which {self._task.env_id} does not have"
+            ) from None
 
     def _ensure_camera(self) -> FrontCamera:
         scene = self.env.scene.sub_scenes[0]
@@ -225,9 +238,13 @@ class ManiSkillSimulator(Simulator):
         # the task's functional frames, found on this episode's meshes (a hole drawn anew)
         self._object_frames = {n: frame_offset(kind, self._body_mesh(n)) for n, kind in task.frames.items()}
         self._still_at = [c.qpos[0].cpu().numpy().astype(float) for c in self._still_parts]
-        self._perturber.apply(self.env, seed, self._keep_free(),
-                              {n: p.translation for n, p in self.object_poses().items()},
-                              [self._actor(n) for n in self._bodies()])
+        self._perturber.apply(
+            self.env,
+            seed,
+            self._keep_free(),
+            {n: p.translation for n, p in self.object_poses().items()},
+            [self._actor(n) for n in self._bodies()],
+        )
         self._disturber.begin(task, seed, self.config.perturbations.disturbance)
         self._closed = False
         self._rng = np.random.default_rng([int(seed), _NOISE_STREAM])
@@ -245,8 +262,11 @@ class ManiSkillSimulator(Simulator):
         """(World xy, radius) discs a distractor must stay out of: each task object's footprint,
         every other actor of the task (goal markers), the straight lines between the task
         objects, where things get moved, and whatever else the env says it will sweep."""
-        discs = [(_pose_of(a.pose.raw_pose).translation[:2], 0.0) for name, a in self.env.scene.actors.items()
-                 if name not in ("ground", "table-workspace") and not name.startswith((DISTRACTOR_PREFIX, BARRIER_PREFIX))]
+        discs = [
+            (_pose_of(a.pose.raw_pose).translation[:2], 0.0)
+            for name, a in self.env.scene.actors.items()
+            if name not in ("ground", "table-workspace") and not name.startswith((DISTRACTOR_PREFIX, BARRIER_PREFIX))
+        ]
         poses = self.object_poses()
         centres = [p.translation[:2] for p in poses.values()]
         for name, pose in poses.items():
@@ -255,7 +275,7 @@ class ManiSkillSimulator(Simulator):
             radius = float(np.max(np.linalg.norm(self.object_mesh(name).vertices[:, :2], axis=1)))
             discs.append((pose.translation[:2], radius))
         for i, a in enumerate(centres):
-            for b in centres[i + 1:]:
+            for b in centres[i + 1 :]:
                 discs.extend((a + (b - a) * t, 0.0) for t in np.linspace(0.0, 1.0, 6))
         swept = getattr(self.env, "foci_swept_xy", None)  # e.g. where an opened drawer will be
         if callable(swept):
@@ -263,27 +283,44 @@ class ManiSkillSimulator(Simulator):
         return discs
 
     def _record(self) -> dict[str, Any]:
-        return {"tcp": self.tcp_pose().matrix, "qpos": self.qpos(), "gripper": self._closed,
-                "objects": {n: p.matrix for n, p in self.object_poses().items()},
-                "state": self._env_state()}
+        return {
+            "tcp": self.tcp_pose().matrix,
+            "qpos": self.qpos(),
+            "gripper": self._closed,
+            "objects": {n: p.matrix for n, p in self.object_poses().items()},
+            "state": self._env_state(),
+        }
 
     def _env_state(self) -> dict[str, np.ndarray]:
         """The env's whole state now, keyed as ManiSkill's trajectory files nest it ("actors/cube"),
         so that its replay tool can set it again (`--use-env-states`); well under a millisecond."""
         state = self.env.get_state_dict()
-        return {f"{kind}/{name}": np.asarray(value[0].cpu().numpy() if hasattr(value, "cpu") else value[0],
-                                             np.float32)
-                for kind, group in state.items() for name, value in group.items()}
+        return {
+            f"{kind}/{name}": np.asarray(value[0].cpu().numpy() if hasattr(value, "cpu") else value[0], np.float32)
+            for kind, group in state.items()
+            for name, value in group.items()
+        }
 
     def observe(self, with_rgb: bool = False) -> Observation:
         camera = self._ensure_camera()
         ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.objects}
-        shot = camera.capture(ids, self._rng, with_rgb=with_rgb, not_scene_ids=self._not_scene_ids(),
-                              robot_ids=self._robot_ids())
-        return Observation(step=len(self._log) - 1, clouds=shot.clouds, camera=camera.info(),
-                           tcp_pose=self.tcp_pose(), gripper_closed=self._closed, qpos=self.qpos(),
-                           object_poses=self.object_poses(), rgb=shot.image, colors=shot.colors,
-                           scene_cloud=shot.scene, robot_cloud=shot.robot, frame=shot.frame)
+        shot = camera.capture(
+            ids, self._rng, with_rgb=with_rgb, not_scene_ids=self._not_scene_ids(), robot_ids=self._robot_ids()
+        )
+        return Observation(
+            step=len(self._log) - 1,
+            clouds=shot.clouds,
+            camera=camera.info(),
+            tcp_pose=self.tcp_pose(),
+            gripper_closed=self._closed,
+            qpos=self.qpos(),
+            object_poses=self.object_poses(),
+            rgb=shot.image,
+            colors=shot.colors,
+            scene_cloud=shot.scene,
+            robot_cloud=shot.robot,
+            frame=shot.frame,
+        )
 
     def _robot_ids(self) -> list[int]:
         """Render ids of the robot's own links."""
@@ -347,8 +384,13 @@ class ManiSkillSimulator(Simulator):
             mesh = get_component_mesh(_physx_component(actor), to_world_frame=False)
             if mesh is None:
                 continue
-            out.append(CollisionObject(name, _pose_of(actor.pose.raw_pose),
-                                       Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))))
+            out.append(
+                CollisionObject(
+                    name,
+                    _pose_of(actor.pose.raw_pose),
+                    Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)),
+                )
+            )
         return out
 
     def qpos(self) -> np.ndarray:
@@ -424,8 +466,7 @@ class ManiSkillSimulator(Simulator):
         robot = self.env.agent.robot
         qpos = robot.get_qpos()[0].cpu().numpy().astype(float)
         moving = set(d.arm_joints) | set(d.finger_joints)  # the fingers are modelled open
-        held = {j.name: round(float(qpos[i]), 6) for i, j in enumerate(robot.active_joints)
-                if j.name not in moving}
+        held = {j.name: round(float(qpos[i]), 6) for i, j in enumerate(robot.active_joints) if j.name not in moving}
         return d.with_joint_positions(held)
 
     # ------------------------------------------------------------------ acting
@@ -462,10 +503,12 @@ class ManiSkillSimulator(Simulator):
     def _records(self, start: int) -> dict[str, Any]:
         part = self._log[start:]
         names = list(self._runtime.objects)
-        return {"tcp": Pose(np.stack([r["tcp"] for r in part])) if part else Pose.identity((0,)),
-                "qpos": np.array([r["qpos"] for r in part]).reshape(len(part), ARM_DOF),
-                "gripper_closed": np.array([r["gripper"] for r in part], bool),
-                "objects": {n: Pose(np.stack([r["objects"][n] for r in part])) for n in names} if part else {}}
+        return {
+            "tcp": Pose(np.stack([r["tcp"] for r in part])) if part else Pose.identity((0,)),
+            "qpos": np.array([r["qpos"] for r in part]).reshape(len(part), ARM_DOF),
+            "gripper_closed": np.array([r["gripper"] for r in part], bool),
+            "objects": {n: Pose(np.stack([r["objects"][n] for r in part])) for n in names} if part else {},
+        }
 
     @stopwatch.timed("tracking")
     def execute(self, trajectory: JointTrajectory) -> dict[str, Any]:
@@ -488,8 +531,9 @@ class ManiSkillSimulator(Simulator):
         step = len(self._log) - 1
         if not self._disturber.due(step, event):
             return
-        self._disturber.apply(step, self._actor, lambda n: self.body_poses()[n], self.is_grasping,
-                              self.tcp_pose(), self.body_poses())
+        self._disturber.apply(
+            step, self._actor, lambda n: self.body_poses()[n], self.is_grasping, self.tcp_pose(), self.body_poses()
+        )
         self._log[-1] = self._record()  # the step's record shows the object where it is now
 
     def episode_notes(self) -> dict[str, Any]:
@@ -517,10 +561,12 @@ class ManiSkillSimulator(Simulator):
         from .motion import expert_planner
 
         if self._robot.name != "panda":
-            raise PluginError(f"the scripted experts drive the Panda, not simulator.robot={self._robot.name}: "
-                              "record demos with the Panda; a policy trained on them runs on "
-                              f"{self._robot.name} with --set simulator.robot={self._robot.name} "
-                              f"--set embodiment.type={self._robot.name}")
+            raise PluginError(
+                f"the scripted experts drive the Panda, not simulator.robot={self._robot.name}: "
+                "record demos with the Panda; a policy trained on them runs on "
+                f"{self._robot.name} with --set simulator.robot={self._robot.name} "
+                f"--set embodiment.type={self._robot.name}"
+            )
         started = time.perf_counter()
         self.reset(task, seed)
         self.expert_failure = ""
@@ -529,8 +575,9 @@ class ManiSkillSimulator(Simulator):
         # moving a little faster than the check allows (1 cm/s) gets a few steps more, up to a limit
         steps = EXPERT_SETTLE_STEPS
         for _ in range(EXPERT_SETTLE_ROUNDS):
-            self.execute(JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed),
-                                         self.dt))
+            self.execute(
+                JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed), self.dt)
+            )
             if self.expert_failure or self.success():
                 break
         self.mark_subtask_start()  # the last frame: where things ended, as a camera saw it
@@ -540,29 +587,45 @@ class ManiSkillSimulator(Simulator):
         """The episode recorded since the last reset, as a demo."""
         rec = self._records(0)
         ends = subtask_ends(task, self._events, len(self._log))
-        return Demo(task=task.name, seed=int(seed), tcp_poses=rec["tcp"], gripper_closed=rec["gripper_closed"],
-                    qpos=rec["qpos"], object_poses=rec["objects"], subtask_ends=ends,
-                    observations=dict(self._observations), success=self.success(),
-                    meshes={n: self.object_mesh(n) for n in self._bodies()},
-                    actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
-                    env_states={k: np.stack([r["state"][k] for r in self._log]) for k in self._log[0]["state"]},
-                    meta={"env_id": self._env_id(task), "robot_uid": self._uid,
-                          "robot_base_pose": self.robot_base_pose().matrix.tolist(),
-                          # the robot's model, for a grounding's self-filter on the recorded frames
-                          "robot_description": description_record(self.robot_description()),
-                          # what a replay of the file needs besides each episode's env_kwargs
-                          # (rendering none: ManiSkill cannot name a software Vulkan device, and a
-                          # replay by actions or states renders nothing; docs/simulation.md)
-                          "make_kwargs": {**backend.MAKE_KWARGS, "robot_uids": self._uid, "render_backend": "none"},
-                          "max_episode_steps": MAX_EPISODE_STEPS,
-                          **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
-                          "control_mode": "pd_joint_pos", "control_freq": int(self.env.control_freq),
-                          "sim_freq": int(self.env.sim_freq), "seconds": round(seconds, 3),
-                          "events": [[int(i), e] for i, e in self._events],
-                          **({"expert_failure": self.expert_failure} if self.expert_failure else {}),
-                          **({"perturbations": self.config.perturbations.model_dump(mode="json")}
-                             if self._perturber.active else {}),
-                          "versions": backend.versions()})
+        return Demo(
+            task=task.name,
+            seed=int(seed),
+            tcp_poses=rec["tcp"],
+            gripper_closed=rec["gripper_closed"],
+            qpos=rec["qpos"],
+            object_poses=rec["objects"],
+            subtask_ends=ends,
+            observations=dict(self._observations),
+            success=self.success(),
+            meshes={n: self.object_mesh(n) for n in self._bodies()},
+            actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
+            env_states={k: np.stack([r["state"][k] for r in self._log]) for k in self._log[0]["state"]},
+            meta={
+                "env_id": self._env_id(task),
+                "robot_uid": self._uid,
+                "robot_base_pose": self.robot_base_pose().matrix.tolist(),
+                # the robot's model, for a grounding's self-filter on the recorded frames
+                "robot_description": description_record(self.robot_description()),
+                # what a replay of the file needs besides each episode's env_kwargs
+                # (rendering none: ManiSkill cannot name a software Vulkan device, and a
+                # replay by actions or states renders nothing; docs/simulation.md)
+                "make_kwargs": {**backend.MAKE_KWARGS, "robot_uids": self._uid, "render_backend": "none"},
+                "max_episode_steps": MAX_EPISODE_STEPS,
+                **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
+                "control_mode": "pd_joint_pos",
+                "control_freq": int(self.env.control_freq),
+                "sim_freq": int(self.env.sim_freq),
+                "seconds": round(seconds, 3),
+                "events": [[int(i), e] for i, e in self._events],
+                **({"expert_failure": self.expert_failure} if self.expert_failure else {}),
+                **(
+                    {"perturbations": self.config.perturbations.model_dump(mode="json")}
+                    if self._perturber.active
+                    else {}
+                ),
+                "versions": backend.versions(),
+            },
+        )
 
     def close(self) -> None:
         if self._env is not None:

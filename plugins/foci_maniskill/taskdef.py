@@ -16,8 +16,9 @@ Importing this module imports no SAPIEN, so `foci tasks` stays fast.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 from foci_core.errors import PluginError
 from foci_core.frames import FRAME_KINDS
@@ -59,17 +60,30 @@ class ManiSkillTask:
             try:
                 importlib.import_module(module)
             except ImportError as exc:
-                raise PluginError(f"task '{task}': module {module} (which registers its env) cannot be "
-                                  f"imported: {exc}") from exc
+                raise PluginError(
+                    f"task '{task}': module {module} (which registers its env) cannot be imported: {exc}"
+                ) from exc
 
 
-def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[SubtaskSpec],
-                   objects: Mapping[str, str], expert: Callable[..., Any] | str, *, suite: str = "relational",
-                   robot_uid: str = "panda", symmetries: Mapping[str, str] | None = None,
-                   scaled_env_id: str | None = None, env_modules: Sequence[str] = (),
-                   markers: Sequence[str] = (), camera: Camera | None = None,
-                   frames: Mapping[str, str] | None = None, jointed: Sequence[str] = (),
-                   grounding_difficulty: str = "easy") -> TaskSpec:
+def maniskill_task(
+    name: str,
+    env_id: str,
+    description: str,
+    subtasks: Sequence[SubtaskSpec],
+    objects: Mapping[str, str],
+    expert: Callable[..., Any] | str,
+    *,
+    suite: str = "relational",
+    robot_uid: str = "panda",
+    symmetries: Mapping[str, str] | None = None,
+    scaled_env_id: str | None = None,
+    env_modules: Sequence[str] = (),
+    markers: Sequence[str] = (),
+    camera: Camera | None = None,
+    frames: Mapping[str, str] | None = None,
+    jointed: Sequence[str] = (),
+    grounding_difficulty: str = "easy",
+) -> TaskSpec:
     """A TaskSpec whose runtime the maniskill simulator runs; the task objects are `objects`' keys,
     of which `markers` are seen but have no body (a goal drawn on the table); `frames` gives
     objects a functional frame (`foci_core.frames`); `jointed` names the objects that move only
@@ -83,12 +97,16 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
     for i, sub in enumerate(subtasks):
         for role, obj in (("source", sub.source), ("target", sub.target)):
             if obj not in names and not (role == "source" and obj == GRIPPER):
-                raise PluginError(f"task '{name}': subtask {i} names {role} '{obj}', which is not one of its "
-                                  f"objects ({', '.join(objects)})")
+                raise PluginError(
+                    f"task '{name}': subtask {i} names {role} '{obj}', which is not one of its "
+                    f"objects ({', '.join(objects)})"
+                )
         for role, obj in (("moves", sub.moves), ("goal", sub.goal), *(("touches", t) for t in sub.touches)):
             if obj and obj not in names and not (role == "goal" and obj == ROBOT_BASE):
-                raise PluginError(f"task '{name}': subtask {i} names {role} '{obj}', which is not one of its "
-                                  f"objects ({', '.join(objects)})")
+                raise PluginError(
+                    f"task '{name}': subtask {i} names {role} '{obj}', which is not one of its "
+                    f"objects ({', '.join(objects)})"
+                )
     unknown = set(symmetries or {}) - names
     if unknown:
         raise PluginError(f"task '{name}': symmetries of unknown objects {sorted(unknown)}")
@@ -105,24 +123,39 @@ def maniskill_task(name: str, env_id: str, description: str, subtasks: Sequence[
     if unknown:
         raise PluginError(f"task '{name}': jointed objects {sorted(unknown)}, which are not among its bodies")
     if grounding_difficulty not in GROUNDING_DIFFICULTIES:
-        raise PluginError(f"task '{name}': grounding_difficulty {grounding_difficulty!r}; accepted: "
-                          f"{', '.join(GROUNDING_DIFFICULTIES)}")
+        raise PluginError(
+            f"task '{name}': grounding_difficulty {grounding_difficulty!r}; accepted: "
+            f"{', '.join(GROUNDING_DIFFICULTIES)}"
+        )
     if not (callable(expert) or (isinstance(expert, str) and ":" in expert)):
         raise PluginError(f"task '{name}': expert must be a function or 'module:function', not {expert!r}")
     camera = None if camera is None else (tuple(map(float, camera[0])), tuple(map(float, camera[1])))
     runtime = ManiSkillTask(dict(objects), expert, robot_uid, scaled_env_id, tuple(env_modules), camera)
-    return TaskSpec(name=name, suite=suite, env_id=env_id, description=description, subtasks=tuple(subtasks),
-                    objects=tuple(objects), robot="panda", symmetries=dict(symmetries or {}),
-                    markers=tuple(markers), frames=dict(frames or {}), jointed=tuple(jointed),
-                    grounding_difficulty=grounding_difficulty, runtime=runtime)
+    return TaskSpec(
+        name=name,
+        suite=suite,
+        env_id=env_id,
+        description=description,
+        subtasks=tuple(subtasks),
+        objects=tuple(objects),
+        robot="panda",
+        symmetries=dict(symmetries or {}),
+        markers=tuple(markers),
+        frames=dict(frames or {}),
+        jointed=tuple(jointed),
+        grounding_difficulty=grounding_difficulty,
+        runtime=runtime,
+    )
 
 
 def runtime_of(task: TaskSpec) -> ManiSkillTask:
     """The maniskill runtime of `task`, or a one-line error naming what the task lacks."""
     if not isinstance(task.runtime, ManiSkillTask):
-        raise PluginError(f"task '{task.name}' does not say how the maniskill simulator runs it: its "
-                          "TaskSpec.runtime is not a foci_maniskill.ManiSkillTask (build it with "
-                          "foci_maniskill.maniskill_task)")
+        raise PluginError(
+            f"task '{task.name}' does not say how the maniskill simulator runs it: its "
+            "TaskSpec.runtime is not a foci_maniskill.ManiSkillTask (build it with "
+            "foci_maniskill.maniskill_task)"
+        )
     return task.runtime
 
 

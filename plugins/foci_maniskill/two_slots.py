@@ -33,9 +33,11 @@ def slot_boxes() -> list[tuple[tuple[float, float, float], tuple[float, float, f
     c, p, w, z = SLOT_OFFSET, SLOT_HALF, WALL, WALL_HEIGHT / 2
     length = c + p + w  # half the frame's length
     divider = c - p  # half the wall between the pockets
-    return ([((0.0, s * (c + p + w / 2), z), (p, w / 2, z)) for s in (1, -1)]
-            + [((s * (p + w / 2), 0.0, z), (w / 2, length, z)) for s in (1, -1)]
-            + [((0.0, 0.0, z), (p, divider, z))])
+    return (
+        [((0.0, s * (c + p + w / 2), z), (p, w / 2, z)) for s in (1, -1)]
+        + [((s * (p + w / 2), 0.0, z), (w / 2, length, z)) for s in (1, -1)]
+        + [((0.0, 0.0, z), (p, divider, z))]
+    )
 
 
 def slot_centres_local() -> list[np.ndarray]:
@@ -99,5 +101,7 @@ class EitherSlotEnv(_TableArticulationEnv):
         slot = slot_holding(block, slots)
         still = bool(torch.linalg.norm(self.block.linear_velocity[0]) <= REST_LINEAR)
         held = bool(self.agent.is_grasping(self.block)[0])
-        return {"slot": torch.tensor([-1 if slot is None else slot]),
-                "success": torch.tensor([slot is not None and still and not held])}
+        return {
+            "slot": torch.tensor([-1 if slot is None else slot]),
+            "success": torch.tensor([slot is not None and still and not held]),
+        }

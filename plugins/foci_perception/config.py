@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal, Optional
+from typing import Any, Literal
 
 from pydantic import Field
 
@@ -21,56 +21,80 @@ class GroundTruthConfig(PoseEstimatorConfig):
 
 
 class RegistrationConfig(PoseEstimatorConfig):
-    voxel_size: Optional[float] = Field(
-        None, gt=0, description="Downsampling voxel (m); None: the mesh's diagonal / 40, within "
-                                "[min_voxel, max_voxel].")
+    voxel_size: float | None = Field(
+        None, gt=0, description="Downsampling voxel (m); None: the mesh's diagonal / 40, within [min_voxel, max_voxel]."
+    )
     min_voxel: float = Field(0.002, gt=0, description="Smallest automatic voxel (m).")
     max_voxel: float = Field(0.01, gt=0, description="Largest automatic voxel (m).")
     model_points: int = Field(4000, ge=200, description="Points sampled on the mesh surface.")
     min_points: int = Field(15, ge=3, description="Fewer observed points than this: no estimate.")
     global_method: Literal["ransac", "fgr", "both", "none"] = Field(
-        "ransac", description="FPFH-based global registration giving hypotheses besides the grid.")
+        "ransac", description="FPFH-based global registration giving hypotheses besides the grid."
+    )
     ransac_iterations: int = Field(20000, ge=100, description="RANSAC iterations on FPFH matches.")
     ransac_hypotheses: int = Field(4, ge=1, description="Best distinct RANSAC poses kept.")
-    rotation_grid: int = Field(48, ge=0, description="Extra hypotheses: rotations spread over SO(3) "
-                                                    "placed at the observed centroid (0: none).")
-    plane_faces: int = Field(6, ge=0, description="Extra hypotheses: each of this many largest planar model faces "
-                                                  "laid onto the dominant observed planes (0: none).")
+    rotation_grid: int = Field(
+        48, ge=0, description="Extra hypotheses: rotations spread over SO(3) placed at the observed centroid (0: none)."
+    )
+    plane_faces: int = Field(
+        6,
+        ge=0,
+        description="Extra hypotheses: each of this many largest planar model faces "
+        "laid onto the dominant observed planes (0: none).",
+    )
     coarse_iterations: int = Field(12, ge=1, description="Coarse (batched) ICP iterations per hypothesis.")
     refine_top: int = Field(4, ge=1, description="Hypotheses refined by the fine ICP.")
     fine_iterations: int = Field(40, ge=1, description="Fine ICP iterations.")
     refinement: Literal["point-to-plane", "gicp"] = Field(
-        "gicp", description="Fine ICP: Generalized ICP (open3d) or point-to-plane with normal-compatible "
-                            "matches.")
+        "gicp", description="Fine ICP: Generalized ICP (open3d) or point-to-plane with normal-compatible matches."
+    )
     polish_margin: float = Field(
-        0.02, ge=0, description="After Generalized ICP, a point-to-plane pass from each result replaces it "
-                                "where it scores better by more than this (0: off).")
+        0.02,
+        ge=0,
+        description="After Generalized ICP, a point-to-plane pass from each result replaces it "
+        "where it scores better by more than this (0: off).",
+    )
     upright_margin: float = Field(
-        0.02, ge=0, description="Refined poses scoring within this of the best are told apart by "
-                                "how upright they leave the object (its z axis along world +z): "
-                                "what a symmetric-looking view cannot decide (0: off).")
-    leader_turns: bool = Field(False, description="Score the refined leader turned by each rotation of its "
-                                                  "bounding box onto itself, so that the upright tie-break "
-                                                  "can choose among poses the view cannot tell apart (off by "
-                                                  "default: at test time it did not help plug-charger; "
-                                                  "recipes/plug-charger.yaml turns it on for its demos' "
-                                                  "labels, docs/perception.md).")
+        0.02,
+        ge=0,
+        description="Refined poses scoring within this of the best are told apart by "
+        "how upright they leave the object (its z axis along world +z): "
+        "what a symmetric-looking view cannot decide (0: off).",
+    )
+    leader_turns: bool = Field(
+        False,
+        description="Score the refined leader turned by each rotation of its "
+        "bounding box onto itself, so that the upright tie-break "
+        "can choose among poses the view cannot tell apart (off by "
+        "default: at test time it did not help plug-charger; "
+        "recipes/plug-charger.yaml turns it on for its demos' "
+        "labels, docs/perception.md).",
+    )
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
-    robot_occludes: bool = Field(True, description="The robot's own points (Observation.robot_cloud) hide "
-                                                   "what is behind them, as other objects' points do.")
-    use_camera: bool = Field(True, description="Score coverage and violation from the camera "
-                                               "(needs Observation.camera).")
-    use_color: bool = Field(True, description="Multiply the score by colour agreement when the observation has "
-                                              "point colours and the mesh vertex colours of two hues or more "
-                                              "(tells a peg's head from its tail); else geometry only.")
+    robot_occludes: bool = Field(
+        True,
+        description="The robot's own points (Observation.robot_cloud) hide "
+        "what is behind them, as other objects' points do.",
+    )
+    use_camera: bool = Field(
+        True, description="Score coverage and violation from the camera (needs Observation.camera)."
+    )
+    use_color: bool = Field(
+        True,
+        description="Multiply the score by colour agreement when the observation has "
+        "point colours and the mesh vertex colours of two hues or more "
+        "(tells a peg's head from its tail); else geometry only.",
+    )
     seed: int = Field(0, description="Seed of RANSAC sampling.")
 
 
 class NoisyConfig(PoseEstimatorConfig):
     base: str = Field("gt", description="The estimator whose poses get noise (any registered name).")
     base_params: dict[str, Any] = Field(default_factory=dict, description="Parameters of `base`.")
-    translation: float = Field(NOISE_LEVELS["medium"][0], ge=0,
-                               description="Bound of the uniform noise on each world axis (m).")
-    rotation_deg: float = Field(NOISE_LEVELS["medium"][1], ge=0, le=180,
-                                description="Bound of the uniform noise about each world axis (deg).")
+    translation: float = Field(
+        NOISE_LEVELS["medium"][0], ge=0, description="Bound of the uniform noise on each world axis (m)."
+    )
+    rotation_deg: float = Field(
+        NOISE_LEVELS["medium"][1], ge=0, le=180, description="Bound of the uniform noise about each world axis (deg)."
+    )
     seed: int = Field(0, description="Seed of the noise; each object name draws its own stream.")

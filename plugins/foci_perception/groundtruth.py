@@ -27,6 +27,5 @@ class GroundTruthEstimator(PoseEstimator):
         except KeyError:
             with privileged(GT_POSE):
                 known = ", ".join(sorted(observation.object_poses)) or "none"
-            raise FociError(f"pose estimator 'gt': the observation has no pose of '{name}'; "
-                            f"objects: {known}") from None
+            raise FociError(f"pose estimator 'gt': the observation has no pose of '{name}'; objects: {known}") from None
         return PoseEstimate(pose.copy(), 1.0, {"estimator": "gt"})

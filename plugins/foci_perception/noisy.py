@@ -64,8 +64,14 @@ class NoisyEstimator(PoseEstimator):
         inner = self.base.estimate(observation, name, mesh)
         if name == GRIPPER:  # the robot knows where its own hand is
             return inner
-        pose, draws = perturb(inner.pose, self.config.translation, np.radians(self.config.rotation_deg),
-                              self._rng(name))
-        info = {**inner.info, "estimator": "noisy", "base": self.config.base,
-                "noise_translation": draws[:3].tolist(), "noise_rotation_deg": np.degrees(draws[3:]).tolist()}
+        pose, draws = perturb(
+            inner.pose, self.config.translation, np.radians(self.config.rotation_deg), self._rng(name)
+        )
+        info = {
+            **inner.info,
+            "estimator": "noisy",
+            "base": self.config.base,
+            "noise_translation": draws[:3].tolist(),
+            "noise_rotation_deg": np.degrees(draws[3:]).tolist(),
+        }
         return PoseEstimate(pose, inner.confidence, info)

@@ -19,19 +19,23 @@ class RenderIdsGrounding(Grounding):
     def privileged_reasons(self) -> frozenset[str]:
         return frozenset({GT_MASKS})
 
-    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec,
-               models: dict[str, Mesh | None]) -> Grounded:
+    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec, models: dict[str, Mesh | None]) -> Grounded:
         if frame.segmentation is None:
-            raise PluginError("grounding 'render-ids': the camera frame carries no segmentation (the "
-                              "simulator gives none, or the demos were recorded without it); use a "
-                              "grounding that reads the camera alone")
+            raise PluginError(
+                "grounding 'render-ids': the camera frame carries no segmentation (the "
+                "simulator gives none, or the demos were recorded without it); use a "
+                "grounding that reads the camera alone"
+            )
         with privileged(GT_MASKS):
             objects, robot_idx, scene_idx = frame.segmentation.read()
         clouds = {name: frame.points[idx] for name, idx in objects.items()}
         colors = None if frame.colors is None else {name: frame.colors[idx] for name, idx in objects.items()}
-        return Grounded(clouds=clouds, colors=colors,
-                        robot_cloud=None if robot_idx is None else frame.points[robot_idx],
-                        scene_cloud=None if scene_idx is None else frame.points[scene_idx])
+        return Grounded(
+            clouds=clouds,
+            colors=colors,
+            robot_cloud=None if robot_idx is None else frame.points[robot_idx],
+            scene_cloud=None if scene_idx is None else frame.points[scene_idx],
+        )
 
 
 __all__ = ["RenderIdsGrounding"]

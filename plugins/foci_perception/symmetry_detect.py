@@ -7,10 +7,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from foci_core.perception.pointcloud import sample_surface
 from foci_core.symmetry import SYMMETRIES
 from foci_core.types import Mesh
-
-from foci_core.perception.pointcloud import sample_surface
 
 # Largest group first: the first whose every rotation maps the surface onto itself wins.
 _CANDIDATES = ("cube", "square-prism-x", "square-prism-y", "square-prism-z", "box", "flip-x", "flip-y", "flip-z")

@@ -24,11 +24,22 @@ def _box(half: tuple[float, float, float], centre: tuple[float, float, float] = 
     corners = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
     corners += np.asarray(centre)
     # Outward-facing triangles of the 6 faces; corner index = 4*ix + 2*iy + iz.
-    faces = np.array([
-        [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5],  # x-, x+
-        [0, 4, 5], [0, 5, 1], [2, 3, 7], [2, 7, 6],  # y-, y+
-        [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],  # z-, z+
-    ])
+    faces = np.array(
+        [
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],  # x-, x+
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],  # y-, y+
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],  # z-, z+
+        ]
+    )
     return Mesh(corners, faces)
 
 
@@ -79,8 +90,9 @@ def charger() -> SyntheticObject:
     return SyntheticObject("charger", merge_meshes(parts), "flip-x", base[2])
 
 
-def holed_box(half_length: float = 0.1, inner: float = 0.023, outer: float = 0.1,
-              centre: tuple[float, float] = (0.02, -0.015)) -> SyntheticObject:
+def holed_box(
+    half_length: float = 0.1, inner: float = 0.023, outer: float = 0.1, centre: tuple[float, float] = (0.02, -0.015)
+) -> SyntheticObject:
     """PegInsertionSide's box: four slabs around an off-centre square hole along x (no symmetry)."""
     cy, cz = centre
     parts = [
@@ -117,8 +129,13 @@ def look_at_camera(eye, target, width: int = 256, height: int = 256, fov: float 
     return CameraInfo(intrinsics, Pose.from_rt(np.stack([x, y, z], axis=1), eye), width, height)
 
 
-def render_clouds(objects: dict[str, tuple[Mesh, Pose]], camera: CameraInfo, depth_noise: float = 0.0,
-                  rng: np.random.Generator | None = None, table_height: float | None = 0.0) -> dict[str, np.ndarray]:
+def render_clouds(
+    objects: dict[str, tuple[Mesh, Pose]],
+    camera: CameraInfo,
+    depth_noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+    table_height: float | None = 0.0,
+) -> dict[str, np.ndarray]:
     """World-frame points seen by `camera` on each object (ray casting, with occlusion).
 
     `depth_noise` is the standard deviation (m) of Gaussian noise along the camera's z axis.
@@ -134,8 +151,9 @@ def render_clouds(objects: dict[str, tuple[Mesh, Pose]], camera: CameraInfo, dep
         table = _box((2.0, 2.0, 0.01), (0.0, 0.0, table_height - 0.01))
         scene.add_triangles(table.vertices.astype(np.float32), table.faces.astype(np.uint32))
     world_to_cam = camera.extrinsics.inv().matrix
-    rays = scene.create_rays_pinhole(o3d.core.Tensor(camera.intrinsics), o3d.core.Tensor(world_to_cam),
-                                     camera.width, camera.height)
+    rays = scene.create_rays_pinhole(
+        o3d.core.Tensor(camera.intrinsics), o3d.core.Tensor(world_to_cam), camera.width, camera.height
+    )
     hit = scene.cast_rays(rays)
     t_hit = hit["t_hit"].numpy().reshape(-1)
     geom = hit["geometry_ids"].numpy().reshape(-1)
@@ -150,8 +168,9 @@ def render_clouds(objects: dict[str, tuple[Mesh, Pose]], camera: CameraInfo, dep
     return {name: points[(geom == gid) & np.isfinite(t_hit)] for gid, name in ids.items()}
 
 
-def random_resting_pose(obj: SyntheticObject, rng: np.random.Generator, xy_range: float = 0.1,
-                        yaw_only: bool = True) -> Pose:
+def random_resting_pose(
+    obj: SyntheticObject, rng: np.random.Generator, xy_range: float = 0.1, yaw_only: bool = True
+) -> Pose:
     """A pose on the table: random x, y within +-xy_range, random yaw (or any rotation)."""
     xy = rng.uniform(-xy_range, xy_range, 2)
     if yaw_only:
@@ -163,9 +182,17 @@ def random_resting_pose(obj: SyntheticObject, rng: np.random.Generator, xy_range
     return Pose.from_rt(rot, [xy[0], xy[1], radius + 0.01])
 
 
-def synthetic_observation(objects: dict[str, tuple[Mesh, Pose]], camera: CameraInfo, depth_noise: float,
-                          rng: np.random.Generator) -> Observation:
+def synthetic_observation(
+    objects: dict[str, tuple[Mesh, Pose]], camera: CameraInfo, depth_noise: float, rng: np.random.Generator
+) -> Observation:
     """An Observation as a simulator would give it: clouds, camera, privileged poses."""
     clouds = render_clouds(objects, camera, depth_noise, rng)
-    return Observation(step=0, clouds=clouds, camera=camera, tcp_pose=Pose(), gripper_closed=False,
-                       qpos=np.zeros(7), object_poses={n: p for n, (_, p) in objects.items()})
+    return Observation(
+        step=0,
+        clouds=clouds,
+        camera=camera,
+        tcp_pose=Pose(),
+        gripper_closed=False,
+        qpos=np.zeros(7),
+        object_poses={n: p for n, (_, p) in objects.items()},
+    )

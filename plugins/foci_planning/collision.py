@@ -2,7 +2,8 @@
 
 `RobotCollisionModel` holds the robot's link shapes (URDF collision meshes as convex hulls), the
 self-collision pairs left after the SRDF's disabled pairs and the pairs joined by a joint, and
-optionally another gripper's geometry in place of the robot's own hand. `CollisionChecker` binds it to one `PlanningScene`: the static
+optionally another gripper's geometry in place of the robot's own hand. `CollisionChecker` binds it to one
+`PlanningScene`: the static
 obstacles, the object held in the hand (attached to the TCP) and the pairs allowed to touch.
 
 Names in `PlanningScene.allowed_contacts` are obstacle names, the attached object's name, robot
@@ -19,12 +20,11 @@ from pathlib import Path
 import fcl
 import numpy as np
 
+from foci_core.robot.kinematics import RobotKinematics
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
-from .geometry import (Shape, obstacle_shape, padded_shape, srdf_disabled_pairs, urdf_adjacent_pairs,
-                       urdf_link_shapes)
-from foci_core.robot.kinematics import RobotKinematics
+from .geometry import Shape, obstacle_shape, padded_shape, srdf_disabled_pairs, urdf_adjacent_pairs, urdf_link_shapes
 
 GRIPPER_GROUP = "gripper"
 
@@ -37,6 +37,8 @@ def _robot_shapes(urdf_path: Path, padding: float) -> tuple[dict[str, list[Shape
     shapes = urdf_link_shapes(urdf_path)
     padded = {id(s): padded_shape(s, padding) for link_shapes in shapes.values() for s in link_shapes}
     return shapes, padded
+
+
 ROBOT_GROUP = "robot"
 PANDA_GRIPPER_LINKS = ("panda_hand", "panda_leftfinger", "panda_rightfinger")
 TCP_PARENT = "__tcp__"
@@ -63,14 +65,14 @@ class RobotCollisionModel:
         srdf = srdf_path if srdf_path is not None else kin.description.srdf
         self._urdf_shapes, self._padded = _robot_shapes(Path(kin.urdf_path), self.padding)
         self.disabled = srdf_disabled_pairs(Path(srdf) if srdf else None) | urdf_adjacent_pairs(
-            kin.urdf_path, set(self._urdf_shapes))
+            kin.urdf_path, set(self._urdf_shapes)
+        )
         self.static_links = frozenset(kin.static_frames())
         self.robot_gripper_links: tuple[str, ...] = tuple(kin.description.gripper_links)
         self.gripper_links: tuple[str, ...] = self.robot_gripper_links
         self.set_gripper_geometry(None)
 
-    def set_gripper_geometry(self, shapes: list[CollisionObject] | None,
-                             tcp_offset: Pose | None = None) -> None:
+    def set_gripper_geometry(self, shapes: list[CollisionObject] | None, tcp_offset: Pose | None = None) -> None:
         """Mount another gripper: drop the robot's hand and fingers, add `shapes` fixed to the TCP.
 
         `shapes` are given in the gripper's TCP frame; `tcp_offset` is that frame in the arm's
@@ -124,8 +126,15 @@ class RobotCollisionModel:
 class CollisionChecker:
     """Is a configuration (or a straight joint-space edge) free in one planning scene?"""
 
-    def __init__(self, robot: RobotCollisionModel, scene: PlanningScene, mesh_mode: str = "mesh",
-                 extra_allowed=(), check_self: bool = True, padded: bool = True):
+    def __init__(
+        self,
+        robot: RobotCollisionModel,
+        scene: PlanningScene,
+        mesh_mode: str = "mesh",
+        extra_allowed=(),
+        check_self: bool = True,
+        padded: bool = True,
+    ):
         """`padded`: check the robot's grown shapes (`RobotCollisionModel.padding`) against the
         obstacles; False uses the exact hulls (for dense Cartesian tracking near contact)."""
         self.robot = robot
@@ -230,8 +239,7 @@ class CollisionChecker:
         """A shape of the gripper or the held object (not of the arm)."""
         return i >= len(self.robot.shapes) or self.robot.shapes[i].name in self.robot.gripper_links
 
-    def relax_endpoint(self, q: np.ndarray, radius: float,
-                       leave_contacts: bool) -> list[tuple[str, str]]:
+    def relax_endpoint(self, q: np.ndarray, radius: float, leave_contacts: bool) -> list[tuple[str, str]]:
         """Relax the check near an endpoint (start or goal) of a motion; return what still collides.
 
         The padding can overlap an obstacle that the exact hulls clear (a goal 3 mm above the
@@ -242,8 +250,9 @@ class CollisionChecker:
         """
         padded = self._colliding(q, first_only=False)
         exact = set(self._colliding(q, first_only=False, exact=True))
-        skip = {h for h in exact
-                if leave_contacts and (self._in_hand(h[1]) or (h[0] == "self" and self._in_hand(h[2])))}
+        skip = {
+            h for h in exact if leave_contacts and (self._in_hand(h[1]) or (h[0] == "self" and self._in_hand(h[2])))
+        }
         exact_only = {h for h in padded if h not in exact}
         if (skip or exact_only) and radius > 0:
             centre = self.robot.shape_poses(q)[1][:3, 3].copy()
@@ -256,13 +265,11 @@ class CollisionChecker:
         kind, i, j = hit
         return self._name(i), (self.obstacles[j].name if kind == "env" else self._name(j))
 
-    def contacts(self, q: np.ndarray, first_only: bool = False,
-                 exact: bool = False) -> list[tuple[str, str]]:
+    def contacts(self, q: np.ndarray, first_only: bool = False, exact: bool = False) -> list[tuple[str, str]]:
         """The colliding (moving, other) name pairs at `q` (`exact`: without the padding)."""
         return [self._pair_names(h) for h in self._colliding(q, first_only, exact)]
 
-    def _colliding(self, q: np.ndarray, first_only: bool,
-                   exact: bool = False) -> list[tuple[str, int, int]]:
+    def _colliding(self, q: np.ndarray, first_only: bool, exact: bool = False) -> list[tuple[str, int, int]]:
         self.checks += 1
         poses, tcp = self._moving_poses(q)
         env, sp = self._candidates(poses)
@@ -317,8 +324,7 @@ class CollisionChecker:
         return bool(self.contacts(q, first_only=True))
 
     # ----------------------------------------------------------------- motions
-    def edge_free(self, q0: np.ndarray, q1: np.ndarray, resolution: float,
-                  check_ends: bool = False) -> bool:
+    def edge_free(self, q0: np.ndarray, q1: np.ndarray, resolution: float, check_ends: bool = False) -> bool:
         """Straight joint-space motion q0 -> q1 sampled every `resolution` rad (max-norm).
 
         Samples are visited in bisection order so that a collision in the middle is found early.

@@ -88,8 +88,10 @@ def hull_shape(name: str, vertices: np.ndarray, local: np.ndarray | None = None)
 
 def _inflation_directions() -> np.ndarray:
     """26 unit vectors (to the faces, edges and corners of a cube)."""
-    d = np.array([[x, y, z] for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)
-                  if (x, y, z) != (0, 0, 0)], dtype=np.float64)
+    d = np.array(
+        [[x, y, z] for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1) if (x, y, z) != (0, 0, 0)],
+        dtype=np.float64,
+    )
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
@@ -151,8 +153,9 @@ def object_from_point_cloud(name: str, points: np.ndarray, mode: str = "convex-h
         raise DataFileError(f"point cloud of {name!r} must be (N >= 4, 3), got shape {pts.shape}")
     if mode == "box":
         lo, hi = pts.min(axis=0), pts.max(axis=0)
-        return CollisionObject(name, Pose.from_rt(None, 0.5 * (lo + hi)),
-                               box_half_extents=np.maximum(0.5 * (hi - lo), 1e-3))
+        return CollisionObject(
+            name, Pose.from_rt(None, 0.5 * (lo + hi)), box_half_extents=np.maximum(0.5 * (hi - lo), 1e-3)
+        )
     if mode != "convex-hull":
         raise ValueError(f"point-cloud obstacle mode must be 'convex-hull' or 'box', got {mode!r}")
     hull = trimesh.Trimesh(vertices=pts).convex_hull
@@ -160,6 +163,7 @@ def object_from_point_cloud(name: str, points: np.ndarray, mode: str = "convex-h
 
 
 # ----------------------------------------------------------------------------- URDF
+
 
 def _origin(elem: ET.Element | None) -> np.ndarray:
     m = np.eye(4)
@@ -169,8 +173,9 @@ def _origin(elem: ET.Element | None) -> np.ndarray:
     return m
 
 
-def urdf_link_shapes(urdf_path: Path, prefer_convex: bool = True,
-                     merge_primitives: bool = True) -> dict[str, list[Shape]]:
+def urdf_link_shapes(
+    urdf_path: Path, prefer_convex: bool = True, merge_primitives: bool = True
+) -> dict[str, list[Shape]]:
     """Collision shapes of each URDF link, in the link frame.
 
     Meshes become convex hulls (ManiSkill ships `*.convex.stl` beside each collision mesh; the
@@ -204,8 +209,10 @@ def urdf_link_shapes(urdf_path: Path, prefer_convex: bool = True,
                 else:
                     shapes.append(box_shape(name, half, local))
             else:
-                raise DataFileError(f"{urdf_path}: link {name!r} has a collision geometry other than "
-                                    "mesh or box, which the planner does not read")
+                raise DataFileError(
+                    f"{urdf_path}: link {name!r} has a collision geometry other than "
+                    "mesh or box, which the planner does not read"
+                )
         if box_corners:
             shapes.append(hull_shape(name, np.vstack(box_corners)))
         if shapes:

@@ -10,19 +10,30 @@ from .config import FclRrtConfig, StraightConfig
 
 @hookimpl
 def foci_register_planner(register):
-    register("fcl-rrt", "foci_planning.planners:FclRrtPlanner", config=FclRrtConfig,
-             aliases=["rrt-connect"],
-             summary="RRT-Connect with python-fcl collision checks, shortcuts, TOPP-RA timing")
-    register("straight", "foci_planning.planners:StraightPlanner", config=StraightConfig,
-             summary="joint-space line to an IK solution, no collision checking (baseline)")
+    register(
+        "fcl-rrt",
+        "foci_planning.planners:FclRrtPlanner",
+        config=FclRrtConfig,
+        aliases=["rrt-connect"],
+        summary="RRT-Connect with python-fcl collision checks, shortcuts, TOPP-RA timing",
+    )
+    register(
+        "straight",
+        "foci_planning.planners:StraightPlanner",
+        config=StraightConfig,
+        summary="joint-space line to an IK solution, no collision checking (baseline)",
+    )
 
 
 @hookimpl
 def foci_doctor_checks(probe_devices):
     from foci_core.doctor import package_check
 
-    return [package_check("pinocchio", "pinocchio", "pin"), package_check("fcl", "fcl", "python-fcl"),
-            package_check("toppra", "toppra", "toppra")]
+    return [
+        package_check("pinocchio", "pinocchio", "pin"),
+        package_check("fcl", "fcl", "python-fcl"),
+        package_check("toppra", "toppra", "toppra"),
+    ]
 
 
 @hookimpl

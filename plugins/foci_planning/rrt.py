@@ -7,8 +7,8 @@ they know nothing about robots or FCL and can be tested on plain geometric probl
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -74,9 +74,16 @@ def _connect(tree: _Tree, target: np.ndarray, step: float, edge_free: EdgeCheck)
     return status, idx
 
 
-def rrt_connect(start: np.ndarray, goals: list[np.ndarray], sample: Callable[[], np.ndarray],
-                edge_free: EdgeCheck, step: float, max_iterations: int,
-                deadline: float | None = None, try_direct: bool = True) -> RrtOutcome:
+def rrt_connect(
+    start: np.ndarray,
+    goals: list[np.ndarray],
+    sample: Callable[[], np.ndarray],
+    edge_free: EdgeCheck,
+    step: float,
+    max_iterations: int,
+    deadline: float | None = None,
+    try_direct: bool = True,
+) -> RrtOutcome:
     """A path from `start` to any of `goals` (all assumed collision-free, preferred first), or None.
 
     The goal tree is rooted at every goal at once (a forest with one virtual root), so an
@@ -130,9 +137,14 @@ def greedy_vertex_shortcut(path: list[np.ndarray], edge_free: EdgeCheck) -> list
     return out
 
 
-def shortcut(path: list[np.ndarray], edge_free: EdgeCheck, iterations: int,
-             rng: np.random.Generator, deadline: float | None = None,
-             patience: int = 20) -> np.ndarray:
+def shortcut(
+    path: list[np.ndarray],
+    edge_free: EdgeCheck,
+    iterations: int,
+    rng: np.random.Generator,
+    deadline: float | None = None,
+    patience: int = 20,
+) -> np.ndarray:
     """Shortcutting: a greedy pass over the vertices, then random shortcuts between two random
     points of the path where the straight edge is free.
 
@@ -160,7 +172,7 @@ def shortcut(path: list[np.ndarray], edge_free: EdgeCheck, iterations: int,
         q0 = arr[i0] + (arr[i0 + 1] - arr[i0]) * ((s0 - cum[i0]) / max(seg[i0], 1e-12))
         q1 = arr[i1] + (arr[i1 + 1] - arr[i1]) * ((s1 - cum[i1]) / max(seg[i1], 1e-12))
         if edge_free(q0, q1):
-            pts = pts[: i0 + 1] + [q0, q1] + pts[i1 + 1:]
+            pts = pts[: i0 + 1] + [q0, q1] + pts[i1 + 1 :]
             failures = 0
         else:
             failures += 1

@@ -17,8 +17,7 @@ HOME_Q = np.array([0.0, np.pi / 8, 0.0, -5 * np.pi / 8, 0.0, 3 * np.pi / 4, np.p
 
 
 def table() -> CollisionObject:
-    return CollisionObject("table", Pose.from_rt(None, [0.0, 0.0, -0.5]),
-                           box_half_extents=np.array([1.2, 1.2, 0.5]))
+    return CollisionObject("table", Pose.from_rt(None, [0.0, 0.0, -0.5]), box_half_extents=np.array([1.2, 1.2, 0.5]))
 
 
 def box(name: str, centre, half) -> CollisionObject:
@@ -48,8 +47,7 @@ def obstacle_scene(wall_height: float = 0.25) -> ObstacleScene:
     return ObstacleScene(scene, down_pose([0.0, -0.2, 0.08]), down_pose([0.0, 0.2, 0.08]))
 
 
-def random_clutter(rng: np.random.Generator, count: int = 3,
-                   max_height: float = 0.1) -> PlanningScene:
+def random_clutter(rng: np.random.Generator, count: int = 3, max_height: float = 0.1) -> PlanningScene:
     """The table and `count` boxes (2-5 cm half footprint, 4 cm to `max_height` tall) on it."""
     obstacles = [table()]
     for k in range(count):

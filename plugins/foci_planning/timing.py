@@ -30,8 +30,9 @@ def _dedupe(path: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     return np.asarray(keep)
 
 
-def toppra_retime(path: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: float,
-                  knot_step: float = 0.05, grid_max: int = 200) -> np.ndarray | None:
+def toppra_retime(
+    path: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: float, knot_step: float = 0.05, grid_max: int = 200
+) -> np.ndarray | None:
     """Positions sampled every `dt` s, from rest to rest; None if TOPP-RA finds no profile."""
     import toppra as ta
     import toppra.algorithm as algo
@@ -48,11 +49,15 @@ def toppra_retime(path: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: floa
     # grid then yields near-zero speeds and durations a hundred times too long
     spline = ta.SplineInterpolator(ss, dense, bc_type="natural")
     instance = algo.TOPPRA(
-        [constraint.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
-         constraint.JointAccelerationConstraint(np.stack([-amax, amax], axis=1))],
-        spline, parametrizer="ParametrizeConstAccel",
+        [
+            constraint.JointVelocityConstraint(np.stack([-vmax, vmax], axis=1)),
+            constraint.JointAccelerationConstraint(np.stack([-amax, amax], axis=1)),
+        ],
+        spline,
+        parametrizer="ParametrizeConstAccel",
         # a fixed, modest grid: TOPP-RA's own proposal refines long paths to thousands of points
-        gridpoints=np.linspace(0.0, 1.0, int(np.clip(2 * len(dense), 50, grid_max))))
+        gridpoints=np.linspace(0.0, 1.0, int(np.clip(2 * len(dense), 50, grid_max))),
+    )
     traj = instance.compute_trajectory(0.0, 0.0)
     if traj is None:
         return None
@@ -63,8 +68,7 @@ def toppra_retime(path: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: floa
     return q
 
 
-def stop_at_corners_retime(path: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
-                           dt: float) -> np.ndarray:
+def stop_at_corners_retime(path: np.ndarray, vmax: np.ndarray, amax: np.ndarray, dt: float) -> np.ndarray:
     """Exact path following: per segment a trapezoid (or triangle) profile from rest to rest."""
     path = _dedupe(np.asarray(path, dtype=np.float64))
     out = [path[0]]
@@ -75,19 +79,19 @@ def stop_at_corners_retime(path: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
         v = float(np.min(vmax[moving] / np.abs(d[moving])))
         acc = float(np.min(amax[moving] / np.abs(d[moving])))
         t_acc = v / acc
-        if acc * t_acc ** 2 >= 1.0:  # never reaches full speed: triangle
+        if acc * t_acc**2 >= 1.0:  # never reaches full speed: triangle
             t_acc = np.sqrt(1.0 / acc)
             v = acc * t_acc
             total = 2 * t_acc
         else:
-            total = 2 * t_acc + (1.0 - acc * t_acc ** 2) / v
+            total = 2 * t_acc + (1.0 - acc * t_acc**2) / v
         n = max(1, int(np.ceil(total / dt)))
         for t in np.linspace(0.0, total, n + 1)[1:]:
             if t < t_acc:
-                s = 0.5 * acc * t ** 2
+                s = 0.5 * acc * t**2
             elif t > total - t_acc:
                 s = 1.0 - 0.5 * acc * (total - t) ** 2
             else:
-                s = 0.5 * acc * t_acc ** 2 + v * (t - t_acc)
+                s = 0.5 * acc * t_acc**2 + v * (t - t_acc)
             out.append(a + d * min(max(s, 0.0), 1.0))
     return np.asarray(out)

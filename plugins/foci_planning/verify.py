@@ -16,10 +16,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from foci_core.robot.kinematics import RobotKinematics, urdf_xml
 from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
-
-from foci_core.robot.kinematics import RobotKinematics, urdf_xml
 
 
 def _coal_geometry(obj: CollisionObject):
@@ -38,8 +37,13 @@ def _coal_geometry(obj: CollisionObject):
 class IndependentChecker:
     """Dense collision check of joint paths in a scene, with Pinocchio + coal."""
 
-    def __init__(self, kin: RobotKinematics, srdf_path: str | Path | None, scene: PlanningScene,
-                 finger_opening: float | None = None):
+    def __init__(
+        self,
+        kin: RobotKinematics,
+        srdf_path: str | Path | None,
+        scene: PlanningScene,
+        finger_opening: float | None = None,
+    ):
         """`kin`'s robot (its description names the arm, the held joints and the gripper) in
         `scene`; fingers at `finger_opening` (None: as the description holds them)."""
         self.kin = kin
@@ -47,8 +51,9 @@ class IndependentChecker:
         urdf = str(kin.urdf_path)
         xml = urdf_xml(kin.urdf_path)  # continuous joints as revolute: one angle each
         self.model = pin.buildModelFromXML(xml)
-        self.geom = pin.buildGeomFromUrdfString(self.model, xml, pin.GeometryType.COLLISION,
-                                                package_dirs=[str(Path(urdf).parent)])
+        self.geom = pin.buildGeomFromUrdfString(
+            self.model, xml, pin.GeometryType.COLLISION, package_dirs=[str(Path(urdf).parent)]
+        )
         self.base = kin.base_pose.matrix
         base_inv = np.linalg.inv(self.base)
         self._arm_idx = [self.model.joints[self.model.getJointId(n)].idx_q for n in description.arm_joints]
@@ -69,8 +74,7 @@ class IndependentChecker:
             if attached is not None and obj.name == attached.name:
                 continue
             m = base_inv @ obj.pose.matrix  # the model's world is the robot base frame
-            go = pin.GeometryObject(f"obstacle:{obj.name}", 0, 0, pin.SE3(m[:3, :3], m[:3, 3]),
-                                    _coal_geometry(obj))
+            go = pin.GeometryObject(f"obstacle:{obj.name}", 0, 0, pin.SE3(m[:3, :3], m[:3, 3]), _coal_geometry(obj))
             self.geom.addGeometryObject(go)
             self._names.append(obj.name)
         attached_id = None
@@ -79,8 +83,13 @@ class IndependentChecker:
             joint = hand_frame.parentJoint
             # attached pose is relative to the TCP; Pinocchio wants it in the parent joint frame
             m = hand_frame.placement.homogeneous @ attached.pose.matrix
-            go = pin.GeometryObject(f"attached:{attached.name}", joint, hand_frame.parentFrame,
-                                    pin.SE3(m[:3, :3], m[:3, 3]), _coal_geometry(attached))
+            go = pin.GeometryObject(
+                f"attached:{attached.name}",
+                joint,
+                hand_frame.parentFrame,
+                pin.SE3(m[:3, :3], m[:3, 3]),
+                _coal_geometry(attached),
+            )
             attached_id = self.geom.addGeometryObject(go)
             self._names.append(attached.name)
         self.geom.addAllCollisionPairs()
@@ -117,7 +126,8 @@ class IndependentChecker:
             if a < n_robot and b < n_robot and self._names[a] in static and self._names[b] in static:
                 continue  # neither moves
             if (a < n_robot and self._names[a] in static and b >= n_robot) or (
-                    b < n_robot and self._names[b] in static and a >= n_robot):
+                b < n_robot and self._names[b] in static and a >= n_robot
+            ):
                 continue  # a base on the table: no motion changes its contacts
             if any(frozenset((x, y)) in allowed for x in la for y in lb):
                 continue

@@ -22,8 +22,9 @@ class PlanningPolicy(Policy):
         self.embodiment: Embodiment | None = None
         self._executor: Executor | None = None
 
-    def connect(self, *, segmenter: Segmenter, pose_estimator: PoseEstimator, planner: MotionPlanner,
-                embodiment: Embodiment) -> None:
+    def connect(
+        self, *, segmenter: Segmenter, pose_estimator: PoseEstimator, planner: MotionPlanner, embodiment: Embodiment
+    ) -> None:
         self.segmenter, self.pose_estimator = segmenter, pose_estimator
         self.planner, self.embodiment = planner, embodiment
 

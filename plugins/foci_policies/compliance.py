@@ -77,15 +77,17 @@ def split_final(waypoints: Pose, start: Pose, distance: float) -> tuple[Pose | N
 class CompliantTracker:
     """Follows TCP waypoints (robot frame) from where the arm is, step by step, for one executor."""
 
-    def __init__(self, executor: "Executor", settings: ComplianceSettings):
+    def __init__(self, executor: Executor, settings: ComplianceSettings):
         self.executor = executor
         self.settings = settings
 
     def _force(self) -> np.ndarray:
         force = self.executor.sim.wrist_force()
         if force is None:
-            raise PluginError(f"simulator {type(self.executor.sim).__name__} senses no wrist force: "
-                              "execution.tracking=compliant needs it (use position)")
+            raise PluginError(
+                f"simulator {type(self.executor.sim).__name__} senses no wrist force: "
+                "execution.tracking=compliant needs it (use position)"
+            )
         return np.asarray(force, float)
 
     def _step_to(self, target: Pose, scene: PlanningScene, closed: bool) -> tuple[bool, float, str]:
@@ -101,8 +103,9 @@ class CompliantTracker:
         """The size of the force now, against the tare (N)."""
         return float(np.linalg.norm(self._force() - tare))
 
-    def _ease_off(self, at: Pose, direction: np.ndarray, tare: np.ndarray, scene: PlanningScene,
-                  closed: bool, tries: int = 5) -> tuple[Pose, float]:
+    def _ease_off(
+        self, at: Pose, direction: np.ndarray, tare: np.ndarray, scene: PlanningScene, closed: bool, tries: int = 5
+    ) -> tuple[Pose, float]:
         """Back away from `at` against `direction`, a step at a time, until the force is under
         the limit again (a pressed contact keeps some of its load when the arm returns to where
         it first met it); (the pose it rests at, seconds planning)."""
@@ -126,7 +129,7 @@ class CompliantTracker:
         press on its target."""
         return self._force()
 
-    def follow(self, waypoints: Pose, scene: PlanningScene, closed: bool, tare: np.ndarray) -> "StepOutcome":
+    def follow(self, waypoints: Pose, scene: PlanningScene, closed: bool, tare: np.ndarray) -> StepOutcome:
         from .execution import StepOutcome
 
         s = self.settings
@@ -181,12 +184,14 @@ class CompliantTracker:
         return StepOutcome(True, plan_seconds=seconds, moved=True, details=record)
 
 
-def _stopped(record: dict[str, Any], step: int, path: Pose, shift: np.ndarray, at: Pose, seconds: float,
-             why: str) -> "StepOutcome":
+def _stopped(
+    record: dict[str, Any], step: int, path: Pose, shift: np.ndarray, at: Pose, seconds: float, why: str
+) -> StepOutcome:
     """The outcome of a stretch that ends short of its goal, at `at` (the arm stays there)."""
     from .execution import StepOutcome
 
     left = float(np.linalg.norm(path.translation[-1] + shift - at.translation))
     record.update(stopped_at_step=step + 1, left_m=round(left, 4))
-    return StepOutcome(True, None, f"compliant: stopped {100 * left:.1f} cm short, {why}", seconds, moved=True,
-                       details=record)
+    return StepOutcome(
+        True, None, f"compliant: stopped {100 * left:.1f} cm short, {why}", seconds, moved=True, details=record
+    )

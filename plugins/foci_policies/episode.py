@@ -19,21 +19,38 @@ from foci_core.interfaces import PoseEstimator, Simulator
 from foci_core.privileged import FAILURE_LABEL, SCORING, privileged
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error, upright_turns
-from foci_core.types import (GRIPPER, EpisodeFailure, EpisodeResult, InteractionKind, Mesh, Observation,
-                             PlanningScene, SubtaskSpec, TaskSpec)
+from foci_core.types import (
+    GRIPPER,
+    EpisodeFailure,
+    EpisodeResult,
+    InteractionKind,
+    Mesh,
+    Observation,
+    PlanningScene,
+    SubtaskSpec,
+    TaskSpec,
+)
 
 from .config import ExecutionSettings
-from .execution import (Executor, PoseCheck, allowed_contacts, approach_contacts, carried, ends_compliant,
-                        held_object, move_first_that_plans)
-
+from .execution import (
+    Executor,
+    PoseCheck,
+    allowed_contacts,
+    approach_contacts,
+    carried,
+    ends_compliant,
+    held_object,
+    move_first_that_plans,
+)
 
 # what `gripper_event` returns for a grasp that closed on nothing and is to be tried again
 RETRY = "retry"
 
 
 class EpisodeState:
-    def __init__(self, simulator: Simulator, task: TaskSpec, seed: int, executor: Executor,
-                 settings: ExecutionSettings):
+    def __init__(
+        self, simulator: Simulator, task: TaskSpec, seed: int, executor: Executor, settings: ExecutionSettings
+    ):
         self.sim = simulator
         self.task = task
         self.seed = int(seed)
@@ -78,14 +95,23 @@ class EpisodeState:
         """Estimate every task object the camera sees and has no estimate of yet."""
         self.estimate_markers(observation)
         for name in self.task.objects:
-            if name in self.estimates or name in self.task.markers or len(observation.clouds.get(name, ())) < min_points:
+            if (
+                name in self.estimates
+                or name in self.task.markers
+                or len(observation.clouds.get(name, ())) < min_points
+            ):
                 continue
             estimate = estimator.estimate(observation, name, self.mesh(name))
             if estimate.confidence > 0:
                 self.believe(name, estimate.pose, observation)
 
-    def scene(self, index: int, subtask: SubtaskSpec, poses: dict[str, Pose] | None = None,
-              allowed: set[tuple[str, str]] | None = None) -> PlanningScene:
+    def scene(
+        self,
+        index: int,
+        subtask: SubtaskSpec,
+        poses: dict[str, Pose] | None = None,
+        allowed: set[tuple[str, str]] | None = None,
+    ) -> PlanningScene:
         """Subtask `index`'s planning scene: every estimated object, the held one in the hand."""
         poses = dict(self.estimates if poses is None else poses)
         held = held_object(self.task, index)
@@ -93,8 +119,9 @@ class EpisodeState:
             poses[held] = self.executor.canonical_tcp() @ self.grasp_offset.inv()  # carried with the hand
         poses = {n: p for n, p in poses.items() if n not in self.task.markers}  # no bodies to hit
         meshes = {n: self.mesh(n) for n in poses if n != GRIPPER}
-        return self.executor.scene(poses, meshes, held if held in poses else None,
-                                   allowed_contacts(subtask) if allowed is None else allowed)
+        return self.executor.scene(
+            poses, meshes, held if held in poses else None, allowed_contacts(subtask) if allowed is None else allowed
+        )
 
     def approach_scene(self, index: int, subtask: SubtaskSpec) -> PlanningScene:
         """The scene of the free move to a subtask's first waypoint: its target may not be touched."""
@@ -152,16 +179,21 @@ class EpisodeState:
         episode's result where either fails, else None. What a policy that predicts one set of
         waypoints per subtask does with them."""
         outcome, _ = move_first_that_plans(
-            self.executor, [tcp, *self.turned(subtask, tcp)], scene=self.scene(index, subtask),
-            closed=self.sim.gripper_closed(), approach_scene=self.approach_scene(index, subtask),
-            compliant=ends_compliant(subtask), target=subtask.target, carried=carried(self.task, subtask))
+            self.executor,
+            [tcp, *self.turned(subtask, tcp)],
+            scene=self.scene(index, subtask),
+            closed=self.sim.gripper_closed(),
+            approach_scene=self.approach_scene(index, subtask),
+            compliant=ends_compliant(subtask),
+            target=subtask.target,
+            carried=carried(self.task, subtask),
+        )
         self.note(index, outcome)
         if not outcome.ok:
             return self.result(False, outcome.failure, f"subtask {index}: {outcome.reason}")
         return self.gripper_event(index, subtask)
 
-    def gripper_event(self, index: int, subtask: SubtaskSpec,
-                      retry_empty: bool = False) -> EpisodeResult | str | None:
+    def gripper_event(self, index: int, subtask: SubtaskSpec, retry_empty: bool = False) -> EpisodeResult | str | None:
         """Fire the subtask's gripper event; a failed grasp ends the episode (its result). With
         `retry_empty`, a grasp that closed on nothing (`empty_grasp`) is opened again and lifted
         clear instead, and `RETRY` returned: the policy tries it once more."""
@@ -182,7 +214,9 @@ class EpisodeState:
         elif subtask.gripper_event == "open":
             released = held_object(self.task, index)
             if released is not None and released in self.estimates and self.grasp_offset is not None:
-                self.estimates[released] = self.executor.canonical_tcp() @ self.grasp_offset.inv()  # where it was let go
+                self.estimates[released] = (
+                    self.executor.canonical_tcp() @ self.grasp_offset.inv()
+                )  # where it was let go
             self.grasp_offset = None
             self.executor.retreat(self.scene(index + 1, subtask))
         return None
@@ -192,16 +226,20 @@ class EpisodeState:
         if not success and off is not None:
             failure, reason = EpisodeFailure.POSE_ESTIMATE, f"{off}; then {reason}"
         self.info["pose_errors"] = {k: [round(t, 4), round(r, 2)] for k, (t, r) in self.check.errors.items()}
-        return EpisodeResult(self.task.name, self.seed, success, failure, reason,
-                             time.perf_counter() - self.started, self.info)
+        return EpisodeResult(
+            self.task.name, self.seed, success, failure, reason, time.perf_counter() - self.started, self.info
+        )
 
     def finish(self, what: str = "every step ran") -> EpisodeResult:
         """Hold still, then score."""
         self.executor.settle()
         with privileged(SCORING):
             success = self.sim.success()
-        return self.result(success, None if success else EpisodeFailure.EXECUTION,
-                           "" if success else f"{what}, but the task's success check failed")
+        return self.result(
+            success,
+            None if success else EpisodeFailure.EXECUTION,
+            "" if success else f"{what}, but the task's success check failed",
+        )
 
 
 def standoff_waypoints(goal: Pose, distance: float, along: np.ndarray | None = None) -> Pose:

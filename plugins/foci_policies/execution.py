@@ -7,8 +7,8 @@ never raised: a policy reports them as the episode's failure.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -18,11 +18,20 @@ from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
 from foci_core.privileged import PLANNING_SCENE, SCORING, privileged
 from foci_core.se3 import Pose
 from foci_core.symmetry import pose_error
-from foci_core.types import (GRIPPER, CollisionObject, EpisodeFailure, JointTrajectory, Observation,
-                             PlanFailure, PlanningScene, PlanResult, SubtaskSpec, TaskSpec)
+from foci_core.types import (
+    GRIPPER,
+    CollisionObject,
+    EpisodeFailure,
+    JointTrajectory,
+    Observation,
+    PlanFailure,
+    PlanningScene,
+    PlanResult,
+    SubtaskSpec,
+    TaskSpec,
+)
 
 from .config import ExecutionSettings
-
 
 # a segment that starts with the held object inside its target is entered from up to this far
 # back along its first stretch (m), where the object is this far clear of the target's hull
@@ -68,8 +77,9 @@ class PoseCheck:
 class Executor:
     """Plans and executes TCP waypoint sequences for one simulator, planner and gripper."""
 
-    def __init__(self, simulator: Simulator, planner: MotionPlanner, embodiment: Embodiment,
-                 settings: ExecutionSettings):
+    def __init__(
+        self, simulator: Simulator, planner: MotionPlanner, embodiment: Embodiment, settings: ExecutionSettings
+    ):
         self.sim = simulator
         self.planner = planner
         self.embodiment = embodiment
@@ -89,9 +99,11 @@ class Executor:
         name = getattr(robot, "name", None)
         wanted = getattr(self.embodiment, "robot", None)
         if wanted is not None and name is not None and name != wanted:
-            raise PluginError(f"embodiment '{type(self.embodiment).__name__}' is a gripper of the {wanted}, "
-                              f"but the simulator runs the {name}: set embodiment.type={name} "
-                              f"(or simulator.robot={wanted})")
+            raise PluginError(
+                f"embodiment '{type(self.embodiment).__name__}' is a gripper of the {wanted}, "
+                f"but the simulator runs the {name}: set embodiment.type={name} "
+                f"(or simulator.robot={wanted})"
+            )
         # the base moves with a table-height perturbation, so it is part of what was set up
         key = (repr(robot), tuple(np.round(base.matrix, 6).ravel()))
         if key != self._ready_for:
@@ -114,8 +126,9 @@ class Executor:
         else:
             from foci_core.perception.obstacles import observed_obstacles
 
-            self._fixtures = observed_obstacles(observation.scene_cloud, self.sim.robot_base_pose(),
-                                                self.settings.observed_scene)
+            self._fixtures = observed_obstacles(
+                observation.scene_cloud, self.sim.robot_base_pose(), self.settings.observed_scene
+            )
         return len(self._fixtures)
 
     @property
@@ -126,15 +139,19 @@ class Executor:
         names = [o.name for o in self._fixtures or []]
         return TABLE if TABLE in names else next((n for n in names if "table" in n), None)
 
-    def scene(self, object_poses: dict[str, Pose], meshes: dict[str, object], held: str | None,
-              allowed: set[tuple[str, str]]) -> PlanningScene:
+    def scene(
+        self, object_poses: dict[str, Pose], meshes: dict[str, object], held: str | None, allowed: set[tuple[str, str]]
+    ) -> PlanningScene:
         """The task objects at the policy's estimated poses with their meshes, the held one
         attached to the hand at its grasp offset, and the episode's other obstacles
         (`observe_scene`)."""
         if self._fixtures is None:
             raise RuntimeError("Executor.observe_scene must run at the start of each episode")
-        obstacles = [CollisionObject(name, pose, meshes.get(name)) for name, pose in object_poses.items()
-                     if meshes.get(name) is not None]
+        obstacles = [
+            CollisionObject(name, pose, meshes.get(name))
+            for name, pose in object_poses.items()
+            if meshes.get(name) is not None
+        ]
         obstacles.extend(self._fixtures)
         attached = None
         if held is not None:
@@ -142,10 +159,18 @@ class Executor:
             attached = CollisionObject(held, tcp.inv() @ object_poses[held], meshes.get(held))
         return PlanningScene(obstacles=obstacles, attached=attached, allowed_contacts=set(allowed))
 
-    def move(self, canonical_tcp: Pose, scene: PlanningScene, closed: bool,
-             approach_scene: PlanningScene | None = None,
-             correct: "Callable[[Pose], Pose] | None" = None, compliant: bool = False,
-             target: str | None = None, check_whole: bool = False, carried: bool = True) -> StepOutcome:
+    def move(
+        self,
+        canonical_tcp: Pose,
+        scene: PlanningScene,
+        closed: bool,
+        approach_scene: PlanningScene | None = None,
+        correct: Callable[[Pose], Pose] | None = None,
+        compliant: bool = False,
+        target: str | None = None,
+        check_whole: bool = False,
+        carried: bool = True,
+    ) -> StepOutcome:
         """Plan to canonical_tcp[0] (collision-free in `approach_scene`, default `scene`), track
         canonical_tcp[1:] (checked in `scene`), execute. `correct`, called once the first
         waypoint is reached, may return the rest anew (a held object seen again). `compliant`:
@@ -171,8 +196,9 @@ class Executor:
 
             compliance = CompliantTracker(self, self.settings.compliance)
             tare = compliance.tare()
-        approach, descent, arrive, planned = ([], None, None, 0.0) if not carried else \
-            self._from_above(robot_tcp[0], approach_scene or scene, closed)
+        approach, descent, arrive, planned = (
+            ([], None, None, 0.0) if not carried else self._from_above(robot_tcp[0], approach_scene or scene, closed)
+        )
         seconds += planned
         if not carried and closed:
             # a held drawer or lever moves only along its joint, so the hand goes to the first
@@ -183,8 +209,9 @@ class Executor:
             if along.success:
                 approach, arrive = [along.trajectory], along.trajectory.positions[-1]
         if descent is None and not approach:  # a planned path to the first waypoint
-            first: PlanResult = self.planner.plan_to_pose(self.sim.qpos(), robot_tcp[0], approach_scene or scene,
-                                                          gripper_closed=closed)
+            first: PlanResult = self.planner.plan_to_pose(
+                self.sim.qpos(), robot_tcp[0], approach_scene or scene, gripper_closed=closed
+            )
             seconds += first.planning_time
             if not first.success and approach_scene is not None and first.failure == PlanFailure.GOAL_IN_COLLISION:
                 # the first waypoint itself touches the target (a segment that starts in contact)
@@ -221,8 +248,9 @@ class Executor:
         rest.plan_seconds += seconds
         return rest
 
-    def _from_above(self, robot_tcp: Pose, scene: PlanningScene,
-                    closed: bool) -> tuple[list[JointTrajectory], Pose | None, np.ndarray | None, float]:
+    def _from_above(
+        self, robot_tcp: Pose, scene: PlanningScene, closed: bool
+    ) -> tuple[list[JointTrajectory], Pose | None, np.ndarray | None, float]:
         """A held object's free move to a segment's first waypoint `robot_tcp` by way of the air:
         a straight rise of `approach_from_above` m where the arm is (where it can be followed),
         the planned path to that height above the waypoint, and a straight descent onto it.
@@ -304,13 +332,14 @@ class Executor:
         robot_tcp = self.embodiment.to_robot(canonical_tcp)
         return self.track_robot_tcp(Pose(robot_tcp.matrix.reshape(-1, 4, 4)), scene, closed, partial)
 
-    def track_robot_tcp(self, robot_tcp: Pose, scene: PlanningScene, closed: bool,
-                        partial: bool = False) -> StepOutcome:
+    def track_robot_tcp(
+        self, robot_tcp: Pose, scene: PlanningScene, closed: bool, partial: bool = False
+    ) -> StepOutcome:
         """Follow TCP waypoints given in the robot's own TCP frame (see `track`)."""
         rest = self.planner.track(self.sim.qpos(), robot_tcp, scene, gripper_closed=closed)
         seconds, followed = rest.planning_time, None
         if not rest.success and partial and rest.followed > 0:
-            cut = self.planner.track(self.sim.qpos(), robot_tcp[:rest.followed], scene, gripper_closed=closed)
+            cut = self.planner.track(self.sim.qpos(), robot_tcp[: rest.followed], scene, gripper_closed=closed)
             seconds += cut.planning_time
             if cut.success:
                 rest, followed = cut, rest.followed
@@ -320,11 +349,26 @@ class Executor:
         if self.monitor is None or every <= 0:
             self.execute_held(rest.trajectory)
             return StepOutcome(True, plan_seconds=seconds, moved=True, followed=followed)
-        return self._track_watched(robot_tcp if followed is None else robot_tcp[:followed], rest.trajectory,
-                                   scene, closed, seconds, followed, every)
+        return self._track_watched(
+            robot_tcp if followed is None else robot_tcp[:followed],
+            rest.trajectory,
+            scene,
+            closed,
+            seconds,
+            followed,
+            every,
+        )
 
-    def _track_watched(self, robot_tcp: Pose, trajectory: JointTrajectory, scene: PlanningScene, closed: bool,
-                       seconds: float, followed: int | None, every: int) -> StepOutcome:
+    def _track_watched(
+        self,
+        robot_tcp: Pose,
+        trajectory: JointTrajectory,
+        scene: PlanningScene,
+        closed: bool,
+        seconds: float,
+        followed: int | None,
+        every: int,
+    ) -> StepOutcome:
         """Execute a tracked segment `every` control steps at a time, asking `monitor` in between
         whether the world moved; where it did, the waypoints not yet passed are carried into the
         moved frames (`Correction`) and tracked again from where the arm is, at most
@@ -352,8 +396,9 @@ class Executor:
             seconds += again.planning_time
             replans += 1
             if not again.success:
-                return StepOutcome(False, EpisodeFailure.PLANNING, _reason("re-planned tracking", again), seconds,
-                                   moved=True)
+                return StepOutcome(
+                    False, EpisodeFailure.PLANNING, _reason("re-planned tracking", again), seconds, moved=True
+                )
             trajectory, followed = again.trajectory, None
             self.replanned.append((trajectory, scene))
 
@@ -385,8 +430,9 @@ class Executor:
         closed = self.sim.gripper_closed()
         offset = np.zeros_like(q)
         for _ in range(REST_ROUNDS):
-            self.sim.execute(JointTrajectory(np.repeat((q + offset)[None], REST_STEPS, 0),
-                                             np.full(REST_STEPS, closed), self.sim.dt))
+            self.sim.execute(
+                JointTrajectory(np.repeat((q + offset)[None], REST_STEPS, 0), np.full(REST_STEPS, closed), self.sim.dt)
+            )
             if np.linalg.norm(self.sim.tcp_pose().translation - robot_tcp.translation) <= REST_TOLERANCE:
                 break
             offset += q - self.sim.qpos()[: len(q)]
@@ -395,8 +441,9 @@ class Executor:
     def execute_held(self, trajectory: JointTrajectory) -> None:
         """Execute `trajectory` with the targets raised by the sag found at rest (if any)."""
         if self.sag is not None and np.any(self.sag):
-            trajectory = JointTrajectory(np.asarray(trajectory.positions, float) + self.sag,
-                                         trajectory.gripper_closed, trajectory.dt)
+            trajectory = JointTrajectory(
+                np.asarray(trajectory.positions, float) + self.sag, trajectory.gripper_closed, trajectory.dt
+            )
         self.sim.execute(trajectory)
 
     def settle(self) -> None:
@@ -422,7 +469,7 @@ def _not_yet_passed(robot_tcp: Pose, now: Pose) -> Pose:
     """The waypoints after the one nearest the TCP now (the last one at least)."""
     mats = robot_tcp.matrix.reshape(-1, 4, 4)
     nearest = int(np.argmin(np.linalg.norm(mats[:, :3, 3] - now.translation, axis=1)))
-    return Pose(mats[min(nearest + 1, len(mats) - 1):])
+    return Pose(mats[min(nearest + 1, len(mats) - 1) :])
 
 
 def _reason(stage: str, result: PlanResult) -> str:
@@ -437,8 +484,11 @@ def allowed_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
     the one it is placed next to pushes that one away."""
     if subtask.kind.value == "GOI":
         return {(GRIPPER, subtask.target)}
-    return {(subtask.source, subtask.target), (GRIPPER, subtask.source),
-            *((subtask.source, other) for other in subtask.touches)}
+    return {
+        (subtask.source, subtask.target),
+        (GRIPPER, subtask.source),
+        *((subtask.source, other) for other in subtask.touches),
+    }
 
 
 def ends_compliant(subtask: SubtaskSpec) -> bool:

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -26,14 +27,23 @@ from foci_core.files import write_json_atomic
 from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
 from foci_core.se3 import Pose
 from foci_core.symmetry import equivalent_nearest
-from foci_core.types import (GRIPPER, ROBOT_BASE, Demo, EpisodeFailure, EpisodeResult, InteractionKind, Mesh,
-                             SubtaskSpec, TaskSpec)
+from foci_core.types import (
+    GRIPPER,
+    ROBOT_BASE,
+    Demo,
+    EpisodeFailure,
+    EpisodeResult,
+    InteractionKind,
+    Mesh,
+    SubtaskSpec,
+    TaskSpec,
+)
 
+from .base import PlanningPolicy
 from .config import FociPolicyConfig
 from .episode import RETRY, EpisodeState, standoff_waypoints
-from .pushing import PushGoal, cut_at_contact, push_path
-from .base import PlanningPolicy
 from .execution import Correction, StepOutcome, carried, ends_compliant, held_object, move_first_that_plans
+from .pushing import PushGoal, cut_at_contact, push_path
 from .samples import SampleBuilder, relation_axes, training_demos
 
 MANIFEST = "policy.json"
@@ -55,8 +65,16 @@ class FociPolicy(PlanningPolicy):
         self.choices: dict[str, Any] = {}
         self._meshes: dict[tuple[str, int, str], Mesh] = {}
 
-    def connect(self, *, segmenter: Segmenter, pose_estimator: PoseEstimator, planner: MotionPlanner,
-                embodiment: Embodiment, simulator: Simulator, choices: dict[str, Any]) -> None:
+    def connect(
+        self,
+        *,
+        segmenter: Segmenter,
+        pose_estimator: PoseEstimator,
+        planner: MotionPlanner,
+        embodiment: Embodiment,
+        simulator: Simulator,
+        choices: dict[str, Any],
+    ) -> None:
         super().connect(segmenter=segmenter, pose_estimator=pose_estimator, planner=planner, embodiment=embodiment)
         # the model's encoders and head are built inside training: the choices, not the parts
         self.simulator, self.choices = simulator, choices
@@ -64,12 +82,28 @@ class FociPolicy(PlanningPolicy):
     # ------------------------------------------------------------------ configs
     def model_config(self) -> dict[str, Any]:
         c = self.config
-        choice = {k: {"name": self.choices[k].canonical, "params": self.choices[k].config.model_dump(mode="json")}
-                  for k in ("pointcloud_encoder", "text_encoder", "goal_head")}
-        return {**choice, "width": c.width, "heads": c.heads, "fusion_layers": c.fusion_layers,
-                "horizon": c.horizon, "num_points": c.num_points, "pose_features": c.pose_features,
-                **({"waypoint_spacing": c.waypoint_spacing, "waypoint_turn_deg": c.waypoint_turn_deg,
-                    "max_horizon": c.max_horizon} if c.horizon == "auto" else {})}
+        choice = {
+            k: {"name": self.choices[k].canonical, "params": self.choices[k].config.model_dump(mode="json")}
+            for k in ("pointcloud_encoder", "text_encoder", "goal_head")
+        }
+        return {
+            **choice,
+            "width": c.width,
+            "heads": c.heads,
+            "fusion_layers": c.fusion_layers,
+            "horizon": c.horizon,
+            "num_points": c.num_points,
+            "pose_features": c.pose_features,
+            **(
+                {
+                    "waypoint_spacing": c.waypoint_spacing,
+                    "waypoint_turn_deg": c.waypoint_turn_deg,
+                    "max_horizon": c.max_horizon,
+                }
+                if c.horizon == "auto"
+                else {}
+            ),
+        }
 
     def _builder(self, simulator: Simulator, task: TaskSpec, demo_seed: int) -> SampleBuilder:
         c = self.config
@@ -78,10 +112,19 @@ class FociPolicy(PlanningPolicy):
             return self._mesh(simulator, task, demo_seed, name)
 
         poses = AUTO_SEGMENT_POSES if c.horizon == "auto" else c.horizon
-        return SampleBuilder(self.segmenter, self.pose_estimator, mesh, poses, c.num_points,
-                             c.voxel_size, c.sampling, c.gripper_points, seed=c.training.seed,
-                             symmetries=task.symmetries,
-                             gripper=self.embodiment.gripper_cloud(c.gripper_points))
+        return SampleBuilder(
+            self.segmenter,
+            self.pose_estimator,
+            mesh,
+            poses,
+            c.num_points,
+            c.voxel_size,
+            c.sampling,
+            c.gripper_points,
+            seed=c.training.seed,
+            symmetries=task.symmetries,
+            gripper=self.embodiment.gripper_cloud(c.gripper_points),
+        )
 
     def _mesh(self, simulator: Simulator, task: TaskSpec, seed: int, name: str) -> Mesh | None:
         """The object's mesh in the scene of episode `seed` (known-model assumption, as with
@@ -102,12 +145,22 @@ class FociPolicy(PlanningPolicy):
     def multitask(self) -> bool:
         return self.config.multitask
 
-    def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
-              progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+    def train(
+        self,
+        demos: list[Demo],
+        task: TaskSpec,
+        out_dir: Path,
+        progress: Callable[[dict[str, float]], None] | None = None,
+    ) -> Path:
         return self.train_tasks({task.name: demos}, [task], out_dir, progress)
 
-    def train_tasks(self, demos: dict[str, list[Demo]], tasks: list[TaskSpec], out_dir: Path,
-                    progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+    def train_tasks(
+        self,
+        demos: dict[str, list[Demo]],
+        tasks: list[TaskSpec],
+        out_dir: Path,
+        progress: Callable[[dict[str, float]], None] | None = None,
+    ) -> Path:
         """One GOI and one OOI model over every task's samples: the instruction tells them apart."""
         from foci_policies.model.training import train_interactions
 
@@ -117,11 +170,17 @@ class FociPolicy(PlanningPolicy):
             samples.extend(task_samples)
             if task_pushes:
                 pushes[task.name] = {str(i): goal.to_dict() for i, goal in task_pushes.items()}
-        paths = train_interactions(samples, self.model_config(), self.config.training, out_dir / "models",
-                                   progress=progress)
-        manifest = {"tasks": [t.name for t in tasks], "policy": "foci", "horizon": self.config.horizon,
-                    "samples": len(samples), "models": {k: str(Path(p).relative_to(out_dir)) for k, p in paths.items()},
-                    **({"push_goals": pushes} if pushes else {})}
+        paths = train_interactions(
+            samples, self.model_config(), self.config.training, out_dir / "models", progress=progress
+        )
+        manifest = {
+            "tasks": [t.name for t in tasks],
+            "policy": "foci",
+            "horizon": self.config.horizon,
+            "samples": len(samples),
+            "models": {k: str(Path(p).relative_to(out_dir)) for k, p in paths.items()},
+            **({"push_goals": pushes} if pushes else {}),
+        }
         write_json_atomic(out_dir / MANIFEST, manifest)
         return out_dir
 
@@ -157,8 +216,10 @@ class FociPolicy(PlanningPolicy):
         # One by default: OpenMP spinning costs more than it gives on models this small.
         torch.set_num_threads(self.config.training.threads or 1)
         self.predictors = {kind: load(checkpoint / rel) for kind, rel in manifest["models"].items()}
-        self.push_goals = {task: {int(i): PushGoal.from_dict(g) for i, g in goals.items()}
-                           for task, goals in manifest.get("push_goals", {}).items()}
+        self.push_goals = {
+            task: {int(i): PushGoal.from_dict(g) for i, g in goals.items()}
+            for task, goals in manifest.get("push_goals", {}).items()
+        }
 
     # ------------------------------------------------------------------ acting
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:
@@ -198,6 +259,7 @@ class FociPolicy(PlanningPolicy):
                     observation = simulator.observe()
                     self._reground(episode, builder, observation, clouds, index, force=index in retried)
                 if self.config.execution.feedback.every_steps > 0:
+
                     def monitor(index=index) -> Correction | None:
                         return self._reground(episode, builder, simulator.observe(), clouds, index, carry=True)
 
@@ -225,11 +287,13 @@ class FociPolicy(PlanningPolicy):
             trajectories, target_pose = predicted
             scene = episode.scene(index, subtask)
             if subtask.moves and executor.table is not None:  # a pushing tool runs just above the table
-                scene = dataclasses.replace(scene, allowed_contacts=scene.allowed_contacts
-                                            | {(subtask.source, executor.table)})
+                scene = dataclasses.replace(
+                    scene, allowed_contacts=scene.allowed_contacts | {(subtask.source, executor.table)}
+                )
             approach = episode.approach_scene(index, subtask)  # the target is touched on the tracked part only
             correct = None
             if self.config.in_hand_correction and subtask.kind != InteractionKind.GOI:
+
                 def correct(rest: Pose, index=index, subtask=subtask, target_pose=target_pose) -> Pose:
                     """At the first waypoint, near the interaction: the held object as seen now."""
                     offset = episode.grasp_offset
@@ -238,9 +302,11 @@ class FociPolicy(PlanningPolicy):
                     if seen is None:
                         return rest
                     episode.grasp_offset = seen[1].inv() @ executor.canonical_tcp()
-                    episode.info["in_hand_correction_m"] = round(float(np.linalg.norm(
-                        (episode.grasp_offset.inv() @ offset).translation)), 4)
+                    episode.info["in_hand_correction_m"] = round(
+                        float(np.linalg.norm((episode.grasp_offset.inv() @ offset).translation)), 4
+                    )
                     return rest @ offset.inv() @ episode.grasp_offset
+
             candidates = []
             for rel in trajectories:  # best mode first; the next if it cannot be planned whole
                 candidates.append(self._waypoints(episode, index, target_pose @ rel, episode.grasp_offset))
@@ -253,12 +319,18 @@ class FociPolicy(PlanningPolicy):
                 ways = [executor.embodiment.grasps(c, base) for c in candidates]
                 candidates = [g for w in ways for g in w]
                 if any(len(w) > 1 for w in ways):
-                    candidates = self._reachable_first(episode, builder, observation, clouds, index, ways) \
-                        or candidates
+                    candidates = self._reachable_first(episode, builder, observation, clouds, index, ways) or candidates
             outcome, chosen = move_first_that_plans(
-                executor, candidates, scene=scene, closed=simulator.gripper_closed(), approach_scene=approach,
-                correct=correct, compliant=ends_compliant(subtask), target=subtask.target,
-                carried=carried(task, subtask))
+                executor,
+                candidates,
+                scene=scene,
+                closed=simulator.gripper_closed(),
+                approach_scene=approach,
+                correct=correct,
+                compliant=ends_compliant(subtask),
+                target=subtask.target,
+                carried=carried(task, subtask),
+            )
             episode.note(index, outcome)
             episode.info["plan_seconds"] += outcome.plan_seconds
             episode.info["predicted_tcp"].append(candidates[chosen].translation.tolist())
@@ -266,7 +338,9 @@ class FociPolicy(PlanningPolicy):
             if outcome.ok and subtask.moves:
                 outcome = self._push(episode, index, subtask, scene)
             if not outcome.ok:
-                return episode.result(False, outcome.failure, f"subtask {index} ({subtask.instruction}): {outcome.reason}")
+                return episode.result(
+                    False, outcome.failure, f"subtask {index} ({subtask.instruction}): {outcome.reason}"
+                )
             failed = episode.gripper_event(index, subtask, retry_empty=closed_loop and index not in retried)
             executor.monitor = None
             if failed is RETRY:  # closed on nothing: once more, from the target as seen again
@@ -277,12 +351,21 @@ class FociPolicy(PlanningPolicy):
             index += 1
         return episode.finish()
 
-    def _reground(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
-                  index: int, carry: bool = False, force: bool = False) -> Correction | None:
+    def _reground(
+        self,
+        episode: EpisodeState,
+        builder: SampleBuilder,
+        observation,
+        clouds: dict,
+        index: int,
+        carry: bool = False,
+        force: bool = False,
+    ) -> Correction | None:
         """Closed loop: subtask `index`'s target and the held object seen again in `observation`.
         One that moved (beyond `execution.feedback`'s tolerance) takes its new pose, the held one
         a new grasp offset. Returns how the segment's TCP waypoints change with them, or None
-        where nothing moved (`force`: the new estimates are taken all the same). `carry`: waypoints already predicted are carried into the new
+        where nothing moved (`force`: the new estimates are taken all the same). `carry`: waypoints already
+        predicted are carried into the new
         frames (mid-segment), so the new pose is taken as the one of its symmetric look-alikes
         nearest the old (a cube seen a quarter turn on has not turned)."""
         task, executor = episode.task, episode.executor
@@ -303,8 +386,9 @@ class FociPolicy(PlanningPolicy):
             if believed is not None and moved is None and not force:
                 continue  # where the robot believed it: keep the estimate made with the better view
             if carry and believed is not None:
-                pose = Pose.from_rt(equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)),
-                                    pose.translation)
+                pose = Pose.from_rt(
+                    equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)), pose.translation
+                )
                 cloud = builder.cloud_in(observation, name, pose)
             clouds[name] = cloud
             episode.believe(name, pose, observation)
@@ -316,8 +400,13 @@ class FociPolicy(PlanningPolicy):
                 left = pose @ believed.inv() @ left
             changed = True
             episode.info.setdefault("regrounded", []).append(
-                {"subtask": index, "object": name, "step": observation.step,
-                 **({"moved_m": round(moved[0], 4), "turned_deg": round(moved[1], 2)} if moved else {})})
+                {
+                    "subtask": index,
+                    "object": name,
+                    "step": observation.step,
+                    **({"moved_m": round(moved[0], 4), "turned_deg": round(moved[1], 2)} if moved else {}),
+                }
+            )
         if not changed:
             return None
         return Correction(left, right, episode.scene(index, subtask))
@@ -343,15 +432,17 @@ class FociPolicy(PlanningPolicy):
         tcp = path @ contact
         if subtask.kind != InteractionKind.GOI:
             tcp = tcp @ episode.grasp_offset
-        outcome = episode.executor.track(tcp, scene, closed=sim.gripper_closed(),
-                                         partial=self.config.execution.partial_push)
+        outcome = episode.executor.track(
+            tcp, scene, closed=sim.gripper_closed(), partial=self.config.execution.partial_push
+        )
         reached = len(path) if outcome.followed is None else outcome.followed
         if outcome.ok:
             episode.estimates[subtask.moves] = path[reached - 1]
         episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - moved.translation)), 4)
         if outcome.followed is not None:  # cut short where the arm's reach ends
-            episode.info["push_followed_m"] = round(float(np.linalg.norm(
-                path.translation[reached - 1] - moved.translation)), 4)
+            episode.info["push_followed_m"] = round(
+                float(np.linalg.norm(path.translation[reached - 1] - moved.translation)), 4
+            )
         return outcome
 
     def _push_direction(self, episode: EpisodeState, index: int, subtask: SubtaskSpec) -> np.ndarray | None:
@@ -377,12 +468,14 @@ class FociPolicy(PlanningPolicy):
             # joint only, so the static goal is gone to in a straight line
             return Pose(tcp.matrix[-1:])
         if self.config.approach_standoff > 0:
-            return standoff_waypoints(tcp[len(tcp) - 1], self.config.approach_standoff,
-                                      self._push_direction(episode, index, subtask))
+            return standoff_waypoints(
+                tcp[len(tcp) - 1], self.config.approach_standoff, self._push_direction(episode, index, subtask)
+            )
         return tcp
 
-    def _predict(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
-                 index: int, source_pose: Pose) -> tuple[list[Pose], Pose] | str:
+    def _predict(
+        self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict, index: int, source_pose: Pose
+    ) -> tuple[list[Pose], Pose] | str:
         """Subtask `index`'s predicted relative trajectories (best mode first) and the target
         pose they are relative to, for the source at `source_pose`; or why the target is not
         seen."""
@@ -394,19 +487,36 @@ class FociPolicy(PlanningPolicy):
         target_pose, target_cloud = episode.estimates[subtask.target], clouds[subtask.target]
         if subtask.moves and subtask.contact_frame == "goal":  # learned in the goal frame's axes
             frame = self._goal_frame(episode, subtask)
-            seen = None if frame is None else builder.object_cloud(
-                observation, subtask.target, episode.mesh(subtask.target), relation_axes(task, index, frame=frame))
+            seen = (
+                None
+                if frame is None
+                else builder.object_cloud(
+                    observation, subtask.target, episode.mesh(subtask.target), relation_axes(task, index, frame=frame)
+                )
+            )
             if seen is None:
                 return f"subtask {index}: the goal '{subtask.goal}' or '{subtask.target}' not seen"
             target_cloud, target_pose = seen
         source_cloud = builder.gripper if subtask.kind == InteractionKind.GOI else clouds[subtask.source]
-        trajectories = predictor.predict(source_cloud, target_cloud, subtask.instruction,
-                                         samples=self.config.samples,
-                                         source_in_target=target_pose.inv() @ source_pose, seed=episode.seed)
+        trajectories = predictor.predict(
+            source_cloud,
+            target_cloud,
+            subtask.instruction,
+            samples=self.config.samples,
+            source_in_target=target_pose.inv() @ source_pose,
+            seed=episode.seed,
+        )
         return trajectories, target_pose
 
-    def _reachable_first(self, episode: EpisodeState, builder: SampleBuilder, observation, clouds: dict,
-                         index: int, ways: list[list[Pose]]) -> list[Pose] | None:
+    def _reachable_first(
+        self,
+        episode: EpisodeState,
+        builder: SampleBuilder,
+        observation,
+        clouds: dict,
+        index: int,
+        ways: list[list[Pose]],
+    ) -> list[Pose] | None:
         """The grasp candidates of subtask `index` (each candidate's ways to take it, in turn),
         ordered by how much of the held object's next segment (and its push) the arm can follow
         from each, ties in their order. The next segment is predicted now, from where the object lies:
@@ -415,8 +525,13 @@ class FociPolicy(PlanningPolicy):
         task, executor = episode.task, episode.executor
         name = task.subtasks[index].target
         following = task.subtasks[index + 1] if index + 1 < len(task.subtasks) else None
-        if following is None or following.kind == InteractionKind.GOI or following.source != name \
-                or name not in episode.estimates or following.target not in clouds:
+        if (
+            following is None
+            or following.kind == InteractionKind.GOI
+            or following.source != name
+            or name not in episode.estimates
+            or following.target not in clouds
+        ):
             return None
         obj = episode.estimates[name]
         predicted = self._predict(episode, builder, observation, clouds, index + 1, obj)

@@ -9,8 +9,8 @@ keyposes together by a random planar offset.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -20,16 +20,17 @@ from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segme
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeResult, TaskSpec
 
+from .base import PlanningPolicy
 from .config import KeyframeBCConfig
 from .episode import EpisodeState
-from .base import PlanningPolicy
 from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
 
 
-def scene_cloud(clouds: dict[str, np.ndarray], objects: tuple[str, ...], count: int,
-                rng: np.random.Generator) -> np.ndarray:
+def scene_cloud(
+    clouds: dict[str, np.ndarray], objects: tuple[str, ...], count: int, rng: np.random.Generator
+) -> np.ndarray:
     points = np.concatenate([clouds[n] for n in objects if n in clouds and len(clouds[n])])
     index = rng.choice(len(points), size=count, replace=len(points) < count)
     return points[index]
@@ -43,8 +44,9 @@ def _network(encoder_module, width: int, outputs: int):
         def __init__(self):
             super().__init__()
             self.encoder = encoder_module
-            self.head = nn.Sequential(nn.Linear(2 * width + 3, 256), nn.GELU(), nn.Linear(256, 256), nn.GELU(),
-                                      nn.Linear(256, outputs * 9))
+            self.head = nn.Sequential(
+                nn.Linear(2 * width + 3, 256), nn.GELU(), nn.Linear(256, 256), nn.GELU(), nn.Linear(256, outputs * 9)
+            )
 
         def forward(self, points):
             centre = points.mean(1, keepdim=True)
@@ -70,8 +72,16 @@ class KeyframeBCPolicy(PlanningPolicy):
         self.choices: dict = {}
         self.registry = None
 
-    def connect(self, *, segmenter: Segmenter, pose_estimator: PoseEstimator, planner: MotionPlanner,
-                embodiment: Embodiment, choices: dict, registry) -> None:
+    def connect(
+        self,
+        *,
+        segmenter: Segmenter,
+        pose_estimator: PoseEstimator,
+        planner: MotionPlanner,
+        embodiment: Embodiment,
+        choices: dict,
+        registry,
+    ) -> None:
         super().connect(segmenter=segmenter, pose_estimator=pose_estimator, planner=planner, embodiment=embodiment)
         self.choices, self.registry = choices, registry  # a fresh encoder of the recipe's choice
 
@@ -80,8 +90,13 @@ class KeyframeBCPolicy(PlanningPolicy):
         encoder = self.registry.build("pointcloud_encoder", choice.canonical, choice.config)
         return _network(encoder.build(self.config.width), self.config.width, outputs)
 
-    def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
-              progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+    def train(
+        self,
+        demos: list[Demo],
+        task: TaskSpec,
+        out_dir: Path,
+        progress: Callable[[dict[str, float]], None] | None = None,
+    ) -> Path:
         import torch
 
         c = self.config
@@ -97,8 +112,10 @@ class KeyframeBCPolicy(PlanningPolicy):
 
         def batch(count: int, draw: np.random.Generator):
             items = [self._augmented(scenes[i], targets[i], draw) for i in draw.integers(len(scenes), size=count)]
-            return (torch.tensor(np.stack([p for p, _ in items]), dtype=torch.float32),
-                    torch.tensor(np.stack([t for _, t in items]), dtype=torch.float32))
+            return (
+                torch.tensor(np.stack([p for p, _ in items]), dtype=torch.float32),
+                torch.tensor(np.stack([t for _, t in items]), dtype=torch.float32),
+            )
 
         def loss_of(net, p, t):
             pred = net(p)
@@ -132,13 +149,21 @@ class KeyframeBCPolicy(PlanningPolicy):
                         break
         with atomic_output(out_dir / WEIGHTS) as tmp:
             torch.save({"state_dict": best[2], "outputs": outputs, "objects": list(task.objects)}, tmp)
-        write_json_atomic(out_dir / "policy.json", {
-            "task": task.name, "policy": "keyframe-bc", "chosen_step": best[1], "steps_run": step,
-            "held_out_loss": round(best[0], 5)})
+        write_json_atomic(
+            out_dir / "policy.json",
+            {
+                "task": task.name,
+                "policy": "keyframe-bc",
+                "chosen_step": best[1],
+                "steps_run": step,
+                "held_out_loss": round(best[0], 5),
+            },
+        )
         return out_dir
 
-    def _augmented(self, clouds: dict[str, np.ndarray], keys: np.ndarray,
-                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def _augmented(
+        self, clouds: dict[str, np.ndarray], keys: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
         """One training scene: each object's cloud with Foci's per-cloud augmentation (rigid
         jitter, point dropout, noise), then scene and keyposes moved together by a planar rigid
         motion (yaw about the scene's centre, a shift on the table)."""
@@ -151,8 +176,11 @@ class KeyframeBCPolicy(PlanningPolicy):
         centre = np.array([*points[:, :2].mean(axis=0), 0.0])
         yaw = np.radians(rng.uniform(-c.augment_yaw_deg, c.augment_yaw_deg))
         shift = np.array([*rng.uniform(-c.augment_translation, c.augment_translation, 2), 0.0])
-        motion = (Pose.from_rt(None, centre + shift) @ Pose.from_axis_angle(np.array([0.0, 0.0, yaw]))
-                  @ Pose.from_rt(None, -centre))
+        motion = (
+            Pose.from_rt(None, centre + shift)
+            @ Pose.from_axis_angle(np.array([0.0, 0.0, yaw]))
+            @ Pose.from_rt(None, -centre)
+        )
         moved_keys = (motion @ Pose.from_vector9(keys)).vector9()
         return points @ motion.rotation.T + motion.translation, moved_keys
 
@@ -183,13 +211,14 @@ class KeyframeBCPolicy(PlanningPolicy):
         episode.begin(observation)
         rng = np.random.default_rng(seed)
         with torch.no_grad():
-            p = torch.tensor(scene_cloud(observation.clouds, self.objects, self.config.num_points, rng)[None],
-                             dtype=torch.float32)
+            p = torch.tensor(
+                scene_cloud(observation.clouds, self.objects, self.config.num_points, rng)[None], dtype=torch.float32
+            )
             keys = Pose.from_vector9(self.net(p)[0].double().numpy())
         # obstacles: the task objects as the recipe's pose estimator sees them, like every policy
         episode.estimate_all(observation, self.pose_estimator)
         for index, subtask in enumerate(task.subtasks):
-            pair = keys[2 * index: 2 * index + 2]
+            pair = keys[2 * index : 2 * index + 2]
             failed = episode.act(index, subtask, pair)
             if failed is not None:
                 return failed

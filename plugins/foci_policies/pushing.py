@@ -15,8 +15,8 @@ touch the table on the way: pushing tools run just above it.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 
@@ -41,11 +41,11 @@ class PushGoal:
         return {"direction": [round(float(x), 6) for x in self.direction], "reach": round(float(self.reach), 6)}
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "PushGoal":
+    def from_dict(cls, data: Mapping) -> PushGoal:
         return cls(np.asarray(data["direction"], dtype=np.float64), float(data["reach"]))
 
     @classmethod
-    def mean(cls, goals: list["PushGoal"]) -> "PushGoal":
+    def mean(cls, goals: list[PushGoal]) -> PushGoal:
         direction = np.mean([g.direction for g in goals], axis=0)
         return cls(direction / max(np.linalg.norm(direction), 1e-12), float(np.mean([g.reach for g in goals])))
 
@@ -56,7 +56,7 @@ def contact_step(poses: Pose, start: int, end: int, tolerance: float = CONTACT_T
     pushed object slides on what it rests on: PullCubeTool drops its cube from 1.5 cm, and an
     estimated track that first saw it before it settled would otherwise count the settling
     (5-6 mm) as the tool's contact and leave the subtask no segment before it."""
-    shift = poses.translation[start:end + 1, :2] - poses.translation[start, :2]
+    shift = poses.translation[start : end + 1, :2] - poses.translation[start, :2]
     moved = np.linalg.norm(shift, axis=1) > tolerance
     if not moved.any():
         return end
@@ -67,8 +67,9 @@ def demo_goal_frame(demo: Demo, task: TaskSpec, goal: str) -> Pose:
     """The goal frame as the robot knew it in the demo: its base, or a marker where first seen."""
     if goal == ROBOT_BASE:
         if "robot_base_pose" not in demo.meta:
-            raise FociError(f"demo seed {demo.seed} of '{task.name}' does not record the robot's base pose; "
-                            "collect the demos again")
+            raise FociError(
+                f"demo seed {demo.seed} of '{task.name}' does not record the robot's base pose; collect the demos again"
+            )
         return Pose(np.asarray(demo.meta["robot_base_pose"], dtype=np.float64))
     if goal not in task.markers:
         raise FociError(f"task '{task.name}': goal '{goal}' must be '{ROBOT_BASE}' or one of its markers")
@@ -98,8 +99,10 @@ def cut_at_contact(demo: Demo, task: TaskSpec) -> tuple[Demo, dict[int, PushGoal
         up = frame.inv().rotation @ np.array([0.0, 0.0, 1.0])
         travel = (final - begin) - ((final - begin) @ up) * up
         if np.linalg.norm(travel) < MIN_PUSH:
-            raise FociError(f"demo seed {demo.seed} of '{task.name}': '{sub.moves}' does not move in subtask "
-                            f"{index} ({sub.instruction}) as far as the demo's observations show")
+            raise FociError(
+                f"demo seed {demo.seed} of '{task.name}': '{sub.moves}' does not move in subtask "
+                f"{index} ({sub.instruction}) as far as the demo's observations show"
+            )
         direction = travel / np.linalg.norm(travel)
         goals[index] = PushGoal(direction, float(direction @ final))
         ends[index] = max(contact, start + 1)

@@ -8,8 +8,8 @@ clouds of the subtask's target object.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -19,15 +19,17 @@ from foci_core.interfaces import Simulator
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
+from .base import PlanningPolicy
 from .config import ReplayConfig
 from .episode import EpisodeState
-from .base import PlanningPolicy
 from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
 
 
-def gicp(source: np.ndarray, target: np.ndarray, voxel: float, max_distance: float, iterations: int) -> tuple[Pose, float]:
+def gicp(
+    source: np.ndarray, target: np.ndarray, voxel: float, max_distance: float, iterations: int
+) -> tuple[Pose, float]:
     """Rigid transform taking `source` points onto `target` (Generalized ICP, open3d).
 
     Started from the centroid offset at four yaw angles (objects rest on a table, so yaw is the
@@ -49,8 +51,13 @@ def gicp(source: np.ndarray, target: np.ndarray, voxel: float, max_distance: flo
         rot = Pose.from_axis_angle(np.array([0.0, 0.0, yaw]))
         init = Pose.from_rt(None, c_dst) @ rot @ Pose.from_rt(None, -c_src)
         fit = o3d.pipelines.registration.registration_generalized_icp(
-            src, dst, max_distance, init.matrix,
-            o3d.pipelines.registration.TransformationEstimationForGeneralizedICP(), criteria)
+            src,
+            dst,
+            max_distance,
+            init.matrix,
+            o3d.pipelines.registration.TransformationEstimationForGeneralizedICP(),
+            criteria,
+        )
         key = (fit.fitness, -fit.inlier_rmse)
         if best is None or key > best[0]:
             best = (key, np.asarray(fit.transformation).copy())
@@ -67,8 +74,13 @@ class ReplayPolicy(PlanningPolicy):
         self.keyframes: Pose | None = None  # (subtasks, 2)
         self.clouds: list[np.ndarray] = []
 
-    def train(self, demos: list[Demo], task: TaskSpec, out_dir: Path,
-              progress: Callable[[dict[str, float]], None] | None = None) -> Path:
+    def train(
+        self,
+        demos: list[Demo],
+        task: TaskSpec,
+        out_dir: Path,
+        progress: Callable[[dict[str, float]], None] | None = None,
+    ) -> Path:
         if not demos:
             raise FociError(f"no demos to replay for task '{task.name}'")
         demo = training_demos(demos[:1], task, self.pose_estimator, self.config.labels)[0]  # one: the method's setting
@@ -76,11 +88,16 @@ class ReplayPolicy(PlanningPolicy):
         keyframes, clouds = [], {}
         for seg in segments:
             keyframes.append(np.stack([demo.tcp_poses.matrix[seg.t_start], demo.tcp_poses.matrix[seg.t_goal]]))
-            seen = [s for s in sorted(demo.observations) if s <= seg.t_start
-                    and len(demo.observations[s].clouds.get(seg.target, ())) >= 10]
+            seen = [
+                s
+                for s in sorted(demo.observations)
+                if s <= seg.t_start and len(demo.observations[s].clouds.get(seg.target, ())) >= 10
+            ]
             if not seen:
-                raise FociError(f"demo {demo.task} seed {demo.seed}: '{seg.target}' is never seen before "
-                                f"subtask {seg.subtask_index}")
+                raise FociError(
+                    f"demo {demo.task} seed {demo.seed}: '{seg.target}' is never seen before "
+                    f"subtask {seg.subtask_index}"
+                )
             clouds[f"cloud{seg.subtask_index}"] = demo.observations[seen[-1]].clouds[seg.target]
         with atomic_output(out_dir / KEYFRAMES) as tmp:
             np.savez(tmp, keyframes=np.stack(keyframes), **clouds)

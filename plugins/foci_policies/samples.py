@@ -11,7 +11,7 @@ is the gripper model's, the same in every sample.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -29,8 +29,9 @@ ALIGN_METRES_PER_RADIAN = 0.05
 MeshLookup = Callable[[str], "Mesh | None"]
 
 
-def canonical_cloud(points: np.ndarray, pose: Pose, voxel_size: float, count: int, method: str,
-                    rng: np.random.Generator) -> np.ndarray:
+def canonical_cloud(
+    points: np.ndarray, pose: Pose, voxel_size: float, count: int, method: str, rng: np.random.Generator
+) -> np.ndarray:
     from foci_core.perception.canonical import canonicalize
 
     return canonicalize(points, pose, voxel_size=voxel_size, num_points=count, sampling=method, rng=rng)
@@ -50,9 +51,20 @@ def symmetric_representative(pose: Pose, symmetry: str | None) -> Pose:
 class SampleBuilder:
     """Builds samples for one task with the recipe's segmenter and pose estimator."""
 
-    def __init__(self, segmenter: Segmenter, estimator: PoseEstimator, meshes: MeshLookup, horizon: int,
-                 num_points: int, voxel_size: float, sampling: str, gripper_points: int, seed: int = 0,
-                 symmetries: dict[str, str] | None = None, gripper: np.ndarray | None = None):
+    def __init__(
+        self,
+        segmenter: Segmenter,
+        estimator: PoseEstimator,
+        meshes: MeshLookup,
+        horizon: int,
+        num_points: int,
+        voxel_size: float,
+        sampling: str,
+        gripper_points: int,
+        seed: int = 0,
+        symmetries: dict[str, str] | None = None,
+        gripper: np.ndarray | None = None,
+    ):
         """`gripper`: the GOI source cloud (the embodiment's canonical gripper; default: the
         canonical gripper with `gripper_points` points)."""
         self.symmetries = dict(symmetries or {})
@@ -67,8 +79,9 @@ class SampleBuilder:
         self.rng = np.random.default_rng(seed)
 
     @stopwatch.timed("perception")
-    def object_cloud(self, observation: Observation, name: str, mesh: Mesh | None = None,
-                     axes: np.ndarray | None = None) -> tuple[np.ndarray, Pose] | None:
+    def object_cloud(
+        self, observation: Observation, name: str, mesh: Mesh | None = None, axes: np.ndarray | None = None
+    ) -> tuple[np.ndarray, Pose] | None:
         """(canonical cloud, estimated pose) of `name`, or None when the camera did not see it.
         `mesh` is the object's model when the caller has it (a demo's own), else the lookup's;
         `axes` (3x3) replace the estimate's rotation (a relation learned in another frame's axes)."""
@@ -86,18 +99,20 @@ class SampleBuilder:
 
     def cloud_in(self, observation: Observation, name: str, pose: Pose) -> np.ndarray:
         """`name`'s points in `observation` as a canonical cloud in the frame `pose`."""
-        return canonical_cloud(observation.clouds[name], pose, self.voxel_size, self.num_points, self.sampling,
-                               self.rng)
+        return canonical_cloud(
+            observation.clouds[name], pose, self.voxel_size, self.num_points, self.sampling, self.rng
+        )
 
-    def for_demo(self, demo: Demo, task: TaskSpec,
-                 references: dict[int, Pose] | None = None) -> list[TrainingSample]:
+    def for_demo(self, demo: Demo, task: TaskSpec, references: dict[int, Pose] | None = None) -> list[TrainingSample]:
         """The demo's samples. `references` (subtask index -> the goal relation of the first
         demo's first sample, filled in where missing) align a symmetric target's frame across
         demos: see `_aligned_frame`."""
         references = {} if references is None else references
         if len(demo.subtask_ends) != len(task.subtasks):
-            raise FociError(f"demo {demo.task} seed {demo.seed} has {len(demo.subtask_ends)} subtask ends; "
-                            f"task '{task.name}' has {len(task.subtasks)} subtasks")
+            raise FociError(
+                f"demo {demo.task} seed {demo.seed} has {len(demo.subtask_ends)} subtask ends; "
+                f"task '{task.name}' has {len(task.subtasks)} subtasks"
+            )
         samples = []
         # The demo's own meshes: objects may differ per seed (PegInsertionSide sizes, scale perturbation).
         own = demo.meshes or {}
@@ -130,23 +145,39 @@ class SampleBuilder:
                     rel = rel @ self._frame_change(demo, segment.source, step, source_pose)
                 reference = references.setdefault(segment.subtask_index, rel[-1])
                 source = None if segment.kind == InteractionKind.GOI else segment.source
-                turn = None if axes is not None else self._aligned_frame(segment.target, source, rel[-1],
-                                                                         reference)
+                turn = None if axes is not None else self._aligned_frame(segment.target, source, rel[-1], reference)
                 if turn is not None:  # the same object, in the frame that agrees with the first demo
                     target_pose = target_pose @ turn
-                    target_cloud = canonical_cloud(obs.clouds[segment.target], target_pose, self.voxel_size,
-                                                   self.num_points, self.sampling, self.rng)
+                    target_cloud = canonical_cloud(
+                        obs.clouds[segment.target],
+                        target_pose,
+                        self.voxel_size,
+                        self.num_points,
+                        self.sampling,
+                        self.rng,
+                    )
                     rel = turn.inv() @ rel
-                samples.append(TrainingSample(
-                    task=task.name, kind=segment.kind, instruction=segment.instruction,
-                    source_cloud=source_cloud, target_cloud=target_cloud, rel_traj=rel,
-                    source_in_target=target_pose.inv() @ source_pose, demo_seed=demo.seed, obs_step=step))
+                samples.append(
+                    TrainingSample(
+                        task=task.name,
+                        kind=segment.kind,
+                        instruction=segment.instruction,
+                        source_cloud=source_cloud,
+                        target_cloud=target_cloud,
+                        rel_traj=rel,
+                        source_in_target=target_pose.inv() @ source_pose,
+                        demo_seed=demo.seed,
+                        obs_step=step,
+                    )
+                )
             if len(samples) == made:
                 seen = ", ".join(f"'{name}' at step {step}" for step, name in unseen) or "no observation"
-                raise FociError(f"{label_of(demo, task, segment)}: no training label: the pose estimator finds "
-                                f"the objects in none of the demo's observations up to the segment's start "
-                                f"(step {segment.t_start}; unseen: {seen}); record the demo again, or give "
-                                "the task a camera that sees them (docs/plugins.md, 'A task')")
+                raise FociError(
+                    f"{label_of(demo, task, segment)}: no training label: the pose estimator finds "
+                    f"the objects in none of the demo's observations up to the segment's start "
+                    f"(step {segment.t_start}; unseen: {seen}); record the demo again, or give "
+                    "the task a camera that sees them (docs/plugins.md, 'A task')"
+                )
         return samples
 
     def _aligned_frame(self, target: str, source: str | None, goal: Pose, reference: Pose) -> Pose | None:
@@ -169,8 +200,10 @@ class SampleBuilder:
         def cost(g: np.ndarray) -> float:
             moved = Pose.from_rt(g.T, np.zeros(3)) @ goal
             rotation = equivalent_nearest(moved.rotation, reference.rotation, source_symmetry)
-            return float(np.linalg.norm(moved.translation - reference.translation)
-                         + ALIGN_METRES_PER_RADIAN * rotation_angle(reference.rotation.T @ rotation))
+            return float(
+                np.linalg.norm(moved.translation - reference.translation)
+                + ALIGN_METRES_PER_RADIAN * rotation_angle(reference.rotation.T @ rotation)
+            )
 
         costs = [cost(g) for g in sym.rotations]
         best = int(np.argmin(costs))
@@ -189,9 +222,11 @@ class SampleBuilder:
         kinds = {s.kind for s in samples}
         missing = [sub for sub in task.subtasks if sub.kind not in kinds]
         if missing:
-            raise FociError(f"task '{task.name}': no training sample for the {missing[0].kind.value} subtask "
-                            f"'{missing[0].instruction}' (the demos' observations never show "
-                            f"'{missing[0].target}' before the interaction)")
+            raise FociError(
+                f"task '{task.name}': no training sample for the {missing[0].kind.value} subtask "
+                f"'{missing[0].instruction}' (the demos' observations never show "
+                f"'{missing[0].target}' before the interaction)"
+            )
         return samples
 
 
@@ -201,27 +236,29 @@ STILL_METRES, STILL_RADIANS = 1e-3, np.radians(1.0)
 
 
 def label_of(demo: Demo, task: TaskSpec, segment) -> str:
-    return (f"demo seed {demo.seed} of task '{task.name}', subtask {segment.subtask_index} "
-            f"({segment.instruction})")
+    return f"demo seed {demo.seed} of task '{task.name}', subtask {segment.subtask_index} ({segment.instruction})"
 
 
 def check_motion(demo: Demo, task: TaskSpec, segment) -> None:
     """A FociError naming the demo and subtask where the segment does not move its source
     relative to its target (a degenerate label: a segment cut inside the rest before a gripper
     event, or a source tracked still)."""
-    track = relative_track(demo, segment.source, segment.target)[segment.t_start:segment.t_goal + 1]
+    track = relative_track(demo, segment.source, segment.target)[segment.t_start : segment.t_goal + 1]
     moved = track[0].inv() @ track
     metres = float(np.max(np.linalg.norm(moved.translation, axis=1)))
     radians = float(np.max(rotation_angle(moved.rotation)))
     if metres < STILL_METRES and radians < STILL_RADIANS:
-        raise FociError(f"{label_of(demo, task, segment)}: no training label: its segment [{segment.t_start}, "
-                        f"{segment.t_goal}] moves '{segment.source}' {metres * 1000:.1f} mm and "
-                        f"{np.degrees(radians):.1f} deg relative to '{segment.target}' (a label of zero motion); "
-                        f"check the segmenter ('{segment.segmenter}') and the demo's object tracks")
+        raise FociError(
+            f"{label_of(demo, task, segment)}: no training label: its segment [{segment.t_start}, "
+            f"{segment.t_goal}] moves '{segment.source}' {metres * 1000:.1f} mm and "
+            f"{np.degrees(radians):.1f} deg relative to '{segment.target}' (a label of zero motion); "
+            f"check the segmenter ('{segment.segmenter}') and the demo's object tracks"
+        )
 
 
-def relation_axes(task: TaskSpec, index: int, demo_frame: Demo | None = None,
-                  frame: Pose | None = None) -> np.ndarray | None:
+def relation_axes(
+    task: TaskSpec, index: int, demo_frame: Demo | None = None, frame: Pose | None = None
+) -> np.ndarray | None:
     """The axes subtask `index` relates its source to its target in, where they are not the
     target's own (`SubtaskSpec.contact_frame: goal`): the goal frame's, as seen in the demo
     `demo_frame` or given as `frame`."""
@@ -251,8 +288,11 @@ def perceived_demos(demos: list[Demo], task: TaskSpec, estimator: PoseEstimator)
             tracks = demo_tracks(demo, task, estimator, demo.meshes or None)
         except FociError as exc:
             raise FociError(f"demo seed {demo.seed} of task '{task.name}': {exc}") from None
-        out.append(dataclasses.replace(demo, object_poses={n: t.poses for n, t in tracks.items()},
-                                       meta={**demo.meta, "labels": "estimated"}))
+        out.append(
+            dataclasses.replace(
+                demo, object_poses={n: t.poses for n, t in tracks.items()}, meta={**demo.meta, "labels": "estimated"}
+            )
+        )
     return out
 
 

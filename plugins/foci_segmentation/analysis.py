@@ -9,7 +9,8 @@ OOI: the held object in the target's frame), n waypoints over [t_s, t_g], and th
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -46,8 +47,9 @@ def full_spread(demos: Sequence[Demo], n: int = WAYPOINTS) -> Spread:
     return trajectory_spread([world_waypoints(d.tcp_poses, n, 0, d.length - 1) for d in demos])
 
 
-def segment_spreads(demos: Sequence[Demo], task: TaskSpec, segments: Sequence[Sequence[InteractionSegment]],
-                    n: int = WAYPOINTS) -> list[Spread]:
+def segment_spreads(
+    demos: Sequence[Demo], task: TaskSpec, segments: Sequence[Sequence[InteractionSegment]], n: int = WAYPOINTS
+) -> list[Spread]:
     """One spread per subtask, over the demos' relative segment trajectories."""
     out = []
     for i, sub in enumerate(task.subtasks):
@@ -61,8 +63,7 @@ def _mean(values: list[float | None]) -> float | None:
     return float(np.mean(known)) if known else None
 
 
-def variability(demos: Sequence[Demo], task: TaskSpec, segmenter: Segmenter,
-                n: int = WAYPOINTS) -> dict[str, Any]:
+def variability(demos: Sequence[Demo], task: TaskSpec, segmenter: Segmenter, n: int = WAYPOINTS) -> dict[str, Any]:
     """Full-trajectory vs per-subtask segment spread, and the mean per interaction kind."""
     _check_demos(demos, task, 2)
     segments = segment_all(demos, task, segmenter)
@@ -71,11 +72,18 @@ def variability(demos: Sequence[Demo], task: TaskSpec, segmenter: Segmenter,
     rows = []
     for i, (sub, s) in enumerate(zip(task.subtasks, spreads)):
         lengths = [segs[i].length for segs in segments]
-        rows.append({"subtask": i, "kind": sub.kind.value, "source": sub.source, "target": sub.target,
-                     **s.to_dict(),
-                     "translation_reduction_pct": _reduction(full.translation_cm, s.translation_cm),
-                     "rotation_reduction_pct": _reduction(full.rotation_deg, s.rotation_deg),
-                     "interval_mean": round(float(np.mean(lengths)), 2)})
+        rows.append(
+            {
+                "subtask": i,
+                "kind": sub.kind.value,
+                "source": sub.source,
+                "target": sub.target,
+                **s.to_dict(),
+                "translation_reduction_pct": _reduction(full.translation_cm, s.translation_cm),
+                "rotation_reduction_pct": _reduction(full.rotation_deg, s.rotation_deg),
+                "interval_mean": round(float(np.mean(lengths)), 2),
+            }
+        )
     kinds = {}
     for kind in InteractionKind:
         mine = [r for r in rows if r["kind"] == kind.value]
@@ -83,12 +91,21 @@ def variability(demos: Sequence[Demo], task: TaskSpec, segmenter: Segmenter,
             continue
         t = _mean([r["translation_cm"] for r in mine])
         r_ = _mean([r["rotation_deg"] for r in mine])
-        kinds[kind.value] = {"translation_cm": None if t is None else round(t, 4),
-                             "rotation_deg": None if r_ is None else round(r_, 4),
-                             "translation_reduction_pct": _reduction(full.translation_cm, t),
-                             "rotation_reduction_pct": _reduction(full.rotation_deg, r_)}
-    return {"task": task.name, "demos": len(demos), "waypoints": n, "segmenter": segments[0][0].segmenter,
-            "full": full.to_dict(), "kinds": kinds, "subtasks": rows}
+        kinds[kind.value] = {
+            "translation_cm": None if t is None else round(t, 4),
+            "rotation_deg": None if r_ is None else round(r_, 4),
+            "translation_reduction_pct": _reduction(full.translation_cm, t),
+            "rotation_reduction_pct": _reduction(full.rotation_deg, r_),
+        }
+    return {
+        "task": task.name,
+        "demos": len(demos),
+        "waypoints": n,
+        "segmenter": segments[0][0].segmenter,
+        "full": full.to_dict(),
+        "kinds": kinds,
+        "subtasks": rows,
+    }
 
 
 def intervals(demos: Sequence[Demo], task: TaskSpec, segmenter: Segmenter) -> dict[str, Any]:
@@ -104,9 +121,16 @@ def intervals(demos: Sequence[Demo], task: TaskSpec, segmenter: Segmenter) -> di
             name = seg.segmenter
             lengths[seg.kind.value].append(seg.length)
             fractions[seg.kind.value].append(seg.length / max(w.goal - w.start, 1))
-    kinds = {k: {"count": len(v), "mean": round(float(np.mean(v)), 3), "std": round(float(np.std(v)), 3),
-                 "min": int(np.min(v)), "max": int(np.max(v)),
-                 "fraction_mean": round(float(np.mean(fractions[k])), 4),
-                 "fraction_std": round(float(np.std(fractions[k])), 4)}
-             for k, v in lengths.items()}
+    kinds = {
+        k: {
+            "count": len(v),
+            "mean": round(float(np.mean(v)), 3),
+            "std": round(float(np.std(v)), 3),
+            "min": int(np.min(v)),
+            "max": int(np.max(v)),
+            "fraction_mean": round(float(np.mean(fractions[k])), 4),
+            "fraction_std": round(float(np.std(fractions[k])), 4),
+        }
+        for k, v in lengths.items()
+    }
     return {"task": task.name, "demos": len(demos), "segmenter": name, "kinds": kinds}

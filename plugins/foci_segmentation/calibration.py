@@ -19,7 +19,8 @@ literal sum.
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -51,26 +52,36 @@ def pelt_penalty(base: PeltConfig | None = None) -> Callable[[float], Segmenter]
     return lambda beta: PeltSegmenter(base.model_copy(update={"penalty": float(beta)}))
 
 
-def sweep_task(demos: Sequence[Demo], task: TaskSpec, values: Sequence[float],
-               segmenter_at: Callable[[float], Segmenter], n: int = WAYPOINTS,
-               length_term: str = "completeness", progress: Callable[[], None] | None = None) -> dict[str, Any]:
+def sweep_task(
+    demos: Sequence[Demo],
+    task: TaskSpec,
+    values: Sequence[float],
+    segmenter_at: Callable[[float], Segmenter],
+    n: int = WAYPOINTS,
+    length_term: str = "completeness",
+    progress: Callable[[], None] | None = None,
+) -> dict[str, Any]:
     windows = [subtask_windows(d, task) for d in demos]
     rows = []
     for value in values:
         segments = segment_all(demos, task, segmenter_at(value))
         spreads = segment_spreads(demos, task, segments, n)
         rot = [s.rotation_deg for s in spreads if s.rotation_deg is not None]
-        frac = [seg.length / max(w.goal - w.start, 1)
-                for segs, ws in zip(segments, windows) for seg, w in zip(segs, ws)]
-        rows.append({"value": value,
-                     "translation_cm": float(np.mean([s.translation_cm for s in spreads])),
-                     "rotation_deg": float(np.mean(rot)) if rot else None,
-                     "interval_fraction": float(np.mean(frac)),
-                     "interval_frames": float(np.mean([seg.length for segs in segments for seg in segs]))})
+        frac = [
+            seg.length / max(w.goal - w.start, 1) for segs, ws in zip(segments, windows) for seg, w in zip(segs, ws)
+        ]
+        rows.append(
+            {
+                "value": value,
+                "translation_cm": float(np.mean([s.translation_cm for s in spreads])),
+                "rotation_deg": float(np.mean(rot)) if rot else None,
+                "interval_fraction": float(np.mean(frac)),
+                "interval_frames": float(np.mean([seg.length for segs in segments for seg in segs])),
+            }
+        )
         if progress is not None:
             progress()
-    terms = [t for t in (_normalise([r[k] for r in rows])
-                         for k in ("translation_cm", "rotation_deg")) if t is not None]
+    terms = [t for t in (_normalise([r[k] for r in rows]) for k in ("translation_cm", "rotation_deg")) if t is not None]
     length = _normalise([r["interval_fraction"] for r in rows])
     terms.append(1.0 - length if length_term == "completeness" else length)
     score = _normalise(list(np.sum(terms, axis=0)))
@@ -79,10 +90,15 @@ def sweep_task(demos: Sequence[Demo], task: TaskSpec, values: Sequence[float],
     return {"task": task.name, "demos": len(demos), "sweep": rows}
 
 
-def calibrate(groups: Sequence[tuple[TaskSpec, Sequence[Demo]]], values: Sequence[float] = DEFAULT_BETAS,
-              segmenter_at: Callable[[float], Segmenter] | None = None, n: int = WAYPOINTS,
-              length_term: str = "completeness", progress: Callable[[], None] | None = None,
-              parameter: str = "penalty") -> dict[str, Any]:
+def calibrate(
+    groups: Sequence[tuple[TaskSpec, Sequence[Demo]]],
+    values: Sequence[float] = DEFAULT_BETAS,
+    segmenter_at: Callable[[float], Segmenter] | None = None,
+    n: int = WAYPOINTS,
+    length_term: str = "completeness",
+    progress: Callable[[], None] | None = None,
+    parameter: str = "penalty",
+) -> dict[str, Any]:
     """Sweep `parameter` over `values` (in the given order: ties go to the first), with
     `segmenter_at(value)` the segmenter at each value (default: PELT's penalty)."""
     if length_term not in LENGTH_TERMS:
@@ -91,8 +107,14 @@ def calibrate(groups: Sequence[tuple[TaskSpec, Sequence[Demo]]], values: Sequenc
     tasks = [sweep_task(demos, task, values, segmenter_at, n, length_term, progress) for task, demos in groups]
     mean = np.mean([[r["score"] for r in t["sweep"]] for t in tasks], axis=0)
     best = int(np.argmin(mean))  # argmin returns the first of equal minima
-    return {"parameter": parameter, "values": list(values), "length_term": length_term,
-            "mean_score": [round(float(m), 4) for m in mean], "best_value": values[best], "tasks": tasks}
+    return {
+        "parameter": parameter,
+        "values": list(values),
+        "length_term": length_term,
+        "mean_score": [round(float(m), 4) for m in mean],
+        "best_value": values[best],
+        "tasks": tasks,
+    }
 
 
 def value_in_use(segmenter: str, parameter: str, recipe: str | None = None) -> dict[str, Any]:
@@ -109,6 +131,8 @@ def value_in_use(segmenter: str, parameter: str, recipe: str | None = None) -> d
         return {"value": value, "from": f"{segmenter}'s default"}
     choice = load_recipe(recipe).parts["segmenter"]
     if choice.canonical != spec.name:
-        raise FociError(f"--recipe {recipe}: its segmenter is '{choice.name}', not '{segmenter}'; give a recipe "
-                        f"that segments with '{segmenter}', or leave --recipe out")
+        raise FociError(
+            f"--recipe {recipe}: its segmenter is '{choice.name}', not '{segmenter}'; give a recipe "
+            f"that segments with '{segmenter}', or leave --recipe out"
+        )
     return {"value": getattr(choice.config, parameter), "from": str(recipe)}

@@ -46,9 +46,17 @@ def _solve(signal: np.ndarray, pen: float, min_size: int, jump: int, backend: st
     return [int(b) for b in bkps if b < len(signal)]
 
 
-def detect_change_points(signal: np.ndarray, beta: float, *, min_size: int = 3, jump: int = 1,
-                         backend: str = "auto", short_window: int = 50, retry_factor: float = 0.3,
-                         retry_min_frames: int = 20) -> list[int]:
+def detect_change_points(
+    signal: np.ndarray,
+    beta: float,
+    *,
+    min_size: int = 3,
+    jump: int = 1,
+    backend: str = "auto",
+    short_window: int = 50,
+    retry_factor: float = 0.3,
+    retry_min_frames: int = 20,
+) -> list[int]:
     """Change points of an (n, d) signal; [] when the window is too short or none is found.
 
     When the first solve finds none and the window has at least `retry_min_frames` frames, it

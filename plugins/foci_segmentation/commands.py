@@ -7,12 +7,11 @@ Attached through the `foci_register_commands` hook; heavy modules load inside th
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, List, Optional
+from typing import Any
 
 import typer
 
-from foci_core.cli import FociTyper
-from foci_core.cli import console, err_console, print_json, print_table
+from foci_core.cli import FociTyper, console, err_console, print_json, print_table
 
 SEGMENTER_HELP = "Segmenter name or alias (see `foci plugins --kind segmenter`)."
 SET_HELP = "Segmenter parameter key=value (repeatable)."
@@ -32,12 +31,14 @@ def _attach_segment(app: typer.Typer) -> None:
     @app.command("segment")
     def segment(
         file: Path = typer.Argument(..., help="Demo file (HDF5, as written by `foci demos`)."),
-        segmenter: str = typer.Option("pelt", "--segmenter", "-s",
-                                      help="Segmenter name or alias: pelt, fixed10/15/20, none, ..."),
-        settings: Optional[List[str]] = typer.Option(None, "--set", help=SET_HELP),
-        demo: Optional[int] = typer.Option(None, "--demo", help="Only the demo at this position in the file."),
-        plot: Optional[Path] = typer.Option(None, "--plot",
-                                            help="Write the segmentation figure of the first demo here (PNG)."),
+        segmenter: str = typer.Option(
+            "pelt", "--segmenter", "-s", help="Segmenter name or alias: pelt, fixed10/15/20, none, ..."
+        ),
+        settings: list[str] | None = typer.Option(None, "--set", help=SET_HELP),
+        demo: int | None = typer.Option(None, "--demo", help="Only the demo at this position in the file."),
+        plot: Path | None = typer.Option(
+            None, "--plot", help="Write the segmentation figure of the first demo here (PNG)."
+        ),
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
         """Interaction segments (t_s to t_g) and change points of every subtask of every demo."""
@@ -64,18 +65,45 @@ def _attach_segment(app: typer.Typer) -> None:
             with atomic_output(plot) as tmp:
                 plot_segmentation(d, task, segs, tmp)
         if as_json:
-            print_json({"file": str(file), "segmenter": segmenter, "params": part.config.model_dump(),
-                        "demos": [{"task": d.task, "seed": int(d.seed), "length": d.length,
-                                   "segments": [s.to_dict() for s in segs]} for d, _, segs in records],
-                        "plot": str(plot) if plot else None})
+            print_json(
+                {
+                    "file": str(file),
+                    "segmenter": segmenter,
+                    "params": part.config.model_dump(),
+                    "demos": [
+                        {
+                            "task": d.task,
+                            "seed": int(d.seed),
+                            "length": d.length,
+                            "segments": [s.to_dict() for s in segs],
+                        }
+                        for d, _, segs in records
+                    ],
+                    "plot": str(plot) if plot else None,
+                }
+            )
             return
         rows = []
         for d, _, segs in records:
             for s in segs:
-                rows.append([d.task, d.seed, s.subtask_index, s.kind.value, f"{s.source} → {s.target}",
-                             s.t_start, s.t_goal, s.length, ", ".join(map(str, s.change_points)) or "-"])
-        print_table(f"Interaction segments ({segmenter}) of {file}",
-                    ["task", "seed", "#", "kind", "source → target", "t_s", "t_g", "length", "change points"], rows)
+                rows.append(
+                    [
+                        d.task,
+                        d.seed,
+                        s.subtask_index,
+                        s.kind.value,
+                        f"{s.source} → {s.target}",
+                        s.t_start,
+                        s.t_goal,
+                        s.length,
+                        ", ".join(map(str, s.change_points)) or "-",
+                    ]
+                )
+        print_table(
+            f"Interaction segments ({segmenter}) of {file}",
+            ["task", "seed", "#", "kind", "source → target", "t_s", "t_g", "length", "change points"],
+            rows,
+        )
         if plot is not None:
             d = records[0][0]
             console.print(f"plot of {d.task} seed {d.seed} written to {plot}", highlight=False, markup=False)
@@ -89,7 +117,7 @@ def _attach_analyze(app: typer.Typer) -> None:
     def variance(
         file: Path = typer.Argument(..., help="Demo file with several demos of a task."),
         segmenter: str = typer.Option("pelt", "--segmenter", "-s", help=SEGMENTER_HELP),
-        settings: Optional[List[str]] = typer.Option(None, "--set", help=SET_HELP),
+        settings: list[str] | None = typer.Option(None, "--set", help=SET_HELP),
         waypoints: int = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per trajectory."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
@@ -99,30 +127,51 @@ def _attach_analyze(app: typer.Typer) -> None:
         from .analysis import variability
 
         part = build_part("segmenter", segmenter, settings or [])
-        reports = [variability(demos, task, part, waypoints)
-                   for task, demos in group_by_task(read_demo_file(file), 2, "a spread across demos", file)]
+        reports = [
+            variability(demos, task, part, waypoints)
+            for task, demos in group_by_task(read_demo_file(file), 2, "a spread across demos", file)
+        ]
         if as_json:
             print_json({"file": str(file), "reports": reports})
             return
         rows = []
         for r in reports:
             full = r["full"]
-            rows.append([f"{r['task']} ({r['demos']} demos)", "full: TCP in world", _fmt(full["translation_cm"]),
-                         _fmt(full["rotation_deg"]), "", "", ""])
+            rows.append(
+                [
+                    f"{r['task']} ({r['demos']} demos)",
+                    "full: TCP in world",
+                    _fmt(full["translation_cm"]),
+                    _fmt(full["rotation_deg"]),
+                    "",
+                    "",
+                    "",
+                ]
+            )
             for s in r["subtasks"]:
-                rows.append(["", f"{s['kind']} {s['subtask']}: {s['source']} in {s['target']}",
-                             _fmt(s["translation_cm"]), _fmt(s["rotation_deg"]),
-                             _fmt(s["translation_reduction_pct"]), _fmt(s["rotation_reduction_pct"]),
-                             _fmt(s["interval_mean"])])
-        print_table(f"Cross-demo std of {file} ({segmenter}, {waypoints} waypoints); "
-                    "t = translation (cm), r = rotation (deg), len = mean interval (frames)",
-                    ["task", "trajectory", "t std", "r std", "t ↓%", "r ↓%", "len"], rows)
+                rows.append(
+                    [
+                        "",
+                        f"{s['kind']} {s['subtask']}: {s['source']} in {s['target']}",
+                        _fmt(s["translation_cm"]),
+                        _fmt(s["rotation_deg"]),
+                        _fmt(s["translation_reduction_pct"]),
+                        _fmt(s["rotation_reduction_pct"]),
+                        _fmt(s["interval_mean"]),
+                    ]
+                )
+        print_table(
+            f"Cross-demo std of {file} ({segmenter}, {waypoints} waypoints); "
+            "t = translation (cm), r = rotation (deg), len = mean interval (frames)",
+            ["task", "trajectory", "t std", "r std", "t ↓%", "r ↓%", "len"],
+            rows,
+        )
 
     @group.command("intervals")
     def intervals_cmd(
         file: Path = typer.Argument(..., help="Demo file."),
         segmenter: str = typer.Option("pelt", "--segmenter", "-s", help=SEGMENTER_HELP),
-        settings: Optional[List[str]] = typer.Option(None, "--set", help=SET_HELP),
+        settings: list[str] | None = typer.Option(None, "--set", help=SET_HELP),
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
         """Interval length (frames) mean and std per subtask kind."""
@@ -135,10 +184,25 @@ def _attach_analyze(app: typer.Typer) -> None:
         if as_json:
             print_json({"file": str(file), "reports": reports})
             return
-        rows = [[r["task"], k, v["count"], f"{v['mean']:.1f}", f"{v['std']:.1f}", v["min"], v["max"],
-                 f"{v['fraction_mean']:.2f}"] for r in reports for k, v in r["kinds"].items()]
-        print_table(f"Interaction interval lengths of {file} ({segmenter})",
-                    ["task", "kind", "segments", "mean", "std", "min", "max", "of subtask"], rows)
+        rows = [
+            [
+                r["task"],
+                k,
+                v["count"],
+                f"{v['mean']:.1f}",
+                f"{v['std']:.1f}",
+                v["min"],
+                v["max"],
+                f"{v['fraction_mean']:.2f}",
+            ]
+            for r in reports
+            for k, v in r["kinds"].items()
+        ]
+        print_table(
+            f"Interaction interval lengths of {file} ({segmenter})",
+            ["task", "kind", "segments", "mean", "std", "min", "max", "of subtask"],
+            rows,
+        )
 
 
 def _parse_values(text: str) -> list[Any]:
@@ -157,9 +221,18 @@ def _parse_values(text: str) -> list[Any]:
     return values
 
 
-def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[Any], settings: list[str],
-               length_term: str, waypoints: int, plot: Optional[Path], as_json: bool,
-               recipe: Optional[Path] = None) -> None:
+def _calibrate(
+    files: list[Path],
+    segmenter: str,
+    parameter: str,
+    values: list[Any],
+    settings: list[str],
+    length_term: str,
+    waypoints: int,
+    plot: Path | None,
+    as_json: bool,
+    recipe: Path | None = None,
+) -> None:
     from rich.progress import Progress
 
     from foci_core.errors import FociError
@@ -179,8 +252,9 @@ def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[A
     spec, _ = get_registry().resolve("segmenter", segmenter)
     if parameter not in spec.config_class.model_fields:
         accepted = ", ".join(sorted(spec.config_class.model_fields)) or "none"
-        raise FociError(f"--param {parameter}: segmenter '{segmenter}' has no such parameter; its parameters: "
-                        f"{accepted}")
+        raise FociError(
+            f"--param {parameter}: segmenter '{segmenter}' has no such parameter; its parameters: {accepted}"
+        )
     in_use = value_in_use(segmenter, parameter, None if recipe is None else str(recipe))
     built = {v: build_part("segmenter", segmenter, [*settings, f"{parameter}={v}"]) for v in values}
     groups = []
@@ -191,8 +265,15 @@ def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[A
         raise FociError(f"a task appears in more than one file: {names}; give each task's demos once")
     with Progress(console=err_console, transient=True) as bar:
         job = bar.add_task(f"segmenting at each {parameter}", total=len(groups) * len(values))
-        result = calibrate(groups, values, built.__getitem__, waypoints, length_term,
-                           progress=lambda: bar.advance(job), parameter=parameter)
+        result = calibrate(
+            groups,
+            values,
+            built.__getitem__,
+            waypoints,
+            length_term,
+            progress=lambda: bar.advance(job),
+            parameter=parameter,
+        )
     result["segmenter"] = segmenter
     result["in_use"] = in_use
     if plot is not None:
@@ -206,15 +287,32 @@ def _calibrate(files: List[Path], segmenter: str, parameter: str, values: list[A
     rows = []
     for i, value in enumerate(result["values"]):
         per_task = [t["sweep"][i] for t in result["tasks"]]
-        rows.append([str(value), f"{result['mean_score'][i]:.3f}",
-                     *[f"{r['score']:.2f} ({r['interval_frames']:.0f} fr)" for r in per_task],
-                     " ".join(mark for mark, here in (("◀ best", value == result["best_value"]),
-                                                      (f"◀ in use ({in_use['from']})", value == in_use["value"]))
-                              if here)])
-    print_table(f"{segmenter} {parameter} calibration ({length_term}); cells: task score (mean interval)",
-                [parameter, "mean score", *names, ""], rows)
-    console.print(f"best {parameter}: {result['best_value']}; in use: {in_use['value']} ({in_use['from']})",
-                  highlight=False, markup=False, soft_wrap=True)
+        rows.append(
+            [
+                str(value),
+                f"{result['mean_score'][i]:.3f}",
+                *[f"{r['score']:.2f} ({r['interval_frames']:.0f} fr)" for r in per_task],
+                " ".join(
+                    mark
+                    for mark, here in (
+                        ("◀ best", value == result["best_value"]),
+                        (f"◀ in use ({in_use['from']})", value == in_use["value"]),
+                    )
+                    if here
+                ),
+            ]
+        )
+    print_table(
+        f"{segmenter} {parameter} calibration ({length_term}); cells: task score (mean interval)",
+        [parameter, "mean score", *names, ""],
+        rows,
+    )
+    console.print(
+        f"best {parameter}: {result['best_value']}; in use: {in_use['value']} ({in_use['from']})",
+        highlight=False,
+        markup=False,
+        soft_wrap=True,
+    )
     if plot is not None:
         console.print(f"plot written to {plot}", highlight=False, markup=False, soft_wrap=True)
 
@@ -223,40 +321,62 @@ def _attach_calibrate(app: typer.Typer) -> None:
     group = FociTyper(help="Calibrate segmentation parameters on development demos.")
     app.add_typer(group, name="calibrate")
     length_help = "completeness: score 1 - normalised length; compactness: + length."
-    recipe_help = ("Recipe whose value of the parameter the table and plot mark as in use "
-                   "(e.g. recipes/suite.yaml); default: the segmenter's default.")
+    recipe_help = (
+        "Recipe whose value of the parameter the table and plot mark as in use "
+        "(e.g. recipes/suite.yaml); default: the segmenter's default."
+    )
 
     @group.command("penalty")
     def penalty(
-        files: List[Path] = typer.Argument(..., help="Demo files (10 or so demos per task)."),
-        segmenter: str = typer.Option("pelt", "--segmenter", "-s",
-                                      help="A segmenter with a `penalty` parameter."),
-        settings: Optional[List[str]] = typer.Option(None, "--set", help="Other parameter key=value (not penalty)."),
-        values: str = typer.Option(",".join(f"{0.1 * i:.1f}" for i in range(11)), "--values",
-                                   help="Penalties to try, comma-separated."),
+        files: list[Path] = typer.Argument(..., help="Demo files (10 or so demos per task)."),
+        segmenter: str = typer.Option("pelt", "--segmenter", "-s", help="A segmenter with a `penalty` parameter."),
+        settings: list[str] | None = typer.Option(None, "--set", help="Other parameter key=value (not penalty)."),
+        values: str = typer.Option(
+            ",".join(f"{0.1 * i:.1f}" for i in range(11)), "--values", help="Penalties to try, comma-separated."
+        ),
         length_term: str = typer.Option("completeness", "--length-term", help=length_help),
         waypoints: int = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per segment."),
-        plot: Optional[Path] = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
+        plot: Path | None = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
-        recipe: Optional[Path] = typer.Option(None, "--recipe", help=recipe_help),
+        recipe: Path | None = typer.Option(None, "--recipe", help=recipe_help),
     ) -> None:
         """Sweep the penalty beta (0, 0.1, ..., 1); score variance and interval length per task; lowest mean wins."""
-        _calibrate(files, segmenter, "penalty", _parse_values(values), settings or [], length_term, waypoints,
-                   plot, as_json, recipe)
+        _calibrate(
+            files,
+            segmenter,
+            "penalty",
+            _parse_values(values),
+            settings or [],
+            length_term,
+            waypoints,
+            plot,
+            as_json,
+            recipe,
+        )
 
     @group.command("sweep")
     def sweep(
-        files: List[Path] = typer.Argument(..., help="Demo files (10 or so demos per task)."),
+        files: list[Path] = typer.Argument(..., help="Demo files (10 or so demos per task)."),
         segmenter: str = typer.Option(..., "--segmenter", "-s", help=SEGMENTER_HELP),
         parameter: str = typer.Option(..., "--param", help="The numeric parameter to sweep (e.g. frames)."),
         values: str = typer.Option(..., "--values", help="Its values, comma-separated (e.g. 5,10,15,20)."),
-        settings: Optional[List[str]] = typer.Option(None, "--set", help="Other parameter key=value."),
+        settings: list[str] | None = typer.Option(None, "--set", help="Other parameter key=value."),
         length_term: str = typer.Option("completeness", "--length-term", help=length_help),
         waypoints: int = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per segment."),
-        plot: Optional[Path] = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
+        plot: Path | None = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
-        recipe: Optional[Path] = typer.Option(None, "--recipe", help=recipe_help),
+        recipe: Path | None = typer.Option(None, "--recipe", help=recipe_help),
     ) -> None:
         """Sweep any numeric parameter of any segmenter, scored as `calibrate penalty` scores beta."""
-        _calibrate(files, segmenter, parameter, _parse_values(values), settings or [], length_term, waypoints,
-                   plot, as_json, recipe)
+        _calibrate(
+            files,
+            segmenter,
+            parameter,
+            _parse_values(values),
+            settings or [],
+            length_term,
+            waypoints,
+            plot,
+            as_json,
+            recipe,
+        )

@@ -24,19 +24,27 @@ class PeltConfig(SegmenterConfig):
     min_size: int = Field(3, ge=1, description="shortest piece between change points, in frames")
     jump: int = Field(1, ge=1, description="change points only every `jump` frames (1: any frame)")
     backend: Literal["auto", "exact", "pelt", "kernelcpd"] = Field(
-        "auto", description="exact (= auto): NumPy dynamic programming, same optimum as pelt; "
-                            "pelt: ruptures' Python Pelt; kernelcpd: ruptures' C solver (jump 1 only)")
+        "auto",
+        description="exact (= auto): NumPy dynamic programming, same optimum as pelt; "
+        "pelt: ruptures' Python Pelt; kernelcpd: ruptures' C solver (jump 1 only)",
+    )
     short_window: int = Field(50, ge=0, description="windows shorter than this get half the penalty")
-    min_frames: int = Field(10, ge=0, description="shortest interaction segment, in frames: later "
-                            "change points (a deceleration before t_g) are passed over; 0: the paper's rule")
+    min_frames: int = Field(
+        10,
+        ge=0,
+        description="shortest interaction segment, in frames: later "
+        "change points (a deceleration before t_g) are passed over; 0: the paper's rule",
+    )
     retry_factor: float = Field(0.3, gt=0.0, le=1.0)
     retry_min_frames: int = Field(20, ge=0)
 
     @model_validator(mode="after")
-    def _kernelcpd_needs_unit_jump(self) -> "PeltConfig":
+    def _kernelcpd_needs_unit_jump(self) -> PeltConfig:
         if self.backend == "kernelcpd" and self.jump != 1:
-            raise ValueError(f"backend 'kernelcpd' searches every frame; jump must be 1, got {self.jump} "
-                             "(use backend 'pelt' for jump > 1)")
+            raise ValueError(
+                f"backend 'kernelcpd' searches every frame; jump must be 1, got {self.jump} "
+                "(use backend 'pelt' for jump > 1)"
+            )
         return self
 
 

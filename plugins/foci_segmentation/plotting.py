@@ -3,8 +3,9 @@ and the penalty-calibration figure. Matplotlib with the Agg backend (no display 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from foci_core.types import Demo, InteractionSegment, TaskSpec
 
@@ -32,8 +33,9 @@ def plot_segmentation(demo: Demo, task: TaskSpec, segments: Sequence[Interaction
     for ax, window, seg in zip(axes[:, 0], windows, segments):
         sig = subtask_signals(demo, task, window, kinematics)
         t, s = sig.frames, sig.stacked
-        ax.axvspan(seg.t_start, seg.t_goal, color="gold", alpha=0.35, lw=0,
-                   label=f"interval [{seg.t_start}, {seg.t_goal}]")
+        ax.axvspan(
+            seg.t_start, seg.t_goal, color="gold", alpha=0.35, lw=0, label=f"interval [{seg.t_start}, {seg.t_goal}]"
+        )
         ax.plot(t, s[:, 0], color=_COLOURS["v"], lw=1.2, label="linear speed v")
         ax.plot(t, s[:, 1], color=_COLOURS["w"], lw=1.2, label="angular speed ω")
         ax.plot(t, s[:, 2], color=_COLOURS["d"], lw=1.2, label="distance d")
@@ -43,8 +45,11 @@ def plot_segmentation(demo: Demo, task: TaskSpec, segments: Sequence[Interaction
         ax.set_xlim(window.start, window.goal)
         ax.set_ylim(-0.03, 1.05)
         ax.set_ylabel("normalised")
-        ax.set_title(f"{task.name} seed {demo.seed}, subtask {seg.subtask_index} ({seg.kind.value}: "
-                     f"{seg.source} → {seg.target}), segmenter {seg.segmenter}", fontsize=10)
+        ax.set_title(
+            f"{task.name} seed {demo.seed}, subtask {seg.subtask_index} ({seg.kind.value}: "
+            f"{seg.source} → {seg.target}), segmenter {seg.segmenter}",
+            fontsize=10,
+        )
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     axes[-1, 0].set_xlabel("frame (control step)")
     fig.tight_layout()
@@ -59,9 +64,11 @@ def plot_calibration(result: dict[str, Any], path: Path) -> Path:
     plt = _pyplot()
     values, parameter = result["values"], result["parameter"]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    panels = [("translation_cm", "(a) segment translation std (cm)"),
-              ("rotation_deg", "(b) segment rotation std (deg)"),
-              ("interval_fraction", "(c) interval length / subtask, and score")]
+    panels = [
+        ("translation_cm", "(a) segment translation std (cm)"),
+        ("rotation_deg", "(b) segment rotation std (deg)"),
+        ("interval_fraction", "(c) interval length / subtask, and score"),
+    ]
     for ax, (key, title) in zip(axes, panels):
         for t in result["tasks"]:
             ys = [r[key] for r in t["sweep"]]
@@ -72,11 +79,21 @@ def plot_calibration(result: dict[str, Any], path: Path) -> Path:
     axes[2].plot(values, result["mean_score"], color="k", lw=2, marker="s", ms=4, label="mean score")
     in_use = result.get("in_use")  # {"value", "from"}: what the recipes segment with
     for ax in axes:
-        ax.axvline(result["best_value"], color="r", ls="--", lw=1,
-                   label=f"best {parameter} {result['best_value']}" if ax is axes[2] else None)
+        ax.axvline(
+            result["best_value"],
+            color="r",
+            ls="--",
+            lw=1,
+            label=f"best {parameter} {result['best_value']}" if ax is axes[2] else None,
+        )
         if in_use is not None:
-            ax.axvline(in_use["value"], color="tab:blue", ls=":", lw=1.5,
-                       label=f"in use {in_use['value']} ({in_use['from']})" if ax is axes[2] else None)
+            ax.axvline(
+                in_use["value"],
+                color="tab:blue",
+                ls=":",
+                lw=1.5,
+                label=f"in use {in_use['value']} ({in_use['from']})" if ax is axes[2] else None,
+            )
     axes[2].legend(fontsize=7)
     axes[0].legend(fontsize=7)
     title = f"{parameter} calibration: best {parameter} = {result['best_value']}"

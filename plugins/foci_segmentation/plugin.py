@@ -13,14 +13,26 @@ _SEGMENTERS = "foci_segmentation.segmenters"
 
 @hookimpl
 def foci_register_segmenter(register):
-    register("pelt", f"{_SEGMENTERS}:PeltSegmenter", config=PeltConfig,
-             aliases={"auto": {}},
-             summary="Interaction onset = last PELT (RBF kernel) change point of (v, w, d) before t_g")
-    register("fixed", f"{_SEGMENTERS}:FixedSegmenter", config=FixedConfig,
-             aliases={"fixed10": {"frames": 10}, "fixed15": {"frames": 15}, "fixed20": {"frames": 20}},
-             summary="The last N frames before each subtask's end")
-    register("none", f"{_SEGMENTERS}:WholeSubtaskSegmenter", config=WholeSubtaskConfig,
-             summary="No segmentation: the whole subtask, from the previous subtask's end")
+    register(
+        "pelt",
+        f"{_SEGMENTERS}:PeltSegmenter",
+        config=PeltConfig,
+        aliases={"auto": {}},
+        summary="Interaction onset = last PELT (RBF kernel) change point of (v, w, d) before t_g",
+    )
+    register(
+        "fixed",
+        f"{_SEGMENTERS}:FixedSegmenter",
+        config=FixedConfig,
+        aliases={"fixed10": {"frames": 10}, "fixed15": {"frames": 15}, "fixed20": {"frames": 20}},
+        summary="The last N frames before each subtask's end",
+    )
+    register(
+        "none",
+        f"{_SEGMENTERS}:WholeSubtaskSegmenter",
+        config=WholeSubtaskConfig,
+        summary="No segmentation: the whole subtask, from the previous subtask's end",
+    )
 
 
 @hookimpl

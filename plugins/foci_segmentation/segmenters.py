@@ -15,13 +15,21 @@ from .signals import DemoSignals, SubtaskSignals, subtask_signals
 from .subtasks import SubtaskWindow, subtask_windows
 
 
-def _segment(task: TaskSpec, window: SubtaskWindow, t_start: int, change_points: list[int],
-             segmenter: str) -> InteractionSegment:
+def _segment(
+    task: TaskSpec, window: SubtaskWindow, t_start: int, change_points: list[int], segmenter: str
+) -> InteractionSegment:
     sub = task.subtasks[window.index]
-    return InteractionSegment(subtask_index=window.index, kind=sub.kind, source=sub.source,
-                              target=sub.target, instruction=sub.instruction, t_start=int(t_start),
-                              t_goal=int(window.goal), change_points=[int(c) for c in change_points],
-                              segmenter=segmenter)
+    return InteractionSegment(
+        subtask_index=window.index,
+        kind=sub.kind,
+        source=sub.source,
+        target=sub.target,
+        instruction=sub.instruction,
+        t_start=int(t_start),
+        t_goal=int(window.goal),
+        change_points=[int(c) for c in change_points],
+        segmenter=segmenter,
+    )
 
 
 class PeltSegmenter(Segmenter):
@@ -37,9 +45,16 @@ class PeltSegmenter(Segmenter):
     def change_points(self, signals: SubtaskSignals) -> list[int]:
         """Change points of one subtask, as demo frame indices."""
         c = self.config
-        local = detect_change_points(signals.stacked, c.penalty, min_size=c.min_size, jump=c.jump,
-                                     backend=c.backend, short_window=c.short_window,
-                                     retry_factor=c.retry_factor, retry_min_frames=c.retry_min_frames)
+        local = detect_change_points(
+            signals.stacked,
+            c.penalty,
+            min_size=c.min_size,
+            jump=c.jump,
+            backend=c.backend,
+            short_window=c.short_window,
+            retry_factor=c.retry_factor,
+            retry_min_frames=c.retry_min_frames,
+        )
         return [signals.start + k for k in local]
 
     def segment(self, demo: Demo, task: TaskSpec) -> list[InteractionSegment]:
@@ -62,8 +77,7 @@ class FixedSegmenter(Segmenter):
 
     def segment(self, demo: Demo, task: TaskSpec) -> list[InteractionSegment]:
         n = self.config.frames
-        return [_segment(task, w, max(w.goal - n, w.start), [], f"fixed{n}")
-                for w in subtask_windows(demo, task)]
+        return [_segment(task, w, max(w.goal - n, w.start), [], f"fixed{n}") for w in subtask_windows(demo, task)]
 
 
 class WholeSubtaskSegmenter(Segmenter):

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foci_core.segments import object_track
 from foci_core.se3 import Pose
+from foci_core.segments import object_track
 from foci_core.types import Demo, TaskSpec
 
 from .subtasks import SubtaskWindow
@@ -70,8 +70,7 @@ class SubtaskSignals:
     @property
     def stacked(self) -> np.ndarray:
         """(n, 3) S(t) = [v~, w~, d~], each normalised to [0, 1] over the window."""
-        return np.column_stack([min_max(self.linear_speed), min_max(self.angular_speed),
-                                min_max(self.distance)])
+        return np.column_stack([min_max(self.linear_speed), min_max(self.angular_speed), min_max(self.distance)])
 
     @property
     def combined(self) -> np.ndarray:
@@ -87,16 +86,23 @@ class DemoSignals:
     angular_speed: np.ndarray
 
     @classmethod
-    def of(cls, demo: Demo) -> "DemoSignals":
+    def of(cls, demo: Demo) -> DemoSignals:
         return cls(linear_speed(demo.tcp_poses), angular_speed(demo.tcp_poses))
 
 
-def subtask_signals(demo: Demo, task: TaskSpec, window: SubtaskWindow,
-                    kinematics: DemoSignals | None = None) -> SubtaskSignals:
+def subtask_signals(
+    demo: Demo, task: TaskSpec, window: SubtaskWindow, kinematics: DemoSignals | None = None
+) -> SubtaskSignals:
     kin = kinematics if kinematics is not None else DemoSignals.of(demo)
     sub = task.subtasks[window.index]
     sl = slice(window.start, window.goal + 1)
     source = object_track(demo, sub.source)[sl]
     target = object_track(demo, sub.target)[sl]
-    return SubtaskSignals(window.index, window.start, window.goal, kin.linear_speed[sl].copy(),
-                          kin.angular_speed[sl].copy(), centroid_distance(source, target))
+    return SubtaskSignals(
+        window.index,
+        window.start,
+        window.goal,
+        kin.linear_speed[sl].copy(),
+        kin.angular_speed[sl].copy(),
+        centroid_distance(source, target),
+    )

@@ -28,8 +28,10 @@ class Spread:
     rotation_deg: float | None
 
     def to_dict(self) -> dict[str, float | None]:
-        return {"translation_cm": round(self.translation_cm, 4),
-                "rotation_deg": None if self.rotation_deg is None else round(self.rotation_deg, 4)}
+        return {
+            "translation_cm": round(self.translation_cm, 4),
+            "rotation_deg": None if self.rotation_deg is None else round(self.rotation_deg, 4),
+        }
 
 
 def _project_to_so3(m: np.ndarray) -> np.ndarray:
@@ -45,18 +47,19 @@ def trajectory_spread(trajectories: list[Pose], with_rotation: bool = True) -> S
     m = np.stack([t.matrix for t in trajectories])  # (D, n, 4, 4)
     pos = m[..., :3, 3]
     centred = pos - pos.mean(axis=0, keepdims=True)
-    trans = np.sqrt((centred ** 2).sum(-1).mean(axis=0))  # (n,)
+    trans = np.sqrt((centred**2).sum(-1).mean(axis=0))  # (n,)
     rot = None
     if with_rotation:
         rots = m[..., :3, :3]
         means = np.stack([_project_to_so3(r) for r in rots.mean(axis=0)])  # (n, 3, 3)
         angles = rotation_angle(np.swapaxes(means, -1, -2)[None] @ rots)  # (D, n)
-        rot = float(np.degrees(np.sqrt((angles ** 2).mean(axis=0))).mean())
+        rot = float(np.degrees(np.sqrt((angles**2).mean(axis=0))).mean())
     return Spread(float(trans.mean() * 100.0), rot)
 
 
-def fold_relative(rel: Pose, reference: Pose, source_symmetry: str | Symmetry | None,
-                  target_symmetry: str | Symmetry | None) -> Pose:
+def fold_relative(
+    rel: Pose, reference: Pose, source_symmetry: str | Symmetry | None, target_symmetry: str | Symmetry | None
+) -> Pose:
     """`rel` (n,) = T_tgt^-1 T_src, re-expressed in the symmetric-equivalent frames of target and
     source that bring its last pose nearest `reference`'s last pose."""
     tgt, src = get_symmetry(target_symmetry), get_symmetry(source_symmetry)
@@ -73,8 +76,9 @@ def fold_relative(rel: Pose, reference: Pose, source_symmetry: str | Symmetry | 
     return out
 
 
-def relative_spread(trajectories: list[Pose], source_symmetry: str | None = None,
-                    target_symmetry: str | None = None) -> Spread:
+def relative_spread(
+    trajectories: list[Pose], source_symmetry: str | None = None, target_symmetry: str | None = None
+) -> Spread:
     """Spread of relative trajectories, folded under the objects' symmetries first."""
     src, tgt = get_symmetry(source_symmetry), get_symmetry(target_symmetry)
     reference = trajectories[0]

@@ -41,19 +41,23 @@ def goals_from_gripper(demo: Demo, task: TaskSpec) -> list[int]:
         if sub.gripper_event in ("close", "open"):
             want = sub.gripper_event == "close"
             # frames j > cursor where the gripper changes into the wanted state
-            changes = np.flatnonzero((closed[cursor + 1:] == want) & (closed[cursor:-1] != want))
+            changes = np.flatnonzero((closed[cursor + 1 :] == want) & (closed[cursor:-1] != want))
             if changes.size == 0:
-                raise DataFileError(f"{_demo_name(demo)}: subtask {i} ends when the gripper "
-                                    f"{'closes' if want else 'opens'}, but it never does after "
-                                    f"frame {cursor}")
+                raise DataFileError(
+                    f"{_demo_name(demo)}: subtask {i} ends when the gripper "
+                    f"{'closes' if want else 'opens'}, but it never does after "
+                    f"frame {cursor}"
+                )
             cursor = int(cursor + 1 + changes[0])
             goals.append(cursor - 1)
             continue
         if i == len(task.subtasks) - 1:
             goals.append(last)
         else:
-            raise DataFileError(f"{_demo_name(demo)}: subtask {i} has no gripper event and is not the "
-                                "last one, so its end must be recorded in the demo's subtask_ends")
+            raise DataFileError(
+                f"{_demo_name(demo)}: subtask {i} has no gripper event and is not the "
+                "last one, so its end must be recorded in the demo's subtask_ends"
+            )
     return goals
 
 
@@ -61,8 +65,7 @@ def subtask_goals(demo: Demo, task: TaskSpec) -> list[int]:
     """t_g per subtask: the demo's recorded ends when consistent, else from the gripper."""
     ends = [int(e) for e in demo.subtask_ends]
     n = len(task.subtasks)
-    if len(ends) == n and all(0 < e < demo.length for e in ends) and all(
-            b > a for a, b in zip(ends, ends[1:])):
+    if len(ends) == n and all(0 < e < demo.length for e in ends) and all(b > a for a, b in zip(ends, ends[1:])):
         return ends
     return goals_from_gripper(demo, task)
 

@@ -55,14 +55,20 @@ def _move(a: Pose, b: Pose, progress: np.ndarray) -> Pose:
     return a.interpolate(b, progress)
 
 
-def synthetic_demo(rng: np.random.Generator, seed: int = 0, noise_m: float = 2e-4,
-                   noise_rad: float = 1e-3, transport: tuple[int, int] = (50, 80),
-                   interaction: tuple[int, int] = (25, 40)) -> tuple[Demo, SyntheticTruth]:
+def synthetic_demo(
+    rng: np.random.Generator,
+    seed: int = 0,
+    noise_m: float = 2e-4,
+    noise_rad: float = 1e-3,
+    transport: tuple[int, int] = (50, 80),
+    interaction: tuple[int, int] = (25, 40),
+) -> tuple[Demo, SyntheticTruth]:
     """One demo; `transport` / `interaction` bound each phase's frames (drawn per subtask)."""
     peg = Pose.from_rt(_rz(rng.uniform(-np.pi, np.pi)), [rng.uniform(-0.1, 0.1), rng.uniform(-0.3, -0.1), 0.02])
     box = Pose.from_rt(_rz(rng.uniform(-np.pi / 2, np.pi / 2)), [rng.uniform(-0.1, 0.1), rng.uniform(0.1, 0.3), 0.0])
-    start = Pose.from_rt(_rz(rng.uniform(-1.0, 1.0)) @ _DOWN,
-                         [rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.uniform(0.3, 0.45)])
+    start = Pose.from_rt(
+        _rz(rng.uniform(-1.0, 1.0)) @ _DOWN, [rng.uniform(-0.2, 0.2), rng.uniform(-0.1, 0.1), rng.uniform(0.3, 0.45)]
+    )
     lift = Pose.from_rt(translation=[0.0, 0.0, 0.06])
     grasp = peg @ _GRASP_IN_PEG
     pre_grasp = lift @ grasp
@@ -94,15 +100,24 @@ def synthetic_demo(rng: np.random.Generator, seed: int = 0, noise_m: float = 2e-
     noise = Pose.from_axis_angle(rng.normal(0.0, noise_rad, (n, 3)), rng.normal(0.0, noise_m, (n, 3)))
     tcp = tcp @ noise
     closed = np.zeros(n, dtype=bool)
-    closed[goal_goi + 1:goal_ooi + 1] = True
+    closed[goal_goi + 1 : goal_ooi + 1] = True
     peg_track = Pose(np.broadcast_to(peg.matrix, (n, 4, 4)).copy())
     held = slice(goal_goi, goal_ooi + 1)
     peg_track.matrix[held] = (tcp[held] @ _GRASP_IN_PEG.inv()).matrix
-    peg_track.matrix[goal_ooi + 1:] = peg_track.matrix[goal_ooi]
+    peg_track.matrix[goal_ooi + 1 :] = peg_track.matrix[goal_ooi]
     box_track = Pose(np.broadcast_to(box.matrix, (n, 4, 4)).copy())
-    demo = Demo(task=TASK.name, seed=seed, tcp_poses=tcp, gripper_closed=closed, qpos=np.zeros((n, 7)),
-                object_poses={"peg": peg_track, "box": box_track}, subtask_ends=[goal_goi, goal_ooi],
-                observations={}, success=True, meta={"synthetic": True})
+    demo = Demo(
+        task=TASK.name,
+        seed=seed,
+        tcp_poses=tcp,
+        gripper_closed=closed,
+        qpos=np.zeros((n, 7)),
+        object_poses={"peg": peg_track, "box": box_track},
+        subtask_ends=[goal_goi, goal_ooi],
+        observations={},
+        success=True,
+        meta={"synthetic": True},
+    )
     return demo, SyntheticTruth((onset_goi, onset_ooi), (goal_goi, goal_ooi))
 
 

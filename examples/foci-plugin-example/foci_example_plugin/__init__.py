@@ -11,8 +11,9 @@ from foci_core import hookimpl
 def foci_register_segmenter(register):
     from .segmenter import LastFractionConfig, LastFractionSegmenter
 
-    register("last-fraction", LastFractionSegmenter, config=LastFractionConfig,
-             aliases={"last-half": {"fraction": 0.5}})
+    register(
+        "last-fraction", LastFractionSegmenter, config=LastFractionConfig, aliases={"last-half": {"fraction": 0.5}}
+    )
 
 
 @hookimpl

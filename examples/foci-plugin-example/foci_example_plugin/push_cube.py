@@ -44,8 +44,23 @@ def push_cube(mv: Mover) -> None:
 
 
 PUSH_CUBE = maniskill_task(
-    "push-cube", "PushCube-v1", "Push the cube forward into the goal region.",
-    [SubtaskSpec(InteractionKind.GOI, GRIPPER, "cube", "push the cube forward to the goal", "none",
-                 moves="cube", goal="goal_region")],
-    objects={"cube": "obj", "goal_region": "goal_region"}, markers=("goal_region",), expert=push_cube,
-    suite="example", symmetries={"cube": "cube"})
+    "push-cube",
+    "PushCube-v1",
+    "Push the cube forward into the goal region.",
+    [
+        SubtaskSpec(
+            InteractionKind.GOI,
+            GRIPPER,
+            "cube",
+            "push the cube forward to the goal",
+            "none",
+            moves="cube",
+            goal="goal_region",
+        )
+    ],
+    objects={"cube": "obj", "goal_region": "goal_region"},
+    markers=("goal_region",),
+    expert=push_cube,
+    suite="example",
+    symmetries={"cube": "cube"},
+)

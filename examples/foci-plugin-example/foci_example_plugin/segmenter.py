@@ -27,10 +27,18 @@ class LastFractionSegmenter(Segmenter):
         for index, (spec, t_goal) in enumerate(zip(task.subtasks, demo.subtask_ends)):
             span = t_goal - previous_end
             t_start = max(previous_end, int(round(t_goal - self.config.fraction * span)))
-            segments.append(InteractionSegment(
-                subtask_index=index, kind=spec.kind, source=spec.source, target=spec.target,
-                instruction=spec.instruction, t_start=t_start, t_goal=t_goal, change_points=[],
-                segmenter="last-fraction"))
+            segments.append(
+                InteractionSegment(
+                    subtask_index=index,
+                    kind=spec.kind,
+                    source=spec.source,
+                    target=spec.target,
+                    instruction=spec.instruction,
+                    t_start=t_start,
+                    t_goal=t_goal,
+                    change_points=[],
+                    segmenter="last-fraction",
+                )
+            )
             previous_end = t_goal
         return segments
-

@@ -9,13 +9,36 @@ from __future__ import annotations
 
 from foci_core.types import TaskSpec
 
-from . import (crank_turn, drawer_put, open_drawer, peg_insertion, place_sphere, plug_charger, poke_cube,
-               pull_cube_tool, stack_cube, stack_pyramid, turn_tap)
+from . import (
+    crank_turn,
+    drawer_put,
+    open_drawer,
+    peg_insertion,
+    place_sphere,
+    plug_charger,
+    poke_cube,
+    pull_cube_tool,
+    stack_cube,
+    stack_pyramid,
+    turn_tap,
+)
 
 SUITE = "relational"
 
-TASKS: list[TaskSpec] = [m.TASK for m in (stack_cube, place_sphere, stack_pyramid, peg_insertion, plug_charger,
-                                          pull_cube_tool, poke_cube, open_drawer, turn_tap)]
+TASKS: list[TaskSpec] = [
+    m.TASK
+    for m in (
+        stack_cube,
+        place_sphere,
+        stack_pyramid,
+        peg_insertion,
+        plug_charger,
+        pull_cube_tool,
+        poke_cube,
+        open_drawer,
+        turn_tap,
+    )
+]
 # the path suite (recipes/suite-path.yaml): tasks whose success depends on the path
 TASKS += [m.TASK for m in (crank_turn, drawer_put)]
 from . import lift_peg_upright, push_t, shape_sort  # noqa: E402  (the path suite's small shape, reorientation, push)

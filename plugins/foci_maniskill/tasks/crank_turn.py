@@ -45,16 +45,22 @@ def turn_crank(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "crank-turn", "FociCrankTurn-v1", "Turn the crank one full turn by its knob.",
-    [grasp_subtask("crank_knob", "crank's knob", "grasp"),
-     SubtaskSpec(OOI, "crank_knob", "crank_base", "turn the crank one full turn", "open",
-                 touches=("crank_arm",))],
+    "crank-turn",
+    "FociCrankTurn-v1",
+    "Turn the crank one full turn by its knob.",
+    [
+        grasp_subtask("crank_knob", "crank's knob", "grasp"),
+        SubtaskSpec(OOI, "crank_knob", "crank_base", "turn the crank one full turn", "open", touches=("crank_arm",)),
+    ],
     objects={"crank_knob": "crank_knob", "crank_base": "crank_base", "crank_arm": "crank_arm"},
-    expert=turn_crank, jointed=("crank_knob",),
+    expert=turn_crank,
+    jointed=("crank_knob",),
     # the knob is a square post of one colour: the same after a quarter turn about its length
     # or turned over
     symmetries={"crank_knob": "square-prism-z"},
     # from the front right: from the front, the hand's start pose hides a knob on the arm's far side
     camera=((0.35, -0.6, 0.6), (-0.08, -0.1, 0.06)),
-    scaled_env_id="FociCrankTurn-v1", env_modules=("foci_maniskill.crank",),
-    grounding_difficulty="hard")  # a small, symmetric knob: the circle is grounded on it
+    scaled_env_id="FociCrankTurn-v1",
+    env_modules=("foci_maniskill.crank",),
+    grounding_difficulty="hard",
+)  # a small, symmetric knob: the circle is grounded on it

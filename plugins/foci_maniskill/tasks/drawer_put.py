@@ -7,8 +7,17 @@ import numpy as np
 
 from foci_core.types import InteractionKind, SubtaskSpec
 
-from ..experts import (Mover, cube_grasp, grasp_and_lift, matrix, place, reach_down_and_close, release_and_lift,
-                       top_down_grasp, translated)
+from ..experts import (
+    Mover,
+    cube_grasp,
+    grasp_and_lift,
+    matrix,
+    place,
+    reach_down_and_close,
+    release_and_lift,
+    top_down_grasp,
+    translated,
+)
 from ..taskdef import grasp_subtask, maniskill_task
 from .open_drawer import DRAWER_PULL_TO
 
@@ -32,8 +41,7 @@ def _slide_drawer_to(mv: Mover, fraction: float) -> None:
     grasp, pull_axis = _handle_grasp(mv)
     reach_down_and_close(mv, grasp)
     opening = float(env.drawer_opening[0])
-    mv.move(translated(mv.commanded_tcp(), (fraction * env.drawer_travel - opening) * pull_axis), speed=0.08,
-            settle=5)
+    mv.move(translated(mv.commanded_tcp(), (fraction * env.drawer_travel - opening) * pull_axis), speed=0.08, settle=5)
     release_and_lift(mv, lift=0.08)
 
 
@@ -59,16 +67,24 @@ def drawer_put(mv: Mover) -> None:
 DRAWER_GRASP = grasp_subtask("drawer", "drawer handle", "grasp")
 
 TASK = maniskill_task(
-    "drawer-put", "FociDrawerPut-v1", "Open the drawer, put the cube inside and close the drawer.",
-    [DRAWER_GRASP,
-     SubtaskSpec(OOI, "drawer", "cabinet", "pull the drawer open", "open"),
-     grasp_subtask("cube", "cube"),
-     SubtaskSpec(OOI, "cube", "drawer", "put the cube into the drawer", "open"),
-     DRAWER_GRASP,
-     SubtaskSpec(OOI, "drawer", "cabinet", "push the drawer closed", "open")],
-    objects={"drawer": "drawer", "cabinet": "cabinet", "cube": "cube"}, expert=drawer_put, jointed=("drawer",),
+    "drawer-put",
+    "FociDrawerPut-v1",
+    "Open the drawer, put the cube inside and close the drawer.",
+    [
+        DRAWER_GRASP,
+        SubtaskSpec(OOI, "drawer", "cabinet", "pull the drawer open", "open"),
+        grasp_subtask("cube", "cube"),
+        SubtaskSpec(OOI, "cube", "drawer", "put the cube into the drawer", "open"),
+        DRAWER_GRASP,
+        SubtaskSpec(OOI, "drawer", "cabinet", "push the drawer closed", "open"),
+    ],
+    objects={"drawer": "drawer", "cabinet": "cabinet", "cube": "cube"},
+    expert=drawer_put,
+    jointed=("drawer",),
     symmetries={"cube": "cube"},
     # as open-drawer: the handle and the cabinet's top front edge are what the drawer's moves
     # relate to; the cube's place relates to the drawer's front end, as the handle does
     frames={"drawer": "end+x", "cabinet": "top-end+x"},
-    scaled_env_id="FociDrawerPut-v1", env_modules=("foci_maniskill.drawer_put",))
+    scaled_env_id="FociDrawerPut-v1",
+    env_modules=("foci_maniskill.drawer_put",),
+)

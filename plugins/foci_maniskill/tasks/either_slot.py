@@ -48,8 +48,14 @@ def either_slot(mv: Mover) -> None:
     top = block[2, 3] + ts.BLOCK_HALF[2]
     grasps = [top_down_grasp(np.append(block[:2, 3], top - GRIP_BELOW_TOP), c, x_ref) for c in pairs]
     # the first grasp from whose approach the arm can go straight down and up again
-    grasp = next((g for g in grasps if free_then_straight(
-        mv, [translated(g, [0, 0, APPROACH]), g, translated(g, [0, 0, LIFT])], closed=False)), None)
+    grasp = next(
+        (
+            g
+            for g in grasps
+            if free_then_straight(mv, [translated(g, [0, 0, APPROACH]), g, translated(g, [0, 0, LIFT])], closed=False)
+        ),
+        None,
+    )
     if grasp is None:
         grasp = grasps[0]
         mv.move_free(translated(grasp, [0, 0, APPROACH]))
@@ -78,11 +84,14 @@ def either_slot(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "either-slot", "FociEitherSlot-v1", "Put the block into either slot.",
-    [grasp_subtask("block", "block"),
-     SubtaskSpec(OOI, "block", "slots", "put the block into a slot", "open")],
-    objects={"block": "block", "slots": "slots"}, expert=either_slot,
+    "either-slot",
+    "FociEitherSlot-v1",
+    "Put the block into either slot.",
+    [grasp_subtask("block", "block"), SubtaskSpec(OOI, "block", "slots", "put the block into a slot", "open")],
+    objects={"block": "block", "slots": "slots"},
+    expert=either_slot,
     # a square prism; the frame of two pockets looks the same turned end for end or upside down
     symmetries={"block": "square-prism-z", "slots": "box"},
     env_modules=("foci_maniskill.two_slots",),
-    grounding_difficulty="easy")  # a block and a frame of walls, both large and in plain view
+    grounding_difficulty="easy",
+)  # a block and a frame of walls, both large and in plain view

@@ -93,11 +93,17 @@ def lift_peg_upright(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "lift-peg-upright", "FociLiftPegUpright-v1", "Stand the peg lying on the table upright on the coaster.",
-    [grasp_subtask("peg", "peg"),
-     # the peg's path relative to the coaster: lifted, turned on end, set down on it
-     SubtaskSpec(OOI, "peg", "coaster", "stand the peg upright on the coaster", "open")],
-    objects={"peg": "peg", "coaster": "coaster"}, expert=lift_peg_upright,
+    "lift-peg-upright",
+    "FociLiftPegUpright-v1",
+    "Stand the peg lying on the table upright on the coaster.",
+    [
+        grasp_subtask("peg", "peg"),
+        # the peg's path relative to the coaster: lifted, turned on end, set down on it
+        SubtaskSpec(OOI, "peg", "coaster", "stand the peg upright on the coaster", "open"),
+    ],
+    objects={"peg": "peg", "coaster": "coaster"},
+    expert=lift_peg_upright,
     env_modules=("foci_maniskill.lift_peg",),
     # a two-colour square prism: turning it a quarter about its length changes nothing seen
-    symmetries={"peg": "quarter-turns-x"})
+    symmetries={"peg": "quarter-turns-x"},
+)

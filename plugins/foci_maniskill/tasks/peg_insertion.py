@@ -47,10 +47,13 @@ def peg_insertion(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "peg-insertion", "PegInsertionSide-v1", "Insert the peg sideways into the hole of the box.",
-    [grasp_subtask("peg", "peg"),
-     SubtaskSpec(OOI, "peg", "box", "insert the peg into the hole", "none")],
-    objects={"peg": "peg", "box": "box"}, expert=peg_insertion, robot_uid="panda_wristcam",
+    "peg-insertion",
+    "PegInsertionSide-v1",
+    "Insert the peg sideways into the hole of the box.",
+    [grasp_subtask("peg", "peg"), SubtaskSpec(OOI, "peg", "box", "insert the peg into the hole", "none")],
+    objects={"peg": "peg", "box": "box"},
+    expert=peg_insertion,
+    robot_uid="panda_wristcam",
     # the peg's head and tail differ in colour; its square section turns by quarters
     symmetries={"peg": "quarter-turns-x"},
     # from the front right, facing the hole's mouth: the box is a cube and only its hole tells
@@ -61,5 +64,7 @@ TASK = maniskill_task(
     # found on each episode's models, so the grasp near the middle stays as far from the box
     # face as in the demo and the head goes as deep past the hole's centre
     frames={"box": "hole-entry-x", "peg": "centre"},
-    scaled_env_id="FociScaledPegInsertionSide-v1", env_modules=("foci_maniskill.scaled",),
-    grounding_difficulty="hard")  # a thin peg into a small hole, the box telling its turns only by the hole
+    scaled_env_id="FociScaledPegInsertionSide-v1",
+    env_modules=("foci_maniskill.scaled",),
+    grounding_difficulty="hard",
+)  # a thin peg into a small hole, the box telling its turns only by the hole

@@ -25,9 +25,13 @@ def place_sphere(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "place-sphere", "PlaceSphere-v1", "Place the blue sphere into the shallow bin.",
-    [grasp_subtask("sphere", "blue sphere"),
-     SubtaskSpec(OOI, "sphere", "bin", "place the sphere in the bin", "open")],
-    objects={"sphere": "obj", "bin": "bin"}, expert=place_sphere,
+    "place-sphere",
+    "PlaceSphere-v1",
+    "Place the blue sphere into the shallow bin.",
+    [grasp_subtask("sphere", "blue sphere"), SubtaskSpec(OOI, "sphere", "bin", "place the sphere in the bin", "open")],
+    objects={"sphere": "obj", "bin": "bin"},
+    expert=place_sphere,
     symmetries={"sphere": "sphere", "bin": "flip-z"},
-    scaled_env_id="FociScaledPlaceSphere-v1", env_modules=("foci_maniskill.scaled",))
+    scaled_env_id="FociScaledPlaceSphere-v1",
+    env_modules=("foci_maniskill.scaled",),
+)

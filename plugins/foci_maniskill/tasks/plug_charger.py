@@ -36,15 +36,23 @@ def plug_charger(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "plug-charger", "PlugCharger-v1", "Plug the charger into the wall receptacle.",
-    [grasp_subtask("charger", "charger"),
-     SubtaskSpec(OOI, "charger", "receptacle", "plug the charger into the receptacle", "none")],
-    objects={"charger": "charger", "receptacle": "receptacle"}, expert=plug_charger,
+    "plug-charger",
+    "PlugCharger-v1",
+    "Plug the charger into the wall receptacle.",
+    [
+        grasp_subtask("charger", "charger"),
+        SubtaskSpec(OOI, "charger", "receptacle", "plug the charger into the receptacle", "none"),
+    ],
+    objects={"charger": "charger", "receptacle": "receptacle"},
+    expert=plug_charger,
     robot_uid="panda_wristcam",
     # the receptacle is a plate whose two slots go through it: turned front to back about its
     # centre it looks the same, so its frame is there and its symmetry the box's half turns
     # (a camera cannot tell the faces apart; the frame nearest the world's axes is the one used)
-    symmetries={"charger": "flip-x", "receptacle": "box"}, frames={"receptacle": "centre"},
+    symmetries={"charger": "flip-x", "receptacle": "box"},
+    frames={"receptacle": "centre"},
     camera=((0.0, 0.65, 0.7), (-0.05, 0.0, 0.05)),  # from the side: from the front the wall hides the charger
-    scaled_env_id="FociScaledPlugCharger-v1", env_modules=("foci_maniskill.scaled",),
-    grounding_difficulty="hard")  # a small charger with thin prongs, partly hidden by the wall
+    scaled_env_id="FociScaledPlugCharger-v1",
+    env_modules=("foci_maniskill.scaled",),
+    grounding_difficulty="hard",
+)  # a small charger with thin prongs, partly hidden by the wall

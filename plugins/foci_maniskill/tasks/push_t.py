@@ -68,9 +68,18 @@ def push_t(mv: Mover) -> None:
     mv.move(translated(mv.commanded_tcp(), -(max(lag, 0.0) + 0.01) * stem), speed=0.05, settle=2)
     mv.move(translated(mv.commanded_tcp(), [0, 0, 0.06]), speed=0.1)  # lift clear of the T
 
+
 TASK = maniskill_task(
-    "push-t", "FociPushT-v1", "Push the T along its stem until it covers the goal T on the table.",
-    [SubtaskSpec(InteractionKind.GOI, GRIPPER, "tee", "push the T into the goal T", "none",
-                 moves="tee", goal="goal_tee")],
-    objects={"tee": "tee", "goal_tee": "goal_tee"}, expert=push_t, markers=("goal_tee",),
-    env_modules=("foci_maniskill.push_t",))
+    "push-t",
+    "FociPushT-v1",
+    "Push the T along its stem until it covers the goal T on the table.",
+    [
+        SubtaskSpec(
+            InteractionKind.GOI, GRIPPER, "tee", "push the T into the goal T", "none", moves="tee", goal="goal_tee"
+        )
+    ],
+    objects={"tee": "tee", "goal_tee": "goal_tee"},
+    expert=push_t,
+    markers=("goal_tee",),
+    env_modules=("foci_maniskill.push_t",),
+)

@@ -138,11 +138,14 @@ def ring_on_hook(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "ring-on-hook", "FociRingOnHook-v1", "Hang the ring on the hook.",
-    [grasp_subtask("ring", "ring"),
-     SubtaskSpec(OOI, "ring", "hook", "hang the ring on the hook", "open")],
-    objects={"ring": "ring", "hook": "hook"}, expert=ring_on_hook,
+    "ring-on-hook",
+    "FociRingOnHook-v1",
+    "Hang the ring on the hook.",
+    [grasp_subtask("ring", "ring"), SubtaskSpec(OOI, "ring", "hook", "hang the ring on the hook", "open")],
+    objects={"ring": "ring", "hook": "hook"},
+    expert=ring_on_hook,
     # a square frame: its quarter turns about its axis and its flips look the same
     symmetries={"ring": "square-prism-z"},
     env_modules=("foci_maniskill.ring_hook",),
-    grounding_difficulty="hard")  # a thin ring (1.5 cm bars) on a thin arm (1.2 cm)
+    grounding_difficulty="hard",
+)  # a thin ring (1.5 cm bars) on a thin arm (1.2 cm)

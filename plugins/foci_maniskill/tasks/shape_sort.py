@@ -60,10 +60,17 @@ def shape_sort(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "shape-sort", "FociShapeSort-v1", "Put the cross-shaped piece through the matching hole of the sorter box.",
-    [grasp_subtask("cross", "cross-shaped piece"),
-     SubtaskSpec(OOI, "cross", "sorter", "put the cross through the cross-shaped hole", "open")],
-    objects={"cross": "piece", "sorter": "sorter"}, expert=shape_sort,
+    "shape-sort",
+    "FociShapeSort-v1",
+    "Put the cross-shaped piece through the matching hole of the sorter box.",
+    [
+        grasp_subtask("cross", "cross-shaped piece"),
+        SubtaskSpec(OOI, "cross", "sorter", "put the cross through the cross-shaped hole", "open"),
+    ],
+    objects={"cross": "piece", "sorter": "sorter"},
+    expert=shape_sort,
     # a plus sign of one colour: the same a quarter turn about its vertical, or turned over
-    symmetries={"cross": "square-prism-z"}, env_modules=("foci_maniskill.shape_sorter",),
-    grounding_difficulty="hard")
+    symmetries={"cross": "square-prism-z"},
+    env_modules=("foci_maniskill.shape_sorter",),
+    grounding_difficulty="hard",
+)

@@ -17,9 +17,16 @@ def stack_cube(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "stack-cube", "StackCube-v1", "Stack the red cube on the green cube.",
-    [grasp_subtask("cube_a", "red cube"),
-     SubtaskSpec(OOI, "cube_a", "cube_b", "stack the red cube on the green cube", "open")],
-    objects={"cube_a": "cubeA", "cube_b": "cubeB"}, expert=stack_cube,
+    "stack-cube",
+    "StackCube-v1",
+    "Stack the red cube on the green cube.",
+    [
+        grasp_subtask("cube_a", "red cube"),
+        SubtaskSpec(OOI, "cube_a", "cube_b", "stack the red cube on the green cube", "open"),
+    ],
+    objects={"cube_a": "cubeA", "cube_b": "cubeB"},
+    expert=stack_cube,
     symmetries={"cube_a": "cube", "cube_b": "cube"},
-    scaled_env_id="FociScaledStackCube-v1", env_modules=("foci_maniskill.scaled",))
+    scaled_env_id="FociScaledStackCube-v1",
+    env_modules=("foci_maniskill.scaled",),
+)

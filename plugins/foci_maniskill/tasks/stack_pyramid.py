@@ -41,13 +41,20 @@ def stack_pyramid(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "stack-pyramid", "StackPyramid-v1",
+    "stack-pyramid",
+    "StackPyramid-v1",
     "Put the red cube next to the green cube, then the blue cube on top of both.",
-    [grasp_subtask("cube_a", "red cube"),
-     SubtaskSpec(OOI, "cube_a", "cube_b", "place the red cube next to the green cube", "open"),
-     grasp_subtask("cube_c", "blue cube"),
-     SubtaskSpec(OOI, "cube_c", "cube_b", "stack the blue cube on the red and green cubes", "open",
-                 touches=("cube_a",))],
-    objects={"cube_a": "cubeA", "cube_b": "cubeB", "cube_c": "cubeC"}, expert=stack_pyramid,
+    [
+        grasp_subtask("cube_a", "red cube"),
+        SubtaskSpec(OOI, "cube_a", "cube_b", "place the red cube next to the green cube", "open"),
+        grasp_subtask("cube_c", "blue cube"),
+        SubtaskSpec(
+            OOI, "cube_c", "cube_b", "stack the blue cube on the red and green cubes", "open", touches=("cube_a",)
+        ),
+    ],
+    objects={"cube_a": "cubeA", "cube_b": "cubeB", "cube_c": "cubeC"},
+    expert=stack_pyramid,
     symmetries={"cube_a": "cube", "cube_b": "cube", "cube_c": "cube"},
-    scaled_env_id="FociScaledStackPyramid-v1", env_modules=("foci_maniskill.scaled",))
+    scaled_env_id="FociScaledStackPyramid-v1",
+    env_modules=("foci_maniskill.scaled",),
+)

@@ -45,11 +45,19 @@ def turn_tap(mv: Mover) -> None:
 
 
 TASK = maniskill_task(
-    "turn-tap", "FociTurnTap-v1", "Turn the tap's lever handle counter-clockwise.",
-    [grasp_subtask("tap_handle", "tap handle", "grasp"),
-     SubtaskSpec(OOI, "tap_handle", "tap_base", "turn the tap handle", "open")],
-    objects={"tap_handle": "tap_handle", "tap_base": "tap_base"}, expert=turn_tap, jointed=("tap_handle",),
+    "turn-tap",
+    "FociTurnTap-v1",
+    "Turn the tap's lever handle counter-clockwise.",
+    [
+        grasp_subtask("tap_handle", "tap handle", "grasp"),
+        SubtaskSpec(OOI, "tap_handle", "tap_base", "turn the tap handle", "open"),
+    ],
+    objects={"tap_handle": "tap_handle", "tap_base": "tap_base"},
+    expert=turn_tap,
+    jointed=("tap_handle",),
     # the lever (a bar on a square hub, one colour) looks the same turned over about its length
     symmetries={"tap_handle": "flip-x"},
-    scaled_env_id="FociTurnTap-v1", env_modules=("foci_maniskill.articulated",),
-    grounding_difficulty="hard")  # a thin lever, the same turned end for end
+    scaled_env_id="FociTurnTap-v1",
+    env_modules=("foci_maniskill.articulated",),
+    grounding_difficulty="hard",
+)  # a thin lever, the same turned end for end

@@ -41,6 +41,6 @@ def _sparse_clusters(points: np.ndarray, cell: float, min_points: int) -> list[n
 def _groups(labels: np.ndarray, min_points: int) -> list[np.ndarray]:
     order = np.argsort(labels, kind="stable")
     _, starts, counts = np.unique(labels[order], return_index=True, return_counts=True)
-    groups = [order[s:s + c] for s, c in zip(starts, counts) if c >= min_points]
+    groups = [order[s : s + c] for s, c in zip(starts, counts) if c >= min_points]
     groups.sort(key=lambda g: (-len(g), int(g[0])))
     return groups

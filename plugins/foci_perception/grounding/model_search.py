@@ -81,8 +81,7 @@ class ModelSearchGrounding(Grounding):
         self._last, self._last_colors, self._cues = {}, {}, {}
 
     # ------------------------------------------------------------------ the part
-    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec,
-               models: dict[str, Mesh | None]) -> Grounded:
+    def ground(self, frame: CameraFrame, robot: RobotState, task: TaskSpec, models: dict[str, Mesh | None]) -> Grounded:
         cfg = self.config
         started = time.perf_counter()
         self._scores = None
@@ -90,8 +89,15 @@ class ModelSearchGrounding(Grounding):
         n = len(points)
         on_robot = self._robot_mask(points, robot)
         free = np.nonzero(~on_robot)[0]
-        split = split_table(points[free], cfg.table_band, cfg.workspace_reach, robot.base_pose.translation[:2],
-                            cfg.max_height, cfg.plane_tolerance, cfg.seed)
+        split = split_table(
+            points[free],
+            cfg.table_band,
+            cfg.workspace_reach,
+            robot.base_pose.translation[:2],
+            cfg.max_height,
+            cfg.plane_tolerance,
+            cfg.seed,
+        )
         above = free[split.above]
         heights = np.full(n, -np.inf)
         heights[free] = split.height
@@ -105,8 +111,9 @@ class ModelSearchGrounding(Grounding):
         if robot.gripper_closed:
             clusters = self._join_at_tcp(clusters, points, robot.tcp_pose.translation)
         clusters = self._split_by_colour(clusters, points, chroma, bright, cues)
-        clusters = self._split_by_shape(clusters, bodies, cues, points, heights, chroma, bright, frame, models,
-                                        on_robot)
+        clusters = self._split_by_shape(
+            clusters, bodies, cues, points, heights, chroma, bright, frame, models, on_robot
+        )
         found = self._assign(bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot)
         band = free[(split.height > -cfg.table_band) & (split.height <= cfg.table_band) & ~split.above]
         lit = band[bright[band]]
@@ -119,8 +126,12 @@ class ModelSearchGrounding(Grounding):
         for index in found.values():
             taken[index] = True
         scene = ~on_robot & ~taken
-        self.last_info = {"seconds": time.perf_counter() - started, "clusters": len(clusters), "scores": self._scores,
-                          "table_normal": None if split.plane is None else split.plane.normal.tolist()}
+        self.last_info = {
+            "seconds": time.perf_counter() - started,
+            "clusters": len(clusters),
+            "scores": self._scores,
+            "table_normal": None if split.plane is None else split.plane.normal.tolist(),
+        }
         return Grounded(clouds=clouds, colors=colors, robot_cloud=points[on_robot], scene_cloud=points[scene])
 
     # ------------------------------------------------------------------ steps
@@ -132,12 +143,23 @@ class ModelSearchGrounding(Grounding):
         elif isinstance(description, Mapping) and description.get("urdf"):
             urdf, held, arm = description["urdf"], {}, None
         else:
-            raise PluginError("grounding 'model-search' filters the robot out by its own model, but the robot "
-                              f"state names no URDF (description: {description!r}); give "
-                              "Simulator.robot_description() or a demo recorded with its robot_description")
+            raise PluginError(
+                "grounding 'model-search' filters the robot out by its own model, but the robot "
+                f"state names no URDF (description: {description!r}); give "
+                "Simulator.robot_description() or a demo recorded with its robot_description"
+            )
         surface = robot_surface(urdf, cfg.robot_spacing)
-        return robot_mask(surface, points, robot.qpos, robot.base_pose, robot.gripper_closed, held, arm,
-                          cfg.robot_margin, cfg.finger_margin)
+        return robot_mask(
+            surface,
+            points,
+            robot.qpos,
+            robot.base_pose,
+            robot.gripper_closed,
+            held,
+            arm,
+            cfg.robot_margin,
+            cfg.finger_margin,
+        )
 
     def _cue(self, mesh: Mesh) -> ModelCue:
         key = id(mesh)
@@ -148,8 +170,7 @@ class ModelSearchGrounding(Grounding):
     def _join_at_tcp(self, clusters: list[np.ndarray], points: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:
         """The clusters reaching within _TCP_REACH of a closed gripper's TCP, as one: the fingers
         cut what they hold into pieces."""
-        near = [i for i, c in enumerate(clusters)
-                if np.min(np.linalg.norm(points[c] - tcp, axis=1)) < _TCP_REACH]
+        near = [i for i, c in enumerate(clusters) if np.min(np.linalg.norm(points[c] - tcp, axis=1)) < _TCP_REACH]
         if len(near) < 2:
             return clusters
         joined = np.concatenate([clusters[i] for i in near])
@@ -162,8 +183,9 @@ class ModelSearchGrounding(Grounding):
             out.extend([c] if parts is None else [c[idx] for idx in parts.values()])
         return out
 
-    def _split_by_shape(self, clusters, bodies, cues, points, heights, chroma, bright, frame, models,
-                        on_robot) -> list[np.ndarray]:
+    def _split_by_shape(
+        self, clusters, bodies, cues, points, heights, chroma, bright, frame, models, on_robot
+    ) -> list[np.ndarray]:
         """A cluster too large for any one object, in which several objects of its colour would fit
         (two cubes of one colour stacked), is cut by their models: each registered in turn on what
         is left, the one its fit covers best taking the points on its posed surface; then every
@@ -202,11 +224,16 @@ class ModelSearchGrounding(Grounding):
                 continue
             # Each point to the posed model nearest it, all fits at once: a drawer's front lies
             # on the drawer, a few millimetres from its cabinet's rim, which took it while alone.
-            distance = np.stack([self._model_distance(points[c], models[name], estimate.pose)
-                                 for name, estimate in fitted])
+            distance = np.stack(
+                [self._model_distance(points[c], models[name], estimate.pose) for name, estimate in fitted]
+            )
             nearest = np.argmin(distance, axis=0)
-            near = distance[nearest, np.arange(len(c))] < np.array(
-                [1.5 * self._registration_estimator().model(models[name]).voxel for name, _ in fitted])[nearest]
+            near = (
+                distance[nearest, np.arange(len(c))]
+                < np.array([1.5 * self._registration_estimator().model(models[name]).voxel for name, _ in fitted])[
+                    nearest
+                ]
+            )
             parts = [c[near & (nearest == k)] for k in range(len(fitted))] + [c[~near]]
             out.extend(part for part in parts if len(part))
         return out
@@ -236,8 +263,9 @@ class ModelSearchGrounding(Grounding):
             self._registration = RegistrationEstimator(RegistrationConfig(**params))
         return self._registration
 
-    def _assign(self, bodies, cues, clusters, points, heights, chroma, bright, frame, models,
-                on_robot) -> dict[str, np.ndarray]:
+    def _assign(
+        self, bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot
+    ) -> dict[str, np.ndarray]:
         """Object -> indices of its points: score every (object, cluster), confirm close calls by
         shape, then take the best pairs first."""
         cfg = self.config
@@ -247,8 +275,9 @@ class ModelSearchGrounding(Grounding):
         scores = np.zeros((len(bodies), len(clusters)))
         for i, name in enumerate(bodies):
             for j, c in enumerate(clusters):
-                scores[i, j] = size_score(extents[j], cues[name].extents, cfg.size_tolerance) * \
-                    colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
+                scores[i, j] = size_score(extents[j], cues[name].extents, cfg.size_tolerance) * colour_score(
+                    chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor
+                )
         shape = np.ones_like(scores)
         for i, name in enumerate(bodies):
             order = np.argsort(-scores[i], kind="stable")
@@ -257,11 +286,21 @@ class ModelSearchGrounding(Grounding):
             if len(close) < 2:
                 continue
             for j in close:
-                shape[i, j] = self._shape_fit(points[clusters[j]], models[name], frame, points[on_robot],
-                                              None if frame.colors is None else frame.colors[clusters[j]])
+                shape[i, j] = self._shape_fit(
+                    points[clusters[j]],
+                    models[name],
+                    frame,
+                    points[on_robot],
+                    None if frame.colors is None else frame.colors[clusters[j]],
+                )
         total = scores * shape
-        self._scores = {"objects": bodies, "size_colour": scores.round(3).tolist(), "shape": shape.round(3).tolist(),
-                        "extents": [e.round(3).tolist() for e in extents], "sizes": [len(c) for c in clusters]}
+        self._scores = {
+            "objects": bodies,
+            "size_colour": scores.round(3).tolist(),
+            "shape": shape.round(3).tolist(),
+            "extents": [e.round(3).tolist() for e in extents],
+            "sizes": [len(c) for c in clusters],
+        }
         found: dict[str, np.ndarray] = {}
         used: set[int] = set()
         for flat in np.argsort(-total, axis=None, kind="stable"):
@@ -272,8 +311,17 @@ class ModelSearchGrounding(Grounding):
                 continue
             found[bodies[i]] = clusters[j]
             used.add(j)
-        self._absorb(found, [j for j in range(len(clusters)) if j not in used], clusters, bodies, cues, points,
-                     heights, chroma, bright)
+        self._absorb(
+            found,
+            [j for j in range(len(clusters)) if j not in used],
+            clusters,
+            bodies,
+            cues,
+            points,
+            heights,
+            chroma,
+            bright,
+        )
         return found
 
     def _absorb(self, found, left, clusters, bodies, cues, points, heights, chroma, bright) -> None:
@@ -290,15 +338,17 @@ class ModelSearchGrounding(Grounding):
                 if gap.min() > max(3 * cfg.cluster_cell, 0.3 * cues[name].diameter):  # the size check bounds it
                     continue
                 joined = np.concatenate([index, c])
-                fit = size_score(cluster_extents(points[joined], heights[joined]), cues[name].extents,
-                                 cfg.size_tolerance)
+                fit = size_score(
+                    cluster_extents(points[joined], heights[joined]), cues[name].extents, cfg.size_tolerance
+                )
                 if fit > 0.5 and fit > best:
                     best, owner = fit, name
             if owner is not None:
                 found[owner] = np.concatenate([found[owner], c])
 
-    def _shape_fit(self, points: np.ndarray, mesh: Mesh, frame: CameraFrame, robot_points: np.ndarray,
-                   colors: np.ndarray | None) -> float:
+    def _shape_fit(
+        self, points: np.ndarray, mesh: Mesh, frame: CameraFrame, robot_points: np.ndarray, colors: np.ndarray | None
+    ) -> float:
         """How well the model's shape explains the cluster: a registration's fitness x coverage x
         (1 - violation) (colour left to the colour cue)."""
         estimate = self._registration_estimator().register(points, mesh, frame.info, None, colors, robot_points)
@@ -322,7 +372,9 @@ class ModelSearchGrounding(Grounding):
                 near = near[np.isfinite(d)]
             if len(near) and table_chroma is not None and bright[index].any():
                 own = np.median(chroma[index][bright[index]], axis=0)
-                closer = np.linalg.norm(chroma[near] - own, axis=1) < np.linalg.norm(chroma[near] - table_chroma, axis=1)
+                closer = np.linalg.norm(chroma[near] - own, axis=1) < np.linalg.norm(
+                    chroma[near] - table_chroma, axis=1
+                )
                 near = near[closer & bright[near]]
             out[name] = np.unique(np.concatenate([index, near])) if len(near) else index
         return out
@@ -384,12 +436,16 @@ class ModelSearchGrounding(Grounding):
                 col = None if colors is None else np.zeros((0, 3), np.uint8)
             clouds[name] = cloud
             if out_colors is not None:
-                out_colors[name] = col if col is not None and len(col) == len(cloud) else \
-                    np.zeros((len(cloud), 3), np.uint8)
+                out_colors[name] = (
+                    col if col is not None and len(col) == len(cloud) else np.zeros((len(cloud), 3), np.uint8)
+                )
         self._last_colors = {} if out_colors is None else dict(out_colors)
         for name, cloud in clouds.items():
-            held = bool(robot.gripper_closed and len(cloud) and
-                        np.min(np.linalg.norm(cloud - tcp[:3, 3], axis=1)) < self.config.hold_distance)
+            held = bool(
+                robot.gripper_closed
+                and len(cloud)
+                and np.min(np.linalg.norm(cloud - tcp[:3, 3], axis=1)) < self.config.hold_distance
+            )
             self._last[name] = (cloud, tcp, held)
         return clouds, out_colors
 

@@ -90,11 +90,18 @@ def colour_score(chroma: np.ndarray, bright: np.ndarray, cue: ModelCue, sigma: f
     if cue.palette is None or not bright.any():
         return 1.0
     d = float(np.median(palette_distance(chroma[bright], cue.palette)))
-    return floor + (1.0 - floor) * float(np.exp(-(d / sigma) ** 2))
+    return floor + (1.0 - floor) * float(np.exp(-((d / sigma) ** 2)))
 
 
-def colour_split(points: np.ndarray, chroma: np.ndarray, bright: np.ndarray, cues: dict[str, ModelCue],
-                 sigma: float, min_share: float = 0.005, min_points: int = 15) -> dict[str, np.ndarray] | None:
+def colour_split(
+    points: np.ndarray,
+    chroma: np.ndarray,
+    bright: np.ndarray,
+    cues: dict[str, ModelCue],
+    sigma: float,
+    min_share: float = 0.005,
+    min_points: int = 15,
+) -> dict[str, np.ndarray] | None:
     """The cluster cut into the objects whose colours it holds, where at least two objects each
     own enough of its points by a colour no other object has (a red cube on a green one, a
     drawer in its cabinet); None otherwise. Points of no decisive colour go with the nearest

@@ -81,7 +81,7 @@ def _surface_samples(mesh, spacing: float, rng: np.random.Generator) -> np.ndarr
 
     if mesh is None or mesh.area <= 0:
         return None
-    count = int(np.clip(mesh.area / spacing ** 2, 200, 200_000))
+    count = int(np.clip(mesh.area / spacing**2, 200, 200_000))
     points, _ = trimesh.sample.sample_surface(mesh, count, seed=rng)
     return np.vstack([np.asarray(points, float), np.asarray(mesh.vertices, float)])
 
@@ -117,8 +117,11 @@ class RobotSurface:
             for element in elements:
                 geometry = element.find("geometry")
                 # a generator of its own per shape: its samples do not depend on what was loaded before
-                samples = None if geometry is None else _geometry_samples(geometry, urdf.parent, spacing,
-                                                                          np.random.default_rng(0))
+                samples = (
+                    None
+                    if geometry is None
+                    else _geometry_samples(geometry, urdf.parent, spacing, np.random.default_rng(0))
+                )
                 if samples is not None:
                     m = _origin(element)
                     parts.append(samples @ m[:3, :3].T + m[:3, 3])
@@ -129,22 +132,36 @@ class RobotSurface:
             if not self.model.existFrame(name):
                 continue
             centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
-            self.links.append(LinkSurface(name, self.model.getFrameId(name), cKDTree(points), centre,
-                                          float(np.max(np.linalg.norm(points - centre, axis=1))),
-                                          name in finger_links))
-        self.arm_joints = [self.model.names[j] for j in range(1, self.model.njoints)
-                           if self.model.names[j] not in finger_joints]
+            self.links.append(
+                LinkSurface(
+                    name,
+                    self.model.getFrameId(name),
+                    cKDTree(points),
+                    centre,
+                    float(np.max(np.linalg.norm(points - centre, axis=1))),
+                    name in finger_links,
+                )
+            )
+        self.arm_joints = [
+            self.model.names[j] for j in range(1, self.model.njoints) if self.model.names[j] not in finger_joints
+        ]
 
     # ------------------------------------------------------------------ kinematics
-    def configuration(self, qpos: np.ndarray, held: dict[str, float], arm_joints: tuple[str, ...] | None,
-                      opening: float | None) -> np.ndarray:
+    def configuration(
+        self, qpos: np.ndarray, held: dict[str, float], arm_joints: tuple[str, ...] | None, opening: float | None
+    ) -> np.ndarray:
         """Pinocchio q: the arm joints from `qpos`, the fingers at `opening` (None: their upper
         limit), every other joint at its `held` value (else 0)."""
         pin = self._pin
         q = pin.neutral(self.model)
         qpos = np.asarray(qpos, float).ravel()
-        arm = list(arm_joints) if arm_joints else self.arm_joints[-len(qpos):] if len(qpos) <= len(self.arm_joints) \
+        arm = (
+            list(arm_joints)
+            if arm_joints
+            else self.arm_joints[-len(qpos) :]
+            if len(qpos) <= len(self.arm_joints)
             else self.arm_joints
+        )
         values = {**held, **dict(zip(arm, qpos))}
         for jid in range(1, self.model.njoints):
             name = self.model.names[jid]
@@ -174,8 +191,14 @@ class RobotSurface:
         return float(min(self.model.upperPositionLimit[self.model.joints[j].idx_q] for j in ids)) if ids else 0.0
 
     # ------------------------------------------------------------------ distances
-    def near(self, points: np.ndarray, poses: list[np.ndarray], margin: float, finger_margin: float,
-             fingers_only: bool = False) -> np.ndarray:
+    def near(
+        self,
+        points: np.ndarray,
+        poses: list[np.ndarray],
+        margin: float,
+        finger_margin: float,
+        fingers_only: bool = False,
+    ) -> np.ndarray:
         """(N,) bool: points within `margin` of a link (`finger_margin` of a finger link)."""
         hit = np.zeros(len(points), dtype=bool)
         chosen = [(link, pose) for link, pose in zip(self.links, poses) if link.finger or not fingers_only]
@@ -199,9 +222,17 @@ class RobotSurface:
         return hit
 
 
-def robot_mask(surface: RobotSurface, points: np.ndarray, qpos: np.ndarray, base: Pose, closed: bool,
-               held: dict[str, float], arm_joints: tuple[str, ...] | None, margin: float,
-               finger_margin: float) -> np.ndarray:
+def robot_mask(
+    surface: RobotSurface,
+    points: np.ndarray,
+    qpos: np.ndarray,
+    base: Pose,
+    closed: bool,
+    held: dict[str, float],
+    arm_joints: tuple[str, ...] | None,
+    margin: float,
+    finger_margin: float,
+) -> np.ndarray:
     """(N,) bool: the points on the robot at this joint state. Closed fingers are posed at the
     opening that explains the most points."""
     opening = None
@@ -212,7 +243,7 @@ def robot_mask(surface: RobotSurface, points: np.ndarray, qpos: np.ndarray, base
         # only the points around the hand decide the fingers' opening
         fingers = [p for link, p in zip(surface.links, poses) if link.finger]
         centre = np.mean([p[:3, 3] for p in fingers], axis=0)
-        local = points[np.sum((points - centre) ** 2, axis=1) < 0.12 ** 2]
+        local = points[np.sum((points - centre) ** 2, axis=1) < 0.12**2]
         upper = surface.finger_upper()
         step = upper / (FINGER_OPENINGS - 1)
         # coarse, then fine around the best: a few tenths of a millimetre decide a finger's edge
@@ -221,8 +252,11 @@ def robot_mask(surface: RobotSurface, points: np.ndarray, qpos: np.ndarray, base
                 values = np.clip(np.linspace(opening - step, opening + step, FINGER_OPENINGS), 0.0, upper)
             for value in values:
                 q = surface.configuration(qpos, held, arm_joints, float(value))
-                count = int(np.count_nonzero(surface.near(local, surface.link_poses(q, base), margin,
-                                                          finger_margin, fingers_only=True)))
+                count = int(
+                    np.count_nonzero(
+                        surface.near(local, surface.link_poses(q, base), margin, finger_margin, fingers_only=True)
+                    )
+                )
                 if count > best:
                     best, opening = count, float(value)
     q = surface.configuration(qpos, held, arm_joints, opening)

@@ -21,8 +21,9 @@ class TableSplit:
     above: np.ndarray  # (N,) bool: standing on the table, inside the workspace
 
 
-def fit_plane(points: np.ndarray, tolerance: float, iterations: int = 200, max_tilt_deg: float = 20.0,
-              seed: int = 0) -> TablePlane | None:
+def fit_plane(
+    points: np.ndarray, tolerance: float, iterations: int = 200, max_tilt_deg: float = 20.0, seed: int = 0
+) -> TablePlane | None:
     """The near-horizontal plane (normal within `max_tilt_deg` of world up) with the most points
     within `tolerance`; None when there is none."""
     if len(points) < 50:
@@ -52,8 +53,15 @@ def fit_plane(points: np.ndarray, tolerance: float, iterations: int = 200, max_t
     return TablePlane(n, d, np.abs(points @ n - d) < max(tolerance, 3 * residual.std()), float(residual.std()))
 
 
-def split_table(points: np.ndarray, band: float, workspace_reach: float, base_xy: np.ndarray,
-                max_height: float, plane_tolerance: float, seed: int = 0) -> TableSplit:
+def split_table(
+    points: np.ndarray,
+    band: float,
+    workspace_reach: float,
+    base_xy: np.ndarray,
+    max_height: float,
+    plane_tolerance: float,
+    seed: int = 0,
+) -> TableSplit:
     """The table plane of `points` and which points stand above it by more than `band` (or three
     times the plane's residual), within `workspace_reach` of the robot base in xy and below
     `max_height` over the table."""

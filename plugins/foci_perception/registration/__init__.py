@@ -1,4 +1,5 @@
-"""The `registration` pose estimator: model-based 6-DoF pose from a single-view partial cloud: the classical stand-in for the paper's
+"""The `registration` pose estimator: model-based 6-DoF pose from a single-view partial cloud: the classical
+stand-in for the paper's
 FoundationPose (which needs network weights that cannot be loaded here).
 
 Pipeline, per object: the mesh surface is sampled once (cached; faces hidden inside overlapping

@@ -13,14 +13,22 @@ from scipy.spatial import cKDTree
 
 from foci_core.errors import FociError, PluginError
 from foci_core.interfaces import PoseEstimator
+from foci_core.perception.pointcloud import voxel_downsample
 from foci_core.se3 import Pose
 from foci_core.types import GRIPPER, CameraInfo, Mesh, Observation, PoseEstimate
 
 from ..config import RegistrationConfig
-from foci_core.perception.pointcloud import voxel_downsample
 from .colour import classify_colors
-from .hypotheses import (Hypothesis, distinct_best, envelope_turns, fgr, grid_hypotheses, plane_hypotheses,
-                         ransac, same_pose)
+from .hypotheses import (
+    Hypothesis,
+    distinct_best,
+    envelope_turns,
+    fgr,
+    grid_hypotheses,
+    plane_hypotheses,
+    ransac,
+    same_pose,
+)
 from .icp import batched_point_to_plane, open3d_icp
 from .levels import Level, build_level, fpfh
 from .model import Model, build_model, coarse_distance
@@ -60,11 +68,15 @@ class RegistrationEstimator(PoseEstimator):
         if name == GRIPPER:  # proprioception, not vision
             return PoseEstimate(observation.tcp_pose, 1.0, {"estimator": "registration", "source": "tcp"})
         if mesh is None:
-            raise PluginError(f"pose estimator 'registration' needs the mesh of '{name}' "
-                              "(Simulator.object_mesh) to register its cloud")
+            raise PluginError(
+                f"pose estimator 'registration' needs the mesh of '{name}' "
+                "(Simulator.object_mesh) to register its cloud"
+            )
         if name not in observation.clouds:
-            raise FociError(f"pose estimator 'registration': the observation has no cloud of '{name}'; "
-                            f"clouds: {', '.join(sorted(observation.clouds)) or 'none'}")
+            raise FociError(
+                f"pose estimator 'registration': the observation has no cloud of '{name}'; "
+                f"clouds: {', '.join(sorted(observation.clouds)) or 'none'}"
+            )
         camera = observation.camera if self.config.use_camera else None
         others = [c for n, c in observation.clouds.items() if n != name and len(c)]
         occluders = np.concatenate(others) if others else None
@@ -74,9 +86,15 @@ class RegistrationEstimator(PoseEstimator):
         colors = (observation.colors or {}).get(name) if self.config.use_color else None
         return self.register(observation.clouds[name], mesh, camera, occluders, colors, robot)
 
-    def register(self, points: np.ndarray, mesh: Mesh, camera: CameraInfo | np.ndarray | None = None,
-                 occluders: np.ndarray | None = None, colors: np.ndarray | None = None,
-                 robot: np.ndarray | None = None) -> PoseEstimate:
+    def register(
+        self,
+        points: np.ndarray,
+        mesh: Mesh,
+        camera: CameraInfo | np.ndarray | None = None,
+        occluders: np.ndarray | None = None,
+        colors: np.ndarray | None = None,
+        robot: np.ndarray | None = None,
+    ) -> PoseEstimate:
         """World pose of `mesh`'s object from its observed world-frame `points`.
 
         `camera` (the CameraInfo, or only the camera's world position) enables the coverage and
@@ -95,9 +113,16 @@ class RegistrationEstimator(PoseEstimator):
         count = len(voxel_downsample(points, model.voxel)[0])
         if count < self.config.min_points:
             centre = points.mean(axis=0) if len(points) else np.zeros(3)
-            return PoseEstimate(Pose.from_rt(None, centre), 0.0, {
-                "estimator": "registration", "failure": f"{count} observed points (< {self.config.min_points})",
-                "points": int(len(points)), "seconds": time.perf_counter() - started})
+            return PoseEstimate(
+                Pose.from_rt(None, centre),
+                0.0,
+                {
+                    "estimator": "registration",
+                    "failure": f"{count} observed points (< {self.config.min_points})",
+                    "points": int(len(points)),
+                    "seconds": time.perf_counter() - started,
+                },
+            )
         scene = self._scene(points, labels, model, camera, occluders, robot)
         hypotheses = self._hypotheses(scene, model)
         self._coarse_search(hypotheses, scene, model)
@@ -109,10 +134,17 @@ class RegistrationEstimator(PoseEstimator):
         pose = Pose(np.linalg.inv(winner.transform))
         confidence = winner.fitness * winner.coverage * (1 - winner.violation) * winner.color * winner.unhidden
         info = {
-            "estimator": "registration", "fitness": winner.fitness, "coverage": winner.coverage,
+            "estimator": "registration",
+            "fitness": winner.fitness,
+            "coverage": winner.coverage,
             "unhidden": winner.unhidden,
-            "violation": winner.violation, "inlier_rmse": winner.rmse, "hypothesis": winner.origin,
-            "hypotheses": len(hypotheses), "points": int(len(points)), "voxel": model.voxel}
+            "violation": winner.violation,
+            "inlier_rmse": winner.rmse,
+            "hypothesis": winner.origin,
+            "hypotheses": len(hypotheses),
+            "points": int(len(points)),
+            "voxel": model.voxel,
+        }
         if labels is not None:
             info["color"] = winner.color
         info["seconds"] = time.perf_counter() - started
@@ -121,15 +153,19 @@ class RegistrationEstimator(PoseEstimator):
     def model(self, mesh: Mesh) -> Model:
         """The registration model of `mesh`, built once per distinct mesh (and colours)."""
         colors = b"" if mesh.vertex_colors is None else np.ascontiguousarray(mesh.vertex_colors, np.uint8).tobytes()
-        digest = hashlib.sha1(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
-                              + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes() + colors).hexdigest()
+        digest = hashlib.sha1(
+            np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
+            + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes()
+            + colors
+        ).hexdigest()
         if digest not in self._models:
             self._models[digest] = build_model(mesh, self.config)
         return self._models[digest]
 
     # ------------------------------------------------------------------ stages
-    def _observed(self, points: np.ndarray, colors: np.ndarray | None,
-                  model: Model) -> tuple[np.ndarray, np.ndarray | None]:
+    def _observed(
+        self, points: np.ndarray, colors: np.ndarray | None, model: Model
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """The finite observed points, and their colour classes where colours can be used."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         finite = np.all(np.isfinite(points), axis=1)
@@ -140,9 +176,15 @@ class RegistrationEstimator(PoseEstimator):
             labels = classify_colors(np.asarray(colors).reshape(-1, 3)[finite], model.palette)
         return points[finite], labels
 
-    def _scene(self, points: np.ndarray, labels: np.ndarray | None, model: Model,
-               camera: CameraInfo | np.ndarray | None, occluders: np.ndarray | None,
-               robot: np.ndarray | None = None) -> Scene:
+    def _scene(
+        self,
+        points: np.ndarray,
+        labels: np.ndarray | None,
+        model: Model,
+        camera: CameraInfo | np.ndarray | None,
+        occluders: np.ndarray | None,
+        robot: np.ndarray | None = None,
+    ) -> Scene:
         if isinstance(camera, CameraInfo):
             view = View(camera.extrinsics.translation, camera, occluders, robot=robot)
         else:
@@ -170,26 +212,42 @@ class RegistrationEstimator(PoseEstimator):
         if cfg.global_method != "none":
             scene_features = fpfh(scene.fine.cloud, model.voxel)
             if cfg.global_method in ("ransac", "both"):
-                hypotheses += ransac(scene.fine.points, scene_features, model, rng, cfg.ransac_iterations,
-                                     cfg.ransac_hypotheses)
+                hypotheses += ransac(
+                    scene.fine.points, scene_features, model, rng, cfg.ransac_iterations, cfg.ransac_hypotheses
+                )
             if cfg.global_method in ("fgr", "both"):
                 hypotheses.append(fgr(scene.fine.cloud, scene_features, model))
         return hypotheses
 
-    def _score(self, hypotheses: list[Hypothesis], scene: Scene, level: Level, model_level: Level,
-               model: Model, thin: bool = True) -> None:
-        score(hypotheses, level, model_level, model.raycaster, scene.view, scene.reach,
-              self.config.inlier_distance, thin)
+    def _score(
+        self,
+        hypotheses: list[Hypothesis],
+        scene: Scene,
+        level: Level,
+        model_level: Level,
+        model: Model,
+        thin: bool = True,
+    ) -> None:
+        score(
+            hypotheses, level, model_level, model.raycaster, scene.view, scene.reach, self.config.inlier_distance, thin
+        )
 
     def _coarse_search(self, hypotheses: list[Hypothesis], scene: Scene, model: Model) -> None:
         """Every start moved by a batched coarse ICP, then scored on the coarse levels."""
         # A few hundred points steer the coarse stage as well as all of them, at a fraction of the cost.
         coarse = scene.coarse
         stride = max(1, len(coarse.points) // 200)
-        moved = batched_point_to_plane(coarse.points[::stride], model.coarse, model.grid.query,
-                                       np.stack([h.transform for h in hypotheses]),
-                                       coarse_distance(model.diameter, model.voxel), self.config.coarse_iterations,
-                                       coarse.normals[::stride], scene.oriented, min_agreement=-0.5)
+        moved = batched_point_to_plane(
+            coarse.points[::stride],
+            model.coarse,
+            model.grid.query,
+            np.stack([h.transform for h in hypotheses]),
+            coarse_distance(model.diameter, model.voxel),
+            self.config.coarse_iterations,
+            coarse.normals[::stride],
+            scene.oriented,
+            min_agreement=-0.5,
+        )
         for h, transform in zip(hypotheses, moved):
             h.transform = transform
         self._score(hypotheses, scene, coarse, model.coarse, model)
@@ -207,13 +265,22 @@ class RegistrationEstimator(PoseEstimator):
 
     def _point_to_plane(self, transforms: np.ndarray, scene: Scene, model: Model, stages) -> np.ndarray:
         """Fine point-to-plane ICP whose matches must agree in normal, over (distance, iterations) stages."""
+
         def nearest(points):
             _, index = model.fine.tree.query(points.reshape(-1, 3), k=1)
             return index.reshape(points.shape[:-1]), np.ones(points.shape[:-1], dtype=bool)
 
         for distance, iterations in stages:
-            transforms = batched_point_to_plane(scene.fine.points, model.fine, nearest, transforms, distance,
-                                                iterations, scene.fine.normals, scene.oriented)
+            transforms = batched_point_to_plane(
+                scene.fine.points,
+                model.fine,
+                nearest,
+                transforms,
+                distance,
+                iterations,
+                scene.fine.normals,
+                scene.oriented,
+            )
         return transforms
 
     def _refine(self, candidates: list[Hypothesis], scene: Scene, model: Model) -> None:
@@ -224,11 +291,16 @@ class RegistrationEstimator(PoseEstimator):
         if cfg.refinement == "gicp":
             for h in candidates:
                 h.transform = open3d_icp(scene.fine, model.fine, h.transform, 3 * model.voxel, half)
-                h.transform = open3d_icp(scene.fine, model.fine, h.transform, near, cfg.fine_iterations - half,
-                                         generalized=True)
+                h.transform = open3d_icp(
+                    scene.fine, model.fine, h.transform, near, cfg.fine_iterations - half, generalized=True
+                )
         else:
-            transforms = self._point_to_plane(np.stack([h.transform for h in candidates]), scene, model,
-                                              ((3 * model.voxel, half), (near, cfg.fine_iterations - half)))
+            transforms = self._point_to_plane(
+                np.stack([h.transform for h in candidates]),
+                scene,
+                model,
+                ((3 * model.voxel, half), (near, cfg.fine_iterations - half)),
+            )
             for h, transform in zip(candidates, transforms):
                 h.transform = transform
         self._score(candidates, scene, scene.fine, model.fine, model, thin=False)
@@ -246,8 +318,12 @@ class RegistrationEstimator(PoseEstimator):
         candidates.sort(key=lambda h: -h.score)
         leaders = candidates[:2]
         stage = ((cfg.inlier_distance * model.voxel, max(cfg.fine_iterations // 4, 1)),)
-        polished = [Hypothesis(t, h.origin + "+polish") for h, t in zip(
-            leaders, self._point_to_plane(np.stack([h.transform for h in leaders]), scene, model, stage))]
+        polished = [
+            Hypothesis(t, h.origin + "+polish")
+            for h, t in zip(
+                leaders, self._point_to_plane(np.stack([h.transform for h in leaders]), scene, model, stage)
+            )
+        ]
         self._score(polished, scene, scene.fine, model.fine, model, thin=False)
         return [p if p.score > h.score + cfg.polish_margin else h for h, p in zip(leaders, polished)] + candidates[2:]
 
@@ -260,8 +336,11 @@ class RegistrationEstimator(PoseEstimator):
         if not self.config.leader_turns or len(model.envelope) <= 1:
             return []
         leader = max(candidates, key=lambda h: h.score)
-        turns = [Hypothesis(t.transform, leader.origin + "+turn") for t in envelope_turns([leader], model)
-                 if not any(same_pose(t.transform, c.transform, model.voxel) for c in candidates)]
+        turns = [
+            Hypothesis(t.transform, leader.origin + "+turn")
+            for t in envelope_turns([leader], model)
+            if not any(same_pose(t.transform, c.transform, model.voxel) for c in candidates)
+        ]
         if turns:
             # fitted again as the candidates were: the leader's fit carries details a turn does not match
             self._refine(turns, scene, model)

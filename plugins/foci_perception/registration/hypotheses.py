@@ -125,8 +125,9 @@ def distinct_best(hypotheses: list[Hypothesis], count: int, voxel: float) -> lis
     return out
 
 
-def ransac(scene: np.ndarray, scene_features: np.ndarray, model: Model, rng: np.random.Generator,
-           iterations: int, keep: int) -> list[Hypothesis]:
+def ransac(
+    scene: np.ndarray, scene_features: np.ndarray, model: Model, rng: np.random.Generator, iterations: int, keep: int
+) -> list[Hypothesis]:
     """Seeded RANSAC over nearest-feature matches: triples passing an edge-length check give
     Kabsch transforms, ranked by how many matches they bring within 2 voxels; the `keep` best
     distinct ones."""
@@ -172,6 +173,10 @@ def fgr(scene_cloud, scene_features: np.ndarray, model: Model) -> Hypothesis:
         return f
 
     result = reg.registration_fgr_based_on_feature_matching(
-        scene_cloud, model.fine.cloud, feature(scene_features), feature(model.features),
-        reg.FastGlobalRegistrationOption(maximum_correspondence_distance=2 * model.voxel))
+        scene_cloud,
+        model.fine.cloud,
+        feature(scene_features),
+        feature(model.features),
+        reg.FastGlobalRegistrationOption(maximum_correspondence_distance=2 * model.voxel),
+    )
     return Hypothesis(np.asarray(result.transformation).copy(), "fgr")

@@ -49,9 +49,17 @@ class NearestGrid:
         return self.index[flat], inside
 
 
-def batched_point_to_plane(source: np.ndarray, target: Level, nearest, inits: np.ndarray,
-                           max_distance: float, iterations: int, source_normals: np.ndarray | None = None,
-                           oriented: bool = True, min_agreement: float = 0.5) -> np.ndarray:
+def batched_point_to_plane(
+    source: np.ndarray,
+    target: Level,
+    nearest,
+    inits: np.ndarray,
+    max_distance: float,
+    iterations: int,
+    source_normals: np.ndarray | None = None,
+    oriented: bool = True,
+    min_agreement: float = 0.5,
+) -> np.ndarray:
     """Point-to-plane ICP of one source cloud from many starts at once: (K, 4, 4) transforms
     taking `source` (N, 3) onto `target` (points with normals). `nearest((K, N, 3) points)` gives
     (index of the nearest target point, found). Each iteration matches every moved point to its
@@ -67,7 +75,7 @@ def batched_point_to_plane(source: np.ndarray, target: Level, nearest, inits: np
         moved = source[None] @ rot_t + transforms[:, None, :3, 3]
         index, inside = nearest(moved)
         q, n = target.points[index], target.normals[index]
-        valid = inside & (np.sum((moved - q) ** 2, axis=2) < max_distance ** 2)
+        valid = inside & (np.sum((moved - q) ** 2, axis=2) < max_distance**2)
         if source_normals is not None:
             agree = np.sum((source_normals[None] @ rot_t) * n, axis=2)
             valid &= (agree if oriented else np.abs(agree)) > min_agreement
@@ -82,18 +90,21 @@ def batched_point_to_plane(source: np.ndarray, target: Level, nearest, inits: np
     return transforms
 
 
-def open3d_icp(scene: Level, model: Level, init: np.ndarray, distance: float, iterations: int,
-               generalized: bool = False) -> np.ndarray:
+def open3d_icp(
+    scene: Level, model: Level, init: np.ndarray, distance: float, iterations: int, generalized: bool = False
+) -> np.ndarray:
     """open3d ICP of `scene` onto `model` from `init` (point-to-plane; Generalized ICP when
     `generalized`); the start is kept when ICP found nothing to pull on."""
     reg = require_open3d().pipelines.registration
     criteria = reg.ICPConvergenceCriteria(relative_fitness=1e-7, relative_rmse=1e-7, max_iteration=iterations)
     if generalized:
-        result = reg.registration_generalized_icp(scene.cloud, model.cloud, distance, init,
-                                                  reg.TransformationEstimationForGeneralizedICP(), criteria)
+        result = reg.registration_generalized_icp(
+            scene.cloud, model.cloud, distance, init, reg.TransformationEstimationForGeneralizedICP(), criteria
+        )
     else:
-        result = reg.registration_icp(scene.cloud, model.cloud, distance, init,
-                                      reg.TransformationEstimationPointToPlane(), criteria)
+        result = reg.registration_icp(
+            scene.cloud, model.cloud, distance, init, reg.TransformationEstimationPointToPlane(), criteria
+        )
     if len(result.correspondence_set) < 3:
         return init
     return np.asarray(result.transformation).copy()

@@ -9,7 +9,6 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from foci_core.errors import EnvironmentProblem
-
 from foci_core.perception.pointcloud import voxel_downsample
 
 
@@ -18,10 +17,12 @@ def require_open3d():
     try:
         import open3d as o3d
     except ImportError as exc:
-        hint = (" (Debian: apt-get install libusb-1.0-0)" if "libusb" in str(exc)
-                else " (pip install 'foci[perception]')")
-        raise EnvironmentProblem(f"the registration pose estimator needs open3d, which failed to "
-                                 f"import: {exc}{hint}") from exc
+        hint = (
+            " (Debian: apt-get install libusb-1.0-0)" if "libusb" in str(exc) else " (pip install 'foci[perception]')"
+        )
+        raise EnvironmentProblem(
+            f"the registration pose estimator needs open3d, which failed to import: {exc}{hint}"
+        ) from exc
     if hasattr(o3d.utility, "set_max_threads"):
         # open3d's ICP sums its normal equations over TBB threads in whatever order they finish,
         # so the same clouds gave poses a few ULP apart from one call to the next; on one thread
@@ -42,8 +43,13 @@ class Level:
     labels: np.ndarray | None = None  # (M,) index into the model's colour palette, -1: unknown
 
 
-def build_level(points: np.ndarray, voxel: float, normals: np.ndarray | None = None,
-                camera: np.ndarray | None = None, spacing: float = 0.0) -> Level:
+def build_level(
+    points: np.ndarray,
+    voxel: float,
+    normals: np.ndarray | None = None,
+    camera: np.ndarray | None = None,
+    spacing: float = 0.0,
+) -> Level:
     """Voxelise; keep the given normals, or estimate them (turned towards `camera` when known)
     from neighbours within 3 voxels or 3 point spacings, whichever is wider."""
     o3d = require_open3d()
@@ -63,5 +69,6 @@ def fpfh(cloud, voxel: float) -> np.ndarray:
     """(M, 33) FPFH features of an open3d cloud with normals."""
     o3d = require_open3d()
     feature = o3d.pipelines.registration.compute_fpfh_feature(
-        cloud, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=40))
+        cloud, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=40)
+    )
     return np.asarray(feature.data).T.copy()

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from foci_core.perception.pointcloud import sample_surface
 from foci_core.types import Mesh
 
 from ..config import RegistrationConfig
-from foci_core.perception.pointcloud import sample_surface
 from .colour import color_palette, surface_labels
 from .icp import NearestGrid
 from .levels import Level, build_level, fpfh, require_open3d
@@ -41,7 +41,9 @@ def coarse_distance(diameter: float, voxel: float) -> float:
     return max(4 * voxel, 0.25 * diameter)
 
 
-def outer_surface(mesh: Mesh, points: np.ndarray, normals: np.ndarray, diameter: float) -> tuple[np.ndarray, np.ndarray]:
+def outer_surface(
+    mesh: Mesh, points: np.ndarray, normals: np.ndarray, diameter: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The surface samples that lie on the outside of the solid.
 
     Meshes built from several overlapping parts (a simulator's box primitives) have faces inside
@@ -93,5 +95,15 @@ def build_model(mesh: Mesh, cfg: RegistrationConfig) -> Model:
     if palette is not None:
         fine.labels = surface_labels(raycaster, mesh, palette, fine.points)
         coarse.labels = surface_labels(raycaster, mesh, palette, coarse.points)
-    return Model(fine, coarse, raycaster, fpfh(fine.cloud, voxel), diameter, 0.5 * (lo + hi),
-                 envelope_rotations(hi - lo), grid, palette, faces)
+    return Model(
+        fine,
+        coarse,
+        raycaster,
+        fpfh(fine.cloud, voxel),
+        diameter,
+        0.5 * (lo + hi),
+        envelope_rotations(hi - lo),
+        grid,
+        palette,
+        faces,
+    )

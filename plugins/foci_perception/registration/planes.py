@@ -9,6 +9,7 @@ import numpy as np
 
 from .levels import Level
 
+
 @dataclass
 class Plane:
     """A planar patch: outward (model) or camera-facing (scene) normal, the centre of its extent,
@@ -36,8 +37,9 @@ def patch(points: np.ndarray, normal: np.ndarray, trim: float = 0.0) -> Plane:
     return Plane(normal, centroid + 0.5 * (lo + hi) @ frame, axis, hi - lo, len(points))
 
 
-def model_faces(points: np.ndarray, normals: np.ndarray, voxel: float, count: int = 6,
-                 min_share: float = 0.03) -> list[Plane]:
+def model_faces(
+    points: np.ndarray, normals: np.ndarray, voxel: float, count: int = 6, min_share: float = 0.03
+) -> list[Plane]:
     """The `count` largest planar faces among outer-surface samples (whose normals are their
     triangles' normals): samples grouped by normal, then by offset along it."""
     keys = np.round(normals, 3)

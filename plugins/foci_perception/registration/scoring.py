@@ -17,8 +17,16 @@ from .visibility import View, first_hits
 SCORE_POINTS = 400  # at most about this many observed / model points per score
 
 
-def score(hypotheses: list[Hypothesis], scene: Level, model: Level, raycaster, view: View | None,
-          gap: float, inlier_distance: float, thin: bool = True) -> None:
+def score(
+    hypotheses: list[Hypothesis],
+    scene: Level,
+    model: Level,
+    raycaster,
+    view: View | None,
+    gap: float,
+    inlier_distance: float,
+    thin: bool = True,
+) -> None:
     """Fitness, coverage (model points the camera would see that have an observed point within
     max(inlier distance, `gap`)), violation and RMSE of each hypothesis, and its score; all
     hypotheses in one ray-casting call each. `inlier_distance` is in model voxels."""
@@ -39,7 +47,7 @@ def score(hypotheses: list[Hypothesis], scene: Level, model: Level, raycaster, v
     inside = dist < threshold
     fitness = inside.mean(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        rmse = np.sqrt(np.sum(np.where(inside, dist ** 2, 0.0), axis=1) / inside.sum(axis=1))
+        rmse = np.sqrt(np.sum(np.where(inside, dist**2, 0.0), axis=1) / inside.sum(axis=1))
     coverage, violation, unhidden = np.ones(k), np.zeros(k), np.ones(k)
     if view is not None:
         # Ray casting against the mesh in its own frame, from the camera placed by each

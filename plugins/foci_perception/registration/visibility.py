@@ -15,17 +15,25 @@ class View:
     pixels it has and what other observed objects and the robot's own links (`robot`) hide in
     each (so that surface outside the image or behind another object is not expected to be seen)."""
 
-    def __init__(self, position: np.ndarray, camera: CameraInfo | None = None,
-                 occluders: np.ndarray | None = None, tolerance: float = 0.005,
-                 robot: np.ndarray | None = None):
+    def __init__(
+        self,
+        position: np.ndarray,
+        camera: CameraInfo | None = None,
+        occluders: np.ndarray | None = None,
+        tolerance: float = 0.005,
+        robot: np.ndarray | None = None,
+    ):
         self.position = np.asarray(position, dtype=np.float64)
         self.camera, self.tolerance = camera, tolerance
         self.occluder_depth = self.scene_depth = None
         self.hides_robot = camera is not None and robot is not None and len(robot) > 0
         if camera is not None:
             self.scene_depth = self._depth_map(occluders)
-            self.occluder_depth = self.scene_depth if robot is None or not len(robot) else \
-                np.minimum(self.scene_depth, self._depth_map(robot))
+            self.occluder_depth = (
+                self.scene_depth
+                if robot is None or not len(robot)
+                else np.minimum(self.scene_depth, self._depth_map(robot))
+            )
 
     def _depth_map(self, points: np.ndarray | None) -> np.ndarray:
         """Per pixel, the depth of the nearest of `points` (inf where none)."""

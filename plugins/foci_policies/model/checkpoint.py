@@ -53,7 +53,9 @@ def read(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise DataFileError(f"{path} is not a Foci interaction-model checkpoint")
     if data.get("format_version") != FORMAT_VERSION:
-        raise DataFileError(f"checkpoint {path} has format version {data.get('format_version')}; "
-                            f"this Foci reads version {FORMAT_VERSION}")
+        raise DataFileError(
+            f"checkpoint {path} has format version {data.get('format_version')}; "
+            f"this Foci reads version {FORMAT_VERSION}"
+        )
     data["path"] = str(path)
     return data

@@ -8,8 +8,8 @@ replacement where there are enough), so every epoch sees a different subset. Aug
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -71,14 +71,21 @@ class Batch:
 class InteractionDataset:
     """Validated samples of one interaction kind, with their labels as (n, 9) vectors."""
 
-    def __init__(self, samples: Sequence[TrainingSample], horizon: int, text_embeddings: dict[str, np.ndarray],
-                 need_source_pose: bool = False):
+    def __init__(
+        self,
+        samples: Sequence[TrainingSample],
+        horizon: int,
+        text_embeddings: dict[str, np.ndarray],
+        need_source_pose: bool = False,
+    ):
         if not samples:
             raise FociError("no training samples: the dataset is empty")
         kinds = {InteractionKind(s.kind) for s in samples}
         if len(kinds) > 1:
-            raise FociError("training samples mix GOI and OOI; train one model per kind "
-                            "(foci_policies.model.training.train_interactions splits them)")
+            raise FociError(
+                "training samples mix GOI and OOI; train one model per kind "
+                "(foci_policies.model.training.train_interactions splits them)"
+            )
         self.kind = kinds.pop()
         self.samples = list(samples)
         self.horizon = horizon
@@ -114,14 +121,19 @@ class InteractionDataset:
         pos_scale = max(float(np.sqrt(((t - pos_mean) ** 2).sum(-1).mean())), MIN_POS_SCALE)
         return {"cloud_scale": cloud_scale, "pos_mean": pos_mean.tolist(), "pos_scale": pos_scale}
 
-    def batch(self, indices: Sequence[int], num_points: int, rng: np.random.Generator,
-              aug: AugmentationConfig | None) -> Batch:
+    def batch(
+        self, indices: Sequence[int], num_points: int, rng: np.random.Generator, aug: AugmentationConfig | None
+    ) -> Batch:
         def clouds(which):
             if aug is None:
                 return np.stack([sample_points(which[i], num_points, rng) for i in indices])
             return np.stack([augment_cloud(which[i], num_points, aug, rng) for i in indices])
 
         idx = np.asarray(indices)
-        return Batch(clouds(self.sources).astype(np.float32), clouds(self.targets).astype(np.float32),
-                     self.text[idx], self.poses[idx],
-                     None if self.source_poses is None else self.source_poses[idx])
+        return Batch(
+            clouds(self.sources).astype(np.float32),
+            clouds(self.targets).astype(np.float32),
+            self.text[idx],
+            self.poses[idx],
+            None if self.source_poses is None else self.source_poses[idx],
+        )

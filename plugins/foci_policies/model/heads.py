@@ -22,8 +22,9 @@ POSE_DIM = 9
 
 
 def _mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(inp, hidden), nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(),
-                         nn.Linear(hidden, out))
+    return nn.Sequential(
+        nn.Linear(inp, hidden), nn.GELU(), nn.Linear(hidden, hidden), nn.GELU(), nn.Linear(hidden, out)
+    )
 
 
 def pose_l1(pred: torch.Tensor, target: torch.Tensor, rotation_weight: float) -> torch.Tensor:
@@ -71,8 +72,8 @@ class GMMHeadModule(nn.Module):
         last = self.goal_net[-1]
         last.weight.mul_(0.1)
         last.bias[:POSE_DIM].zero_()
-        last.bias[POSE_DIM:POSE_DIM + m * POSE_DIM].normal_(0.0, 0.1)
-        last.bias[POSE_DIM + m * POSE_DIM:].zero_()  # std starts half-way between its bounds
+        last.bias[POSE_DIM : POSE_DIM + m * POSE_DIM].normal_(0.0, 0.1)
+        last.bias[POSE_DIM + m * POSE_DIM :].zero_()  # std starts half-way between its bounds
         self.weight_net[-1].weight.mul_(0.1)
         self.weight_net[-1].bias.zero_()
 
@@ -82,8 +83,8 @@ class GMMHeadModule(nn.Module):
         logits = self.weight_net(h)
         out = self.goal_net(h)
         shared = out[:, None, :POSE_DIM]
-        mu = shared + out[:, POSE_DIM:POSE_DIM + m * POSE_DIM].reshape(-1, m, POSE_DIM)
-        raw_std = out[:, POSE_DIM + m * POSE_DIM:].reshape(out.shape[0], -1, POSE_DIM).expand(-1, m, -1)
+        mu = shared + out[:, POSE_DIM : POSE_DIM + m * POSE_DIM].reshape(-1, m, POSE_DIM)
+        raw_std = out[:, POSE_DIM + m * POSE_DIM :].reshape(out.shape[0], -1, POSE_DIM).expand(-1, m, -1)
         lo, hi = self.config.min_std, self.config.max_std
         std = lo + (hi - lo) * torch.sigmoid(raw_std)
         return torch.log_softmax(logits, dim=-1), mu, std

@@ -14,7 +14,7 @@ resamples each, evenly in time, to the horizon chosen.
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -45,5 +45,6 @@ def auto_horizon(samples: Iterable[TrainingSample], config: ModelConfig) -> int:
     """The waypoints the longest of `samples`' segments needs (`config.waypoint_spacing`,
     `waypoint_turn_deg`, at most `max_horizon`): the horizon of a model trained on them."""
     turn = math.radians(config.waypoint_turn_deg)
-    return max((segment_horizon(s.rel_traj, config.waypoint_spacing, turn, config.max_horizon) for s in samples),
-               default=2)
+    return max(
+        (segment_horizon(s.rel_traj, config.waypoint_spacing, turn, config.max_horizon) for s in samples), default=2
+    )

@@ -50,8 +50,10 @@ class Predictor:
     def _build_model(self, cfg: ModelConfig, text_dim: int):
         built = build_model(cfg, self._registry)
         if built.resolved["text_dim"] != text_dim:
-            raise FociError(f"checkpoint {cfg.text_encoder.name} text width {text_dim} differs from the "
-                            f"installed encoder's {built.resolved['text_dim']}")
+            raise FociError(
+                f"checkpoint {cfg.text_encoder.name} text width {text_dim} differs from the "
+                f"installed encoder's {built.resolved['text_dim']}"
+            )
         self._text_encoder = built.text_encoder
         return built.model
 
@@ -65,8 +67,15 @@ class Predictor:
             self._text_cache[instruction] = self._text_encoder.encode([instruction])[0]
         return self._text_cache[instruction]
 
-    def predict_vectors(self, source_cloud: np.ndarray, target_cloud: np.ndarray, instruction: str,
-                        samples: int = 1, source_in_target: Pose | None = None, seed: int = 0) -> np.ndarray:
+    def predict_vectors(
+        self,
+        source_cloud: np.ndarray,
+        target_cloud: np.ndarray,
+        instruction: str,
+        samples: int = 1,
+        source_in_target: Pose | None = None,
+        seed: int = 0,
+    ) -> np.ndarray:
         """(samples, n, 9) xyz + 6D rotation, metres."""
         if samples < 1:
             raise FociError(f"samples must be at least 1, got {samples}")
@@ -79,18 +88,30 @@ class Predictor:
                 raise FociError("this model was trained with pose_features: pass source_in_target")
             pose = torch.from_numpy(source_in_target.vector9().reshape(1, 9).astype(np.float32))
         generator = torch.Generator().manual_seed(seed)
-        out = self.model.predict(torch.from_numpy(src[None].astype(np.float32)),
-                                 torch.from_numpy(tgt[None].astype(np.float32)),
-                                 torch.from_numpy(self.embed(instruction)[None].astype(np.float32)),
-                                 pose, samples=samples, generator=generator)
+        out = self.model.predict(
+            torch.from_numpy(src[None].astype(np.float32)),
+            torch.from_numpy(tgt[None].astype(np.float32)),
+            torch.from_numpy(self.embed(instruction)[None].astype(np.float32)),
+            pose,
+            samples=samples,
+            generator=generator,
+        )
         return out[0].double().numpy()
 
     @stopwatch.timed("inference")
-    def predict(self, source_cloud: np.ndarray, target_cloud: np.ndarray, instruction: str,
-                samples: int = 1, source_in_target: Pose | None = None, seed: int = 0) -> Pose:
+    def predict(
+        self,
+        source_cloud: np.ndarray,
+        target_cloud: np.ndarray,
+        instruction: str,
+        samples: int = 1,
+        source_in_target: Pose | None = None,
+        seed: int = 0,
+    ) -> Pose:
         """Pose (samples, n): relative trajectories, most likely mode first."""
-        return Pose.from_vector9(self.predict_vectors(source_cloud, target_cloud, instruction, samples,
-                                                      source_in_target, seed))
+        return Pose.from_vector9(
+            self.predict_vectors(source_cloud, target_cloud, instruction, samples, source_in_target, seed)
+        )
 
 
 def load(path: str | Path, registry: Registry | None = None) -> Predictor:

@@ -30,14 +30,23 @@ class Fusion(nn.Module):
         self.norm_src = nn.LayerNorm(width)
         self.norm_tgt = nn.LayerNorm(width)
         self.text_proj = nn.Linear(text_dim, width)
-        self.pose_proj = nn.Sequential(nn.Linear(POSE_DIM, width), nn.GELU(), nn.Linear(width, width)) if pose_token else None
+        self.pose_proj = (
+            nn.Sequential(nn.Linear(POSE_DIM, width), nn.GELU(), nn.Linear(width, width)) if pose_token else None
+        )
         # Types: readout, source, target, text, pose.
         self.type_embedding = nn.Parameter(torch.zeros(5, width))
         self.readout = nn.Parameter(torch.zeros(1, 1, width))
         nn.init.normal_(self.type_embedding, std=0.02)
         nn.init.normal_(self.readout, std=0.02)
-        layer = nn.TransformerEncoderLayer(width, heads, dim_feedforward=2 * width, dropout=dropout,
-                                           batch_first=True, norm_first=True, activation="gelu")
+        layer = nn.TransformerEncoderLayer(
+            width,
+            heads,
+            dim_feedforward=2 * width,
+            dropout=dropout,
+            batch_first=True,
+            norm_first=True,
+            activation="gelu",
+        )
         self.encoder = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
         self.out_norm = nn.LayerNorm(width)
 
@@ -66,8 +75,9 @@ class InteractionModel(nn.Module):
         self.config = config
         self.encoder = encoder
         self.head = head
-        self.fusion = Fusion(config.width, config.heads, text_dim, config.fusion_layers, config.dropout,
-                             config.pose_features)
+        self.fusion = Fusion(
+            config.width, config.heads, text_dim, config.fusion_layers, config.dropout, config.pose_features
+        )
         self.register_buffer("cloud_scale", torch.ones(()))
         self.register_buffer("pos_mean", torch.zeros(3))
         self.register_buffer("pos_scale", torch.ones(()))
@@ -83,9 +93,15 @@ class InteractionModel(nn.Module):
     def denormalise_poses(self, vec9: torch.Tensor) -> torch.Tensor:
         return torch.cat([vec9[..., :3] * self.pos_scale + self.pos_mean, vec9[..., 3:]], dim=-1)
 
-    def context(self, source: torch.Tensor, target: torch.Tensor, text: torch.Tensor,
-                source_pose: torch.Tensor | None = None, mask_ratio: float = 0.0,
-                generator: torch.Generator | None = None) -> torch.Tensor:
+    def context(
+        self,
+        source: torch.Tensor,
+        target: torch.Tensor,
+        text: torch.Tensor,
+        source_pose: torch.Tensor | None = None,
+        mask_ratio: float = 0.0,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
         """H (B, width) from clouds (B, N, 3) in metres, text embeddings (B, T), source pose (B, 9)."""
         src, src_keep = self.encoder(source / self.cloud_scale, mask_ratio=mask_ratio, generator=generator)
         tgt, tgt_keep = self.encoder(target / self.cloud_scale, mask_ratio=mask_ratio, generator=generator)
@@ -96,14 +112,17 @@ class InteractionModel(nn.Module):
             pose = self.normalise_poses(source_pose)
         return self.fusion(src, src_keep, tgt, tgt_keep, text, pose)
 
-    def loss(self, source, target, text, poses, source_pose=None, mask_ratio=0.0, generator=None) -> dict[str, torch.Tensor]:
+    def loss(
+        self, source, target, text, poses, source_pose=None, mask_ratio=0.0, generator=None
+    ) -> dict[str, torch.Tensor]:
         """Loss terms for target poses (B, n, 9) in metres."""
         h = self.context(source, target, text, source_pose, mask_ratio, generator)
         return self.head.loss(h, self.normalise_poses(poses))
 
     @torch.no_grad()
-    def predict(self, source, target, text, source_pose=None, samples: int = 1,
-                generator: torch.Generator | None = None) -> torch.Tensor:
+    def predict(
+        self, source, target, text, source_pose=None, samples: int = 1, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """(B, samples, n, 9) in metres, the most likely mode first."""
         h = self.context(source, target, text, source_pose)
         return self.denormalise_poses(self.head.predict(h, samples=samples, generator=generator))
@@ -126,8 +145,12 @@ def build_model(config: ModelConfig, registry: Registry | None = None) -> BuiltM
         spec, _ = registry.resolve(kind, choice.name)
         part_config = registry.config_for(kind, choice.name, choice.params)
         parts[kind] = registry.build(kind, choice.name, part_config)
-        resolved[kind] = {"name": spec.name, "params": part_config.model_dump(mode="json"),
-                          "distribution": spec.distribution, "version": spec.version}
+        resolved[kind] = {
+            "name": spec.name,
+            "params": part_config.model_dump(mode="json"),
+            "distribution": spec.distribution,
+            "version": spec.version,
+        }
     text_encoder = parts["text_encoder"]
     encoder = parts["pointcloud_encoder"].build(config.width)
     head = parts["goal_head"].build(config.width, config.horizon)

@@ -59,8 +59,9 @@ def ball_groups(points: torch.Tensor, centres: torch.Tensor, size: int, radius: 
     return torch.where(outside, idx[..., :1].expand_as(idx), idx)
 
 
-def random_keep_mask(batch: int, tokens: int, ratio: float, generator: torch.Generator | None,
-                     device: torch.device) -> torch.Tensor:
+def random_keep_mask(
+    batch: int, tokens: int, ratio: float, generator: torch.Generator | None, device: torch.device
+) -> torch.Tensor:
     """(B, K) bool: True for kept tokens; exactly floor(K * ratio) dropped per row, at least one kept."""
     drop = min(int(tokens * ratio), tokens - 1)
     keep = torch.ones((batch, tokens), dtype=torch.bool, device=device)
@@ -101,15 +102,17 @@ class _TokenEncoder(nn.Module, abc.ABC):
     def group_feature(self, local: torch.Tensor) -> torch.Tensor:
         """(B, K, S, 3) centred groups -> (B, K, width) features."""
 
-    def forward(self, points: torch.Tensor, mask_ratio: float = 0.0,
-                generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, points: torch.Tensor, mask_ratio: float = 0.0, generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         centre_idx = farthest_point_sample(points, self.num_tokens)
         centres = gather(points, centre_idx)
         groups = gather(points, self.group(points, centres))  # (B, K, S, 3)
         local = groups - centres[:, :, None, :]
         tokens = self.group_feature(local) + self.centre_embedding(centres)
-        keep = random_keep_mask(points.shape[0], tokens.shape[1], mask_ratio if self.training else 0.0,
-                                generator, points.device)
+        keep = random_keep_mask(
+            points.shape[0], tokens.shape[1], mask_ratio if self.training else 0.0, generator, points.device
+        )
         return tokens, keep
 
 

@@ -64,8 +64,9 @@ def _approach(goal: Pose, horizon: int, lift: float) -> Pose:
     return Pose(m)
 
 
-def place_on_top(num_objects: int, observations: int, seed: int, horizon: int = 3,
-                 points: int = 512, task: str = "synthetic-stack") -> list[TrainingSample]:
+def place_on_top(
+    num_objects: int, observations: int, seed: int, horizon: int = 3, points: int = 512, task: str = "synthetic-stack"
+) -> list[TrainingSample]:
     """OOI samples: a block placed on boxes of random sizes; several views per box."""
     rng = np.random.default_rng(seed)
     block = np.array([0.04, 0.025, 0.03])
@@ -75,21 +76,33 @@ def place_on_top(num_objects: int, observations: int, seed: int, horizon: int = 
         # short side, so the yaw label is decided by the shape and not by a few millimetres.
         long_side, short_side = rng.uniform(0.09, 0.16), rng.uniform(0.03, 0.06)
         along_x = i % 2 == 0
-        size = np.array([long_side, short_side, rng.uniform(0.02, 0.16)] if along_x
-                        else [short_side, long_side, rng.uniform(0.02, 0.16)])
+        size = np.array(
+            [long_side, short_side, rng.uniform(0.02, 0.16)]
+            if along_x
+            else [short_side, long_side, rng.uniform(0.02, 0.16)]
+        )
         yaw = 0.0 if along_x else np.pi / 2
         goal = Pose.from_rt(_yaw(yaw), [0.0, 0.0, size[2] / 2 + block[2] / 2])
         traj = _approach(goal, horizon, 0.03)
         src_full, tgt_full = box_surface(block, points, rng), box_surface(size, points, rng)
         for _ in range(observations):
-            out.append(TrainingSample(task=task, kind=InteractionKind.OOI, instruction=PLACE_INSTRUCTION,
-                                      source_cloud=partial_view(src_full, rng), target_cloud=partial_view(tgt_full, rng),
-                                      rel_traj=traj, source_in_target=traj[0]))
+            out.append(
+                TrainingSample(
+                    task=task,
+                    kind=InteractionKind.OOI,
+                    instruction=PLACE_INSTRUCTION,
+                    source_cloud=partial_view(src_full, rng),
+                    target_cloud=partial_view(tgt_full, rng),
+                    rel_traj=traj,
+                    source_in_target=traj[0],
+                )
+            )
     return out
 
 
-def grasp_from_above(num_objects: int, observations: int, seed: int, horizon: int = 3,
-                     points: int = 512, task: str = "synthetic-stack") -> list[TrainingSample]:
+def grasp_from_above(
+    num_objects: int, observations: int, seed: int, horizon: int = 3, points: int = 512, task: str = "synthetic-stack"
+) -> list[TrainingSample]:
     """GOI samples: the gripper (source) grasps boxes of random sizes from above."""
     rng = np.random.default_rng(seed)
     down = axis_angle_to_matrix(np.array([np.pi, 0.0, 0.0]))  # TCP z pointing down
@@ -102,14 +115,23 @@ def grasp_from_above(num_objects: int, observations: int, seed: int, horizon: in
         traj = _approach(goal, horizon, 0.04)
         src_full, tgt_full = gripper_cloud(points, rng), box_surface(size, points, rng)
         for _ in range(observations):
-            out.append(TrainingSample(task=task, kind=InteractionKind.GOI, instruction=GRASP_INSTRUCTION,
-                                      source_cloud=partial_view(src_full, rng), target_cloud=partial_view(tgt_full, rng),
-                                      rel_traj=traj, source_in_target=traj[0]))
+            out.append(
+                TrainingSample(
+                    task=task,
+                    kind=InteractionKind.GOI,
+                    instruction=GRASP_INSTRUCTION,
+                    source_cloud=partial_view(src_full, rng),
+                    target_cloud=partial_view(tgt_full, rng),
+                    rel_traj=traj,
+                    source_in_target=traj[0],
+                )
+            )
     return out
 
 
-def two_goal_modes(count: int, seed: int, offset: float = 0.06, horizon: int = 3,
-                   points: int = 256) -> list[TrainingSample]:
+def two_goal_modes(
+    count: int, seed: int, offset: float = 0.06, horizon: int = 3, points: int = 256
+) -> list[TrainingSample]:
     """OOI samples with one and the same scene and two equally valid goals: the block beside the
     cube at +x or at -x (alternating). A regressor must collapse between the two."""
     rng = np.random.default_rng(seed)
@@ -119,6 +141,14 @@ def two_goal_modes(count: int, seed: int, offset: float = 0.06, horizon: int = 3
     for i in range(count):
         side = 1.0 if i % 2 == 0 else -1.0
         goal = Pose.from_rt(np.eye(3), [side * offset, 0.0, 0.0])
-        out.append(TrainingSample(task="synthetic-beside", kind=InteractionKind.OOI, instruction=BESIDE_INSTRUCTION,
-                                  source_cloud=src, target_cloud=tgt, rel_traj=_approach(goal, horizon, 0.03)))
+        out.append(
+            TrainingSample(
+                task="synthetic-beside",
+                kind=InteractionKind.OOI,
+                instruction=BESIDE_INSTRUCTION,
+                source_cloud=src,
+                target_cloud=tgt,
+                rel_traj=_approach(goal, horizon, 0.03),
+            )
+        )
     return out

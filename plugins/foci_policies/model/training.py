@@ -15,8 +15,9 @@ from __future__ import annotations
 import hashlib
 import math
 import time
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -88,8 +89,10 @@ def goal_errors(model: InteractionModel, dataset: InteractionDataset, num_points
         true = b["poses"][:, -1]
         t_err.append((pred[:, :3] - true[:, :3]).norm(dim=-1))
         r_err.append(geodesic_angle(rot6d_to_matrix(pred[:, 3:]), rot6d_to_matrix(true[:, 3:])))
-    return {"goal_translation_error_m": float(torch.cat(t_err).mean()),
-            "goal_rotation_error_deg": float(torch.rad2deg(torch.cat(r_err)).mean())}
+    return {
+        "goal_translation_error_m": float(torch.cat(t_err).mean()),
+        "goal_rotation_error_deg": float(torch.rad2deg(torch.cat(r_err)).mean()),
+    }
 
 
 def plot_loss_curve(history: list[dict[str, float]], path: Path, title: str, stage1_end: int = 0) -> Path:
@@ -107,7 +110,7 @@ def plot_loss_curve(history: list[dict[str, float]], path: Path, title: str, sta
         ax.plot(steps, values, alpha=0.3, lw=0.8)
         if window > 1:
             smooth = np.convolve(values, np.ones(window) / window, mode="valid")
-            ax.plot(steps[window - 1:], smooth, lw=1.5)
+            ax.plot(steps[window - 1 :], smooth, lw=1.5)
         if stage1_end > 0:  # where the goal-only stage ends and joint training begins
             ax.axvline(stage1_end, color="grey", ls="--", lw=0.8)
         ax.set_title(name)
@@ -137,9 +140,15 @@ class _Bar:
             TimeRemainingColumn,
         )
 
-        self.progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                 TextColumn("loss {task.fields[loss]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                                 console=Console(stderr=True))
+        self.progress = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("loss {task.fields[loss]}"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=Console(stderr=True),
+        )
         self.task = self.progress.add_task(label, total=total, completed=done, loss="-")
         self.progress.start()
 
@@ -152,10 +161,17 @@ class _Bar:
             self.progress.stop()
 
 
-def train(samples: Sequence[TrainingSample], model_cfg: ModelConfig | Mapping | None = None,
-          train_cfg: TrainingConfig | Mapping | None = None, out_dir: str | Path = "model",
-          progress: ProgressCallback | None = None, resume: bool = True, show_progress: bool = True,
-          registry: Registry | None = None, label: str | None = None) -> Path:
+def train(
+    samples: Sequence[TrainingSample],
+    model_cfg: ModelConfig | Mapping | None = None,
+    train_cfg: TrainingConfig | Mapping | None = None,
+    out_dir: str | Path = "model",
+    progress: ProgressCallback | None = None,
+    resume: bool = True,
+    show_progress: bool = True,
+    registry: Registry | None = None,
+    label: str | None = None,
+) -> Path:
     """Train one model on samples of one interaction kind; return the path of `model.pt`.
 
     `progress` is called after every step with {"step", "total_steps", "loss", "lr", <terms>}.
@@ -188,8 +204,15 @@ class TrainingRun:
     and its schedule, the random streams, then the step, the epoch order and the loss history
     (all of which a snapshot keeps, so a resumed run ends where an uninterrupted one does)."""
 
-    def __init__(self, samples: Sequence[TrainingSample], model_cfg: ModelConfig, train_cfg: TrainingConfig,
-                 out_dir: Path, registry: Registry | None = None, label: str | None = None):
+    def __init__(
+        self,
+        samples: Sequence[TrainingSample],
+        model_cfg: ModelConfig,
+        train_cfg: TrainingConfig,
+        out_dir: Path,
+        registry: Registry | None = None,
+        label: str | None = None,
+    ):
         self.samples, self.model_cfg, self.cfg, self.out_dir = samples, model_cfg, train_cfg, out_dir
         self.snapshot_path = out_dir / checkpoint.SNAPSHOT_NAME
         self.final_path = out_dir / checkpoint.FINAL_NAME
@@ -197,14 +220,18 @@ class TrainingRun:
         self.steps_per_epoch = math.ceil(len(self.dataset) / train_cfg.batch_size)
         self.total = train_cfg.steps or train_cfg.epochs * self.steps_per_epoch
         self.goal_only_steps = int(train_cfg.goal_only_fraction * self.total)
-        self.fingerprint = {"model": model_cfg.model_dump(mode="json"), "training": train_cfg.model_dump(mode="json"),
-                            "data": data_fingerprint(self.dataset)}
+        self.fingerprint = {
+            "model": model_cfg.model_dump(mode="json"),
+            "training": train_cfg.model_dump(mode="json"),
+            "data": data_fingerprint(self.dataset),
+        }
         self.fingerprint["training"].pop("checkpoint_every")
         self.fingerprint["training"].pop("threads")
         self.params = [p for p in self.model.parameters() if p.requires_grad]
         self.optimizer = torch.optim.AdamW(self.params, lr=train_cfg.lr, weight_decay=train_cfg.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
-            self.optimizer, lambda s: cosine_lr(s, self.total, train_cfg.lr, train_cfg.lr_min) / train_cfg.lr)
+            self.optimizer, lambda s: cosine_lr(s, self.total, train_cfg.lr, train_cfg.lr_min) / train_cfg.lr
+        )
         self.rng = np.random.default_rng(train_cfg.seed)
         self.mask_generator = torch.Generator().manual_seed(train_cfg.seed)
         self.weights = train_cfg.loss_weights.model_dump()
@@ -219,11 +246,11 @@ class TrainingRun:
         built = build_model(self.model_cfg, registry)
         self.model, self.resolved = built.model, built.resolved
         instructions = sorted({s.instruction for s in self.samples})
-        embeddings = (built.text_encoder.encode(instructions) if instructions
-                      else np.zeros((0, built.text_encoder.dim)))
+        embeddings = built.text_encoder.encode(instructions) if instructions else np.zeros((0, built.text_encoder.dim))
         self.text_cache = {text: emb for text, emb in zip(instructions, embeddings)}
-        self.dataset = InteractionDataset(self.samples, self.model_cfg.horizon, self.text_cache,
-                                          need_source_pose=self.model_cfg.pose_features)
+        self.dataset = InteractionDataset(
+            self.samples, self.model_cfg.horizon, self.text_cache, need_source_pose=self.model_cfg.pose_features
+        )
         self.stats = self.dataset.statistics()
         self.model.set_normalisation(self.stats["cloud_scale"], self.stats["pos_mean"], self.stats["pos_scale"])
 
@@ -233,8 +260,10 @@ class TrainingRun:
             return False
         snap = checkpoint.read(self.snapshot_path)
         if snap.get("fingerprint") != self.fingerprint:
-            raise FociError(f"{self.snapshot_path} was written by a training with other configs or data; "
-                            "train afresh with `foci train --fresh` (or another --out; resume=False from Python)")
+            raise FociError(
+                f"{self.snapshot_path} was written by a training with other configs or data; "
+                "train afresh with `foci train --fresh` (or another --out; resume=False from Python)"
+            )
         self.model.load_state_dict(snap["state_dict"])
         self.optimizer.load_state_dict(snap["optimizer"])
         self.scheduler.load_state_dict(snap["scheduler"])
@@ -247,36 +276,62 @@ class TrainingRun:
         return self.step >= self.total and self.final_path.is_file()
 
     def _contents(self, extra: dict[str, Any]) -> dict[str, Any]:
-        return {"kind": self.dataset.kind.value, "model_config": self.model_cfg.model_dump(mode="json"),
-                "resolved": self.resolved, "training_config": self.cfg.model_dump(mode="json"),
-                "statistics": self.stats, "text_cache": {k: torch.from_numpy(np.asarray(v, dtype=np.float32))
-                                                         for k, v in self.text_cache.items()},
-                "state_dict": self.model.state_dict(), "step": self.step, "total_steps": self.total,
-                "history": self.history, "fingerprint": self.fingerprint, "num_samples": len(self.dataset),
-                "tasks": sorted({s.task for s in self.samples}), **extra}
+        return {
+            "kind": self.dataset.kind.value,
+            "model_config": self.model_cfg.model_dump(mode="json"),
+            "resolved": self.resolved,
+            "training_config": self.cfg.model_dump(mode="json"),
+            "statistics": self.stats,
+            "text_cache": {k: torch.from_numpy(np.asarray(v, dtype=np.float32)) for k, v in self.text_cache.items()},
+            "state_dict": self.model.state_dict(),
+            "step": self.step,
+            "total_steps": self.total,
+            "history": self.history,
+            "fingerprint": self.fingerprint,
+            "num_samples": len(self.dataset),
+            "tasks": sorted({s.task for s in self.samples}),
+            **extra,
+        }
 
     def seconds(self) -> float:
         return self.seconds_before + time.perf_counter() - self.started
 
     def snapshot(self) -> None:
-        checkpoint.save(self._contents({
-            "optimizer": self.optimizer.state_dict(), "scheduler": self.scheduler.state_dict(),
-            "numpy_rng": self.rng.bit_generator.state, "mask_rng": self.mask_generator.get_state(),
-            "torch_rng": torch.get_rng_state(), "epoch_order": self.epoch_order.tolist(),
-            "epoch_pos": self.epoch_pos, "seconds": self.seconds()}), self.snapshot_path)
+        checkpoint.save(
+            self._contents(
+                {
+                    "optimizer": self.optimizer.state_dict(),
+                    "scheduler": self.scheduler.state_dict(),
+                    "numpy_rng": self.rng.bit_generator.state,
+                    "mask_rng": self.mask_generator.get_state(),
+                    "torch_rng": torch.get_rng_state(),
+                    "epoch_order": self.epoch_order.tolist(),
+                    "epoch_pos": self.epoch_pos,
+                    "seconds": self.seconds(),
+                }
+            ),
+            self.snapshot_path,
+        )
 
     def _next_batch(self) -> dict[str, torch.Tensor | None]:
         if self.epoch_pos >= len(self.epoch_order):
             self.epoch_order, self.epoch_pos = self.rng.permutation(len(self.dataset)), 0
-        idx = self.epoch_order[self.epoch_pos:self.epoch_pos + self.cfg.batch_size]
+        idx = self.epoch_order[self.epoch_pos : self.epoch_pos + self.cfg.batch_size]
         self.epoch_pos += len(idx)
         return to_tensors(self.dataset.batch(idx.tolist(), self.model_cfg.num_points, self.rng, self.cfg.augmentation))
 
     def _train_step(self) -> dict[str, float]:
         """One optimiser step; the goal term alone during the goal-only stage, else the weighted sum."""
         b = self._next_batch()
-        terms = self.model.loss(b["source"], b["target"], b["text"], b["poses"], b["source_pose"],
-                                mask_ratio=self.cfg.augmentation.token_mask_ratio, generator=self.mask_generator)
+        terms = self.model.loss(
+            b["source"],
+            b["target"],
+            b["text"],
+            b["poses"],
+            b["source_pose"],
+            mask_ratio=self.cfg.augmentation.token_mask_ratio,
+            generator=self.mask_generator,
+        )
         named = {k: v for k, v in terms.items() if k != "total"}
         weights = self.weights
         if self.step < self.goal_only_steps and "goal" in named:
@@ -290,12 +345,18 @@ class TrainingRun:
         self.optimizer.step()
         self.scheduler.step()
         self.step += 1
-        record = {"step": self.step, "total": float(loss.detach()), "lr": lr,
-                  **{k: float(v.detach()) for k, v in named.items()}}
+        record = {
+            "step": self.step,
+            "total": float(loss.detach()),
+            "lr": lr,
+            **{k: float(v.detach()) for k, v in named.items()},
+        }
         if not np.isfinite(record["total"]):  # nothing is learnt from here on: stop, and say why
-            raise FociError(f"{self.label}: the loss is {record['total']} at step {self.step}; nothing can be "
-                            "learnt from it: look for NaN or infinite values in the demos, or lower the "
-                            "learning rate")
+            raise FociError(
+                f"{self.label}: the loss is {record['total']} at step {self.step}; nothing can be "
+                "learnt from it: look for NaN or infinite values in the demos, or lower the "
+                "learning rate"
+            )
         self.history.append(record)
         return record
 
@@ -318,22 +379,36 @@ class TrainingRun:
     def finish(self) -> Path:
         """Metrics, the last snapshot, model.pt, the loss curve and metrics.json."""
         history, dataset = self.history, self.dataset
-        metrics = {"kind": dataset.kind.value, "steps": self.total, "samples": len(dataset),
-                   "seconds": round(self.seconds(), 2),
-                   "final_loss": float(np.mean([h["total"] for h in history[-max(1, self.steps_per_epoch):]])),
-                   **goal_errors(self.model, dataset, self.model_cfg.num_points, self.cfg.seed)}
+        metrics = {
+            "kind": dataset.kind.value,
+            "steps": self.total,
+            "samples": len(dataset),
+            "seconds": round(self.seconds(), 2),
+            "final_loss": float(np.mean([h["total"] for h in history[-max(1, self.steps_per_epoch) :]])),
+            **goal_errors(self.model, dataset, self.model_cfg.num_points, self.cfg.seed),
+        }
         self.snapshot()
         checkpoint.save(self._contents({"metrics": metrics}), self.final_path)
-        plot_loss_curve(history, self.out_dir / "loss_curve.png", f"{self.label} ({len(dataset)} samples)",
-                        self.goal_only_steps if any("goal" in h for h in history) else 0)
+        plot_loss_curve(
+            history,
+            self.out_dir / "loss_curve.png",
+            f"{self.label} ({len(dataset)} samples)",
+            self.goal_only_steps if any("goal" in h for h in history) else 0,
+        )
         write_json_atomic(self.out_dir / "metrics.json", metrics)
         return self.final_path
 
 
-def train_interactions(samples: Sequence[TrainingSample], model_cfg: ModelConfig | Mapping | None = None,
-                       train_cfg: TrainingConfig | Mapping | None = None, out_dir: str | Path = "models",
-                       progress: ProgressCallback | None = None, resume: bool = True,
-                       show_progress: bool = True, registry: Registry | None = None) -> dict[str, Path]:
+def train_interactions(
+    samples: Sequence[TrainingSample],
+    model_cfg: ModelConfig | Mapping | None = None,
+    train_cfg: TrainingConfig | Mapping | None = None,
+    out_dir: str | Path = "models",
+    progress: ProgressCallback | None = None,
+    resume: bool = True,
+    show_progress: bool = True,
+    registry: Registry | None = None,
+) -> dict[str, Path]:
     """One model per interaction kind present (multi-task across tasks): out_dir/goi, out_dir/ooi;
     with `horizon: auto`, each its own horizon, from its own segments."""
     by_kind: dict[InteractionKind, list[TrainingSample]] = {}
@@ -346,7 +421,15 @@ def train_interactions(samples: Sequence[TrainingSample], model_cfg: ModelConfig
         if kind not in by_kind:
             continue
         callback = None if progress is None else (lambda rec, k=kind.value: progress({**rec, "kind": k}))
-        paths[kind.value] = train(by_kind[kind], model_cfg, train_cfg, Path(out_dir) / kind.value.lower(),
-                                  progress=callback, resume=resume, show_progress=show_progress,
-                                  registry=registry, label=f"training {kind.value}")
+        paths[kind.value] = train(
+            by_kind[kind],
+            model_cfg,
+            train_cfg,
+            Path(out_dir) / kind.value.lower(),
+            progress=callback,
+            resume=resume,
+            show_progress=show_progress,
+            registry=registry,
+            label=f"training {kind.value}",
+        )
     return paths
