@@ -14,6 +14,7 @@ pytestmark = pytest.mark.sim
 
 def test_demos_placing_on_different_sides_of_a_cube_give_labels_that_agree():
     from foci_core.pipeline import Parts
+    from foci_core.privileged import LABELS, granted
     from foci_core.recipe import build_recipe
     from foci_core.registry import get_registry
     from foci_policies.samples import symmetric_representative, training_demos
@@ -32,7 +33,8 @@ def test_demos_placing_on_different_sides_of_a_cube_give_labels_that_agree():
         sides.append((green.inv() @ d.object_poses["cube_a"][end]).translation[:2])
     assert np.linalg.norm(sides[0] - sides[1]) > 0.04, sides
 
-    demos = training_demos(demos, task, parts.pose_estimator, "privileged")
+    with granted({LABELS}):  # the recorded tracks, as `labels: privileged` reads them
+        demos = training_demos(demos, task, parts.pose_estimator, "privileged")
     samples = parts.policy._builder(parts.simulator, task, demos[0].seed).for_demos(demos, task)
     goals: dict[str, dict[int, np.ndarray]] = {}
     for s in samples:

@@ -10,10 +10,12 @@ Sim-free: each actor runs a small deterministic job function instead of a simula
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -92,8 +94,10 @@ def _wait_started(process: subprocess.Popen, log: Path, timeout: float = 300) ->
 
 
 @pytest.fixture(scope="module")
-def two_nodes(tmp_path_factory):
-    root = tmp_path_factory.mktemp("ray")  # short: Ray's socket paths must stay under 108 bytes
+def two_nodes():
+    # short: Ray's socket paths must stay under 108 bytes, which pytest's tmp folders under
+    # xdist workers (/tmp/pytest-of-USER/pytest-N/popen-gwK/...) do not leave room for
+    root = Path(tempfile.mkdtemp(prefix="foci-ray-", dir="/tmp"))
     (head_port,) = _free_ports(1)
     address = f"127.0.0.1:{head_port}"
     head = _start(
@@ -117,6 +121,7 @@ def two_nodes(tmp_path_factory):
         for process in (second, head):
             if process is not None:
                 _stop(process)
+        shutil.rmtree(root, ignore_errors=True)
 
 
 def _job_result(job: EpisodeJob) -> EpisodeOutcome:
