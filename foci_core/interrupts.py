@@ -95,12 +95,24 @@ def _ignore_late_signals() -> None:
             signal.signal(signum, signal.SIG_IGN)
 
 
+def _quiet_swallowed_interrupt(unraisable: Any) -> None:
+    """Python prints an exception a destructor or weakref callback could not raise, traceback
+    and all; ours is recorded and raised again at the next safe point, so it goes unprinted."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _received is not None:
+        return
+    _python_unraisablehook(unraisable)
+
+
+_python_unraisablehook = sys.unraisablehook
+
+
 def install() -> None:
     """Handle SIGINT and SIGTERM as this module says (main thread only; a no-op elsewhere)."""
     if threading.current_thread() is not threading.main_thread():
         return
     for signum in EXIT_CODES:
         signal.signal(signum, _handler)
+    sys.unraisablehook = _quiet_swallowed_interrupt
     atexit.register(_ignore_late_signals)  # after the threads are joined; what exits after it only exits
 
 

@@ -498,8 +498,9 @@ def test_a_ctrl_c_swallowed_by_a_destructor_still_stops_the_command(tmp_path):
         timeout=120,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
-    assert "Exception ignored" in proc.stderr  # Python did swallow it
+    assert "went on" in proc.stdout  # Python did swallow it
     assert proc.returncode == 130, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr
     assert proc.stderr.strip().splitlines()[-1].startswith("error: interrupted")
 
 
