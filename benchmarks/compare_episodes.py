@@ -16,8 +16,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from foci_core.episodes import read_rows
 from foci_core.errors import FociError
+from foci_core.running.episode_rows import read_rows
 
 
 def episodes(folder: Path) -> dict[tuple[str, int], dict]:

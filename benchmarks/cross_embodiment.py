@@ -28,9 +28,9 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from foci_core.ablation import add_section_options, section_wanted, write_script_section
-from foci_core.episodes import read_rows
-from foci_core.success import mean_and_spread, per_run_rates
+from foci_core.results.success import mean_and_spread, per_run_rates
+from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.running.episode_rows import read_rows
 
 TASKS = ["stack-cube", "stack-pyramid", "place-sphere", "poke-cube", "pull-cube-tool"]
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
@@ -171,10 +171,10 @@ def reach(heights=(0.02, 0.107), ys=(0.0, 0.1, 0.2), torsos=(), tilts=()) -> str
 
     import numpy as np
 
-    from foci_core.registry import get_registry
+    from foci_core.geometry.se3 import Pose
+    from foci_core.plugins.registry import get_registry
     from foci_core.robot.descriptions import robot_description
     from foci_core.robot.kinematics import RobotKinematics
-    from foci_core.se3 import Pose
     from foci_maniskill.robots import ROBOTS
 
     down = np.diag([1.0, -1.0, -1.0])  # canonical x along the table's x: tipping moves the reach in x

@@ -24,10 +24,10 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
-    from foci_core.demofile import read_demos
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import load_recipe
-    from foci_core.registry import get_registry
+    from foci_core.data.demofile import read_demos
+    from foci_core.plugins.registry import get_registry
+    from foci_core.recipes.recipe import load_recipe
+    from foci_core.running.pipeline import Parts
     from foci_policies.samples import SampleBuilder
 
     recipe = load_recipe(args.recipe)

@@ -38,11 +38,11 @@ def main() -> None:
     )
     args = parser.parse_args()
 
-    from foci_core.demofile import read_demos
+    from foci_core.data.demofile import read_demos
+    from foci_core.geometry.symmetry import fold_pose
+    from foci_core.parts.privileged import LABELS, granted, privileged
     from foci_core.perception.tracking import demo_tracks
-    from foci_core.privileged import LABELS, granted, privileged
-    from foci_core.registry import get_registry
-    from foci_core.symmetry import fold_pose
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     task = registry.task(args.task).spec

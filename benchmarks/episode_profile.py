@@ -1,5 +1,5 @@
 """Where an evaluation episode's wall time goes, per task: the median episode as `foci eval` sees
-it, split into its parts (foci_core.stopwatch), against the policy's own compute and the floor
+it, split into its parts (foci_core.running.stopwatch), against the policy's own compute and the floor
 (the physics steps alone).
 
     python benchmarks/episode_profile.py --checkpoint runs/quickstart [--episodes 10] [--json]
@@ -34,9 +34,9 @@ import sys
 import time
 from pathlib import Path
 
-from foci_core.ablation import add_section_options, section_wanted, write_script_section
-from foci_core.episodes import comparable_episodes
-from foci_core.stopwatch import ENV_VAR, PARTS
+from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.running.episode_rows import comparable_episodes
+from foci_core.running.stopwatch import ENV_VAR, PARTS
 
 FOCI = str(Path(sys.executable).with_name("foci"))
 HERE = Path(__file__).resolve().parent.parent

@@ -24,8 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from foci_core.ablation import add_section_options, section_wanted, write_script_section
-from foci_core.episodes import comparable_episodes
+from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.running.episode_rows import comparable_episodes
 
 EXECUTORS = ("serial", "local", "ray")
 FOCI = str(Path(sys.executable).with_name("foci"))

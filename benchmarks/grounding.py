@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from foci_core.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
 
 GOAL_IOU, GOAL_S = 0.9, 0.3
 FIRST_SEED = 10_000  # the suite's evaluation seeds (recipes/suite.yaml)
@@ -38,7 +38,7 @@ ALL_TASKS = (
 
 def _truth(frame):
     """(object -> point indices, robot's indices) of the frame, from the render ids."""
-    from foci_core.privileged import GT_MASKS, granted, privileged
+    from foci_core.parts.privileged import GT_MASKS, granted, privileged
 
     with granted({GT_MASKS}), privileged(GT_MASKS):
         objects, robot, _ = frame.segmentation.read()
@@ -65,8 +65,8 @@ def measure(
 
     from scipy.spatial import cKDTree
 
-    from foci_core.registry import get_registry
-    from foci_core.symmetry import pose_error
+    from foci_core.geometry.symmetry import pose_error
+    from foci_core.plugins.registry import get_registry
     from foci_core.types import RobotState
 
     registry = get_registry()

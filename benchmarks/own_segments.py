@@ -41,8 +41,8 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], dest="settings", help="a policy setting")
     args = parser.parse_args()
 
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Parts
 
     policy_config: dict = {"type": "foci", "labels": "privileged"}
     for text in args.settings:

@@ -40,7 +40,7 @@ def main() -> None:
     import numpy as np
 
     import foci_maniskill.tasks.peg_insertion as peg_task
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     sim = registry.build("simulator", "maniskill")

@@ -26,7 +26,7 @@ def main() -> None:
     parser.add_argument("--seeds", default="10000,10001,10002,10003")
     args = parser.parse_args()
 
-    from foci_core.replay_runs import open_run
+    from foci_core.running.replay_runs import open_run
 
     run = open_run(args.run, replace_parts={"pose_estimator": "gt"} if args.gt else None)
     print(

@@ -52,7 +52,7 @@ def make_queries(n: int, seed: int, boxes: int = 4, max_height: float = 0.3):
 
 def obstacle_study(kin, srdf, seed: int, runs: int = 10) -> dict:
     """The paper's obstacle-avoidance set-up: a 25 cm wall between source and target."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_planning.scenes import HOME_Q, ROBOT_BASE, obstacle_scene
     from foci_planning.verify import IndependentChecker
 
@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
 
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_core.robot.kinematics import default_panda_paths
     from foci_planning.scenes import ROBOT_BASE
     from foci_planning.verify import IndependentChecker

@@ -20,7 +20,7 @@ import numpy as np
 
 def _matrix(pose) -> np.ndarray:
     """A ManiSkill pose (batch of one) as a 4x4 matrix."""
-    from foci_core.se3 import Pose
+    from foci_core.geometry.se3 import Pose
 
     raw = pose.raw_pose[0].cpu().numpy().astype(float)
     return Pose.from_pos_quat(raw[:3], raw[3:], "wxyz").matrix
@@ -33,7 +33,7 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = parser.parse_args()
 
-    from foci_core.replay_runs import open_run
+    from foci_core.running.replay_runs import open_run
 
     run = open_run(args.run, args.overrides)
     print(

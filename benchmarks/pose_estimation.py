@@ -37,7 +37,7 @@ def _rendered(
     task_names: list[str], scenes: int, camera: dict | None
 ) -> Iterator[tuple[str, str, str, object, object, object]]:
     """(task, object, declared symmetry, observation, mesh, true pose) from simulator resets."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     simulator = registry.build("simulator", "maniskill", {"camera": camera} if camera else None)
@@ -86,7 +86,7 @@ def _color_symmetry(mesh, geometric: str):
     the mesh has no colours or the group is continuous."""
     from scipy.spatial import cKDTree
 
-    from foci_core.symmetry import SYMMETRIES, Symmetry
+    from foci_core.geometry.symmetry import SYMMETRIES, Symmetry
     from foci_perception.registration.colour import classify_colors, color_palette
 
     group = SYMMETRIES.get(geometric)
@@ -101,7 +101,7 @@ def _color_symmetry(mesh, geometric: str):
 
 
 def _simulator_available() -> bool:
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return "maniskill" in get_registry().plugins["simulator"]
 
@@ -121,9 +121,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
 
-    from foci_core.privileged import grant_part
-    from foci_core.registry import get_registry
-    from foci_core.symmetry import pose_error
+    from foci_core.geometry.symmetry import pose_error
+    from foci_core.parts.privileged import grant_part
+    from foci_core.plugins.registry import get_registry
     from foci_perception.symmetry_detect import detect_symmetry
 
     source = args.source

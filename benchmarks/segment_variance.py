@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foci_core.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
 
 # the paper's averages over RLBench-18 (appendix), shown beside ours
 PAPER_REDUCTION_PCT = {"GOI": (78.6, 90.5), "OOI": (73.4, 92.3)}
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     into_page = section_wanted(parser, args)
 
-    from foci_core.inputs import build_part, group_by_task, read_demo_file
+    from foci_core.data.inputs import build_part, group_by_task, read_demo_file
     from foci_segmentation.analysis import intervals, variability
     from foci_segmentation.calibration import DEFAULT_BETAS, calibrate, value_in_use
     from foci_segmentation.plotting import plot_calibration

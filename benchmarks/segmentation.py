@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     groups = [("synthetic", TASK, synthetic_demos(args.agreement_demos, seed=12)[0])]
     if args.demos:
-        from foci_core.inputs import group_by_task, read_demo_file
+        from foci_core.data.inputs import group_by_task, read_demo_file
 
         groups += [(str(args.demos), t, ds) for t, ds in group_by_task(read_demo_file(args.demos))]
     import ruptures as rpt

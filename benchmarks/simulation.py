@@ -31,7 +31,7 @@ def main() -> None:
     args = parser.parse_args()
     scale = [float(v) for v in args.object_scale.split(",")]
 
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_maniskill.config import ManiSkillConfig
     from foci_maniskill.simulator import ManiSkillSimulator
 

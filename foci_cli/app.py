@@ -50,7 +50,7 @@ def attach_plugin_commands(target: typer.Typer) -> None:
     """Each plugin's commands, through `foci_register_commands`. A plugin whose hook raises, or
     that takes a command name already used, is set aside (`foci plugins` names it); the others
     still attach."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     for info in registry.implementing("foci_register_commands"):
@@ -71,8 +71,8 @@ attach_plugin_commands(app)
 
 
 def main() -> None:
-    from foci_core import interrupts
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
+    from foci_core.running import interrupts
 
     interrupts.install()  # Ctrl-C and SIGTERM stop the whole command, workers included
     command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)

@@ -5,7 +5,7 @@ It imports no plugin; parts are found through the entry-point group `foci`.
 
 from importlib import metadata as _metadata
 
-from .hookspecs import hookimpl
+from foci_core.plugins.hookspecs import hookimpl
 
 try:
     __version__ = _metadata.version("foci")

@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .errors import FociError
+from foci_core.errors import FociError
 
 
 class OutputPathError(FociError):

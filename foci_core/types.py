@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .se3 import Pose
+from foci_core.geometry.se3 import Pose
 
 GRIPPER = "gripper"  # the source name of a gripper-object interaction
 ROBOT_BASE = "robot_base"  # a goal frame every robot knows: its own base
@@ -77,7 +77,7 @@ class TaskSpec:
     # where each object is in the env, the robot, the scripted expert). Core passes it on unread,
     # so a task is one unit: registering it is all a simulator needs.
     runtime: Any = field(default=None, compare=False, repr=False)
-    # Object -> the functional frame its interactions relate to (`foci_core.frames`: the hole of
+    # Object -> the functional frame its interactions relate to (`foci_core.geometry.frames`: the hole of
     # a box, the head of a peg), found on the object's mesh; poses and meshes are given in it.
     frames: dict[str, str] = field(default_factory=dict)
     # Objects that move only along a joint of an articulation fixed to the world (a drawer, a
@@ -141,7 +141,7 @@ class CameraFrame:
     colors: np.ndarray | None  # (N, 3) uint8 sRGB, row by row with `points`; None without colour
     pixels: np.ndarray  # (N, 2) int32 (row, col) of each point in the image
     info: CameraInfo
-    # The renderer's segmentation of these points (`foci_core.privileged.GuardedSegmentation`),
+    # The renderer's segmentation of these points (`foci_core.parts.privileged.GuardedSegmentation`),
     # where the simulator gives one: privileged, read only by the `render-ids` grounding.
     segmentation: Any = field(default=None, repr=False)
 
@@ -151,7 +151,7 @@ class Observation:
     """What a policy may see at one time step, plus privileged state kept for ground truth.
 
     `clouds`, `colors`, `scene_cloud` and `robot_cloud` are what the recipe's grounding found in
-    `frame` (`foci_core.grounding`): as a simulator gives them, before the pipeline grounds
+    `frame` (`foci_core.parts.grounding`): as a simulator gives them, before the pipeline grounds
     them, they are its own render-id cut, privileged ground truth like `object_poses`."""
 
     step: int
@@ -173,7 +173,7 @@ class Observation:
     # state (its self-filter): they hide what is behind them, so a pose estimator does not
     # expect to see surface there; None when the simulator gives none.
     robot_cloud: np.ndarray | None = None
-    # The raw camera picture the clouds above were found in (`foci_core.interfaces.Grounding`);
+    # The raw camera picture the clouds above were found in (`foci_core.parts.interfaces.Grounding`);
     # None where the simulator gives none.
     frame: CameraFrame | None = None
 

@@ -15,7 +15,7 @@ os.environ.setdefault("SAPIEN_LOG_LEVEL", "error")
 @pytest.fixture
 def toy_registry(monkeypatch):
     """A registry with only the toy plugin: no entry points are loaded."""
-    from foci_core.registry import load_registry
+    from foci_core.plugins.registry import load_registry
     from tests import toy_plugins
 
     monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
@@ -36,7 +36,7 @@ def _default_simulator():
     """The session's default-config simulator (built on first use), or a skip where its plugin
     is missing or cannot start on this machine."""
     from foci_core.errors import FociError
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     if "maniskill" not in _SHARED:
         registry = get_registry()
@@ -65,7 +65,7 @@ def pytest_sessionfinish(session, exitstatus):
 def simulator_or_skip(tasks: list[str]):
     """The shared simulator, for tests of `tasks`; the test is skipped (not failed) where the
     tasks or the simulator's plugin are missing or it cannot start on this machine. Do not close it."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     missing = [t for t in tasks if t not in registry.tasks]
@@ -109,7 +109,7 @@ def foci_here(*args: str) -> Ran:
 def fetch_simulator():
     """ManiSkill with the Fetch (`simulator.robot: fetch`), warm for the whole session."""
     from foci_core.errors import FociError
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_core.vulkan import configure_vulkan
 
     registry = get_registry()

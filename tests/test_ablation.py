@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from foci_core.ablation import ablation_markdown, parse_variant, suite_mean, write_section
 from foci_core.errors import FociError
+from foci_core.running.ablation import ablation_markdown, parse_variant, suite_mean, write_section
 
 
 def test_variant_text_is_label_then_settings():
@@ -71,9 +71,9 @@ def test_a_section_is_replaced_in_place_and_the_rest_kept(tmp_path):
 def test_demos_can_be_recorded_with_other_simulator_settings_than_the_evaluation():
     from pathlib import Path
 
-    from foci_core.ablation import demos_folder
     from foci_core.errors import RecipeError
-    from foci_core.recipe import load_recipe
+    from foci_core.recipes.recipe import load_recipe
+    from foci_core.running.ablation import demos_folder
 
     suite = Path(__file__).resolve().parents[1] / "recipes" / "suite.yaml"
     plain = load_recipe(suite)
@@ -154,7 +154,7 @@ def test_the_data_efficiency_curve_has_one_line_per_policy(tmp_path):
 
 
 def test_the_table_gives_each_grounding_group_its_average_beside_the_tasks():
-    from foci_core.ablation import group_means
+    from foci_core.running.ablation import group_means
 
     grounding = {"a": "easy", "b": "hard", "c": "hard"}
     rows = [_row("base", {"a": 1.0, "b": 0.5, "c": 0.0}), _row("gt pose", {"a": 1.0, "b": 1.0, "c": 0.5}, True)]
@@ -168,7 +168,7 @@ def test_the_table_gives_each_grounding_group_its_average_beside_the_tasks():
 
 
 def test_a_run_report_gives_the_grounding_groups_their_averages(tmp_path):
-    from foci_core.report import group_rows
+    from foci_core.results.report import group_rows
 
     def task(mean, episodes=4):
         return {"episodes": episodes, "success_mean": mean, "success_std": 0.0, "failures": {}}

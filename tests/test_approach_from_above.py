@@ -32,7 +32,7 @@ class ArmAt:
 
 @pytest.fixture(scope="module")
 def planner():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     planner = get_registry().build("planner", "fcl-rrt", {})
     planner.setup({}, 0.05, ROBOT_BASE)
@@ -40,7 +40,7 @@ def planner():
 
 
 def _executor(planner, q, **settings):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor
 

@@ -18,7 +18,7 @@ def sim(maniskill):
 
 
 def _spec(name):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry().task(name).spec
 

@@ -19,7 +19,7 @@ import pytest
 from typer.testing import CliRunner
 
 from foci_cli.app import app
-from foci_core.demofile import write_demos
+from foci_core.data.demofile import write_demos
 from tests.test_cli import FOCI
 from tests.test_demofile import ENV, _demo
 

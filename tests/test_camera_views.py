@@ -47,7 +47,7 @@ def _model_points(sim, task, name, pose):
 
 @pytest.mark.parametrize("task_name", TASKS)
 def test_every_task_object_is_seen_on_100_seeds(sim, task_name):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     task = get_registry().task(task_name).spec
     missed = []

@@ -15,16 +15,16 @@ from pydantic import Field
 from rich.console import Console
 from typer.testing import CliRunner
 
-import foci_core.registry as registry_module
+import foci_core.plugins.registry as registry_module
 from foci_core import hookimpl
-from foci_core.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
-from foci_core.config import PolicyConfig
-from foci_core.demofile import write_demos
+from foci_core.data.demofile import write_demos
 from foci_core.errors import FociError
-from foci_core.interfaces import Policy
-from foci_core.pipeline import Pipeline
-from foci_core.recipe import build_recipe
-from foci_core.registry import load_registry
+from foci_core.parts.config import PolicyConfig
+from foci_core.parts.interfaces import Policy
+from foci_core.plugins.registry import load_registry
+from foci_core.recipes.recipe import build_recipe
+from foci_core.running.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
+from foci_core.running.pipeline import Pipeline
 from foci_core.types import CameraFrame, EpisodeFailure, EpisodeResult
 from tests import toy_plugins
 from tests.test_demofile import ENV, _demo
@@ -138,7 +138,7 @@ def test_a_checkpoint_made_from_other_demos_is_trained_again(tmp_path, registry)
 
 
 def test_demos_recorded_in_other_object_frames_are_refused_for_training(tmp_path, registry):
-    from foci_core.collect import FRAMES_KEY, stale_frames
+    from foci_core.running.collect import FRAMES_KEY, stale_frames
 
     framed = dataclasses.replace(TOY_TASK, frames={"cube": "centre"})
     demo = dataclasses.replace(_demo(0), task="toy-stack")
@@ -226,7 +226,7 @@ def test_foci_eval_refuses_before_writing_anything(tmp_path, registry, change, e
 
 def test_one_task_failing_does_not_stop_the_others(tmp_path, registry):
     """A task whose stage fails is reported with its reason; the other tasks go on."""
-    from foci_core.pipeline import FAILED_FILE, summarise
+    from foci_core.running.pipeline import FAILED_FILE, summarise
 
     recipe = build_recipe(dict(RECIPE, tasks=["toy-stack", "toy-other"]), "<test>", registry=registry)
     run = tmp_path / "run"

@@ -10,7 +10,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-import foci_core.registry as registry_module
+import foci_core.plugins.registry as registry_module
 from foci_cli.app import app
 from tests.toy_plugins import TOY_RECIPE
 

@@ -9,8 +9,8 @@ pytestmark = pytest.mark.sim
 
 
 def _parts(recipe: dict, disturbance: dict):
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Parts
 
     return Parts(
         build_recipe(
@@ -20,7 +20,7 @@ def _parts(recipe: dict, disturbance: dict):
 
 
 def _play(parts, run, seed: int, closed: bool, every: int = 0):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     policy = parts.policy
     policy.load(run / "checkpoints" / "stack-cube")
@@ -83,9 +83,9 @@ def test_a_grasp_that_closed_on_nothing_is_tried_once_more(panda_stack_cube_run)
 
 
 def test_a_run_folder_opened_again_plays_an_episode_as_eval_does(panda_stack_cube_run):
-    """`foci_core.replay_runs`, what the diagnosis scripts open a run with: the run's own recipe
+    """`foci_core.running.replay_runs`, what the diagnosis scripts open a run with: the run's own recipe
     and checkpoint, the same episode as `foci eval` plays it."""
-    from foci_core.replay_runs import open_run
+    from foci_core.running.replay_runs import open_run
 
     _, run_dir = panda_stack_cube_run
     run = open_run(run_dir, ["policy.execution.closed_loop=true"])

@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.collect import PROGRESS, collect_to_file, partial_folder
-from foci_core.demofile import read_demos
+from foci_core.data.demofile import read_demos
 from foci_core.errors import FociError
+from foci_core.running.collect import PROGRESS, collect_to_file, partial_folder
 from tests.test_demofile import _demo
 from tests.toy_plugins import TOY_TASK
 

@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from foci_core.collect import partial_folder
-from foci_core.demofile import read_demos
+from foci_core.data.demofile import read_demos
+from foci_core.running.collect import partial_folder
 from foci_core.vulkan import gpu_icd_files, swiftshader_icd
 from tests.test_cli import FOCI
 

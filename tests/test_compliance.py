@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 
 
 def _line(points) -> Pose:
@@ -48,7 +48,7 @@ def test_the_final_stretch_is_the_last_distance_of_travel():
 
 
 def test_a_policy_may_read_the_wrist_force():
-    from foci_core.privileged import GuardedSimulator
+    from foci_core.parts.privileged import GuardedSimulator
 
     class Sim:
         def wrist_force(self):
@@ -61,7 +61,7 @@ def test_a_policy_may_read_the_wrist_force():
 def test_compliant_tracking_stops_at_its_force_limit_on_a_blocked_path():
     """Down through the table where the planning scene knows of none: position tracking presses
     on with hundreds of newtons, the compliant tracker stops near its limit and says so."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_core.types import PlanningScene
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor

@@ -48,9 +48,9 @@ CRANK = {
 def test_foci_from_one_demo_carries_the_crank_round_on_the_demo_seed(tmp_path: Path):
     import json
 
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import load_recipe
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
+    from foci_core.recipes.recipe import load_recipe
+    from foci_core.running.pipeline import Parts
 
     recipe_file = tmp_path / "crank.yaml"
     recipe_file.write_text(yaml.safe_dump(CRANK, sort_keys=False))

@@ -27,7 +27,7 @@ def _disturbed(sim, **disturbance):
 
 
 def _stack_cube():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry().task("stack-cube").spec
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.registry import get_registry
+from foci_core.geometry.se3 import Pose
+from foci_core.plugins.registry import get_registry
 from foci_core.robot.kinematics import PandaKinematics
-from foci_core.se3 import Pose
 from foci_core.types import PlanningScene
 from foci_embodiments.config import RobotiqGripperConfig
 from foci_embodiments.grippers import PandaGripper, RobotiqGripper

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from foci_core.episodes import RUN_SEED_STRIDE, episode_seed, plan_episodes, read_rows, seed_lists
 from foci_core.errors import DataFileError, RecipeError
+from foci_core.running.episode_rows import RUN_SEED_STRIDE, episode_seed, plan_episodes, read_rows, seed_lists
 from tests.test_cli import FOCI
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,8 +125,8 @@ def test_report_names_a_bad_results_line_in_one_line(tmp_path):
 
 
 def test_a_failed_eval_that_wrote_no_results_does_not_block_the_next(tmp_path):
-    from foci_core.recipe import load_recipe
-    from foci_core.runfolder import prepare_run_dir
+    from foci_core.recipes.recipe import load_recipe
+    from foci_core.running.runfolder import prepare_run_dir
 
     out = tmp_path / "eval"
     prepare_run_dir(load_recipe(ROOT / "recipes" / "quickstart.yaml"), out)
@@ -139,8 +139,8 @@ def test_a_failed_eval_that_wrote_no_results_does_not_block_the_next(tmp_path):
 
 
 def test_the_executor_may_change_between_resumes(tmp_path):
-    from foci_core.recipe import load_recipe
-    from foci_core.runfolder import prepare_run_dir
+    from foci_core.recipes.recipe import load_recipe
+    from foci_core.running.runfolder import prepare_run_dir
 
     out = tmp_path / "eval"
     prepare_run_dir(load_recipe(ROOT / "recipes" / "quickstart.yaml"), out)
@@ -163,7 +163,7 @@ def test_unknown_executor_is_one_line(tmp_path):
 
 
 def test_comparable_episodes_leave_out_only_the_timings(tmp_path):
-    from foci_core.episodes import comparable_episodes
+    from foci_core.running.episode_rows import comparable_episodes
 
     def row(seconds, plan, success):
         return (

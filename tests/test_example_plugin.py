@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import Demo
 from tests.test_cli import run_foci
 from tests.toy_plugins import TOY_TASK
@@ -69,7 +69,7 @@ def test_example_segmenter_segments_a_demo(installed_example, monkeypatch):
     monkeypatch.syspath_prepend(str(installed_example))
     importlib.invalidate_caches()
     monkeypatch.setenv("FOCI_PLUGINS", "example")
-    from foci_core.registry import load_registry
+    from foci_core.plugins.registry import load_registry
 
     registry = load_registry()
     segmenter = registry.build("segmenter", "last-half")
@@ -107,7 +107,7 @@ def test_the_example_task_works_as_shipped(installed_example, tmp_path, monkeypa
     unseen seeds, with the honest settings of the shipped recipes (registration poses, labels
     from them, obstacles read off the camera; in this process, with the package on the path
     and the registry loaded again, as a fresh `foci` would)."""
-    import foci_core.registry as registry_module
+    import foci_core.plugins.registry as registry_module
     from tests.conftest import foci_here
 
     monkeypatch.syspath_prepend(str(installed_example))

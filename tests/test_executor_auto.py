@@ -1,8 +1,8 @@
 """`executor: auto` (the default): a local pool only where each worker gets enough episodes to
 pay its warm-up back."""
 
-from foci_core.executor import AUTO_EPISODES_PER_WORKER, auto_executor
-from foci_core.recipe import ExecutorSection
+from foci_core.recipes.recipe import ExecutorSection
+from foci_core.running.executors import AUTO_EPISODES_PER_WORKER, auto_executor
 
 
 def test_auto_is_the_default_and_resolves_by_the_episodes_pending():

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.registry import get_registry
+from foci_core.geometry.se3 import Pose
+from foci_core.plugins.registry import get_registry
 from foci_core.robot.descriptions import fetch_description
 from foci_core.robot.kinematics import PandaKinematics, RobotKinematics
-from foci_core.se3 import Pose
 from foci_embodiments.grippers import FetchGripper
 from foci_maniskill.robots import ROBOTS
 from foci_planning.collision import CollisionChecker

@@ -9,7 +9,7 @@ pytestmark = [pytest.mark.sim, pytest.mark.filterwarnings("ignore::DeprecationWa
 
 
 def _task(name: str):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry().task(name).spec
 
@@ -60,7 +60,7 @@ def test_fetch_holds_its_base_and_torso_while_the_arm_moves(fetch_simulator):
 
 def test_fetch_refuses_what_it_cannot_do(fetch_simulator):
     from foci_core.errors import PluginError
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor
 
@@ -80,8 +80,8 @@ def test_fetch_refuses_what_it_cannot_do(fetch_simulator):
 
 def test_panda_trained_checkpoint_stacks_the_cube_with_the_fetch(fetch_simulator, panda_stack_cube_run):
     """The same checkpoint, no retraining: only the simulator's robot and the embodiment change."""
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Parts
 
     recipe, run = panda_stack_cube_run
     fetch_recipe = build_recipe(

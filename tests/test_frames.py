@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from foci_core.errors import FociError
-from foci_core.frames import express_in, frame_offset
-from foci_core.se3 import Pose
+from foci_core.geometry.frames import express_in, frame_offset
+from foci_core.geometry.se3 import Pose
 from foci_core.types import Mesh
 
 
@@ -84,7 +84,7 @@ def test_a_plate_seen_from_either_face_is_one_pose_in_its_centre_frame():
     """PlugCharger's receptacle: origin on its front face, slots through it. Turned front to back
     it looks the same; in its centre frame that turn is one of the box's half turns, so the
     symmetric estimate is no error, while about the face origin it was 2 cm off."""
-    from foci_core.symmetry import pose_error
+    from foci_core.geometry.symmetry import pose_error
 
     v, f = _box((-0.01, 0.0, 0.0), (0.01, 0.05, 0.05))  # x from -0.02 (back) to 0 (front)
     mesh = Mesh(v, f)
@@ -107,7 +107,7 @@ def test_peg_insertions_hole_and_head_agree_with_the_simulators_own():
     models agree with ManiSkill's own within 1 mm (the hole's mouth: its box_hole_pose moved back
     by the box's half depth, which is the peg's half length; the peg: its body's centre), and
     the model is given in the frame its pose is."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from tests.conftest import simulator_or_skip
 
     sim = simulator_or_skip(["peg-insertion"])

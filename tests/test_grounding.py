@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from foci_core.errors import DataFileError, RecipeError
-from foci_core.grounding import Grounder, frames_missing
-from foci_core.privileged import (
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.grounding import Grounder, frames_missing
+from foci_core.parts.privileged import (
     GuardedSegmentation,
     GuardedSimulator,
     PrivilegedAccessError,
@@ -16,7 +17,6 @@ from foci_core.privileged import (
     granted,
     privileged,
 )
-from foci_core.se3 import Pose
 from foci_core.types import CameraFrame, CameraInfo, Demo, Observation, RobotState
 
 CUBE_TASK = "stack-cube"
@@ -59,8 +59,8 @@ def _robot() -> RobotState:
 
 
 def test_the_grounding_kind_registers_and_resolves():
-    from foci_core.interfaces import Grounding
-    from foci_core.registry import INTERFACES, KINDS, PART_KINDS, get_registry
+    from foci_core.parts.interfaces import Grounding
+    from foci_core.plugins.registry import INTERFACES, KINDS, PART_KINDS, get_registry
 
     assert KINDS["grounding"] == "grounding" and "grounding" in PART_KINDS
     assert INTERFACES["grounding"] is Grounding
@@ -71,7 +71,7 @@ def test_the_grounding_kind_registers_and_resolves():
 
 
 def test_a_bad_grounding_type_is_one_line(toy_registry):
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
     from tests.toy_plugins import TOY_RECIPE
 
     with pytest.raises(RecipeError) as caught:
@@ -87,7 +87,7 @@ def test_a_bad_grounding_type_is_one_line(toy_registry):
 
 
 def test_render_ids_cuts_the_frame_by_its_segmentation_only_where_granted():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     part = get_registry().build("grounding", "render-ids")
     frame = _frame()
@@ -103,7 +103,7 @@ def test_render_ids_cuts_the_frame_by_its_segmentation_only_where_granted():
 
 
 def test_the_grounder_replaces_the_simulators_cut_with_the_groundings():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from tests.toy_plugins import ToyGrounding, ToyGroundingConfig
 
     task = get_registry().task(CUBE_TASK).spec
@@ -156,7 +156,7 @@ def test_the_escape_hatches_are_closed():
     plugin_code = {"__name__": "foci_policies.sneaky", "granted": granted, "grant_part": grant_part}
     with pytest.raises(PrivilegedAccessError, match="foci_policies.sneaky tried to grant"):
         exec("with granted({'gt-pose'}):\n    pass", plugin_code)
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     plugin_code["gt"] = get_registry().build("pose_estimator", "gt")
     with pytest.raises(PrivilegedAccessError, match="foci_policies.sneaky tried to grant"):
@@ -164,8 +164,8 @@ def test_the_escape_hatches_are_closed():
 
 
 def test_demo_frames_round_trip_and_old_files_load(tmp_path):
-    from foci_core.demofile import read_demos, write_demos
-    from foci_core.registry import get_registry
+    from foci_core.data.demofile import read_demos, write_demos
+    from foci_core.plugins.registry import get_registry
     from tests.toy_plugins import ToyGrounding, ToyGroundingConfig
 
     task = get_registry().task(CUBE_TASK).spec
@@ -212,8 +212,8 @@ def test_demo_frames_round_trip_and_old_files_load(tmp_path):
 
 
 def _parts(grounding: str):
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Parts
     from tests.conftest import simulator_or_skip
     from tests.test_pipeline_sim import SMALL
 
@@ -225,7 +225,7 @@ def _parts(grounding: str):
 
 @pytest.mark.sim
 def test_the_frame_holds_the_cameras_pixels_and_render_ids_gives_todays_clouds():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     parts = _parts("render-ids")
     task = get_registry().task(CUBE_TASK).spec
@@ -250,7 +250,7 @@ def test_the_frame_holds_the_cameras_pixels_and_render_ids_gives_todays_clouds()
 
 @pytest.mark.sim
 def test_under_the_camera_alone_the_segmentation_is_closed():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     parts = _parts("model-search")
     task = get_registry().task(CUBE_TASK).spec
@@ -279,10 +279,10 @@ TINY_POLICIES = {
 def test_every_builtin_policy_trains_and_runs_through_the_guard_on_the_camera_alone(tmp_path):
     """Each policy Foci ships, trained on a demo grounded from its frames and run for an episode,
     under `model-search`: no read of the render ids, no upper-bound read at all."""
-    from foci_core.pipeline import Parts
-    from foci_core.privileged import HONEST_REASONS, counting_reads, guard_demo
-    from foci_core.recipe import build_recipe
-    from foci_core.registry import get_registry
+    from foci_core.parts.privileged import HONEST_REASONS, counting_reads, guard_demo
+    from foci_core.plugins.registry import get_registry
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Parts
     from tests.conftest import simulator_or_skip
     from tests.test_pipeline_sim import SMALL
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CameraFrame, Mesh, RobotState, TaskSpec
 from foci_perception.grounding.clusters import voxel_clusters
 from foci_perception.grounding.search import (
@@ -187,7 +187,7 @@ ALL_TASKS = [
 
 
 def _rendered(simulator, task, seed):
-    from foci_core.privileged import GT_MASKS, granted, privileged
+    from foci_core.parts.privileged import GT_MASKS, granted, privileged
 
     obs = simulator.reset(task, seed)
     if obs.frame is None:
@@ -204,7 +204,7 @@ def _rendered(simulator, task, seed):
 @pytest.mark.sim
 @pytest.mark.parametrize("task_name", ALL_TASKS)
 def test_rendered_scenes_each_object_found(task_name):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from tests.conftest import simulator_or_skip
 
     simulator = simulator_or_skip([task_name])
@@ -230,7 +230,7 @@ def test_rendered_lookalike_not_taken():
     """A copy of the red cube moved across the table and painted blue (same shape, other
     colour), and one of the red cube stretched to a slab (same colour, other shape): neither is
     taken for a cube."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from tests.conftest import simulator_or_skip
 
     simulator = simulator_or_skip(["stack-cube"])

@@ -8,7 +8,7 @@ import contextlib
 import numpy as np
 import pytest
 
-from foci_core.privileged import HONEST_REASONS, LABELS, counting_reads, granted
+from foci_core.parts.privileged import HONEST_REASONS, LABELS, counting_reads, granted
 from tests.conftest import simulator_or_skip
 from tests.test_pipeline_sim import SMALL, DemoSegmentPredictor
 
@@ -20,8 +20,8 @@ def _parts(tasks: list[str], **simulator):
     """The parts of a small registration recipe: on the session's warm simulator where the
     recipe's simulator is the default one (every reset rebuilds the scene, so an episode depends
     on its seed alone), else on a simulator of their own, closed after."""
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Parts
 
     data = dict(
         SMALL, tasks=tasks, pose_estimator={"type": "registration"}, simulator={"type": "maniskill", **simulator}
@@ -40,7 +40,7 @@ def _parts(tasks: list[str], **simulator):
 def _oracle(policy, demo, task):
     """The policy's model replaced by the demo's own training labels (perceived poses, the
     frames the policy's estimates give) and pushes: a test of the execution chain, not the model."""
-    from foci_core.privileged import guard_demo
+    from foci_core.parts.privileged import guard_demo
     from foci_policies.pushing import cut_at_contact
     from foci_policies.samples import training_demos
 
@@ -57,7 +57,7 @@ def _oracle(policy, demo, task):
 def test_policy_plans_around_a_barrier_it_only_sees():
     """A wall stands between the two cubes; nothing but the camera tells the policy of it."""
     from foci_core.perception.obstacles import TABLE, observed_obstacles
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     barrier = {"between": ["cube_a", "cube_b"], "half_size": [0.01, 0.07, 0.1]}
     with _parts(["stack-cube"], perturbations={"barriers": [barrier]}) as parts:
@@ -92,8 +92,8 @@ def test_policy_plans_around_a_barrier_it_only_sees():
 
 def test_estimated_labels_agree_with_the_recorded_ones():
     """Training samples from poses the estimator saw agree with those from the recorded tracks."""
-    from foci_core.privileged import guard_demo
-    from foci_core.registry import get_registry
+    from foci_core.parts.privileged import guard_demo
+    from foci_core.plugins.registry import get_registry
     from foci_policies.samples import training_demos
 
     with _parts(["stack-cube"]) as parts:
@@ -118,7 +118,7 @@ def test_estimated_labels_agree_with_the_recorded_ones():
 def test_pushing_tasks_succeed_from_the_demo_segments_and_push(task_name):
     """The tool relates to the cube up to their contact; the cube then goes to where the goal frame
     (the target marker, the robot's base) says, on the demo's seed and on another one."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     with _parts([task_name]) as parts:
         task = get_registry().task(task_name).spec
@@ -137,8 +137,8 @@ def test_pushing_tasks_succeed_from_the_demo_segments_and_push(task_name):
 def test_multitask_model_predicts_each_tasks_goal(tmp_path):
     """`policy.multitask`: one GOI and one OOI model over two tasks' demos, the instruction
     telling the tasks apart; each task's goal comes back from its own observation."""
-    from foci_core.pipeline import Pipeline
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Pipeline
     from foci_policies.samples import training_demos
 
     data = dict(SMALL, tasks=["stack-cube", "place-sphere"], pose_estimator={"type": "registration"})

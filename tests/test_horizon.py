@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from foci_core.errors import FociError
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_policies.model import synthetic
 from foci_policies.model.config import ModelConfig
 from foci_policies.model.horizon import auto_horizon, path_length, segment_horizon

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CollisionObject, Mesh, PlanningScene
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, down_pose, table
 
@@ -37,7 +37,7 @@ class ArmThatFollows:
 
 @pytest.fixture(scope="module")
 def planner():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     planner = get_registry().build("planner", "fcl-rrt", {})
     planner.setup({}, 0.05, ROBOT_BASE)
@@ -60,7 +60,7 @@ def _turned(pose: Pose, degrees: float) -> Pose:
 
 
 def test_a_held_jointed_object_goes_straight_to_its_segment_without_backing_out(planner):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor
 

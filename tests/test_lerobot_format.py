@@ -12,15 +12,15 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from foci_core.demofile import compare_files, write_demos
-from foci_core.lerobot_format import (
+from foci_core.data.demofile import compare_files, write_demos
+from foci_core.data.lerobot_format import (
     DATA_FILE,
     EPISODES_FILE,
     VIDEO_FILE,
     export_lerobot,
     key_frame_picture,
 )
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CameraFrame, CameraInfo, Demo, Mesh, Observation
 
 H, W, FPS = 48, 64, 20

@@ -27,13 +27,13 @@ def sim(maniskill):
 
 @pytest.fixture(scope="module")
 def registry():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry()
 
 
 def _spec(name):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry().task(name).spec
 

@@ -10,9 +10,9 @@ import torch
 from scipy.stats import multivariate_normal
 
 from foci_core.errors import DataFileError, FociError, PluginError
-from foci_core.registry import get_registry
-from foci_core.se3 import Pose, matrix_to_rot6d, rot6d_to_matrix
-from foci_core.se3_torch import rot6d_to_matrix as rot6d_to_matrix_t
+from foci_core.geometry.se3 import Pose, matrix_to_rot6d, rot6d_to_matrix
+from foci_core.geometry.se3_torch import rot6d_to_matrix as rot6d_to_matrix_t
+from foci_core.plugins.registry import get_registry
 from foci_core.types import InteractionKind, TrainingSample
 from foci_policies.model import synthetic
 from foci_policies.model.config import GMMHeadConfig, MaskedPointNetConfig, PointNet2Config

@@ -12,6 +12,16 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from foci_core.errors import FociError
+from foci_core.geometry.se3 import Pose
+from foci_core.geometry.symmetry import (
+    SYMMETRIES,
+    SYMMETRY_NAMES,
+    equivalent_nearest,
+    get_symmetry,
+    pose_error,
+    rotation_error,
+)
+from foci_core.parts.privileged import PrivilegedAccessError, grant_part
 from foci_core.perception.canonical import canonicalize, canonicalize_observation
 from foci_core.perception.tracking import (
     AT_REST,
@@ -22,10 +32,7 @@ from foci_core.perception.tracking import (
     still_track,
     track_object,
 )
-from foci_core.privileged import PrivilegedAccessError, grant_part
-from foci_core.registry import get_registry
-from foci_core.se3 import Pose
-from foci_core.symmetry import SYMMETRIES, SYMMETRY_NAMES, equivalent_nearest, get_symmetry, pose_error, rotation_error
+from foci_core.plugins.registry import get_registry
 from foci_core.types import GRIPPER, Demo, InteractionKind, Observation, PoseEstimate, SubtaskSpec, TaskSpec
 from foci_perception.synthetic import look_at_camera, random_resting_pose, shape, synthetic_observation
 

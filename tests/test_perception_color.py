@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.se3 import Pose, axis_angle_to_matrix
-from foci_core.symmetry import Symmetry, pose_error
+from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
+from foci_core.geometry.symmetry import Symmetry, pose_error
 from foci_core.types import Mesh
 from foci_perception.config import RegistrationConfig
 from foci_perception.registration import RegistrationEstimator
@@ -111,7 +111,7 @@ def test_without_colours_nothing_changes():
 
 
 def test_demo_file_keeps_colours(tmp_path):
-    from foci_core.demofile import read_demos, write_demos
+    from foci_core.data.demofile import read_demos, write_demos
     from foci_core.types import CameraInfo, Demo, Observation
 
     mesh = _two_colour_peg()
@@ -159,7 +159,7 @@ def simulator():
 
 @pytest.fixture(scope="module")
 def peg_scenes(simulator):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     task = get_registry().task("peg-insertion").spec
     scenes = []
@@ -191,7 +191,7 @@ def test_rendered_points_and_mesh_carry_the_pegs_colours(peg_scenes):
 
 @pytest.mark.sim
 def test_colour_gets_the_rendered_pegs_head_and_tail_right(peg_scenes):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     with_color = registry.build("pose_estimator", "registration")

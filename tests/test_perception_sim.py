@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from foci_core.geometry.symmetry import pose_error
 from foci_core.perception.canonical import canonicalize
 from foci_core.perception.pointcloud import sample_surface
-from foci_core.symmetry import pose_error
 from foci_perception.symmetry_detect import detect_symmetry
 from tests.conftest import simulator_or_skip
 
@@ -31,7 +31,7 @@ def simulator():
 
 @pytest.mark.parametrize("task_name,obj", CASES)
 def test_registration_recovers_rendered_poses(simulator, task_name, obj):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     task = registry.task(task_name).spec
@@ -53,7 +53,7 @@ def test_a_square_plate_comes_out_upright_not_a_quarter_turn_off(simulator):
     # about its normal; only its slots (a few pixels) differ. On these seeds the search refines
     # only quarter-turned poses, and without `leader_turns` the upright tie-break has no upright
     # one to choose (it is off by default: docs/perception.md says why).
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     task = registry.task("plug-charger").spec
@@ -67,7 +67,7 @@ def test_a_square_plate_comes_out_upright_not_a_quarter_turn_off(simulator):
 
 
 def test_canonical_rendered_cloud_lies_on_the_mesh(simulator):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     task = get_registry().task("pull-cube-tool").spec
     obs = simulator.reset(task, 3)
@@ -84,7 +84,7 @@ def test_the_robots_own_points_are_apart_and_tell_the_boxs_turns_apart(simulator
     the scene cloud; as occluders they let registration tell PegInsertionSide's box (a cube
     whose hole alone breaks its 24 turns) from its turns on episodes where the front camera and
     no occluder took it 90 or 180 degrees off (benchmarks/pose_estimation.py)."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     task = registry.task("peg-insertion").spec

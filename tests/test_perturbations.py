@@ -22,7 +22,7 @@ def _sim(**perturbations):
 
 
 def _spec(name):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry().task(name).spec
 
@@ -165,7 +165,7 @@ def _world_min_z(sim, name):
 def test_object_scale_rebuilds_the_objects_and_the_success_check_uses_it(tmp_path):
     import json
 
-    from foci_core.collect import save_collection
+    from foci_core.running.collect import save_collection
 
     spec = _spec("stack-cube")
     sim = _sim(object_scale=1.25)
@@ -256,8 +256,8 @@ def test_scaled_variant_at_scale_one_is_the_shipped_task(env_id):
 
 
 def test_demos_are_recorded_at_the_sizes_demos_simulator_names(tmp_path):
-    from foci_core.pipeline import Pipeline
-    from foci_core.recipe import build_recipe
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Pipeline
 
     recipe = build_recipe(
         {

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from foci_core.episodes import comparable_episodes
+from foci_core.running.episode_rows import comparable_episodes
 from tests.conftest import foci_here
 from tests.test_cli import FOCI
 
@@ -114,7 +114,7 @@ class DemoSegmentPredictor:
         self.segments = segments
 
     def predict(self, source_cloud, target_cloud, instruction, samples=1, source_in_target=None, seed=0):
-        from foci_core.se3 import Pose
+        from foci_core.geometry.se3 import Pose
 
         rel = self.segments[instruction]
         return Pose(np.repeat(rel.matrix[None], samples, axis=0))
@@ -122,10 +122,10 @@ class DemoSegmentPredictor:
 
 @pytest.mark.parametrize("task_name", ["stack-cube"])
 def test_gt_policy_executes_the_demo_segments_on_the_demo_seed(task_name, tmp_path):
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import build_recipe
-    from foci_core.registry import get_registry
-    from foci_core.segments import relative_waypoints
+    from foci_core.geometry.relative_motion import relative_waypoints
+    from foci_core.plugins.registry import get_registry
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.pipeline import Parts
 
     recipe = build_recipe(dict(SMALL, tasks=[task_name]), "<test>")
     parts = Parts(recipe)
@@ -217,8 +217,8 @@ def test_ablate_shares_demos_and_prints_one_table(tiny_run, tmp_path):
     import shutil
 
     recipe, out, _ = tiny_run
-    from foci_core.ablation import demos_folder
-    from foci_core.recipe import load_recipe
+    from foci_core.recipes.recipe import load_recipe
+    from foci_core.running.ablation import demos_folder
 
     root = tmp_path / "ablate"
     shared = root / demos_folder(load_recipe(recipe))  # the variants' demos: the same simulator and demos

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from foci_core.geometry.se3 import Pose
 from foci_core.robot.kinematics import PandaKinematics, default_panda_paths
-from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanFailure, PlanningScene
 from foci_planning.collision import CollisionChecker, RobotCollisionModel
 from foci_planning.config import FclRrtConfig, StraightConfig
@@ -354,7 +354,7 @@ def test_a_failed_track_says_how_many_waypoints_can_be_followed(kin):
 
 
 def test_plan_to_joints_and_registry():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     reg = get_registry()
     planner = reg.build("planner", "fcl-rrt", {"step_size": 0.2})

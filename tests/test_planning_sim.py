@@ -18,7 +18,7 @@ def env():
 
 
 def _pose(raw):
-    from foci_core.se3 import Pose
+    from foci_core.geometry.se3 import Pose
 
     raw = np.asarray(raw, dtype=np.float64).reshape(-1)
     return Pose.from_pos_quat(raw[:3], raw[3:7], "wxyz")
@@ -57,7 +57,7 @@ def test_planned_motion_executes_in_maniskill(env):
 def test_pick_with_plan_track_and_attached_lift(env):
     """Plan to a pre-grasp, track down (finger contact with the cube allowed), close, then lift
     with the cube attached: the cube still rests on the table at the start of the lift."""
-    from foci_core.se3 import Pose
+    from foci_core.geometry.se3 import Pose
     from foci_core.types import CollisionObject, PlanningScene
     from foci_planning.planners import FclRrtPlanner
     from foci_planning.scenes import box, down_pose, table

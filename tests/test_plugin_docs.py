@@ -99,8 +99,8 @@ def test_the_guides_plugin_installs_and_lists_its_parts(tail_package):
 
 def test_the_guides_parts_work(tail_package, monkeypatch):
     from foci_core.errors import FociError
-    from foci_core.registry import load_registry
-    from foci_core.symmetry import pose_error
+    from foci_core.geometry.symmetry import pose_error
+    from foci_core.plugins.registry import load_registry
     from foci_perception.synthetic import cube, look_at_camera, random_resting_pose, synthetic_observation
     from foci_segmentation.synthetic import TASK, synthetic_demos
 

@@ -17,7 +17,7 @@ BROKEN = "import foci_no_such_module_anywhere  # what a plugin with a missing de
 
 FAULTY = '''
 from foci_core import hookimpl
-from foci_core.interfaces import Segmenter
+from foci_core.parts.interfaces import Segmenter
 from foci_segmentation.synthetic import TASK
 
 
@@ -83,7 +83,7 @@ def test_a_plugin_that_fails_to_import_leaves_the_others_working(fake_plugins):
 
 
 def test_a_part_that_raises_is_named_with_its_distribution(fake_plugins, tmp_path):
-    from foci_core.demofile import write_demos
+    from foci_core.data.demofile import write_demos
     from foci_segmentation.synthetic import TASK, synthetic_demos
 
     demos, _ = synthetic_demos(1, seed=3)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.privileged import (
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.privileged import (
     GuardedPoses,
     GuardedSimulator,
     PrivilegedAccessError,
@@ -15,7 +16,6 @@ from foci_core.privileged import (
     guard_observation,
     privileged,
 )
-from foci_core.se3 import Pose
 from foci_core.types import Observation
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_policies.pushing import contact_step
 
 

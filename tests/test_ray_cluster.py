@@ -26,8 +26,8 @@ ray = pytest.importorskip("ray")
 # of the fast tier, though no simulator runs here.
 pytestmark = [pytest.mark.sim, pytest.mark.slow]
 
-from foci_core.episode_worker import EpisodeJob, EpisodeOutcome, PackedFolder  # noqa: E402
-from foci_core.executor import RayExecutor  # noqa: E402
+from foci_core.running.episode_jobs import EpisodeJob, EpisodeOutcome, PackedFolder  # noqa: E402
+from foci_core.running.executors import RayExecutor  # noqa: E402
 
 RAY = str(Path(sys.executable).with_name("ray"))
 PORT_NAMES = (

@@ -4,7 +4,7 @@ import pytest
 import yaml
 
 from foci_core.errors import RecipeError
-from foci_core.recipe import build_recipe, load_recipe, parse_override, template
+from foci_core.recipes.recipe import build_recipe, load_recipe, parse_override, template
 from tests.toy_plugins import TOY_RECIPE
 
 
@@ -131,7 +131,7 @@ def test_missing_default_part_is_explained(tmp_path, toy_registry):
 
 
 def test_a_run_folder_resumes_only_the_recipe_that_filled_it(tmp_path, toy_registry):
-    from foci_core.runfolder import prepare_run_dir
+    from foci_core.running.runfolder import prepare_run_dir
 
     path = write(tmp_path, dict(TOY_RECIPE))
     out = tmp_path / "run"
@@ -152,7 +152,7 @@ def test_template_writes_the_honest_defaults():
     """`foci recipe template` (and a recipe leaving a part out) gets the honest choices: poses
     registered from the camera, labels from them, obstacles read off the camera; the `gt`
     estimator is the named upper bound, never a default."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     data = template(registry)

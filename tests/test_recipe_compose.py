@@ -9,9 +9,9 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-import foci_core.registry as registry_module
+import foci_core.plugins.registry as registry_module
 from foci_core.errors import RecipeError
-from foci_core.recipe import load_recipe
+from foci_core.recipes.recipe import load_recipe
 from tests.toy_plugins import TOY_RECIPE
 
 SUITE = textwrap.dedent("""\

@@ -4,13 +4,13 @@ from pathlib import Path
 
 import pytest
 
-from foci_core.recipe import load_recipe
+from foci_core.recipes.recipe import load_recipe
 
 RECIPES = sorted((Path(__file__).resolve().parents[1] / "recipes").glob("*.yaml"))
 
 
 def test_there_is_a_quickstart_and_a_recipe_per_task():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     names = {p.stem for p in RECIPES}
     assert "quickstart" in names
@@ -32,7 +32,7 @@ def test_each_task_recipe_is_the_suite_with_its_own_task():
     it does not write itself is the suite's."""
     import yaml
 
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     folder = RECIPES[0].parent
     suite = load_recipe(folder / "suite.yaml")

@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.registry import get_registry
-from foci_core.se3 import Pose
-from foci_core.symmetry import pose_error
+from foci_core.geometry.se3 import Pose
+from foci_core.geometry.symmetry import pose_error
+from foci_core.plugins.registry import get_registry
 from foci_perception.config import RegistrationConfig
 from foci_perception.registration import RegistrationEstimator
 from foci_perception.registration.levels import build_level

@@ -1,10 +1,11 @@
 import pytest
 from pydantic import ValidationError
 
-from foci_core import hookimpl, hookspecs
-from foci_core.config import SegmenterConfig
+from foci_core import hookimpl
 from foci_core.errors import PluginError
-from foci_core.registry import KINDS, PART_KINDS, load_registry
+from foci_core.parts.config import SegmenterConfig
+from foci_core.plugins import hookspecs
+from foci_core.plugins.registry import KINDS, PART_KINDS, load_registry
 from tests import toy_plugins
 
 
@@ -256,7 +257,7 @@ def test_a_hook_that_raises_sets_only_that_plugin_aside(monkeypatch):
         def foci_register_planner(register):
             raise RuntimeError("no planner today")
 
-    from foci_core.registry import PluginInfo
+    from foci_core.plugins.registry import PluginInfo
 
     registry._load_isolated(Boom, PluginInfo("boom", "foci-boom", "0.3", Boom.__module__))
     (broken,) = registry.broken
@@ -276,7 +277,7 @@ def test_a_part_built_as_the_wrong_type_is_its_plugins_fault(toy_registry):
     with pytest.raises(
         PluginFault,
         match=r"policy 'toy-policy' \(plugin 'tests.toy_plugins' from \(local\)\) "
-        r"built a _Unbuildable, not a foci_core.interfaces.Policy",
+        r"built a _Unbuildable, not a foci_core.parts.interfaces.Policy",
     ):
         toy_registry.build("policy", "toy-policy")
 
@@ -318,7 +319,7 @@ def test_every_built_in_part_connect_takes_exactly_what_it_uses():
     takes those names and no others."""
     import inspect
 
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     for kind in PART_KINDS:
@@ -340,9 +341,9 @@ def test_every_built_in_part_connect_takes_exactly_what_it_uses():
 def test_a_part_that_uses_what_no_pipeline_gives_is_named():
     from pathlib import Path
 
-    from foci_core.interfaces import Segmenter
-    from foci_core.pipeline import Parts
-    from foci_core.recipe import load_recipe
+    from foci_core.parts.interfaces import Segmenter
+    from foci_core.recipes.recipe import load_recipe
+    from foci_core.running.pipeline import Parts
 
     class Greedy(Segmenter):
         uses = ("weather",)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from foci_core.report import write_video
+from foci_core.results.report import write_video
 
 
 def _frames(count: int = 24, height: int = 48, width: int = 64) -> list[np.ndarray]:
@@ -35,9 +35,9 @@ def test_video_and_preview_hold_the_frames(tmp_path):
 
 
 def test_report_links_each_video_preview(tmp_path):
-    from foci_core.recipe import build_recipe
-    from foci_core.registry import load_registry
-    from foci_core.report import write_report
+    from foci_core.plugins.registry import load_registry
+    from foci_core.recipes.recipe import build_recipe
+    from foci_core.results.report import write_report
     from tests import toy_plugins
 
     registry = load_registry(extra_plugins=[toy_plugins])

@@ -24,7 +24,7 @@ def sim():
 
 
 def _spec(name):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry().task(name).spec
 
@@ -71,7 +71,7 @@ def test_the_camera_sees_every_object(sim, task):
 
 
 def _fcl(mesh, pose: np.ndarray) -> fcl.CollisionObject:
-    from foci_core.se3 import Pose
+    from foci_core.geometry.se3 import Pose
     from foci_core.types import CollisionObject
     from foci_planning.geometry import obstacle_shape
 
@@ -83,7 +83,7 @@ def _fcl(mesh, pose: np.ndarray) -> fcl.CollisionObject:
 
 def _straight(start: np.ndarray, end: np.ndarray, step: float = 0.001) -> list[np.ndarray]:
     """Poses along the straight line (slerp for the rotation) from `start` to `end`."""
-    from foci_core.se3 import Pose
+    from foci_core.geometry.se3 import Pose
 
     a, b = Pose(start), Pose(end)
     n = max(2, int(np.ceil(float(a.distance(b)[0]) / step)))

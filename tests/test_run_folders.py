@@ -23,9 +23,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-import foci_core.registry as registry_module
-from foci_core.checkpoints import mark_done, write_record
-from foci_core.recipe import build_recipe
+import foci_core.plugins.registry as registry_module
+from foci_core.recipes.recipe import build_recipe
+from foci_core.running.checkpoints import mark_done, write_record
 from tests import toy_play
 from tests.conftest import foci_here
 from tests.test_cli import FOCI
@@ -45,7 +45,7 @@ _REGISTRY: dict[str, object] = {}
 @pytest.fixture
 def play(monkeypatch):
     """The installed plugins and `toy-play`, as the registry of the `foci` command run here."""
-    from foci_core.registry import load_registry
+    from foci_core.plugins.registry import load_registry
 
     if "play" not in _REGISTRY:
         registry = load_registry(extra_plugins=[toy_play])
@@ -164,7 +164,7 @@ def test_fresh_keeps_the_old_results_when_the_new_checkpoint_does_not_load(play,
 
 
 def test_fresh_discards_every_output_of_the_evaluation(play, tmp_path):
-    from foci_core.evaluation import EVALUATION_OUTPUTS, discard_results
+    from foci_core.running.evaluation import EVALUATION_OUTPUTS, discard_results
 
     recipe = recipe_file(tmp_path)
     out = tmp_path / "e"
@@ -331,7 +331,7 @@ def test_ablate_refuses_variants_sharing_a_folder_before_any_work(play, tmp_path
 # ---------------------------------------------------------------------------- one writer
 
 HOLD = (
-    "import sys, time; from pathlib import Path; from foci_core.runfolder import lock_run_folder; "
+    "import sys, time; from pathlib import Path; from foci_core.running.runfolder import lock_run_folder; "
     "lock_run_folder(Path(sys.argv[1])); print('held', flush=True); time.sleep(120)"
 )
 
@@ -458,7 +458,7 @@ def test_a_signal_stops_eval_and_its_local_workers(play, play_env, tmp_path, sig
 
 SWALLOWED = '''
 import os, signal, sys
-from foci_core import interrupts
+from foci_core.running import interrupts
 from foci_core.cli import FociTyper
 
 app = FociTyper()
@@ -523,7 +523,7 @@ def test_a_checkpoint_with_a_nan_metric_is_not_marked_done(play, tmp_path):
 
 
 def test_a_training_made_again_starts_from_an_empty_folder_but_keeps_evaluations(play, tmp_path):
-    from foci_core.checkpoints import clear_for_training
+    from foci_core.running.checkpoints import clear_for_training
 
     run = trained(tmp_path / "run", play)
     folder = run / "checkpoints" / "stack-cube"
@@ -550,9 +550,9 @@ def test_a_damaged_stage_record_is_made_again_not_a_traceback(tmp_path, monkeypa
 
     from rich.console import Console
 
-    from foci_core.demofile import write_demos
-    from foci_core.pipeline import Pipeline
-    from foci_core.registry import load_registry
+    from foci_core.data.demofile import write_demos
+    from foci_core.plugins.registry import load_registry
+    from foci_core.running.pipeline import Pipeline
     from tests import toy_plugins
     from tests.test_demofile import ENV
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from foci_core.se3 import (
+from foci_core.geometry.se3 import (
     Pose,
     matrix_to_quat,
     matrix_to_rot6d,
@@ -95,7 +95,7 @@ def test_distance():
 
 def test_torch_6d_matches_numpy():
     torch = pytest.importorskip("torch")
-    from foci_core import se3_torch
+    from foci_core.geometry import se3_torch
 
     p = random_poses(6, 8)
     v = torch.tensor(p.vector9())

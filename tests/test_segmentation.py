@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from foci_core.errors import DataFileError, PluginError
-from foci_core.registry import load_registry
-from foci_core.se3 import Pose
-from foci_core.segments import relative_track, relative_waypoints, waypoint_times, with_waypoints
+from foci_core.geometry.relative_motion import relative_track, relative_waypoints, waypoint_times, with_waypoints
+from foci_core.geometry.se3 import Pose
+from foci_core.plugins.registry import load_registry
 from foci_segmentation.analysis import intervals, variability
 from foci_segmentation.calibration import calibrate, pelt_penalty
 from foci_segmentation.changepoints import detect_change_points, penalty_value
@@ -215,8 +215,8 @@ def test_fixed_is_cut_at_the_previous_subtask_end(demos_and_truth):
 
 
 def test_bad_parameters_are_one_line_errors(segmentation_registry, monkeypatch):
-    from foci_core import registry
-    from foci_core.inputs import build_part
+    from foci_core.data.inputs import build_part
+    from foci_core.plugins import registry
 
     def build_segmenter(name, settings=()):
         return build_part("segmenter", name, settings)

@@ -1,5 +1,5 @@
 """`foci segment`, `foci analyze variance|intervals`, `foci calibrate penalty|sweep` on a demo file of
-synthetic demos (written with `foci_core.demofile`)."""
+synthetic demos (written with `foci_core.data.demofile`)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,8 @@ import pytest
 from typer.testing import CliRunner
 
 from foci_core import hookimpl
+from foci_core.data import demofile
 from foci_segmentation.synthetic import TASK, synthetic_demos
-
-demofile = pytest.importorskip("foci_core.demofile", reason="foci_core.demofile (demo files) is not written yet")
 
 
 class _SyntheticTask:
@@ -23,7 +22,7 @@ class _SyntheticTask:
 @pytest.fixture
 def cli(monkeypatch):
     from foci_cli.app import app
-    from foci_core import registry
+    from foci_core.plugins import registry
 
     monkeypatch.setenv("FOCI_PLUGINS", "segmentation")
     monkeypatch.setattr(registry, "_CACHED", registry.load_registry(extra_plugins=[_SyntheticTask()]))
@@ -112,7 +111,7 @@ def test_calibrate_marks_the_penalty_a_recipe_uses(demo_file, tmp_path, monkeypa
     """The table and the figure mark the penalty the given recipe segments with (a full recipe,
     validated with every installed plugin, as `foci run` would)."""
     from foci_cli.app import app
-    from foci_core import registry
+    from foci_core.plugins import registry
 
     monkeypatch.delenv("FOCI_PLUGINS", raising=False)
     monkeypatch.setattr(registry, "_CACHED", registry.load_registry(extra_plugins=[_SyntheticTask()]))

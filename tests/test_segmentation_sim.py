@@ -21,7 +21,7 @@ MAX_SEEDS = 10
 
 @pytest.fixture(scope="module")
 def expert_demos():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     sim = simulator_or_skip(TASKS)

@@ -1,9 +1,9 @@
-"""foci_core.stopwatch: each second counted once, under the innermost part; nothing when off."""
+"""foci_core.running.stopwatch: each second counted once, under the innermost part; nothing when off."""
 
 import gc
 import time
 
-from foci_core import stopwatch
+from foci_core.running import stopwatch
 
 
 def _busy(seconds: float) -> None:

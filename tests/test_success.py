@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from foci_core.success import mean_and_spread, per_run_rates
+from foci_core.results.success import mean_and_spread, per_run_rates
 
 ROWS = [{"run": r, "success": s} for r, s in [(0, True), (0, True), (1, True), (1, False), (2, False), (2, False)]]
 

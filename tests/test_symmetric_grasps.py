@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.privileged import grant_part
-from foci_core.se3 import Pose
-from foci_core.symmetry import get_symmetry, upright_turns
+from foci_core.geometry.se3 import Pose
+from foci_core.geometry.symmetry import get_symmetry, upright_turns
+from foci_core.parts.privileged import grant_part
 from tests.conftest import simulator_or_skip
 
 
@@ -57,8 +57,8 @@ def test_a_cube_lying_on_its_side_still_turns_about_the_vertical_and_a_leaning_a
 
 
 def test_a_held_cubes_place_turned_keeps_the_cube_where_it_was_and_moves_the_hand_round_it():
-    from foci_core.registry import get_registry
-    from foci_core.symmetry import rotation_error
+    from foci_core.geometry.symmetry import rotation_error
+    from foci_core.plugins.registry import get_registry
     from foci_policies.config import ExecutionSettings
     from foci_policies.episode import EpisodeState
 
@@ -89,7 +89,7 @@ def test_a_held_cubes_place_turned_keeps_the_cube_where_it_was_and_moves_the_han
 def test_a_grasp_blocked_by_a_wall_is_taken_from_the_cubes_other_side():
     """A wall stands where the open fingers of the first grasp go down. Planned whole first, that
     grasp fails without moving the arm; the cube's quarter turn is then planned and moved."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_core.types import CollisionObject
     from foci_policies.config import ExecutionSettings
     from foci_policies.episode import EpisodeState

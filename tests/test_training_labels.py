@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from foci_core.errors import FociError
-from foci_core.privileged import GT_POSE, granted
-from foci_core.registry import get_registry
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.privileged import GT_POSE, granted
+from foci_core.plugins.registry import get_registry
 from foci_core.types import GRIPPER, Demo, InteractionKind, SubtaskSpec, TaskSpec
 from foci_perception.synthetic import cube, look_at_camera, synthetic_observation
 from foci_policies.samples import SampleBuilder

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CollisionObject, Mesh, PlanningScene
 
 
@@ -34,7 +34,7 @@ def _box_mesh(half) -> Mesh:
 
 @pytest.fixture()
 def executor():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_policies.config import ExecutionSettings
     from foci_policies.execution import Executor
 
@@ -96,7 +96,7 @@ def test_what_else_a_subtask_touches_is_an_allowed_contact_and_must_be_a_task_ob
     target is intended too (`SubtaskSpec.touches`), and a name that is no task object is refused
     when the task is defined."""
     from foci_core.errors import PluginError
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
     from foci_core.types import InteractionKind, SubtaskSpec
     from foci_maniskill.taskdef import maniskill_task
     from foci_policies.execution import allowed_contacts

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from foci_core.errors import EnvironmentProblem
-from foci_core.executor import MAX_WORKER_DEATHS, EpisodeJob, EpisodeOutcome, LocalExecutor
+from foci_core.running.executors import MAX_WORKER_DEATHS, EpisodeJob, EpisodeOutcome, LocalExecutor
 
 
 def _dies_on_cue(job: EpisodeJob) -> EpisodeOutcome:
@@ -77,7 +77,7 @@ def test_an_episode_that_kills_every_worker_stops_with_a_line_naming_it(tmp_path
 @pytest.mark.slow
 def test_a_ray_actor_that_died_is_replaced_and_its_episode_run_again(tmp_path):
     pytest.importorskip("ray")
-    from foci_core.executor import RayExecutor
+    from foci_core.running.executors import RayExecutor
 
     executor = RayExecutor(2, runner=_dies_on_cue)
     notices: list[str] = []

@@ -15,9 +15,9 @@ from pathlib import Path
 from pydantic import Field
 
 from foci_core import hookimpl
-from foci_core.config import PolicyConfig
 from foci_core.errors import DataFileError
-from foci_core.interfaces import Policy
+from foci_core.parts.config import PolicyConfig
+from foci_core.parts.interfaces import Policy
 from foci_core.types import EpisodeFailure, EpisodeResult
 
 WEIGHTS = "weights.json"

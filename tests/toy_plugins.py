@@ -9,8 +9,10 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from foci_core import hookimpl, interfaces
-from foci_core.config import (
+from foci_core import hookimpl
+from foci_core.geometry.se3 import Pose
+from foci_core.parts import interfaces
+from foci_core.parts.config import (
     EmbodimentConfig,
     GoalHeadConfig,
     GroundingConfig,
@@ -22,7 +24,6 @@ from foci_core.config import (
     SimulatorConfig,
     TextEncoderConfig,
 )
-from foci_core.se3 import Pose
 from foci_core.types import GRIPPER, Grounded, InteractionKind, InteractionSegment, PoseEstimate, SubtaskSpec, TaskSpec
 
 
@@ -213,7 +214,7 @@ def foci_register_commands(app):
 
 @hookimpl
 def foci_doctor_checks(probe_devices):
-    from foci_core.doctor import Check
+    from foci_core.plugins.doctor import Check
 
     return [Check("toy device", True, "probed" if probe_devices else "not probed")]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from foci_core.cli import FociTyper, console, print_json, print_table, say, styled
-from foci_core.config import LARGEST_INT
+from foci_core.parts.config import LARGEST_INT
 
 
 def attach(app: typer.Typer) -> None:
@@ -44,10 +44,10 @@ def attach(app: typer.Typer) -> None:
         from the next seed when the same command runs again."""
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        from foci_core.collect import collect_to_file, partial_folder
         from foci_core.errors import FociError
         from foci_core.files import check_output_file, check_output_folder
-        from foci_core.registry import get_registry
+        from foci_core.plugins.registry import get_registry
+        from foci_core.running.collect import collect_to_file, partial_folder
 
         check_output_file(out, "--out", suffixes=(".h5", ".hdf5"))
         check_output_folder(partial_folder(out), None)
@@ -113,7 +113,7 @@ def attach(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
         """Summarise a demo file: versions, environment, and each demo's seed, length and subtasks."""
-        from foci_core.demofile import DemoFile
+        from foci_core.data.demofile import DemoFile
 
         with DemoFile(file) as f:
             summary = f.info()
@@ -142,7 +142,7 @@ def attach(app: typer.Typer) -> None:
     ) -> None:
         """Whether two demo files hold the same demonstrations: every array, attribute and meta
         key, less the recording's wall time (e.g. demos recorded again at another commit)."""
-        from foci_core.demofile import compare_files
+        from foci_core.data.demofile import compare_files
 
         rows = compare_files(first, second)
         if as_json:
@@ -169,7 +169,7 @@ def attach(app: typer.Typer) -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        from foci_core.demofile import DemoFile
+        from foci_core.data.demofile import DemoFile
 
         with DemoFile(file) as f:
             d = f.load(demo)

@@ -1,4 +1,4 @@
-"""`foci demos export|import`: demo files to and from LeRobot datasets (foci_core.lerobot_format)."""
+"""`foci demos export|import`: demo files to and from LeRobot datasets (foci_core.data.lerobot_format)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from foci_core.cli import print_json, say
 def _instruction(task: str) -> str:
     """The task's description as the episode's task text, where the task is installed."""
     from foci_core.errors import FociError
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     try:
         return get_registry().task(task).spec.description or task
@@ -34,9 +34,9 @@ def attach(demos: typer.Typer) -> None:
     ) -> None:
         """Write the demos as a LeRobot dataset: the camera's colour as video, depth, joint
         positions + TCP pose + gripper as observation.state, the controller's actions, the task."""
-        from foci_core.demofile import DemoFile
+        from foci_core.data.demofile import DemoFile
+        from foci_core.data.lerobot_format import export_lerobot
         from foci_core.errors import FociError
-        from foci_core.lerobot_format import export_lerobot
 
         if fmt != "lerobot":
             raise FociError(f"--format {fmt!r}: accepted: lerobot")
@@ -55,9 +55,9 @@ def attach(demos: typer.Typer) -> None:
     ) -> None:
         """Read a LeRobot dataset Foci exported back into a demo file; a dataset from elsewhere
         is refused in one line naming what it lacks."""
+        from foci_core.data.lerobot_format import import_lerobot
         from foci_core.errors import FociError
         from foci_core.files import check_output_file
-        from foci_core.lerobot_format import import_lerobot
 
         check_output_file(out, "--out", suffixes=(".h5", ".hdf5"))
         if out.exists():

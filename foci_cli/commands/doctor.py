@@ -17,7 +17,7 @@ def attach(app: typer.Typer) -> None:
         ),
     ) -> None:
         """Check Python and what each installed plugin needs (torch, SAPIEN and its render device, ...)."""
-        from foci_core.doctor import run_checks
+        from foci_core.plugins.doctor import run_checks
 
         checks = run_checks(probe_devices=not no_render)
         ok = all(c.ok for c in checks)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from foci_core.cli import console, print_json, print_table
-from foci_core.registry import PART_KINDS, get_registry
+from foci_core.plugins.registry import PART_KINDS, get_registry
 
 
 def attach(app: typer.Typer) -> None:

@@ -11,7 +11,7 @@ import yaml
 from foci_core.cli import FociTyper, console, print_json, say, styled
 from foci_core.errors import FociError, PluginFault, RecipeError
 from foci_core.files import check_output_file, write_text_atomic
-from foci_core.recipe import Recipe, load_recipe, template
+from foci_core.recipes.recipe import Recipe, load_recipe, template
 
 SET_HELP = "Override a recipe value: --set segmenter.penalty=0.4 (repeatable)."
 
@@ -48,7 +48,7 @@ def build_parts(recipe: Recipe) -> None:
     """Build each part of `recipe` (but NOT_BUILT) as a run would, so that what only building finds
     (a part's parameter naming another part that is not installed) is one line now, not a
     failure minutes into a run. The parts are not connected: that needs the simulator."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     registry = get_registry()
     for kind, choice in recipe.parts.items():

@@ -10,9 +10,9 @@ import typer
 
 from foci_core.cli import console, err_console, print_json, print_table
 from foci_core.files import check_output_folder
-from foci_core.pipeline import STAGES, run_recipe
-from foci_core.recipe import load_recipe
-from foci_core.runfolder import default_run_dir
+from foci_core.recipes.recipe import load_recipe
+from foci_core.running.pipeline import STAGES, run_recipe
+from foci_core.running.runfolder import default_run_dir
 
 from .pipeline_stages import EXECUTOR_HELP, RESUMABLE, executor_overrides
 from .recipe import SET_HELP
@@ -92,7 +92,7 @@ def attach(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print the table as JSON."),
     ) -> None:
         """Run the recipe once per variant (a part swapped, or settings changed), sharing the demos; one table."""
-        from foci_core.ablation import build_variants, run_variants
+        from foci_core.running.ablation import build_variants, run_variants
 
         swaps = {
             "simulator": simulator,

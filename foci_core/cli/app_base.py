@@ -36,8 +36,8 @@ def debugging() -> bool:
 def _plugin_fault(exc: BaseException) -> None:
     """A plugin's code raised: one line naming the part and its distribution (the traceback
     under --debug / FOCI_DEBUG=1); an error outside any plugin is Foci's own and keeps it."""
-    from foci_core import registry as registry_module
     from foci_core.files import damaged_file, environment_fault
+    from foci_core.plugins import registry as registry_module
 
     environment = environment_fault(exc)
     if environment is not None and not debugging():  # the machine's, not the plugin's nor the user's
@@ -74,7 +74,7 @@ def os_error_line(exc: OSError) -> str:
 
 def _stopped(interrupted: str, exc: BaseException | None = None) -> None:
     """Ctrl-C (exit 130) or SIGTERM (exit 143): one line saying what was kept."""
-    from foci_core import interrupts
+    from foci_core.running import interrupts
 
     terminated = isinstance(exc, interrupts.Terminated) or interrupts.received() == signal.SIGTERM
     fail(
@@ -85,7 +85,7 @@ def _stopped(interrupted: str, exc: BaseException | None = None) -> None:
 
 def _plugin_exit(exc: SystemExit) -> None:
     """A plugin's code called sys.exit: named, instead of ending the command without a word."""
-    from foci_core import registry as registry_module
+    from foci_core.plugins import registry as registry_module
 
     loaded = registry_module._CACHED
     who = loaded.blame(exc) if loaded is not None else None
@@ -101,8 +101,8 @@ def _plugin_exit(exc: SystemExit) -> None:
 def _user_errors(func: Callable, interrupted: str) -> Callable:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any):
-        from foci_core import interrupts
-        from foci_core.runfolder import release_run_folders
+        from foci_core.running import interrupts
+        from foci_core.running.runfolder import release_run_folders
 
         try:
             result = func(*args, **kwargs)

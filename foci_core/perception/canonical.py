@@ -15,7 +15,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from foci_core.errors import FociError
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import Observation
 
 from .pointcloud import resample, voxel_downsample

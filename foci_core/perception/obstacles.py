@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CollisionObject
 
 

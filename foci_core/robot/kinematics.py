@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from foci_core.errors import EnvironmentProblem
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import RobotDescription
 
 from .descriptions import PANDA_ACCELERATION_LIMITS, maniskill_robot_dir, panda_description  # noqa: F401

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from foci_core.config import EmbodimentConfig
+from foci_core.parts.config import EmbodimentConfig
 
 
 class PandaGripperConfig(EmbodimentConfig):

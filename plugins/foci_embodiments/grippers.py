@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from foci_core.interfaces import Embodiment
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.interfaces import Embodiment
 from foci_core.types import CollisionObject
 
 from .config import FetchGripperConfig, PandaGripperConfig, RobotiqGripperConfig

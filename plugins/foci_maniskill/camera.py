@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import sapien
 
-from foci_core.privileged import GuardedSegmentation
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.privileged import GuardedSegmentation
 from foci_core.types import CameraFrame, CameraInfo
 
 from .config import CameraConfig, PerturbationConfig, VideoConfig

@@ -13,7 +13,7 @@ from itertools import pairwise
 
 import numpy as np
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import JointTrajectory
 
 from .motion import JOINT_LIMIT_MARGIN, ExpertFailure, Mover

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator
 
-from foci_core.config import SimulatorConfig
+from foci_core.parts.config import SimulatorConfig
 
 Vec3 = tuple[float, float, float]
 DEFAULT_EYE: Vec3 = (0.55, 0.0, 0.5)  # the front camera faces the robot across the table

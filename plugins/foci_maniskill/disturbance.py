@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from foci_core.errors import PluginError
-from foci_core.se3 import Pose, matrix_to_quat
+from foci_core.geometry.se3 import Pose, matrix_to_quat
 from foci_core.types import GRIPPER, TaskSpec
 
 from .config import DisturbanceConfig

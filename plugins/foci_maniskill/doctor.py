@@ -7,7 +7,7 @@ import os
 import subprocess
 import sys
 
-from foci_core.doctor import Check, package_check
+from foci_core.plugins.doctor import Check, package_check
 from foci_core.vulkan import configure_vulkan
 
 _RENDER_PROBE = """

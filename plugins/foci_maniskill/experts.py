@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import TaskSpec
 
 from .motion import ExpertFailure, Mover, best_box_axis, top_down_grasp, translated

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from foci_core.interfaces import MotionPlanner
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.interfaces import MotionPlanner
 from foci_core.types import GRIPPER, CollisionObject, JointTrajectory, PlanningScene
 
 JOINT_LIMIT_MARGIN = 0.25  # rad a free move's goal configuration keeps from every joint limit
@@ -26,7 +26,7 @@ class ExpertFailure(RuntimeError):
 
 def expert_planner(sim, name: str = "fcl-rrt", seed: int = 0) -> MotionPlanner:
     """A planner from the registry, set up for the simulator's robot and seeded per episode."""
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     planner = get_registry().build("planner", name, {"seed": int(seed)})
     planner.setup(sim.robot_description(), sim.dt, base_pose=sim.robot_base_pose())

@@ -35,6 +35,6 @@ def foci_doctor_checks(probe_devices):
 
 @hookimpl
 def foci_run_versions():
-    from foci_core.doctor import versions_of
+    from foci_core.plugins.doctor import versions_of
 
     return versions_of(["sapien", "mani-skill", "gymnasium"])

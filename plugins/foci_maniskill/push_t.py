@@ -10,7 +10,7 @@ Panda's hand. What changes is where things start:
   a solution turns the T with a sequence of pushes at changing contacts. A pushing subtask of
   Foci carries the object along one straight line with its orientation kept
   (`foci_policies.pushing`), and a goal drawn on the table gives a place, not a direction
-  (`foci_core.markers`). So here the goal T lies with its stem along world +y at a place drawn
+  (`foci_core.perception.markers`). So here the goal T lies with its stem along world +y at a place drawn
   per episode, and the T starts turned as the goal, 24-29 cm short of it along -y (clear of
   the goal's drawing, which the camera must see whole) and up to 5 mm to either side.
 - The goal T is drawn green, not grey: a grey drawing on PushT's white table has no colour of

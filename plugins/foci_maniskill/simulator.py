@@ -9,12 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from foci_core import stopwatch
 from foci_core.errors import PluginError
-from foci_core.frames import express_in, frame_offset
-from foci_core.grounding import description_record
-from foci_core.interfaces import Simulator
-from foci_core.se3 import Pose
+from foci_core.geometry.frames import express_in, frame_offset
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.grounding import description_record
+from foci_core.parts.interfaces import Simulator
+from foci_core.running import stopwatch
 from foci_core.types import (
     CollisionObject,
     Demo,

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from foci_core.errors import PluginError
-from foci_core.frames import FRAME_KINDS
+from foci_core.geometry.frames import FRAME_KINDS
 from foci_core.types import GRIPPER, GROUNDING_DIFFICULTIES, ROBOT_BASE, InteractionKind, SubtaskSpec, TaskSpec
 
 Camera = tuple[tuple[float, float, float], tuple[float, float, float]]  # (eye, target), metres
@@ -86,7 +86,7 @@ def maniskill_task(
 ) -> TaskSpec:
     """A TaskSpec whose runtime the maniskill simulator runs; the task objects are `objects`' keys,
     of which `markers` are seen but have no body (a goal drawn on the table); `frames` gives
-    objects a functional frame (`foci_core.frames`); `jointed` names the objects that move only
+    objects a functional frame (`foci_core.geometry.frames`); `jointed` names the objects that move only
     along an articulation's joint (`TaskSpec.jointed`); `grounding_difficulty` is "easy" or
     "hard" (thin or small objects, heavy occlusion, symmetric geometry).
 

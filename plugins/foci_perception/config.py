@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import Field
 
-from foci_core.config import PoseEstimatorConfig
+from foci_core.parts.config import PoseEstimatorConfig
 
 # Bounds of the uniform per-axis noise of the paper's robustness study: (metres, degrees).
 NOISE_LEVELS: dict[str, tuple[float, float]] = {

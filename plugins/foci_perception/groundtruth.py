@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from foci_core.errors import FociError
-from foci_core.interfaces import PoseEstimator
-from foci_core.privileged import GT_POSE, privileged
+from foci_core.parts.interfaces import PoseEstimator
+from foci_core.parts.privileged import GT_POSE, privileged
 from foci_core.types import GRIPPER, Mesh, Observation, PoseEstimate
 
 from .config import GroundTruthConfig

@@ -13,8 +13,8 @@ import zlib
 
 import numpy as np
 
-from foci_core.interfaces import PoseEstimator
-from foci_core.se3 import Pose, axis_angle_to_matrix
+from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
+from foci_core.parts.interfaces import PoseEstimator
 from foci_core.types import GRIPPER, Mesh, Observation, PoseEstimate
 
 from .config import NoisyConfig
@@ -40,7 +40,7 @@ class NoisyEstimator(PoseEstimator):
 
     def __init__(self, config: NoisyConfig | None = None):
         super().__init__(config)
-        from foci_core.registry import get_registry
+        from foci_core.plugins.registry import get_registry
 
         self.base = get_registry().build("pose_estimator", self.config.base, self.config.base_params)
         self._streams: dict[str, np.random.Generator] = {}

@@ -4,7 +4,7 @@ Only light modules (configs) are imported here; implementations load when a part
 """
 
 from foci_core import hookimpl
-from foci_core.config import GroundingConfig
+from foci_core.parts.config import GroundingConfig
 
 from .config import NOISE_LEVELS, GroundTruthConfig, NoisyConfig, RegistrationConfig
 from .grounding.config import ModelSearchConfig
@@ -54,13 +54,13 @@ def foci_register_pose_estimator(register):
 
 @hookimpl
 def foci_doctor_checks(probe_devices):
-    from foci_core.doctor import package_check
+    from foci_core.plugins.doctor import package_check
 
     return [package_check("open3d", "open3d", "open3d")]
 
 
 @hookimpl
 def foci_run_versions():
-    from foci_core.doctor import versions_of
+    from foci_core.plugins.doctor import versions_of
 
     return versions_of(["open3d"])

@@ -4,10 +4,10 @@ paper's RLBench rows), every read of it counted under the privileged reason `gt-
 
 from __future__ import annotations
 
-from foci_core.config import GroundingConfig
 from foci_core.errors import PluginError
-from foci_core.interfaces import Grounding
-from foci_core.privileged import GT_MASKS, privileged
+from foci_core.parts.config import GroundingConfig
+from foci_core.parts.interfaces import Grounding
+from foci_core.parts.privileged import GT_MASKS, privileged
 from foci_core.types import CameraFrame, Grounded, Mesh, RobotState, TaskSpec
 
 

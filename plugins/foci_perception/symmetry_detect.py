@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from foci_core.geometry.symmetry import SYMMETRIES
 from foci_core.perception.pointcloud import sample_surface
-from foci_core.symmetry import SYMMETRIES
 from foci_core.types import Mesh
 
 # Largest group first: the first whose every rotation maps the surface onto itself wins.

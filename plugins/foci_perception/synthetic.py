@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foci_core.errors import FociError
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CameraInfo, Mesh, Observation
 
 

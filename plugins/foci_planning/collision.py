@@ -20,8 +20,8 @@ from pathlib import Path
 import fcl
 import numpy as np
 
+from foci_core.geometry.se3 import Pose
 from foci_core.robot.kinematics import RobotKinematics
-from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
 from .geometry import Shape, obstacle_shape, padded_shape, srdf_disabled_pairs, urdf_adjacent_pairs, urdf_link_shapes

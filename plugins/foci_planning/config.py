@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from foci_core.config import PlannerConfig
+from foci_core.parts.config import PlannerConfig
 
 
 class KinematicsConfig(PlannerConfig):

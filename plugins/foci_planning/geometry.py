@@ -16,7 +16,7 @@ import numpy as np
 import trimesh
 
 from foci_core.errors import DataFileError
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CollisionObject, Mesh
 
 

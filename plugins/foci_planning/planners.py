@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from foci_core import stopwatch
 from foci_core.errors import FociError, PluginError
-from foci_core.interfaces import Embodiment, MotionPlanner
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.interfaces import Embodiment, MotionPlanner
 from foci_core.robot.descriptions import panda_description
 from foci_core.robot.kinematics import RobotKinematics
-from foci_core.se3 import Pose
+from foci_core.running import stopwatch
 from foci_core.types import JointTrajectory, PlanFailure, PlanningScene, PlanResult, RobotDescription
 
 from .config import FclRrtConfig, KinematicsConfig, StraightConfig
@@ -306,7 +306,7 @@ class FclRrtPlanner(_KinematicPlanner):
     def __init__(self, config: FclRrtConfig | None = None):
         super().__init__(config)
         if self.config.embodiment != "panda":  # the robot's own hand needs no part; another, said now if missing
-            from foci_core.registry import get_registry
+            from foci_core.plugins.registry import get_registry
 
             get_registry().resolve("embodiment", self.config.embodiment)
         self.collision_model = None
@@ -321,7 +321,7 @@ class FclRrtPlanner(_KinematicPlanner):
         super().setup(robot, dt, base_pose)
         self.collision_model = RobotCollisionModel(self.kin, self.robot.srdf, padding=self.config.padding)
         if self._embodiment is None and self.config.embodiment != "panda":
-            from foci_core.registry import get_registry
+            from foci_core.plugins.registry import get_registry
 
             self._embodiment = get_registry().build("embodiment", self.config.embodiment, {})
         if self._embodiment is not None:

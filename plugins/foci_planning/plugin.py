@@ -27,7 +27,7 @@ def foci_register_planner(register):
 
 @hookimpl
 def foci_doctor_checks(probe_devices):
-    from foci_core.doctor import package_check
+    from foci_core.plugins.doctor import package_check
 
     return [
         package_check("pinocchio", "pinocchio", "pin"),
@@ -38,6 +38,6 @@ def foci_doctor_checks(probe_devices):
 
 @hookimpl
 def foci_run_versions():
-    from foci_core.doctor import versions_of
+    from foci_core.plugins.doctor import versions_of
 
     return versions_of(["pin", "python-fcl", "toppra"])

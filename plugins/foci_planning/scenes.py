@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
 ROBOT_BASE = Pose.from_rt(None, [-0.615, 0.0, 0.0])

@@ -16,8 +16,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from foci_core.geometry.se3 import Pose
 from foci_core.robot.kinematics import RobotKinematics, urdf_xml
-from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanningScene
 
 

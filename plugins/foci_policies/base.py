@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from foci_core.interfaces import Embodiment, MotionPlanner, Policy, PoseEstimator, Segmenter, Simulator
-from foci_core.privileged import FAILURE_LABEL, LABELS, PLANNING_SCENE, SCORING
+from foci_core.parts.interfaces import Embodiment, MotionPlanner, Policy, PoseEstimator, Segmenter, Simulator
+from foci_core.parts.privileged import FAILURE_LABEL, LABELS, PLANNING_SCENE, SCORING
 
 from .execution import Executor
 

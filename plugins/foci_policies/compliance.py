@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from foci_core.errors import PluginError
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import PlanningScene
 
 from .config import ComplianceSettings

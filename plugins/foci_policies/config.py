@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from foci_core.config import PolicyConfig
+from foci_core.parts.config import PolicyConfig
 from foci_core.perception.obstacles import ObservedSceneConfig
 from foci_policies.model.config import AugmentationConfig, TrainingConfig
 

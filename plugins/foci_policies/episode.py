@@ -14,11 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from foci_core import stopwatch
-from foci_core.interfaces import PoseEstimator, Simulator
-from foci_core.privileged import FAILURE_LABEL, SCORING, privileged
-from foci_core.se3 import Pose
-from foci_core.symmetry import pose_error, upright_turns
+from foci_core.geometry.se3 import Pose
+from foci_core.geometry.symmetry import pose_error, upright_turns
+from foci_core.parts.interfaces import PoseEstimator, Simulator
+from foci_core.parts.privileged import FAILURE_LABEL, SCORING, privileged
+from foci_core.running import stopwatch
 from foci_core.types import (
     GRIPPER,
     EpisodeFailure,
@@ -83,7 +83,7 @@ class EpisodeState:
     @stopwatch.timed("perception")
     def estimate_markers(self, observation: Observation) -> None:
         """Place the task's markers (bodiless goal targets) at the centres of their points."""
-        from foci_core.markers import marker_estimate
+        from foci_core.perception.markers import marker_estimate
 
         for name in self.task.markers:
             estimate = marker_estimate(observation, name)

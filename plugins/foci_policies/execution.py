@@ -12,12 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from foci_core import stopwatch
 from foci_core.errors import PluginError
-from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
-from foci_core.privileged import PLANNING_SCENE, SCORING, privileged
-from foci_core.se3 import Pose
-from foci_core.symmetry import pose_error
+from foci_core.geometry.se3 import Pose
+from foci_core.geometry.symmetry import pose_error
+from foci_core.parts.interfaces import Embodiment, MotionPlanner, Simulator
+from foci_core.parts.privileged import PLANNING_SCENE, SCORING, privileged
+from foci_core.running import stopwatch
 from foci_core.types import (
     GRIPPER,
     CollisionObject,

@@ -24,9 +24,9 @@ import numpy as np
 
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import write_json_atomic
-from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
-from foci_core.se3 import Pose
-from foci_core.symmetry import equivalent_nearest
+from foci_core.geometry.se3 import Pose
+from foci_core.geometry.symmetry import equivalent_nearest
+from foci_core.parts.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
 from foci_core.types import (
     GRIPPER,
     ROBOT_BASE,

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from foci_core.errors import FociError
-from foci_core.markers import marker_estimate
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.perception.markers import marker_estimate
 from foci_core.types import ROBOT_BASE, Demo, TaskSpec
 
 CONTACT_TOLERANCE = 0.005  # m: the object counts as moved once this far from its place at rest

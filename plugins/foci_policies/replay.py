@@ -15,8 +15,8 @@ import numpy as np
 
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import atomic_output, write_json_atomic
-from foci_core.interfaces import Simulator
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.interfaces import Simulator
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
 from .base import PlanningPolicy

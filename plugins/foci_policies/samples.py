@@ -15,13 +15,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-from foci_core import stopwatch
 from foci_core.errors import FociError
-from foci_core.gripper import canonical_gripper_cloud as gripper_cloud
-from foci_core.interfaces import PoseEstimator, Segmenter
-from foci_core.se3 import Pose, rotation_angle
-from foci_core.segments import relative_track, relative_waypoints
-from foci_core.symmetry import equivalent_nearest, get_symmetry
+from foci_core.geometry.gripper import canonical_gripper_cloud as gripper_cloud
+from foci_core.geometry.relative_motion import relative_track, relative_waypoints
+from foci_core.geometry.se3 import Pose, rotation_angle
+from foci_core.geometry.symmetry import equivalent_nearest, get_symmetry
+from foci_core.parts.interfaces import PoseEstimator, Segmenter
+from foci_core.running import stopwatch
 from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, Observation, TaskSpec, TrainingSample
 
 # Aligning frames across demos: a turn that moves the goal 1 cm counts as much as one of 0.2 rad.
@@ -43,7 +43,7 @@ def symmetric_representative(pose: Pose, symmetry: str | None) -> Pose:
     then give the same frame, so what was learned in one transfers to the other."""
     if not symmetry or symmetry == "none":
         return pose
-    from foci_core.symmetry import fold_pose
+    from foci_core.geometry.symmetry import fold_pose
 
     return fold_pose(pose, Pose(), symmetry)
 
@@ -301,7 +301,7 @@ def training_demos(demos: list[Demo], task: TaskSpec, estimator: PoseEstimator, 
     recorded object tracks opened for this use (`privileged`, an upper-bound ablation)."""
     if labels == "estimated":
         return perceived_demos(demos, task, estimator)
-    from foci_core.privileged import LABELS, privileged
+    from foci_core.parts.privileged import LABELS, privileged
 
     with privileged(LABELS):
         return [dataclasses.replace(d, object_poses={n: d.object_poses[n] for n in d.object_poses}) for d in demos]

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from foci_core.errors import DataFileError
-from foci_core.interfaces import Segmenter
-from foci_core.segments import relative_waypoints, world_waypoints
+from foci_core.geometry.relative_motion import relative_waypoints, world_waypoints
+from foci_core.parts.interfaces import Segmenter
 from foci_core.types import Demo, InteractionKind, InteractionSegment, TaskSpec
 
 from .spread import Spread, relative_spread, trajectory_spread

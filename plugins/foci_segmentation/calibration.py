@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from foci_core.interfaces import Segmenter
+from foci_core.parts.interfaces import Segmenter
 from foci_core.types import Demo, TaskSpec
 
 from .analysis import WAYPOINTS, segment_all, segment_spreads
@@ -122,8 +122,8 @@ def value_in_use(segmenter: str, parameter: str, recipe: str | None = None) -> d
     whose segmenter must be `segmenter`), else the segmenter's default (what a recipe that does
     not set it gets). A calibration figure marks it beside the sweep's best."""
     from foci_core.errors import FociError
-    from foci_core.recipe import load_recipe
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
+    from foci_core.recipes.recipe import load_recipe
 
     spec, preset = get_registry().resolve("segmenter", segmenter)
     if recipe is None:

@@ -42,9 +42,9 @@ def _attach_segment(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
         """Interaction segments (t_s to t_g) and change points of every subtask of every demo."""
+        from foci_core.data.inputs import build_part, read_demo_file, task_of
         from foci_core.errors import FociError
         from foci_core.files import atomic_output, check_output_file
-        from foci_core.inputs import build_part, read_demo_file, task_of
 
         if plot is not None:
             check_output_file(plot, "--plot", suffixes=(".png",))
@@ -122,7 +122,7 @@ def _attach_analyze(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
         """Cross-demo translation (cm) / rotation (deg) std: full TCP trajectories vs GOI/OOI segments."""
-        from foci_core.inputs import build_part, group_by_task, read_demo_file
+        from foci_core.data.inputs import build_part, group_by_task, read_demo_file
 
         from .analysis import variability
 
@@ -175,7 +175,7 @@ def _attach_analyze(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
         """Interval length (frames) mean and std per subtask kind."""
-        from foci_core.inputs import build_part, group_by_task, read_demo_file
+        from foci_core.data.inputs import build_part, group_by_task, read_demo_file
 
         from .analysis import intervals
 
@@ -235,10 +235,10 @@ def _calibrate(
 ) -> None:
     from rich.progress import Progress
 
+    from foci_core.data.inputs import build_part, group_by_task, parse_settings, read_demo_file
     from foci_core.errors import FociError
     from foci_core.files import atomic_output, check_output_file
-    from foci_core.inputs import build_part, group_by_task, parse_settings, read_demo_file
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     from .calibration import LENGTH_TERMS, calibrate, value_in_use
 

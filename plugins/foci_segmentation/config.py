@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from foci_core.config import SegmenterConfig
+from foci_core.parts.config import SegmenterConfig
 
 
 class PeltConfig(SegmenterConfig):

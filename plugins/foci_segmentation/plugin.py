@@ -44,13 +44,13 @@ def foci_register_commands(app):
 
 @hookimpl
 def foci_doctor_checks(probe_devices):
-    from foci_core.doctor import package_check
+    from foci_core.plugins.doctor import package_check
 
     return [package_check("ruptures", "ruptures", "ruptures")]
 
 
 @hookimpl
 def foci_run_versions():
-    from foci_core.doctor import versions_of
+    from foci_core.plugins.doctor import versions_of
 
     return versions_of(["ruptures"])

@@ -6,7 +6,7 @@ Every one returns one `InteractionSegment` per subtask with t_goal = the subtask
 
 from __future__ import annotations
 
-from foci_core.interfaces import Segmenter
+from foci_core.parts.interfaces import Segmenter
 from foci_core.types import Demo, InteractionSegment, TaskSpec
 
 from .changepoints import detect_change_points

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foci_core.se3 import Pose
-from foci_core.segments import object_track
+from foci_core.geometry.relative_motion import object_track
+from foci_core.geometry.se3 import Pose
 from foci_core.types import Demo, TaskSpec
 
 from .subtasks import SubtaskWindow

@@ -6,7 +6,7 @@ the covariance); the rotation std is the RMS geodesic angle to their chordal mea
 are averaged over the n waypoints.
 
 Symmetric objects: a pose of a symmetric object is only defined up to its symmetry group
-(`foci_core.symmetry`), so before comparing relative trajectories each demo's is re-expressed in
+(`foci_core.geometry.symmetry`), so before comparing relative trajectories each demo's is re-expressed in
 the equivalent object frame nearest the first demo's (chosen at the goal waypoint, then applied
 to the whole trajectory). Rotation spread is undefined (None) when an object has a continuous
 symmetry, as in the paper's table ("—").
@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foci_core.se3 import Pose, rotation_angle
-from foci_core.symmetry import Symmetry, equivalent_nearest, get_symmetry
+from foci_core.geometry.se3 import Pose, rotation_angle
+from foci_core.geometry.symmetry import Symmetry, equivalent_nearest, get_symmetry
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import Demo, InteractionKind, SubtaskSpec, TaskSpec
 
 TASK = TaskSpec(

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from foci_core.config import SegmenterConfig
-from foci_core.interfaces import Segmenter
+from foci_core.parts.config import SegmenterConfig
+from foci_core.parts.interfaces import Segmenter
 from foci_core.types import Demo, InteractionSegment, TaskSpec
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 from foci_core.types import InteractionKind, SubtaskSpec
 
 from ..experts import Mover, grasp_and_lift, matrix, servo, tcp_for_object, top_down_grasp

@@ -6,7 +6,7 @@ from typing import Any
 
 from pydantic import Field
 
-from foci_core.config import GroundingConfig
+from foci_core.parts.config import GroundingConfig
 
 
 class ModelSearchConfig(GroundingConfig):

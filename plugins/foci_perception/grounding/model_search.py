@@ -24,8 +24,8 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from foci_core.errors import PluginError
-from foci_core.interfaces import Grounding
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.interfaces import Grounding
 from foci_core.types import (
     CameraFrame,
     Grounded,

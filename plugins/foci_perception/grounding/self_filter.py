@@ -19,7 +19,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from foci_core.errors import EnvironmentProblem
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
 
 _CONTINUOUS_LIMIT = 2 * np.pi
 FINGER_OPENINGS = 9  # openings tried when the gripper is closed

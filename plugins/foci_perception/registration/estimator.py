@@ -12,9 +12,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from foci_core.errors import FociError, PluginError
-from foci_core.interfaces import PoseEstimator
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.interfaces import PoseEstimator
 from foci_core.perception.pointcloud import voxel_downsample
-from foci_core.se3 import Pose
 from foci_core.types import GRIPPER, CameraInfo, Mesh, Observation, PoseEstimate
 
 from ..config import RegistrationConfig

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from foci_core.se3 import Pose, quat_to_matrix, rotation_angle
+from foci_core.geometry.se3 import Pose, quat_to_matrix, rotation_angle
 
 from .icp import kabsch
 from .levels import Level, require_open3d

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from foci_core.se3 import axis_angle_to_matrix
+from foci_core.geometry.se3 import axis_angle_to_matrix
 
 from .levels import Level, require_open3d
 

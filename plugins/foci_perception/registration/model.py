@@ -68,7 +68,7 @@ def envelope_rotations(extent: np.ndarray, tolerance: float = 0.05) -> np.ndarra
     """Rotations mapping a bounding box of these extents onto itself (sides within `tolerance`
     count as equal). A pose and its turns by these look alike from far; only details (a hole, a
     prong, a handle) tell them apart, so each is tried before the refinement."""
-    from foci_core.symmetry import SYMMETRIES
+    from foci_core.geometry.symmetry import SYMMETRIES
 
     cube = SYMMETRIES["cube"].rotations
     permuted = np.abs(np.einsum("kij,j->ki", cube, extent))

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from foci_core.config import CheckedModel, GoalHeadConfig, PointCloudEncoderConfig, TextEncoderConfig
+from foci_core.parts.config import CheckedModel, GoalHeadConfig, PointCloudEncoderConfig, TextEncoderConfig
 
 # --------------------------------------------------------------------------- point-cloud encoders
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from foci_core.errors import FociError
-from foci_core.se3 import Pose, axis_angle_to_matrix, resample_poses
+from foci_core.geometry.se3 import Pose, axis_angle_to_matrix, resample_poses
 from foci_core.types import InteractionKind, TrainingSample
 
 from .config import AugmentationConfig

@@ -13,8 +13,8 @@ import math
 import torch
 from torch import nn
 
-from foci_core.interfaces import GoalHead
-from foci_core.se3_torch import matrix_to_rot6d, rot6d_to_matrix
+from foci_core.geometry.se3_torch import matrix_to_rot6d, rot6d_to_matrix
+from foci_core.parts.interfaces import GoalHead
 
 from .config import GMMHeadConfig, OneStageHeadConfig
 

@@ -18,7 +18,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from foci_core.se3 import Pose, rotation_angle
+from foci_core.geometry.se3 import Pose, rotation_angle
 from foci_core.types import TrainingSample
 
 from .config import ModelConfig

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from foci_core import stopwatch
 from foci_core.errors import FociError
-from foci_core.registry import Registry
-from foci_core.se3 import Pose
+from foci_core.geometry.se3 import Pose
+from foci_core.plugins.registry import Registry
+from foci_core.running import stopwatch
 from foci_core.types import InteractionKind
 
 from . import checkpoint

@@ -13,7 +13,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from foci_core.registry import Registry, get_registry
+from foci_core.plugins.registry import Registry, get_registry
 
 from .config import ModelConfig
 from .heads import POSE_DIM
@@ -131,7 +131,7 @@ class InteractionModel(nn.Module):
 @dataclass
 class BuiltModel:
     model: InteractionModel
-    text_encoder: Any  # a foci_core.interfaces.TextEncoder
+    text_encoder: Any  # a foci_core.parts.interfaces.TextEncoder
     resolved: dict[str, Any]  # part names (canonical) and their full parameters
 
 

@@ -74,13 +74,13 @@ def foci_register_goal_head(register):
 
 @hookimpl
 def foci_doctor_checks(probe_devices):
-    from foci_core.doctor import package_check
+    from foci_core.plugins.doctor import package_check
 
     return [package_check("torch", "torch", "torch", "pip install torch==2.13.0 (the CPU wheel)")]
 
 
 @hookimpl
 def foci_run_versions():
-    from foci_core.doctor import versions_of
+    from foci_core.plugins.doctor import versions_of
 
     return versions_of(["torch"])

@@ -12,7 +12,7 @@ import abc
 import torch
 from torch import nn
 
-from foci_core.interfaces import PointCloudEncoder
+from foci_core.parts.interfaces import PointCloudEncoder
 
 from .config import MaskedPointNetConfig, PointNet2Config
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from foci_core.se3 import Pose, axis_angle_to_matrix
+from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
 from foci_core.types import InteractionKind, TrainingSample
 
 PLACE_INSTRUCTION = "place the block on top of the box"

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from foci_core.errors import EnvironmentProblem, FociError
-from foci_core.interfaces import TextEncoder
+from foci_core.parts.interfaces import TextEncoder
 
 from .config import ClipTextConfig, HashTextConfig, MiniLMConfig
 

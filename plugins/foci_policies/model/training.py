@@ -25,8 +25,8 @@ from pydantic import BaseModel, ValidationError
 
 from foci_core.errors import FociError
 from foci_core.files import write_json_atomic
-from foci_core.registry import Registry
-from foci_core.se3_torch import geodesic_angle, rot6d_to_matrix
+from foci_core.geometry.se3_torch import geodesic_angle, rot6d_to_matrix
+from foci_core.plugins.registry import Registry
 from foci_core.types import InteractionKind, TrainingSample
 
 from . import checkpoint

@@ -1,0 +1,630 @@
+"""Demo files: one HDF5 file per dataset, laid out like ManiSkill's trajectory files.
+
+Layout (ManiSkill's `traj_N` groups with `actions`, `success`, `terminated`, `truncated` and a
+JSON sidecar `<file>.json` with `env_info` and `episodes`, so its replay tool can re-run the
+actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
+
+    /                       attrs: format="foci-demos", format_version, foci/mani_skill/sapien
+                            versions, env_id, task, robot, control_mode
+    /meshes/<sha1>/{vertices,faces[,vertex_colors]}   object meshes, stored once, referenced by hash
+    /traj_N/actions                      (T-1, A) controller actions
+    /traj_N/success, terminated, truncated   (T-1,) bool
+    /traj_N/env_states/{actors,articulations}/<name>   (T, D) the simulator's state at each step
+    /traj_N/foci            attrs: task, seed, success, subtask_ends, meta (JSON), mesh_refs (JSON)
+        tcp_poses (T,4,4), gripper_closed (T,), qpos (T,dof), objects/<name> (T,4,4)
+        observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>, [colors/<name>],
+                              object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height),
+                              [robot_cloud], [frame/{points,[colors],pixels,
+                              [segmentation/{objects/<name>,[robot],[scene]}]}]
+
+`frame` (format version 2) is the camera's raw picture a grounding reads (`Observation.frame`),
+its points stored as float32 like the clouds; a version 1 file has none, and loads without it.
+
+Reading never imports the simulator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from foci_core.errors import DataFileError
+from foci_core.files import atomic_output, write_text_atomic
+from foci_core.geometry.se3 import Pose
+from foci_core.parts.privileged import GuardedSegmentation
+from foci_core.types import CameraFrame, CameraInfo, Demo, Mesh, Observation
+
+FORMAT = "foci-demos"
+FORMAT_VERSION = 2  # 2: observations keep their camera frames
+
+
+def _h5py():
+    import h5py
+
+    return h5py
+
+
+def _mesh_key(mesh: Mesh) -> str:
+    h = hashlib.sha1()
+    h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+    if mesh.vertex_colors is not None:  # same shape, other colours: another mesh
+        h.update(np.ascontiguousarray(mesh.vertex_colors, np.uint8).tobytes())
+    return h.hexdigest()
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.integer, np.floating, np.bool_)):
+        return value.item()
+    return value
+
+
+def _write_observation(group, obs: Observation) -> None:
+    group.attrs["step"] = int(obs.step)
+    group.attrs["gripper_closed"] = bool(obs.gripper_closed)
+    group["tcp_pose"] = obs.tcp_pose.matrix
+    group["qpos"] = np.asarray(obs.qpos, np.float64)
+    clouds = group.create_group("clouds")
+    for name, pts in obs.clouds.items():
+        clouds.create_dataset(name, data=np.asarray(pts, np.float32).reshape(-1, 3), compression="gzip")
+    if obs.colors is not None:
+        colors = group.create_group("colors")
+        for name, rgb in obs.colors.items():
+            colors.create_dataset(name, data=np.asarray(rgb, np.uint8).reshape(-1, 3), compression="gzip")
+    poses = group.create_group("object_poses")
+    for name, pose in obs.object_poses.items():
+        poses[name] = pose.matrix
+    if obs.camera is not None:
+        cam = group.create_group("camera")
+        cam["intrinsics"] = obs.camera.intrinsics
+        cam["extrinsics"] = obs.camera.extrinsics.matrix
+        cam.attrs["width"] = int(obs.camera.width)
+        cam.attrs["height"] = int(obs.camera.height)
+    if obs.rgb is not None:
+        group.create_dataset("rgb", data=obs.rgb, compression="gzip")
+    if obs.robot_cloud is not None:
+        group.create_dataset(
+            "robot_cloud", data=np.asarray(obs.robot_cloud, np.float32).reshape(-1, 3), compression="gzip"
+        )
+    if obs.frame is not None:
+        _write_frame(group.create_group("frame"), obs.frame)
+
+
+def _write_frame(group, frame: CameraFrame) -> None:
+    group.create_dataset("points", data=np.asarray(frame.points, np.float32).reshape(-1, 3), compression="gzip")
+    if frame.colors is not None:
+        group.create_dataset("colors", data=np.asarray(frame.colors, np.uint8).reshape(-1, 3), compression="gzip")
+    group.create_dataset(
+        "pixels", data=np.asarray(frame.pixels, np.int32).reshape(-1, 2), compression="gzip", shuffle=True
+    )
+    if isinstance(frame.segmentation, GuardedSegmentation):
+        objects, robot, scene = frame.segmentation.unguarded()
+        seg = group.create_group("segmentation")
+        og = seg.create_group("objects")
+        for name, idx in objects.items():
+            og.create_dataset(name, data=np.asarray(idx, np.int32), compression="gzip", shuffle=True)
+        for name, part in (("robot", robot), ("scene", scene)):
+            if part is not None:
+                seg.create_dataset(name, data=np.asarray(part, np.int32), compression="gzip", shuffle=True)
+
+
+def _read_frame(group, camera: CameraInfo | None) -> CameraFrame:
+    if camera is None:
+        raise KeyError("camera (a frame needs its calibration)")
+    segmentation = None
+    if "segmentation" in group:
+        seg = group["segmentation"]
+        segmentation = GuardedSegmentation(
+            {n: np.asarray(d, np.int64) for n, d in seg["objects"].items()},
+            np.asarray(seg["robot"], np.int64) if "robot" in seg else None,
+            np.asarray(seg["scene"], np.int64) if "scene" in seg else None,
+        )
+    return CameraFrame(
+        points=np.asarray(group["points"], np.float64),
+        colors=np.asarray(group["colors"], np.uint8) if "colors" in group else None,
+        pixels=np.asarray(group["pixels"], np.int32),
+        info=camera,
+        segmentation=segmentation,
+    )
+
+
+def _read_observation(group) -> Observation:
+    camera = None
+    if "camera" in group:
+        c = group["camera"]
+        camera = CameraInfo(
+            np.asarray(c["intrinsics"]),
+            Pose(np.asarray(c["extrinsics"])),
+            int(c.attrs["width"]),
+            int(c.attrs["height"]),
+        )
+    return Observation(
+        step=int(group.attrs["step"]),
+        clouds={n: np.asarray(d, np.float64) for n, d in group["clouds"].items()},
+        camera=camera,
+        tcp_pose=Pose(np.asarray(group["tcp_pose"])),
+        gripper_closed=bool(group.attrs["gripper_closed"]),
+        qpos=np.asarray(group["qpos"]),
+        object_poses={n: Pose(np.asarray(d)) for n, d in group["object_poses"].items()},
+        rgb=np.asarray(group["rgb"]) if "rgb" in group else None,
+        colors={n: np.asarray(d, np.uint8) for n, d in group["colors"].items()} if "colors" in group else None,
+        robot_cloud=np.asarray(group["robot_cloud"], np.float64) if "robot_cloud" in group else None,
+        frame=_read_frame(group["frame"], camera) if "frame" in group else None,
+    )
+
+
+def _read_env_states(group) -> dict[str, np.ndarray] | None:
+    """`traj_N/env_states/<kind>/<name>` as {"<kind>/<name>": (T, D)}; None in a file without them."""
+    if "env_states" not in group:
+        return None
+    return {
+        f"{kind}/{name}": np.asarray(data) for kind, sub in group["env_states"].items() for name, data in sub.items()
+    }
+
+
+def _read_mesh(group) -> Mesh:
+    colors = np.asarray(group["vertex_colors"], np.uint8) if "vertex_colors" in group else None
+    return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors)
+
+
+# What a demo records about its recording, not about the demonstration: left out of its digest
+# (the robot description names files by this machine's paths)
+RECORDING_ONLY = ("seconds", "robot_description")
+
+
+def content_digest(path: str | Path) -> str:
+    """A short digest of what a demo file holds: every dataset and attribute, in a fixed order,
+    less the recording's wall time. Demos recorded again from the same seeds digest the same,
+    where the file's bytes (its recording time among them) would not."""
+    digest = hashlib.sha256()
+    for name, value in sorted(_file_items(path).items()):
+        digest.update(name.encode())
+        if isinstance(value, np.ndarray) and value.dtype.kind != "O":  # objects: their text, not pointers
+            digest.update(f"{value.dtype.str}{value.shape}".encode())
+            digest.update(np.ascontiguousarray(value).tobytes())
+        elif isinstance(value, np.ndarray):
+            digest.update(repr(value.tolist()).encode())
+        else:
+            digest.update(json.dumps(_json_safe(value), sort_keys=True).encode())
+    return digest.hexdigest()[:16]
+
+
+def _file_items(path: str | Path) -> dict[str, Any]:
+    """Every dataset (name -> array) and attribute (name@key -> value) of an HDF5 file; a demo's
+    meta is split into its keys (name@meta.key), less the recording-only ones."""
+    h5py = _h5py()
+    if not Path(path).is_file():
+        raise DataFileError(f"{path}: no such demo file")
+    out: dict[str, Any] = {}
+
+    def add(name: str, item) -> None:
+        for key, value in item.attrs.items():
+            if key == "meta":
+                try:
+                    meta = json.loads(value)
+                except (TypeError, ValueError) as exc:
+                    raise DataFileError(
+                        f"{path}: {name}: attribute 'meta' is not JSON ({type(exc).__name__}), "
+                        "expected a JSON object; the file is damaged"
+                    ) from None
+                if not isinstance(meta, dict):
+                    raise DataFileError(
+                        f"{path}: {name}: attribute 'meta' is a JSON {type(meta).__name__}, "
+                        "expected an object; the file is damaged"
+                    )
+                for k, v in meta.items():
+                    if k not in RECORDING_ONLY:
+                        out[f"{name}@meta.{k}"] = v
+            else:
+                out[f"{name}@{key}"] = np.asarray(value).tolist()
+        if isinstance(item, h5py.Dataset):
+            out[name] = np.asarray(item[()])
+
+    try:
+        with h5py.File(path, "r") as f:
+            add("/", f)
+            f.visititems(add)
+    except OSError as exc:
+        raise DataFileError(f"{path}: not a readable demo file ({_problem(exc)})") from None
+    return out
+
+
+def compare_files(a: str | Path, b: str | Path) -> list[dict[str, Any]]:
+    """What differs between two demo files, item by item (datasets, attributes, meta keys; the
+    recording's wall time left out): an empty list when they hold the same demonstrations."""
+    left, right = _file_items(a), _file_items(b)
+    rows = []
+    for name in sorted(set(left) | set(right)):
+        if name not in left or name not in right:
+            rows.append({"item": name, "difference": f"only in the {'first' if name in left else 'second'} file"})
+            continue
+        x, y = left[name], right[name]
+        if isinstance(x, np.ndarray) and isinstance(y, np.ndarray):
+            if x.shape != y.shape or x.dtype != y.dtype:
+                rows.append({"item": name, "difference": f"{x.dtype}{list(x.shape)} against {y.dtype}{list(y.shape)}"})
+            elif not np.array_equal(x, y, equal_nan=x.dtype.kind in "fc"):
+                if x.dtype.kind in "fciu":
+                    gap = float(np.nanmax(np.abs(x.astype(np.float64) - y.astype(np.float64))))
+                    rows.append({"item": name, "difference": f"values differ by up to {gap:.3g}"})
+                else:
+                    rows.append({"item": name, "difference": "values differ"})
+        elif json.dumps(_json_safe(x), sort_keys=True) != json.dumps(_json_safe(y), sort_keys=True):
+            rows.append({"item": name, "difference": f"{str(x)[:60]} against {str(y)[:60]}"})
+    return rows
+
+
+def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any], versions: dict[str, str]) -> int:
+    """Write `demos` to a new HDF5 file at `path` (and its JSON sidecar); return how many.
+
+    `env_info`: env_id, task, robot, control_mode, and the env kwargs ManiSkill's replay needs.
+    """
+    h5py = _h5py()
+    import foci_core
+
+    path = Path(path)
+    episodes = []
+    count = 0
+    with atomic_output(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["foci_version"] = foci_core.__version__
+        for k, v in versions.items():
+            f.attrs[f"{k}_version"] = str(v)
+        for k in ("env_id", "task", "robot", "control_mode"):
+            f.attrs[k] = str(env_info.get(k, ""))
+        meshes = f.create_group("meshes")
+        for i, demo in enumerate(demos):
+            g = f.create_group(f"traj_{i}")
+            actions = demo.actions if demo.actions is not None else np.zeros((max(demo.length - 1, 0), 0))
+            g["actions"] = np.asarray(actions, np.float32)
+            n_act = len(actions)
+            success = np.zeros(n_act, bool)
+            if n_act and demo.success:
+                success[-1] = True
+            g["success"] = success
+            g["terminated"] = success.copy()
+            truncated = np.zeros(n_act, bool)
+            if n_act:
+                truncated[-1] = True
+            g["truncated"] = truncated
+            if demo.env_states is not None:  # ManiSkill's layout: its replay's --use-env-states reads it
+                from foci_core.parts.privileged import unguarded
+
+                for key, states in unguarded(demo.env_states).items():
+                    g[f"env_states/{key}"] = np.asarray(states, np.float32)
+            fg = g.create_group("foci")
+            fg.attrs["task"] = demo.task
+            fg.attrs["seed"] = int(demo.seed)
+            fg.attrs["success"] = bool(demo.success)
+            fg.attrs["subtask_ends"] = np.asarray(demo.subtask_ends, np.int64)
+            fg.attrs["meta"] = json.dumps(_json_safe(demo.meta))
+            refs = {}
+            for name, mesh in demo.meshes.items():
+                key = _mesh_key(mesh)
+                if key not in meshes:
+                    mg = meshes.create_group(key)
+                    mg["vertices"] = np.asarray(mesh.vertices, np.float64)
+                    mg["faces"] = np.asarray(mesh.faces, np.int64)
+                    if mesh.vertex_colors is not None:
+                        mg["vertex_colors"] = np.asarray(mesh.vertex_colors, np.uint8)
+                refs[name] = key
+            fg.attrs["mesh_refs"] = json.dumps(refs)
+            fg["tcp_poses"] = demo.tcp_poses.matrix
+            fg["gripper_closed"] = np.asarray(demo.gripper_closed, bool)
+            fg["qpos"] = np.asarray(demo.qpos, np.float64)
+            og = fg.create_group("objects")
+            for name, poses in demo.object_poses.items():
+                og[name] = poses.matrix
+            obs_group = fg.create_group("observations")
+            for step, obs in sorted(demo.observations.items()):
+                _write_observation(obs_group.create_group(str(int(step))), obs)
+            episodes.append(
+                {
+                    "episode_id": i,
+                    "episode_seed": int(demo.seed),
+                    "reset_kwargs": {"seed": int(demo.seed)},
+                    "control_mode": env_info.get("control_mode", ""),
+                    "elapsed_steps": n_act,
+                    "success": bool(demo.success),
+                    # the env kwargs of this episode (a per-episode object scale): ManiSkill's
+                    # replay takes one set for the file, from env_info
+                    "info": {
+                        "task": demo.task,
+                        **({"env_kwargs": demo.meta["env_kwargs"]} if demo.meta.get("env_kwargs") else {}),
+                    },
+                }
+            )
+            count += 1
+    sidecar = {
+        "env_info": {
+            "env_id": env_info.get("env_id", ""),
+            "max_episode_steps": int(env_info.get("max_episode_steps", 0)),
+            "env_kwargs": dict(env_info.get("env_kwargs", {})),
+        },
+        "source_type": "motionplanning",
+        "source_desc": "Foci scripted expert (privileged state)",
+        "episodes": episodes,
+    }
+    write_text_atomic(path.with_suffix(".json"), json.dumps(sidecar, indent=2))
+    return count
+
+
+def _problem(exc: Exception) -> str:
+    """h5py's KeyError text, shortened: "object 'foci' doesn't exist"."""
+    text = str(exc).strip("'\" ")
+    if "(" in text and text.endswith(")"):
+        text = text[text.rindex("(") + 1 : -1]
+    return text or type(exc).__name__
+
+
+class DemoFile:
+    """A demo file opened for reading: `len(f)`, `f.load(k)`, `f.info()`, `f.attrs`.
+
+    Opening checks the file's layout (format tag and version, demo group names), and every
+    read of a demo turns a missing or malformed part into one DataFileError naming the demo."""
+
+    def __init__(self, path: str | Path):
+        h5py = _h5py()
+        self.path = Path(path)
+        if self.path.is_dir():
+            raise DataFileError(f"{self.path} is a folder, not a demo file")
+        if not self.path.is_file():
+            raise DataFileError(f"demo file {self.path} does not exist")
+        try:
+            self._file = h5py.File(self.path, "r")
+        except OSError as exc:
+            raise DataFileError(
+                f"{self.path} is not a readable HDF5 file ({exc.__class__.__name__}: "
+                f"{str(exc).splitlines()[0]}); expected a file written by `foci demos collect`"
+            ) from None
+        try:
+            self._check_layout()
+        except DataFileError:
+            self._file.close()
+            raise
+
+    def _check_layout(self) -> None:
+        fmt = self._file.attrs.get("format")
+        if isinstance(fmt, bytes):
+            fmt = fmt.decode(errors="replace")
+        if not isinstance(fmt, str) or fmt != FORMAT:  # an array attribute compares element-wise
+            fmt = _plain(fmt)
+            raise DataFileError(
+                f"{self.path} is an HDF5 file but not a Foci demo file (attribute "
+                f"'format' is {fmt!r}, expected {FORMAT!r}); write one with `foci demos collect`"
+            )
+        raw_version = self._file.attrs.get("format_version", 0)
+        try:
+            version = int(raw_version)
+            if version != raw_version:
+                raise ValueError
+        except (TypeError, ValueError):
+            raise DataFileError(
+                f"{self.path}: attribute 'format_version' is {_plain(raw_version)!r}, expected an "
+                f"integer (this Foci writes {FORMAT_VERSION})"
+            ) from None
+        if version > FORMAT_VERSION:
+            raise DataFileError(
+                f"{self.path} has demo format version {version}; this Foci reads up to {FORMAT_VERSION}: upgrade Foci"
+            )
+        self.attrs = {
+            k: (v.decode(errors="replace") if isinstance(v, bytes) else v) for k, v in self._file.attrs.items()
+        }
+        keys = [k for k in self._file if k.startswith("traj_")]
+        odd = [k for k in keys if not k[5:].isdigit()]
+        if odd:
+            raise DataFileError(
+                f"{self.path}: group '{odd[0]}' is not a demo group (expected traj_0, "
+                "traj_1, ...); the file was not written by `foci demos collect`"
+            )
+        self._keys = sorted(keys, key=lambda k: int(k[5:]))
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def __enter__(self) -> DemoFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._file.close()
+
+    def _group(self, k: int):
+        if not 0 <= k < len(self._keys):
+            if not self._keys:
+                raise DataFileError(f"{self.path} holds no demos; there is no demo {k}")
+            raise DataFileError(f"{self.path} has demos 0..{len(self._keys) - 1}; there is no demo {k}")
+        return self._file[self._keys[k]]
+
+    def _corrupt(self, k: int, exc: Exception) -> DataFileError:
+        return DataFileError(f"{self.path}: demo {k} ({self._keys[k]}) is incomplete or corrupt: {_problem(exc)}")
+
+    def load(self, k: int) -> Demo:
+        """Demo `k`, checked (`demo_problem`) before anyone uses it."""
+        demo = self._load(k)
+        problem = demo_problem(demo)
+        if problem:
+            raise DataFileError(
+                f"{self.path}: demo {k} ({self._keys[k]}): {problem}; the file is damaged: "
+                "record the demos again (`foci demos collect`)"
+            )
+        return demo
+
+    def _load(self, k: int) -> Demo:
+        g = self._group(k)
+        try:
+            fg = g["foci"]
+            refs = json.loads(fg.attrs["mesh_refs"])
+            meshes = {n: _read_mesh(self._file["meshes"][key]) for n, key in refs.items()}
+            observations = {int(s): _read_observation(og) for s, og in fg["observations"].items()}
+            return Demo(
+                task=str(fg.attrs["task"]),
+                seed=int(fg.attrs["seed"]),
+                tcp_poses=Pose(np.asarray(fg["tcp_poses"])),
+                gripper_closed=np.asarray(fg["gripper_closed"], bool),
+                qpos=np.asarray(fg["qpos"]),
+                object_poses={n: Pose(np.asarray(d)) for n, d in fg["objects"].items()},
+                subtask_ends=[int(t) for t in fg.attrs["subtask_ends"]],
+                observations=observations,
+                success=bool(fg.attrs["success"]),
+                meta=json.loads(fg.attrs["meta"]),
+                meshes=meshes,
+                actions=np.asarray(g["actions"]),
+                env_states=_read_env_states(g),
+            )
+        except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError) as exc:
+            raise self._corrupt(k, exc) from None
+
+    def demos(self) -> list[Demo]:
+        return [self.load(k) for k in range(len(self))]
+
+    def info(self) -> dict[str, Any]:
+        rows = []
+        for k, key in enumerate(self._keys):
+            try:
+                fg = self._file[key]["foci"]
+                rows.append(
+                    {
+                        "demo": k,
+                        "seed": int(fg.attrs["seed"]),
+                        "success": bool(fg.attrs["success"]),
+                        "steps": int(fg["tcp_poses"].shape[0]),
+                        "subtask_ends": [int(t) for t in fg.attrs["subtask_ends"]],
+                        "observations": sorted(int(s) for s in fg["observations"]),
+                    }
+                )
+            except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError) as exc:
+                raise self._corrupt(k, exc) from None
+        head = {k: _plain(v) for k, v in self.attrs.items()}
+        return {
+            "path": str(self.path),
+            **head,
+            "demos": len(rows),
+            "successes": sum(r["success"] for r in rows),
+            "episodes": rows,
+        }
+
+
+def _finite_poses(what: str, pose: Any, steps: int | None) -> str | None:
+    matrix = np.asarray(getattr(pose, "matrix", pose))
+    if matrix.dtype.kind not in "fiu":
+        return f"{what} holds {matrix.dtype} values, expected numbers"
+    if steps is not None and matrix.shape != (steps, 4, 4):
+        return f"{what} has shape {matrix.shape}, expected ({steps}, 4, 4): one pose per step"
+    if not np.isfinite(matrix).all():
+        return f"{what} holds NaN or infinite values, expected finite poses"
+    return None
+
+
+def _observation_problem(step: int, obs: Observation) -> str | None:
+    where = f"observation {step}"
+    for name, cloud in obs.clouds.items():
+        cloud = np.asarray(cloud)
+        if cloud.ndim != 2 or cloud.shape[1] != 3:
+            return f"{where}: cloud '{name}' has shape {cloud.shape}, expected (N, 3) points"
+        if not np.isfinite(cloud).all():
+            return f"{where}: cloud '{name}' holds NaN or infinite points"
+        if obs.colors is not None and name in obs.colors and np.asarray(obs.colors[name]).shape != cloud.shape:
+            return (
+                f"{where}: colours of '{name}' have shape {np.asarray(obs.colors[name]).shape}, expected {cloud.shape}"
+            )
+    if obs.robot_cloud is not None:
+        robot = np.asarray(obs.robot_cloud)
+        if robot.ndim != 2 or robot.shape[1] != 3 or not np.isfinite(robot).all():
+            return f"{where}: the robot's cloud has shape {robot.shape} or non-finite points, expected finite (N, 3)"
+    for what, pose in [("tcp_pose", obs.tcp_pose), *((f"object pose '{n}'", p) for n, p in obs.object_poses.items())]:
+        problem = _finite_poses(f"{where}: {what}", pose, None)
+        if problem or np.asarray(pose.matrix).shape != (4, 4):
+            return problem or f"{where}: {what} has shape {np.asarray(pose.matrix).shape}, expected (4, 4)"
+    if obs.camera is not None:
+        intrinsics = np.asarray(obs.camera.intrinsics)
+        if intrinsics.shape != (3, 3) or not np.isfinite(intrinsics).all():
+            return f"{where}: camera intrinsics of shape {intrinsics.shape}, expected a finite 3 x 3 matrix"
+        problem = _finite_poses(f"{where}: camera extrinsics", obs.camera.extrinsics, None)
+        if problem:
+            return problem
+        if obs.camera.width <= 0 or obs.camera.height <= 0:
+            return f"{where}: camera size {obs.camera.width} x {obs.camera.height}, expected positive"
+    return None
+
+
+def demo_problem(demo: Demo) -> str | None:
+    """What makes a demo read from a file unusable, in a phrase (None: nothing): every array's
+    shape against the demo's length, poses and points finite, subtask ends in order within the
+    demo, observations at steps of the demo. Checked once here, so that no part meets a
+    damaged demo (its fault would be blamed on the part)."""
+    steps = demo.length
+    if steps < 1:
+        return "it has no steps"
+    problem = _finite_poses("tcp_poses", demo.tcp_poses, steps)
+    if problem:
+        return problem
+    for name, pose in demo.object_poses.items():
+        problem = _finite_poses(f"the poses of object '{name}'", pose, steps)
+        if problem:
+            return problem
+    if np.asarray(demo.gripper_closed).shape != (steps,):
+        return f"gripper_closed has shape {np.asarray(demo.gripper_closed).shape}, expected ({steps},)"
+    qpos = np.asarray(demo.qpos)
+    if qpos.ndim != 2 or qpos.shape[0] != steps or qpos.dtype.kind not in "fiu" or not np.isfinite(qpos).all():
+        return f"qpos has shape {qpos.shape} (or non-finite values), expected finite ({steps}, joints)"
+    if demo.actions is not None:
+        actions = np.asarray(demo.actions)
+        if actions.size and (actions.ndim != 2 or actions.dtype.kind not in "fiu" or not np.isfinite(actions).all()):
+            return f"actions have shape {actions.shape} (or non-finite values), expected finite (steps - 1, A)"
+    ends = list(demo.subtask_ends)
+    if any(not 0 <= t < steps for t in ends):
+        return f"subtask_ends {ends} run outside the demo's steps 0..{steps - 1}"
+    if any(b < a for a, b in zip(ends, ends[1:])):
+        return f"subtask_ends {ends} are not in order"
+    if not isinstance(demo.meta, dict):
+        return f"meta is {type(demo.meta).__name__}, expected a JSON object"
+    for name, mesh in demo.meshes.items():
+        vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+        if vertices.ndim != 2 or vertices.shape[1:] != (3,) or not np.isfinite(vertices).all():
+            return (
+                f"the mesh of '{name}' has vertices of shape {vertices.shape} (or non-finite), expected finite (N, 3)"
+            )
+        if faces.size and (
+            faces.ndim != 2
+            or faces.shape[1] != 3
+            or faces.dtype.kind not in "iu"
+            or faces.min() < 0
+            or faces.max() >= len(vertices)
+        ):
+            return (
+                f"the mesh of '{name}' has faces of shape {faces.shape} naming vertices outside 0.."
+                f"{len(vertices) - 1}, expected (M, 3) vertex indices"
+            )
+    for step, obs in sorted(demo.observations.items()):
+        if not 0 <= step < steps:
+            return f"observation {step} lies outside the demo's steps 0..{steps - 1}"
+        problem = _observation_problem(step, obs)
+        if problem:
+            return problem
+    return None
+
+
+def _plain(value: Any) -> Any:
+    """An HDF5 attribute as JSON-able data."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value.item() if hasattr(value, "item") else value
+
+
+def read_demos(path: str | Path) -> list[Demo]:
+    with DemoFile(path) as f:
+        return f.demos()

@@ -1,0 +1,599 @@
+"""The pipeline that joins the parts: collect demos, segment, train, evaluate, report.
+
+Each stage writes its outputs into the run folder as it produces them; a stage whose outputs are
+there already is reused (unless `fresh`), so an interrupted run resumes where it stopped.
+
+    <run>/recipe.yaml, versions.json
+    <run>/demos/<task>.h5                       (shared between ablation variants)
+    <run>/segments/<task>.json
+    <run>/checkpoints/<task>/                   (whatever the policy writes)
+    <run>/seeds.json                            (the evaluation's seed list)
+    <run>/results.jsonl                          (one line per episode, appended as it ends)
+    <run>/warmups.jsonl                          (each evaluation worker's simulator warm-up)
+    <run>/results.json, report.md, success.png
+
+Evaluation runs on the executor the recipe names (`executor: serial | local | ray`, see
+foci_core.running.executors and foci_core.running.evaluation).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from collections.abc import Callable, Collection, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.text import Text
+
+from foci_core.errors import DataFileError, FociError, MissingStageError, PluginError
+from foci_core.files import write_text_atomic
+from foci_core.parts.grounding import Grounder, frames_missing
+from foci_core.parts.privileged import GuardedSimulator, grant_part, guard_demo
+from foci_core.plugins.registry import PART_KINDS, Registry, get_registry
+from foci_core.recipes.recipe import Recipe
+from foci_core.results.success import mean_and_spread, per_run_rates
+from foci_core.running.episode_rows import read_rows
+from foci_core.running.runfolder import prepare_run_dir, released_after, write_json
+from foci_core.types import Demo, TaskSpec
+
+STAGES = ("demos", "segments", "train", "evaluate", "report")
+FAILED_FILE = "failed_tasks.json"  # tasks that failed a stage, and why: the others went on
+MULTITASK_DIR = "all-tasks"  # checkpoints/<this>/: the one model of a multi-task policy
+
+
+class Parts:
+    """The recipe's parts, each built once on first use."""
+
+    def __init__(self, recipe: Recipe, registry: Registry | None = None, shared: dict[str, Any] | None = None):
+        self.recipe = recipe
+        self.registry = registry or get_registry()
+        self._built: dict[str, Any] = dict(shared or {})  # parts built elsewhere (a worker's simulator)
+        self._guarded: GuardedSimulator | None = None
+        self._guarded_for: Any = None  # the simulator behind `_guarded`
+        self._demo_sim: Any = None
+
+    def get(self, kind: str) -> Any:
+        if kind not in PART_KINDS:
+            raise KeyError(kind)
+        if kind not in self._built:
+            choice = self.recipe.parts[kind]
+            part = self.registry.build(kind, choice.canonical, choice.config)
+            grant_part(part)  # the privileged reasons it declares (the `gt` estimator's), no others
+            self._built[kind] = part  # before connecting: two parts may use each other
+            try:
+                part.connect(**{name: self._used(kind, name) for name in part.uses})
+            except BaseException:
+                del self._built[kind]  # not half-connected for the next caller
+                raise
+        return self._built[kind]
+
+    def _used(self, kind: str, name: str) -> Any:
+        """What a `kind` part that declares `name` in its `uses` receives."""
+        if name == "simulator":
+            return self.simulator
+        if name == "choices":
+            return dict(self.recipe.parts)
+        if name == "registry":
+            return self.registry
+        if name in PART_KINDS and name != kind:
+            return self.get(name)
+        accepted = ", ".join([k for k in PART_KINDS if k != kind] + ["choices", "registry"])
+        raise PluginError(
+            f"{kind} '{self.recipe.parts[kind].name}' uses '{name}', which is not a part it "
+            f"can be given; accepted: {accepted}"
+        )
+
+    @property
+    def simulator(self) -> GuardedSimulator:
+        """The simulator as a policy sees it: true object poses, obstacles and contacts behind
+        the guard of `foci_core.parts.privileged`, and every observation's points found by the
+        recipe's grounding in the camera's frame."""
+        if self._guarded is None or self._guarded_for is not self.get("simulator"):
+            self._guarded_for = self.get("simulator")
+            self._guarded = GuardedSimulator(self._guarded_for, Grounder(self.get("grounding")))
+        return self._guarded
+
+    def grounded_demos(self, demos: list[Demo], task: TaskSpec, where: str = "the demo file") -> list[Demo]:
+        """`demos` with each recorded observation grounded by the recipe's grounding, as the
+        policy's live observations are (`foci_core.parts.grounding`)."""
+        grounder = Grounder(self.get("grounding"))
+        return [grounder.demo(d, task, where) for d in demos]
+
+    def true_simulator(self) -> Any:
+        """The simulator itself: for collecting demos, scoring and plots, never for a policy."""
+        return self.get("simulator")
+
+    def demo_simulator(self) -> Any:
+        """The simulator the demos are recorded on: the simulator itself, or (with
+        `demos.simulator` settings) one of its own, built once."""
+        if self.recipe.demo_simulator is None:
+            return self.true_simulator()
+        if self._demo_sim is None:
+            choice = self.recipe.demo_simulator
+            self._demo_sim = self.registry.build("simulator", choice.canonical, choice.config)
+        return self._demo_sim
+
+    def __getattr__(self, kind: str) -> Any:
+        if kind.startswith("_"):
+            raise AttributeError(kind)
+        try:
+            return self.get(kind)
+        except KeyError:
+            raise AttributeError(kind) from None
+
+    def begin_episode(self, seed: int) -> None:
+        """Build every part (so none starts its random state mid-evaluation) and let each restart
+        its per-episode state from `seed` (`foci_core.parts.interfaces.Part.begin_episode`)."""
+        for kind in PART_KINDS:
+            self.get(kind).begin_episode(seed)
+
+    def close(self) -> None:
+        for sim in (self._built.get("simulator"), self._demo_sim):
+            if sim is not None:
+                sim.close()
+        self._demo_sim = None
+
+
+def _progress(console: Console) -> Progress:
+    return Progress(
+        TextColumn("{task.description}", style="bold", markup=False),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[status]}", markup=False),
+        console=console,
+        transient=False,
+    )
+
+
+@dataclass
+class Pipeline:
+    recipe: Recipe
+    run_dir: Path
+    fresh: bool = False
+    # None: the defaults, set in __post_init__ (so the attributes are never None after it)
+    demos_dir: Path = None  # type: ignore[assignment]  # shared demos (ablation); default <run>/demos
+    console: Console = field(default_factory=Console)
+    registry: Registry = None  # type: ignore[assignment]  # default: the installed plugins'
+
+    def __post_init__(self) -> None:
+        self.registry = self.registry or get_registry()
+        self.parts = Parts(self.recipe, self.registry)
+        self.demos_dir = self.demos_dir or self.run_dir / "demos"
+
+    # ------------------------------------------------------------------ helpers
+    def tasks(self) -> list[TaskSpec]:
+        """The recipe's tasks, less those that failed a stage of this run (`failed_tasks`)."""
+        failed = self.failed_tasks()
+        return [self.registry.task(name).spec for name in self.recipe.model.tasks if name not in failed]
+
+    def failed_tasks(self) -> dict[str, str]:
+        """Task -> why it failed (stage and one-line reason), as recorded in failed_tasks.json."""
+        path = self.run_dir / FAILED_FILE
+        try:
+            data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+        except (OSError, ValueError):
+            return {}
+        return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
+
+    @contextlib.contextmanager
+    def _task_stage(self, task: TaskSpec, stage: str) -> Iterator[None]:
+        """One task's part of a stage: a FociError fails that task alone (recorded, reported in
+        the table with its reason) and the other tasks go on."""
+        from foci_core.running import interrupts
+
+        interrupts.raise_if_interrupted()  # a Ctrl-C a destructor swallowed stops before the next task
+        try:
+            yield
+        except MissingStageError:
+            raise  # an earlier stage was not run: the user's order, not this task's fault
+        except FociError as exc:
+            failed = {**self.failed_tasks(), task.name: f"{stage}: {exc}"}
+            write_json(self.run_dir / FAILED_FILE, failed)
+            if not self.tasks():  # nothing left to go on with: the run itself failed
+                raise FociError(f"every task failed; {task.name} in the {stage} stage: {exc}") from exc
+            self._say(f"task {task.name} failed in the {stage} stage, the others go on: {exc}", "red")
+
+    def demo_file(self, task: TaskSpec) -> Path:
+        return self.demos_dir / f"{task.name}.h5"
+
+    def load_demos(self, task: TaskSpec) -> list[Demo]:
+        path = self.demo_file(task)
+        if not path.exists():
+            raise MissingStageError(f"no demos for task '{task.name}' at {path}: run the 'demos' stage first")
+        from foci_core.data.demofile import read_demos
+
+        return read_demos(path)
+
+    def demos_digest(self, task: TaskSpec) -> str:
+        """What the task's demo file holds, in short (`demofile.content_digest`): segments and
+        checkpoints made from other demos are made again, not reused."""
+        from foci_core.data.demofile import content_digest
+
+        return content_digest(self.demo_file(task))
+
+    def _file_digest(self, task: TaskSpec) -> str:
+        # what records written before content digests name: the file's bytes
+        from hashlib import sha256
+
+        return sha256(self.demo_file(task).read_bytes()).hexdigest()[:16]
+
+    def _made_from_other_demos(self, record: Path, task: TaskSpec, what: str) -> bool:
+        """Whether the JSON `record` names demos other than the task's file holds now (a record
+        from before demos were recorded in it names none, and is kept)."""
+        from foci_core.files import read_json_object
+
+        if not record.is_file():
+            return False
+        data = read_json_object(record)
+        if data is None or not isinstance(data.get("made_from") or {}, dict):  # damaged: made again
+            self._say(
+                f"{what} {task.name}: {record} is damaged (expected a JSON object naming its demos); making it again",
+                "yellow",
+            )
+            return True
+        made_from = (data.get("made_from") or {}).get(task.name)
+        if made_from is None or made_from in (self.demos_digest(task), self._file_digest(task)):
+            return False
+        self._say(
+            f"{what} {task.name}: made from other demos than {self.demo_file(task)} holds now; making it again",
+            "yellow",
+        )
+        return True
+
+    def training_demos(self, task: TaskSpec) -> list[Demo]:
+        """The task's demos, refused when they were recorded in other object frames."""
+        from foci_core.running.collect import stale_frames
+
+        demos = self.load_demos(task)
+        stale = stale_frames(demos, task)
+        if stale is not None:
+            raise DataFileError(
+                f"{self.demo_file(task)}: {stale}; record the demos again (the 'demos' stage "
+                "does, with --fresh or once the file is removed)"
+            )
+        return demos
+
+    def _say(self, text: str, style: str = "") -> None:
+        # Text, not markup: paths and names are printed as written, brackets and all
+        self.console.print(Text(text, style=style), highlight=False, soft_wrap=True)
+
+    # ------------------------------------------------------------------ stages
+    def run(self, stages: Iterable[str] = STAGES) -> dict[str, Any]:
+        stages = list(stages)
+        unknown = [s for s in stages if s not in STAGES]
+        if unknown:
+            raise FociError(f"unknown stage(s) {unknown}; stages: {', '.join(STAGES)}")
+        with released_after(self.run_dir):
+            return self._run(stages)
+
+    def _run(self, stages: list[str]) -> dict[str, Any]:
+        prepare_run_dir(self.recipe, self.run_dir, fresh=self.fresh)
+        (self.run_dir / FAILED_FILE).unlink(missing_ok=True)  # every task gets another go
+        self._say(f"run folder: {self.run_dir}")
+        results: dict[str, Any] = {}
+        try:
+            for stage in STAGES:
+                if stage in stages:
+                    started = time.perf_counter()
+                    results[stage] = getattr(self, f"stage_{stage}")()
+                    self._say(f"stage {stage} done in {time.perf_counter() - started:.1f} s", "green")
+        finally:
+            self.parts.close()
+        return results
+
+    def stage_demos(self) -> dict[str, str]:
+        from foci_core.running.collect import collect_to_file, stale_frames
+
+        self.demos_dir.mkdir(parents=True, exist_ok=True)
+        cfg = self.recipe.model.demos
+        out: dict[str, str] = {}
+        for task in self.tasks():
+            with self._task_stage(task, "demos"):
+                path = self.demo_file(task)
+                out[task.name] = str(path)
+                fresh = self.fresh
+                if path.exists() and not fresh:
+                    demos = self.load_demos(task)
+                    stale = stale_frames(demos, task) or frames_missing(demos, self.parts.get("grounding"))
+                    if stale is None:
+                        self._say(f"demos for {task.name}: reusing {path}")
+                        continue
+                    self._say(f"demos for {task.name}: {path}: {stale}; recording them again", "yellow")
+                    fresh = True
+                attempts = cfg.count * cfg.max_attempts
+                with _progress(self.console) as progress:
+                    bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
+
+                    def shown(collection, seed, bar=bar, progress=progress):
+                        progress.update(
+                            bar,
+                            completed=collection.kept,
+                            status=f"seed {seed}, {len(collection.failed_seeds)} expert failures",
+                        )
+
+                    # each finished demo is kept at once: an interrupted run resumes with the next seed
+                    collect_to_file(
+                        self.parts.demo_simulator(),
+                        task,
+                        path,
+                        cfg.count,
+                        cfg.seed,
+                        attempts,
+                        cfg.keep_failures,
+                        shown,
+                        fresh=fresh,
+                        require_all=True,
+                        settings={"simulator": self.recipe.demo_simulator_choice.to_dict()},
+                    )
+        return out
+
+    def stage_segments(self) -> dict[str, Any]:
+        out_dir = self.run_dir / "segments"
+        out_dir.mkdir(parents=True, exist_ok=True)
+        segmenter = self.parts.segmenter
+        summary: dict[str, Any] = {}
+        for task in self.tasks():
+            with self._task_stage(task, "segments"):
+                path = out_dir / f"{task.name}.json"
+                if path.exists() and not self.fresh and not self._made_from_other_demos(path, task, "segments of"):
+                    summary[task.name] = json.loads(path.read_text())
+                    continue
+                demos = self.load_demos(task)
+                record = {
+                    "segmenter": self.recipe.parts["segmenter"].to_dict(),
+                    "made_from": {task.name: self.demos_digest(task)},
+                    "demos": [
+                        {"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]} for d in demos
+                    ],
+                }
+                write_json(path, record)
+                summary[task.name] = record
+        return summary
+
+    def checkpoint_dir(self, task: TaskSpec) -> Path:
+        return self.run_dir / "checkpoints" / task.name
+
+    def stage_train(self) -> dict[str, str]:
+        from foci_core.running.checkpoints import MARKER, resolve_marker
+
+        policy = self.parts.policy
+        if policy.multitask():
+            return self._train_together(policy)
+        out: dict[str, str] = {}
+        for task in self.tasks():
+            with self._task_stage(task, "train"):
+                ckpt_dir = self.checkpoint_dir(task)
+                if (
+                    (ckpt_dir / MARKER).exists()
+                    and not self.fresh
+                    and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")
+                ):
+                    out[task.name] = str(resolve_marker(ckpt_dir))
+                    self._say(f"training {task.name}: reusing {out[task.name]}")
+                    continue
+                self._start_checkpoint(ckpt_dir, [task])
+                started = time.perf_counter()
+                # recorded object tracks stay behind the guard: a policy learns from what it perceives
+                demos = self.parts.grounded_demos(self.training_demos(task), task, str(self.demo_file(task)))
+                path = policy.train([guard_demo(d) for d in demos], task, ckpt_dir)
+                self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
+                out[task.name] = str(path)
+        return out
+
+    def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
+        from foci_core.running.checkpoints import clear_for_training, write_record
+
+        made_from = {t.name: self.demos_digest(t) for t in tasks}
+        # a training made again, or of other demos, starts afresh: never from another's snapshot
+        clear_for_training(ckpt_dir, made_from, fresh=self.fresh)
+        ckpt_dir.mkdir(parents=True, exist_ok=True)
+        # a checkpoint folder carries what made it, so it can be evaluated (and checked) on its own
+        for name in ("recipe.yaml", "versions.json"):
+            write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
+        write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir, made_from)
+
+    def _finish_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float) -> None:
+        from foci_core.running.checkpoints import mark_done
+
+        write_json(
+            ckpt_dir / "training.json",
+            {
+                "tasks": [t.name for t in tasks],
+                "seconds": round(time.perf_counter() - started, 2),
+                "made_from": {t.name: self.demos_digest(t) for t in tasks},
+            },
+        )
+        mark_done(ckpt_dir, path)
+
+    def _train_together(self, policy: Any) -> dict[str, str]:
+        """Multi-task: one checkpoint for every task of the recipe; each task's DONE names it."""
+        from foci_core.running.checkpoints import MARKER, mark_done, resolve_marker
+
+        tasks = self.tasks()
+        shared = self.run_dir / "checkpoints" / MULTITASK_DIR
+        if (
+            (shared / MARKER).exists()
+            and not self.fresh
+            and not any(self._made_from_other_demos(shared / "training.json", t, "training") for t in tasks)
+        ):
+            self._say(f"training {', '.join(t.name for t in tasks)} together: reusing {shared}")
+        else:
+            self._start_checkpoint(shared, tasks)
+            started = time.perf_counter()
+            try:
+                demos = {
+                    t.name: [
+                        guard_demo(d)
+                        for d in self.parts.grounded_demos(self.training_demos(t), t, str(self.demo_file(t)))
+                    ]
+                    for t in tasks
+                }
+                self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
+            except FociError as exc:  # one model for all: it fails for all, the run still reports
+                write_json(
+                    self.run_dir / FAILED_FILE,
+                    {**self.failed_tasks(), **{t.name: f"train (together): {exc}" for t in tasks}},
+                )
+                self._say(f"training the tasks together failed: {exc}", "red")
+                return {}
+        path = resolve_marker(shared)
+        for task in tasks:
+            self.checkpoint_dir(task).mkdir(parents=True, exist_ok=True)
+            mark_done(self.checkpoint_dir(task), path)
+        return {t.name: str(path) for t in tasks}
+
+    def trained_checkpoint(self, task: TaskSpec) -> Path:
+        """This run's checkpoint of `task`, checked against the recipe (task, model settings)."""
+        from foci_core.running.checkpoints import MARKER, check_checkpoint, resolve_marker
+
+        folder = self.checkpoint_dir(task)
+        if not (folder / MARKER).exists():
+            raise MissingStageError(
+                f"no trained checkpoint for task '{task.name}' in {folder}: run the 'train' stage first"
+            )
+        check_checkpoint(folder, self.recipe, task.name)
+        return resolve_marker(folder)
+
+    def results_path(self) -> Path:
+        return self.run_dir / "results.jsonl"
+
+    def read_results(self) -> list[dict[str, Any]]:
+        """The episodes of results.jsonl, checked line by line (a line of the wrong shape is a
+        DataFileError naming it; a last line cut short by a kill is left out)."""
+        return [row for _, row in read_rows(self.results_path())]
+
+    def stage_evaluate(self, checkpoints: dict[str, Path] | None = None) -> list[dict[str, Any]]:
+        from foci_core.running.evaluation import FolderEvaluation, evaluate_folders
+
+        ckpts = {
+            task.name: Path((checkpoints or {}).get(task.name) or self.trained_checkpoint(task))
+            for task in self.tasks()
+            if task.name in (checkpoints or {}) or checkpoints is None
+        }
+        evaluate_folders([FolderEvaluation(self, ckpts, adopt_parts=True)], self.console)
+        return self.read_results()
+
+    def stage_report(self) -> dict[str, Any]:
+        from foci_core.results.report import write_report
+        from foci_core.running.episode_rows import check_rows
+        from foci_core.running.evaluation import read_warmups
+
+        numbered = read_rows(self.results_path())
+        ev = self.recipe.model.evaluation
+        check_rows(self.run_dir, self.recipe.model.tasks, ev.seed, ev.episodes, ev.runs, numbered)
+        rows = [row for _, row in numbered]
+        summary = summarise(rows, self.recipe, read_warmups(self.run_dir), self.failed_tasks())
+        write_json(self.run_dir / "results.json", summary)
+        write_report(self.run_dir, self.recipe, summary)
+        return summary
+
+
+def summarise(
+    rows: list[dict[str, Any]],
+    recipe: Recipe,
+    warmups: list[dict[str, Any]] | None = None,
+    failed: dict[str, str] | None = None,
+) -> dict[str, Any]:
+    """Success mean and std over runs, per task, failure counts by category, and the seconds
+    of the episodes and of the simulator warm-ups (kept apart)."""
+    tasks: dict[str, Any] = {}
+    for name in recipe.model.tasks:
+        mine = [r for r in rows if r["task"] == name]
+        per_run = per_run_rates(mine)
+        mean, std = mean_and_spread(per_run)
+        failures: dict[str, int] = {}
+        for r in mine:
+            if not r["success"]:
+                key = r.get("failure") or "unknown"
+                failures[key] = failures.get(key, 0) + 1
+        seconds = sorted(float(r.get("seconds", 0.0)) for r in mine)
+        warm = [float(w["seconds"]) for w in warmups or [] if w.get("task") == name]
+        tasks[name] = {
+            "episodes": len(mine),
+            "runs": len(per_run),
+            "success_per_run": per_run,
+            "success_mean": mean,
+            "success_std": std,
+            "failures": failures,
+            "episode_seconds_median": seconds[len(seconds) // 2] if seconds else None,
+            "warmup_seconds": warm,
+            **({"failed": failed[name]} if failed and name in failed else {}),
+        }
+    return {"recipe": recipe.name, "tasks": tasks}
+
+
+def checkpoints_in(root: Path, recipe: Recipe, skip: Collection[str] = frozenset()) -> dict[str, Path]:
+    """Per-task checkpoints from a run folder, its checkpoints/ folder, one task's folder, or
+    (one task) a folder the recipe's policy says holds its checkpoint (the layout is the
+    policy's), each checked against the recipe (trained on that task, with its model settings)."""
+    from foci_core.running.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
+
+    tasks = recipe.model.tasks
+    out: dict[str, Path] = {}
+    for task in [t for t in tasks if t not in skip]:
+        for base in (root / "checkpoints" / task, root / task):
+            if (base / MARKER).is_file():
+                check_checkpoint(base, recipe, task)
+                out[task] = resolve_marker(base)
+                break
+        else:
+            if len(tasks) == 1 and (
+                (root / MARKER).is_file() or (root / RECORD).is_file() or Parts(recipe).policy.is_checkpoint(root)
+            ):
+                check_checkpoint(root, recipe, task)
+                out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
+            else:
+                raise DataFileError(
+                    f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
+                    f"{task}/DONE, {root}/{task}/DONE, or a checkpoint folder of the "
+                    f"recipe's policy)"
+                )
+    return out
+
+
+def evaluate_run(
+    recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh: bool = False, console: Console | None = None
+) -> dict[str, Any]:
+    """Evaluate trained `checkpoints` with `recipe` into the run folder `out`, then report; no
+    training (`foci eval`, and ablation variants that differ at evaluation only)."""
+    from foci_core.running.evaluation import FolderEvaluation, _loads, check_same_checkpoints, holds_results
+
+    for task, path in checkpoints.items():  # its recipe.yaml and versions.json would be overwritten
+        if Path(path).resolve() == Path(out).resolve():
+            raise FociError(
+                f"--out {out} is the checkpoint of '{task}' itself: its results would overwrite the "
+                "checkpoint's own files; give another --out (the default is <checkpoint>/eval)"
+            )
+    pipeline = Pipeline(recipe, out, fresh=fresh, console=console or Console())
+    with released_after(out):
+        if fresh and holds_results(out):  # the old results go only once the checkpoints load
+            _loads(FolderEvaluation(pipeline, checkpoints))
+        elif not fresh:  # results of another checkpoint are refused before the folder is touched
+            check_same_checkpoints(out, checkpoints, read_rows(out / "results.jsonl"), record=False)
+        prepare_run_dir(recipe, out, fresh=fresh)
+        try:
+            pipeline.stage_evaluate(checkpoints)
+        finally:
+            pipeline.parts.close()
+        return pipeline.stage_report()
+
+
+def run_recipe(
+    recipe: Recipe,
+    out: Path,
+    fresh: bool = False,
+    stages: Iterable[str] = STAGES,
+    console: Console | None = None,
+    demos_dir: Path | None = None,
+) -> dict[str, Any]:
+    pipeline = Pipeline(recipe, out, fresh=fresh, demos_dir=demos_dir or out / "demos", console=console or Console())
+    return pipeline.run(stages)
+
+
+ProgressCallback = Callable[[dict[str, float]], None]
