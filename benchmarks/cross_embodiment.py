@@ -28,8 +28,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from foci_core.results.pages import add_section_options, section_wanted, write_script_section
 from foci_core.results.success import mean_and_spread, per_run_rates
-from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
 from foci_core.running.episode_rows import read_rows
 
 TASKS = ["stack-cube", "stack-pyramid", "place-sphere", "poke-cube", "pull-cube-tool"]

@@ -27,7 +27,7 @@ def main() -> None:
     from foci_core.data.demofile import read_demos
     from foci_core.plugins.registry import get_registry
     from foci_core.recipes.recipe import load_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
     from foci_policies.samples import SampleBuilder
 
     recipe = load_recipe(args.recipe)

@@ -34,7 +34,7 @@ import sys
 import time
 from pathlib import Path
 
-from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.results.pages import add_section_options, section_wanted, write_script_section
 from foci_core.running.episode_rows import comparable_episodes
 from foci_core.running.stopwatch import ENV_VAR, PARTS
 

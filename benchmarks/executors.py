@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.results.pages import add_section_options, section_wanted, write_script_section
 from foci_core.running.episode_rows import comparable_episodes
 
 EXECUTORS = ("serial", "local", "ray")

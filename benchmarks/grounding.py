@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.results.pages import add_section_options, section_wanted, write_script_section
 
 GOAL_IOU, GOAL_S = 0.9, 0.3
 FIRST_SEED = 10_000  # the suite's evaluation seeds (recipes/suite.yaml)

@@ -42,7 +42,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
 
     policy_config: dict = {"type": "foci", "labels": "privileged"}
     for text in args.settings:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foci_core.running.ablation import add_section_options, section_wanted, write_script_section
+from foci_core.results.pages import add_section_options, section_wanted, write_script_section
 
 # the paper's averages over RLBench-18 (appendix), shown beside ours
 PAPER_REDUCTION_PCT = {"GOI": (78.6, 90.5), "OOI": (73.4, 92.3)}

@@ -5,7 +5,10 @@ from __future__ import annotations
 import pytest
 
 from foci_core.errors import FociError
-from foci_core.running.ablation import ablation_markdown, parse_variant, suite_mean, write_section
+from foci_core.results.ablation_tables import ablation_markdown
+from foci_core.results.pages import write_section
+from foci_core.results.suite import suite_mean
+from foci_core.running.ablation import parse_variant
 
 
 def test_variant_text_is_label_then_settings():
@@ -154,7 +157,7 @@ def test_the_data_efficiency_curve_has_one_line_per_policy(tmp_path):
 
 
 def test_the_table_gives_each_grounding_group_its_average_beside_the_tasks():
-    from foci_core.running.ablation import group_means
+    from foci_core.results.suite import group_means
 
     grounding = {"a": "easy", "b": "hard", "c": "hard"}
     rows = [_row("base", {"a": 1.0, "b": 0.5, "c": 0.0}), _row("gt pose", {"a": 1.0, "b": 1.0, "c": 0.5}, True)]

@@ -226,7 +226,8 @@ def test_foci_eval_refuses_before_writing_anything(tmp_path, registry, change, e
 
 def test_one_task_failing_does_not_stop_the_others(tmp_path, registry):
     """A task whose stage fails is reported with its reason; the other tasks go on."""
-    from foci_core.running.pipeline import FAILED_FILE, summarise
+    from foci_core.results.summary import summarise
+    from foci_core.running.pipeline import FAILED_FILE
 
     recipe = build_recipe(dict(RECIPE, tasks=["toy-stack", "toy-other"]), "<test>", registry=registry)
     run = tmp_path / "run"

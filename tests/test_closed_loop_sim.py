@@ -10,7 +10,7 @@ pytestmark = pytest.mark.sim
 
 def _parts(recipe: dict, disturbance: dict):
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
 
     return Parts(
         build_recipe(

@@ -50,7 +50,7 @@ def test_foci_from_one_demo_carries_the_crank_round_on_the_demo_seed(tmp_path: P
 
     from foci_core.plugins.registry import get_registry
     from foci_core.recipes.recipe import load_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
 
     recipe_file = tmp_path / "crank.yaml"
     recipe_file.write_text(yaml.safe_dump(CRANK, sort_keys=False))

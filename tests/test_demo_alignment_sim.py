@@ -16,7 +16,7 @@ def test_demos_placing_on_different_sides_of_a_cube_give_labels_that_agree():
     from foci_core.parts.privileged import LABELS, granted
     from foci_core.plugins.registry import get_registry
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
     from foci_policies.samples import symmetric_representative, training_demos
 
     recipe = build_recipe(dict(SMALL, tasks=["stack-pyramid"], pose_estimator={"type": "gt"}), "<test>")

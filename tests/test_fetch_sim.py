@@ -81,7 +81,7 @@ def test_fetch_refuses_what_it_cannot_do(fetch_simulator):
 def test_panda_trained_checkpoint_stacks_the_cube_with_the_fetch(fetch_simulator, panda_stack_cube_run):
     """The same checkpoint, no retraining: only the simulator's robot and the embodiment change."""
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
 
     recipe, run = panda_stack_cube_run
     fetch_recipe = build_recipe(

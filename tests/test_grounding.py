@@ -213,7 +213,7 @@ def test_demo_frames_round_trip_and_old_files_load(tmp_path):
 
 def _parts(grounding: str):
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
     from tests.conftest import simulator_or_skip
     from tests.test_pipeline_sim import SMALL
 
@@ -282,7 +282,7 @@ def test_every_builtin_policy_trains_and_runs_through_the_guard_on_the_camera_al
     from foci_core.parts.privileged import HONEST_REASONS, counting_reads, guard_demo
     from foci_core.plugins.registry import get_registry
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
     from tests.conftest import simulator_or_skip
     from tests.test_pipeline_sim import SMALL
 

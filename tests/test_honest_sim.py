@@ -21,7 +21,7 @@ def _parts(tasks: list[str], **simulator):
     recipe's simulator is the default one (every reset rebuilds the scene, so an episode depends
     on its seed alone), else on a simulator of their own, closed after."""
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
 
     data = dict(
         SMALL, tasks=tasks, pose_estimator={"type": "registration"}, simulator={"type": "maniskill", **simulator}

@@ -27,7 +27,7 @@ class DemoSegments:
 
 def test_gt_foci_executing_the_demos_own_segments_inserts_the_peg_on_the_demos_seed_and_another():
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
     from tests.conftest import simulator_or_skip
 
     sim = simulator_or_skip(["peg-insertion"])

@@ -125,7 +125,7 @@ def test_gt_policy_executes_the_demo_segments_on_the_demo_seed(task_name, tmp_pa
     from foci_core.geometry.relative_motion import relative_waypoints
     from foci_core.plugins.registry import get_registry
     from foci_core.recipes.recipe import build_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
 
     recipe = build_recipe(dict(SMALL, tasks=[task_name]), "<test>")
     parts = Parts(recipe)

@@ -343,7 +343,7 @@ def test_a_part_that_uses_what_no_pipeline_gives_is_named():
 
     from foci_core.parts.interfaces import Segmenter
     from foci_core.recipes.recipe import load_recipe
-    from foci_core.running.pipeline import Parts
+    from foci_core.running.built_parts import Parts
 
     class Greedy(Segmenter):
         uses = ("weather",)

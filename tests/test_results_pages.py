@@ -48,7 +48,7 @@ def test_section_titles_carry_no_commit_hash():
 
 
 def test_a_topic_page_gets_its_figure_beside_it(tmp_path):
-    from foci_core.running.ablation import ablation_section
+    from foci_core.results.ablation_tables import ablation_section
 
     run = tmp_path / "ablate"
     run.mkdir()

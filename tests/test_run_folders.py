@@ -164,7 +164,7 @@ def test_fresh_keeps_the_old_results_when_the_new_checkpoint_does_not_load(play,
 
 
 def test_fresh_discards_every_output_of_the_evaluation(play, tmp_path):
-    from foci_core.running.evaluation import EVALUATION_OUTPUTS, discard_results
+    from foci_core.running.runfolder import EVALUATION_OUTPUTS, discard_results
 
     recipe = recipe_file(tmp_path)
     out = tmp_path / "e"

@@ -10,8 +10,9 @@ from foci_core.cli import console, err_console, print_json, print_table
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import check_output_folder
 from foci_core.recipes.recipe import load_recipe
+from foci_core.running.checkpoints import checkpoints_in
 from foci_core.running.executors import EXECUTORS
-from foci_core.running.pipeline import Pipeline, checkpoints_in, evaluate_run
+from foci_core.running.pipeline import Pipeline, evaluate_run
 from foci_core.running.runfolder import default_run_dir, lock_run_folder
 
 from .recipe import SET_HELP
@@ -121,7 +122,8 @@ def attach(app: typer.Typer) -> None:
             import shlex
             import sys
 
-            from foci_core.running.ablation import ablation_section, read_results_page, write_section
+            from foci_core.results.ablation_tables import ablation_section
+            from foci_core.results.pages import read_results_page, write_section
 
             if into is None or not section:
                 raise FociError("--into and --section go together: the page and the title of its section")
@@ -131,8 +133,8 @@ def attach(app: typer.Typer) -> None:
             console.print(f"{into}: section '{section}' written", markup=False, highlight=False)
             return
         if curve is not None:
+            from foci_core.results.ablation_tables import read_ablation
             from foci_core.results.curves import curve_file_name, curve_markdown, curve_plot, curve_points
-            from foci_core.running.ablation import read_ablation
 
             lines = curve_points(run_dir, read_ablation(run_dir), curve)
             plot = curve_plot(run_dir / curve_file_name(curve), lines, curve, run_dir.name)

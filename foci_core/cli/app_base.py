@@ -21,6 +21,10 @@ except ImportError:  # pragma: no cover
     from click import exceptions as click_errors  # type: ignore[no-redef]
 
 from foci_core.errors import FociError, PluginFault
+from foci_core.files import damaged_file, environment_fault
+from foci_core.plugins import registry as registry_module
+from foci_core.running import interrupts
+from foci_core.running.runfolder import release_run_folders
 
 from .console import fail
 
@@ -36,8 +40,6 @@ def debugging() -> bool:
 def _plugin_fault(exc: BaseException) -> None:
     """A plugin's code raised: one line naming the part and its distribution (the traceback
     under --debug / FOCI_DEBUG=1); an error outside any plugin is Foci's own and keeps it."""
-    from foci_core.files import damaged_file, environment_fault
-    from foci_core.plugins import registry as registry_module
 
     environment = environment_fault(exc)
     if environment is not None and not debugging():  # the machine's, not the plugin's nor the user's
@@ -74,7 +76,6 @@ def os_error_line(exc: OSError) -> str:
 
 def _stopped(interrupted: str, exc: BaseException | None = None) -> None:
     """Ctrl-C (exit 130) or SIGTERM (exit 143): one line saying what was kept."""
-    from foci_core.running import interrupts
 
     terminated = isinstance(exc, interrupts.Terminated) or interrupts.received() == signal.SIGTERM
     fail(
@@ -85,7 +86,6 @@ def _stopped(interrupted: str, exc: BaseException | None = None) -> None:
 
 def _plugin_exit(exc: SystemExit) -> None:
     """A plugin's code called sys.exit: named, instead of ending the command without a word."""
-    from foci_core.plugins import registry as registry_module
 
     loaded = registry_module._CACHED
     who = loaded.blame(exc) if loaded is not None else None
@@ -101,9 +101,6 @@ def _plugin_exit(exc: SystemExit) -> None:
 def _user_errors(func: Callable, interrupted: str) -> Callable:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any):
-        from foci_core.running import interrupts
-        from foci_core.running.runfolder import release_run_folders
-
         try:
             result = func(*args, **kwargs)
             interrupts.raise_if_interrupted()  # a signal whose exception a destructor swallowed

@@ -16,6 +16,8 @@ from rich.measure import Measurement
 from rich.table import Table
 from rich.text import Text
 
+from foci_core.files import json_text
+
 console = Console(markup=False)
 err_console = Console(stderr=True, markup=False)
 
@@ -39,7 +41,6 @@ def say(*pieces: Any) -> None:
 
 def print_json(data: Any) -> None:
     """Plain JSON on stdout (no rich markup, so it pipes into jq)."""
-    from foci_core.files import json_text
 
     sys.stdout.write(json_text(data) + "\n")  # strict JSON: no NaN, which jq and browsers refuse
 

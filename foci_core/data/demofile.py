@@ -33,10 +33,11 @@ from typing import Any
 
 import numpy as np
 
+import foci_core
 from foci_core.errors import DataFileError
 from foci_core.files import atomic_output, write_text_atomic
 from foci_core.geometry.se3 import Pose
-from foci_core.parts.privileged import GuardedSegmentation
+from foci_core.parts.privileged import GuardedSegmentation, unguarded
 from foci_core.types import CameraFrame, CameraInfo, Demo, Mesh, Observation
 
 FORMAT = "foci-demos"
@@ -270,7 +271,6 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
     `env_info`: env_id, task, robot, control_mode, and the env kwargs ManiSkill's replay needs.
     """
     h5py = _h5py()
-    import foci_core
 
     path = Path(path)
     episodes = []
@@ -299,8 +299,6 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
                 truncated[-1] = True
             g["truncated"] = truncated
             if demo.env_states is not None:  # ManiSkill's layout: its replay's --use-env-states reads it
-                from foci_core.parts.privileged import unguarded
-
                 for key, states in unguarded(demo.env_states).items():
                     g[f"env_states/{key}"] = np.asarray(states, np.float32)
             fg = g.create_group("foci")

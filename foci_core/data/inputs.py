@@ -11,6 +11,7 @@ from typing import Any
 
 import yaml
 
+from foci_core.data.demofile import read_demos
 from foci_core.errors import DataFileError, PluginError
 from foci_core.plugins.registry import Registry, get_registry
 from foci_core.recipes.recipe_files import safe_load_bounded
@@ -19,7 +20,6 @@ from foci_core.types import Demo, TaskSpec
 
 def read_demo_file(path: Path) -> list[Demo]:
     """Every demo of a demo file (as `foci demos collect` writes them); at least one."""
-    from foci_core.data.demofile import read_demos
 
     path = Path(path)
     if not path.is_file():

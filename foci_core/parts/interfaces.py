@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from foci_core.errors import PluginError
+from foci_core.geometry.gripper import canonical_gripper_cloud
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.config import (
     EmbodimentConfig,
@@ -369,7 +370,6 @@ class Embodiment(Part):
         """(count, 3) points standing for the gripper as the source of a gripper-object
         interaction, in the canonical TCP frame: the canonical gripper's, which every skill is
         learned with (a gripper that differs from it is carried over by `tcp_offset`)."""
-        from foci_core.geometry.gripper import canonical_gripper_cloud
 
         return canonical_gripper_cloud(count, seed)
 

@@ -31,6 +31,7 @@ from foci_core.errors import FociError
 from foci_core.geometry.se3 import Pose
 from foci_core.geometry.symmetry import equivalent_nearest, get_symmetry
 from foci_core.parts.interfaces import PoseEstimator
+from foci_core.perception.markers import marker_estimate
 from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, PoseEstimate, TaskSpec
 
 OBSERVED, CARRIED, AT_REST = "observed", "carried", "at-rest"
@@ -223,7 +224,6 @@ def demo_estimates(
 ) -> dict[str, dict[int, PoseEstimate]]:
     """`estimator` run on every observation stored in the demo: name -> step -> estimate.
     Markers (no body) are placed at the centre of their points instead."""
-    from foci_core.perception.markers import marker_estimate
 
     meshes = meshes or {}
     out: dict[str, dict[int, PoseEstimate]] = {name: {} for name in names}

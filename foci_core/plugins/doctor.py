@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from importlib import metadata
 from typing import TYPE_CHECKING
 
+from foci_core.plugins.registry import get_registry
+
 if TYPE_CHECKING:
     from foci_core.plugins.registry import Registry
 
@@ -59,8 +61,6 @@ def versions_of(names: Iterable[str]) -> dict[str, str | None]:
 
 
 def run_checks(probe_devices: bool = True, registry: Registry | None = None) -> list[Check]:
-    from foci_core.plugins.registry import get_registry
-
     registry = registry or get_registry()
     checks = [
         Check("python", sys.version_info >= (3, 10), platform.python_version(), "Foci needs Python 3.10 or newer")

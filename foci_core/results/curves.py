@@ -15,7 +15,8 @@ from typing import Any
 
 from foci_core.errors import DataFileError
 from foci_core.plugins.registry import PART_KINDS
-from foci_core.running.ablation import suite_mean
+from foci_core.recipes.recipe_files import safe_load_bounded
+from foci_core.results.suite import suite_mean
 
 BASE_LINE = "base"
 _NOTES = (" settings it does not accept dropped:", "evaluation only:")  # changes that name no setting
@@ -49,7 +50,6 @@ def _line(changes: list[str], key: str) -> str:
 
 def curve_points(root: Path, data: dict[str, Any], key: str) -> dict[str, list[tuple[float, float, str]]]:
     """line -> [(setting value, suite average success in %, variant label)], by value."""
-    from foci_core.recipes.recipe_files import safe_load_bounded
 
     lines: dict[str, list[tuple[float, float, str]]] = {}
     for row in data["variants"]:

@@ -7,6 +7,7 @@ from typing import Any
 
 from foci_core.files import atomic_output, write_text_atomic
 from foci_core.recipes.recipe import Recipe
+from foci_core.results.suite import grounding_of, group_means
 
 
 def _fmt(mean: float | None, std: float | None) -> str:
@@ -43,7 +44,6 @@ def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
 def group_rows(summary: dict[str, Any]) -> list[str]:
     """Rows of the report's table under its tasks: each grounding group's average success
     (`TaskSpec.grounding_difficulty`, equal weight per task), where the run has tasks of both."""
-    from foci_core.running.ablation import grounding_of, group_means
 
     grounding = grounding_of(summary["tasks"])
     means = group_means({"results": summary}, grounding)

@@ -19,6 +19,7 @@ import hashlib
 import json
 import math
 import os
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,7 @@ from pydantic import ValidationError
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import write_json_atomic, write_text_atomic
 from foci_core.recipes.recipe import Recipe
+from foci_core.running.built_parts import Parts
 
 RECORD = "checkpoint.json"
 MARKER = "DONE"
@@ -357,3 +359,30 @@ def check_checkpoint(checkpoint_dir: Path, recipe: Recipe, task: str) -> None:
             f"says {ours!r}: evaluate it with the recipe it was trained with "
             f"({Path(checkpoint_dir) / 'recipe.yaml'}), or train again"
         )
+
+
+def checkpoints_in(root: Path, recipe: Recipe, skip: Collection[str] = frozenset()) -> dict[str, Path]:
+    """Per-task checkpoints from a run folder, its checkpoints/ folder, one task's folder, or
+    (one task) a folder the recipe's policy says holds its checkpoint (the layout is the
+    policy's), each checked against the recipe (trained on that task, with its model settings)."""
+    tasks = recipe.model.tasks
+    out: dict[str, Path] = {}
+    for task in [t for t in tasks if t not in skip]:
+        for base in (root / "checkpoints" / task, root / task):
+            if (base / MARKER).is_file():
+                check_checkpoint(base, recipe, task)
+                out[task] = resolve_marker(base)
+                break
+        else:
+            if len(tasks) == 1 and (
+                (root / MARKER).is_file() or (root / RECORD).is_file() or Parts(recipe).policy.is_checkpoint(root)
+            ):
+                check_checkpoint(root, recipe, task)
+                out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
+            else:
+                raise DataFileError(
+                    f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
+                    f"{task}/DONE, {root}/{task}/DONE, or a checkpoint folder of the "
+                    f"recipe's policy)"
+                )
+    return out

@@ -21,6 +21,8 @@ from foci_core.data.demofile import read_demos, write_demos
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import write_json_atomic
 from foci_core.parts.interfaces import Simulator
+from foci_core.running import interrupts
+from foci_core.running.runfolder import LOCK_FILE, lock_run_folder, release_run_folder, released_after
 from foci_core.types import Demo, TaskSpec
 
 PROGRESS = "progress.json"
@@ -158,7 +160,6 @@ def collect_to_file(
     With `require_all`, too few successes raise FociError and the partial folder stays (a
     later run with more attempts continues from the next seed); otherwise the demos kept are
     written and the caller decides."""
-    from foci_core.running.runfolder import LOCK_FILE, lock_run_folder, released_after
 
     path = Path(path)
     folder = partial_folder(path)
@@ -187,9 +188,6 @@ def _collect(
     settings: dict[str, Any] | None,
     require_all: bool,
 ) -> Collection:
-    from foci_core.running import interrupts
-    from foci_core.running.runfolder import release_run_folder
-
     identity = {"task": task.name, "seed": int(seed), "keep_failures": bool(keep_failures), "settings": settings or {}}
     progress = _Progress.open(folder, identity, path)
     out = Collection(

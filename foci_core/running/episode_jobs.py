@@ -26,7 +26,11 @@ from typing import Any
 from foci_core import errors
 from foci_core.errors import FociError
 from foci_core.parts.privileged import counting_reads
+from foci_core.plugins.registry import get_registry
+from foci_core.recipes.recipe import build_recipe
+from foci_core.results.report import episode_plot, write_video
 from foci_core.running import stopwatch
+from foci_core.running.built_parts import Parts
 
 
 @dataclass(frozen=True)
@@ -102,14 +106,9 @@ class EpisodeWorker:
         self._warm: set[tuple[int, str]] = set()  # (simulator id, task) already warmed
 
     def _registry(self):
-        from foci_core.plugins.registry import get_registry
-
         return self.registry or get_registry()
 
     def _parts_for(self, job: EpisodeJob):
-        from foci_core.recipes.recipe import build_recipe
-        from foci_core.running.pipeline import Parts
-
         key = _recipe_key(job.recipe)
         if key not in self._parts:
             recipe = build_recipe(job.recipe, job.source, registry=self._registry())
@@ -211,8 +210,6 @@ def _not_timed():
 
 
 def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:
-    from foci_core.results.report import episode_plot
-
     record = sim.current_demo(task, job.seed)
     if record is None:
         return None
@@ -232,7 +229,6 @@ def _episode_png(sim: Any, task, job: EpisodeJob, result) -> bytes | None:
 
 def _episode_video(sim: Any) -> dict[str, bytes]:
     """The filmed episode as MP4 and GIF bytes (encoded here, written by the driver)."""
-    from foci_core.results.report import write_video
 
     frames, fps = sim.video()
     with tempfile.TemporaryDirectory() as folder:

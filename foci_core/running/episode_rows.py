@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from foci_core.errors import DataFileError, RecipeError
-from foci_core.files import write_json_atomic
+from foci_core.files import json_text, write_json_atomic
 
 RUN_SEED_STRIDE = 100_000  # seeds per run: the most episodes a run may have
 SEEDS_FILE = "seeds.json"
@@ -165,8 +165,6 @@ class ResultsSink:
         self._file: int | None = None
 
     def write(self, row: dict[str, Any]) -> None:
-        from foci_core.files import json_text
-
         if self._file is None:
             self._file = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         # one write of the whole line, appended: a kill leaves the line whole or cut short (which

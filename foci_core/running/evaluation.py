@@ -18,21 +18,20 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from foci_core.errors import PluginError
-from foci_core.files import atomic_output
+from foci_core.errors import DataFileError, PluginError, RecipeError
+from foci_core.files import atomic_output, write_json_atomic
 from foci_core.running import interrupts
+from foci_core.running.checkpoints import checkpoint_digest
 from foci_core.running.episode_jobs import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
 from foci_core.running.episode_rows import (
     RESULTS_FILE,
-    SEEDS_FILE,
     ResultsSink,
     drop_partial_line,
     plan_episodes,
     read_rows,
 )
 from foci_core.running.executors import auto_executor, make_executor
-
-WARMUPS_FILE = "warmups.jsonl"
+from foci_core.running.runfolder import EVALUATED_FILE, WARMUPS_FILE, discard_results, holds_results
 
 
 @dataclass
@@ -59,36 +58,9 @@ def read_warmups(run_dir: Path) -> list[dict[str, Any]]:
     return out
 
 
-# What an evaluation leaves in its folder, and --fresh discards together: never some of it.
-EVALUATED_FILE = "evaluated.json"  # which checkpoint (by content) played the rows of each task
-EVALUATION_OUTPUTS = (
-    RESULTS_FILE,
-    SEEDS_FILE,
-    WARMUPS_FILE,
-    EVALUATED_FILE,
-    "results.json",
-    "report.md",
-    "success.png",
-)
-
-
-def holds_results(run_dir: Path) -> bool:
-    return any((run_dir / name).exists() for name in EVALUATION_OUTPUTS) or (run_dir / "episodes").is_dir()
-
-
-def discard_results(run_dir: Path) -> None:
-    """What --fresh discards of an evaluation: its rows with everything made from them."""
-    import shutil
-
-    for name in EVALUATION_OUTPUTS:
-        (run_dir / name).unlink(missing_ok=True)
-    shutil.rmtree(run_dir / "episodes", ignore_errors=True)
-
-
 def read_evaluated(run_dir: Path) -> dict[str, dict[str, str]]:
     """Task -> {"checkpoint": path, "digest": content digest} of the checkpoints that played the
     folder's rows ({} for a folder from before they were recorded)."""
-    from foci_core.errors import DataFileError
 
     path = run_dir / EVALUATED_FILE
     if not path.is_file():
@@ -116,9 +88,6 @@ def check_same_checkpoints(
     """Refuse to add rows of one checkpoint to a folder whose rows another played (compared by
     content, so a copied or moved checkpoint is the same one); then (with `record`) record the
     checkpoints."""
-    from foci_core.errors import RecipeError
-    from foci_core.files import write_json_atomic
-    from foci_core.running.checkpoints import checkpoint_digest
 
     recorded = read_evaluated(run_dir)
     played = {row["task"] for _, row in rows}

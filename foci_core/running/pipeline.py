@@ -21,7 +21,7 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-from collections.abc import Callable, Collection, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,113 +30,40 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.text import Text
 
-from foci_core.errors import DataFileError, FociError, MissingStageError, PluginError
-from foci_core.files import write_text_atomic
-from foci_core.parts.grounding import Grounder, frames_missing
-from foci_core.parts.privileged import GuardedSimulator, grant_part, guard_demo
-from foci_core.plugins.registry import PART_KINDS, Registry, get_registry
+from foci_core.data.demofile import content_digest, read_demos
+from foci_core.errors import DataFileError, FociError, MissingStageError
+from foci_core.files import read_json_object, write_text_atomic
+from foci_core.parts.grounding import frames_missing
+from foci_core.parts.privileged import guard_demo
+from foci_core.plugins.registry import Registry, get_registry
 from foci_core.recipes.recipe import Recipe
-from foci_core.results.success import mean_and_spread, per_run_rates
-from foci_core.running.episode_rows import read_rows
-from foci_core.running.runfolder import prepare_run_dir, released_after, write_json
+from foci_core.results.report import write_report
+from foci_core.results.summary import summarise
+from foci_core.running import interrupts
+from foci_core.running.built_parts import Parts
+from foci_core.running.checkpoints import (
+    MARKER,
+    check_checkpoint,
+    clear_for_training,
+    mark_done,
+    resolve_marker,
+    write_record,
+)
+from foci_core.running.collect import collect_to_file, stale_frames
+from foci_core.running.episode_rows import check_rows, read_rows
+from foci_core.running.evaluation import (
+    FolderEvaluation,
+    _loads,
+    check_same_checkpoints,
+    evaluate_folders,
+    read_warmups,
+)
+from foci_core.running.runfolder import holds_results, prepare_run_dir, released_after, write_json
 from foci_core.types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
 FAILED_FILE = "failed_tasks.json"  # tasks that failed a stage, and why: the others went on
 MULTITASK_DIR = "all-tasks"  # checkpoints/<this>/: the one model of a multi-task policy
-
-
-class Parts:
-    """The recipe's parts, each built once on first use."""
-
-    def __init__(self, recipe: Recipe, registry: Registry | None = None, shared: dict[str, Any] | None = None):
-        self.recipe = recipe
-        self.registry = registry or get_registry()
-        self._built: dict[str, Any] = dict(shared or {})  # parts built elsewhere (a worker's simulator)
-        self._guarded: GuardedSimulator | None = None
-        self._guarded_for: Any = None  # the simulator behind `_guarded`
-        self._demo_sim: Any = None
-
-    def get(self, kind: str) -> Any:
-        if kind not in PART_KINDS:
-            raise KeyError(kind)
-        if kind not in self._built:
-            choice = self.recipe.parts[kind]
-            part = self.registry.build(kind, choice.canonical, choice.config)
-            grant_part(part)  # the privileged reasons it declares (the `gt` estimator's), no others
-            self._built[kind] = part  # before connecting: two parts may use each other
-            try:
-                part.connect(**{name: self._used(kind, name) for name in part.uses})
-            except BaseException:
-                del self._built[kind]  # not half-connected for the next caller
-                raise
-        return self._built[kind]
-
-    def _used(self, kind: str, name: str) -> Any:
-        """What a `kind` part that declares `name` in its `uses` receives."""
-        if name == "simulator":
-            return self.simulator
-        if name == "choices":
-            return dict(self.recipe.parts)
-        if name == "registry":
-            return self.registry
-        if name in PART_KINDS and name != kind:
-            return self.get(name)
-        accepted = ", ".join([k for k in PART_KINDS if k != kind] + ["choices", "registry"])
-        raise PluginError(
-            f"{kind} '{self.recipe.parts[kind].name}' uses '{name}', which is not a part it "
-            f"can be given; accepted: {accepted}"
-        )
-
-    @property
-    def simulator(self) -> GuardedSimulator:
-        """The simulator as a policy sees it: true object poses, obstacles and contacts behind
-        the guard of `foci_core.parts.privileged`, and every observation's points found by the
-        recipe's grounding in the camera's frame."""
-        if self._guarded is None or self._guarded_for is not self.get("simulator"):
-            self._guarded_for = self.get("simulator")
-            self._guarded = GuardedSimulator(self._guarded_for, Grounder(self.get("grounding")))
-        return self._guarded
-
-    def grounded_demos(self, demos: list[Demo], task: TaskSpec, where: str = "the demo file") -> list[Demo]:
-        """`demos` with each recorded observation grounded by the recipe's grounding, as the
-        policy's live observations are (`foci_core.parts.grounding`)."""
-        grounder = Grounder(self.get("grounding"))
-        return [grounder.demo(d, task, where) for d in demos]
-
-    def true_simulator(self) -> Any:
-        """The simulator itself: for collecting demos, scoring and plots, never for a policy."""
-        return self.get("simulator")
-
-    def demo_simulator(self) -> Any:
-        """The simulator the demos are recorded on: the simulator itself, or (with
-        `demos.simulator` settings) one of its own, built once."""
-        if self.recipe.demo_simulator is None:
-            return self.true_simulator()
-        if self._demo_sim is None:
-            choice = self.recipe.demo_simulator
-            self._demo_sim = self.registry.build("simulator", choice.canonical, choice.config)
-        return self._demo_sim
-
-    def __getattr__(self, kind: str) -> Any:
-        if kind.startswith("_"):
-            raise AttributeError(kind)
-        try:
-            return self.get(kind)
-        except KeyError:
-            raise AttributeError(kind) from None
-
-    def begin_episode(self, seed: int) -> None:
-        """Build every part (so none starts its random state mid-evaluation) and let each restart
-        its per-episode state from `seed` (`foci_core.parts.interfaces.Part.begin_episode`)."""
-        for kind in PART_KINDS:
-            self.get(kind).begin_episode(seed)
-
-    def close(self) -> None:
-        for sim in (self._built.get("simulator"), self._demo_sim):
-            if sim is not None:
-                sim.close()
-        self._demo_sim = None
 
 
 def _progress(console: Console) -> Progress:
@@ -185,7 +112,6 @@ class Pipeline:
     def _task_stage(self, task: TaskSpec, stage: str) -> Iterator[None]:
         """One task's part of a stage: a FociError fails that task alone (recorded, reported in
         the table with its reason) and the other tasks go on."""
-        from foci_core.running import interrupts
 
         interrupts.raise_if_interrupted()  # a Ctrl-C a destructor swallowed stops before the next task
         try:
@@ -206,14 +132,12 @@ class Pipeline:
         path = self.demo_file(task)
         if not path.exists():
             raise MissingStageError(f"no demos for task '{task.name}' at {path}: run the 'demos' stage first")
-        from foci_core.data.demofile import read_demos
 
         return read_demos(path)
 
     def demos_digest(self, task: TaskSpec) -> str:
         """What the task's demo file holds, in short (`demofile.content_digest`): segments and
         checkpoints made from other demos are made again, not reused."""
-        from foci_core.data.demofile import content_digest
 
         return content_digest(self.demo_file(task))
 
@@ -226,7 +150,6 @@ class Pipeline:
     def _made_from_other_demos(self, record: Path, task: TaskSpec, what: str) -> bool:
         """Whether the JSON `record` names demos other than the task's file holds now (a record
         from before demos were recorded in it names none, and is kept)."""
-        from foci_core.files import read_json_object
 
         if not record.is_file():
             return False
@@ -248,7 +171,6 @@ class Pipeline:
 
     def training_demos(self, task: TaskSpec) -> list[Demo]:
         """The task's demos, refused when they were recorded in other object frames."""
-        from foci_core.running.collect import stale_frames
 
         demos = self.load_demos(task)
         stale = stale_frames(demos, task)
@@ -288,8 +210,6 @@ class Pipeline:
         return results
 
     def stage_demos(self) -> dict[str, str]:
-        from foci_core.running.collect import collect_to_file, stale_frames
-
         self.demos_dir.mkdir(parents=True, exist_ok=True)
         cfg = self.recipe.model.demos
         out: dict[str, str] = {}
@@ -360,8 +280,6 @@ class Pipeline:
         return self.run_dir / "checkpoints" / task.name
 
     def stage_train(self) -> dict[str, str]:
-        from foci_core.running.checkpoints import MARKER, resolve_marker
-
         policy = self.parts.policy
         if policy.multitask():
             return self._train_together(policy)
@@ -387,8 +305,6 @@ class Pipeline:
         return out
 
     def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
-        from foci_core.running.checkpoints import clear_for_training, write_record
-
         made_from = {t.name: self.demos_digest(t) for t in tasks}
         # a training made again, or of other demos, starts afresh: never from another's snapshot
         clear_for_training(ckpt_dir, made_from, fresh=self.fresh)
@@ -399,8 +315,6 @@ class Pipeline:
         write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir, made_from)
 
     def _finish_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float) -> None:
-        from foci_core.running.checkpoints import mark_done
-
         write_json(
             ckpt_dir / "training.json",
             {
@@ -413,7 +327,6 @@ class Pipeline:
 
     def _train_together(self, policy: Any) -> dict[str, str]:
         """Multi-task: one checkpoint for every task of the recipe; each task's DONE names it."""
-        from foci_core.running.checkpoints import MARKER, mark_done, resolve_marker
 
         tasks = self.tasks()
         shared = self.run_dir / "checkpoints" / MULTITASK_DIR
@@ -450,7 +363,6 @@ class Pipeline:
 
     def trained_checkpoint(self, task: TaskSpec) -> Path:
         """This run's checkpoint of `task`, checked against the recipe (task, model settings)."""
-        from foci_core.running.checkpoints import MARKER, check_checkpoint, resolve_marker
 
         folder = self.checkpoint_dir(task)
         if not (folder / MARKER).exists():
@@ -469,8 +381,6 @@ class Pipeline:
         return [row for _, row in read_rows(self.results_path())]
 
     def stage_evaluate(self, checkpoints: dict[str, Path] | None = None) -> list[dict[str, Any]]:
-        from foci_core.running.evaluation import FolderEvaluation, evaluate_folders
-
         ckpts = {
             task.name: Path((checkpoints or {}).get(task.name) or self.trained_checkpoint(task))
             for task in self.tasks()
@@ -480,10 +390,6 @@ class Pipeline:
         return self.read_results()
 
     def stage_report(self) -> dict[str, Any]:
-        from foci_core.results.report import write_report
-        from foci_core.running.episode_rows import check_rows
-        from foci_core.running.evaluation import read_warmups
-
         numbered = read_rows(self.results_path())
         ev = self.recipe.model.evaluation
         check_rows(self.run_dir, self.recipe.model.tasks, ev.seed, ev.episodes, ev.runs, numbered)
@@ -494,75 +400,11 @@ class Pipeline:
         return summary
 
 
-def summarise(
-    rows: list[dict[str, Any]],
-    recipe: Recipe,
-    warmups: list[dict[str, Any]] | None = None,
-    failed: dict[str, str] | None = None,
-) -> dict[str, Any]:
-    """Success mean and std over runs, per task, failure counts by category, and the seconds
-    of the episodes and of the simulator warm-ups (kept apart)."""
-    tasks: dict[str, Any] = {}
-    for name in recipe.model.tasks:
-        mine = [r for r in rows if r["task"] == name]
-        per_run = per_run_rates(mine)
-        mean, std = mean_and_spread(per_run)
-        failures: dict[str, int] = {}
-        for r in mine:
-            if not r["success"]:
-                key = r.get("failure") or "unknown"
-                failures[key] = failures.get(key, 0) + 1
-        seconds = sorted(float(r.get("seconds", 0.0)) for r in mine)
-        warm = [float(w["seconds"]) for w in warmups or [] if w.get("task") == name]
-        tasks[name] = {
-            "episodes": len(mine),
-            "runs": len(per_run),
-            "success_per_run": per_run,
-            "success_mean": mean,
-            "success_std": std,
-            "failures": failures,
-            "episode_seconds_median": seconds[len(seconds) // 2] if seconds else None,
-            "warmup_seconds": warm,
-            **({"failed": failed[name]} if failed and name in failed else {}),
-        }
-    return {"recipe": recipe.name, "tasks": tasks}
-
-
-def checkpoints_in(root: Path, recipe: Recipe, skip: Collection[str] = frozenset()) -> dict[str, Path]:
-    """Per-task checkpoints from a run folder, its checkpoints/ folder, one task's folder, or
-    (one task) a folder the recipe's policy says holds its checkpoint (the layout is the
-    policy's), each checked against the recipe (trained on that task, with its model settings)."""
-    from foci_core.running.checkpoints import MARKER, RECORD, check_checkpoint, resolve_marker
-
-    tasks = recipe.model.tasks
-    out: dict[str, Path] = {}
-    for task in [t for t in tasks if t not in skip]:
-        for base in (root / "checkpoints" / task, root / task):
-            if (base / MARKER).is_file():
-                check_checkpoint(base, recipe, task)
-                out[task] = resolve_marker(base)
-                break
-        else:
-            if len(tasks) == 1 and (
-                (root / MARKER).is_file() or (root / RECORD).is_file() or Parts(recipe).policy.is_checkpoint(root)
-            ):
-                check_checkpoint(root, recipe, task)
-                out[task] = resolve_marker(root) if (root / MARKER).is_file() else root
-            else:
-                raise DataFileError(
-                    f"{root}: no checkpoint for task '{task}' (expected {root}/checkpoints/"
-                    f"{task}/DONE, {root}/{task}/DONE, or a checkpoint folder of the "
-                    f"recipe's policy)"
-                )
-    return out
-
-
 def evaluate_run(
     recipe: Recipe, out: Path, checkpoints: dict[str, Path], fresh: bool = False, console: Console | None = None
 ) -> dict[str, Any]:
     """Evaluate trained `checkpoints` with `recipe` into the run folder `out`, then report; no
     training (`foci eval`, and ablation variants that differ at evaluation only)."""
-    from foci_core.running.evaluation import FolderEvaluation, _loads, check_same_checkpoints, holds_results
 
     for task, path in checkpoints.items():  # its recipe.yaml and versions.json would be overwritten
         if Path(path).resolve() == Path(out).resolve():

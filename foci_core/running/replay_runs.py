@@ -11,8 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from foci_core.errors import FociError
 from foci_core.recipes.recipe import Recipe, load_recipe
-from foci_core.running.pipeline import Parts, checkpoints_in
+from foci_core.running.built_parts import Parts
+from foci_core.running.checkpoints import checkpoints_in
 from foci_core.types import EpisodeResult
 
 
@@ -26,8 +28,6 @@ class OpenRun:
     def play(self, task: str, seed: int) -> EpisodeResult:
         """Episode `seed` of `task`, as `foci eval` plays it (its checkpoint loaded once)."""
         if task not in self.checkpoints:
-            from foci_core.errors import FociError
-
             raise FociError(f"the run has no checkpoint for task '{task}'; it has: {', '.join(self.checkpoints)}")
         if self._loaded != task:
             self.parts.policy.load(self.checkpoints[task])

@@ -21,15 +21,18 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from foci_core.errors import FociError
+from foci_core import __version__
+from foci_core.errors import FociError, RecipeError
 from foci_core.files import check_output_folder, write_json_atomic, write_text_atomic
 from foci_core.plugins.doctor import CORE_LIBRARIES, versions_of
+from foci_core.plugins.registry import get_registry
 from foci_core.recipes.recipe import Recipe
+from foci_core.recipes.recipe_files import safe_load_bounded
+from foci_core.running.episode_rows import RESULTS_FILE, SEEDS_FILE
 
 
 def library_versions() -> dict[str, str | None]:
     """Versions of core's libraries and of those each plugin says its parts use."""
-    from foci_core.plugins.registry import get_registry
 
     out = versions_of(CORE_LIBRARIES)
     for _, answer in get_registry().call_each("foci_run_versions"):
@@ -41,7 +44,6 @@ def library_versions() -> dict[str, str | None]:
 def versions_record(recipe: Recipe) -> dict[str, Any]:
     """What made a run: Foci, Python, the libraries (core's, and those each plugin names through
     `foci_run_versions`) and each part's plugin distribution and version."""
-    from foci_core import __version__
 
     return {
         "foci": __version__,
@@ -58,7 +60,6 @@ def versions_record(recipe: Recipe) -> dict[str, Any]:
 def task_versions(recipe: Recipe) -> dict[str, dict[str, str]]:
     """Each of the recipe's tasks -> the distribution (and its version) that registered it, as
     `plugin_versions` records each part's: a task is a part a plugin provides too."""
-    from foci_core.plugins.registry import get_registry
 
     tasks = get_registry().tasks
     return {
@@ -102,9 +103,6 @@ def check_resumable(recipe: Recipe, out: Path) -> None:
     """Refuse to resume in `out` when what it holds came from another recipe: its results would
     be reused as if they were this recipe's (an evaluation under other perturbations, say)."""
     import yaml
-
-    from foci_core.errors import RecipeError
-    from foci_core.recipes.recipe_files import safe_load_bounded
 
     stored = out / "recipe.yaml"
     if not stored.is_file() or not any(_holds_output(out / name) for name in STAGE_OUTPUTS):
@@ -263,8 +261,6 @@ def prepare_run_dir(recipe: Recipe, out: Path, fresh: bool = False) -> Path:
                 os.utime(out, ns=(before.st_atime_ns, before.st_mtime_ns))
             raise
     else:  # earlier results go with the recipe.yaml they were made with, never one without the other
-        from foci_core.running.evaluation import discard_results
-
         discard_results(out)
     write_text_atomic(out / "recipe.yaml", recipe.to_yaml())
     write_json_atomic(out / "versions.json", versions_record(recipe))
@@ -280,7 +276,6 @@ def missing_parts(run_dir: Path) -> list[str]:
     """The parts and tasks a run folder's versions.json records that no installed plugin provides
     now, each as "segmenter 'tail' (foci-tail 0.1.0)" or "task 'push-cube' (foci-plugin-example
     0.1.0)": what to install again to use the folder."""
-    from foci_core.plugins.registry import get_registry
 
     try:
         record = json.loads((Path(run_dir) / "versions.json").read_text())
@@ -301,3 +296,34 @@ def missing_parts(run_dir: Path) -> list[str]:
             source = f"{task.get('distribution', '?')} {task.get('version', '')}".strip()
             out.append(f"task '{name}' ({source})")
     return out
+
+
+WARMUPS_FILE = "warmups.jsonl"
+
+
+# What an evaluation leaves in its folder, and --fresh discards together: never some of it.
+EVALUATED_FILE = "evaluated.json"  # which checkpoint (by content) played the rows of each task
+
+
+EVALUATION_OUTPUTS = (
+    RESULTS_FILE,
+    SEEDS_FILE,
+    WARMUPS_FILE,
+    EVALUATED_FILE,
+    "results.json",
+    "report.md",
+    "success.png",
+)
+
+
+def holds_results(run_dir: Path) -> bool:
+    return any((run_dir / name).exists() for name in EVALUATION_OUTPUTS) or (run_dir / "episodes").is_dir()
+
+
+def discard_results(run_dir: Path) -> None:
+    """What --fresh discards of an evaluation: its rows with everything made from them."""
+    import shutil
+
+    for name in EVALUATION_OUTPUTS:
+        (run_dir / name).unlink(missing_ok=True)
+    shutil.rmtree(run_dir / "episodes", ignore_errors=True)
