@@ -183,7 +183,7 @@ def test_compare_tells_the_same_demos_recorded_again_from_other_ones(tmp_path):
     import dataclasses
 
     from foci_cli.app import app
-    from foci_core.data.demofile import compare_files, content_digest
+    from foci_core.data.demo_digest import compare_files, content_digest
 
     first, again, other = tmp_path / "a.h5", tmp_path / "b.h5", tmp_path / "c.h5"
     write_demos(first, [_demo(0)], env_info=ENV, versions={})

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from foci_core.errors import DataFileError, RecipeError
-from foci_core.running.episode_rows import RUN_SEED_STRIDE, episode_seed, plan_episodes, read_rows, seed_lists
+from foci_core.recipes.sections import RUN_SEED_STRIDE
+from foci_core.running.episode_rows import episode_seed, plan_episodes, read_rows, seed_lists
 from tests.test_cli import FOCI
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,7 +1,7 @@
 """`executor: auto` (the default): a local pool only where each worker gets enough episodes to
 pay its warm-up back."""
 
-from foci_core.recipes.recipe import ExecutorSection
+from foci_core.recipes.sections import ExecutorSection
 from foci_core.running.executors import AUTO_EPISODES_PER_WORKER, auto_executor
 
 

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from foci_core.data.demofile import compare_files, write_demos
+from foci_core.data.demo_digest import compare_files
+from foci_core.data.demofile import write_demos
 from foci_core.data.lerobot_format import (
     DATA_FILE,
     EPISODES_FILE,

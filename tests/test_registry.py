@@ -257,7 +257,7 @@ def test_a_hook_that_raises_sets_only_that_plugin_aside(monkeypatch):
         def foci_register_planner(register):
             raise RuntimeError("no planner today")
 
-    from foci_core.plugins.registry import PluginInfo
+    from foci_core.plugins.entries import PluginInfo
 
     registry._load_isolated(Boom, PluginInfo("boom", "foci-boom", "0.3", Boom.__module__))
     (broken,) = registry.broken

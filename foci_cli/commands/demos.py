@@ -142,7 +142,7 @@ def attach(app: typer.Typer) -> None:
     ) -> None:
         """Whether two demo files hold the same demonstrations: every array, attribute and meta
         key, less the recording's wall time (e.g. demos recorded again at another commit)."""
-        from foci_core.data.demofile import compare_files
+        from foci_core.data.demo_digest import compare_files
 
         rows = compare_files(first, second)
         if as_json:

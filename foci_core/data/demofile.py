@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 import foci_core
+from foci_core.data.demo_checks import demo_problem
 from foci_core.errors import DataFileError
 from foci_core.files import atomic_output, write_text_atomic
 from foci_core.geometry.se3 import Pose
@@ -177,92 +178,6 @@ def _read_env_states(group) -> dict[str, np.ndarray] | None:
 def _read_mesh(group) -> Mesh:
     colors = np.asarray(group["vertex_colors"], np.uint8) if "vertex_colors" in group else None
     return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors)
-
-
-# What a demo records about its recording, not about the demonstration: left out of its digest
-# (the robot description names files by this machine's paths)
-RECORDING_ONLY = ("seconds", "robot_description")
-
-
-def content_digest(path: str | Path) -> str:
-    """A short digest of what a demo file holds: every dataset and attribute, in a fixed order,
-    less the recording's wall time. Demos recorded again from the same seeds digest the same,
-    where the file's bytes (its recording time among them) would not."""
-    digest = hashlib.sha256()
-    for name, value in sorted(_file_items(path).items()):
-        digest.update(name.encode())
-        if isinstance(value, np.ndarray) and value.dtype.kind != "O":  # objects: their text, not pointers
-            digest.update(f"{value.dtype.str}{value.shape}".encode())
-            digest.update(np.ascontiguousarray(value).tobytes())
-        elif isinstance(value, np.ndarray):
-            digest.update(repr(value.tolist()).encode())
-        else:
-            digest.update(json.dumps(_json_safe(value), sort_keys=True).encode())
-    return digest.hexdigest()[:16]
-
-
-def _file_items(path: str | Path) -> dict[str, Any]:
-    """Every dataset (name -> array) and attribute (name@key -> value) of an HDF5 file; a demo's
-    meta is split into its keys (name@meta.key), less the recording-only ones."""
-    h5py = _h5py()
-    if not Path(path).is_file():
-        raise DataFileError(f"{path}: no such demo file")
-    out: dict[str, Any] = {}
-
-    def add(name: str, item) -> None:
-        for key, value in item.attrs.items():
-            if key == "meta":
-                try:
-                    meta = json.loads(value)
-                except (TypeError, ValueError) as exc:
-                    raise DataFileError(
-                        f"{path}: {name}: attribute 'meta' is not JSON ({type(exc).__name__}), "
-                        "expected a JSON object; the file is damaged"
-                    ) from None
-                if not isinstance(meta, dict):
-                    raise DataFileError(
-                        f"{path}: {name}: attribute 'meta' is a JSON {type(meta).__name__}, "
-                        "expected an object; the file is damaged"
-                    )
-                for k, v in meta.items():
-                    if k not in RECORDING_ONLY:
-                        out[f"{name}@meta.{k}"] = v
-            else:
-                out[f"{name}@{key}"] = np.asarray(value).tolist()
-        if isinstance(item, h5py.Dataset):
-            out[name] = np.asarray(item[()])
-
-    try:
-        with h5py.File(path, "r") as f:
-            add("/", f)
-            f.visititems(add)
-    except OSError as exc:
-        raise DataFileError(f"{path}: not a readable demo file ({_problem(exc)})") from None
-    return out
-
-
-def compare_files(a: str | Path, b: str | Path) -> list[dict[str, Any]]:
-    """What differs between two demo files, item by item (datasets, attributes, meta keys; the
-    recording's wall time left out): an empty list when they hold the same demonstrations."""
-    left, right = _file_items(a), _file_items(b)
-    rows = []
-    for name in sorted(set(left) | set(right)):
-        if name not in left or name not in right:
-            rows.append({"item": name, "difference": f"only in the {'first' if name in left else 'second'} file"})
-            continue
-        x, y = left[name], right[name]
-        if isinstance(x, np.ndarray) and isinstance(y, np.ndarray):
-            if x.shape != y.shape or x.dtype != y.dtype:
-                rows.append({"item": name, "difference": f"{x.dtype}{list(x.shape)} against {y.dtype}{list(y.shape)}"})
-            elif not np.array_equal(x, y, equal_nan=x.dtype.kind in "fc"):
-                if x.dtype.kind in "fciu":
-                    gap = float(np.nanmax(np.abs(x.astype(np.float64) - y.astype(np.float64))))
-                    rows.append({"item": name, "difference": f"values differ by up to {gap:.3g}"})
-                else:
-                    rows.append({"item": name, "difference": "values differ"})
-        elif json.dumps(_json_safe(x), sort_keys=True) != json.dumps(_json_safe(y), sort_keys=True):
-            rows.append({"item": name, "difference": f"{str(x)[:60]} against {str(y)[:60]}"})
-    return rows
 
 
 def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any], versions: dict[str, str]) -> int:
@@ -514,106 +429,6 @@ class DemoFile:
             "successes": sum(r["success"] for r in rows),
             "episodes": rows,
         }
-
-
-def _finite_poses(what: str, pose: Any, steps: int | None) -> str | None:
-    matrix = np.asarray(getattr(pose, "matrix", pose))
-    if matrix.dtype.kind not in "fiu":
-        return f"{what} holds {matrix.dtype} values, expected numbers"
-    if steps is not None and matrix.shape != (steps, 4, 4):
-        return f"{what} has shape {matrix.shape}, expected ({steps}, 4, 4): one pose per step"
-    if not np.isfinite(matrix).all():
-        return f"{what} holds NaN or infinite values, expected finite poses"
-    return None
-
-
-def _observation_problem(step: int, obs: Observation) -> str | None:
-    where = f"observation {step}"
-    for name, cloud in obs.clouds.items():
-        cloud = np.asarray(cloud)
-        if cloud.ndim != 2 or cloud.shape[1] != 3:
-            return f"{where}: cloud '{name}' has shape {cloud.shape}, expected (N, 3) points"
-        if not np.isfinite(cloud).all():
-            return f"{where}: cloud '{name}' holds NaN or infinite points"
-        if obs.colors is not None and name in obs.colors and np.asarray(obs.colors[name]).shape != cloud.shape:
-            return (
-                f"{where}: colours of '{name}' have shape {np.asarray(obs.colors[name]).shape}, expected {cloud.shape}"
-            )
-    if obs.robot_cloud is not None:
-        robot = np.asarray(obs.robot_cloud)
-        if robot.ndim != 2 or robot.shape[1] != 3 or not np.isfinite(robot).all():
-            return f"{where}: the robot's cloud has shape {robot.shape} or non-finite points, expected finite (N, 3)"
-    for what, pose in [("tcp_pose", obs.tcp_pose), *((f"object pose '{n}'", p) for n, p in obs.object_poses.items())]:
-        problem = _finite_poses(f"{where}: {what}", pose, None)
-        if problem or np.asarray(pose.matrix).shape != (4, 4):
-            return problem or f"{where}: {what} has shape {np.asarray(pose.matrix).shape}, expected (4, 4)"
-    if obs.camera is not None:
-        intrinsics = np.asarray(obs.camera.intrinsics)
-        if intrinsics.shape != (3, 3) or not np.isfinite(intrinsics).all():
-            return f"{where}: camera intrinsics of shape {intrinsics.shape}, expected a finite 3 x 3 matrix"
-        problem = _finite_poses(f"{where}: camera extrinsics", obs.camera.extrinsics, None)
-        if problem:
-            return problem
-        if obs.camera.width <= 0 or obs.camera.height <= 0:
-            return f"{where}: camera size {obs.camera.width} x {obs.camera.height}, expected positive"
-    return None
-
-
-def demo_problem(demo: Demo) -> str | None:
-    """What makes a demo read from a file unusable, in a phrase (None: nothing): every array's
-    shape against the demo's length, poses and points finite, subtask ends in order within the
-    demo, observations at steps of the demo. Checked once here, so that no part meets a
-    damaged demo (its fault would be blamed on the part)."""
-    steps = demo.length
-    if steps < 1:
-        return "it has no steps"
-    problem = _finite_poses("tcp_poses", demo.tcp_poses, steps)
-    if problem:
-        return problem
-    for name, pose in demo.object_poses.items():
-        problem = _finite_poses(f"the poses of object '{name}'", pose, steps)
-        if problem:
-            return problem
-    if np.asarray(demo.gripper_closed).shape != (steps,):
-        return f"gripper_closed has shape {np.asarray(demo.gripper_closed).shape}, expected ({steps},)"
-    qpos = np.asarray(demo.qpos)
-    if qpos.ndim != 2 or qpos.shape[0] != steps or qpos.dtype.kind not in "fiu" or not np.isfinite(qpos).all():
-        return f"qpos has shape {qpos.shape} (or non-finite values), expected finite ({steps}, joints)"
-    if demo.actions is not None:
-        actions = np.asarray(demo.actions)
-        if actions.size and (actions.ndim != 2 or actions.dtype.kind not in "fiu" or not np.isfinite(actions).all()):
-            return f"actions have shape {actions.shape} (or non-finite values), expected finite (steps - 1, A)"
-    ends = list(demo.subtask_ends)
-    if any(not 0 <= t < steps for t in ends):
-        return f"subtask_ends {ends} run outside the demo's steps 0..{steps - 1}"
-    if any(b < a for a, b in zip(ends, ends[1:])):
-        return f"subtask_ends {ends} are not in order"
-    if not isinstance(demo.meta, dict):
-        return f"meta is {type(demo.meta).__name__}, expected a JSON object"
-    for name, mesh in demo.meshes.items():
-        vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
-        if vertices.ndim != 2 or vertices.shape[1:] != (3,) or not np.isfinite(vertices).all():
-            return (
-                f"the mesh of '{name}' has vertices of shape {vertices.shape} (or non-finite), expected finite (N, 3)"
-            )
-        if faces.size and (
-            faces.ndim != 2
-            or faces.shape[1] != 3
-            or faces.dtype.kind not in "iu"
-            or faces.min() < 0
-            or faces.max() >= len(vertices)
-        ):
-            return (
-                f"the mesh of '{name}' has faces of shape {faces.shape} naming vertices outside 0.."
-                f"{len(vertices) - 1}, expected (M, 3) vertex indices"
-            )
-    for step, obs in sorted(demo.observations.items()):
-        if not 0 <= step < steps:
-            return f"observation {step} lies outside the demo's steps 0..{steps - 1}"
-        problem = _observation_problem(step, obs)
-        if problem:
-            return problem
-    return None
 
 
 def _plain(value: Any) -> Any:

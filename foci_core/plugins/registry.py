@@ -16,15 +16,13 @@ names it. A part that raises or returns the wrong type is reported as its plugin
 
 from __future__ import annotations
 
-import importlib
 import inspect
 import os
 import re
 import sys
 import weakref
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
 
 import pluggy
@@ -34,9 +32,10 @@ from foci_core.errors import FociError, PluginError, PluginFault, validation_pro
 from foci_core.parts import interfaces
 from foci_core.parts.config import PartConfig
 from foci_core.plugins import hookspecs
+from foci_core.plugins.blame import blame_of
+from foci_core.plugins.entries import LOCAL_DIST, PluginInfo, PluginSpec, TaskEntry, _normalise_aliases, _summary_of
+from foci_core.plugins.selection import PluginSelection, _entry_points
 from foci_core.types import GROUNDING_DIFFICULTIES, TaskSpec
-
-ENTRY_POINT_GROUP = "foci"
 
 # Recipe key -> hook suffix. The order is the order `foci plugins` lists them in.
 KINDS: dict[str, str] = {
@@ -67,115 +66,7 @@ INTERFACES: dict[str, type] = {
     "policy": interfaces.Policy,
 }
 NAME_PATTERN = re.compile(r"^[a-z0-9][a-z0-9.\-]*$")
-LOCAL_DIST = "(local)"
 DEBUG_HINT = "--debug or FOCI_DEBUG=1 shows the traceback"
-
-
-@dataclass
-class PluginInfo:
-    """One plugin (an entry point, or a module registered directly) and what became of it."""
-
-    name: str  # the entry-point name: what FOCI_PLUGINS names
-    distribution: str
-    version: str
-    module: str  # where its hooks live ("foci_segmentation.plugin")
-    status: str = "loaded"  # loaded | blocked | broken
-    error: str = ""
-    exception: BaseException | None = field(default=None, repr=False, compare=False)  # for --debug
-
-    @property
-    def source(self) -> str:
-        """ "plugin 'x' from dist 1.0": where a part comes from, as messages say it."""
-        version = f" {self.version}" if self.version else ""
-        return f"plugin '{self.name}' from {self.distribution}{version}"
-
-    @property
-    def package(self) -> str:
-        """Code under this module path counts as this plugin's: the top-level package of an
-        installed plugin, the module itself of one registered directly (a test's)."""
-        return self.module if self.distribution == LOCAL_DIST else self.module.split(".", 1)[0]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "distribution": self.distribution,
-            "version": self.version,
-            "module": self.module,
-            "status": self.status,
-            "error": self.error,
-        }
-
-
-@dataclass
-class PluginSpec:
-    kind: str
-    name: str
-    factory: Any  # a class / callable, or "module:attr"
-    config_class: type[PartConfig]
-    summary: str
-    aliases: dict[str, dict[str, Any]]
-    distribution: str
-    version: str
-    plugin: str = ""  # the registering plugin's name
-
-    @property
-    def label(self) -> str:
-        version = f" {self.version}" if self.version else ""
-        return f"{self.kind} '{self.name}' (plugin '{self.plugin}' from {self.distribution}{version})"
-
-    def load_factory(self) -> Callable[[PartConfig], Any]:
-        if isinstance(self.factory, str):
-            module_name, _, attr = self.factory.partition(":")
-            try:
-                module = importlib.import_module(module_name)
-                return getattr(module, attr)
-            except (ImportError, AttributeError) as exc:
-                raise PluginError(f"{self.label} cannot be loaded from '{self.factory}': {exc}") from exc
-        return self.factory
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "kind": self.kind,
-            "name": self.name,
-            "aliases": {a: p for a, p in self.aliases.items()},
-            "plugin": self.plugin,
-            "distribution": self.distribution,
-            "version": self.version,
-            "summary": self.summary,
-        }
-
-
-@dataclass
-class TaskEntry:
-    spec: TaskSpec
-    simulator: str
-    distribution: str
-    version: str
-    plugin: str = ""
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            **self.spec.to_dict(),
-            "simulator": self.simulator,
-            "plugin": self.plugin,
-            "distribution": self.distribution,
-            "version": self.version,
-        }
-
-
-def _summary_of(factory: Any) -> str:
-    if isinstance(factory, str):  # not imported at registration: no docstring to read
-        return ""
-    doc = inspect.getdoc(factory)
-    return doc.strip().splitlines()[0] if doc else ""
-
-
-def _normalise_aliases(aliases: Mapping[str, Mapping[str, Any]] | Iterable[str] | None) -> dict[str, dict]:
-    if not aliases:
-        return {}
-    if isinstance(aliases, Mapping):
-        return {str(k): dict(v or {}) for k, v in aliases.items()}
-    return {str(a): {} for a in aliases}
 
 
 def _one_line(exc: BaseException) -> str:
@@ -503,97 +394,14 @@ class Registry:
         return entry[1]
 
     def blame(self, exc: BaseException) -> str | None:
-        """Whose code raised `exc`: the innermost frame that is a plugin's, named by the built
-        part running there (its `self`) or, for a plugin's plain function, by the part of that
-        plugin it was called from (else the plugin itself); a task's env id named in the error
-        blames the distribution that registered the task. None when no plugin code was running
-        (a fault of Foci itself)."""
-        frames = []
-        tb = exc.__traceback__
-        while tb is not None:
-            frames.append(tb.tb_frame)
-            tb = tb.tb_next
-        loaded = [i for i in self.sources.values() if i.status == "loaded" and i.package != "foci_core"]
-
-        def plugin_of(frame: Any) -> PluginInfo | None:
-            module = str(frame.f_globals.get("__name__", ""))
-            return next((i for i in loaded if module == i.package or module.startswith(i.package + ".")), None)
-
-        found: str | None = None
-        for depth, frame in enumerate(reversed(frames)):
-            owner = frame.f_locals.get("self")
-            spec = self.spec_of(owner) if owner is not None else None
-            if spec is not None:
-                found = spec.label
-                break
-            info = plugin_of(frame)
-            if info is not None:
-                outer = [
-                    self.spec_of(f.f_locals.get("self"))
-                    for f in reversed(frames[: len(frames) - depth - 1])
-                    if f.f_locals.get("self") is not None
-                ]
-                part = next((s for s in outer if s is not None), None)
-                found = part.label if part is not None and part.plugin == info.name else info.source
-                break
-        return (self._task_blamed(exc, found) if found else None) or found
-
-    def _task_blamed(self, exc: BaseException, found: str | None) -> str | None:
-        """The task whose env id the error names, when another distribution than the one that
-        registered it ran the failing code (a misspelt env id is the task's, not the simulator's)."""
-        text = str(exc)
-        for entry in self.tasks.values():
-            env_id = entry.spec.env_id
-            names = {env_id, env_id.rsplit("-v", 1)[0]} if env_id else set()
-            if any(n and re.search(rf"(?<![\w-]){re.escape(n)}(?![\w])", text) for n in names):
-                source = self.sources.get(entry.plugin)
-                label = source.source if source is not None else entry.distribution
-                if found is not None and entry.distribution not in found:
-                    return f"task '{entry.spec.name}' ({label}, its env id {env_id!r})"
-        return None
+        """Whose code raised `exc` (see `foci_core.plugins.blame`); None: Foci's own."""
+        return blame_of(self, exc)
 
     def task(self, name: str) -> TaskEntry:
         if name not in self.tasks:
             available = ", ".join(sorted(self.tasks)) or "none installed"
             raise PluginError(f"unknown task '{name}'; available: {available}{self._broken_note()}")
         return self.tasks[name]
-
-
-@dataclass
-class PluginSelection:
-    """Which entry points to load, from FOCI_DISABLE_PLUGIN_AUTOLOAD and FOCI_PLUGINS."""
-
-    autoload: bool = True
-    only: set[str] | None = None
-    skip: set[str] = field(default_factory=set)
-
-    @classmethod
-    def from_environment(cls) -> PluginSelection:
-        autoload = os.environ.get("FOCI_DISABLE_PLUGIN_AUTOLOAD", "").strip() in ("", "0")
-        raw = os.environ.get("FOCI_PLUGINS")
-        if raw is None:
-            return cls(autoload)
-        items = [n.strip() for n in raw.split(",") if n.strip()]
-        skip = {n[3:].strip() for n in items if n.startswith("no:")}
-        only = {n for n in items if not n.startswith("no:")}
-        # "FOCI_PLUGINS=" (empty) loads none, as an empty list of wanted plugins says
-        return cls(autoload, only if only or not skip else None, skip)
-
-    def wants(self, name: str) -> bool:
-        return name not in self.skip and (self.only is None or name in self.only)
-
-
-def _entry_points() -> list[metadata.EntryPoint]:
-    eps = list(metadata.entry_points(group=ENTRY_POINT_GROUP))
-    # One distribution may be seen twice (an editable install beside a build); keep the first.
-    seen: set[tuple[str, str]] = set()
-    unique = []
-    for ep in eps:
-        key = (ep.name, ep.value)
-        if key not in seen:
-            seen.add(key)
-            unique.append(ep)
-    return sorted(unique, key=lambda ep: (ep.dist.name if ep.dist else "", ep.name))
 
 
 def load_registry(extra_plugins: Iterable[Any] = ()) -> Registry:

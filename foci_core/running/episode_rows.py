@@ -23,8 +23,8 @@ from typing import Any
 
 from foci_core.errors import DataFileError, RecipeError
 from foci_core.files import json_text, write_json_atomic
+from foci_core.recipes.sections import RUN_SEED_STRIDE
 
-RUN_SEED_STRIDE = 100_000  # seeds per run: the most episodes a run may have
 SEEDS_FILE = "seeds.json"
 RESULTS_FILE = "results.jsonl"
 # key -> accepted type(s) of a results line (bool is not accepted where an int is meant)

@@ -42,7 +42,7 @@ def auto_executor(episodes: int, workers: int = 0, cores: int | None = None) -> 
 Done = Callable[[EpisodeOutcome], None]
 
 
-class Executor(abc.ABC):
+class EpisodeExecutor(abc.ABC):
     name = ""
     # where an executor says what it did about a dead worker (the evaluation's console)
     notice: Callable[[str], None] = staticmethod(lambda text: None)
@@ -58,7 +58,7 @@ class Executor(abc.ABC):
         """Stop the workers."""
 
 
-class SerialExecutor(Executor):
+class SerialExecutor(EpisodeExecutor):
     """One episode after another in this process (with the pipeline's own parts, so a
     simulator warmed by an earlier stage is not warmed again)."""
 
@@ -160,7 +160,7 @@ def _death_of(processes: list[Any]) -> str:
     return "its process ended"
 
 
-class LocalExecutor(Executor):
+class LocalExecutor(EpisodeExecutor):
     """A pool of worker processes on this machine, one per core unless told otherwise.
 
     At most one episode per worker is handed over at a time, so that when a worker dies the
@@ -295,7 +295,7 @@ def _import_ray():
     return ray
 
 
-class RayExecutor(Executor):
+class RayExecutor(EpisodeExecutor):
     """Ray actors, one per worker, each with its own warm simulator. The cluster is the one
     RAY_ADDRESS names, else the recipe's `executor.address`, else a Ray instance started here
     with `workers` CPUs (default: this machine's cores)."""
@@ -408,8 +408,8 @@ def make_executor(
     registry=None,
     adopted: dict[str, Any] | None = None,
     notice: Callable[[str], None] | None = None,
-) -> Executor:
-    executor: Executor
+) -> EpisodeExecutor:
+    executor: EpisodeExecutor
     if kind == "auto":  # resolved by the caller, who knows how many episodes there are
         raise FociError("executor 'auto' must be resolved with auto_executor(episodes) first")
     if kind == "serial":

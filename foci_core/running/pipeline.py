@@ -30,7 +30,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.text import Text
 
-from foci_core.data.demofile import content_digest, read_demos
+from foci_core.data.demo_digest import content_digest
+from foci_core.data.demofile import read_demos
 from foci_core.errors import DataFileError, FociError, MissingStageError
 from foci_core.files import read_json_object, write_text_atomic
 from foci_core.parts.grounding import frames_missing
