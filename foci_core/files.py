@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from foci_core.errors import FociError
+from foci_core.errors import DataFileError, FociError
 
 
 class OutputPathError(FociError):
@@ -161,6 +161,15 @@ def read_json_object(path: str | Path) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
+
+
+def read_json_record(path: str | Path, remedy: str, damage: str = "not readable JSON") -> Any:
+    """A JSON record Foci wrote, or one line naming the file, what is wrong with it and what to
+    do (`remedy`) when it cannot be read."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataFileError(f"{path}: {damage} ({type(exc).__name__}); {remedy}") from None
 
 
 # ---------------------------------------------------------------------------- whose fault

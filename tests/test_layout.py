@@ -68,7 +68,7 @@ def import_graph(package: Path) -> tuple[dict[str, set[str]], list[str]]:
                 found = [t for t in _targets(node, name, path.name == "__init__.py", modules) if t != name]
                 edges[name].update(found)
                 if found and id(node) in in_functions:
-                    local.append(f"{path.relative_to(ROOT)}:{node.lineno} imports {', '.join(found)}")
+                    local.append(f"{path.relative_to(package.parent)}:{node.lineno} imports {', '.join(found)}")
     return edges, local
 
 

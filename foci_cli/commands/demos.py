@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from foci_core.cli import FociTyper, console, print_json, print_table, say, styled
+from foci_core.cli.console import progress_bar
 from foci_core.parts.config import LARGEST_INT
 
 
@@ -42,7 +43,6 @@ def attach(app: typer.Typer) -> None:
 
         Each finished demo is kept at once in OUT.partial/; an interrupted collection resumes
         from the next seed when the same command runs again."""
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         from foci_core.errors import FociError
         from foci_core.files import check_output_file, check_output_folder
@@ -63,16 +63,7 @@ def attach(app: typer.Typer) -> None:
             "config": sim.config.model_dump(mode="json") if hasattr(getattr(sim, "config", None), "model_dump") else {},
         }
         try:
-            with Progress(
-                TextColumn("{task.description}", style="bold", markup=False),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("{task.fields[note]}", markup=False),
-                TimeElapsedColumn(),
-                console=console,
-                disable=as_json,
-                transient=False,
-            ) as progress:
+            with progress_bar(console, field="note", disable=as_json, transient=False) as progress:
                 bar = progress.add_task(f"collect {task}", total=n, note="")
 
                 def shown(collection, seed):

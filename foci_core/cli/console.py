@@ -13,6 +13,7 @@ from typing import Any
 
 from rich.console import Console
 from rich.measure import Measurement
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 from rich.text import Text
 
@@ -20,6 +21,20 @@ from foci_core.files import json_text
 
 console = Console(markup=False)
 err_console = Console(stderr=True, markup=False)
+
+
+def progress_bar(console: Console, field: str = "status", **options: Any) -> Progress:
+    """The bar every long stage shows: what it does, done of total, the time so far, and a
+    text field (`field`) the stage updates; the texts are shown literally (no markup)."""
+    return Progress(
+        TextColumn("{task.description}", style="bold", markup=False),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn(f"{{task.fields[{field}]}}", markup=False),
+        console=console,
+        **options,
+    )
 
 
 def styled(text: Any, style: str = "") -> Text:

@@ -9,7 +9,9 @@ from pathlib import Path
 from typing import Any
 
 from foci_core.errors import DataFileError
+from foci_core.files import read_json_record
 from foci_core.results.curves import curve_file_name, curve_markdown, curve_plot, curve_points
+from foci_core.results.report import save_figure
 from foci_core.results.suite import grounding_of, group_means, suite_mean
 
 BASE = "base"  # the variant every other is compared with
@@ -119,23 +121,14 @@ def ablation_plot(path: Path, rows: list[dict[str, Any]], tasks: list[str]) -> N
     ax.set_ylim(0, 100)
     ax.set_ylabel("success (%)")
     ax.legend(fontsize=7, ncol=min(3, len(rows)))
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def read_ablation(root: Path) -> dict[str, Any]:
-    import json
-
     record = root / "ablation.json"
     if not record.is_file():
         raise DataFileError(f"{root}: not an ablation folder (no ablation.json)")
-    try:
-        data = json.loads(record.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise DataFileError(
-            f"{record}: not readable JSON ({type(exc).__name__}); run the ablation again to write it"
-        ) from None
+    data = read_json_record(record, "run the ablation again to write it")
     problem = _ablation_problem(data)
     if problem:
         raise DataFileError(

@@ -16,6 +16,7 @@ from typing import Any
 from foci_core.errors import DataFileError
 from foci_core.plugins.registry import PART_KINDS
 from foci_core.recipes.recipe_files import safe_load_bounded
+from foci_core.results.report import save_figure
 from foci_core.results.suite import suite_mean
 
 BASE_LINE = "base"
@@ -100,9 +101,7 @@ def curve_plot(path: Path, lines: dict[str, list[tuple[float, float, str]]], key
         ax.set_title("\n".join(textwrap.wrap(title, 70)), fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return path
 
 

@@ -35,9 +35,16 @@ def success_plot(path: Path, summary: dict[str, Any], title: str) -> None:
     ax.set_ylabel("success (%)")
     ax.set_title(title)
     ax.tick_params(axis="x", rotation=20)
+    save_figure(fig, path, dpi=120)
+
+
+def save_figure(fig: Any, path: Path, dpi: int) -> None:
+    """Laid out, written atomically (an interrupted plot leaves the old picture), then freed."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=120)
+        fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
 
 
@@ -131,10 +138,7 @@ def episode_plot(path: Path, clouds: dict[str, Any], executed: Any, predicted: l
     ax.set_zlabel("z (m)")
     ax.set_title(title)
     ax.legend(loc="upper left", fontsize=7)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def write_video(stem: Path, frames: list[Any], fps: float) -> list[Path]:

@@ -26,7 +26,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from foci_core.errors import DataFileError, FociError
-from foci_core.files import write_json_atomic, write_text_atomic
+from foci_core.files import read_json_record, write_json_atomic, write_text_atomic
 from foci_core.recipes.recipe import Recipe
 from foci_core.running.built_parts import Parts
 
@@ -272,13 +272,7 @@ def read_record(checkpoint_dir: Path) -> dict[str, Any] | None:
     path = Path(checkpoint_dir) / RECORD
     if not path.is_file():
         return None
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise DataFileError(
-            f"{path}: not readable JSON ({type(exc).__name__}); the checkpoint's "
-            "record is damaged: train again with --fresh"
-        ) from None
+    record = read_json_record(path, "the checkpoint's record is damaged: train again with --fresh")
     if not isinstance(record, dict) or record.get("format") != RECORD_FORMAT:
         raise DataFileError(
             f"{path}: not a Foci checkpoint record (expected a JSON object with format '{RECORD_FORMAT}')"

@@ -10,7 +10,6 @@ is removed.
 
 from __future__ import annotations
 
-import json
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,7 +18,7 @@ from typing import Any
 
 from foci_core.data.demofile import read_demos, write_demos
 from foci_core.errors import DataFileError, FociError
-from foci_core.files import write_json_atomic
+from foci_core.files import read_json_record, write_json_atomic
 from foci_core.parts.interfaces import Simulator
 from foci_core.running import interrupts
 from foci_core.running.runfolder import LOCK_FILE, lock_run_folder, release_run_folder, released_after
@@ -71,13 +70,9 @@ class _Progress:
         record_path = folder / PROGRESS
         if not record_path.is_file():
             return progress
-        try:
-            record = json.loads(record_path.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as exc:
-            raise DataFileError(
-                f"{record_path}: unreadable record of an interrupted collection "
-                f"({type(exc).__name__}); pass --fresh to discard it"
-            ) from None
+        record = read_json_record(
+            record_path, "pass --fresh to discard it", damage="unreadable record of an interrupted collection"
+        )
         problem = _progress_problem(record)
         if problem:
             raise DataFileError(

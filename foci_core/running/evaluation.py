@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from foci_core.cli.console import progress_bar
 from foci_core.errors import DataFileError, PluginError, RecipeError
-from foci_core.files import atomic_output, write_json_atomic
+from foci_core.files import atomic_output, read_json_record, write_json_atomic
 from foci_core.running import interrupts
 from foci_core.running.checkpoints import checkpoint_digest
 from foci_core.running.episode_jobs import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
@@ -59,12 +59,7 @@ def read_evaluated(run_dir: Path) -> dict[str, dict[str, str]]:
     path = run_dir / EVALUATED_FILE
     if not path.is_file():
         return {}
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise DataFileError(
-            f"{path}: not readable JSON ({type(exc).__name__}); pass --fresh to discard the folder's results"
-        ) from None
+    data = read_json_record(path, "pass --fresh to discard the folder's results")
     tasks = data.get("tasks") if isinstance(data, dict) else None
     if not isinstance(tasks, dict) or not all(
         isinstance(v, dict) and isinstance(v.get("digest"), str) for v in tasks.values()
@@ -168,14 +163,7 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
     )
     sinks = [ResultsSink(f.pipeline.run_dir / RESULTS_FILE) for f in folders]
     warmups: list[float] = []
-    progress = Progress(
-        TextColumn("{task.description}", style="bold", markup=False),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[status]}", markup=False),
-        console=console,
-    )
+    progress = progress_bar(console)
     bars: dict[tuple[int, str], Any] = {}
     successes: dict[tuple[int, str], int] = {}
     label = len(folders) > 1

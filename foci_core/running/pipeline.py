@@ -27,9 +27,9 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.text import Text
 
+from foci_core.cli.console import progress_bar
 from foci_core.data.demo_digest import content_digest
 from foci_core.data.demofile import read_demos
 from foci_core.errors import DataFileError, FociError, MissingStageError
@@ -65,18 +65,6 @@ from foci_core.types import Demo, TaskSpec
 STAGES = ("demos", "segments", "train", "evaluate", "report")
 FAILED_FILE = "failed_tasks.json"  # tasks that failed a stage, and why: the others went on
 MULTITASK_DIR = "all-tasks"  # checkpoints/<this>/: the one model of a multi-task policy
-
-
-def _progress(console: Console) -> Progress:
-    return Progress(
-        TextColumn("{task.description}", style="bold", markup=False),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[status]}", markup=False),
-        console=console,
-        transient=False,
-    )
 
 
 @dataclass
@@ -228,7 +216,7 @@ class Pipeline:
                     self._say(f"demos for {task.name}: {path}: {stale}; recording them again", "yellow")
                     fresh = True
                 attempts = cfg.count * cfg.max_attempts
-                with _progress(self.console) as progress:
+                with progress_bar(self.console, transient=False) as progress:
                     bar = progress.add_task(f"demos {task.name}", total=cfg.count, status="")
 
                     def shown(collection, seed, bar=bar, progress=progress):
