@@ -5,7 +5,8 @@ and checked before `policy.load`, whatever the policy writes inside its folder:
       checkpoint.json   task, policy, the model settings it was trained with, and the run
                         (recipe name, demos, segmenter, pose estimator) it came from
       recipe.yaml, versions.json   copies from the run folder
-      DONE              written last: the checkpoint path, relative to this folder
+      DONE              written last: the checkpoint path, relative to this folder, and
+                        the content digest of the record it was marked done with
       ...               the policy's own files
 
 Evaluating a checkpoint on another task, or with a recipe whose model settings differ from
@@ -25,13 +26,16 @@ from typing import Any
 from pydantic import ValidationError
 
 from .errors import DataFileError, FociError
-from .files import write_json_atomic, write_text_atomic
+from .files import file_sha256, write_json_atomic, write_text_atomic
 from .recipe import Recipe
 
 RECORD = "checkpoint.json"
 MARKER = "DONE"
 RECORD_FORMAT = "foci-checkpoint"
 FILES = "files"  # in the record: relative path -> sha256 of each file the policy wrote
+# DONE's second line: the record's own digest, so a record removed or edited after training is
+# found too (markers written before it have the path line only)
+MARKED_RECORD = f"{RECORD} sha256 "
 # The parts that make up the learned model; the policy's own parameters join them, less the
 # ones its config declares as evaluation settings (`PolicyConfig.evaluation_settings`).
 MODEL_PARTS = ("pointcloud_encoder", "text_encoder", "goal_head")
@@ -139,11 +143,7 @@ def file_digests(folder: Path) -> dict[str, str]:
         relative = path.relative_to(folder)
         if not path.is_file() or _skipped(relative) or any(e in path.parents for e in evaluations):
             continue
-        digest = hashlib.sha256()
-        with path.open("rb") as f:
-            for block in iter(lambda: f.read(1 << 20), b""):
-                digest.update(block)
-        out[relative.as_posix()] = digest.hexdigest()
+        out[relative.as_posix()] = file_sha256(path)
     return out
 
 
@@ -189,6 +189,12 @@ def mark_done(checkpoint_dir: Path, path: Path) -> str:
     checkpoint), so the run folder can move."""
     checkpoint_dir, path = Path(checkpoint_dir), Path(path)
     record = read_record(checkpoint_dir)
+    own, target = checkpoint_dir.resolve(), path.resolve()
+    if record is not None and target != own and own not in target.parents:
+        # a task's folder made a pointer to a shared checkpoint: a record left in it from an
+        # earlier training describes files that are no longer the checkpoint
+        (checkpoint_dir / RECORD).unlink()
+        record = None
     if record is not None:
         bad = non_finite_number(checkpoint_dir)
         if bad is not None:
@@ -197,8 +203,12 @@ def mark_done(checkpoint_dir: Path, path: Path) -> str:
                 "infinite values in the demos, or lower the learning rate"
             )
         write_json_atomic(checkpoint_dir / RECORD, {**record, FILES: file_digests(checkpoint_dir)})
-    relative = Path(os.path.relpath(path.resolve(), checkpoint_dir.resolve())).as_posix()
-    write_text_atomic(checkpoint_dir / MARKER, relative + "\n")
+    relative = Path(os.path.relpath(target, own)).as_posix()
+    # the record the evaluation will check: this folder's, or (a task of a shared checkpoint) the
+    # one of the folder the marker names
+    checked = checkpoint_dir if record is not None else (path if path.is_dir() else path.parent)
+    seal = f"{MARKED_RECORD}{file_sha256(checked / RECORD)}\n" if (checked / RECORD).is_file() else ""
+    write_text_atomic(checkpoint_dir / MARKER, relative + "\n" + seal)
     return relative
 
 
@@ -215,19 +225,21 @@ def verify_files(checkpoint_dir: Path) -> None:
             f"{checkpoint_dir / RECORD}: '{FILES}' is not a mapping of file to digest; the "
             "record is damaged: train again with --fresh"
         )
-    now = file_digests(checkpoint_dir)
     for name, digest in sorted(recorded.items()):
-        if name not in now:
+        # each recorded file itself, wherever it lies (not what a walk of the folder finds now)
+        path = checkpoint_dir / name
+        if not path.is_file():
             raise DataFileError(
                 f"checkpoint {checkpoint_dir}: {name} is missing, and the checkpoint was "
                 "trained with it: restore it, or train again with --fresh"
             )
-        if now[name] != digest:
-            twin = next((other for other, d in recorded.items() if d == now[name] and other != name), None)
+        now = file_sha256(path)
+        if now != digest:
+            twin = next((other for other, d in recorded.items() if d == now and other != name), None)
             how = f"it holds what {twin} held" if twin else "its content differs"
             raise DataFileError(
                 f"checkpoint {checkpoint_dir}: {name} is not the file it was trained with "
-                f"({how}; content digest {now[name][:12]}, recorded {digest[:12]}): "
+                f"({how}; content digest {now[:12]}, recorded {digest[:12]}): "
                 "restore it, or train again with --fresh"
             )
 
@@ -251,11 +263,8 @@ def resolve_marker(checkpoint_dir: Path) -> Path:
     runs hold a path relative to where the run was started, or absolute; if that is gone
     (the folder was moved), the marker's folder is the checkpoint."""
     checkpoint_dir = Path(checkpoint_dir)
-    try:
-        text = (checkpoint_dir / MARKER).read_text(encoding="utf-8").strip()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(f"{checkpoint_dir / MARKER}: unreadable ({exc})") from None
-    named = Path(text or ".")
+    lines = _marker_lines(checkpoint_dir)
+    named = Path((lines[0].strip() if lines else "") or ".")
     if not named.is_absolute():
         inside = checkpoint_dir / named
         if inside.exists():
@@ -263,6 +272,55 @@ def resolve_marker(checkpoint_dir: Path) -> Path:
     elif named.exists():
         return named
     return checkpoint_dir
+
+
+def _marker_lines(checkpoint_dir: Path) -> list[str]:
+    try:
+        return (Path(checkpoint_dir) / MARKER).read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataFileError(f"{Path(checkpoint_dir) / MARKER}: unreadable ({exc})") from None
+
+
+def marked_record_digest(checkpoint_dir: Path) -> str | None:
+    """The digest of the record DONE was written with; None without DONE, or for a marker
+    written before markers carried it."""
+    if not (Path(checkpoint_dir) / MARKER).is_file():
+        return None
+    for line in _marker_lines(checkpoint_dir)[1:]:
+        if line.startswith(MARKED_RECORD):
+            return line[len(MARKED_RECORD) :].strip()
+    return None
+
+
+def _check_marker(marked_in: Path, checked: Path, record: dict[str, Any] | None) -> None:
+    """DONE in `marked_in` against the folder `checked` whose record is read: the record must be
+    the one DONE was written with, and a folder with a record of its own marks only itself (or
+    a file in it) as its checkpoint."""
+    done = marked_in / MARKER
+    if not done.is_file():
+        return
+    if checked == marked_in and record is not None:
+        target, own = resolve_marker(marked_in).resolve(), marked_in.resolve()
+        if target != own and own not in target.parents:
+            raise DataFileError(
+                f"{done} names {target}, not this checkpoint's own files: DONE is damaged or "
+                "was copied from another checkpoint; restore it, or train again with --fresh"
+            )
+    sealed = marked_record_digest(marked_in)
+    if sealed is None:
+        return  # marked done before markers carried the record's digest
+    where = "" if checked == marked_in else f" (named by {done})"
+    if record is None:
+        raise DataFileError(
+            f"checkpoint {checked}{where}: {RECORD} is missing, and the checkpoint was marked done "
+            "with it: restore it, or train again with --fresh"
+        )
+    now = file_sha256(checked / RECORD)
+    if now != sealed:
+        raise DataFileError(
+            f"checkpoint {checked}{where}: {RECORD} is not the record it was marked done with "
+            f"(content digest {now[:12]}, {done} says {sealed[:12]}): restore it, or train again with --fresh"
+        )
 
 
 def read_record(checkpoint_dir: Path) -> dict[str, Any] | None:
@@ -334,10 +392,12 @@ def check_checkpoint(checkpoint_dir: Path, recipe: Recipe, task: str) -> None:
     """Refuse, in one line, a checkpoint trained on another task or with other model settings
     than `recipe` states. A task's folder whose DONE names a shared checkpoint is checked by
     that checkpoint's record."""
+    marked_in = checkpoint_dir = Path(checkpoint_dir)
     record = read_record(checkpoint_dir)
-    if record is None and (Path(checkpoint_dir) / MARKER).is_file():
+    if record is None and (checkpoint_dir / MARKER).is_file():
         checkpoint_dir = resolve_marker(checkpoint_dir)
         record = read_record(checkpoint_dir)
+    _check_marker(marked_in, checkpoint_dir, record)
     if record is None:
         return  # trained before checkpoints recorded themselves: nothing to compare with
     verify_files(checkpoint_dir)

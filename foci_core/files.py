@@ -11,6 +11,7 @@ leaves the old file or the new one, never half of one.
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import math
 import os
@@ -151,6 +152,15 @@ def json_text(data: Any, indent: int | None = 2) -> str:
 
 def write_json_atomic(path: str | Path, data: Any) -> Path:
     return write_text_atomic(path, json_text(data) + "\n")
+
+
+def file_sha256(path: str | Path) -> str:
+    """The hex sha256 of a file's bytes, read in blocks (checkpoints are large)."""
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def read_json_object(path: str | Path) -> dict[str, Any] | None:

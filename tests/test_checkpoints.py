@@ -110,7 +110,7 @@ def test_train_records_task_model_settings_and_a_relative_marker(tmp_path, regis
     assert record["model"]["policy"] == {"type": "toy-mean", "width": 4}  # `attempts` is an evaluation setting
     assert record["run"]["recipe"] == "toy" and record["run"]["folder"] == "run"
     assert record["run"]["demos"]["count"] == 1
-    assert (folder / MARKER).read_text().strip() == "."
+    assert (folder / MARKER).read_text().splitlines()[0] == "."
     assert str(tmp_path) not in (folder / MARKER).read_text()
 
 
@@ -196,6 +196,7 @@ def test_a_setting_added_since_training_is_refused_only_off_its_default(tmp_path
     record = json.loads((folder / RECORD).read_text())
     del record["model"]["policy"]["width"]
     (folder / RECORD).write_text(json.dumps(record))
+    (folder / MARKER).write_text(".\n")  # as old as its record: a marker without the record's digest
     check_checkpoint(folder, recipe, "toy-stack")
     with pytest.raises(FociError, match=r"trained with policy\.width=None, the recipe says 8"):
         check_checkpoint(folder, build_recipe(RECIPE, "<t>", ["policy.width=8"], registry=registry), "toy-stack")

@@ -293,7 +293,7 @@ def test_a_real_checkpoint_is_refused_for_another_task_or_other_model_settings(t
     checkpoint = out / "checkpoints" / "stack-cube"
     record = json.loads((checkpoint / "checkpoint.json").read_text())
     assert record["tasks"] == ["stack-cube"] and record["model"]["policy"]["width"] == SMALL["policy"]["width"]
-    assert (checkpoint / "DONE").read_text().strip() == "."
+    assert (checkpoint / "DONE").read_text().splitlines()[0] == "."
     for extra, expected in (
         (
             ["--set", "tasks=[peg-insertion]"],

@@ -9,6 +9,7 @@ Loaded in-process as an extra plugin, or through an entry point of a fake distri
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -72,4 +73,5 @@ def toy_play_site(folder: Path, root: Path) -> dict[str, str]:
     info.mkdir(parents=True, exist_ok=True)
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: foci-toy-play\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[foci]\ntoy-play = tests.toy_play\n")
-    return {"PYTHONPATH": f"{folder}:{root}"}
+    # after them, the caller's own path (a checkout's plugins ahead of an installed copy's)
+    return {"PYTHONPATH": os.pathsep.join(filter(None, [str(folder), str(root), os.environ.get("PYTHONPATH")]))}

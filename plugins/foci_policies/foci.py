@@ -15,15 +15,13 @@ once more.
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from foci_core.errors import DataFileError, FociError
-from foci_core.files import write_json_atomic
+from foci_core.errors import FociError
 from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
 from foci_core.se3 import Pose
 from foci_core.symmetry import equivalent_nearest
@@ -43,10 +41,10 @@ from .base import PlanningPolicy
 from .config import FociPolicyConfig
 from .episode import RETRY, EpisodeState, standoff_waypoints
 from .execution import Correction, StepOutcome, carried, ends_compliant, held_object, move_first_that_plans
+from .manifest import MANIFEST, check_kind, read_manifest, write_manifest
 from .pushing import PushGoal, cut_at_contact, push_path
 from .samples import SampleBuilder, relation_axes, training_demos
 
-MANIFEST = "policy.json"
 # horizon auto: poses per segment the samples carry, which each model resamples to its own horizon
 AUTO_SEGMENT_POSES = 64
 
@@ -178,10 +176,9 @@ class FociPolicy(PlanningPolicy):
             "policy": "foci",
             "horizon": self.config.horizon,
             "samples": len(samples),
-            "models": {k: str(Path(p).relative_to(out_dir)) for k, p in paths.items()},
             **({"push_goals": pushes} if pushes else {}),
         }
-        write_json_atomic(out_dir / MANIFEST, manifest)
+        write_manifest(out_dir, manifest, paths)
         return out_dir
 
     def _samples(self, demos: list[Demo], task: TaskSpec) -> tuple[list, dict[int, PushGoal]]:
@@ -205,17 +202,16 @@ class FociPolicy(PlanningPolicy):
         from foci_policies.model.inference import load
 
         checkpoint = Path(checkpoint)
-        manifest_path = checkpoint / MANIFEST
-        if not manifest_path.is_file():
-            raise DataFileError(f"{checkpoint}: not a Foci policy checkpoint (no {MANIFEST})")
-        manifest = json.loads(manifest_path.read_text())
+        manifest, models = read_manifest(checkpoint)
         import torch
 
         # A fixed thread count, whatever process runs the episodes (a Ray worker starts with one,
         # this process with one per core): sums split over other thread counts round apart.
         # One by default: OpenMP spinning costs more than it gives on models this small.
         torch.set_num_threads(self.config.training.threads or 1)
-        self.predictors = {kind: load(checkpoint / rel) for kind, rel in manifest["models"].items()}
+        self.predictors = {kind: load(path) for kind, path in models.items()}
+        for kind, predictor in self.predictors.items():
+            check_kind(checkpoint / MANIFEST, kind, models[kind], predictor.kind.value)
         self.push_goals = {
             task: {int(i): PushGoal.from_dict(g) for i, g in goals.items()}
             for task, goals in manifest.get("push_goals", {}).items()
