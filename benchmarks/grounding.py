@@ -24,6 +24,7 @@ import json
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -132,6 +133,7 @@ def measure(
                     t, r = pose_error(estimate.pose, obs.object_poses[name], task.symmetries.get(name, "none"))
                     row["trans_mm"].append(1000.0 * float(np.asarray(t).reshape(-1)[0]))
                     row["rot_deg"].append(float(np.asarray(r).reshape(-1)[0]))
+            print(f"{task_name}: {scenes} scenes measured", file=sys.stderr, flush=True)  # progress of long runs
     finally:
         simulator.close()
     return {
@@ -187,6 +189,21 @@ def tables(result: dict) -> str:
     return "\n".join(lines)
 
 
+def _commit() -> str:
+    """The checkout's commit, marked where the tree differs from it."""
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True, text=True
+        )
+    except OSError:
+        return "unknown"
+    return head.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "") or "unknown"
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=100, help="rendered scenes (seeds) per task")
@@ -201,6 +218,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--workers", type=int, default=1, help="processes the tasks are spread over")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--save", type=Path, help="also write the per-scene figures (JSON) to this file")
     add_section_options(parser, "the tables")
     args = parser.parse_args(argv)
     into_page = section_wanted(parser, args)
@@ -223,7 +241,10 @@ def main(argv: list[str] | None = None) -> dict:
         }
     else:
         result = measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations)
+    result["commit"] = _commit()
     body = tables(result)
+    if args.save:
+        args.save.write_text(json.dumps(result, indent=1), encoding="utf-8")
     if args.json:
         print(json.dumps(result, indent=1))
     else:
@@ -233,7 +254,7 @@ def main(argv: list[str] | None = None) -> dict:
             args.into,
             args.section,
             ["benchmarks/grounding.py", *(argv or sys.argv[1:])],
-            f"{args.scenes} scenes per task, seeds {FIRST_SEED} on, grounding "
+            f"Measured at commit {result['commit']}. {args.scenes} scenes per task, seeds {FIRST_SEED} on, grounding "
             f"`{args.grounding}`, perturbations {json.dumps(perturbations) if perturbations else 'none'}."
             f"\n\n{body}",
         )
