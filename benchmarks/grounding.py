@@ -222,6 +222,7 @@ def main(argv: list[str] | None = None) -> dict:
     add_section_options(parser, "the tables")
     args = parser.parse_args(argv)
     into_page = section_wanted(parser, args)
+    commit = _commit()  # at the start: the code the run imported, whatever changes while it runs
     names, params = args.tasks.split(","), json.loads(args.params)
     perturbations = json.loads(args.perturbations)
     if args.workers > 1:  # tasks spread over processes, each with its own simulator
@@ -241,7 +242,7 @@ def main(argv: list[str] | None = None) -> dict:
         }
     else:
         result = measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations)
-    result["commit"] = _commit()
+    result["commit"] = commit
     body = tables(result)
     if args.save:
         args.save.write_text(json.dumps(result, indent=1), encoding="utf-8")

@@ -71,6 +71,9 @@ class PerturbationConfig(SimulatorConfig):
     distractors: int = Field(0, ge=0, le=8)
     distractor_half_size: tuple[float, float] = (0.015, 0.035)  # metres, range of half extents
     distractor_clearance: float = Field(0.1, ge=0.0)  # metres from task objects and goal markers
+    # Loose objects that look like a task object: its shape in another colour, or its colour in
+    # another shape (`lookalikes.py`), drawn and placed anew each episode (seeded by it).
+    lookalike_distractors: int = Field(0, ge=0, le=8)
     # The table top this much higher (+) or lower (-) relative to the robot: the robot base is
     # moved by the opposite amount, so the task's own scene and checks stay as they are.
     table_height_offset: float = Field(0.0, ge=-0.1, le=0.1)

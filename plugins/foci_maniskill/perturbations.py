@@ -14,6 +14,7 @@ import sapien
 
 from .appearance import Appearance
 from .config import PerturbationConfig
+from .lookalikes import Lookalikes
 
 DISTRACTOR_PREFIX = "foci_distractor_"
 BARRIER_PREFIX = "foci_barrier_"
@@ -32,6 +33,7 @@ class Perturber:
         self._distractors: list[tuple[object, np.ndarray]] = []  # actor, half extents
         self._barriers: list[object] = []
         self.appearance = Appearance(config)
+        self.lookalikes = Lookalikes(config.lookalike_distractors, config.distractor_clearance, TABLE_REGION)
 
     @property
     def active(self) -> bool:
@@ -41,7 +43,13 @@ class Perturber:
             or self.scales
             or bool(self.config.barriers)
             or self.appearance.active
+            or self.lookalikes.active
         )
+
+    @property
+    def rebuilds(self) -> bool:
+        """Whether each episode needs a freshly built scene (its look-alikes are built into it)."""
+        return self.lookalikes.active
 
     @property
     def scales(self) -> bool:
@@ -62,11 +70,11 @@ class Perturber:
         seed: int,
         keep_away: list[tuple[np.ndarray, float]],
         objects_xy: dict[str, np.ndarray] | None = None,
-        task_objects: list | None = None,
+        task_objects: dict[str, tuple[object, object]] | None = None,
     ) -> None:
         """Perturb the freshly reset `env`; `keep_away` are (world xy, radius) discs to leave free
-        (each also gets the clearance); `objects_xy` places the barriers; `task_objects` (actors
-        or links) are recoloured."""
+        (each also gets the clearance); `objects_xy` places the barriers; `task_objects` (name ->
+        (actor or link, its PhysX component)) are recoloured and copied by the look-alikes."""
         if not self.active:
             return
         rng = np.random.default_rng([int(seed), _STREAM])
@@ -75,12 +83,14 @@ class Perturber:
         if self._scene is not env.scene and (self.config.distractors or self.config.barriers):
             self._build(env, np.random.default_rng([0, _STREAM]))  # a reconfigure rebuilt the scene
             self._scene = env.scene
-        if self.config.distractors:
-            self._place(rng, keep_away)
+        taken = self._place(rng, keep_away) if self.config.distractors else list(keep_away)
         if self.config.barriers:
             self._place_barriers(objects_xy or {})
+        objects = task_objects or {}
         if self.appearance.active:
-            self.appearance.apply(env, seed, task_objects or [])
+            self.appearance.apply(env, seed, [actor for actor, _ in objects.values()])
+        if self.lookalikes.active:  # after the repaint: a look-alike copies the colour the object has now
+            self.lookalikes.apply(env, seed, objects, taken)
 
     def _lower_robot(self, env) -> None:
         robot = env.agent.robot
@@ -133,7 +143,9 @@ class Perturber:
             actor.set_linear_velocity(np.zeros(3))
             actor.set_angular_velocity(np.zeros(3))
 
-    def _place(self, rng: np.random.Generator, keep_away: list[tuple[np.ndarray, float]]) -> None:
+    def _place(
+        self, rng: np.random.Generator, keep_away: list[tuple[np.ndarray, float]]
+    ) -> list[tuple[np.ndarray, float]]:
         taken = [(np.asarray(p, float)[:2], float(r)) for p, r in keep_away]
         (x0, x1), (y0, y1) = TABLE_REGION
         for i, (actor, half) in enumerate(self._distractors):
@@ -151,7 +163,12 @@ class Perturber:
                 actor.set_linear_velocity(np.zeros(3))
                 actor.set_angular_velocity(np.zeros(3))
             taken.append((xy, footprint))
+        return taken
 
     @property
     def names(self) -> list[str]:
-        return [a.name for a, _ in self._distractors] + [a.name for a in self._barriers]
+        return (
+            [a.name for a, _ in self._distractors]
+            + [a.name for a in self._barriers]
+            + [r["name"] for r in self.lookalikes.record]
+        )

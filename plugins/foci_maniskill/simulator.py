@@ -30,6 +30,7 @@ from .appearance import entity_of
 from .camera import FrontCamera, VideoCamera, render_body_colors
 from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
 from .disturbance import Disturber
+from .lookalikes import LOOKALIKE_PREFIX
 from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
 from .robots import ROBOTS, place
 from .taskdef import ManiSkillTask, runtime_of
@@ -223,7 +224,7 @@ class ManiSkillSimulator(Simulator):
         rescale = self._perturber.scales and self.env.object_scale != scale
         if rescale:  # rebuild the objects at this size
             self.env.object_scale = scale
-        if rescale or self.config.fresh_scene:
+        if rescale or self.config.fresh_scene or self._perturber.rebuilds:
             # A plain reset teleports bodies but leaves PhysX's hidden state (contact caches, sleep
             # timers, drive targets) as the last episode left it: the same seed then played out
             # micrometres to millimetres apart depending on what ran before (see `fresh_scene`).
@@ -243,7 +244,7 @@ class ManiSkillSimulator(Simulator):
             seed,
             self._keep_free(),
             {n: p.translation for n, p in self.object_poses().items()},
-            [self._actor(n) for n in self._bodies()],
+            {n: (self._actor(n), _physx_component(self._actor(n))) for n in self._bodies()},
         )
         self._disturber.begin(task, seed, self.config.perturbations.disturbance)
         self._closed = False
@@ -265,7 +266,8 @@ class ManiSkillSimulator(Simulator):
         discs = [
             (_pose_of(a.pose.raw_pose).translation[:2], 0.0)
             for name, a in self.env.scene.actors.items()
-            if name not in ("ground", "table-workspace") and not name.startswith((DISTRACTOR_PREFIX, BARRIER_PREFIX))
+            if name not in ("ground", "table-workspace")
+            and not name.startswith((DISTRACTOR_PREFIX, BARRIER_PREFIX, LOOKALIKE_PREFIX))
         ]
         poses = self.object_poses()
         centres = [p.translation[:2] for p in poses.values()]
@@ -537,9 +539,13 @@ class ManiSkillSimulator(Simulator):
         self._log[-1] = self._record()  # the step's record shows the object where it is now
 
     def episode_notes(self) -> dict[str, Any]:
-        """What the simulator did to this episode beyond the task's own scene (the disturbance)."""
+        """What the simulator did to this episode beyond the task's own scene (the disturbance,
+        the look-alike distractors)."""
         record = self._disturber.record
-        return {"disturbance": dict(record)} if record is not None else {}
+        notes: dict[str, Any] = {"disturbance": dict(record)} if record is not None else {}
+        if self._perturber.lookalikes.active:
+            notes["lookalikes"] = [dict(r) for r in self._perturber.lookalikes.record]
+        return notes
 
     def set_gripper(self, closed: bool, steps: int | None = None) -> dict[str, Any]:
         steps = self.config.gripper_steps if steps is None else steps
