@@ -26,7 +26,7 @@ def simulator():
 
 
 def _spec(name):
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     return get_registry().task(name).spec
 
@@ -70,8 +70,8 @@ def test_lookalikes_copy_a_task_object_repeat_by_seed_and_are_recorded(simulator
 
 @pytest.mark.parametrize("task_name", ["stack-cube", "place-sphere"])
 def test_model_search_passes_over_lookalikes(simulator, task_name):
-    from foci_core.privileged import GT_MASKS, granted, privileged
-    from foci_core.registry import get_registry
+    from foci_core.parts.privileged import GT_MASKS, granted, privileged
+    from foci_core.plugins.registry import get_registry
     from foci_core.types import RobotState
 
     spec = _spec(task_name)
