@@ -35,7 +35,8 @@ import time
 from pathlib import Path
 
 from foci_core.results.pages import add_section_options, section_wanted, write_script_section
-from foci_core.running.episode_rows import comparable_episodes
+from foci_core.running.episode_rows import comparable_episodes, read_rows
+from foci_core.running.replay_runs import eval_command
 from foci_core.running.stopwatch import ENV_VAR, PARTS
 
 FOCI = str(Path(sys.executable).with_name("foci"))
@@ -87,28 +88,9 @@ def train(task: str, work: Path) -> Path:
 
 
 def evaluate(tree: Path, checkpoint: Path, recipe: Path, episodes: int, out: Path, sets: list[str]) -> dict:
-    args = [
-        FOCI,
-        "eval",
-        str(recipe),
-        "--checkpoint",
-        str(checkpoint),
-        "--episodes",
-        str(episodes),
-        "--runs",
-        "1",
-        "--out",
-        str(out),
-        "--fresh",
-        "--executor",
-        "serial",
-        "--set",
-        "evaluation.plot_episodes=[]",
-    ]
-    for s in sets:
-        args += ["--set", s]
+    args = eval_command(recipe, checkpoint, out, episodes, sets=sets)
     wall = _run(args, _env(tree), tree)
-    rows = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines() if line.strip()]
+    rows = [row for _, row in read_rows(out / "results.jsonl")]
     return {"wall_s": wall, "rows": rows, "episodes": comparable_episodes(out / "results.jsonl")}
 
 

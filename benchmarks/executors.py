@@ -25,33 +25,14 @@ import time
 from pathlib import Path
 
 from foci_core.results.pages import add_section_options, section_wanted, write_script_section
-from foci_core.running.episode_rows import comparable_episodes
+from foci_core.running.episode_rows import comparable_episodes, read_rows
+from foci_core.running.replay_runs import eval_command
 
 EXECUTORS = ("serial", "local", "ray")
-FOCI = str(Path(sys.executable).with_name("foci"))
 
 
 def one_eval(recipe: Path, checkpoint: Path, executor: str, episodes: int, workers: int, out: Path) -> dict:
-    args = [
-        FOCI,
-        "eval",
-        str(recipe),
-        "--checkpoint",
-        str(checkpoint),
-        "--episodes",
-        str(episodes),
-        "--runs",
-        "1",
-        "--out",
-        str(out),
-        "--fresh",
-        "--executor",
-        executor,
-        "--set",
-        f"executor.workers={workers}",
-        "--set",
-        "evaluation.plot_episodes=[]",
-    ]
+    args = eval_command(recipe, checkpoint, out, episodes, executor=executor, sets=[f"executor.workers={workers}"])
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # ray: a local instance
     started = time.perf_counter()
     proc = subprocess.run(args, capture_output=True, text=True, env=env)
@@ -59,7 +40,7 @@ def one_eval(recipe: Path, checkpoint: Path, executor: str, episodes: int, worke
     if proc.returncode != 0:
         raise SystemExit(f"{executor}: foci eval failed:\n{proc.stderr[-3000:]}")
     warmups = [json.loads(text_line)["seconds"] for text_line in (out / "warmups.jsonl").read_text().splitlines()]
-    seconds = [json.loads(text_line)["seconds"] for text_line in (out / "results.jsonl").read_text().splitlines()]
+    seconds = [row["seconds"] for _, row in read_rows(out / "results.jsonl")]
     return {
         "wall_s": wall,
         "warmups_s": warmups,

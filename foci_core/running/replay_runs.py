@@ -6,6 +6,7 @@ for reading after an episode, to say how it ended; never for the policy."""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,3 +51,15 @@ def open_run(run_dir: Path, overrides: Iterable[str] = (), replace_parts: Mappin
     run_dir = Path(run_dir)
     recipe = load_recipe(run_dir / "recipe.yaml", overrides, replace_parts=replace_parts)
     return OpenRun(recipe, Parts(recipe), checkpoints_in(run_dir, recipe))
+
+
+def eval_command(
+    recipe: Path, checkpoint: Path, out: Path, episodes: int, executor: str = "serial", sets: Iterable[str] = ()
+) -> list[str]:
+    """The `foci eval` command line a benchmark runs in a fresh process: `episodes` x 1 run of
+    the checkpoint into `out` (made afresh), on `executor`, no episode plots, with `--set` changes."""
+    argv = [str(Path(sys.executable).with_name("foci")), "eval", str(recipe), "--checkpoint", str(checkpoint)]
+    argv += ["--episodes", str(episodes), "--runs", "1", "--out", str(out), "--fresh", "--executor", executor]
+    for change in ["evaluation.plot_episodes=[]", *sets]:
+        argv += ["--set", change]
+    return argv
