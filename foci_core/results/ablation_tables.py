@@ -26,6 +26,12 @@ def _cell(s: Mapping[str, Any]) -> str:
     return f"{100 * s['success_mean']:.1f} ± {100 * s['success_std']:.1f}"
 
 
+def _table(title: str, header: list[str], body: list[list[str]]) -> list[str]:
+    """A Markdown table under its title line."""
+    rows = ["| " + " | ".join(cells) + " |" for cells in body]
+    return [title, "", "| " + " | ".join(header) + " |", "|---" * len(header) + "|", *rows]
+
+
 def ablation_markdown(
     rows: list[dict[str, Any]], tasks: list[str], command: str = "", grounding: Mapping[str, str] | None = None
 ) -> str:
@@ -39,12 +45,7 @@ def ablation_markdown(
     relative = ["vs base"] if base else []
     grounding = {t: g for t, g in (grounding or {}).items() if t in tasks}
     groups = list(group_means({"results": {"tasks": dict.fromkeys(tasks, {})}}, grounding))
-    lines += [
-        "Success % (mean ± std over runs):",
-        "",
-        "| variant | " + " | ".join(tasks + ["average"] + [f"{g} average" for g in groups] + relative) + " |",
-        "|---" * (len(tasks) + 2 + len(groups) + len(relative)) + "|",
-    ]
+    success = []
     for row in rows:
         mean = suite_mean(row)
         by_group = group_means(row, grounding)
@@ -54,14 +55,10 @@ def ablation_markdown(
             cells.append(
                 "-" if mean is None or base is None or row["folder"] == BASE else f"{100 * (mean - base) / base:+.1f} %"
             )
-        lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "Failure categories, % of each variant's episodes:",
-        "",
-        "| variant | episodes | success | " + " | ".join(FAILURES) + " |",
-        "|---" * (len(FAILURES) + 3) + "|",
-    ]
+        success.append([row["variant"], *cells])
+    header = ["variant", *tasks, "average", *(f"{g} average" for g in groups), *relative]
+    lines += _table("Success % (mean ± std over runs):", header, success)
+    failures = []
     for row in rows:
         stats = row["results"]["tasks"].values()
         episodes = sum(s.get("episodes", 0) for s in stats)
@@ -71,22 +68,17 @@ def ablation_markdown(
         def pct(n: int, episodes: int = episodes) -> str:
             return f"{100 * n / episodes:.1f}" if episodes else "-"
 
-        lines.append(
-            f"| {row['variant']} | {episodes} | {pct(wins)} | " + " | ".join(pct(counts[f]) for f in FAILURES) + " |"
-        )
-    lines += [
-        "",
-        "Training time (s) per task:",
-        "",
-        "| variant | " + " | ".join(tasks) + " |",
-        "|---" * (len(tasks) + 1) + "|",
-    ]
+        failures.append([row["variant"], str(episodes), pct(wins), *(pct(counts[f]) for f in FAILURES)])
+    title = "Failure categories, % of each variant's episodes:"
+    lines += ["", *_table(title, ["variant", "episodes", "success", *FAILURES], failures)]
+    training = []
     for row in rows:
         cells = []
         for t in tasks:
             sec = row["results"]["tasks"][t].get("training_seconds")
             cells.append("reused" if row["eval_only"] else ("-" if sec is None else f"{sec:.0f}"))
-        lines.append(f"| {row['variant']} | " + " | ".join(cells) + " |")
+        training.append([row["variant"], *cells])
+    lines += ["", *_table("Training time (s) per task:", ["variant", *tasks], training)]
     lines += ["", "Variants:", ""]
     lines += [
         f"- **{row['variant']}** (`{row['folder']}/`): " + ("; ".join(row["changes"]) or "the recipe as it is")
