@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,16 +10,13 @@ import numpy as np
 from foci_core.errors import PluginError
 from foci_core.geometry.frames import express_in, frame_offset
 from foci_core.geometry.se3 import Pose
-from foci_core.parts.grounding import description_record
 from foci_core.parts.interfaces import Simulator
 from foci_core.running import stopwatch
 from foci_core.types import (
     CollisionObject,
-    Demo,
     JointTrajectory,
     Mesh,
     Observation,
-    RobotDescription,
     TaskSpec,
 )
 
@@ -29,46 +24,21 @@ from . import backend
 from .appearance import entity_of
 from .camera import FrontCamera, VideoCamera, render_body_colors
 from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
+from .demo_recording import MAX_EPISODE_STEPS, DemoRecording
 from .disturbance import Disturber
 from .lookalikes import LOOKALIKE_PREFIX
 from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
+from .robot_readings import RobotReadings
 from .robots import ROBOTS, place
+from .sapien_bodies import entity_ids, physx_component, pose_of
 from .taskdef import ManiSkillTask, runtime_of
 
 OPEN, CLOSED = 1.0, -1.0  # pd_joint_pos gripper action
 ARM_DOF = 7
-# held still after an expert finishes, before its success check (10 would lose a peg-insertion
-# seed whose jammed peg slides back out, 5 one scaled stack-cube seed whose cube still rocks)
-EXPERT_SETTLE_STEPS = 5
-EXPERT_SETTLE_ROUNDS = 5  # at most this many rounds of settle steps while the task check fails
-MAX_EPISODE_STEPS = 100_000  # episodes end when the policy or expert stops, not on a step count
 _NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
 
 
-def _pose_of(raw: Any) -> Pose:
-    raw = np.asarray(raw.cpu().numpy() if hasattr(raw, "cpu") else raw, dtype=float).reshape(-1, 7)[0]
-    return Pose.from_pos_quat(raw[:3], raw[3:], order="wxyz")
-
-
-def _entity_ids(obj: Any) -> list[int]:
-    """Per-scene render ids of a ManiSkill Actor or Link (segmentation labels)."""
-    ids = []
-    for o in obj._objs:
-        entity = getattr(o, "entity", o)
-        ids.append(int(entity.per_scene_id))
-    return ids
-
-
-def _physx_component(obj: Any):
-    o = obj._objs[0]
-    if hasattr(o, "get_collision_shapes"):
-        return o  # an articulation link component
-    import sapien
-
-    return o.find_component_by_type(sapien.physx.PhysxRigidBaseComponent)
-
-
-class ManiSkillSimulator(Simulator):
+class ManiSkillSimulator(RobotReadings, DemoRecording, Simulator):
     """ManiSkill3 (SAPIEN) on the CPU physics backend: Panda or Fetch, pd_joint_pos, one front
     RGB-D camera. Only the arm moves: a Fetch's base, torso and head are held where they start."""
 
@@ -244,7 +214,7 @@ class ManiSkillSimulator(Simulator):
             seed,
             self._keep_free(),
             {n: p.translation for n, p in self.object_poses().items()},
-            {n: (self._actor(n), _physx_component(self._actor(n))) for n in self._bodies()},
+            {n: (self._actor(n), physx_component(self._actor(n))) for n in self._bodies()},
         )
         self._disturber.begin(task, seed, self.config.perturbations.disturbance)
         self._closed = False
@@ -264,7 +234,7 @@ class ManiSkillSimulator(Simulator):
         every other actor of the task (goal markers), the straight lines between the task
         objects, where things get moved, and whatever else the env says it will sweep."""
         discs = [
-            (_pose_of(a.pose.raw_pose).translation[:2], 0.0)
+            (pose_of(a.pose.raw_pose).translation[:2], 0.0)
             for name, a in self.env.scene.actors.items()
             if name not in ("ground", "table-workspace")
             and not name.startswith((DISTRACTOR_PREFIX, BARRIER_PREFIX, LOOKALIKE_PREFIX))
@@ -305,7 +275,7 @@ class ManiSkillSimulator(Simulator):
 
     def observe(self, with_rgb: bool = False) -> Observation:
         camera = self._ensure_camera()
-        ids = {n: _entity_ids(self._actor(n)) for n in self._runtime.objects}
+        ids = {n: entity_ids(self._actor(n)) for n in self._runtime.objects}
         shot = camera.capture(
             ids, self._rng, with_rgb=with_rgb, not_scene_ids=self._not_scene_ids(), robot_ids=self._robot_ids()
         )
@@ -326,7 +296,7 @@ class ManiSkillSimulator(Simulator):
 
     def _robot_ids(self) -> list[int]:
         """Render ids of the robot's own links."""
-        return [i for link in self.env.agent.robot.links for i in _entity_ids(link)]
+        return [i for link in self.env.agent.robot.links for i in entity_ids(link)]
 
     def _not_scene_ids(self) -> list[int]:
         """Render ids kept out of the scene cloud: the robot's own links (a robot knows its body
@@ -334,7 +304,7 @@ class ManiSkillSimulator(Simulator):
         ids = self._robot_ids()
         for hidden in getattr(self.env, "_hidden_objects", []):
             for part in getattr(hidden, "links", None) or [hidden]:  # an articulation, or an actor
-                ids.extend(_entity_ids(part))
+                ids.extend(entity_ids(part))
         return ids
 
     def task_objects(self) -> list[str]:
@@ -347,7 +317,7 @@ class ManiSkillSimulator(Simulator):
 
     def body_poses(self) -> dict[str, Pose]:
         """The bodies' own poses, as the simulator keeps them (the experts servo on these)."""
-        return {n: _pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.objects}
+        return {n: pose_of(self._actor(n).pose.raw_pose) for n in self._runtime.objects}
 
     def _bodies(self) -> list[str]:
         """The task objects that have a body (all but the markers)."""
@@ -365,7 +335,7 @@ class ManiSkillSimulator(Simulator):
         if self._runtime is not None and name in self._task.markers:
             raise PluginError(f"'{name}' of task '{self._task.name}' is a marker: it has no body or mesh")
 
-        mesh = get_component_mesh(_physx_component(self._actor(name)), to_world_frame=False)
+        mesh = get_component_mesh(physx_component(self._actor(name)), to_world_frame=False)
         if mesh is None:
             raise PluginError(f"object '{name}' has no collision geometry")
         vertices = np.asarray(mesh.vertices, float)
@@ -379,97 +349,27 @@ class ManiSkillSimulator(Simulator):
 
         poses = self.object_poses()
         out = [CollisionObject(n, poses[n], self.object_mesh(n)) for n in self._bodies()]
-        task_ids = {i for n in self._runtime.objects for i in _entity_ids(self._actor(n))}
+        task_ids = {i for n in self._runtime.objects for i in entity_ids(self._actor(n))}
         for name, actor in self.env.scene.actors.items():
-            if name == "ground" or set(_entity_ids(actor)) & task_ids:
+            if name == "ground" or set(entity_ids(actor)) & task_ids:
                 continue  # the ground is an infinite plane below the table
-            mesh = get_component_mesh(_physx_component(actor), to_world_frame=False)
+            mesh = get_component_mesh(physx_component(actor), to_world_frame=False)
             if mesh is None:
                 continue
             out.append(
                 CollisionObject(
                     name,
-                    _pose_of(actor.pose.raw_pose),
+                    pose_of(actor.pose.raw_pose),
                     Mesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)),
                 )
             )
         return out
-
-    def qpos(self) -> np.ndarray:
-        return self.env.agent.robot.get_qpos()[0, self._arm].cpu().numpy().astype(float)
-
-    def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper limits of the arm joints (rad; a continuous joint's are infinite)."""
-        limits = self.env.agent.robot.get_qlimits()[0, self._arm].cpu().numpy().astype(float)
-        return limits[:, 0], limits[:, 1]
-
-    def tcp_pose(self) -> Pose:
-        return _pose_of(self.env.agent.tcp.pose.raw_pose)
-
-    def gripper_closed(self) -> bool:
-        return self._closed
-
-    def gripper_width(self) -> float:
-        """The fingers' opening (m): the sum of the finger joints' positions (the Panda's and
-        the Fetch's fingers each slide from 0, closed, outwards)."""
-        robot = self.env.agent.robot
-        q = robot.get_qpos()[0].cpu().numpy().astype(float)
-        fingers = [i for i, j in enumerate(robot.active_joints) if "finger" in j.name and i not in self._arm]
-        return float(sum(q[i] for i in fingers))
-
-    def wrist_force(self) -> np.ndarray:
-        """The force at the TCP that the arm's joint torques hold against, as a Panda estimates
-        its external wrench from its joint torque sensors: the drives' torques (stiffness times
-        the position error, less damping times the velocity; gravity is balanced apart) mapped
-        through the TCP's Jacobian. It sees what a held object meets whichever way it is pushed,
-        where the contact report sums only the normal impulses on the fingers (friction along
-        the finger pads, an insertion's own direction, is not in it)."""
-        robot = self.env.agent.robot
-        joints = [robot.active_joints[i] for i in self._arm]
-        q = robot.get_qpos()[0].cpu().numpy().astype(float)
-        qd = robot.get_qvel()[0].cpu().numpy().astype(float)[self._arm]
-        target = robot.get_drive_targets()[0].cpu().numpy().astype(float)[self._arm]
-        k = np.array([float(j.stiffness[0]) for j in joints])
-        d = np.array([float(j.damping[0]) for j in joints])
-        limit = np.array([float(j.force_limit[0]) for j in joints])
-        torque = np.clip(k * (target - q[self._arm]) - d * qd, -limit, limit)
-        wrench = np.linalg.lstsq(self._tcp_jacobian(q[self._arm]).T, torque, rcond=None)[0]
-        return -wrench[:3]  # the force the surroundings put on the hand
-
-    def _tcp_jacobian(self, q_arm: np.ndarray) -> np.ndarray:
-        """(6, arm joints) world-frame TCP Jacobian from the robot's model (the planner's
-        kinematics), rebuilt when the robot or its base changed."""
-        from foci_core.robot.kinematics import RobotKinematics
-
-        robot, base = self.robot_description(), self.robot_base_pose()
-        key = (repr(robot), tuple(np.round(base.matrix, 6).ravel()))
-        if getattr(self, "_kinematics", None) is None or self._kinematics[0] != key:
-            self._kinematics = (key, RobotKinematics(robot, base_pose=base))
-        return self._kinematics[1].jacobian(q_arm)
 
     def is_grasping(self, name: str) -> bool:
         return bool(self.env.agent.is_grasping(self._actor(name))[0])
 
     def success(self) -> bool:
         return bool(self.env.evaluate()["success"][0])
-
-    def robot_base_pose(self) -> Pose:
-        return _pose_of(self.env.agent.robot.pose.raw_pose)
-
-    def robot_description(self) -> RobotDescription:
-        """The robot's model (foci_core.robot.descriptions), its base, torso and head at their values now."""
-        from dataclasses import replace
-
-        from foci_core.robot.descriptions import robot_description
-
-        urdf = Path(self.env.agent.urdf_path)
-        srdf = urdf.with_suffix(".srdf")
-        d = replace(robot_description(self._robot.name), urdf=urdf, srdf=srdf if srdf.is_file() else None)
-        robot = self.env.agent.robot
-        qpos = robot.get_qpos()[0].cpu().numpy().astype(float)
-        moving = set(d.arm_joints) | set(d.finger_joints)  # the fingers are modelled open
-        held = {j.name: round(float(qpos[i]), 6) for i, j in enumerate(robot.active_joints) if j.name not in moving}
-        return d.with_joint_positions(held)
 
     # ------------------------------------------------------------------ acting
     def _step(self, q_arm: np.ndarray, closed: bool) -> None:
@@ -561,78 +461,6 @@ class ManiSkillSimulator(Simulator):
         """Render an observation now and keep it in the demo (each subtask's start, the end)."""
         self._observations[len(self._log) - 1] = self.observe()
 
-    # ------------------------------------------------------------------ demos
-    def expert_demo(self, task: TaskSpec, seed: int) -> Demo:
-        from .experts import run_expert
-        from .motion import expert_planner
-
-        if self._robot.name != "panda":
-            raise PluginError(
-                f"the scripted experts drive the Panda, not simulator.robot={self._robot.name}: "
-                "record demos with the Panda; a policy trained on them runs on "
-                f"{self._robot.name} with --set simulator.robot={self._robot.name} "
-                f"--set embodiment.type={self._robot.name}"
-            )
-        started = time.perf_counter()
-        self.reset(task, seed)
-        self.expert_failure = ""
-        run_expert(self, task, expert_planner(self, self.config.expert_planner, seed))
-        # let things come to rest so the env's static checks apply; a placed object still
-        # moving a little faster than the check allows (1 cm/s) gets a few steps more, up to a limit
-        steps = EXPERT_SETTLE_STEPS
-        for _ in range(EXPERT_SETTLE_ROUNDS):
-            self.execute(
-                JointTrajectory(np.repeat(self.commanded_qpos()[None], steps, 0), np.full(steps, self._closed), self.dt)
-            )
-            if self.expert_failure or self.success():
-                break
-        self.mark_subtask_start()  # the last frame: where things ended, as a camera saw it
-        return self.current_demo(task, seed, seconds=time.perf_counter() - started)
-
-    def current_demo(self, task: TaskSpec, seed: int, seconds: float = 0.0) -> Demo:
-        """The episode recorded since the last reset, as a demo."""
-        rec = self._records(0)
-        ends = subtask_ends(task, self._events, len(self._log))
-        return Demo(
-            task=task.name,
-            seed=int(seed),
-            tcp_poses=rec["tcp"],
-            gripper_closed=rec["gripper_closed"],
-            qpos=rec["qpos"],
-            object_poses=rec["objects"],
-            subtask_ends=ends,
-            observations=dict(self._observations),
-            success=self.success(),
-            meshes={n: self.object_mesh(n) for n in self._bodies()},
-            actions=np.array(self._actions, np.float32).reshape(len(self._actions), self._action_size()),
-            env_states={k: np.stack([r["state"][k] for r in self._log]) for k in self._log[0]["state"]},
-            meta={
-                "env_id": self._env_id(task),
-                "robot_uid": self._uid,
-                "robot_base_pose": self.robot_base_pose().matrix.tolist(),
-                # the robot's model, for a grounding's self-filter on the recorded frames
-                "robot_description": description_record(self.robot_description()),
-                # what a replay of the file needs besides each episode's env_kwargs
-                # (rendering none: ManiSkill cannot name a software Vulkan device, and a
-                # replay by actions or states renders nothing; docs/simulation.md)
-                "make_kwargs": {**backend.MAKE_KWARGS, "robot_uids": self._uid, "render_backend": "none"},
-                "max_episode_steps": MAX_EPISODE_STEPS,
-                **({"env_kwargs": {"object_scale": self.env.object_scale}} if self._perturber.scales else {}),
-                "control_mode": "pd_joint_pos",
-                "control_freq": int(self.env.control_freq),
-                "sim_freq": int(self.env.sim_freq),
-                "seconds": round(seconds, 3),
-                "events": [[int(i), e] for i, e in self._events],
-                **({"expert_failure": self.expert_failure} if self.expert_failure else {}),
-                **(
-                    {"perturbations": self.config.perturbations.model_dump(mode="json")}
-                    if self._perturber.active
-                    else {}
-                ),
-                "versions": backend.versions(),
-            },
-        )
-
     def close(self) -> None:
         if self._env is not None:
             self._env.close()
@@ -642,17 +470,3 @@ class ManiSkillSimulator(Simulator):
         self._camera = None
         self._video_camera = None
         self._camera_scene = None
-
-
-def subtask_ends(task: TaskSpec, events: list[tuple[int, str]], length: int) -> list[int]:
-    """t_g of each subtask: the step before its gripper event fired, else the demo's last step."""
-    ends, cursor = [], 0
-    for sub in task.subtasks:
-        t = length - 1
-        if sub.gripper_event in ("close", "open"):
-            for k in range(cursor, len(events)):
-                if events[k][1] == sub.gripper_event:
-                    t, cursor = events[k][0], k + 1
-                    break
-        ends.append(int(t))
-    return ends
