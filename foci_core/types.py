@@ -30,6 +30,10 @@ class InteractionKind(str, enum.Enum):
 
 @dataclass(frozen=True)
 class SubtaskSpec:
+    """One interaction of a task, in order: `source` relates to `target` (a GOI: the gripper and
+    an object; an OOI: a held object and another), the text `instruction` names it, and
+    `gripper_event` says how it ends. Fields and examples: docs/plugins.md, "A task"."""
+
     kind: InteractionKind
     source: str  # GRIPPER for a GOI, else the held object's name
     target: str

@@ -90,7 +90,9 @@ def maniskill_task(
     along an articulation's joint (`TaskSpec.jointed`); `grounding_difficulty` is "easy" or
     "hard" (thin or small objects, heavy occlusion, symmetric geometry).
 
-    Checked here, so a task that cannot run fails when its plugin loads, not at its first reset."""
+    The names (objects, subtasks, markers, frames, joints, symmetries) and the expert's form are
+    checked here, so such a mistake fails when the plugin loads; the env id and the env's
+    attributes only once the env is made, at the task's first reset."""
     if not objects:
         raise PluginError(f"task '{name}': name at least one object (Foci name -> env attribute)")
     names = set(objects)
