@@ -81,6 +81,11 @@ class PerturbationConfig(SimulatorConfig):
     # them, and the success checks use the scaled sizes): one factor for every episode, or
     # [min, max] to draw one per episode, seeded by the episode.
     object_scale: float | tuple[float, float] = 1.0
+    # The object models a policy gets under object_scale: "shipped", the task's objects at their
+    # shipped size (what a user scanned once; the pose estimator fits the scale, see
+    # pose_estimator.fit_scale), or "instance", this episode's scaled objects (the named upper
+    # bound: a scan of every object as it is).
+    object_models: Literal["shipped", "instance"] = "shipped"
     # Boxes across the way between task objects (a wall the arm must go around or over); the
     # policies are not told: they see it in the camera's scene cloud.
     barriers: list[BarrierConfig] = Field(default_factory=list)

@@ -274,7 +274,7 @@ class ManiSkillSimulator(Simulator):
         for name, pose in poses.items():
             if name in self._task.markers:
                 continue  # drawn on the table: its actor's centre is kept free above
-            radius = float(np.max(np.linalg.norm(self.object_mesh(name).vertices[:, :2], axis=1)))
+            radius = float(np.max(np.linalg.norm(self._instance_mesh(name).vertices[:, :2], axis=1)))
             discs.append((pose.translation[:2], radius))
         for i, a in enumerate(centres):
             for b in centres[i + 1 :]:
@@ -354,8 +354,30 @@ class ManiSkillSimulator(Simulator):
         return [n for n in self._runtime.objects if n not in self._task.markers]
 
     def object_mesh(self, name: str) -> Mesh:
-        """The object's model, in the frame `object_poses` gives it (its functional frame where
-        the task declares one)."""
+        """The object's model as a user would have it: this episode's object (`_instance_mesh`),
+        or under the object-scale perturbation with `object_models: shipped` the object at its
+        shipped size, in the functional frame found on that model. (The task's objects are
+        built at the scale about their body origins, so the shipped model is the instance's
+        geometry divided by it; clearances a task keeps absolute, the charger's 0.5 mm, come out
+        divided too.)"""
+        scale = self._model_scale()
+        if scale == 1.0:
+            return self._instance_mesh(name)
+        body = self._body_mesh(name)
+        shipped = Mesh(np.asarray(body.vertices) / scale, body.faces, vertex_colors=body.vertex_colors)
+        kind = self._task.frames.get(name)
+        return express_in(shipped, frame_offset(kind, shipped)) if kind is not None else shipped
+
+    def _model_scale(self) -> float:
+        """How much larger this episode's objects are than the models policies get."""
+        perturbations = self.config.perturbations
+        if not self._perturber.scales or perturbations.object_models == "instance":
+            return 1.0
+        return float(self.env.object_scale)
+
+    def _instance_mesh(self, name: str) -> Mesh:
+        """This episode's object as built, in the frame `object_poses` gives it (its functional
+        frame where the task declares one): the simulator's own truth (collisions, clearances)."""
         mesh = self._body_mesh(name)
         return express_in(mesh, self._object_frames[name]) if name in self._object_frames else mesh
 
@@ -378,7 +400,7 @@ class ManiSkillSimulator(Simulator):
         from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
 
         poses = self.object_poses()
-        out = [CollisionObject(n, poses[n], self.object_mesh(n)) for n in self._bodies()]
+        out = [CollisionObject(n, poses[n], self._instance_mesh(n)) for n in self._bodies()]
         task_ids = {i for n in self._runtime.objects for i in _entity_ids(self._actor(n))}
         for name, actor in self.env.scene.actors.items():
             if name == "ground" or set(_entity_ids(actor)) & task_ids:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from foci_core.config import PoseEstimatorConfig
 
@@ -85,7 +85,24 @@ class RegistrationConfig(PoseEstimatorConfig):
         "point colours and the mesh vertex colours of two hues or more "
         "(tells a peg's head from its tail); else geometry only.",
     )
+    fit_scale: bool = Field(
+        False,
+        description="Fit one uniform scale of the model besides its pose (a similarity ICP after "
+        "the rigid registration), for objects of another size than their models (the "
+        "object-scale perturbation with the shipped models); the estimate's info gives it as "
+        "`scale`, and the pose is the scaled model's.",
+    )
+    scale_range: tuple[float, float] = Field(
+        (0.6, 1.5), description="The scales `fit_scale` may fit (the model's size times these)."
+    )
     seed: int = Field(0, description="Seed of RANSAC sampling.")
+
+    @field_validator("scale_range")
+    @classmethod
+    def _scale_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 < v[0] <= 1.0 <= v[1]:
+            raise ValueError("scale_range must be [min, max] with 0 < min <= 1 <= max")
+        return v
 
 
 class NoisyConfig(PoseEstimatorConfig):

@@ -104,6 +104,12 @@ class EpisodeState:
             estimate = estimator.estimate(observation, name, self.mesh(name))
             if estimate.confidence > 0:
                 self.believe(name, estimate.pose, observation)
+                scale = estimate.info.get("scale")
+                if scale is not None and scale != 1.0:  # the estimator fitted the model's size: plan with it
+                    mesh = self.mesh(name)
+                    self.meshes[name] = Mesh(
+                        np.asarray(mesh.vertices, float) * float(scale), mesh.faces, vertex_colors=mesh.vertex_colors
+                    )
 
     def scene(
         self,

@@ -35,6 +35,12 @@ class ModelSearchConfig(GroundingConfig):
     size_tolerance: float = Field(
         0.008, ge=0, description="a cluster's extents may differ from a model's by this much unpenalised (m)"
     )
+    model_scales: tuple[float, float] | None = Field(
+        None,
+        description="the objects may be between these many times their models' size (objects of "
+        "another size than the user's scans: the object-scale perturbation with the shipped models; "
+        "pair it with pose_estimator.fit_scale); None: the models' own sizes",
+    )
     color_sigma: float = Field(0.05, gt=0, description="chromaticity distance at which the colour cue falls to 1/e")
     color_floor: float = Field(
         0.2,

@@ -194,12 +194,17 @@ class ModelSearchGrounding(Grounding):
         out = []
         for c in clusters:
             extents = cluster_extents(points[c], heights[c])
-            fits = [size_score(extents, cues[n].extents, cfg.size_tolerance) for n in bodies]
+            fits = [size_score(extents, cues[n].extents, cfg.size_tolerance, cfg.model_scales) for n in bodies]
             # models that would fit inside it, of its colour: one colour does not tell them apart, and
             # where the colours differ from every model (a repainted object) a fit alone chooses
             # badly (a drawer's box fits its cabinet's outside)
             alike = {n: colour_score(chroma[c], bright[c], cues[n], cfg.color_sigma, 0.0) for n in bodies}
-            inside = [n for n in bodies if np.all(cues[n].extents <= extents + cfg.size_tolerance) and alike[n] > 0.5]
+            smallest = 1.0 if cfg.model_scales is None else cfg.model_scales[0]
+            inside = [
+                n
+                for n in bodies
+                if np.all(smallest * cues[n].extents <= extents + cfg.size_tolerance) and alike[n] > 0.5
+            ]
             if len(inside) < 2 or max(fits, default=1.0) > 0.3 or len(c) < 2 * cfg.min_cluster_points:
                 out.append(c)
                 continue
@@ -275,9 +280,9 @@ class ModelSearchGrounding(Grounding):
         scores = np.zeros((len(bodies), len(clusters)))
         for i, name in enumerate(bodies):
             for j, c in enumerate(clusters):
-                scores[i, j] = size_score(extents[j], cues[name].extents, cfg.size_tolerance) * colour_score(
-                    chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor
-                )
+                scores[i, j] = size_score(
+                    extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales
+                ) * colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
         shape = np.ones_like(scores)
         for i, name in enumerate(bodies):
             order = np.argsort(-scores[i], kind="stable")
@@ -339,7 +344,10 @@ class ModelSearchGrounding(Grounding):
                     continue
                 joined = np.concatenate([index, c])
                 fit = size_score(
-                    cluster_extents(points[joined], heights[joined]), cues[name].extents, cfg.size_tolerance
+                    cluster_extents(points[joined], heights[joined]),
+                    cues[name].extents,
+                    cfg.size_tolerance,
+                    cfg.model_scales,
                 )
                 if fit > 0.5 and fit > best:
                     best, owner = fit, name

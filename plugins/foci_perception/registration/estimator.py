@@ -32,6 +32,7 @@ from .hypotheses import (
 from .icp import batched_point_to_plane, open3d_icp
 from .levels import Level, build_level, fpfh
 from .model import Model, build_model, coarse_distance
+from .scale import ScaleFit, scaled_mesh
 from .scoring import score
 from .visibility import View
 
@@ -84,7 +85,44 @@ class RegistrationEstimator(PoseEstimator):
         if self.config.robot_occludes and observation.robot_cloud is not None and len(observation.robot_cloud):
             robot = observation.robot_cloud  # the arm in front of the object hides it
         colors = (observation.colors or {}).get(name) if self.config.use_color else None
+        if self.config.fit_scale:
+            return self.register_scaled(observation.clouds[name], mesh, camera, occluders, colors, robot)
         return self.register(observation.clouds[name], mesh, camera, occluders, colors, robot)
+
+    def register_scaled(
+        self,
+        points: np.ndarray,
+        mesh: Mesh,
+        camera: CameraInfo | np.ndarray | None = None,
+        occluders: np.ndarray | None = None,
+        colors: np.ndarray | None = None,
+        robot: np.ndarray | None = None,
+    ) -> PoseEstimate:
+        """`register` with one uniform scale of `mesh` fitted too (`scale.py`): the pose is that
+        of the scaled model, `info["scale"]` the scale."""
+        first = self.register(points, mesh, camera, occluders, colors, robot)
+        if "failure" in first.info:
+            return first
+        model = self.model(mesh)
+        finite = np.asarray(points, float)
+        finite = finite[np.all(np.isfinite(finite), axis=1)]
+
+        def closest(local: np.ndarray) -> np.ndarray:
+            import open3d as o3d
+
+            found = model.raycaster.compute_closest_points(o3d.core.Tensor(local.astype(np.float32)))
+            return found["points"].numpy().astype(np.float64)
+
+        if not isinstance(camera, CameraInfo):
+            raise PluginError("pose estimator 'registration': fit_scale needs the camera (its intrinsics and pose)")
+        view = View(camera.extrinsics.translation, camera, occluders, robot=robot)
+        fitted, _ = ScaleFit(finite, closest, model.raycaster, view, model.voxel).fit(
+            first.pose.matrix, self.config.scale_range
+        )
+        final = self.register(points, scaled_mesh(mesh, fitted), camera, occluders, colors, robot)
+        if "failure" in final.info:
+            return first
+        return PoseEstimate(final.pose, final.confidence, {**final.info, "scale": fitted, "rigid": first.info})
 
     def register(
         self,
