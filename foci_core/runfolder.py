@@ -16,6 +16,8 @@ import platform
 import shutil
 import socket
 import sys
+import tempfile
+import time
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -165,20 +167,43 @@ def _busy(out: Path, holder: dict[str, Any]) -> RunFolderBusy:
     )
 
 
-def lock_run_folder(out: Path) -> bool:
-    """Hold `out` for this process (until `release_run_folders` or its end), so that two
-    commands never write one folder; another holder is refused in one line naming its pid and
-    host. The lock is the kernel's (flock), so a holder that died leaves nothing to clean up;
-    where the file system has none, a lock file of a dead pid on this host is taken over.
-    Returns whether the folder was created for it."""
+# Which lock a run folder gets: the kernel's (flock, the default) or, where flock is missing or
+# does not lock across the machines sharing the folder (file systems mounted with a node-local
+# flock), a lock file created exclusively and holding its holder's pid: FOCI_RUN_LOCK=file.
+LOCK_SETTING = "FOCI_RUN_LOCK"
+LOCK_KINDS = ("flock", "file")
+# A lock file still empty after this long was left by a holder that died while creating it.
+_EMPTY_LOCK_SECONDS = 10.0
+
+
+def _lock_kind(out: Path) -> str:
+    kind = os.environ.get(LOCK_SETTING, "").strip().lower() or "flock"
+    if kind not in LOCK_KINDS:
+        raise FociError(f"{LOCK_SETTING}={kind!r}: expected one of {', '.join(LOCK_KINDS)}")
+    if kind == "flock" and not _flock_works(out):
+        return "file"
+    return kind
+
+
+def _flock_works(folder: Path) -> bool:
+    """Whether the file system of `folder` gives flock (some network file systems refuse it)."""
     import fcntl
 
-    key = Path(out).resolve()
-    if key in _HELD:
+    fd, probe = tempfile.mkstemp(prefix=".foci-probe-", dir=folder)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return True
+    except OSError:
         return False
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / LOCK_FILE
+    finally:
+        os.close(fd)
+        os.unlink(probe)
+
+
+def _by_flock(out: Path, path: Path) -> int:
+    """The kernel's lock: a holder that died leaves nothing to clean up."""
+    import fcntl
+
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
@@ -186,21 +211,78 @@ def lock_run_folder(out: Path) -> bool:
         except BlockingIOError:
             os.close(fd)
             raise _busy(out, _holder(path)) from None
-        except OSError:  # no flock here (some network file systems): the pid in the file decides
-            holder = _holder(path)
-            if (
-                holder
-                and (holder.get("host") != socket.gethostname() or _alive(holder.get("pid")))
-                and holder.get("pid") != os.getpid()
-            ):
-                os.close(fd)
-                raise _busy(out, holder) from None
         try:  # the file may have been removed (and made again) by its last holder meanwhile
             if os.fstat(fd).st_ino == os.stat(path).st_ino:
-                break
+                return fd
         except FileNotFoundError:
             pass
         os.close(fd)
+
+
+def _stale(path: Path) -> bool:
+    """Whether the lock file at `path` was left by a holder that is gone: a dead pid on this
+    host, or nothing written long after it was made. A holder on another host is never judged
+    from here."""
+    holder = _holder(path)
+    if not holder:
+        try:
+            return path.stat().st_size == 0 and _age(path) > _EMPTY_LOCK_SECONDS
+        except FileNotFoundError:
+            return False
+    return holder.get("host") == socket.gethostname() and not _alive(holder.get("pid"))
+
+
+def _age(path: Path) -> float:
+    return time.time() - path.stat().st_mtime
+
+
+def _by_file(out: Path, path: Path) -> int:
+    """A lock file created exclusively (O_EXCL, atomic on local and NFS file systems). A stale
+    one is removed only under a breaker folder (mkdir is atomic too) and only if it is still
+    stale once the breaker is held, so two takers never both remove a live lock."""
+    import fcntl
+
+    breaker = path.with_name(path.name + ".break")
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            pass
+        else:
+            with contextlib.suppress(OSError):  # where flock works too: flock holders see it
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return fd
+        if not _stale(path):
+            raise _busy(out, _holder(path))
+        try:
+            os.mkdir(breaker)
+        except FileExistsError:
+            if _age(breaker) > _EMPTY_LOCK_SECONDS:  # its maker died while breaking
+                with contextlib.suppress(OSError):
+                    os.rmdir(breaker)
+                continue
+            raise _busy(out, _holder(path)) from None
+        try:
+            if _stale(path):
+                path.unlink(missing_ok=True)
+        finally:
+            os.rmdir(breaker)
+
+
+def lock_run_folder(out: Path) -> bool:
+    """Hold `out` for this process (until `release_run_folders` or its end), so that two
+    commands never write one folder; another holder is refused in one line naming its pid and
+    host. The lock is the kernel's (flock), so a holder that died leaves nothing to clean up;
+    where the file system has none (or with FOCI_RUN_LOCK=file), a lock file made exclusively,
+    of which a dead pid's on this host is taken over. Returns whether the folder was created
+    for it."""
+    key = Path(out).resolve()
+    if key in _HELD:
+        return False
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_FILE
+    fd = _by_file(out, path) if _lock_kind(out) == "file" else _by_flock(out, path)
     record = {
         "pid": os.getpid(),
         "host": socket.gethostname(),

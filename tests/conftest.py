@@ -161,3 +161,36 @@ def panda_stack_cube_run(tmp_path_factory):
     proc = foci_here("train", recipe, "--out", out)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return SMALL_GT_STACK_CUBE, out
+
+
+# ------------------------------------------------------------------ the toy-play policy
+# tests.toy_play: a small real policy that plays an episode without a simulator, for tests of
+# whole evaluations (run folders, locks, signals).
+
+_PLAY: dict[str, object] = {}
+
+
+@pytest.fixture
+def play(monkeypatch):
+    """The installed plugins and `toy-play`, as the registry of the `foci` command run here."""
+    import foci_core.registry as registry_module
+    from foci_core.registry import load_registry
+    from tests import toy_play
+
+    if "play" not in _PLAY:
+        registry = load_registry(extra_plugins=[toy_play])
+        if "stack-cube" not in registry.tasks:
+            pytest.skip("task 'stack-cube' is not registered (simulator plugin not available)")
+        _PLAY["play"] = registry
+    monkeypatch.setattr(registry_module, "_CACHED", _PLAY["play"])
+    monkeypatch.delenv("FOCI_DEBUG", raising=False)
+    return _PLAY["play"]
+
+
+@pytest.fixture(scope="module")
+def play_env(tmp_path_factory) -> dict[str, str]:
+    """The environment of a `foci` subprocess that finds `toy-play` (by a fake distribution)."""
+    from tests import toy_play
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FOCI_")}
+    return {**env, **toy_play.toy_play_site(tmp_path_factory.mktemp("site"), ROOT)}

@@ -20,7 +20,7 @@ import pytest
 from foci_core.checkpoints import MARKER, RECORD, mark_done, write_record
 from foci_core.recipe import build_recipe
 from tests.conftest import foci_here
-from tests.test_run_folders import RECIPE, one_line, play, recipe_file, rows, trained  # noqa: F401 (fixture)
+from tests.test_run_folders import RECIPE, one_line, recipe_file, rows, trained
 
 SMALL_MODEL = {
     "width": 32,
@@ -66,7 +66,7 @@ def _foci_models(tmp_path_factory) -> Path:
 
 
 @pytest.fixture
-def foci_folder(play, tmp_path, tmp_path_factory) -> Path:  # noqa: F811 (the fixture imported above)
+def foci_folder(play, tmp_path, tmp_path_factory) -> Path:
     folder = tmp_path / "policy"
     shutil.copytree(_foci_models(tmp_path_factory), folder)
     return folder
@@ -93,7 +93,7 @@ def _swap(a: Path, b: Path) -> None:
 # ---------------------------------------------------------------------------- with the record
 
 
-def test_policy_json_and_every_model_file_are_in_the_record(play, foci_folder, tmp_path):  # noqa: F811
+def test_policy_json_and_every_model_file_are_in_the_record(play, foci_folder, tmp_path):
     """The brief's case: policy.json edited (still valid JSON) beside a checkpoint.json left
     alone; then a model file changed, then the GOI and OOI models swapped."""
     recipe = build_recipe(FOCI_RECIPE, "<test>", registry=play)
@@ -127,7 +127,7 @@ def test_policy_json_and_every_model_file_are_in_the_record(play, foci_folder, t
         assert not (tmp_path / "e").exists()
 
 
-def test_the_record_itself_is_checked_by_done(play, tmp_path):  # noqa: F811
+def test_the_record_itself_is_checked_by_done(play, tmp_path):
     """checkpoint.json removed, or edited so that it lists no files (valid JSON), is found by
     the record digest DONE holds; a checkpoint marked done before markers held it still loads."""
     recipe = recipe_file(tmp_path)
@@ -155,7 +155,7 @@ def test_the_record_itself_is_checked_by_done(play, tmp_path):  # noqa: F811
     assert len(rows(tmp_path / "e" / "results.jsonl")) == 3
 
 
-def test_done_naming_another_checkpoint_is_refused(play, tmp_path):  # noqa: F811
+def test_done_naming_another_checkpoint_is_refused(play, tmp_path):
     """DONE copied from (or edited to name) another run's checkpoint would load that run's
     model while this folder's files were verified."""
     run_a, run_b = trained(tmp_path / "runA", play, (0, 1)), trained(tmp_path / "runB", play, (0, 2))
@@ -170,7 +170,7 @@ def test_done_naming_another_checkpoint_is_refused(play, tmp_path):  # noqa: F81
     assert not (tmp_path / "e").exists()
 
 
-def test_a_recorded_file_is_checked_wherever_it_lies(play, tmp_path):  # noqa: F811
+def test_a_recorded_file_is_checked_wherever_it_lies(play, tmp_path):
     """A recorded file in a sub-folder that an evaluation was later written into (so it looks
     like an evaluation's folder) is still checked as itself: found, and refused when changed."""
     recipe = recipe_file(tmp_path)

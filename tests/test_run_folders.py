@@ -26,7 +26,6 @@ import yaml
 import foci_core.registry as registry_module
 from foci_core.checkpoints import mark_done, write_record
 from foci_core.recipe import build_recipe
-from tests import toy_play
 from tests.conftest import foci_here
 from tests.test_cli import FOCI
 from tests.test_demofile import _demo
@@ -39,22 +38,6 @@ RECIPE = {
     "evaluation": {"episodes": 3, "runs": 1, "plot_episodes": [], "video_episodes": []},
     "executor": {"type": "serial"},
 }
-_REGISTRY: dict[str, object] = {}
-
-
-@pytest.fixture
-def play(monkeypatch):
-    """The installed plugins and `toy-play`, as the registry of the `foci` command run here."""
-    from foci_core.registry import load_registry
-
-    if "play" not in _REGISTRY:
-        registry = load_registry(extra_plugins=[toy_play])
-        if "stack-cube" not in registry.tasks:
-            pytest.skip("task 'stack-cube' is not registered (simulator plugin not available)")
-        _REGISTRY["play"] = registry
-    monkeypatch.setattr(registry_module, "_CACHED", _REGISTRY["play"])
-    monkeypatch.delenv("FOCI_DEBUG", raising=False)
-    return _REGISTRY["play"]
 
 
 def recipe_file(folder: Path, **changes) -> Path:
@@ -355,12 +338,6 @@ def test_a_folder_in_use_is_refused_naming_its_holder_and_a_dead_holders_lock_is
     taken = foci_here("eval", recipe, "-c", run, "--out", out)
     assert taken.returncode == 0, taken.stderr
     assert len(rows(out / "results.jsonl")) == 3 and not (out / ".foci-lock").exists()
-
-
-@pytest.fixture(scope="module")
-def play_env(tmp_path_factory) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FOCI_")}
-    return {**env, **toy_play.toy_play_site(tmp_path_factory.mktemp("site"), ROOT)}
 
 
 def _wait_for(condition, seconds: float) -> bool:
