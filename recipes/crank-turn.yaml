@@ -3,3 +3,5 @@
 base: suite.yaml
 name: crank-turn
 tasks: [crank-turn]
+# A full turn is many waypoints, not three (docs/evaluation.md, "Waypoints per segment").
+policy: {horizon: auto}

@@ -3,3 +3,5 @@
 base: suite.yaml
 name: drawer-put
 tasks: [drawer-put]
+# Waypoints as many as each segment needs, as in recipes/suite-path.yaml.
+policy: {horizon: auto}

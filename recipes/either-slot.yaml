@@ -3,3 +3,5 @@
 base: suite.yaml
 name: either-slot
 tasks: [either-slot]
+# Waypoints as many as each segment needs, as in recipes/suite-path.yaml.
+policy: {horizon: auto}

@@ -3,3 +3,5 @@
 base: suite.yaml
 name: lift-peg-upright
 tasks: [lift-peg-upright]
+# Waypoints as many as each segment needs, as in recipes/suite-path.yaml.
+policy: {horizon: auto}

@@ -3,3 +3,5 @@
 base: suite.yaml
 name: push-t
 tasks: [push-t]
+# Waypoints as many as each segment needs, as in recipes/suite-path.yaml.
+policy: {horizon: auto}

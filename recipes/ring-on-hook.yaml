@@ -3,3 +3,5 @@
 base: suite.yaml
 name: ring-on-hook
 tasks: [ring-on-hook]
+# Waypoints as many as each segment needs, as in recipes/suite-path.yaml.
+policy: {horizon: auto}

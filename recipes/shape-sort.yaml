@@ -3,3 +3,5 @@
 base: suite.yaml
 name: shape-sort
 tasks: [shape-sort]
+# Waypoints as many as each segment needs, as in recipes/suite-path.yaml.
+policy: {horizon: auto}

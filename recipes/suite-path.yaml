@@ -5,3 +5,7 @@
 base: suite.yaml
 name: suite-path
 tasks: [crank-turn, drawer-put, ring-on-hook, either-slot, shape-sort, lift-peg-upright, push-t]
+# A full turn or a ring's way over a hook's tip is many waypoints, a grasp two or three: each
+# interaction model predicts as many as its longest demonstrated segment needs (docs/evaluation.md,
+# "Waypoints per segment"); `policy.horizon=3` is the fixed-horizon ablation.
+policy: {horizon: auto}

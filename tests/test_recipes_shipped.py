@@ -52,17 +52,21 @@ def test_each_task_recipe_is_the_suite_with_its_own_task():
 
 def test_the_suites_split_the_tasks_and_all_holds_both():
     """suite.yaml keeps the nine tasks of the main table, suite-path.yaml the ones whose success
-    depends on the path, suite-all.yaml both, in that order; each has the suite's settings."""
+    depends on the path, suite-all.yaml both, in that order; each has the suite's settings, but
+    that the path suite's waypoints follow its segments (`policy.horizon: auto`)."""
     folder = RECIPES[0].parent
     main, path, everything = (load_recipe(folder / f"{n}.yaml") for n in ("suite", "suite-path", "suite-all"))
     assert len(main.model.tasks) == 9 and "crank-turn" in path.model.tasks and "drawer-put" in path.model.tasks
     assert not set(main.model.tasks) & set(path.model.tasks)
     assert everything.model.tasks == main.model.tasks + path.model.tasks
+    horizon = {"policy.horizon", "policy.waypoint_spacing", "policy.waypoint_turn_deg", "policy.max_horizon"}
     flat = _flat(main.resolved())
-    for recipe in (path, everything):
-        assert {k: v for k, v in _flat(recipe.resolved()).items() if k not in ("name", "tasks")} == {
-            k: v for k, v in flat.items() if k not in ("name", "tasks")
+    for recipe, own in ((path, horizon), (everything, set())):
+        skip = {"name", "tasks"} | own
+        assert {k: v for k, v in _flat(recipe.resolved()).items() if k not in skip} == {
+            k: v for k, v in flat.items() if k not in skip
         }
+    assert _flat(path.resolved())["policy.horizon"] == "auto"
 
 
 def _flat(data, prefix=""):

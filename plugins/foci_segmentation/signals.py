@@ -5,7 +5,10 @@ subtask's window and stacked into S(t) (paper appendix, "Interaction Segment Ide
 - w: gripper angular speed, radians per control step: the angle of R_t^T R_{t+1}, taken from the
   rotation matrices, so the quaternion double cover (q and -q) cannot produce false jumps.
 - d: distance between source and target frame origins (GOI: TCP to the object to grasp; OOI: the
-  held object to the target). ManiSkill's object frames sit at the objects' centres.
+  held object to the target). ManiSkill's object frames sit at the objects' centres. It is
+  normalised over at least `DISTANCE_SPAN` metres: a source that keeps its distance (a crank's
+  knob going round its axle) wavers by the pose estimates' millimetre, which min-max alone would
+  blow up into a full-scale signal with change points of its own.
 Speeds are forward differences; the last frame repeats the one before it.
 """
 
@@ -22,6 +25,7 @@ from foci_core.types import Demo, TaskSpec
 from .subtasks import SubtaskWindow
 
 _FLAT = 1e-12  # a signal whose range is below this is taken as constant (normalised to 0)
+DISTANCE_SPAN = 0.01  # metres: the least range the distance is normalised over
 
 
 def linear_speed(poses: Pose) -> np.ndarray:
@@ -45,11 +49,12 @@ def centroid_distance(source: Pose, target: Pose) -> np.ndarray:
     return np.linalg.norm(source.translation - target.translation, axis=-1)
 
 
-def min_max(x: np.ndarray) -> np.ndarray:
+def min_max(x: np.ndarray, least_span: float = 0.0) -> np.ndarray:
+    """`x` scaled to [0, 1] over its range, or over `least_span` where its range is smaller."""
     lo, hi = float(np.min(x)), float(np.max(x))
-    if hi - lo < _FLAT:
+    if max(hi - lo, least_span) < _FLAT:
         return np.zeros_like(x, dtype=np.float64)
-    return (x - lo) / (hi - lo)
+    return (x - lo) / max(hi - lo, least_span)
 
 
 @dataclass
@@ -70,7 +75,9 @@ class SubtaskSignals:
     @property
     def stacked(self) -> np.ndarray:
         """(n, 3) S(t) = [v~, w~, d~], each normalised to [0, 1] over the window."""
-        return np.column_stack([min_max(self.linear_speed), min_max(self.angular_speed), min_max(self.distance)])
+        return np.column_stack(
+            [min_max(self.linear_speed), min_max(self.angular_speed), min_max(self.distance, DISTANCE_SPAN)]
+        )
 
     @property
     def combined(self) -> np.ndarray:
