@@ -86,7 +86,7 @@ class CrankTurnEnv(_TableArticulationEnv):
             pose_in_parent=sapien.Pose(p=[0, 0, axle_height], q=_x_to_z()),
             pose_in_child=sapien.Pose(q=_x_to_z()),
             friction=0.02,
-            damping=0.3,
+            damping=0.08,
         )
 
         knob = builder.create_link_builder(arm)
@@ -116,7 +116,7 @@ class CrankTurnEnv(_TableArticulationEnv):
 
     def _draw_expert_choices(self, rng) -> None:
         self.expert_approach_height = float(rng.uniform(0.05, 0.09))
-        self.expert_turn = float(np.deg2rad(rng.uniform(375.0, 395.0)))
+        self.expert_turn = float(np.deg2rad(rng.uniform(385.0, 410.0)))
         self.expert_arc_step = float(np.deg2rad(rng.uniform(8.0, 12.0)))
         self.expert_flip_fingers = bool(rng.uniform() < 0.5)
 

@@ -50,14 +50,18 @@ TASK = maniskill_task(
     "Turn the crank one full turn by its knob.",
     [
         grasp_subtask("crank_knob", "crank's knob", "grasp"),
-        SubtaskSpec(OOI, "crank_knob", "crank_base", "turn the crank one full turn", "open", touches=("crank_arm",)),
+        # The turn is learnt in the arm's frame as it was when the turn began: there the knob
+        # starts at the arm's end and goes round the axle alike on every seed, wherever the
+        # arm pointed. In the base's frame the circle starts wherever the arm was left, which
+        # one demo cannot teach.
+        SubtaskSpec(OOI, "crank_knob", "crank_arm", "turn the crank one full turn", "open", touches=("crank_base",)),
     ],
     objects={"crank_knob": "crank_knob", "crank_base": "crank_base", "crank_arm": "crank_arm"},
     expert=turn_crank,
     jointed=("crank_knob",),
     # the knob is a square post of one colour: the same after a quarter turn about its length
-    # or turned over
-    symmetries={"crank_knob": "square-prism-z"},
+    # or turned over; the arm (a hub and a bar, one colour) the same turned over about its length
+    symmetries={"crank_knob": "square-prism-z", "crank_arm": "flip-x"},
     # from the front right: from the front, the hand's start pose hides a knob on the arm's far side
     camera=((0.35, -0.6, 0.6), (-0.08, -0.1, 0.06)),
     scaled_env_id="FociCrankTurn-v1",
