@@ -93,6 +93,7 @@ def measure(
                     obs.gripper_closed,
                     simulator.robot_description(),
                     simulator.robot_base_pose(),
+                    gripper_width=obs.gripper_width,
                 )
                 models = {n: None if n in task.markers else simulator.object_mesh(n) for n in task.objects}
                 if not timing["seconds"]:  # set-up, as a robot does at start: its model, the object models

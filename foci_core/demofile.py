@@ -12,8 +12,8 @@ actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
     /traj_N/env_states/{actors,articulations}/<name>   (T, D) the simulator's state at each step
     /traj_N/foci            attrs: task, seed, success, subtask_ends, meta (JSON), mesh_refs (JSON)
         tcp_poses (T,4,4), gripper_closed (T,), qpos (T,dof), objects/<name> (T,4,4)
-        observations/<step>/  attrs: step, gripper_closed; tcp_pose, qpos, clouds/<name>, [colors/<name>],
-                              object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height),
+        observations/<step>/  attrs: step, gripper_closed[, gripper_width]; tcp_pose, qpos, clouds/<name>,
+                              [colors/<name>], object_poses/<name>, camera/{intrinsics,extrinsics} (+ width/height),
                               [robot_cloud], [frame/{points,[colors],pixels,
                               [segmentation/{objects/<name>,[robot],[scene]}]}]
 
@@ -73,6 +73,8 @@ def _json_safe(value: Any) -> Any:
 def _write_observation(group, obs: Observation) -> None:
     group.attrs["step"] = int(obs.step)
     group.attrs["gripper_closed"] = bool(obs.gripper_closed)
+    if obs.gripper_width is not None:  # the fingers' measured opening (m); older files have none
+        group.attrs["gripper_width"] = float(obs.gripper_width)
     group["tcp_pose"] = obs.tcp_pose.matrix
     group["qpos"] = np.asarray(obs.qpos, np.float64)
     clouds = group.create_group("clouds")
@@ -161,6 +163,7 @@ def _read_observation(group) -> Observation:
         colors={n: np.asarray(d, np.uint8) for n, d in group["colors"].items()} if "colors" in group else None,
         robot_cloud=np.asarray(group["robot_cloud"], np.float64) if "robot_cloud" in group else None,
         frame=_read_frame(group["frame"], camera) if "frame" in group else None,
+        gripper_width=float(group.attrs["gripper_width"]) if "gripper_width" in group.attrs else None,
     )
 
 

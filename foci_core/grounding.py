@@ -148,6 +148,7 @@ class Grounder:
             gripper_closed=observation.gripper_closed,
             description=description,
             base_pose=base,
+            gripper_width=observation.gripper_width,
         )
         found = self.grounding.ground(observation.frame, robot, task, models)
         if not isinstance(found, Grounded):

@@ -176,6 +176,9 @@ class Observation:
     # The raw camera picture the clouds above were found in (`foci_core.interfaces.Grounding`);
     # None where the simulator gives none.
     frame: CameraFrame | None = None
+    # the fingers' opening (m) as the gripper measures it, when the picture was taken; None
+    # where the simulator (or an older demo file) gives none
+    gripper_width: float | None = None
 
 
 @dataclass
@@ -189,6 +192,9 @@ class RobotState:
     # (urdf, srdf, the joints held still at their values) or {"urdf": ..., "srdf": ...}
     description: RobotDescription | dict[str, Path]
     base_pose: Pose
+    # the fingers' opening (m) as the gripper measures it (`Simulator.gripper_width`); None
+    # where unknown (demos recorded before it was kept): a self-filter then finds it
+    gripper_width: float | None = None
 
 
 @dataclass

@@ -37,6 +37,7 @@ def _demo(seed: int, success: bool = True) -> Demo:
             qpos=rng.normal(size=7),
             object_poses={k: v[t] for k, v in objects.items()},
             robot_cloud=rng.normal(size=(20, 3)) if t == 0 else None,
+            gripper_width=0.08 if t == 0 else None,  # measured at one step, unknown at the other
         )
         for t in (0, 12)
     }
@@ -88,6 +89,7 @@ def test_round_trip(tmp_path):
             np.testing.assert_allclose(oa.camera.intrinsics, ob.camera.intrinsics)
             assert oa.camera.extrinsics.allclose(ob.camera.extrinsics)
             assert ob.gripper_closed == oa.gripper_closed
+            assert ob.gripper_width == oa.gripper_width
             if oa.robot_cloud is None:
                 assert ob.robot_cloud is None
             else:

@@ -322,6 +322,7 @@ class ManiSkillSimulator(Simulator):
             scene_cloud=shot.scene,
             robot_cloud=shot.robot,
             frame=shot.frame,
+            gripper_width=self.gripper_width(),
         )
 
     def _robot_ids(self) -> list[int]:

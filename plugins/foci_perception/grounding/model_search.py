@@ -159,6 +159,7 @@ class ModelSearchGrounding(Grounding):
             arm,
             cfg.robot_margin,
             cfg.finger_margin,
+            robot.gripper_width,
         )
 
     def _cue(self, mesh: Mesh) -> ModelCue:

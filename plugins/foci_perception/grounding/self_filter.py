@@ -4,9 +4,10 @@ state, take the camera points that lie on them (as a real robot's URDF filter do
 The URDF is read once per robot (Pinocchio for the kinematics, trimesh for the visual meshes,
 URDF boxes, cylinders and spheres as primitives); each link's surface is sampled densely in its
 own frame and kept as a KD-tree, so that a picture costs one transform and one tree query per
-link for the points inside its bounding sphere. The fingers' opening is not among the measured
-joints the policy is given: open it is the joints' upper limit; closed (on an object or not) it
-is the opening, among a few, whose posed fingers explain the most points near the hand.
+link for the points inside its bounding sphere. The fingers are posed at the opening the gripper
+measures (`RobotState.gripper_width`); where none is known, open it is the joints' upper limit
+and closed (on an object or not) the opening, among a few, whose posed fingers explain the most
+points near the hand.
 """
 
 from __future__ import annotations
@@ -232,11 +233,15 @@ def robot_mask(
     arm_joints: tuple[str, ...] | None,
     margin: float,
     finger_margin: float,
+    width: float | None = None,
 ) -> np.ndarray:
-    """(N,) bool: the points on the robot at this joint state. Closed fingers are posed at the
-    opening that explains the most points."""
+    """(N,) bool: the points on the robot at this joint state. The fingers are posed at the
+    measured opening `width` (m, both fingers together) where the gripper gives one; else closed
+    fingers at the opening that explains the most points, open ones at their limit."""
     opening = None
-    if closed and surface.finger_joints:
+    if width is not None and surface.finger_joints:
+        opening = float(np.clip(width / len(surface.finger_joints), 0.0, surface.finger_upper()))
+    elif closed and surface.finger_joints:
         best = -1
         hand_free = surface.configuration(qpos, held, arm_joints, None)
         poses = surface.link_poses(hand_free, base)
