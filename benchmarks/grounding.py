@@ -13,8 +13,9 @@ gripper; grounding <= 0.3 s per observation.
 
     python benchmarks/grounding.py [--scenes 100] [--tasks a,b] [--grounding model-search]
         [--params '{"cluster_cell": 0.012}'] [--perturbations '{"distractors": 3}'] [--no-pose]
-        [--workers 3] [--json]
-        [--into docs/perception.md --section TITLE]
+        [--workers 3] [--json] [--save FILE]
+        [--into docs/results/perception.md --section TITLE]
+    python benchmarks/grounding.py --tables-from FILE [--into ... --section ...]  (a saved run's tables)
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 from foci_core.ablation import add_section_options, section_wanted, write_script_section
 
 GOAL_IOU, GOAL_S = 0.9, 0.3
+GROSS_MM, GROSS_DEG = 10.0, 10.0  # a registration this far off is a failure, not an inaccuracy
 FIRST_SEED = 10_000  # the suite's evaluation seeds (recipes/suite.yaml)
 ALL_TASKS = (
     "peg-insertion,plug-charger,stack-cube,place-sphere,pull-cube-tool,poke-cube,stack-pyramid,open-drawer,turn-tap"
@@ -133,7 +135,7 @@ def measure(
                         continue
                     t, r = pose_error(estimate.pose, obs.object_poses[name], task.symmetries.get(name, "none"))
                     row["trans_mm"].append(1000.0 * float(np.asarray(t).reshape(-1)[0]))
-                    row["rot_deg"].append(float(np.asarray(r).reshape(-1)[0]))
+                    row["rot_deg"].append(float(np.degrees(np.asarray(r).reshape(-1)[0])))
             print(f"{task_name}: {scenes} scenes measured", file=sys.stderr, flush=True)  # progress of long runs
     finally:
         simulator.close()
@@ -156,18 +158,29 @@ def _cell(value: float | None, digits: int) -> str:
     return "—" if value is None else f"{value:.{digits}f}"
 
 
+def _degrees(result: dict, row: dict) -> list[float]:
+    """A row's rotation errors in degrees: files saved before `rot_units` was kept hold radians
+    under `rot_deg` (pose_error's unit, which they did not convert)."""
+    values = row["rot_deg"]
+    return values if result.get("rot_units") == "deg" else [float(np.degrees(v)) for v in values]
+
+
 def tables(result: dict) -> str:
     lines = [
-        "| task | object | median IoU | 10th pct IoU | scenes missed | median t (mm) | median r (deg) |",
-        "|---|---|---|---|---|---|---|",
+        "| task | object | median IoU | 10th pct IoU | scenes missed | median t (mm) | median r (deg) "
+        f"| pose off > {GROSS_MM:.0f} mm or {GROSS_DEG:.0f} deg |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in result["objects"]:
         iou = row["iou"]
         mark = "" if not iou or statistics.median(iou) >= GOAL_IOU else " (below goal)"
+        degrees = _degrees(result, row)
+        gross = sum(t > GROSS_MM or r > GROSS_DEG for t, r in zip(row["trans_mm"], degrees))
         lines.append(
             f"| {row['task']} | {row['object']} | {_cell(_median(iou), 3)}{mark} | "
             f"{_cell(float(np.percentile(iou, 10)) if iou else None, 3)} | {row['missed']}/{len(iou)} | "
-            f"{_cell(_median(row['trans_mm']), 1)} | {_cell(_median(row['rot_deg']), 1)} |"
+            f"{_cell(_median(row['trans_mm']), 1)} | {_cell(_median(degrees), 2)} | "
+            f"{f'{gross}/{len(degrees)}' if degrees else '—'} |"
         )
     lines += [
         "",
@@ -205,6 +218,28 @@ def _commit() -> str:
     return head.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "") or "unknown"
 
 
+def _measure(args) -> dict:
+    """The measurement the command line asks for, the tasks spread over `--workers` processes."""
+    names, params = args.tasks.split(","), json.loads(args.params)
+    perturbations = json.loads(args.perturbations)
+    if args.workers <= 1:
+        return measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations)
+    import multiprocessing
+
+    shares = [names[i :: args.workers] for i in range(min(args.workers, len(names)))]
+    with multiprocessing.get_context("spawn").Pool(len(shares)) as pool:
+        parts = pool.starmap(
+            measure,
+            [(share, args.scenes, args.grounding, params, not args.no_pose, perturbations) for share in shares],
+        )
+    order = {name: i for i, name in enumerate(names)}
+    return {
+        **parts[0],
+        "objects": sorted((r for p in parts for r in p["objects"]), key=lambda r: order[r["task"]]),
+        "tasks": sorted((t for p in parts for t in p["tasks"]), key=lambda t: order[t["task"]]),
+    }
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=100, help="rendered scenes (seeds) per task")
@@ -220,30 +255,22 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--workers", type=int, default=1, help="processes the tasks are spread over")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--save", type=Path, help="also write the per-scene figures (JSON) to this file")
+    parser.add_argument(
+        "--tables-from", type=Path, help="measure nothing: the tables of the per-scene figures a --save wrote"
+    )
     add_section_options(parser, "the tables")
     args = parser.parse_args(argv)
     into_page = section_wanted(parser, args)
     commit = _commit()  # at the start: the code the run imported, whatever changes while it runs
-    names, params = args.tasks.split(","), json.loads(args.params)
-    perturbations = json.loads(args.perturbations)
-    if args.workers > 1:  # tasks spread over processes, each with its own simulator
-        import multiprocessing
-
-        shares = [names[i :: args.workers] for i in range(min(args.workers, len(names)))]
-        with multiprocessing.get_context("spawn").Pool(len(shares)) as pool:
-            parts = pool.starmap(
-                measure,
-                [(share, args.scenes, args.grounding, params, not args.no_pose, perturbations) for share in shares],
-            )
-        order = {name: i for i, name in enumerate(names)}
-        result = {
-            **parts[0],
-            "objects": sorted((r for p in parts for r in p["objects"]), key=lambda r: order[r["task"]]),
-            "tasks": sorted((t for p in parts for t in p["tasks"]), key=lambda t: order[t["task"]]),
-        }
+    if args.tables_from:
+        result = json.loads(args.tables_from.read_text(encoding="utf-8"))
     else:
-        result = measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations)
-    result["commit"] = commit
+        result = _measure(args)
+        result["commit"], result["argv"], result["rot_units"] = (
+            commit,
+            ["benchmarks/grounding.py", *sys.argv[1:]],
+            "deg",
+        )
     body = tables(result)
     if args.save:
         args.save.write_text(json.dumps(result, indent=1), encoding="utf-8")
@@ -252,13 +279,21 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         print(body)
     if into_page:
+        perturbations = result.get("perturbations") or {}
+        measured = result.get("argv")
+        source = (
+            f"The tables of the per-scene figures in `{args.tables_from}`, measured by `python "
+            f"{' '.join(measured) if measured else 'benchmarks/grounding.py'}`.\n\n"
+            if args.tables_from
+            else ""
+        )
         write_script_section(
             args.into,
             args.section,
             ["benchmarks/grounding.py", *(argv or sys.argv[1:])],
-            f"Measured at commit {result['commit']}. {args.scenes} scenes per task, seeds {FIRST_SEED} on, grounding "
-            f"`{args.grounding}`, perturbations {json.dumps(perturbations) if perturbations else 'none'}."
-            f"\n\n{body}",
+            f"{source}Measured at commit {result['commit']}. {result['scenes']} scenes per task, seeds "
+            f"{result['first_seed']} on, grounding `{result['grounding']}`, perturbations "
+            f"{json.dumps(perturbations) if perturbations else 'none'}.\n\n{body}",
         )
     return result
 
