@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import statistics
 import sys
 import time
@@ -283,7 +284,7 @@ def main(argv: list[str] | None = None) -> dict:
         measured = result.get("argv")
         source = (
             f"The tables of the per-scene figures in `{args.tables_from}`, measured by `python "
-            f"{' '.join(measured) if measured else 'benchmarks/grounding.py'}`.\n\n"
+            f"{shlex.join(measured) if measured else 'benchmarks/grounding.py'}`.\n\n"
             if args.tables_from
             else ""
         )
