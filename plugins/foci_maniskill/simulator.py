@@ -292,6 +292,7 @@ class ManiSkillSimulator(RobotReadings, DemoRecording, Simulator):
             scene_cloud=shot.scene,
             robot_cloud=shot.robot,
             frame=shot.frame,
+            gripper_width=self.gripper_width(),
         )
 
     def _robot_ids(self) -> list[int]:
