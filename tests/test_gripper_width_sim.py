@@ -16,9 +16,9 @@ def _recall(found, observation, robot_truth) -> float:
 
 
 def test_the_measured_opening_poses_the_fingers_of_the_self_filter():
-    from foci_core.grounding import Grounder
-    from foci_core.privileged import GT_MASKS, granted, privileged
-    from foci_core.registry import get_registry
+    from foci_core.parts.grounding import Grounder
+    from foci_core.parts.privileged import GT_MASKS, granted, privileged
+    from foci_core.plugins.registry import get_registry
     from foci_core.types import RobotState
     from tests.conftest import simulator_or_skip
 

@@ -138,6 +138,7 @@ def test_multitask_model_predicts_each_tasks_goal(tmp_path):
     """`policy.multitask`: one GOI and one OOI model over two tasks' demos, the instruction
     telling the tasks apart; each task's goal comes back from its own observation."""
     from foci_core.recipes.recipe import build_recipe
+    from foci_core.running.checkpoints import resolve_marker
     from foci_core.running.pipeline import Pipeline
     from foci_policies.samples import training_demos
 
@@ -148,8 +149,7 @@ def test_multitask_model_predicts_each_tasks_goal(tmp_path):
     shared = tmp_path / "run" / "checkpoints" / "all-tasks"
     assert (shared / "DONE").is_file() and (shared / "training.json").is_file()
     for task in pipeline.tasks():
-        done = pipeline.checkpoint_dir(task) / "DONE"
-        assert (done.parent / done.read_text().strip()).resolve() == shared.resolve()
+        assert resolve_marker(pipeline.checkpoint_dir(task)).resolve() == shared.resolve()
     policy = pipeline.parts.policy
     policy.load(shared)
     try:

@@ -168,7 +168,7 @@ def test_object_scale_rebuilds_the_objects_and_the_success_check_uses_it(tmp_pat
     from foci_core.running.collect import save_collection
 
     spec = _spec("stack-cube")
-    sim = _sim(object_scale=1.25)
+    sim = _sim(object_scale=1.25, object_models="instance")  # the episode's own models (the upper bound)
     try:
         demo = sim.expert_demo(spec, seed=3)
         assert demo.success, demo.meta.get("expert_failure", "task check failed")
@@ -194,7 +194,7 @@ def test_object_scale_rebuilds_the_objects_and_the_success_check_uses_it(tmp_pat
 
 def test_object_scale_range_draws_per_episode_and_repeats_by_seed():
     spec = _spec("open-drawer")
-    sim = _sim(object_scale=(0.75, 0.85))
+    sim = _sim(object_scale=(0.75, 0.85), object_models="instance")
     try:
         scales, extents, handles = {}, {}, {}
         for seed in (0, 1, 0):
@@ -264,7 +264,7 @@ def test_demos_are_recorded_at_the_sizes_demos_simulator_names(tmp_path):
             "name": "sizes",
             "tasks": ["stack-cube"],
             "pose_estimator": "gt",
-            "demos": {"count": 1, "simulator": {"perturbations": {"object_scale": 0.8}}},
+            "demos": {"count": 1, "simulator": {"perturbations": {"object_scale": 0.8, "object_models": "instance"}}},
             "simulator": {"type": "maniskill", "perturbations": {"object_scale": 1.2}},
         },
         "<test>",
