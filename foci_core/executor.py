@@ -319,6 +319,11 @@ class RayExecutor(Executor):
         import logging
 
         options: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False, "include_dashboard": False}
+        # Ray's C++ core would abort this process on SIGTERM (a stack dump, exit by SIGABRT), and
+        # ray.init replaces the SIGTERM handler with a bare exit(15): the command's own handlers
+        # (foci_core.interrupts) are put back, so a signal stops it as it stops any other.
+        os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
+        handlers = interrupts.current_handlers()
         try:
             if self.address:
                 ray.init(address=self.address, **options)
@@ -335,6 +340,8 @@ class RayExecutor(Executor):
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = f"the Ray cluster at {self.address}" if self.address else "a local Ray instance"
             raise EnvironmentProblem(f"cannot start or reach {where}: {str(exc).splitlines()[0]}") from None
+        finally:
+            interrupts.restore_handlers(handlers)
 
     @property
     def workers(self) -> int:

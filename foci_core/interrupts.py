@@ -8,7 +8,8 @@ command that checks `raise_if_interrupted()` at its safe points, between demos o
 stops anyway, and the CLI refuses to report success for a command that was signalled.
 
 A second signal while the first one's cleanup runs ends the process at once, with one line
-and no traceback, after terminating the child processes registered here (evaluation workers).
+and no traceback, after terminating the child processes registered here (evaluation workers)
+and killing every other process it started (a local Ray instance's).
 """
 
 from __future__ import annotations
@@ -71,10 +72,43 @@ def _terminate_children() -> None:
             pass
 
 
+def _descendants(pid: int) -> list[int]:
+    """Every process below `pid`, from /proc (Linux; none found elsewhere): what a worker pool or
+    a local Ray instance (its raylet, agents and actors) started."""
+    below: dict[int, list[int]] = {}
+    try:
+        entries = [e for e in os.listdir("/proc") if e.isdigit()]
+    except OSError:
+        return []
+    for entry in entries:
+        try:
+            with open(f"/proc/{entry}/stat", "rb") as f:
+                stat = f.read()
+            # the command name, in parentheses, may hold spaces: the fields follow its last ')'
+            below.setdefault(int(stat[stat.rfind(b")") + 2 :].split()[1]), []).append(int(entry))
+        except (OSError, ValueError, IndexError):
+            continue
+    out, todo = [], [pid]
+    while todo:
+        for child in below.get(todo.pop(), []):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def _kill_descendants() -> None:
+    for pid in _descendants(os.getpid()):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            continue
+
+
 def _handler(signum: int, frame: Any) -> None:
     global _received
-    if _received is not None:  # a second signal: stop now, quietly
+    if _received is not None:  # a second signal: stop now, quietly, and everything started here with it
         _terminate_children()
+        _kill_descendants()
         try:
             sys.stderr.write(
                 "error: interrupted again; stopped at once (finished files are whole, temporary ones may remain)\n"
@@ -114,6 +148,20 @@ def install() -> None:
         signal.signal(signum, _handler)
     sys.unraisablehook = _quiet_swallowed_interrupt
     atexit.register(_ignore_late_signals)  # after the threads are joined; what exits after it only exits
+
+
+def current_handlers() -> dict[int, Any]:
+    """The SIGINT and SIGTERM handlers now (main thread only; empty elsewhere), to put back with
+    `restore_handlers` after a library that installs its own (Ray's `init`)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {signum: signal.getsignal(signum) for signum in EXIT_CODES}
+
+
+def restore_handlers(handlers: dict[int, Any]) -> None:
+    for signum, handler in handlers.items():
+        if handler is not None:
+            signal.signal(signum, handler)
 
 
 def reset() -> None:
