@@ -350,22 +350,29 @@ def _wait_for(condition, seconds: float) -> bool:
 
 
 def test_two_evaluations_into_one_folder_at_once_write_each_episode_once(play, play_env, tmp_path):
+    """Both started together, no waiting on anything: exactly one plays the episodes (each seed
+    once), the other is refused naming it. Without a lock both play and write every row twice."""
     recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 5.0})
     run = trained(tmp_path / "run", play)
     out = tmp_path / "e"
     command = [FOCI, "eval", str(recipe), "-c", str(run), "--out", str(out)]
-    first = subprocess.Popen(command, env=play_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    procs = [
+        subprocess.Popen(command, env=play_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
     try:
-        assert _wait_for(lambda: (out / ".foci-lock").is_file(), 120)
-        second = subprocess.run(command, env=play_env, capture_output=True, text=True, timeout=300)
-        assert second.returncode == 2, second.stderr
-        assert f"in use by pid {first.pid}" in one_line(second)
-        _, err = first.communicate(timeout=300)
-        assert first.returncode == 0, err
+        errors = [p.communicate(timeout=400)[1] for p in procs]
     finally:
-        first.kill()
+        for p in procs:
+            p.kill()
     played = rows(out / "results.jsonl")
+    assert sorted(r["seed"] for r in played) == sorted({r["seed"] for r in played}), "a seed played twice"
     assert sorted(r["episode"] for r in played) == [0, 1, 2]
+    ended = {p.pid: (p.returncode, err) for p, err in zip(procs, errors, strict=True)}
+    assert sorted(code for code, _ in ended.values()) == [0, 2], ended
+    (winner,) = [pid for pid, (code, _) in ended.items() if code == 0]
+    (refused,) = [err for code, err in ended.values() if code == 2]
+    assert f"is in use by pid {winner}" in refused, refused
 
 
 # ---------------------------------------------------------------------------- signals
@@ -433,52 +440,27 @@ def test_a_signal_stops_eval_and_its_local_workers(play, play_env, tmp_path, sig
     assert not results.exists() or results.read_bytes().endswith(b"\n")  # nothing half-written
 
 
-SWALLOWED = '''
-import os, signal, sys
-from foci_core import interrupts
-from foci_core.cli import FociTyper
+def test_a_ctrl_c_swallowed_after_a_demo_is_saved_stops_the_collection(play_env, tmp_path):
+    """`foci demos collect` with a simulator whose scene, freed after each demo, gets the Ctrl-C
+    while its destructor runs (as SAPIEN's Scene.__del__ does): Python drops that
+    KeyboardInterrupt, and the collection must stop anyway, with 130, the demo kept, no
+    traceback; run again, it resumes and records each seed once. Without the check it ran on
+    to the end and exited 0."""
+    out = tmp_path / "demos.h5"
+    command = [FOCI, "demos", "collect", "--task", "stack-cube", "--simulator", "toy-recorder"]
+    command += ["-n", "4", "--keep-failures", "--out", str(out)]
+    first = subprocess.run(command, env=play_env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 130, first.stdout + first.stderr
+    assert not out.exists()  # not finished
+    partial = sorted(p.name for p in (tmp_path / "demos.h5.partial").glob("seed-*.h5"))
+    assert partial == ["seed-0000000000.h5", "seed-0000000001.h5"]  # the interrupted seed's demo is whole
+    assert "Traceback" not in first.stderr and "Exception ignored" not in first.stderr, first.stderr
+    assert first.stderr.strip().splitlines()[-1].startswith("error: interrupted"), first.stderr
+    again = subprocess.run(command, env=play_env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    from foci_core.demofile import read_demos
 
-app = FociTyper()
-
-
-class Scene:
-    """Like SAPIEN's scene: its destructor runs when the command drops it."""
-
-    def __del__(self):
-        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C arrives while the destructor runs
-
-
-@app.command("collect")
-def collect() -> None:
-    scene = Scene()
-    del scene  # the KeyboardInterrupt raised in __del__ is dropped by Python ("Exception ignored")
-    print("went on", flush=True)
-
-
-@app.command("other")
-def other() -> None:
-    pass
-
-
-interrupts.install()
-app()
-'''
-
-
-def test_a_ctrl_c_swallowed_by_a_destructor_still_stops_the_command(tmp_path):
-    script = tmp_path / "swallow.py"
-    script.write_text(SWALLOWED)
-    proc = subprocess.run(
-        [sys.executable, str(script), "collect"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
-    assert "went on" in proc.stdout  # Python did swallow it
-    assert proc.returncode == 130, proc.stdout + proc.stderr
-    assert "Traceback" not in proc.stderr and "Exception ignored" not in proc.stderr, proc.stderr
-    assert proc.stderr.strip().splitlines()[-1].startswith("error: interrupted")
+    assert [d.seed for d in read_demos(out)] == [0, 1, 2, 3]
 
 
 # ---------------------------------------------------------------------------- training's end
