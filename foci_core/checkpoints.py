@@ -228,6 +228,11 @@ def verify_files(checkpoint_dir: Path) -> None:
     for name, digest in sorted(recorded.items()):
         # each recorded file itself, wherever it lies (not what a walk of the folder finds now)
         path = checkpoint_dir / name
+        if path.exists() and not path.is_file():
+            raise DataFileError(
+                f"checkpoint {checkpoint_dir}: {name} is not a file (the checkpoint was trained with a "
+                "file there): restore it, or train again with --fresh"
+            )
         if not path.is_file():
             raise DataFileError(
                 f"checkpoint {checkpoint_dir}: {name} is missing, and the checkpoint was "

@@ -42,7 +42,8 @@ def read_warmups(run_dir: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         return []
     out = []
-    for line in path.read_text().splitlines():
+    # bytes that are not text are a damaged line like any other (errors="replace" keeps it unreadable)
+    for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
         try:
             row = json.loads(line)
         except json.JSONDecodeError:

@@ -113,11 +113,16 @@ def check_resumable(recipe: Recipe, out: Path) -> None:
         return
     try:
         old = safe_load_bounded(stored.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError):
+    except (yaml.YAMLError, UnicodeDecodeError, RecipeError):
         old = None
+    if not isinstance(old, dict):  # damaged: nothing tells which recipe made what the folder holds
+        raise RecipeError(
+            f"{stored} is damaged (not a recipe written by Foci), so {out}'s results cannot be told "
+            "apart from another recipe's: pass --fresh to discard them, or --out for another folder"
+        )
     changed = [
         k
-        for k in recipe_differences(old if isinstance(old, dict) else {}, yaml.safe_load(recipe.to_yaml()))
+        for k in recipe_differences(old, yaml.safe_load(recipe.to_yaml()))
         if k not in RESUMABLE_KEYS and k.split(".")[0] not in RESUMABLE_SECTIONS
     ]
     if changed:
@@ -205,7 +210,10 @@ def _by_flock(out: Path, path: Path) -> int:
     import fcntl
 
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        except IsADirectoryError:
+            raise FociError(f"{path} is a folder, where the run folder's lock file goes: remove it") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -247,7 +255,8 @@ def _by_file(out: Path, path: Path) -> int:
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o644)
         except FileExistsError:
-            pass
+            if path.is_dir():
+                raise FociError(f"{path} is a folder, where the run folder's lock file goes: remove it") from None
         else:
             with contextlib.suppress(OSError):  # where flock works too: flock holders see it
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
