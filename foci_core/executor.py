@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import abc
 import os
+import signal
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -286,6 +287,9 @@ class RayEpisodeWorker:
 
 
 def _import_ray():
+    # read when Ray is imported: its C++ core would otherwise abort this process on SIGTERM (a
+    # stack dump and exit by SIGABRT) instead of letting the command stop
+    os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
     try:
         import ray
     except ImportError:
@@ -319,11 +323,10 @@ class RayExecutor(Executor):
         import logging
 
         options: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False, "include_dashboard": False}
-        # Ray's C++ core would abort this process on SIGTERM (a stack dump, exit by SIGABRT), and
         # ray.init replaces the SIGTERM handler with a bare exit(15): the command's own handlers
-        # (foci_core.interrupts) are put back, so a signal stops it as it stops any other.
-        os.environ.setdefault("RAY_DISABLE_FAILURE_SIGNAL_HANDLER", "1")
-        handlers = interrupts.current_handlers()
+        # (foci_core.interrupts) are put back, so a signal stops it as it stops any other, and
+        # one that comes while ray.init runs is taken as theirs (below).
+        handlers, running = interrupts.current_handlers(), interrupts.started_processes()
         try:
             if self.address:
                 ray.init(address=self.address, **options)
@@ -340,6 +343,13 @@ class RayExecutor(Executor):
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = f"the Ray cluster at {self.address}" if self.address else "a local Ray instance"
             raise EnvironmentProblem(f"cannot start or reach {where}: {str(exc).splitlines()[0]}") from None
+        except SystemExit as exc:
+            if exc.code != signal.SIGTERM:
+                raise
+            # Ray's handler, in place while ray.init ran, got a SIGTERM: what it started goes too
+            ray.shutdown()
+            interrupts.kill_started(but=running)  # what a half-made instance's shutdown leaves
+            raise interrupts.signalled(signal.SIGTERM) from None
         finally:
             interrupts.restore_handlers(handlers)
 

@@ -19,6 +19,7 @@ import os
 import signal
 import sys
 import threading
+from collections.abc import Collection
 from typing import Any
 
 EXIT_CODES: dict[int, int] = {int(signal.SIGINT): 130, int(signal.SIGTERM): 143}
@@ -49,6 +50,15 @@ def raise_if_interrupted() -> None:
     """At a safe point: raise again a signal whose exception was swallowed (by a destructor)."""
     if _received is not None:
         raise _exception_for(_received)
+
+
+def signalled(signum: int) -> KeyboardInterrupt:
+    """The exception for `signum`, recorded as received: for a signal a library's own handler
+    caught in our stead (Ray's, while it starts)."""
+    global _received
+    if _received is None:
+        _received = signum
+    return _exception_for(signum)
 
 
 def register_child(process: Any) -> None:
@@ -96,8 +106,16 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
-def _kill_descendants() -> None:
+def started_processes() -> set[int]:
+    """The processes this one started that run now (see `kill_started`)."""
+    return set(_descendants(os.getpid()))
+
+
+def kill_started(but: Collection[int] = ()) -> None:
+    """Kill every process this one started, but those in `but` (those that ran before)."""
     for pid in _descendants(os.getpid()):
+        if pid in but:
+            continue
         try:
             os.kill(pid, signal.SIGKILL)
         except OSError:
@@ -108,7 +126,7 @@ def _handler(signum: int, frame: Any) -> None:
     global _received
     if _received is not None:  # a second signal: stop now, quietly, and everything started here with it
         _terminate_children()
-        _kill_descendants()
+        kill_started()
         try:
             sys.stderr.write(
                 "error: interrupted again; stopped at once (finished files are whole, temporary ones may remain)\n"
