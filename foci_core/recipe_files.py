@@ -347,6 +347,8 @@ def compose_recipe(path: str | Path, part_kinds: Iterable[str], _chain: tuple[Pa
         if base_path.resolve() in chain:
             cycle = " -> ".join(str(p.name) for p in chain + (base_path.resolve(),))
             raise RecipeError(f"{base_origin}: base: {name} includes itself ({cycle})")
+        if base_path.is_dir():
+            raise RecipeError(f"{base_origin}: base: {base_path} is a folder, not a recipe file")
         if not base_path.is_file():
             raise RecipeError(f"{base_origin}: base: no such recipe file {base_path}")
         layer = compose_recipe(base_path, part_kinds, chain)

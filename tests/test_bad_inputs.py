@@ -319,6 +319,12 @@ OVERRIDES = [
 COMPOSITION = [
     recipe("base-missing", "base: suite.yaml\nname: x\n", "r.yaml:1: base: no such recipe file suite.yaml"),
     recipe("base-self", "base: r.yaml\nname: x\n", "base: r.yaml includes itself"),
+    Case(
+        "base-a-folder",
+        ["recipe", "validate", "r.yaml"],
+        "r.yaml:1: base: adir is a folder, not a recipe file",
+        {"r.yaml": "base: adir\nname: x\n", "adir/notes.txt": "x"},
+    ),
     recipe("base-number", "base: 5\nname: x\n", "base: expected a recipe file name or a list"),
     recipe("base-empty-list", "base: []\nname: x\n", "base: expected a recipe file name or a list"),
     Case(
