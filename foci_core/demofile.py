@@ -173,6 +173,20 @@ def _read_env_states(group) -> dict[str, np.ndarray] | None:
     }
 
 
+def _flag(value: Any, what: str) -> bool:
+    """An attribute written as a bool (h5py gives numpy's), read back as one: text such as
+    "no" would otherwise read as true."""
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, (int, np.integer)) and value in (0, 1)):
+        return bool(value)
+    raise TypeError(f"the attribute '{what}' is {_plain(value)!r}, expected true or false")
+
+
+def _whole(value: Any, what: str) -> int:
+    if isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_)):
+        return int(value)
+    raise TypeError(f"the attribute '{what}' is {_plain(value)!r}, expected a whole number")
+
+
 def _read_mesh(group) -> Mesh:
     colors = np.asarray(group["vertex_colors"], np.uint8) if "vertex_colors" in group else None
     return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors)
@@ -472,14 +486,14 @@ class DemoFile:
             observations = {int(s): _read_observation(og) for s, og in fg["observations"].items()}
             return Demo(
                 task=str(fg.attrs["task"]),
-                seed=int(fg.attrs["seed"]),
+                seed=_whole(fg.attrs["seed"], "seed"),
                 tcp_poses=Pose(np.asarray(fg["tcp_poses"])),
                 gripper_closed=np.asarray(fg["gripper_closed"], bool),
                 qpos=np.asarray(fg["qpos"]),
                 object_poses={n: Pose(np.asarray(d)) for n, d in fg["objects"].items()},
                 subtask_ends=[int(t) for t in fg.attrs["subtask_ends"]],
                 observations=observations,
-                success=bool(fg.attrs["success"]),
+                success=_flag(fg.attrs["success"], "success"),
                 meta=json.loads(fg.attrs["meta"]),
                 meshes=meshes,
                 actions=np.asarray(g["actions"]),
@@ -499,8 +513,8 @@ class DemoFile:
                 rows.append(
                     {
                         "demo": k,
-                        "seed": int(fg.attrs["seed"]),
-                        "success": bool(fg.attrs["success"]),
+                        "seed": _whole(fg.attrs["seed"], "seed"),
+                        "success": _flag(fg.attrs["success"], "success"),
                         "steps": int(fg["tcp_poses"].shape[0]),
                         "subtask_ends": [int(t) for t in fg.attrs["subtask_ends"]],
                         "observations": sorted(int(s) for s in fg["observations"]),

@@ -496,6 +496,10 @@ HOSTILE = [
     Case("demo-ends-past-end", ["segment", "{in}/ends.h5"], "subtask_ends [10, 999] run outside the demo's steps"),
     Case("demo-ends-backwards", ["segment", "{in}/backwards.h5"], "subtask_ends [20, 10] are not in order"),
     Case("demo-nan-tcp", ["segment", "{in}/nantcp.h5"], "tcp_poses holds NaN or infinite values"),
+    # text where a flag is: "no" would read as true
+    Case("demo-success-text", ["segment", "{in}/successtext.h5"], "attribute 'success' is 'no', expected true or"),
+    Case("demo-success-text-info", ["demos", "info", "{in}/successtext.h5"], "attribute 'success' is 'no'"),
+    Case("demo-seed-fraction", ["segment", "{in}/seedfrac.h5"], "attribute 'seed' is 3.7, expected a whole number"),
     Case("demo-nan-object", ["segment", "{in}/nanobj.h5"], "the poses of object 'cube_a' holds NaN"),
     Case("demo-nan-cloud", ["segment", "{in}/nancloud.h5"], "cloud 'cube_a' holds NaN or infinite points"),
     Case(
@@ -564,6 +568,8 @@ def inputs(tmp_path_factory) -> Path:
         "ends": lambda f: f["traj_0/foci"].attrs.__setitem__("subtask_ends", [10, 999]),
         "backwards": lambda f: f["traj_1/foci"].attrs.__setitem__("subtask_ends", [20, 10]),
         "nantcp": lambda f: _damage(f, "traj_0/foci/tcp_poses", (5, 0, 3), np.nan),
+        "successtext": lambda f: f["traj_1/foci"].attrs.__setitem__("success", "no"),
+        "seedfrac": lambda f: f["traj_0/foci"].attrs.__setitem__("seed", 3.7),
         "nanobj": lambda f: _damage(f, "traj_1/foci/objects/cube_a", (3, 1, 3), np.inf),
         "nancloud": lambda f: _damage(f, "traj_0/foci/observations/12/clouds/cube_a", (7, 2), np.nan),
         "metatext": lambda f: f["traj_0/foci"].attrs.__setitem__("meta", "{not json"),
