@@ -410,6 +410,9 @@ def _alive(pids: list[int]) -> list[int]:
 
 @pytest.mark.parametrize("signals, code", [((signal.SIGTERM,), 143), ((signal.SIGINT, signal.SIGINT), 130)])
 def test_a_signal_stops_eval_and_its_local_workers(play, play_env, tmp_path, signals, code):
+    """SIGTERM, or Ctrl-C twice, while both workers play: exit 143/130 with one line, the workers
+    gone with it. Without the command's handlers it died by the signal itself (-15, -2) and
+    left its workers playing."""
     pytest.importorskip("psutil")
     recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 30.0}, executor={"type": "local", "workers": 2})
     run = trained(tmp_path / "run", play)
@@ -434,7 +437,7 @@ def test_a_signal_stops_eval_and_its_local_workers(play, play_env, tmp_path, sig
         proc.kill()
     assert proc.returncode == code, err
     assert "Traceback" not in err
-    assert [line for line in err.splitlines() if line.startswith("error:")], err
+    assert len([line for line in err.splitlines() if line.startswith("error:")]) == 1, err
     assert _wait_for(lambda: not _alive(workers), 15), f"workers left running: {_alive(workers)}"
     results = out / "results.jsonl"
     assert not results.exists() or results.read_bytes().endswith(b"\n")  # nothing half-written
