@@ -384,6 +384,13 @@ class Policy(Part):
         name a policy's own folder; the checkpoint's layout is the policy's. Default: never."""
         return False
 
+    def segment(self, demos: list[Demo], task: TaskSpec) -> dict[int, list[InteractionSegment]] | None:
+        """The interaction segments this policy learns `demos` by: demo seed -> one segment per
+        subtask, found on the demos as the policy perceives them. The pipeline's `segments`
+        stage records them in segments/<task>.json, and `train` gets that file's segments back
+        as `segments`. None (the default): the policy learns without segments."""
+        return None
+
     @abc.abstractmethod
     def train(
         self,
@@ -392,7 +399,9 @@ class Policy(Part):
         out_dir: Path,
         progress: Callable[[dict[str, float]], None] | None = None,
     ) -> Path:
-        """Fit to `demos`; write a checkpoint under `out_dir`; return its path."""
+        """Fit to `demos`; write a checkpoint under `out_dir`; return its path. A policy whose
+        `segment` gives segments takes them as the keyword `segments` (as `segment` returns
+        them): what the `segments` stage recorded, so an edited record is what it learns."""
 
     def multitask(self) -> bool:
         """Whether this policy, as configured, learns every task of a recipe in one model
@@ -407,7 +416,8 @@ class Policy(Part):
         progress: Callable[[dict[str, float]], None] | None = None,
     ) -> Path:
         """Fit one model to the demos of several tasks (an instruction selects the task); write
-        one checkpoint under `out_dir` that `load` restores for any of them."""
+        one checkpoint under `out_dir` that `load` restores for any of them. A policy that
+        segments takes `segments` too: task name -> what `segment` gave for that task."""
         raise PluginError(f"policy {type(self).__name__} learns one task at a time")
 
     @abc.abstractmethod

@@ -38,10 +38,14 @@ from .privileged import GuardedSimulator, grant_part, guard_demo
 from .recipe import Recipe
 from .registry import PART_KINDS, Registry, get_registry
 from .runfolder import prepare_run_dir, released_after, write_json
+from .segments import read_segments, segments_digest
 from .success import mean_and_spread, per_run_rates
 from .types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
+SEGMENTS_FORMAT = "foci-segments"
+# The settings a segments record is made with: what the policy perceives the demos by, and cuts them with
+SEGMENTED_WITH = ("grounding", "pose_estimator", "segmenter", "policy")
 FAILED_FILE = "failed_tasks.json"  # tasks that failed a stage, and why: the others went on
 MULTITASK_DIR = "all-tasks"  # checkpoints/<this>/: the one model of a multi-task policy
 
@@ -127,10 +131,15 @@ class Parts:
             raise AttributeError(kind) from None
 
     def begin_episode(self, seed: int) -> None:
-        """Build every part (so none starts its random state mid-evaluation) and let each restart
-        its per-episode state from `seed` (`foci_core.interfaces.Part.begin_episode`)."""
+        """Build the parts an episode uses (the simulator, its grounding, the policy and the
+        parts it uses: so none starts its random state mid-evaluation) and let each built part
+        restart its per-episode state from `seed` (`foci_core.interfaces.Part.begin_episode`).
+        A part no other uses is not built."""
+        self.get("policy")
+        _ = self.simulator  # builds the simulator and the recipe's grounding
         for kind in PART_KINDS:
-            self.get(kind).begin_episode(seed)
+            if kind in self._built:
+                self._built[kind].begin_episode(seed)
 
     def close(self) -> None:
         for sim in (self._built.get("simulator"), self._demo_sim):
@@ -165,6 +174,7 @@ class Pipeline:
         self.registry = self.registry or get_registry()
         self.parts = Parts(self.recipe, self.registry)
         self.demos_dir = self.demos_dir or self.run_dir / "demos"
+        self._segmented: set[str] = set()  # tasks whose segments record this run made
 
     # ------------------------------------------------------------------ helpers
     def tasks(self) -> list[TaskSpec]:
@@ -334,27 +344,59 @@ class Pipeline:
         return out
 
     def stage_segments(self) -> dict[str, Any]:
-        out_dir = self.run_dir / "segments"
-        out_dir.mkdir(parents=True, exist_ok=True)
-        segmenter = self.parts.segmenter
         summary: dict[str, Any] = {}
         for task in self.tasks():
             with self._task_stage(task, "segments"):
-                path = out_dir / f"{task.name}.json"
-                if path.exists() and not self.fresh and not self._made_from_other_demos(path, task, "segments of"):
-                    summary[task.name] = json.loads(path.read_text())
-                    continue
-                demos = self.load_demos(task)
-                record = {
-                    "segmenter": self.recipe.parts["segmenter"].to_dict(),
-                    "made_from": {task.name: self.demos_digest(task)},
-                    "demos": [
-                        {"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]} for d in demos
-                    ],
-                }
-                write_json(path, record)
-                summary[task.name] = record
+                summary[task.name] = self._segments(task)
         return summary
+
+    def segments_file(self, task: TaskSpec) -> Path:
+        return self.run_dir / "segments" / f"{task.name}.json"
+
+    def learning_demos(self, task: TaskSpec) -> list[Demo]:
+        """The task's demos as a policy learns from them: grounded by the recipe's grounding,
+        their recorded object tracks behind the guard (a policy learns from what it perceives)."""
+        demos = self.parts.grounded_demos(self.training_demos(task), task, str(self.demo_file(task)))
+        return [guard_demo(d) for d in demos]
+
+    def _segments(self, task: TaskSpec, demos: list[Demo] | None = None) -> dict[str, Any]:
+        """The task's record in segments/<task>.json: the segments the policy learns the demos
+        by (`Policy.segment`). Reused where it was made from the demos the file holds now with
+        the recipe's settings (an edited record is kept: the policy learns by it), else made and
+        written; made once in a run, `fresh` or not."""
+        path = self.segments_file(task)
+        made_with = json.loads(json.dumps({kind: self.recipe.parts[kind].to_dict() for kind in SEGMENTED_WITH}))
+        if (
+            path.exists()
+            and (task.name in self._segmented or not self.fresh)
+            and not self._made_from_other_demos(path, task, "segments of")
+        ):
+            record = json.loads(path.read_text(encoding="utf-8"))
+            if record.get("made_with") == made_with:
+                return record
+            self._say(f"segments of {task.name}: {path} was made with other settings; making it again", "yellow")
+        demos = self.learning_demos(task) if demos is None else demos  # before the policy: no demos, no policy
+        segments = self.parts.policy.segment(demos, task)
+        record = {
+            "format": SEGMENTS_FORMAT,
+            "segmenter": self.recipe.parts["segmenter"].to_dict(),
+            "made_with": made_with,
+            "made_from": {task.name: self.demos_digest(task)},
+            "demos": None
+            if segments is None
+            else [{"seed": seed, "segments": [s.to_dict() for s in segs]} for seed, segs in segments.items()],
+        }
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json(path, record)
+        self._segmented.add(task.name)
+        return record
+
+    def _segments_for_training(self, task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], str]:
+        """The keyword arguments that give `policy.train` the segments stage's segments of
+        `task` (none for a policy that learns without), and their digest."""
+        record = self._segments(task, demos)
+        segments = read_segments(self.segments_file(task), record, task, demos)
+        return ({} if segments is None else {"segments": segments}), segments_digest(record)
 
     def checkpoint_dir(self, task: TaskSpec) -> Path:
         return self.run_dir / "checkpoints" / task.name
@@ -369,22 +411,34 @@ class Pipeline:
         for task in self.tasks():
             with self._task_stage(task, "train"):
                 ckpt_dir = self.checkpoint_dir(task)
+                demos = self.learning_demos(task)
+                given, digest = self._segments_for_training(task, demos)
                 if (
                     (ckpt_dir / MARKER).exists()
                     and not self.fresh
                     and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")
+                    and not self._trained_on_other_segments(ckpt_dir, {task.name: digest})
                 ):
                     out[task.name] = str(resolve_marker(ckpt_dir))
                     self._say(f"training {task.name}: reusing {out[task.name]}")
                     continue
                 self._start_checkpoint(ckpt_dir, [task])
                 started = time.perf_counter()
-                # recorded object tracks stay behind the guard: a policy learns from what it perceives
-                demos = self.parts.grounded_demos(self.training_demos(task), task, str(self.demo_file(task)))
-                path = policy.train([guard_demo(d) for d in demos], task, ckpt_dir)
-                self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
+                path = policy.train(demos, task, ckpt_dir, **given)
+                self._finish_checkpoint(ckpt_dir, [task], Path(path), started, {task.name: digest})
                 out[task.name] = str(path)
         return out
+
+    def _trained_on_other_segments(self, ckpt_dir: Path, digests: dict[str, str]) -> bool:
+        """Whether the checkpoint's training.json names other segments than the segments stage's
+        record holds now (one from before segments were recorded in it names none, and is kept)."""
+        from .files import read_json_object
+
+        trained = (read_json_object(ckpt_dir / "training.json") or {}).get("segments")
+        if not isinstance(trained, dict) or all(trained.get(t) in (None, d) for t, d in digests.items()):
+            return False
+        self._say(f"training {', '.join(digests)}: made from other segments than segments/ holds now; training again")
+        return True
 
     def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
         from .checkpoints import clear_for_training, write_record
@@ -398,7 +452,9 @@ class Pipeline:
             write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
         write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir, made_from)
 
-    def _finish_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float) -> None:
+    def _finish_checkpoint(
+        self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float, segments: dict[str, str]
+    ) -> None:
         from .checkpoints import mark_done
 
         write_json(
@@ -407,6 +463,7 @@ class Pipeline:
                 "tasks": [t.name for t in tasks],
                 "seconds": round(time.perf_counter() - started, 2),
                 "made_from": {t.name: self.demos_digest(t) for t in tasks},
+                "segments": segments,  # the digest of the segments record each task was learnt by
             },
         )
         mark_done(ckpt_dir, path)
@@ -417,36 +474,40 @@ class Pipeline:
 
         tasks = self.tasks()
         shared = self.run_dir / "checkpoints" / MULTITASK_DIR
+        try:
+            demos = {t.name: self.learning_demos(t) for t in tasks}
+            given = {t.name: self._segments_for_training(t, demos[t.name]) for t in tasks}
+        except FociError as exc:  # one model for all: it fails for all, the run still reports
+            return self._failed_together(tasks, exc)
+        digests = {name: digest for name, (_, digest) in given.items()}
         if (
             (shared / MARKER).exists()
             and not self.fresh
             and not any(self._made_from_other_demos(shared / "training.json", t, "training") for t in tasks)
+            and not self._trained_on_other_segments(shared, digests)
         ):
             self._say(f"training {', '.join(t.name for t in tasks)} together: reusing {shared}")
         else:
             self._start_checkpoint(shared, tasks)
             started = time.perf_counter()
+            segments = {name: kwargs["segments"] for name, (kwargs, _) in given.items() if kwargs}
             try:
-                demos = {
-                    t.name: [
-                        guard_demo(d)
-                        for d in self.parts.grounded_demos(self.training_demos(t), t, str(self.demo_file(t)))
-                    ]
-                    for t in tasks
-                }
-                self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
-            except FociError as exc:  # one model for all: it fails for all, the run still reports
-                write_json(
-                    self.run_dir / FAILED_FILE,
-                    {**self.failed_tasks(), **{t.name: f"train (together): {exc}" for t in tasks}},
-                )
-                self._say(f"training the tasks together failed: {exc}", "red")
-                return {}
+                path = policy.train_tasks(demos, tasks, shared, **({"segments": segments} if segments else {}))
+                self._finish_checkpoint(shared, tasks, Path(path), started, digests)
+            except FociError as exc:
+                return self._failed_together(tasks, exc)
         path = resolve_marker(shared)
         for task in tasks:
             self.checkpoint_dir(task).mkdir(parents=True, exist_ok=True)
             mark_done(self.checkpoint_dir(task), path)
         return {t.name: str(path) for t in tasks}
+
+    def _failed_together(self, tasks: list[TaskSpec], exc: FociError) -> dict[str, str]:
+        write_json(
+            self.run_dir / FAILED_FILE, {**self.failed_tasks(), **{t.name: f"train (together): {exc}" for t in tasks}}
+        )
+        self._say(f"training the tasks together failed: {exc}", "red")
+        return {}
 
     def trained_checkpoint(self, task: TaskSpec) -> Path:
         """This run's checkpoint of `task`, checked against the recipe (task, model settings)."""

@@ -263,6 +263,21 @@ class InteractionSegment:
             "segmenter": self.segmenter,
         }
 
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> InteractionSegment:
+        """The segment `to_dict` wrote (KeyError, ValueError or TypeError where it is not one)."""
+        return cls(
+            subtask_index=int(data["subtask"]),
+            kind=InteractionKind(data["kind"]),
+            source=str(data["source"]),
+            target=str(data["target"]),
+            instruction=str(data["instruction"]),
+            t_start=int(data["t_start"]),
+            t_goal=int(data["t_goal"]),
+            change_points=[int(c) for c in data.get("change_points", [])],
+            segmenter=str(data["segmenter"]),
+        )
+
 
 @dataclass
 class PoseEstimate:

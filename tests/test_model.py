@@ -319,3 +319,22 @@ def test_user_mistakes_are_one_line_errors(tmp_path):
     assert "\n" not in str(junk.value)
     with pytest.raises(DataFileError, match="does not exist"):
         load(tmp_path / "nowhere" / "model.pt")
+
+
+def test_a_model_is_made_of_the_parts_given_where_they_are_its_choice():
+    """The policy's encoders and head are the recipe's parts, built once: a model whose choice
+    they are is made of them; one that chose other parameters builds its own."""
+    from foci_policies.model.config import ModelConfig, PartChoice
+    from foci_policies.model.model import build_model
+
+    registry = get_registry()
+    config = ModelConfig(text_encoder=PartChoice(name="hash", params={"dim": 16}), width=32, heads=2)
+    text = registry.build("text_encoder", "hash", {"dim": 16})
+    head = registry.build("goal_head", "gmm")
+    given = {"text_encoder": ("hash", text), "goal_head": ("gmm", head)}
+    built = build_model(config, registry, given)
+    assert built.text_encoder is text and built.resolved["text_dim"] == 16
+    other = build_model(
+        config, registry, {"text_encoder": ("hash", registry.build("text_encoder", "hash", {"dim": 8}))}
+    )
+    assert other.text_encoder is not text and other.resolved["text_dim"] == 16  # the model's choice, built anew

@@ -543,42 +543,6 @@ def test_a_training_made_again_starts_from_an_empty_folder_but_keeps_evaluations
     assert not (folder / "last.pt").exists()
 
 
-def test_a_damaged_stage_record_is_made_again_not_a_traceback(tmp_path, monkeypatch):
-    """segments/<task>.json and a checkpoint's training.json are Foci's own records: damaged,
-    they are made again (said in one line), never read as if whole."""
-    import dataclasses
-
-    from rich.console import Console
-
-    from foci_core.demofile import write_demos
-    from foci_core.pipeline import Pipeline
-    from foci_core.registry import load_registry
-    from tests import toy_plugins
-    from tests.test_demofile import ENV
-
-    monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
-    registry = load_registry(extra_plugins=[toy_plugins])
-    monkeypatch.setattr(registry_module, "_CACHED", registry)
-    recipe = build_recipe(toy_plugins.TOY_RECIPE, "<test>", registry=registry)
-    run = tmp_path / "run"
-    write_demos(
-        run / "demos" / "toy-stack.h5",
-        [dataclasses.replace(_demo(s), task="toy-stack") for s in (0, 1)],
-        env_info=ENV,
-        versions={},
-    )
-    Pipeline(recipe, run, console=Console(quiet=True), registry=registry).run(["segments"])
-    record = run / "segments" / "toy-stack.json"
-    whole = json.loads(record.read_text())
-    for damage in ("{not json", "[1, 2]", '{"made_from": 5}'):
-        record.write_text(damage)
-        said = Console(record=True, width=400)
-        Pipeline(recipe, run, console=said, registry=registry).run(["segments"])
-        text = said.export_text()
-        assert f"{record} is damaged" in text and "making it again" in text, text
-        assert json.loads(record.read_text())["demos"] == whole["demos"]
-
-
 @pytest.mark.parametrize("weights", ['{"learnt": 3', b"\xff\xfe not text"])
 def test_a_policy_file_that_is_not_json_is_the_inputs_fault(play, tmp_path, weights):
     folder = tmp_path / "policy"  # a policy's own folder: no record to verify it by

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from foci_core.errors import DataFileError
 from foci_core.interfaces import Embodiment, MotionPlanner, Policy, PoseEstimator, Segmenter, Simulator
 from foci_core.privileged import FAILURE_LABEL, LABELS, PLANNING_SCENE, SCORING
+from foci_core.types import Demo, InteractionSegment, TaskSpec
 
 from .execution import Executor
+from .samples import training_demos
+
+Segments = dict[int, list[InteractionSegment]]  # demo seed -> one segment per subtask
 
 
 class PlanningPolicy(Policy):
@@ -27,6 +32,30 @@ class PlanningPolicy(Policy):
     ) -> None:
         self.segmenter, self.pose_estimator = segmenter, pose_estimator
         self.planner, self.embodiment = planner, embodiment
+
+    def learning_view(self, demos: list[Demo], task: TaskSpec) -> list[Demo]:
+        """The demos as this policy learns from them: each object's track as its pose estimator
+        sees it (`labels: estimated`), or as recorded (`privileged`, an upper bound)."""
+        return training_demos(demos, task, self.pose_estimator, self.config.labels)
+
+    def segment(self, demos: list[Demo], task: TaskSpec) -> Segments:
+        """The recipe's segmenter on the demos as this policy learns from them."""
+        return {int(d.seed): self.segmenter.segment(d, task) for d in self.learning_view(demos, task)}
+
+    def segments_of(
+        self, demos: list[Demo], task: TaskSpec, segments: Segments | None
+    ) -> list[list[InteractionSegment]]:
+        """Each of `demos`' segments (`demos` as `learning_view` gives them): those given (the
+        segments stage's record), else the segmenter's now."""
+        if segments is None:
+            return [self.segmenter.segment(d, task) for d in demos]
+        missing = [d.seed for d in demos if int(d.seed) not in segments]
+        if missing:
+            raise DataFileError(
+                f"the segments record of task '{task.name}' has no segments for demo seed {missing[0]}; "
+                "make it again (the 'segments' stage with --fresh)"
+            )
+        return [segments[int(d.seed)] for d in demos]
 
     def privileged_reasons(self) -> frozenset[str]:
         """It scores its episodes and labels their failures; the upper-bound settings read more."""

@@ -24,7 +24,16 @@ import numpy as np
 
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import write_json_atomic
-from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
+from foci_core.interfaces import (
+    Embodiment,
+    GoalHead,
+    MotionPlanner,
+    PointCloudEncoder,
+    PoseEstimator,
+    Segmenter,
+    Simulator,
+    TextEncoder,
+)
 from foci_core.se3 import Pose
 from foci_core.symmetry import equivalent_nearest
 from foci_core.types import (
@@ -39,14 +48,15 @@ from foci_core.types import (
     TaskSpec,
 )
 
-from .base import PlanningPolicy
+from .base import PlanningPolicy, Segments
 from .config import FociPolicyConfig
 from .episode import RETRY, EpisodeState, standoff_waypoints
 from .execution import Correction, StepOutcome, carried, ends_compliant, held_object, move_first_that_plans
 from .pushing import PushGoal, cut_at_contact, push_path
-from .samples import SampleBuilder, relation_axes, training_demos
+from .samples import SampleBuilder, relation_axes
 
 MANIFEST = "policy.json"
+MODEL_PARTS = ("pointcloud_encoder", "text_encoder", "goal_head")  # what the interaction models are made of
 # horizon auto: poses per segment the samples carry, which each model resamples to its own horizon
 AUTO_SEGMENT_POSES = 64
 
@@ -55,7 +65,7 @@ class FociPolicy(PlanningPolicy):
     """Foci Policy: object-centric interaction segments, then collision-free planning."""
 
     config_class = FociPolicyConfig
-    uses = PlanningPolicy.uses + ("simulator", "choices")
+    uses = PlanningPolicy.uses + ("simulator", "choices") + MODEL_PARTS
 
     def __init__(self, config: FociPolicyConfig | None = None):
         super().__init__(config)
@@ -63,6 +73,7 @@ class FociPolicy(PlanningPolicy):
         self.push_goals: dict[str, dict[int, PushGoal]] = {}  # task -> subtask index -> push
         self.simulator: Simulator | None = None  # for the demos' meshes where a demo file has none
         self.choices: dict[str, Any] = {}
+        self.model_parts: dict[str, Any] = {}  # kind -> the recipe's encoder or head, built once
         self._meshes: dict[tuple[str, int, str], Mesh] = {}
 
     def connect(
@@ -74,17 +85,29 @@ class FociPolicy(PlanningPolicy):
         embodiment: Embodiment,
         simulator: Simulator,
         choices: dict[str, Any],
+        pointcloud_encoder: PointCloudEncoder,
+        text_encoder: TextEncoder,
+        goal_head: GoalHead,
     ) -> None:
         super().connect(segmenter=segmenter, pose_estimator=pose_estimator, planner=planner, embodiment=embodiment)
-        # the model's encoders and head are built inside training: the choices, not the parts
         self.simulator, self.choices = simulator, choices
+        self.model_parts = {
+            "pointcloud_encoder": pointcloud_encoder,
+            "text_encoder": text_encoder,
+            "goal_head": goal_head,
+        }
+
+    def _given_parts(self) -> dict[str, tuple[str, Any]]:
+        """The recipe's encoders and head, by their names: the model is made of them
+        (`foci_policies.model.model.build_model`), not of others built again."""
+        return {kind: (self.choices[kind].canonical, part) for kind, part in self.model_parts.items()}
 
     # ------------------------------------------------------------------ configs
     def model_config(self) -> dict[str, Any]:
         c = self.config
         choice = {
             k: {"name": self.choices[k].canonical, "params": self.choices[k].config.model_dump(mode="json")}
-            for k in ("pointcloud_encoder", "text_encoder", "goal_head")
+            for k in MODEL_PARTS
         }
         return {
             **choice,
@@ -151,8 +174,11 @@ class FociPolicy(PlanningPolicy):
         task: TaskSpec,
         out_dir: Path,
         progress: Callable[[dict[str, float]], None] | None = None,
+        segments: Segments | None = None,
     ) -> Path:
-        return self.train_tasks({task.name: demos}, [task], out_dir, progress)
+        return self.train_tasks(
+            {task.name: demos}, [task], out_dir, progress, None if segments is None else {task.name: segments}
+        )
 
     def train_tasks(
         self,
@@ -160,18 +186,27 @@ class FociPolicy(PlanningPolicy):
         tasks: list[TaskSpec],
         out_dir: Path,
         progress: Callable[[dict[str, float]], None] | None = None,
+        segments: dict[str, Segments] | None = None,
     ) -> Path:
-        """One GOI and one OOI model over every task's samples: the instruction tells them apart."""
+        """One GOI and one OOI model over every task's samples: the instruction tells them apart.
+        `segments` (task -> `segment`'s, as the segments stage recorded them) default to the
+        segmenter's, found now."""
         from foci_policies.model.training import train_interactions
 
         samples, pushes = [], {}
         for task in tasks:
-            task_samples, task_pushes = self._samples(demos.get(task.name, []), task)
+            given = None if segments is None else segments.get(task.name)
+            task_samples, task_pushes = self._samples(demos.get(task.name, []), task, given)
             samples.extend(task_samples)
             if task_pushes:
                 pushes[task.name] = {str(i): goal.to_dict() for i, goal in task_pushes.items()}
         paths = train_interactions(
-            samples, self.model_config(), self.config.training, out_dir / "models", progress=progress
+            samples,
+            self.model_config(),
+            self.config.training,
+            out_dir / "models",
+            progress=progress,
+            given=self._given_parts(),
         )
         manifest = {
             "tasks": [t.name for t in tasks],
@@ -184,19 +219,31 @@ class FociPolicy(PlanningPolicy):
         write_json_atomic(out_dir / MANIFEST, manifest)
         return out_dir
 
-    def _samples(self, demos: list[Demo], task: TaskSpec) -> tuple[list, dict[int, PushGoal]]:
+    def learning_view(self, demos: list[Demo], task: TaskSpec) -> list[Demo]:
+        """The demos as perceived (`PlanningPolicy.learning_view`), each push cut at its
+        contact: a push is learnt up to the contact and carried out from there."""
+        return self._cut(demos, task)[0]
+
+    def _cut(self, demos: list[Demo], task: TaskSpec) -> tuple[list[Demo], dict[int, PushGoal]]:
+        # the paper's procedure: object poses along the demos as the estimator sees them at the
+        # demos' observations, carried with the gripper through grasps (`labels: estimated`)
+        cut = [cut_at_contact(d, task) for d in super().learning_view(demos, task)]
+        if not cut:
+            return [], {}
+        return [d for d, _ in cut], {i: PushGoal.mean([goals[i] for _, goals in cut]) for i in cut[0][1]}
+
+    def _samples(
+        self, demos: list[Demo], task: TaskSpec, segments: Segments | None = None
+    ) -> tuple[list, dict[int, PushGoal]]:
         """The task's training samples, and each pushing subtask's demonstrated push."""
         if not demos:
             raise FociError(f"no demos to train task '{task.name}' on")
         simulator = self.simulator
         if not all(d.meshes for d in demos):  # the simulator's meshes stand in for missing ones
             simulator.reset(task, demos[0].seed)
-        # the paper's procedure: object poses along the demos as the estimator sees them at the
-        # demos' observations, carried with the gripper through grasps (`labels: estimated`)
-        demos = training_demos(demos, task, self.pose_estimator, self.config.labels)
-        cut = [cut_at_contact(d, task) for d in demos]  # pushes: learn up to the contact
-        pushes = {i: PushGoal.mean([goals[i] for _, goals in cut]) for i in cut[0][1]}
-        return self._builder(simulator, task, demos[0].seed).for_demos([d for d, _ in cut], task), pushes
+        view, pushes = self._cut(demos, task)
+        builder = self._builder(simulator, task, demos[0].seed)
+        return builder.for_demos(view, task, self.segments_of(view, task, segments)), pushes
 
     def is_checkpoint(self, folder: Path) -> bool:
         return (Path(folder) / MANIFEST).is_file()
@@ -215,7 +262,8 @@ class FociPolicy(PlanningPolicy):
         # this process with one per core): sums split over other thread counts round apart.
         # One by default: OpenMP spinning costs more than it gives on models this small.
         torch.set_num_threads(self.config.training.threads or 1)
-        self.predictors = {kind: load(checkpoint / rel) for kind, rel in manifest["models"].items()}
+        given = self._given_parts()
+        self.predictors = {kind: load(checkpoint / rel, given=given) for kind, rel in manifest["models"].items()}
         self.push_goals = {
             task: {int(i): PushGoal.from_dict(g) for i, g in goals.items()}
             for task, goals in manifest.get("push_goals", {}).items()

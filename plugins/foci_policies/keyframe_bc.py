@@ -16,14 +16,13 @@ import numpy as np
 
 from foci_core.errors import DataFileError, FociError
 from foci_core.files import atomic_output, write_json_atomic
-from foci_core.interfaces import Embodiment, MotionPlanner, PoseEstimator, Segmenter, Simulator
+from foci_core.interfaces import Embodiment, MotionPlanner, PointCloudEncoder, PoseEstimator, Segmenter, Simulator
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeResult, TaskSpec
 
-from .base import PlanningPolicy
+from .base import PlanningPolicy, Segments
 from .config import KeyframeBCConfig
 from .episode import EpisodeState
-from .samples import training_demos
 
 WEIGHTS = "keyframe_bc.pt"
 
@@ -63,14 +62,13 @@ class KeyframeBCPolicy(PlanningPolicy):
     """Action-centric keyframe regression from the scene cloud."""
 
     config_class = KeyframeBCConfig
-    uses = PlanningPolicy.uses + ("choices", "registry")
+    uses = PlanningPolicy.uses + ("pointcloud_encoder",)
 
     def __init__(self, config: KeyframeBCConfig | None = None):
         super().__init__(config)
         self.net = None
         self.objects: tuple[str, ...] = ()
-        self.choices: dict = {}
-        self.registry = None
+        self.encoder: PointCloudEncoder | None = None
 
     def connect(
         self,
@@ -79,16 +77,14 @@ class KeyframeBCPolicy(PlanningPolicy):
         pose_estimator: PoseEstimator,
         planner: MotionPlanner,
         embodiment: Embodiment,
-        choices: dict,
-        registry,
+        pointcloud_encoder: PointCloudEncoder,
     ) -> None:
         super().connect(segmenter=segmenter, pose_estimator=pose_estimator, planner=planner, embodiment=embodiment)
-        self.choices, self.registry = choices, registry  # a fresh encoder of the recipe's choice
+        self.encoder = pointcloud_encoder
 
     def _build(self, outputs: int):
-        choice = self.choices["pointcloud_encoder"]
-        encoder = self.registry.build("pointcloud_encoder", choice.canonical, choice.config)
-        return _network(encoder.build(self.config.width), self.config.width, outputs)
+        """A fresh network on a fresh module of the recipe's encoder."""
+        return _network(self.encoder.build(self.config.width), self.config.width, outputs)
 
     def train(
         self,
@@ -96,14 +92,15 @@ class KeyframeBCPolicy(PlanningPolicy):
         task: TaskSpec,
         out_dir: Path,
         progress: Callable[[dict[str, float]], None] | None = None,
+        segments: Segments | None = None,
     ) -> Path:
         import torch
 
         c = self.config
         scenes, targets = [], []
-        for demo in training_demos(demos, task, self.pose_estimator, c.labels):
-            segments = self.segmenter.segment(demo, task)
-            keys = np.concatenate([demo.tcp_poses[[s.t_start, s.t_goal]].vector9() for s in segments])
+        view = self.learning_view(demos, task)
+        for demo, cuts in zip(view, self.segments_of(view, task, segments)):
+            keys = np.concatenate([demo.tcp_poses[[s.t_start, s.t_goal]].vector9() for s in cuts])
             first = demo.observations[min(demo.observations)]
             scenes.append({n: first.clouds[n] for n in task.objects if len(first.clouds.get(n, ()))})
             targets.append(keys)

@@ -19,10 +19,9 @@ from foci_core.interfaces import Simulator
 from foci_core.se3 import Pose
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
-from .base import PlanningPolicy
+from .base import PlanningPolicy, Segments
 from .config import ReplayConfig
 from .episode import EpisodeState
-from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
 
@@ -74,19 +73,23 @@ class ReplayPolicy(PlanningPolicy):
         self.keyframes: Pose | None = None  # (subtasks, 2)
         self.clouds: list[np.ndarray] = []
 
+    def learning_view(self, demos: list[Demo], task: TaskSpec) -> list[Demo]:
+        """The first demo, as perceived: the method replays one."""
+        return super().learning_view(demos[:1], task)
+
     def train(
         self,
         demos: list[Demo],
         task: TaskSpec,
         out_dir: Path,
         progress: Callable[[dict[str, float]], None] | None = None,
+        segments: Segments | None = None,
     ) -> Path:
         if not demos:
             raise FociError(f"no demos to replay for task '{task.name}'")
-        demo = training_demos(demos[:1], task, self.pose_estimator, self.config.labels)[0]  # one: the method's setting
-        segments = self.segmenter.segment(demo, task)
+        demo = self.learning_view(demos, task)[0]
         keyframes, clouds = [], {}
-        for seg in segments:
+        for seg in self.segments_of([demo], task, segments)[0]:
             keyframes.append(np.stack([demo.tcp_poses.matrix[seg.t_start], demo.tcp_poses.matrix[seg.t_goal]]))
             seen = [
                 s

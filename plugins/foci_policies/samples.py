@@ -22,7 +22,16 @@ from foci_core.interfaces import PoseEstimator, Segmenter
 from foci_core.se3 import Pose, rotation_angle
 from foci_core.segments import relative_track, relative_waypoints
 from foci_core.symmetry import equivalent_nearest, get_symmetry
-from foci_core.types import GRIPPER, Demo, InteractionKind, Mesh, Observation, TaskSpec, TrainingSample
+from foci_core.types import (
+    GRIPPER,
+    Demo,
+    InteractionKind,
+    InteractionSegment,
+    Mesh,
+    Observation,
+    TaskSpec,
+    TrainingSample,
+)
 
 # Aligning frames across demos: a turn that moves the goal 1 cm counts as much as one of 0.2 rad.
 ALIGN_METRES_PER_RADIAN = 0.05
@@ -103,10 +112,17 @@ class SampleBuilder:
             observation.clouds[name], pose, self.voxel_size, self.num_points, self.sampling, self.rng
         )
 
-    def for_demo(self, demo: Demo, task: TaskSpec, references: dict[int, Pose] | None = None) -> list[TrainingSample]:
-        """The demo's samples. `references` (subtask index -> the goal relation of the first
-        demo's first sample, filled in where missing) align a symmetric target's frame across
-        demos: see `_aligned_frame`."""
+    def for_demo(
+        self,
+        demo: Demo,
+        task: TaskSpec,
+        references: dict[int, Pose] | None = None,
+        segments: list[InteractionSegment] | None = None,
+    ) -> list[TrainingSample]:
+        """The demo's samples, one subtask's from each of `segments` (default: the segmenter's).
+        `references` (subtask index -> the goal relation of the first demo's first sample,
+        filled in where missing) align a symmetric target's frame across demos: see
+        `_aligned_frame`."""
         references = {} if references is None else references
         if len(demo.subtask_ends) != len(task.subtasks):
             raise FociError(
@@ -116,7 +132,7 @@ class SampleBuilder:
         samples = []
         # The demo's own meshes: objects may differ per seed (PegInsertionSide sizes, scale perturbation).
         own = demo.meshes or {}
-        for segment in self.segmenter.segment(demo, task):
+        for segment in self.segmenter.segment(demo, task) if segments is None else segments:
             check_motion(demo, task, segment)
             recorded = relative_waypoints(demo, segment, self.horizon)
             made, unseen = len(samples), []
@@ -216,9 +232,13 @@ class SampleBuilder:
         """G with recorded_pose(step) @ G = frame: the recorded track's frame to the used one."""
         return demo.object_poses[name][step].inv() @ frame
 
-    def for_demos(self, demos: list[Demo], task: TaskSpec) -> list[TrainingSample]:
+    def for_demos(
+        self, demos: list[Demo], task: TaskSpec, segments: list[list[InteractionSegment]] | None = None
+    ) -> list[TrainingSample]:
+        """Every demo's samples (`segments`: each demo's, in order; default: the segmenter's)."""
         references: dict[int, Pose] = {}
-        samples = [s for d in demos for s in self.for_demo(d, task, references)]
+        each = [None] * len(demos) if segments is None else segments
+        samples = [s for d, segs in zip(demos, each) for s in self.for_demo(d, task, references, segs)]
         kinds = {s.kind for s in samples}
         missing = [sub for sub in task.subtasks if sub.kind not in kinds]
         if missing:
@@ -284,6 +304,7 @@ def perceived_demos(demos: list[Demo], task: TaskSpec, estimator: PoseEstimator)
 
     out = []
     for demo in demos:
+        estimator.begin_episode(int(demo.seed))  # the demo's estimates depend on it alone, as its grounding does
         try:
             tracks = demo_tracks(demo, task, estimator, demo.meshes or None)
         except FociError as exc:

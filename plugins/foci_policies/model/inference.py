@@ -24,11 +24,11 @@ from foci_core.types import InteractionKind
 from . import checkpoint
 from .config import ModelConfig, PartChoice
 from .dataset import _check_cloud, sample_points
-from .model import build_model
+from .model import GivenParts, build_model
 
 
 class Predictor:
-    def __init__(self, data: dict[str, Any], registry: Registry | None = None):
+    def __init__(self, data: dict[str, Any], registry: Registry | None = None, given: GivenParts | None = None):
         resolved = data["resolved"]
         cfg = ModelConfig(**data["model_config"])
         # Rebuild exactly the parts that were trained: canonical names, full parameters.
@@ -37,7 +37,7 @@ class Predictor:
         self.config = cfg
         self._registry = registry
         self._text_encoder = None
-        self.model = self._build_model(cfg, resolved["text_dim"])
+        self.model = self._build_model(cfg, resolved["text_dim"], given)
         self.model.load_state_dict(data["state_dict"])
         self.model.eval()
         self.kind = InteractionKind(data["kind"])
@@ -47,8 +47,8 @@ class Predictor:
         self.versions = data.get("versions", {})
         self._text_cache = {k: v.numpy() for k, v in data["text_cache"].items()}
 
-    def _build_model(self, cfg: ModelConfig, text_dim: int):
-        built = build_model(cfg, self._registry)
+    def _build_model(self, cfg: ModelConfig, text_dim: int, given: GivenParts | None):
+        built = build_model(cfg, self._registry, given)
         if built.resolved["text_dim"] != text_dim:
             raise FociError(
                 f"checkpoint {cfg.text_encoder.name} text width {text_dim} differs from the "
@@ -114,6 +114,6 @@ class Predictor:
         )
 
 
-def load(path: str | Path, registry: Registry | None = None) -> Predictor:
-    """A predictor from `model.pt` (or from the folder holding it)."""
-    return Predictor(checkpoint.read(Path(path)), registry)
+def load(path: str | Path, registry: Registry | None = None, given: GivenParts | None = None) -> Predictor:
+    """A predictor from `model.pt` (or from the folder holding it); `given`: see `build_model`."""
+    return Predictor(checkpoint.read(Path(path)), registry, given)

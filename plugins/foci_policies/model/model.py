@@ -7,6 +7,7 @@ saved with the weights), so the same widths and learning rates suit small and la
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -135,8 +136,14 @@ class BuiltModel:
     resolved: dict[str, Any]  # part names (canonical) and their full parameters
 
 
-def build_model(config: ModelConfig, registry: Registry | None = None) -> BuiltModel:
-    """Resolve the parts by name through the registry and assemble the model (weights fresh)."""
+# kind -> (canonical name, part): the model's parts as built elsewhere (the recipe's, which the
+# policy uses), taken in place of building them again where the model's choice is theirs
+GivenParts = Mapping[str, tuple[str, Any]]
+
+
+def build_model(config: ModelConfig, registry: Registry | None = None, given: GivenParts | None = None) -> BuiltModel:
+    """Resolve the parts by name through the registry and assemble the model (weights fresh).
+    A part in `given` of the same name and parameters is used as it is, not built again."""
     registry = registry or get_registry()
     resolved: dict[str, Any] = {}
     parts = {}
@@ -144,7 +151,9 @@ def build_model(config: ModelConfig, registry: Registry | None = None) -> BuiltM
         choice = getattr(config, kind)
         spec, _ = registry.resolve(kind, choice.name)
         part_config = registry.config_for(kind, choice.name, choice.params)
-        parts[kind] = registry.build(kind, choice.name, part_config)
+        name, part = (given or {}).get(kind, (None, None))
+        same = name == spec.name and part.config.model_dump(mode="json") == part_config.model_dump(mode="json")
+        parts[kind] = part if same else registry.build(kind, choice.name, part_config)
         resolved[kind] = {
             "name": spec.name,
             "params": part_config.model_dump(mode="json"),

@@ -32,7 +32,7 @@ from foci_core.types import InteractionKind, TrainingSample
 from . import checkpoint
 from .config import ModelConfig, TrainingConfig
 from .dataset import Batch, InteractionDataset
-from .model import InteractionModel, build_model
+from .model import GivenParts, InteractionModel, build_model
 
 ProgressCallback = Callable[[dict[str, Any]], None]
 
@@ -171,6 +171,7 @@ def train(
     show_progress: bool = True,
     registry: Registry | None = None,
     label: str | None = None,
+    given: GivenParts | None = None,
 ) -> Path:
     """Train one model on samples of one interaction kind; return the path of `model.pt`.
 
@@ -190,7 +191,7 @@ def train(
         # state is untouched and the weights depend only on the seed.
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(train_cfg.seed)
-            run = TrainingRun(samples, model_cfg, train_cfg, Path(out_dir), registry, label)
+            run = TrainingRun(samples, model_cfg, train_cfg, Path(out_dir), registry, label, given)
             if resume and run.resume():
                 return run.final_path
             run.optimise(progress, show_progress)
@@ -212,11 +213,12 @@ class TrainingRun:
         out_dir: Path,
         registry: Registry | None = None,
         label: str | None = None,
+        given: GivenParts | None = None,
     ):
         self.samples, self.model_cfg, self.cfg, self.out_dir = samples, model_cfg, train_cfg, out_dir
         self.snapshot_path = out_dir / checkpoint.SNAPSHOT_NAME
         self.final_path = out_dir / checkpoint.FINAL_NAME
-        self._build(registry)
+        self._build(registry, given)
         self.steps_per_epoch = math.ceil(len(self.dataset) / train_cfg.batch_size)
         self.total = train_cfg.steps or train_cfg.epochs * self.steps_per_epoch
         self.goal_only_steps = int(train_cfg.goal_only_fraction * self.total)
@@ -241,9 +243,9 @@ class TrainingRun:
         self.started = time.perf_counter()
         self.label = label or f"training {self.dataset.kind.value}"
 
-    def _build(self, registry: Registry | None) -> None:
+    def _build(self, registry: Registry | None, given: GivenParts | None) -> None:
         """The model, the instruction embeddings and the dataset, normalised by its statistics."""
-        built = build_model(self.model_cfg, registry)
+        built = build_model(self.model_cfg, registry, given)
         self.model, self.resolved = built.model, built.resolved
         instructions = sorted({s.instruction for s in self.samples})
         embeddings = built.text_encoder.encode(instructions) if instructions else np.zeros((0, built.text_encoder.dim))
@@ -408,6 +410,7 @@ def train_interactions(
     resume: bool = True,
     show_progress: bool = True,
     registry: Registry | None = None,
+    given: GivenParts | None = None,
 ) -> dict[str, Path]:
     """One model per interaction kind present (multi-task across tasks): out_dir/goi, out_dir/ooi;
     with `horizon: auto`, each its own horizon, from its own segments."""
@@ -431,5 +434,6 @@ def train_interactions(
             show_progress=show_progress,
             registry=registry,
             label=f"training {kind.value}",
+            given=given,
         )
     return paths
