@@ -130,6 +130,11 @@ class Parts:
         except KeyError:
             raise AttributeError(kind) from None
 
+    @property
+    def built(self) -> tuple[str, ...]:
+        """The kinds of the parts built so far, in `PART_KINDS` order."""
+        return tuple(kind for kind in PART_KINDS if kind in self._built)
+
     def begin_episode(self, seed: int) -> None:
         """Build the parts an episode uses (the simulator, its grounding, the policy and the
         parts it uses: so none starts its random state mid-evaluation) and let each built part
@@ -137,9 +142,8 @@ class Parts:
         A part no other uses is not built."""
         self.get("policy")
         _ = self.simulator  # builds the simulator and the recipe's grounding
-        for kind in PART_KINDS:
-            if kind in self._built:
-                self._built[kind].begin_episode(seed)
+        for kind in self.built:
+            self._built[kind].begin_episode(seed)
 
     def close(self) -> None:
         for sim in (self._built.get("simulator"), self._demo_sim):

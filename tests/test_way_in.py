@@ -99,7 +99,7 @@ def test_what_else_a_subtask_touches_is_an_allowed_contact_and_must_be_a_task_ob
     from foci_core.registry import get_registry
     from foci_core.types import InteractionKind, SubtaskSpec
     from foci_maniskill.taskdef import maniskill_task
-    from foci_policies.execution import allowed_contacts
+    from foci_policies.subtask_rules import allowed_contacts
 
     top = get_registry().task("stack-pyramid").spec.subtasks[3]
     assert ("cube_c", "cube_a") in allowed_contacts(top) and ("cube_c", "cube_b") in allowed_contacts(top)

@@ -23,9 +23,10 @@ from foci_core.se3 import Pose
 from foci_core.types import PlanningScene
 
 from .config import ComplianceSettings
+from .outcomes import StepOutcome
 
-if TYPE_CHECKING:
-    from .execution import Executor, StepOutcome
+if TYPE_CHECKING:  # the executor hands itself in: a type here, never an import at run time
+    from .execution import Executor
 
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))
 
@@ -130,8 +131,6 @@ class CompliantTracker:
         return self._force()
 
     def follow(self, waypoints: Pose, scene: PlanningScene, closed: bool, tare: np.ndarray) -> StepOutcome:
-        from .execution import StepOutcome
-
         s = self.settings
         start = self.executor.sim.tcp_pose()
         head, final = split_final(waypoints, start, s.final_distance)
@@ -188,8 +187,6 @@ def _stopped(
     record: dict[str, Any], step: int, path: Pose, shift: np.ndarray, at: Pose, seconds: float, why: str
 ) -> StepOutcome:
     """The outcome of a stretch that ends short of its goal, at `at` (the arm stays there)."""
-    from .execution import StepOutcome
-
     left = float(np.linalg.norm(path.translation[-1] + shift - at.translation))
     record.update(stopped_at_step=step + 1, left_m=round(left, 4))
     return StepOutcome(

@@ -32,16 +32,9 @@ from foci_core.types import (
 )
 
 from .config import ExecutionSettings
-from .execution import (
-    Executor,
-    PoseCheck,
-    allowed_contacts,
-    approach_contacts,
-    carried,
-    ends_compliant,
-    held_object,
-    move_first_that_plans,
-)
+from .execution import Executor, move_first_that_plans
+from .outcomes import PoseCheck
+from .subtask_rules import allowed_contacts, approach_contacts, carried, ends_compliant, held_object
 
 # what `gripper_event` returns for a grasp that closed on nothing and is to be tried again
 RETRY = "retry"

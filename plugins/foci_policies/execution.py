@@ -8,18 +8,15 @@ never raised: a policy reports them as the episode's failure.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from foci_core import stopwatch
 from foci_core.errors import PluginError
 from foci_core.interfaces import Embodiment, MotionPlanner, Simulator
-from foci_core.privileged import PLANNING_SCENE, SCORING, privileged
+from foci_core.privileged import PLANNING_SCENE, privileged
 from foci_core.se3 import Pose
-from foci_core.symmetry import pose_error
 from foci_core.types import (
-    GRIPPER,
     CollisionObject,
     EpisodeFailure,
     JointTrajectory,
@@ -28,10 +25,11 @@ from foci_core.types import (
     PlanningScene,
     PlanResult,
     SubtaskSpec,
-    TaskSpec,
 )
 
+from .compliance import CompliantTracker
 from .config import ExecutionSettings
+from .outcomes import Correction, StepOutcome
 
 # a segment that starts with the held object inside its target is entered from up to this far
 # back along its first stretch (m), where the object is this far clear of the target's hull
@@ -42,36 +40,6 @@ ENTRY_CLEARANCE = 0.01
 REST_TOLERANCE = 0.0005
 REST_ROUNDS = 4
 REST_STEPS = 5
-
-
-@dataclass
-class StepOutcome:
-    ok: bool
-    failure: EpisodeFailure | None = None
-    reason: str = ""
-    plan_seconds: float = 0.0
-    moved: bool = False  # whether the arm moved before a failure (then no retry from the start)
-    followed: int | None = None  # a track cut short (`partial`): how many of its waypoints were followed
-    details: dict = field(default_factory=dict)  # what the compliant tracker met, for the record
-
-
-@dataclass
-class PoseCheck:
-    """Estimated against true poses, kept so a failed episode can be blamed on perception."""
-
-    errors: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (m, deg)
-
-    def add(self, name: str, estimate: Pose, observation: Observation, symmetry: str | None) -> None:
-        with privileged(SCORING):  # the true pose only grades the estimate
-            truth = observation.object_poses[name]
-        t, r = pose_error(estimate, truth, symmetry)
-        self.errors[name] = (float(t), float(np.degrees(r)))
-
-    def worst_offender(self, settings: ExecutionSettings) -> str | None:
-        for name, (t, r) in self.errors.items():
-            if t > settings.pose_error_translation or r > settings.pose_error_rotation_deg:
-                return f"{name} off by {100 * t:.1f} cm / {r:.1f} deg"
-        return None
 
 
 class Executor:
@@ -192,8 +160,6 @@ class Executor:
         seconds = 0.0
         compliance = None
         if compliant and self.settings.tracking == "compliant":
-            from .compliance import CompliantTracker
-
             compliance = CompliantTracker(self, self.settings.compliance)
             tare = compliance.tare()
         approach, descent, arrive, planned = (
@@ -451,20 +417,6 @@ class Executor:
             self.sim.set_gripper(self.sim.gripper_closed(), steps=self.settings.settle_steps)
 
 
-@dataclass
-class Correction:
-    """What a closed-loop look found moved, as a change of the canonical TCP waypoints still to
-    come: `tcp' = left @ tcp @ right` (`left`: the target's move, in the world; `right`: the held
-    object's new grasp offset, old^-1 @ new), and the planning scene at the new beliefs."""
-
-    left: Pose
-    right: Pose
-    scene: PlanningScene | None = None
-
-    def apply(self, canonical_tcp: Pose) -> Pose:
-        return self.left @ canonical_tcp @ self.right
-
-
 def _not_yet_passed(robot_tcp: Pose, now: Pose) -> Pose:
     """The waypoints after the one nearest the TCP now (the last one at least)."""
     mats = robot_tcp.matrix.reshape(-1, 4, 4)
@@ -475,52 +427,6 @@ def _not_yet_passed(robot_tcp: Pose, now: Pose) -> Pose:
 def _reason(stage: str, result: PlanResult) -> str:
     failure = result.failure.value if isinstance(result.failure, PlanFailure) else str(result.failure)
     return f"{stage}: {failure}" + (f" ({result.message})" if result.message else "")
-
-
-def allowed_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
-    """The intended contact of a subtask: the gripper with the object to grasp or push, the held
-    object with its target and with what else it is meant to touch (and the gripper with the
-    held object). Not the hand with the target of a held object: a finger between a cube and
-    the one it is placed next to pushes that one away."""
-    if subtask.kind.value == "GOI":
-        return {(GRIPPER, subtask.target)}
-    return {
-        (subtask.source, subtask.target),
-        (GRIPPER, subtask.source),
-        *((subtask.source, other) for other in subtask.touches),
-    }
-
-
-def ends_compliant(subtask: SubtaskSpec) -> bool:
-    """Whether a subtask's segment ends in the compliant final approach (when asked for): a held
-    object brought to its target; not a grasp, and not a push, which must press on."""
-    return subtask.kind.value == "OOI" and not subtask.moves
-
-
-def carried(task: TaskSpec, subtask: SubtaskSpec) -> bool:
-    """Whether the subtask's source, once held, is lifted and carried (not a drawer or a lever,
-    which move only along their joint)."""
-    return subtask.source not in task.jointed
-
-
-def approach_contacts(subtask: SubtaskSpec) -> set[tuple[str, str]]:
-    """Contacts allowed on the free way to a subtask's first waypoint: none with the target,
-    which is touched only on the tracked part that follows (a tool that swept through the cube
-    it should hook would push it away); the hand keeps touching what it holds."""
-    if subtask.kind.value == "GOI":
-        return set()
-    return {(GRIPPER, subtask.source)}
-
-
-def held_object(task: TaskSpec, index: int) -> str | None:
-    """The object in the hand during subtask `index` (the target of the last grasp before it)."""
-    held = None
-    for spec in task.subtasks[:index]:
-        if spec.gripper_event == "close" and spec.kind.value == "GOI":
-            held = spec.target
-        elif spec.gripper_event == "open":
-            held = None
-    return held
 
 
 def move_first_that_plans(executor: Executor, candidates: list[Pose], **move) -> tuple[StepOutcome, int]:

@@ -35,25 +35,26 @@ from foci_core.interfaces import (
     TextEncoder,
 )
 from foci_core.se3 import Pose
-from foci_core.symmetry import equivalent_nearest
 from foci_core.types import (
     GRIPPER,
-    ROBOT_BASE,
     Demo,
     EpisodeFailure,
     EpisodeResult,
     InteractionKind,
     Mesh,
-    SubtaskSpec,
     TaskSpec,
 )
 
 from .base import PlanningPolicy, Segments
 from .config import FociPolicyConfig
 from .episode import RETRY, EpisodeState, standoff_waypoints
-from .execution import Correction, StepOutcome, carried, ends_compliant, held_object, move_first_that_plans
-from .pushing import PushGoal, cut_at_contact, push_path
+from .execution import move_first_that_plans
+from .grasp_order import reachable_first
+from .outcomes import Correction
+from .pushing import PushGoal, carry_push, cut_at_contact, goal_frame, push_direction
+from .regrounding import reground
 from .samples import SampleBuilder, relation_axes
+from .subtask_rules import carried, ends_compliant, held_object
 
 MANIFEST = "policy.json"
 MODEL_PARTS = ("pointcloud_encoder", "text_encoder", "goal_head")  # what the interaction models are made of
@@ -305,11 +306,11 @@ class FociPolicy(PlanningPolicy):
                     # pose (and the held one's new grasp offset) before anything is predicted; a
                     # grasp tried again takes the target as seen now, moved or not
                     observation = simulator.observe()
-                    self._reground(episode, builder, observation, clouds, index, force=index in retried)
+                    reground(episode, builder, observation, clouds, index, force=index in retried)
                 if self.config.execution.feedback.every_steps > 0:
 
                     def monitor(index=index) -> Correction | None:
-                        return self._reground(episode, builder, simulator.observe(), clouds, index, carry=True)
+                        return reground(episode, builder, simulator.observe(), clouds, index, carry=True)
 
                     executor.monitor = monitor
             elif index > 0 and self.config.reobserve:
@@ -367,7 +368,17 @@ class FociPolicy(PlanningPolicy):
                 ways = [executor.embodiment.grasps(c, base) for c in candidates]
                 candidates = [g for w in ways for g in w]
                 if any(len(w) > 1 for w in ways):
-                    candidates = self._reachable_first(episode, builder, observation, clouds, index, ways) or candidates
+                    ordered = reachable_first(
+                        episode,
+                        index,
+                        ways,
+                        set(clouds),
+                        lambda i, source, o=observation: self._predict(episode, builder, o, clouds, i, source),
+                        lambda i, path, offset: self._waypoints(episode, i, path, offset),
+                        self._push_goal(task, index + 1),
+                        self.config.execution.partial_push,
+                    )
+                    candidates = ordered or candidates
             outcome, chosen = move_first_that_plans(
                 executor,
                 candidates,
@@ -384,7 +395,9 @@ class FociPolicy(PlanningPolicy):
             episode.info["predicted_tcp"].append(candidates[chosen].translation.tolist())
             episode.info.setdefault("candidate", []).append(chosen)
             if outcome.ok and subtask.moves:
-                outcome = self._push(episode, index, subtask, scene)
+                outcome = carry_push(
+                    episode, index, subtask, scene, self._push_goal(task, index), self.config.execution.partial_push
+                )
             if not outcome.ok:
                 return episode.result(
                     False, outcome.failure, f"subtask {index} ({subtask.instruction}): {outcome.reason}"
@@ -399,113 +412,6 @@ class FociPolicy(PlanningPolicy):
             index += 1
         return episode.finish()
 
-    def _reground(
-        self,
-        episode: EpisodeState,
-        builder: SampleBuilder,
-        observation,
-        clouds: dict,
-        index: int,
-        carry: bool = False,
-        force: bool = False,
-    ) -> Correction | None:
-        """Closed loop: subtask `index`'s target and the held object seen again in `observation`.
-        One that moved (beyond `execution.feedback`'s tolerance) takes its new pose, the held one
-        a new grasp offset. Returns how the segment's TCP waypoints change with them, or None
-        where nothing moved (`force`: the new estimates are taken all the same). `carry`: waypoints already
-        predicted are carried into the new
-        frames (mid-segment), so the new pose is taken as the one of its symmetric look-alikes
-        nearest the old (a cube seen a quarter turn on has not turned)."""
-        task, executor = episode.task, episode.executor
-        subtask = task.subtasks[index]
-        held = held_object(task, index)
-        left, right, changed = Pose(), Pose(), False
-        for name in dict.fromkeys((subtask.target, held)):
-            if name is None or name == GRIPPER or name in task.markers:
-                continue
-            seen = builder.object_cloud(observation, name, episode.mesh(name))
-            if seen is None:
-                continue
-            cloud, pose = seen
-            tcp = executor.canonical_tcp()
-            in_hand = name == held and episode.grasp_offset is not None
-            believed = tcp @ episode.grasp_offset.inv() if in_hand else episode.estimates.get(name)
-            moved = None if believed is None else episode.moved(name, believed, pose)
-            if believed is not None and moved is None and not force:
-                continue  # where the robot believed it: keep the estimate made with the better view
-            if carry and believed is not None:
-                pose = Pose.from_rt(
-                    equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)), pose.translation
-                )
-                cloud = builder.cloud_in(observation, name, pose)
-            clouds[name] = cloud
-            episode.believe(name, pose, observation)
-            if in_hand:
-                offset = pose.inv() @ tcp
-                right = right @ episode.grasp_offset.inv() @ offset
-                episode.grasp_offset = offset
-            elif believed is not None and name == subtask.target:
-                left = pose @ believed.inv() @ left
-            changed = True
-            episode.info.setdefault("regrounded", []).append(
-                {
-                    "subtask": index,
-                    "object": name,
-                    "step": observation.step,
-                    **({"moved_m": round(moved[0], 4), "turned_deg": round(moved[1], 2)} if moved else {}),
-                }
-            )
-        if not changed:
-            return None
-        return Correction(left, right, episode.scene(index, subtask))
-
-    def _push(self, episode: EpisodeState, index: int, subtask: SubtaskSpec, scene) -> StepOutcome:
-        """From the contact the approach ended in, carry `subtask.moves` to its goal: the source
-        keeps its offset to the object, which moves along the demonstrated direction in the goal
-        frame to the demonstrated place."""
-        sim, task = episode.sim, episode.task
-        goal = self.push_goals.get(task.name, {}).get(index)
-        if goal is None:
-            raise FociError(f"the checkpoint has no push for subtask {index} of task '{task.name}': train it again")
-        frame = self._goal_frame(episode, subtask)
-        if frame is None:
-            return StepOutcome(False, EpisodeFailure.POSE_ESTIMATE, f"the goal '{subtask.goal}' is not visible")
-        moved = episode.estimates[subtask.moves]
-        path = push_path(moved, frame, goal)
-        if len(path) == 0:
-            return StepOutcome(True)
-        hand = episode.executor.canonical_tcp()
-        source = hand if subtask.kind == InteractionKind.GOI else hand @ episode.grasp_offset.inv()
-        contact = moved.inv() @ source  # the source in the moved object's frame, held from here
-        tcp = path @ contact
-        if subtask.kind != InteractionKind.GOI:
-            tcp = tcp @ episode.grasp_offset
-        outcome = episode.executor.track(
-            tcp, scene, closed=sim.gripper_closed(), partial=self.config.execution.partial_push
-        )
-        reached = len(path) if outcome.followed is None else outcome.followed
-        if outcome.ok:
-            episode.estimates[subtask.moves] = path[reached - 1]
-        episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - moved.translation)), 4)
-        if outcome.followed is not None:  # cut short where the arm's reach ends
-            episode.info["push_followed_m"] = round(
-                float(np.linalg.norm(path.translation[reached - 1] - moved.translation)), 4
-            )
-        return outcome
-
-    def _push_direction(self, episode: EpisodeState, index: int, subtask: SubtaskSpec) -> np.ndarray | None:
-        """Where a pushing subtask will move its object (world, across the table), or None.
-        A static goal for a push is its contact; it is approached along the push, from behind
-        the contact, as a push starts: from above, a hook or peg would land on the object."""
-        goal = self.push_goals.get(episode.task.name, {}).get(index) if subtask.moves else None
-        frame = None if goal is None else self._goal_frame(episode, subtask)
-        if frame is None:
-            return None
-        direction = frame.rotation @ goal.direction
-        direction[2] = 0.0
-        norm = float(np.linalg.norm(direction))
-        return direction / norm if norm > 1e-9 else None
-
     def _waypoints(self, episode: EpisodeState, index: int, source_path: Pose, offset: Pose | None) -> Pose:
         """Subtask `index`'s TCP waypoints for the source's predicted world poses: the hand
         itself (a GOI) or the held object at `offset` (T_obj^-1 T_tcp)."""
@@ -517,7 +423,9 @@ class FociPolicy(PlanningPolicy):
             return Pose(tcp.matrix[-1:])
         if self.config.approach_standoff > 0:
             return standoff_waypoints(
-                tcp[len(tcp) - 1], self.config.approach_standoff, self._push_direction(episode, index, subtask)
+                tcp[len(tcp) - 1],
+                self.config.approach_standoff,
+                push_direction(episode, subtask, self._push_goal(episode.task, index)),
             )
         return tcp
 
@@ -534,7 +442,7 @@ class FociPolicy(PlanningPolicy):
             raise FociError(f"the checkpoint has no {subtask.kind.value} model for task '{task.name}'")
         target_pose, target_cloud = episode.estimates[subtask.target], clouds[subtask.target]
         if subtask.moves and subtask.contact_frame == "goal":  # learned in the goal frame's axes
-            frame = self._goal_frame(episode, subtask)
+            frame = goal_frame(episode, subtask)
             seen = (
                 None
                 if frame is None
@@ -556,73 +464,6 @@ class FociPolicy(PlanningPolicy):
         )
         return trajectories, target_pose
 
-    def _reachable_first(
-        self,
-        episode: EpisodeState,
-        builder: SampleBuilder,
-        observation,
-        clouds: dict,
-        index: int,
-        ways: list[list[Pose]],
-    ) -> list[Pose] | None:
-        """The grasp candidates of subtask `index` (each candidate's ways to take it, in turn),
-        ordered by how much of the held object's next segment (and its push) the arm can follow
-        from each, ties in their order. The next segment is predicted now, from where the object lies:
-        open loop, the hand holds it there once grasped. None where it cannot be predicted, or
-        the next segment is not the held object's: the order stands."""
-        task, executor = episode.task, episode.executor
-        name = task.subtasks[index].target
-        following = task.subtasks[index + 1] if index + 1 < len(task.subtasks) else None
-        if (
-            following is None
-            or following.kind == InteractionKind.GOI
-            or following.source != name
-            or name not in episode.estimates
-            or following.target not in clouds
-        ):
-            return None
-        obj = episode.estimates[name]
-        predicted = self._predict(episode, builder, observation, clouds, index + 1, obj)
-        if isinstance(predicted, str):
-            return None
-        trajectories, target_pose = predicted
-        path = target_pose @ trajectories[0]  # the held object's poses, best mode
-        path = Pose(path.matrix.reshape(-1, 4, 4))
-        pushed = Pose.identity((0,))
-        goal = self.push_goals.get(task.name, {}).get(index + 1) if following.moves else None
-        frame = self._goal_frame(episode, following) if goal is not None else None
-        if frame is not None and following.moves in episode.estimates:
-            moved = episode.estimates[following.moves]
-            # the held object keeps its offset to the pushed one
-            pushed = push_path(moved, frame, goal) @ (moved.inv() @ path[len(path) - 1])
-
-        partial = self.config.execution.partial_push and len(pushed) > 0
-
-        def followed(grasp: Pose) -> float:
-            """How much of the next moves the arm can follow from this grasp: 1 for all of
-            them; the share of the push followed where a push may stop short; else 0."""
-            offset = obj.inv() @ Pose(grasp.matrix.reshape(-1, 4, 4)[-1])
-            tcp = self._waypoints(episode, index + 1, path, offset).matrix.reshape(-1, 4, 4)
-            segment = len(tcp) - 1  # tracked waypoints before the push
-            if len(pushed):
-                tcp = np.concatenate([tcp, (pushed @ offset).matrix])
-            robot = executor.embodiment.to_robot(Pose(tcp))
-            q = executor.planner.inverse_kinematics(robot[0], executor.sim.qpos())
-            if q is None:
-                return 0.0
-            result = executor.planner.track(q, Pose(robot.matrix[1:]), None, gripper_closed=True)
-            if result.success:
-                return 1.0
-            return max(result.followed - segment, 0) / len(pushed) if partial else 0.0
-
-        marks = [[round(followed(g), 3) for g in w] for w in ways]
-        episode.info.setdefault("grasps_followed", {})[str(index)] = marks
-        flat = [(m, g) for ms, w in zip(marks, ways) for m, g in zip(ms, w)]
-        return [g for _, g in sorted(flat, key=lambda mg: -mg[0])]  # stable: ties keep their order
-
-    @staticmethod
-    def _goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
-        """A pushing subtask's goal frame as the robot knows it now: its base, or a marker seen."""
-        if subtask.goal == ROBOT_BASE:
-            return episode.sim.robot_base_pose()
-        return episode.estimates.get(subtask.goal)
+    def _push_goal(self, task: TaskSpec, index: int) -> PushGoal | None:
+        """Subtask `index`'s demonstrated push, as the checkpoint holds it (None: it pushes nothing)."""
+        return self.push_goals.get(task.name, {}).get(index)

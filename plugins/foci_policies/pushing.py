@@ -10,6 +10,7 @@ touch the table on the way: pushing tools run just above it.
 
     demo, goals = cut_at_contact(demo, task)     # training: segments end at the contact
     path = push_path(obj_pose, goal_pose, goals[i])  # acting: the object's poses to the goal
+    carry_push(episode, i, subtask, scene, goals[i], partial)  # acting: the push itself
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ import numpy as np
 from foci_core.errors import FociError
 from foci_core.markers import marker_estimate
 from foci_core.se3 import Pose
-from foci_core.types import ROBOT_BASE, Demo, TaskSpec
+from foci_core.types import ROBOT_BASE, Demo, EpisodeFailure, InteractionKind, PlanningScene, SubtaskSpec, TaskSpec
+
+from .episode import EpisodeState
+from .outcomes import StepOutcome
 
 CONTACT_TOLERANCE = 0.005  # m: the object counts as moved once this far from its place at rest
 MIN_PUSH = 0.005  # m: nearer the goal than this, there is nothing to push
@@ -121,3 +125,57 @@ def push_path(obj: Pose, goal_frame: Pose, goal: PushGoal, step: float = 0.01) -
     mats = np.repeat(obj.matrix[None], count, axis=0)
     mats[:, :3, 3] += np.outer(np.linspace(length / count, length, count), world_dir)
     return Pose(mats)
+
+
+def goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
+    """A pushing subtask's goal frame as the robot knows it now: its base, or a marker seen."""
+    if subtask.goal == ROBOT_BASE:
+        return episode.sim.robot_base_pose()
+    return episode.estimates.get(subtask.goal)
+
+
+def carry_push(
+    episode: EpisodeState, index: int, subtask: SubtaskSpec, scene: PlanningScene, goal: PushGoal | None, partial: bool
+) -> StepOutcome:
+    """From the contact the approach ended in, carry `subtask.moves` to its goal: the source
+    keeps its offset to the object, which moves along the demonstrated direction in the goal
+    frame to the demonstrated place."""
+    sim, task = episode.sim, episode.task
+    if goal is None:
+        raise FociError(f"the checkpoint has no push for subtask {index} of task '{task.name}': train it again")
+    frame = goal_frame(episode, subtask)
+    if frame is None:
+        return StepOutcome(False, EpisodeFailure.POSE_ESTIMATE, f"the goal '{subtask.goal}' is not visible")
+    moved = episode.estimates[subtask.moves]
+    path = push_path(moved, frame, goal)
+    if len(path) == 0:
+        return StepOutcome(True)
+    hand = episode.executor.canonical_tcp()
+    source = hand if subtask.kind == InteractionKind.GOI else hand @ episode.grasp_offset.inv()
+    contact = moved.inv() @ source  # the source in the moved object's frame, held from here
+    tcp = path @ contact
+    if subtask.kind != InteractionKind.GOI:
+        tcp = tcp @ episode.grasp_offset
+    outcome = episode.executor.track(tcp, scene, closed=sim.gripper_closed(), partial=partial)
+    reached = len(path) if outcome.followed is None else outcome.followed
+    if outcome.ok:
+        episode.estimates[subtask.moves] = path[reached - 1]
+    episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - moved.translation)), 4)
+    if outcome.followed is not None:  # cut short where the arm's reach ends
+        episode.info["push_followed_m"] = round(
+            float(np.linalg.norm(path.translation[reached - 1] - moved.translation)), 4
+        )
+    return outcome
+
+
+def push_direction(episode: EpisodeState, subtask: SubtaskSpec, goal: PushGoal | None) -> np.ndarray | None:
+    """Where a pushing subtask will move its object (world, across the table), or None.
+    A static goal for a push is its contact; it is approached along the push, from behind
+    the contact, as a push starts: from above, a hook or peg would land on the object."""
+    frame = None if goal is None or not subtask.moves else goal_frame(episode, subtask)
+    if frame is None:
+        return None
+    direction = frame.rotation @ goal.direction
+    direction[2] = 0.0
+    norm = float(np.linalg.norm(direction))
+    return direction / norm if norm > 1e-9 else None
