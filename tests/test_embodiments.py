@@ -13,7 +13,7 @@ from foci_embodiments.config import RobotiqGripperConfig
 from foci_embodiments.grippers import PandaGripper, RobotiqGripper
 from foci_planning.collision import CollisionChecker
 from foci_planning.config import FclRrtConfig
-from foci_planning.planners import FclRrtPlanner
+from foci_planning.fcl_rrt import FclRrtPlanner
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, box, down_pose, table
 
 

@@ -13,9 +13,10 @@ from foci_embodiments.grippers import FetchGripper
 from foci_maniskill.robots import ROBOTS
 from foci_planning.collision import CollisionChecker
 from foci_planning.config import FclRrtConfig, StraightConfig
+from foci_planning.fcl_rrt import FclRrtPlanner
 from foci_planning.geometry import urdf_link_shapes
-from foci_planning.planners import FclRrtPlanner, StraightPlanner
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, obstacle_scene
+from foci_planning.straight import StraightPlanner
 from foci_planning.verify import IndependentChecker
 
 FETCH_BASE = Pose.from_rt(None, ROBOTS["fetch"].base_position)

@@ -17,7 +17,7 @@ def _task(name: str):
 def test_planner_fk_matches_maniskills_fetch_tcp_over_random_joint_states(fetch_simulator):
     import torch
 
-    from foci_planning.planners import FclRrtPlanner
+    from foci_planning.fcl_rrt import FclRrtPlanner
 
     sim = fetch_simulator
     sim.reset(_task("stack-cube"), 0)

@@ -14,9 +14,10 @@ from foci_core.se3 import Pose
 from foci_core.types import CollisionObject, PlanFailure, PlanningScene
 from foci_planning.collision import CollisionChecker, RobotCollisionModel
 from foci_planning.config import FclRrtConfig, StraightConfig
-from foci_planning.planners import FclRrtPlanner, StraightPlanner
+from foci_planning.fcl_rrt import FclRrtPlanner
 from foci_planning.rrt import path_length, rrt_connect, shortcut
 from foci_planning.scenes import HOME_Q, ROBOT_BASE, box, down_pose, obstacle_scene, table
+from foci_planning.straight import StraightPlanner
 from foci_planning.timing import stop_at_corners_retime, toppra_retime
 from foci_planning.verify import IndependentChecker
 

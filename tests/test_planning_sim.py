@@ -26,7 +26,7 @@ def _pose(raw):
 
 def test_planned_motion_executes_in_maniskill(env):
     from foci_core.types import PlanningScene
-    from foci_planning.planners import FclRrtPlanner
+    from foci_planning.fcl_rrt import FclRrtPlanner
     from foci_planning.scenes import box, down_pose, table
 
     u = env.unwrapped
@@ -59,7 +59,7 @@ def test_pick_with_plan_track_and_attached_lift(env):
     with the cube attached: the cube still rests on the table at the start of the lift."""
     from foci_core.se3 import Pose
     from foci_core.types import CollisionObject, PlanningScene
-    from foci_planning.planners import FclRrtPlanner
+    from foci_planning.fcl_rrt import FclRrtPlanner
     from foci_planning.scenes import box, down_pose, table
 
     env.reset(seed=3)

@@ -12,14 +12,14 @@ from .config import FclRrtConfig, StraightConfig
 def foci_register_planner(register):
     register(
         "fcl-rrt",
-        "foci_planning.planners:FclRrtPlanner",
+        "foci_planning.fcl_rrt:FclRrtPlanner",
         config=FclRrtConfig,
         aliases=["rrt-connect"],
         summary="RRT-Connect with python-fcl collision checks, shortcuts, TOPP-RA timing",
     )
     register(
         "straight",
-        "foci_planning.planners:StraightPlanner",
+        "foci_planning.straight:StraightPlanner",
         config=StraightConfig,
         summary="joint-space line to an IK solution, no collision checking (baseline)",
     )
