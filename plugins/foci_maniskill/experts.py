@@ -13,30 +13,11 @@ import numpy as np
 from foci_core.se3 import Pose
 from foci_core.types import TaskSpec
 
+from . import EXPERT_HELPERS
 from .motion import ExpertFailure, Mover, best_box_axis, top_down_grasp, translated
 from .taskdef import runtime_of
 
-__all__ = [
-    "ExpertFailure",
-    "Mover",
-    "top_down_grasp",
-    "translated",
-    "matrix",
-    "grasp_and_lift",
-    "tcp_for_object",
-    "cube_grasp",
-    "yaw_aligned",
-    "place",
-    "cube_edge",
-    "servo",
-    "shift_with_object",
-    "world_yaw",
-    "tilted",
-    "lean_for_reach",
-    "reach_down_and_close",
-    "release_and_lift",
-    "run_expert",
-]
+__all__ = [*EXPERT_HELPERS, "cube_edge", "run_expert"]  # the public helpers (the package's) and two more
 
 
 def matrix(pose: Pose) -> np.ndarray:

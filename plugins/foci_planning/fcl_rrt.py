@@ -220,14 +220,7 @@ class FclRrtPlanner(KinematicPlanner):
                 time.perf_counter() - t0,
             )
         if not solutions:
-            any_ik = self.kin.ik(
-                goal,
-                q0,
-                restarts=c.ik_restarts,
-                rng=self.rng,
-                pos_tol=c.ik_position_tolerance,
-                rot_tol=c.ik_rotation_tolerance,
-            )
+            any_ik = self._ik(goal, q0)
             if any_ik is None:
                 return PlanResult.fail(
                     PlanFailure.NO_IK, f"no IK solution for the goal {goal}", time.perf_counter() - t0

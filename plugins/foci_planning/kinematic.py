@@ -112,6 +112,11 @@ class KinematicPlanner(MotionPlanner):
 
     @stopwatch.timed("planning")
     def inverse_kinematics(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:
+        return self._ik(pose, seed)
+
+    def _ik(self, pose: Pose, seed: np.ndarray) -> np.ndarray | None:
+        """One IK solution near `seed` with the configured restarts and tolerances (untimed: for
+        queries timed as a whole)."""
         c = self.config
         return self._kin().ik(
             pose,

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import ClassVar
+
 from foci_core.errors import DataFileError
 from foci_core.interfaces import Embodiment, MotionPlanner, Policy, PoseEstimator, Segmenter, Simulator
 from foci_core.privileged import FAILURE_LABEL, LABELS, PLANNING_SCENE, SCORING
@@ -18,6 +21,10 @@ class PlanningPolicy(Policy):
     recipe's segmenter and moves the arm with the recipe's planner and embodiment."""
 
     uses = ("segmenter", "pose_estimator", "planner", "embodiment")
+    # the file that makes a folder this policy's checkpoint, and what the policy is called in
+    # the line refusing a folder without it
+    checkpoint_file: ClassVar[str] = ""
+    checkpoint_kind: ClassVar[str] = ""
 
     def __init__(self, config=None):
         super().__init__(config)
@@ -32,6 +39,16 @@ class PlanningPolicy(Policy):
     ) -> None:
         self.segmenter, self.pose_estimator = segmenter, pose_estimator
         self.planner, self.embodiment = planner, embodiment
+
+    def is_checkpoint(self, folder: Path) -> bool:
+        return (Path(folder) / self.checkpoint_file).is_file()
+
+    def _checkpoint_path(self, checkpoint: Path) -> Path:
+        """The checkpoint's own file, or a DataFileError naming the folder that lacks it."""
+        path = Path(checkpoint) / self.checkpoint_file
+        if not path.is_file():
+            raise DataFileError(f"{checkpoint}: not a {self.checkpoint_kind} checkpoint (no {self.checkpoint_file})")
+        return path
 
     def learning_view(self, demos: list[Demo], task: TaskSpec) -> list[Demo]:
         """The demos as this policy learns from them: each object's track as its pose estimator

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from foci_core.errors import DataFileError, FociError
+from foci_core.errors import FociError
 from foci_core.files import write_json_atomic
 from foci_core.interfaces import (
     Embodiment,
@@ -66,6 +66,7 @@ class FociPolicy(PlanningPolicy):
     """Foci Policy: object-centric interaction segments, then collision-free planning."""
 
     config_class = FociPolicyConfig
+    checkpoint_file, checkpoint_kind = MANIFEST, "Foci policy"
     uses = PlanningPolicy.uses + ("simulator", "choices") + MODEL_PARTS
 
     def __init__(self, config: FociPolicyConfig | None = None):
@@ -246,17 +247,11 @@ class FociPolicy(PlanningPolicy):
         builder = self._builder(simulator, task, demos[0].seed)
         return builder.for_demos(view, task, self.segments_of(view, task, segments)), pushes
 
-    def is_checkpoint(self, folder: Path) -> bool:
-        return (Path(folder) / MANIFEST).is_file()
-
     def load(self, checkpoint: Path) -> None:
         from foci_policies.model.inference import load
 
         checkpoint = Path(checkpoint)
-        manifest_path = checkpoint / MANIFEST
-        if not manifest_path.is_file():
-            raise DataFileError(f"{checkpoint}: not a Foci policy checkpoint (no {MANIFEST})")
-        manifest = json.loads(manifest_path.read_text())
+        manifest = json.loads(self._checkpoint_path(checkpoint).read_text())
         import torch
 
         # A fixed thread count, whatever process runs the episodes (a Ray worker starts with one,

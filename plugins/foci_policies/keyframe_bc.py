@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foci_core.errors import DataFileError, FociError
+from foci_core.errors import FociError
 from foci_core.files import atomic_output, write_json_atomic
 from foci_core.interfaces import Embodiment, MotionPlanner, PointCloudEncoder, PoseEstimator, Segmenter, Simulator
 from foci_core.se3 import Pose
@@ -62,6 +62,7 @@ class KeyframeBCPolicy(PlanningPolicy):
     """Action-centric keyframe regression from the scene cloud."""
 
     config_class = KeyframeBCConfig
+    checkpoint_file, checkpoint_kind = WEIGHTS, "keyframe-bc"
     uses = PlanningPolicy.uses + ("pointcloud_encoder",)
 
     def __init__(self, config: KeyframeBCConfig | None = None):
@@ -181,16 +182,10 @@ class KeyframeBCPolicy(PlanningPolicy):
         moved_keys = (motion @ Pose.from_vector9(keys)).vector9()
         return points @ motion.rotation.T + motion.translation, moved_keys
 
-    def is_checkpoint(self, folder: Path) -> bool:
-        return (Path(folder) / WEIGHTS).is_file()
-
     def load(self, checkpoint: Path) -> None:
         import torch
 
-        path = Path(checkpoint) / WEIGHTS
-        if not path.is_file():
-            raise DataFileError(f"{checkpoint}: not a keyframe-bc checkpoint (no {WEIGHTS})")
-        data = torch.load(path, weights_only=False)
+        data = torch.load(self._checkpoint_path(checkpoint), weights_only=False)
         torch.set_num_threads(1)  # the same sums in every process that runs episodes (see FociPolicy.load)
         self.net = self._build(data["outputs"])
         self.net.load_state_dict(data["state_dict"])

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from foci_core.errors import DataFileError, FociError
+from foci_core.errors import FociError
 from foci_core.files import atomic_output, write_json_atomic
 from foci_core.interfaces import Simulator
 from foci_core.se3 import Pose
@@ -67,6 +67,7 @@ class ReplayPolicy(PlanningPolicy):
     """Replay: demo TCP keyframes carried to the new scene by Generalized ICP."""
 
     config_class = ReplayConfig
+    checkpoint_file, checkpoint_kind = KEYFRAMES, "replay"
 
     def __init__(self, config: ReplayConfig | None = None):
         super().__init__(config)
@@ -107,14 +108,8 @@ class ReplayPolicy(PlanningPolicy):
         write_json_atomic(out_dir / "policy.json", {"task": task.name, "policy": "replay", "demo_seed": demo.seed})
         return out_dir
 
-    def is_checkpoint(self, folder: Path) -> bool:
-        return (Path(folder) / KEYFRAMES).is_file()
-
     def load(self, checkpoint: Path) -> None:
-        path = Path(checkpoint) / KEYFRAMES
-        if not path.is_file():
-            raise DataFileError(f"{checkpoint}: not a replay checkpoint (no {KEYFRAMES})")
-        data = np.load(path)
+        data = np.load(self._checkpoint_path(checkpoint))
         self.keyframes = Pose(data["keyframes"])
         self.clouds = [data[f"cloud{i}"] for i in range(len(data["keyframes"]))]
 

@@ -317,66 +317,59 @@ def _calibrate(
         console.print(f"plot written to {plot}", highlight=False, markup=False, soft_wrap=True)
 
 
+# what `calibrate penalty` and `calibrate sweep` both take
+FILES = typer.Argument(..., help="Demo files (10 or so demos per task).")
+LENGTH_TERM = typer.Option(
+    "completeness",
+    "--length-term",
+    help="completeness: score 1 - normalised length; compactness: + length.",
+)
+WAYPOINTS = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per segment.")
+PLOT = typer.Option(None, "--plot", help="Write the calibration figure here (PNG).")
+AS_JSON = typer.Option(False, "--json", help="Print JSON.")
+IN_USE = typer.Option(
+    None,
+    "--recipe",
+    help="Recipe whose value of the parameter the table and plot mark as in use "
+    "(e.g. recipes/suite.yaml); default: the segmenter's default.",
+)
+
+
 def _attach_calibrate(app: typer.Typer) -> None:
     group = FociTyper(help="Calibrate segmentation parameters on development demos.")
     app.add_typer(group, name="calibrate")
-    length_help = "completeness: score 1 - normalised length; compactness: + length."
-    recipe_help = (
-        "Recipe whose value of the parameter the table and plot mark as in use "
-        "(e.g. recipes/suite.yaml); default: the segmenter's default."
-    )
 
     @group.command("penalty")
     def penalty(
-        files: list[Path] = typer.Argument(..., help="Demo files (10 or so demos per task)."),
+        files: list[Path] = FILES,
         segmenter: str = typer.Option("pelt", "--segmenter", "-s", help="A segmenter with a `penalty` parameter."),
         settings: list[str] | None = typer.Option(None, "--set", help="Other parameter key=value (not penalty)."),
         values: str = typer.Option(
             ",".join(f"{0.1 * i:.1f}" for i in range(11)), "--values", help="Penalties to try, comma-separated."
         ),
-        length_term: str = typer.Option("completeness", "--length-term", help=length_help),
-        waypoints: int = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per segment."),
-        plot: Path | None = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
-        as_json: bool = typer.Option(False, "--json", help="Print JSON."),
-        recipe: Path | None = typer.Option(None, "--recipe", help=recipe_help),
+        length_term: str = LENGTH_TERM,
+        waypoints: int = WAYPOINTS,
+        plot: Path | None = PLOT,
+        as_json: bool = AS_JSON,
+        recipe: Path | None = IN_USE,
     ) -> None:
         """Sweep the penalty beta (0, 0.1, ..., 1); score variance and interval length per task; lowest mean wins."""
-        _calibrate(
-            files,
-            segmenter,
-            "penalty",
-            _parse_values(values),
-            settings or [],
-            length_term,
-            waypoints,
-            plot,
-            as_json,
-            recipe,
-        )
+        tried = _parse_values(values)
+        _calibrate(files, segmenter, "penalty", tried, settings or [], length_term, waypoints, plot, as_json, recipe)
 
     @group.command("sweep")
     def sweep(
-        files: list[Path] = typer.Argument(..., help="Demo files (10 or so demos per task)."),
+        files: list[Path] = FILES,
         segmenter: str = typer.Option(..., "--segmenter", "-s", help=SEGMENTER_HELP),
         parameter: str = typer.Option(..., "--param", help="The numeric parameter to sweep (e.g. frames)."),
         values: str = typer.Option(..., "--values", help="Its values, comma-separated (e.g. 5,10,15,20)."),
         settings: list[str] | None = typer.Option(None, "--set", help="Other parameter key=value."),
-        length_term: str = typer.Option("completeness", "--length-term", help=length_help),
-        waypoints: int = typer.Option(50, "--waypoints", min=2, help="Resampled waypoints per segment."),
-        plot: Path | None = typer.Option(None, "--plot", help="Write the calibration figure here (PNG)."),
-        as_json: bool = typer.Option(False, "--json", help="Print JSON."),
-        recipe: Path | None = typer.Option(None, "--recipe", help=recipe_help),
+        length_term: str = LENGTH_TERM,
+        waypoints: int = WAYPOINTS,
+        plot: Path | None = PLOT,
+        as_json: bool = AS_JSON,
+        recipe: Path | None = IN_USE,
     ) -> None:
         """Sweep any numeric parameter of any segmenter, scored as `calibrate penalty` scores beta."""
-        _calibrate(
-            files,
-            segmenter,
-            parameter,
-            _parse_values(values),
-            settings or [],
-            length_term,
-            waypoints,
-            plot,
-            as_json,
-            recipe,
-        )
+        tried = _parse_values(values)
+        _calibrate(files, segmenter, parameter, tried, settings or [], length_term, waypoints, plot, as_json, recipe)

@@ -52,12 +52,7 @@ def plot_segmentation(demo: Demo, task: TaskSpec, segments: Sequence[Interaction
         )
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     axes[-1, 0].set_xlabel("frame (control step)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _saved(fig, path, plt)
 
 
 def plot_calibration(result: dict[str, Any], path: Path) -> Path:
@@ -100,6 +95,11 @@ def plot_calibration(result: dict[str, Any], path: Path) -> Path:
     if in_use is not None:
         title += f"; {in_use['from']} uses {parameter} = {in_use['value']}"
     fig.suptitle(title, fontsize=11)
+    return _saved(fig, path, plt)
+
+
+def _saved(fig, path: Path, plt) -> Path:
+    """`fig` laid out and written to `path` (its folder made), then closed."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

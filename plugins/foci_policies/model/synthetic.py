@@ -64,6 +64,31 @@ def _approach(goal: Pose, horizon: int, lift: float) -> Pose:
     return Pose(m)
 
 
+def _seen_views(
+    task: str,
+    kind: InteractionKind,
+    instruction: str,
+    source: np.ndarray,
+    target: np.ndarray,
+    traj: Pose,
+    observations: int,
+    rng: np.random.Generator,
+) -> list[TrainingSample]:
+    """One sample per observation of the same interaction: each a partial view of both clouds."""
+    return [
+        TrainingSample(
+            task=task,
+            kind=kind,
+            instruction=instruction,
+            source_cloud=partial_view(source, rng),
+            target_cloud=partial_view(target, rng),
+            rel_traj=traj,
+            source_in_target=traj[0],
+        )
+        for _ in range(observations)
+    ]
+
+
 def place_on_top(
     num_objects: int, observations: int, seed: int, horizon: int = 3, points: int = 512, task: str = "synthetic-stack"
 ) -> list[TrainingSample]:
@@ -85,18 +110,7 @@ def place_on_top(
         goal = Pose.from_rt(_yaw(yaw), [0.0, 0.0, size[2] / 2 + block[2] / 2])
         traj = _approach(goal, horizon, 0.03)
         src_full, tgt_full = box_surface(block, points, rng), box_surface(size, points, rng)
-        for _ in range(observations):
-            out.append(
-                TrainingSample(
-                    task=task,
-                    kind=InteractionKind.OOI,
-                    instruction=PLACE_INSTRUCTION,
-                    source_cloud=partial_view(src_full, rng),
-                    target_cloud=partial_view(tgt_full, rng),
-                    rel_traj=traj,
-                    source_in_target=traj[0],
-                )
-            )
+        out += _seen_views(task, InteractionKind.OOI, PLACE_INSTRUCTION, src_full, tgt_full, traj, observations, rng)
     return out
 
 
@@ -114,18 +128,7 @@ def grasp_from_above(
         goal = Pose.from_rt(_yaw(yaw) @ down, [0.0, 0.0, size[2] / 2 - min(0.02, size[2] / 3)])
         traj = _approach(goal, horizon, 0.04)
         src_full, tgt_full = gripper_cloud(points, rng), box_surface(size, points, rng)
-        for _ in range(observations):
-            out.append(
-                TrainingSample(
-                    task=task,
-                    kind=InteractionKind.GOI,
-                    instruction=GRASP_INSTRUCTION,
-                    source_cloud=partial_view(src_full, rng),
-                    target_cloud=partial_view(tgt_full, rng),
-                    rel_traj=traj,
-                    source_in_target=traj[0],
-                )
-            )
+        out += _seen_views(task, InteractionKind.GOI, GRASP_INSTRUCTION, src_full, tgt_full, traj, observations, rng)
     return out
 
 
