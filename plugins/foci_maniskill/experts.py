@@ -17,7 +17,8 @@ from . import EXPERT_HELPERS
 from .motion import ExpertFailure, Mover, best_box_axis, top_down_grasp, translated
 from .taskdef import runtime_of
 
-__all__ = [*EXPERT_HELPERS, "cube_edge", "run_expert"]  # the public helpers (the package's) and two more
+# the public helpers (the package's list) and the few more the built-in tasks use
+__all__ = [*EXPERT_HELPERS, "cube_edge", "run_expert", "turn_in_chords"]
 
 
 def matrix(pose: Pose) -> np.ndarray:
@@ -163,6 +164,17 @@ def release_and_lift(mv: Mover, lift: float = 0.06) -> None:
     """Open the gripper and move the hand `lift` straight up."""
     mv.gripper(False)
     mv.move(translated(mv.commanded_tcp(), [0, 0, lift]), speed=0.12)
+
+
+def turn_in_chords(mv: Mover, tcp_at, angle: float, arc_step: float) -> None:
+    """Turn a grasped handle about its joint by `angle` (rad) as straight chords of at most
+    `arc_step` each, slowly for the joint's damping (`tcp_at(a)`: the TCP turned by `a`), then let
+    the handle catch up with the hand and release it."""
+    steps = int(np.ceil(angle / arc_step))
+    for k in range(1, steps + 1):
+        mv.move(tcp_at(angle * k / steps), speed=0.08, settle=0)
+    mv.move(mv.commanded_tcp(), settle=4)
+    release_and_lift(mv)
 
 
 def run_expert(sim, task: TaskSpec, planner=None) -> bool:

@@ -106,6 +106,16 @@ def encircles_arm(ring: np.ndarray, hook: np.ndarray) -> bool:
     return bool(max(abs(cross[0]), abs(cross[1])) < RING_INNER_HALF)
 
 
+def boxes_actor(scene, boxes, color, position, name: str, kinematic: bool = False):
+    """One actor made of `boxes` ((centre, half size) pairs, in its frame) in `color`, first
+    placed at `position`; `kinematic`: moved only by the episode's set-up, never by contact."""
+    builder = scene.create_actor_builder()
+    for center, half in boxes:
+        _box(builder, center, half, color)
+    builder.initial_pose = sapien.Pose(p=list(position))
+    return builder.build_kinematic(name=name) if kinematic else builder.build(name=name)
+
+
 def _pose(x: float, y: float, z: float, yaw: float) -> Pose:
     return Pose.create_from_pq(
         p=torch.tensor([[x, y, z]], dtype=torch.float32),
@@ -131,16 +141,8 @@ class RingOnHookEnv(_TableArticulationEnv):
 
     def _load_scene(self, options: dict):
         self._load_table()
-        builder = self.scene.create_actor_builder()
-        for center, half in ring_boxes():
-            _box(builder, center, half, RING_COLOR)
-        builder.initial_pose = sapien.Pose(p=[-0.15, 0.15, RING_DEPTH / 2])
-        self.ring = builder.build(name="ring")
-        builder = self.scene.create_actor_builder()
-        for center, half in hook_boxes():
-            _box(builder, center, half, HOOK_COLOR)
-        builder.initial_pose = sapien.Pose(p=[0.03, 0.0, 0.0])
-        self.hook = builder.build_kinematic(name="hook")
+        self.ring = boxes_actor(self.scene, ring_boxes(), RING_COLOR, [-0.15, 0.15, RING_DEPTH / 2], "ring")
+        self.hook = boxes_actor(self.scene, hook_boxes(), HOOK_COLOR, [0.03, 0.0, 0.0], "hook", kinematic=True)
         self.expert_choice = 0.0
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):

@@ -15,7 +15,7 @@ import torch
 from mani_skill.utils.registration import register_env
 
 from .articulated import _TableArticulationEnv
-from .ring_hook import _box, _pose
+from .ring_hook import _box, _pose, boxes_actor
 
 BLOCK_HALF = (0.02, 0.02, 0.03)  # a 4 x 4 x 6 cm block standing on its square end
 BLOCK_COLOR = [0.85, 0.15, 0.15, 1.0]
@@ -77,11 +77,7 @@ class EitherSlotEnv(_TableArticulationEnv):
         _box(builder, (0.0, 0.0, 0.0), BLOCK_HALF, BLOCK_COLOR, friction=1.0)
         builder.initial_pose = sapien.Pose(p=[-0.18, 0.0, BLOCK_HALF[2]])
         self.block = builder.build(name="block")
-        builder = self.scene.create_actor_builder()
-        for center, half in slot_boxes():
-            _box(builder, center, half, SLOTS_COLOR)
-        builder.initial_pose = sapien.Pose(p=[0.02, 0.0, 0.0])
-        self.slots = builder.build_kinematic(name="slots")
+        self.slots = boxes_actor(self.scene, slot_boxes(), SLOTS_COLOR, [0.02, 0.0, 0.0], "slots", kinematic=True)
         self.expert_choice = 0.0
 
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):

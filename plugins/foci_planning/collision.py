@@ -15,6 +15,7 @@ from __future__ import annotations
 import functools
 import hashlib
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 
 import fcl
@@ -279,22 +280,21 @@ class CollisionChecker:
             if float(np.linalg.norm(tcp[:3, 3] - centre)) < radius:
                 skip |= skipped
                 use_exact |= exact_pairs
-        placed: set[int] = set()
-        placed_env: set[int] = set()
 
-        def place(i: int) -> fcl.CollisionObject:
-            obj = self.moving_objects[i]
-            if i not in placed:
-                obj.setTransform(fcl.Transform(poses[i, :3, :3], poses[i, :3, 3]))
-                placed.add(i)
-            return obj
+        def placer(objects: list) -> Callable[[int], fcl.CollisionObject]:
+            """Object `i` of `objects` at pose `i`, placed once, on first use."""
+            placed: set[int] = set()
 
-        def place_env(i: int) -> fcl.CollisionObject:
-            obj = self.env_objects[i]
-            if i not in placed_env:
-                obj.setTransform(fcl.Transform(poses[i, :3, :3], poses[i, :3, 3]))
-                placed_env.add(i)
-            return obj
+            def place(i: int) -> fcl.CollisionObject:
+                obj = objects[i]
+                if i not in placed:
+                    obj.setTransform(fcl.Transform(poses[i, :3, :3], poses[i, :3, 3]))
+                    placed.add(i)
+                return obj
+
+            return place
+
+        place, place_env = placer(self.moving_objects), placer(self.env_objects)
 
         found: list[tuple[str, int, int]] = []
         for i, j in env:

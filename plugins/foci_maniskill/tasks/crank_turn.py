@@ -7,7 +7,7 @@ import numpy as np
 
 from foci_core.types import InteractionKind, SubtaskSpec
 
-from ..experts import Mover, matrix, reach_down_and_close, release_and_lift, top_down_grasp
+from ..experts import Mover, matrix, reach_down_and_close, top_down_grasp, turn_in_chords
 from ..motion import best_box_axis
 from ..taskdef import grasp_subtask, maniskill_task
 
@@ -37,11 +37,7 @@ def turn_crank(mv: Mover) -> None:
     grasp = top_down_grasp(grip_at, closing, mv.commanded_tcp()[:3, 0])
     reach_down_and_close(mv, grasp, approach_height=env.expert_approach_height)
     start = mv.commanded_tcp()
-    steps = int(np.ceil(env.expert_turn / env.expert_arc_step))
-    for k in range(1, steps + 1):  # the circle as short chords, slowly for the axle's damping
-        mv.move(_carried_round(start, pivot, env.expert_turn * k / steps), speed=0.08, settle=0)
-    mv.move(mv.commanded_tcp(), settle=4)  # let the crank catch up with the hand
-    release_and_lift(mv)
+    turn_in_chords(mv, lambda angle: _carried_round(start, pivot, angle), env.expert_turn, env.expert_arc_step)
 
 
 TASK = maniskill_task(

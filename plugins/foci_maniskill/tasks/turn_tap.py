@@ -7,7 +7,7 @@ import numpy as np
 
 from foci_core.types import InteractionKind, SubtaskSpec
 
-from ..experts import Mover, matrix, reach_down_and_close, release_and_lift, top_down_grasp
+from ..experts import Mover, matrix, reach_down_and_close, top_down_grasp, turn_in_chords
 from ..taskdef import grasp_subtask, maniskill_task
 
 OOI = InteractionKind.OOI
@@ -37,11 +37,7 @@ def turn_tap(mv: Mover) -> None:
     grasp = top_down_grasp(grip_at, np.cross([0.0, 0.0, 1.0], along), along)
     reach_down_and_close(mv, grasp)
     start = mv.commanded_tcp()
-    steps = int(np.ceil(TAP_TURN_BY / TAP_ARC_STEP))
-    for k in range(1, steps + 1):
-        mv.move(_turn_about_z(start, pivot, TAP_TURN_BY * k / steps), speed=0.08, settle=0)
-    mv.move(mv.commanded_tcp(), settle=4)  # let the lever catch up with the hand
-    release_and_lift(mv)
+    turn_in_chords(mv, lambda angle: _turn_about_z(start, pivot, angle), TAP_TURN_BY, TAP_ARC_STEP)
 
 
 TASK = maniskill_task(
