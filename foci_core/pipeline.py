@@ -395,12 +395,11 @@ class Pipeline:
         self._segmented.add(task.name)
         return record
 
-    def _segments_for_training(self, task: TaskSpec, demos: list[Demo]) -> tuple[dict[str, Any], str]:
-        """The keyword arguments that give `policy.train` the segments stage's segments of
-        `task` (none for a policy that learns without), and their digest."""
-        record = self._segments(task, demos)
+    def _given_segments(self, task: TaskSpec, record: dict[str, Any], demos: list[Demo]) -> dict[str, Any]:
+        """The keyword arguments that give `policy.train` the segments of `record` (the
+        segments stage's, checked against `demos`); none for a policy that learns without."""
         segments = read_segments(self.segments_file(task), record, task, demos)
-        return ({} if segments is None else {"segments": segments}), segments_digest(record)
+        return {} if segments is None else {"segments": segments}
 
     def checkpoint_dir(self, task: TaskSpec) -> Path:
         return self.run_dir / "checkpoints" / task.name
@@ -415,8 +414,8 @@ class Pipeline:
         for task in self.tasks():
             with self._task_stage(task, "train"):
                 ckpt_dir = self.checkpoint_dir(task)
-                demos = self.learning_demos(task)
-                given, digest = self._segments_for_training(task, demos)
+                record = self._segments(task)  # the demos are grounded for it only where it is made
+                digest = segments_digest(record)
                 if (
                     (ckpt_dir / MARKER).exists()
                     and not self.fresh
@@ -426,8 +425,10 @@ class Pipeline:
                     out[task.name] = str(resolve_marker(ckpt_dir))
                     self._say(f"training {task.name}: reusing {out[task.name]}")
                     continue
-                self._start_checkpoint(ckpt_dir, [task])
                 started = time.perf_counter()
+                demos = self.learning_demos(task)
+                given = self._given_segments(task, record, demos)  # a record that does not fit: refused first
+                self._start_checkpoint(ckpt_dir, [task])
                 path = policy.train(demos, task, ckpt_dir, **given)
                 self._finish_checkpoint(ckpt_dir, [task], Path(path), started, {task.name: digest})
                 out[task.name] = str(path)
@@ -479,11 +480,10 @@ class Pipeline:
         tasks = self.tasks()
         shared = self.run_dir / "checkpoints" / MULTITASK_DIR
         try:
-            demos = {t.name: self.learning_demos(t) for t in tasks}
-            given = {t.name: self._segments_for_training(t, demos[t.name]) for t in tasks}
+            records = {t.name: self._segments(t) for t in tasks}
         except FociError as exc:  # one model for all: it fails for all, the run still reports
             return self._failed_together(tasks, exc)
-        digests = {name: digest for name, (_, digest) in given.items()}
+        digests = {name: segments_digest(record) for name, record in records.items()}
         if (
             (shared / MARKER).exists()
             and not self.fresh
@@ -494,8 +494,10 @@ class Pipeline:
         else:
             self._start_checkpoint(shared, tasks)
             started = time.perf_counter()
-            segments = {name: kwargs["segments"] for name, (kwargs, _) in given.items() if kwargs}
             try:
+                demos = {t.name: self.learning_demos(t) for t in tasks}
+                given = {t.name: self._given_segments(t, records[t.name], demos[t.name]) for t in tasks}
+                segments = {name: kwargs["segments"] for name, kwargs in given.items() if kwargs}
                 path = policy.train_tasks(demos, tasks, shared, **({"segments": segments} if segments else {}))
                 self._finish_checkpoint(shared, tasks, Path(path), started, digests)
             except FociError as exc:
