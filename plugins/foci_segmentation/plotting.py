@@ -73,22 +73,13 @@ def plot_calibration(result: dict[str, Any], path: Path) -> Path:
         ax.set_xlabel(parameter)
     axes[2].plot(values, result["mean_score"], color="k", lw=2, marker="s", ms=4, label="mean score")
     in_use = result.get("in_use")  # {"value", "from"}: what the recipes segment with
-    for ax in axes:
-        ax.axvline(
-            result["best_value"],
-            color="r",
-            ls="--",
-            lw=1,
-            label=f"best {parameter} {result['best_value']}" if ax is axes[2] else None,
-        )
-        if in_use is not None:
-            ax.axvline(
-                in_use["value"],
-                color="tab:blue",
-                ls=":",
-                lw=1.5,
-                label=f"in use {in_use['value']} ({in_use['from']})" if ax is axes[2] else None,
-            )
+    marks = [(result["best_value"], {"color": "r", "ls": "--", "lw": 1}, f"best {parameter} {result['best_value']}")]
+    if in_use is not None:
+        used = f"in use {in_use['value']} ({in_use['from']})"
+        marks.append((in_use["value"], {"color": "tab:blue", "ls": ":", "lw": 1.5}, used))
+    for ax in axes:  # each mark on every panel, named in the last one's legend
+        for value, style, label in marks:
+            ax.axvline(value, **style, label=label if ax is axes[2] else None)
     axes[2].legend(fontsize=7)
     axes[0].legend(fontsize=7)
     title = f"{parameter} calibration: best {parameter} = {result['best_value']}"
