@@ -363,7 +363,7 @@ class Pipeline:
         demos = self.parts.grounded_demos(self.training_demos(task), task, str(self.demo_file(task)))
         return [guard_demo(d) for d in demos]
 
-    def _segments(self, task: TaskSpec, demos: list[Demo] | None = None) -> dict[str, Any]:
+    def _segments(self, task: TaskSpec) -> dict[str, Any]:
         """The task's record in segments/<task>.json: the segments the policy learns the demos
         by (`Policy.segment`). Reused where it was made from the demos the file holds now with
         the recipe's settings (an edited record is kept: the policy learns by it), else made and
@@ -379,7 +379,7 @@ class Pipeline:
             if record.get("made_with") == made_with:
                 return record
             self._say(f"segments of {task.name}: {path} was made with other settings; making it again", "yellow")
-        demos = self.learning_demos(task) if demos is None else demos  # before the policy: no demos, no policy
+        demos = self.learning_demos(task)  # before the policy: no demos, no policy built
         segments = self.parts.policy.segment(demos, task)
         record = {
             "format": SEGMENTS_FORMAT,
