@@ -32,7 +32,9 @@ def site(tmp_path_factory):
 
 
 def test_the_example_package_is_under_150_lines():
-    files = [p for p in EXAMPLE.rglob("*") if p.is_file() and p.suffix in {".py", ".yaml", ".toml"}]
+    written = [EXAMPLE / "pyproject.toml", *EXAMPLE.glob("*.yaml"), *(EXAMPLE / "foci_task_coaster").glob("*.py")]
+    files = [p for p in written if p.is_file()]  # not what pip's build leaves beside them
+    assert len(files) == 5
     assert sum(len(p.read_text().splitlines()) for p in files) < 150
 
 

@@ -92,11 +92,20 @@ class Parts:
         except KeyError:
             raise AttributeError(kind) from None
 
+    @property
+    def built(self) -> tuple[str, ...]:
+        """The kinds of the parts built so far, in `PART_KINDS` order."""
+        return tuple(kind for kind in PART_KINDS if kind in self._built)
+
     def begin_episode(self, seed: int) -> None:
-        """Build every part (so none starts its random state mid-evaluation) and let each restart
-        its per-episode state from `seed` (`foci_core.parts.interfaces.Part.begin_episode`)."""
-        for kind in PART_KINDS:
-            self.get(kind).begin_episode(seed)
+        """Build the parts an episode uses (the simulator, its grounding, the policy and the
+        parts it uses: so none starts its random state mid-evaluation) and let each built part
+        restart its per-episode state from `seed` (`foci_core.parts.interfaces.Part.begin_episode`).
+        A part no other uses is not built."""
+        self.get("policy")
+        _ = self.simulator  # builds the simulator and the recipe's grounding
+        for kind in self.built:
+            self._built[kind].begin_episode(seed)
 
     def close(self) -> None:
         for sim in (self._built.get("simulator"), self._demo_sim):

@@ -34,6 +34,7 @@ from foci_core.data.demo_digest import content_digest
 from foci_core.data.demofile import read_demos
 from foci_core.errors import DataFileError, FociError, MissingStageError
 from foci_core.files import read_json_object, write_text_atomic
+from foci_core.geometry.relative_motion import read_segments, segments_digest
 from foci_core.parts.grounding import frames_missing
 from foci_core.parts.privileged import guard_demo
 from foci_core.plugins.registry import Registry, get_registry
@@ -63,6 +64,9 @@ from foci_core.running.runfolder import holds_results, prepare_run_dir, released
 from foci_core.types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
+SEGMENTS_FORMAT = "foci-segments"
+# The settings a segments record is made with: what the policy perceives the demos by, and cuts them with
+SEGMENTED_WITH = ("grounding", "pose_estimator", "segmenter", "policy")
 FAILED_FILE = "failed_tasks.json"  # tasks that failed a stage, and why: the others went on
 MULTITASK_DIR = "all-tasks"  # checkpoints/<this>/: the one model of a multi-task policy
 
@@ -81,6 +85,7 @@ class Pipeline:
         self.registry = self.registry or get_registry()
         self.parts = Parts(self.recipe, self.registry)
         self.demos_dir = self.demos_dir or self.run_dir / "demos"
+        self._segmented: set[str] = set()  # tasks whose segments record this run made
 
     # ------------------------------------------------------------------ helpers
     def tasks(self) -> list[TaskSpec]:
@@ -243,27 +248,58 @@ class Pipeline:
         return out
 
     def stage_segments(self) -> dict[str, Any]:
-        out_dir = self.run_dir / "segments"
-        out_dir.mkdir(parents=True, exist_ok=True)
-        segmenter = self.parts.segmenter
         summary: dict[str, Any] = {}
         for task in self.tasks():
             with self._task_stage(task, "segments"):
-                path = out_dir / f"{task.name}.json"
-                if path.exists() and not self.fresh and not self._made_from_other_demos(path, task, "segments of"):
-                    summary[task.name] = json.loads(path.read_text())
-                    continue
-                demos = self.load_demos(task)
-                record = {
-                    "segmenter": self.recipe.parts["segmenter"].to_dict(),
-                    "made_from": {task.name: self.demos_digest(task)},
-                    "demos": [
-                        {"seed": d.seed, "segments": [s.to_dict() for s in segmenter.segment(d, task)]} for d in demos
-                    ],
-                }
-                write_json(path, record)
-                summary[task.name] = record
+                summary[task.name] = self._segments(task)
         return summary
+
+    def segments_file(self, task: TaskSpec) -> Path:
+        return self.run_dir / "segments" / f"{task.name}.json"
+
+    def learning_demos(self, task: TaskSpec) -> list[Demo]:
+        """The task's demos as a policy learns from them: grounded by the recipe's grounding,
+        their recorded object tracks behind the guard (a policy learns from what it perceives)."""
+        demos = self.parts.grounded_demos(self.training_demos(task), task, str(self.demo_file(task)))
+        return [guard_demo(d) for d in demos]
+
+    def _segments(self, task: TaskSpec) -> dict[str, Any]:
+        """The task's record in segments/<task>.json: the segments the policy learns the demos
+        by (`Policy.segment`). Reused where it was made from the demos the file holds now with
+        the recipe's settings (an edited record is kept: the policy learns by it), else made and
+        written; made once in a run, `fresh` or not."""
+        path = self.segments_file(task)
+        made_with = json.loads(json.dumps({kind: self.recipe.parts[kind].to_dict() for kind in SEGMENTED_WITH}))
+        if (
+            path.exists()
+            and (task.name in self._segmented or not self.fresh)
+            and not self._made_from_other_demos(path, task, "segments of")
+        ):
+            record = json.loads(path.read_text(encoding="utf-8"))
+            if record.get("made_with") == made_with:
+                return record
+            self._say(f"segments of {task.name}: {path} was made with other settings; making it again", "yellow")
+        demos = self.learning_demos(task)  # before the policy: no demos, no policy built
+        segments = self.parts.policy.segment(demos, task)
+        record = {
+            "format": SEGMENTS_FORMAT,
+            "segmenter": self.recipe.parts["segmenter"].to_dict(),
+            "made_with": made_with,
+            "made_from": {task.name: self.demos_digest(task)},
+            "demos": None
+            if segments is None
+            else [{"seed": seed, "segments": [s.to_dict() for s in segs]} for seed, segs in segments.items()],
+        }
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json(path, record)
+        self._segmented.add(task.name)
+        return record
+
+    def _given_segments(self, task: TaskSpec, record: dict[str, Any], demos: list[Demo]) -> dict[str, Any]:
+        """The keyword arguments that give `policy.train` the segments of `record` (the
+        segments stage's, checked against `demos`); none for a policy that learns without."""
+        segments = read_segments(self.segments_file(task), record, task, demos)
+        return {} if segments is None else {"segments": segments}
 
     def checkpoint_dir(self, task: TaskSpec) -> Path:
         return self.run_dir / "checkpoints" / task.name
@@ -276,22 +312,34 @@ class Pipeline:
         for task in self.tasks():
             with self._task_stage(task, "train"):
                 ckpt_dir = self.checkpoint_dir(task)
+                record = self._segments(task)  # the demos are grounded for it only where it is made
+                digest = segments_digest(record)
                 if (
                     (ckpt_dir / MARKER).exists()
                     and not self.fresh
                     and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")
+                    and not self._trained_on_other_segments(ckpt_dir, {task.name: digest})
                 ):
                     out[task.name] = str(resolve_marker(ckpt_dir))
                     self._say(f"training {task.name}: reusing {out[task.name]}")
                     continue
-                self._start_checkpoint(ckpt_dir, [task])
                 started = time.perf_counter()
-                # recorded object tracks stay behind the guard: a policy learns from what it perceives
-                demos = self.parts.grounded_demos(self.training_demos(task), task, str(self.demo_file(task)))
-                path = policy.train([guard_demo(d) for d in demos], task, ckpt_dir)
-                self._finish_checkpoint(ckpt_dir, [task], Path(path), started)
+                demos = self.learning_demos(task)
+                given = self._given_segments(task, record, demos)  # a record that does not fit: refused first
+                self._start_checkpoint(ckpt_dir, [task])
+                path = policy.train(demos, task, ckpt_dir, **given)
+                self._finish_checkpoint(ckpt_dir, [task], Path(path), started, {task.name: digest})
                 out[task.name] = str(path)
         return out
+
+    def _trained_on_other_segments(self, ckpt_dir: Path, digests: dict[str, str]) -> bool:
+        """Whether the checkpoint's training.json names other segments than the segments stage's
+        record holds now (one from before segments were recorded in it names none, and is kept)."""
+        trained = (read_json_object(ckpt_dir / "training.json") or {}).get("segments")
+        if not isinstance(trained, dict) or all(trained.get(t) in (None, d) for t, d in digests.items()):
+            return False
+        self._say(f"training {', '.join(digests)}: made from other segments than segments/ holds now; training again")
+        return True
 
     def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
         made_from = {t.name: self.demos_digest(t) for t in tasks}
@@ -303,13 +351,16 @@ class Pipeline:
             write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
         write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir, made_from)
 
-    def _finish_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float) -> None:
+    def _finish_checkpoint(
+        self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float, segments: dict[str, str]
+    ) -> None:
         write_json(
             ckpt_dir / "training.json",
             {
                 "tasks": [t.name for t in tasks],
                 "seconds": round(time.perf_counter() - started, 2),
                 "made_from": {t.name: self.demos_digest(t) for t in tasks},
+                "segments": segments,  # the digest of the segments record each task was learnt by
             },
         )
         mark_done(ckpt_dir, path)
@@ -319,36 +370,41 @@ class Pipeline:
 
         tasks = self.tasks()
         shared = self.run_dir / "checkpoints" / MULTITASK_DIR
+        try:
+            records = {t.name: self._segments(t) for t in tasks}
+        except FociError as exc:  # one model for all: it fails for all, the run still reports
+            return self._failed_together(tasks, exc)
+        digests = {name: segments_digest(record) for name, record in records.items()}
         if (
             (shared / MARKER).exists()
             and not self.fresh
             and not any(self._made_from_other_demos(shared / "training.json", t, "training") for t in tasks)
+            and not self._trained_on_other_segments(shared, digests)
         ):
             self._say(f"training {', '.join(t.name for t in tasks)} together: reusing {shared}")
         else:
             self._start_checkpoint(shared, tasks)
             started = time.perf_counter()
             try:
-                demos = {
-                    t.name: [
-                        guard_demo(d)
-                        for d in self.parts.grounded_demos(self.training_demos(t), t, str(self.demo_file(t)))
-                    ]
-                    for t in tasks
-                }
-                self._finish_checkpoint(shared, tasks, Path(policy.train_tasks(demos, tasks, shared)), started)
-            except FociError as exc:  # one model for all: it fails for all, the run still reports
-                write_json(
-                    self.run_dir / FAILED_FILE,
-                    {**self.failed_tasks(), **{t.name: f"train (together): {exc}" for t in tasks}},
-                )
-                self._say(f"training the tasks together failed: {exc}", "red")
-                return {}
+                demos = {t.name: self.learning_demos(t) for t in tasks}
+                given = {t.name: self._given_segments(t, records[t.name], demos[t.name]) for t in tasks}
+                segments = {name: kwargs["segments"] for name, kwargs in given.items() if kwargs}
+                path = policy.train_tasks(demos, tasks, shared, **({"segments": segments} if segments else {}))
+                self._finish_checkpoint(shared, tasks, Path(path), started, digests)
+            except FociError as exc:
+                return self._failed_together(tasks, exc)
         path = resolve_marker(shared)
         for task in tasks:
             self.checkpoint_dir(task).mkdir(parents=True, exist_ok=True)
             mark_done(self.checkpoint_dir(task), path)
         return {t.name: str(path) for t in tasks}
+
+    def _failed_together(self, tasks: list[TaskSpec], exc: FociError) -> dict[str, str]:
+        write_json(
+            self.run_dir / FAILED_FILE, {**self.failed_tasks(), **{t.name: f"train (together): {exc}" for t in tasks}}
+        )
+        self._say(f"training the tasks together failed: {exc}", "red")
+        return {}
 
     def trained_checkpoint(self, task: TaskSpec) -> Path:
         """This run's checkpoint of `task`, checked against the recipe (task, model settings)."""

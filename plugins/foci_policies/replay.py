@@ -13,16 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from foci_core.errors import DataFileError, FociError
+from foci_core.errors import FociError
 from foci_core.files import atomic_output, write_json_atomic
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.interfaces import Simulator
 from foci_core.types import Demo, EpisodeFailure, EpisodeResult, TaskSpec
 
-from .base import PlanningPolicy
+from .base import PlanningPolicy, Segments
 from .config import ReplayConfig
 from .episode import EpisodeState
-from .samples import training_demos
 
 KEYFRAMES = "replay.npz"
 
@@ -68,11 +67,16 @@ class ReplayPolicy(PlanningPolicy):
     """Replay: demo TCP keyframes carried to the new scene by Generalized ICP."""
 
     config_class = ReplayConfig
+    checkpoint_file, checkpoint_kind = KEYFRAMES, "replay"
 
     def __init__(self, config: ReplayConfig | None = None):
         super().__init__(config)
         self.keyframes: Pose | None = None  # (subtasks, 2)
         self.clouds: list[np.ndarray] = []
+
+    def learning_view(self, demos: list[Demo], task: TaskSpec) -> list[Demo]:
+        """The first demo, as perceived: the method replays one."""
+        return super().learning_view(demos[:1], task)
 
     def train(
         self,
@@ -80,13 +84,13 @@ class ReplayPolicy(PlanningPolicy):
         task: TaskSpec,
         out_dir: Path,
         progress: Callable[[dict[str, float]], None] | None = None,
+        segments: Segments | None = None,
     ) -> Path:
         if not demos:
             raise FociError(f"no demos to replay for task '{task.name}'")
-        demo = training_demos(demos[:1], task, self.pose_estimator, self.config.labels)[0]  # one: the method's setting
-        segments = self.segmenter.segment(demo, task)
+        demo = self.learning_view(demos, task)[0]
         keyframes, clouds = [], {}
-        for seg in segments:
+        for seg in self.segments_of([demo], task, segments)[0]:
             keyframes.append(np.stack([demo.tcp_poses.matrix[seg.t_start], demo.tcp_poses.matrix[seg.t_goal]]))
             seen = [
                 s
@@ -104,14 +108,8 @@ class ReplayPolicy(PlanningPolicy):
         write_json_atomic(out_dir / "policy.json", {"task": task.name, "policy": "replay", "demo_seed": demo.seed})
         return out_dir
 
-    def is_checkpoint(self, folder: Path) -> bool:
-        return (Path(folder) / KEYFRAMES).is_file()
-
     def load(self, checkpoint: Path) -> None:
-        path = Path(checkpoint) / KEYFRAMES
-        if not path.is_file():
-            raise DataFileError(f"{checkpoint}: not a replay checkpoint (no {KEYFRAMES})")
-        data = np.load(path)
+        data = np.load(self._checkpoint_path(checkpoint))
         self.keyframes = Pose(data["keyframes"])
         self.clouds = [data[f"cloud{i}"] for i in range(len(data["keyframes"]))]
 

@@ -52,12 +52,7 @@ def plot_segmentation(demo: Demo, task: TaskSpec, segments: Sequence[Interaction
         )
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     axes[-1, 0].set_xlabel("frame (control step)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _saved(fig, path, plt)
 
 
 def plot_calibration(result: dict[str, Any], path: Path) -> Path:
@@ -78,28 +73,24 @@ def plot_calibration(result: dict[str, Any], path: Path) -> Path:
         ax.set_xlabel(parameter)
     axes[2].plot(values, result["mean_score"], color="k", lw=2, marker="s", ms=4, label="mean score")
     in_use = result.get("in_use")  # {"value", "from"}: what the recipes segment with
-    for ax in axes:
-        ax.axvline(
-            result["best_value"],
-            color="r",
-            ls="--",
-            lw=1,
-            label=f"best {parameter} {result['best_value']}" if ax is axes[2] else None,
-        )
-        if in_use is not None:
-            ax.axvline(
-                in_use["value"],
-                color="tab:blue",
-                ls=":",
-                lw=1.5,
-                label=f"in use {in_use['value']} ({in_use['from']})" if ax is axes[2] else None,
-            )
+    marks = [(result["best_value"], {"color": "r", "ls": "--", "lw": 1}, f"best {parameter} {result['best_value']}")]
+    if in_use is not None:
+        used = f"in use {in_use['value']} ({in_use['from']})"
+        marks.append((in_use["value"], {"color": "tab:blue", "ls": ":", "lw": 1.5}, used))
+    for ax in axes:  # each mark on every panel, named in the last one's legend
+        for value, style, label in marks:
+            ax.axvline(value, **style, label=label if ax is axes[2] else None)
     axes[2].legend(fontsize=7)
     axes[0].legend(fontsize=7)
     title = f"{parameter} calibration: best {parameter} = {result['best_value']}"
     if in_use is not None:
         title += f"; {in_use['from']} uses {parameter} = {in_use['value']}"
     fig.suptitle(title, fontsize=11)
+    return _saved(fig, path, plt)
+
+
+def _saved(fig, path: Path, plt) -> Path:
+    """`fig` laid out and written to `path` (its folder made), then closed."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
