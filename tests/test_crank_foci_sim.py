@@ -1,11 +1,9 @@
 """Foci end to end on crank-turn: one demo recorded, segmented and learnt by a small model with
-`horizon: auto`, then the policy carries the crank round on the demo's own seed. The crank ends
-where it started, so only waypoints that carry the circle move it at all (a static goal is its
-start pose).
-
-This small run falls short of the full turn the task's success asks: the knob lags the hand
-round the circle (the demo's 374 degrees came out as 335 on seed 0 when this test was written),
-so the test asks for three quarters of a turn, not for success."""
+`horizon: auto`, then the policy turns the crank the full turn the task's success asks, on the
+demo's own seed. The crank ends where it started, so only waypoints that carry the circle move
+it at all (a static goal is its start pose). The turn is learnt in the arm's frame as the turn
+began, so the same circle serves every seed (372 degrees on seed 0 when this test was written;
+the demo's expert goes 385-410)."""
 
 from __future__ import annotations
 
@@ -45,7 +43,7 @@ CRANK = {
 }
 
 
-def test_foci_from_one_demo_carries_the_crank_round_on_the_demo_seed(tmp_path: Path):
+def test_foci_from_one_demo_turns_the_crank_a_full_turn_on_the_demo_seed(tmp_path: Path):
     import json
 
     from foci_core.pipeline import Parts
@@ -68,6 +66,6 @@ def test_foci_from_one_demo_carries_the_crank_round_on_the_demo_seed(tmp_path: P
         task = get_registry().task("crank-turn").spec
         result = policy.run_episode(parts.simulator, task, DEMO_SEED)
         turned = float(parts.true_simulator().env.evaluate()["turned"][0])
-        assert turned > 1.5 * np.pi, (turned, result.to_dict())  # the circle followed, most of the way
+        assert turned >= 2 * np.pi and result.success, (np.degrees(turned), result.to_dict())
     finally:
         parts.close()
