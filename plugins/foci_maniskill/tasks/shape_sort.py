@@ -9,7 +9,7 @@ The expert takes the piece top-down in one of two ways, chosen by where it lies
 (deterministic per seed): across one arm, the fingers either side of it 2.3 cm out from the
 centre, or across the whole piece, the fingers on the ends of one bar. It carries the piece above
 the cross hole, turned to the hole's nearest quarter turn, corrects for how the piece sits in
-the hand, lowers it 8 mm into the hole (the fingertips stay above the lid) and lets go: the piece
+the hand, lowers it 4 mm into the hole (the fingertips stay 5 mm above the lid) and lets go: the piece
 drops into the box.
 """
 
@@ -23,10 +23,13 @@ from ..experts import Mover, grasp_and_lift, matrix, servo, tcp_for_object, top_
 from ..taskdef import grasp_subtask, maniskill_task
 
 OOI = InteractionKind.OOI
-GRIP_BELOW_TOP = 0.01  # the TCP this far below the piece's top when it closes
+# The Panda's fingertips reach 9.5 mm past its TCP. Gripped 6 mm below its top and let go 4 mm
+# into the hole, the piece leaves the tips 5 mm above the lid: a release a planner can reach
+# (one nearer the lid has the fingers in it), and the hole still guides the piece in.
+GRIP_BELOW_TOP = 0.006  # the TCP this far below the piece's top when it closes
 ACROSS_ARM_AT = 0.023  # across one arm: this far out from the centre (the pads clear the other bar)
 HOVER = 0.015  # the piece's bottom this far above the lid before it goes in
-INTO_HOLE = 0.008  # and lowered this far below the lid's top before the hand lets go
+INTO_HOLE = 0.004  # and lowered this far below the lid's top before the hand lets go
 
 
 def shape_sort(mv: Mover) -> None:
