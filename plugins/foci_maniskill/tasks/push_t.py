@@ -63,10 +63,12 @@ def push_t(mv: Mover) -> None:
         if float(rest @ stem) < SERVO_TOLERANCE:
             break
         mv.move(translated(mv.commanded_tcp(), rest), speed=0.04, settle=20)
-    # back off by the lag first: lifted at once, the hand would spring on into the T
+    # let go of the push by backing off the lag (the hand would spring on into the T) and stay
+    # at the bar: the demo's last view then shows the pusher at its contact, from which the
+    # T's motion between the demo's two views is recovered (`carry_pushed`); a hand lifted
+    # away before that view would put the contact where the hand was that far from the T
     lag = float((mv.commanded_tcp()[:3, 3] - matrix(mv.sim.tcp_pose())[:3, 3]) @ stem)
-    mv.move(translated(mv.commanded_tcp(), -(max(lag, 0.0) + 0.01) * stem), speed=0.05, settle=2)
-    mv.move(translated(mv.commanded_tcp(), [0, 0, 0.06]), speed=0.1)  # lift clear of the T
+    mv.move(translated(mv.commanded_tcp(), -max(lag, 0.0) * stem), speed=0.05, settle=4)
 
 
 TASK = maniskill_task(
