@@ -4,4 +4,4 @@ base: suite.yaml
 name: suite-all
 tasks: [stack-cube, place-sphere, stack-pyramid, peg-insertion, plug-charger, pull-cube-tool, poke-cube,
         open-drawer, turn-tap,
-        crank-turn, drawer-put, ring-on-hook, either-slot, shape-sort, lift-peg-upright, push-t]
+        crank-turn, drawer-put, ring-on-hook, either-slot, shape-sort, lift-peg-upright, push-t, wipe-board]

@@ -47,3 +47,6 @@ TASKS += [shape_sort.TASK, lift_peg_upright.TASK, push_t.TASK]
 from . import either_slot, ring_on_hook  # noqa: E402  (the path suite's hook and two slots)
 
 TASKS += [ring_on_hook.TASK, either_slot.TASK]
+from . import wipe_board  # noqa: E402  (the path suite's wipe: a path a final pose cannot carry)
+
+TASKS += [wipe_board.TASK]
