@@ -7,8 +7,9 @@ subtask's window and stacked into S(t) (paper appendix, "Interaction Segment Ide
 - d: distance between source and target frame origins (GOI: TCP to the object to grasp; OOI: the
   held object to the target). ManiSkill's object frames sit at the objects' centres. It is
   normalised over at least `DISTANCE_SPAN` metres: a source that keeps its distance (a crank's
-  knob going round its axle) wavers by the pose estimates' millimetre, which min-max alone would
-  blow up into a full-scale signal with change points of its own.
+  knob going round its axle) wavers by the pose estimates' millimetres (2 mm for a crank arm
+  registered a millimetre off its axle), which min-max alone would blow up into a full-scale
+  signal with change points of its own.
 Speeds are forward differences; the last frame repeats the one before it.
 """
 
@@ -25,7 +26,7 @@ from foci_core.types import Demo, TaskSpec
 from .subtasks import SubtaskWindow
 
 _FLAT = 1e-12  # a signal whose range is below this is taken as constant (normalised to 0)
-DISTANCE_SPAN = 0.01  # metres: the least range the distance is normalised over
+DISTANCE_SPAN = 0.05  # metres: the least range the distance is normalised over
 
 
 def linear_speed(poses: Pose) -> np.ndarray:

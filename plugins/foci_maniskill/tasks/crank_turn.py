@@ -61,7 +61,8 @@ TASK = maniskill_task(
     jointed=("crank_knob",),
     # the knob is a square post of one colour: the same after a quarter turn about its length
     # or turned over; the arm (a hub and a bar, one colour) the same turned over about its length
-    symmetries={"crank_knob": "square-prism-z", "crank_arm": "flip-x"},
+    # (the base, a square foot under a square column, the same after a quarter turn about z)
+    symmetries={"crank_knob": "square-prism-z", "crank_arm": "flip-x", "crank_base": "quarter-turns-z"},
     # from the front right: from the front, the hand's start pose hides a knob on the arm's far side
     camera=((0.35, -0.6, 0.6), (-0.08, -0.1, 0.06)),
     scaled_env_id="FociCrankTurn-v1",
