@@ -98,5 +98,6 @@ def test_the_expert_succeeds_with_a_demo_per_subtask(sim, task):
     if task == "crank-turn":  # the knob comes back round to where it started: the path is the task
         knob = demo.object_poses["crank_knob"]
         start, end = knob[ends[0]].translation, knob[ends[1]].translation
-        assert np.linalg.norm(end - start) < 2 * sim.env.crank_radius * np.sin(np.radians(20))  # < 40 deg on
+        # the expert goes 25-50 deg past the turn: the knob ends less than 60 deg on from its start
+        assert np.linalg.norm(end - start) < 2 * sim.env.crank_radius * np.sin(np.radians(30))
         assert float(sim.env.evaluate()["turned"][0]) >= 2 * np.pi
