@@ -3,9 +3,10 @@
 LiftPegUpright-v1 has one object, the peg, and counts it standing anywhere on the table. A Foci
 subtask relates its source to another object (its label is the source's path in that object's
 frame), and the peg's path in its own frame is no motion at all; nothing else in the scene
-says where it should end. So a coaster lies on the table beside the peg (a thin square plate,
-8 cm across, 2 mm high): the peg is to stand on it. The peg, its randomisation and ManiSkill's
-check of upright stay as shipped; success adds that the peg stands on the coaster (its centre
+says where it should end. So a coaster lies on the table beside the peg (a square plate, 8 cm
+across, 1 cm high: a 2 mm plate lies within the table plane that a camera-only grounding takes
+off, and no estimate of it was found): the peg is to stand on it. The peg, its randomisation
+and ManiSkill's check of upright stay as shipped; success adds that the peg stands on the coaster (its centre
 over the plate, within 2.5 cm of the plate's centre), at its half-length above the coaster's top.
 
 Randomised per seed besides the peg's place: the coaster's centre 10-14 cm to the side of the peg
@@ -22,7 +23,7 @@ from mani_skill.utils.geometry import rotation_conversions
 from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs.pose import Pose
 
-COASTER_HALF, COASTER_HALF_HEIGHT = 0.04, 0.001
+COASTER_HALF, COASTER_HALF_HEIGHT = 0.04, 0.005
 ON_COASTER = 0.025  # m: the peg's centre this near the coaster's, across the table
 COASTER_COLOR = [0.15, 0.6, 0.3, 1.0]
 
