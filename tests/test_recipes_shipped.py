@@ -53,7 +53,8 @@ def test_each_task_recipe_is_the_suite_with_its_own_task():
 def test_the_suites_split_the_tasks_and_all_holds_both():
     """suite.yaml keeps the nine tasks of the main table, suite-path.yaml the ones whose success
     depends on the path, suite-all.yaml both, in that order; each has the suite's settings, but
-    that the path suite's waypoints follow its segments (`policy.horizon: auto`)."""
+    that the waypoints of the suites holding the path tasks follow their segments
+    (`policy.horizon: auto`: a full turn is not three points)."""
     folder = RECIPES[0].parent
     main, path, everything = (load_recipe(folder / f"{n}.yaml") for n in ("suite", "suite-path", "suite-all"))
     assert len(main.model.tasks) == 9 and "crank-turn" in path.model.tasks and "drawer-put" in path.model.tasks
@@ -61,12 +62,12 @@ def test_the_suites_split_the_tasks_and_all_holds_both():
     assert everything.model.tasks == main.model.tasks + path.model.tasks
     horizon = {"policy.horizon", "policy.waypoint_spacing", "policy.waypoint_turn_deg", "policy.max_horizon"}
     flat = _flat(main.resolved())
-    for recipe, own in ((path, horizon), (everything, set())):
+    for recipe, own in ((path, horizon), (everything, horizon)):
         skip = {"name", "tasks"} | own
         assert {k: v for k, v in _flat(recipe.resolved()).items() if k not in skip} == {
             k: v for k, v in flat.items() if k not in skip
         }
-    assert _flat(path.resolved())["policy.horizon"] == "auto"
+    assert _flat(path.resolved())["policy.horizon"] == _flat(everything.resolved())["policy.horizon"] == "auto"
 
 
 def _flat(data, prefix=""):

@@ -46,7 +46,7 @@ def test_only_the_path_over_the_board_wipes_it():
 
 @pytest.mark.sim
 def test_the_expert_wipes_the_board_and_the_camera_sees_it():
-    from foci_core.registry import get_registry
+    from foci_core.plugins.registry import get_registry
 
     spec = get_registry().task("wipe-board").spec
     sim = simulator_or_skip(["wipe-board"])
