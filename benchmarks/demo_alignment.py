@@ -5,7 +5,7 @@
 DEMOS_DIR holds `<task>.h5` files (a run's or an ablation's demos folder). The recipe's policy
 builds each task's training samples from all of the task's demos, as its train stage does
 (labels, estimator and all), and this counts the samples whose target frame
-`SampleBuilder._aligned_frame` turns to agree with the first demo (docs/perception.md, "Several
+`SampleBuilder.aligned_frame` turns to agree with the first demo (docs/perception.md, "Several
 demos, one side"). A task with no turned sample trains exactly as it did before the alignment.
 """
 
@@ -33,7 +33,7 @@ def main() -> None:
     recipe = load_recipe(args.recipe)
     parts = Parts(recipe)
     tally = {"turned": 0, "checked": 0}
-    aligned = SampleBuilder._aligned_frame
+    aligned = SampleBuilder.aligned_frame
 
     def counted(self, *a, **k):
         turn = aligned(self, *a, **k)
@@ -41,14 +41,14 @@ def main() -> None:
         tally["turned"] += turn is not None
         return turn
 
-    SampleBuilder._aligned_frame = counted
+    SampleBuilder.aligned_frame = counted
     rows = []
     try:
         for name in args.tasks.split(",") if args.tasks else recipe.model.tasks:
             task = get_registry().task(name).spec
             demos = read_demos(args.demos_dir / f"{name}.h5")
             tally.update(turned=0, checked=0)
-            samples, _ = parts.policy._samples(demos, task)
+            samples, _ = parts.policy.training_samples(demos, task)
             rows.append({"task": name, "demos": len(demos), "samples": len(samples), **tally})
             if not args.json:
                 print(

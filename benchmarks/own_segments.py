@@ -60,7 +60,7 @@ def main() -> None:
         policy = parts.policy
         task = parts.registry.task(args.task).spec
         demo = parts.true_simulator().expert_demo(task, 0)
-        samples, _ = policy._samples([demo], task)
+        samples, _ = policy.training_samples([demo], task)
         first: dict = {}
         for sample in samples:
             first.setdefault((sample.kind.value, sample.instruction), sample)

@@ -44,7 +44,7 @@ def test_gt_foci_executing_the_demos_own_segments_inserts_the_peg_on_the_demos_s
     policy = parts.policy
     task = parts.registry.task("peg-insertion").spec
     demo = sim.expert_demo(task, 0)
-    samples, _ = policy._samples([demo], task)
+    samples, _ = policy.training_samples([demo], task)
     first = {}
     for sample in samples:  # one subtask per kind: grasp the peg, insert it
         first.setdefault(sample.kind.value, sample)

@@ -196,7 +196,7 @@ class FociPolicy(PlanningPolicy):
         samples, pushes = [], {}
         for task in tasks:
             given = None if segments is None else segments.get(task.name)
-            task_samples, task_pushes = self._samples(demos.get(task.name, []), task, given)
+            task_samples, task_pushes = self.training_samples(demos.get(task.name, []), task, given)
             samples.extend(task_samples)
             if task_pushes:
                 pushes[task.name] = {str(i): goal.to_dict() for i, goal in task_pushes.items()}
@@ -231,7 +231,7 @@ class FociPolicy(PlanningPolicy):
             return [], {}
         return [d for d, _ in cut], {i: PushGoal.mean([goals[i] for _, goals in cut]) for i in cut[0][1]}
 
-    def _samples(
+    def training_samples(
         self, demos: list[Demo], task: TaskSpec, segments: Segments | None = None
     ) -> tuple[list, dict[int, PushGoal]]:
         """The task's training samples, and each pushing subtask's demonstrated push."""

@@ -122,7 +122,7 @@ class SampleBuilder:
         """The demo's samples, one subtask's from each of `segments` (default: the segmenter's).
         `references` (subtask index -> the goal relation of the first demo's first sample,
         filled in where missing) align a symmetric target's frame across demos: see
-        `_aligned_frame`."""
+        `aligned_frame`."""
         references = {} if references is None else references
         if len(demo.subtask_ends) != len(task.subtasks):
             raise FociError(
@@ -161,7 +161,7 @@ class SampleBuilder:
                     rel = rel @ self._frame_change(demo, segment.source, step, source_pose)
                 reference = references.setdefault(segment.subtask_index, rel[-1])
                 source = None if segment.kind == InteractionKind.GOI else segment.source
-                turn = None if axes is not None else self._aligned_frame(segment.target, source, rel[-1], reference)
+                turn = None if axes is not None else self.aligned_frame(segment.target, source, rel[-1], reference)
                 if turn is not None:  # the same object, in the frame that agrees with the first demo
                     target_pose = target_pose @ turn
                     target_cloud = canonical_cloud(
@@ -196,7 +196,7 @@ class SampleBuilder:
                 )
         return samples
 
-    def _aligned_frame(self, target: str, source: str | None, goal: Pose, reference: Pose) -> Pose | None:
+    def aligned_frame(self, target: str, source: str | None, goal: Pose, reference: Pose) -> Pose | None:
         """The symmetry turn g (target frame -> target frame @ g) that brings this sample's goal
         relation nearest `reference`, the first demo's; None where no turn does better than none.
 
