@@ -20,7 +20,7 @@ def attach(app: typer.Typer) -> None:
 
     @demos.command(
         "collect",
-        interrupted="interrupted; the demos finished so far are kept in <out>.partial/: run the same command to resume",
+        interrupted="interrupted; the demos finished so far are kept in {out}.partial/: run the same command to resume",
     )
     def collect(
         task: str = typer.Option(..., "--task", "-t", help="Task name (see `foci tasks`)."),

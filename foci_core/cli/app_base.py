@@ -98,6 +98,15 @@ def _plugin_exit(exc: SystemExit) -> None:
     )
 
 
+def _filled(text: str, arguments: dict[str, Any]) -> str:
+    """`text` with the command's arguments in its `{name}` fields (`{out}.partial/`: the folder
+    itself, not a placeholder); as written where it names one the command has not."""
+    try:
+        return text.format(**arguments)
+    except (KeyError, IndexError, ValueError):
+        return text
+
+
 def _user_errors(func: Callable, interrupted: str) -> Callable:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any):
@@ -121,7 +130,7 @@ def _user_errors(func: Callable, interrupted: str) -> Callable:
                 raise
             fail(os_error_line(exc))
         except KeyboardInterrupt as exc:
-            _stopped(interrupted, exc)
+            _stopped(_filled(interrupted, kwargs), exc)
         except SystemExit as exc:
             _plugin_exit(exc)
         except Exception as exc:  # noqa: BLE001 (a plugin's bug, or Foci's)
@@ -180,7 +189,8 @@ class FociTyper(typer.Typer):
     """typer.Typer whose commands turn user errors into a one-line message (no traceback).
 
     `command(..., interrupted="...")` says what Ctrl-C leaves behind (default: nothing
-    half-written); a resumable command says that running it again resumes."""
+    half-written), with the command's arguments in its `{name}` fields; a resumable command
+    says that running it again resumes."""
 
     def __init__(self, **kwargs: Any):
         kwargs.setdefault("no_args_is_help", True)
