@@ -4,8 +4,6 @@ is listed and selected, and its task (ManiSkill's PushCube-v1, with its own expe
 
 import importlib
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +12,7 @@ import yaml
 
 from foci_core.geometry.se3 import Pose
 from foci_core.types import Demo
+from tests.plugin_site import install_into
 from tests.test_cli import run_foci
 from tests.toy_plugins import TOY_TASK
 
@@ -24,23 +23,7 @@ EXAMPLE = ROOT / "examples" / "foci-plugin-example"
 @pytest.fixture(scope="module")
 def installed_example(tmp_path_factory):
     target = tmp_path_factory.mktemp("site")
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "-q",
-            "--no-deps",
-            "--no-build-isolation",
-            "--target",
-            str(target),
-            str(EXAMPLE),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
+    install_into(EXAMPLE, target)
     return target
 
 

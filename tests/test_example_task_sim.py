@@ -5,13 +5,12 @@ demo and 10 unseen episodes, is measured in docs/plugins.md, "A task on an env o
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import pytest
 
+from tests.plugin_site import install_into
 from tests.test_cli import run_foci
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,13 +20,7 @@ EXAMPLE = ROOT / "examples" / "foci-task-coaster"
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     target = tmp_path_factory.mktemp("site")
-    subprocess.run(
-        [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--target", str(target)]
-        + [str(EXAMPLE)],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
+    install_into(EXAMPLE, target)
     return target
 
 

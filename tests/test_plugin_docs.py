@@ -7,13 +7,12 @@ from __future__ import annotations
 import json
 import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.plugin_site import install_into
 from tests.test_cli import run_foci
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,23 +44,7 @@ def tail_package(tmp_path_factory) -> Path:
         elif language == "toml" and name == "pyproject.toml":
             (source / name).write_text(code)
     site = tmp_path_factory.mktemp("site")
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "-q",
-            "--no-deps",
-            "--no-build-isolation",
-            "--target",
-            str(site),
-            str(source),
-        ],
-        check=True,
-        capture_output=True,
-        timeout=300,
-    )
+    install_into(source, site)
     return site
 
 
