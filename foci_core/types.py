@@ -394,6 +394,9 @@ class PlanningScene:
     obstacles: list[CollisionObject] = field(default_factory=list)
     attached: CollisionObject | None = None  # held object; its pose is relative to the TCP
     allowed_contacts: set[tuple[str, str]] = field(default_factory=set)
+    # The hand's opening (m, between the fingers) as its encoders read it; None: the robot
+    # model's own (an open hand). Fingers closed on a thin object sit far inside an open hand's.
+    finger_opening: float | None = None
 
 
 class EpisodeFailure(str, enum.Enum):

@@ -463,3 +463,21 @@ def test_an_object_listed_twice_is_one_obstacle(kin, model):
     assert checker.contacts(q) == []
     # without the alias handling 'peg_0' would sit on the held peg
     assert ("peg", "peg_0") in CollisionChecker(model, PlanningScene([table(), alias], attached=held)).contacts(q)
+
+
+def test_a_closed_hand_is_checked_at_its_measured_opening(kin):
+    """A hand closed on a 1.5 cm bar beside a post 4.5 cm off its centre line: the open hand's
+    finger (4 cm out) overlaps the post, the fingers where the encoders put them do not; a
+    PlanningScene without `finger_opening` keeps the open hand."""
+    rrt = make_rrt()
+    tcp = down_pose([0.05, 0.15, 0.2])
+    q = kin.ik(tcp, HOME_Q)
+    closing = tcp.rotation[:, 1]  # the fingers close along the TCP's y
+    where = Pose.from_rt(tcp.rotation, tcp.translation + 0.047 * closing)
+    post = CollisionObject("post", where, box_half_extents=np.array([0.003, 0.003, 0.01]))
+    open_hand = PlanningScene([post])
+    held = PlanningScene([post], finger_opening=0.015)
+    assert rrt.checker(open_hand).contacts(q, exact=True)
+    assert not rrt.checker(held).contacts(q, exact=True)
+    wide = PlanningScene([post], finger_opening=0.08)  # all the way open: the post is hit again
+    assert rrt.checker(wide).contacts(q, exact=True)

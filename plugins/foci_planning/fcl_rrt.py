@@ -11,6 +11,7 @@ import numpy as np
 
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.interfaces import Embodiment
+from foci_core.robot.kinematics import RobotKinematics
 from foci_core.types import PlanFailure, PlanningScene, PlanResult, RobotDescription
 
 from .config import FclRrtConfig
@@ -30,6 +31,8 @@ class FclRrtPlanner(KinematicPlanner):
             get_registry().resolve("embodiment", self.config.embodiment)
         self.collision_model = None
         self._embodiment: Embodiment | None = None
+        self._by_opening: dict[float, object] = {}  # collision models with the fingers set apart
+        self._gripper_shapes: list = []  # the embodiment's own geometry, where it has one
         self.last_stats: dict[str, float] = {}
 
     def setup(
@@ -39,6 +42,7 @@ class FclRrtPlanner(KinematicPlanner):
 
         super().setup(robot, dt, base_pose)
         self.collision_model = RobotCollisionModel(self.kin, self.robot.srdf, padding=self.config.padding)
+        self._by_opening = {}
         if self._embodiment is None and self.config.embodiment != "panda":
             from foci_core.plugins.registry import get_registry
 
@@ -50,23 +54,49 @@ class FclRrtPlanner(KinematicPlanner):
         """Collision-check this gripper's geometry instead of the robot's own hand (None, or an
         embodiment without finger geometry: the robot's own)."""
         self._embodiment = embodiment
-        if self.collision_model is None:
-            return
-        shapes = embodiment.finger_geometry() if embodiment is not None else []
-        if shapes:
-            self.collision_model.set_gripper_geometry(shapes, embodiment.tcp_offset)
+        self._gripper_shapes = embodiment.finger_geometry() if embodiment is not None else []
+        self._by_opening = {}
+        if self.collision_model is not None:
+            self._mount(self.collision_model)
+
+    def _mount(self, model) -> None:
+        """Put the embodiment's gripper on `model` (none with finger geometry: the robot's own)."""
+        if self._gripper_shapes:
+            model.set_gripper_geometry(self._gripper_shapes, self._embodiment.tcp_offset)
         else:
-            self.collision_model.set_gripper_geometry(None)
+            model.set_gripper_geometry(None)
+
+    def _model_for(self, opening: float | None):
+        """The collision model with the robot's fingers `opening` apart (m; None, or a robot
+        without finger joints: the description's own). Another gripper's geometry stays as it is
+        given. One model per millimetre of opening, made once: the fingers' links are fixed joints
+        of the kinematic model, so they move apart only in a model of their own."""
+        from .collision import RobotCollisionModel
+
+        fingers = self.robot.finger_joints if self.robot is not None else ()
+        if opening is None or not fingers or self._gripper_shapes:
+            return self.collision_model
+        key = round(max(float(opening), 0.0), 3)
+        model = self._by_opening.get(key)
+        if model is None:
+            held = self.robot.with_joint_positions({j: key / len(fingers) for j in fingers})
+            kin = RobotKinematics(held, base_pose=self.kin.base_pose)
+            model = RobotCollisionModel(kin, self.robot.srdf, padding=self.config.padding)
+            self._mount(model)
+            self._by_opening[key] = model
+        return model
 
     def checker(self, scene: PlanningScene | None, padded: bool = True):
-        """A collision checker for `scene`; `padded` grows the robot by `config.padding`."""
+        """A collision checker for `scene` (the fingers at its `finger_opening`); `padded` grows
+        the robot by `config.padding`."""
         from .collision import CollisionChecker
 
         self._kin()
         if self.collision_model is None:
             self.setup()
+        scene = scene or PlanningScene()
         return CollisionChecker(
-            self.collision_model, scene or PlanningScene(), mesh_mode=self.config.mesh_mode, padded=padded
+            self._model_for(scene.finger_opening), scene, mesh_mode=self.config.mesh_mode, padded=padded
         )
 
     def _start_contacts(self, checker, q0: np.ndarray) -> list[tuple[str, str]]:

@@ -125,7 +125,12 @@ class Executor:
         if held is not None:
             tcp = self.sim.tcp_pose()
             attached = CollisionObject(held, tcp.inv() @ object_poses[held], meshes.get(held))
-        return PlanningScene(obstacles=obstacles, attached=attached, allowed_contacts=set(allowed))
+        # closed, the fingers are checked where the encoders put them (on a thin bar, far inside
+        # an open hand's); open, as the robot model holds them
+        opening = self.sim.gripper_width() if self.sim.gripper_closed() else None
+        return PlanningScene(
+            obstacles=obstacles, attached=attached, allowed_contacts=set(allowed), finger_opening=opening
+        )
 
     def move(
         self,
