@@ -93,3 +93,18 @@ def test_a_held_jointed_object_goes_straight_to_its_segment_without_backing_out(
         s = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
         assert np.linalg.norm(p - (a + s * (b - a))) < 0.001
     assert np.linalg.norm(fk(arm.q).translation - robot.matrix[-1, :3, 3]) < 0.002  # and on to the end
+
+
+def test_what_rides_in_a_held_drawer_is_not_an_obstacle_in_its_way():
+    """drawer-put: the cube put into the drawer rides in it while the drawer is pushed shut, so
+    its planning scene leaves the cube out; before the cube is in, and for a held cube, nothing rides."""
+    from foci_core.plugins.registry import get_registry
+    from foci_policies.subtask_rules import held_object, passengers
+
+    task = get_registry().task("drawer-put").spec
+    close = len(task.subtasks) - 1  # push the drawer closed
+    assert held_object(task, close) == "drawer" and passengers(task, close) == {"cube"}
+    assert passengers(task, 1) == set()  # pull the drawer open: empty
+    assert held_object(task, 3) == "cube" and passengers(task, 3) == set()
+    pyramid = get_registry().task("stack-pyramid").spec
+    assert all(passengers(pyramid, i) == set() for i in range(len(pyramid.subtasks)))

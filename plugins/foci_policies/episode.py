@@ -34,7 +34,7 @@ from foci_core.types import (
 from .config import ExecutionSettings
 from .execution import Executor, move_first_that_plans
 from .outcomes import PoseCheck
-from .subtask_rules import allowed_contacts, approach_contacts, carried, ends_compliant, held_object
+from .subtask_rules import allowed_contacts, approach_contacts, carried, ends_compliant, held_object, passengers
 
 # what `gripper_event` returns for a grasp that closed on nothing and is to be tried again
 RETRY = "retry"
@@ -116,7 +116,8 @@ class EpisodeState:
         held = held_object(self.task, index)
         if held is not None and held in poses and self.grasp_offset is not None:
             poses[held] = self.executor.canonical_tcp() @ self.grasp_offset.inv()  # carried with the hand
-        poses = {n: p for n, p in poses.items() if n not in self.task.markers}  # no bodies to hit
+        riding = passengers(self.task, index)  # they move with the held object, not in its way
+        poses = {n: p for n, p in poses.items() if n not in self.task.markers and n not in riding}
         meshes = {n: self.mesh(n) for n in poses if n != GRIPPER}
         return self.executor.scene(
             poses, meshes, held if held in poses else None, allowed_contacts(subtask) if allowed is None else allowed

@@ -50,3 +50,19 @@ def held_object(task: TaskSpec, index: int) -> str | None:
         elif spec.gripper_event == "open":
             held = None
     return held
+
+
+def passengers(task: TaskSpec, index: int) -> set[str]:
+    """The objects riding on the one held during subtask `index`: those an earlier subtask put
+    onto or into it (an OOI that ends with the hand opening) and none has taken since. A drawer
+    pushed shut carries the cube inside it, so the cube is not an obstacle in the drawer's way."""
+    held = held_object(task, index)
+    if held is None:
+        return set()
+    riding: set[str] = set()
+    for spec in task.subtasks[:index]:
+        if spec.kind.value == "OOI" and spec.target == held and spec.gripper_event == "open":
+            riding.add(spec.source)
+        elif spec.kind.value == "GOI" and spec.gripper_event == "close":
+            riding.discard(spec.target)
+    return riding
