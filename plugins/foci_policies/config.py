@@ -118,6 +118,16 @@ class ExecutionSettings(PolicyConfig):
         "first) is carried as far as it can be, and the task's check "
         "decides; false: such a push fails before the arm moves",
     )
+    push_again: int = Field(
+        3,
+        ge=0,
+        le=10,
+        description="after a push, what is left of it is pushed again from the object as the "
+        "camera sees it at rest, up to this many times (0: one open-loop stroke)",
+    )
+    push_tolerance: float = Field(
+        0.003, gt=0, le=0.05, description="... while the object is more than this short of the push's reach (m)"
+    )
     settle_steps: int = Field(10, ge=0, description="steps to hold still at the end of an episode")
     pose_error_translation: float = Field(0.02, gt=0, description="estimate off from gt beyond this (m): pose failure")
     pose_error_rotation_deg: float = Field(10.0, gt=0, description="... or beyond this (deg)")

@@ -389,8 +389,20 @@ class FociPolicy(PlanningPolicy):
             episode.info["predicted_tcp"].append(candidates[chosen].translation.tolist())
             episode.info.setdefault("candidate", []).append(chosen)
             if outcome.ok and subtask.moves:
+
+                def see_moved(name=subtask.moves) -> Pose | None:
+                    """The pushed object as the camera sees it now, at rest after a stroke."""
+                    seen = builder.object_cloud(simulator.observe(), name, episode.mesh(name))
+                    return None if seen is None else seen[1]
+
                 outcome = carry_push(
-                    episode, index, subtask, scene, self._push_goal(task, index), self.config.execution.partial_push
+                    episode,
+                    index,
+                    subtask,
+                    scene,
+                    self._push_goal(task, index),
+                    self.config.execution.partial_push,
+                    see_moved if self.config.execution.push_again > 0 else None,
                 )
             if not outcome.ok:
                 return episode.result(

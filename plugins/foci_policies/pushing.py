@@ -16,7 +16,7 @@ touch the table on the way: pushing tools run just above it.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,13 +113,16 @@ def cut_at_contact(demo: Demo, task: TaskSpec) -> tuple[Demo, dict[int, PushGoal
     return dataclasses.replace(demo, subtask_ends=ends), goals
 
 
-def push_path(obj: Pose, goal_frame: Pose, goal: PushGoal, step: float = 0.01) -> Pose:
-    """The object's poses from `obj` along the goal's direction to its reach (orientation kept);
-    empty where it is there already."""
+def push_path(
+    obj: Pose, goal_frame: Pose, goal: PushGoal, step: float = 0.01, least: float = MIN_PUSH, beyond: float = 0.0
+) -> Pose:
+    """The object's poses from `obj` along the goal's direction to its reach (orientation kept),
+    and `beyond` (m) further; empty where it is less than `least` (m) short of the reach."""
     here = float(goal.direction @ goal_frame.inv().apply(obj.translation[None])[0])
     length = goal.reach - here
-    if length < MIN_PUSH:
+    if length < least:
         return Pose.identity((0,))
+    length += max(float(beyond), 0.0)
     world_dir = goal_frame.rotation @ goal.direction
     count = max(2, int(np.ceil(length / step)))
     mats = np.repeat(obj.matrix[None], count, axis=0)
@@ -135,36 +138,64 @@ def goal_frame(episode: EpisodeState, subtask: SubtaskSpec) -> Pose | None:
 
 
 def carry_push(
-    episode: EpisodeState, index: int, subtask: SubtaskSpec, scene: PlanningScene, goal: PushGoal | None, partial: bool
+    episode: EpisodeState,
+    index: int,
+    subtask: SubtaskSpec,
+    scene: PlanningScene,
+    goal: PushGoal | None,
+    partial: bool,
+    see_moved: Callable[[], Pose | None] | None = None,
 ) -> StepOutcome:
     """From the contact the approach ended in, carry `subtask.moves` to its goal: the source
     keeps its offset to the object, which moves along the demonstrated direction in the goal
-    frame to the demonstrated place."""
+    frame to the demonstrated place. Then, where `see_moved` (the object as the camera sees it
+    now) is given, what is left is pushed again from the object at rest, up to
+    `execution.push_again` times, while it is over `execution.push_tolerance` short: the hand
+    lags its command against the object's friction, so one stroke stops short, as a person's
+    does."""
     sim, task = episode.sim, episode.task
     if goal is None:
         raise FociError(f"the checkpoint has no push for subtask {index} of task '{task.name}': train it again")
     frame = goal_frame(episode, subtask)
     if frame is None:
         return StepOutcome(False, EpisodeFailure.POSE_ESTIMATE, f"the goal '{subtask.goal}' is not visible")
-    moved = episode.estimates[subtask.moves]
-    path = push_path(moved, frame, goal)
-    if len(path) == 0:
-        return StepOutcome(True)
-    hand = episode.executor.canonical_tcp()
-    source = hand if subtask.kind == InteractionKind.GOI else hand @ episode.grasp_offset.inv()
-    contact = moved.inv() @ source  # the source in the moved object's frame, held from here
-    tcp = path @ contact
-    if subtask.kind != InteractionKind.GOI:
-        tcp = tcp @ episode.grasp_offset
-    outcome = episode.executor.track(tcp, scene, closed=sim.gripper_closed(), partial=partial)
-    reached = len(path) if outcome.followed is None else outcome.followed
-    if outcome.ok:
-        episode.estimates[subtask.moves] = path[reached - 1]
-    episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - moved.translation)), 4)
-    if outcome.followed is not None:  # cut short where the arm's reach ends
-        episode.info["push_followed_m"] = round(
-            float(np.linalg.norm(path.translation[reached - 1] - moved.translation)), 4
-        )
+    start = episode.estimates[subtask.moves]
+    outcome, strokes, lag = StepOutcome(True), 0, 0.0
+    moved: Pose | None = start
+    settings = episode.settings
+    while moved is not None and strokes <= (settings.push_again if see_moved is not None else 0):
+        # a stroke again from rest goes on by what the hand lagged its command in the last one:
+        # without it the hand only takes up its own lag, and the object stays put
+        least = MIN_PUSH if strokes == 0 else settings.push_tolerance
+        path = push_path(moved, frame, goal, least=least, beyond=lag)
+        if len(path) == 0:
+            break
+        hand = episode.executor.canonical_tcp()
+        source = hand if subtask.kind == InteractionKind.GOI else hand @ episode.grasp_offset.inv()
+        contact = moved.inv() @ source  # the source in the moved object's frame, held from here
+        tcp = path @ contact
+        if subtask.kind != InteractionKind.GOI:
+            tcp = tcp @ episode.grasp_offset
+        outcome = episode.executor.track(tcp, scene, closed=sim.gripper_closed(), partial=partial)
+        strokes += 1
+        along = frame.rotation @ goal.direction
+        lag = float((tcp.translation[-1] - episode.executor.canonical_tcp().translation) @ along)
+        reached = len(path) if outcome.followed is None else outcome.followed
+        if outcome.ok:
+            episode.estimates[subtask.moves] = path[reached - 1]
+        if strokes == 1:
+            episode.info["pushed_m"] = round(float(np.linalg.norm(path.translation[-1] - start.translation)), 4)
+            if outcome.followed is not None:  # cut short where the arm's reach ends
+                episode.info["push_followed_m"] = round(
+                    float(np.linalg.norm(path.translation[reached - 1] - start.translation)), 4
+                )
+        if not outcome.ok or outcome.followed is not None or see_moved is None:
+            break
+        moved = see_moved()
+        if moved is not None:
+            episode.estimates[subtask.moves] = moved
+    if strokes > 1:
+        episode.info["push_strokes"] = strokes
     return outcome
 
 
