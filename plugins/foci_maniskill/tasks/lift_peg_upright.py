@@ -104,6 +104,7 @@ TASK = maniskill_task(
     objects={"peg": "peg", "coaster": "coaster"},
     expert=lift_peg_upright,
     env_modules=("foci_maniskill.lift_peg",),
-    # a two-colour square prism: turning it a quarter about its length changes nothing seen
-    symmetries={"peg": "quarter-turns-x"},
+    # a two-colour square prism: turning it a quarter about its length changes nothing seen;
+    # the coaster is a plain square plate, the same after a quarter turn or a flip
+    symmetries={"peg": "quarter-turns-x", "coaster": "square-prism-z"},
 )
