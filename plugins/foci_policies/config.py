@@ -57,6 +57,16 @@ class FeedbackSettings(PolicyConfig):
     )
     turned_deg: float = Field(5.0, gt=0, description="... or turned this much (deg; up to its symmetry)")
     replans: int = Field(3, ge=0, description="at most this many re-plans of one segment's tracked part")
+    grasp_turn_deg: float = Field(
+        45.0,
+        gt=0,
+        description="a held object seen again is taken as a parallel grip lets it move: a pivot "
+        "about the fingers' closing axis through the TCP, of at most this much (deg)",
+    )
+    grasp_tilt_deg: float = Field(
+        10.0, gt=0, description="... the estimate off that pivot by at most this much turn (deg) ..."
+    )
+    grasp_shift_m: float = Field(0.015, gt=0, description="... and this much shift (m); else it is refused")
     empty_grasp_width: float = Field(
         0.003,
         ge=0,

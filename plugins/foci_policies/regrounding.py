@@ -3,7 +3,9 @@ to come change where one of them moved (`execution.closed_loop`)."""
 
 from __future__ import annotations
 
-from foci_core.geometry.se3 import Pose
+import numpy as np
+
+from foci_core.geometry.se3 import Pose, rotation_angle
 from foci_core.geometry.symmetry import equivalent_nearest
 from foci_core.types import GRIPPER, Observation
 
@@ -43,6 +45,17 @@ def reground(
         tcp = executor.canonical_tcp()
         in_hand = name == held and episode.grasp_offset is not None
         believed = tcp @ episode.grasp_offset.inv() if in_hand else episode.estimates.get(name)
+        if in_hand and believed is not None:
+            pose = Pose.from_rt(
+                equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)), pose.translation
+            )
+            pivoted = as_the_grip_allows(tcp, believed, pose, episode.settings.feedback)
+            if pivoted is None:
+                # the fingers hide much of a held object: a fit that tips it out of the grip,
+                # slides it through the fingers or swings it round is the estimate's error
+                episode.info["regrounds_refused"] = episode.info.get("regrounds_refused", 0) + 1
+                continue
+            pose = pivoted
         moved = None if believed is None else episode.moved(name, believed, pose)
         if believed is not None and moved is None and not force:
             continue  # where the robot believed it: keep the estimate made with the better view
@@ -51,7 +64,9 @@ def reground(
                 equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)), pose.translation
             )
             cloud = builder.cloud_in(observation, name, pose)
-        clouds[name] = cloud
+        # a rigid object's points in its own frame do not change as it moves: the first view's,
+        # which the arm hid least, stay (the fingers hide much of a held one now)
+        clouds.setdefault(name, cloud)
         episode.believe(name, pose, observation)
         if in_hand:
             offset = pose.inv() @ tcp
@@ -71,3 +86,25 @@ def reground(
     if not changed:
         return None
     return Correction(left, right, episode.scene(index, subtask))
+
+
+def as_the_grip_allows(tcp: Pose, believed: Pose, seen: Pose, feedback) -> Pose | None:
+    """The held object's pose `seen` again, as a parallel grip lets it move from `believed`
+    (world poses, the hand at `tcp`): a pivot about the fingers' closing axis through the TCP
+    (the canonical TCP's y), as an object slips between the pads. The estimate's turn about that
+    axis is kept and the rest dropped; None where the rest is more than a small error
+    (`feedback.grasp_tilt_deg` off the axis, `feedback.grasp_shift_m` of the grasp point) or the
+    turn is over `feedback.grasp_turn_deg`."""
+    was, now = tcp.inv() @ believed, tcp.inv() @ seen  # in the hand's frame
+    turn = now.rotation @ was.rotation.T
+    angle = float(np.arctan2(turn[0, 2] - turn[2, 0], turn[0, 0] + turn[2, 2]))  # the twist about y
+    c, s = np.cos(angle), np.sin(angle)
+    pivot = Pose.from_rt(np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]), np.zeros(3))
+    grip = pivot @ was  # the object pivoted about the TCP's closing axis by the estimate's turn
+    tilt = float(np.degrees(rotation_angle(now.rotation @ grip.rotation.T)))
+    shift = float(np.linalg.norm(now.translation - grip.translation))
+    if abs(np.degrees(angle)) > feedback.grasp_turn_deg or tilt > feedback.grasp_tilt_deg:
+        return None
+    if shift > feedback.grasp_shift_m:
+        return None
+    return tcp @ grip
