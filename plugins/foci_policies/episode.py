@@ -33,6 +33,7 @@ from foci_core.types import (
 
 from .config import ExecutionSettings
 from .execution import Executor, move_first_that_plans
+from .models_apart import apart_by_their_models
 from .outcomes import PoseCheck
 from .subtask_rules import allowed_contacts, approach_contacts, carried, ends_compliant, held_object, passengers
 
@@ -84,6 +85,19 @@ class EpisodeState:
                 self.believe(name, estimate.pose, observation)
 
     @stopwatch.timed("perception")
+    def keep_models_apart(self, observation: Observation) -> list[str]:
+        """Turn the anchor of a jointed part whose models the estimates overlap (a cabinet seen a
+        half turn off, its back wall through its drawer's front: `models_apart`); returns the
+        names turned. The turns are in the episode's info (`turned_apart`)."""
+        turned = apart_by_their_models(self.task, self.estimates, self.mesh, seed=self.seed)
+        for name, (pose, before, after) in turned.items():
+            self.believe(name, pose, observation)
+            self.info.setdefault("turned_apart", []).append(
+                {"object": name, "overlap": round(before, 3), "after": round(after, 3)}
+            )
+        return list(turned)
+
+    @stopwatch.timed("perception")
     def estimate_all(self, observation: Observation, estimator: PoseEstimator, min_points: int = 10) -> None:
         """Estimate every task object the camera sees and has no estimate of yet."""
         self.estimate_markers(observation)
@@ -103,6 +117,7 @@ class EpisodeState:
                     self.meshes[name] = Mesh(
                         np.asarray(mesh.vertices, float) * float(scale), mesh.faces, vertex_colors=mesh.vertex_colors
                     )
+        self.keep_models_apart(observation)
 
     def scene(
         self,

@@ -289,6 +289,8 @@ class FociPolicy(PlanningPolicy):
         for name in task.objects:  # open loop: every object is seen once, before the robot moves
             if name not in task.markers:
                 see(name)
+        for name in episode.keep_models_apart(observation):
+            clouds[name] = builder.cloud_in(observation, name, episode.estimates[name])
         closed_loop = self.config.execution.closed_loop
         index, retried = 0, set()
         while index < len(task.subtasks):

@@ -1,0 +1,74 @@
+"""A jointed part and what it is jointed to cannot overlap (`foci_policies.models_apart`): a
+cabinet estimated a half turn off, its back wall through the drawer's front panel, is turned
+back; one estimated right is left as it is. open-drawer's misses at 'cabinet off by 24 cm /
+180 deg' (17 of 75 at d7454e7) were such estimates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
+from foci_core.types import InteractionKind, Mesh, SubtaskSpec, TaskSpec
+from foci_policies.models_apart import apart_by_their_models, jointed_pairs
+
+CUBE_FACES = np.array(
+    [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ]
+)
+
+
+def boxes(*specs) -> Mesh:
+    """One mesh of closed boxes, each (centre, half size)."""
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    vertices, faces = [], []
+    for centre, half in specs:
+        faces.append(CUBE_FACES + 8 * len(vertices))
+        vertices.append(np.asarray(centre) + corners * np.asarray(half))
+    return Mesh(np.concatenate(vertices), np.concatenate(faces))
+
+
+D, W, H, T = 0.2, 0.15, 0.12, 0.012  # half depth, half width, height, wall
+CABINET = boxes(
+    ((-D + T / 2, 0, H / 2), (T / 2, W, H / 2)),  # back wall at -x: open at the front (+x)
+    ((0, W - T / 2, H / 2), (D, T / 2, H / 2)),
+    ((0, -W + T / 2, H / 2), (D, T / 2, H / 2)),
+    ((0, 0, T / 2), (D, W - T, T / 2)),
+    ((0, 0, H - T / 2), (D, W - T, T / 2)),
+)
+DRAWER = boxes(((D - T / 2, 0, H / 2), (T / 2, W - T - 0.005, H / 2 - T - 0.005)))  # its front panel, flush
+TASK = TaskSpec(
+    "drawer",
+    "test",
+    "none",
+    "pull the drawer open",
+    (SubtaskSpec(InteractionKind.OOI, "drawer", "cabinet", "pull the drawer open", "open"),),
+    ("drawer", "cabinet"),
+    jointed=("drawer",),
+)
+MODELS = {"cabinet": CABINET, "drawer": DRAWER}
+AT = Pose.from_rt(axis_angle_to_matrix(np.array([0.0, 0.0, 0.3])), [0.1, 0.05, 0.0])
+
+
+def test_a_cabinet_turned_a_half_is_turned_back_by_its_drawer():
+    assert jointed_pairs(TASK) == [("drawer", "cabinet")]
+    half = Pose.from_rt(axis_angle_to_matrix(np.array([0.0, 0.0, np.pi])), np.zeros(3))
+    turned = apart_by_their_models(TASK, {"cabinet": AT @ half, "drawer": AT}, MODELS.get)
+    pose, before, after = turned["cabinet"]
+    assert before > 0.5 and after == 0.0
+    assert np.allclose(pose.matrix, AT.matrix, atol=1e-9)
+
+
+def test_a_cabinet_estimated_right_is_kept():
+    assert apart_by_their_models(TASK, {"cabinet": AT, "drawer": AT}, MODELS.get) == {}
