@@ -9,27 +9,12 @@ from foci_core.errors import FociError
 from foci_core.geometry.frames import express_in, frame_offset
 from foci_core.geometry.se3 import Pose
 from foci_core.types import Mesh
+from tests.box_meshes import boxes
 
 
 def _box(centre, half) -> tuple[np.ndarray, np.ndarray]:
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
-    faces = np.array(
-        [
-            [0, 1, 3],
-            [0, 3, 2],
-            [4, 6, 7],
-            [4, 7, 5],
-            [0, 4, 5],
-            [0, 5, 1],
-            [2, 3, 7],
-            [2, 7, 6],
-            [0, 2, 6],
-            [0, 6, 4],
-            [1, 5, 7],
-            [1, 7, 3],
-        ]
-    )
-    return np.asarray(centre) + corners * np.asarray(half), faces
+    mesh = boxes((centre, half))
+    return mesh.vertices, mesh.faces
 
 
 def _box_with_hole(hole_y: float, hole_z: float, inner: float = 0.02, outer: float = 0.1) -> Mesh:

@@ -8,36 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
-from foci_core.types import InteractionKind, Mesh, SubtaskSpec, TaskSpec
+from foci_core.types import InteractionKind, SubtaskSpec, TaskSpec
 from foci_policies.models_apart import apart_by_their_models, jointed_pairs
-
-CUBE_FACES = np.array(
-    [
-        [0, 1, 3],
-        [0, 3, 2],
-        [4, 6, 7],
-        [4, 7, 5],
-        [0, 4, 5],
-        [0, 5, 1],
-        [2, 3, 7],
-        [2, 7, 6],
-        [0, 2, 6],
-        [0, 6, 4],
-        [1, 5, 7],
-        [1, 7, 3],
-    ]
-)
-
-
-def boxes(*specs) -> Mesh:
-    """One mesh of closed boxes, each (centre, half size)."""
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
-    vertices, faces = [], []
-    for centre, half in specs:
-        faces.append(CUBE_FACES + 8 * len(vertices))
-        vertices.append(np.asarray(centre) + corners * np.asarray(half))
-    return Mesh(np.concatenate(vertices), np.concatenate(faces))
-
+from tests.box_meshes import boxes
 
 D, W, H, T = 0.2, 0.15, 0.12, 0.012  # half depth, half width, height, wall
 CABINET = boxes(

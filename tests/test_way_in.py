@@ -9,27 +9,11 @@ import pytest
 
 from foci_core.geometry.se3 import Pose
 from foci_core.types import CollisionObject, Mesh, PlanningScene
+from tests.box_meshes import boxes
 
 
 def _box_mesh(half) -> Mesh:
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * np.asarray(half)
-    faces = np.array(
-        [
-            [0, 1, 3],
-            [0, 3, 2],
-            [4, 6, 7],
-            [4, 7, 5],
-            [0, 4, 5],
-            [0, 5, 1],
-            [2, 3, 7],
-            [2, 7, 6],
-            [0, 2, 6],
-            [0, 6, 4],
-            [1, 5, 7],
-            [1, 7, 3],
-        ]
-    )
-    return Mesh(corners, faces)
+    return boxes(((0.0, 0.0, 0.0), half))
 
 
 @pytest.fixture()
