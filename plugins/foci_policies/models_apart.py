@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
+from foci_core.perception.pointcloud import sample_surface
 from foci_core.types import GRIPPER, InteractionKind, Mesh, TaskSpec
 
 OVERLAP = 0.02  # share of the part's surface inside its anchor's model above which they overlap
@@ -30,18 +31,6 @@ def jointed_pairs(task: TaskSpec) -> list[tuple[str, str]]:
             if pair not in pairs:
                 pairs.append(pair)
     return pairs
-
-
-def _surface(mesh: Mesh, rng: np.random.Generator) -> np.ndarray:
-    """Points spread over `mesh`'s faces by area, in its own frame."""
-    v, f = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int)
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    pick = rng.choice(len(f), size=SAMPLES, p=area / area.sum())
-    u, w = rng.random((2, SAMPLES, 1))
-    flip = (u + w) > 1.0
-    u, w = np.where(flip, 1.0 - u, u), np.where(flip, 1.0 - w, w)
-    return a[pick] + u * (b[pick] - a[pick]) + w * (c[pick] - a[pick])
 
 
 class _Solid:
@@ -90,7 +79,7 @@ def apart_by_their_models(
         if part_mesh is None or anchor_mesh is None:
             continue
         solid = _Solid(anchor_mesh)
-        points = estimates[part].apply(_surface(part_mesh, rng))  # world
+        points = estimates[part].apply(sample_surface(part_mesh, SAMPLES, rng)[0])  # world
 
         def overlap(pose: Pose, points=points, solid=solid) -> float:
             return solid.inside(pose.inv().apply(points))
