@@ -351,7 +351,7 @@ def _wait_for(condition, seconds: float) -> bool:
 def test_two_evaluations_into_one_folder_at_once_write_each_episode_once(play, play_env, tmp_path):
     """Both started together, no waiting on anything: exactly one plays the episodes (each seed
     once), the other is refused naming it. Without a lock both play and write every row twice."""
-    recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 5.0})
+    recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 3.0})
     run = trained(tmp_path / "run", play)
     out = tmp_path / "e"
     command = [FOCI, "eval", str(recipe), "-c", str(run), "--out", str(out)]

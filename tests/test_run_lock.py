@@ -147,7 +147,7 @@ def test_an_unknown_lock_setting_is_one_line(play, monkeypatch, tmp_path):
 def test_two_evaluations_at_once_under_the_file_lock_play_each_episode_once(play, play_env, tmp_path):
     """Both started together: exactly one plays (the other is refused naming it), and the
     episodes are played once, each seed once."""
-    recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 5.0})
+    recipe = recipe_file(tmp_path, policy={"type": "toy-play", "pause": 3.0})
     run, out = trained(tmp_path / "run", play), tmp_path / "e"
     env = {**play_env, "FOCI_RUN_LOCK": "file"}
     command = [FOCI, "eval", str(recipe), "-c", str(run), "--out", str(out)]
