@@ -20,6 +20,10 @@ EXPERT_SEEDS = {
 }
 
 
+PATH_TASKS = ["crank-turn", "drawer-put", "ring-on-hook", "either-slot", "shape-sort", "lift-peg-upright", "push-t"]
+ALL_TASKS = [*EXPERT_SEEDS, *PATH_TASKS, "wipe-board"]
+
+
 @pytest.fixture(scope="module")
 def sim(maniskill):
     return maniskill
@@ -60,20 +64,37 @@ def _surface_check(points_obj: np.ndarray, mesh, cam_obj: np.ndarray):
     return dist, facing
 
 
-@pytest.mark.parametrize(
-    "task",
-    [
-        "stack-cube",
-        "place-sphere",
-        "stack-pyramid",
-        "peg-insertion",
-        "plug-charger",
-        "pull-cube-tool",
-        "poke-cube",
-        "open-drawer",
-        "turn-tap",
-    ],
-)
+def _off_itself(mesh, symmetry: str) -> float:
+    """How far the model's outside lands from the model under the symmetry's rotations, the
+    90th percentile of its points for the worst rotation (for one about an axis, eight turns
+    about it, and the flip with it). Not the farthest point: where a simulator's boxes only touch,
+    faces inside the solid pass the outer_surface filter, and a turn puts them inside a bar."""
+    from scipy.spatial import cKDTree
+
+    from foci_core.geometry.se3 import axis_angle_to_matrix
+    from foci_core.geometry.symmetry import get_symmetry
+    from foci_core.perception.pointcloud import sample_surface
+    from foci_perception.registration.model import outer_surface
+
+    sym = get_symmetry(symmetry)
+    if sym.full:
+        return 0.0
+    rotations = list(sym.rotations)
+    if sym.axis is not None:
+        turns = [axis_angle_to_matrix(sym.axis * a) for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)]
+        rotations = [t @ r for t in turns for r in rotations]
+        if sym.flip:
+            across = np.array([1.0, 0, 0]) if abs(sym.axis[0]) < 0.9 else np.array([0, 1.0, 0])
+            rotations += [axis_angle_to_matrix(across * np.pi) @ r for r in rotations]
+    diameter = float(np.linalg.norm(np.ptp(np.asarray(mesh.vertices), axis=0)))
+    surface = sample_surface(mesh, 20000, np.random.default_rng(0))
+    outside, _ = outer_surface(mesh, *surface, diameter)
+    # turned, the outside must land on the model (an inner face counts)
+    tree, probe = cKDTree(surface[0]), outside[:: max(len(outside) // 1500, 1)]
+    return max(float(np.quantile(tree.query(probe @ np.asarray(r).T)[0], 0.9)) for r in rotations)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
 def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
     spec = _spec(task)
     obs = sim.reset(spec, seed=3)
@@ -98,6 +119,12 @@ def test_reset_gives_single_view_clouds_on_the_meshes(sim, task):
         assert np.all(cam_pts[:, 2] > 0)
         uv = cam_pts[:, :2] / cam_pts[:, 2:] * np.diag(cam.intrinsics)[:2] + cam.intrinsics[:2, 2]
         assert np.all((uv > -1) & (uv < [cam.width + 1, cam.height + 1]))
+        # A declared symmetry turns the model onto itself about the object's own frame: where
+        # the frame is not the symmetry's centre (a post's foot) a "symmetric" estimate is off.
+        symmetry = spec.symmetries.get(name)
+        if symmetry:
+            moved = _off_itself(mesh, symmetry)
+            assert moved < 0.004, f"{task}/{name}: {symmetry} moves the model {1000 * moved:.0f} mm off itself"
 
 
 def test_same_seed_same_scene(sim):

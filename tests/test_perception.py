@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from foci_core.errors import FociError
-from foci_core.geometry.se3 import Pose
+from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
 from foci_core.geometry.symmetry import (
     SYMMETRIES,
     SYMMETRY_NAMES,
@@ -35,6 +35,7 @@ from foci_core.perception.tracking import (
 from foci_core.plugins.registry import get_registry
 from foci_core.types import GRIPPER, Demo, InteractionKind, Observation, PoseEstimate, SubtaskSpec, TaskSpec
 from foci_perception.synthetic import look_at_camera, random_resting_pose, shape, synthetic_observation
+from tests.box_meshes import boxes
 
 CAMERA = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 200, 150, np.radians(55))
 
@@ -233,6 +234,27 @@ def test_registration_recovers_poses_from_partial_views(registration, shape_name
         assert min(trans_err) < 0.005 and min(rot_err) < 3.0
     else:
         assert max(trans_err) < 0.005 and max(rot_err) < 3.0
+
+
+def test_a_post_seen_end_on_is_stood_up_not_turned_over():
+    """A square post with its frame at its foot looks the same turned over about its centre; the
+    fit that turns it over puts the frame 6 cm up, on its top (crank-turn's knob). Its upright
+    turns stand it up; without them one view in eight here comes out turned over."""
+    post = boxes(([0, 0, 0.03], [0.011, 0.011, 0.03]))
+
+    def errors(upright_turns: bool) -> list[tuple[float, float]]:
+        estimator = get_registry().build("pose_estimator", "registration", {"upright_turns": upright_turns})
+        rng, out = np.random.default_rng(0), []
+        for _ in range(8):
+            yaw, xy = rng.uniform(-np.pi, np.pi), rng.uniform(-0.1, 0.1, 2)
+            truth = Pose.from_rt(axis_angle_to_matrix(np.array([0, 0, yaw])), [*xy, 0.02])
+            obs = synthetic_observation({"post": (post, truth)}, CAMERA, 0.001, rng)
+            t, r = pose_error(estimator.estimate(obs, "post", post).pose, truth, "quarter-turns-z")
+            out.append((float(t), float(np.degrees(r))))
+        return out
+
+    assert all(t < 0.005 and r < 5 for t, r in errors(True))
+    assert any(t > 0.05 for t, _ in errors(False))  # the views hold the case the turns are for
 
 
 def test_registration_handles_arbitrary_orientations_and_occlusion(registration):

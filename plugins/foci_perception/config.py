@@ -70,6 +70,14 @@ class RegistrationConfig(PoseEstimatorConfig):
         "recipes/plug-charger.yaml turns it on for its demos' "
         "labels, docs/perception.md).",
     )
+    upright_turns: bool = Field(
+        True,
+        description="Where the refined leader does not stand as modelled (its z "
+        "axis over 25 deg off world +z), also score it turned by each "
+        "rotation of its bounding box that stands it up, so that the "
+        "upright tie-break can choose: a post's two ends look alike "
+        "(crank-turn's knob). Implied by leader_turns.",
+    )
     inlier_distance: float = Field(1.5, gt=0, description="Inlier distance of the scores, in voxels.")
     robot_occludes: bool = Field(
         True,

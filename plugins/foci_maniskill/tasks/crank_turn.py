@@ -55,10 +55,11 @@ TASK = maniskill_task(
     objects={"crank_knob": "crank_knob", "crank_base": "crank_base", "crank_arm": "crank_arm"},
     expert=turn_crank,
     jointed=("crank_knob",),
-    # the knob is a square post of one colour: the same after a quarter turn about its length
-    # or turned over; the arm (a hub and a bar, one colour) the same turned over about its length
-    # (the base, a square foot under a square column, the same after a quarter turn about z)
-    symmetries={"crank_knob": "square-prism-z", "crank_arm": "flip-x", "crank_base": "quarter-turns-z"},
+    # the knob is a square post of one colour with its frame at its foot: the same after a quarter
+    # turn about its length (turned over about its foot it would stand under the arm); the arm (a
+    # hub and a bar, one colour) the same turned over about its length; the base (a square foot
+    # under a square column) the same after a quarter turn about z
+    symmetries={"crank_knob": "quarter-turns-z", "crank_arm": "flip-x", "crank_base": "quarter-turns-z"},
     # from the front right: from the front, the hand's start pose hides a knob on the arm's far side
     camera=((0.35, -0.6, 0.6), (-0.08, -0.1, 0.06)),
     scaled_env_id="FociCrankTurn-v1",

@@ -90,8 +90,8 @@ TASK = maniskill_task(
     [grasp_subtask("block", "block"), SubtaskSpec(OOI, "block", "slots", "put the block into a slot", "open")],
     objects={"block": "block", "slots": "slots"},
     expert=either_slot,
-    # a square prism; the frame of two pockets looks the same turned end for end or upside down
-    symmetries={"block": "square-prism-z", "slots": "box"},
+    # a square prism; the frame of two pockets, its frame on its floor, the same turned end for end
+    symmetries={"block": "square-prism-z", "slots": "flip-z"},
     env_modules=("foci_maniskill.two_slots",),
     grounding_difficulty="easy",
 )  # a block and a frame of walls, both large and in plain view

@@ -31,7 +31,8 @@ TASK = maniskill_task(
     [grasp_subtask("sphere", "blue sphere"), SubtaskSpec(OOI, "sphere", "bin", "place the sphere in the bin", "open")],
     objects={"sphere": "obj", "bin": "bin"},
     expert=place_sphere,
-    symmetries={"sphere": "sphere", "bin": "flip-z"},
+    # the bin is a square tray open at the top: the same after a quarter turn about its vertical
+    symmetries={"sphere": "sphere", "bin": "quarter-turns-z"},
     scaled_env_id="FociScaledPlaceSphere-v1",
     env_modules=("foci_maniskill.scaled",),
 )

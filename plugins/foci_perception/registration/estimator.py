@@ -371,12 +371,20 @@ class RegistrationEstimator(PoseEstimator):
         turned a quarter about its normal, told apart only by small slots) a turn fits as well
         as the leader, and the search may not have refined it: the choice can only break a tie
         between poses it holds."""
-        if not self.config.leader_turns or len(model.envelope) <= 1:
+        cfg = self.config
+        if not (cfg.leader_turns or cfg.upright_turns) or len(model.envelope) <= 1:
             return []
         leader = max(candidates, key=lambda h: h.score)
+        turned = envelope_turns([leader], model)
+        if not cfg.leader_turns:
+            # only the turns that stand a leader up that does not stand: cheap where objects stand
+            rise = _uprightness(leader.transform)
+            if rise >= UPRIGHT:
+                return []
+            turned = [t for t in turned if _uprightness(t.transform) > rise + 0.1]
         turns = [
             Hypothesis(t.transform, leader.origin + "+turn")
-            for t in envelope_turns([leader], model)
+            for t in turned
             if not any(same_pose(t.transform, c.transform, model.voxel) for c in candidates)
         ]
         if turns:
@@ -392,6 +400,14 @@ class RegistrationEstimator(PoseEstimator):
             # A near tie is a view that cannot tell the poses apart (an open-fronted box seen from
             # the front looks the same upside down); objects usually stand as modelled.
             close = [h for h in candidates if h.score >= winner.score - margin]
-            up = np.array([np.linalg.inv(h.transform)[2, 2] for h in close])
+            up = np.array([_uprightness(h.transform) for h in close])
             winner = max((h for h, u in zip(close, up) if u >= up.max() - 0.1), key=lambda h: h.score)
         return winner
+
+
+UPRIGHT = float(np.cos(np.radians(25)))  # a leader this close to its modelled upright stands
+
+
+def _uprightness(transform: np.ndarray) -> float:
+    """How nearly a hypothesis (world to model) stands as modelled: its z axis along world +z."""
+    return float(np.linalg.inv(transform)[2, 2])
