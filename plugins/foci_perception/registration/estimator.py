@@ -4,8 +4,10 @@ loaded here). The stages of `register` are described in the package docstring.""
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,22 +87,26 @@ class RegistrationEstimator(PoseEstimator):
         if self.config.robot_occludes and observation.robot_cloud is not None and len(observation.robot_cloud):
             robot = observation.robot_cloud  # the arm in front of the object hides it
         colors = (observation.colors or {}).get(name) if self.config.use_color else None
+        points = observation.clouds[name]
+        register = functools.partial(
+            self.register, points, camera=camera, occluders=occluders, colors=colors, robot=robot
+        )
         if self.config.fit_scale:
-            return self.register_scaled(observation.clouds[name], mesh, camera, occluders, colors, robot)
-        return self.register(observation.clouds[name], mesh, camera, occluders, colors, robot)
+            return self._register_scaled(register, mesh, points, camera, occluders, robot)
+        return register(mesh)
 
-    def register_scaled(
+    def _register_scaled(
         self,
-        points: np.ndarray,
+        register: Callable[[Mesh], PoseEstimate],
         mesh: Mesh,
-        camera: CameraInfo | np.ndarray | None = None,
-        occluders: np.ndarray | None = None,
-        colors: np.ndarray | None = None,
-        robot: np.ndarray | None = None,
+        points: np.ndarray,
+        camera: CameraInfo | np.ndarray | None,
+        occluders: np.ndarray | None,
+        robot: np.ndarray | None,
     ) -> PoseEstimate:
-        """`register` with one uniform scale of `mesh` fitted too (`scale.py`): the pose is that
-        of the scaled model, `info["scale"]` the scale."""
-        first = self.register(points, mesh, camera, occluders, colors, robot)
+        """`register` (the observation's, taking a mesh) with one uniform scale of `mesh` fitted
+        too (`scale.py`): the pose is that of the scaled model, `info["scale"]` the scale."""
+        first = register(mesh)
         if "failure" in first.info:
             return first
         model = self.model(mesh)
@@ -119,7 +125,7 @@ class RegistrationEstimator(PoseEstimator):
         fitted, _ = ScaleFit(finite, closest, model.raycaster, view, model.voxel).fit(
             first.pose.matrix, self.config.scale_range
         )
-        final = self.register(points, scaled_mesh(mesh, fitted), camera, occluders, colors, robot)
+        final = register(scaled_mesh(mesh, fitted))
         if "failure" in final.info:
             return first
         return PoseEstimate(final.pose, final.confidence, {**final.info, "scale": fitted, "rigid": first.info})
