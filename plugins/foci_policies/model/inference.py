@@ -67,7 +67,8 @@ class Predictor:
             self._text_cache[instruction] = self._text_encoder.encode([instruction])[0]
         return self._text_cache[instruction]
 
-    def predict_vectors(
+    @stopwatch.timed("inference")
+    def predict(
         self,
         source_cloud: np.ndarray,
         target_cloud: np.ndarray,
@@ -75,8 +76,8 @@ class Predictor:
         samples: int = 1,
         source_in_target: Pose | None = None,
         seed: int = 0,
-    ) -> np.ndarray:
-        """(samples, n, 9) xyz + 6D rotation, metres."""
+    ) -> Pose:
+        """Pose (samples, n): relative trajectories, most likely mode first."""
         if samples < 1:
             raise FociError(f"samples must be at least 1, got {samples}")
         rng = np.random.default_rng(seed)
@@ -96,22 +97,7 @@ class Predictor:
             samples=samples,
             generator=generator,
         )
-        return out[0].double().numpy()
-
-    @stopwatch.timed("inference")
-    def predict(
-        self,
-        source_cloud: np.ndarray,
-        target_cloud: np.ndarray,
-        instruction: str,
-        samples: int = 1,
-        source_in_target: Pose | None = None,
-        seed: int = 0,
-    ) -> Pose:
-        """Pose (samples, n): relative trajectories, most likely mode first."""
-        return Pose.from_vector9(
-            self.predict_vectors(source_cloud, target_cloud, instruction, samples, source_in_target, seed)
-        )
+        return Pose.from_vector9(out[0].double().numpy())
 
 
 def load(path: str | Path, registry: Registry | None = None, given: GivenParts | None = None) -> Predictor:
