@@ -12,7 +12,7 @@ import pytest
 
 from foci_core.errors import DataFileError, RecipeError
 from foci_core.recipes.sections import RUN_SEED_STRIDE
-from foci_core.running.episode_rows import episode_seed, plan_episodes, read_rows, seed_lists
+from foci_core.running.episode_rows import SeedList, episode_seed, plan_episodes, read_rows, seed_lists
 from tests.test_cli import FOCI
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,16 +53,16 @@ def test_seed_lists_extend_and_never_repeat_across_runs():
 def test_resume_with_fewer_episodes_than_done_refuses(tmp_path):
     rows = _rows(tmp_path / "results.jsonl", 10_000, 6, 1)
     with pytest.raises(RecipeError, match=r"6 episodes x 1 runs; 3 x 2 would leave 3 of them out.*--episodes 6"):
-        plan_episodes(tmp_path, ["stack-cube"], 10_000, 3, 2, rows, print)
+        plan_episodes(tmp_path, ["stack-cube"], SeedList(10_000, 3, 2), rows, print)
     assert not (tmp_path / "seeds.json").exists()
 
 
 def test_resume_with_more_episodes_and_runs_extends_and_says_so(tmp_path):
     rows = _rows(tmp_path / "results.jsonl", 10_000, 3, 1)
     said: list[str] = []
-    plan_episodes(tmp_path, ["stack-cube"], 10_000, 3, 1, rows, said.append)
+    plan_episodes(tmp_path, ["stack-cube"], SeedList(10_000, 3, 1), rows, said.append)
     assert said == []  # same list: nothing to say
-    plan = plan_episodes(tmp_path, ["stack-cube"], 10_000, 6, 2, rows, said.append)
+    plan = plan_episodes(tmp_path, ["stack-cube"], SeedList(10_000, 6, 2), rows, said.append)
     assert len(said) == 1 and "extending the seed list" in said[0] and "3 episodes x 1 runs -> 6 x 2" in said[0]
     assert [e.seed for e in plan if e.run == 0][:3] == [r["seed"] for _, r in rows]
     assert {e.seed for e in plan if e.run == 1} == set(seed_lists(10_000, 6, 2)[1])
@@ -76,7 +76,7 @@ def test_results_of_the_old_overlapping_seeds_are_refused_by_line(tmp_path):
     with path.open("a") as f:  # run 1 as Foci wrote it before: seeds continuing run 0's
         f.write(json.dumps({"run": 1, "episode": 0, "task": "stack-cube", "seed": 10_002, "success": False}) + "\n")
     with pytest.raises(RecipeError, match=r"results.jsonl:3: run 1 episode 0 was played with seed 10002.*--fresh"):
-        plan_episodes(tmp_path, ["stack-cube"], 10_000, 2, 2, read_rows(path), print)
+        plan_episodes(tmp_path, ["stack-cube"], SeedList(10_000, 2, 2), read_rows(path), print)
 
 
 @pytest.mark.parametrize(

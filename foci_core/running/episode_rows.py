@@ -58,6 +58,21 @@ def seed_lists(first_seed: int, episodes: int, runs: int) -> list[list[int]]:
 
 
 @dataclass(frozen=True)
+class SeedList:
+    """The seeds of an evaluation: `episodes` per run, `runs` runs, from `first_seed`."""
+
+    first_seed: int
+    episodes: int
+    runs: int
+
+    def seed(self, run: int, episode: int) -> int:
+        return episode_seed(self.first_seed, run, episode)
+
+    def lists(self) -> list[list[int]]:
+        return seed_lists(self.first_seed, self.episodes, self.runs)
+
+
+@dataclass(frozen=True)
 class Episode:
     """One episode to evaluate: `episode` is its index within `run`."""
 
@@ -199,17 +214,16 @@ def _recorded_shape(run_dir: Path) -> tuple[int, int] | None:
 def plan_episodes(
     run_dir: Path,
     tasks: Iterable[str],
-    first_seed: int,
-    episodes: int,
-    runs: int,
+    seeds: SeedList,
     rows: list[tuple[int, dict[str, Any]]],
     say: Callable[[str], None],
 ) -> list[Episode]:
-    """Every episode of the seed list `episodes` x `runs` per task, after checking that the
-    results already in `run_dir` belong to it; writes seeds.json. Refuses (RecipeError) when a
-    result on disk lies outside the list or has another seed than the list gives it."""
+    """Every episode of the seed list `seeds` per task, after checking that the results already
+    in `run_dir` belong to it; writes seeds.json. Refuses (RecipeError) when a result on disk
+    lies outside the list or has another seed than the list gives it."""
     tasks = list(tasks)
-    check_rows(run_dir, tasks, first_seed, episodes, runs, rows)
+    check_rows(run_dir, tasks, seeds, rows)
+    episodes, runs = seeds.episodes, seeds.runs
     before = _recorded_shape(run_dir)
     if before is None and rows:
         before = (max(r["episode"] for _, r in rows) + 1, max(r["run"] for _, r in rows) + 1)
@@ -222,35 +236,29 @@ def plan_episodes(
     write_json_atomic(
         run_dir / SEEDS_FILE,
         {
-            "rule": f"seed of episode i in run r = {first_seed} + {RUN_SEED_STRIDE} * r + i",
-            "first_seed": first_seed,
+            "rule": f"seed of episode i in run r = {seeds.first_seed} + {RUN_SEED_STRIDE} * r + i",
+            "first_seed": seeds.first_seed,
             "episodes": episodes,
             "runs": runs,
             "tasks": tasks,
-            "seeds": seed_lists(first_seed, episodes, runs),
+            "seeds": seeds.lists(),
         },
     )
     return [
         Episode(task, run, index, seed)
         for task in tasks
-        for run, seeds in enumerate(seed_lists(first_seed, episodes, runs))
-        for index, seed in enumerate(seeds)
+        for run, run_seeds in enumerate(seeds.lists())
+        for index, seed in enumerate(run_seeds)
     ]
 
 
-def check_rows(
-    run_dir: Path,
-    tasks: Iterable[str],
-    first_seed: int,
-    episodes: int,
-    runs: int,
-    rows: list[tuple[int, dict[str, Any]]],
-) -> None:
-    """Refuse (RecipeError) results of `run_dir` that the seed list `episodes` x `runs` from
-    `first_seed` does not hold: beyond it, of another task, or played with another seed. What
-    an evaluation refuses to resume, a report refuses to summarise."""
+def check_rows(run_dir: Path, tasks: Iterable[str], seeds: SeedList, rows: list[tuple[int, dict[str, Any]]]) -> None:
+    """Refuse (RecipeError) results of `run_dir` that the seed list `seeds` does not hold:
+    beyond it, of another task, or played with another seed. What an evaluation refuses to
+    resume, a report refuses to summarise."""
     tasks = list(tasks)
     results = run_dir / RESULTS_FILE
+    episodes, runs = seeds.episodes, seeds.runs
     beyond = [(n, r) for n, r in rows if r["run"] >= runs or r["episode"] >= episodes]
     if beyond:
         most_runs = max(r["run"] for _, r in rows) + 1
@@ -262,7 +270,7 @@ def check_rows(
             "or --fresh to discard them, or --out for another folder"
         )
     for number, row in rows:
-        expected = episode_seed(first_seed, row["run"], row["episode"])
+        expected = seeds.seed(row["run"], row["episode"])
         if row["task"] not in tasks:
             raise RecipeError(
                 f"{results}:{number}: an episode of task '{row['task']}', which this recipe "

@@ -23,7 +23,14 @@ from foci_core.files import atomic_output, read_json_record, write_json_atomic
 from foci_core.running import interrupts
 from foci_core.running.checkpoints import checkpoint_digest
 from foci_core.running.episode_jobs import EpisodeJob, EpisodeOutcome, raise_outcome_error, recipe_key
-from foci_core.running.episode_rows import RESULTS_FILE, ResultsSink, drop_partial_line, plan_episodes, read_rows
+from foci_core.running.episode_rows import (
+    RESULTS_FILE,
+    ResultsSink,
+    SeedList,
+    drop_partial_line,
+    plan_episodes,
+    read_rows,
+)
 from foci_core.running.executors import auto_executor, make_executor
 from foci_core.running.runfolder import EVALUATED_FILE, WARMUPS_FILE, discard_results, holds_results
 
@@ -122,9 +129,7 @@ def evaluate_folders(folders: list[FolderEvaluation], console: Console) -> None:
         plan = plan_episodes(
             run_dir,
             recipe.model.tasks,
-            ev.seed,
-            ev.episodes,
-            ev.runs,
+            SeedList(ev.seed, ev.episodes, ev.runs),
             rows,
             lambda text: console.print(text, highlight=False, markup=False),
         )

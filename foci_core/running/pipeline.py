@@ -52,7 +52,7 @@ from foci_core.running.checkpoints import (
     write_record,
 )
 from foci_core.running.collect import collect_to_file, stale_frames
-from foci_core.running.episode_rows import check_rows, read_rows
+from foci_core.running.episode_rows import SeedList, check_rows, read_rows
 from foci_core.running.evaluation import (
     FolderEvaluation,
     _loads,
@@ -437,7 +437,7 @@ class Pipeline:
     def stage_report(self) -> dict[str, Any]:
         numbered = read_rows(self.results_path())
         ev = self.recipe.model.evaluation
-        check_rows(self.run_dir, self.recipe.model.tasks, ev.seed, ev.episodes, ev.runs, numbered)
+        check_rows(self.run_dir, self.recipe.model.tasks, SeedList(ev.seed, ev.episodes, ev.runs), numbered)
         rows = [row for _, row in numbered]
         summary = summarise(rows, self.recipe, read_warmups(self.run_dir), self.failed_tasks())
         write_json(self.run_dir / "results.json", summary)
