@@ -17,7 +17,8 @@ between the world and the model's own frame.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import replace
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,21 @@ TCP_FRAME = "panda_hand_tcp"
 # A continuous joint (Fetch's roll joints) is modelled as revolute over two turns: one angle per
 # joint keeps q a plain vector, and the simulator's unbounded joints stay inside these.
 CONTINUOUS_LIMIT = 2 * np.pi
+
+
+@dataclass(frozen=True)
+class IKSettings:
+    """One damped-least-squares IK solve: iterations, tolerances (`pos_tol` m, `rot_tol` rad),
+    damping and the largest joint update (rad)."""
+
+    max_iters: int = 150
+    pos_tol: float = 1e-4
+    rot_tol: float = 1e-3
+    damping: float = 1e-2
+    max_step: float = 0.3
+
+
+DEFAULT_IK = IKSettings()
 
 
 def maniskill_panda_dir() -> Path:
@@ -190,15 +206,7 @@ class RobotKinematics:
 
     # ------------------------------------------------------------------ inverse
     def _solve_from(
-        self,
-        goal_base: np.ndarray,
-        q0: np.ndarray,
-        max_iters: int,
-        pos_tol: float,
-        rot_tol: float,
-        damping: float,
-        max_step: float,
-        stall_window: int = 0,
+        self, goal_base: np.ndarray, q0: np.ndarray, settings: IKSettings, stall_window: int = 0
     ) -> np.ndarray | None:
         """Damped least squares from q0, clamped to the joint limits; None if it does not converge.
 
@@ -210,24 +218,52 @@ class RobotKinematics:
         r_goal, p_goal = goal_base[:3, :3], goal_base[:3, 3]
         eye6 = np.eye(6)
         history: list[float] = []
-        for it in range(max_iters):
+        for it in range(settings.max_iters):
             pin.computeJointJacobians(self.model, self.data, q)
             pin.updateFramePlacements(self.model, self.data)
             cur = self.data.oMf[self.tcp_frame_id]
             err = np.concatenate([p_goal - cur.translation, _rotation_error(r_goal, cur.rotation)])
-            if np.linalg.norm(err[:3]) < pos_tol and np.linalg.norm(err[3:]) < rot_tol:
+            if np.linalg.norm(err[:3]) < settings.pos_tol and np.linalg.norm(err[3:]) < settings.rot_tol:
                 return q
             if stall_window:
                 history.append(float(np.linalg.norm(err)))
                 if it >= stall_window and history[-1] > 0.95 * history[-1 - stall_window]:
                     return None
             j = pin.getFrameJacobian(self.model, self.data, self.tcp_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-            dq = j.T @ np.linalg.solve(j @ j.T + (damping**2) * eye6, err)
+            dq = j.T @ np.linalg.solve(j @ j.T + (settings.damping**2) * eye6, err)
             step = np.max(np.abs(dq))
-            if step > max_step:  # keep each update inside the linearisation's validity
-                dq *= max_step / step
+            if step > settings.max_step:  # keep each update inside the linearisation's validity
+                dq *= settings.max_step / step
             q = np.clip(q + dq, self.lower, self.upper)
         return None
+
+    def _attempts(
+        self,
+        caller: str,
+        pose: Pose,
+        seed_q: np.ndarray | None,
+        restarts: int,
+        settings: IKSettings,
+        rng: np.random.Generator | int | None,
+    ) -> tuple[np.ndarray, Iterator[np.ndarray | None]]:
+        """The seed (the middle of the limits if `seed_q` is None) and, lazily, the solves: from
+        the seed first, then from up to `restarts` random starts drawn from `rng` (a Generator or
+        an int seed), each None where it does not converge."""
+        if pose.shape != ():
+            raise ValueError(f"{caller} takes a single pose, got batch shape {pose.shape}")
+        goal_base = self._base_inv.matrix @ pose.matrix
+        mid = 0.5 * (self.lower + self.upper)
+        seed = mid if seed_q is None else self._check_q(seed_q).copy()
+
+        def solves() -> Iterator[np.ndarray | None]:
+            yield self._solve_from(goal_base, seed, settings)
+            gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+            for _ in range(restarts):
+                yield self._solve_from(
+                    goal_base, gen.uniform(self.lower, self.upper), settings, stall_window=self.stall_window
+                )
+
+        return seed, solves()
 
     def ik(
         self,
@@ -236,11 +272,7 @@ class RobotKinematics:
         *,
         restarts: int = 30,
         max_solutions: int = 3,
-        max_iters: int = 150,
-        pos_tol: float = 1e-4,
-        rot_tol: float = 1e-3,
-        damping: float = 1e-2,
-        max_step: float = 0.3,
+        settings: IKSettings = DEFAULT_IK,
         rng: np.random.Generator | int | None = 0,
     ) -> np.ndarray | None:
         """Arm joint positions putting the TCP at world `pose` within the joint limits, or None.
@@ -249,21 +281,13 @@ class RobotKinematics:
         its solution is returned, being continuous with the seed. Otherwise up to `restarts`
         random starts (drawn from `rng`, a Generator or an int seed) run until `max_solutions`
         solutions are found, and the one nearest `seed_q` (Euclidean in joint space) is returned.
-        Tolerances: `pos_tol` metres, `rot_tol` radians.
         """
-        if pose.shape != ():
-            raise ValueError(f"ik takes a single pose, got batch shape {pose.shape}")
-        goal_base = self._base_inv.matrix @ pose.matrix
-        mid = 0.5 * (self.lower + self.upper)
-        seed = mid if seed_q is None else self._check_q(seed_q).copy()
-        args = (max_iters, pos_tol, rot_tol, damping, max_step)
-        q = self._solve_from(goal_base, seed, *args)
-        if q is not None:
-            return q
-        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        seed, solves = self._attempts("ik", pose, seed_q, restarts, settings, rng)
+        seeded = next(solves)
+        if seeded is not None:
+            return seeded
         found: list[np.ndarray] = []
-        for _ in range(restarts):
-            q = self._solve_from(goal_base, gen.uniform(self.lower, self.upper), *args, stall_window=self.stall_window)
+        for q in solves:
             if q is not None:
                 found.append(q)
                 if len(found) >= max_solutions:
@@ -280,11 +304,7 @@ class RobotKinematics:
         count: int = 6,
         restarts: int = 30,
         accept=None,
-        max_iters: int = 150,
-        pos_tol: float = 1e-4,
-        rot_tol: float = 1e-3,
-        damping: float = 1e-2,
-        max_step: float = 0.3,
+        settings: IKSettings = DEFAULT_IK,
         rng: np.random.Generator | int | None = 0,
         distinct: float = 1e-2,
     ) -> list[np.ndarray]:
@@ -294,18 +314,10 @@ class RobotKinematics:
         restarts continue until `count` acceptable ones exist or `restarts` are used up.
         Solutions closer than `distinct` (max-norm, rad) to a kept one are dropped.
         """
-        if pose.shape != ():
-            raise ValueError(f"ik_solutions takes a single pose, got batch shape {pose.shape}")
-        goal_base = self._base_inv.matrix @ pose.matrix
-        mid = 0.5 * (self.lower + self.upper)
-        seed = mid if seed_q is None else self._check_q(seed_q).copy()
-        args = (max_iters, pos_tol, rot_tol, damping, max_step)
-        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        seed, solves = self._attempts("ik_solutions", pose, seed_q, restarts, settings, rng)
         kept: list[np.ndarray] = []
         seeded_first = False
-        for attempt in range(restarts + 1):
-            q0 = seed if attempt == 0 else gen.uniform(self.lower, self.upper)
-            q = self._solve_from(goal_base, q0, *args, stall_window=0 if attempt == 0 else self.stall_window)
+        for attempt, q in enumerate(solves):
             if q is None or any(np.max(np.abs(q - k)) < distinct for k in kept):
                 continue
             if accept is not None and not accept(q):

@@ -221,8 +221,7 @@ class FclRrtPlanner(KinematicPlanner):
                 count=count,
                 restarts=c.ik_restarts,
                 accept=lambda q: not checker.contacts(q, first_only=True, exact=True),
-                pos_tol=c.ik_position_tolerance,
-                rot_tol=c.ik_rotation_tolerance,
+                settings=self.ik_settings,
                 rng=self.rng,
             )
 

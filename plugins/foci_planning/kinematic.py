@@ -24,7 +24,7 @@ from foci_core.errors import FociError, PluginError
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.interfaces import MotionPlanner
 from foci_core.robot.descriptions import panda_description
-from foci_core.robot.kinematics import RobotKinematics
+from foci_core.robot.kinematics import IKSettings, RobotKinematics
 from foci_core.running import stopwatch
 from foci_core.types import JointTrajectory, PlanFailure, PlanResult, RobotDescription
 
@@ -102,6 +102,10 @@ class KinematicPlanner(MotionPlanner):
         self.dt = float(dt)
         self.kin = RobotKinematics(description, base_pose=base_pose)
 
+    @property
+    def ik_settings(self) -> IKSettings:
+        return IKSettings(pos_tol=self.config.ik_position_tolerance, rot_tol=self.config.ik_rotation_tolerance)
+
     def _kin(self) -> RobotKinematics:
         if self.kin is None:
             self.setup()
@@ -122,8 +126,7 @@ class KinematicPlanner(MotionPlanner):
             pose,
             seed,
             restarts=c.ik_restarts,
-            pos_tol=c.ik_position_tolerance,
-            rot_tol=c.ik_rotation_tolerance,
+            settings=self.ik_settings,
             rng=self.rng,
         )
 
@@ -214,7 +217,7 @@ class KinematicPlanner(MotionPlanner):
         poses, ends = self._samples(kin.fk(start), waypoints)
         qs = [start]
         for k in range(1, len(poses)):
-            q = kin.ik(poses[k], qs[-1], restarts=0, pos_tol=c.ik_position_tolerance, rot_tol=c.ik_rotation_tolerance)
+            q = kin.ik(poses[k], qs[-1], restarts=0, settings=self.ik_settings)
             why = ""
             if q is None:
                 # the seeded solve failed: a joint at its limit says the path leaves the arm's
@@ -224,8 +227,7 @@ class KinematicPlanner(MotionPlanner):
                     poses[k],
                     qs[-1],
                     restarts=c.ik_restarts,
-                    pos_tol=c.ik_position_tolerance,
-                    rot_tol=c.ik_rotation_tolerance,
+                    settings=self.ik_settings,
                     rng=self.rng,
                 )
                 if q is None:
