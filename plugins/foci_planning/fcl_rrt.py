@@ -271,10 +271,7 @@ class FclRrtPlanner(KinematicPlanner):
         # tracking samples are dense (a few mm of TCP travel), so the exact hulls are used
         checker = self.checker(scene, padded=False)
         self._free_start(checker, q0)
-        qs, failure, ends = self._track_joints(q0, waypoints)
-        if failure is not None:
-            failure.planning_time = time.perf_counter() - t0
-            return failure
+        qs, ends = self._track_joints(q0, waypoints)
         hit = checker.first_collision(qs, self.config.collision_resolution)
         if hit is not None:
             return PlanResult.fail(

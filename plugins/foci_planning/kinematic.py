@@ -43,12 +43,13 @@ def _panda_with(files: dict) -> RobotDescription:
 
 
 class Refusal(Exception):
-    """A query refused before any planning (an unusable start, a start in collision): the
-    planner's method returns it, by `typed_outcome`, as the failure it names."""
+    """A query refused (an unusable start, a start in collision, waypoints it cannot track,
+    `followed` of them reached): the planner's method returns it, by `typed_outcome`, as the
+    failure it names."""
 
-    def __init__(self, failure: PlanFailure, message: str):
+    def __init__(self, failure: PlanFailure, message: str, followed: int = 0):
         super().__init__(message)
-        self.failure, self.message = failure, message
+        self.failure, self.message, self.followed = failure, message, followed
 
 
 def typed_outcome(method):
@@ -63,7 +64,7 @@ def typed_outcome(method):
             with stopwatch.part("planning"):
                 return method(self, *args, **kwargs)
         except Refusal as refused:
-            return PlanResult.fail(refused.failure, refused.message, time.perf_counter() - t0)
+            return PlanResult.fail(refused.failure, refused.message, time.perf_counter() - t0, refused.followed)
         except (FociError, ValueError) as exc:
             return PlanResult.fail(PlanFailure.INVALID_INPUT, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
 
@@ -198,22 +199,14 @@ class KinematicPlanner(MotionPlanner):
             ends.append(len(out) - 1)
         return Pose(np.stack(out)), np.asarray(ends)
 
-    def _track_joints(
-        self, start: np.ndarray, waypoints: Pose
-    ) -> tuple[np.ndarray | None, PlanResult | None, np.ndarray]:
+    def _track_joints(self, start: np.ndarray, waypoints: Pose) -> tuple[np.ndarray, np.ndarray]:
         """IK along the interpolated waypoints, each seeded by the previous solution. Also the
-        sample index at which each waypoint is reached (`_followed`)."""
+        sample index at which each waypoint is reached (`_followed`). A `Refusal` where it fails."""
         kin, c = self._kin(), self.config
         if waypoints.shape == ():
             waypoints = Pose(waypoints.matrix[None])
         if len(waypoints.shape) != 1 or len(waypoints) == 0:
-            return (
-                None,
-                PlanResult.fail(
-                    PlanFailure.INVALID_INPUT, f"waypoints must be a 1-D batch of poses, got {waypoints.shape}"
-                ),
-                np.zeros(0),
-            )
+            raise Refusal(PlanFailure.INVALID_INPUT, f"waypoints must be a 1-D batch of poses, got {waypoints.shape}")
         poses, ends = self._samples(kin.fk(start), waypoints)
         qs = [start]
         for k in range(1, len(poses)):
@@ -231,29 +224,21 @@ class KinematicPlanner(MotionPlanner):
                     rng=self.rng,
                 )
                 if q is None:
-                    return (
-                        None,
-                        PlanResult.fail(
-                            PlanFailure.NO_IK,
-                            f"tracking sample {k}/{len(poses) - 1} has no IK solution{why}",
-                            followed=waypoints_reached(ends, k),
-                        ),
-                        ends,
+                    raise Refusal(
+                        PlanFailure.NO_IK,
+                        f"tracking sample {k}/{len(poses) - 1} has no IK solution{why}",
+                        waypoints_reached(ends, k),
                     )
             jump = float(np.max(np.abs(q - qs[-1])))
             if jump > c.max_joint_jump:
-                return (
-                    None,
-                    PlanResult.fail(
-                        PlanFailure.TRACKING_DISCONTINUITY,
-                        f"joint jump of {jump:.3f} rad at tracking sample {k}/{len(poses) - 1} "
-                        f"(limit max_joint_jump={c.max_joint_jump}){why}",
-                        followed=waypoints_reached(ends, k),
-                    ),
-                    ends,
+                raise Refusal(
+                    PlanFailure.TRACKING_DISCONTINUITY,
+                    f"joint jump of {jump:.3f} rad at tracking sample {k}/{len(poses) - 1} "
+                    f"(limit max_joint_jump={c.max_joint_jump}){why}",
+                    waypoints_reached(ends, k),
                 )
             qs.append(q)
-        return np.asarray(qs), None, ends
+        return np.asarray(qs), ends
 
 
 def waypoints_reached(ends: np.ndarray, sample: int) -> int:

@@ -54,10 +54,7 @@ class StraightPlanner(KinematicPlanner):
     ) -> PlanResult:
         t0 = time.perf_counter()
         q0 = self._start(start)
-        qs, failure, _ = self._track_joints(q0, waypoints)
-        if failure is not None:
-            failure.planning_time = time.perf_counter() - t0
-            return failure
+        qs, _ = self._track_joints(q0, waypoints)
         return PlanResult(
             True, self._trajectory(self._retime(qs, tracking=True), gripper_closed), None, "", time.perf_counter() - t0
         )
