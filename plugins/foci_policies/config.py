@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Literal
 
 from pydantic import Field, model_validator
 
 from foci_core.parts.config import PolicyConfig
 from foci_core.perception.obstacles import ObservedSceneConfig
-from foci_policies.model.config import AugmentationConfig, TrainingConfig
+from foci_policies.model.config import (
+    AugmentationConfig,
+    FusionLayers,
+    Heads,
+    Horizon,
+    MaxHorizon,
+    NumPoints,
+    PoseFeatures,
+    TrainingConfig,
+    WaypointSpacing,
+    WaypointTurnDeg,
+    Width,
+)
 
 
 class ComplianceSettings(PolicyConfig):
@@ -168,25 +180,17 @@ class FociPolicyConfig(PolicyConfig):
         "in_hand_correction",
     )
 
-    horizon: Annotated[int, Field(ge=1)] | Literal["auto"] = Field(
-        3,
-        description="n: waypoints per interaction segment (1 = goal only); auto: each interaction model "
-        "as many as its longest demonstrated segment needs for waypoints at most "
-        "waypoint_spacing m and waypoint_turn_deg apart (a crank's full turn is not three "
-        "points), at most max_horizon",
-    )
-    waypoint_spacing: float = Field(
-        0.03, gt=0, description="horizon auto: metres between waypoints along the source's path in the target's frame"
-    )
-    waypoint_turn_deg: float = Field(30.0, gt=0, description="horizon auto: degrees the source turns between waypoints")
-    max_horizon: int = Field(24, ge=2, description="horizon auto: the most waypoints a segment gets")
-    width: int = Field(128, ge=8, description="token width of the model")
-    heads: int = Field(4, ge=1)
-    fusion_layers: int = Field(1, ge=1)
-    num_points: int = Field(2048, ge=16, description="points per canonical cloud")
+    horizon: Horizon
+    waypoint_spacing: WaypointSpacing
+    waypoint_turn_deg: WaypointTurnDeg
+    max_horizon: MaxHorizon
+    width: Width
+    heads: Heads
+    fusion_layers: FusionLayers
+    num_points: NumPoints
     voxel_size: float = Field(0.004, gt=0, description="canonical clouds are voxelised at this size (m)")
     sampling: Literal["fps", "random"] = "fps"
-    pose_features: bool = Field(False, description="add the source pose as a token (paper ablation)")
+    pose_features: PoseFeatures
     samples: int = Field(3, ge=1, description="trajectories drawn per subtask; tried best first until one plans")
     reobserve: bool = Field(False, description="observe and re-estimate poses before each subtask (closed loop)")
     in_hand_correction: bool = Field(

@@ -114,28 +114,50 @@ class PartChoice(_Strict):
     params: dict[str, Any] = Field(default_factory=dict)
 
 
+# The model's shape, declared once: ModelConfig's fields and the Foci policy's recipe keys that
+# it builds the model from (foci_policies.config.FociPolicyConfig).
+Width = Annotated[int, Field(128, ge=8, description="token width of the model")]
+Heads = Annotated[int, Field(4, ge=1)]
+FusionLayers = Annotated[int, Field(1, ge=1)]  # Transformer encoder layers after the cross-attention
+Horizon = Annotated[
+    Annotated[int, Field(ge=1)] | Literal["auto"],
+    Field(
+        3,
+        description="n: waypoints per interaction segment (1 = goal only); auto: each interaction model "
+        "as many as its longest demonstrated segment needs for waypoints at most "
+        "waypoint_spacing m and waypoint_turn_deg apart (a crank's full turn is not three "
+        "points), at most max_horizon",
+    ),
+]
+WaypointSpacing = Annotated[
+    float,
+    Field(
+        0.03, gt=0, description="horizon auto: metres between waypoints along the source's path in the target's frame"
+    ),
+]
+WaypointTurnDeg = Annotated[
+    float, Field(30.0, gt=0, description="horizon auto: degrees the source turns between waypoints")
+]
+MaxHorizon = Annotated[int, Field(24, ge=2, description="horizon auto: the most waypoints a segment gets")]
+NumPoints = Annotated[int, Field(2048, ge=16, description="points per canonical cloud")]
+PoseFeatures = Annotated[bool, Field(False, description="add the source pose as a token (paper ablation)")]
+
+
 class ModelConfig(_Strict):
     # The paper's encoder; masked-pointnet (the reference code's) costs ~6x more per step on a CPU.
     pointcloud_encoder: PartChoice = Field(default_factory=lambda: PartChoice(name="pointnet2"))
     text_encoder: PartChoice = Field(default_factory=lambda: PartChoice(name="minilm"))
     goal_head: PartChoice = Field(default_factory=lambda: PartChoice(name="gmm"))
-    width: int = Field(128, ge=8, description="token width D")
-    heads: int = Field(4, ge=1)
-    fusion_layers: int = Field(1, ge=1, description="Transformer encoder layers after cross-attention")
+    width: Width
+    heads: Heads
+    fusion_layers: FusionLayers
     dropout: float = Field(0.0, ge=0, lt=1)
-    horizon: Annotated[int, Field(ge=1)] | Literal["auto"] = Field(
-        3,
-        description="n: poses per interaction segment; auto: as many as the longest training segment needs "
-        "for its poses to lie at most waypoint_spacing m and waypoint_turn_deg apart "
-        "(foci_policies.model.horizon), fixed when training starts",
-    )
-    waypoint_spacing: float = Field(
-        0.03, gt=0, description="horizon auto: metres between poses along the source's path in the target's frame"
-    )
-    waypoint_turn_deg: float = Field(30.0, gt=0, description="horizon auto: degrees the source turns between poses")
-    max_horizon: int = Field(24, ge=2, description="horizon auto: the most poses a segment gets")
-    num_points: int = Field(2048, ge=16, description="points per cloud fed to the encoder")
-    pose_features: bool = Field(False, description="add a source-pose token (paper ablation)")
+    horizon: Horizon  # fixed when training starts (foci_policies.model.horizon)
+    waypoint_spacing: WaypointSpacing
+    waypoint_turn_deg: WaypointTurnDeg
+    max_horizon: MaxHorizon
+    num_points: NumPoints
+    pose_features: PoseFeatures
 
     @field_validator("heads")
     @classmethod
