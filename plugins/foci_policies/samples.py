@@ -57,34 +57,29 @@ def symmetric_representative(pose: Pose, symmetry: str | None) -> Pose:
     return fold_pose(pose, Pose(), symmetry)
 
 
+@dataclasses.dataclass(eq=False)
 class SampleBuilder:
-    """Builds samples for one task with the recipe's segmenter and pose estimator."""
+    """Builds samples for one task with the recipe's segmenter and pose estimator. `gripper`:
+    the GOI source cloud (the embodiment's canonical gripper; default: the canonical gripper with
+    `gripper_points` points)."""
 
-    def __init__(
-        self,
-        segmenter: Segmenter,
-        estimator: PoseEstimator,
-        meshes: MeshLookup,
-        horizon: int,
-        num_points: int,
-        voxel_size: float,
-        sampling: str,
-        gripper_points: int,
-        seed: int = 0,
-        symmetries: dict[str, str] | None = None,
-        gripper: np.ndarray | None = None,
-    ):
-        """`gripper`: the GOI source cloud (the embodiment's canonical gripper; default: the
-        canonical gripper with `gripper_points` points)."""
-        self.symmetries = dict(symmetries or {})
-        self.segmenter = segmenter
-        self.estimator = estimator
-        self.meshes = meshes
-        self.horizon = horizon
-        self.num_points = num_points
-        self.voxel_size = voxel_size
-        self.sampling = sampling
-        self.gripper = gripper if gripper is not None else gripper_cloud(gripper_points)
+    segmenter: Segmenter
+    estimator: PoseEstimator
+    meshes: MeshLookup
+    horizon: int
+    num_points: int
+    voxel_size: float
+    sampling: str
+    gripper_points: dataclasses.InitVar[int]
+    seed: dataclasses.InitVar[int] = 0
+    symmetries: dict[str, str] = dataclasses.field(default_factory=dict)
+    gripper: np.ndarray | None = None
+    rng: np.random.Generator = dataclasses.field(init=False)
+
+    def __post_init__(self, gripper_points: int, seed: int) -> None:
+        self.symmetries = dict(self.symmetries or {})
+        if self.gripper is None:
+            self.gripper = gripper_cloud(gripper_points)
         self.rng = np.random.default_rng(seed)
 
     @stopwatch.timed("perception")
