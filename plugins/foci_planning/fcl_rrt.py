@@ -221,8 +221,7 @@ class FclRrtPlanner(KinematicPlanner):
                 count=count,
                 restarts=c.ik_restarts,
                 accept=lambda q: not checker.contacts(q, first_only=True, exact=True),
-                pos_tol=c.ik_position_tolerance,
-                rot_tol=c.ik_rotation_tolerance,
+                settings=self.ik_settings,
                 rng=self.rng,
             )
 
@@ -272,10 +271,7 @@ class FclRrtPlanner(KinematicPlanner):
         # tracking samples are dense (a few mm of TCP travel), so the exact hulls are used
         checker = self.checker(scene, padded=False)
         self._free_start(checker, q0)
-        qs, failure, ends = self._track_joints(q0, waypoints)
-        if failure is not None:
-            failure.planning_time = time.perf_counter() - t0
-            return failure
+        qs, ends = self._track_joints(q0, waypoints)
         hit = checker.first_collision(qs, self.config.collision_resolution)
         if hit is not None:
             return PlanResult.fail(
