@@ -14,12 +14,15 @@ os.environ.setdefault("SAPIEN_LOG_LEVEL", "error")
 
 @pytest.fixture
 def toy_registry(monkeypatch):
-    """A registry with only the toy plugin: no entry points are loaded."""
-    from foci_core.plugins.registry import load_registry
+    """A registry with only the toy plugin: no entry points are loaded. The process-wide registry
+    is put back after: code under test that refreshes it here would cache one with no plugins."""
+    from foci_core.plugins import registry as registry_module
     from tests import toy_plugins
 
+    kept = registry_module._CACHED
     monkeypatch.setenv("FOCI_DISABLE_PLUGIN_AUTOLOAD", "1")
-    return load_registry(extra_plugins=[toy_plugins])
+    yield registry_module.load_registry(extra_plugins=[toy_plugins])
+    registry_module._CACHED = kept
 
 
 # ------------------------------------------------------------------ one warm simulator

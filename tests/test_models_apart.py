@@ -45,3 +45,35 @@ def test_a_cabinet_turned_a_half_is_turned_back_by_its_drawer():
 
 def test_a_cabinet_estimated_right_is_kept():
     assert apart_by_their_models(TASK, {"cabinet": AT, "drawer": AT}, MODELS.get) == {}
+
+
+# A tap: a column with a raised lip at one side, and a handle lying on the lip with its stem set
+# into the column's top. They overlap in every turn (the stem), so no turn leaves them apart.
+TAP_BASE = boxes(((0, 0, 0.05), (0.03, 0.03, 0.05)), ((0.02, 0, 0.11), (0.01, 0.03, 0.01)))
+HANDLE = boxes(((0.02, 0, 0.115), (0.012, 0.02, 0.006)), ((0.02, 0, 0.1035), (0.002, 0.002, 0.0055)))
+TAP = TaskSpec(
+    "tap",
+    "test",
+    "none",
+    "turn the tap",
+    (SubtaskSpec(InteractionKind.OOI, "handle", "base", "turn the tap", "open"),),
+    ("handle", "base"),
+    jointed=("handle",),
+)
+
+
+def test_a_handle_set_into_its_base_does_not_turn_the_base():
+    """turn-tap's base was turned a half turn round by its handle in 54 of 75 episodes at e823310
+    (28.0 against 100.0), when a turn that only lessened the overlap was taken."""
+    models = {"base": TAP_BASE, "handle": HANDLE}.get
+    assert apart_by_their_models(TAP, {"base": AT, "handle": AT}, models) == {}
+    # the case it guards: the half turn lessens the overlap to about one per cent, not to nothing
+    from foci_policies import models_apart
+
+    loose = models_apart.APART
+    try:
+        models_apart.APART = models_apart.OVERLAP
+        ((pose, before, after),) = apart_by_their_models(TAP, {"base": AT, "handle": AT}, models).values()
+        assert before > 0.1 and 0.005 < after <= 0.02
+    finally:
+        models_apart.APART = loose

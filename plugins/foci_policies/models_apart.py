@@ -18,6 +18,10 @@ from foci_core.perception.pointcloud import sample_surface
 from foci_core.types import GRIPPER, InteractionKind, Mesh, TaskSpec
 
 OVERLAP = 0.02  # share of the part's surface inside its anchor's model above which they overlap
+# A turn is taken only where it leaves them clear apart, not merely less overlapped: a tap's
+# handle sits on its stem and overlaps its base in every turn (7-9 % as it stands, 1.5-2 %
+# turned a half turn round), where a cabinet turned right leaves its drawer wholly outside (0 %).
+APART = 0.005
 SAMPLES = 3000  # surface points of the part tested
 SQUARE = 0.01  # bounding-box sides equal to within this (m): the quarter turns map it onto itself
 
@@ -90,6 +94,6 @@ def apart_by_their_models(
         turned = [estimates[anchor] @ turn for turn in _upright_turns(anchor_mesh)]
         scores = [overlap(pose) for pose in turned]
         best = int(np.argmin(scores))
-        if scores[best] <= OVERLAP:
+        if scores[best] <= APART:
             out[anchor] = (turned[best], before, scores[best])
     return out
