@@ -79,12 +79,6 @@ class FeedbackSettings(PolicyConfig):
         10.0, gt=0, description="... the estimate off that pivot by at most this much turn (deg) ..."
     )
     grasp_shift_m: float = Field(0.015, gt=0, description="... and this much shift (m); else it is refused")
-    predict_from: Literal["seen", "grasp"] = Field(
-        "seen",
-        description="where a held object slipped: the segment is predicted from it as seen now "
-        "(seen), or as it was held at the grasp, the slip then only changing the hand's "
-        "waypoints by the new grasp offset (grasp: the model sees the start it learnt from)",
-    )
     empty_grasp_width: float = Field(
         0.003,
         ge=0,

@@ -55,7 +55,6 @@ class EpisodeState:
         self.estimates: dict[str, Pose] = {}
         self.meshes: dict[str, Mesh] = {}
         self.grasp_offset: Pose | None = None  # T_obj^-1 T_tcp of the held object
-        self.offset_at_grasp: Pose | None = None  # the same as the grasp closed, before any slip seen
         self.info: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ beliefs
@@ -227,14 +226,13 @@ class EpisodeState:
             if subtask.target in self.estimates:
                 # T_ofs = T_obj^-1 T_tcp, with the object pose the policy believes (open loop)
                 self.grasp_offset = self.estimates[subtask.target].inv() @ self.executor.canonical_tcp()
-                self.offset_at_grasp = self.grasp_offset
         elif subtask.gripper_event == "open":
             released = held_object(self.task, index)
             if released is not None and released in self.estimates and self.grasp_offset is not None:
                 self.estimates[released] = (
                     self.executor.canonical_tcp() @ self.grasp_offset.inv()
                 )  # where it was let go
-            self.grasp_offset = self.offset_at_grasp = None
+            self.grasp_offset = None
             self.executor.retreat(self.scene(index + 1, subtask))
         return None
 

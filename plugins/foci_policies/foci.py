@@ -291,7 +291,7 @@ class FociPolicy(PlanningPolicy):
                 see(name)
         for name in episode.keep_models_apart(observation):
             clouds[name] = builder.cloud_in(observation, name, episode.estimates[name])
-        closed_loop, feedback = self.config.execution.closed_loop, self.config.execution.feedback
+        closed_loop = self.config.execution.closed_loop
         index, retried = 0, set()
         while index < len(task.subtasks):
             subtask = task.subtasks[index]
@@ -325,10 +325,7 @@ class FociPolicy(PlanningPolicy):
             else:
                 if episode.grasp_offset is None:  # held without a grasp seen: as estimated now
                     episode.grasp_offset = episode.estimates[subtask.source].inv() @ executor.canonical_tcp()
-                predicted_offset = episode.grasp_offset
-                if closed_loop and feedback.predict_from == "grasp" and episode.offset_at_grasp is not None:
-                    predicted_offset = episode.offset_at_grasp  # a slip moves the hand's waypoints only
-                source_pose = executor.canonical_tcp() @ predicted_offset.inv()
+                source_pose = executor.canonical_tcp() @ episode.grasp_offset.inv()
             predicted = self._predict(episode, builder, observation, clouds, index, source_pose)
             if isinstance(predicted, str):
                 return episode.result(False, EpisodeFailure.POSE_ESTIMATE, predicted)
