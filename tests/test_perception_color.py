@@ -195,7 +195,9 @@ def test_colour_gets_the_rendered_pegs_head_and_tail_right(peg_scenes):
 
     registry = get_registry()
     with_color = registry.build("pose_estimator", "registration")
-    without = registry.build("pose_estimator", "registration", {"use_color": False})
+    # Geometry alone, as its search finds it: the upright turns would add the reversed pose of a
+    # fit lying upside down, and which of two equal fits then wins is a toss, not a reading.
+    without = registry.build("pose_estimator", "registration", {"use_color": False, "upright_turns": False})
     reversed_without = []
     for seed, obs, mesh, truth in peg_scenes:
         est = with_color.estimate(obs, "peg", mesh)
