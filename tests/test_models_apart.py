@@ -21,15 +21,15 @@ CABINET = boxes(
     ((0, 0, H - T / 2), (D, W - T, T / 2)),
 )
 DRAWER = boxes(((D - T / 2, 0, H / 2), (T / 2, W - T - 0.005, H / 2 - T - 0.005)))  # its front panel, flush
-TASK = TaskSpec(
-    "drawer",
-    "test",
-    "none",
-    "pull the drawer open",
-    (SubtaskSpec(InteractionKind.OOI, "drawer", "cabinet", "pull the drawer open", "open"),),
-    ("drawer", "cabinet"),
-    jointed=("drawer",),
-)
+
+
+def jointed_task(name: str, part: str, anchor: str, instruction: str) -> TaskSpec:
+    """A task of one subtask that moves a jointed part against what it is jointed to."""
+    subtask = SubtaskSpec(InteractionKind.OOI, part, anchor, instruction, "open")
+    return TaskSpec(name, "test", "none", instruction, (subtask,), (part, anchor), jointed=(part,))
+
+
+TASK = jointed_task("drawer", "drawer", "cabinet", "pull the drawer open")
 MODELS = {"cabinet": CABINET, "drawer": DRAWER}
 AT = Pose.from_rt(axis_angle_to_matrix(np.array([0.0, 0.0, 0.3])), [0.1, 0.05, 0.0])
 
@@ -51,15 +51,7 @@ def test_a_cabinet_estimated_right_is_kept():
 # into the column's top. They overlap in every turn (the stem), so no turn leaves them apart.
 TAP_BASE = boxes(((0, 0, 0.05), (0.03, 0.03, 0.05)), ((0.02, 0, 0.11), (0.01, 0.03, 0.01)))
 HANDLE = boxes(((0.02, 0, 0.115), (0.012, 0.02, 0.006)), ((0.02, 0, 0.1035), (0.002, 0.002, 0.0055)))
-TAP = TaskSpec(
-    "tap",
-    "test",
-    "none",
-    "turn the tap",
-    (SubtaskSpec(InteractionKind.OOI, "handle", "base", "turn the tap", "open"),),
-    ("handle", "base"),
-    jointed=("handle",),
-)
+TAP = jointed_task("tap", "handle", "base", "turn the tap")
 
 
 def test_a_handle_set_into_its_base_does_not_turn_the_base():
