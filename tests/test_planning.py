@@ -481,3 +481,16 @@ def test_a_closed_hand_is_checked_at_its_measured_opening(kin):
     assert not rrt.checker(held).contacts(q, exact=True)
     wide = PlanningScene([post], finger_opening=0.08)  # all the way open: the post is hit again
     assert rrt.checker(wide).contacts(q, exact=True)
+
+
+def test_a_free_goal_the_restarts_missed_is_still_planned_to(kin, monkeypatch):
+    """Where the random restarts find no free IK solution but the seeded solve does, that free
+    solution is the goal (it once raised IndexError, looking for the collision it did not have)."""
+    study = obstacle_scene()
+    rrt = make_rrt()
+    start = kin.ik(study.start_tcp, HOME_Q)
+    model = rrt._kin()
+    monkeypatch.setattr(model, "ik_solutions", lambda *args, **kwargs: [])  # the restarts all miss
+    r = rrt.plan_to_pose(start, study.goal_tcp, study.scene)
+    assert r.success, r.message
+    assert np.allclose(kin.fk(r.trajectory.positions[-1]).matrix, study.goal_tcp.matrix, atol=1e-3)

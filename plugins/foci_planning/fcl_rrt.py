@@ -242,22 +242,25 @@ class FclRrtPlanner(KinematicPlanner):
         if solutions and c.goal_candidates > 1 and not checker.edge_free(q0, solutions[0], c.collision_resolution):
             more = [q for q in free_solutions(c.goal_candidates) if np.max(np.abs(q - solutions[0])) > 1e-2]
             solutions += usable(more[: c.goal_candidates - 1])
-        if not solutions and padded_hits:
-            return PlanResult.fail(
-                PlanFailure.GOAL_IN_COLLISION,
-                f"the goal is within the padding ({c.padding} m) of an obstacle: {padded_hits[0]}",
-                time.perf_counter() - t0,
-            )
-        if not solutions:
+        if not solutions and not padded_hits:
             any_ik = self._ik(goal, q0)
             if any_ik is None:
                 return PlanResult.fail(
                     PlanFailure.NO_IK, f"no IK solution for the goal {goal}", time.perf_counter() - t0
                 )
             hits = checker.contacts(any_ik, first_only=True, exact=True)
+            if hits:
+                return PlanResult.fail(
+                    PlanFailure.GOAL_IN_COLLISION,
+                    f"every IK solution of the goal collides, e.g. {hits[0]}",
+                    time.perf_counter() - t0,
+                )
+            # the seeded solve found a free solution that the restarts missed: it is the goal
+            solutions = usable([any_ik])
+        if not solutions:
             return PlanResult.fail(
                 PlanFailure.GOAL_IN_COLLISION,
-                f"every IK solution of the goal collides, e.g. {hits[0]}",
+                f"the goal is within the padding ({c.padding} m) of an obstacle: {padded_hits[0]}",
                 time.perf_counter() - t0,
             )
         return self.plan_to_joints(q0, solutions, scene, gripper_closed, _t0=t0, _checker=checker)
