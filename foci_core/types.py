@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from foci_core.geometry.joints import Joint
 from foci_core.geometry.se3 import Pose
 
 GRIPPER = "gripper"  # the source name of a gripper-object interaction
@@ -91,6 +92,17 @@ class TaskSpec:
     # "easy", or "hard" for thin or small objects, heavy occlusion or symmetric geometry.
     grounding_difficulty: str = "easy"  # one of GROUNDING_DIFFICULTIES
 
+    def jointed_pairs(self) -> list[tuple[str, str]]:
+        """(part, anchor): each jointed object and what its subtasks move it against (a drawer and
+        its cabinet), in subtask order: the two touch, and their models cannot overlap."""
+        pairs: list[tuple[str, str]] = []
+        for spec in self.subtasks:
+            pair = (spec.source, spec.target)
+            if spec.kind == InteractionKind.OOI and spec.source in self.jointed and GRIPPER not in pair:
+                if pair not in pairs:
+                    pairs.append(pair)
+        return pairs
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
@@ -126,6 +138,9 @@ class Mesh:
     # (V, 3) uint8 sRGB colour of each vertex as an evenly lit camera would show it (brightness
     # aside), when the simulator knows it; the colour-aware registration scores with it.
     vertex_colors: np.ndarray | None = None
+    # For a link of an articulated model (a drawer, a tap's lever): the joint that carries it on
+    # another task object, as the model's URDF gives it; None for a free body.
+    joint: Joint | None = None
 
 
 @dataclass

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from tests import file_order
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # makes `tests.toy_plugins` importable as a module path
 
@@ -63,6 +65,20 @@ def pytest_sessionfinish(session, exitstatus):
     sim = _SHARED.pop("maniskill", None)
     if sim is not None:
         sim.close()
+    if _RECORDER is not None and not hasattr(session.config, "workerinput"):  # the controller
+        _RECORDER.save()
+
+
+_RECORDER = file_order.Recorder() if file_order.recording() else None
+
+
+def pytest_collection_modifyitems(config, items):
+    file_order.longest_first(items)
+
+
+def pytest_runtest_logreport(report):
+    if _RECORDER is not None:
+        _RECORDER.add(report)
 
 
 def simulator_or_skip(tasks: list[str]):

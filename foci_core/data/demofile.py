@@ -7,6 +7,7 @@ actions from each episode's seed), plus Foci's own data under `traj_N/foci`:
     /                       attrs: format="foci-demos", format_version, foci/mani_skill/sapien
                             versions, env_id, task, robot, control_mode
     /meshes/<sha1>/{vertices,faces[,vertex_colors]}   object meshes, stored once, referenced by hash
+                                                   (attrs: joint, JSON, for a link on a joint)
     /traj_N/actions                      (T-1, A) controller actions
     /traj_N/success, terminated, truncated   (T-1,) bool
     /traj_N/env_states/{actors,articulations}/<name>   (T, D) the simulator's state at each step
@@ -39,7 +40,7 @@ from foci_core.errors import DataFileError
 from foci_core.files import atomic_output, write_text_atomic
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.privileged import GuardedSegmentation, unguarded
-from foci_core.types import CameraFrame, CameraInfo, Demo, Mesh, Observation
+from foci_core.types import CameraFrame, CameraInfo, Demo, Joint, Mesh, Observation
 
 FORMAT = "foci-demos"
 FORMAT_VERSION = 2  # 2: observations keep their camera frames
@@ -57,6 +58,8 @@ def _mesh_key(mesh: Mesh) -> str:
     h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
     if mesh.vertex_colors is not None:  # same shape, other colours: another mesh
         h.update(np.ascontiguousarray(mesh.vertex_colors, np.uint8).tobytes())
+    if mesh.joint is not None:  # the same link on another joint: another model
+        h.update(json.dumps(mesh.joint.to_dict(), sort_keys=True).encode())
     return h.hexdigest()
 
 
@@ -194,7 +197,8 @@ def _whole(value: Any, what: str) -> int:
 
 def _read_mesh(group) -> Mesh:
     colors = np.asarray(group["vertex_colors"], np.uint8) if "vertex_colors" in group else None
-    return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors)
+    joint = Joint.from_dict(json.loads(group.attrs["joint"])) if "joint" in group.attrs else None
+    return Mesh(np.asarray(group["vertices"]), np.asarray(group["faces"]), vertex_colors=colors, joint=joint)
 
 
 def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, Any], versions: dict[str, str]) -> int:
@@ -248,6 +252,8 @@ def write_demos(path: str | Path, demos: Iterable[Demo], *, env_info: dict[str, 
                     mg["faces"] = np.asarray(mesh.faces, np.int64)
                     if mesh.vertex_colors is not None:
                         mg["vertex_colors"] = np.asarray(mesh.vertex_colors, np.uint8)
+                    if mesh.joint is not None:
+                        mg.attrs["joint"] = json.dumps(mesh.joint.to_dict())
                 refs[name] = key
             fg.attrs["mesh_refs"] = json.dumps(refs)
             fg["tcp_poses"] = demo.tcp_poses.matrix

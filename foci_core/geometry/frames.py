@@ -29,11 +29,12 @@ Kinds:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
 from foci_core.errors import FociError
-from foci_core.geometry.se3 import Pose
+from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
 from foci_core.types import Mesh
 
 _HOLE_GRID = 400  # cells per side of the outline raster (0.25 mm on a 10 cm face)
@@ -126,7 +127,27 @@ def frame_offset(kind: str, mesh: Mesh) -> Pose:
 
 
 def express_in(mesh: Mesh, offset: Pose) -> Mesh:
-    """`mesh` with its vertices in the frame `offset` (given in the mesh's frame)."""
+    """`mesh` with its vertices in the frame `offset` (given in the mesh's frame). A joint's
+    child side follows; its parent side is the parent's model, re-expressed with the parent."""
     inv = offset.inv().matrix
     vertices = np.asarray(mesh.vertices, float) @ inv[:3, :3].T + inv[:3, 3]
-    return Mesh(vertices, mesh.faces, vertex_colors=mesh.vertex_colors)
+    joint = None if mesh.joint is None else replace(mesh.joint, in_child=offset.inv() @ mesh.joint.in_child)
+    return Mesh(vertices, mesh.faces, vertex_colors=mesh.vertex_colors, joint=joint)
+
+
+SQUARE = 0.01  # bounding-box sides equal to within this (m): the quarter turns map it onto itself
+
+
+def box_turns(mesh: Mesh) -> list[Pose]:
+    """The turns about the mesh's own vertical through its bounding box's centre that map the
+    box onto itself (a half turn; the quarter turns too where the box is square): the poses a
+    box-like model seen from one side is most often confused with."""
+    vertices = np.asarray(mesh.vertices, float)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    centre, size = (lo + hi) / 2, hi - lo
+    angles = [np.pi] + ([np.pi / 2, -np.pi / 2] if abs(size[0] - size[1]) < SQUARE else [])
+    out = []
+    for angle in angles:
+        turn = axis_angle_to_matrix(np.array([0.0, 0.0, angle]))
+        out.append(Pose.from_rt(turn, centre - turn @ centre))
+    return out

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from foci_core.errors import PluginError
-from foci_core.geometry.frames import express_in, frame_offset
+from foci_core.geometry.frames import frame_offset
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.interfaces import Simulator
 from foci_core.running import stopwatch
@@ -21,12 +21,12 @@ from foci_core.types import (
 )
 
 from . import backend
-from .appearance import entity_of
-from .camera import FrontCamera, VideoCamera, render_body_colors
+from .camera import FrontCamera, VideoCamera
 from .config import DEFAULT_EYE, DEFAULT_TARGET, ManiSkillConfig
 from .demo_recording import MAX_EPISODE_STEPS, DemoRecording
 from .disturbance import Disturber
 from .lookalikes import LOOKALIKE_PREFIX
+from .object_models import ObjectModels
 from .perturbations import BARRIER_PREFIX, DISTRACTOR_PREFIX, Perturber
 from .robot_readings import RobotReadings
 from .robots import ROBOTS, place
@@ -38,7 +38,7 @@ ARM_DOF = 7
 _NOISE_STREAM = 7_919  # keeps camera noise independent of anything else seeded with `seed`
 
 
-class ManiSkillSimulator(RobotReadings, DemoRecording, Simulator):
+class ManiSkillSimulator(ObjectModels, RobotReadings, DemoRecording, Simulator):
     """ManiSkill3 (SAPIEN) on the CPU physics backend: Panda or Fetch, pd_joint_pos, one front
     RGB-D camera. Only the arm moves: a Fetch's base, torso and head are held where they start."""
 
@@ -323,48 +323,6 @@ class ManiSkillSimulator(RobotReadings, DemoRecording, Simulator):
     def _bodies(self) -> list[str]:
         """The task objects that have a body (all but the markers)."""
         return [n for n in self._runtime.objects if n not in self._task.markers]
-
-    def object_mesh(self, name: str) -> Mesh:
-        """The object's model as a user would have it: this episode's object (`_instance_mesh`),
-        or under the object-scale perturbation with `object_models: shipped` the object at its
-        shipped size, in the functional frame found on that model. (The task's objects are
-        built at the scale about their body origins, so the shipped model is the instance's
-        geometry divided by it; clearances a task keeps absolute, the charger's 0.5 mm, come out
-        divided too.)"""
-        scale = self._model_scale()
-        if scale == 1.0:
-            return self._instance_mesh(name)
-        body = self._body_mesh(name)
-        shipped = Mesh(np.asarray(body.vertices) / scale, body.faces, vertex_colors=body.vertex_colors)
-        kind = self._task.frames.get(name)
-        return express_in(shipped, frame_offset(kind, shipped)) if kind is not None else shipped
-
-    def _model_scale(self) -> float:
-        """How much larger this episode's objects are than the models policies get."""
-        perturbations = self.config.perturbations
-        if not self._perturber.scales or perturbations.object_models == "instance":
-            return 1.0
-        return float(self.env.object_scale)
-
-    def _instance_mesh(self, name: str) -> Mesh:
-        """This episode's object as built, in the frame `object_poses` gives it (its functional
-        frame where the task declares one): the simulator's own truth (collisions, clearances)."""
-        mesh = self._body_mesh(name)
-        return express_in(mesh, self._object_frames[name]) if name in self._object_frames else mesh
-
-    def _body_mesh(self, name: str) -> Mesh:
-        from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
-
-        if self._runtime is not None and name in self._task.markers:
-            raise PluginError(f"'{name}' of task '{self._task.name}' is a marker: it has no body or mesh")
-
-        mesh = get_component_mesh(physx_component(self._actor(name)), to_world_frame=False)
-        if mesh is None:
-            raise PluginError(f"object '{name}' has no collision geometry")
-        vertices = np.asarray(mesh.vertices, float)
-        # Colours of the visual shapes (a peg's head and tail) that geometry alone cannot tell apart.
-        colors = render_body_colors(entity_of(self._actor(name)), vertices, self._perturber.appearance.shipped_look)
-        return Mesh(vertices, np.asarray(mesh.faces, np.int64), vertex_colors=colors)
 
     def collision_objects(self) -> list[CollisionObject]:
         """Task objects under their task names, then every other actor (table, fixtures)."""

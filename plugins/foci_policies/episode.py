@@ -86,14 +86,15 @@ class EpisodeState:
 
     @stopwatch.timed("perception")
     def keep_models_apart(self, observation: Observation) -> list[str]:
-        """Turn the anchor of a jointed part whose models the estimates overlap (a cabinet seen a
-        half turn off, its back wall through its drawer's front: `models_apart`); returns the
-        names turned. The turns are in the episode's info (`turned_apart`)."""
+        """Turn the anchor of a jointed part that the estimates put off its joint, or whose models
+        they overlap (a cabinet seen a half turn off, its back wall through its drawer's front:
+        `models_apart`); returns the names turned. The turns are in the episode's info
+        (`turned_apart`)."""
         turned = apart_by_their_models(self.task, self.estimates, self.mesh, seed=self.seed)
-        for name, (pose, before, after) in turned.items():
+        for name, (pose, before, after, rule) in turned.items():
             self.believe(name, pose, observation)
             self.info.setdefault("turned_apart", []).append(
-                {"object": name, "overlap": round(before, 3), "after": round(after, 3)}
+                {"object": name, "by": rule, "before": round(before, 3), "after": round(after, 3)}
             )
         return list(turned)
 

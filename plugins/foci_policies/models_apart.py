@@ -1,40 +1,34 @@
-"""Estimates that the objects' own models must agree with: a jointed part (a drawer) and what it
-is jointed to (its cabinet) cannot overlap.
+"""Estimates that the objects' own models must agree with: a jointed part (a drawer) sits on
+its joint on what it is jointed to (its cabinet), and the two cannot overlap.
 
 Seen from the front, a cabinet with its drawer's points cut out is a box open at the front; its
 front and its back look alike, and registration turns it a half turn in about one scene in five
 (docs/results/perception.md). The drawer's estimate tells the two apart: turned, the cabinet's
-back wall stands where the drawer's front panel is. Where the part's model overlaps its anchor's,
-the anchor is tried turned about its own vertical by each turn that maps its bounding box onto
-itself, and the turn that leaves them apart is taken.
+slide runs out of its back, far from the drawer, and its back wall stands where the drawer's
+front panel is. The anchor is tried turned about its own vertical by each turn that maps its
+bounding box onto itself: where the part's model gives its joint, the turn that puts the part
+back on its joint is taken; else, or where none does, the turn that leaves the two apart.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
+from foci_core.geometry.frames import box_turns
+from foci_core.geometry.se3 import Pose
 from foci_core.perception.pointcloud import sample_surface
-from foci_core.types import GRIPPER, InteractionKind, Mesh, TaskSpec
+from foci_core.types import Mesh, TaskSpec
 
 OVERLAP = 0.02  # share of the part's surface inside its anchor's model above which they overlap
 # A turn is taken only where it leaves them clear apart, not merely less overlapped: a tap's
 # handle sits on its stem and overlaps its base in every turn (7-9 % as it stands, 1.5-2 %
 # turned a half turn round), where a cabinet turned right leaves its drawer wholly outside (0 %).
 APART = 0.005
+# A part whose origin stays this near its joint's path (m) sits on its anchor as its model has it;
+# estimates are good to a few millimetres, and a box turned about its centre moves a joint set
+# off that centre by twice its offset (a tap's column, 2-4 cm from its box's centre).
+ON_JOINT = 0.01
 SAMPLES = 3000  # surface points of the part tested
-SQUARE = 0.01  # bounding-box sides equal to within this (m): the quarter turns map it onto itself
-
-
-def jointed_pairs(task: TaskSpec) -> list[tuple[str, str]]:
-    """(part, anchor): each jointed object and what its subtasks move it against."""
-    pairs = []
-    for spec in task.subtasks:
-        pair = (spec.source, spec.target)
-        if spec.kind == InteractionKind.OOI and spec.source in task.jointed and GRIPPER not in pair:
-            if pair not in pairs:
-                pairs.append(pair)
-    return pairs
 
 
 class _Solid:
@@ -55,33 +49,39 @@ class _Solid:
         return float(occupied.numpy().mean())
 
 
-def _upright_turns(mesh: Mesh) -> list[Pose]:
-    """The turns about the mesh's own vertical through its bounding box's centre that map the
-    box onto itself (a half turn; the quarter turns too where the box is square)."""
-    lo, hi = np.asarray(mesh.vertices, float).min(axis=0), np.asarray(mesh.vertices, float).max(axis=0)
-    centre, size = (lo + hi) / 2, hi - lo
-    angles = [np.pi] + ([np.pi / 2, -np.pi / 2] if abs(size[0] - size[1]) < SQUARE else [])
-    out = []
-    for angle in angles:
-        turn = axis_angle_to_matrix(np.array([0.0, 0.0, angle]))
-        out.append(Pose.from_rt(turn, centre - turn @ centre))
-    return out
-
-
 def apart_by_their_models(
     task: TaskSpec, estimates: dict[str, Pose], mesh_of, seed: int = 0
-) -> dict[str, tuple[Pose, float, float]]:
-    """The anchors to take turned: name -> (turned pose, overlap before, overlap after), where a
-    jointed part's model overlaps its anchor's at the estimates and a turn of the anchor leaves
-    them apart. `mesh_of(name)` gives an object's model in its own frame."""
+) -> dict[str, tuple[Pose, float, float, str]]:
+    """The anchors to take turned: name -> (turned pose, before, after, rule). Where the part's
+    model gives its joint on the anchor (rule "joint"), before and after are how far (m) the
+    part's estimate stays off the joint's path with the anchor as estimated and as turned: a
+    turn is taken that brings the part onto its joint (within ON_JOINT) where it was off. Else,
+    or where no turn does so (the part's own estimate may be the one that is off), rule
+    "overlap": the share of the part's surface inside the anchor's model, and a turn is taken
+    that leaves them apart. `mesh_of(name)` gives an object's model in its own frame."""
     rng = np.random.default_rng(seed)
-    out: dict[str, tuple[Pose, float, float]] = {}
-    for part, anchor in jointed_pairs(task):
+    out: dict[str, tuple[Pose, float, float, str]] = {}
+    for part, anchor in task.jointed_pairs():
         if part not in estimates or anchor not in estimates:
             continue
         part_mesh, anchor_mesh = mesh_of(part), mesh_of(anchor)
         if part_mesh is None or anchor_mesh is None:
             continue
+        turned = [estimates[anchor] @ turn for turn in box_turns(anchor_mesh)]
+        joint = part_mesh.joint
+        if joint is not None and joint.parent == anchor:
+
+            def off(pose: Pose, joint=joint, at=estimates[part]) -> float:
+                return joint.nearest(pose.inv() @ at)[1]  # the origin's offset: a symmetric part's turn aside
+
+            before = off(estimates[anchor])
+            if before <= ON_JOINT:
+                continue
+            offs = [off(pose) for pose in turned]
+            best = int(np.argmin(offs))
+            if offs[best] <= ON_JOINT:
+                out[anchor] = (turned[best], before, offs[best], "joint")
+                continue
         solid = _Solid(anchor_mesh)
         points = estimates[part].apply(sample_surface(part_mesh, SAMPLES, rng)[0])  # world
 
@@ -91,9 +91,8 @@ def apart_by_their_models(
         before = overlap(estimates[anchor])
         if before <= OVERLAP:
             continue
-        turned = [estimates[anchor] @ turn for turn in _upright_turns(anchor_mesh)]
         scores = [overlap(pose) for pose in turned]
         best = int(np.argmin(scores))
         if scores[best] <= APART:
-            out[anchor] = (turned[best], before, scores[best])
+            out[anchor] = (turned[best], before, scores[best], "overlap")
     return out

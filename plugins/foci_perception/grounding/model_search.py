@@ -47,14 +47,13 @@ from .search import (
     size_score,
 )
 from .self_filter import RobotSurface, robot_mask
+from .shape_split import ShapeSplit
 from .table import split_table
 
 _SURFACES: dict[tuple[str, float], RobotSurface] = {}  # one per robot model and sampling, per process
 _TCP_REACH = 0.03  # clusters this close to a closed gripper's TCP are one held object
 _TABLE_BIN, _TABLE_SHARE = 0.02, 0.15  # chromaticity bins; a bin this much of the table is its colour
 _MARKER_SPAN = 0.3  # a marker drawn on the table is at most this wide (m)
-_SHAPE_SPLIT_CANDIDATES = 3  # models tried on a cluster too large for any one
-_SHAPE_SPLIT_COVER = 0.4  # a model covering less of what it would show does not cut a cluster
 
 
 def robot_surface(urdf, spacing: float) -> RobotSurface:
@@ -64,7 +63,7 @@ def robot_surface(urdf, spacing: float) -> RobotSurface:
     return _SURFACES[key]
 
 
-class ModelSearchGrounding(Grounding):
+class ModelSearchGrounding(ShapeSplit, Grounding):
     config_class = ModelSearchConfig
 
     def __init__(self, config: ModelSearchConfig | None = None):
@@ -111,10 +110,14 @@ class ModelSearchGrounding(Grounding):
         if robot.gripper_closed:
             clusters = self._join_at_tcp(clusters, points, robot.tcp_pose.translation)
         clusters = self._split_by_colour(clusters, points, chroma, bright, cues)
-        clusters = self._split_by_shape(
-            clusters, bodies, cues, points, heights, chroma, bright, frame, models, on_robot
+        clusters, claimed = self._split_by_shape(
+            clusters, task, bodies, cues, points, heights, chroma, bright, frame, models, on_robot
         )
-        found = self._assign(bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot)
+        rest = [o for o in bodies if o not in claimed]
+        found = {
+            **claimed,
+            **self._assign(rest, cues, clusters, points, heights, chroma, bright, frame, models, on_robot),
+        }
         band = free[(split.height > -cfg.table_band) & (split.height <= cfg.table_band) & ~split.above]
         lit = band[bright[band]]
         table_chroma = np.median(chroma[lit[:: max(1, len(lit) // 5000)]], axis=0) if len(lit) else None
@@ -182,66 +185,6 @@ class ModelSearchGrounding(Grounding):
         for c in clusters:
             parts = colour_split(points[c], chroma[c], bright[c], cues, self.config.color_sigma)
             out.extend([c] if parts is None else [c[idx] for idx in parts.values()])
-        return out
-
-    def _split_by_shape(
-        self, clusters, bodies, cues, points, heights, chroma, bright, frame, models, on_robot
-    ) -> list[np.ndarray]:
-        """A cluster too large for any one object, in which several objects of its colour would fit
-        (two cubes of one colour stacked), is cut by their models: each registered in turn on what
-        is left, the one its fit covers best taking the points on its posed surface; then every
-        point goes to the posed model nearest it."""
-        cfg = self.config
-        out = []
-        for c in clusters:
-            extents = cluster_extents(points[c], heights[c])
-            fits = [size_score(extents, cues[n].extents, cfg.size_tolerance, cfg.model_scales) for n in bodies]
-            # models that would fit inside it, of its colour: one colour does not tell them apart, and
-            # where the colours differ from every model (a repainted object) a fit alone chooses
-            # badly (a drawer's box fits its cabinet's outside)
-            alike = {n: colour_score(chroma[c], bright[c], cues[n], cfg.color_sigma, 0.0) for n in bodies}
-            smallest = 1.0 if cfg.model_scales is None else cfg.model_scales[0]
-            inside = [
-                n
-                for n in bodies
-                if np.all(smallest * cues[n].extents <= extents + cfg.size_tolerance) and alike[n] > 0.5
-            ]
-            if len(inside) < 2 or max(fits, default=1.0) > 0.3 or len(c) < 2 * cfg.min_cluster_points:
-                out.append(c)
-                continue
-            candidates = sorted(inside, key=lambda n: -alike[n])[:_SHAPE_SPLIT_CANDIDATES]
-            remaining, fitted = c, []
-            while candidates and len(remaining) >= cfg.min_cluster_points:
-                best = None
-                for name in candidates:
-                    estimate, on_model = self._fit_points(points[remaining], models[name], frame, points[on_robot])
-                    if estimate is None:
-                        continue
-                    cover = estimate.info["coverage"] * (1.0 - estimate.info["violation"])
-                    if best is None or cover > best[0]:
-                        best = (cover, name, estimate, on_model)
-                if best is None or best[0] < _SHAPE_SPLIT_COVER or not best[3].any():
-                    break
-                fitted.append((best[1], best[2]))
-                candidates = [n for n in candidates if n != best[1]]
-                remaining = remaining[~best[3]]
-            if not fitted:
-                out.append(c)
-                continue
-            # Each point to the posed model nearest it, all fits at once: a drawer's front lies
-            # on the drawer, a few millimetres from its cabinet's rim, which took it while alone.
-            distance = np.stack(
-                [self._model_distance(points[c], models[name], estimate.pose) for name, estimate in fitted]
-            )
-            nearest = np.argmin(distance, axis=0)
-            near = (
-                distance[nearest, np.arange(len(c))]
-                < np.array([1.5 * self._registration_estimator().model(models[name]).voxel for name, _ in fitted])[
-                    nearest
-                ]
-            )
-            parts = [c[near & (nearest == k)] for k in range(len(fitted))] + [c[~near]]
-            out.extend(part for part in parts if len(part))
         return out
 
     def _fit_points(self, cloud: np.ndarray, mesh: Mesh, frame: CameraFrame, robot_points: np.ndarray):
