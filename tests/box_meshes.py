@@ -31,3 +31,15 @@ def boxes(*specs) -> Mesh:
     vertices = [np.asarray(centre, float) + CORNERS * np.asarray(half, float) for centre, half in specs]
     faces = [FACES + 8 * i for i in range(len(specs))]
     return Mesh(np.concatenate(vertices), np.concatenate(faces))
+
+
+def open_box(d: float, w: float, h: float, t: float) -> Mesh:
+    """A cabinet of half depth `d`, half width `w`, height `h` and walls `t` thick, standing on
+    z = 0: its back wall at -x, open at the front (+x)."""
+    return boxes(
+        ((-d + t / 2, 0, h / 2), (t / 2, w, h / 2)),
+        ((0, w - t / 2, h / 2), (d, t / 2, h / 2)),
+        ((0, -w + t / 2, h / 2), (d, t / 2, h / 2)),
+        ((0, 0, t / 2), (d, w - t, t / 2)),
+        ((0, 0, h - t / 2), (d, w - t, t / 2)),
+    )

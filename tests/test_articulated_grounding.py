@@ -18,17 +18,11 @@ from scipy.spatial import cKDTree
 from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
 from foci_core.types import InteractionKind, Joint, Mesh, RobotState, SubtaskSpec, TaskSpec
 from foci_perception.synthetic import _box, look_at_camera
-from tests.box_meshes import boxes
+from tests.box_meshes import boxes, open_box
 from tests.test_grounding_model_search import _URDF, _frame, _iou
 
 D, W, H, T = 0.14, 0.12, 0.24, 0.012  # the cabinet's half depth, half width, height, wall
-CABINET = boxes(
-    ((-D + T / 2, 0, H / 2), (T / 2, W, H / 2)),  # back wall at -x: open at the front (+x)
-    ((0, W - T / 2, H / 2), (D, T / 2, H / 2)),
-    ((0, -W + T / 2, H / 2), (D, T / 2, H / 2)),
-    ((0, 0, T / 2), (D, W - T, T / 2)),
-    ((0, 0, H - T / 2), (D, W - T, T / 2)),
-)
+CABINET = open_box(D, W, H, T)
 # the drawer: a tray behind its front panel, flush with the cabinet's front, and a bar handle
 DRAWER = boxes(
     ((D - T / 2, 0, H / 2), (T / 2, W - T - 0.003, H / 2 - T - 0.003)),
@@ -170,17 +164,7 @@ def repainted():
 @pytest.mark.sim
 @pytest.mark.parametrize("task_name", ["open-drawer", "turn-tap"])
 def test_rendered_articulated_objects_repainted_are_cut_apart(repainted, task_name):
-    from foci_core.plugins.registry import get_registry
-    from tests.test_grounding_model_search import _rendered
+    from tests.test_grounding_model_search import rendered_and_found
 
-    registry = get_registry()
-    task = registry.task(task_name).spec
-    grounding = registry.build("grounding", "model-search")
-    for seed in (0, 1):
-        frame, robot, models, truth, _ = _rendered(repainted, task, seed)
-        grounding.begin_episode(seed)
-        found = grounding.ground(frame, robot, task, models)
-        tree = cKDTree(frame.points)
-        for name in task.objects:
-            iou = _iou(found.clouds[name], truth[name], tree)
-            assert iou >= 0.8, f"{task_name} seed {seed}, repainted: {name} IoU {iou:.2f}"
+    for _ in rendered_and_found(repainted, task_name):
+        pass  # each object's IoU is checked as each seed is found

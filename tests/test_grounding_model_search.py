@@ -201,24 +201,32 @@ def _rendered(simulator, task, seed):
     return obs.frame, robot, models, truth, robot_truth
 
 
-@pytest.mark.sim
-@pytest.mark.parametrize("task_name", ALL_TASKS)
-def test_rendered_scenes_each_object_found(task_name):
+def rendered_and_found(simulator, task_name: str, seeds=(0, 1), least_iou: float = 0.8):
+    """Yield (seed, found, robot's render-id points, KD-tree of the frame) of `model-search` on
+    each seed's rendered reset of `task_name`, each task object's IoU checked to be `least_iou`."""
     from foci_core.plugins.registry import get_registry
-    from tests.conftest import simulator_or_skip
 
-    simulator = simulator_or_skip([task_name])
     registry = get_registry()
     task = registry.task(task_name).spec
     grounding = registry.build("grounding", "model-search")
-    for seed in (0, 1):
+    for seed in seeds:
         frame, robot, models, truth, robot_truth = _rendered(simulator, task, seed)
         grounding.begin_episode(seed)
         found = grounding.ground(frame, robot, task, models)
         tree = cKDTree(frame.points)
         for name in task.objects:
             iou = _iou(found.clouds[name], truth[name], tree)
-            assert iou >= 0.8, f"{task_name} seed {seed}: {name} IoU {iou:.2f}"
+            assert iou >= least_iou, f"{task_name} seed {seed}: {name} IoU {iou:.2f}"
+        yield seed, found, robot_truth, tree
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("task_name", ALL_TASKS)
+def test_rendered_scenes_each_object_found(task_name):
+    from tests.conftest import simulator_or_skip
+
+    simulator = simulator_or_skip([task_name])
+    for seed, found, robot_truth, tree in rendered_and_found(simulator, task_name):
         _, index = tree.query(found.robot_cloud, k=1)
         recall = len(np.intersect1d(index, robot_truth)) / len(robot_truth)
         assert recall >= 0.95, f"{task_name} seed {seed}: the self-filter took {recall:.1%} of the robot"

@@ -11,16 +11,10 @@ from foci_core.geometry.frames import box_turns
 from foci_core.geometry.se3 import Pose, axis_angle_to_matrix
 from foci_core.types import InteractionKind, Joint, Mesh, SubtaskSpec, TaskSpec
 from foci_policies.models_apart import apart_by_their_models
-from tests.box_meshes import boxes
+from tests.box_meshes import boxes, open_box
 
 D, W, H, T = 0.2, 0.15, 0.12, 0.012  # half depth, half width, height, wall
-CABINET = boxes(
-    ((-D + T / 2, 0, H / 2), (T / 2, W, H / 2)),  # back wall at -x: open at the front (+x)
-    ((0, W - T / 2, H / 2), (D, T / 2, H / 2)),
-    ((0, -W + T / 2, H / 2), (D, T / 2, H / 2)),
-    ((0, 0, T / 2), (D, W - T, T / 2)),
-    ((0, 0, H - T / 2), (D, W - T, T / 2)),
-)
+CABINET = open_box(D, W, H, T)
 DRAWER = boxes(((D - T / 2, 0, H / 2), (T / 2, W - T - 0.005, H / 2 - T - 0.005)))  # its front panel, flush
 
 
