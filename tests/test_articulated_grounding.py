@@ -93,7 +93,7 @@ def _drawer_scene(tmp_path, opening: float):
         "cabinet": (CABINET, cabinet, PAINT),
         "drawer": (DRAWER, cabinet @ SLIDE.child_in_parent(opening), PAINT),
     }
-    camera = look_at_camera([0.45, -0.3, 0.55], [-0.05, 0.2, 0.1], 320, 240, np.radians(55))
+    camera = look_at_camera([0.45, -0.3, 0.55], [-0.05, 0.2, 0.1], 200, 150, np.radians(55))
     frame, truth = _frame(objects, camera)
     pull = SubtaskSpec(InteractionKind.OOI, "drawer", "cabinet", "pull the drawer open", "open")
     task = TaskSpec("drawer", "test", "none", "", (pull,), ("drawer", "cabinet"), jointed=("drawer",))
