@@ -122,6 +122,27 @@ def test_a_drawer_and_its_cabinet_painted_alike_are_cut_apart_by_their_joint(tmp
     assert min(_iou(alone.clouds[n], truth[n], tree) for n in ("cabinet", "drawer")) < 0.8
 
 
+def test_a_column_seen_within_a_cabinet_is_its_drawer_not_clutter():
+    """Specks of a drawer's tray seen through its cabinet's gaps stood as a column the drawer was
+    pulled through (open-drawer's planning misses at 'drawer' against 'observed_0'); a column
+    wholly within the cabinet's box at its estimate is not an obstacle, one reaching out of it is."""
+    from foci_core.types import CollisionObject
+    from foci_policies.execution import within_an_object
+
+    cabinet = CollisionObject("cabinet", Pose.from_rt(axis_angle_to_matrix(np.array([0.0, 0.0, 0.5])), [0.1, 0.3, 0.0]))
+    cabinet.mesh = CABINET
+    half = np.array([0.01, 0.01, 0.0125])
+    inside = CollisionObject(
+        "observed_0", cabinet.pose @ Pose.from_rt(None, [0.05, 0.0, 0.0125]), box_half_extents=half
+    )
+    reaching = CollisionObject("observed_1", cabinet.pose @ Pose.from_rt(None, [D, 0.0, 0.0125]), box_half_extents=half)
+    table = CollisionObject("table", inside.pose, box_half_extents=half)
+    assert within_an_object(inside, [cabinet])
+    assert not within_an_object(reaching, [cabinet])
+    assert not within_an_object(table, [cabinet])
+    assert not within_an_object(inside, [])
+
+
 # ---------------------------------------------------------------------------------- rendered scenes
 JOINTED_TASKS = ["open-drawer", "turn-tap", "crank-turn"]  # drawer-put has open-drawer's slide
 

@@ -136,7 +136,11 @@ class EpisodeState:
         poses = {n: p for n, p in poses.items() if n not in self.task.markers and n not in riding}
         meshes = {n: self.mesh(n) for n in poses if n != GRIPPER}
         return self.executor.scene(
-            poses, meshes, held if held in poses else None, allowed_contacts(subtask) if allowed is None else allowed
+            poses,
+            meshes,
+            held if held in poses else None,
+            allowed_contacts(subtask) if allowed is None else allowed,
+            articulated=frozenset(n for pair in self.task.jointed_pairs() for n in pair),
         )
 
     def approach_scene(self, index: int, subtask: SubtaskSpec) -> PlanningScene:

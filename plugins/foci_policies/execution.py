@@ -108,11 +108,16 @@ class Executor:
         return TABLE if TABLE in names else next((n for n in names if "table" in n), None)
 
     def scene(
-        self, object_poses: dict[str, Pose], meshes: dict[str, object], held: str | None, allowed: set[tuple[str, str]]
+        self,
+        object_poses: dict[str, Pose],
+        meshes: dict[str, object],
+        held: str | None,
+        allowed: set[tuple[str, str]],
+        articulated: frozenset[str] = frozenset(),
     ) -> PlanningScene:
         """The task objects at the policy's estimated poses with their meshes, the held one
         attached to the hand at its grasp offset, and the episode's other obstacles
-        (`observe_scene`)."""
+        (`observe_scene`) but those standing within an `articulated` object's box."""
         if self._fixtures is None:
             raise RuntimeError("Executor.observe_scene must run at the start of each episode")
         obstacles = [
@@ -120,7 +125,8 @@ class Executor:
             for name, pose in object_poses.items()
             if meshes.get(name) is not None
         ]
-        obstacles.extend(self._fixtures)
+        boxes = [o for o in obstacles if o.name in articulated]
+        obstacles.extend(f for f in self._fixtures if not within_an_object(f, boxes))
         attached = None
         if held is not None:
             tcp = self.sim.tcp_pose()
@@ -448,3 +454,28 @@ def move_first_that_plans(executor: Executor, candidates: list[Pose], **move) ->
             break
     outcome.plan_seconds = seconds  # every try's planning
     return outcome, index
+
+
+def within_an_object(fixture: CollisionObject, objects: list[CollisionObject]) -> bool:
+    """Whether an observed column (`observed_obstacles`) stands wholly within one of `objects`'
+    model's box, at the object's estimate: it is then a part of the object the camera saw apart
+    from the rest, not clutter (a drawer's tray seen through its cabinet's gaps, a few specks
+    5-15 cm from the points the grounding gave the drawer, stood as a column the drawer was
+    pulled through: most of open-drawer's planning misses). Asked of the articulated objects
+    only: an L-shaped tool's box holds table it does not cover, where clutter may stand. The
+    table, or a fixture with a mesh, is never one."""
+    from foci_core.perception.obstacles import TABLE
+
+    if fixture.box_half_extents is None or fixture.mesh is not None or fixture.name == TABLE:
+        return False
+    half = np.asarray(fixture.box_half_extents, float)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * half
+    corners = fixture.pose.apply(corners)
+    for obj in objects:
+        if obj.mesh is None:
+            continue
+        vertices = np.asarray(obj.mesh.vertices, float)
+        local = obj.pose.inv().apply(corners)
+        if np.all(local >= vertices.min(axis=0)) and np.all(local <= vertices.max(axis=0)):
+            return True
+    return False
