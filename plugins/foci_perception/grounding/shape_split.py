@@ -14,6 +14,7 @@ from .search import cluster_extents, colour_score, size_score
 
 _SHAPE_SPLIT_CANDIDATES = 3  # models tried on a cluster too large for any one
 _SHAPE_SPLIT_COVER = 0.4  # a model covering less of what it would show does not cut a cluster
+PIECE_GAP = 0.05  # m: a small cluster this near a jointed pair's is fitted with it
 
 
 class ShapeSplit:
@@ -32,14 +33,17 @@ class ShapeSplit:
         cfg = self.config
         smallest = 1.0 if cfg.model_scales is None else cfg.model_scales[0]
         pairs = [(part, anchor) for part, anchor in task.jointed_pairs() if part in bodies and anchor in bodies]
-        out: list[np.ndarray] = []
+        out: list[tuple[int, np.ndarray]] = []  # (the cluster it came from, points)
         claimed: dict[str, np.ndarray] = {}
         posed: dict[str, Pose] = {}
-        for c in clusters:
+        pieces: set[int] = set()  # clusters that joined a jointed pair's before its fit
+        for i, c in enumerate(clusters):
+            if i in pieces:
+                continue
             extents = cluster_extents(points[c], heights[c])
             fits = [size_score(extents, cues[n].extents, cfg.size_tolerance, cfg.model_scales) for n in bodies]
             if max(fits, default=1.0) > 0.3 or len(c) < 2 * cfg.min_cluster_points:
-                out.append(c)
+                out.append((i, c))
                 continue
 
             def fits_inside(name: str, extents=extents) -> bool:
@@ -63,9 +67,18 @@ class ShapeSplit:
                 )
             else:
                 joined = [(p, a) for p, a in pairs if fits_inside(a) and p not in claimed and a not in claimed]
-                fitted = self._jointed_cut(c, *joined[0], points, frame, models, on_robot) if joined else []
+                fitted = []
+                if joined:
+                    others = [n for n in bodies if n not in joined[0]]
+                    near = self._pieces_near(i, clusters, points, heights, cues, others)
+                    with_pieces = np.concatenate([c] + [clusters[k] for k in near])
+                    fitted = self._jointed_cut(with_pieces, *joined[0], points, frame, models, on_robot)
+                    if fitted:
+                        c = with_pieces
+                        pieces.update(near)
+                        out = [(k, part) for k, part in out if k not in pieces]
             if not fitted:
-                out.append(c)
+                out.append((i, c))
                 continue
             # Each point to the posed model nearest it, all fits at once: a drawer's front lies
             # on the drawer, a few millimetres from its cabinet's rim, which took it while alone.
@@ -84,8 +97,29 @@ class ShapeSplit:
                     claimed[name], posed[name] = c[nearest == k], estimate.pose
                 continue
             parts = [c[near & (nearest == k)] for k in range(len(fitted))] + [c[~near]]
-            out.extend(part for part in parts if len(part))
-        return self._onto_posed(out, claimed, posed, points, models), claimed
+            out.extend((i, part) for part in parts if len(part))
+        return self._onto_posed([part for _, part in out], claimed, posed, points, models), claimed
+
+    def _pieces_near(self, i, clusters, points, heights, cues, others) -> list[int]:
+        """The clusters within PIECE_GAP of cluster `i`, a third its size or less, that no model
+        of `others` (the objects not being fitted to it) fits by size: pieces of it that the voxel
+        grid or an occlusion cut off (a tap's spout, 3 cm beyond its column's seen edge)."""
+        from scipy.spatial import cKDTree
+
+        cfg = self.config
+        tree = cKDTree(points[clusters[i]])
+        near = []
+        for k, other in enumerate(clusters):
+            if k == i or len(other) * 3 > len(clusters[i]):
+                continue
+            extents = cluster_extents(points[other], heights[other])
+            scores = (size_score(extents, cues[n].extents, cfg.size_tolerance, cfg.model_scales) for n in others)
+            if max(scores, default=0.0) > 0.5:
+                continue
+            gap, _ = tree.query(points[other], k=1, distance_upper_bound=PIECE_GAP)
+            if np.isfinite(gap).any():
+                near.append(k)
+        return near
 
     def _onto_posed(self, clusters, claimed, posed, points, models) -> list[np.ndarray]:
         """The clusters left after the claims, less those lying on a claiming model where its fit
