@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from foci_core.geometry.se3 import Pose
+from foci_core.geometry.se3 import Pose, rotation_angle
 
 JOINT_KINDS = ("prismatic", "revolute")
 JOINT_RADIAN = 0.05  # m: a radian of turn weighs as this much offset where a joint's value is fitted
@@ -52,8 +52,7 @@ class Joint:
 
         def off(value: float) -> tuple[float, float]:
             delta = self.child_in_parent(value).inv() @ child_in_parent
-            cos = (np.trace(delta.rotation) - 1.0) / 2.0
-            return float(np.linalg.norm(delta.translation)), float(np.arccos(np.clip(cos, -1.0, 1.0)))
+            return float(np.linalg.norm(delta.translation)), float(rotation_angle(delta.rotation))
 
         def cost(value: float) -> float:
             metres, radians = off(value)

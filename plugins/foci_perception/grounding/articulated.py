@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from foci_core.geometry.frames import box_turns
-from foci_core.geometry.se3 import Pose
+from foci_core.geometry.se3 import Pose, rotation_angle
 from foci_core.types import Joint, Mesh
 
 COARSE_STEPS = {"prismatic": 5, "revolute": 8}  # values of the joint registered across its range
@@ -93,5 +93,5 @@ def _least(spread: Callable[[float], float], low: float, high: float) -> tuple[f
 
 def _same(a: Pose, b: Pose) -> bool:
     delta = a.inv() @ b
-    angle = np.arccos(np.clip((np.trace(delta.rotation) - 1.0) / 2.0, -1.0, 1.0))
+    angle = rotation_angle(delta.rotation)
     return bool(np.linalg.norm(delta.translation) < SAME_POSE[0] and angle < SAME_POSE[1])
