@@ -35,6 +35,13 @@ class ModelSearchConfig(GroundingConfig):
     size_tolerance: float = Field(
         0.008, ge=0, description="a cluster's extents may differ from a model's by this much unpenalised (m)"
     )
+    free_hidden: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="the share of one of its extents that a free object's cluster may lack unpenalised "
+        "(a single view misses its far side; a jointed part inside its anchor may lack it all)",
+    )
     model_scales: tuple[float, float] | None = Field(
         None,
         description="the objects may be between these many times their models' size (objects of "
@@ -43,10 +50,11 @@ class ModelSearchConfig(GroundingConfig):
     )
     color_sigma: float = Field(0.05, gt=0, description="chromaticity distance at which the colour cue falls to 1/e")
     color_floor: float = Field(
-        0.2,
+        0.5,
         ge=0,
         le=1,
-        description="the colour cue never falls below this (a repainted object is still found by shape)",
+        description="the colour cue never falls below this: a repainted object is still found by its shape, "
+        "which outweighs another shape of its colour",
     )
     min_score: float = Field(0.05, ge=0, le=1, description="an object takes no cluster scoring below this")
     shape_check_ratio: float = Field(

@@ -222,10 +222,12 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
             return {}
         extents = [cluster_extents(points[c], heights[c]) for c in clusters]
         scores = np.zeros((len(bodies), len(clusters)))
+        # a jointed part may sit inside its anchor (a drawer shows its front); a free object shows its top
+        hidden = [1.0 if models[name].joint is not None else cfg.free_hidden for name in bodies]
         for i, name in enumerate(bodies):
             for j, c in enumerate(clusters):
                 scores[i, j] = size_score(
-                    extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales
+                    extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i]
                 ) * colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
         shape = np.ones_like(scores)
         for i, name in enumerate(bodies):

@@ -24,7 +24,7 @@ _SAME_HUE = 0.03  # model colours closer than this are one
 _PERMUTATIONS = tuple(itertools.permutations(range(3)))
 _STANDING = 0.015  # a cluster reaching this close to the table stands on it (m)
 _ANGLES = np.radians(np.arange(0.0, 90.0, 5.0))
-_SCALE_STEPS = 13  # model sizes tried across a `scales` range
+SCALE_STEPS = 13  # model sizes tried across a `scales` range
 
 
 @dataclass
@@ -67,20 +67,29 @@ def cluster_extents(points: np.ndarray, heights: np.ndarray) -> np.ndarray:
 
 
 def size_score(
-    cluster: np.ndarray, model: np.ndarray, tolerance: float, scales: tuple[float, float] | None = None
+    cluster: np.ndarray,
+    model: np.ndarray,
+    tolerance: float,
+    scales: tuple[float, float] | None = None,
+    hidden: float = 1.0,
 ) -> float:
     """1 where the cluster's extents fit the model's in some order within `tolerance`. A cluster
     larger than its model falls off fast (it cannot be that object alone); a smaller one slowly,
-    and not at all along one axis: a single view may miss an object's depth (a drawer inside its
-    cabinet shows its front). With `scales` (min, max), the model may be any size between those
-    times its own (objects of another size than their models): the best of them counts."""
+    and along one axis not until `hidden` of the model's extent there is missing: a single view
+    may miss an object's depth (a drawer inside its cabinet shows only its front: 1), while an
+    object standing free shows at least part of its top (less). With `scales` (min, max), the
+    model may be any size between those times its own (objects of another size than their
+    models): the best of them counts."""
     if scales is not None:
-        return max(size_score(cluster, model * s, tolerance) for s in np.linspace(*scales, _SCALE_STEPS))
+        return max(size_score(cluster, model * s, tolerance, None, hidden) for s in np.linspace(*scales, SCALE_STEPS))
     best = 0.0
     for order in _PERMUTATIONS:
-        diff = cluster - model[list(order)]
+        ordered = model[list(order)]
+        diff = cluster - ordered
         excess = np.maximum(diff - tolerance, 0.0)
-        deficit = np.sort(np.maximum(-diff - tolerance, 0.0))[:-1]
+        deficit = np.maximum(-diff - tolerance, 0.0)
+        unseen = int(np.argmax(deficit))
+        deficit[unseen] = max(deficit[unseen] - hidden * ordered[unseen], 0.0)
         best = max(best, float(np.exp(-np.sum((excess / 0.01) ** 2) - np.sum((deficit / 0.05) ** 2))))
     return best
 

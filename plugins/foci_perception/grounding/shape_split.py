@@ -7,10 +7,11 @@ from __future__ import annotations
 import numpy as np
 
 from foci_core.geometry.se3 import Pose
-from foci_core.types import PoseEstimate
+from foci_core.types import Mesh, PoseEstimate
 
-from .articulated import fit_articulated
-from .search import cluster_extents, colour_score, size_score
+from ..registration.scale import scaled_mesh
+from .articulated import fit_articulated, joined
+from .search import SCALE_STEPS, cluster_extents, colour_score, size_score
 
 _SHAPE_SPLIT_CANDIDATES = 3  # models tried on a cluster too large for any one
 _SHAPE_SPLIT_COVER = 0.4  # a model covering less of what it would show does not cut a cluster
@@ -36,13 +37,17 @@ class ShapeSplit:
         out: list[tuple[int, np.ndarray]] = []  # (the cluster it came from, points)
         claimed: dict[str, np.ndarray] = {}
         posed: dict[str, Pose] = {}
+        shapes: dict[str, Mesh] = {}  # the models as fitted (scaled, where other sizes are allowed)
         pieces: set[int] = set()  # clusters that joined a jointed pair's before its fit
         for i, c in enumerate(clusters):
             if i in pieces:
                 continue
             extents = cluster_extents(points[c], heights[c])
             fits = [size_score(extents, cues[n].extents, cfg.size_tolerance, cfg.model_scales) for n in bodies]
-            if max(fits, default=1.0) > 0.3 or len(c) < 2 * cfg.min_cluster_points:
+            one_fits = max(fits, default=1.0) > 0.3
+            if len(c) < 2 * cfg.min_cluster_points or (
+                one_fits and not self._may_be_pair(c, extents, pairs, claimed, bodies, cues, chroma, bright, models)
+            ):
                 out.append((i, c))
                 continue
 
@@ -66,13 +71,16 @@ class ShapeSplit:
                     by_cover=True,
                 )
             else:
-                joined = [(p, a) for p, a in pairs if fits_inside(a) and p not in claimed and a not in claimed]
+                free = [(p, a) for p, a in pairs if fits_inside(a) and p not in claimed and a not in claimed]
                 fitted = []
-                if joined:
-                    others = [n for n in bodies if n not in joined[0]]
+                if free:
+                    others = [n for n in bodies if n not in free[0]]
                     near = self._pieces_near(i, clusters, points, heights, cues, others)
                     with_pieces = np.concatenate([c] + [clusters[k] for k in near])
-                    fitted = self._jointed_cut(with_pieces, *joined[0], points, frame, models, on_robot)
+                    fitted, fitted_shapes = self._jointed_cut(
+                        with_pieces, *free[0], extents, points, frame, models, on_robot
+                    )
+                    shapes.update(fitted_shapes)
                     if fitted:
                         c = with_pieces
                         pieces.update(near)
@@ -82,13 +90,14 @@ class ShapeSplit:
                 continue
             # Each point to the posed model nearest it, all fits at once: a drawer's front lies
             # on the drawer, a few millimetres from its cabinet's rim, which took it while alone.
+            meshes = {name: shapes.get(name, models[name]) for name, _ in fitted}
             distance = np.stack(
-                [self._model_distance(points[c], models[name], estimate.pose) for name, estimate in fitted]
+                [self._model_distance(points[c], meshes[name], estimate.pose) for name, estimate in fitted]
             )
             nearest = np.argmin(distance, axis=0)
             near = (
                 distance[nearest, np.arange(len(c))]
-                < np.array([1.5 * self._registration_estimator().model(models[name]).voxel for name, _ in fitted])[
+                < np.array([1.5 * self._registration_estimator().model(meshes[name]).voxel for name, _ in fitted])[
                     nearest
                 ]
             )
@@ -98,7 +107,46 @@ class ShapeSplit:
                 continue
             parts = [c[near & (nearest == k)] for k in range(len(fitted))] + [c[~near]]
             out.extend((i, part) for part in parts if len(part))
-        return self._onto_posed([part for _, part in out], claimed, posed, points, models), claimed
+        posed_models = {name: shapes.get(name, models[name]) for name in posed}
+        return self._onto_posed([part for _, part in out], claimed, posed, points, posed_models), claimed
+
+    def _may_be_pair(self, cluster, extents, pairs, claimed, bodies, cues, chroma, bright, models) -> bool:
+        """Whether a cluster that one model fits by size may still be a jointed pair: with other
+        sizes allowed (`model_scales`), a drawer flush in its cabinet fits a larger cabinet. So
+        where its colours are no model's (both repainted) and a free pair's joined model fits it
+        by size, the pair's fit is tried first."""
+        cfg = self.config
+        if cfg.model_scales is None or not bright[cluster].any():
+            return False
+        if any(colour_score(chroma[cluster], bright[cluster], cues[n], cfg.color_sigma, 0.0) > 0.5 for n in bodies):
+            return False
+        for part, anchor in pairs:
+            joint = models[part].joint
+            if joint is None or joint.parent != anchor or part in claimed or anchor in claimed:
+                continue
+            pair = self._joined_extents(part, anchor, models)
+            if size_score(extents, pair, cfg.size_tolerance, cfg.model_scales) > 0.3:
+                return True
+        return False
+
+    def _joined_extents(self, part, anchor, models) -> np.ndarray:
+        """(3,) ascending extents of the pair's joined model at its joint's mid value."""
+        joint = models[part].joint
+        low, high = joint.span()
+        vertices = np.asarray(joined(models[anchor], models[part], joint, 0.5 * (low + high)).vertices)
+        return np.sort(np.ptp(vertices, axis=0))
+
+    def _pair_scale(self, extents, part, anchor, models) -> float:
+        """The size of the pair, as times its models', that fits the cluster's extents best: the
+        middle of the best-scoring scales (1 where the models' own sizes are assumed)."""
+        cfg = self.config
+        if cfg.model_scales is None:
+            return 1.0
+        model = self._joined_extents(part, anchor, models)
+        scales = np.linspace(*cfg.model_scales, 4 * SCALE_STEPS)
+        scores = np.array([size_score(extents, model * s, cfg.size_tolerance) for s in scales])
+        best = scales[scores >= scores.max() - 1e-3]
+        return float(np.median(best))
 
     def _pieces_near(self, i, clusters, points, heights, cues, others) -> list[int]:
         """The clusters within PIECE_GAP of cluster `i`, a third its size or less, that no model
@@ -139,13 +187,19 @@ class ShapeSplit:
                 left.append(c)
         return left
 
-    def _jointed_cut(self, cluster, part, anchor, points, frame, models, on_robot) -> list:
-        """(name, estimate) of a jointed part and its anchor in one cluster: fitted as their
-        articulated model where the part's model gives its joint on the anchor
-        (`articulated.fit_articulated`), else registered in turn, anchor first."""
+    def _jointed_cut(self, cluster, part, anchor, extents, points, frame, models, on_robot) -> tuple[list, dict]:
+        """([(name, estimate)], the models as fitted) of a jointed part and its anchor in one
+        cluster: fitted as their articulated model where the part's model gives its joint on the
+        anchor (`articulated.fit_articulated`), at the pair's size that fits the cluster's
+        `extents` where other sizes are allowed; else registered in turn, anchor first."""
         joint = models[part].joint
         if joint is None or joint.parent != anchor:
-            return self._cut(cluster, [anchor, part], points, frame, models, on_robot, by_cover=False)
+            return self._cut(cluster, [anchor, part], points, frame, models, on_robot, by_cover=False), {}
+        scale = self._pair_scale(extents, part, anchor, models)
+        shapes = {anchor: models[anchor], part: models[part]}
+        if scale != 1.0:
+            shapes = {name: scaled_mesh(mesh, scale) for name, mesh in shapes.items()}
+            joint = joint.scaled(scale)
 
         def register(cloud, mesh):
             estimate, _ = self._fit_points(cloud, mesh, frame, points[on_robot])
@@ -153,15 +207,16 @@ class ShapeSplit:
                 return None
             return estimate.info["coverage"] * (1.0 - estimate.info["violation"]), estimate.pose
 
-        fit = fit_articulated(points[cluster], models[anchor], models[part], joint, register, self._model_distance)
+        fit = fit_articulated(points[cluster], shapes[anchor], shapes[part], joint, register, self._model_distance)
         if fit is None or fit[2] < _SHAPE_SPLIT_COVER:
-            return []
+            return [], {}
         pose, value, cover = fit
-        info = {"coverage": cover, "violation": 0.0, "joint_value": value}
-        return [
+        info = {"coverage": cover, "violation": 0.0, "joint_value": value, "scale": scale}
+        fitted = [
             (anchor, PoseEstimate(pose, cover, info)),
             (part, PoseEstimate(pose @ joint.child_in_parent(value), cover, info)),
         ]
+        return fitted, shapes
 
     def _cut(self, cluster, candidates, points, frame, models, on_robot, by_cover: bool) -> list:
         """(name, estimate) of the models registered in turn on what the ones before left of
