@@ -81,17 +81,20 @@ def test_a_demo_file_keeps_each_models_joint(tmp_path):
     assert joint is not None and (joint.parent, joint.kind, joint.limits) == ("cabinet", "prismatic", (0.0, 0.2))
 
 
-def _drawer_scene(tmp_path, opening: float):
+def _drawer_scene(tmp_path, opening: float, size: float = 1.0):
     """(frame, truth, robot, task): the cabinet yawed on the table, its drawer `opening` out, both
-    painted one colour that neither model has; the camera in front, a robot out of the way."""
+    painted one colour that neither model has, both `size` times their models; the camera in
+    front, a robot out of the way."""
+    from foci_perception.registration.scale import scaled_mesh
+
     urdf = tmp_path / "post.urdf"
     urdf.write_text(_URDF)
     cabinet = Pose.from_rt(axis_angle_to_matrix(np.array([0.0, 0.0, -2.0])), [-0.05, 0.25, 0.0])
     objects = {
         "table": (_box((0.8, 0.8, 0.01), (0.0, 0.0, -0.01)), Pose(), (160, 120, 80)),
         "robot": (_box((0.02, 0.02, 0.1)), Pose.from_rt(None, [-0.6, -0.5, 0.1]), (90, 90, 90)),
-        "cabinet": (CABINET, cabinet, PAINT),
-        "drawer": (DRAWER, cabinet @ SLIDE.child_in_parent(opening), PAINT),
+        "cabinet": (scaled_mesh(CABINET, size), cabinet, PAINT),
+        "drawer": (scaled_mesh(DRAWER, size), cabinet @ SLIDE.scaled(size).child_in_parent(opening), PAINT),
     }
     camera = look_at_camera([0.45, -0.3, 0.55], [-0.05, 0.2, 0.1], 200, 150, np.radians(55))
     frame, truth = _frame(objects, camera)
@@ -120,6 +123,23 @@ def test_a_drawer_and_its_cabinet_painted_alike_are_cut_apart_by_their_joint(tmp
     grounding.begin_episode(0)
     alone = grounding.ground(frame, robot, task, {**models, "drawer": replace(models["drawer"], joint=None)})
     assert min(_iou(alone.clouds[n], truth[n], tree) for n in ("cabinet", "drawer")) < 0.8
+
+
+def test_a_larger_drawer_and_cabinet_painted_alike_are_cut_apart_where_other_sizes_are_allowed(tmp_path):
+    """With `model_scales`, one cluster of a drawer flush in its cabinet fits a larger cabinet
+    alone by size; the pair's fit, at the size that fits the cluster, must still be tried."""
+    from foci_perception.grounding.config import ModelSearchConfig
+    from foci_perception.grounding.model_search import ModelSearchGrounding
+
+    frame, truth, robot, task = _drawer_scene(tmp_path, 0.0, size=1.12)
+    tree = cKDTree(frame.points)
+    models = {"cabinet": _coloured(CABINET, RED), "drawer": _coloured(DRAWER, GREEN, SLIDE)}
+    grounding = ModelSearchGrounding(ModelSearchConfig(model_scales=(0.8, 1.25)))
+    grounding.begin_episode(0)
+    found = grounding.ground(frame, robot, task, models)
+    for name in ("cabinet", "drawer"):
+        iou = _iou(found.clouds[name], truth[name], tree)
+        assert iou > 0.9, f"{name} IoU {iou:.2f}"
 
 
 def test_a_column_seen_within_a_cabinet_is_its_drawer_not_clutter():

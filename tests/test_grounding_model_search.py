@@ -100,6 +100,18 @@ def test_size_cue_tells_a_cube_from_a_slab_of_its_colour():
     assert size_score(cluster_extents(slab, slab[:, 2]), cube, 0.008) < 0.01
 
 
+def test_a_short_box_is_not_a_long_peg_standing_free_but_may_be_a_part_inside_its_anchor():
+    """A single view may miss an object's depth, but a free object shows most of it: a 7 cm box
+    of a 20 cm peg's section is not that peg, and at 0.7 times its size scores well below it."""
+    peg = np.array([0.031, 0.031, 0.205])
+    short = np.array([0.032, 0.033, 0.067])
+    assert size_score(peg, peg, 0.008, (0.7, 1.3), hidden=0.25) > 0.99
+    assert size_score(short, peg, 0.008, hidden=0.25) < 0.1
+    assert size_score(short, peg, 0.008, (0.7, 1.3), hidden=0.25) < 0.7
+    assert size_score(short, peg, 0.008, (0.7, 1.3), hidden=1.0) > 0.95  # as a drawer's front in its cabinet
+    assert size_score(peg * [1, 1, 0.8], peg, 0.008, hidden=0.25) > 0.9  # its far end hidden
+
+
 # ---------------------------------------------------------------------------------- a whole picture
 _URDF = """<?xml version="1.0"?>
 <robot name="post">

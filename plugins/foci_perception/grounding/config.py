@@ -36,7 +36,7 @@ class ModelSearchConfig(GroundingConfig):
         0.008, ge=0, description="a cluster's extents may differ from a model's by this much unpenalised (m)"
     )
     free_hidden: float = Field(
-        0.5,
+        0.25,
         ge=0,
         le=1,
         description="the share of one of its extents that a free object's cluster may lack unpenalised "
