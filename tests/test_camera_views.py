@@ -1,8 +1,9 @@
-"""The front camera sees every task object on the episodes it is used on: every object shows
-enough points in the first view and nearly all of its model projects into the image. The tasks
-whose objects the standard view missed, and that place the camera themselves, are checked over
-100 seeds (the first demo seeds and the 25 x 3 evaluation seeds); the others over 13 of them (a
-reset renders a frame: 100 seeds of every task would take minutes of the suite)."""
+"""The front camera sees every task object on the episodes it is used on: nearly all of each
+object's model projects into the image on 100 seeds of every task (the first demo seeds and the
+25 x 3 evaluation seeds; the scene placed without its picture, `place_scene`), and every object
+shows enough points in the rendered first view on a share of them: every 4th seed of the tasks
+that place the camera themselves, every 8th of the others (the picture is most of a reset's time:
+rendering all 100 seeds of every task would take minutes of the suite)."""
 
 from __future__ import annotations
 
@@ -45,22 +46,48 @@ def _model_points(sim, task, name, pose):
     return pose.apply(sim.object_mesh(name).vertices)
 
 
+def _share_in_view(camera, points: np.ndarray) -> float:
+    local = camera.extrinsics.inv().apply(points)
+    uv = local[:, :2] / local[:, 2:] * np.diag(camera.intrinsics)[:2] + camera.intrinsics[:2, 2]
+    inside = (
+        (local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < camera.width) & (uv[:, 1] >= 0) & (uv[:, 1] < camera.height)
+    )
+    return float(np.mean(inside))
+
+
 @pytest.mark.parametrize("task_name", TASKS)
 def test_every_task_object_is_seen_on_100_seeds(sim, task_name):
     from foci_core.plugins.registry import get_registry
 
     task = get_registry().task(task_name).spec
+    rendered = set(SEEDS[:: 4 if task_name in PLACED else 8])
     missed = []
-    for seed in SEEDS if task_name in PLACED else SEEDS[::8]:
-        obs = sim.reset(task, seed)
-        cam = obs.camera
+    for seed in SEEDS:
+        if seed in rendered:
+            obs = sim.reset(task, seed)
+            camera, poses, clouds = obs.camera, obs.object_poses, obs.clouds
+        else:
+            sim.place_scene(task, seed)
+            camera, poses, clouds = sim.camera_info(), sim.object_poses(), None
         for name in task.objects:
-            local = cam.extrinsics.inv().apply(_model_points(sim, task, name, obs.object_poses[name]))
-            uv = local[:, :2] / local[:, 2:] * np.diag(cam.intrinsics)[:2] + cam.intrinsics[:2, 2]
-            inside = np.mean(
-                (local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
-            )
-            points = len(obs.clouds.get(name, ()))
+            inside = _share_in_view(camera, _model_points(sim, task, name, poses[name]))
+            points = MIN_POINTS if clouds is None else len(clouds.get(name, ()))
             if points < MIN_POINTS or inside < MIN_INSIDE:
                 missed.append(f"seed {seed}: {name} ({points} points, {100 * inside:.0f}% in view)")
+    assert len(rendered) >= 13
     assert not missed, f"{task_name}: {len(missed)} misses, e.g. {missed[:3]}"
+
+
+def test_a_placed_scene_is_the_reset_one_without_its_picture(sim):
+    """`place_scene` stands in for `reset` above: the same poses and camera for a seed."""
+    from foci_core.plugins.registry import get_registry
+
+    task = get_registry().task("peg-insertion").spec
+    obs = sim.reset(task, 10003)
+    sim.place_scene(task, 10004)
+    moved = sim.object_poses()
+    sim.place_scene(task, 10003)
+    for name, pose in sim.object_poses().items():
+        np.testing.assert_allclose(pose.matrix, obs.object_poses[name].matrix, atol=1e-6)
+    assert not np.allclose(moved["peg"].matrix, obs.object_poses["peg"].matrix)
+    np.testing.assert_allclose(sim.camera_info().extrinsics.matrix, obs.camera.extrinsics.matrix, atol=1e-9)

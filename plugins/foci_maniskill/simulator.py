@@ -13,6 +13,7 @@ from foci_core.geometry.se3 import Pose
 from foci_core.parts.interfaces import Simulator
 from foci_core.running import stopwatch
 from foci_core.types import (
+    CameraInfo,
     CollisionObject,
     JointTrajectory,
     Mesh,
@@ -189,6 +190,16 @@ class ManiSkillSimulator(ObjectModels, RobotReadings, DemoRecording, Simulator):
     # ------------------------------------------------------------------ episode
     @stopwatch.timed("reset")
     def reset(self, task: TaskSpec, seed: int) -> Observation:
+        self.place_scene(task, seed)
+        with stopwatch.part("render"):
+            obs = self.observe()
+        self._observations = {0: obs}
+        return obs
+
+    def place_scene(self, task: TaskSpec, seed: int) -> None:
+        """The episode's scene as `reset` sets it, without its first picture: for checks of where
+        things stand (`object_poses`, `camera_info`) over many seeds, where the picture is most
+        of a reset's time. `reset` goes on to take it."""
         scale = self._perturber.object_scale(seed)
         self._open(task, scale)
         rescale = self._perturber.scales and self.env.object_scale != scale
@@ -223,11 +234,12 @@ class ManiSkillSimulator(ObjectModels, RobotReadings, DemoRecording, Simulator):
         self._actions: list[np.ndarray] = []
         self._events = []
         self._frames = []
+        self._observations = {}
         self._keep_frame()
-        with stopwatch.part("render"):
-            obs = self.observe()
-        self._observations = {0: obs}
-        return obs
+
+    def camera_info(self) -> CameraInfo:
+        """The front camera's intrinsics and pose, as the next picture will have them."""
+        return self._ensure_camera().info()
 
     def _keep_free(self) -> list[tuple[np.ndarray, float]]:
         """(World xy, radius) discs a distractor must stay out of: each task object's footprint,
