@@ -100,6 +100,32 @@ def test_size_cue_tells_a_cube_from_a_slab_of_its_colour():
     assert size_score(cluster_extents(slab, slab[:, 2]), cube, 0.008) < 0.01
 
 
+def test_a_piece_of_the_colour_an_object_shows_joins_it_under_tinted_light():
+    """A spout cut from its column by the voxel grid joins it by the colour the column shows in
+    this picture, where a tint has moved both away from the model's colour; a piece of another
+    colour does not."""
+    from foci_perception.grounding.model_search import ModelSearchGrounding
+    from foci_perception.registration.colour import chromaticity
+
+    column = _cube_surface([0.0, 0.0, 0.03], half=0.03)
+    column = column[column[:, 2] > 0.001]
+    spout = _cube_surface([0.045, 0.0, 0.05], half=0.008)
+    points = np.vstack([column, spout])
+    heights = points[:, 2]
+    model = _coloured(_box((0.045, 0.03, 0.03), (0.015, 0.0, 0.03)), BLUE)  # column and spout, blue
+    tinted = (150, 60, 190)  # blue under a warm light: off the model's colour
+    grounding = ModelSearchGrounding()
+    cues = {"base": grounding._cue(model)}
+    column_index, spout_index = np.arange(len(column)), np.arange(len(column), len(points))
+    for spout_colour, joins in [(tinted, True), (GREEN, False)]:
+        colours = np.vstack([np.tile(tinted, (len(column), 1)), np.tile(spout_colour, (len(spout), 1))])
+        chroma, bright = chromaticity(colours.astype(np.uint8))
+        found = {"base": column_index}
+        clusters = [column_index, spout_index]
+        grounding._absorb(found, [1], clusters, ["base"], cues, points, heights, chroma, bright)
+        assert (len(found["base"]) == len(points)) is joins, spout_colour
+
+
 def test_a_short_box_is_not_a_long_peg_standing_free_but_may_be_a_part_inside_its_anchor():
     """A single view may miss an object's depth, but a free object shows most of it: a 7 cm box
     of a 20 cm peg's section is not that peg, and at 0.7 times its size scores well below it."""

@@ -277,13 +277,17 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
 
     def _absorb(self, found, left, clusters, bodies, cues, points, heights, chroma, bright) -> None:
         """A left-over cluster next to a found object, of its colour, that the object's size still
-        has room for, joins it (a tap's spout, cut from its column by the voxel grid)."""
+        has room for, joins it (a tap's spout, cut from its column by the voxel grid). Its colour:
+        the model's, or the one the object shows in this picture (tinted lights move both)."""
         cfg = self.config
+        shown = {n: np.median(chroma[i][bright[i]], axis=0) for n, i in found.items() if bright[i].any()}
         for j in left:
             c = clusters[j]
+            piece = np.median(chroma[c][bright[c]], axis=0) if bright[c].any() else None
             best, owner = 0.0, None
             for name, index in found.items():
-                if colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, 0.0) < 0.5:
+                as_shown = piece is not None and name in shown and np.linalg.norm(piece - shown[name]) < cfg.color_sigma
+                if not as_shown and colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, 0.0) < 0.5:
                     continue
                 gap, _ = cKDTree(points[index]).query(points[c], k=1)
                 if gap.min() > max(3 * cfg.cluster_cell, 0.3 * cues[name].diameter):  # the size check bounds it
