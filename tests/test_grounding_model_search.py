@@ -354,3 +354,20 @@ def test_empty_picture_gives_empty_clouds(tmp_path):
     )
     assert found.clouds["cube"].shape == (0, 3) and found.colors["cube"].shape == (0, 3)
     assert len(found.robot_cloud) == 0 and len(found.scene_cloud) == 0
+
+
+def test_an_object_given_no_point_keeps_none_when_the_table_band_is_reclaimed():
+    """A fit may leave an object no point; the table band's reclaim then gives it none, without
+    failing the picture (turn-tap, every perturbation on, seed 210019, at c7d509e)."""
+    from foci_perception.grounding.model_search import ModelSearchGrounding
+    from foci_perception.registration.colour import chromaticity
+
+    cube = _cube_surface([0.0, 0.0, 0.02])
+    band = np.column_stack([np.linspace(-0.1, 0.1, 50), np.zeros(50), np.zeros(50)])
+    points = np.vstack([cube, band])
+    chroma, bright = chromaticity(np.tile(np.array(RED, np.uint8), (len(points), 1)))
+    found = {"cube": np.arange(len(cube)), "lever": np.zeros(0, np.int64)}
+    out = ModelSearchGrounding()._reclaim(
+        found, np.arange(len(cube), len(points)), points, chroma, bright, np.array([0.3, 0.3])
+    )
+    assert len(out["lever"]) == 0 and len(out["cube"]) >= len(cube)

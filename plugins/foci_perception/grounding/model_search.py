@@ -322,6 +322,9 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
             return found
         out = {}
         for name, index in found.items():
+            if not len(index):
+                out[name] = index
+                continue
             own_points = points[index]
             lo, hi = own_points.min(axis=0) - cfg.reclaim_distance, own_points.max(axis=0) + cfg.reclaim_distance
             near = band[np.all((points[band] >= lo) & (points[band] <= hi), axis=1)]

@@ -101,6 +101,9 @@ class ShapeSplit:
                     nearest
                 ]
             )
+            if jointed and not all(np.any(nearest == k) for k in range(len(fitted))):
+                out.append((i, c))  # a fit that leaves one of the two no point is not theirs
+                continue
             if jointed:  # the pair's own fit names them, and the whole cluster is theirs
                 for k, (name, estimate) in enumerate(fitted):
                     claimed[name], posed[name] = c[nearest == k], estimate.pose
