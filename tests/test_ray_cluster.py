@@ -50,13 +50,40 @@ def _free_ports(count: int) -> list[int]:
     return ports
 
 
+_WORKER_PORTS = 40
+_TAKEN: set[int] = set()  # ports given to a node of this module already (its worker range too)
+
+
+def _is_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def _worker_range(taken: set[int]) -> int:
+    """The low end of a worker port range below the kernel's ephemeral ports (where the other
+    ports come from, 32768 and up), holding no port already given and none in use: Ray refuses
+    a node whose ports collide."""
+    low = 10000 + (os.getpid() * 97) % 20000
+    while True:
+        span = range(low, low + _WORKER_PORTS + 1)
+        if not taken.intersection(span) and all(_is_free(p) for p in span):
+            return low
+        low = 10000 + (low - 10000 + _WORKER_PORTS + 1) % 20000
+
+
 def _node_args(temp: Path) -> list[str]:
-    ports = _free_ports(len(PORT_NAMES) + 1)
-    low = 20000 + ports[-1] % 20000  # a worker port range of its own
+    ports = [p for p in _free_ports(len(PORT_NAMES) + 4) if p not in _TAKEN][: len(PORT_NAMES)]
+    _TAKEN.update(ports)
+    low = _worker_range(_TAKEN)
+    _TAKEN.update(range(low, low + _WORKER_PORTS + 1))
     return [
         *(f"--{name}={port}" for name, port in zip(PORT_NAMES, ports)),
         f"--min-worker-port={low}",
-        f"--max-worker-port={low + 40}",
+        f"--max-worker-port={low + _WORKER_PORTS}",
         "--node-ip-address=127.0.0.1",
         "--num-cpus=1",
         f"--object-store-memory={100 * 1024 * 1024}",
@@ -99,6 +126,7 @@ def two_nodes():
     # xdist workers (/tmp/pytest-of-USER/pytest-N/popen-gwK/...) do not leave room for
     root = Path(tempfile.mkdtemp(prefix="foci-ray-", dir="/tmp"))
     (head_port,) = _free_ports(1)
+    _TAKEN.add(head_port)
     address = f"127.0.0.1:{head_port}"
     head = _start(
         ["--head", f"--port={head_port}", "--include-dashboard=false", *_node_args(root / "h")], root / "head.log"
