@@ -210,6 +210,40 @@ def test_whole_picture_finds_objects_and_passes_over_lookalikes(tmp_path):
     assert len(found.robot_cloud) + len(found.scene_cloud) + sum(map(len, found.clouds.values())) == len(frame.points)
 
 
+def test_a_repainted_cube_of_another_size_is_told_from_boxes_near_its_size(tmp_path):
+    """With other sizes allowed and every colour off the model's, size and colour say little: a
+    4.6 cm cube scanned at 4 cm against boxes of 3.5 x 4.1 x 4.2 cm and larger. Every close call
+    is registered, each at the size its cluster shows."""
+    from foci_perception.grounding.model_search import ModelSearchGrounding
+
+    urdf = tmp_path / "post.urdf"
+    urdf.write_text(_URDF)
+    base = Pose.from_rt(None, [-0.25, 0.0, 0.0])
+    boxes = {  # half extents, centre (x, y)
+        "near_cube": ((0.0175, 0.0205, 0.021), (0.1, -0.12)),
+        "tall_box": ((0.0205, 0.023, 0.0275), (-0.08, 0.12)),
+        "post": ((0.016, 0.0165, 0.0335), (0.12, 0.1)),
+        "slab": ((0.02, 0.0225, 0.027), (-0.1, -0.1)),
+    }
+    objects = {
+        "table": (_box((0.6, 0.6, 0.01), (0.0, 0.0, -0.01)), Pose(), WOOD),
+        "robot": (_box((0.02, 0.02, 0.1)), base @ Pose.from_rt(None, [0.0, 0.0, 0.1]), (90, 90, 90)),
+        "cube": (_box((0.023, 0.023, 0.023)), Pose.from_rt(None, [0.02, 0.0, 0.023]), BLUE),
+    }
+    for name, (half, (x, y)) in boxes.items():
+        objects[name] = (_box(half), Pose.from_rt(None, [x, y, half[2]]), BLUE)
+    camera = look_at_camera([0.55, 0.0, 0.5], [-0.05, 0.0, 0.05], 320, 240, np.radians(55))
+    frame, truth = _frame(objects, camera)
+    task = TaskSpec(name="one-cube", suite="test", env_id="none", description="", subtasks=(), objects=("cube",))
+    robot = RobotState(np.array([0.0]), Pose.from_rt(None, [0.0, 0.0, 1.0]), False, {"urdf": urdf}, base)
+    grounding = ModelSearchGrounding(ModelSearchGrounding.config_class(model_scales=(0.7, 1.3)))
+    grounding.begin_episode(0)
+    found = grounding.ground(frame, robot, task, {"cube": _coloured(_box((0.02, 0.02, 0.02)), RED)})
+    tree = cKDTree(frame.points)
+    assert _iou(found.clouds["cube"], truth["cube"], tree) > 0.9
+    assert len(grounding.last_info["scores"]["sizes"]) == 5  # each box its own cluster, all close calls
+
+
 # ---------------------------------------------------------------------------------- rendered scenes
 ALL_TASKS = [
     "peg-insertion",

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -36,10 +37,12 @@ from foci_core.types import (
 )
 
 from ..registration.colour import chromaticity
+from ..registration.scale import scaled_mesh
 from .clusters import voxel_clusters
 from .config import ModelSearchConfig
 from .search import (
     ModelCue,
+    best_scale,
     cluster_extents,
     colour_score,
     colour_split,
@@ -54,6 +57,13 @@ _SURFACES: dict[tuple[str, float], RobotSurface] = {}  # one per robot model and
 _TCP_REACH = 0.03  # clusters this close to a closed gripper's TCP are one held object
 _TABLE_BIN, _TABLE_SHARE = 0.02, 0.15  # chromaticity bins; a bin this much of the table is its colour
 _MARKER_SPAN = 0.3  # a marker drawn on the table is at most this wide (m)
+
+
+def _geometry(mesh: Mesh) -> bytes:
+    """What a shape fit without colour depends on: the mesh's vertices and faces."""
+    return hashlib.sha1(
+        np.ascontiguousarray(mesh.vertices, np.float64).tobytes() + np.ascontiguousarray(mesh.faces, np.int64).tobytes()
+    ).digest()
 
 
 def robot_surface(urdf, spacing: float) -> RobotSurface:
@@ -230,20 +240,27 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
                     extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i]
                 ) * colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
         shape = np.ones_like(scores)
+        fits: dict[tuple[bytes, int, float], float] = {}  # objects of one shape (two cubes) share their fits
         for i, name in enumerate(bodies):
-            order = np.argsort(-scores[i], kind="stable")
-            best = scores[i, order[0]]
-            close = [j for j in order[:3] if scores[i, j] >= cfg.shape_check_ratio * best and scores[i, j] > 0]
+            best = scores[i].max()
+            # every close call is checked: one left unchecked would keep its shape cue at 1 and win
+            close = np.nonzero((scores[i] >= cfg.shape_check_ratio * best) & (scores[i] > 0))[0]
             if len(close) < 2:
                 continue
             for j in close:
-                shape[i, j] = self._shape_fit(
-                    points[clusters[j]],
-                    models[name],
-                    frame,
-                    points[on_robot],
-                    None if frame.colors is None else frame.colors[clusters[j]],
-                )
+                scale = 1.0
+                if cfg.model_scales is not None:  # fitted at the size its cluster shows, not at its scan's
+                    scale = best_scale(extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i])
+                key = (_geometry(models[name]), int(j), scale)
+                if key not in fits:
+                    fits[key] = self._shape_fit(
+                        points[clusters[j]],
+                        models[name] if scale == 1.0 else scaled_mesh(models[name], scale),
+                        frame,
+                        points[on_robot],
+                        None if frame.colors is None else frame.colors[clusters[j]],
+                    )
+                shape[i, j] = fits[key]
         total = scores * shape
         self._scores = {
             "objects": bodies,

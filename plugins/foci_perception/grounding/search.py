@@ -94,6 +94,17 @@ def size_score(
     return best
 
 
+def best_scale(
+    cluster: np.ndarray, model: np.ndarray, tolerance: float, scales: tuple[float, float], hidden: float = 1.0
+) -> float:
+    """The size, as times the model's own within `scales`, at which the model fits the cluster's
+    extents best: the middle of the best-scoring sizes of a fine grid (a size cue is flat within
+    its tolerance, so its middle is the likeliest)."""
+    grid = np.linspace(*scales, 4 * SCALE_STEPS)
+    fits = np.array([size_score(cluster, model * s, tolerance, None, hidden) for s in grid])
+    return float(np.median(grid[fits >= fits.max() - 1e-3]))
+
+
 def palette_distance(chroma: np.ndarray, palette: np.ndarray) -> np.ndarray:
     """(N,) distance of each chromaticity to the nearest palette colour."""
     return np.min(np.linalg.norm(chroma[:, None] - palette[None], axis=2), axis=1)

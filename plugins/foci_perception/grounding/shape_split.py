@@ -11,7 +11,7 @@ from foci_core.types import Mesh, PoseEstimate
 
 from ..registration.scale import scaled_mesh
 from .articulated import fit_articulated, joined
-from .search import SCALE_STEPS, cluster_extents, colour_score, size_score
+from .search import best_scale, cluster_extents, colour_score, size_score
 
 _SHAPE_SPLIT_CANDIDATES = 3  # models tried on a cluster too large for any one
 _SHAPE_SPLIT_COVER = 0.4  # a model covering less of what it would show does not cut a cluster
@@ -140,16 +140,12 @@ class ShapeSplit:
         return np.sort(np.ptp(vertices, axis=0))
 
     def _pair_scale(self, extents, part, anchor, models) -> float:
-        """The size of the pair, as times its models', that fits the cluster's extents best: the
-        middle of the best-scoring scales (1 where the models' own sizes are assumed)."""
+        """The size of the pair, as times its models', that fits the cluster's extents best (1
+        where the models' own sizes are assumed)."""
         cfg = self.config
         if cfg.model_scales is None:
             return 1.0
-        model = self._joined_extents(part, anchor, models)
-        scales = np.linspace(*cfg.model_scales, 4 * SCALE_STEPS)
-        scores = np.array([size_score(extents, model * s, cfg.size_tolerance) for s in scales])
-        best = scales[scores >= scores.max() - 1e-3]
-        return float(np.median(best))
+        return best_scale(extents, self._joined_extents(part, anchor, models), cfg.size_tolerance, cfg.model_scales)
 
     def _pieces_near(self, i, clusters, points, heights, cues, others) -> list[int]:
         """The clusters within PIECE_GAP of cluster `i`, a third its size or less, that no model
