@@ -95,6 +95,30 @@ def test_colour_tells_head_from_tail_on_synthetic_views():
     assert flipped_without >= 1  # geometry alone guesses; the colour term is what gets it right
 
 
+def test_a_repainted_peg_gives_its_turns_as_ties_and_the_demos_rotation_picks_the_right_end():
+    """Painted one colour off its model's, the peg's colours vote for neither end: the estimate
+    gives the turns its shape fits as well as `ties`, the true pose among them, and the rotation
+    a demo saw it in picks that one (`nearest_to_seen`). In its own colours it gives none."""
+    from foci_core.geometry.symmetry import nearest_to_seen
+
+    mesh = _two_colour_peg()
+    estimator = RegistrationEstimator(RegistrationConfig())
+    demo = Pose.from_axis_angle(np.array([0.0, 0.0, np.radians(40.0)])).rotation  # as a demo saw it lie
+    chosen_right = 0
+    for seed, yaw in enumerate(np.radians([20.0, 75.0, 115.0, 200.0])):
+        pose = Pose.from_rt(Pose.from_axis_angle(np.array([0.0, 0.0, yaw])).rotation, [0.02, -0.03, 0.02])
+        obs = _colour_observation(mesh, pose, seed)
+        assert "ties" not in estimator.estimate(obs, "peg", mesh).info  # its colours say which end
+        obs.colors = {"peg": np.tile(np.array([40, 160, 60], np.uint8), (len(obs.clouds["peg"]), 1))}
+        est = estimator.estimate(obs, "peg", mesh)
+        ties = [Pose(np.asarray(t)) for t in est.info["ties"]]
+        errors = [np.degrees(pose_error(p, pose, QUARTER_TURNS_X)[1]) for p in [est.pose, *ties]]
+        assert min(errors) < 5.0 and max(errors) > 170.0  # both ends among what fits
+        picked = nearest_to_seen([est.pose, *ties], [demo])
+        chosen_right += np.degrees(pose_error(picked, pose, QUARTER_TURNS_X)[1]) < 5.0
+    assert chosen_right == 3  # yaw 200 lies nearer the demo's 40 turned end for end: the prior's limit (over 90 deg)
+
+
 def test_without_colours_nothing_changes():
     """Callers with no colours (or a mesh without them) get exactly the geometric estimate."""
     mesh = _two_colour_peg()

@@ -94,6 +94,10 @@ def test_foci_run_end_to_end(tiny_run):
     assert all(r["success"] or r["failure"] in ("pose_estimate", "planning", "grasp", "execution") for r in rows)
     summary = json.loads((out / "results.json").read_text())
     assert summary["tasks"]["stack-cube"]["episodes"] == 2
+    seen = json.loads((out / "checkpoints/stack-cube/policy.json").read_text())["seen_rotations"]["stack-cube"]
+    assert set(seen) == {"cube_a", "cube_b"}  # where the demo found each object: what breaks a tie
+    rotation = np.asarray(seen["cube_a"][0])
+    assert np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6)
     versions = json.loads((out / "versions.json").read_text())
     assert versions["plugins"]["policy"]["distribution"] == "foci"
     assert json.loads(proc.stdout)["results"]["tasks"]["stack-cube"]["episodes"] == 2

@@ -205,3 +205,13 @@ def upright_turns(pose: Pose, symmetry: str | Symmetry | None, tolerance_deg: fl
     worlds.sort(key=lambda w: float(rotation_angle(w)))
     centre = np.asarray(pose.translation, dtype=np.float64)
     return [Pose.from_rt(w, centre - w @ centre) for w in worlds]
+
+
+def nearest_to_seen(poses: list[Pose], seen: list[np.ndarray]) -> Pose:
+    """Of `poses` that explain a picture alike (a pose estimate and its `info["ties"]`), the one
+    whose rotation is nearest one of `seen` (3x3: the object's rotations where the demos found it
+    at their start). A peg repainted has two ends alike; the demos say which way it lies."""
+    if not seen or len(poses) < 2:
+        return poses[0]
+    angles = [min(float(rotation_angle(p.rotation.T @ np.asarray(r, float))) for r in seen) for p in poses]
+    return poses[int(np.argmin(angles))]

@@ -61,6 +61,16 @@ class RegistrationConfig(PoseEstimatorConfig):
         "how upright they leave the object (its z axis along world +z): "
         "what a symmetric-looking view cannot decide (0: off).",
     )
+    tie_votes: float = Field(
+        0.8,
+        ge=0,
+        le=1,
+        description="Where the model has colours of two hues or more and fewer than this share of the "
+        "winner's inliers show one of them (the object repainted: its colours no longer say which end "
+        "is which), the winner turned by each rotation of its box onto itself is scored too, and the "
+        "turns whose shape fits as well (within upright_margin) are given as `info['ties']` (world "
+        "poses), for the policy to choose among by what its demos showed (0: off).",
+    )
     leader_turns: bool = Field(
         False,
         description="Score the refined leader turned by each rotation of its "

@@ -5,6 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import ClassVar
 
+import numpy as np
+
 from foci_core.errors import DataFileError
 from foci_core.parts.interfaces import Embodiment, MotionPlanner, Policy, PoseEstimator, Segmenter, Simulator
 from foci_core.parts.privileged import FAILURE_LABEL, LABELS, PLANNING_SCENE, SCORING
@@ -54,6 +56,16 @@ class PlanningPolicy(Policy):
         """The demos as this policy learns from them: each object's track as its pose estimator
         sees it (`labels: estimated`), or as recorded (`privileged`, an upper bound)."""
         return training_demos(demos, task, self.pose_estimator, self.config.labels)
+
+    @staticmethod
+    def seen_rotations(view: list[Demo], task: TaskSpec) -> dict[str, list[list[list[float]]]]:
+        """Each task object's rotation (3x3) where each of `view`'s demos found it at its start:
+        what tells poses apart that a picture no longer does (`nearest_to_seen`)."""
+        return {
+            name: [np.asarray(d.object_poses[name][0].rotation, float).tolist() for d in view]
+            for name in task.objects
+            if name not in task.markers and all(name in d.object_poses for d in view)
+        }
 
     def segment(self, demos: list[Demo], task: TaskSpec) -> Segments:
         """The recipe's segmenter on the demos as this policy learns from them."""

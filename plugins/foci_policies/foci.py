@@ -71,6 +71,7 @@ class FociPolicy(PlanningPolicy):
         super().__init__(config)
         self.predictors: dict[str, Any] = {}
         self.push_goals: dict[str, dict[int, PushGoal]] = {}  # task -> subtask index -> push
+        self.seen: dict[str, dict[str, list]] = {}  # task -> object -> the demos' start rotations
         self.simulator: Simulator | None = None  # for the demos' meshes where a demo file has none
         self.choices: dict[str, Any] = {}
         self.model_parts: dict[str, Any] = {}  # kind -> the recipe's encoder or head, built once
@@ -147,6 +148,7 @@ class FociPolicy(PlanningPolicy):
             seed=c.training.seed,
             symmetries=task.symmetries,
             gripper=self.embodiment.gripper_cloud(c.gripper_points),
+            seen=self.seen.get(task.name, {}),
         )
 
     def _mesh(self, simulator: Simulator, task: TaskSpec, seed: int, name: str) -> Mesh | None:
@@ -214,6 +216,7 @@ class FociPolicy(PlanningPolicy):
             "horizon": self.config.horizon,
             "samples": len(samples),
             **({"push_goals": pushes} if pushes else {}),
+            "seen_rotations": {t.name: self.seen.get(t.name, {}) for t in tasks},
         }
         write_manifest(out_dir, manifest, paths)
         return out_dir
@@ -241,6 +244,7 @@ class FociPolicy(PlanningPolicy):
         if not all(d.meshes for d in demos):  # the simulator's meshes stand in for missing ones
             simulator.reset(task, demos[0].seed)
         view, pushes = self._cut(demos, task)
+        self.seen[task.name] = self.seen_rotations(view, task)
         builder = self._builder(simulator, task, demos[0].seed)
         return builder.for_demos(view, task, self.segments_of(view, task, segments)), pushes
 
@@ -263,6 +267,7 @@ class FociPolicy(PlanningPolicy):
             task: {int(i): PushGoal.from_dict(g) for i, g in goals.items()}
             for task, goals in manifest.get("push_goals", {}).items()
         }
+        self.seen = manifest.get("seen_rotations", {})  # none in checkpoints written before they were kept
 
     # ------------------------------------------------------------------ acting
     def run_episode(self, simulator: Simulator, task: TaskSpec, seed: int) -> EpisodeResult:

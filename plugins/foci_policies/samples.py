@@ -19,7 +19,7 @@ from foci_core.errors import FociError
 from foci_core.geometry.gripper import canonical_gripper_cloud as gripper_cloud
 from foci_core.geometry.relative_motion import relative_track, relative_waypoints
 from foci_core.geometry.se3 import Pose, rotation_angle
-from foci_core.geometry.symmetry import equivalent_nearest, get_symmetry
+from foci_core.geometry.symmetry import equivalent_nearest, get_symmetry, nearest_to_seen
 from foci_core.parts.interfaces import PoseEstimator, Segmenter
 from foci_core.running import stopwatch
 from foci_core.types import (
@@ -74,6 +74,7 @@ class SampleBuilder:
     seed: dataclasses.InitVar[int] = 0
     symmetries: dict[str, str] = dataclasses.field(default_factory=dict)
     gripper: np.ndarray | None = None
+    seen: dict[str, list[np.ndarray]] = dataclasses.field(default_factory=dict)  # object -> demos' start rotations
     rng: np.random.Generator = dataclasses.field(init=False)
 
     def __post_init__(self, gripper_points: int, seed: int) -> None:
@@ -95,7 +96,10 @@ class SampleBuilder:
         estimate = self.estimator.estimate(observation, name, mesh if mesh is not None else self.meshes(name))
         if estimate.confidence <= 0:
             return None
-        pose = symmetric_representative(estimate.pose, self.symmetries.get(name))
+        pose = estimate.pose
+        if estimate.info.get("ties"):  # poses its colours no longer tell apart: the one the demos showed
+            pose = nearest_to_seen([pose, *(Pose(np.asarray(t)) for t in estimate.info["ties"])], self.seen.get(name))
+        pose = symmetric_representative(pose, self.symmetries.get(name))
         if axes is not None:
             pose = Pose.from_rt(axes, pose.translation)
         cloud = canonical_cloud(points, pose, self.voxel_size, self.num_points, self.sampling, self.rng)

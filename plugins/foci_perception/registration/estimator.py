@@ -175,6 +175,7 @@ class RegistrationEstimator(PoseEstimator):
         candidates = self._polish(candidates, scene, model)
         candidates += self._leader_turns(candidates, scene, model)
         winner = self._choose(candidates)
+        ties = self._ties(winner, candidates, scene, model) if labels is not None else []
         pose = Pose(np.linalg.inv(winner.transform))
         confidence = winner.fitness * winner.coverage * (1 - winner.violation) * winner.color * winner.unhidden
         info = {
@@ -190,7 +191,9 @@ class RegistrationEstimator(PoseEstimator):
             "voxel": model.voxel,
         }
         if labels is not None:
-            info["color"] = winner.color
+            info["color"], info["color_votes"] = winner.color, winner.voted
+        if ties:
+            info["ties"] = [np.linalg.inv(t.transform).tolist() for t in ties]
         info["seconds"] = time.perf_counter() - started
         return PoseEstimate(pose, float(np.clip(confidence, 0, 1)), info)
 
@@ -397,6 +400,28 @@ class RegistrationEstimator(PoseEstimator):
             # fitted again as the candidates were: the leader's fit carries details a turn does not match
             self._refine(turns, scene, model)
         return turns
+
+    def _ties(self, winner: Hypothesis, candidates: list[Hypothesis], scene: Scene, model: Model) -> list[Hypothesis]:
+        """The winner turned by the rotations of its box onto itself whose shape fits as well as
+        its own (within `upright_margin`), where its colours cannot be trusted to tell them apart:
+        fewer than `tie_votes` of its inliers show a colour of the model's (a peg repainted: its
+        colours then vote at random, and its two ends are alike)."""
+        cfg = self.config
+        if winner.voted >= cfg.tie_votes or len(model.envelope) <= 1:
+            return []
+        turns = []
+        for t in envelope_turns([winner], model):
+            known = next((c for c in candidates if same_pose(t.transform, c.transform, model.voxel)), None)
+            turns.append(known or Hypothesis(t.transform, winner.origin + "+tie"))
+        fresh = [t for t in turns if t.origin.endswith("+tie")]
+        if fresh:
+            self._refine(fresh, scene, model)
+
+        def shape(h: Hypothesis) -> float:
+            return h.fitness * h.coverage * (1.0 - h.violation)
+
+        close = [t for t in turns if shape(t) >= shape(winner) - cfg.upright_margin]
+        return [t for t in close if not same_pose(t.transform, winner.transform, model.voxel)]
 
     def _choose(self, candidates: list[Hypothesis]) -> Hypothesis:
         """The best score; among near ties, the most upright."""

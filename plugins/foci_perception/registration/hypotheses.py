@@ -28,6 +28,7 @@ class Hypothesis:
     rmse: float = np.inf
     violation: float = 0.0  # share of observed points behind the posed model's visible surface
     color: float = 1.0  # share of colour-classified observed inliers agreeing with the model
+    voted: float = 0.0  # share of the observed inliers whose colour was classified (the votes)
     unhidden: float = 1.0  # share of the surface the camera would see past the arm that the arm leaves in view
 
 

@@ -78,6 +78,7 @@ def score(
         agree = np.sum(voters & (expected_label == seen[None]), axis=1)
         votes = voters.sum(axis=1)
         color = np.where(votes > 0, agree / np.maximum(votes, 1), 1.0)  # no vote: no verdict
+        voted = votes / np.maximum(inside.sum(axis=1), 1)
     for i, h in enumerate(hypotheses):
         h.fitness, h.coverage, h.violation = float(fitness[i]), float(coverage[i]), float(violation[i])
         h.unhidden = float(unhidden[i])
@@ -85,5 +86,5 @@ def score(
         rmse_term = h.rmse / threshold if np.isfinite(h.rmse) else 1.0
         h.score = h.fitness * h.coverage * (1.0 - h.violation) - 0.05 * rmse_term
         if color is not None:
-            h.color = float(color[i])
+            h.color, h.voted = float(color[i]), float(voted[i])
             h.score = h.fitness * h.coverage * (1.0 - h.violation) * h.color - 0.05 * rmse_term
