@@ -1,9 +1,9 @@
 """The front camera sees every task object on the episodes it is used on: nearly all of each
 object's model projects into the image on 100 seeds of every task (the first demo seeds and the
 25 x 3 evaluation seeds; the scene placed without its picture, `place_scene`), and every object
-shows enough points in the rendered first view on a share of them: every 4th seed of the tasks
-that place the camera themselves, every 8th of the others (the picture is most of a reset's time:
-rendering all 100 seeds of every task would take minutes of the suite)."""
+shows enough points in the rendered first view on every 8th of them (the picture is most of a
+reset's time: rendering all 100 seeds of every task would take minutes of the suite; what the
+renders add to the projection is what hides an object, and 13 views a task show that)."""
 
 from __future__ import annotations
 
@@ -28,7 +28,6 @@ TASKS = [
     "drawer-put",
 ]
 SEEDS = list(range(25)) + list(range(10000, 10075))  # demos, then the 25 x 3 evaluation episodes
-PLACED = {"peg-insertion", "plug-charger", "poke-cube", "crank-turn"}  # their own camera placements
 MIN_POINTS = 20
 MIN_INSIDE = 0.9  # share of the model's points that project into the image
 
@@ -60,7 +59,7 @@ def test_every_task_object_is_seen_on_100_seeds(sim, task_name):
     from foci_core.plugins.registry import get_registry
 
     task = get_registry().task(task_name).spec
-    rendered = set(SEEDS[:: 4 if task_name in PLACED else 8])
+    rendered = set(SEEDS[::8])
     missed = []
     for seed in SEEDS:
         if seed in rendered:

@@ -76,21 +76,30 @@ def test_the_target_is_moved_after_the_grasp_by_the_drawn_amount_and_again_for_t
     assert sim.episode_notes()["disturbance"]["shift_m"] != notes["shift_m"]
 
 
-def test_a_held_source_slips_in_the_grasp_about_the_closing_axis(simulator):
+def test_a_held_source_slips_about_the_closing_axis_once_lifted_and_stays_turned(simulator):
+    """Turned while it still rests on the table, a held object is turned back level by the table
+    at the next step (a slip the policy would see once and then never again): the slip waits
+    until it is lifted, and then lasts."""
+    from foci_maniskill.experts import Mover, translated
+
     sim = _disturbed(simulator, when="grasp", object="source", shift=[0.05, 0.05], yaw_deg=[15, 15])
     sim.reset(_stack_cube(), seed=5)
-    before, after = _grasp(sim)
+    _, grasped = _grasp(sim)
+    assert "disturbance" not in sim.episode_notes()  # on the table still
+    in_hand = sim.tcp_pose().inv() @ grasped["cube_a"]
+    mv = Mover(sim)
+    mv.move(translated(sim.tcp_pose().matrix, [0, 0, 0.06]), speed=0.12, settle=10)  # lifted, then held still
     notes = sim.episode_notes()["disturbance"]
     # after the grasp the subtask under way is the place, whose source is the held cube
     assert notes["object"] == "cube_a" and notes["done"] == "slip"
-    axis = sim.tcp_pose().rotation[:, 1]  # the fingers close along the TCP's y
-    turn = after["cube_a"].rotation @ before["cube_a"].rotation.T
-    angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
-    assert angle == pytest.approx(15.0, abs=3.0)
-    rotvec_axis = np.array([turn[2, 1] - turn[1, 2], turn[0, 2] - turn[2, 0], turn[1, 0] - turn[0, 1]])
-    assert abs(np.dot(rotvec_axis / np.linalg.norm(rotvec_axis), axis)) > 0.95
     assert sim.is_grasping("cube_a")  # still held, turned in the fingers
     assert sim.gripper_width() > 0.03  # the fingers stand on the cube (4 cm), not closed on nothing
+    now = sim.tcp_pose().inv() @ sim.body_poses()["cube_a"]
+    turn = now.rotation @ in_hand.rotation.T  # in the hand's frame, whose y the fingers close along
+    angle = np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1)))
+    assert 8.0 < angle < 18.0  # the drawn 15 degrees, less what settling gives back
+    rotvec_axis = np.array([turn[2, 1] - turn[1, 2], turn[0, 2] - turn[2, 0], turn[1, 0] - turn[0, 1]])
+    assert abs(rotvec_axis[1]) / np.linalg.norm(rotvec_axis) > 0.9
 
 
 def test_a_bad_disturbance_object_is_one_line(simulator):

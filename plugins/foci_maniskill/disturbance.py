@@ -3,8 +3,9 @@
 At a stated moment of an episode (after a grasp, at a subtask's start, or at a control step) a
 task object is moved on the table by a drawn shift in a random direction and turned by a drawn
 yaw; an object held in the gripper is turned in the grasp instead (a slip about the fingers'
-closing axis). The draws come from a generator seeded by the episode seed, so a seed always
-gets the same disturbance, and what was done is kept for the episode's row.
+closing axis), once it is lifted 2 cm clear of where it fell due (turned on the table, the table
+turns it back at the next step). The draws come from a generator seeded by the episode seed, so
+a seed always gets the same disturbance, and what was done is kept for the episode's row.
 """
 
 from __future__ import annotations
@@ -24,6 +25,9 @@ _STREAM = 4_245  # independent of the task's own draws and of the other perturba
 # tries to find a spot where the moved object keeps this far from the other task objects (m)
 _TRIES = 50
 _CLEARANCE = 0.01
+# a slip waits until the held object is this far above where it was grasped: turned while it
+# still rests on the table, it is pushed back level by the table at the next step (m)
+_LIFT = 0.02
 
 
 def _yaw(angle: float) -> np.ndarray:
@@ -49,6 +53,7 @@ class Disturber:
         self._closes = 0  # grasps so far
         self._events = 0  # gripper events so far (each ends a subtask that has one)
         self.record: dict[str, Any] | None = None
+        self.waiting: tuple[str, float] | None = None  # a slip due: (object, its height when it fell due)
 
     @property
     def active(self) -> bool:
@@ -61,6 +66,7 @@ class Disturber:
         self._rng = np.random.default_rng([int(seed), _STREAM])
         self._closes = self._events = 0
         self.record = None
+        self.waiting = None
         if self.active and self.config.object not in ("target", "source") and self.config.object not in task.objects:
             raise PluginError(
                 f"perturbations.disturbance.object: task '{task.name}' has no object "
@@ -86,6 +92,8 @@ class Disturber:
         if event is not None:
             self._events += 1
             self._closes += event == "close"
+        if self.waiting is not None:
+            return True
         if c.when == "step":
             return step >= c.step
         if c.when == "grasp":
@@ -111,10 +119,22 @@ class Disturber:
         if name == GRIPPER:
             self.record = {**record, "done": "nothing: the subtask's source is the gripper"}
             return
-        yaw = float(self._rng.uniform(*c.yaw_deg)) * float(self._rng.choice([-1.0, 1.0]))
         before = pose_of(name)
+        if self.waiting is not None:
+            if not held(name):
+                self.record = {**record, "done": "nothing: released before it was lifted"}
+                self.waiting = None
+                return
+            if before.translation[2] < self.waiting[1] + _LIFT:
+                return
+            self.waiting = None
+        elif held(name):
+            self.waiting = (name, float(before.translation[2]))  # turned once it is off the table
+            return
+        yaw = float(self._rng.uniform(*c.yaw_deg)) * float(self._rng.choice([-1.0, 1.0]))
         if held(name):
-            # a slip: turned about the fingers' closing axis (the TCP's y), through the TCP
+            # a slip: turned about the fingers' closing axis (the TCP's y), through the TCP,
+            # once the object is lifted
             turn = np.eye(4)
             turn[:3, :3] = _about_axis(tcp.rotation[:, 1], np.radians(yaw))
             turn[:3, 3] = tcp.translation - turn[:3, :3] @ tcp.translation

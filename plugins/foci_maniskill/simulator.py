@@ -415,7 +415,7 @@ class ManiSkillSimulator(ObjectModels, RobotReadings, DemoRecording, Simulator):
             if closed != self._closed:
                 self._events.append((len(self._log) - 1, "close" if closed else "open"))
             self._step(q, closed)
-            if self._disturber.active and self._disturber.config.when == "step":
+            if self._disturber.active and (self._disturber.config.when == "step" or self._disturber.waiting):
                 self._disturb(None)
         for _, event in self._events[events:]:  # a grasp or release has run its steps
             self._disturb(event)
