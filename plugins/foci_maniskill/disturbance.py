@@ -53,7 +53,7 @@ class Disturber:
         self._closes = 0  # grasps so far
         self._events = 0  # gripper events so far (each ends a subtask that has one)
         self.record: dict[str, Any] | None = None
-        self.waiting: tuple[str, float] | None = None  # a slip due: (object, its height when it fell due)
+        self.waiting: float | None = None  # a slip due: the held object's height when it fell due
 
     @property
     def active(self) -> bool:
@@ -125,11 +125,11 @@ class Disturber:
                 self.record = {**record, "done": "nothing: released before it was lifted"}
                 self.waiting = None
                 return
-            if before.translation[2] < self.waiting[1] + _LIFT:
+            if before.translation[2] < self.waiting + _LIFT:
                 return
             self.waiting = None
         elif held(name):
-            self.waiting = (name, float(before.translation[2]))  # turned once it is off the table
+            self.waiting = float(before.translation[2])  # turned once it is off the table
             return
         yaw = float(self._rng.uniform(*c.yaw_deg)) * float(self._rng.choice([-1.0, 1.0]))
         if held(name):

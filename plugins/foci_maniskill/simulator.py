@@ -415,7 +415,8 @@ class ManiSkillSimulator(ObjectModels, RobotReadings, DemoRecording, Simulator):
             if closed != self._closed:
                 self._events.append((len(self._log) - 1, "close" if closed else "open"))
             self._step(q, closed)
-            if self._disturber.active and (self._disturber.config.when == "step" or self._disturber.waiting):
+            disturber = self._disturber
+            if disturber.active and (disturber.config.when == "step" or disturber.waiting is not None):
                 self._disturb(None)
         for _, event in self._events[events:]:  # a grasp or release has run its steps
             self._disturb(event)
