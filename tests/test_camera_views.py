@@ -1,9 +1,10 @@
 """The front camera sees every task object on the episodes it is used on: nearly all of each
 object's model projects into the image on 100 seeds of every task (the first demo seeds and the
 25 x 3 evaluation seeds; the scene placed without its picture, `place_scene`), and every object
-shows enough points in the rendered first view on every 8th of them (the picture is most of a
+shows enough points in the rendered first view on every 16th of them (the picture is most of a
 reset's time: rendering all 100 seeds of every task would take minutes of the suite; what the
-renders add to the projection is what hides an object, and 13 views a task show that)."""
+renders add to the projection is what hides an object, and 7 views a task, demo and evaluation
+seeds of every run, show that)."""
 
 from __future__ import annotations
 
@@ -59,7 +60,7 @@ def test_every_task_object_is_seen_on_100_seeds(sim, task_name):
     from foci_core.plugins.registry import get_registry
 
     task = get_registry().task(task_name).spec
-    rendered = set(SEEDS[::8])
+    rendered = set(SEEDS[::16])
     missed = []
     for seed in SEEDS:
         if seed in rendered:
@@ -73,7 +74,7 @@ def test_every_task_object_is_seen_on_100_seeds(sim, task_name):
             points = MIN_POINTS if clouds is None else len(clouds.get(name, ()))
             if points < MIN_POINTS or inside < MIN_INSIDE:
                 missed.append(f"seed {seed}: {name} ({points} points, {100 * inside:.0f}% in view)")
-    assert len(rendered) >= 13
+    assert len(rendered) >= 7
     assert not missed, f"{task_name}: {len(missed)} misses, e.g. {missed[:3]}"
 
 

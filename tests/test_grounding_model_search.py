@@ -206,6 +206,14 @@ def test_whole_picture_finds_objects_and_passes_over_lookalikes(tmp_path):
             assert _iou(found.clouds[name], truth[lookalike], tree) == 0.0
     assert _iou(found.robot_cloud, truth["robot"], tree) > 0.95
     assert len(found.clouds["cube_a"]) == len(found.colors["cube_a"])
+    # the same-shaped clusters in other colours are close calls (half, at the colour floor), but
+    # none can beat a cube's fit to its own cluster: only that one is registered
+    scores = grounding.last_info["scores"]
+    size_colour, shape = np.array(scores["size_colour"]), np.array(scores["shape"], dtype=float)
+    for i in range(2):
+        close = size_colour[i] >= 0.5 * size_colour[i].max()
+        assert close.sum() >= 3, size_colour[i]  # its own cube, the other cube and the blue one
+        assert np.isfinite(shape[i][close]).sum() == 1 and shape[i][np.argmax(size_colour[i])] > 0.5
     # everything not the robot's nor an object's is scene
     assert len(found.robot_cloud) + len(found.scene_cloud) + sum(map(len, found.clouds.values())) == len(frame.points)
 
@@ -213,7 +221,7 @@ def test_whole_picture_finds_objects_and_passes_over_lookalikes(tmp_path):
 def test_a_repainted_cube_of_another_size_is_told_from_boxes_near_its_size(tmp_path):
     """With other sizes allowed and every colour off the model's, size and colour say little: a
     4.6 cm cube scanned at 4 cm against boxes of 3.5 x 4.1 x 4.2 cm and larger. Every close call
-    is registered, each at the size its cluster shows."""
+    the assignment reaches is registered, each at the size its cluster shows."""
     from foci_perception.grounding.model_search import ModelSearchGrounding
 
     urdf = tmp_path / "post.urdf"

@@ -146,19 +146,25 @@ class WorkerDeaths:
 
 def _death_of(processes: list[Any]) -> str:
     """How a pool's process ended, as far as its exit code tells."""
-    import signal
+    import time
 
-    for process in processes:
-        process.join(timeout=5)  # the pool ends them all; the one that died first tells why
-        code = process.exitcode
-        if code not in (None, 0, -signal.SIGTERM):
-            if code < 0:
-                try:
-                    return f"killed by {signal.Signals(-code).name}"
-                except ValueError:
-                    pass
-            return f"exit code {code}"
-    return "its process ended"
+    # The pool's own thread joins its processes too, and a wait of ours can lose the race for a
+    # child's status (then its exit code reads None for a moment): read them again until all are
+    # known or a few seconds have passed.
+    deadline = time.monotonic() + 5
+    while True:
+        codes = [process.exitcode for process in processes]
+        for code in codes:  # the pool ends the others with SIGTERM; the first that died tells why
+            if code not in (None, 0, -signal.SIGTERM):
+                if code < 0:
+                    try:
+                        return f"killed by {signal.Signals(-code).name}"
+                    except ValueError:
+                        pass
+                return f"exit code {code}"
+        if None not in codes or time.monotonic() > deadline:
+            return "its process ended"
+        time.sleep(0.05)
 
 
 class LocalExecutor(EpisodeExecutor):

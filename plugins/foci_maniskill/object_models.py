@@ -68,15 +68,32 @@ class ObjectModels:
         return express_in(mesh, self._object_frames[name]) if name in self._object_frames else mesh
 
     def _body_mesh(self, name: str) -> Mesh:
-        from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
-
+        """The body's collision mesh with its colours, in its body frame: fixed for an episode, so
+        kept until the next scene is placed (`forget_body_meshes`; sampling its colours is the
+        costly part, and frames, models and checks all read it)."""
         if self._runtime is not None and name in self._task.markers:
             raise PluginError(f"'{name}' of task '{self._task.name}' is a marker: it has no body or mesh")
+        component = physx_component(self._actor(name))
+        cache = self.__dict__.setdefault("_body_meshes", {})
+        key = (name, id(component))
+        if key not in cache:
+            cache[key] = (component, self._read_body_mesh(name, component))  # the component kept: its id stays its own
+        return cache[key][1]
 
-        mesh = get_component_mesh(physx_component(self._actor(name)), to_world_frame=False)
+    def forget_body_meshes(self) -> None:
+        self.__dict__["_body_meshes"] = {}
+
+    def _read_body_mesh(self, name: str, component) -> Mesh:
+        from mani_skill.utils.geometry.trimesh_utils import get_component_mesh
+
+        mesh = get_component_mesh(component, to_world_frame=False)
         if mesh is None:
             raise PluginError(f"object '{name}' has no collision geometry")
-        vertices = np.asarray(mesh.vertices, float)
+        vertices = np.array(mesh.vertices, float)
         # Colours of the visual shapes (a peg's head and tail) that geometry alone cannot tell apart.
         colors = render_body_colors(entity_of(self._actor(name)), vertices, self._perturber.appearance.shipped_look)
-        return Mesh(vertices, np.asarray(mesh.faces, np.int64), vertex_colors=colors)
+        faces = np.array(mesh.faces, np.int64)
+        for array in (vertices, faces, colors):  # shared by every reader this episode: none may edit it
+            if array is not None:
+                array.setflags(write=False)
+        return Mesh(vertices, faces, vertex_colors=colors)

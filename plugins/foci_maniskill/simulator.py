@@ -218,6 +218,7 @@ class ManiSkillSimulator(ObjectModels, RobotReadings, DemoRecording, Simulator):
         self._bind_robot()
         place(self.env, self._robot)
         # the task's functional frames, found on this episode's meshes (a hole drawn anew)
+        self.forget_body_meshes()
         self._object_frames = {n: frame_offset(kind, self._body_mesh(n)) for n, kind in task.frames.items()}
         self._still_at = [c.qpos[0].cpu().numpy().astype(float) for c in self._still_parts]
         self._perturber.apply(

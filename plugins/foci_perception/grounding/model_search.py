@@ -239,46 +239,41 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
                 scores[i, j] = size_score(
                     extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i]
                 ) * colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
+        # Registration only tells close calls apart (a runner-up within shape_check_ratio of an
+        # object's best cluster). It is the costly step, so a close call is registered only when
+        # the assignment reaches it: a shape fit is at most 1, so its score bounds its total, and
+        # the pair of highest total is found with the fewest fits. Each fit it takes is the one
+        # registering every close call would give (an other-coloured twin is never fitted).
         shape = np.ones_like(scores)
+        pending = np.zeros(scores.shape, dtype=bool)
+        for i in range(len(bodies)):
+            close = (scores[i] >= cfg.shape_check_ratio * scores[i].max()) & (scores[i] > 0)
+            pending[i] = close if close.sum() >= 2 else False
         fits: dict[tuple[bytes, int, float], float] = {}  # objects of one shape (two cubes) share their fits
-        for i, name in enumerate(bodies):
-            best = scores[i].max()
-            # every close call is checked: one left unchecked would keep its shape cue at 1 and win
-            close = np.nonzero((scores[i] >= cfg.shape_check_ratio * best) & (scores[i] > 0))[0]
-            if len(close) < 2:
+        found: dict[str, np.ndarray] = {}
+        used: set[int] = set()
+        while len(found) < len(bodies) and len(used) < len(clusters):
+            total = scores * shape
+            total[[i for i, name in enumerate(bodies) if name in found]] = -1.0
+            total[:, sorted(used)] = -1.0
+            i, j = np.unravel_index(int(np.argmax(total)), total.shape)  # the first of equals, as before
+            if total[i, j] < cfg.min_score:
+                break
+            if pending[i, j]:
+                shape[i, j] = self._fit_at_size(
+                    fits, bodies[i], int(j), clusters[j], extents[j], cues, hidden[i], points, frame, models, on_robot
+                )
+                pending[i, j] = False
                 continue
-            for j in close:
-                scale = 1.0
-                if cfg.model_scales is not None:  # fitted at the size its cluster shows, not at its scan's
-                    scale = best_scale(extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i])
-                key = (_geometry(models[name]), int(j), scale)
-                if key not in fits:
-                    fits[key] = self._shape_fit(
-                        points[clusters[j]],
-                        models[name] if scale == 1.0 else scaled_mesh(models[name], scale),
-                        frame,
-                        points[on_robot],
-                        None if frame.colors is None else frame.colors[clusters[j]],
-                    )
-                shape[i, j] = fits[key]
-        total = scores * shape
+            found[bodies[i]] = clusters[j]
+            used.add(int(j))
         self._scores = {
             "objects": bodies,
             "size_colour": scores.round(3).tolist(),
-            "shape": shape.round(3).tolist(),
+            "shape": np.where(pending, np.nan, shape).round(3).tolist(),  # nan: a close call never reached
             "extents": [e.round(3).tolist() for e in extents],
             "sizes": [len(c) for c in clusters],
         }
-        found: dict[str, np.ndarray] = {}
-        used: set[int] = set()
-        for flat in np.argsort(-total, axis=None, kind="stable"):
-            i, j = np.unravel_index(flat, total.shape)
-            if total[i, j] < cfg.min_score:
-                break
-            if bodies[i] in found or j in used:
-                continue
-            found[bodies[i]] = clusters[j]
-            used.add(j)
         self._absorb(
             found,
             [j for j in range(len(clusters)) if j not in used],
@@ -291,6 +286,24 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
             bright,
         )
         return found
+
+    def _fit_at_size(self, fits, name, j, cluster, extent, cues, hidden, points, frame, models, on_robot) -> float:
+        """The shape fit of object `name` to cluster `j`, with the model at the size the cluster's
+        extents show where other sizes are allowed; shared by objects of one shape."""
+        cfg = self.config
+        scale = 1.0
+        if cfg.model_scales is not None:  # fitted at the size its cluster shows, not at its scan's
+            scale = best_scale(extent, cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden)
+        key = (_geometry(models[name]), j, scale)
+        if key not in fits:
+            fits[key] = self._shape_fit(
+                points[cluster],
+                models[name] if scale == 1.0 else scaled_mesh(models[name], scale),
+                frame,
+                points[on_robot],
+                None if frame.colors is None else frame.colors[cluster],
+            )
+        return fits[key]
 
     def _absorb(self, found, left, clusters, bodies, cues, points, heights, chroma, bright) -> None:
         """A left-over cluster next to a found object, of its colour, that the object's size still
