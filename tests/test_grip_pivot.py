@@ -34,3 +34,38 @@ def test_fits_no_grip_allows_are_refused():
     assert as_the_grip_allows(TCP, HELD, slid, FEEDBACK) is None
     assert as_the_grip_allows(TCP, HELD, pivoted(88.0), FEEDBACK) is None  # swung a quarter turn
     assert as_the_grip_allows(TCP, HELD, pivoted(20.0, axis=(1.0, 0.0, 0.0)), FEEDBACK) is None  # tipped
+
+
+def _box(half, centre=(0.0, 0.0, 0.0)):
+    from foci_core.types import Mesh
+
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * half + centre
+    faces = []
+    for axis in range(3):
+        for side in (0, 1):
+            quad = [i for i in range(8) if (i >> (2 - axis)) & 1 == side]
+            a, b, c, d = quad
+            faces += [[a, b, d], [a, d, c]]
+    return Mesh(corners, np.array(faces))
+
+
+def test_a_held_peg_fitted_end_for_end_is_taken_as_its_twin_nearest_the_belief():
+    """A peg's ends differ only by colour, which the fingers may hide: a fit that swaps them is
+    the same surface, and a grip cannot swap them, so the twin nearest the belief is taken."""
+    from foci_policies.shape_twins import shape_twins, twin_nearest
+
+    peg = _box(np.array([0.05, 0.01, 0.01]))
+    assert len(shape_twins(peg)) == 7  # a square prism's turns: about its axis, and end for end
+    slip = pivoted(15.0)
+    swapped = slip @ Pose.from_rt(axis_angle_to_matrix(np.array([0.0, 0.0, np.pi])), np.zeros(3))
+    assert as_the_grip_allows(TCP, HELD, swapped, FEEDBACK) is None  # as fitted: swung round
+    taken = as_the_grip_allows(TCP, HELD, twin_nearest(swapped, HELD, peg), FEEDBACK)
+    assert taken is not None and np.allclose(taken.matrix, slip.matrix, atol=1e-9)
+    # a peg with a head of another shape has no such twin: its ends are told apart by the fit
+    headed = _box(np.array([0.05, 0.01, 0.01]))
+    headed.vertices[headed.vertices[:, 0] > 0, 1:] *= 1.5
+    twins = shape_twins(headed)
+    assert len(twins) == 3 and all(t[0, 0] == 1.0 for t in twins)  # quarter turns about its axis only
+    kept = twin_nearest(swapped, HELD, headed)
+    assert kept.rotation[:, 0] @ HELD.rotation[:, 0] < -0.9  # its head still where the fit put it
+    assert as_the_grip_allows(TCP, HELD, kept, FEEDBACK) is None

@@ -12,6 +12,7 @@ from foci_core.types import GRIPPER, Observation
 from .episode import EpisodeState
 from .outcomes import Correction
 from .samples import SampleBuilder
+from .shape_twins import twin_nearest
 from .subtask_rules import held_object
 
 
@@ -46,6 +47,9 @@ def reground(
         in_hand = name == held and episode.grasp_offset is not None
         believed = tcp @ episode.grasp_offset.inv() if in_hand else episode.estimates.get(name)
         if in_hand and believed is not None:
+            # a grip keeps an object's ends where they were: of the poses its shape cannot tell
+            # apart (a peg's ends, told by colours the fingers may hide), the one nearest the belief
+            pose = twin_nearest(pose, believed, episode.mesh(name))
             pose = Pose.from_rt(
                 equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)), pose.translation
             )
