@@ -142,6 +142,16 @@ class Mesh:
     # another task object, as the model's URDF gives it; None for a free body.
     joint: Joint | None = None
 
+    def geometry_key(self) -> bytes:
+        """A digest of the vertices and faces: what a fit without colour depends on (caches of
+        fits and of the shape's symmetries are keyed by it)."""
+        import hashlib
+
+        return hashlib.sha1(
+            np.ascontiguousarray(self.vertices, np.float64).tobytes()
+            + np.ascontiguousarray(self.faces, np.int64).tobytes()
+        ).digest()
+
 
 @dataclass
 class CameraInfo:

@@ -14,19 +14,11 @@ _SAMPLES = 3000
 _TWINS: dict[bytes, list[np.ndarray]] = {}  # per mesh geometry, for the process
 
 
-def _key(mesh: Mesh) -> bytes:
-    import hashlib
-
-    return hashlib.sha1(
-        np.ascontiguousarray(mesh.vertices, np.float64).tobytes() + np.ascontiguousarray(mesh.faces, np.int64).tobytes()
-    ).digest()
-
-
 def shape_twins(mesh: Mesh) -> list[np.ndarray]:
     """4x4 transforms T in the object's frame, not the identity, with the surface posed at
     pose @ T the same surface as at pose: rotations of the bounding box onto itself about its
     centre under which every surface sample stays on the surface (to float precision)."""
-    key = _key(mesh)
+    key = mesh.geometry_key()
     if key in _TWINS:
         return _TWINS[key]
     import open3d as o3d

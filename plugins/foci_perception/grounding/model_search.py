@@ -16,7 +16,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -57,13 +56,6 @@ _SURFACES: dict[tuple[str, float], RobotSurface] = {}  # one per robot model and
 _TCP_REACH = 0.03  # clusters this close to a closed gripper's TCP are one held object
 _TABLE_BIN, _TABLE_SHARE = 0.02, 0.15  # chromaticity bins; a bin this much of the table is its colour
 _MARKER_SPAN = 0.3  # a marker drawn on the table is at most this wide (m)
-
-
-def _geometry(mesh: Mesh) -> bytes:
-    """What a shape fit without colour depends on: the mesh's vertices and faces."""
-    return hashlib.sha1(
-        np.ascontiguousarray(mesh.vertices, np.float64).tobytes() + np.ascontiguousarray(mesh.faces, np.int64).tobytes()
-    ).digest()
 
 
 def robot_surface(urdf, spacing: float) -> RobotSurface:
@@ -294,7 +286,7 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         scale = 1.0
         if cfg.model_scales is not None:  # fitted at the size its cluster shows, not at its scan's
             scale = best_scale(extent, cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden)
-        key = (_geometry(models[name]), j, scale)
+        key = (models[name].geometry_key(), j, scale)
         if key not in fits:
             fits[key] = self._shape_fit(
                 points[cluster],
