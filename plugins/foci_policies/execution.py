@@ -202,8 +202,24 @@ class Executor:
             seconds += whole.planning_time
             if not whole.success:
                 return StepOutcome(False, EpisodeFailure.PLANNING, _reason("tracking", whole), seconds)
-        for trajectory in approach:
+        for step, trajectory in enumerate(approach):
             self.sim.execute(trajectory)
+            if step == 0 and descent is not None and len(approach) > 1 and self.monitor is not None:
+                # closed loop: the held object just lifted clear of the table, in the air and in
+                # view (a slip in the fingers shows here, not yet hidden in the target)
+                correction = self.monitor()
+                if correction is not None:
+                    canonical_tcp = correction.apply(canonical_tcp)
+                    robot_tcp = Pose(self.embodiment.to_robot(canonical_tcp).matrix.reshape(-1, 4, 4))
+                    scene = correction.scene or scene
+                    again = self._over_and_down(robot_tcp[0], approach_scene or scene, closed)
+                    seconds += again[3]
+                    if again[1] is None:
+                        return StepOutcome(False, EpisodeFailure.PLANNING, "re-planned approach failed", seconds)
+                    for rest in again[0]:
+                        self.sim.execute(rest)
+                    descent, arrive = again[1], again[2]
+                    break
         if descent is not None:
             down = self.track_robot_tcp(descent, approach_scene or scene, closed)
             seconds += down.plan_seconds
@@ -251,8 +267,20 @@ class Executor:
         seconds += rise.planning_time
         if rise.success:
             start, before = rise.trajectory.positions[-1], [rise.trajectory]
+        over, descent, arrive, planned = self._over_and_down(robot_tcp, scene, closed, start)
+        if descent is None:
+            return [], None, None, seconds + planned
+        return before + over, descent, arrive, seconds + planned
+
+    def _over_and_down(
+        self, robot_tcp: Pose, scene: PlanningScene, closed: bool, start: np.ndarray | None = None
+    ) -> tuple[list[JointTrajectory], Pose | None, np.ndarray | None, float]:
+        """The planned path from `start` (default: the arm now) to `approach_from_above` over
+        the waypoint `robot_tcp`, and the straight descent onto it (see `_from_above`)."""
+        up = Pose.from_rt(None, np.array([0.0, 0.0, self.settings.approach_from_above]))
+        start = self.sim.qpos() if start is None else start
         first = self.planner.plan_to_pose(start, up @ robot_tcp, scene, gripper_closed=closed)
-        seconds += first.planning_time
+        seconds = first.planning_time
         if not first.success:
             return [], None, None, seconds
         descent = Pose(robot_tcp.matrix[None])
@@ -260,7 +288,7 @@ class Executor:
         seconds += down.planning_time
         if not down.success:
             return [], None, None, seconds
-        return before + [first.trajectory], descent, down.trajectory.positions[-1], seconds
+        return [first.trajectory], descent, down.trajectory.positions[-1], seconds
 
     def way_in(self, canonical_tcp: Pose, scene: PlanningScene, target: str) -> Pose:
         """`canonical_tcp` with a waypoint put in front where its first one has the held object

@@ -76,6 +76,7 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         self._last_colors: dict[str, np.ndarray] = {}
         self.last_info: dict[str, Any] = {}  # what the last picture gave: seconds, clusters, scores
         self._scores: dict[str, Any] | None = None
+        self._closed_tcp: np.ndarray | None = None  # a closed gripper's TCP at this picture
 
     def begin_episode(self, seed: int) -> None:
         # an episode's models are its own (a peg drawn anew): cues of the last ones go
@@ -109,6 +110,7 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         bodies = [o for o in task.objects if o not in task.markers and models.get(o) is not None]
         cues = {o: self._cue(models[o]) for o in bodies}
         clusters = [above[c] for c in voxel_clusters(points[above], cfg.cluster_cell, cfg.min_cluster_points)]
+        self._closed_tcp = robot.tcp_pose.translation if robot.gripper_closed else None
         if robot.gripper_closed:
             clusters = self._join_at_tcp(clusters, points, robot.tcp_pose.translation)
         clusters = self._split_by_colour(clusters, points, chroma, bright, cues)
@@ -222,7 +224,11 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         cfg = self.config
         if not bodies or not clusters:
             return {}
-        extents = [cluster_extents(points[c], heights[c]) for c in clusters]
+        tcp = self._closed_tcp
+        held = [
+            tcp is not None and float(np.min(np.linalg.norm(points[c] - tcp, axis=1))) < _TCP_REACH for c in clusters
+        ]
+        extents = [cluster_extents(points[c], heights[c], h) for c, h in zip(clusters, held)]
         scores = np.zeros((len(bodies), len(clusters)))
         # a jointed part may sit inside its anchor (a drawer shows its front); a free object shows its top
         hidden = [1.0 if models[name].joint is not None else cfg.free_hidden for name in bodies]

@@ -51,19 +51,29 @@ def model_cue(mesh: Mesh) -> ModelCue:
     return ModelCue(extents, palette, float(np.linalg.norm(np.ptp(vertices, axis=0))))
 
 
-def cluster_extents(points: np.ndarray, heights: np.ndarray) -> np.ndarray:
+def cluster_extents(points: np.ndarray, heights: np.ndarray, held: bool = False) -> np.ndarray:
     """(3,) ascending: the smallest xy rectangle (over turns about the vertical) and the height:
     from the table where the cluster stands on it (its foot may be hidden), else its own (a
-    drawer in its cabinet, a lever on its column, an object lifted)."""
+    drawer in its cabinet, a lever on its column, an object lifted); for a cluster off the table
+    or `held` in the gripper (which may tilt it down to the table), its box along its principal
+    axes where that one is the smaller."""
     xy = points[:, :2] - points[:, :2].mean(axis=0)
     c, s = np.cos(_ANGLES), np.sin(_ANGLES)
     u = xy @ np.stack([c, s])  # (N, A)
     v = xy @ np.stack([-s, c])
     width, depth = np.ptp(u, axis=0), np.ptp(v, axis=0)
     best = int(np.argmin(width * depth))
-    standing = float(heights.min()) < _STANDING
+    standing = float(heights.min()) < _STANDING and not held
     height = max(float(heights.max()), 0.0) if standing else float(np.ptp(heights))
-    return np.sort([width[best], depth[best], height])
+    upright = np.sort([width[best], depth[best], height])
+    if standing or len(points) < 4:
+        return upright
+    # off the table an object may be tilted (a peg turned in the fingers): the box along its
+    # principal axes where that is the smaller, since the box about the vertical then holds the tilt
+    centred = points - points.mean(axis=0)
+    _, axes = np.linalg.eigh(centred.T @ centred)
+    along = np.sort(np.ptp(centred @ axes, axis=0))
+    return along if np.prod(along) < np.prod(upright) else upright
 
 
 def size_score(
