@@ -413,3 +413,25 @@ def test_an_object_given_no_point_keeps_none_when_the_table_band_is_reclaimed():
         found, np.arange(len(cube), len(points)), points, chroma, bright, np.array([0.3, 0.3])
     )
     assert len(out["lever"]) == 0 and len(out["cube"]) >= len(cube)
+
+
+def test_a_held_peg_tilted_down_to_the_table_is_sized_along_its_own_axes():
+    """A peg slipped 20 degrees in the fingers, its low end near the table: about the vertical
+    its box holds the tilt (6 cm across where the peg is 4), so it would not be found; held at
+    the TCP it is sized along its principal axes."""
+    from foci_perception.grounding.search import cluster_extents, size_score
+
+    rng = np.random.default_rng(0)
+    half = np.array([0.1, 0.02, 0.017])
+    local = rng.uniform(-1.0, 1.0, (4000, 3)) * half
+    face = rng.integers(0, 3, len(local))
+    local[np.arange(len(local)), face] = np.sign(local[np.arange(len(local)), face]) * half[face]  # on its faces
+    tilt = Pose.from_axis_angle(np.array([0.0, np.radians(20.0), 0.0]))
+    points = tilt.apply(local) + [0.0, 0.0, 0.045]
+    heights = points[:, 2]
+    assert heights.min() < 0.015  # its low end reaches the table: "standing" by the table rule
+    model = np.sort(2 * half)
+    upright = cluster_extents(points, heights)
+    held = cluster_extents(points, heights, held=True)
+    assert size_score(upright, model, 0.008) < 0.1
+    assert np.allclose(held, model, atol=0.004) and size_score(held, model, 0.008) > 0.9
