@@ -147,7 +147,7 @@ def test_a_column_seen_within_a_cabinet_is_its_drawer_not_clutter():
     pulled through (open-drawer's planning misses at 'drawer' against 'observed_0'); a column
     wholly within the cabinet's box at its estimate is not an obstacle, one reaching out of it is."""
     from foci_core.types import CollisionObject
-    from foci_policies.execution import within_an_object
+    from foci_policies.fixtures import within_an_object
 
     cabinet = CollisionObject("cabinet", Pose.from_rt(axis_angle_to_matrix(np.array([0.0, 0.0, 0.5])), [0.1, 0.3, 0.0]))
     cabinet.mesh = CABINET

@@ -29,6 +29,7 @@ from foci_core.types import (
 
 from .compliance import CompliantTracker
 from .config import ExecutionSettings
+from .fixtures import within_an_object
 from .outcomes import Correction, StepOutcome
 
 # a segment that starts with the held object inside its target is entered from up to this far
@@ -482,28 +483,3 @@ def move_first_that_plans(executor: Executor, candidates: list[Pose], **move) ->
             break
     outcome.plan_seconds = seconds  # every try's planning
     return outcome, index
-
-
-def within_an_object(fixture: CollisionObject, objects: list[CollisionObject]) -> bool:
-    """Whether an observed column (`observed_obstacles`) stands wholly within one of `objects`'
-    model's box, at the object's estimate: it is then a part of the object the camera saw apart
-    from the rest, not clutter (a drawer's tray seen through its cabinet's gaps, a few specks
-    5-15 cm from the points the grounding gave the drawer, stood as a column the drawer was
-    pulled through: most of open-drawer's planning misses). Asked of the articulated objects
-    only: an L-shaped tool's box holds table it does not cover, where clutter may stand. The
-    table, or a fixture with a mesh, is never one."""
-    from foci_core.perception.obstacles import TABLE
-
-    if fixture.box_half_extents is None or fixture.mesh is not None or fixture.name == TABLE:
-        return False
-    half = np.asarray(fixture.box_half_extents, float)
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * half
-    corners = fixture.pose.apply(corners)
-    for obj in objects:
-        if obj.mesh is None:
-            continue
-        vertices = np.asarray(obj.mesh.vertices, float)
-        local = obj.pose.inv().apply(corners)
-        if np.all(local >= vertices.min(axis=0)) and np.all(local <= vertices.max(axis=0)):
-            return True
-    return False
