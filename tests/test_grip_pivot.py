@@ -69,3 +69,23 @@ def test_a_held_peg_fitted_end_for_end_is_taken_as_its_twin_nearest_the_belief()
     kept = twin_nearest(swapped, HELD, headed)
     assert kept.rotation[:, 0] @ HELD.rotation[:, 0] < -0.9  # its head still where the fit put it
     assert as_the_grip_allows(TCP, HELD, kept, FEEDBACK) is None
+
+
+def test_along_a_long_objects_length_a_fit_may_slide_and_only_its_turn_is_taken():
+    """The fingers hide a peg's middle: its visible ends leave its place along its length open
+    (a fit 2 cm off there, its turn right to 0.1 degree, on peg-insertion under a slip), while
+    across its length the grip pins it down."""
+    from foci_policies.regrounding import long_axis
+
+    peg = _box(np.array([0.1, 0.017, 0.02]))  # its length along its own x
+    axis = long_axis(peg)
+    assert np.allclose(axis, [1.0, 0.0, 0.0]) and long_axis(_box(np.array([0.02, 0.02, 0.021]))) is None
+    slip = pivoted(12.0)
+    along = slip @ Pose.from_rt(None, [0.03, 0.0, 0.0])  # 3 cm further along its length
+    across = slip @ Pose.from_rt(None, [0.0, 0.0, 0.03])  # 3 cm through the fingers' depth
+    assert as_the_grip_allows(TCP, HELD, along, FEEDBACK) is None  # without the axis: refused
+    taken = as_the_grip_allows(TCP, HELD, along, FEEDBACK, axis)
+    assert taken is not None and np.allclose(taken.matrix, slip.matrix, atol=1e-9)  # the pivot, not the slide
+    assert as_the_grip_allows(TCP, HELD, across, FEEDBACK, axis) is None
+    far = slip @ Pose.from_rt(None, [0.08, 0.0, 0.0])
+    assert as_the_grip_allows(TCP, HELD, far, FEEDBACK, axis) is None  # past grasp_slide_m

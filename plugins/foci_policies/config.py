@@ -79,6 +79,12 @@ class FeedbackSettings(PolicyConfig):
         10.0, gt=0, description="... the estimate off that pivot by at most this much turn (deg) ..."
     )
     grasp_shift_m: float = Field(0.015, gt=0, description="... and this much shift (m); else it is refused")
+    grasp_slide_m: float = Field(
+        0.06,
+        ge=0,
+        description="... except along a long object's length, where the shift may be this much (m): a "
+        "view the fingers cut leaves a prism's place along its length open (only its turn is taken)",
+    )
     empty_grasp_width: float = Field(
         0.003,
         ge=0,

@@ -53,7 +53,7 @@ def reground(
             pose = Pose.from_rt(
                 equivalent_nearest(pose.rotation, believed.rotation, task.symmetries.get(name)), pose.translation
             )
-            pivoted = as_the_grip_allows(tcp, believed, pose, episode.settings.feedback)
+            pivoted = as_the_grip_allows(tcp, believed, pose, episode.settings.feedback, long_axis(episode.mesh(name)))
             if pivoted is None:
                 # the fingers hide much of a held object: a fit that tips it out of the grip,
                 # slides it through the fingers or swings it round is the estimate's error
@@ -92,13 +92,27 @@ def reground(
     return Correction(left, right, episode.scene(index, subtask))
 
 
-def as_the_grip_allows(tcp: Pose, believed: Pose, seen: Pose, feedback) -> Pose | None:
+def long_axis(mesh) -> np.ndarray | None:
+    """The unit axis of the object's frame along which its model is longest, where it is at
+    least half as long again as across (a peg); None for a squat one (a cube)."""
+    if mesh is None:
+        return None
+    extent = np.ptp(np.asarray(mesh.vertices, float), axis=0)
+    order = np.argsort(extent)
+    if extent[order[2]] < 1.5 * extent[order[1]]:
+        return None
+    return np.eye(3)[order[2]]
+
+
+def as_the_grip_allows(tcp: Pose, believed: Pose, seen: Pose, feedback, axis: np.ndarray | None = None) -> Pose | None:
     """The held object's pose `seen` again, as a parallel grip lets it move from `believed`
     (world poses, the hand at `tcp`): a pivot about the fingers' closing axis through the TCP
     (the canonical TCP's y), as an object slips between the pads. The estimate's turn about that
     axis is kept and the rest dropped; None where the rest is more than a small error
     (`feedback.grasp_tilt_deg` off the axis, `feedback.grasp_shift_m` of the grasp point) or the
-    turn is over `feedback.grasp_turn_deg`."""
+    turn is over `feedback.grasp_turn_deg`. Along a long object's `axis` (its own frame) the
+    shift may be up to `feedback.grasp_slide_m`: the fingers hide its middle, and a prism's
+    visible ends leave its place along its length open, where its turn is still clear."""
     was, now = tcp.inv() @ believed, tcp.inv() @ seen  # in the hand's frame
     turn = now.rotation @ was.rotation.T
     angle = float(np.arctan2(turn[0, 2] - turn[2, 0], turn[0, 0] + turn[2, 2]))  # the twist about y
@@ -106,9 +120,14 @@ def as_the_grip_allows(tcp: Pose, believed: Pose, seen: Pose, feedback) -> Pose 
     pivot = Pose.from_rt(np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]), np.zeros(3))
     grip = pivot @ was  # the object pivoted about the TCP's closing axis by the estimate's turn
     tilt = float(np.degrees(rotation_angle(now.rotation @ grip.rotation.T)))
-    shift = float(np.linalg.norm(now.translation - grip.translation))
     if abs(np.degrees(angle)) > feedback.grasp_turn_deg or tilt > feedback.grasp_tilt_deg:
         return None
-    if shift > feedback.grasp_shift_m:
+    shift = now.translation - grip.translation
+    along = 0.0
+    if axis is not None:
+        length = grip.rotation @ np.asarray(axis, float)  # the object's length, in the hand's frame
+        along = float(shift @ length)
+        shift = shift - along * length
+    if float(np.linalg.norm(shift)) > feedback.grasp_shift_m or abs(along) > feedback.grasp_slide_m:
         return None
     return tcp @ grip
