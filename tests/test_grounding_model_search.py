@@ -435,3 +435,21 @@ def test_a_held_peg_tilted_down_to_the_table_is_sized_along_its_own_axes():
     held = cluster_extents(points, heights, held=True)
     assert size_score(upright, model, 0.008) < 0.1
     assert np.allclose(held, model, atol=0.004) and size_score(held, model, 0.008) > 0.9
+
+
+def test_a_plate_off_the_table_seen_in_part_is_sized_about_the_vertical():
+    """A wall plate (a charger's receptacle, 10 x 10 x 2 cm) raised off the table, seen as a band
+    along its diagonal (what stands in front hides two corners): its principal axes run along
+    the band, and its box along them is the smaller and the wrong one (14 cm long); not held, it
+    is sized about the vertical, as it stands."""
+    from foci_perception.grounding.search import cluster_extents, size_score
+
+    rng = np.random.default_rng(0)
+    plate = rng.uniform([-0.01, -0.05, 0.05], [0.01, 0.05, 0.15], (3000, 3))
+    seen = plate[np.abs(plate[:, 1] - (plate[:, 2] - 0.1)) < 0.03]
+    heights = seen[:, 2]
+    model = np.array([0.02, 0.1, 0.1])
+    extents = cluster_extents(seen, heights)
+    assert np.allclose(extents, model, atol=0.004) and size_score(extents, model, 0.008) > 0.9
+    along = cluster_extents(seen, heights, held=True)  # in the fingers it could be tilted: its own axes
+    assert along[2] > 0.13 and size_score(along, model, 0.008) < 0.1

@@ -13,6 +13,11 @@ class ModelSearchConfig(GroundingConfig):
     """The camera alone: the robot removed by its model, the table by a plane, each task object
     found among the clusters left by its model's shape, size and colour."""
 
+    depth_filter: bool = Field(
+        True,
+        description="filter the depth where the picture is noisy (its noise measured from the picture; "
+        "a plane fitted to each pixel's neighbours on its surface), as a camera driver's spatial filter",
+    )
     robot_margin: float = Field(0.01, gt=0, description="points this close to an arm or hand link are the robot (m)")
     finger_margin: float = Field(
         0.005, gt=0, description="... to a finger link (kept small: a held object touches the fingers) (m)"

@@ -26,6 +26,7 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 from foci_core.errors import PluginError
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.interfaces import Grounding
+from foci_core.perception.depth import denoised
 from foci_core.types import (
     CameraFrame,
     Grounded,
@@ -47,6 +48,7 @@ from .search import (
     colour_split,
     model_cue,
     size_score,
+    standing_axis,
 )
 from .self_filter import RobotSurface, robot_mask
 from .shape_split import ShapeSplit
@@ -87,6 +89,7 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         cfg = self.config
         started = time.perf_counter()
         self._scores = None
+        frame = self.seen(frame)
         points = np.asarray(frame.points, dtype=np.float64)
         n = len(points)
         on_robot = self._robot_mask(points, robot)
@@ -140,6 +143,11 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
             "table_normal": None if split.plane is None else split.plane.normal.tolist(),
         }
         return Grounded(clouds=clouds, colors=colors, robot_cloud=points[on_robot], scene_cloud=points[scene])
+
+    def seen(self, frame: CameraFrame) -> CameraFrame:
+        """The frame as this grounding reads it: its depth filtered where it is noisy (with
+        `depth_filter`); its points keep their rows, so the found clouds are rows of it."""
+        return denoised(frame) if self.config.depth_filter else frame
 
     # ------------------------------------------------------------------ steps
     def _robot_mask(self, points: np.ndarray, robot: RobotState) -> np.ndarray:
@@ -229,13 +237,16 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
             tcp is not None and float(np.min(np.linalg.norm(points[c] - tcp, axis=1))) < _TCP_REACH for c in clusters
         ]
         extents = [cluster_extents(points[c], heights[c], h) for c, h in zip(clusters, held)]
+        exact = [standing_axis(e, heights[c], h) for e, c, h in zip(extents, clusters, held)]
         scores = np.zeros((len(bodies), len(clusters)))
         # a jointed part may sit inside its anchor (a drawer shows its front); a free object shows its top
         hidden = [1.0 if models[name].joint is not None else cfg.free_hidden for name in bodies]
         for i, name in enumerate(bodies):
             for j, c in enumerate(clusters):
+                # a free object's height from the table is seen whole; a jointed part's need not be
+                axis = exact[j] if models[name].joint is None else None
                 scores[i, j] = size_score(
-                    extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i]
+                    extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i], exact=axis
                 ) * colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
         # Registration only tells close calls apart (a runner-up within shape_check_ratio of an
         # object's best cluster). It is the costly step, so a close call is registered only when

@@ -25,6 +25,7 @@ _PERMUTATIONS = tuple(itertools.permutations(range(3)))
 _STANDING = 0.015  # a cluster reaching this close to the table stands on it (m)
 _ANGLES = np.radians(np.arange(0.0, 90.0, 5.0))
 SCALE_STEPS = 13  # model sizes tried across a `scales` range
+SCALED_WITHIN = 0.02  # m: how fast a size cue falls inside its tolerance where the size is free
 
 
 @dataclass
@@ -54,9 +55,10 @@ def model_cue(mesh: Mesh) -> ModelCue:
 def cluster_extents(points: np.ndarray, heights: np.ndarray, held: bool = False) -> np.ndarray:
     """(3,) ascending: the smallest xy rectangle (over turns about the vertical) and the height:
     from the table where the cluster stands on it (its foot may be hidden), else its own (a
-    drawer in its cabinet, a lever on its column, an object lifted); for a cluster off the table
-    or `held` in the gripper (which may tilt it down to the table), its box along its principal
-    axes where that one is the smaller."""
+    drawer in its cabinet, a lever on its column, an object lifted); for a cluster `held` in the
+    gripper (which may tilt it, down to the table), its box along its principal axes where that
+    one is the smaller. Only held: a fixture off the table (a wall plate seen in part) has
+    principal axes across its corners, and its box about the vertical is the right one."""
     xy = points[:, :2] - points[:, :2].mean(axis=0)
     c, s = np.cos(_ANGLES), np.sin(_ANGLES)
     u = xy @ np.stack([c, s])  # (N, A)
@@ -66,14 +68,22 @@ def cluster_extents(points: np.ndarray, heights: np.ndarray, held: bool = False)
     standing = float(heights.min()) < _STANDING and not held
     height = max(float(heights.max()), 0.0) if standing else float(np.ptp(heights))
     upright = np.sort([width[best], depth[best], height])
-    if standing or len(points) < 4:
+    if not held or len(points) < 4:
         return upright
-    # off the table an object may be tilted (a peg turned in the fingers): the box along its
+    # in the fingers an object may be tilted (a peg turned in a slip): the box along its
     # principal axes where that is the smaller, since the box about the vertical then holds the tilt
     centred = points - points.mean(axis=0)
     _, axes = np.linalg.eigh(centred.T @ centred)
     along = np.sort(np.ptp(centred @ axes, axis=0))
     return along if np.prod(along) < np.prod(upright) else upright
+
+
+def standing_axis(extents: np.ndarray, heights: np.ndarray, held: bool = False) -> int | None:
+    """The index of `cluster_extents`' extents that is the cluster's height from the table, where
+    it stands on the table (and is not held); None where it does not."""
+    if held or float(heights.min()) >= _STANDING:
+        return None
+    return int(np.argmin(np.abs(extents - max(float(heights.max()), 0.0))))
 
 
 def size_score(
@@ -82,25 +92,41 @@ def size_score(
     tolerance: float,
     scales: tuple[float, float] | None = None,
     hidden: float = 1.0,
+    within: float = 0.0,
+    exact: int | None = None,
 ) -> float:
     """1 where the cluster's extents fit the model's in some order within `tolerance`. A cluster
     larger than its model falls off fast (it cannot be that object alone); a smaller one slowly,
     and along one axis not until `hidden` of the model's extent there is missing: a single view
     may miss an object's depth (a drawer inside its cabinet shows only its front: 1), while an
-    object standing free shows at least part of its top (less). With `scales` (min, max), the
-    model may be any size between those times its own (objects of another size than their
-    models): the best of them counts."""
+    object standing free shows at least part of its top (less). With `within` > 0 the score also
+    falls, gently, inside the tolerance (exp(-(d / within)^2) over the differences d, the unseen
+    axis's shortfall left out): the nearer fit wins a tie. With `scales` (min, max), the model may
+    be any size between those times its own (objects of another size than their models): the best
+    of them counts, graded by SCALED_WITHIN, since a free size makes the tolerance's box so wide
+    that a box of other proportions (a cluster of 3 x 5 x 6 cm against a 4 cm cube) fits as well
+    as a cube does. `exact`: the index of the cluster's extent that is its height measured from
+    the table (`standing_axis`), which a view does not miss, so the unseen axis is another."""
     if scales is not None:
-        return max(size_score(cluster, model * s, tolerance, None, hidden) for s in np.linspace(*scales, SCALE_STEPS))
+        return max(
+            size_score(cluster, model * s, tolerance, None, hidden, SCALED_WITHIN, exact)
+            for s in np.linspace(*scales, SCALE_STEPS)
+        )
     best = 0.0
     for order in _PERMUTATIONS:
         ordered = model[list(order)]
         diff = cluster - ordered
         excess = np.maximum(diff - tolerance, 0.0)
         deficit = np.maximum(-diff - tolerance, 0.0)
-        unseen = int(np.argmax(deficit))
+        short = -diff if exact is None else np.where(np.arange(3) == exact, -np.inf, -diff)
+        unseen = int(np.argmax(short))
         deficit[unseen] = max(deficit[unseen] - hidden * ordered[unseen], 0.0)
-        best = max(best, float(np.exp(-np.sum((excess / 0.01) ** 2) - np.sum((deficit / 0.05) ** 2))))
+        fit = float(np.exp(-np.sum((excess / 0.01) ** 2) - np.sum((deficit / 0.05) ** 2)))
+        if within > 0:
+            near = diff.copy()
+            near[unseen] = max(near[unseen], 0.0)  # the axis the view may miss
+            fit *= float(np.exp(-np.sum((near / within) ** 2)))
+        best = max(best, fit)
     return best
 
 
