@@ -91,6 +91,17 @@ SYMMETRIES: dict[str, Symmetry] = _build_symmetries()
 SYMMETRY_NAMES: tuple[str, ...] = tuple(sorted(SYMMETRIES))
 
 
+def box_rotations(extent: np.ndarray, tolerance: float = 0.05) -> np.ndarray:
+    """(K, 3, 3) rotations of the cube group mapping an axis-aligned box of these extents onto
+    itself about its centre (sides within `tolerance` x its longest count as equal); the
+    identity first."""
+    cube = SYMMETRIES["cube"].rotations
+    extent = np.asarray(extent, np.float64)
+    permuted = np.abs(np.einsum("kij,j->ki", cube, extent))
+    same = np.all(np.abs(permuted - extent) <= tolerance * np.max(extent), axis=1)
+    return cube[same]
+
+
 def get_symmetry(name: str | Symmetry | None, where: str = "symmetry") -> Symmetry:
     """The symmetry called `name` (None or "" is `none`); a FociError names what is accepted."""
     if isinstance(name, Symmetry):

@@ -30,7 +30,7 @@ from foci_core.types import (
 from .compliance import CompliantTracker
 from .config import ExecutionSettings
 from .fixtures import within_an_object
-from .outcomes import Correction, StepOutcome
+from .outcomes import AirApproach, Correction, StepOutcome
 
 # a segment that starts with the held object inside its target is entered from up to this far
 # back along its first stretch (m), where the object is this far clear of the target's hull
@@ -175,7 +175,7 @@ class Executor:
             compliance = CompliantTracker(self, self.settings.compliance)
             tare = compliance.tare()
         approach, descent, arrive, planned = (
-            ([], None, None, 0.0) if not carried else self._from_above(robot_tcp[0], approach_scene or scene, closed)
+            AirApproach.none() if not carried else self._from_above(robot_tcp[0], approach_scene or scene, closed)
         )
         seconds += planned
         if not carried and closed:
@@ -214,12 +214,12 @@ class Executor:
                     robot_tcp = Pose(self.embodiment.to_robot(canonical_tcp).matrix.reshape(-1, 4, 4))
                     scene = correction.scene or scene
                     again = self._over_and_down(robot_tcp[0], approach_scene or scene, closed)
-                    seconds += again[3]
-                    if again[1] is None:
+                    seconds += again.seconds
+                    if again.descent is None:
                         return StepOutcome(False, EpisodeFailure.PLANNING, "re-planned approach failed", seconds)
-                    for rest in again[0]:
+                    for rest in again.before:
                         self.sim.execute(rest)
-                    descent, arrive = again[1], again[2]
+                    descent, arrive = again.descent, again.arrive
                     break
         if descent is not None:
             down = self.track_robot_tcp(descent, approach_scene or scene, closed)
@@ -242,40 +242,37 @@ class Executor:
         rest.plan_seconds += seconds
         return rest
 
-    def _from_above(
-        self, robot_tcp: Pose, scene: PlanningScene, closed: bool
-    ) -> tuple[list[JointTrajectory], Pose | None, np.ndarray | None, float]:
+    def _from_above(self, robot_tcp: Pose, scene: PlanningScene, closed: bool) -> AirApproach:
         """A held object's free move to a segment's first waypoint `robot_tcp` by way of the air:
         a straight rise of `approach_from_above` m where the arm is (where it can be followed),
         the planned path to that height above the waypoint, and a straight descent onto it.
-        Returns the trajectories to execute before the descent, the descent (one waypoint), the
-        joints its plan ends at, and the planning seconds. The first waypoint is often just
+        The first waypoint is often just
         above the target (a hook hovering over the cube it is to pull), and a grasped object
         often starts beside it on the table; a free path between the two skims past the target
         with the planner's few millimetres, which a loaded arm lagging below its plan does not
-        keep. ([], None, None, s) where the settings turn it off, nothing is held, the move is
+        keep. No descent (`AirApproach.none`) where the settings turn it off, nothing is held, the move is
         shorter than twice the rise (the hand already there, as after grasping a handle), or
         the way from above cannot be planned: then the path goes straight to the waypoint."""
         height = self.settings.approach_from_above
         if height <= 0 or scene.attached is None:
-            return [], None, None, 0.0
+            return AirApproach.none()
         tcp = self.sim.tcp_pose()
         if np.linalg.norm(tcp.translation - robot_tcp.translation) < 2 * height:
-            return [], None, None, 0.0
+            return AirApproach.none()
         up = Pose.from_rt(None, np.array([0.0, 0.0, height]))
         start, before, seconds = self.sim.qpos(), [], 0.0
         rise = self.planner.track(start, Pose((up @ tcp).matrix[None]), scene, gripper_closed=closed)
         seconds += rise.planning_time
         if rise.success:
             start, before = rise.trajectory.positions[-1], [rise.trajectory]
-        over, descent, arrive, planned = self._over_and_down(robot_tcp, scene, closed, start)
-        if descent is None:
-            return [], None, None, seconds + planned
-        return before + over, descent, arrive, seconds + planned
+        over = self._over_and_down(robot_tcp, scene, closed, start)
+        if over.descent is None:
+            return AirApproach.none(seconds + over.seconds)
+        return AirApproach(before + over.before, over.descent, over.arrive, seconds + over.seconds)
 
     def _over_and_down(
         self, robot_tcp: Pose, scene: PlanningScene, closed: bool, start: np.ndarray | None = None
-    ) -> tuple[list[JointTrajectory], Pose | None, np.ndarray | None, float]:
+    ) -> AirApproach:
         """The planned path from `start` (default: the arm now) to `approach_from_above` over
         the waypoint `robot_tcp`, and the straight descent onto it (see `_from_above`)."""
         up = Pose.from_rt(None, np.array([0.0, 0.0, self.settings.approach_from_above]))
@@ -283,13 +280,13 @@ class Executor:
         first = self.planner.plan_to_pose(start, up @ robot_tcp, scene, gripper_closed=closed)
         seconds = first.planning_time
         if not first.success:
-            return [], None, None, seconds
+            return AirApproach.none(seconds)
         descent = Pose(robot_tcp.matrix[None])
         down = self.planner.track(first.trajectory.positions[-1], descent, scene, gripper_closed=closed)
         seconds += down.planning_time
         if not down.success:
-            return [], None, None, seconds
-        return [first.trajectory], descent, down.trajectory.positions[-1], seconds
+            return AirApproach.none(seconds)
+        return AirApproach([first.trajectory], descent, down.trajectory.positions[-1], seconds)
 
     def way_in(self, canonical_tcp: Pose, scene: PlanningScene, target: str) -> Pose:
         """`canonical_tcp` with a waypoint put in front where its first one has the held object

@@ -4,13 +4,14 @@ failure on perception, and a closed-loop correction of the waypoints still to co
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from foci_core.geometry.se3 import Pose
 from foci_core.geometry.symmetry import pose_error
 from foci_core.parts.privileged import SCORING, privileged
-from foci_core.types import EpisodeFailure, Observation, PlanningScene
+from foci_core.types import EpisodeFailure, JointTrajectory, Observation, PlanningScene
 
 from .config import ExecutionSettings
 
@@ -24,6 +25,21 @@ class StepOutcome:
     moved: bool = False  # whether the arm moved before a failure (then no retry from the start)
     followed: int | None = None  # a track cut short (`partial`): how many of its waypoints were followed
     details: dict = field(default_factory=dict)  # what the compliant tracker met, for the record
+
+
+class AirApproach(NamedTuple):
+    """A held object's way to a segment's first waypoint by the air (`Executor._from_above`):
+    the trajectories to execute before the descent, the descent (one waypoint; None: no way
+    from above), the joints its plan ends at, and the planning seconds."""
+
+    before: list[JointTrajectory]
+    descent: Pose | None
+    arrive: np.ndarray | None
+    seconds: float
+
+    @classmethod
+    def none(cls, seconds: float = 0.0) -> AirApproach:
+        return cls([], None, None, seconds)
 
 
 @dataclass

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from foci_core.geometry.se3 import Pose, rotation_angle
-from foci_core.geometry.symmetry import SYMMETRIES
+from foci_core.geometry.symmetry import box_rotations
 from foci_core.perception.pointcloud import sample_surface
 from foci_core.types import Mesh
 
@@ -31,8 +31,8 @@ def shape_twins(mesh: Mesh) -> list[np.ndarray]:
     scene.add_triangles(vertices.astype(np.float32), np.asarray(mesh.faces, np.uint32))
     samples, _ = sample_surface(mesh, _SAMPLES, np.random.default_rng(0))
     twins = []
-    for g in SYMMETRIES["cube"].rotations:
-        if np.allclose(g, np.eye(3)) or np.max(np.abs(np.abs(g @ extent) - extent)) > 0.02 * np.max(extent):
+    for g in box_rotations(extent, 0.02):
+        if np.allclose(g, np.eye(3)):
             continue
         mapped = (samples - centre) @ g.T + centre
         off = scene.compute_distance(o3d.core.Tensor(mapped.astype(np.float32))).numpy()

@@ -78,7 +78,6 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         self._last_colors: dict[str, np.ndarray] = {}
         self.last_info: dict[str, Any] = {}  # what the last picture gave: seconds, clusters, scores
         self._scores: dict[str, Any] | None = None
-        self._closed_tcp: np.ndarray | None = None  # a closed gripper's TCP at this picture
 
     def begin_episode(self, seed: int) -> None:
         # an episode's models are its own (a peg drawn anew): cues of the last ones go
@@ -113,7 +112,7 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         bodies = [o for o in task.objects if o not in task.markers and models.get(o) is not None]
         cues = {o: self._cue(models[o]) for o in bodies}
         clusters = [above[c] for c in voxel_clusters(points[above], cfg.cluster_cell, cfg.min_cluster_points)]
-        self._closed_tcp = robot.tcp_pose.translation if robot.gripper_closed else None
+        closed_tcp = robot.tcp_pose.translation if robot.gripper_closed else None
         if robot.gripper_closed:
             clusters = self._join_at_tcp(clusters, points, robot.tcp_pose.translation)
         clusters = self._split_by_colour(clusters, points, chroma, bright, cues)
@@ -123,7 +122,7 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         rest = [o for o in bodies if o not in claimed]
         found = {
             **claimed,
-            **self._assign(rest, cues, clusters, points, heights, chroma, bright, frame, models, on_robot),
+            **self._assign(rest, cues, clusters, points, heights, chroma, bright, frame, models, on_robot, closed_tcp),
         }
         band = free[(split.height > -cfg.table_band) & (split.height <= cfg.table_band) & ~split.above]
         lit = band[bright[band]]
@@ -225,14 +224,15 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         return self._registration
 
     def _assign(
-        self, bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot
+        self, bodies, cues, clusters, points, heights, chroma, bright, frame, models, on_robot, closed_tcp=None
     ) -> dict[str, np.ndarray]:
         """Object -> indices of its points: score every (object, cluster), confirm close calls by
-        shape, then take the best pairs first."""
+        shape, then take the best pairs first. A cluster at `closed_tcp` (a closed gripper's TCP)
+        is held, and sized as it hangs."""
         cfg = self.config
         if not bodies or not clusters:
             return {}
-        tcp = self._closed_tcp
+        tcp = closed_tcp
         held = [
             tcp is not None and float(np.min(np.linalg.norm(points[c] - tcp, axis=1))) < _TCP_REACH for c in clusters
         ]

@@ -68,12 +68,9 @@ def envelope_rotations(extent: np.ndarray, tolerance: float = 0.05) -> np.ndarra
     """Rotations mapping a bounding box of these extents onto itself (sides within `tolerance`
     count as equal). A pose and its turns by these look alike from far; only details (a hole, a
     prong, a handle) tell them apart, so each is tried before the refinement."""
-    from foci_core.geometry.symmetry import SYMMETRIES
+    from foci_core.geometry.symmetry import box_rotations
 
-    cube = SYMMETRIES["cube"].rotations
-    permuted = np.abs(np.einsum("kij,j->ki", cube, extent))
-    same = np.all(np.abs(permuted - extent) <= tolerance * np.max(extent), axis=1)
-    return cube[same]
+    return box_rotations(extent, tolerance)
 
 
 def build_model(mesh: Mesh, cfg: RegistrationConfig) -> Model:
