@@ -232,9 +232,9 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         cfg = self.config
         if not bodies or not clusters:
             return {}
-        tcp = closed_tcp
         held = [
-            tcp is not None and float(np.min(np.linalg.norm(points[c] - tcp, axis=1))) < _TCP_REACH for c in clusters
+            closed_tcp is not None and float(np.min(np.linalg.norm(points[c] - closed_tcp, axis=1))) < _TCP_REACH
+            for c in clusters
         ]
         extents = [cluster_extents(points[c], heights[c], h) for c, h in zip(clusters, held)]
         exact = [standing_axis(e, heights[c], h) for e, c, h in zip(extents, clusters, held)]
