@@ -69,7 +69,7 @@ def test_drawer_put_needs_the_cube_inside_and_the_drawer_shut(sim):
     low, high = env.drawer_floor_local()
     drawer = env.drawer.pose.to_transformation_matrix()[0].cpu().numpy()
     inside = (drawer @ np.append([(low[0] + high[0]) / 2, 0.0, low[2] + 0.021], 1.0))[:3]
-    env.cube.set_pose(Pose.create_from_pq(p=torch.tensor([inside], dtype=torch.float32)))
+    env.cube.set_pose(Pose.create_from_pq(p=torch.tensor(inside[None], dtype=torch.float32)))
     assert sim.success()
     env.cabinet_articulation.set_qpos(torch.tensor([[0.5 * env.drawer_travel]]))  # left half open
     assert not sim.success()

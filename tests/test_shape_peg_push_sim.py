@@ -32,7 +32,8 @@ def _set_pose(actor, xyz, yaw=0.0):
 
     actor.set_pose(
         Pose.create_from_pq(
-            p=torch.tensor([xyz], dtype=torch.float32), q=torch.tensor([euler2quat(0, 0, yaw)], dtype=torch.float32)
+            p=torch.tensor(np.array([xyz]), dtype=torch.float32),
+            q=torch.tensor(np.array([euler2quat(0, 0, yaw)]), dtype=torch.float32),
         )
     )
 

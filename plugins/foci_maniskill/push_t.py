@@ -81,7 +81,8 @@ class FociPushTEnv(PushTEnv):
             gx, gy = self._uniform(*GOAL_X), self._uniform(*GOAL_Y)
             self.goal_tee.set_pose(
                 Pose.create_from_pq(
-                    p=torch.tensor([[gx, gy, 1e-3]]), q=torch.tensor([euler2quat(0, 0, GOAL_YAW)], dtype=torch.float32)
+                    p=torch.tensor([[gx, gy, 1e-3]]),
+                    q=torch.tensor(np.array([euler2quat(0, 0, GOAL_YAW)]), dtype=torch.float32),
                 )
             )
             self._set_goal_frame(gx, gy, GOAL_YAW)
@@ -89,7 +90,7 @@ class FociPushTEnv(PushTEnv):
             start = [gx + self._uniform(-LATERAL, LATERAL), gy - self._uniform(*PUSH_DISTANCE), 0.04 / 2 + 1e-3]
             self.tee.set_pose(
                 Pose.create_from_pq(
-                    p=torch.tensor([start]), q=torch.tensor([euler2quat(0, 0, GOAL_YAW)], dtype=torch.float32)
+                    p=torch.tensor([start]), q=torch.tensor(np.array([euler2quat(0, 0, GOAL_YAW)]), dtype=torch.float32)
                 )
             )
             self.ee_goal_pos.set_pose(Pose.create_from_pq(p=torch.tensor([[0.0, 0.0, -1.0]])))

@@ -124,7 +124,7 @@ class ShapeSortEnv(_TableArticulationEnv):
             self.piece.set_pose(
                 Pose.create_from_pq(
                     p=torch.tensor([[px, py, PIECE_HALF_THICKNESS]]),
-                    q=torch.tensor([euler2quat(0, 0, yaw)], dtype=torch.float32),
+                    q=torch.tensor(np.array([euler2quat(0, 0, yaw)]), dtype=torch.float32),
                 )
             )
             self.piece.set_linear_velocity(torch.zeros((1, 3)))
