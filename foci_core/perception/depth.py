@@ -25,6 +25,7 @@ from foci_core.types import CameraFrame
 
 NOISE_FLOOR = 0.0005  # m: depth noise below this is left as it is
 EDGE = 0.01  # m: neighbours farther apart in depth than this lie on different surfaces
+INTERIOR = 0.8  # a pixel whose plane keeps fewer of its window's pixels than this is by an edge
 
 
 def depth_image(frame: CameraFrame, row_step: int = 1) -> np.ndarray:
@@ -73,12 +74,14 @@ def filtered_depth(image: np.ndarray, noise: float, radius: int = 2) -> np.ndarr
     v = np.array([dy - radius for dy, _ in offsets], np.float32)
     with np.errstate(invalid="ignore"):
         keep = np.abs(window) < EDGE
-    shift = np.zeros(len(centre), np.float32)
     for _ in range(2):
         a, b, c = _plane(window, keep, u, v)
-        shift = np.where(np.isfinite(a), a, 0.0).astype(np.float32)
         with np.errstate(invalid="ignore"):
             keep = np.abs(window - (a[None] + u[:, None] * b[None] + v[:, None] * c[None])) < 3.0 * noise
+    # A pixel by an edge (another surface in its window) keeps its own depth: a plane fitted
+    # beside a silhouette leans towards the other surface, and lifts a table pixel off the table.
+    interior = keep.sum(axis=0) >= INTERIOR * np.isfinite(window).sum(axis=0)
+    shift = np.where(np.isfinite(a) & interior, a, 0.0).astype(np.float32)
     out = np.full_like(image, np.nan)
     out[valid] = centre + shift
     return out
