@@ -246,13 +246,13 @@ class Executor:
         """A held object's free move to a segment's first waypoint `robot_tcp` by way of the air:
         a straight rise of `approach_from_above` m where the arm is (where it can be followed),
         the planned path to that height above the waypoint, and a straight descent onto it.
-        The first waypoint is often just
-        above the target (a hook hovering over the cube it is to pull), and a grasped object
-        often starts beside it on the table; a free path between the two skims past the target
-        with the planner's few millimetres, which a loaded arm lagging below its plan does not
-        keep. No descent (`AirApproach.none`) where the settings turn it off, nothing is held, the move is
-        shorter than twice the rise (the hand already there, as after grasping a handle), or
-        the way from above cannot be planned: then the path goes straight to the waypoint."""
+        The first waypoint is often just above the target (a hook hovering over the cube it is
+        to pull), and a grasped object often starts beside it on the table; a free path between
+        the two skims past the target with the planner's few millimetres, which a loaded arm
+        lagging below its plan does not keep. No descent (`AirApproach.none`) where the settings
+        turn it off, nothing is held, the move is shorter than twice the rise (the hand already
+        there, as after grasping a handle), or the way from above cannot be planned: then the
+        path goes straight to the waypoint."""
         height = self.settings.approach_from_above
         if height <= 0 or scene.attached is None:
             return AirApproach.none()
