@@ -108,7 +108,8 @@ def measure(
                 timing["seconds"].append(time.perf_counter() - started)
                 timing["cpu_seconds"].append(time.process_time() - cpu)
                 truth, robot_truth = _truth(frame)
-                tree = cKDTree(frame.points)
+                # the found clouds are rows of the frame the grounding read (model-search filters noisy depth)
+                tree = cKDTree(getattr(grounding, "seen", lambda f: f)(frame).points)
                 if robot_truth is not None and len(robot_truth) and found.robot_cloud is not None:
                     taken = _indices(tree, found.robot_cloud)
                     timing["robot_recall"].append(len(np.intersect1d(taken, robot_truth)) / len(robot_truth))
