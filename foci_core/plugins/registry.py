@@ -125,6 +125,12 @@ class Registry:
     def blocked(self) -> list[PluginInfo]:
         return [i for i in self.sources.values() if i.status == "blocked"]
 
+    @property
+    def installed_only(self) -> bool:
+        """Whether a new process that loads the installed plugins gets this registry's parts: no
+        plugin was added in this process only (`load_registry(extra_plugins=...)`, as tests do)."""
+        return all(name in self.entry_point_names for name, i in self.sources.items() if i.status == "loaded")
+
     def add_plugin(
         self, module: Any, distribution: str = LOCAL_DIST, version: str = "", name: str | None = None
     ) -> PluginInfo:

@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 import os
+import time
 from collections.abc import Collection
 from pathlib import Path
 from typing import Any
@@ -121,6 +122,35 @@ def clear_for_training(checkpoint_dir: Path, made_from: dict[str, str], fresh: b
             entry.unlink()
         removed = True
     return removed
+
+
+def start_training(checkpoint_dir: Path, run_dir: Path, recipe: Recipe, made_from: dict[str, str], fresh: bool) -> None:
+    """Make `checkpoint_dir` ready for a training of the tasks of `made_from` (task -> demos
+    digest): cleared where it is made again or from other demos (never resumed from another's
+    snapshot), with the run's recipe.yaml and versions.json and the record of what made it, so
+    that the checkpoint can be evaluated and checked on its own."""
+    clear_for_training(checkpoint_dir, made_from, fresh=fresh)
+    checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("recipe.yaml", "versions.json"):
+        write_text_atomic(checkpoint_dir / name, (run_dir / name).read_text(encoding="utf-8"))
+    write_record(checkpoint_dir, recipe, list(made_from), run_dir, made_from)
+
+
+def finish_training(
+    checkpoint_dir: Path, path: Path, started: float, made_from: dict[str, str], segments: dict[str, str]
+) -> None:
+    """Record a finished training (its tasks, seconds since `started` by `time.perf_counter`,
+    demos and the digest of the segments record each task was learnt by) and mark it done."""
+    write_json_atomic(
+        checkpoint_dir / "training.json",
+        {
+            "tasks": list(made_from),
+            "seconds": round(time.perf_counter() - started, 2),
+            "made_from": made_from,
+            "segments": segments,
+        },
+    )
+    mark_done(checkpoint_dir, path)
 
 
 def _skipped(relative: Path) -> bool:

@@ -82,7 +82,9 @@ _POOL_WORKER: EpisodeWorker | None = None
 _ONE_THREAD = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
 
 
-def _pool_init() -> None:
+def init_worker_process() -> None:
+    """Set up a spawned pool process: one compute thread, Ctrl-C left to the parent, and an end
+    with the parent."""
     import signal
 
     for name, value in _ONE_THREAD.items():  # before numpy or torch is imported in this process
@@ -191,7 +193,7 @@ class LocalExecutor(EpisodeExecutor):
         if self._pool is None:
             # spawned, not forked: a fork would copy this process's SAPIEN and torch state
             self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=_pool_init
+                self.workers, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker_process
             )
         return self._pool
 

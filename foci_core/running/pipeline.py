@@ -33,7 +33,7 @@ from foci_core.cli.console import progress_bar
 from foci_core.data.demo_digest import content_digest
 from foci_core.data.demofile import read_demos
 from foci_core.errors import DataFileError, FociError, MissingStageError
-from foci_core.files import read_json_object, write_text_atomic
+from foci_core.files import read_json_object
 from foci_core.geometry.relative_motion import read_segments, segments_digest
 from foci_core.parts.grounding import frames_missing
 from foci_core.parts.privileged import guard_demo
@@ -46,10 +46,10 @@ from foci_core.running.built_parts import Parts
 from foci_core.running.checkpoints import (
     MARKER,
     check_checkpoint,
-    clear_for_training,
+    finish_training,
     mark_done,
     resolve_marker,
-    write_record,
+    start_training,
 )
 from foci_core.running.collect import collect_to_file, stale_frames
 from foci_core.running.episode_rows import SeedList, check_rows, read_rows
@@ -61,6 +61,7 @@ from foci_core.running.evaluation import (
     read_warmups,
 )
 from foci_core.running.runfolder import holds_results, prepare_run_dir, released_after, write_json
+from foci_core.running.training_pool import train_elsewhere, training_workers
 from foci_core.types import Demo, TaskSpec
 
 STAGES = ("demos", "segments", "train", "evaluate", "report")
@@ -86,6 +87,7 @@ class Pipeline:
         self.parts = Parts(self.recipe, self.registry)
         self.demos_dir = self.demos_dir or self.run_dir / "demos"
         self._segmented: set[str] = set()  # tasks whose segments record this run made
+        self._trained: set[str] = set()  # tasks whose checkpoint this run trained (here or in a worker)
 
     # ------------------------------------------------------------------ helpers
     def tasks(self) -> list[TaskSpec]:
@@ -140,6 +142,9 @@ class Pipeline:
         from hashlib import sha256
 
         return sha256(self.demo_file(task).read_bytes()).hexdigest()[:16]
+
+    def _made_from(self, tasks: list[TaskSpec]) -> dict[str, str]:
+        return {t.name: self.demos_digest(t) for t in tasks}
 
     def _made_from_other_demos(self, record: Path, task: TaskSpec, what: str) -> bool:
         """Whether the JSON `record` names demos other than the task's file holds now (a record
@@ -308,29 +313,62 @@ class Pipeline:
         policy = self.parts.policy
         if policy.multitask():
             return self._train_together(policy)
+        failures = self._train_elsewhere()
         out: dict[str, str] = {}
         for task in self.tasks():
             with self._task_stage(task, "train"):
-                ckpt_dir = self.checkpoint_dir(task)
-                record = self._segments(task)  # the demos are grounded for it only where it is made
-                digest = segments_digest(record)
-                if (
-                    (ckpt_dir / MARKER).exists()
-                    and not self.fresh
-                    and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")
-                    and not self._trained_on_other_segments(ckpt_dir, {task.name: digest})
-                ):
-                    out[task.name] = str(resolve_marker(ckpt_dir))
-                    self._say(f"training {task.name}: reusing {out[task.name]}")
-                    continue
-                started = time.perf_counter()
-                demos = self.learning_demos(task)
-                given = self._given_segments(task, record, demos)  # a record that does not fit: refused first
-                self._start_checkpoint(ckpt_dir, [task])
-                path = policy.train(demos, task, ckpt_dir, **given)
-                self._finish_checkpoint(ckpt_dir, [task], Path(path), started, {task.name: digest})
-                out[task.name] = str(path)
+                if task.name in failures:
+                    raise failures[task.name]
+                out[task.name] = self.train_task(task)
         return out
+
+    def train_task(self, task: TaskSpec) -> str:
+        """Train `task`'s checkpoint, or reuse the one there (made from the same demos and
+        segments); its path."""
+        ckpt_dir = self.checkpoint_dir(task)
+        record = self._segments(task)  # the demos are grounded for it only where it is made
+        digest = segments_digest(record)
+        if self._reusable(task, digest):
+            path = str(resolve_marker(ckpt_dir))
+            if task.name not in self._trained:
+                self._say(f"training {task.name}: reusing {path}")
+            return path
+        started = time.perf_counter()
+        demos = self.learning_demos(task)
+        given = self._given_segments(task, record, demos)  # a record that does not fit: refused first
+        start_training(ckpt_dir, self.run_dir, self.recipe, self._made_from([task]), self.fresh)
+        path = self.parts.policy.train(demos, task, ckpt_dir, **given)
+        finish_training(ckpt_dir, Path(path), started, self._made_from([task]), {task.name: digest})
+        self._trained.add(task.name)
+        return str(path)
+
+    def _reusable(self, task: TaskSpec, digest: str) -> bool:
+        """Whether the task's checkpoint there may be used: done, trained in this run or not
+        `fresh`, and made from the demos and segments (`digest`) there now."""
+        ckpt_dir = self.checkpoint_dir(task)
+        return (
+            (ckpt_dir / MARKER).exists()
+            and (not self.fresh or task.name in self._trained)
+            and not self._made_from_other_demos(ckpt_dir / "training.json", task, "training")
+            and not self._trained_on_other_segments(ckpt_dir, {task.name: digest})
+        )
+
+    def _train_elsewhere(self) -> dict[str, FociError]:
+        """Train the tasks that need it in a pool of worker processes where the executor allows
+        more than one; what failed there, by task, to be recorded here."""
+        section = self.recipe.model.executor
+        # the workers load the installed plugins: a registry with others trains here
+        if not self.registry.installed_only or training_workers(section.type, section.workers, len(self.tasks())) < 2:
+            return {}
+        digests: dict[str, str] = {}
+        for task in self.tasks():  # the records first, here: one that fails is this process's to say
+            with self._task_stage(task, "train"):
+                digests[task.name] = segments_digest(self._segments(task))
+        wanted = [t.name for t in self.tasks() if not self._reusable(t, digests[t.name])]
+        workers = training_workers(section.type, section.workers, len(wanted))
+        if workers < 2:
+            return {}
+        return train_elsewhere(self, wanted, workers)
 
     def _trained_on_other_segments(self, ckpt_dir: Path, digests: dict[str, str]) -> bool:
         """Whether the checkpoint's training.json names other segments than the segments stage's
@@ -340,30 +378,6 @@ class Pipeline:
             return False
         self._say(f"training {', '.join(digests)}: made from other segments than segments/ holds now; training again")
         return True
-
-    def _start_checkpoint(self, ckpt_dir: Path, tasks: list[TaskSpec]) -> None:
-        made_from = {t.name: self.demos_digest(t) for t in tasks}
-        # a training made again, or of other demos, starts afresh: never from another's snapshot
-        clear_for_training(ckpt_dir, made_from, fresh=self.fresh)
-        ckpt_dir.mkdir(parents=True, exist_ok=True)
-        # a checkpoint folder carries what made it, so it can be evaluated (and checked) on its own
-        for name in ("recipe.yaml", "versions.json"):
-            write_text_atomic(ckpt_dir / name, (self.run_dir / name).read_text(encoding="utf-8"))
-        write_record(ckpt_dir, self.recipe, [t.name for t in tasks], self.run_dir, made_from)
-
-    def _finish_checkpoint(
-        self, ckpt_dir: Path, tasks: list[TaskSpec], path: Path, started: float, segments: dict[str, str]
-    ) -> None:
-        write_json(
-            ckpt_dir / "training.json",
-            {
-                "tasks": [t.name for t in tasks],
-                "seconds": round(time.perf_counter() - started, 2),
-                "made_from": {t.name: self.demos_digest(t) for t in tasks},
-                "segments": segments,  # the digest of the segments record each task was learnt by
-            },
-        )
-        mark_done(ckpt_dir, path)
 
     def _train_together(self, policy: Any) -> dict[str, str]:
         """Multi-task: one checkpoint for every task of the recipe; each task's DONE names it."""
@@ -383,14 +397,14 @@ class Pipeline:
         ):
             self._say(f"training {', '.join(t.name for t in tasks)} together: reusing {shared}")
         else:
-            self._start_checkpoint(shared, tasks)
+            start_training(shared, self.run_dir, self.recipe, self._made_from(tasks), self.fresh)
             started = time.perf_counter()
             try:
                 demos = {t.name: self.learning_demos(t) for t in tasks}
                 given = {t.name: self._given_segments(t, records[t.name], demos[t.name]) for t in tasks}
                 segments = {name: kwargs["segments"] for name, kwargs in given.items() if kwargs}
                 path = policy.train_tasks(demos, tasks, shared, **({"segments": segments} if segments else {}))
-                self._finish_checkpoint(shared, tasks, Path(path), started, digests)
+                finish_training(shared, Path(path), started, self._made_from(tasks), digests)
             except FociError as exc:
                 return self._failed_together(tasks, exc)
         path = resolve_marker(shared)
