@@ -9,7 +9,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import signal
+import subprocess
 import sys
+import time
 
 import pytest
 from rich.console import Console
@@ -21,7 +24,9 @@ from foci_core.running.pipeline import FAILED_FILE, Pipeline
 from foci_core.running.training_pool import training_workers
 from tests import toy_training
 from tests.test_checkpoints import _framed
+from tests.test_cli import FOCI
 from tests.test_demofile import ENV, _demo
+from tests.test_run_folders import _alive, _children, _wait_for
 
 
 @pytest.fixture
@@ -52,11 +57,12 @@ def _checkpoint(folder, task, name):
     return json.loads((folder / "checkpoints" / task / name).read_text())
 
 
-def test_tasks_train_in_worker_processes_to_the_weights_they_get_here(registry, tmp_path):
-    here, pool = _run_folder(tmp_path / "here", toy_training.TASKS), _run_folder(tmp_path / "pool", toy_training.TASKS)
-    _train(registry, here, {"type": "serial"})
+def test_tasks_train_in_worker_processes_to_the_weights_they_get_here_and_a_failure_is_recorded(registry, tmp_path):
+    tasks = (*toy_training.TASKS, toy_training.BROKEN)
+    here, pool = _run_folder(tmp_path / "here", tasks), _run_folder(tmp_path / "pool", tasks)
+    _train(registry, here, {"type": "serial"}, tasks)
     said = Console(record=True, width=200)
-    _train(registry, pool, {"type": "local", "workers": 2}, said=said)
+    _train(registry, pool, {"type": "local", "workers": 2}, tasks, said)
     pids = set()
     for task in toy_training.TASKS:
         assert _checkpoint(here, task, "trained_by.json")["pid"] == os.getpid()
@@ -64,27 +70,18 @@ def test_tasks_train_in_worker_processes_to_the_weights_they_get_here(registry, 
         assert _checkpoint(pool, task, "weights.json") == _checkpoint(here, task, "weights.json")  # bit for bit
         assert (pool / "checkpoints" / task / "DONE").is_file()
         assert json.loads((pool / "checkpoints" / task / "training.json").read_text())["tasks"] == [task]
-    assert os.getpid() not in pids and len(pids) == 2  # three tasks shared out over two workers
+    assert os.getpid() not in pids and len(pids) == 2  # four tasks shared out over two workers
+    # the task whose training failed in a worker is recorded as the serial stage records it
+    failed = json.loads((pool / FAILED_FILE).read_text())
+    assert failed == json.loads((here / FAILED_FILE).read_text())
+    assert failed == {toy_training.BROKEN: f"train: task '{toy_training.BROKEN}': no interaction to learn (toy)"}
+    assert not (pool / "checkpoints" / toy_training.BROKEN / "DONE").exists()
     text = said.export_text()
-    assert "training 3 tasks on 2 processes" in text and "reusing" not in text
-    # trained once: a second run reuses every checkpoint and starts no worker
+    assert "training 4 tasks on 2 processes" in text and "reusing" not in text and "Traceback" not in text
+    # trained once: a second run reuses every checkpoint; the failed task alone is tried again, here
     said = Console(record=True, width=200)
-    _train(registry, pool, {"type": "local", "workers": 2}, said=said)
+    _train(registry, pool, {"type": "local", "workers": 2}, tasks, said)
     assert said.export_text().count("reusing") == 3 and "processes" not in said.export_text()
-
-
-def test_a_task_whose_training_fails_in_a_worker_is_recorded_and_the_others_train(registry, tmp_path):
-    tasks = (toy_training.BROKEN, *toy_training.TASKS[:2])
-    folder = _run_folder(tmp_path / "run", tasks)
-    said = Console(record=True, width=200)
-    _train(registry, folder, {"type": "local", "workers": 2}, tasks, said)
-    failed = json.loads((folder / FAILED_FILE).read_text())
-    assert list(failed) == [toy_training.BROKEN]
-    assert failed[toy_training.BROKEN] == f"train: task '{toy_training.BROKEN}': no interaction to learn (toy)"
-    assert not (folder / "checkpoints" / toy_training.BROKEN / "DONE").exists()
-    for task in tasks[1:]:
-        assert (folder / "checkpoints" / task / "DONE").is_file()
-    assert "Traceback" not in said.export_text()
 
 
 def test_the_number_of_training_processes():
@@ -94,3 +91,36 @@ def test_the_number_of_training_processes():
     assert training_workers("auto", 0, 9, cores=4) == 4
     assert training_workers("local", 3, 9, cores=8) == 3
     assert training_workers("local", 0, 1, cores=8) == 1  # one task: trained here, no pool
+
+
+def test_ctrl_c_while_the_workers_train_stops_them_and_the_same_command_trains_again(registry, tmp_path):
+    """Ctrl-C twice while both workers train: exit 130 with one line, the workers gone with the
+    command, no checkpoint marked done; the same command then trains every task."""
+    pytest.importorskip("psutil")
+    import yaml
+
+    folder = _run_folder(tmp_path / "run", toy_training.TASKS[:2])
+    recipe = tmp_path / "recipe.yaml"
+    settings = dict(toy_training.RECIPE, tasks=list(toy_training.TASKS[:2]), executor={"type": "local", "workers": 2})
+    recipe.write_text(yaml.safe_dump(settings))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), toy_training.PAUSE: "60"}
+    command = [FOCI, "train", str(recipe), "--out", str(folder)]
+    proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 120)
+        time.sleep(5)  # both are in their trainings' pause
+        workers = _children(proc.pid)
+        for _ in range(2):
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.3)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and len([line for line in err.splitlines() if line.startswith("error:")]) == 1, err
+    assert _wait_for(lambda: not _alive(workers), 15), f"workers left running: {_alive(workers)}"
+    assert not any((folder / "checkpoints" / t / "DONE").exists() for t in toy_training.TASKS[:2])
+    env[toy_training.PAUSE] = "0"
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert all((folder / "checkpoints" / t / "DONE").is_file() for t in toy_training.TASKS[:2])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import time
 from pathlib import Path
 
 from foci_core import hookimpl
@@ -19,6 +20,7 @@ from tests.toy_plugins import TOY_RECIPE, TOY_TASK
 
 TASKS = ("toy-stack-a", "toy-stack-b", "toy-stack-c")
 BROKEN = "toy-stack-broken"  # its training fails with a one-line error
+PAUSE = "TOY_TRAINING_PAUSE"  # seconds each training waits before it starts
 RECIPE = {**TOY_RECIPE, "name": "toy-training", "tasks": list(TASKS), "policy": "toy-torch"}
 
 
@@ -33,6 +35,7 @@ class TorchPolicy(Policy):
 
         if task.name == BROKEN:
             raise FociError(f"task '{task.name}': no interaction to learn (toy)")
+        time.sleep(float(os.environ.get(PAUSE, 0)))  # a training long enough to be interrupted
         torch.set_num_threads(1)
         torch.manual_seed(0)
         tcp = np.concatenate([np.asarray(d.tcp_poses.translation, dtype=np.float32) for d in demos])
