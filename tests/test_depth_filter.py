@@ -4,6 +4,8 @@ picture)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from scipy.ndimage import binary_dilation, binary_erosion
 
@@ -63,3 +65,28 @@ def test_the_filter_takes_most_of_the_noise_off_and_keeps_the_edges():
     before, after = (noisy.info.extrinsics.inv().apply(f.points) for f in (noisy, filtered))
     rays = [p / np.linalg.norm(p, axis=1, keepdims=True) for p in (before, after)]
     assert np.allclose(rays[0], rays[1], atol=1e-9)
+
+
+def test_render_ids_reads_the_picture_through_the_filter_so_its_masks_alone_differ():
+    """The `w/ GT masks` upper bound cuts the same filtered picture as `model-search` reads: under
+    depth noise its object points lie on the surface, not 2 mm about it (and `depth_filter:
+    false` keeps the camera's noise)."""
+    from foci_core.parts.privileged import GuardedSegmentation, grant_part
+    from foci_core.plugins.registry import get_registry
+
+    depth, box = _scene_depth()
+    clean = _frame(depth)
+    noisy = _frame(depth + np.random.default_rng(2).normal(0.0, 0.002, depth.shape))
+    inside = np.flatnonzero(binary_erosion(box, iterations=3).ravel())
+    table = np.flatnonzero(~binary_dilation(box, iterations=3).ravel())
+    seg = GuardedSegmentation({"cube_a": inside, "cube_b": np.zeros(0, np.int64)}, None, table)
+    noisy = replace(noisy, segmentation=seg)
+    task = get_registry().task("stack-cube").spec
+    errors = {}
+    for setting in (True, False):
+        part = get_registry().build("grounding", "render-ids", {"depth_filter": setting})
+        grant_part(part)
+        found = part.ground(noisy, None, task, {})
+        errors[setting] = np.sqrt(np.mean(np.sum((found.clouds["cube_a"] - clean.points[inside]) ** 2, axis=1)))
+    assert errors[False] > 0.0018  # the camera's 2 mm, along the rays
+    assert errors[True] < 0.6 * errors[False]

@@ -4,10 +4,9 @@ Only light modules (configs) are imported here; implementations load when a part
 """
 
 from foci_core import hookimpl
-from foci_core.parts.config import GroundingConfig
 
 from .config import NOISE_LEVELS, GroundTruthConfig, NoisyConfig, RegistrationConfig
-from .grounding.config import ModelSearchConfig
+from .grounding.config import DepthFilterConfig, ModelSearchConfig
 
 
 @hookimpl
@@ -15,7 +14,7 @@ def foci_register_grounding(register):
     register(
         "render-ids",
         "foci_perception.render_ids:RenderIdsGrounding",
-        config=GroundingConfig,
+        config=DepthFilterConfig,
         aliases={"gt-masks": {}},
         summary="The renderer's segmentation ids (the 'w/ GT masks' upper bound; privileged)",
     )

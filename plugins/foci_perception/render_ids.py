@@ -1,20 +1,28 @@
 """The `render-ids` grounding: each task object's points cut out of the camera's picture by the
 renderer's segmentation ids. What no real camera gives: the named upper bound "w/ GT masks" (the
-paper's RLBench rows), every read of it counted under the privileged reason `gt-masks`."""
+paper's RLBench rows), every read of it counted under the privileged reason `gt-masks`. Its
+points are those of the picture read through the same depth filter as `model-search`'s, so that
+under depth noise the two differ by their masks alone."""
 
 from __future__ import annotations
 
 from foci_core.errors import PluginError
-from foci_core.parts.config import GroundingConfig
 from foci_core.parts.interfaces import Grounding
 from foci_core.parts.privileged import GT_MASKS, privileged
+from foci_core.perception.depth import denoised
 from foci_core.types import CameraFrame, Grounded, Mesh, RobotState, TaskSpec
+from foci_perception.grounding.config import DepthFilterConfig
 
 
 class RenderIdsGrounding(Grounding):
     """The simulator's render ids (segmentation): the 'w/ GT masks' upper bound."""
 
-    config_class = GroundingConfig
+    config_class = DepthFilterConfig
+
+    def seen(self, frame: CameraFrame) -> CameraFrame:
+        """The picture as this grounding reads it (depth filtered where noisy, `depth_filter`);
+        its points keep their rows, so the segmentation's indices still name them."""
+        return denoised(frame) if self.config.depth_filter else frame
 
     def privileged_reasons(self) -> frozenset[str]:
         return frozenset({GT_MASKS})
@@ -28,6 +36,7 @@ class RenderIdsGrounding(Grounding):
             )
         with privileged(GT_MASKS):
             objects, robot_idx, scene_idx = frame.segmentation.read()
+        frame = self.seen(frame)
         clouds = {name: frame.points[idx] for name, idx in objects.items()}
         colors = None if frame.colors is None else {name: frame.colors[idx] for name, idx in objects.items()}
         return Grounded(

@@ -1,4 +1,4 @@
-"""Recipe keys of the `model-search` grounding (light imports only)."""
+"""Recipe keys of the `model-search` and `render-ids` groundings (light imports only)."""
 
 from __future__ import annotations
 
@@ -9,15 +9,20 @@ from pydantic import Field
 from foci_core.parts.config import GroundingConfig
 
 
-class ModelSearchConfig(GroundingConfig):
-    """The camera alone: the robot removed by its model, the table by a plane, each task object
-    found among the clusters left by its model's shape, size and colour."""
+class DepthFilterConfig(GroundingConfig):
+    """A grounding that reads its picture through the depth filter (`foci_core.perception.depth`)."""
 
     depth_filter: bool = Field(
         True,
         description="filter the depth where the picture is noisy (its noise measured from the picture; "
         "a plane fitted to each pixel's neighbours on its surface), as a camera driver's spatial filter",
     )
+
+
+class ModelSearchConfig(DepthFilterConfig):
+    """The camera alone: the robot removed by its model, the table by a plane, each task object
+    found among the clusters left by its model's shape, size and colour."""
+
     robot_margin: float = Field(0.01, gt=0, description="points this close to an arm or hand link are the robot (m)")
     finger_margin: float = Field(
         0.005, gt=0, description="... to a finger link (kept small: a held object touches the fingers) (m)"
