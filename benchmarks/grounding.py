@@ -12,7 +12,8 @@ robot's points the self-filter took. Goals: median IoU >= 0.9 for every object n
 gripper; grounding <= 0.3 s per observation.
 
     python benchmarks/grounding.py [--scenes 100] [--tasks a,b] [--grounding model-search]
-        [--params '{"cluster_cell": 0.012}'] [--perturbations '{"distractors": 3}'] [--no-pose]
+        [--params '{"cluster_cell": 0.012}'] [--perturbations '{"distractors": 3}']
+        [--camera '{"depth_noise_std": 0.002}'] [--no-pose]
         [--workers 3] [--json] [--save FILE]
         [--into docs/results/perception.md --section TITLE]
     python benchmarks/grounding.py --tables-from FILE [--into ... --section ...]  (a saved run's tables)
@@ -63,7 +64,13 @@ def _iou(found: np.ndarray, truth: np.ndarray) -> float:
 
 
 def measure(
-    task_names: list[str], scenes: int, grounding_name: str, params: dict, pose: bool, perturbations: dict | None = None
+    task_names: list[str],
+    scenes: int,
+    grounding_name: str,
+    params: dict,
+    pose: bool,
+    perturbations: dict | None = None,
+    camera: dict | None = None,
 ) -> dict:
     from dataclasses import replace
 
@@ -74,7 +81,8 @@ def measure(
     from foci_core.types import RobotState
 
     registry = get_registry()
-    simulator = registry.build("simulator", "maniskill", {"perturbations": perturbations} if perturbations else None)
+    settings = {k: v for k, v in (("perturbations", perturbations), ("camera", camera)) if v}
+    simulator = registry.build("simulator", "maniskill", settings or None)
     grounding = registry.build("grounding", grounding_name, params or None)
     estimator = registry.build("pose_estimator", "registration") if pose else None
     rows: dict[tuple[str, str], dict] = {}
@@ -147,6 +155,7 @@ def measure(
         "params": params,
         "first_seed": FIRST_SEED,
         "perturbations": perturbations or {},
+        "camera": camera or {},
         "objects": list(rows.values()),
         "tasks": list(tasks.values()),
     }
@@ -223,16 +232,16 @@ def _commit() -> str:
 def _measure(args) -> dict:
     """The measurement the command line asks for, the tasks spread over `--workers` processes."""
     names, params = args.tasks.split(","), json.loads(args.params)
-    perturbations = json.loads(args.perturbations)
+    perturbations, camera = json.loads(args.perturbations), json.loads(args.camera)
     if args.workers <= 1:
-        return measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations)
+        return measure(names, args.scenes, args.grounding, params, not args.no_pose, perturbations, camera)
     import multiprocessing
 
     shares = [names[i :: args.workers] for i in range(min(args.workers, len(names)))]
     with multiprocessing.get_context("spawn").Pool(len(shares)) as pool:
         parts = pool.starmap(
             measure,
-            [(share, args.scenes, args.grounding, params, not args.no_pose, perturbations) for share in shares],
+            [(share, args.scenes, args.grounding, params, not args.no_pose, perturbations, camera) for share in shares],
         )
     order = {name: i for i, name in enumerate(names)}
     return {
@@ -253,6 +262,9 @@ def main(argv: list[str] | None = None) -> dict:
         "--perturbations",
         default="{}",
         help='JSON simulator.perturbations, e.g. \'{"distractors": 3, "lighting": true}\'',
+    )
+    parser.add_argument(
+        "--camera", default="{}", help="JSON simulator.camera settings, e.g. '{\"depth_noise_std\": 0.002}'"
     )
     parser.add_argument("--workers", type=int, default=1, help="processes the tasks are spread over")
     parser.add_argument("--json", action="store_true")
@@ -281,7 +293,7 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         print(body)
     if into_page:
-        perturbations = result.get("perturbations") or {}
+        perturbations, camera = result.get("perturbations") or {}, result.get("camera") or {}
         measured = result.get("argv")
         source = (
             f"The tables of the per-scene figures in `{args.tables_from}`, measured by `python "
@@ -295,7 +307,8 @@ def main(argv: list[str] | None = None) -> dict:
             ["benchmarks/grounding.py", *(argv or sys.argv[1:])],
             f"{source}Measured at commit {result['commit']}. {result['scenes']} scenes per task, seeds "
             f"{result['first_seed']} on, grounding `{result['grounding']}`, perturbations "
-            f"{json.dumps(perturbations) if perturbations else 'none'}.\n\n{body}",
+            f"{json.dumps(perturbations) if perturbations else 'none'}"
+            f"{f', camera {json.dumps(camera)}' if camera else ''}.\n\n{body}",
         )
     return result
 
