@@ -15,6 +15,7 @@ from foci_core.geometry.se3 import Pose
 from foci_core.types import CameraFrame, Mesh, RobotState, TaskSpec
 from foci_perception.grounding.clusters import voxel_clusters
 from foci_perception.grounding.search import (
+    best_scale,
     cluster_extents,
     colour_split,
     model_cue,
@@ -124,6 +125,39 @@ def test_a_piece_of_the_colour_an_object_shows_joins_it_under_tinted_light():
         clusters = [column_index, spout_index]
         grounding._absorb(found, [1], clusters, ["base"], cues, points, heights, chroma, bright)
         assert (len(found["base"]) == len(points)) is joins, spout_colour
+
+
+def test_where_sizes_are_free_a_cube_standing_proud_beats_boxes_of_other_proportions():
+    """Sizes free (object_scale): a 4 cm cube measured 3.9 x 3.9 across and 4.5 high (a scene just
+    reset holds it a few mm above the table) is the cube, and is fitted at the size its footprint
+    shows; a 4.2 x 4.5 box 3.8 high and one 4.5 x 4.7 across and 5.7 high score below it."""
+    cube = np.array([0.04, 0.04, 0.04])
+    scales = (0.7, 1.3)
+    proud = np.array([0.039, 0.039, 0.045])  # ascending, its height last
+    low = np.array([0.038, 0.042, 0.045])  # the height first
+    tall = np.array([0.045, 0.047, 0.057])
+    fit = size_score(proud, cube, 0.008, scales, 0.25, exact=2)
+    assert fit > 0.93
+    assert size_score(low, cube, 0.008, scales, 0.25, exact=0) < 0.85 * fit
+    assert size_score(tall, cube, 0.008, scales, 0.25, exact=2) < 0.85 * fit
+    # the size its shape is fitted at: its footprint's, not the middle of the tolerance's box
+    assert abs(best_scale(proud, cube, 0.008, scales, 0.25, exact=2) * 0.04 - 0.039) < 0.002
+    assert best_scale(proud, cube, 0.008, scales, 0.25) * 0.04 > 0.0415
+
+
+def test_the_colour_cue_counts_only_where_a_cluster_of_the_objects_size_shows_its_colour():
+    """An object seen in its colours ranks its clusters by colour; one that no cluster of its size
+    shows in its colours (repainted since its scan) gets no colour cue, so a box of another size
+    that happens to be nearer its colour does not gain on it."""
+    from foci_perception.grounding.model_search import _colour_cue
+
+    sizes = np.array([[1.0, 0.9, 0.2], [1.0, 0.9, 0.2]])
+    closeness = np.array([[0.9, 0.0, 1.0], [0.05, 0.2, 1.0]])  # second object: only the small box matches
+    cue = _colour_cue(closeness, sizes, floor=0.5)
+    assert cue[0].tolist() == pytest.approx([0.95, 0.5, 1.0])
+    assert cue[1].tolist() == [1.0, 1.0, 1.0]
+    scores = sizes * cue
+    assert scores[1, 0] > scores[1, 1] > scores[1, 2]  # size alone decides
 
 
 def test_a_short_box_is_not_a_long_peg_standing_free_but_may_be_a_part_inside_its_anchor():

@@ -57,6 +57,10 @@ from .table import split_table
 _SURFACES: dict[tuple[str, float], RobotSurface] = {}  # one per robot model and sampling, per process
 _TCP_REACH = 0.03  # clusters this close to a closed gripper's TCP are one held object
 _TABLE_BIN, _TABLE_SHARE = 0.02, 0.15  # chromaticity bins; a bin this much of the table is its colour
+# an object's colours count only where a cluster of its size shows them this closely (closeness
+# exp(-(d / color_sigma)^2), d the chromaticity distance): else it was repainted since its scan
+_COLOUR_SHOWN = 0.25
+_PLAUSIBLE_SIZE = 0.3  # a size cue this high: a cluster that may be the object
 _MARKER_SPAN = 0.3  # a marker drawn on the table is at most this wide (m)
 
 
@@ -65,6 +69,17 @@ def robot_surface(urdf, spacing: float) -> RobotSurface:
     if key not in _SURFACES:
         _SURFACES[key] = RobotSurface(urdf, spacing)
     return _SURFACES[key]
+
+
+def _colour_cue(closeness: np.ndarray, sizes: np.ndarray, floor: float) -> np.ndarray:
+    """(objects, clusters) colour cue from each pair's closeness of colour (0-1, no floor): the
+    floor plus the rest by closeness, where some cluster of the object's size shows the object's
+    colour; 1 throughout for an object no cluster of its size shows in its colours (repainted
+    since its scan): then any colour a cluster shows is chance, and chance must not outweigh
+    size and shape."""
+    plausible = sizes >= _PLAUSIBLE_SIZE
+    shown = np.max(np.where(plausible, closeness, 0.0), axis=1, initial=0.0) >= _COLOUR_SHOWN
+    return np.where(shown[:, None], floor + (1.0 - floor) * closeness, 1.0)
 
 
 class ModelSearchGrounding(ShapeSplit, Grounding):
@@ -241,13 +256,16 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         scores = np.zeros((len(bodies), len(clusters)))
         # a jointed part may sit inside its anchor (a drawer shows its front); a free object shows its top
         hidden = [1.0 if models[name].joint is not None else cfg.free_hidden for name in bodies]
+        sizes, colours = np.zeros_like(scores), np.ones_like(scores)
         for i, name in enumerate(bodies):
             for j, c in enumerate(clusters):
                 # a free object's height from the table is seen whole; a jointed part's need not be
                 axis = exact[j] if models[name].joint is None else None
-                scores[i, j] = size_score(
+                sizes[i, j] = size_score(
                     extents[j], cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden[i], exact=axis
-                ) * colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, cfg.color_floor)
+                )
+                colours[i, j] = colour_score(chroma[c], bright[c], cues[name], cfg.color_sigma, 0.0)
+        scores = sizes * _colour_cue(colours, sizes, cfg.color_floor)
         # Registration only tells close calls apart (a runner-up within shape_check_ratio of an
         # object's best cluster). It is the costly step, so a close call is registered only when
         # the assignment reaches it: a shape fit is at most 1, so its score bounds its total, and
@@ -269,8 +287,20 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
             if total[i, j] < cfg.min_score:
                 break
             if pending[i, j]:
+                axis = exact[j] if models[bodies[i]].joint is None else None
                 shape[i, j] = self._fit_at_size(
-                    fits, bodies[i], int(j), clusters[j], extents[j], cues, hidden[i], points, frame, models, on_robot
+                    fits,
+                    bodies[i],
+                    int(j),
+                    clusters[j],
+                    extents[j],
+                    axis,
+                    cues,
+                    hidden[i],
+                    points,
+                    frame,
+                    models,
+                    on_robot,
                 )
                 pending[i, j] = False
                 continue
@@ -296,13 +326,15 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
         )
         return found
 
-    def _fit_at_size(self, fits, name, j, cluster, extent, cues, hidden, points, frame, models, on_robot) -> float:
+    def _fit_at_size(
+        self, fits, name, j, cluster, extent, exact, cues, hidden, points, frame, models, on_robot
+    ) -> float:
         """The shape fit of object `name` to cluster `j`, with the model at the size the cluster's
         extents show where other sizes are allowed; shared by objects of one shape."""
         cfg = self.config
         scale = 1.0
         if cfg.model_scales is not None:  # fitted at the size its cluster shows, not at its scan's
-            scale = best_scale(extent, cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden)
+            scale = best_scale(extent, cues[name].extents, cfg.size_tolerance, cfg.model_scales, hidden, exact)
         key = (models[name].geometry_key(), j, scale)
         if key not in fits:
             fits[key] = self._shape_fit(

@@ -25,7 +25,11 @@ _PERMUTATIONS = tuple(itertools.permutations(range(3)))
 _STANDING = 0.015  # a cluster reaching this close to the table stands on it (m)
 _ANGLES = np.radians(np.arange(0.0, 90.0, 5.0))
 SCALE_STEPS = 13  # model sizes tried across a `scales` range
-SCALED_WITHIN = 0.02  # m: how fast a size cue falls inside its tolerance where the size is free
+SCALED_WITHIN = 0.01  # m: how fast a size cue falls inside its tolerance where the size is free
+# m: how much higher than its model a standing object may measure, unpenalised by the graded cue:
+# a scene just reset may hold an object still falling onto the table (ManiSkill drops
+# PullCubeTool's cube from 5 mm), and a real one may rest on a mat or a rim
+PROUD = 0.003
 
 
 @dataclass
@@ -125,19 +129,30 @@ def size_score(
         if within > 0:
             near = diff.copy()
             near[unseen] = max(near[unseen], 0.0)  # the axis the view may miss
+            if exact is not None:  # its height from the table: it may stand a little proud of it
+                near[exact] = min(near[exact], max(near[exact] - PROUD, 0.0))
             fit *= float(np.exp(-np.sum((near / within) ** 2)))
         best = max(best, fit)
     return best
 
 
 def best_scale(
-    cluster: np.ndarray, model: np.ndarray, tolerance: float, scales: tuple[float, float], hidden: float = 1.0
+    cluster: np.ndarray,
+    model: np.ndarray,
+    tolerance: float,
+    scales: tuple[float, float],
+    hidden: float = 1.0,
+    exact: int | None = None,
 ) -> float:
     """The size, as times the model's own within `scales`, at which the model fits the cluster's
     extents best: the middle of the best-scoring sizes of a fine grid (a size cue is flat within
-    its tolerance, so its middle is the likeliest)."""
+    its tolerance, so its middle is the likeliest). With `exact` (the cluster's height from the
+    table, `standing_axis`) the cue is the graded one, so the size follows the extents the view
+    measures best rather than the middle of the tolerance's box (a cube standing a little proud
+    of the table is not taken for a larger one)."""
     grid = np.linspace(*scales, 4 * SCALE_STEPS)
-    fits = np.array([size_score(cluster, model * s, tolerance, None, hidden) for s in grid])
+    within = 0.0 if exact is None else SCALED_WITHIN
+    fits = np.array([size_score(cluster, model * s, tolerance, None, hidden, within, exact) for s in grid])
     return float(np.median(grid[fits >= fits.max() - 1e-3]))
 
 
