@@ -35,6 +35,7 @@ from foci_core.results.pages import add_section_options, section_wanted, write_s
 
 GOAL_IOU, GOAL_S = 0.9, 0.3
 GROSS_MM, GROSS_DEG = 10.0, 10.0  # a registration this far off is a failure, not an inaccuracy
+FOUND_IOU = 0.8  # an object counts as found in a scene with at least this IoU (the tests' bar)
 FIRST_SEED = 10_000  # the suite's evaluation seeds (recipes/suite.yaml)
 ALL_TASKS = (
     "peg-insertion,plug-charger,stack-cube,place-sphere,pull-cube-tool,poke-cube,stack-pyramid,open-drawer,turn-tap"
@@ -178,9 +179,9 @@ def _degrees(result: dict, row: dict) -> list[float]:
 
 def tables(result: dict) -> str:
     lines = [
-        "| task | object | median IoU | 10th pct IoU | scenes missed | median t (mm) | median r (deg) "
-        f"| pose off > {GROSS_MM:.0f} mm or {GROSS_DEG:.0f} deg |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| task | object | median IoU | 10th pct IoU | scenes IoU >= {FOUND_IOU} | scenes missed | median t (mm) "
+        f"| median r (deg) | pose off > {GROSS_MM:.0f} mm or {GROSS_DEG:.0f} deg |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in result["objects"]:
         iou = row["iou"]
@@ -189,7 +190,8 @@ def tables(result: dict) -> str:
         gross = sum(t > GROSS_MM or r > GROSS_DEG for t, r in zip(row["trans_mm"], degrees))
         lines.append(
             f"| {row['task']} | {row['object']} | {_cell(_median(iou), 3)}{mark} | "
-            f"{_cell(float(np.percentile(iou, 10)) if iou else None, 3)} | {row['missed']}/{len(iou)} | "
+            f"{_cell(float(np.percentile(iou, 10)) if iou else None, 3)} | "
+            f"{sum(x >= FOUND_IOU for x in iou)}/{len(iou)} | {row['missed']}/{len(iou)} | "
             f"{_cell(_median(row['trans_mm']), 1)} | {_cell(_median(degrees), 2)} | "
             f"{f'{gross}/{len(degrees)}' if degrees else '—'} |"
         )
