@@ -9,20 +9,15 @@ from __future__ import annotations
 from foci_core.errors import PluginError
 from foci_core.parts.interfaces import Grounding
 from foci_core.parts.privileged import GT_MASKS, privileged
-from foci_core.perception.depth import denoised
 from foci_core.types import CameraFrame, Grounded, Mesh, RobotState, TaskSpec
 from foci_perception.grounding.config import DepthFilterConfig
+from foci_perception.grounding.depth_filtered import DepthFiltered
 
 
-class RenderIdsGrounding(Grounding):
+class RenderIdsGrounding(DepthFiltered, Grounding):
     """The simulator's render ids (segmentation): the 'w/ GT masks' upper bound."""
 
     config_class = DepthFilterConfig
-
-    def seen(self, frame: CameraFrame) -> CameraFrame:
-        """The picture as this grounding reads it (depth filtered where noisy, `depth_filter`);
-        its points keep their rows, so the segmentation's indices still name them."""
-        return denoised(frame) if self.config.depth_filter else frame
 
     def privileged_reasons(self) -> frozenset[str]:
         return frozenset({GT_MASKS})

@@ -26,7 +26,6 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 from foci_core.errors import PluginError
 from foci_core.geometry.se3 import Pose
 from foci_core.parts.interfaces import Grounding
-from foci_core.perception.depth import denoised
 from foci_core.types import (
     CameraFrame,
     Grounded,
@@ -40,6 +39,7 @@ from ..registration.colour import chromaticity
 from ..registration.scale import scaled_mesh
 from .clusters import voxel_clusters
 from .config import ModelSearchConfig
+from .depth_filtered import DepthFiltered
 from .search import (
     ModelCue,
     best_scale,
@@ -82,7 +82,7 @@ def _colour_cue(closeness: np.ndarray, sizes: np.ndarray, floor: float) -> np.nd
     return np.where(shown[:, None], floor + (1.0 - floor) * closeness, 1.0)
 
 
-class ModelSearchGrounding(ShapeSplit, Grounding):
+class ModelSearchGrounding(ShapeSplit, DepthFiltered, Grounding):
     config_class = ModelSearchConfig
 
     def __init__(self, config: ModelSearchConfig | None = None):
@@ -157,11 +157,6 @@ class ModelSearchGrounding(ShapeSplit, Grounding):
             "table_normal": None if split.plane is None else split.plane.normal.tolist(),
         }
         return Grounded(clouds=clouds, colors=colors, robot_cloud=points[on_robot], scene_cloud=points[scene])
-
-    def seen(self, frame: CameraFrame) -> CameraFrame:
-        """The frame as this grounding reads it: its depth filtered where it is noisy (with
-        `depth_filter`); its points keep their rows, so the found clouds are rows of it."""
-        return denoised(frame) if self.config.depth_filter else frame
 
     # ------------------------------------------------------------------ steps
     def _robot_mask(self, points: np.ndarray, robot: RobotState) -> np.ndarray:
